@@ -1,0 +1,94 @@
+"""Build the policy state from beams, the robot pose and the goal (pure numpy).
+
+Frames: pose ``(x, y, yaw)`` and goal ``(gx, gy)`` are in the odom frame (m, rad; yaw CCW
+from +x). The heading to the goal is the angle of the goal seen from the robot, wrapped to
+(-pi, pi], positive = goal to the left. All functions broadcast, so the simulator calls them
+on batches ``(N,)`` and the robot on scalars.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tb3nav.runtime.contract import StateSpec
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray:
+    """Wrap angles (rad) to (-pi, pi]."""
+    return math.pi - np.mod(math.pi - np.asarray(a, dtype=np.float64), TWO_PI)
+
+
+def yaw_from_quaternion(qx: float, qy: float, qz: float, qw: float) -> float:
+    """Yaw (rad, about +z) of a quaternion; ValueError if it is not finite or near zero.
+
+    A non-unit quaternion is normalised (odometry drivers publish slightly off-unit ones).
+    """
+    q = (float(qx), float(qy), float(qz), float(qw))
+    if not all(math.isfinite(v) for v in q):
+        raise ValueError(f"odom orientation: quaternion has non-finite values {q}")
+    norm = math.sqrt(sum(v * v for v in q))
+    if norm < 1e-6:
+        raise ValueError(f"odom orientation: quaternion norm {norm:.3g} is ~0")
+    x, y, z, w = (v / norm for v in q)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def goal_distance_heading(
+    x: np.ndarray | float, y: np.ndarray | float, yaw: np.ndarray | float,
+    gx: np.ndarray | float, gy: np.ndarray | float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (m) and heading (rad, (-pi, pi], + = left) from pose to goal, odom frame."""
+    dx = np.asarray(gx, dtype=np.float64) - x
+    dy = np.asarray(gy, dtype=np.float64) - y
+    return np.hypot(dx, dy), wrap_angle(np.arctan2(dy, dx) - yaw)
+
+
+def build_state(
+    beams: np.ndarray,
+    goal_distance_m: np.ndarray | float,
+    goal_heading_rad: np.ndarray | float,
+    spec: StateSpec,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """The state ``[beams..., distance, heading]`` as float32, shape ``(..., num_beams + 2)``.
+
+    ``beams`` are already reduced and cleaned (see :mod:`tb3nav.runtime.scan`). The goal
+    distance is clipped to ``[0, spec.goal_distance_clip_m]``. ``out`` may be a preallocated
+    array to fill (the hot path reuses one).
+    """
+    b = np.asarray(beams)
+    if b.shape[-1:] != (spec.num_beams,):
+        raise ValueError(f"beams: expected last dimension {spec.num_beams}, got shape {b.shape}")
+    shape = b.shape[:-1] + (spec.state_dim,)
+    if out is None:
+        out = np.empty(shape, dtype=np.float32)
+    elif out.shape != shape or out.dtype != np.float32:
+        raise ValueError(f"out: expected float32 array of shape {shape}, got {out.dtype} {out.shape}")
+    dist = np.asarray(goal_distance_m)
+    head = np.asarray(goal_heading_rad)
+    if not (np.all(np.isfinite(dist)) and np.all(np.isfinite(head))):
+        raise ValueError("goal: distance/heading are not finite (check pose and goal)")
+    if not np.all(np.isfinite(b)):
+        raise ValueError("beams: contain non-finite values (reduce scans with ScanReducer first)")
+    out[..., : spec.num_beams] = b
+    out[..., spec.num_beams] = np.clip(dist, 0.0, spec.goal_distance_clip_m)
+    out[..., spec.num_beams + 1] = head
+    return out
+
+
+def check_pose(x: float, y: float, yaw: float) -> None:
+    """ValueError naming the field if a pose (odom frame, m/rad) is not finite."""
+    for name, v in (("x", x), ("y", y), ("yaw", yaw)):
+        if not math.isfinite(v):
+            raise ValueError(f"pose {name}: must be finite, got {v}")
+
+
+def check_goal(gx: float, gy: float) -> None:
+    """ValueError naming the field if a goal (odom frame, m) is not finite."""
+    for name, v in (("x", gx), ("y", gy)):
+        if not math.isfinite(v):
+            raise ValueError(f"goal {name}: must be finite, got {v}")

@@ -1,0 +1,3 @@
+from tb3nav.cli import main
+
+raise SystemExit(main())
