@@ -1,0 +1,174 @@
+"""Checkpoints: atomic save, validated load, and a Q-network loader for export/eval.
+
+A checkpoint is a plain dict saved with ``torch.save`` that loads with
+``torch.load(weights_only=True)``: it holds only tensors, numbers, strings, lists, tuples and
+dicts. Layout (``CKPT_FORMAT``)::
+
+    format        "tb3nav-ckpt-v1"
+    model         online QNetwork state_dict
+    target_model  target QNetwork state_dict
+    network       NetworkConfig.to_dict()
+    state_dim     int (== contract.state.state_dim)
+    num_actions   int (== contract.actions.num_actions)
+    contract      PolicyContract.to_json()
+    config        the run's TrainConfig as a JSON string
+    stage         int
+    counters      {"global_step", "env_steps", "episodes", "updates", "epsilon", ...}
+    optimizer     optimizer state_dict (optional in shipped models)
+    rng           {"python", "numpy", "torch", ...} (optional)
+
+Saving is atomic: the bytes go to a temp file in the same folder, are flushed and fsynced,
+then ``os.replace`` puts them in place and the folder is fsynced. A crash (even ``kill -9``)
+leaves either the old or the new file, never a torn one; a failed write (e.g. disk full)
+removes the temp file and leaves the previous checkpoint intact.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from tb3nav.runtime.contract import ContractError, PolicyContract
+from tb3nav.training.network import NetworkConfig, QNetwork
+
+CKPT_FORMAT = "tb3nav-ckpt-v1"
+REQUIRED_KEYS = ("format", "model", "network", "state_dim", "num_actions", "contract")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file that cannot be read or does not hold a valid tb3nav checkpoint."""
+
+
+class CheckpointWriteError(OSError):
+    """Writing a checkpoint failed (e.g. no space left); the previous file is intact."""
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # pragma: no cover - platforms without directory fds
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write_bytes(path: str | os.PathLike, write: Any) -> None:
+    """Atomically create ``path`` by calling ``write(fileobj)`` on a temp file beside it.
+
+    Raises :class:`CheckpointWriteError` (an OSError) naming ``path`` if writing fails; the
+    temp file is removed and an existing ``path`` is left untouched.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException as exc:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        if isinstance(exc, OSError):
+            err = CheckpointWriteError(
+                f"checkpoint {path}: write failed ({exc.strerror or exc}); "
+                f"the previous checkpoint (if any) is intact"
+            )
+            err.errno = exc.errno
+            raise err from exc
+        raise
+    _fsync_dir(folder)
+
+
+def save_checkpoint(path: str | os.PathLike, ckpt: dict[str, Any]) -> None:
+    """Atomically save a checkpoint dict (see module docstring for the layout)."""
+    if not isinstance(ckpt, dict):
+        raise TypeError(f"checkpoint: expected a dict, got {type(ckpt).__name__}")
+    ckpt = dict(ckpt)
+    ckpt.setdefault("format", CKPT_FORMAT)
+    atomic_write_bytes(path, lambda f: torch.save(ckpt, f))
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """Load and validate a checkpoint; :class:`CheckpointError` naming the file if it is bad."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path}: no such file")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for torn/corrupt files
+        raise CheckpointError(
+            f"checkpoint {path}: cannot be read (corrupt, truncated or not a torch file: "
+            f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+        ) from None
+    if not isinstance(ckpt, dict):
+        raise CheckpointError(f"checkpoint {path}: expected a dict, got {type(ckpt).__name__}")
+    if ckpt.get("format") != CKPT_FORMAT:
+        raise CheckpointError(
+            f"checkpoint {path}: format {ckpt.get('format')!r} is not {CKPT_FORMAT!r}"
+        )
+    missing = [k for k in REQUIRED_KEYS if k not in ckpt]
+    if missing:
+        raise CheckpointError(f"checkpoint {path}: missing key(s) {missing}")
+    return ckpt
+
+
+def network_config_from_dict(d: dict[str, Any]) -> NetworkConfig:
+    """A :class:`NetworkConfig` from its ``to_dict()``; ValueError on unknown keys."""
+    known = set(NetworkConfig.__dataclass_fields__)
+    unknown = set(d) - known
+    if unknown:
+        raise ValueError(f"network config: unknown field(s) {sorted(unknown)}")
+    d = dict(d)
+    if "hidden" in d:
+        d["hidden"] = tuple(int(h) for h in d["hidden"])
+    return NetworkConfig(**d)
+
+
+def contract_of(ckpt: dict[str, Any], path: str | os.PathLike = "<checkpoint>") -> PolicyContract:
+    """The :class:`PolicyContract` stored in a checkpoint dict."""
+    try:
+        c = ckpt["contract"]
+        return PolicyContract.from_dict(c) if isinstance(c, dict) else PolicyContract.from_json(c)
+    except ContractError as exc:
+        raise CheckpointError(f"checkpoint {path}: bad contract ({exc})") from None
+
+
+def build_qnetwork(ckpt: dict[str, Any], key: str = "model", path: str | os.PathLike = "<checkpoint>") -> QNetwork:
+    """A QNetwork with the weights ``ckpt[key]`` (not switched to eval mode)."""
+    try:
+        net = QNetwork(int(ckpt["state_dim"]), int(ckpt["num_actions"]), network_config_from_dict(ckpt["network"]))
+        net.load_state_dict(ckpt[key])
+    except (RuntimeError, ValueError, TypeError, KeyError) as exc:
+        raise CheckpointError(f"checkpoint {path}: weights do not match the network ({exc})") from None
+    return net
+
+
+def load_qnetwork(path: str | os.PathLike) -> tuple[QNetwork, PolicyContract, dict[str, Any]]:
+    """Load a checkpoint's online network (eval mode, CPU), its contract and the dict."""
+    ckpt = load_checkpoint(path)
+    contract = contract_of(ckpt, path)
+    if int(ckpt["state_dim"]) != contract.state.state_dim:
+        raise CheckpointError(
+            f"checkpoint {path}: state_dim {ckpt['state_dim']} != contract state_dim {contract.state.state_dim}"
+        )
+    if int(ckpt["num_actions"]) != contract.actions.num_actions:
+        raise CheckpointError(
+            f"checkpoint {path}: num_actions {ckpt['num_actions']} != contract num_actions "
+            f"{contract.actions.num_actions}"
+        )
+    net = build_qnetwork(ckpt, "model", path)
+    net.eval()
+    return net, contract, ckpt
