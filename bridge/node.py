@@ -1,0 +1,279 @@
+"""A ROS 2 node over Zenoh without ROS: publishers, subscriptions and liveliness tokens.
+
+:class:`ZenohNode` speaks the rmw_zenoh wire format (flavour ``rmw``) or zenoh-bridge-ros2dds'
+(flavour ``ros2dds``), see :mod:`tb3nav.bridge.wire`.
+
+Threading: zenoh calls subscription callbacks on its own threads. A callback only copies the
+payload bytes, checks the attachment and size, and appends to the subscription's bounded
+deque (``depth`` entries, oldest dropped first; depth 1 = latest wins), then sets an event.
+No zenoh call, no decoding and no blocking happen there. The consumer calls
+:meth:`ZenohNode.poll`, which decodes (rosbags) what has arrived, in arrival order; malformed
+samples are dropped and counted per reason (see :meth:`ZenohNode.stats`), never raised.
+"""
+
+from __future__ import annotations
+
+import itertools
+import threading
+import time
+from collections import Counter, deque
+from dataclasses import dataclass
+from typing import Any
+
+from tb3nav.bridge import codec, wire
+from tb3nav.bridge.wire import TopicQos
+
+
+@dataclass(frozen=True)
+class Received:
+    """One decoded sample.
+
+    topic: fully qualified topic; msg: the rosbags message; cdr: the raw payload;
+    attachment: the parsed rmw attachment (None for ros2dds); recv_monotonic_s: when the
+    zenoh callback saw it (time.monotonic, s).
+    """
+
+    topic: str
+    typename: str
+    msg: Any
+    cdr: bytes
+    attachment: wire.Attachment | None
+    recv_monotonic_s: float
+
+
+class Publisher:
+    """Publishes one topic; thread-safe. Sequence numbers start at 1, +1 per sample."""
+
+    def __init__(self, node: "ZenohNode", topic: str, typename: str, qos: TopicQos, entity_id: int):
+        import zenoh
+
+        self.node, self.topic, self.typename, self.qos = node, topic, typename, qos
+        self.key = wire.topic_key(node.flavour, node.domain_id, topic, typename, node.key_prefix)
+        self.liveliness_key = wire.liveliness_key(
+            node.domain_id, node.zid, node.node_id, entity_id, wire.ENTITY_PUB, node.namespace,
+            node.name, topic, typename, qos)
+        self.gid = wire.gid_from_key(self.liveliness_key)
+        self._seq = 1
+        self._lock = threading.Lock()
+        self.published = 0
+        self._pub = node.session.declare_publisher(
+            self.key,
+            reliability=zenoh.Reliability.RELIABLE if qos.reliable else zenoh.Reliability.BEST_EFFORT,
+            congestion_control=(zenoh.CongestionControl.BLOCK if qos.block_on_congestion
+                                else zenoh.CongestionControl.DROP),
+        )
+        self._token = node._declare_token(self.liveliness_key)
+
+    def publish(self, msg: Any) -> bytes:
+        """Serialise (rosbags CDR) and publish ``msg``; returns the CDR bytes."""
+        cdr = codec.encode(msg, self.typename)
+        self.publish_cdr(cdr)
+        return cdr
+
+    def publish_cdr(self, cdr: bytes) -> None:
+        """Publish already serialised CDR bytes (with the attachment in the rmw flavour)."""
+        with self._lock:
+            if self.node.flavour == "rmw":
+                att = wire.pack_attachment(self._seq, time.time_ns(), self.gid)
+                self._pub.put(cdr, attachment=att)
+            else:
+                self._pub.put(cdr)
+            self._seq += 1
+            self.published += 1
+
+    def close(self) -> None:
+        for obj in (self._token, self._pub):
+            _undeclare(obj)
+        self._token = None
+
+
+class Subscription:
+    """Receives one topic into a bounded deque (see the module doc)."""
+
+    def __init__(self, node: "ZenohNode", topic: str, typename: str, qos: TopicQos, entity_id: int,
+                 depth: int | None = None):
+        self.node, self.topic, self.typename, self.qos = node, topic, typename, qos
+        self.depth = int(depth or qos.depth)
+        self.key = wire.topic_key(node.flavour, node.domain_id, topic, typename, node.key_prefix)
+        self.liveliness_key = wire.liveliness_key(
+            node.domain_id, node.zid, node.node_id, entity_id, wire.ENTITY_SUB, node.namespace,
+            node.name, topic, typename, qos)
+        self._buf: deque[tuple[int, float, bytes, wire.Attachment | None]] = deque(maxlen=self.depth)
+        self._lock = threading.Lock()
+        self.received = 0           # samples accepted into the queue
+        self.overflow = 0           # older samples replaced (latest-wins / keep-last policy)
+        self.dropped: Counter[str] = Counter()   # malformed, by reason
+        self.lost = 0               # gaps in publishers' sequence numbers
+        self._last_seq: dict[bytes, int] = {}
+        self._sub = node.session.declare_subscriber(self.key, self._on_sample)
+        self._token = node._declare_token(self.liveliness_key)
+
+    # zenoh thread: copy, check, enqueue. No zenoh calls, no decode, no blocking.
+    def _on_sample(self, sample: Any) -> None:
+        try:
+            payload = sample.payload.to_bytes()
+            if len(payload) > self.node.max_payload:
+                self.dropped["too_large"] += 1
+                return
+            att = None
+            if self.node.flavour == "rmw":
+                raw = sample.attachment
+                try:
+                    att = wire.parse_attachment(None if raw is None else raw.to_bytes())
+                except wire.WireError:
+                    self.dropped["missing_attachment" if raw is None else "bad_attachment"] += 1
+                    return
+            item = (next(self.node._arrival), time.monotonic(), payload, att)
+            with self._lock:
+                if len(self._buf) == self.depth:
+                    self.overflow += 1
+                self._buf.append(item)
+                self.received += 1
+            self.node._wake.set()
+        except Exception:  # never let a sample kill zenoh's thread
+            self.dropped["callback_error"] += 1
+
+    def _drain(self) -> list[tuple[int, float, bytes, wire.Attachment | None]]:
+        with self._lock:
+            items = list(self._buf)
+            self._buf.clear()
+        return items
+
+    def _decode(self, item: tuple[int, float, bytes, wire.Attachment | None]) -> Received | None:
+        _, t, payload, att = item
+        try:
+            msg = codec.decode(payload, self.typename, self.node.max_payload)
+        except codec.DecodeError:
+            self.dropped["bad_cdr"] += 1
+            return None
+        if att is not None:
+            last = self._last_seq.get(att.gid)
+            if last is not None and att.sequence_number > last + 1:
+                self.lost += att.sequence_number - last - 1
+            self._last_seq[att.gid] = att.sequence_number
+        return Received(self.topic, self.typename, msg, payload, att, t)
+
+    def stats(self) -> dict[str, Any]:
+        return {"key": self.key, "received": self.received, "overflow": self.overflow,
+                "dropped": dict(self.dropped), "lost": self.lost}
+
+    def close(self) -> None:
+        for obj in (self._token, self._sub):
+            _undeclare(obj)
+        self._token = None
+
+
+class ZenohNode:
+    """A ROS 2 node's presence on a zenoh session.
+
+    Args:
+        session: an open ``zenoh.Session`` (see :func:`tb3nav.bridge.session.open_session`).
+        name: node name (no '/'). namespace: ROS namespace ('/' or '/tb3_0'); relative topic
+            names are resolved under it.
+        flavour: ``rmw`` (rmw_zenoh) or ``ros2dds`` (zenoh-bridge-ros2dds).
+        domain_id: ROS domain (default: ``ROS_DOMAIN_ID`` or 0).
+        key_prefix: ros2dds only, a prefix put before every key (the bridge's namespace).
+        max_payload: samples larger than this (bytes) are dropped and counted.
+        own_session: close the session in :meth:`close`.
+    """
+
+    _node_counter = itertools.count()
+
+    def __init__(self, session: Any, name: str, namespace: str = "/", flavour: str = "rmw",
+                 domain_id: int | None = None, key_prefix: str = "",
+                 max_payload: int = codec.DEFAULT_MAX_PAYLOAD, own_session: bool = False):
+        if flavour not in wire.FLAVOURS:
+            raise ValueError(f"flavour: {flavour!r} is not one of {wire.FLAVOURS}")
+        self.session, self.name, self.flavour = session, name, flavour
+        self.namespace = wire.normalize_namespace(namespace)
+        self.domain_id = wire.domain_id_from_env() if domain_id is None else int(domain_id)
+        self.key_prefix, self.max_payload, self.own_session = key_prefix, int(max_payload), own_session
+        self.zid = str(session.zid())
+        self.node_id = next(ZenohNode._node_counter)
+        self._entity_ids = itertools.count(self.node_id * 1000 + 1)
+        self._arrival = itertools.count()
+        self._wake = threading.Event()
+        self._tokens: list[Any] = []
+        self.publishers: list[Publisher] = []
+        self.subscriptions: list[Subscription] = []
+        self.liveliness_key = wire.liveliness_key(self.domain_id, self.zid, self.node_id, self.node_id,
+                                                  wire.ENTITY_NODE, self.namespace, name)
+        self._node_token = self._declare_token(self.liveliness_key)
+        self._closed = False
+
+    def _declare_token(self, key: str) -> Any:
+        if self.flavour != "rmw":
+            return None  # zenoh-bridge-ros2dds does the ROS graph itself
+        token = self.session.liveliness().declare_token(key)
+        self._tokens.append(token)
+        return token
+
+    def resolve(self, topic: str) -> str:
+        return wire.resolve_topic(topic, self.namespace)
+
+    def create_publisher(self, topic: str, typename: str, qos: TopicQos = wire.RELIABLE_QOS) -> Publisher:
+        pub = Publisher(self, self.resolve(topic), typename, qos, next(self._entity_ids))
+        self.publishers.append(pub)
+        return pub
+
+    def create_subscription(self, topic: str, typename: str, qos: TopicQos = wire.RELIABLE_QOS,
+                            depth: int | None = None) -> Subscription:
+        """Subscribe; ``depth`` (default ``qos.depth``) bounds the queue, 1 = latest wins."""
+        sub = Subscription(self, self.resolve(topic), typename, qos, next(self._entity_ids), depth)
+        self.subscriptions.append(sub)
+        return sub
+
+    def poll(self, timeout: float | None = 0.0) -> list[Received]:
+        """Decoded samples that arrived since the last poll, in arrival order.
+
+        Waits up to ``timeout`` s (None = forever) for the first one; returns [] on timeout.
+        """
+        if timeout is None or timeout > 0:
+            self._wake.wait(timeout)
+        self._wake.clear()
+        items = []
+        for sub in self.subscriptions:
+            items.extend((it, sub) for it in sub._drain())
+        items.sort(key=lambda p: p[0][0])
+        out = []
+        for it, sub in items:
+            rec = sub._decode(it)
+            if rec is not None:
+                out.append(rec)
+        return out
+
+    def stats(self) -> dict[str, Any]:
+        """Counters per subscribed topic (received, overflow, dropped by reason, lost) and published."""
+        return {
+            "subscriptions": {s.topic: s.stats() for s in self.subscriptions},
+            "published": {p.topic: p.published for p in self.publishers},
+        }
+
+    def close(self) -> None:
+        """Undeclare everything (tokens, publishers, subscribers), then close an owned session."""
+        if self._closed:
+            return
+        self._closed = True
+        for ent in self.subscriptions + self.publishers:
+            ent.close()
+        _undeclare(self._node_token)
+        if self.own_session:
+            try:
+                self.session.close()
+            except Exception:
+                pass
+
+    def __enter__(self) -> "ZenohNode":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def _undeclare(obj: Any) -> None:
+    if obj is None:
+        return
+    try:
+        obj.undeclare()
+    except Exception:
+        pass  # already undeclared or session closed

@@ -1,0 +1,121 @@
+"""Zenoh session configuration, like rmw_zenoh's: client or peer, endpoints, a config file.
+
+Precedence: a config file (``--zenoh-config FILE``, else ``ZENOH_SESSION_CONFIG_URI``) is the
+base; then the mode, connect/listen endpoints and multicast scouting given on the command
+line override it. Without a file: client mode connecting to ``tcp/localhost:7447`` (the
+rmw_zenohd router on the robot), multicast scouting off.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+DEFAULT_ROUTER = "tcp/localhost:7447"
+CONFIG_ENV = "ZENOH_SESSION_CONFIG_URI"
+MODES = ("client", "peer")
+
+
+@dataclass
+class SessionConfig:
+    """How to open the zenoh session.
+
+    mode: ``client`` (through a router / a listening peer) or ``peer``; None = ``peer`` when
+        ``listen`` is given, else ``client``.
+    connect / listen: zenoh endpoints, e.g. ``tcp/127.0.0.1:7447``. With neither (and no file),
+        connect defaults to ``tcp/localhost:7447``.
+    config_file: a zenoh JSON5 config file; None = ``$ZENOH_SESSION_CONFIG_URI`` if set.
+    multicast_scouting: None = off unless the file enables it.
+    """
+
+    mode: str | None = None
+    connect: list[str] = field(default_factory=list)
+    listen: list[str] = field(default_factory=list)
+    config_file: str | None = None
+    multicast_scouting: bool | None = None
+
+    def resolved_mode(self) -> str:
+        mode = self.mode or ("peer" if self.listen else "client")
+        if mode not in MODES:
+            raise ValueError(f"zenoh mode: {mode!r} is not one of {MODES}")
+        if mode == "client" and self.listen:
+            raise ValueError("zenoh mode: a client cannot --listen; use --mode peer")
+        return mode
+
+    def resolved_file(self) -> str | None:
+        path = self.config_file or os.environ.get(CONFIG_ENV) or None
+        if path and not os.path.isfile(path):
+            src = "--zenoh-config" if self.config_file else CONFIG_ENV
+            raise ValueError(f"{src}: zenoh config file {path!r} does not exist")
+        return path
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def add_session_arguments(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("zenoh session")
+    g.add_argument("--mode", choices=MODES, default=None,
+                   help="zenoh mode (default: peer with --listen, else client)")
+    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help=f"endpoint to connect to, repeatable (default {DEFAULT_ROUTER} without --listen)")
+    g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to listen on, repeatable (peer mode)")
+    g.add_argument("--zenoh-config", default=None, metavar="FILE",
+                   help=f"zenoh JSON5 config file (default ${CONFIG_ENV} if set)")
+    g.add_argument("--multicast-scouting", action="store_true", default=None,
+                   help="enable multicast scouting (off by default)")
+
+
+def session_config_from_args(args: argparse.Namespace) -> SessionConfig:
+    return SessionConfig(
+        mode=getattr(args, "mode", None),
+        connect=list(getattr(args, "connect", []) or []),
+        listen=list(getattr(args, "listen", []) or []),
+        config_file=getattr(args, "zenoh_config", None),
+        multicast_scouting=getattr(args, "multicast_scouting", None),
+    )
+
+
+def build_zenoh_config(cfg: SessionConfig) -> Any:
+    """A ``zenoh.Config`` from ``cfg`` (ValueError naming the bad option)."""
+    import zenoh
+
+    path = cfg.resolved_file()
+    mode = cfg.resolved_mode()
+    try:
+        conf = zenoh.Config.from_file(path) if path else zenoh.Config()
+    except Exception as exc:  # zenoh.ZError
+        raise ValueError(f"zenoh config file {path!r}: {exc}") from None
+    if cfg.mode is not None or not path:
+        conf.insert_json5("mode", json.dumps(mode))
+    connect = list(cfg.connect)
+    if not path and not connect and not cfg.listen:
+        connect = [DEFAULT_ROUTER]
+    try:
+        if connect:
+            conf.insert_json5("connect/endpoints", json.dumps(connect))
+        if cfg.listen:
+            conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
+    except Exception as exc:
+        raise ValueError(f"zenoh endpoints {connect + list(cfg.listen)}: {exc}") from None
+    if cfg.multicast_scouting is not None or not path:
+        conf.insert_json5("scouting/multicast/enabled", json.dumps(bool(cfg.multicast_scouting)))
+    return conf
+
+
+def open_session(cfg: SessionConfig) -> Any:
+    """Open a zenoh session (ValueError with the endpoints if it cannot be opened)."""
+    import zenoh
+
+    conf = build_zenoh_config(cfg)
+    try:
+        return zenoh.open(conf)
+    except Exception as exc:
+        raise ValueError(
+            f"zenoh: cannot open a {cfg.resolved_mode()} session (connect {cfg.connect}, "
+            f"listen {cfg.listen}): {exc}"
+        ) from None
