@@ -1,0 +1,93 @@
+"""A tiny native gymnasium VectorEnv with the simulator's conventions, for trainer tests.
+
+Task: the state is [24 ranges, goal distance, heading]; the action turns the heading by the
+contract's omega table; driving with |heading| small brings the goal closer. Collision when
+|heading| grows past 2.5 rad, goal when distance < 0.2, timeout after max_steps. SAME_STEP
+autoreset with ``final_obs``/``_final_obs`` and the ``outcome`` codes of tb3nav.sim.env.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from tb3nav.runtime.contract import PolicyContract
+
+NONE, GOAL, COLLISION, TIMEOUT = 0, 1, 2, 3
+
+
+class ToyVectorEnv(gym.vector.VectorEnv):
+    metadata = {"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
+
+    def __init__(self, num_envs: int, contract: PolicyContract | None = None, max_steps: int = 40) -> None:
+        self.contract = contract or PolicyContract()
+        self.num_envs = num_envs
+        self.max_steps = max_steps
+        d = self.contract.state.state_dim
+        self.single_observation_space = gym.spaces.Box(-10, 10, (d,), np.float32)
+        self.single_action_space = gym.spaces.Discrete(self.contract.actions.num_actions)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
+        self.omegas = np.asarray(self.contract.actions.omegas_rad_s)
+        self.rng = np.random.default_rng(0)
+        self.dist = np.zeros(num_envs)
+        self.head = np.zeros(num_envs)
+        self.t = np.zeros(num_envs, dtype=np.int64)
+        self.ret = np.zeros(num_envs)
+
+    def _reset_idx(self, idx) -> None:
+        n = len(idx)
+        self.dist[idx] = self.rng.uniform(0.5, 1.0, n)
+        self.head[idx] = self.rng.uniform(-1.5, 1.5, n)
+        self.t[idx] = 0
+        self.ret[idx] = 0
+
+    def _obs(self) -> np.ndarray:
+        o = np.full((self.num_envs, self.contract.state.state_dim), 1.0, dtype=np.float32)
+        o[:, -2] = self.dist
+        o[:, -1] = self.head
+        return o
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self._reset_idx(np.arange(self.num_envs))
+        return self._obs(), {"outcome": np.zeros(self.num_envs, dtype=np.int64)}
+
+    def step(self, actions):
+        a = np.asarray(actions, dtype=np.int64)
+        self.head = self.head - 0.2 * self.omegas[a]  # turning left (omega>0) reduces a left heading
+        self.dist = self.dist - 0.05 * np.cos(self.head)
+        self.t += 1
+        reward = np.cos(self.head) - 0.1
+        outcome = np.zeros(self.num_envs, dtype=np.int64)
+        goal = self.dist < 0.2
+        coll = np.abs(self.head) > 2.5
+        reward = np.where(goal, 10.0, np.where(coll, -10.0, reward))
+        terminated = goal | coll
+        truncated = ~terminated & (self.t >= self.max_steps)
+        outcome[goal] = GOAL
+        outcome[coll & ~goal] = COLLISION
+        outcome[truncated] = TIMEOUT
+        self.ret += reward
+        info = {"outcome": outcome}
+        done = terminated | truncated
+        obs = self._obs()
+        if done.any():
+            info["final_obs"] = np.array([obs[i] if done[i] else None for i in range(self.num_envs)], dtype=object)
+            info["_final_obs"] = done.copy()
+            info["episode_return"] = np.where(done, self.ret, 0.0)
+            info["episode_length"] = np.where(done, self.t, 0)
+            info["path_length"] = np.where(done, 0.05 * self.t, 0.0)
+            self._reset_idx(np.nonzero(done)[0])
+            obs = self._obs()
+        return obs, reward.astype(np.float32), terminated, truncated, info
+
+
+@pytest.fixture
+def toy_env_factory():
+    def factory(cfg):
+        return ToyVectorEnv(cfg.num_envs, cfg.policy_contract())
+
+    return factory

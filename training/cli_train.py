@@ -1,0 +1,134 @@
+"""``tb3nav train``: train a DDQN policy in the simulator into a run folder."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+from tb3nav.training.config import PRESETS, ConfigError, TrainConfig, load_config_file, make_config, parse_set
+
+# Flags that may change when a run is resumed (stop conditions only).
+RESUMABLE_CHANGES = ("episodes", "minutes", "total_steps")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--stage", type=int, help="ROBOTIS stage 1-4 (required for a new run)")
+    parser.add_argument("--target", choices=("double", "dqn"), help="TD target rule (default double)")
+    parser.add_argument("--seed", type=int, help="random seed (default 0)")
+    parser.add_argument("--episodes", type=int, help="stop after this many episodes (0 = no limit)")
+    parser.add_argument("--minutes", type=float, help="stop after this much wall-clock time (0 = no limit)")
+    parser.add_argument("--total-steps", type=int, help="stop after this many env steps (0 = no limit)")
+    parser.add_argument("--num-envs", type=int, help="number of vectorized envs")
+    parser.add_argument("--config", type=Path, help="JSON/YAML file of config fields")
+    parser.add_argument("--preset", choices=PRESETS, default=None, help="fast (default) or paper")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override any config field (repeatable), e.g. --set lr=1e-3 --set sim.noise_sigma=0.02")
+    parser.add_argument("--out", type=Path, help="run folder, e.g. runs/NAME")
+    parser.add_argument("--resume", nargs="?", const=True, default=False, metavar="RUN",
+                        help="continue the run in --out (or in RUN) from its last checkpoint")
+    parser.add_argument("--force", action="store_true", help="replace a run already in --out")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+
+
+def _typed_flags(args: argparse.Namespace) -> dict:
+    d = {}
+    for flag, key in (("stage", "stage"), ("target", "target"), ("seed", "seed"), ("episodes", "episodes"),
+                      ("minutes", "minutes"), ("total_steps", "total_steps"), ("num_envs", "num_envs")):
+        v = getattr(args, flag)
+        if v is not None:
+            d[key] = v
+    return d
+
+
+def resolve_config(args: argparse.Namespace) -> TrainConfig:
+    """The config of a new run from preset, --config, typed flags and --set (in that order)."""
+    layers = []
+    if args.config is not None:
+        layers.append(load_config_file(args.config))
+    preset = args.preset or (layers[0].get("preset") if layers and "preset" in layers[0] else "fast")
+    layers.append(_typed_flags(args))
+    layers.append(parse_set(args.overrides))
+    if not any("stage" in layer for layer in layers):
+        raise ConfigError("--stage: required for a new run (1-4)")
+    return make_config(preset, *layers)
+
+
+def _resume_config(args: argparse.Namespace, out: Path) -> TrainConfig:
+    from tb3nav.training.config import coerce_fields
+
+    path = out / "config.json"
+    try:
+        saved = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"--resume {out}: cannot read {path} ({exc})") from None
+    cfg = TrainConfig.from_dict(saved)
+    changes = {**_typed_flags(args), **parse_set(args.overrides)}
+    if args.preset is not None and args.preset != cfg.preset:
+        raise ConfigError(f"--resume: the run uses preset {cfg.preset!r}; --preset cannot change it")
+    if args.config is not None:
+        raise ConfigError("--resume: --config cannot be combined with --resume (the run's config.json is used)")
+    bad = {k: v for k, v in changes.items() if k not in RESUMABLE_CHANGES and getattr(cfg, k) != v}
+    if bad:
+        raise ConfigError(
+            f"--resume: cannot change {sorted(bad)} of an existing run (only {list(RESUMABLE_CHANGES)})"
+        )
+    if changes:
+        d = cfg.to_dict()
+        d.update(coerce_fields({k: v for k, v in changes.items() if k in RESUMABLE_CHANGES}))
+        cfg = TrainConfig.from_dict(d)
+        path.write_text(cfg.to_json() + "\n")
+    return cfg
+
+
+def main(args: argparse.Namespace) -> int:
+    from tb3nav.training.checkpoint import CheckpointError, CheckpointWriteError
+
+    resume = bool(args.resume)
+    out = args.out
+    if isinstance(args.resume, str):
+        if out is not None and Path(args.resume) != out:
+            print(f"tb3nav train: --resume {args.resume} and --out {out} disagree", file=sys.stderr)
+            return 2
+        out = Path(args.resume)
+    if out is None and not args.print_config:
+        print("tb3nav train: --out RUN_FOLDER is required (e.g. --out runs/stage1)", file=sys.stderr)
+        return 2
+    if resume and args.force:
+        print("tb3nav train: --resume and --force exclude each other", file=sys.stderr)
+        return 2
+    try:
+        cfg = _resume_config(args, out) if resume else resolve_config(args)
+    except ConfigError as exc:
+        print(f"tb3nav train: {exc}", file=sys.stderr)
+        return 2
+    if args.print_config:
+        print(cfg.to_json())
+        return 0
+    from tb3nav.training.trainer import RunFolderError, Trainer, prepare_run_folder
+
+    try:
+        prepare_run_folder(out, resume=resume, force=args.force)
+    except RunFolderError as exc:
+        print(f"tb3nav train: {exc}", file=sys.stderr)
+        return 2
+    command = "tb3nav train " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 1 else ""
+    print(f"tb3nav train: stage {cfg.stage}, preset {cfg.preset}, target {cfg.target}, seed {cfg.seed}, "
+          f"{cfg.num_envs} env(s) -> {out}{' (resumed)' if resume else ''}", file=sys.stderr, flush=True)
+    try:
+        result = Trainer(cfg, out, resume=resume, progress=not args.no_progress, command=command).run()
+    except (CheckpointError, CheckpointWriteError, ConfigError) as exc:
+        print(f"tb3nav train: {exc}", file=sys.stderr)
+        return 1
+    c = result["counters"]
+    print(f"tb3nav train: stopped ({result['stop_reason']}) after {c['episodes']} episodes, "
+          f"{c['env_steps']} env steps, {c['wall_s'] / 60:.2f} min; success (last 100 goals/attempts) "
+          f"{result['success_rate_100']:.3f}; checkpoint {out / ('last.pt' if result['interrupted'] else 'final.pt')}",
+          file=sys.stderr)
+    if result["interrupted"]:
+        print(f"tb3nav train: interrupted; continue with: tb3nav train --resume {out}", file=sys.stderr)
+        return 130
+    return 0

@@ -1,0 +1,359 @@
+"""Training configuration: one frozen dataclass, two presets, and checked overrides.
+
+Precedence when a run is configured: preset (``fast`` | ``paper``) -> ``--config FILE``
+(JSON or YAML mapping of fields) -> typed CLI flags (``--seed`` ...) -> ``--set key=value``.
+Every field can be overridden; unknown keys and bad values raise :class:`ConfigError` naming
+the key. The resolved config (including the full :class:`PolicyContract`) is saved as
+``config.json`` in the run folder and as a JSON string in every checkpoint.
+
+Units: ``minutes`` wall clock; ``max_steps`` env steps (one per control period);
+``target_update`` in gradient updates; ``epsilon_decay`` a factor per finished episode
+(schedule ``episode``) while ``epsilon_decay_steps`` are env steps (schedule ``linear``).
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from tb3nav.runtime.contract import REDUCTION_MODES, ContractError, PolicyContract
+from tb3nav.training.targets import TARGET_RULES
+
+PRESETS = ("fast", "paper")
+STAGES = (1, 2, 3, 4)
+OPTIMIZERS = ("rmsprop", "adam")
+LOSSES = ("mse", "huber")
+EPSILON_SCHEDULES = ("episode", "linear")
+ON_GOAL_MODES = ("reset", "new_goal")
+VARIANTS = ("ros1", "jazzy")
+
+
+class ConfigError(ValueError):
+    """A bad training configuration (unknown key, wrong type or out-of-range value)."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that defines a training run (defaults = the ``fast`` preset base)."""
+
+    preset: str = "fast"
+    # --- task -----------------------------------------------------------------------
+    stage: int = 1
+    target: str = "double"  # double | dqn
+    seed: int = 0
+    # --- stop conditions (first reached wins; 0 = no limit) ------------------------------
+    episodes: int = 2000
+    minutes: float = 0.0
+    total_steps: int = 0  # env steps summed over envs
+    # --- simulator --------------------------------------------------------------------
+    num_envs: int = 1
+    variant: str = "ros1"
+    on_goal: str = "reset"  # reset (paper) | new_goal (ROBOTIS ROS 1)
+    max_steps: int = 500
+    reduction: str = "nearest"  # contract StateSpec.reduction
+    random_start: bool = False  # random free-space start pose and yaw
+    goal_is_terminal: bool = True  # in new_goal mode, do not bootstrap across a goal switch
+    sim: dict = field(default_factory=dict)  # extra SimConfig fields (e.g. domain randomisation)
+    contract: dict = field(default_factory=dict)  # PolicyContract.to_dict() overrides ({} = default)
+    # --- network ----------------------------------------------------------------------
+    hidden: tuple[int, ...] = (64, 64)
+    dropout: float = 0.2
+    activation: str = "relu"
+    # --- optimisation -----------------------------------------------------------------
+    optimizer: str = "rmsprop"
+    lr: float = 0.00025
+    rms_alpha: float = 0.9
+    opt_eps: float = 1e-6
+    loss: str = "mse"
+    huber_delta: float = 1.0
+    grad_clip: float = 0.0  # max grad norm, 0 = off
+    gamma: float = 0.99
+    reward_scale: float = 1.0  # rewards are multiplied by this before learning
+    batch_size: int = 64
+    buffer_size: int = 1_000_000
+    train_start: int = 64  # transitions in the buffer before the first update
+    updates_per_step: int = 1  # gradient updates per vector-env step
+    target_update: int = 2000  # hard update every N gradient updates (when tau == 1)
+    tau: float = 1.0  # < 1: Polyak averaging after every update instead
+    # --- exploration ------------------------------------------------------------------
+    epsilon_schedule: str = "episode"
+    epsilon_start: float = 1.0
+    epsilon_min: float = 0.05
+    epsilon_decay: float = 0.99
+    epsilon_decay_steps: int = 100_000
+    # --- bookkeeping ------------------------------------------------------------------
+    checkpoint_every: int = 100  # episodes
+    torch_threads: int = 1
+    tensorboard: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+        object.__setattr__(self, "sim", dict(self.sim))
+        object.__setattr__(self, "contract", dict(self.contract))
+        _choice("preset", self.preset, PRESETS)
+        _choice("stage", self.stage, STAGES)
+        _choice("target", self.target, TARGET_RULES)
+        _choice("variant", self.variant, VARIANTS)
+        _choice("on_goal", self.on_goal, ON_GOAL_MODES)
+        _choice("reduction", self.reduction, REDUCTION_MODES)
+        _choice("optimizer", self.optimizer, OPTIMIZERS)
+        _choice("loss", self.loss, LOSSES)
+        _choice("epsilon_schedule", self.epsilon_schedule, EPSILON_SCHEDULES)
+        _choice("activation", self.activation, ("relu", "tanh", "elu"))
+        for name in ("episodes", "total_steps", "train_start", "checkpoint_every"):
+            _check(name, getattr(self, name) >= 0, "must be >= 0")
+        for name in ("num_envs", "max_steps", "batch_size", "buffer_size", "target_update",
+                     "torch_threads", "epsilon_decay_steps"):
+            _check(name, getattr(self, name) >= 1, "must be >= 1")
+        _check("updates_per_step", self.updates_per_step >= 0, "must be >= 0")
+        _check("minutes", math.isfinite(self.minutes) and self.minutes >= 0, "must be >= 0")
+        _check("lr", self.lr > 0 and math.isfinite(self.lr), "must be > 0")
+        _check("gamma", 0.0 <= self.gamma <= 1.0, "must be in [0, 1]")
+        _check("tau", 0.0 < self.tau <= 1.0, "must be in (0, 1]")
+        _check("dropout", 0.0 <= self.dropout < 1.0, "must be in [0, 1)")
+        _check("rms_alpha", 0.0 < self.rms_alpha < 1.0, "must be in (0, 1)")
+        _check("opt_eps", self.opt_eps > 0, "must be > 0")
+        _check("huber_delta", self.huber_delta > 0, "must be > 0")
+        _check("grad_clip", self.grad_clip >= 0, "must be >= 0")
+        _check("reward_scale", self.reward_scale > 0 and math.isfinite(self.reward_scale), "must be > 0")
+        _check("epsilon_start", 0.0 <= self.epsilon_start <= 1.0, "must be in [0, 1]")
+        _check("epsilon_min", 0.0 <= self.epsilon_min <= self.epsilon_start, "must be in [0, epsilon_start]")
+        _check("epsilon_decay", 0.0 < self.epsilon_decay <= 1.0, "must be in (0, 1]")
+        _check("hidden", len(self.hidden) >= 1 and all(h >= 1 for h in self.hidden), "need >= 1 layer of width >= 1")
+        if self.episodes == 0 and self.minutes == 0 and self.total_steps == 0:
+            raise ConfigError("episodes/minutes/total_steps: at least one stop condition must be > 0")
+        # Validate and store the fully resolved contract, so to_dict/from_dict round-trips.
+        object.__setattr__(self, "contract", self.policy_contract().to_dict())
+
+    # ---- derived objects ----------------------------------------------------------------
+    def policy_contract(self) -> PolicyContract:
+        """The contract of this run: defaults, ``contract`` overrides, then ``reduction``."""
+        base = PolicyContract().to_dict()
+        try:
+            merged = _deep_merge(base, self.contract)
+            merged["state"]["reduction"] = self.reduction
+            return PolicyContract.from_dict(merged)
+        except ContractError as exc:
+            raise ConfigError(f"contract: {exc}") from None
+
+    def network_config(self):  # -> NetworkConfig (import torch lazily)
+        from tb3nav.training.network import NetworkConfig
+
+        return NetworkConfig(hidden=self.hidden, dropout=self.dropout, activation=self.activation)
+
+    # ---- serialisation ------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["hidden"] = list(self.hidden)
+        d["contract"] = self.policy_contract().to_dict()
+        return d
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
+        if not isinstance(d, dict):
+            raise ConfigError(f"config: expected a mapping, got {type(d).__name__}")
+        return cls(**coerce_fields(d))
+
+
+def _choice(name: str, value: Any, allowed: tuple) -> None:
+    if value not in allowed:
+        raise ConfigError(f"{name}: {value!r} is not one of {list(allowed)}")
+
+
+def _check(name: str, ok: bool, why: str) -> None:
+    if not ok:
+        raise ConfigError(f"{name}: {why}")
+
+
+def _deep_merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+_FIELDS = {f.name: f for f in fields(TrainConfig)}
+_KINDS = {
+    f.name: {"int": int, "float": float, "str": str, "bool": bool, "dict": dict}.get(
+        str(f.type), tuple if str(f.type).startswith("tuple") else None)
+    for f in fields(TrainConfig)
+}
+
+
+def _unknown(key: str) -> ConfigError:
+    close = difflib.get_close_matches(key, list(_FIELDS), n=3)
+    hint = f" (did you mean {', '.join(close)}?)" if close else ""
+    return ConfigError(f"config: unknown key {key!r}{hint}")
+
+
+def _coerce(name: str, value: Any) -> Any:
+    """Convert ``value`` (maybe a string from the CLI) to the type of field ``name``."""
+    kind = _KINDS[name]
+    try:
+        if kind is bool:
+            if isinstance(value, bool):
+                return value
+            if isinstance(value, str) and value.lower() in ("1", "true", "yes", "on"):
+                return True
+            if isinstance(value, str) and value.lower() in ("0", "false", "no", "off"):
+                return False
+            if isinstance(value, int) and value in (0, 1):
+                return bool(value)
+            raise ValueError("expected true/false")
+        if kind is int:
+            if isinstance(value, bool):
+                raise ValueError("expected an integer")
+            if isinstance(value, str):
+                value = value.replace("_", "")
+                f = float(value)
+                if not f.is_integer():
+                    raise ValueError("expected an integer")
+                return int(f)
+            if isinstance(value, float) and not value.is_integer():
+                raise ValueError("expected an integer")
+            return int(value)
+        if kind is float:
+            if isinstance(value, bool):
+                raise ValueError("expected a number")
+            v = float(value)
+            if not math.isfinite(v):
+                raise ValueError("expected a finite number")
+            return v
+        if kind is str:
+            if not isinstance(value, str):
+                raise ValueError("expected a string")
+            return value
+        if kind is tuple:
+            if isinstance(value, str):
+                s = value.strip().strip("[]()")
+                value = [p for p in s.replace(" ", "").split(",") if p]
+            return tuple(int(v) for v in value)
+        if kind is dict:
+            if isinstance(value, str):
+                value = json.loads(value)
+            if not isinstance(value, dict):
+                raise ValueError("expected a mapping")
+            return dict(value)
+    except (TypeError, ValueError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{name}: bad value {value!r} ({exc})") from None
+    return value
+
+
+def coerce_fields(d: dict[str, Any]) -> dict[str, Any]:
+    """Check keys and coerce values of a (partial) config mapping."""
+    out = {}
+    for k, v in d.items():
+        if k not in _FIELDS:
+            raise _unknown(k)
+        out[k] = _coerce(k, v)
+    return out
+
+
+def parse_set(items: list[str]) -> dict[str, Any]:
+    """``["lr=1e-3", "sim.noise_sigma=0.02", "hidden=128,128"]`` -> checked overrides.
+
+    Dotted keys ``sim.X`` / ``contract.a.b`` set entries of the dict fields (values parsed as
+    JSON where possible, else kept as strings).
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected key=value")
+        key, value = item.split("=", 1)
+        key = key.strip()
+        if "." in key:
+            head, *rest = key.split(".")
+            if head not in ("sim", "contract"):
+                raise _unknown(key) if head not in _FIELDS else ConfigError(f"--set {key}: {head} is not a mapping")
+            try:
+                parsed: Any = json.loads(value)
+            except json.JSONDecodeError:
+                parsed = value
+            node = out.setdefault(head, {})
+            for part in rest[:-1]:
+                node = node.setdefault(part, {})
+            node[rest[-1]] = parsed
+        else:
+            if key not in _FIELDS:
+                raise _unknown(key)
+            out[key] = _coerce(key, value)
+    return out
+
+
+def preset_overrides(preset: str) -> dict[str, Any]:
+    """Field values of a preset (on top of the dataclass defaults)."""
+    if preset == "paper":
+        # Table IV + the ROBOTIS network/optimiser: one env, one update per step, hard target
+        # update every 2000 steps, per-episode epsilon decay, reset on goal, 24-sample sensor.
+        return dict(
+            preset="paper", num_envs=1, episodes=2000, on_goal="reset", reduction="nearest",
+            random_start=False, hidden=(64, 64), dropout=0.2, activation="relu",
+            optimizer="rmsprop", lr=0.00025, rms_alpha=0.9, opt_eps=1e-6, loss="mse",
+            grad_clip=0.0, gamma=0.99, reward_scale=1.0, batch_size=64,
+            buffer_size=1_000_000, train_start=64, updates_per_step=1, target_update=2000,
+            tau=1.0, epsilon_schedule="episode", epsilon_start=1.0, epsilon_min=0.05,
+            epsilon_decay=0.99, checkpoint_every=100,
+        )
+    if preset == "fast":
+        # Tuned by measurement on stage 1 (see docs/training.md for what was tried).
+        return dict(
+            preset="fast", num_envs=32, episodes=0, minutes=5.0, on_goal="new_goal",
+            reduction="nearest", random_start=True, hidden=(128, 128), dropout=0.0,
+            activation="relu", optimizer="adam", lr=1e-3, opt_eps=1e-8, loss="huber",
+            huber_delta=1.0, grad_clip=10.0, gamma=0.98, reward_scale=0.01,
+            batch_size=256, buffer_size=300_000, train_start=5_000, updates_per_step=1,
+            target_update=500, tau=1.0, epsilon_schedule="linear", epsilon_start=1.0,
+            epsilon_min=0.02, epsilon_decay_steps=300_000, checkpoint_every=500,
+        )
+    raise ConfigError(f"preset: {preset!r} is not one of {list(PRESETS)}")
+
+
+def load_config_file(path: str | Path) -> dict[str, Any]:
+    """A mapping of config fields from a JSON or YAML file (checked keys)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"--config {path}: cannot read ({exc.strerror or exc})") from None
+    try:
+        if path.suffix.lower() in (".yaml", ".yml"):
+            import yaml
+
+            data = yaml.safe_load(text)
+        else:
+            data = json.loads(text)
+    except Exception as exc:
+        raise ConfigError(f"--config {path}: cannot parse ({exc})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"--config {path}: expected a mapping of config fields")
+    try:
+        return coerce_fields(data)
+    except ConfigError as exc:
+        raise ConfigError(f"--config {path}: {exc}") from None
+
+
+def make_config(preset: str = "fast", *layers: dict[str, Any]) -> TrainConfig:
+    """Preset, then each mapping in ``layers`` in order (later wins), checked."""
+    d: dict[str, Any] = preset_overrides(preset)
+    for layer in layers:
+        for k, v in layer.items():
+            if k in ("sim", "contract") and isinstance(v, dict):
+                d[k] = _deep_merge(d.get(k, {}), v)
+            else:
+                d[k] = v
+    d["preset"] = preset if "preset" not in d else d["preset"]
+    try:
+        return TrainConfig.from_dict(d)
+    except TypeError as exc:
+        raise ConfigError(f"config: {exc}") from None
+
+
+def with_changes(cfg: TrainConfig, **changes: Any) -> TrainConfig:
+    return replace(cfg, **coerce_fields(changes))
