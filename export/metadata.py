@@ -1,0 +1,178 @@
+"""The tb3nav keys written into an ONNX model's ``metadata_props`` (all values are strings).
+
+=========================== =====================================================================
+key                         value
+=========================== =====================================================================
+tb3nav.format               model format version (``tb3nav-onnx-v1``); the runtime refuses others
+tb3nav.contract             the full PolicyContract JSON (StateSpec, ActionSpec, period, robot...)
+tb3nav.stage                stage of the checkpoint (int)
+tb3nav.stages               stage(s) trained on (JSON list)
+tb3nav.training_config      the run's training config (JSON, as stored in the checkpoint)
+tb3nav.network              NetworkConfig JSON (hidden sizes, dropout, activation)
+tb3nav.state_dim            input width (== contract state_dim)
+tb3nav.num_actions          output width (== contract num_actions)
+tb3nav.counters             training counters of the checkpoint (JSON: steps, episodes, ...)
+tb3nav.version              tb3nav version that exported the model
+tb3nav.git_revision         ``git rev-parse HEAD`` of the exporting tree (``unknown`` outside git)
+tb3nav.checkpoint           checkpoint file name
+tb3nav.checkpoint_sha256    sha256 of the checkpoint file
+tb3nav.export_time          UTC time of export (ISO 8601)
+tb3nav.exporter             exporter and torch version
+tb3nav.opset                ONNX opset of the default domain
+tb3nav.parity               parity numbers (JSON: n_states, max_abs_dq, argmax_agreement, ...)
+tb3nav.eval                 eval summary JSON, if an eval file sits beside the checkpoint
+tb3nav.eval_source          that file's name
+tb3nav.eval_matches         ``true``/``false``/``unknown``: the eval's model sha256 is this checkpoint's
+=========================== =====================================================================
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import onnx
+
+from tb3nav.runtime.policy import CONTRACT_KEY, FORMAT_KEY, FORMAT_VERSION
+
+KEY_PREFIX = "tb3nav."
+# keys whose values are JSON (pretty-printed by `tb3nav inspect`)
+JSON_KEYS = (
+    CONTRACT_KEY, "tb3nav.stages", "tb3nav.training_config", "tb3nav.network", "tb3nav.counters",
+    "tb3nav.parity", "tb3nav.eval",
+)
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def git_revision(start: str | os.PathLike | None = None) -> str:
+    """``git rev-parse HEAD`` of the tree holding ``start`` (this package by default)."""
+    folder = Path(start) if start is not None else Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(folder), "rev-parse", "HEAD"],
+            capture_output=True, text=True, timeout=10, check=True,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip() or "unknown"
+
+
+def find_eval_file(checkpoint: str | os.PathLike, stage: int | None) -> Path | None:
+    """The eval summary beside a checkpoint: ``<ckpt>.eval.json``, ``<stem>.eval.json`` or
+    ``stage<N>.eval.json`` (first that exists), else None."""
+    ckpt = Path(checkpoint)
+    candidates = [ckpt.with_name(ckpt.name + ".eval.json"), ckpt.with_suffix(".eval.json")]
+    if stage is not None:
+        candidates.append(ckpt.with_name(f"stage{int(stage)}.eval.json"))
+    for c in candidates:
+        if c.is_file():
+            return c
+    return None
+
+
+def load_eval_summary(path: Path, checkpoint_sha256: str) -> tuple[str, str]:
+    """(compact JSON text, matches) for an eval file; ValueError naming the file if bad."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"eval summary {path}: not readable JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"eval summary {path}: expected a JSON object")
+    sha = None
+    for key in ("model_sha256", "checkpoint_sha256", "sha256"):
+        if isinstance(data.get(key), str):
+            sha = data[key]
+            break
+    matches = "unknown" if sha is None else ("true" if sha == checkpoint_sha256 else "false")
+    return json.dumps(data, sort_keys=True, separators=(",", ":")), matches
+
+
+def _json(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"))
+
+
+def _jsonable(value: Any) -> Any:
+    """Drop what is not plain JSON (tensors, ...) from a counters-like dict."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items() if _is_plain(v)}
+    return value
+
+
+def _is_plain(v: Any) -> bool:
+    if isinstance(v, (str, int, float, bool)) or v is None:
+        return True
+    if isinstance(v, (list, tuple)):
+        return all(_is_plain(x) for x in v)
+    if isinstance(v, dict):
+        return all(_is_plain(x) for x in v.values())
+    return False
+
+
+def build_metadata(
+    *,
+    contract_json: str,
+    checkpoint_path: str | os.PathLike,
+    checkpoint: dict[str, Any],
+    checkpoint_sha256: str,
+    opset: int,
+    exporter: str,
+    parity: dict[str, Any] | None,
+    eval_file: Path | None,
+) -> dict[str, str]:
+    """All tb3nav metadata for a model exported from ``checkpoint`` (str -> str)."""
+    import torch
+
+    from tb3nav import __version__
+
+    stage = checkpoint.get("stage")
+    stages = checkpoint.get("stages", [stage] if stage is not None else [])
+    config = checkpoint.get("config")
+    meta: dict[str, str] = {
+        FORMAT_KEY: FORMAT_VERSION,
+        CONTRACT_KEY: contract_json,
+        "tb3nav.stage": "" if stage is None else str(stage),
+        "tb3nav.stages": _json(list(stages) if isinstance(stages, (list, tuple)) else [stages]),
+        "tb3nav.training_config": config if isinstance(config, str) else _json(config),
+        "tb3nav.network": _json(checkpoint.get("network")),
+        "tb3nav.state_dim": str(int(checkpoint["state_dim"])),
+        "tb3nav.num_actions": str(int(checkpoint["num_actions"])),
+        "tb3nav.counters": _json(_jsonable(checkpoint.get("counters", {}))),
+        "tb3nav.version": __version__,
+        "tb3nav.git_revision": git_revision(),
+        "tb3nav.checkpoint": Path(checkpoint_path).name,
+        "tb3nav.checkpoint_sha256": checkpoint_sha256,
+        "tb3nav.export_time": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "tb3nav.exporter": f"torch.onnx.export ({exporter}), torch {torch.__version__}, onnx {onnx.__version__}",
+        "tb3nav.opset": str(int(opset)),
+    }
+    if parity is not None:
+        meta["tb3nav.parity"] = _json(parity)
+    if eval_file is not None:
+        text, matches = load_eval_summary(eval_file, checkpoint_sha256)
+        meta["tb3nav.eval"] = text
+        meta["tb3nav.eval_source"] = eval_file.name
+        meta["tb3nav.eval_matches"] = matches
+    return meta
+
+
+def set_metadata(model: onnx.ModelProto, meta: dict[str, str]) -> None:
+    """Replace the tb3nav keys of ``model.metadata_props`` with ``meta`` (others are kept)."""
+    keep = [(p.key, p.value) for p in model.metadata_props if not p.key.startswith(KEY_PREFIX)]
+    del model.metadata_props[:]
+    for k, v in keep + sorted(meta.items()):
+        if not isinstance(v, str):
+            raise TypeError(f"metadata {k}: value must be a str, got {type(v).__name__}")
+        p = model.metadata_props.add()
+        p.key, p.value = k, v

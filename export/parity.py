@@ -1,0 +1,157 @@
+"""Parity of an exported model: onnxruntime (through the runtime's OnnxPolicy) vs torch.
+
+States come from two sources:
+- random states within the StateSpec's valid ranges: ranges in [0, max_range_m], goal
+  distance in [0, goal_distance_clip_m], heading in (-pi, pi], plus the corner states (all
+  zeros, all maxima, heading exactly pi);
+- states recorded from the simulator (``tb3nav.sim``) driven by a uniform random policy.
+
+Pass criteria (:data:`MAX_ABS_DQ`, 100 % argmax agreement): the graph's ``action`` output
+equals ``torch.argmax`` of the torch Q-values for every state, and max |Q_onnx - Q_torch|
+<= 1e-5.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from tb3nav.runtime.contract import PolicyContract, StateSpec
+
+MAX_ABS_DQ = 1e-5
+
+
+def random_states(spec: StateSpec, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` float32 states uniformly within the spec's valid ranges, corners first."""
+    if n < 0:
+        raise ValueError(f"n: must be >= 0, got {n}")
+    b = spec.num_beams
+    x = np.empty((n, spec.state_dim), dtype=np.float64)
+    x[:, :b] = rng.uniform(0.0, spec.max_range_m, size=(n, b))
+    x[:, b] = rng.uniform(0.0, spec.goal_distance_clip_m, size=n)
+    x[:, b + 1] = math.pi - rng.uniform(0.0, 2.0 * math.pi, size=n)  # (-pi, pi]
+    corners = [
+        [0.0] * b + [0.0, 0.0],
+        [spec.max_range_m] * b + [spec.goal_distance_clip_m, math.pi],
+        [spec.max_range_m] * b + [0.0, math.pi],
+        [0.0] * b + [spec.goal_distance_clip_m, -math.pi / 2],
+    ]
+    k = min(n, len(corners))
+    x[:k] = np.asarray(corners[:k])
+    out = x.astype(np.float32)
+    # float32 rounding may push a value just past a bound; keep every state valid
+    out[:, :b] = np.clip(out[:, :b], 0.0, np.float32(spec.max_range_m))
+    out[:, b] = np.clip(out[:, b], 0.0, np.float32(spec.goal_distance_clip_m))
+    out[:, b + 1] = np.clip(out[:, b + 1], np.nextafter(np.float32(-math.pi), np.float32(0)), np.float32(math.pi))
+    return out
+
+
+def sim_available() -> bool:
+    """True if ``tb3nav.sim`` provides the gymnasium vector envs."""
+    try:
+        import tb3nav.sim.env  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def recorded_sim_states(contract: PolicyContract, n: int, *, seed: int = 0, stage: int = 1, num_envs: int = 16) -> np.ndarray:
+    """``n`` observations recorded from the simulator under a uniform random policy.
+
+    The env is built from ``contract`` (the model's), on ``stage``. Raises ImportError if
+    the simulator is not installed.
+    """
+    import gymnasium as gym
+
+    import tb3nav.sim  # noqa: F401  (registers the envs)
+    from tb3nav.sim.env import SimConfig
+
+    config = SimConfig(stage=int(stage), contract=contract)
+    envs = gym.make_vec(f"tb3nav/Stage{int(stage)}-v0", num_envs=int(num_envs), config=config)
+    try:
+        rng = np.random.default_rng(seed)
+        obs, _ = envs.reset(seed=seed)
+        rows = [np.asarray(obs, dtype=np.float32)]
+        total = rows[0].shape[0]
+        while total < n:
+            actions = rng.integers(0, contract.actions.num_actions, size=int(num_envs))
+            obs, *_ = envs.step(actions)
+            rows.append(np.asarray(obs, dtype=np.float32))
+            total += rows[-1].shape[0]
+    finally:
+        envs.close()
+    return np.concatenate(rows)[:n]
+
+
+@dataclass(frozen=True)
+class ParityResult:
+    """Outcome of one parity check (numbers are over all states)."""
+
+    n_states: int
+    n_random: int
+    n_sim: int
+    max_abs_dq: float
+    mean_abs_dq: float
+    argmax_agreement: float  # fraction of states where the graph's action == torch argmax
+    argmax_mismatches: int
+    tolerance: float = MAX_ABS_DQ
+
+    @property
+    def passed(self) -> bool:
+        return self.n_states > 0 and self.max_abs_dq <= self.tolerance and self.argmax_mismatches == 0
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["passed"] = self.passed
+        return d
+
+    def line(self) -> str:
+        return (
+            f"parity over {self.n_states} states ({self.n_random} random, {self.n_sim} from the sim): "
+            f"max |dQ| = {self.max_abs_dq:.3g} (tolerance {self.tolerance:g}), mean |dQ| = "
+            f"{self.mean_abs_dq:.3g}, argmax agreement {100.0 * self.argmax_agreement:.3f} % "
+            f"({self.argmax_mismatches} mismatches) -> {'PASS' if self.passed else 'FAIL'}"
+        )
+
+
+def torch_q_values(qnet, states: np.ndarray) -> np.ndarray:
+    """Q-values of the torch network (eval mode, no grad) as float32 numpy."""
+    import torch
+
+    qnet.eval()
+    with torch.no_grad():
+        return qnet(torch.from_numpy(np.ascontiguousarray(states, dtype=np.float32))).numpy()
+
+
+def compare(q_torch: np.ndarray, q_onnx: np.ndarray, a_onnx: np.ndarray, *, n_random: int, n_sim: int,
+            tolerance: float = MAX_ABS_DQ) -> ParityResult:
+    """Parity numbers from torch Q-values and the ONNX model's (q_values, action) outputs."""
+    if q_torch.shape != q_onnx.shape:
+        raise ValueError(f"q shapes differ: torch {q_torch.shape} vs onnx {q_onnx.shape}")
+    n = q_torch.shape[0]
+    dq = np.abs(q_torch.astype(np.float64) - q_onnx.astype(np.float64))
+    mismatches = int(np.count_nonzero(np.asarray(a_onnx) != np.argmax(q_torch, axis=1)))
+    return ParityResult(
+        n_states=int(n),
+        n_random=int(n_random),
+        n_sim=int(n_sim),
+        max_abs_dq=float(dq.max()) if n else float("nan"),
+        mean_abs_dq=float(dq.mean()) if n else float("nan"),
+        argmax_agreement=float(1.0 - mismatches / n) if n else 0.0,
+        argmax_mismatches=mismatches,
+        tolerance=float(tolerance),
+    )
+
+
+def check_parity(qnet, policy, random_part: np.ndarray, sim_part: np.ndarray | None = None,
+                 tolerance: float = MAX_ABS_DQ) -> tuple[ParityResult, np.ndarray, np.ndarray]:
+    """Run torch and the ONNX policy on the same states; returns (result, q_onnx, a_onnx)."""
+    parts = [random_part] + ([sim_part] if sim_part is not None and len(sim_part) else [])
+    states = np.concatenate(parts).astype(np.float32, copy=False)
+    q_t = torch_q_values(qnet, states)
+    q_o, a_o = policy.run_all(states)
+    result = compare(q_t, q_o, a_o, n_random=len(random_part),
+                     n_sim=0 if sim_part is None else len(sim_part), tolerance=tolerance)
+    return result, q_o, a_o
