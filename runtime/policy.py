@@ -197,7 +197,7 @@ class OnnxPolicy:
         Raises ValueError for a wrong shape or non-finite values (a NaN state must never
         silently become an action).
         """
-        if np.shape(state) != self._row_shape:
+        if getattr(state, "shape", None) != self._row_shape and np.shape(state) != self._row_shape:
             raise ValueError(f"state: expected shape ({self.state_dim},), got {np.shape(state)}")
         buf = self._buf
         try:
