@@ -1,0 +1,144 @@
+"""Simulator configuration dataclasses (saved with every run; JSON round-trip).
+
+``SimConfig`` is re-exported by :mod:`tb3nav.sim.env`. Units: m, s, rad.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from tb3nav.runtime.contract import PolicyContract
+
+ON_GOAL_MODES = ("reset", "new_goal")
+
+
+@dataclass(frozen=True)
+class DomainRandomization:
+    """Sim-to-real randomisation; everything off by default.
+
+    Attributes:
+        range_noise_sigma_m: each episode adds U(0, this) to the lidar noise sigma (m).
+        beam_dropout_prob: probability that a ray returns 0.0 (no return), per ray per scan.
+        v_scale_sigma / w_scale_sigma: multiplicative actuation noise per step,
+            v <- v * (1 + N(0, sigma)) (and w likewise).
+        v_add_sigma_m_s / w_add_sigma_rad_s: additive actuation noise per step.
+        action_latency_steps: 0 or 1; with 1 the command applied in a step is the previous
+            step's action (the first step of an episode applies its own action).
+        random_start: start each episode at a random free pose with a random yaw.
+        control_period_jitter_s: each step lasts control_period_s + U(-j, j) s.
+    """
+
+    range_noise_sigma_m: float = 0.0
+    beam_dropout_prob: float = 0.0
+    v_scale_sigma: float = 0.0
+    w_scale_sigma: float = 0.0
+    v_add_sigma_m_s: float = 0.0
+    w_add_sigma_rad_s: float = 0.0
+    action_latency_steps: int = 0
+    random_start: bool = False
+    control_period_jitter_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("range_noise_sigma_m", "v_scale_sigma", "w_scale_sigma", "v_add_sigma_m_s",
+                     "w_add_sigma_rad_s", "control_period_jitter_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"DomainRandomization.{name}: must be a finite number >= 0, got {v!r}")
+        if not (0.0 <= self.beam_dropout_prob < 1.0):
+            raise ValueError(f"DomainRandomization.beam_dropout_prob: must be in [0, 1), got {self.beam_dropout_prob!r}")
+        if self.action_latency_steps not in (0, 1):
+            raise ValueError(f"DomainRandomization.action_latency_steps: must be 0 or 1, got {self.action_latency_steps!r}")
+
+    @property
+    def enabled(self) -> bool:
+        return self != DomainRandomization()
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """What the simulator and its envs need; frozen, JSON-serialisable.
+
+    Attributes:
+        stage: ROBOTIS stage 1-4 (ignored when ``map_yaml`` is set).
+        variant: "ros1" (the paper's worlds) or "jazzy".
+        map_yaml: path of a Nav2 map_server YAML; when set, the world is that map.
+        contract: the policy contract (state, actions, control period, robot, goal tolerance).
+        max_steps: episode length limit (truncation).
+        on_goal: "reset" (terminate, the paper) or "new_goal" (ROBOTIS ROS 1: new goal, go on).
+        lidar_noise_sigma_m: Gaussian range noise sigma (m) of the LDS model.
+        substep_max_m: largest relative displacement (robot + fastest obstacle) per physics
+            sub-step (m); sub-steps per step = ceil(displacement / this).
+        start_margin_m: random starts keep this much clearance beyond the robot radius (m).
+        goal_clearance_m: goals on maps keep this clearance from obstacles (m).
+        noise_table_size: number of pre-generated standard normals (a power of 2).
+        parallel_threshold: batches of at least this many envs use the multi-threaded kernels.
+        dr: domain randomisation (:class:`DomainRandomization`).
+    """
+
+    stage: int = 1
+    variant: str = "ros1"
+    map_yaml: str | None = None
+    contract: PolicyContract = field(default_factory=PolicyContract)
+    max_steps: int = 500
+    on_goal: str = "reset"
+    lidar_noise_sigma_m: float = 0.01
+    substep_max_m: float = 0.01
+    start_margin_m: float = 0.1
+    goal_clearance_m: float = 0.3
+    noise_table_size: int = 1 << 20
+    parallel_threshold: int = 32
+    dr: DomainRandomization = field(default_factory=DomainRandomization)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.contract, dict):
+            object.__setattr__(self, "contract", PolicyContract.from_dict(self.contract))
+        if isinstance(self.dr, dict):
+            object.__setattr__(self, "dr", _dataclass_from_dict(DomainRandomization, self.dr, "dr"))
+        if not isinstance(self.contract, PolicyContract):
+            raise ValueError(f"SimConfig.contract: expected a PolicyContract, got {type(self.contract).__name__}")
+        if self.map_yaml is None and self.stage not in (1, 2, 3, 4):
+            raise ValueError(f"SimConfig.stage: must be 1-4, got {self.stage!r}")
+        if self.variant not in ("ros1", "jazzy"):
+            raise ValueError(f"SimConfig.variant: must be 'ros1' or 'jazzy', got {self.variant!r}")
+        if self.on_goal not in ON_GOAL_MODES:
+            raise ValueError(f"SimConfig.on_goal: must be one of {ON_GOAL_MODES}, got {self.on_goal!r}")
+        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
+            raise ValueError(f"SimConfig.max_steps: must be an int >= 1, got {self.max_steps!r}")
+        for name in ("lidar_noise_sigma_m", "start_margin_m", "goal_clearance_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"SimConfig.{name}: must be a finite number >= 0, got {v!r}")
+        if not (isinstance(self.substep_max_m, (int, float)) and self.substep_max_m > 0):
+            raise ValueError(f"SimConfig.substep_max_m: must be > 0, got {self.substep_max_m!r}")
+        n = self.noise_table_size
+        if not (isinstance(n, int) and n >= 1024 and n & (n - 1) == 0):
+            raise ValueError(f"SimConfig.noise_table_size: must be a power of 2 >= 1024, got {n!r}")
+        if not (isinstance(self.parallel_threshold, int) and self.parallel_threshold >= 1):
+            raise ValueError(f"SimConfig.parallel_threshold: must be an int >= 1, got {self.parallel_threshold!r}")
+
+    def replace(self, **changes: Any) -> "SimConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["contract"] = self.contract.to_dict()
+        d["dr"] = dataclasses.asdict(self.dr)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "SimConfig":
+        """Inverse of :meth:`to_dict`; unknown keys raise ValueError naming them."""
+        return _dataclass_from_dict(cls, d, "SimConfig")
+
+
+def _dataclass_from_dict(klass: type, d: Any, where: str) -> Any:
+    if not isinstance(d, dict):
+        raise ValueError(f"{where}: expected a mapping, got {type(d).__name__}")
+    known = {f.name for f in dataclasses.fields(klass)}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise ValueError(f"{where}: unknown field(s) {unknown}")
+    return klass(**d)

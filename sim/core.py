@@ -1,0 +1,320 @@
+"""``BatchSim``: N TurtleBot3s in one world, batched physics + LDS-01 model (no gymnasium).
+
+Frames: world frame = odom frame (m, rad, yaw CCW from +x). Per-env arrays (N,): ``x, y, yaw``
+(base_footprint pose), ``goal_x, goal_y``, ``goal_dist0`` (distance when the goal was set, m),
+``goal_index`` (stage 4 list index, -1 otherwise), ``t`` (world clock of the moving obstacles,
+s), ``path_length`` (m since reset), ``collided`` (last step).
+
+The LDS-01 model casts ``ScanGeometry.lds01()``'s 360 rays from the lidar mount
+(``contract.robot['lidar_x_m']`` along the robot's x axis), adds Gaussian noise and returns
+0.0 for no return or a range outside [range_min, range_max], like hls_lfcd_lds_driver. The
+state is built with the runtime's own :class:`~tb3nav.runtime.scan.ScanReducer` and
+:func:`~tb3nav.runtime.state.build_state`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from tb3nav.runtime.contract import PolicyContract
+from tb3nav.runtime.scan import ScanGeometry, ScanReducer
+from tb3nav.runtime.state import build_state, goal_distance_heading
+from tb3nav.sim import kernels
+from tb3nav.sim.config import SimConfig
+from tb3nav.sim.freespace import FreeSpaceSampler, WorldArrays
+from tb3nav.sim.goals import GoalSampler
+from tb3nav.sim.worlds import World
+
+# A noisy return can only become valid if its true range is within this many sigmas of
+# range_max; farther primitives are skipped by the raycaster.
+_CULL_SIGMAS = 8.0
+
+
+def _as_indices(mask_or_indices, n: int) -> np.ndarray:
+    if mask_or_indices is None:
+        return np.arange(n)
+    a = np.asarray(mask_or_indices)
+    if a.dtype == np.bool_:
+        if a.shape != (n,):
+            raise ValueError(f"reset mask: expected shape ({n},), got {a.shape}")
+        return np.nonzero(a)[0]
+    a = a.astype(np.int64).reshape(-1)
+    if a.size and (a.min() < 0 or a.max() >= n):
+        raise ValueError(f"reset indices: must be in [0, {n - 1}]")
+    return a
+
+
+class BatchSim:
+    """Batched TurtleBot3 physics and lidar for ``num_envs`` robots in ``world``."""
+
+    def __init__(self, world: World, num_envs: int, contract: PolicyContract | None = None,
+                 config: SimConfig | None = None, seed: int | None = None) -> None:
+        if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
+            raise ValueError(f"num_envs: must be an int >= 1, got {num_envs!r}")
+        if config is None:
+            config = SimConfig(contract=contract) if contract is not None else SimConfig()
+        self.config = config
+        self.contract = contract if contract is not None else config.contract
+        self.world = world
+        self.num_envs = n = int(num_envs)
+        robot = self.contract.robot
+        self.radius_m = float(robot["radius_m"])
+        self.lidar_x_m = float(robot["lidar_x_m"])
+        self.arrays = WorldArrays(world)
+        self.free = FreeSpaceSampler(self.arrays)
+        self.goals = GoalSampler(world.goal_rule, self.free)
+        self.geometry = ScanGeometry.lds01()
+        self.reducer = ScanReducer(self.contract.state)
+        g = self.geometry
+        self.ray_angles = g.angle_min + g.angle_increment * np.arange(g.num_ranges, dtype=np.float64)
+        self._co = np.cos(self.ray_angles)
+        self._so = np.sin(self.ray_angles)
+        # state
+        self.x = np.zeros(n)
+        self.y = np.zeros(n)
+        self.yaw = np.zeros(n)
+        self.t = np.zeros(n)
+        self.goal_x = np.zeros(n)
+        self.goal_y = np.zeros(n)
+        self.goal_dist0 = np.ones(n)
+        self.goal_index = np.full(n, -1, dtype=np.int64)
+        self.path_length = np.zeros(n)
+        self.collided = np.zeros(n, dtype=bool)
+        self.sigma = np.full(n, float(config.lidar_noise_sigma_m))
+        self._first = np.ones(n, dtype=bool)
+        self._active = np.ones(n, dtype=bool)
+        self._best = np.empty((n, g.num_ranges))
+        self._scan = np.empty((n, g.num_ranges), dtype=np.float32)
+        self.seed(seed)
+        self.reset_envs(None)
+
+    # ---- seeding ------------------------------------------------------------------
+    def seed(self, seed: int | None) -> None:
+        """Re-seed the batch RNG (noise table, offsets, sampling); next resets use first goals."""
+        self.rng = np.random.default_rng(seed)
+        self._noise = self.rng.standard_normal(self.config.noise_table_size, dtype=np.float32)
+        if self.config.dr.beam_dropout_prob > 0:
+            self._unif = self.rng.random(self.config.noise_table_size, dtype=np.float32)
+        else:
+            self._unif = np.ones(1, dtype=np.float32)
+        period = self.world.obstacle_period_s if self.world.moving else 0.0
+        self.t[:] = self.rng.uniform(0.0, period, self.num_envs) if period else 0.0
+        self._first[:] = True
+
+    @property
+    def _parallel(self) -> bool:
+        return self.num_envs >= self.config.parallel_threshold
+
+    # ---- resets -------------------------------------------------------------------
+    def reset_envs(self, mask_or_indices=None, scenarios: Sequence | None = None) -> np.ndarray:
+        """Start new episodes in the given envs (bool mask or indices; None = all).
+
+        Without scenarios: the world's start pose (a random free pose and yaw when
+        ``dr.random_start``, for maps, or when a moving obstacle occupies the start), and a goal
+        by the world's rule (its first goal for an env's first episode after seeding). The
+        obstacle clock keeps running. With ``scenarios`` (one per index, objects with start_x,
+        start_y, start_yaw, goal_x, goal_y, obstacle_phase_s): exactly that episode.
+        Returns the reset indices.
+        """
+        idx = _as_indices(mask_or_indices, self.num_envs)
+        if idx.size == 0:
+            return idx
+        cfg = self.config
+        self.path_length[idx] = 0.0
+        self.collided[idx] = False
+        if cfg.dr.range_noise_sigma_m > 0:
+            self.sigma[idx] = cfg.lidar_noise_sigma_m + self.rng.uniform(0, cfg.dr.range_noise_sigma_m, idx.size)
+        if scenarios is not None:
+            if len(scenarios) != idx.size:
+                raise ValueError(f"scenarios: got {len(scenarios)} for {idx.size} envs")
+            for j, s in zip(idx, scenarios):
+                vals = (s.start_x, s.start_y, s.start_yaw, s.goal_x, s.goal_y, s.obstacle_phase_s)
+                if not all(math.isfinite(float(v)) for v in vals):
+                    raise ValueError(f"scenario for env {j}: non-finite values {vals}")
+                self.x[j], self.y[j], self.yaw[j] = s.start_x, s.start_y, s.start_yaw
+                self.goal_x[j], self.goal_y[j] = s.goal_x, s.goal_y
+                self.t[j] = s.obstacle_phase_s
+                self.goal_index[j] = -1
+            self._first[idx] = False
+            self._set_goal_dist0(idx)
+            return idx
+        sx, sy, syaw = self.world.start
+        self.x[idx], self.y[idx], self.yaw[idx] = sx, sy, syaw
+        rand = np.full(idx.size, cfg.dr.random_start or self.world.grid is not None)
+        need = self.radius_m + cfg.start_margin_m
+        if not rand.all():
+            blocked = self.arrays.clearance(self.x[idx], self.y[idx], self.t[idx], need) < self.radius_m
+            rand |= blocked
+        if rand.any():
+            r = idx[rand]
+            p = self.free.sample(self.rng, r.size, need, self.t[r])
+            self.x[r], self.y[r] = p[:, 0], p[:, 1]
+            self.yaw[r] = self.rng.uniform(-math.pi, math.pi, r.size)
+        self._new_goals(idx)
+        return idx
+
+    def _new_goals(self, idx: np.ndarray) -> None:
+        rule = self.world.goal_rule
+        first = idx[self._first[idx]] if rule.first_goal is not None else idx[:0]
+        rest = np.setdiff1d(idx, first, assume_unique=True)
+        if first.size:
+            self.goal_x[first], self.goal_y[first] = rule.first_goal
+            self.goal_index[first] = 0 if rule.kind == "robotis_list" else -1
+        if rest.size:
+            prev = np.stack([self.goal_x[rest], self.goal_y[rest]], axis=1)
+            prev[self._first[rest]] = np.nan
+            goals, gi = self.goals.draw(
+                self.rng, prev, np.where(self._first[rest], -1, self.goal_index[rest]),
+                np.stack([self.x[rest], self.y[rest]], axis=1), self.t[rest],
+            )
+            self.goal_x[rest], self.goal_y[rest] = goals[:, 0], goals[:, 1]
+            self.goal_index[rest] = gi
+        self._first[idx] = False
+        self._set_goal_dist0(idx)
+
+    def new_goals(self, mask_or_indices) -> np.ndarray:
+        """Draw new goals (world rule) for envs that keep driving (``on_goal="new_goal"``)."""
+        idx = _as_indices(mask_or_indices, self.num_envs)
+        if idx.size:
+            self._new_goals(idx)
+        return idx
+
+    def set_goal(self, mask_or_indices, goal_x, goal_y) -> None:
+        """Set goals (world frame, m) directly, e.g. from a goal_pose message."""
+        idx = _as_indices(mask_or_indices, self.num_envs)
+        gx = np.broadcast_to(np.asarray(goal_x, dtype=np.float64), idx.shape)
+        gy = np.broadcast_to(np.asarray(goal_y, dtype=np.float64), idx.shape)
+        if not (np.all(np.isfinite(gx)) and np.all(np.isfinite(gy))):
+            raise ValueError("goal: x/y must be finite")
+        self.goal_x[idx], self.goal_y[idx] = gx, gy
+        self.goal_index[idx] = -1
+        self._set_goal_dist0(idx)
+
+    def _set_goal_dist0(self, idx: np.ndarray) -> None:
+        d = np.hypot(self.goal_x[idx] - self.x[idx], self.goal_y[idx] - self.y[idx])
+        # Dg divides the distance rate; a goal set on the robot must not divide by zero.
+        self.goal_dist0[idx] = np.maximum(d, 1e-3)
+
+    # ---- physics ------------------------------------------------------------------
+    def substeps(self, v: np.ndarray, dt: np.ndarray) -> np.ndarray:
+        """Sub-steps per env so that no sub-step moves robot + obstacles more than substep_max_m."""
+        rel = (np.abs(v) + self.world.max_obstacle_speed_m_s) * dt
+        return np.maximum(1, np.ceil(rel / self.config.substep_max_m)).astype(np.int64)
+
+    def step_velocity(self, v, w, dt: float | np.ndarray | None = None, active=None) -> np.ndarray:
+        """Drive every env with (v m/s, w rad/s) for dt s (default: the control period).
+
+        Sub-stepped unicycle motion with exact arcs; an env stops at its last contact-free
+        sub-step on contact. Returns ``collided`` (N,) bool (a view, overwritten next call).
+        ``active`` (N,) bool: envs to move (others keep still and keep their clock).
+        """
+        n = self.num_envs
+        v = np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)))
+        w = np.ascontiguousarray(np.broadcast_to(np.asarray(w, dtype=np.float64), (n,)))
+        if dt is None:
+            dt = self.contract.control_period_s
+        dt = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=np.float64), (n,)))
+        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(w))):
+            raise ValueError("step_velocity: v and w must be finite")
+        if not (np.all(np.isfinite(dt)) and np.all(dt >= 0)):
+            raise ValueError("step_velocity: dt must be finite and >= 0")
+        act = self._active if active is None else np.ascontiguousarray(active, dtype=np.bool_)
+        a = self.arrays
+        fn = kernels.step_parallel if self._parallel else kernels.step_serial
+        fn(self.x, self.y, self.yaw, self.t, self.path_length, v, w, dt, self.substeps(v, dt),
+           self.radius_m, a.seg, a.circ, a.mkind, a.mparam, a.mrad, a.wp, a.wpcum, a.grid, a.gp,
+           act, self.collided)
+        return self.collided
+
+    # ---- sensing ------------------------------------------------------------------
+    def _raycast(self, co, so, amin, inc, uniform, rmin, rmax, best, out, rows=None) -> np.ndarray:
+        if rows is None:
+            x, y, yaw, t, sigma = self.x, self.y, self.yaw, self.t, self.sigma
+        else:
+            x, y, yaw, t, sigma = (a[rows] for a in (self.x, self.y, self.yaw, self.t, self.sigma))
+        n = x.shape[0]
+        size = self._noise.shape[0]
+        noff = self.rng.integers(0, size, n)
+        uoff = self.rng.integers(0, size, n) if self._unif.shape[0] > 1 else noff
+        cull = rmax + _CULL_SIGMAS * float(sigma.max()) + 1e-6
+        a = self.arrays
+        fn = kernels.scan_parallel if n >= self.config.parallel_threshold else kernels.scan_serial
+        fn(x, y, yaw, t, self.lidar_x_m, a.seg, a.one_sided, a.circ, a.mkind,
+           a.mparam, a.mrad, a.wp, a.wpcum, a.grid, a.gp, co, so, float(amin), float(inc), uniform,
+           float(rmin), float(rmax), cull, sigma, self._noise, noff,
+           float(self.config.dr.beam_dropout_prob), self._unif, uoff, best, out)
+        return out
+
+    def _scan_lds(self) -> np.ndarray:
+        """The LDS-01 scan into the internal buffer (overwritten by the next call)."""
+        g = self.geometry
+        return self._raycast(self._co, self._so, g.angle_min, g.angle_increment, True,
+                             g.range_min, g.range_max, self._best, self._scan)
+
+    def scan(self, ray_angles_rad: np.ndarray | None = None, range_min: float | None = None,
+             range_max: float | None = None) -> np.ndarray:
+        """(N, R) float32 ranges in LDS format (0.0 = no return), laser frame angles (rad).
+
+        Default: the 360 LDS-01 rays and limits. Custom ``ray_angles_rad`` (e.g. an LDS-02's
+        ~385) use the LDS-01 limits unless ``range_min``/``range_max`` are given.
+        """
+        g = self.geometry
+        if ray_angles_rad is None:
+            return self._scan_lds().copy()
+        ang = np.asarray(ray_angles_rad, dtype=np.float64).reshape(-1)
+        if ang.size < 1 or not np.all(np.isfinite(ang)):
+            raise ValueError("ray_angles_rad: need at least one finite angle")
+        rmin = g.range_min if range_min is None else float(range_min)
+        rmax = g.range_max if range_max is None else float(range_max)
+        if not (0 <= rmin < rmax):
+            raise ValueError(f"scan range limits: need 0 <= range_min < range_max, got [{rmin}, {rmax}]")
+        uniform = False
+        inc = 1.0
+        if ang.size >= 2:
+            d = np.diff(ang)
+            inc = float(d.mean())
+            uniform = bool(inc > 0 and np.allclose(d, inc, rtol=0, atol=1e-9) and ang.size * inc <= 2 * math.pi * 1.05)
+        best = np.empty((self.num_envs, ang.size))
+        out = np.empty((self.num_envs, ang.size), dtype=np.float32)
+        return self._raycast(np.cos(ang), np.sin(ang), ang[0], inc if uniform else 1.0, uniform,
+                             rmin, rmax, best, out)
+
+    def observe_rows(self, rows) -> np.ndarray:
+        """(len(rows), state_dim) states of some envs only (e.g. those just reset)."""
+        rows = _as_indices(rows, self.num_envs)
+        g = self.geometry
+        best = self._best[: rows.size]
+        out = self._scan[: rows.size]
+        ranges = self._raycast(self._co, self._so, g.angle_min, g.angle_increment, True,
+                               g.range_min, g.range_max, best, out, rows=rows)
+        beams = self.reducer.reduce(ranges, g)
+        d, h = goal_distance_heading(self.x[rows], self.y[rows], self.yaw[rows],
+                                     self.goal_x[rows], self.goal_y[rows])
+        return build_state(beams, d, h, self.contract.state)
+
+    def goal_distance_heading(self) -> tuple[np.ndarray, np.ndarray]:
+        """Distance (m) and heading (rad, + = left) from each robot to its goal."""
+        return goal_distance_heading(self.x, self.y, self.yaw, self.goal_x, self.goal_y)
+
+    def observe(self, scan: np.ndarray | None = None) -> np.ndarray:
+        """(N, state_dim) float32 policy states: LDS scan -> runtime reduction -> state."""
+        ranges = self._scan_lds() if scan is None else scan
+        beams = self.reducer.reduce(ranges, self.geometry)
+        d, h = self.goal_distance_heading()
+        return build_state(beams, d, h, self.contract.state)
+
+    # ---- obstacles ----------------------------------------------------------------
+    def obstacle_positions(self) -> np.ndarray:
+        """(N, M, 2) centres of the moving cylinders at each env's clock (world frame, m)."""
+        return self.world.moving_positions(self.t)
+
+    @property
+    def obstacle_radii(self) -> np.ndarray:
+        return self.world.moving_radii
+
+    def clearance(self) -> np.ndarray:
+        """(N,) distance (m) from each robot centre to the nearest obstacle surface."""
+        return self.arrays.clearance(self.x, self.y, self.t, grid_max_r=5.0)

@@ -1,0 +1,300 @@
+"""Gymnasium envs over :class:`~tb3nav.sim.core.BatchSim`: the paper's navigation task.
+
+- :class:`Tb3NavVectorEnv` (``gymnasium.vector.VectorEnv``): N envs in one batch, SAME_STEP
+  autoreset: on a done step the returned obs row is the new episode's first obs and
+  ``infos["final_obs"]`` ((N, D) float32; rows valid where ``infos["_final_obs"]``) holds
+  the terminal obs.
+- :class:`Tb3NavEnv` (``gymnasium.Env``): one env, no autoreset.
+
+Each step applies action a (omega from the contract's table, the contract's constant linear
+velocity) for ``contract.control_period_s`` and returns the state after it (26 float32:
+24 ranges m, goal distance m, goal heading rad). Episodes end on collision (terminated), on
+the goal (terminated in ``on_goal="reset"``; in ``"new_goal"`` a new goal is drawn and the
+episode goes on) or after ``max_steps`` (truncated). infos always hold ``"outcome"`` (N,) int
+(``OUTCOME_*``; goal also in new_goal mode) and, when an env is done, ``"episode_return"``,
+``"episode_length"``, ``"path_length"`` (m), ``"episode_goals"`` with their ``_key`` masks.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from tb3nav.runtime.state import build_state
+from tb3nav.sim.config import DomainRandomization, SimConfig
+from tb3nav.sim.core import BatchSim
+from tb3nav.sim.reward import rewards, stage_rewards, yaw_changes
+from tb3nav.sim.worlds import world_from_config
+
+__all__ = [
+    "SimConfig", "DomainRandomization", "Tb3NavVectorEnv", "Tb3NavEnv", "make_config",
+    "OUTCOME_NONE", "OUTCOME_GOAL", "OUTCOME_COLLISION", "OUTCOME_TIMEOUT", "OUTCOME_NAMES",
+]
+
+OUTCOME_NONE = 0
+OUTCOME_GOAL = 1
+OUTCOME_COLLISION = 2
+OUTCOME_TIMEOUT = 3
+OUTCOME_NAMES = {OUTCOME_NONE: "none", OUTCOME_GOAL: "goal", OUTCOME_COLLISION: "collision",
+                 OUTCOME_TIMEOUT: "timeout"}
+
+
+def make_config(config: SimConfig | dict | None = None, **overrides: Any) -> SimConfig:
+    """A SimConfig from a config / dict plus field overrides (e.g. ``stage=2``)."""
+    if config is None:
+        cfg = SimConfig()
+    elif isinstance(config, SimConfig):
+        cfg = config
+    elif isinstance(config, dict):
+        cfg = SimConfig.from_dict(config)
+    else:
+        raise ValueError(f"config: expected SimConfig or dict, got {type(config).__name__}")
+    if overrides:
+        known = set(SimConfig.__dataclass_fields__)
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ValueError(f"env kwargs: unknown SimConfig field(s) {unknown}")
+        cfg = cfg.replace(**overrides)
+    return cfg
+
+
+def observation_space(config: SimConfig) -> spaces.Box:
+    spec = config.contract.state
+    low = np.zeros(spec.state_dim, dtype=np.float32)
+    high = np.full(spec.state_dim, spec.max_range_m, dtype=np.float32)
+    high[spec.num_beams] = spec.goal_distance_clip_m
+    low[spec.num_beams + 1] = -math.pi
+    high[spec.num_beams + 1] = math.pi
+    return spaces.Box(low=low, high=high, dtype=np.float32)
+
+
+class _Task:
+    """The batched episode logic shared by both envs (no autoreset)."""
+
+    def __init__(self, config: SimConfig, num_envs: int, seed: int | None = None) -> None:
+        self.config = config
+        c = config.contract
+        self.world = world_from_config(config.stage, config.variant, config.map_yaml)
+        self.sim = BatchSim(self.world, num_envs, c, config, seed)
+        self.n = num_envs
+        self.omegas = np.asarray(c.actions.omegas_rad_s, dtype=np.float64)
+        self.linear = float(c.actions.linear_m_s)
+        self.dpsi = yaw_changes(self.omegas)
+        self.rewards = stage_rewards(self.world.stage)
+        self.steps = np.zeros(num_envs, dtype=np.int64)
+        self.ep_return = np.zeros(num_envs)
+        self.ep_goals = np.zeros(num_envs, dtype=np.int64)
+        self.prev_action = np.full(num_envs, -1, dtype=np.int64)
+        self.nb = c.state.num_beams
+
+    def seed(self, seed: int | None) -> None:
+        self.sim.seed(seed)
+
+    def reset(self, idx=None, scenarios=None) -> np.ndarray:
+        idx = self.sim.reset_envs(idx, scenarios)
+        self.steps[idx] = 0
+        self.ep_return[idx] = 0.0
+        self.ep_goals[idx] = 0
+        self.prev_action[idx] = -1
+        return idx
+
+    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        a = np.asarray(actions)
+        if a.shape != (self.n,):
+            a = a.reshape(-1)
+            if a.shape != (self.n,):
+                raise ValueError(f"actions: expected shape ({self.n},), got {np.asarray(actions).shape}")
+        if not np.issubdtype(a.dtype, np.integer):
+            if not np.all(np.equal(np.mod(a, 1), 0)):
+                raise ValueError("actions: must be integer indices")
+            a = a.astype(np.int64)
+        na = len(self.omegas)
+        if a.size and (a.min() < 0 or a.max() >= na):
+            raise ValueError(f"actions: indices must be in [0, {na - 1}], got {a.min()}..{a.max()}")
+        cfg, dr, sim = self.config, self.config.dr, self.sim
+        applied = a
+        if dr.action_latency_steps:
+            applied = np.where(self.prev_action >= 0, self.prev_action, a)
+        self.prev_action[:] = a
+        v = np.full(self.n, self.linear)
+        w = self.omegas[applied]
+        rng = sim.rng
+        if dr.enabled:
+            if dr.v_scale_sigma:
+                v = v * (1.0 + rng.normal(0.0, dr.v_scale_sigma, self.n))
+            if dr.w_scale_sigma:
+                w = w * (1.0 + rng.normal(0.0, dr.w_scale_sigma, self.n))
+            if dr.v_add_sigma_m_s:
+                v = v + rng.normal(0.0, dr.v_add_sigma_m_s, self.n)
+            if dr.w_add_sigma_rad_s:
+                w = w + rng.normal(0.0, dr.w_add_sigma_rad_s, self.n)
+        dt = cfg.contract.control_period_s
+        if dr.control_period_jitter_s:
+            j = dr.control_period_jitter_s
+            dt = np.maximum(dt + rng.uniform(-j, j, self.n), 1e-3)
+        collided = sim.step_velocity(v, w, dt).copy()
+        obs = sim.observe()
+        dc, heading = sim.goal_distance_heading()
+        reached = (dc < cfg.contract.goal_tolerance_m) & ~collided
+        min_range = obs[:, : self.nb].min(axis=1)
+        r = rewards(heading, self.dpsi[a], dc, sim.goal_dist0, min_range, collided, reached, self.rewards)
+        self.steps += 1
+        self.ep_return += r
+        self.ep_goals += reached
+        outcome = np.where(collided, OUTCOME_COLLISION, np.where(reached, OUTCOME_GOAL, OUTCOME_NONE))
+        if cfg.on_goal == "reset":
+            terminated = collided | reached
+        else:
+            terminated = collided.copy()
+            keep = np.nonzero(reached)[0]
+            if keep.size:
+                sim.new_goals(keep)
+                d2, h2 = goal_distance_heading_rows(sim, keep)
+                obs[keep] = build_state(obs[keep, : self.nb], d2, h2, cfg.contract.state)
+        truncated = (self.steps >= cfg.max_steps) & ~terminated
+        outcome = np.where(truncated & (outcome == OUTCOME_NONE), OUTCOME_TIMEOUT, outcome)
+        return obs, r, terminated, truncated, outcome
+
+
+def goal_distance_heading_rows(sim: BatchSim, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    from tb3nav.runtime.state import goal_distance_heading
+
+    return goal_distance_heading(sim.x[rows], sim.y[rows], sim.yaw[rows], sim.goal_x[rows], sim.goal_y[rows])
+
+
+def _episode_infos(task: _Task, done: np.ndarray, infos: dict[str, Any]) -> None:
+    infos["episode_return"] = np.where(done, task.ep_return, 0.0)
+    infos["_episode_return"] = done.copy()
+    infos["episode_length"] = np.where(done, task.steps, 0)
+    infos["_episode_length"] = done.copy()
+    infos["path_length"] = np.where(done, task.sim.path_length, 0.0)
+    infos["_path_length"] = done.copy()
+    infos["episode_goals"] = np.where(done, task.ep_goals, 0)
+    infos["_episode_goals"] = done.copy()
+
+
+def _scenarios_from_options(options: dict | None):
+    if not options:
+        return None
+    unknown = sorted(set(options) - {"scenarios", "scenario"})
+    if unknown:
+        raise ValueError(f"reset options: unknown key(s) {unknown} (have 'scenarios')")
+    if "scenario" in options:
+        return [options["scenario"]]
+    return list(options["scenarios"])
+
+
+class Tb3NavVectorEnv(gymnasium.vector.VectorEnv):
+    """N TurtleBot3 navigation envs in one batch (native vector env, SAME_STEP autoreset).
+
+    ``Tb3NavVectorEnv(num_envs, config=SimConfig(...), **field_overrides)``; ``.sim`` is the
+    :class:`BatchSim`. ``reset(seed=s, options={"scenarios": [...]})`` puts env i into
+    scenario i (at most num_envs; the rest reset normally).
+    """
+
+    metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, config: SimConfig | dict | None = None,
+                 render_mode: str | None = None, **overrides: Any) -> None:
+        overrides.pop("max_episode_steps", None)
+        self.config = make_config(config, **overrides)
+        self.num_envs = int(num_envs)
+        self._task = _Task(self.config, self.num_envs, seed=None)
+        self.sim = self._task.sim
+        self.single_observation_space = observation_space(self.config)
+        self.single_action_space = spaces.Discrete(self.config.contract.actions.num_actions)
+        self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = render_mode
+        self._seeded = False
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        if isinstance(seed, (list, tuple)):
+            seed = None if seed[0] is None else int(seed[0])
+        if seed is not None or not self._seeded:
+            if seed is None:
+                seed = int(np.random.SeedSequence().generate_state(1)[0])
+            self._task.seed(seed)
+            self.action_space.seed(seed)
+            self._seeded = True
+        scen = _scenarios_from_options(options)
+        self._task.reset(None)
+        if scen:
+            if len(scen) > self.num_envs:
+                raise ValueError(f"reset options: {len(scen)} scenarios for {self.num_envs} envs")
+            self._task.reset(np.arange(len(scen)), scen)
+        return self.sim.observe(), {}
+
+    def step(self, actions):
+        task = self._task
+        obs, r, terminated, truncated, outcome = task.step(actions)
+        infos: dict[str, Any] = {"outcome": outcome}
+        done = terminated | truncated
+        if done.any():
+            idx = np.nonzero(done)[0]
+            final = np.zeros_like(obs)
+            final[idx] = obs[idx]
+            infos["final_obs"] = final
+            infos["_final_obs"] = done.copy()
+            _episode_infos(task, done, infos)
+            task.reset(idx)
+            obs[idx] = self._observe_rows(idx)
+        return obs, r, terminated, truncated, infos
+
+    def _observe_rows(self, idx: np.ndarray) -> np.ndarray:
+        return self.sim.observe_rows(idx)
+
+    def close(self, **kwargs: Any) -> None:  # nothing to release
+        return None
+
+
+class Tb3NavEnv(gymnasium.Env):
+    """One TurtleBot3 navigation env (no autoreset); see the module docstring."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
+
+    def __init__(self, config: SimConfig | dict | None = None, render_mode: str | None = None,
+                 **overrides: Any) -> None:
+        self.config = make_config(config, **overrides)
+        self._task = _Task(self.config, 1, seed=None)
+        self.sim = self._task.sim
+        self.observation_space = observation_space(self.config)
+        self.action_space = spaces.Discrete(self.config.contract.actions.num_actions)
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode: {render_mode!r} is not None or 'rgb_array'")
+        self.render_mode = render_mode
+        self._trajectory: list[tuple[float, float]] = []
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None or not hasattr(self, "_seeded"):
+            self._task.seed(int(self.np_random.integers(0, 2**63 - 1)))
+            self._seeded = True
+        scen = _scenarios_from_options(options)
+        if scen is not None and len(scen) != 1:
+            raise ValueError(f"reset options: a single env takes 1 scenario, got {len(scen)}")
+        self._task.reset(None, scen)
+        self._trajectory = [(float(self.sim.x[0]), float(self.sim.y[0]))]
+        return self.sim.observe()[0], {}
+
+    def step(self, action):
+        obs, r, terminated, truncated, outcome = self._task.step(np.asarray([action]).reshape(1))
+        self._trajectory.append((float(self.sim.x[0]), float(self.sim.y[0])))
+        info: dict[str, Any] = {"outcome": int(outcome[0])}
+        if terminated[0] or truncated[0]:
+            info["episode_return"] = float(self._task.ep_return[0])
+            info["episode_length"] = int(self._task.steps[0])
+            info["path_length"] = float(self.sim.path_length[0])
+            info["episode_goals"] = int(self._task.ep_goals[0])
+        return obs[0], float(r[0]), bool(terminated[0]), bool(truncated[0]), info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from tb3nav.sim.render import render_rgb
+
+        return render_rgb(self.sim, env_index=0, trajectory=np.asarray(self._trajectory))

@@ -1,0 +1,434 @@
+"""Numba kernels: clearance/collision, sub-stepped unicycle motion, exact 2-D raycasting.
+
+All geometry is in the world frame (m, rad). Arrays are float64 except the scan output
+(float32). Each batched kernel has a parallel version (``prange`` over envs) and a serial
+one (no thread launch, for small batches); both call the same per-env functions.
+
+Raycasting is exact against segments and circles (analytic intersection) and against grid
+cells (DDA over exact cell boundaries). For uniformly spaced rays the scan is done
+primitive-first: each primitive only tests the rays inside its angular extent (computed
+from the segment's endpoints or the circle's tangent angle), so a ray costs a few flops per
+primitive it can actually hit. One-sided (box) faces looking away from the lidar are skipped
+(exact for closed boxes seen from outside). All per-primitive, ray-independent quantities are
+computed once per env.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+TWO_PI = 2.0 * math.pi
+INF = np.inf
+
+
+# ---------------------------------------------------------------- moving obstacles
+@njit(cache=True, fastmath=True)
+def moving_xy(k, tt, mkind, mparam, wp, wpcum):
+    """Centre (x, y) of moving cylinder k at world time tt (see World.packed_moving)."""
+    if mkind[k] == 0:
+        a = mparam[k, 2] * tt
+        c = math.cos(a)
+        s = math.sin(a)
+        bx = mparam[k, 0]
+        by = mparam[k, 1]
+        return c * bx - s * by, s * bx + c * by
+    start = int(mparam[k, 0])
+    cnt = int(mparam[k, 1])
+    length = mparam[k, 3]
+    d = (mparam[k, 2] * tt) % length
+    if d < 0.0:
+        d += length
+    j = cnt - 1
+    for i in range(1, cnt):
+        if wpcum[start + i] > d:
+            j = i - 1
+            break
+    nxt = j + 1
+    seg_end = length if nxt == cnt else wpcum[start + nxt]
+    if nxt == cnt:
+        nxt = 0
+    seg_len = seg_end - wpcum[start + j]
+    f = (d - wpcum[start + j]) / seg_len if seg_len > 0.0 else 0.0
+    x0 = wp[start + j, 0]
+    y0 = wp[start + j, 1]
+    return x0 + (wp[start + nxt, 0] - x0) * f, y0 + (wp[start + nxt, 1] - y0) * f
+
+
+# ---------------------------------------------------------------- clearance
+@njit(cache=True, fastmath=True)
+def _grid_clearance(px, py, grid, gp, max_r):
+    """min(distance (m) from (px, py) to the nearest blocked cell, max_r); 0 if inside one."""
+    res = gp[0]
+    dx = px - gp[1]
+    dy = py - gp[2]
+    lx = (gp[3] * dx + gp[4] * dy) / res  # grid frame, cell units
+    ly = (-gp[4] * dx + gp[3] * dy) / res
+    rows = grid.shape[0]
+    cols = grid.shape[1]
+    rc = max_r / res
+    best2 = rc * rc
+    c0 = max(int(math.floor(lx - rc)), 0)
+    c1 = min(int(math.floor(lx + rc)), cols - 1)
+    r0 = max(int(math.floor(ly - rc)), 0)
+    r1 = min(int(math.floor(ly + rc)), rows - 1)
+    for r in range(r0, r1 + 1):
+        ddy = 0.0
+        if ly < r:
+            ddy = r - ly
+        elif ly > r + 1:
+            ddy = ly - (r + 1)
+        if ddy * ddy >= best2:
+            continue
+        for c in range(c0, c1 + 1):
+            if grid[r, c] == 0:
+                continue
+            ddx = 0.0
+            if lx < c:
+                ddx = c - lx
+            elif lx > c + 1:
+                ddx = lx - (c + 1)
+            d2 = ddx * ddx + ddy * ddy
+            if d2 < best2:
+                best2 = d2
+    return math.sqrt(best2) * res
+
+
+@njit(cache=True, fastmath=True)
+def clearance(px, py, tt, seg, circ, mkind, mparam, mrad, wp, wpcum, grid, gp, grid_max_r):
+    """Distance (m) from point (px, py) to the nearest obstacle at world time tt.
+
+    Grid distances are capped at ``grid_max_r``; geometric ones are exact. Negative values
+    mean the point is inside a cylinder.
+    """
+    best = INF
+    for s in range(seg.shape[0]):
+        x1 = seg[s, 0]
+        y1 = seg[s, 1]
+        ex = seg[s, 2] - x1
+        ey = seg[s, 3] - y1
+        wx = px - x1
+        wy = py - y1
+        l2 = ex * ex + ey * ey
+        u = (wx * ex + wy * ey) / l2 if l2 > 0.0 else 0.0
+        if u < 0.0:
+            u = 0.0
+        elif u > 1.0:
+            u = 1.0
+        qx = wx - u * ex
+        qy = wy - u * ey
+        d = math.sqrt(qx * qx + qy * qy)
+        if d < best:
+            best = d
+    for c in range(circ.shape[0]):
+        d = math.sqrt((px - circ[c, 0]) ** 2 + (py - circ[c, 1]) ** 2) - circ[c, 2]
+        if d < best:
+            best = d
+    for k in range(mkind.shape[0]):
+        mx, my = moving_xy(k, tt, mkind, mparam, wp, wpcum)
+        d = math.sqrt((px - mx) ** 2 + (py - my) ** 2) - mrad[k]
+        if d < best:
+            best = d
+    if grid.shape[0] > 0:
+        d = _grid_clearance(px, py, grid, gp, grid_max_r)
+        if d < best:
+            best = d
+    return best
+
+
+@njit(cache=True, fastmath=True)
+def clearance_points(px, py, tt, seg, circ, mkind, mparam, mrad, wp, wpcum, grid, gp, grid_max_r, out):
+    for i in range(px.shape[0]):
+        out[i] = clearance(px[i], py[i], tt[i], seg, circ, mkind, mparam, mrad, wp, wpcum, grid, gp, grid_max_r)
+
+
+# ---------------------------------------------------------------- motion
+@njit(cache=True, fastmath=True)
+def _step_env(i, x, y, yaw, t, path, v, w, dt, nsub, radius, seg, circ, mkind, mparam, mrad,
+              wp, wpcum, grid, gp, active, collided):
+    """Advance env i by dt in nsub sub-steps (exact unicycle arcs); stop at the first contact.
+
+    On contact the pose stays at the last contact-free sub-step and collided[i] is set; the
+    world clock still advances by the full dt.
+    """
+    collided[i] = False
+    if not active[i]:
+        return
+    h = dt / nsub
+    vi = v[i]
+    wi = w[i]
+    xi = x[i]
+    yi = y[i]
+    th = yaw[i]
+    ti = t[i]
+    gmax = radius + 1e-9
+    for _ in range(nsub):
+        if abs(wi) > 1e-9:
+            th1 = th + wi * h
+            nx = xi + vi / wi * (math.sin(th1) - math.sin(th))
+            ny = yi - vi / wi * (math.cos(th1) - math.cos(th))
+        else:
+            th1 = th
+            nx = xi + vi * h * math.cos(th)
+            ny = yi + vi * h * math.sin(th)
+        ti += h
+        if clearance(nx, ny, ti, seg, circ, mkind, mparam, mrad, wp, wpcum, grid, gp, gmax) < radius:
+            collided[i] = True
+            break
+        path[i] += math.sqrt((nx - xi) ** 2 + (ny - yi) ** 2)
+        xi = nx
+        yi = ny
+        th = th1
+    x[i] = xi
+    y[i] = yi
+    yaw[i] = math.atan2(math.sin(th), math.cos(th))
+    t[i] = t[i] + dt
+
+
+@njit(cache=True, fastmath=True, parallel=True)
+def step_parallel(x, y, yaw, t, path, v, w, dt, nsub, radius, seg, circ, mkind, mparam, mrad,
+                  wp, wpcum, grid, gp, active, collided):
+    for i in prange(x.shape[0]):
+        _step_env(i, x, y, yaw, t, path, v, w, dt[i], nsub[i], radius, seg, circ, mkind, mparam,
+                  mrad, wp, wpcum, grid, gp, active, collided)
+
+
+@njit(cache=True, fastmath=True)
+def step_serial(x, y, yaw, t, path, v, w, dt, nsub, radius, seg, circ, mkind, mparam, mrad,
+                wp, wpcum, grid, gp, active, collided):
+    for i in range(x.shape[0]):
+        _step_env(i, x, y, yaw, t, path, v, w, dt[i], nsub[i], radius, seg, circ, mkind, mparam,
+                  mrad, wp, wpcum, grid, gp, active, collided)
+
+
+# ---------------------------------------------------------------- raycasting
+@njit(cache=True, fastmath=True)
+def _ray_range(lo, width, amin, inc, nrays, uniform, m):
+    """Ray index range [k0, k1] whose angles may fall in [lo, lo + width] (+ 2*pi*m).
+
+    Angles are relative to the lidar's heading. For non-uniform rays: all rays (m = 0 only).
+    """
+    if not uniform:
+        if m == 0:
+            return 0, nrays - 1
+        return 0, -1
+    base = amin + ((lo - amin) % TWO_PI)
+    a = base + TWO_PI * m
+    k0 = int(math.floor((a - amin) / inc)) - 1
+    k1 = int(math.ceil((a + width - amin) / inc)) + 1
+    if k0 < 0:
+        k0 = 0
+    if k1 > nrays - 1:
+        k1 = nrays - 1
+    return k0, k1
+
+
+@njit(cache=True, fastmath=True)
+def _segment_rays(ox, oy, cy, sy, x1, y1, x2, y2, one_sided, cull, co, so, amin, inc, uniform, best):
+    wx = x1 - ox
+    wy = y1 - oy
+    ex = x2 - x1
+    ey = y2 - y1
+    cwe = wx * ey - wy * ex  # = -(outward normal . (o - p1)) * ... : < 0 when a CCW face looks at o
+    if one_sided and cwe >= 0.0:
+        return
+    l2 = ex * ex + ey * ey
+    if l2 <= 0.0 or abs(cwe) < 1e-12 * math.sqrt(l2):
+        return  # degenerate, or seen exactly edge-on (no ray can hit its interior)
+    # distance from o to the segment, for range culling
+    u = -(wx * ex + wy * ey) / l2
+    if u < 0.0:
+        u = 0.0
+    elif u > 1.0:
+        u = 1.0
+    qx = wx + u * ex
+    qy = wy + u * ey
+    if qx * qx + qy * qy > cull * cull:
+        return
+    nrays = co.shape[0]
+    # angular extent relative to the lidar heading: the shorter arc between the endpoints
+    a1 = math.atan2(wy, wx)
+    a2 = math.atan2(y2 - oy, x2 - ox)
+    d = a2 - a1
+    d = d - TWO_PI * math.floor((d + math.pi) / TWO_PI)
+    yaw = math.atan2(sy, cy)
+    lo = (a1 if d >= 0.0 else a1 + d) - yaw
+    width = abs(d)
+    for m in range(-1, 2):
+        k0, k1 = _ray_range(lo, width, amin, inc, nrays, uniform, m)
+        for k in range(k0, k1 + 1):
+            dx = cy * co[k] - sy * so[k]
+            dy = sy * co[k] + cy * so[k]
+            den = dx * ey - dy * ex
+            if den == 0.0:
+                continue
+            inv = 1.0 / den
+            tt = cwe * inv
+            if tt > 0.0 and tt < best[k]:
+                s = (wx * dy - wy * dx) * inv
+                if s >= 0.0 and s <= 1.0:
+                    best[k] = tt
+
+
+@njit(cache=True, fastmath=True)
+def _circle_rays(ox, oy, cy, sy, cx, ccy, r, cull, co, so, amin, inc, uniform, best):
+    ocx = cx - ox
+    ocy = ccy - oy
+    d2 = ocx * ocx + ocy * ocy
+    cterm = d2 - r * r
+    if cterm <= 0.0:
+        return  # lidar inside the cylinder (only when already collided)
+    dist = math.sqrt(d2)
+    if dist - r > cull:
+        return
+    nrays = co.shape[0]
+    half = math.asin(min(r / dist, 1.0))
+    lo = math.atan2(ocy, ocx) - math.atan2(sy, cy) - half
+    width = 2.0 * half
+    for m in range(-1, 2):
+        k0, k1 = _ray_range(lo, width, amin, inc, nrays, uniform, m)
+        for k in range(k0, k1 + 1):
+            dx = cy * co[k] - sy * so[k]
+            dy = sy * co[k] + cy * so[k]
+            b = ocx * dx + ocy * dy
+            if b <= 0.0:
+                continue
+            disc = b * b - cterm
+            if disc < 0.0:
+                continue
+            tt = b - math.sqrt(disc)
+            if tt < best[k]:
+                best[k] = tt
+
+
+@njit(cache=True, fastmath=True)
+def _grid_rays(ox, oy, cy, sy, co, so, grid, gp, cull, best):
+    """DDA through the grid for every ray; exact distance to the first blocked cell boundary."""
+    res = gp[0]
+    rows = grid.shape[0]
+    cols = grid.shape[1]
+    ddx0 = ox - gp[1]
+    ddy0 = oy - gp[2]
+    gx = (gp[3] * ddx0 + gp[4] * ddy0) / res
+    gy = (-gp[4] * ddx0 + gp[3] * ddy0) / res
+    tmax_cells = cull / res
+    ix0 = int(math.floor(gx))
+    iy0 = int(math.floor(gy))
+    if ix0 < 0 or iy0 < 0 or ix0 >= cols or iy0 >= rows:
+        return
+    if grid[iy0, ix0] != 0:
+        for k in range(co.shape[0]):
+            best[k] = 0.0
+        return
+    for k in range(co.shape[0]):
+        wdx = cy * co[k] - sy * so[k]
+        wdy = sy * co[k] + cy * so[k]
+        dx = gp[3] * wdx + gp[4] * wdy  # into the grid frame
+        dy = -gp[4] * wdx + gp[3] * wdy
+        ix = ix0
+        iy = iy0
+        if dx > 0.0:
+            stx = 1
+            tdx = 1.0 / dx
+            tmx = (ix + 1 - gx) * tdx
+        elif dx < 0.0:
+            stx = -1
+            tdx = -1.0 / dx
+            tmx = (gx - ix) * tdx
+        else:
+            stx = 0
+            tdx = INF
+            tmx = INF
+        if dy > 0.0:
+            sty = 1
+            tdy = 1.0 / dy
+            tmy = (iy + 1 - gy) * tdy
+        elif dy < 0.0:
+            sty = -1
+            tdy = -1.0 / dy
+            tmy = (gy - iy) * tdy
+        else:
+            sty = 0
+            tdy = INF
+            tmy = INF
+        limit = min(best[k] / res, tmax_cells)
+        while True:
+            if tmx < tmy:
+                tc = tmx
+                ix += stx
+                tmx += tdx
+            else:
+                tc = tmy
+                iy += sty
+                tmy += tdy
+            if tc > limit:
+                break
+            if ix < 0 or iy < 0 or ix >= cols or iy >= rows:
+                break
+            if grid[iy, ix] != 0:
+                best[k] = tc * res
+                break
+
+
+@njit(cache=True, fastmath=True)
+def _scan_env(i, x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
+              grid, gp, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, noise, noff,
+              p_drop, unif, uoff, best, out):
+    c = math.cos(yaw[i])
+    s = math.sin(yaw[i])
+    ox = x[i] + lidar_x * c
+    oy = y[i] + lidar_x * s
+    nrays = co.shape[0]
+    b = best[i]
+    for k in range(nrays):
+        b[k] = INF
+    for q in range(seg.shape[0]):
+        _segment_rays(ox, oy, c, s, seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], one_sided[q], cull,
+                      co, so, amin, inc, uniform, b)
+    for q in range(circ.shape[0]):
+        _circle_rays(ox, oy, c, s, circ[q, 0], circ[q, 1], circ[q, 2], cull, co, so, amin, inc, uniform, b)
+    for q in range(mkind.shape[0]):
+        mx, my = moving_xy(q, t[i], mkind, mparam, wp, wpcum)
+        _circle_rays(ox, oy, c, s, mx, my, mrad[q], cull, co, so, amin, inc, uniform, b)
+    if grid.shape[0] > 0:
+        _grid_rays(ox, oy, c, s, co, so, grid, gp, cull, b)
+    mask = noise.shape[0] - 1
+    umask = unif.shape[0] - 1
+    sg = sigma[i]
+    no = noff[i]
+    uo = uoff[i]
+    o = out[i]
+    for k in range(nrays):
+        r = b[k]
+        if r == INF:
+            o[k] = 0.0
+            continue
+        if sg > 0.0:
+            r += sg * noise[(no + k) & mask]
+        if p_drop > 0.0 and unif[(uo + k) & umask] < p_drop:
+            r = 0.0
+        if r < rmin or r > rmax:
+            r = 0.0
+        o[k] = r
+
+
+@njit(cache=True, fastmath=True, parallel=True)
+def scan_parallel(x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
+                  grid, gp, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, noise, noff,
+                  p_drop, unif, uoff, best, out):
+    for i in prange(x.shape[0]):
+        _scan_env(i, x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
+                  grid, gp, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, noise, noff,
+                  p_drop, unif, uoff, best, out)
+
+
+@njit(cache=True, fastmath=True)
+def scan_serial(x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
+                grid, gp, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, noise, noff,
+                p_drop, unif, uoff, best, out):
+    for i in range(x.shape[0]):
+        _scan_env(i, x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
+                  grid, gp, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, noise, noff,
+                  p_drop, unif, uoff, best, out)

@@ -1,0 +1,92 @@
+"""The paper's reward (REFERENCE.md section 1, from the ROBOTIS ROS 1 code), pure numpy.
+
+Per step, for the action a taken and the state AFTER the step (as ROBOTIS):
+
+    dpsi_a = (omega_a / OMEGA_UNIT_RAD_S) * YAW_UNIT_RAD      (yaw change the action commands)
+    tr_a   = 1 - 2 * |wrap(h - dpsi_a)| / pi                    (h: heading to goal, + = left)
+    r      = round(5 * tr_a, 2) * 2 ** (Dc / Dg)                (Dc: distance now, Dg: when set)
+
+Terminal steps replace r: collision -> ``StageRewards.collision``, goal -> ``.goal``. Stage 4
+adds ``proximity_penalty`` (-5) to r while the minimum range is below 0.5 m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# The paper's scale: an omega of 0.75 rad/s is one yaw unit of pi/8 rad.
+OMEGA_UNIT_RAD_S = 0.75
+YAW_UNIT_RAD = math.pi / 8
+YAW_REWARD_SCALE = 5.0
+YAW_REWARD_DECIMALS = 2
+
+
+@dataclass(frozen=True)
+class StageRewards:
+    """Terminal and shaping rewards of one stage."""
+
+    collision: float
+    goal: float
+    proximity_penalty: float = 0.0
+    proximity_range_m: float = 0.5
+
+
+STAGE_REWARDS = {
+    1: StageRewards(collision=-200.0, goal=200.0),
+    2: StageRewards(collision=-150.0, goal=200.0),
+    3: StageRewards(collision=-150.0, goal=200.0),
+    4: StageRewards(collision=-500.0, goal=1000.0, proximity_penalty=-5.0, proximity_range_m=0.5),
+}
+
+
+def stage_rewards(stage: int | None) -> StageRewards:
+    """Rewards of a ROBOTIS stage; maps (stage None) use stage 1's."""
+    return STAGE_REWARDS[stage if stage in STAGE_REWARDS else 1]
+
+
+def wrap(a: np.ndarray | float) -> np.ndarray:
+    """Wrap angles (rad) to (-pi, pi]."""
+    return math.pi - np.mod(math.pi - np.asarray(a, dtype=np.float64), 2.0 * math.pi)
+
+
+def yaw_changes(omegas_rad_s) -> np.ndarray:
+    """dpsi_a (rad) for each action's omega (rad/s): (omega / 0.75) * pi/8."""
+    return np.asarray(omegas_rad_s, dtype=np.float64) / OMEGA_UNIT_RAD_S * YAW_UNIT_RAD
+
+
+def yaw_reward(heading_rad, dpsi_rad) -> np.ndarray:
+    """tr = 1 - 2 * |wrap(h - dpsi)| / pi, in [-1, 1] (broadcasts)."""
+    return 1.0 - 2.0 * np.abs(wrap(np.asarray(heading_rad) - np.asarray(dpsi_rad))) / math.pi
+
+
+def distance_rate(dc_m, dg_m) -> np.ndarray:
+    """2 ** (Dc / Dg)."""
+    return np.power(2.0, np.asarray(dc_m, dtype=np.float64) / np.asarray(dg_m, dtype=np.float64))
+
+
+def step_reward(heading_rad, dpsi_rad, dc_m, dg_m) -> np.ndarray:
+    """round(5 * tr_a, 2) * 2 ** (Dc / Dg)."""
+    tr = yaw_reward(heading_rad, dpsi_rad)
+    return np.round(YAW_REWARD_SCALE * tr, YAW_REWARD_DECIMALS) * distance_rate(dc_m, dg_m)
+
+
+def rewards(heading_rad, dpsi_rad, dc_m, dg_m, min_range_m, collided, reached,
+            stage: StageRewards) -> np.ndarray:
+    """Reward per env (n,): step reward (+ proximity penalty), replaced on collision / goal.
+
+    Collision takes precedence over reaching the goal in the same step.
+    """
+    r = step_reward(heading_rad, dpsi_rad, dc_m, dg_m)
+    if stage.proximity_penalty:
+        r = r + np.where(np.asarray(min_range_m) < stage.proximity_range_m, stage.proximity_penalty, 0.0)
+    r = np.where(reached, stage.goal, r)
+    return np.where(collided, stage.collision, r)
+
+
+def robotis_yaw_reward(heading_rad: float, robotis_action: int) -> float:
+    """The ROBOTIS ROS 1 formula (their action order 0:+1.5 ... 4:-1.5), for cross-checking."""
+    angle = -math.pi / 4 + heading_rad + (math.pi / 8 * robotis_action) + math.pi / 2
+    return 1 - 4 * math.fabs(0.5 - math.modf(0.25 + 0.5 * angle % (2 * math.pi) / math.pi)[0])
