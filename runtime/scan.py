@@ -116,13 +116,20 @@ def clean_ranges(
 class ScanReducer:
     """Reduces scans to ``spec.num_beams`` beams; caches index tables per geometry.
 
-    Use one per process (or per env batch); it holds no per-scan state.
+    Use one per process (or per env batch). For single scans ``(N,)`` it keeps the last
+    geometry's validated index table and a scratch buffer (not thread-safe: one reducer per
+    thread), so an unchanged geometry costs no re-validation and no allocation but the result.
     """
 
     def __init__(self, spec: StateSpec) -> None:
         self.spec = spec
         self._beams = spec.beam_angles_deg
         self._max = np.float32(spec.max_range_m)
+        self._geometry: ScanGeometry | None = None  # last validated geometry (1-D fast path)
+        self._table: np.ndarray | None = None
+        self._buf: np.ndarray | None = None  # [cleaned ranges..., NO_RETURN]
+        self._invalid: np.ndarray | None = None
+        self._lo = 0.0
 
     def table(self, geometry: ScanGeometry) -> np.ndarray:
         return _index_table(
@@ -143,6 +150,8 @@ class ScanReducer:
         if r.ndim == 0 or r.shape[-1] != geometry.num_ranges:
             got = "a scalar" if r.ndim == 0 else f"{r.shape[-1]} values"
             raise ValueError(f"scan ranges: expected {geometry.num_ranges} values (from the angles), got {got}")
+        if r.ndim == 1:
+            return self._reduce_one(r, geometry)
         geometry.validate()
         cleaned = clean_ranges(r, geometry.range_min, geometry.range_max, self.spec.max_range_m)
         padded = np.concatenate(
@@ -150,6 +159,26 @@ class ScanReducer:
         )
         table = self.table(geometry)
         picked = padded[..., table]
+        return picked if table.ndim == 1 else picked.min(axis=-1)
+
+    def _reduce_one(self, ranges: np.ndarray, geometry: ScanGeometry) -> np.ndarray:
+        """One scan, same result as the batch path: cleaned in place in a reused buffer."""
+        if geometry != self._geometry:
+            geometry.validate()
+            self._table = self.table(geometry)
+            self._buf = np.full(geometry.num_ranges + 1, self._max, dtype=np.float32)
+            self._invalid = np.empty(geometry.num_ranges, dtype=bool)
+            self._lo = geometry.range_min if geometry.range_min > 0.0 else float(np.finfo(np.float32).tiny)
+            self._geometry = geometry
+        r = np.asarray(ranges, dtype=np.float32)
+        buf, invalid, table = self._buf, self._invalid, self._table
+        view = buf[:-1]
+        # The cleaning rule of clean_ranges, in place: NaN fails both comparisons.
+        np.logical_and(r >= self._lo, r <= geometry.range_max, out=invalid)
+        np.logical_not(invalid, out=invalid)
+        np.minimum(r, self._max, out=view)
+        np.copyto(view, self._max, where=invalid)
+        picked = buf.take(table)
         return picked if table.ndim == 1 else picked.min(axis=-1)
 
 

@@ -1,0 +1,170 @@
+"""``tb3nav run``: the policy on a robot, over ROS 2 (rclpy) or Zenoh (``tb3nav.bridge.runner``).
+
+    tb3nav run --model models/stage1.onnx [--goal X,Y] [--robot-model burger] [--ros-args ...]
+    tb3nav run --transport zenoh --model models/stage1.onnx [zenoh flags, see --help]
+    tb3nav run --model M --check       # load + validate the model, print the config, exit
+
+The model is loaded (and refused with a non-zero exit and the mismatch named) before any
+transport is started. Every flag of the ROS transport is also a ROS parameter of the node
+(:data:`tb3nav.runtime.node.PARAMETERS`); flags given here win over ``--params-file``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from typing import Any
+
+from tb3nav.runtime.contract import ROBOT_MODELS
+
+BRIDGE_RUNNER = "tb3nav.bridge.runner"
+
+# flag dest -> ROS parameter name (only flags the user gave become overrides).
+_FLAG_PARAMS = {
+    "goal": "goal",
+    "robot_model": "robot_model",
+    "odom_frame": "odom_frame",
+    "goal_tolerance": "goal_tolerance_m",
+    "stale_timeout": "stale_timeout_s",
+    "stop_distance": "stop_distance_m",
+    "release_distance": "release_distance_m",
+    "max_linear": "max_linear_m_s",
+    "max_angular": "max_angular_rad_s",
+    "watchdog_hz": "watchdog_rate_hz",
+}
+
+
+class _SkipExisting:
+    """Hands the bridge runner a parser whose ``add_argument`` skips flags already defined.
+
+    Shared flags (``--model``, ``--goal``, ...) keep this module's definition; the runner reads
+    them from the same ``args``.
+    """
+
+    def __init__(self, parser: argparse.ArgumentParser, group: Any) -> None:
+        self._parser = parser
+        self._group = group
+
+    def add_argument(self, *names: str, **kwargs: Any) -> Any:
+        if any(n in self._parser._option_string_actions for n in names):  # noqa: SLF001
+            return None
+        return self._group.add_argument(*names, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:
+        if name in ("set_defaults", "get_default", "parse_args", "error", "prog"):
+            return getattr(self._parser, name)
+        return getattr(self._group, name)
+
+
+def _bridge_runner() -> Any:
+    return importlib.import_module(BRIDGE_RUNNER)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--transport", choices=("ros", "zenoh"), default="ros",
+                        help="ros: rclpy node (needs ROS 2 Jazzy); zenoh: rmw_zenoh wire protocol, no ROS")
+    parser.add_argument("--model", required=True, help="ONNX policy exported by `tb3nav export`")
+    parser.add_argument("--goal", default=None, metavar="X,Y", help="goal in the odom frame (m); else wait for goal_pose")
+    parser.add_argument("--robot-model", choices=sorted(ROBOT_MODELS), default=None,
+                        help="robot whose limits/radius/lidar offset apply (default: the model's contract)")
+    parser.add_argument("--odom-frame", default=None, help="name of the odom frame goals must be in (default odom)")
+    parser.add_argument("--goal-tolerance", type=float, default=None, metavar="M",
+                        help="goal reached radius (m; default: the contract's)")
+    parser.add_argument("--cmd-vel", choices=("stamped", "twist"), default=None,
+                        help="cmd_vel type: TwistStamped (Jazzy default) or Twist (Humble)")
+    parser.add_argument("--stale-timeout", type=float, default=None, metavar="S",
+                        help="zero command when scan or odom is older than this (s)")
+    parser.add_argument("--stop-distance", type=float, default=None, metavar="M",
+                        help="collision guard: stop forward motion at this clearance ahead (m)")
+    parser.add_argument("--release-distance", type=float, default=None, metavar="M",
+                        help="collision guard: resume once the clearance exceeds this (m)")
+    parser.add_argument("--max-linear", type=float, default=None, metavar="M_S",
+                        help="lower linear limit than the robot model's (m/s)")
+    parser.add_argument("--max-angular", type=float, default=None, metavar="RAD_S",
+                        help="lower angular limit than the robot model's (rad/s)")
+    parser.add_argument("--no-safety", action="store_true",
+                        help="disable the stale-input and collision guards (limits stay on)")
+    parser.add_argument("--no-collision-guard", action="store_true", help="disable the collision guard only")
+    parser.add_argument("--watchdog-hz", type=float, default=None, help="watchdog timer rate (Hz, default 10)")
+    parser.add_argument("--check", action="store_true",
+                        help="load and validate the model, print contract and controller config, exit")
+    parser.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None, dest="ros_args",
+                        help="everything after this goes to ROS (e.g. -r __ns:=/tb3_0 -p use_sim_time:=true)")
+    try:
+        runner = _bridge_runner()
+    except Exception:  # noqa: BLE001 - the zenoh transport is optional (tb3nav[bridge])
+        return
+    add = getattr(runner, "add_arguments", None)
+    if callable(add):
+        group = parser.add_argument_group("zenoh transport (--transport zenoh)")
+        add(_SkipExisting(parser, group))
+
+
+def parameter_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """ROS parameters from the flags the user gave (ValueError for a bad goal/limit)."""
+    out: dict[str, Any] = {}
+    for dest, name in _FLAG_PARAMS.items():
+        v = getattr(args, dest, None)
+        if v is not None:
+            out[name] = v
+    if getattr(args, "cmd_vel", None) is not None:
+        out["cmd_vel_stamped"] = args.cmd_vel == "stamped"
+    if getattr(args, "no_safety", False):
+        out["safety_enabled"] = False
+    if getattr(args, "no_collision_guard", False):
+        out["collision_guard"] = False
+    if "goal" in out:
+        from tb3nav.runtime.controller import parse_goal_arg
+
+        parse_goal_arg(out["goal"])  # fail early with the expected format
+    return out
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.transport == "zenoh" and not args.check:
+        try:
+            runner = _bridge_runner()
+        except ImportError as exc:
+            print(f"tb3nav run --transport zenoh: the Zenoh transport is not available ({exc}); "
+                  f"install it with pip install 'tb3nav[bridge]'", file=sys.stderr)
+            return 2
+        if not callable(getattr(runner, "main", None)):
+            print(f"tb3nav run --transport zenoh: {BRIDGE_RUNNER} has no main(args)", file=sys.stderr)
+            return 2
+        return int(runner.main(args) or 0)
+
+    from tb3nav.runtime.node import config_from_parameters
+    from tb3nav.runtime.policy import OnnxPolicy, PolicyLoadError
+
+    try:
+        overrides = parameter_overrides(args)
+        config = config_from_parameters(overrides)
+    except ValueError as exc:
+        print(f"tb3nav run: {exc}", file=sys.stderr)
+        return 2
+    try:
+        policy = OnnxPolicy.load(args.model)
+    except PolicyLoadError as exc:
+        print(f"tb3nav run: model refused: {exc}", file=sys.stderr)
+        return 2
+    try:
+        from tb3nav.runtime.controller import Controller
+
+        controller = Controller(policy, config)
+    except (ValueError, KeyError) as exc:
+        print(f"tb3nav run: cannot run {args.model} with this configuration: {exc}", file=sys.stderr)
+        return 2
+    if args.check:
+        print(json.dumps({
+            "model": str(args.model),
+            "contract": policy.contract.to_dict(),
+            "robot_model": controller.robot_model,
+            "controller": config.to_dict(),
+            "overrides": overrides,
+        }, indent=2, sort_keys=True))
+        return 0
+    from tb3nav.runtime import node
+
+    return node.run(policy, overrides, args.ros_args or [])

@@ -1,0 +1,25 @@
+# tb3nav run parameters for a TurtleBot3 waffle on ROS 2 Jazzy.
+#   tb3nav run --model models/stage1.onnx --ros-args --params-file waffle.yaml
+# Radius, velocity limits and lidar offset come from the robot model (ROBOT_MODELS in
+# tb3nav/runtime/contract.py); 0.0 for max_*/goal_tolerance_m means "the model's / contract's".
+# Flags given to tb3nav run override these values. See docs/runtime.md.
+/**/tb3nav:
+  ros__parameters:
+    robot_model: waffle
+    odom_frame: odom
+    goal: ""                    # "X,Y" in the odom frame; empty: wait for goal_pose
+    goal_tolerance_m: 0.0
+    cmd_vel_stamped: true       # Jazzy bringup: TwistStamped; set false for Twist (Humble)
+    cmd_vel_frame_id: base_footprint
+    watchdog_rate_hz: 10.0
+    status_rate_hz: 1.0
+    safety_enabled: true
+    stale_timeout_s: 0.5        # zero command when scan or odom is older (node clock)
+    collision_guard: true
+    stop_distance_m: 0.10       # clearance ahead of the body that stops forward motion
+    release_distance_m: 0.15    # clearance needed to drive forward again
+    lateral_margin_m: 0.02      # stop corridor half width = robot radius + this
+    max_linear_m_s: 0.0
+    max_angular_rad_s: 0.0
+    clock_reset_s: 1.0          # stamps jumping back more than this = clock reset (accepted)
+    refuse_blind_scans: true    # a scan without any valid return -> zero command

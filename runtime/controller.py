@@ -1,0 +1,483 @@
+"""The controller core: scans, odometry and goals in; the command to publish and a status out.
+
+Transport-agnostic and pure (numpy, no ROS, no I/O besides a logger). The rclpy node
+(:mod:`tb3nav.runtime.node`) and the Zenoh runner (``tb3nav.bridge.runner``) are thin
+adapters around one :class:`Controller`:
+
+    ctl = Controller(policy, ControllerConfig())
+    out = ctl.handle_laserscan(msg, now)   # or ctl.on_scan(ranges, geometry, stamp, now)
+    ctl.handle_odometry(msg, now)          # or ctl.on_odom(x, y, yaw, stamp, now)
+    ctl.handle_goal_pose(msg, now)         # or ctl.set_goal(x, y, frame_id, now)
+    out = ctl.tick(now)                    # watchdog, on a timer (e.g. 10 Hz)
+    out = ctl.stop("shutdown")             # on SIGINT/SIGTERM: publish out.command
+    if out is not None: publish(out.command); publish(out.status)
+
+Every method returns a :class:`ControlOutput` ``(command, status)`` when something must be
+published, or ``None`` for silence. No method raises on bad input: the robot gets a zero
+command, the status says why, and the logger gets one clear line.
+
+Per scan (the hot path): reduce (``ScanReducer``) -> goal distance/heading -> ``build_state``
+into a preallocated buffer -> ``policy.act`` -> ``contract.actions.command`` -> safety layer
+(:mod:`tb3nav.runtime.safety`). Times: ``now`` is the adapter's clock (the ROS node clock,
+so ``use_sim_time`` works) and drives staleness; ``stamp`` is the message header stamp and is
+only checked for going backwards. Poses and goals are in the odom frame (m, rad).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+
+from tb3nav.runtime import messages
+from tb3nav.runtime.contract import ROBOT_MODELS, PolicyContract
+from tb3nav.runtime.safety import BLIND_SCAN, SafetyConfig, SafetyGuard
+from tb3nav.runtime.scan import ScanGeometry, ScanReducer
+from tb3nav.runtime.state import build_state, check_goal, check_pose, goal_distance_heading
+
+STATES = ("idle", "driving", "reached", "stale", "error", "stopped")
+
+# Intervention / event names beyond the safety layer's (stable strings in the status JSON).
+GOAL_DISTANCE_CLIPPED = "goal_distance_clipped"
+GOAL_REFUSED = "goal_refused"
+BAD_SCAN = "bad_scan"
+BAD_ODOM = "bad_odom"
+SCAN_STAMP_BACKWARDS = "scan_stamp_backwards"
+ODOM_STAMP_BACKWARDS = "odom_stamp_backwards"
+INTERNAL_ERROR = "internal_error"
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """Anything that maps a state to a discrete action under a contract (e.g. ``OnnxPolicy``)."""
+
+    contract: PolicyContract
+
+    def act(self, state: np.ndarray) -> int:
+        """Action index for one state of shape ``(contract.state.state_dim,)``, float32."""
+        ...
+
+
+@dataclass(frozen=True)
+class Command:
+    """A velocity command in the base frame: linear x (m/s), angular z (rad/s)."""
+
+    linear_m_s: float = 0.0
+    angular_rad_s: float = 0.0
+
+    @property
+    def is_zero(self) -> bool:
+        return self.linear_m_s == 0.0 and self.angular_rad_s == 0.0
+
+
+ZERO = Command(0.0, 0.0)
+
+
+def _num(v: float | None) -> float | None:
+    """JSON-safe float: None for None/NaN/inf."""
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+@dataclass
+class Status:
+    """What the controller did with the last input (published as JSON).
+
+    Attributes:
+        state: one of ``STATES``.
+        stamp: adapter time of the decision (s).
+        goal: goal (x, y) in the odom frame (m), or None.
+        distance_m / heading_rad: to the goal from the last pose (heading + = left).
+        action: the policy's action index (None when the policy was not asked).
+        command: (linear m/s, angular rad/s) sent with this status.
+        interventions: names of the safety/guard events that shaped this command.
+        message: a human-readable reason for non-driving states.
+        timings_us: reduce / state / policy / total time of the last scan (microseconds).
+        counters: cumulative counts (scans, odoms, commands, rejected inputs, errors, ...).
+        robot_model: the robot model whose limits apply.
+    """
+
+    state: str = "idle"
+    stamp: float | None = None
+    goal: tuple[float, float] | None = None
+    distance_m: float | None = None
+    heading_rad: float | None = None
+    action: int | None = None
+    command: tuple[float, float] = (0.0, 0.0)
+    interventions: list[str] = field(default_factory=list)
+    message: str = ""
+    timings_us: dict[str, float] = field(default_factory=dict)
+    counters: dict[str, int] = field(default_factory=dict)
+    robot_model: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe dict (no NaN/inf; tuples as lists)."""
+        return {
+            "state": self.state,
+            "stamp": _num(self.stamp),
+            "goal": None if self.goal is None else [_num(self.goal[0]), _num(self.goal[1])],
+            "distance_m": _num(self.distance_m),
+            "heading_rad": _num(self.heading_rad),
+            "action": self.action,
+            "command": [_num(self.command[0]) or 0.0, _num(self.command[1]) or 0.0],
+            "interventions": list(self.interventions),
+            "message": self.message,
+            "timings_us": {k: round(float(v), 2) for k, v in self.timings_us.items()},
+            "counters": dict(self.counters),
+            "robot_model": self.robot_model,
+        }
+
+
+class ControlOutput(NamedTuple):
+    """What to publish: the command and the status that explains it."""
+
+    command: Command
+    status: Status
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Controller parameters (saved with the run; every one is a ROS parameter of the node).
+
+    Attributes:
+        robot_model: robot whose radius/limits/lidar offset apply (None = the contract's).
+        odom_frame: the odom frame's name; goals must be in it (or have an empty frame).
+            The frame id seen on incoming odometry is accepted too (namespaced frames).
+        goal_tolerance_m: goal reached radius (None = the contract's).
+        safety: the safety layer's thresholds.
+    """
+
+    robot_model: str | None = None
+    odom_frame: str = "odom"
+    goal_tolerance_m: float | None = None
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+
+    def __post_init__(self) -> None:
+        if self.robot_model is not None and self.robot_model not in ROBOT_MODELS:
+            raise ValueError(f"robot_model: {self.robot_model!r} is not one of {sorted(ROBOT_MODELS)}")
+        if self.goal_tolerance_m is not None and not (
+            math.isfinite(self.goal_tolerance_m) and self.goal_tolerance_m > 0
+        ):
+            raise ValueError(f"goal_tolerance_m: must be > 0, got {self.goal_tolerance_m}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def parse_goal_arg(text: str) -> tuple[float, float]:
+    """``"X,Y"`` (m, odom frame) -> (x, y); ValueError with the expected format."""
+    parts = str(text).replace(" ", "").split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        x, y = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise ValueError(f"goal: expected 'X,Y' in metres in the odom frame, got {text!r}") from None
+    check_goal(x, y)
+    return x, y
+
+
+class Controller:
+    """Runs a :class:`Policy` on scans/odometry toward a goal, behind the safety layer.
+
+    Args:
+        policy: any object with ``.contract`` and ``.act(state) -> int``.
+        config: controller parameters.
+        logger: ``logging.Logger`` or anything with ``info/warning/error(str)`` (rclpy's logger).
+    """
+
+    def __init__(self, policy: Policy, config: ControllerConfig | None = None, logger: Any = None) -> None:
+        self.policy = policy
+        self.contract: PolicyContract = policy.contract
+        self.config = config or ControllerConfig()
+        self.log = logger if logger is not None else logging.getLogger("tb3nav.runtime")
+        self.robot_model = self.config.robot_model or self.contract.robot_model
+        self.spec = self.contract.state
+        self.reducer = ScanReducer(self.spec)
+        self.guard = SafetyGuard(self.config.safety, ROBOT_MODELS[self.robot_model], self.spec.max_range_m)
+        self.goal_tolerance_m = self.config.goal_tolerance_m or self.contract.goal_tolerance_m
+        self._state = np.zeros(self.spec.state_dim, dtype=np.float32)
+        self._goal: tuple[float, float] | None = None
+        self._reached = False
+        self._idle_sent = False
+        self._stopped = False
+        self._pose: tuple[float, float, float] | None = None
+        self._odom_stamp: float | None = None
+        self._odom_rx: float | None = None
+        self._odom_frames: set[str] = set()
+        self._scan_stamp: float | None = None
+        self._scan_rx: float | None = None
+        self._last_log: dict[str, float] = {}
+        self.counters: dict[str, int] = {
+            "scans": 0, "odoms": 0, "goals": 0, "commands": 0, "zero_commands": 0,
+            "rejected_scans": 0, "rejected_odoms": 0, "refused_goals": 0, "errors": 0,
+            "stale": 0, "collision_stops": 0, "clamps": 0, "goal_clips": 0, "reached": 0,
+        }
+        self.status = Status(state="idle", robot_model=self.robot_model, message="no goal",
+                             counters=dict(self.counters))
+
+    # ---- goals ----------------------------------------------------------------------
+    @property
+    def goal(self) -> tuple[float, float] | None:
+        return self._goal
+
+    def set_goal(self, x: float, y: float, frame_id: str = "", now: float | None = None) -> ControlOutput | None:
+        """Drive to (x, y) in the odom frame; replaces any current goal.
+
+        Refused (current goal cancelled, zero command, status says why) when x/y are not
+        finite or ``frame_id`` is not the odom frame (there is no tf here). Accepted -> None.
+        """
+        frame = messages.normalize_frame(str(frame_id or ""))
+        try:
+            check_goal(float(x), float(y))
+            if frame and frame != self.config.odom_frame and frame not in self._odom_frames:
+                known = sorted({self.config.odom_frame} | self._odom_frames)
+                raise ValueError(
+                    f"goal frame {frame_id!r} is not the odom frame {known} (tb3nav does no tf: "
+                    f"send goals in the odom frame)"
+                )
+        except (TypeError, ValueError) as exc:
+            return self._refuse_goal(str(exc), now)
+        self._goal = (float(x), float(y))
+        self._reached = False
+        self._idle_sent = False
+        self.guard.reset()
+        self.counters["goals"] += 1
+        self.log.info(f"tb3nav: new goal ({x:.3f}, {y:.3f}) m in the odom frame")
+        self.status = self._status("driving", now, message="goal accepted", command=ZERO)
+        return None
+
+    def clear_goal(self, now: float | None = None, message: str = "goal cleared") -> ControlOutput:
+        """Cancel the goal; returns a zero command (state idle)."""
+        self._goal = None
+        self._reached = False
+        self._idle_sent = True
+        return self._zero("idle", now, message=message)
+
+    def _refuse_goal(self, reason: str, now: float | None) -> ControlOutput:
+        self.counters["refused_goals"] += 1
+        self._warn(f"tb3nav: goal refused: {reason}; current goal cancelled, stopping", key="goal")
+        self._goal = None
+        self._reached = False
+        self._idle_sent = True
+        return self._zero("idle", now, interventions=[GOAL_REFUSED], message=f"goal refused: {reason}")
+
+    # ---- odometry -------------------------------------------------------------------
+    def on_odom(
+        self, x: float, y: float, yaw: float, stamp: float, now: float | None = None, frame_id: str = ""
+    ) -> ControlOutput | None:
+        """Store the robot pose (odom frame, m/rad). Bad or backwards -> rejected, zero command."""
+        if self._stopped:
+            return None
+        now = stamp if now is None else now
+        self.counters["odoms"] += 1
+        try:
+            check_pose(float(x), float(y), float(yaw))
+            stamp = float(stamp)
+            if not math.isfinite(stamp):
+                raise ValueError(f"odom stamp: must be finite, got {stamp}")
+        except (TypeError, ValueError) as exc:
+            return self._reject("odom", BAD_ODOM, str(exc), now)
+        if self._odom_stamp is not None and stamp < self._odom_stamp:
+            back = self._odom_stamp - stamp
+            if back <= self.config.safety.clock_reset_s:
+                return self._reject("odom", ODOM_STAMP_BACKWARDS,
+                                    f"odom stamp went backwards by {back:.3f} s", now)
+            self._warn(f"tb3nav: odom stamp jumped back {back:.1f} s: taking it as a clock reset", key="odom_reset")
+        self._pose = (float(x), float(y), float(yaw))
+        self._odom_stamp = stamp
+        self._odom_rx = now
+        if frame_id:
+            self._odom_frames.add(messages.normalize_frame(frame_id))
+        return None
+
+    # ---- scans (the hot path) -----------------------------------------------------------
+    def on_scan(
+        self, ranges: np.ndarray, geometry: ScanGeometry, stamp: float, now: float | None = None
+    ) -> ControlOutput | None:
+        """Run one control step for a scan (ranges in m, laser frame geometry, header stamp s).
+
+        Returns the command and status to publish, or None (idle/reached: already stopped).
+        Never raises: any error gives a zero command and an ``error`` status.
+        """
+        if self._stopped:
+            return None
+        now = stamp if now is None else now
+        try:
+            return self._on_scan(ranges, geometry, float(stamp), float(now))
+        except Exception as exc:  # noqa: BLE001 - the node must survive and stop the robot
+            return self._fault(exc, now)
+
+    def _on_scan(self, ranges: np.ndarray, geometry: ScanGeometry, stamp: float, now: float) -> ControlOutput | None:
+        t0 = time.perf_counter_ns()
+        self.counters["scans"] += 1
+        if not math.isfinite(stamp):
+            return self._reject("scan", BAD_SCAN, f"scan stamp: must be finite, got {stamp}", now)
+        if self._scan_stamp is not None and stamp < self._scan_stamp:
+            back = self._scan_stamp - stamp
+            if back <= self.config.safety.clock_reset_s:
+                return self._reject("scan", SCAN_STAMP_BACKWARDS, f"scan stamp went backwards by {back:.3f} s", now)
+            self._warn(f"tb3nav: scan stamp jumped back {back:.1f} s: taking it as a clock reset", key="scan_reset")
+        self._scan_stamp = stamp
+        self._scan_rx = now
+
+        if self._goal is None:
+            if self._idle_sent:
+                return None
+            self._idle_sent = True
+            return self._zero("idle", now, message="no goal")
+        if self._reached:
+            return None
+        stale = self.guard.stale_reasons(now, self._scan_rx, self._odom_rx)
+        if stale:
+            return self._stale(stale, now)
+
+        r = np.asarray(ranges, dtype=np.float32)
+        beams = self.reducer.reduce(r, geometry)
+        if float(beams.min()) >= self.spec.max_range_m and self.guard.is_blind(r, geometry):
+            return self._reject("scan", BLIND_SCAN, "no valid return in the scan (all 0/NaN/inf/outside "
+                                f"[{geometry.range_min}, {geometry.range_max}] m): lidar blocked or failing?", now)
+        t1 = time.perf_counter_ns()
+        x, y, yaw = self._pose  # type: ignore[misc]  (not stale -> odom seen)
+        gx, gy = self._goal
+        dist, head = goal_distance_heading(x, y, yaw, gx, gy)
+        dist, head = float(dist), float(head)
+        if dist <= self.goal_tolerance_m:
+            self._reached = True
+            self.counters["reached"] += 1
+            self.log.info(f"tb3nav: goal ({gx:.3f}, {gy:.3f}) reached (distance {dist:.3f} m)")
+            return self._zero("reached", now, distance=dist, heading=head, message="goal reached")
+        interventions: list[str] = []
+        if dist > self.spec.goal_distance_clip_m:
+            interventions.append(GOAL_DISTANCE_CLIPPED)
+            self.counters["goal_clips"] += 1
+        build_state(beams, dist, head, self.spec, out=self._state)
+        t2 = time.perf_counter_ns()
+        action = int(self.policy.act(self._state))
+        t3 = time.perf_counter_ns()
+        v, w = self.contract.actions.command(action)
+        v, w = self.guard.apply(v, w, r, geometry, interventions)
+        if interventions:
+            self._count_interventions(interventions)
+        t4 = time.perf_counter_ns()
+        command = Command(v, w)
+        self.counters["commands"] += 1
+        timings = {"reduce": (t1 - t0) / 1e3, "state": (t2 - t1) / 1e3, "policy": (t3 - t2) / 1e3,
+                   "total": (t4 - t0) / 1e3}
+        self.status = self._status("driving", now, distance=dist, heading=head, action=action,
+                                   command=command, interventions=interventions, timings=timings)
+        return ControlOutput(command, self.status)
+
+    # ---- watchdog / shutdown --------------------------------------------------------
+    def tick(self, now: float) -> ControlOutput | None:
+        """Watchdog: a zero command while a goal is active and scan or odometry is stale.
+
+        Call on a timer (e.g. 10 Hz) with the adapter clock; publish what it returns.
+        """
+        if self._stopped or self._goal is None or self._reached:
+            return None
+        stale = self.guard.stale_reasons(now, self._scan_rx, self._odom_rx)
+        return self._stale(stale, now) if stale else None
+
+    def stop(self, reason: str = "shutdown", now: float | None = None) -> ControlOutput:
+        """Final zero command (state ``stopped``); later inputs are ignored."""
+        self._stopped = True
+        self.log.info(f"tb3nav: stopping ({reason}): zero command")
+        return self._zero("stopped", now, message=reason)
+
+    # ---- message-level helpers (rclpy or rosbags messages, duck-typed) ----------------
+    def handle_laserscan(self, msg: Any, now: float | None = None) -> ControlOutput | None:
+        """sensor_msgs/LaserScan -> :meth:`on_scan`; an unusable message -> zero + ``bad_scan``."""
+        if self._stopped:
+            return None
+        try:
+            scan = messages.scan_from_laserscan(msg)
+        except Exception as exc:  # noqa: BLE001
+            self.counters["scans"] += 1
+            return self._reject("scan", BAD_SCAN, str(exc), now)
+        return self.on_scan(scan.ranges, scan.geometry, scan.stamp, scan.stamp if now is None else now)
+
+    def handle_odometry(self, msg: Any, now: float | None = None) -> ControlOutput | None:
+        """nav_msgs/Odometry -> :meth:`on_odom`; an unusable message -> zero + ``bad_odom``."""
+        if self._stopped:
+            return None
+        try:
+            odom = messages.odom_from_odometry(msg)
+        except Exception as exc:  # noqa: BLE001
+            self.counters["odoms"] += 1
+            return self._reject("odom", BAD_ODOM, str(exc), now)
+        return self.on_odom(odom.x, odom.y, odom.yaw, odom.stamp, odom.stamp if now is None else now,
+                            frame_id=odom.frame_id)
+
+    def handle_goal_pose(self, msg: Any, now: float | None = None) -> ControlOutput | None:
+        """geometry_msgs/PoseStamped -> :meth:`set_goal`; bad -> refused, zero command."""
+        if self._stopped:
+            return None
+        try:
+            goal = messages.goal_from_pose_stamped(msg)
+        except Exception as exc:  # noqa: BLE001
+            return self._refuse_goal(str(exc), now)
+        return self.set_goal(goal.x, goal.y, goal.frame_id, now)
+
+    # ---- internals ------------------------------------------------------------------
+    def _status(
+        self, state: str, now: float | None, *, distance: float | None = None, heading: float | None = None,
+        action: int | None = None, command: Command = ZERO, interventions: list[str] | None = None,
+        message: str = "", timings: dict[str, float] | None = None,
+    ) -> Status:
+        return Status(
+            state=state, stamp=now, goal=self._goal, distance_m=distance, heading_rad=heading,
+            action=action, command=(command.linear_m_s, command.angular_rad_s),
+            interventions=interventions or [], message=message, timings_us=timings or {},
+            counters=dict(self.counters), robot_model=self.robot_model,
+        )
+
+    def _zero(self, state: str, now: float | None, **kw: Any) -> ControlOutput:
+        self.counters["zero_commands"] += 1
+        self.status = self._status(state, now, **kw)
+        return ControlOutput(ZERO, self.status)
+
+    def _stale(self, reasons: list[str], now: float) -> ControlOutput:
+        self.counters["stale"] += 1
+        age = []
+        for name, rx in (("scan", self._scan_rx), ("odom", self._odom_rx)):
+            age.append(f"{name} never received" if rx is None else f"{name} age {now - rx:.2f} s")
+        msg = f"stale input ({', '.join(reasons)}; {', '.join(age)}; timeout {self.config.safety.stale_timeout_s} s)"
+        self._warn(f"tb3nav: {msg}: zero command", key="stale")
+        return self._zero("stale", now, interventions=list(reasons), message=msg)
+
+    def _reject(self, kind: str, event: str, reason: str, now: float | None) -> ControlOutput:
+        self.counters["rejected_scans" if kind == "scan" else "rejected_odoms"] += 1
+        self._warn(f"tb3nav: {kind} rejected: {reason}: zero command", key=event)
+        state = "stale" if event in (SCAN_STAMP_BACKWARDS, ODOM_STAMP_BACKWARDS) else "error"
+        return self._zero(state, now, interventions=[event], message=f"{kind} rejected: {reason}")
+
+    def _fault(self, exc: BaseException, now: float | None) -> ControlOutput:
+        self.counters["errors"] += 1
+        if isinstance(exc, ValueError):  # bad input caught by the reducer/state checks
+            event, text = BAD_SCAN, f"scan rejected: {exc}"
+        else:
+            event, text = INTERNAL_ERROR, f"internal error in on_scan: {type(exc).__name__}: {exc}"
+        self._warn(f"tb3nav: {text}: zero command", key=event, error=True)
+        return self._zero("error", now, interventions=[event], message=text)
+
+    def _count_interventions(self, interventions: list[str]) -> None:
+        for name in interventions:
+            if name == "collision_stop":
+                self.counters["collision_stops"] += 1
+            elif name.startswith("clamp_"):
+                self.counters["clamps"] += 1
+
+    def _warn(self, text: str, key: str, error: bool = False) -> None:
+        """Log, at most once per second per key (a 5 Hz fault does not flood the log)."""
+        t = time.monotonic()
+        if t - self._last_log.get(key, -math.inf) < 1.0:
+            return
+        self._last_log[key] = t
+        (self.log.error if error else self.log.warning)(text)
