@@ -1,0 +1,80 @@
+"""The paper's reward: hand-computed values, equality with the ROBOTIS formula, direction."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tb3nav.runtime.contract import PolicyContract
+from tb3nav.sim.reward import (STAGE_REWARDS, distance_rate, rewards, robotis_yaw_reward, step_reward,
+                               yaw_changes, yaw_reward)
+
+OMEGAS = PolicyContract().actions.omegas_rad_s
+DPSI = yaw_changes(OMEGAS)
+
+
+def test_yaw_changes_from_contract():
+    np.testing.assert_allclose(DPSI, [-math.pi / 4, -math.pi / 8, 0.0, math.pi / 8, math.pi / 4])
+
+
+def test_hand_computed_values():
+    # h = 0, straight action: tr = 1 -> round(5, 2) = 5; Dc = Dg -> rate 2
+    assert step_reward(0.0, 0.0, 1.0, 1.0) == pytest.approx(10.0)
+    # h = pi/2, action +pi/4: |h - dpsi| = pi/4 -> tr = 0.5 -> 2.5; Dc/Dg = 0.5 -> 2**0.5
+    assert step_reward(math.pi / 2, math.pi / 4, 0.5, 1.0) == pytest.approx(2.5 * math.sqrt(2))
+    # h = pi, action -pi/8: wrap(pi + pi/8) = -7pi/8 -> tr = 1 - 7/4 = -0.75 -> -3.75; rate 2**2
+    assert step_reward(math.pi, -math.pi / 8, 2.0, 1.0) == pytest.approx(-15.0)
+    # rounding: h = 0.1 rad, dpsi 0: tr = 1 - 0.2/pi = 0.936338 -> 5*tr = 4.68169 -> 4.68
+    assert step_reward(0.1, 0.0, 1.0, 1.0) == pytest.approx(4.68 * 2.0)
+    assert distance_rate(3.0, 1.5) == pytest.approx(4.0)
+
+
+def test_equals_robotis_formula_reversed_order():
+    rng = np.random.default_rng(0)
+    n_act = len(OMEGAS)
+    for h in np.concatenate([rng.uniform(-math.pi, math.pi, 500), [0.0, math.pi, -math.pi + 1e-9, 1.0]]):
+        for a in range(n_act):
+            ours = float(yaw_reward(h, DPSI[a]))
+            theirs = robotis_yaw_reward(float(h), n_act - 1 - a)
+            assert ours == pytest.approx(theirs, abs=1e-9)
+            # and the rounded step term, with python's round as ROBOTIS
+            assert float(step_reward(h, DPSI[a], 1.0, 1.0)) == pytest.approx(round(theirs * 5, 2) * 2.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("h", [0.3, 0.7, 1.2, 2.5])
+def test_best_action_turns_toward_goal(h):
+    for sign in (1, -1):
+        tr = yaw_reward(sign * h, DPSI)
+        best = int(np.argmax(tr))
+        if sign > 0:
+            assert OMEGAS[best] > 0  # goal on the left -> turn CCW (positive omega)
+        else:
+            assert OMEGAS[best] < 0
+    assert OMEGAS[int(np.argmax(yaw_reward(0.05, DPSI)))] == 0.0  # within pi/16: straight on
+
+
+def test_terminal_and_stage4_proximity():
+    s1, s2, s4 = STAGE_REWARDS[1], STAGE_REWARDS[2], STAGE_REWARDS[4]
+    assert (s1.collision, s1.goal, s2.collision, s4.collision, s4.goal) == (-200, 200, -150, -500, 1000)
+    h = np.zeros(4)
+    d = np.zeros(4)
+    coll = np.array([True, False, False, True])
+    goal = np.array([False, True, False, True])
+    r = rewards(h, d, np.ones(4), np.ones(4), np.full(4, 0.3), coll, goal, s4)
+    np.testing.assert_allclose(r, [-500, 1000, 10.0 - 5.0, -500])
+    r = rewards(h, d, np.ones(4), np.ones(4), np.full(4, 0.6), coll, goal, s4)
+    assert r[2] == pytest.approx(10.0)
+    r = rewards(h, d, np.ones(4), np.ones(4), np.full(4, 0.3), coll, goal, s1)
+    assert r[2] == pytest.approx(10.0)
+
+
+def test_env_reward_uses_heading_after_step():
+    from tb3nav.sim.env import SimConfig, Tb3NavVectorEnv
+
+    env = Tb3NavVectorEnv(num_envs=1, config=SimConfig(stage=1))
+    env.reset(seed=0)
+    sim = env.sim
+    dg = sim.goal_dist0[0]
+    obs, r, *_ = env.step(np.array([3]))
+    dc, h = sim.goal_distance_heading()
+    assert r[0] == pytest.approx(round(5 * float(yaw_reward(h[0], DPSI[3])), 2) * 2 ** (dc[0] / dg))
