@@ -89,3 +89,55 @@ class RosMsgs:
 def ros_msgs():
     pytest.importorskip("rosbags")
     return RosMsgs()
+
+
+def write_onnx_policy(path, contract: PolicyContract | None = None, seed: int = 0, meta: dict | None = None):
+    """A tiny tb3nav-format ONNX policy (Gemm-Relu-Gemm-ArgMax, random weights) built with
+    the onnx package (no torch), with the contract in its metadata as ``tb3nav export`` writes it."""
+    onnx = pytest.importorskip("onnx")
+    from onnx import TensorProto, helper, numpy_helper
+
+    from tb3nav.runtime.policy import ACTION_OUTPUT, CONTRACT_KEY, FORMAT_KEY, FORMAT_VERSION, INPUT_NAME, Q_OUTPUT
+
+    contract = contract or PolicyContract()
+    sd, na = contract.state.state_dim, contract.actions.num_actions
+    rng = np.random.default_rng(seed)
+    w1 = numpy_helper.from_array(rng.normal(0, 0.3, (64, sd)).astype(np.float32), "w1")
+    b1 = numpy_helper.from_array(np.zeros(64, np.float32), "b1")
+    w2 = numpy_helper.from_array(rng.normal(0, 0.3, (na, 64)).astype(np.float32), "w2")
+    b2 = numpy_helper.from_array(np.zeros(na, np.float32), "b2")
+    nodes = [
+        helper.make_node("Gemm", [INPUT_NAME, "w1", "b1"], ["h"], transB=1),
+        helper.make_node("Relu", ["h"], ["hr"]),
+        helper.make_node("Gemm", ["hr", "w2", "b2"], [Q_OUTPUT], transB=1),
+        helper.make_node("ArgMax", [Q_OUTPUT], [ACTION_OUTPUT], axis=1, keepdims=0),
+    ]
+    graph = helper.make_graph(
+        nodes, "policy",
+        [helper.make_tensor_value_info(INPUT_NAME, TensorProto.FLOAT, ["batch", sd])],
+        [helper.make_tensor_value_info(Q_OUTPUT, TensorProto.FLOAT, ["batch", na]),
+         helper.make_tensor_value_info(ACTION_OUTPUT, TensorProto.INT64, ["batch"])],
+        initializer=[w1, b1, w2, b2],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    props = {FORMAT_KEY: FORMAT_VERSION, CONTRACT_KEY: contract.to_json()}
+    props.update(meta or {})
+    for k, v in props.items():
+        p = model.metadata_props.add()
+        p.key, p.value = k, v
+    onnx.save(model, str(path))
+    return path
+
+
+@pytest.fixture
+def onnx_policy_file(tmp_path):
+    return write_onnx_policy(tmp_path / "policy.onnx")
+
+
+@pytest.fixture
+def make_onnx_policy_file(tmp_path):
+    def make(name: str = "policy.onnx", **kw):
+        return write_onnx_policy(tmp_path / name, **kw)
+
+    return make

@@ -1,0 +1,156 @@
+"""The ROS 2 node: parameter table, YAML configs and launch file here; the live node where rclpy exists."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import sys
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tb3nav.runtime import node
+from tb3nav.runtime.contract import ROBOT_MODELS
+from tb3nav.runtime.controller import ControllerConfig
+
+RUNTIME = Path(__file__).resolve().parents[2] / "runtime"
+
+
+def test_default_parameters_give_default_config():
+    assert node.config_from_parameters({}) == ControllerConfig()
+
+
+def test_parameters_map_and_coerce():
+    cfg = node.config_from_parameters({
+        "robot_model": "waffle_pi", "stale_timeout_s": 1, "stop_distance_m": "0.2", "release_distance_m": 0.1,
+        "max_linear_m_s": 0.1, "safety_enabled": "false", "goal_tolerance_m": 0.3, "odom_frame": "tb3_0/odom",
+    })
+    assert cfg.robot_model == "waffle_pi" and cfg.odom_frame == "tb3_0/odom" and cfg.goal_tolerance_m == 0.3
+    s = cfg.safety
+    assert (s.stale_timeout_s, s.stop_distance_m, s.max_linear_m_s, s.enabled) == (1.0, 0.2, 0.1, False)
+    assert s.release_distance_m == 0.2  # never below the stop distance
+    assert s.max_angular_rad_s is None  # 0 = the robot model's
+    with pytest.raises(ValueError, match="unknown parameter"):
+        node.config_from_parameters({"stale_timeout": 1.0})
+    with pytest.raises(ValueError, match="stale_timeout_s"):
+        node.config_from_parameters({"stale_timeout_s": "soon"})
+    with pytest.raises(ValueError, match="robot_model"):
+        node.config_from_parameters({"robot_model": "kobuki"})
+
+
+@pytest.mark.parametrize("model", sorted(ROBOT_MODELS))
+def test_yaml_config_per_robot_model(model):
+    yaml = pytest.importorskip("yaml")
+    doc = yaml.safe_load((RUNTIME / "config" / f"{model}.yaml").read_text())
+    params = doc["/**/tb3nav"]["ros__parameters"]
+    assert set(params) == set(node.PARAMETERS)
+    assert params["robot_model"] == model
+    for k, v in params.items():
+        if k != "robot_model":
+            assert v == node.PARAMETERS[k] and type(v) is type(node.PARAMETERS[k]), k  # noqa: E721
+    assert node.config_from_parameters(params).robot_model == model
+
+
+def _load_launch_file_with_stub_launch(monkeypatch):
+    """Import the launch file with tiny stand-ins for the ROS `launch` package (not installed here)."""
+    class Obj:
+        def __init__(self, *a, **kw):
+            self.args, self.kwargs = a, kw
+
+    launch = types.ModuleType("launch")
+    launch.LaunchDescription = Obj
+    actions = types.ModuleType("launch.actions")
+    actions.DeclareLaunchArgument = actions.ExecuteProcess = actions.OpaqueFunction = Obj
+    subs = types.ModuleType("launch.substitutions")
+    subs.EnvironmentVariable = subs.LaunchConfiguration = Obj
+    for name, mod in (("launch", launch), ("launch.actions", actions), ("launch.substitutions", subs)):
+        monkeypatch.setitem(sys.modules, name, mod)
+    spec = importlib.util.spec_from_file_location("tb3nav_launch", RUNTIME / "launch" / "tb3nav.launch.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_launch_file(monkeypatch):
+    try:
+        import launch  # noqa: F401
+    except ImportError:
+        mod = _load_launch_file_with_stub_launch(monkeypatch)
+    else:  # real ROS 2 launch available
+        spec = importlib.util.spec_from_file_location("tb3nav_launch", RUNTIME / "launch" / "tb3nav.launch.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+    ld = mod.generate_launch_description()
+    assert ld is not None
+    cmd = mod.command("m.onnx", "waffle", "tb3_0", "true", "1.0,2.0", "")
+    assert cmd[:6] == ["tb3nav", "run", "--transport", "ros", "--model", "m.onnx"]
+    assert cmd[cmd.index("--goal") + 1] == "1.0,2.0"
+    ros = cmd[cmd.index("--ros-args") + 1:]
+    params = Path(ros[ros.index("--params-file") + 1])
+    assert params.name == "waffle.yaml" and params.is_file()
+    assert "use_sim_time:=true" in ros and "__ns:=/tb3_0" in ros
+    assert "--goal" not in mod.command("m.onnx", "burger", "", "false", "", "")
+
+
+# ---- the live node (only where ROS 2 Jazzy's rclpy is installed) ------------------------
+def test_live_node_drives_and_stops(fake_policy):
+    rclpy = pytest.importorskip("rclpy")
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import LaserScan
+    from std_msgs.msg import String
+
+    rclpy.init(args=["test", "--ros-args", "-r", "__ns:=/tb3_test"])
+    try:
+        tb = node._make_node(fake_policy(), {"stale_timeout_s": 2.0})
+        peer = rclpy.create_node("peer", namespace="/tb3_test")
+        cmds, statuses = [], []
+        peer.create_subscription(TwistStamped, "cmd_vel", cmds.append, 10)
+        peer.create_subscription(String, "tb3nav/status", lambda m: statuses.append(json.loads(m.data)), 10)
+        scan_pub = peer.create_publisher(LaserScan, "scan", qos_profile_sensor_data)
+        odom_pub = peer.create_publisher(Odometry, "odom", 10)
+        goal_pub = peer.create_publisher(PoseStamped, "goal_pose", 10)
+        ex = SingleThreadedExecutor()
+        ex.add_node(tb)
+        ex.add_node(peer)
+
+        def spin(seconds: float) -> None:
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.02)
+
+        spin(0.5)  # discovery
+        goal = PoseStamped()
+        goal.header.frame_id = "odom"
+        goal.pose.position.x = 1.0
+        goal_pub.publish(goal)
+        for _ in range(10):
+            now = peer.get_clock().now().to_msg()
+            odom = Odometry()
+            odom.header.stamp, odom.header.frame_id = now, "odom"
+            odom.pose.pose.orientation.w = 1.0
+            odom_pub.publish(odom)
+            scan = LaserScan()
+            scan.header.stamp, scan.header.frame_id = now, "base_scan"
+            scan.angle_increment = 2 * math.pi / 360
+            scan.angle_max = 2 * math.pi - scan.angle_increment
+            scan.range_min, scan.range_max = 0.12, 3.5
+            scan.ranges = np.full(360, 2.0, dtype=np.float32).tolist()
+            scan_pub.publish(scan)
+            spin(0.2)
+        assert any(c.twist.linear.x > 0 for c in cmds), "the node drives"
+        assert any(s["state"] == "driving" for s in statuses)
+        tb.shutdown_zero("test")
+        spin(0.5)
+        assert cmds[-1].twist.linear.x == 0.0 and cmds[-1].twist.angular.z == 0.0
+        ex.shutdown()
+        tb.destroy_node()
+        peer.destroy_node()
+    finally:
+        rclpy.shutdown()

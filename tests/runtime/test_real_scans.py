@@ -1,0 +1,129 @@
+"""Replay real lidar recordings (not TurtleBot3 lidars) through the controller core.
+
+Data: ``shared/data/real-scans`` beside the repository (see its README). Skipped if absent.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from tb3nav.runtime.controller import Controller
+
+DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real-scans"
+
+
+def _need(name: str) -> Path:
+    path = DATA / name
+    if not path.is_file():
+        pytest.skip(f"real scan recording {path} not present")
+    return path
+
+
+# ---- exp1.dat (BreezySLAM, Hokuyo URG-04LX, 682 ranges in mm over 240 deg) -------------
+def exp1_scans(path: Path):
+    """LaserScan-like objects (duck-typed) per line of exp1.dat, per the README."""
+    span = math.radians(240.0)
+    n = 682
+    for line in path.read_text().splitlines():
+        tok = line.split()
+        if len(tok) < 706:
+            continue
+        t = int(tok[0]) * 1e-6
+        ranges = np.asarray(tok[24:24 + n], dtype=np.float64) / 1000.0
+        sec = math.floor(t)
+        yield SimpleNamespace(
+            header=SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=int((t - sec) * 1e9)), frame_id="laser"),
+            angle_min=-span / 2, angle_max=span / 2, angle_increment=span / (n - 1),
+            range_min=0.02, range_max=5.6, ranges=ranges.astype(np.float32),
+        )
+
+
+# ---- lsm_demo.bag (ROS 1 bag v2.0, uncompressed chunks) ----------------------------------
+def _records(buf: bytes, pos: int = 0):
+    """(header fields, data) of the ROS 1 bag records in buf from pos."""
+    while pos + 4 <= len(buf):
+        (hl,) = struct.unpack_from("<I", buf, pos)
+        hdr = buf[pos + 4: pos + 4 + hl]
+        fields, p = {}, 0
+        while p < len(hdr):
+            (fl,) = struct.unpack_from("<I", hdr, p)
+            key, _, value = hdr[p + 4: p + 4 + fl].partition(b"=")
+            fields[key.decode("ascii")] = value
+            p += 4 + fl
+        (dl,) = struct.unpack_from("<I", buf, pos + 4 + hl)
+        start = pos + 8 + hl
+        yield fields, buf[start: start + dl]
+        pos = start + dl
+
+
+def bag_messages(path: Path) -> list[bytes]:
+    """Raw message data of every message: bag header -> index_pos -> chunk infos -> chunks.
+
+    (The index data records of this bag have a wrong length, which is what trips rosbags'
+    reader; the chunk info records give the chunk positions directly.)
+    """
+    data = path.read_bytes()
+    assert data.startswith(b"#ROSBAG V2.0\n")
+    header, _ = next(_records(data, 13))
+    assert header["op"] == b"\x03"
+    (index_pos,) = struct.unpack("<Q", header["index_pos"])
+    chunk_pos = [struct.unpack("<Q", f["chunk_pos"])[0] for f, _ in _records(data, index_pos) if f["op"] == b"\x06"]
+    out = []
+    for pos in chunk_pos:
+        fields, body = next(_records(data, pos))
+        assert fields["op"] == b"\x05" and fields["compression"] == b"none"
+        out += [d for f, d in _records(body) if f["op"] == b"\x02"]
+    return out
+
+
+def replay(ctl: Controller, scans) -> list:
+    """Drive toward a goal while replaying scans (odometry fresh, robot standing still)."""
+    outs = []
+    for msg in scans:
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        ctl.on_odom(0.0, 0.0, 0.0, stamp=t, now=t)
+        outs.append(ctl.handle_laserscan(msg, now=t))
+    return outs
+
+
+def check_replay(ctl: Controller, outs: list, policy) -> None:
+    assert all(o is not None and o.status.state == "driving" for o in outs), \
+        {o.status.state: o.status.message for o in outs if o is None or o.status.state != "driving"}
+    for o in outs:
+        assert math.isfinite(o.command.linear_m_s) and math.isfinite(o.command.angular_rad_s)
+    beams = np.stack([s[: ctl.spec.num_beams] for s in policy.seen])
+    assert np.all(np.isfinite(beams)) and np.all((beams > 0) & (beams <= ctl.spec.max_range_m))
+    angles = np.asarray(ctl.spec.beam_angles_deg)
+    behind = (angles >= 135) & (angles <= 225)  # outside a 240 deg field of view centred forward
+    assert np.all(beams[:, behind] == ctl.spec.max_range_m), "no-return beams behind a 240 deg lidar"
+    front = (angles <= 90) | (angles >= 270)
+    assert (beams[:, front] < ctl.spec.max_range_m).mean() > 0.3, "walls of the room seen in front"
+
+
+def test_exp1_dat_replay(fake_policy):
+    scans = list(exp1_scans(_need("exp1.dat")))
+    assert len(scans) == 756
+    policy = fake_policy()
+    ctl = Controller(policy)
+    ctl.set_goal(2.0, 1.0)
+    check_replay(ctl, replay(ctl, scans), policy)
+    assert ctl.status.counters["rejected_scans"] == 0
+
+
+def test_lsm_demo_bag_replay(fake_policy):
+    rosbags = pytest.importorskip("rosbags.typesys")
+    ts = rosbags.get_typestore(rosbags.Stores.ROS1_NOETIC)
+    raw = bag_messages(_need("lsm_demo.bag"))
+    assert len(raw) >= 278
+    scans = [ts.deserialize_ros1(r, "sensor_msgs/msg/LaserScan") for r in raw]
+    assert {len(s.ranges) for s in scans} == {681} and scans[0].header.frame_id == "/laser"
+    policy = fake_policy()
+    ctl = Controller(policy)
+    ctl.set_goal(2.0, -1.0)
+    check_replay(ctl, replay(ctl, scans), policy)
