@@ -105,6 +105,16 @@ def main(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"tb3nav train: {exc}", file=sys.stderr)
         return 2
+    try:
+        from tb3nav.training.envs import sim_config_for
+
+        sim_config_for(cfg)  # check the sim overrides before touching the run folder
+    except ImportError as exc:
+        print(f"tb3nav train: the simulator is not installed ({exc})", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"tb3nav train: {exc}", file=sys.stderr)
+        return 2
     if args.print_config:
         print(cfg.to_json())
         return 0

@@ -1,0 +1,82 @@
+"""``tb3nav eval MODEL``: greedy evaluation of a checkpoint (.pt) or ONNX model (.onnx)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("model", type=Path, help="checkpoint (.pt) or exported model (.onnx)")
+    parser.add_argument("--stage", type=int, default=None, help="stage 1-4 (default: the model's stage)")
+    parser.add_argument("--episodes", type=int, default=200, help="number of seeded scenarios (each run once)")
+    parser.add_argument("--seed", type=int, default=0, help="scenario seed (same scenarios for every model)")
+    parser.add_argument("--variant", choices=("ros1", "jazzy"), default=None,
+                        help="world variant (default: the model's training variant, else ros1)")
+    parser.add_argument("--json", type=Path, default=None, help="write the result as JSON")
+    parser.add_argument("--plot", type=Path, default=None, help="write a PNG of sample trajectories")
+    parser.add_argument("--trajectories", type=int, default=12, help="episodes drawn in --plot")
+
+
+def git_revision(cwd: Path | None = None) -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+                              cwd=cwd, timeout=10).stdout.strip()
+    except Exception:
+        return ""
+
+
+def main(args: argparse.Namespace) -> int:
+    from tb3nav.training.evaluate import evaluate, load_policy, plot_trajectories, sha256_of
+
+    if args.episodes < 1:
+        print(f"tb3nav eval: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
+        return 2
+    try:
+        policy = load_policy(args.model)
+    except Exception as exc:  # CheckpointError, PolicyLoadError, FileNotFoundError, ImportError
+        print(f"tb3nav eval: {exc}", file=sys.stderr)
+        return 2
+    stage = args.stage if args.stage is not None else policy.stage
+    if stage not in (1, 2, 3, 4):
+        print(f"tb3nav eval: --stage must be 1-4 (model stage {policy.stage!r}), got {stage!r}", file=sys.stderr)
+        return 2
+    tc = getattr(policy, "train_config", {}) or {}
+    variant = args.variant or tc.get("variant", "ros1")
+    t0 = time.perf_counter()
+    try:
+        res = evaluate(policy, int(stage), episodes=args.episodes, seed=args.seed, variant=variant,
+                       record=args.trajectories)
+    except ValueError as exc:
+        print(f"tb3nav eval: {exc}", file=sys.stderr)
+        return 2
+    s = dict(res.summary)
+    s["model"] = str(args.model)
+    s["model_sha256"] = sha256_of(args.model)
+    s["model_format"] = "onnx" if args.model.suffix.lower() == ".onnx" else "checkpoint"
+    s["eval_wall_s"] = round(time.perf_counter() - t0, 2)
+    s["eval_command"] = "tb3nav eval " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    ck = getattr(policy, "checkpoint", None)
+    if ck is not None:
+        s["train_command"] = ck.get("command", "")
+        s["train_counters"] = ck.get("counters", {})
+    if tc:
+        s["train_config"] = tc
+    s["git_revision"] = git_revision()
+    print(f"stage {stage} ({variant}), {args.episodes} scenarios, seed {args.seed}: success {s['success_rate']:.3f}, "
+          f"collision {s['collision_rate']:.3f}, timeout {s['timeout_rate']:.3f}, mean steps to goal "
+          f"{s['mean_steps_to_goal']:.1f}, mean path {s['mean_path_length_m']:.2f} m ({s['eval_wall_s']} s)")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in s.items()}
+        args.json.write_text(json.dumps(clean, indent=2, sort_keys=True) + "\n")
+    if args.plot:
+        plot_trajectories(res, args.plot)
+        print(f"tb3nav eval: wrote {args.plot}")
+    return 0

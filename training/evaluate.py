@@ -1,0 +1,241 @@
+"""Greedy evaluation on a fixed, seeded scenario set per stage (same for every model).
+
+A *policy* here is anything with ``.contract`` (PolicyContract) and
+``.act_batch(states (B, state_dim) float32) -> (B,) int`` actions: :class:`TorchPolicy`
+(a checkpoint) or the runtime's ``OnnxPolicy`` (an exported model). The env is built from the
+POLICY's contract, never from defaults. Each of the ``episodes`` scenarios from
+``tb3nav.sim.scenarios.make_scenarios(config, episodes, seed)`` is run once, all in one
+batched vector env in ``reset`` mode (an episode ends at its goal, a collision or the step
+limit).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from tb3nav.runtime.contract import PolicyContract
+
+
+class Policy(Protocol):
+    contract: PolicyContract
+
+    def act_batch(self, states: np.ndarray) -> np.ndarray: ...
+
+
+class TorchPolicy:
+    """Greedy policy of a training checkpoint's online network."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        import torch
+
+        from tb3nav.training.checkpoint import load_qnetwork
+
+        self._torch = torch
+        self.path = Path(path)
+        self.net, self.contract, self.checkpoint = load_qnetwork(path)
+        cfg = self.checkpoint.get("config")
+        self.train_config: dict[str, Any] = json.loads(cfg) if isinstance(cfg, str) and cfg else {}
+        self.stage = self.checkpoint.get("stage")
+
+    def q_values(self, states: np.ndarray) -> np.ndarray:
+        with self._torch.no_grad():
+            x = self._torch.from_numpy(np.ascontiguousarray(states, dtype=np.float32))
+            return self.net(x).numpy()
+
+    def act_batch(self, states: np.ndarray) -> np.ndarray:
+        return self.q_values(states).argmax(axis=1)
+
+
+class OnnxPolicyAdapter:
+    """Wraps ``tb3nav.runtime.policy.OnnxPolicy`` (contract + training config from metadata)."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        from tb3nav.runtime.policy import OnnxPolicy
+
+        self.path = Path(path)
+        self.policy = OnnxPolicy(path)
+        self.contract = self.policy.contract
+        text = self.policy.metadata.get("tb3nav.training_config", "")
+        try:
+            self.train_config = json.loads(text) if text else {}
+            if isinstance(self.train_config, str):
+                self.train_config = json.loads(self.train_config)
+        except json.JSONDecodeError:
+            self.train_config = {}
+        st = self.policy.metadata.get("tb3nav.stage", "")
+        self.stage = int(st) if st.strip().isdigit() else None
+
+    def act_batch(self, states: np.ndarray) -> np.ndarray:
+        return np.asarray(self.policy.act_batch(states))
+
+
+def load_policy(path: str | os.PathLike):
+    """A :class:`TorchPolicy` for ``.pt`` files, the ONNX runtime policy for ``.onnx``."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"model {p}: no such file")
+    if p.suffix.lower() == ".onnx":
+        return OnnxPolicyAdapter(p)
+    return TorchPolicy(p)
+
+
+def sha256_of(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+@dataclass
+class EvalResult:
+    summary: dict[str, Any]
+    per_episode: list[dict[str, Any]]
+    trajectories: list[np.ndarray]  # (T, 2) xy per recorded episode
+    scenarios: list[Any]
+    world: Any
+
+
+def evaluate(
+    policy: Policy,
+    stage: int,
+    episodes: int = 200,
+    seed: int = 0,
+    variant: str = "ros1",
+    max_steps: int | None = None,
+    sim_overrides: dict | None = None,
+    record: int = 12,
+    batch: int | None = None,
+) -> EvalResult:
+    """Run each seeded scenario once with the greedy policy; rates and means over episodes."""
+    from tb3nav.sim.env import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_TIMEOUT
+    from tb3nav.sim.scenarios import make_scenarios
+    from tb3nav.training.envs import make_sim_config, make_vector_env
+
+    if episodes < 1:
+        raise ValueError(f"episodes: must be >= 1, got {episodes}")
+    sim_cfg = make_sim_config(stage=stage, contract=policy.contract, variant=variant, on_goal="reset",
+                              max_steps=max_steps, random_start=False, overrides=sim_overrides or {})
+    scenarios = make_scenarios(sim_cfg, episodes, seed)
+    batch = min(episodes, batch or episodes)
+    per: list[dict[str, Any]] = []
+    trajectories: list[np.ndarray] = []
+    world = None
+    for start in range(0, episodes, batch):
+        chunk = scenarios[start:start + batch]
+        n = len(chunk)
+        env = make_vector_env(sim_cfg, n)
+        world = getattr(env, "world", None) or getattr(getattr(env, "sim", None), "world", None)
+        obs, _ = env.reset(seed=seed + start, options={"scenarios": chunk})
+        done = np.zeros(n, dtype=bool)
+        outcome = np.zeros(n, dtype=np.int64)
+        steps = np.zeros(n, dtype=np.int64)
+        path = np.full(n, np.nan)
+        rec = [i for i in range(n) if start + i < record]
+        traj = {i: [] for i in rec}
+        sim = getattr(env, "sim", None)
+        while not done.all():
+            if sim is not None:
+                for i in rec:
+                    if not done[i]:
+                        traj[i].append((float(sim.x[i]), float(sim.y[i])))
+            actions = np.asarray(policy.act_batch(obs), dtype=np.int64)
+            obs, _, term, trunc, info = env.step(actions)
+            fin = (np.asarray(term) | np.asarray(trunc)) & ~done
+            steps[~done] += 1
+            if fin.any():
+                oc = np.asarray(info["outcome"])
+                outcome[fin] = oc[fin]
+                if "path_length" in info:
+                    path[fin] = np.asarray(info["path_length"])[fin]
+                if "episode_length" in info:
+                    steps[fin] = np.asarray(info["episode_length"])[fin]
+                if sim is not None and "final_obs" in info:
+                    pass
+                done |= fin
+        env.close()
+        for i in range(n):
+            per.append({"scenario": start + i, "outcome": int(outcome[i]), "steps": int(steps[i]),
+                        "path_length_m": float(path[i])})
+        trajectories += [np.asarray(traj[i]) for i in rec]
+    oc = np.array([p["outcome"] for p in per])
+    st = np.array([p["steps"] for p in per])
+    pl = np.array([p["path_length_m"] for p in per])
+    goal = oc == OUTCOME_GOAL
+    summary = {
+        "stage": int(stage),
+        "variant": variant,
+        "episodes": int(episodes),
+        "seed": int(seed),
+        "success_rate": float(goal.mean()),
+        "collision_rate": float((oc == OUTCOME_COLLISION).mean()),
+        "timeout_rate": float((oc == OUTCOME_TIMEOUT).mean()),
+        "mean_steps_to_goal": float(st[goal].mean()) if goal.any() else math.nan,
+        "mean_path_length_m": float(np.nanmean(pl[goal])) if goal.any() and np.isfinite(pl[goal]).any() else math.nan,
+        "mean_steps": float(st.mean()),
+        "contract": policy.contract.to_dict(),
+    }
+    return EvalResult(summary, per, trajectories, scenarios, world)
+
+
+def plot_trajectories(result: EvalResult, out: str | os.PathLike, title: str | None = None) -> Path:
+    """PNG of the recorded trajectories over the map (start o, goal *, end coloured by outcome)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
+    from tb3nav.sim.env import OUTCOME_COLLISION, OUTCOME_GOAL
+
+    fig, ax = plt.subplots(figsize=(6.5, 6.5))
+    w = result.world
+    if w is not None:
+        for x1, y1, x2, y2 in np.asarray(getattr(w, "segments", np.zeros((0, 4)))):
+            ax.plot([x1, x2], [y1, y2], color="k", lw=1.2)
+        for cx, cy, r in np.asarray(getattr(w, "circles", np.zeros((0, 3)))).reshape(-1, 3):
+            ax.add_patch(Circle((cx, cy), r, color="0.4"))
+        grid = getattr(w, "grid", None)
+        if grid is not None and hasattr(grid, "occupied"):
+            try:
+                ox, oy = grid.origin[0], grid.origin[1]
+                h, wd = grid.occupied.shape
+                ax.imshow(grid.occupied, cmap="Greys", origin="lower", alpha=0.6,
+                          extent=(ox, ox + wd * grid.resolution, oy, oy + h * grid.resolution))
+            except Exception:
+                pass
+    colors = {OUTCOME_GOAL: "tab:green", OUTCOME_COLLISION: "tab:red"}
+    for k, tr in enumerate(result.trajectories):
+        s = result.scenarios[k]
+        oc = result.per_episode[k]["outcome"]
+        c = colors.get(oc, "tab:orange")
+        if len(tr):
+            ax.plot(tr[:, 0], tr[:, 1], color=c, lw=1.0, alpha=0.9)
+        ax.plot(s.start_x, s.start_y, "o", color=c, ms=4)
+        ax.plot(s.goal_x, s.goal_y, "*", color=c, ms=9)
+    ax.set_aspect("equal")
+    b = getattr(w, "bounds", None) if w is not None else None
+    if b is not None:
+        m = 0.3
+        ax.set_xlim(b[0] - m, b[1] + m)
+        ax.set_ylim(b[2] - m, b[3] + m)
+    s = result.summary
+    ax.set_title(title or f"stage {s['stage']}: success {s['success_rate']:.3f}, collision "
+                 f"{s['collision_rate']:.3f}, timeout {s['timeout_rate']:.3f} (n={s['episodes']})\n"
+                 f"green = goal, red = collision, orange = timeout; o start, * goal", fontsize=9)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
