@@ -134,13 +134,12 @@ def export_checkpoint(
         if sim_available():
             t = time.perf_counter()
             try:
-                sim_states = recorded_sim_states(
-                    contract, int(n_sim), seed=seed, stage=stage if isinstance(stage, int) else 1
-                )
+                sim_stage = stage if isinstance(stage, int) and 1 <= stage <= 4 else 1
+                sim_states = recorded_sim_states(contract, int(n_sim), seed=seed, stage=sim_stage)
             except Exception as exc:
                 raise ExportError(f"recording simulator states failed: {type(exc).__name__}: {exc}") from exc
             timings["sim_states"] = time.perf_counter() - t
-            sim_note = f"{len(sim_states)} states recorded from stage {stage} with a random policy"
+            sim_note = f"{len(sim_states)} states recorded from stage {sim_stage} with a random policy"
         else:
             sim_note = "tb3nav.sim is not installed: parity on random states only"
             log(f"warning: {sim_note}")
