@@ -207,6 +207,7 @@ class Trainer:
             env_factory = make_train_env
         self.env_factory = env_factory
         self._stop_reason: str | None = None
+        self.log_every_s = 30.0  # a log line this often when there is no progress bar
 
     # ---- signals ------------------------------------------------------------------------
     def _on_signal(self, signum, frame) -> None:  # noqa: ARG002
@@ -305,6 +306,7 @@ class Trainer:
         wall0 = float(counters["wall_s"])
         last_ckpt_ep = int(counters["episodes"])
         rate_t, rate_steps, sps = t0, int(counters["env_steps"]), 0.0
+        last_log = t0
         loss_sum, loss_n = 0.0, 0
         outcome_goal = 1
         try:
@@ -395,6 +397,13 @@ class Trainer:
                                         refresh=False)
                         if not cfg.episodes:
                             bar.set_description(f"{(wall0 + now - t0) / 60:.1f} min", refresh=False)
+                    elif now - last_log >= self.log_every_s:
+                        last_log = now
+                        print(f"[{(wall0 + now - t0) / 60:.1f} min] episodes {counters['episodes']}, env steps "
+                              f"{counters['env_steps']}, {sps:,.0f} steps/s, eps {eps:.3f}, success100 "
+                              f"{np.mean(recent) if recent else float('nan'):.3f}, return100 "
+                              f"{np.mean(recent_returns) if recent_returns else float('nan'):.1f}",
+                              file=sys.stderr, flush=True)
                     if writer is not None and loss_n:
                         writer.add_scalar("train/loss", loss_sum / loss_n, counters["updates"])
                         writer.add_scalar("train/env_steps_per_s", sps, counters["env_steps"])

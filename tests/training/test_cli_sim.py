@@ -1,0 +1,78 @@
+"""`tb3nav train` / `eval` / `plot` end to end on the real simulator (tiny runs)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+pytest.importorskip("tb3nav.sim.env")
+
+from tb3nav.cli import main as tb3nav  # noqa: E402
+from tb3nav.training import checkpoint as ck  # noqa: E402
+
+TINY = ["--num-envs", "4", "--set", "train_start=100", "--set", "batch_size=32", "--set", "hidden=16,16",
+        "--set", "tensorboard=false", "--no-progress"]
+
+
+def _train(out, *extra):
+    return tb3nav(["train", "--stage", "1", "--total-steps", "300", "--out", str(out), *TINY, *extra])
+
+
+def test_train_resume_eval_plot(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert _train(out, "--set", "reduction=sector_min", "--target", "dqn") == 0
+    d = ck.load_checkpoint(out / "final.pt")
+    assert d["counters"]["env_steps"] == 300 and d["stage"] == 1 and d["target_rule"] == "dqn"
+    assert json.loads(d["config"])["reduction"] == "sector_min"
+    # the same folder again: refused without --resume/--force
+    assert _train(out) == 2
+    assert "holds another run" in capsys.readouterr().err
+    assert tb3nav(["train", "--resume", str(out), "--total-steps", "600", "--no-progress"]) == 0
+    assert ck.load_checkpoint(out / "final.pt")["counters"]["env_steps"] == 600
+    # resume cannot change the recipe
+    assert tb3nav(["train", "--resume", str(out), "--set", "lr=0.1", "--no-progress"]) == 2
+    assert "cannot change ['lr']" in capsys.readouterr().err
+
+    j, png = tmp_path / "eval.json", tmp_path / "traj.png"
+    assert tb3nav(["eval", str(out / "final.pt"), "--episodes", "6", "--seed", "3",
+                   "--json", str(j), "--plot", str(png), "--trajectories", "3"]) == 0
+    res = json.loads(j.read_text())
+    for k in ("success_rate", "collision_rate", "timeout_rate", "episodes", "stage", "seed",
+              "mean_steps_to_goal", "mean_path_length_m", "model", "model_sha256", "git_revision"):
+        assert k in res
+    assert res["episodes"] == 6 and res["stage"] == 1 and res["seed"] == 3
+    assert abs(res["success_rate"] + res["collision_rate"] + res["timeout_rate"] - 1.0) < 1e-9
+    # the env was built from the MODEL's contract (sector_min), not the default
+    assert res["contract"]["state"]["reduction"] == "sector_min"
+    assert png.stat().st_size > 1000
+    # the same scenarios give the same numbers
+    j2 = tmp_path / "eval2.json"
+    assert tb3nav(["eval", str(out / "final.pt"), "--episodes", "6", "--seed", "3", "--json", str(j2)]) == 0
+    r2 = json.loads(j2.read_text())
+    assert (r2["success_rate"], r2["mean_steps"]) == (res["success_rate"], res["mean_steps"])
+
+    fig = tmp_path / "curves.png"
+    assert tb3nav(["plot", str(out), "-o", str(fig), "--window", "5"]) == 0
+    assert fig.stat().st_size > 1000
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["--stage", "9"], "stage: 9"),
+    (["--stage", "1", "--set", "gamma=2"], "gamma"),
+    (["--stage", "1", "--set", "nosuch=1"], "unknown key 'nosuch'"),
+    (["--stage", "1", "--set", "sim.nosuch=1"], "nosuch"),
+    (["--stage", "1", "--preset", "paper", "--set", "sim.dr.beam_dropout_prob=1.5"], "beam_dropout_prob"),
+])
+def test_train_bad_input_is_refused_before_writing(tmp_path, capsys, argv, msg):
+    out = tmp_path / "run"
+    assert tb3nav(["train", "--out", str(out), *argv]) == 2
+    assert msg in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_eval_bad_model(tmp_path, capsys):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    assert tb3nav(["eval", str(bad), "--stage", "1", "--episodes", "2"]) == 2
+    assert "bad.pt" in capsys.readouterr().err
