@@ -42,6 +42,12 @@ def goal_distance_heading(
     gx: np.ndarray | float, gy: np.ndarray | float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Distance (m) and heading (rad, (-pi, pi], + = left) from pose to goal, odom frame."""
+    if all(type(v) is float for v in (x, y, yaw, gx, gy)):
+        # Scalar fast path (the robot's per-scan call, ~3 us less): math.atan2/hypot agree
+        # with numpy's to 1 ulp (float64), i.e. the float32 state is the same.
+        dxf, dyf = gx - x, gy - y
+        head = math.pi - ((math.pi - (math.atan2(dyf, dxf) - yaw)) % TWO_PI)
+        return np.float64(math.hypot(dxf, dyf)), np.float64(head)
     dx = np.asarray(gx, dtype=np.float64) - x
     dy = np.asarray(gy, dtype=np.float64) - y
     return np.hypot(dx, dy), wrap_angle(np.arctan2(dy, dx) - yaw)

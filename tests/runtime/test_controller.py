@@ -221,3 +221,20 @@ def test_states_list_covers_outputs(fake_policy):
     from tb3nav.runtime.controller import STATES
 
     assert set(STATES) == {"idle", "driving", "reached", "stale", "error", "stopped"}
+
+
+def test_scalar_fast_paths_match_array_paths():
+    """The per-scan scalar paths of goal_distance_heading/build_state (used by the controller)
+    give the batch (simulator) path's float32 state."""
+    spec = PolicyContract().state
+    rng = np.random.default_rng(5)
+    n = 2000
+    pose = rng.uniform(-4, 4, (n, 5))
+    pose[:, 2] = rng.uniform(-7, 7, n)
+    d_arr, h_arr = goal_distance_heading(*(pose[:, i] for i in range(5)))
+    beams = rng.uniform(0, 3.5, (n, spec.num_beams)).astype(np.float32)
+    batch = build_state(beams, d_arr, h_arr, spec)
+    for i in range(n):
+        d, h = goal_distance_heading(*(float(v) for v in pose[i]))
+        assert abs(float(d) - d_arr[i]) <= 1e-12 and abs(float(h) - h_arr[i]) <= 1e-12
+        np.testing.assert_array_equal(build_state(beams[i], float(d), float(h), spec), batch[i])

@@ -1,0 +1,287 @@
+"""Runtime latency: scan in -> command out through the controller core, onnxruntime vs torch.
+
+The same pipeline (:class:`tb3nav.runtime.controller.Controller`: reduce -> state -> policy
+-> command -> safety layer) runs on the same LDS-01 scans (360 rays, realistic no-return
+zeros and a few over-range values) with two policies on the same weights: ``OnnxPolicy``
+(what the robot runs) and a torch eager adapter defined here (``torch.no_grad()``,
+1 thread). Both are timed in one run, alternating blocks of scans, >= 10,000 scans each
+after warm-up; the ratio is torch / onnxruntime. Also timed: the message path
+(``handle_laserscan`` on a rosbags LaserScan + building the TwistStamped), and a fresh
+subprocess that imports the runtime and loads the model (import + load time, RSS after
+1,000 scans, and whether torch got imported).
+
+Model: ``--checkpoint`` (default ``models/stage1.pt`` if present, else a fresh untrained
+QNetwork checkpoint in a temp dir), exported with ``tb3nav.export`` to a temp ONNX file.
+Run: ``tb3nav bench runtime`` or ``python -m tb3nav.benchmarks.runtime_latency``.
+
+No heavy imports at module level (``tb3nav bench`` imports this to build its parser).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO_MODELS = Path(__file__).resolve().parents[1] / "models"
+TARGET_P99_US = 100.0
+TARGET_RSS_MB = 120.0
+TARGET_LOAD_S = 1.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="checkpoint (default: models/stage1.pt, else a fresh untrained one)")
+    parser.add_argument("--scans", type=int, default=10_000, help="timed scans per variant (default 10000)")
+    parser.add_argument("--warmup", type=int, default=1_000, help="warm-up scans per variant (default 1000)")
+    parser.add_argument("--block", type=int, default=500, help="scans per alternating block (default 500)")
+    parser.add_argument("--json", type=Path, default=None, help="also write the numbers to this JSON file")
+
+
+# ---- helpers ------------------------------------------------------------------------------
+def _stats(ns) -> dict[str, float]:
+    import numpy as np
+
+    us = np.asarray(ns, dtype=np.float64) / 1e3
+    return {"p50_us": float(np.percentile(us, 50)), "p99_us": float(np.percentile(us, 99)),
+            "mean_us": float(us.mean()), "max_us": float(us.max()), "scans": int(us.size)}
+
+
+def make_scans(n: int, seed: int = 0):
+    """``n`` LDS-01-like scans (float32, 360): walls 0.3-3.4 m, ~40% 0.0, ~1% over range_max."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    base = rng.uniform(0.3, 3.4, (n, 360)).astype(np.float32)
+    base[rng.random((n, 360)) < 0.4] = 0.0
+    over = rng.random((n, 360)) < 0.01
+    base[over] = rng.uniform(3.5, 4.2, int(over.sum())).astype(np.float32)
+    return base
+
+
+class TorchPolicy:
+    """The torch eager baseline: same network, same contract, argmax of the Q-values."""
+
+    def __init__(self, net, contract) -> None:
+        import torch
+
+        self.torch = torch
+        self.net = net.eval()
+        self.contract = contract
+
+    def act(self, state) -> int:
+        with self.torch.no_grad():
+            q = self.net(self.torch.from_numpy(state).unsqueeze(0))
+        return int(q.argmax(dim=1)[0])
+
+
+def _resolve_model(checkpoint: Path | None, tmp: Path) -> tuple[Path, Path]:
+    """(checkpoint, ONNX exported from it into tmp)."""
+    from tb3nav.export.exporter import export_checkpoint
+
+    if checkpoint is None and (REPO_MODELS / "stage1.pt").is_file():
+        checkpoint = REPO_MODELS / "stage1.pt"
+    if checkpoint is None:
+        from tb3nav.runtime.contract import PolicyContract
+        from tb3nav.training.checkpoint import save_checkpoint
+        from tb3nav.training.network import NetworkConfig, QNetwork
+
+        contract = PolicyContract()
+        net = QNetwork(contract.state.state_dim, contract.actions.num_actions, NetworkConfig())
+        checkpoint = tmp / "untrained.pt"
+        save_checkpoint(checkpoint, {
+            "model": net.state_dict(), "network": NetworkConfig().to_dict(),
+            "state_dim": contract.state.state_dim, "num_actions": contract.actions.num_actions,
+            "contract": contract.to_json(), "config": "{}", "stage": 0,
+        })
+    model = tmp / "bench_runtime.onnx"
+    export_checkpoint(checkpoint, model, n_sim=0, log=lambda *a, **k: None)
+    return checkpoint, model
+
+
+def _controller(policy):
+    from tb3nav.runtime.controller import Controller
+
+    c = Controller(policy)
+    c.set_goal(1.5, 0.7, "odom", now=0.0)
+    return c
+
+
+def _time_pipeline(ctl, scans, geometry, t0: float, clock) -> list[int]:
+    """Per-scan on_scan latency (ns); fresh odometry before every scan (not timed)."""
+    out = []
+    for i in range(len(scans)):
+        t = t0 + i * 0.2
+        ctl.on_odom(0.0, 0.0, 0.0, t, t)
+        r = scans[i]
+        a = clock()
+        res = ctl.on_scan(r, geometry, t, t)
+        out.append(clock() - a)
+        if res is None or res.status.state != "driving":
+            raise RuntimeError(f"benchmark pipeline did not drive: {res and res.status.message}")
+    return out
+
+
+_CHILD = r"""
+import sys, time, json
+t0 = time.perf_counter()
+import numpy as np
+from tb3nav.runtime.controller import Controller
+from tb3nav.runtime.policy import OnnxPolicy
+from tb3nav.runtime.scan import ScanGeometry
+t1 = time.perf_counter()
+policy = OnnxPolicy.load(sys.argv[1])
+ctl = Controller(policy)
+ctl.set_goal(1.5, 0.7)
+g = ScanGeometry.lds01()
+r = np.full(360, 2.0, np.float32)
+ctl.on_odom(0.0, 0.0, 0.0, 0.0)
+ctl.on_scan(r, g, 0.0)
+t2 = time.perf_counter()
+rng = np.random.default_rng(0)
+for i in range(1000):
+    ctl.on_odom(0.0, 0.0, 0.0, 0.2 * i + 0.1)
+    ctl.on_scan(rng.uniform(0.2, 3.4, 360).astype(np.float32), g, 0.2 * i + 0.1)
+status = dict(l.split(':', 1) for l in open('/proc/self/status') if ':' in l)
+rss, hwm = (int(status[k].split()[0]) / 1024 for k in ('VmRSS', 'VmHWM'))
+heavy = [m for m in ("torch", "gymnasium", "numba", "matplotlib", "onnx") if m in sys.modules]
+print(json.dumps({"import_s": t1 - t0, "load_s": t2 - t1, "rss_mb": rss, "peak_rss_mb": hwm, "heavy_modules": heavy}))
+"""
+
+
+def _fresh_process(model: Path) -> dict:
+    t = time.perf_counter()
+    r = subprocess.run([sys.executable, "-c", _CHILD, str(model)], capture_output=True, text=True, timeout=120)
+    wall = time.perf_counter() - t
+    if r.returncode != 0:
+        raise RuntimeError(f"runtime subprocess failed: {r.stderr[-2000:]}")
+    d = json.loads(r.stdout.strip().splitlines()[-1])
+    d["process_wall_s"] = wall
+    return d
+
+
+def run(args: argparse.Namespace) -> dict:
+    import numpy as np
+
+    from tb3nav.runtime import messages
+    from tb3nav.runtime.policy import OnnxPolicy
+    from tb3nav.runtime.scan import ScanGeometry
+
+    import torch
+
+    torch.set_num_threads(1)
+    from tb3nav.training.checkpoint import load_qnetwork
+
+    n = max(int(args.scans), 1)
+    with tempfile.TemporaryDirectory(prefix="tb3nav-bench-runtime-") as d:
+        checkpoint, model = _resolve_model(args.checkpoint, Path(d))
+        onnx_policy = OnnxPolicy.load(model)
+        net, contract, _ = load_qnetwork(checkpoint)
+        torch_policy = TorchPolicy(net, contract)
+        geometry = ScanGeometry.lds01()
+        scans = make_scans(n + args.warmup)
+        ctl = {"onnxruntime": _controller(onnx_policy), "torch_eager": _controller(torch_policy)}
+        clock = time.perf_counter_ns
+        for name, c in ctl.items():  # warm-up
+            _time_pipeline(c, scans[: args.warmup], geometry, 0.0, clock)
+        # same weights -> same actions on the same states
+        agree = np.mean([onnx_policy.act(s) == torch_policy.act(s) for s in onnx_policy_states(ctl["onnxruntime"], scans[:500], geometry)])
+        lat: dict[str, list[int]] = {k: [] for k in ctl}
+        stage: dict[str, list[dict]] = {k: [] for k in ctl}
+        t0 = 1000.0
+        for start in range(args.warmup, args.warmup + n, args.block):
+            block = scans[start: min(start + args.block, args.warmup + n)]
+            for name, c in ctl.items():
+                lat[name] += _time_pipeline(c, block, geometry, t0, clock)
+                stage[name].append(dict(c.status.timings_us))
+            t0 += len(block) * 0.2 + 10.0
+        # message path: rosbags LaserScan in -> rosbags TwistStamped out
+        msg_ns = _message_path(ctl["onnxruntime"], scans[: min(n, 5000)], messages, clock)
+        child = _fresh_process(model)
+    res = {
+        "model": str(checkpoint),
+        "scans": n,
+        "action_agreement": float(agree),
+        "onnxruntime": _stats(lat["onnxruntime"]),
+        "torch_eager": _stats(lat["torch_eager"]),
+        "message_path_onnxruntime": _stats(msg_ns),
+        "fresh_process": child,
+    }
+    res["torch_over_onnxruntime_p50"] = res["torch_eager"]["p50_us"] / res["onnxruntime"]["p50_us"]
+    res["torch_over_onnxruntime_p99"] = res["torch_eager"]["p99_us"] / res["onnxruntime"]["p99_us"]
+    # per-stage medians of the last scan of each block (the status timings)
+    for name in ctl:
+        keys = stage[name][0].keys()
+        res[f"{name}_stages_us"] = {k: float(np.median([s[k] for s in stage[name]])) for k in keys}
+    return res
+
+
+def onnx_policy_states(ctl, scans, geometry):
+    """States the controller builds for these scans (to compare the two policies' actions)."""
+    import numpy as np
+
+    from tb3nav.runtime.state import build_state, goal_distance_heading
+
+    d, h = goal_distance_heading(0.0, 0.0, 0.0, *ctl.goal)
+    return [build_state(ctl.reducer.reduce(s, geometry), float(d), float(h), ctl.spec).astype(np.float32)
+            for s in scans]
+
+
+def _message_path(ctl, scans, messages, clock) -> list[int]:
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    T = ts.types
+    classes = messages.MessageClasses.from_typestore(ts)
+    out = []
+    t = 5.0e5
+    for r in scans:
+        t += 0.2
+        sec = int(t)
+        msg = T["sensor_msgs/msg/LaserScan"](
+            header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=int((t - sec) * 1e9)),
+                                            frame_id="base_scan"),
+            angle_min=0.0, angle_max=6.2657318, angle_increment=0.0174533, time_increment=0.0, scan_time=0.2,
+            range_min=0.12, range_max=3.5, ranges=r, intensities=r)
+        ctl.on_odom(0.0, 0.0, 0.0, t, t)
+        a = clock()
+        o = ctl.handle_laserscan(msg, t)
+        messages.command_to_twist_stamped(o.command.linear_m_s, o.command.angular_rad_s, t, "base_footprint", classes)
+        out.append(clock() - a)
+    return out
+
+
+def main(args: argparse.Namespace) -> int:
+    res = run(args)
+    o, t, m, c = res["onnxruntime"], res["torch_eager"], res["message_path_onnxruntime"], res["fresh_process"]
+    print(f"runtime latency, scan in -> command out (controller core, LDS-01 360 rays), {res['scans']} scans each")
+    print(f"  model: {res['model']}  (action agreement onnxruntime vs torch: {100 * res['action_agreement']:.1f} %)")
+    print(f"  {'pipeline':<28} {'p50 us':>9} {'p99 us':>9} {'mean us':>9} {'max us':>9}")
+    for name, s in (("core + onnxruntime", o), ("core + torch eager", t), ("msg path + onnxruntime", m)):
+        print(f"  {name:<28} {s['p50_us']:9.1f} {s['p99_us']:9.1f} {s['mean_us']:9.1f} {s['max_us']:9.1f}")
+    print(f"  torch / onnxruntime: p50 x{res['torch_over_onnxruntime_p50']:.2f}, p99 x{res['torch_over_onnxruntime_p99']:.2f}")
+    for name in ("onnxruntime", "torch_eager"):
+        st = res[f"{name}_stages_us"]
+        print(f"  stages ({name}, median us): " + ", ".join(f"{k} {v:.1f}" for k, v in st.items()))
+    print(f"  fresh process: import {c['import_s']:.3f} s + load/first scan {c['load_s']:.3f} s, "
+          f"RSS {c['rss_mb']:.1f} MB (peak {c['peak_rss_mb']:.1f}), heavy modules imported: {c['heavy_modules'] or 'none'}")
+    checks = {
+        f"p99 <= {TARGET_P99_US:g} us": o["p99_us"] <= TARGET_P99_US,
+        "no torch in the runtime process": "torch" not in c["heavy_modules"],
+        f"RSS <= {TARGET_RSS_MB:g} MB": c["rss_mb"] <= TARGET_RSS_MB,
+        f"import + load <= {TARGET_LOAD_S:g} s": c["import_s"] + c["load_s"] <= TARGET_LOAD_S,
+    }
+    print("  targets: " + "; ".join(f"{k}: {'met' if v else 'MISSED'}" for k, v in checks.items()))
+    if args.json:
+        args.json.write_text(json.dumps(res, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_arguments(p)
+    raise SystemExit(main(p.parse_args()))
