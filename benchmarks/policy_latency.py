@@ -189,7 +189,10 @@ def main(args: argparse.Namespace) -> int:
 
         # torch.jit.trace + freeze under inference_mode
         example = torch.from_numpy(states[0]).unsqueeze(0)
-        with torch.inference_mode():
+        import warnings
+
+        with torch.inference_mode(), warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)  # jit is deprecated in 2.13, still a baseline
             traced = torch.jit.freeze(torch.jit.trace(net, example))
 
         def torch_jit(s):
