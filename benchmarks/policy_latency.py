@@ -180,6 +180,21 @@ def main(args: argparse.Namespace) -> int:
 
         results["onnxruntime naive run(None)+np.argmax"] = _time_calls(ort_naive, states, args.warmup)
 
+        # onnxruntime with IOBinding (input and output bound to preallocated arrays)
+        buf = np.zeros((1, policy.state_dim), dtype=np.float32)
+        act_out = np.zeros((1,), dtype=np.int64)
+        binding = sess.io_binding()
+        binding.bind_cpu_input("state", buf)
+        binding.bind_output("action", "cpu", 0, np.int64, [1], act_out.ctypes.data)
+        run_options = ort.RunOptions()
+
+        def ort_iobinding(s):
+            buf[0] = s
+            sess.run_with_iobinding(binding, run_options)
+            return int(act_out[0])
+
+        results["onnxruntime run_with_iobinding"] = _time_calls(ort_iobinding, states, args.warmup)
+
         # torch eager: the baseline
         def torch_eager(s):
             with torch.no_grad():
