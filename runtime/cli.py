@@ -66,7 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--transport", choices=("ros", "zenoh"), default="ros",
                         help="ros: rclpy node (needs ROS 2 Jazzy); zenoh: rmw_zenoh wire protocol, no ROS")
     parser.add_argument("--model", required=True, help="ONNX policy exported by `tb3nav export`")
-    parser.add_argument("--goal", default=None, metavar="X,Y", help="goal in the odom frame (m); else wait for goal_pose")
+    parser.add_argument("--goal", default=None, metavar="X,Y", help="goal in the odom frame (m; write --goal=-1,2 for a negative X); else wait for goal_pose")
     parser.add_argument("--robot-model", choices=sorted(ROBOT_MODELS), default=None,
                         help="robot whose limits/radius/lidar offset apply (default: the model's contract)")
     parser.add_argument("--odom-frame", default=None, help="name of the odom frame goals must be in (default odom)")

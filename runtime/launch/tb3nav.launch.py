@@ -27,7 +27,7 @@ def command(model: str, robot_model: str, namespace: str, use_sim_time: str, goa
     params = params_file or str(CONFIG_DIR / f"{robot_model}.yaml")
     cmd = [executable, "run", "--transport", "ros", "--model", model]
     if goal:
-        cmd += ["--goal", goal]
+        cmd += [f"--goal={goal}"]  # '=' form: a negative X is not taken for a flag
     cmd += ["--ros-args", "--params-file", params, "-p", f"use_sim_time:={use_sim_time}"]
     if namespace:
         cmd += ["-r", f"__ns:=/{namespace.strip('/')}"]

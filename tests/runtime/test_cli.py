@@ -68,7 +68,6 @@ def test_bad_goal_flag(onnx_policy_file):
 
 
 def test_ros_transport_without_rclpy_is_a_clear_error(onnx_policy_file):
-    pytest.importorskip("numpy")
     try:
         import rclpy  # noqa: F401
     except ImportError:

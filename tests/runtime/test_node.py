@@ -86,14 +86,23 @@ def test_launch_file(monkeypatch):
         spec.loader.exec_module(mod)
     ld = mod.generate_launch_description()
     assert ld is not None
-    cmd = mod.command("m.onnx", "waffle", "tb3_0", "true", "1.0,2.0", "")
+    cmd = mod.command("m.onnx", "waffle", "tb3_0", "true", "-1.0,2.0", "")
     assert cmd[:6] == ["tb3nav", "run", "--transport", "ros", "--model", "m.onnx"]
-    assert cmd[cmd.index("--goal") + 1] == "1.0,2.0"
+    assert "--goal=-1.0,2.0" in cmd
     ros = cmd[cmd.index("--ros-args") + 1:]
     params = Path(ros[ros.index("--params-file") + 1])
     assert params.name == "waffle.yaml" and params.is_file()
     assert "use_sim_time:=true" in ros and "__ns:=/tb3_0" in ros
-    assert "--goal" not in mod.command("m.onnx", "burger", "", "false", "", "")
+    assert not any(a.startswith("--goal") for a in mod.command("m.onnx", "burger", "", "false", "", ""))
+    # the command line parses with tb3nav run's own parser
+    import argparse
+
+    from tb3nav.runtime import cli
+
+    p = argparse.ArgumentParser()
+    cli.add_arguments(p)
+    args = p.parse_args(cmd[2:])
+    assert args.goal == "-1.0,2.0" and args.ros_args[0] == "--params-file"
 
 
 # ---- the live node (only where ROS 2 Jazzy's rclpy is installed) ------------------------
