@@ -238,3 +238,18 @@ def test_scalar_fast_paths_match_array_paths():
         d, h = goal_distance_heading(*(float(v) for v in pose[i]))
         assert abs(float(d) - d_arr[i]) <= 1e-12 and abs(float(h) - h_arr[i]) <= 1e-12
         np.testing.assert_array_equal(build_state(beams[i], float(d), float(h), spec), batch[i])
+
+
+def test_controller_with_onnx_policy(onnx_policy_file):
+    from tb3nav.runtime.policy import OnnxPolicy
+
+    policy = OnnxPolicy.load(onnx_policy_file)
+    assert isinstance(policy, Policy)
+    c = running(policy, goal=(1.0, 0.5))
+    ranges = np.random.default_rng(2).uniform(0.3, 3.0, 360).astype(np.float32)
+    out = c.on_scan(ranges, LDS, 0.1)
+    assert out.status.state == "driving" and 0 <= out.status.action < policy.contract.actions.num_actions
+    beams = ScanReducer(policy.contract.state).reduce(ranges, LDS)
+    d, h = goal_distance_heading(0.0, 0.0, 0.0, 1.0, 0.5)
+    state = build_state(beams, float(d), float(h), policy.contract.state)
+    assert out.status.action == int(policy.act_batch(state[None])[0])
