@@ -74,7 +74,9 @@ class SimConfig:
         start_margin_m: random starts keep this much clearance beyond the robot radius (m).
         goal_clearance_m: goals on maps keep this clearance from obstacles (m).
         noise_table_size: number of pre-generated standard normals (a power of 2).
-        parallel_threshold: batches of at least this many envs use the multi-threaded kernels.
+        parallel_threshold: batches of at least this many envs may use the multi-threaded kernels.
+        kernel_dispatch: "auto" (time serial vs parallel now and then, use the faster),
+            "serial" or "parallel".
         dr: domain randomisation (:class:`DomainRandomization`).
     """
 
@@ -90,6 +92,7 @@ class SimConfig:
     goal_clearance_m: float = 0.3
     noise_table_size: int = 1 << 20
     parallel_threshold: int = 32
+    kernel_dispatch: str = "auto"
     dr: DomainRandomization = field(default_factory=DomainRandomization)
 
     def __post_init__(self) -> None:
@@ -116,6 +119,8 @@ class SimConfig:
         n = self.noise_table_size
         if not (isinstance(n, int) and n >= 1024 and n & (n - 1) == 0):
             raise ValueError(f"SimConfig.noise_table_size: must be a power of 2 >= 1024, got {n!r}")
+        if self.kernel_dispatch not in ("auto", "serial", "parallel"):
+            raise ValueError(f"SimConfig.kernel_dispatch: must be auto, serial or parallel, got {self.kernel_dispatch!r}")
         if not (isinstance(self.parallel_threshold, int) and self.parallel_threshold >= 1):
             raise ValueError(f"SimConfig.parallel_threshold: must be an int >= 1, got {self.parallel_threshold!r}")
 

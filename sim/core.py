@@ -88,6 +88,15 @@ class BatchSim:
         self._active = np.ones(n, dtype=bool)
         self._best = np.empty((n, g.num_ranges))
         self._scan = np.empty((n, g.num_ranges), dtype=np.float32)
+        self._vbuf = np.zeros(n)
+        self._wbuf = np.zeros(n)
+        self._dtbuf = np.zeros(n)
+        self._obst_speed = float(world.max_obstacle_speed_m_s)
+        mode, thr = config.kernel_dispatch, config.parallel_threshold
+        self._step_fn = kernels.Dispatch(kernels.step_serial, kernels.step_parallel, thr, mode, probe_n=n)
+        self._scan_fn = kernels.Dispatch(kernels.scan_serial, kernels.scan_parallel, thr, mode, probe_n=n)
+        self.last_goal_distance = np.zeros(n)
+        self.last_goal_heading = np.zeros(n)
         self.seed(seed)
         self.reset_envs(None)
 
@@ -103,6 +112,21 @@ class BatchSim:
         period = self.world.obstacle_period_s if self.world.moving else 0.0
         self.t[:] = self.rng.uniform(0.0, period, self.num_envs) if period else 0.0
         self._first[:] = True
+        self._off_buf = np.zeros(0, dtype=np.int64)
+        self._off_pos = 0
+        self._update_cull()
+
+    def _update_cull(self) -> None:
+        self._sigma_max = float(self.sigma.max())
+
+    def _offsets(self, n: int) -> np.ndarray:
+        """n random offsets into the noise tables, drawn from the batch RNG in blocks."""
+        if self._off_pos + n > self._off_buf.size:
+            self._off_buf = self.rng.integers(0, self._noise.shape[0], max(8192, 64 * n))
+            self._off_pos = 0
+        o = self._off_buf[self._off_pos: self._off_pos + n]
+        self._off_pos += n
+        return o
 
     @property
     def _parallel(self) -> bool:
@@ -127,6 +151,7 @@ class BatchSim:
         self.collided[idx] = False
         if cfg.dr.range_noise_sigma_m > 0:
             self.sigma[idx] = cfg.lidar_noise_sigma_m + self.rng.uniform(0, cfg.dr.range_noise_sigma_m, idx.size)
+            self._update_cull()
         if scenarios is not None:
             if len(scenarios) != idx.size:
                 raise ValueError(f"scenarios: got {len(scenarios)} for {idx.size} envs")
@@ -200,33 +225,45 @@ class BatchSim:
 
     # ---- physics ------------------------------------------------------------------
     def substeps(self, v: np.ndarray, dt: np.ndarray) -> np.ndarray:
-        """Sub-steps per env so that no sub-step moves robot + obstacles more than substep_max_m."""
-        rel = (np.abs(v) + self.world.max_obstacle_speed_m_s) * dt
-        return np.maximum(1, np.ceil(rel / self.config.substep_max_m)).astype(np.int64)
+        """Sub-steps per env so that no sub-step moves robot + obstacles more than substep_max_m
+        (what the motion kernel uses, capped at kernels.MAX_SUBSTEPS)."""
+        rel = (np.abs(v) + self._obst_speed) * dt
+        n = np.ceil(rel / self.config.substep_max_m)
+        return np.clip(n, 1, kernels.MAX_SUBSTEPS).astype(np.int64)
+
+    def _vec(self, value, buf: np.ndarray, name: str) -> np.ndarray:
+        if isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == buf.shape \
+                and value.flags.c_contiguous:
+            return value
+        if isinstance(value, (float, int)):
+            buf.fill(value)
+            return buf
+        try:
+            buf[:] = np.broadcast_to(np.asarray(value, dtype=np.float64), buf.shape)
+        except ValueError:
+            raise ValueError(f"step_velocity: {name} must be a scalar or shape ({self.num_envs},)") from None
+        return buf
 
     def step_velocity(self, v, w, dt: float | np.ndarray | None = None, active=None) -> np.ndarray:
         """Drive every env with (v m/s, w rad/s) for dt s (default: the control period).
 
-        Sub-stepped unicycle motion with exact arcs; an env stops at its last contact-free
-        sub-step on contact. Returns ``collided`` (N,) bool (a view, overwritten next call).
-        ``active`` (N,) bool: envs to move (others keep still and keep their clock).
+        Sub-stepped unicycle motion with exact arcs (no sub-step moves the robot plus the
+        fastest obstacle more than ``config.substep_max_m``); an env stops at its last
+        contact-free sub-step on contact. Returns ``collided`` (N,) bool (a view, overwritten
+        next call). ``active`` (N,) bool: envs to move (others keep still and keep their clock).
         """
-        n = self.num_envs
-        v = np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)))
-        w = np.ascontiguousarray(np.broadcast_to(np.asarray(w, dtype=np.float64), (n,)))
-        if dt is None:
-            dt = self.contract.control_period_s
-        dt = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=np.float64), (n,)))
-        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(w))):
-            raise ValueError("step_velocity: v and w must be finite")
-        if not (np.all(np.isfinite(dt)) and np.all(dt >= 0)):
-            raise ValueError("step_velocity: dt must be finite and >= 0")
+        v = self._vec(v, self._vbuf, "v")
+        w = self._vec(w, self._wbuf, "w")
+        dt = self._vec(self.contract.control_period_s if dt is None else dt, self._dtbuf, "dt")
+        if not math.isfinite(float(v.sum()) + float(w.sum()) + float(dt.sum())):
+            raise ValueError("step_velocity: v, w and dt must be finite")
+        if float(dt.min()) < 0.0:
+            raise ValueError("step_velocity: dt must be >= 0")
         act = self._active if active is None else np.ascontiguousarray(active, dtype=np.bool_)
         a = self.arrays
-        fn = kernels.step_parallel if self._parallel else kernels.step_serial
-        fn(self.x, self.y, self.yaw, self.t, self.path_length, v, w, dt, self.substeps(v, dt),
-           self.radius_m, a.seg, a.circ, a.mkind, a.mparam, a.mrad, a.wp, a.wpcum, a.grid, a.gp,
-           act, self.collided)
+        self._step_fn(self.num_envs, self.x, self.y, self.yaw, self.t, self.path_length, v, w, dt,
+                      float(self.config.substep_max_m), self._obst_speed, self.radius_m, a.seg, a.circ,
+                      a.mkind, a.mparam, a.mrad, a.wp, a.wpcum, a.grid, a.gp, act, self.collided)
         return self.collided
 
     # ---- sensing ------------------------------------------------------------------
@@ -236,16 +273,14 @@ class BatchSim:
         else:
             x, y, yaw, t, sigma = (a[rows] for a in (self.x, self.y, self.yaw, self.t, self.sigma))
         n = x.shape[0]
-        size = self._noise.shape[0]
-        noff = self.rng.integers(0, size, n)
-        uoff = self.rng.integers(0, size, n) if self._unif.shape[0] > 1 else noff
-        cull = rmax + _CULL_SIGMAS * float(sigma.max()) + 1e-6
+        noff = self._offsets(n)
+        uoff = self._offsets(n) if self._unif.shape[0] > 1 else noff
+        cull = rmax + _CULL_SIGMAS * self._sigma_max + 1e-6
         a = self.arrays
-        fn = kernels.scan_parallel if n >= self.config.parallel_threshold else kernels.scan_serial
-        fn(x, y, yaw, t, self.lidar_x_m, a.seg, a.one_sided, a.circ, a.mkind,
-           a.mparam, a.mrad, a.wp, a.wpcum, a.grid, a.gp, co, so, float(amin), float(inc), uniform,
-           float(rmin), float(rmax), cull, sigma, self._noise, noff,
-           float(self.config.dr.beam_dropout_prob), self._unif, uoff, best, out)
+        self._scan_fn(n, x, y, yaw, t, self.lidar_x_m, a.seg, a.one_sided, a.circ, a.mkind,
+                      a.mparam, a.mrad, a.wp, a.wpcum, a.grid, a.gp, co, so, float(amin), float(inc),
+                      uniform, float(rmin), float(rmax), cull, sigma, self._noise, noff,
+                      float(self.config.dr.beam_dropout_prob), self._unif, uoff, best, out)
         return out
 
     def _scan_lds(self) -> np.ndarray:
@@ -300,11 +335,25 @@ class BatchSim:
         return goal_distance_heading(self.x, self.y, self.yaw, self.goal_x, self.goal_y)
 
     def observe(self, scan: np.ndarray | None = None) -> np.ndarray:
-        """(N, state_dim) float32 policy states: LDS scan -> runtime reduction -> state."""
+        """(N, state_dim) float32 policy states: LDS scan -> runtime reduction -> state.
+
+        Also stores the unclipped goal distance / heading in ``last_goal_distance`` /
+        ``last_goal_heading`` (N,).
+        """
         ranges = self._scan_lds() if scan is None else scan
+        spec = self.contract.state
+        if self.num_envs == 1:  # the runtime's scalar path: far less numpy overhead
+            beams = self.reducer.reduce(ranges[0], self.geometry)
+            d, h = goal_distance_heading(float(self.x[0]), float(self.y[0]), float(self.yaw[0]),
+                                         float(self.goal_x[0]), float(self.goal_y[0]))
+            self.last_goal_distance[0] = d
+            self.last_goal_heading[0] = h
+            return build_state(beams, d, h, spec)[None]
         beams = self.reducer.reduce(ranges, self.geometry)
         d, h = self.goal_distance_heading()
-        return build_state(beams, d, h, self.contract.state)
+        self.last_goal_distance[:] = d
+        self.last_goal_heading[:] = h
+        return build_state(beams, d, h, spec)
 
     # ---- obstacles ----------------------------------------------------------------
     def obstacle_positions(self) -> np.ndarray:

@@ -27,7 +27,7 @@ from gymnasium import spaces
 from tb3nav.runtime.state import build_state
 from tb3nav.sim.config import DomainRandomization, SimConfig
 from tb3nav.sim.core import BatchSim
-from tb3nav.sim.reward import rewards, stage_rewards, yaw_changes
+from tb3nav.sim.reward import reward_scalar, rewards, stage_rewards, yaw_changes
 from tb3nav.sim.worlds import world_from_config
 
 __all__ = [
@@ -102,28 +102,35 @@ class _Task:
         self.prev_action[idx] = -1
         return idx
 
-    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        a = np.asarray(actions)
+    def _check_actions(self, actions) -> np.ndarray:
+        a = actions if isinstance(actions, np.ndarray) else np.asarray(actions)
         if a.shape != (self.n,):
             a = a.reshape(-1)
             if a.shape != (self.n,):
                 raise ValueError(f"actions: expected shape ({self.n},), got {np.asarray(actions).shape}")
-        if not np.issubdtype(a.dtype, np.integer):
-            if not np.all(np.equal(np.mod(a, 1), 0)):
-                raise ValueError("actions: must be integer indices")
+        if a.dtype.kind not in "iu":
+            if a.dtype.kind != "f" or not np.all(np.equal(np.mod(a, 1), 0)):
+                raise ValueError(f"actions: must be integer indices, got dtype {a.dtype}")
             a = a.astype(np.int64)
         na = len(self.omegas)
-        if a.size and (a.min() < 0 or a.max() >= na):
-            raise ValueError(f"actions: indices must be in [0, {na - 1}], got {a.min()}..{a.max()}")
+        lo, hi = (int(a[0]), int(a[0])) if self.n == 1 else (int(a.min()), int(a.max()))
+        if lo < 0 or hi >= na:
+            raise ValueError(f"actions: indices must be in [0, {na - 1}], got {lo}..{hi}")
+        return a
+
+    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        a = self._check_actions(actions)
         cfg, dr, sim = self.config, self.config.dr, self.sim
         applied = a
         if dr.action_latency_steps:
             applied = np.where(self.prev_action >= 0, self.prev_action, a)
         self.prev_action[:] = a
-        v = np.full(self.n, self.linear)
+        v = self.linear
         w = self.omegas[applied]
-        rng = sim.rng
+        dt = cfg.contract.control_period_s
         if dr.enabled:
+            rng = sim.rng
+            v = np.full(self.n, self.linear)
             if dr.v_scale_sigma:
                 v = v * (1.0 + rng.normal(0.0, dr.v_scale_sigma, self.n))
             if dr.w_scale_sigma:
@@ -132,31 +139,43 @@ class _Task:
                 v = v + rng.normal(0.0, dr.v_add_sigma_m_s, self.n)
             if dr.w_add_sigma_rad_s:
                 w = w + rng.normal(0.0, dr.w_add_sigma_rad_s, self.n)
-        dt = cfg.contract.control_period_s
-        if dr.control_period_jitter_s:
-            j = dr.control_period_jitter_s
-            dt = np.maximum(dt + rng.uniform(-j, j, self.n), 1e-3)
+            if dr.control_period_jitter_s:
+                j = dr.control_period_jitter_s
+                dt = np.maximum(dt + rng.uniform(-j, j, self.n), 1e-3)
         collided = sim.step_velocity(v, w, dt).copy()
         obs = sim.observe()
-        dc, heading = sim.goal_distance_heading()
-        reached = (dc < cfg.contract.goal_tolerance_m) & ~collided
-        min_range = obs[:, : self.nb].min(axis=1)
-        r = rewards(heading, self.dpsi[a], dc, sim.goal_dist0, min_range, collided, reached, self.rewards)
+        dc, heading = sim.last_goal_distance, sim.last_goal_heading
+        tol = cfg.contract.goal_tolerance_m
         self.steps += 1
+        if self.n == 1:
+            c = bool(collided[0])
+            got = (not c) and float(dc[0]) < tol
+            mr = float(obs[0, : self.nb].min()) if self.rewards.proximity_penalty else 0.0
+            r = np.array([reward_scalar(float(heading[0]), float(self.dpsi[a[0]]), float(dc[0]),
+                                        float(sim.goal_dist0[0]), mr, c, got, self.rewards)])
+            reached = np.array([got])
+        else:
+            reached = (dc < tol) & ~collided
+            min_range = obs[:, : self.nb].min(axis=1) if self.rewards.proximity_penalty else 1e9
+            r = rewards(heading, self.dpsi[a], dc, sim.goal_dist0, min_range, collided, reached, self.rewards)
         self.ep_return += r
-        self.ep_goals += reached
-        outcome = np.where(collided, OUTCOME_COLLISION, np.where(reached, OUTCOME_GOAL, OUTCOME_NONE))
+        outcome = np.zeros(self.n, dtype=np.int64)
+        if reached.any():
+            self.ep_goals += reached
+            outcome[reached] = OUTCOME_GOAL
+        outcome[collided] = OUTCOME_COLLISION
         if cfg.on_goal == "reset":
             terminated = collided | reached
         else:
-            terminated = collided.copy()
+            terminated = collided
             keep = np.nonzero(reached)[0]
             if keep.size:
                 sim.new_goals(keep)
                 d2, h2 = goal_distance_heading_rows(sim, keep)
                 obs[keep] = build_state(obs[keep, : self.nb], d2, h2, cfg.contract.state)
         truncated = (self.steps >= cfg.max_steps) & ~terminated
-        outcome = np.where(truncated & (outcome == OUTCOME_NONE), OUTCOME_TIMEOUT, outcome)
+        if truncated.any():
+            outcome[truncated & (outcome == OUTCOME_NONE)] = OUTCOME_TIMEOUT
         return obs, r, terminated, truncated, outcome
 
 

@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from time import perf_counter as _perf_counter
 
 TWO_PI = 2.0 * math.pi
 INF = np.inf
@@ -145,10 +146,14 @@ def clearance_points(px, py, tt, seg, circ, mkind, mparam, mrad, wp, wpcum, grid
 
 
 # ---------------------------------------------------------------- motion
+MAX_SUBSTEPS = 100_000
+
+
 @njit(cache=True, fastmath=True)
-def _step_env(i, x, y, yaw, t, path, v, w, dt, nsub, radius, seg, circ, mkind, mparam, mrad,
-              wp, wpcum, grid, gp, active, collided):
-    """Advance env i by dt in nsub sub-steps (exact unicycle arcs); stop at the first contact.
+def _step_env(i, x, y, yaw, t, path, v, w, dt, max_disp, obst_speed, radius, seg, circ, mkind,
+              mparam, mrad, wp, wpcum, grid, gp, active, collided):
+    """Advance env i by dt (exact unicycle arcs) in sub-steps that move robot + obstacles at most
+    ``max_disp`` (m) each; stop at the first contact.
 
     On contact the pose stays at the last contact-free sub-step and collided[i] is set; the
     world clock still advances by the full dt.
@@ -156,9 +161,15 @@ def _step_env(i, x, y, yaw, t, path, v, w, dt, nsub, radius, seg, circ, mkind, m
     collided[i] = False
     if not active[i]:
         return
-    h = dt / nsub
     vi = v[i]
     wi = w[i]
+    dti = dt[i]
+    nsub = int(math.ceil((abs(vi) + obst_speed) * dti / max_disp))
+    if nsub < 1:
+        nsub = 1
+    elif nsub > MAX_SUBSTEPS:
+        nsub = MAX_SUBSTEPS
+    h = dti / nsub
     xi = x[i]
     yi = y[i]
     th = yaw[i]
@@ -184,23 +195,73 @@ def _step_env(i, x, y, yaw, t, path, v, w, dt, nsub, radius, seg, circ, mkind, m
     x[i] = xi
     y[i] = yi
     yaw[i] = math.atan2(math.sin(th), math.cos(th))
-    t[i] = t[i] + dt
+    t[i] = t[i] + dti
 
 
 @njit(cache=True, fastmath=True, parallel=True)
-def step_parallel(x, y, yaw, t, path, v, w, dt, nsub, radius, seg, circ, mkind, mparam, mrad,
-                  wp, wpcum, grid, gp, active, collided):
+def step_parallel(x, y, yaw, t, path, v, w, dt, max_disp, obst_speed, radius, seg, circ, mkind,
+                  mparam, mrad, wp, wpcum, grid, gp, active, collided):
     for i in prange(x.shape[0]):
-        _step_env(i, x, y, yaw, t, path, v, w, dt[i], nsub[i], radius, seg, circ, mkind, mparam,
-                  mrad, wp, wpcum, grid, gp, active, collided)
+        _step_env(i, x, y, yaw, t, path, v, w, dt, max_disp, obst_speed, radius, seg, circ, mkind,
+                  mparam, mrad, wp, wpcum, grid, gp, active, collided)
 
 
 @njit(cache=True, fastmath=True)
-def step_serial(x, y, yaw, t, path, v, w, dt, nsub, radius, seg, circ, mkind, mparam, mrad,
-                wp, wpcum, grid, gp, active, collided):
+def step_serial(x, y, yaw, t, path, v, w, dt, max_disp, obst_speed, radius, seg, circ, mkind,
+                mparam, mrad, wp, wpcum, grid, gp, active, collided):
     for i in range(x.shape[0]):
-        _step_env(i, x, y, yaw, t, path, v, w, dt[i], nsub[i], radius, seg, circ, mkind, mparam,
-                  mrad, wp, wpcum, grid, gp, active, collided)
+        _step_env(i, x, y, yaw, t, path, v, w, dt, max_disp, obst_speed, radius, seg, circ, mkind,
+                  mparam, mrad, wp, wpcum, grid, gp, active, collided)
+
+
+class Dispatch:
+    """Calls the serial or the parallel variant of a kernel, whichever is faster here.
+
+    Both give identical results (same per-env code), so the choice never changes outcomes.
+    Batches below ``min_parallel`` always run serially. In ``mode="auto"`` the two variants
+    are timed against each other for a few calls (of batch size ``probe_n``) every ``period``
+    calls (threads that spin
+    while a core is busy with another process can make the parallel one several times slower
+    on a shared machine) and the faster one is used until the next probe.
+    """
+
+    def __init__(self, serial, parallel, min_parallel: int, mode: str = "auto",
+                 period: int = 2000, probes: int = 4, probe_n: int | None = None) -> None:
+        if mode not in ("auto", "serial", "parallel"):
+            raise ValueError(f"kernel dispatch mode: {mode!r} is not auto, serial or parallel")
+        self.fns = (serial, parallel)
+        self.min_parallel = min_parallel
+        self.mode = mode
+        self.period = period
+        self.probes = probes
+        self.probe_n = probe_n
+        self.calls = 0
+        self.choice = 1
+        self._times: tuple[list, list] = ([], [])
+
+    def __call__(self, n: int, *args) -> None:
+        if n < self.min_parallel or self.mode == "serial":
+            self.fns[0](*args)
+            return
+        if self.mode == "parallel":
+            self.fns[1](*args)
+            return
+        if self.probe_n is not None and n != self.probe_n:  # only full batches are timed
+            self.fns[self.choice](*args)
+            return
+        phase = self.calls % self.period
+        self.calls += 1
+        if phase >= 2 * self.probes:
+            self.fns[self.choice](*args)
+            return
+        k = phase % 2
+        t0 = _perf_counter()
+        self.fns[k](*args)
+        self._times[k].append(_perf_counter() - t0)
+        if phase == 2 * self.probes - 1:
+            med = [sorted(ts)[len(ts) // 2] for ts in self._times]
+            self.choice = 0 if med[0] < med[1] else 1
+            self._times = ([], [])
 
 
 # ---------------------------------------------------------------- raycasting

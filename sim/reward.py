@@ -86,6 +86,22 @@ def rewards(heading_rad, dpsi_rad, dc_m, dg_m, min_range_m, collided, reached,
     return np.where(collided, stage.collision, r)
 
 
+def reward_scalar(heading_rad: float, dpsi_rad: float, dc_m: float, dg_m: float, min_range_m: float,
+                  collided: bool, reached: bool, stage: StageRewards) -> float:
+    """:func:`rewards` for one env with Python floats (the single-env fast path)."""
+    if collided:
+        return float(stage.collision)
+    if reached:
+        return float(stage.goal)
+    d = heading_rad - dpsi_rad
+    d = math.pi - (math.pi - d) % (2.0 * math.pi)  # wrap to (-pi, pi] like wrap()
+    tr = 1.0 - 2.0 * abs(d) / math.pi
+    r = float(np.round(YAW_REWARD_SCALE * tr, YAW_REWARD_DECIMALS)) * 2.0 ** (dc_m / dg_m)
+    if stage.proximity_penalty and min_range_m < stage.proximity_range_m:
+        r += stage.proximity_penalty
+    return r
+
+
 def robotis_yaw_reward(heading_rad: float, robotis_action: int) -> float:
     """The ROBOTIS ROS 1 formula (their action order 0:+1.5 ... 4:-1.5), for cross-checking."""
     angle = -math.pi / 4 + heading_rad + (math.pi / 8 * robotis_action) + math.pi / 2
