@@ -201,14 +201,20 @@ def run(args: argparse.Namespace) -> dict:
             t0 += len(block) * 0.2 + 10.0
         # message path: rosbags LaserScan in -> rosbags TwistStamped out
         msg_ns = _message_path(ctl["onnxruntime"], scans[: min(n, 5000)], messages, clock)
+        lds02_ns = _lds02(ctl["onnxruntime"], min(n, 2000), clock)
         child = _fresh_process(model)
+    import os
+
     res = {
+        "load_average_1min": os.getloadavg()[0],
+        "cpus": os.cpu_count(),
         "model": str(checkpoint),
         "scans": n,
         "action_agreement": float(agree),
         "onnxruntime": _stats(lat["onnxruntime"]),
         "torch_eager": _stats(lat["torch_eager"]),
         "message_path_onnxruntime": _stats(msg_ns),
+        "lds02_varying_geometry_onnxruntime": _stats(lds02_ns),
         "fresh_process": child,
     }
     res["torch_over_onnxruntime_p50"] = res["torch_eager"]["p50_us"] / res["onnxruntime"]["p50_us"]
@@ -229,6 +235,30 @@ def onnx_policy_states(ctl, scans, geometry):
     d, h = goal_distance_heading(0.0, 0.0, 0.0, *ctl.goal)
     return [build_state(ctl.reducer.reduce(s, geometry), float(d), float(h), ctl.spec).astype(np.float32)
             for s in scans]
+
+
+def _lds02(ctl, n: int, clock) -> list[int]:
+    """LDS-02-like scans: ~385 rays, count and angle_min change every scan (tables rebuilt)."""
+    import math
+
+    import numpy as np
+
+    from tb3nav.runtime.scan import ScanGeometry
+
+    rng = np.random.default_rng(1)
+    out = []
+    t = 9.0e5
+    for _ in range(n):
+        t += 0.2
+        k = int(rng.integers(375, 396))
+        g = ScanGeometry(float(rng.uniform(-0.02, 0.02)), 2 * math.pi / k, k, 0.0, 100.0)
+        r = rng.uniform(0.3, 6.0, k).astype(np.float32)
+        r[rng.random(k) < 0.2] = np.nan
+        ctl.on_odom(0.0, 0.0, 0.0, t, t)
+        a = clock()
+        ctl.on_scan(r, g, t, t)
+        out.append(clock() - a)
+    return out
 
 
 def _message_path(ctl, scans, messages, clock) -> list[int]:
@@ -258,10 +288,13 @@ def _message_path(ctl, scans, messages, clock) -> list[int]:
 def main(args: argparse.Namespace) -> int:
     res = run(args)
     o, t, m, c = res["onnxruntime"], res["torch_eager"], res["message_path_onnxruntime"], res["fresh_process"]
+    l2 = res["lds02_varying_geometry_onnxruntime"]
     print(f"runtime latency, scan in -> command out (controller core, LDS-01 360 rays), {res['scans']} scans each")
+    print(f"  machine: {res['cpus']} CPUs, load average {res['load_average_1min']:.2f} (latency tails grow with load)")
     print(f"  model: {res['model']}  (action agreement onnxruntime vs torch: {100 * res['action_agreement']:.1f} %)")
     print(f"  {'pipeline':<28} {'p50 us':>9} {'p99 us':>9} {'mean us':>9} {'max us':>9}")
-    for name, s in (("core + onnxruntime", o), ("core + torch eager", t), ("msg path + onnxruntime", m)):
+    for name, s in (("core + onnxruntime", o), ("core + torch eager", t), ("msg path + onnxruntime", m),
+                    ("LDS-02 varying geometry", l2)):
         print(f"  {name:<28} {s['p50_us']:9.1f} {s['p99_us']:9.1f} {s['mean_us']:9.1f} {s['max_us']:9.1f}")
     print(f"  torch / onnxruntime: p50 x{res['torch_over_onnxruntime_p50']:.2f}, p99 x{res['torch_over_onnxruntime_p99']:.2f}")
     for name in ("onnxruntime", "torch_eager"):
