@@ -77,6 +77,9 @@ class SimConfig:
         parallel_threshold: batches of at least this many envs may use the multi-threaded kernels.
         kernel_dispatch: "auto" (time serial vs parallel now and then, use the faster),
             "serial" or "parallel".
+        grid_rays: how maps are raycast: "dda" (walk the cells), "edges" (the blocked cells'
+            boundary as one-sided segments; same hits, faster for clean maps) or "auto" (edges
+            when the boundary has at most 1500 straight runs).
         dr: domain randomisation (:class:`DomainRandomization`).
     """
 
@@ -93,6 +96,7 @@ class SimConfig:
     noise_table_size: int = 1 << 20
     parallel_threshold: int = 32
     kernel_dispatch: str = "auto"
+    grid_rays: str = "auto"
     dr: DomainRandomization = field(default_factory=DomainRandomization)
 
     def __post_init__(self) -> None:
@@ -119,6 +123,8 @@ class SimConfig:
         n = self.noise_table_size
         if not (isinstance(n, int) and n >= 1024 and n & (n - 1) == 0):
             raise ValueError(f"SimConfig.noise_table_size: must be a power of 2 >= 1024, got {n!r}")
+        if self.grid_rays not in ("auto", "dda", "edges"):
+            raise ValueError(f"SimConfig.grid_rays: must be auto, dda or edges, got {self.grid_rays!r}")
         if self.kernel_dispatch not in ("auto", "serial", "parallel"):
             raise ValueError(f"SimConfig.kernel_dispatch: must be auto, serial or parallel, got {self.kernel_dispatch!r}")
         if not (isinstance(self.parallel_threshold, int) and self.parallel_threshold >= 1):

@@ -63,7 +63,7 @@ class BatchSim:
         robot = self.contract.robot
         self.radius_m = float(robot["radius_m"])
         self.lidar_x_m = float(robot["lidar_x_m"])
-        self.arrays = WorldArrays(world)
+        self.arrays = WorldArrays(world, config.grid_rays)
         self.free = FreeSpaceSampler(self.arrays)
         self.goals = GoalSampler(world.goal_rule, self.free)
         self.geometry = ScanGeometry.lds01()
@@ -277,8 +277,8 @@ class BatchSim:
         uoff = self._offsets(n) if self._unif.shape[0] > 1 else noff
         cull = rmax + _CULL_SIGMAS * self._sigma_max + 1e-6
         a = self.arrays
-        self._scan_fn(n, x, y, yaw, t, self.lidar_x_m, a.seg, a.one_sided, a.circ, a.mkind,
-                      a.mparam, a.mrad, a.wp, a.wpcum, a.grid, a.gp, co, so, float(amin), float(inc),
+        self._scan_fn(n, x, y, yaw, t, self.lidar_x_m, a.ray_seg, a.ray_one_sided, a.circ, a.mkind,
+                      a.mparam, a.mrad, a.wp, a.wpcum, a.ray_grid, a.gp, co, so, float(amin), float(inc),
                       uniform, float(rmin), float(rmax), cull, sigma, self._noise, noff,
                       float(self.config.dr.beam_dropout_prob), self._unif, uoff, best, out)
         return out

@@ -13,21 +13,54 @@ from tb3nav.sim import kernels
 from tb3nav.sim.worlds import World
 
 
-class WorldArrays:
-    """The world packed as contiguous arrays for the kernels (built once per world)."""
+# Grids whose blocked-cell boundary merges into at most this many straight edges are raycast
+# as one-sided segments (exactly the same hits, much faster); others by DDA over the cells.
+MAX_GRID_EDGE_SEGMENTS = 1500
 
-    def __init__(self, world: World) -> None:
+
+class WorldArrays:
+    """The world packed as contiguous arrays for the kernels (built once per world).
+
+    ``seg``/``grid`` are used for collisions and clearance; ``ray_seg``/``ray_one_sided``/
+    ``ray_grid`` for raycasting (a grid may be replaced by its boundary edges there).
+    """
+
+    def __init__(self, world: World, grid_rays: str = "auto") -> None:
+        if grid_rays not in ("auto", "dda", "edges"):
+            raise ValueError(f"grid_rays: {grid_rays!r} is not auto, dda or edges")
         self.world = world
         self.seg = np.ascontiguousarray(world.segments, dtype=np.float64)
         self.one_sided = np.ascontiguousarray(world.segment_one_sided, dtype=np.bool_)
         self.circ = np.ascontiguousarray(world.circles, dtype=np.float64)
         self.mkind, self.mparam, self.mrad, self.wp, self.wpcum = world.packed_moving()
+        self.ray_seg, self.ray_one_sided = self.seg, self.one_sided
+        self.grid_rays = "none"
         if world.grid is not None:
             self.grid = np.ascontiguousarray(world.grid.blocked, dtype=np.uint8)
             self.gp = world.grid.params()
+            self.ray_grid = self.grid
+            self.grid_rays = "dda"
+            if grid_rays != "dda":
+                from tb3nav.sim.nav2map import grid_boundary_segments
+
+                edges = grid_boundary_segments(world.grid.blocked)
+                if grid_rays == "edges" or len(edges) <= MAX_GRID_EDGE_SEGMENTS:
+                    g = world.grid
+                    ox, oy, oyaw = g.origin
+                    c, s = np.cos(oyaw), np.sin(oyaw)
+                    e = edges * g.resolution
+                    wx1, wy1 = ox + c * e[:, 0] - s * e[:, 1], oy + s * e[:, 0] + c * e[:, 1]
+                    wx2, wy2 = ox + c * e[:, 2] - s * e[:, 3], oy + s * e[:, 2] + c * e[:, 3]
+                    world_edges = np.stack([wx1, wy1, wx2, wy2], axis=1)
+                    self.ray_seg = np.ascontiguousarray(np.concatenate([self.seg, world_edges]))
+                    self.ray_one_sided = np.ascontiguousarray(
+                        np.concatenate([self.one_sided, np.ones(len(world_edges), dtype=np.bool_)]))
+                    self.ray_grid = np.zeros((0, 0), dtype=np.uint8)
+                    self.grid_rays = f"edges ({len(world_edges)})"
         else:
             self.grid = np.zeros((0, 0), dtype=np.uint8)
             self.gp = np.zeros(7, dtype=np.float64)
+            self.ray_grid = self.grid
 
     def clearance(self, px: np.ndarray, py: np.ndarray, t: np.ndarray | float = 0.0,
                   grid_max_r: float = 1.0) -> np.ndarray:

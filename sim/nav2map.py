@@ -137,6 +137,35 @@ def load_nav2_map(yaml_path: str | Path, unknown: str = "occupied", goal_clearan
     )
 
 
+def grid_boundary_segments(blocked: np.ndarray) -> np.ndarray:
+    """(S, 4) edges between blocked and free cells (cells outside the grid count as free), in
+    grid-frame cell units, merged into maximal straight runs and oriented counter-clockwise
+    around the blocked cells (blocked side on the left), so a ray from free space hits exactly
+    the cell boundary a DDA walk would stop at, and back faces can be skipped."""
+    b = np.pad(np.asarray(blocked, dtype=bool), 1)  # b[r+1, c+1] = blocked[r, c]
+    h, w = blocked.shape
+    out: list[tuple[float, float, float, float]] = []
+
+    def runs(mask: np.ndarray):
+        # start/end indices of runs of True in a 1-D mask
+        d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+        return zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0])
+
+    for r in range(h + 1):  # horizontal edges at y = r, between rows r-1 (below) and r (above)
+        below, above = b[r, 1:-1], b[r + 1, 1:-1]
+        for c0, c1 in runs(above & ~below):
+            out.append((c0, r, c1, r))  # blocked above: walk +x
+        for c0, c1 in runs(below & ~above):
+            out.append((c1, r, c0, r))  # blocked below: walk -x
+    for c in range(w + 1):  # vertical edges at x = c, between cols c-1 (left) and c (right)
+        left, right = b[1:-1, c], b[1:-1, c + 1]
+        for r0, r1 in runs(right & ~left):
+            out.append((c, r1, c, r0))  # blocked right: walk -y
+        for r0, r1 in runs(left & ~right):
+            out.append((c, r0, c, r1))  # blocked left: walk +y
+    return np.asarray(out, dtype=np.float64).reshape(-1, 4)
+
+
 def write_nav2_map(yaml_path: str | Path, state: np.ndarray, resolution: float,
                    origin: tuple[float, float, float]) -> Path:
     """Write ``state`` (grid rows, row 0 at origin y) as a trinary PGM + YAML like map_saver."""

@@ -145,3 +145,26 @@ def test_map_origin_yaw_and_custom_map(tmp_path: Path):
     assert s[180] == pytest.approx(0.45, abs=1e-6)
     st, origin = rasterize_world(stage_world(1), 0.05)
     assert (st == OCCUPIED).any() and (st == FREE).any() and (st == UNKNOWN).any()
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.7])
+def test_grid_edges_equal_dda(tmp_path: Path, yaw):
+    """Raycasting a map by its merged boundary edges gives the DDA's exact cell-boundary hits."""
+    rng = np.random.default_rng(3)
+    state = np.full((60, 70), FREE, np.uint8)
+    state[0, :] = state[-1, :] = state[:, 0] = state[:, -1] = OCCUPIED
+    for _ in range(25):  # random blocks and single cells
+        r, c = rng.integers(2, 55), rng.integers(2, 65)
+        state[r:r + rng.integers(1, 5), c:c + rng.integers(1, 5)] = OCCUPIED
+    state[30:33, 5:8] = UNKNOWN
+    y = write_nav2_map(tmp_path / "r.yaml", state, 0.05, (-1.0, -0.5, yaw))
+    w = load_nav2_map(y)
+    cfg = dict(lidar_noise_sigma_m=0.0)
+    dda = BatchSim(w, 16, config=SimConfig(grid_rays="dda", **cfg), seed=0)
+    edges = BatchSim(w, 16, config=SimConfig(grid_rays="edges", **cfg), seed=0)
+    assert dda.arrays.grid_rays == "dda" and edges.arrays.grid_rays.startswith("edges")
+    edges.x[:], edges.y[:], edges.yaw[:] = dda.x, dda.y, dda.yaw
+    a, b = dda.scan(), edges.scan()
+    assert (a > 0).mean() > 0.5
+    close = np.isclose(a, b, rtol=0, atol=1e-6)
+    assert close.mean() > 0.998  # rays through a cell corner may differ (ties)
