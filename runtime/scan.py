@@ -70,8 +70,8 @@ class ScanGeometry:
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
-    """Wrap angles to [-pi, pi)."""
-    return (a + math.pi) % TWO_PI - math.pi
+    """Wrap angles to [-pi, pi) (floor form: ~3x faster than ``%`` on float64 arrays)."""
+    return a - TWO_PI * np.floor((a + math.pi) * (1.0 / TWO_PI))
 
 
 @lru_cache(maxsize=64)
@@ -93,24 +93,33 @@ def _index_table(
         return np.where(ok, idx, n).astype(np.intp)
     # sector_min: rays in [-half, half); pad ragged sectors with the no-return index.
     # A tiny tolerance keeps rays that sit on a boundary by rounding (e.g. 6.28/359) stable.
+    # Vectorised (an LDS-02 changes geometry every scan, so this runs per scan there).
     eps = 1e-9
-    members = [np.nonzero((d[k] >= -half - eps) & (d[k] < half - eps))[0] for k in range(len(beams))]
-    width = max(1, max(len(m) for m in members))
-    table = np.full((len(beams), width), n, dtype=np.intp)
-    for k, m in enumerate(members):
-        table[k, : len(m)] = m
+    member = (d >= -half - eps) & (d < half - eps)
+    rows, cols = np.nonzero(member)  # row-major: grouped by beam, rays ascending
+    counts = member.sum(axis=1)
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    table = np.full((len(beams), max(1, int(counts.max(initial=0)))), n, dtype=np.intp)
+    table[rows, np.arange(len(rows)) - starts[rows]] = cols
     return table
 
 
 def clean_ranges(
-    ranges: np.ndarray, range_min: float, range_max: float, max_range_m: float
+    ranges: np.ndarray, range_min: float, range_max: float, max_range_m: float,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Cleaned float32 copy of ``ranges`` (any shape): no return -> ``max_range_m``."""
+    """Apply the cleaning rule to ``ranges`` (any shape): no return -> ``max_range_m``.
+
+    Returns a float32 array (``out`` if given: a preallocated float32 array of the same shape).
+    """
     r = np.asarray(ranges, dtype=np.float32)
-    lo = range_min if range_min > 0.0 else np.finfo(np.float32).tiny
+    lo = range_min if range_min > 0.0 else float(np.finfo(np.float32).tiny)
+    top = np.float32(max_range_m)
     # NaN fails both comparisons; 0.0 and negatives fail the lower one; +inf the upper one.
-    valid = (r >= lo) & (r <= range_max)
-    return np.where(valid, np.minimum(r, np.float32(max_range_m)), np.float32(max_range_m))
+    invalid = ~((r >= lo) & (r <= range_max))
+    out = np.minimum(r, top, out=out)
+    np.copyto(out, top, where=invalid)
+    return out
 
 
 class ScanReducer:
@@ -128,8 +137,6 @@ class ScanReducer:
         self._geometry: ScanGeometry | None = None  # last validated geometry (1-D fast path)
         self._table: np.ndarray | None = None
         self._buf: np.ndarray | None = None  # [cleaned ranges..., NO_RETURN]
-        self._invalid: np.ndarray | None = None
-        self._lo = 0.0
 
     def table(self, geometry: ScanGeometry) -> np.ndarray:
         return _index_table(
@@ -151,34 +158,20 @@ class ScanReducer:
             got = "a scalar" if r.ndim == 0 else f"{r.shape[-1]} values"
             raise ValueError(f"scan ranges: expected {geometry.num_ranges} values (from the angles), got {got}")
         if r.ndim == 1:
-            return self._reduce_one(r, geometry)
-        geometry.validate()
-        cleaned = clean_ranges(r, geometry.range_min, geometry.range_max, self.spec.max_range_m)
-        padded = np.concatenate(
-            [cleaned, np.full(cleaned.shape[:-1] + (1,), self._max, dtype=np.float32)], axis=-1
-        )
-        table = self.table(geometry)
-        picked = padded[..., table]
-        return picked if table.ndim == 1 else picked.min(axis=-1)
-
-    def _reduce_one(self, ranges: np.ndarray, geometry: ScanGeometry) -> np.ndarray:
-        """One scan, same result as the batch path: cleaned in place in a reused buffer."""
-        if geometry != self._geometry:
+            if geometry != self._geometry:  # validate and look up the table once per geometry
+                geometry.validate()
+                self._table = self.table(geometry)
+                self._buf = np.full(geometry.num_ranges + 1, self._max, dtype=np.float32)
+                self._geometry = geometry
+            buf, table = self._buf, self._table
+        else:
             geometry.validate()
-            self._table = self.table(geometry)
-            self._buf = np.full(geometry.num_ranges + 1, self._max, dtype=np.float32)
-            self._invalid = np.empty(geometry.num_ranges, dtype=bool)
-            self._lo = geometry.range_min if geometry.range_min > 0.0 else float(np.finfo(np.float32).tiny)
-            self._geometry = geometry
-        r = np.asarray(ranges, dtype=np.float32)
-        buf, invalid, table = self._buf, self._invalid, self._table
-        view = buf[:-1]
-        # The cleaning rule of clean_ranges, in place: NaN fails both comparisons.
-        np.logical_and(r >= self._lo, r <= geometry.range_max, out=invalid)
-        np.logical_not(invalid, out=invalid)
-        np.minimum(r, self._max, out=view)
-        np.copyto(view, self._max, where=invalid)
-        picked = buf.take(table)
+            table = self.table(geometry)
+            buf = np.empty(r.shape[:-1] + (geometry.num_ranges + 1,), dtype=np.float32)
+            buf[..., -1] = self._max
+        # buf = [cleaned ranges..., NO_RETURN]; the table indexes into it.
+        clean_ranges(r, geometry.range_min, geometry.range_max, self.spec.max_range_m, out=buf[..., :-1])
+        picked = buf.take(table) if r.ndim == 1 else buf[..., table]
         return picked if table.ndim == 1 else picked.min(axis=-1)
 
 
