@@ -140,3 +140,19 @@ def test_config_roundtrip_and_errors():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="actions"):
         env.step(np.array([0, 9]))
+
+
+def test_single_env_rgb_render_and_map_env():
+    from tb3nav.sim.nav2map import EXAMPLE_MAP
+
+    env = gymnasium.make("tb3nav/Stage3-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(2)
+    img = env.render()
+    assert img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8
+    m = gymnasium.make("tb3nav/Map-v0", map_yaml=str(EXAMPLE_MAP))
+    check_env(m.unwrapped, skip_render_check=True)
+    vec = gymnasium.make_vec("tb3nav/Map-v0", num_envs=4, map_yaml=str(EXAMPLE_MAP))
+    obs, _ = vec.reset(seed=1)
+    assert obs.shape == (4, 26)
+    assert vec.sim.clearance().min() > vec.sim.radius_m

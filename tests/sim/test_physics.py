@@ -113,3 +113,17 @@ def test_stage3_and_stage4_obstacle_motion():
         ref = w4.moving_positions(tt)
         for j in range(2):
             np.testing.assert_allclose(kernels.moving_xy(j, tt, k, par, wp, cum), ref[j], atol=1e-9)
+
+
+def test_robot_radius_from_contract_model():
+    from tb3nav.runtime.contract import ROBOT_MODELS
+
+    for model in ("burger", "waffle"):
+        c = PolicyContract(robot_model=model)
+        sim = BatchSim(world_with(circles=[(1.0, 0.0, 0.15)]), 1, contract=c, seed=0)
+        sim.x[:], sim.y[:], sim.yaw[:] = 0.0, 0.0, 0.0
+        while not sim.step_velocity(0.5, 0.0)[0]:
+            pass
+        gap = 1.0 - sim.x[0] - (ROBOT_MODELS[model]["radius_m"] + 0.15)
+        assert 0.0 <= gap <= 0.011
+        assert sim.lidar_x_m == ROBOT_MODELS[model]["lidar_x_m"]
