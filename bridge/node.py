@@ -103,7 +103,7 @@ class Subscription:
         self.received = 0           # samples accepted into the queue
         self.overflow = 0           # older samples replaced (latest-wins / keep-last policy)
         self.dropped: Counter[str] = Counter()   # malformed, by reason
-        self.lost = 0               # gaps in publishers' sequence numbers
+        self.lost = 0               # gaps in publishers' sequence numbers (lost on the way)
         self._last_seq: dict[bytes, int] = {}
         self._sub = node.session.declare_subscriber(self.key, self._on_sample)
         self._token = node._declare_token(self.liveliness_key)
@@ -125,6 +125,13 @@ class Subscription:
                     return
             item = (next(self.node._arrival), time.monotonic(), payload, att)
             with self._lock:
+                if att is not None:
+                    last = self._last_seq.get(att.gid)
+                    if last is not None and att.sequence_number > last + 1:
+                        self.lost += att.sequence_number - last - 1
+                    if len(self._last_seq) >= 1024 and att.gid not in self._last_seq:
+                        self._last_seq.clear()  # bounded under a flood of forged GIDs
+                    self._last_seq[att.gid] = att.sequence_number
                 if len(self._buf) == self.depth:
                     self.overflow += 1
                 self._buf.append(item)
@@ -146,11 +153,6 @@ class Subscription:
         except codec.DecodeError:
             self.dropped["bad_cdr"] += 1
             return None
-        if att is not None:
-            last = self._last_seq.get(att.gid)
-            if last is not None and att.sequence_number > last + 1:
-                self.lost += att.sequence_number - last - 1
-            self._last_seq[att.gid] = att.sequence_number
         return Received(self.topic, self.typename, msg, payload, att, t)
 
     def stats(self) -> dict[str, Any]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -56,8 +57,9 @@ class SessionConfig:
         return asdict(self)
 
 
-def add_session_arguments(parser: argparse.ArgumentParser) -> None:
-    g = parser.add_argument_group("zenoh session")
+def add_session_arguments(parser: argparse.ArgumentParser | Any, group: bool = True) -> None:
+    """Add --mode/--connect/--listen/--zenoh-config/--multicast-scouting (in a group if ``group``)."""
+    g = parser.add_argument_group("zenoh session") if group else parser
     g.add_argument("--mode", choices=MODES, default=None,
                    help="zenoh mode (default: peer with --listen, else client)")
     g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
@@ -107,15 +109,30 @@ def build_zenoh_config(cfg: SessionConfig) -> Any:
     return conf
 
 
-def open_session(cfg: SessionConfig) -> Any:
-    """Open a zenoh session (ValueError with the endpoints if it cannot be opened)."""
+def open_session(cfg: SessionConfig, wait_s: float = 0.0, log: Any = None,
+                 should_stop: Any = None) -> Any:
+    """Open a zenoh session (ValueError with the endpoints if it cannot be opened).
+
+    A client whose router/peer is not up yet fails at once in zenoh; with ``wait_s`` > 0 the
+    open is retried (every 0.25 s, a log line every 5 s) for that long, like rmw_zenoh waiting
+    for its router. ``should_stop()`` (optional) aborts the wait.
+    """
     import zenoh
 
-    conf = build_zenoh_config(cfg)
-    try:
-        return zenoh.open(conf)
-    except Exception as exc:
-        raise ValueError(
-            f"zenoh: cannot open a {cfg.resolved_mode()} session (connect {cfg.connect}, "
-            f"listen {cfg.listen}): {exc}"
-        ) from None
+    end = time.monotonic() + max(0.0, wait_s)
+    last_log = time.monotonic()
+    while True:
+        conf = build_zenoh_config(cfg)
+        try:
+            return zenoh.open(conf)
+        except Exception as exc:
+            now = time.monotonic()
+            if now >= end or (should_stop is not None and should_stop()):
+                raise ValueError(
+                    f"zenoh: cannot open a {cfg.resolved_mode()} session (connect {cfg.connect or [DEFAULT_ROUTER]}, "
+                    f"listen {cfg.listen}): {exc}"
+                ) from None
+            if log is not None and now - last_log >= 5.0:
+                last_log = now
+                log(f"zenoh: waiting for {cfg.connect or [DEFAULT_ROUTER]} ({exc})")
+            time.sleep(0.25)

@@ -1,0 +1,52 @@
+"""``tb3nav demo`` (the README's ``make demo``): mock robot + runtime over Zenoh, driving to goals.
+
+    tb3nav demo [--stage 1] [--goals 5] [--rate-factor 5] [--out out/demo]
+
+Prints each goal's outcome as it goes and a summary; writes ``demo.mcap`` (all topics, ROS 2
+CDR, open it in Foxglove), ``demo_trajectory.png``, ``demo_summary.json`` and the two
+processes' logs to ``--out``. Exit 0 only if every goal was reached.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--stage", type=int, choices=(1, 2, 3, 4), default=1)
+    parser.add_argument("--goals", type=int, default=5, help="number of goals to send")
+    parser.add_argument("--rate-factor", type=float, default=5.0, help="sim seconds per wall second")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the goal sequence and the simulator")
+    parser.add_argument("--model", default=None, help="ONNX policy (default models/stage<N>.onnx)")
+    parser.add_argument("--out", default="out/demo", help="output folder")
+    parser.add_argument("--goal-timeout", type=float, default=60.0, metavar="S", help="sim seconds per goal")
+    parser.add_argument("--lidar", choices=("lds01", "lds02"), default="lds01")
+    parser.add_argument("--flavour", choices=("rmw", "ros2dds"), default="rmw")
+    parser.add_argument("--no-record", action="store_true", help="do not write the MCAP file")
+
+
+def main(args: argparse.Namespace) -> int:
+    from tb3nav.bridge.demo import DemoConfig, run_demo
+
+    if args.goals < 1:
+        print("tb3nav demo: --goals must be >= 1", file=sys.stderr)
+        return 2
+    cfg = DemoConfig(stage=args.stage, goals=args.goals, rate_factor=args.rate_factor, seed=args.seed,
+                     model=args.model, out_dir=args.out, goal_timeout_s=args.goal_timeout, lidar=args.lidar,
+                     flavour=args.flavour, record=not args.no_record)
+    try:
+        result = run_demo(cfg, say=lambda s: print(s, flush=True))
+    except KeyboardInterrupt:
+        print("tb3nav demo: interrupted; child processes stopped", file=sys.stderr)
+        return 130
+    except (ValueError, RuntimeError) as exc:
+        print(f"tb3nav demo: {exc}", file=sys.stderr)
+        return 2
+    s = result.summary()
+    print(f"summary: {s['reached']}/{s['goals']} goals reached ({s['collisions']} collisions, {s['timeouts']} "
+          f"timeouts), mean time to goal {s['mean_time_to_goal_sim_s']} s sim, {s['wall_s']} s wall")
+    print(f"wrote {s['png']}, {s['mcap']}, {args.out}/demo_summary.json")
+    print(json.dumps(s))
+    return 0 if result.reached == len(result.outcomes) and result.runtime_alive else 1

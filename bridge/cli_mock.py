@@ -1,0 +1,72 @@
+"""``tb3nav mock-robot``: a simulated TurtleBot3 behind ROS 2 topics over Zenoh.
+
+    tb3nav mock-robot --stage 1 --listen tcp/127.0.0.1:7447 --rate-factor 5
+    tb3nav mock-robot --world sim/maps/plaza.yaml --lidar lds02 --cmd-vel twist
+
+See :mod:`tb3nav.bridge.mock_robot` for the topics. Runs until SIGINT/SIGTERM (or
+``--duration`` sim seconds); prints a JSON summary line at exit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+from typing import Any
+
+from tb3nav.bridge import wire
+from tb3nav.bridge.session import add_session_arguments, open_session, session_config_from_args
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--stage", type=int, choices=(1, 2, 3, 4), default=1, help="ROBOTIS stage world")
+    parser.add_argument("--variant", choices=("ros1", "jazzy"), default="ros1", help="stage geometry")
+    parser.add_argument("--world", default=None, metavar="FILE", help="a Nav2 map YAML instead of a stage")
+    parser.add_argument("--rate-factor", type=float, default=1.0, help="sim seconds per wall second")
+    parser.add_argument("--lidar", choices=("lds01", "lds02"), default="lds01", help="lidar driver to imitate")
+    parser.add_argument("--cmd-vel", choices=("stamped", "twist"), default="stamped",
+                        help="cmd_vel type: TwistStamped (Jazzy bringup) or Twist")
+    parser.add_argument("--robot-model", choices=("burger", "waffle", "waffle_pi"), default="burger")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--namespace", default="/", help="ROS namespace of the robot's topics")
+    parser.add_argument("--flavour", choices=wire.FLAVOURS, default="rmw")
+    parser.add_argument("--domain-id", type=int, default=None)
+    parser.add_argument("--duration", type=float, default=None, metavar="S", help="stop after this much sim time")
+    add_session_arguments(parser)
+
+
+def main(args: argparse.Namespace) -> int:
+    from tb3nav.bridge.mock_robot import MockRobot, MockRobotConfig
+    from tb3nav.bridge.node import ZenohNode
+
+    try:
+        cfg = MockRobotConfig(stage=args.stage, variant=args.variant, world_yaml=args.world,
+                              rate_factor=args.rate_factor, lidar=args.lidar, cmd_vel=args.cmd_vel,
+                              robot_model=args.robot_model, seed=args.seed)
+        session_cfg = session_config_from_args(args)
+        session = open_session(session_cfg)
+    except ValueError as exc:
+        print(f"tb3nav mock-robot: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+
+    def on_signal(_signum: int, _frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    node = ZenohNode(session, "tb3_mock_robot", args.namespace, flavour=args.flavour,
+                     domain_id=args.domain_id, own_session=True)
+    try:
+        robot = MockRobot(node, cfg)
+        print(f"tb3nav mock-robot: {robot.world.name}, {cfg.lidar}, cmd_vel {cfg.cmd_vel}, x{cfg.rate_factor} "
+              f"real time, zenoh {session_cfg.resolved_mode()} {node.zid} listen {session_cfg.listen} "
+              f"connect {session_cfg.connect}", file=sys.stderr, flush=True)
+        robot.run(stop, args.duration)
+        summary = {k: v for k, v in robot.status_dict().items() if k != "events"}
+        print(json.dumps({"mock_robot": summary, "stats": node.stats()}), flush=True)
+    finally:
+        node.close()
+    return 0

@@ -1,0 +1,295 @@
+"""The end-to-end demo: a mock robot and the runtime, two processes talking over Zenoh.
+
+:func:`run_demo` starts ``tb3nav mock-robot`` (peer, listening on ``tcp/127.0.0.1:<free port>``,
+multicast scouting off) and ``tb3nav run --transport zenoh`` (client, connecting to it), then
+joins as a third zenoh client to send a seeded series of goals on ``goal_pose``, judge each
+by the mock robot's ground truth (``mock_robot/status`` events), record every topic to MCAP and
+draw the trajectory over the map. The children are always terminated on exit (also on Ctrl-C).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from tb3nav.bridge import builders, codec, wire
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass
+class DemoConfig:
+    """Demo parameters. Times in sim seconds unless named ``wall``."""
+
+    stage: int = 1
+    goals: int = 5
+    rate_factor: float = 5.0
+    seed: int = 0
+    model: str | None = None          # default: models/stage<N>.onnx
+    out_dir: str = "out/demo"
+    goal_timeout_s: float = 60.0      # sim seconds per goal
+    startup_timeout_wall_s: float = 90.0
+    lidar: str = "lds01"
+    flavour: str = "rmw"
+    record: bool = True
+    png: bool = True
+    runtime_args: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass
+class GoalOutcome:
+    index: int
+    goal: tuple[float, float]
+    outcome: str                      # reached | collision | timeout
+    sim_time_s: float
+    wall_time_s: float
+
+
+@dataclass
+class DemoResult:
+    outcomes: list[GoalOutcome]
+    mcap: str | None
+    png: str | None
+    wall_s: float
+    runtime_alive: bool
+    runtime_status: dict[str, Any] | None
+    mock_status: dict[str, Any] | None
+
+    @property
+    def reached(self) -> int:
+        return sum(o.outcome == "reached" for o in self.outcomes)
+
+    def summary(self) -> dict[str, Any]:
+        n = len(self.outcomes)
+        times = [o.sim_time_s for o in self.outcomes if o.outcome == "reached"]
+        return {
+            "goals": n, "reached": self.reached,
+            "collisions": sum(o.outcome == "collision" for o in self.outcomes),
+            "timeouts": sum(o.outcome == "timeout" for o in self.outcomes),
+            "mean_time_to_goal_sim_s": round(sum(times) / len(times), 2) if times else None,
+            "wall_s": round(self.wall_s, 1), "mcap": self.mcap, "png": self.png,
+            "runtime_alive": self.runtime_alive,
+        }
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def default_model(stage: int) -> Path:
+    return REPO_ROOT / "models" / f"stage{stage}.onnx"
+
+
+def demo_goals(stage: int, n: int, seed: int) -> list[tuple[float, float]]:
+    """A seeded sequence of goals by the world's ROBOTIS rule (free space, away from obstacles).
+
+    Each goal is drawn as if the robot stood at the previous one (the rule rejects goals too
+    close to the last); the first is the world's first goal ((0.6, 0) in stages 1-3).
+    """
+    from tb3nav.sim.core import BatchSim
+    from tb3nav.sim.worlds import stage_world
+
+    sim = BatchSim(stage_world(stage), 1, seed=seed)
+    goals = [(float(sim.goal_x[0]), float(sim.goal_y[0]))]
+    while len(goals) < n:
+        sim.x[0], sim.y[0] = goals[-1]
+        sim.new_goals([0])
+        goals.append((float(sim.goal_x[0]), float(sim.goal_y[0])))
+    return goals[:n]
+
+
+class _Children:
+    """Child processes that are always terminated (SIGTERM, then SIGKILL after 3 s)."""
+
+    def __init__(self) -> None:
+        self.procs: list[tuple[str, subprocess.Popen, Any]] = []
+
+    def start(self, name: str, argv: list[str], log_path: Path) -> subprocess.Popen:
+        log = open(log_path, "wb")
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        p = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
+        self.procs.append((name, p, log))
+        return p
+
+    def stop(self) -> None:
+        for _, p, _ in self.procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        end = time.monotonic() + 3.0
+        for _, p, log in self.procs:
+            try:
+                p.wait(timeout=max(0.1, end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+            log.close()
+
+
+def _tb3nav(*args: str) -> list[str]:
+    return [sys.executable, "-m", "tb3nav", *args]
+
+
+def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
+    """Run the demo (see the module doc); raises ValueError for a missing model."""
+    from tb3nav.bridge.node import ZenohNode
+    from tb3nav.bridge.session import SessionConfig, open_session
+
+    model = Path(cfg.model) if cfg.model else default_model(cfg.stage)
+    if not model.is_file():
+        raise ValueError(f"model: {model} not found (train and export one, or pass --model)")
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "demo_config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
+    t_start = time.monotonic()
+    goals = demo_goals(cfg.stage, cfg.goals, cfg.seed)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    children = _Children()
+    recorder = None
+    node = None
+    outcomes: list[GoalOutcome] = []
+    mock_status: dict[str, Any] | None = None
+    runtime_status: dict[str, Any] | None = None
+    trajectory: list[tuple[float, float]] = []
+    runtime_alive = False
+    try:
+        children.start("mock-robot", _tb3nav(
+            "mock-robot", "--stage", str(cfg.stage), "--listen", endpoint, "--rate-factor", str(cfg.rate_factor),
+            "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--flavour", cfg.flavour), out / "mock_robot.log")
+        runtime = children.start("runtime", _tb3nav(
+            "run", "--transport", "zenoh", "--model", str(model), "--connect", endpoint, "--flavour", cfg.flavour,
+            "--connect-wait", str(cfg.startup_timeout_wall_s), *cfg.runtime_args), out / "runtime.log")
+        session = open_session(SessionConfig(mode="client", connect=[endpoint]), wait_s=cfg.startup_timeout_wall_s,
+                               should_stop=lambda: any(p.poll() is not None for _, p, _ in children.procs))
+        node = ZenohNode(session, "tb3nav_demo", flavour=cfg.flavour, own_session=True)
+        if cfg.record:
+            recorder = McapRecorderLazy(out / "demo.mcap")
+        subs = {
+            "scan": (codec.LASER_SCAN, wire.SENSOR_QOS, 1), "odom": (codec.ODOMETRY, wire.RELIABLE_QOS, 50),
+            "cmd_vel": (codec.TWIST_STAMPED, wire.RELIABLE_QOS, 50), "tb3nav/status": (codec.STRING, wire.RELIABLE_QOS, 50),
+            "mock_robot/status": (codec.STRING, wire.RELIABLE_QOS, 50), "/clock": (codec.CLOCK, wire.TopicQos(False, 1), 1),
+        }
+        topics = {name: node.create_subscription(name, t, q, depth=d).topic for name, (t, q, d) in subs.items()}
+        goal_pub = node.create_publisher("goal_pose", codec.POSE_STAMPED, wire.RELIABLE_QOS)
+
+        events: list[dict[str, Any]] = []
+
+        def pump(timeout: float) -> None:
+            nonlocal mock_status, runtime_status
+            for rec in node.poll(timeout):
+                if recorder is not None:
+                    recorder.write_received(rec)
+                if rec.topic == topics["mock_robot/status"]:
+                    mock_status = json.loads(rec.msg.data)
+                    events.extend(mock_status.get("events", []))
+                elif rec.topic == topics["tb3nav/status"]:
+                    runtime_status = json.loads(rec.msg.data)
+                elif rec.topic == topics["odom"]:
+                    p = rec.msg.pose.pose.position
+                    trajectory.append((float(p.x), float(p.y)))
+
+        def check_children() -> None:
+            for name, p, _ in children.procs:
+                if p.poll() is not None:
+                    raise RuntimeError(f"{name} exited with code {p.returncode} (see {out / (name.replace('-', '_') + '.log')})")
+
+        say(f"demo: stage {cfg.stage}, {cfg.goals} goals, x{cfg.rate_factor} real time, model {model}, zenoh {endpoint}")
+        deadline = time.monotonic() + cfg.startup_timeout_wall_s
+        while mock_status is None or runtime_status is None:
+            check_children()
+            if time.monotonic() > deadline:
+                raise RuntimeError("mock robot / runtime did not come up in time")
+            pump(0.1)
+        say(f"demo: mock robot and runtime up after {time.monotonic() - t_start:.1f} s")
+
+        for k, (gx, gy) in enumerate(goals):
+            sent_wall = time.monotonic()
+            acked_id = None
+            goal_t0 = None
+            outcome = None
+            next_send = 0.0
+            wall_limit = sent_wall + cfg.goal_timeout_s / cfg.rate_factor * 3 + 10
+            while outcome is None:
+                check_children()
+                now = time.monotonic()
+                if acked_id is None and now >= next_send:
+                    t_sim = mock_status["t"] if mock_status else 0.0
+                    pose = builders.pose_stamped(gx, gy, t_sim, "odom")
+                    cdr = goal_pub.publish(pose)
+                    if recorder is not None:
+                        recorder.write(goal_pub.topic, codec.POSE_STAMPED, cdr)
+                    next_send = now + 2.0
+                pump(0.05)
+                while events:
+                    ev = events.pop(0)
+                    if ev["type"] == "goal_set" and ev.get("goal") == [gx, gy]:
+                        acked_id, goal_t0 = ev["goal_id"], ev["t"]
+                    elif acked_id is not None and ev.get("goal_id") == acked_id:
+                        if ev["type"] == "reached":
+                            outcome = ("reached", float(ev["time_s"]))
+                        elif ev["type"] == "collision":
+                            outcome = ("collision", float(ev["t"]) - goal_t0)
+                if outcome is None and acked_id is not None and mock_status is not None:
+                    if mock_status["t"] - goal_t0 > cfg.goal_timeout_s:
+                        outcome = ("timeout", float(mock_status["t"]) - goal_t0)
+                if outcome is None and time.monotonic() > wall_limit:
+                    outcome = ("timeout", float("nan"))
+            res = GoalOutcome(k, (gx, gy), outcome[0], outcome[1], time.monotonic() - sent_wall)
+            outcomes.append(res)
+            say(f"goal {k + 1}/{len(goals)} ({gx:+.2f}, {gy:+.2f}): {res.outcome} in {res.sim_time_s:.1f} s sim "
+                f"({res.wall_time_s:.1f} s wall)")
+        runtime_alive = runtime.poll() is None
+        pump(0.2)
+    finally:
+        if node is not None:
+            node.close()
+        children.stop()
+        if recorder is not None:
+            recorder.close()
+    png = None
+    if cfg.png and trajectory:
+        png = str(out / "demo_trajectory.png")
+        _draw(cfg.stage, trajectory, goals, outcomes, png)
+    result = DemoResult(outcomes, str(out / "demo.mcap") if recorder is not None else None, png,
+                        time.monotonic() - t_start, runtime_alive, runtime_status, mock_status)
+    (out / "demo_summary.json").write_text(json.dumps({
+        "summary": result.summary(), "config": cfg.to_dict(),
+        "outcomes": [asdict(o) for o in outcomes]}, indent=2, default=_json_default))
+    return result
+
+
+def _json_default(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return str(v)
+
+
+def McapRecorderLazy(path: Path) -> Any:  # noqa: N802 - a factory that imports mcap only when recording
+    from tb3nav.bridge.recorder import McapRecorder
+
+    return McapRecorder(path)
+
+
+def _draw(stage: int, trajectory: list[tuple[float, float]], goals: list[tuple[float, float]],
+          outcomes: list[GoalOutcome], path: str) -> None:
+    import numpy as np
+
+    from tb3nav.sim.render import render
+    from tb3nav.sim.worlds import stage_world
+
+    n_ok = sum(o.outcome == "reached" for o in outcomes)
+    render(stage_world(stage), path, trajectory=np.asarray(trajectory), goal=np.asarray(goals),
+           title=f"tb3nav demo: stage {stage}, {n_ok}/{len(outcomes)} goals reached over Zenoh")

@@ -1,0 +1,271 @@
+"""A simulated TurtleBot3 behind the real ROS 2 topics over Zenoh (like a Jazzy bringup).
+
+One robot of :class:`tb3nav.sim.core.BatchSim` (world frame = odom frame), driven by the
+commands it receives and publishing what a TurtleBot3 publishes:
+
+==================  ===============================  ==================================================
+``scan`` (pub)      sensor_msgs/LaserScan            LDS-01 like hls_lfcd_lds_driver (frame base_scan,
+                                                     360 rays from 0, 0.12-3.5 m, 0.0 = no return,
+                                                     5 Hz, best effort) or LDS-02 like ld08_driver
+                                                     (~385 rays, jittered angle_min/max, range_min 0.0,
+                                                     range_max 100.0, NaN = no return)
+``odom`` (pub)      nav_msgs/Odometry                20 Hz, odom -> base_footprint, reliable
+``cmd_vel`` (sub)   TwistStamped (default) | Twist   last command held with no timeout (OpenCR
+                                                     firmware), truncated to 0.01 steps, clamped to
+                                                     the robot model's limits
+``goal_pose`` (sub) geometry_msgs/PoseStamped        only to judge arrival (ground truth)
+``mock_robot/status`` std_msgs/String (JSON)         ground truth: pose, command, goal, collisions,
+                                                     events (goal_set, reached, collision)
+``/clock`` (pub)    rosgraph_msgs/Clock              sim time, for use_sim_time users
+==================  ===============================  ==================================================
+
+Time: the simulation advances in physics steps of ``physics_dt_s`` (sim s); stamps are sim
+time. ``rate_factor`` F paces it at F x real time (F > 1: faster than real time). If the
+machine cannot keep up, sim time simply runs slower (the achieved factor is in the status).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from tb3nav.bridge import builders, codec, wire
+
+LIDARS = ("lds01", "lds02")
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class MockRobotConfig:
+    """The mock robot's parameters (sim s, Hz, m).
+
+    stage / variant / world_yaml: the world (``world_yaml`` = a Nav2 map YAML wins over stage).
+    rate_factor: sim seconds per wall second. lidar: ``lds01`` | ``lds02``.
+    cmd_vel: ``stamped`` (TwistStamped, Jazzy) | ``twist``. robot_model: limits and radius.
+    scan_hz / odom_hz / clock_hz / status_hz: publication rates in sim time.
+    physics_dt_s: the physics step (commands take effect at the next step).
+    lidar_noise_sigma_m: range noise of the simulated lidar.
+    """
+
+    stage: int = 1
+    variant: str = "ros1"
+    world_yaml: str | None = None
+    rate_factor: float = 1.0
+    lidar: str = "lds01"
+    cmd_vel: str = "stamped"
+    robot_model: str = "burger"
+    seed: int = 0
+    scan_hz: float = 5.0
+    odom_hz: float = 20.0
+    clock_hz: float = 20.0
+    status_hz: float = 2.0
+    physics_dt_s: float = 0.01
+    lidar_noise_sigma_m: float = 0.01
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rate_factor) and self.rate_factor > 0):
+            raise ValueError(f"rate_factor: must be > 0, got {self.rate_factor}")
+        if self.lidar not in LIDARS:
+            raise ValueError(f"lidar: {self.lidar!r} is not one of {LIDARS}")
+        if self.cmd_vel not in ("stamped", "twist"):
+            raise ValueError(f"cmd_vel: {self.cmd_vel!r} is not 'stamped' or 'twist'")
+        for name in ("scan_hz", "odom_hz", "clock_hz", "status_hz", "physics_dt_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: must be > 0, got {v}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def firmware_command(v: float, w: float, max_v: float, max_w: float) -> tuple[float, float]:
+    """What the TurtleBot3 firmware does with a cmd_vel: non-finite -> 0, truncate to 0.01, clamp."""
+    out = []
+    for x, lim in ((v, max_v), (w, max_w)):
+        x = float(x)
+        if not math.isfinite(x):
+            x = 0.0
+        x = math.trunc(round(x * 100.0, 6)) / 100.0
+        out.append(min(max(x, -lim), lim))
+    return out[0], out[1]
+
+
+class MockRobot:
+    """The simulated robot on a :class:`tb3nav.bridge.node.ZenohNode` (see the module doc)."""
+
+    def __init__(self, node: Any, config: MockRobotConfig | None = None):
+        from tb3nav.runtime.contract import PolicyContract
+        from tb3nav.sim.config import SimConfig
+        from tb3nav.sim.core import BatchSim
+        from tb3nav.sim.worlds import load_nav2_map, stage_world
+
+        self.config = cfg = config or MockRobotConfig()
+        self.node = node
+        self.world = load_nav2_map(cfg.world_yaml) if cfg.world_yaml else stage_world(cfg.stage, cfg.variant)
+        self.contract = PolicyContract(robot_model=cfg.robot_model)
+        sim_cfg = SimConfig(stage=cfg.stage, variant=cfg.variant, contract=self.contract,
+                            lidar_noise_sigma_m=cfg.lidar_noise_sigma_m, kernel_dispatch="serial")
+        self.sim = BatchSim(self.world, 1, self.contract, sim_cfg, seed=cfg.seed)
+        self.rng = np.random.default_rng(cfg.seed + 1)
+        robot = self.contract.robot
+        self.max_v, self.max_w = float(robot["max_linear_m_s"]), float(robot["max_angular_rad_s"])
+        self.goal_tolerance_m = float(self.contract.goal_tolerance_m)
+        # topics
+        self.scan_pub = node.create_publisher("scan", codec.LASER_SCAN, wire.SENSOR_QOS)
+        self.odom_pub = node.create_publisher("odom", codec.ODOMETRY, wire.RELIABLE_QOS)
+        self.status_pub = node.create_publisher("mock_robot/status", codec.STRING, wire.RELIABLE_QOS)
+        self.clock_pub = node.create_publisher("/clock", codec.CLOCK, wire.TopicQos(reliable=False, depth=1))
+        cmd_type = codec.TWIST_STAMPED if cfg.cmd_vel == "stamped" else codec.TWIST
+        self.cmd_sub = node.create_subscription("cmd_vel", cmd_type, wire.RELIABLE_QOS)
+        self.goal_sub = node.create_subscription("goal_pose", codec.POSE_STAMPED, wire.RELIABLE_QOS)
+        # state (sim time s, odom frame)
+        self.t = 0.0
+        self.v = 0.0
+        self.w = 0.0
+        self.commands_received = 0
+        self.scans_published = 0
+        self.collisions = 0
+        self.in_contact = False
+        self.goal: tuple[float, float] | None = None
+        self.goal_id = 0
+        self.goal_set_t = 0.0
+        self.goal_reached = False
+        self.goals_reached = 0
+        self.goal_collisions = 0
+        self.path: list[tuple[float, float, float]] = [self.pose()]
+        self.events: list[dict[str, Any]] = []
+        self._pending_events: list[dict[str, Any]] = []
+        self._next = {"scan": 0.0, "odom": 0.0, "clock": 0.0, "status": 0.0}
+        self._wall0: float | None = None
+        self.last_cmd_wall: float | None = None
+
+    # ---- state ---------------------------------------------------------------------
+    def pose(self) -> tuple[float, float, float]:
+        return float(self.sim.x[0]), float(self.sim.y[0]), float(self.sim.yaw[0])
+
+    def achieved_rate_factor(self) -> float | None:
+        if self._wall0 is None:
+            return None
+        wall = time.monotonic() - self._wall0
+        return self.t / wall if wall > 0 else None
+
+    # ---- inputs --------------------------------------------------------------------
+    def _handle_inputs(self) -> None:
+        for rec in self.node.poll(0.0):
+            if rec.topic == self.cmd_sub.topic:
+                v, w = builders.twist_of(rec.msg)
+                self.v, self.w = firmware_command(v, w, self.max_v, self.max_w)
+                self.commands_received += 1
+                self.last_cmd_wall = time.monotonic()
+            elif rec.topic == self.goal_sub.topic:
+                p = rec.msg.pose.position
+                gx, gy = float(p.x), float(p.y)
+                if not (math.isfinite(gx) and math.isfinite(gy)):
+                    continue
+                self.goal = (gx, gy)
+                self.goal_id += 1
+                self.goal_set_t = self.t
+                self.goal_reached = False
+                self.sim.set_goal([0], gx, gy)
+                self._event("goal_set", goal=[gx, gy])
+
+    def _event(self, kind: str, **fields: Any) -> None:
+        ev = {"type": kind, "t": round(self.t, 4), "goal_id": self.goal_id, **fields}
+        self.events.append(ev)
+        self._pending_events.append(ev)
+
+    # ---- outputs -------------------------------------------------------------------
+    def make_scan(self) -> Any:
+        cfg = self.config
+        if cfg.lidar == "lds01":
+            g = self.sim.geometry
+            ranges = self.sim.scan()[0]
+            intensities = np.where(ranges > 0, np.float32(100.0), np.float32(0.0))
+            return builders.laserscan(ranges, g.angle_min, g.angle_increment, g.range_min, g.range_max,
+                                      self.t, "base_scan", scan_time=1.0 / cfg.scan_hz, intensities=intensities)
+        # LDS-02 (ld08_driver): the count and the end angles vary from scan to scan.
+        n = int(self.rng.integers(378, 393))
+        amin = float(self.rng.normal(0.0, 0.004))
+        amax = TWO_PI + float(self.rng.normal(0.0, 0.004))
+        inc = (amax - amin) / (n - 1)
+        angles = amin + inc * np.arange(n)
+        ranges = self.sim.scan(angles, range_min=0.16, range_max=8.0)[0].astype(np.float32)
+        intensities = np.where(ranges > 0, np.float32(200.0), np.float32(0.0))
+        ranges[ranges == 0.0] = np.nan
+        return builders.laserscan(ranges, amin, inc, 0.0, 100.0, self.t, "base_scan",
+                                  scan_time=1.0 / cfg.scan_hz, intensities=intensities)
+
+    def status_dict(self) -> dict[str, Any]:
+        x, y, yaw = self.pose()
+        return {
+            "t": round(self.t, 4), "pose": [x, y, yaw], "cmd": [self.v, self.w],
+            "goal": None if self.goal is None else list(self.goal), "goal_id": self.goal_id,
+            "goal_reached": self.goal_reached, "goals_reached": self.goals_reached,
+            "collisions": self.collisions, "in_contact": self.in_contact,
+            "commands_received": self.commands_received, "scans_published": self.scans_published,
+            "rate_factor": self.config.rate_factor, "achieved_rate_factor": self.achieved_rate_factor(),
+            "events": list(self._pending_events),
+        }
+
+    def _publish_status(self) -> None:
+        self.status_pub.publish(builders.string(json.dumps(self.status_dict(), allow_nan=False)))
+        self._pending_events.clear()
+
+    def _due(self, name: str, hz: float) -> bool:
+        if self.t + 1e-9 >= self._next[name]:
+            self._next[name] += 1.0 / hz
+            if self._next[name] <= self.t:  # fell behind: do not burst
+                self._next[name] = self.t + 1.0 / hz
+            return True
+        return False
+
+    # ---- stepping ------------------------------------------------------------------
+    def step(self) -> None:
+        """One physics step: read commands/goals, move, publish what is due."""
+        cfg = self.config
+        self._handle_inputs()
+        collided = bool(self.sim.step_velocity(self.v, self.w, cfg.physics_dt_s)[0])
+        self.t += cfg.physics_dt_s
+        if collided and not self.in_contact:
+            self.collisions += 1
+            if self.goal is not None and not self.goal_reached:
+                self.goal_collisions += 1
+            self._event("collision", pose=list(self.pose()))
+        self.in_contact = collided
+        x, y, yaw = self.pose()
+        if self.goal is not None and not self.goal_reached:
+            if math.hypot(self.goal[0] - x, self.goal[1] - y) <= self.goal_tolerance_m:
+                self.goal_reached = True
+                self.goals_reached += 1
+                self._event("reached", goal=list(self.goal), time_s=round(self.t - self.goal_set_t, 3))
+        if self._due("odom", cfg.odom_hz):
+            self.odom_pub.publish(builders.odometry(x, y, yaw, self.v, self.w, self.t))
+            self.path.append((x, y, yaw))
+        if self._due("clock", cfg.clock_hz):
+            self.clock_pub.publish(builders.clock(self.t))
+        if self._due("scan", cfg.scan_hz):
+            self.scan_pub.publish(self.make_scan())
+            self.scans_published += 1
+        if self._pending_events or self._due("status", cfg.status_hz):
+            self._publish_status()
+
+    def run(self, stop: threading.Event, max_sim_time_s: float | None = None) -> None:
+        """Step paced at ``rate_factor`` x real time until ``stop`` is set (or the time limit)."""
+        self._wall0 = pace0 = time.monotonic()
+        t0 = self.t
+        while not stop.is_set():
+            if max_sim_time_s is not None and self.t >= max_sim_time_s:
+                break
+            self.step()
+            target = pace0 + (self.t - t0) / self.config.rate_factor
+            delay = target - time.monotonic()
+            if delay > 0:
+                stop.wait(delay)
+            elif delay < -0.5:  # far behind (CPU contention): do not try to catch up
+                pace0 = time.monotonic() - (self.t - t0) / self.config.rate_factor

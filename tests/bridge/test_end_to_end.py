@@ -1,0 +1,78 @@
+"""End to end: `tb3nav mock-robot` and `tb3nav run --transport zenoh` as two processes over Zenoh.
+
+The goal-reaching tests with the shipped models need models/stage{1,2}.onnx (skipped with a
+reason when absent). The demo machinery itself (processes, goals, MCAP, PNG, exit codes) is
+tested with a scripted heading-follower ONNX model in stage 1 (walls only), so it runs in CI.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tb3nav.bridge.demo import DemoConfig, default_model, demo_goals, run_demo
+
+pytest.importorskip("onnx")
+
+
+@pytest.fixture(scope="module")
+def heading_model(tmp_path_factory) -> Path:
+    from tb3nav.bridge.scripted_policy import write_heading_policy
+
+    return write_heading_policy(tmp_path_factory.mktemp("model") / "heading.onnx")
+
+
+def test_demo_goals_are_seeded_and_in_free_space() -> None:
+    a = demo_goals(2, 10, seed=3)
+    assert a == demo_goals(2, 10, seed=3) and a != demo_goals(2, 10, seed=4)
+    assert a[0] == (0.6, 0.0)
+    for gx, gy in a:  # ROBOTIS stage 2 rule: grid within +-1.2, away from the cylinders at (+-0.6, +-0.6)
+        assert abs(gx) <= 1.2 + 1e-9 and abs(gy) <= 1.2 + 1e-9
+        assert not (abs(abs(gx) - 0.6) <= 0.4 and abs(abs(gy) - 0.6) <= 0.4)
+
+
+def test_demo_with_scripted_policy(tmp_path, heading_model) -> None:
+    """The demo's whole path: 3 goals in stage 1, MCAP with every topic decodable, PNG."""
+    out = tmp_path / "demo"
+    res = run_demo(DemoConfig(stage=1, goals=3, rate_factor=8.0, model=str(heading_model), out_dir=str(out)),
+                   say=lambda s: None)
+    assert [o.outcome for o in res.outcomes] == ["reached"] * 3, res.summary()
+    assert res.runtime_alive
+    assert all(0 < o.sim_time_s < 60 for o in res.outcomes)
+    assert Path(res.png).stat().st_size > 10_000
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    seen: dict[str, int] = {}
+    with open(res.mcap, "rb") as f:
+        for schema, channel, _msg, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            seen[channel.topic] = seen.get(channel.topic, 0) + 1
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+    assert {"/scan", "/odom", "/cmd_vel", "/goal_pose", "/tb3nav/status", "/mock_robot/status", "/clock"} <= set(seen)
+    assert seen["/goal_pose"] == 3
+    # the children are gone
+    for log in ("mock_robot.log", "runtime.log"):
+        assert (out / log).exists()
+    assert "stopping (SIGTERM): zero command" in (out / "runtime.log").read_text()
+
+
+def test_demo_cli_fails_cleanly_without_model(tmp_path) -> None:
+    p = subprocess.run([sys.executable, "-m", "tb3nav", "demo", "--model", str(tmp_path / "none.onnx"),
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "not found" in p.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stage", [1, 2])
+def test_shipped_model_reaches_goals(tmp_path, stage: int) -> None:
+    model = default_model(stage)
+    if not model.is_file():
+        pytest.skip(f"{model} is not shipped in this checkout (trained models are added by the training/export step)")
+    res = run_demo(DemoConfig(stage=stage, goals=10, rate_factor=10.0, seed=stage, model=str(model),
+                              out_dir=str(tmp_path), record=False, png=False), say=print)
+    print(res.summary())
+    assert res.runtime_alive
+    assert res.reached >= 9, [(o.goal, o.outcome) for o in res.outcomes]
