@@ -22,11 +22,16 @@ from numba import njit, prange
 from time import perf_counter as _perf_counter
 
 TWO_PI = 2.0 * math.pi
-INF = np.inf
+# "No hit" sentinel. A finite value: the kernels are compiled with fast-math flags that
+# exclude the no-NaN / no-Inf assumptions, but a finite sentinel keeps comparisons trivially
+# well defined anyway.
+INF = 1e30
+# fastmath without 'nnan'/'ninf' (infinities and NaN stay IEEE, so input checks stay valid).
+FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
 # ---------------------------------------------------------------- moving obstacles
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FM)
 def moving_xy(k, tt, mkind, mparam, wp, wpcum):
     """Centre (x, y) of moving cylinder k at world time tt (see World.packed_moving)."""
     if mkind[k] == 0:
@@ -59,7 +64,7 @@ def moving_xy(k, tt, mkind, mparam, wp, wpcum):
 
 
 # ---------------------------------------------------------------- clearance
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FM)
 def _grid_clearance(px, py, grid, gp, max_r):
     """min(distance (m) from (px, py) to the nearest blocked cell, max_r); 0 if inside one."""
     res = gp[0]
@@ -97,7 +102,7 @@ def _grid_clearance(px, py, grid, gp, max_r):
     return math.sqrt(best2) * res
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FM)
 def clearance(px, py, tt, seg, circ, mkind, mparam, mrad, wp, wpcum, grid, gp, grid_max_r):
     """Distance (m) from point (px, py) to the nearest obstacle at world time tt.
 
@@ -139,7 +144,7 @@ def clearance(px, py, tt, seg, circ, mkind, mparam, mrad, wp, wpcum, grid, gp, g
     return best
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FM)
 def clearance_points(px, py, tt, seg, circ, mkind, mparam, mrad, wp, wpcum, grid, gp, grid_max_r, out):
     for i in range(px.shape[0]):
         out[i] = clearance(px[i], py[i], tt[i], seg, circ, mkind, mparam, mrad, wp, wpcum, grid, gp, grid_max_r)
@@ -149,7 +154,7 @@ def clearance_points(px, py, tt, seg, circ, mkind, mparam, mrad, wp, wpcum, grid
 MAX_SUBSTEPS = 100_000
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FM)
 def _step_env(i, x, y, yaw, t, path, v, w, dt, max_disp, obst_speed, radius, seg, circ, mkind,
               mparam, mrad, wp, wpcum, grid, gp, active, collided):
     """Advance env i by dt (exact unicycle arcs) in sub-steps that move robot + obstacles at most
@@ -198,7 +203,7 @@ def _step_env(i, x, y, yaw, t, path, v, w, dt, max_disp, obst_speed, radius, seg
     t[i] = t[i] + dti
 
 
-@njit(cache=True, fastmath=True, parallel=True)
+@njit(cache=True, fastmath=FM, parallel=True)
 def step_parallel(x, y, yaw, t, path, v, w, dt, max_disp, obst_speed, radius, seg, circ, mkind,
                   mparam, mrad, wp, wpcum, grid, gp, active, collided):
     for i in prange(x.shape[0]):
@@ -206,7 +211,7 @@ def step_parallel(x, y, yaw, t, path, v, w, dt, max_disp, obst_speed, radius, se
                   mparam, mrad, wp, wpcum, grid, gp, active, collided)
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FM)
 def step_serial(x, y, yaw, t, path, v, w, dt, max_disp, obst_speed, radius, seg, circ, mkind,
                 mparam, mrad, wp, wpcum, grid, gp, active, collided):
     for i in range(x.shape[0]):
@@ -265,20 +270,26 @@ class Dispatch:
 
 
 # ---------------------------------------------------------------- raycasting
-@njit(cache=True, fastmath=True)
-def _ray_range(lo, width, amin, inc, nrays, uniform, m):
-    """Ray index range [k0, k1] whose angles may fall in [lo, lo + width] (+ 2*pi*m).
+@njit(cache=True, fastmath=FM)
+def _ray_span(lo, width, amin, inc, nrays, uniform):
+    """(a0, a1, rays per turn) in ray-index units for the angle interval [lo, lo + width]
+    (relative to the lidar heading); rays k with a0 - 1 <= k + m * turn <= a1 + 1 may hit."""
+    if not uniform:
+        return 0.0, nrays - 1.0, 0.0
+    base = (lo - amin) % TWO_PI
+    a0 = base / inc
+    return a0, a0 + width / inc, TWO_PI / inc
 
-    Angles are relative to the lidar's heading. For non-uniform rays: all rays (m = 0 only).
-    """
+
+@njit(cache=True, fastmath=FM)
+def _k_range(a0, a1, turn, m, nrays, uniform):
+    """Inclusive ray index range of shift m (m in -1, 0, 1; only m = 0 if not uniform)."""
     if not uniform:
         if m == 0:
             return 0, nrays - 1
         return 0, -1
-    base = amin + ((lo - amin) % TWO_PI)
-    a = base + TWO_PI * m
-    k0 = int(math.floor((a - amin) / inc)) - 1
-    k1 = int(math.ceil((a + width - amin) / inc)) + 1
+    k0 = int(math.floor(a0 + m * turn)) - 1
+    k1 = int(math.ceil(a1 + m * turn)) + 1
     if k0 < 0:
         k0 = 0
     if k1 > nrays - 1:
@@ -286,13 +297,13 @@ def _ray_range(lo, width, amin, inc, nrays, uniform, m):
     return k0, k1
 
 
-@njit(cache=True, fastmath=True)
-def _segment_rays(ox, oy, cy, sy, x1, y1, x2, y2, one_sided, cull, co, so, amin, inc, uniform, best):
+@njit(cache=True, fastmath=FM)
+def _segment_rays(ox, oy, cy, sy, yaw, x1, y1, x2, y2, one_sided, cull, co, so, amin, inc, uniform, best):
     wx = x1 - ox
     wy = y1 - oy
     ex = x2 - x1
     ey = y2 - y1
-    cwe = wx * ey - wy * ex  # = -(outward normal . (o - p1)) * ... : < 0 when a CCW face looks at o
+    cwe = wx * ey - wy * ex  # < 0 when a CCW (one-sided) face looks at the origin
     if one_sided and cwe >= 0.0:
         return
     l2 = ex * ex + ey * ey
@@ -314,27 +325,29 @@ def _segment_rays(ox, oy, cy, sy, x1, y1, x2, y2, one_sided, cull, co, so, amin,
     a2 = math.atan2(y2 - oy, x2 - ox)
     d = a2 - a1
     d = d - TWO_PI * math.floor((d + math.pi) / TWO_PI)
-    yaw = math.atan2(sy, cy)
     lo = (a1 if d >= 0.0 else a1 + d) - yaw
-    width = abs(d)
+    s0, s1, turn = _ray_span(lo, abs(d), amin, inc, nrays, uniform)
+    # Branch-free per ray (so the loop vectorises): with den = d x e, t = cwe / den and
+    # s = (w x d) / den; signs are normalised so that den <= 0; a hit needs t > 0 (c < 0),
+    # 0 <= s <= 1 (den <= num <= 0) and den < 0.
     for m in range(-1, 2):
-        k0, k1 = _ray_range(lo, width, amin, inc, nrays, uniform, m)
+        k0, k1 = _k_range(s0, s1, turn, m, nrays, uniform)
         for k in range(k0, k1 + 1):
             dx = cy * co[k] - sy * so[k]
             dy = sy * co[k] + cy * so[k]
             den = dx * ey - dy * ex
-            if den == 0.0:
-                continue
-            inv = 1.0 / den
-            tt = cwe * inv
-            if tt > 0.0 and tt < best[k]:
-                s = (wx * dy - wy * dx) * inv
-                if s >= 0.0 and s <= 1.0:
-                    best[k] = tt
+            num = wx * dy - wy * dx
+            f = -1.0 if den > 0.0 else 1.0
+            den *= f
+            num *= f
+            c = cwe * f
+            hit = (den < 0.0) & (c < 0.0) & (num <= 0.0) & (num >= den)
+            t = c / den if hit else INF
+            best[k] = min(best[k], t)
 
 
-@njit(cache=True, fastmath=True)
-def _circle_rays(ox, oy, cy, sy, cx, ccy, r, cull, co, so, amin, inc, uniform, best):
+@njit(cache=True, fastmath=FM)
+def _circle_rays(ox, oy, cy, sy, yaw, cx, ccy, r, cull, co, so, amin, inc, uniform, best):
     ocx = cx - ox
     ocy = ccy - oy
     d2 = ocx * ocx + ocy * ocy
@@ -346,25 +359,21 @@ def _circle_rays(ox, oy, cy, sy, cx, ccy, r, cull, co, so, amin, inc, uniform, b
         return
     nrays = co.shape[0]
     half = math.asin(min(r / dist, 1.0))
-    lo = math.atan2(ocy, ocx) - math.atan2(sy, cy) - half
-    width = 2.0 * half
+    lo = math.atan2(ocy, ocx) - yaw - half
+    s0, s1, turn = _ray_span(lo, 2.0 * half, amin, inc, nrays, uniform)
     for m in range(-1, 2):
-        k0, k1 = _ray_range(lo, width, amin, inc, nrays, uniform, m)
+        k0, k1 = _k_range(s0, s1, turn, m, nrays, uniform)
         for k in range(k0, k1 + 1):
             dx = cy * co[k] - sy * so[k]
             dy = sy * co[k] + cy * so[k]
             b = ocx * dx + ocy * dy
-            if b <= 0.0:
-                continue
             disc = b * b - cterm
-            if disc < 0.0:
-                continue
-            tt = b - math.sqrt(disc)
-            if tt < best[k]:
-                best[k] = tt
+            hit = (b > 0.0) & (disc >= 0.0)
+            t = b - math.sqrt(disc) if hit else INF
+            best[k] = min(best[k], t)
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FM)
 def _grid_rays(ox, oy, cy, sy, co, so, grid, gp, cull, best):
     """DDA through the grid for every ray; exact distance to the first blocked cell boundary."""
     res = gp[0]
@@ -433,12 +442,13 @@ def _grid_rays(ox, oy, cy, sy, co, so, grid, gp, cull, best):
                 break
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FM)
 def _scan_env(i, x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
               grid, gp, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, noise, noff,
               p_drop, unif, uoff, best, out):
-    c = math.cos(yaw[i])
-    s = math.sin(yaw[i])
+    th = yaw[i]
+    c = math.cos(th)
+    s = math.sin(th)
     ox = x[i] + lidar_x * c
     oy = y[i] + lidar_x * s
     nrays = co.shape[0]
@@ -446,13 +456,13 @@ def _scan_env(i, x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mra
     for k in range(nrays):
         b[k] = INF
     for q in range(seg.shape[0]):
-        _segment_rays(ox, oy, c, s, seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], one_sided[q], cull,
+        _segment_rays(ox, oy, c, s, th, seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], one_sided[q], cull,
                       co, so, amin, inc, uniform, b)
     for q in range(circ.shape[0]):
-        _circle_rays(ox, oy, c, s, circ[q, 0], circ[q, 1], circ[q, 2], cull, co, so, amin, inc, uniform, b)
+        _circle_rays(ox, oy, c, s, th, circ[q, 0], circ[q, 1], circ[q, 2], cull, co, so, amin, inc, uniform, b)
     for q in range(mkind.shape[0]):
         mx, my = moving_xy(q, t[i], mkind, mparam, wp, wpcum)
-        _circle_rays(ox, oy, c, s, mx, my, mrad[q], cull, co, so, amin, inc, uniform, b)
+        _circle_rays(ox, oy, c, s, th, mx, my, mrad[q], cull, co, so, amin, inc, uniform, b)
     if grid.shape[0] > 0:
         _grid_rays(ox, oy, c, s, co, so, grid, gp, cull, b)
     mask = noise.shape[0] - 1
@@ -461,21 +471,21 @@ def _scan_env(i, x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mra
     no = noff[i]
     uo = uoff[i]
     o = out[i]
-    for k in range(nrays):
-        r = b[k]
-        if r == INF:
-            o[k] = 0.0
-            continue
-        if sg > 0.0:
-            r += sg * noise[(no + k) & mask]
-        if p_drop > 0.0 and unif[(uo + k) & umask] < p_drop:
-            r = 0.0
-        if r < rmin or r > rmax:
-            r = 0.0
-        o[k] = r
+    if no + nrays <= noise.shape[0]:  # contiguous window: a vectorisable loop
+        for k in range(nrays):
+            r = b[k] + sg * noise[no + k]
+            o[k] = r if (r >= rmin) & (r <= rmax) else 0.0
+    else:
+        for k in range(nrays):
+            r = b[k] + sg * noise[(no + k) & mask]
+            o[k] = r if (r >= rmin) & (r <= rmax) else 0.0
+    if p_drop > 0.0:
+        for k in range(nrays):
+            if unif[(uo + k) & umask] < p_drop:
+                o[k] = 0.0
 
 
-@njit(cache=True, fastmath=True, parallel=True)
+@njit(cache=True, fastmath=FM, parallel=True)
 def scan_parallel(x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
                   grid, gp, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, noise, noff,
                   p_drop, unif, uoff, best, out):
@@ -485,7 +495,7 @@ def scan_parallel(x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mr
                   p_drop, unif, uoff, best, out)
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FM)
 def scan_serial(x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
                 grid, gp, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, noise, noff,
                 p_drop, unif, uoff, best, out):
