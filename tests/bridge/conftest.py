@@ -49,3 +49,74 @@ def session_pair(endpoint: str) -> Iterator[tuple[object, object]]:
     finally:
         b.close()
         a.close()
+
+
+@pytest.fixture(scope="session")
+def heading_model(tmp_path_factory):
+    """A scripted heading-follower ONNX model (real OnnxPolicy / onnxruntime path)."""
+    pytest.importorskip("onnx")
+    from tb3nav.bridge.scripted_policy import write_heading_policy
+
+    return write_heading_policy(tmp_path_factory.mktemp("model") / "heading.onnx")
+
+
+class Procs:
+    """Child processes of a test (tb3nav CLI), killed at teardown; logs in tmp_path."""
+
+    def __init__(self, folder) -> None:
+        self.folder = folder
+        self.procs: list = []
+
+    def start(self, name: str, *args: str):
+        import os
+        import subprocess
+        import sys
+
+        log = open(self.folder / f"{name}.log", "wb")
+        p = subprocess.Popen([sys.executable, "-m", "tb3nav", *args], stdout=log, stderr=subprocess.STDOUT,
+                             stdin=subprocess.DEVNULL, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        p.log_path = self.folder / f"{name}.log"  # type: ignore[attr-defined]
+        self.procs.append((p, log))
+        return p
+
+    def stop(self, p, sig=None, timeout: float = 5.0) -> int:
+        import signal as _signal
+
+        if p.poll() is None:
+            p.send_signal(sig or _signal.SIGTERM)
+        try:
+            return p.wait(timeout=timeout)
+        except Exception:
+            p.kill()
+            return p.wait()
+
+    def close(self) -> None:
+        for p, log in self.procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+            log.close()
+
+
+@pytest.fixture
+def procs(tmp_path) -> Iterator[Procs]:
+    pr = Procs(tmp_path)
+    try:
+        yield pr
+    finally:
+        pr.close()
+
+
+def runtime_stats(log_text: str) -> dict:
+    """The JSON stats line the zenoh runner logs at exit."""
+    import json
+
+    for line in reversed(log_text.splitlines()):
+        if "tb3nav: stats " in line:
+            return json.loads(line.split("tb3nav: stats ", 1)[1])
+    raise AssertionError(f"no stats line in the runtime log:\n{log_text[-2000:]}")
+
+
+@pytest.fixture(name="runtime_stats")
+def runtime_stats_fixture():
+    return runtime_stats

@@ -18,13 +18,6 @@ from tb3nav.bridge.demo import DemoConfig, default_model, demo_goals, run_demo
 pytest.importorskip("onnx")
 
 
-@pytest.fixture(scope="module")
-def heading_model(tmp_path_factory) -> Path:
-    from tb3nav.bridge.scripted_policy import write_heading_policy
-
-    return write_heading_policy(tmp_path_factory.mktemp("model") / "heading.onnx")
-
-
 def test_demo_goals_are_seeded_and_in_free_space() -> None:
     a = demo_goals(2, 10, seed=3)
     assert a == demo_goals(2, 10, seed=3) and a != demo_goals(2, 10, seed=4)
