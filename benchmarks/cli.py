@@ -1,7 +1,8 @@
-"""``tb3nav bench NAME``: runs one of the benchmarks in ``benchmarks/`` (also runnable as scripts).
+"""``tb3nav bench NAME [ARGS]``: runs one of the benchmarks in ``benchmarks/``.
 
-Each benchmark module provides ``add_arguments(parser)`` and ``main(args) -> int`` and prints
-its numbers (and ratios against a baseline measured in the same run).
+Each benchmark module (also runnable as a script) provides ``add_arguments(parser)`` and
+``main(args) -> int``, and prints its numbers with ratios against a baseline measured in the same
+run. Only the chosen benchmark's module is imported.
 """
 
 from __future__ import annotations
@@ -18,24 +19,24 @@ BENCHMARKS = {
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    sub = parser.add_subparsers(dest="bench", metavar="NAME", required=True)
-    for name, module_name in BENCHMARKS.items():
-        p = sub.add_parser(name, help=f"run {module_name.rsplit('.', 1)[-1]}.py")
-        importlib.import_module(module_name).add_arguments(p)
-    sub.add_parser("all", help="run every benchmark with its defaults")
+    parser.add_argument("bench", choices=[*BENCHMARKS, "all"], metavar="NAME",
+                        help=f"one of {', '.join(BENCHMARKS)}, or all (each with its defaults)")
+    parser.add_argument("bench_args", nargs=argparse.REMAINDER,
+                        help="arguments for that benchmark (see tb3nav bench NAME --help)")
+
+
+def _run(name: str, argv: list[str]) -> int:
+    module = importlib.import_module(BENCHMARKS[name])
+    parser = argparse.ArgumentParser(prog=f"tb3nav bench {name}")
+    module.add_arguments(parser)
+    return int(module.main(parser.parse_args(argv)) or 0)
 
 
 def main(args: argparse.Namespace) -> int:
-    names = list(BENCHMARKS) if args.bench == "all" else [args.bench]
+    if args.bench != "all":
+        return _run(args.bench, list(args.bench_args))
     rc = 0
-    for name in names:
-        module = importlib.import_module(BENCHMARKS[name])
-        if args.bench == "all":
-            p = argparse.ArgumentParser()
-            module.add_arguments(p)
-            sub_args = p.parse_args([])
-        else:
-            sub_args = args
+    for name in BENCHMARKS:
         print(f"== bench {name} ==", flush=True)
-        rc |= int(module.main(sub_args) or 0)
+        rc |= _run(name, [])
     return rc
