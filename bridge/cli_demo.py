@@ -24,6 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--goal-timeout", type=float, default=60.0, metavar="S", help="sim seconds per goal")
     parser.add_argument("--lidar", choices=("lds01", "lds02"), default="lds01")
     parser.add_argument("--flavour", choices=("rmw", "ros2dds"), default="rmw")
+    parser.add_argument("--cmd-vel", choices=("stamped", "twist"), default="stamped")
+    parser.add_argument("--namespace", default="/")
     parser.add_argument("--no-record", action="store_true", help="do not write the MCAP file")
 
 
@@ -35,7 +37,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     cfg = DemoConfig(stage=args.stage, goals=args.goals, rate_factor=args.rate_factor, seed=args.seed,
                      model=args.model, out_dir=args.out, goal_timeout_s=args.goal_timeout, lidar=args.lidar,
-                     flavour=args.flavour, record=not args.no_record)
+                     flavour=args.flavour, cmd_vel=args.cmd_vel, namespace=args.namespace,
+                     record=not args.no_record)
     try:
         result = run_demo(cfg, say=lambda s: print(s, flush=True))
     except KeyboardInterrupt:

@@ -40,6 +40,8 @@ class DemoConfig:
     startup_timeout_wall_s: float = 90.0
     lidar: str = "lds01"
     flavour: str = "rmw"
+    cmd_vel: str = "stamped"          # TwistStamped (Jazzy) | twist
+    namespace: str = "/"
     record: bool = True
     png: bool = True
     runtime_args: list[str] = field(default_factory=list)
@@ -168,18 +170,20 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
     try:
         children.start("mock-robot", _tb3nav(
             "mock-robot", "--stage", str(cfg.stage), "--listen", endpoint, "--rate-factor", str(cfg.rate_factor),
-            "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--flavour", cfg.flavour), out / "mock_robot.log")
+            "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--flavour", cfg.flavour, "--cmd-vel", cfg.cmd_vel,
+            "--namespace", cfg.namespace), out / "mock_robot.log")
         runtime = children.start("runtime", _tb3nav(
             "run", "--transport", "zenoh", "--model", str(model), "--connect", endpoint, "--flavour", cfg.flavour,
+            "--cmd-vel", cfg.cmd_vel, "--namespace", cfg.namespace,
             "--connect-wait", str(cfg.startup_timeout_wall_s), *cfg.runtime_args), out / "runtime.log")
         session = open_session(SessionConfig(mode="client", connect=[endpoint]), wait_s=cfg.startup_timeout_wall_s,
                                should_stop=lambda: any(p.poll() is not None for _, p, _ in children.procs))
-        node = ZenohNode(session, "tb3nav_demo", flavour=cfg.flavour, own_session=True)
+        node = ZenohNode(session, "tb3nav_demo", cfg.namespace, flavour=cfg.flavour, own_session=True)
         if cfg.record:
             recorder = McapRecorderLazy(out / "demo.mcap")
         subs = {
             "scan": (codec.LASER_SCAN, wire.SENSOR_QOS, 1), "odom": (codec.ODOMETRY, wire.RELIABLE_QOS, 50),
-            "cmd_vel": (codec.TWIST_STAMPED, wire.RELIABLE_QOS, 50), "tb3nav/status": (codec.STRING, wire.RELIABLE_QOS, 50),
+            "cmd_vel": (codec.TWIST_STAMPED if cfg.cmd_vel == "stamped" else codec.TWIST, wire.RELIABLE_QOS, 50), "tb3nav/status": (codec.STRING, wire.RELIABLE_QOS, 50),
             "mock_robot/status": (codec.STRING, wire.RELIABLE_QOS, 50), "/clock": (codec.CLOCK, wire.TopicQos(False, 1), 1),
         }
         topics = {name: node.create_subscription(name, t, q, depth=d).topic for name, (t, q, d) in subs.items()}

@@ -95,7 +95,7 @@ class ZenohRunner:
         self._last_status = now
         self.commands_sent = 0
         self.zeros_sent = 0
-        self.scan_latency_s: list[float] = []  # zenoh callback -> cmd_vel put, per scan (s)
+        self.scan_latency_s: list[float] = []  # zenoh callback -> cmd_vel put, per answered scan (s)
         self._latency_cap = 100_000
 
     # ---- publishing ----------------------------------------------------------------
@@ -105,12 +105,18 @@ class ZenohRunner:
                                                           self.classes)
         return self.messages.command_to_twist(linear, angular, self.classes)
 
-    def publish(self, out: Any) -> None:
-        """Publish a ControlOutput's command and status (None: nothing)."""
+    def publish(self, out: Any, received_s: float | None = None) -> None:
+        """Publish a ControlOutput's command and status (None: nothing).
+
+        ``received_s``: when the input that caused it arrived (time.monotonic), to record the
+        runtime's own latency up to the cmd_vel put.
+        """
         if out is None:
             return
         cmd = out.command
         self.cmd_pub.publish(self._command_msg(cmd.linear_m_s, cmd.angular_rad_s))
+        if received_s is not None and len(self.scan_latency_s) < self._latency_cap:
+            self.scan_latency_s.append(time.monotonic() - received_s)
         self.commands_sent += 1
         if cmd.is_zero:
             self.zeros_sent += 1
@@ -141,9 +147,8 @@ class ZenohRunner:
             if handler is None:
                 continue
             try:
-                self.publish(handler(rec.msg, self.clock()))
-                if rec.topic == self.scan_sub.topic and len(self.scan_latency_s) < self._latency_cap:
-                    self.scan_latency_s.append(time.monotonic() - rec.recv_monotonic_s)
+                is_scan = rec.topic == self.scan_sub.topic
+                self.publish(handler(rec.msg, self.clock()), rec.recv_monotonic_s if is_scan else None)
             except Exception as exc:  # noqa: BLE001 - never die with the robot driving
                 log.error(f"tb3nav: error handling {rec.topic}: {type(exc).__name__}: {exc}: zero command")
                 self.publish_zero("handler error")

@@ -52,6 +52,23 @@ def test_demo_with_scripted_policy(tmp_path, heading_model) -> None:
     assert "stopping (SIGTERM): zero command" in (out / "runtime.log").read_text()
 
 
+@pytest.mark.parametrize("lidar,flavour,cmd_vel,namespace", [
+    ("lds02", "rmw", "twist", "/tb3_0"),
+    ("lds01", "ros2dds", "stamped", "/robot1"),
+])
+def test_demo_variants(tmp_path, heading_model, lidar, flavour, cmd_vel, namespace) -> None:
+    """LDS-02 scans (variable count, NaN), Twist cmd_vel, the ros2dds flavour, namespaces."""
+    res = run_demo(DemoConfig(stage=1, goals=2, rate_factor=8.0, model=str(heading_model), out_dir=str(tmp_path),
+                              lidar=lidar, flavour=flavour, cmd_vel=cmd_vel, namespace=namespace, png=False),
+                   say=lambda s: None)
+    assert [o.outcome for o in res.outcomes] == ["reached"] * 2, res.summary()
+    from mcap.reader import make_reader
+
+    with open(res.mcap, "rb") as f:
+        topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
+    assert f"{namespace}/scan" in topics and f"{namespace}/cmd_vel" in topics
+
+
 def test_demo_cli_fails_cleanly_without_model(tmp_path) -> None:
     p = subprocess.run([sys.executable, "-m", "tb3nav", "demo", "--model", str(tmp_path / "none.onnx"),
                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
