@@ -308,7 +308,7 @@ def preset_overrides(preset: str) -> dict[str, Any]:
             reduction="nearest", random_start=True, hidden=(128, 128), dropout=0.0,
             activation="relu", optimizer="adam", lr=1e-3, opt_eps=1e-8, loss="huber",
             huber_delta=1.0, grad_clip=10.0, gamma=0.98, reward_scale=0.01,
-            batch_size=256, buffer_size=300_000, train_start=5_000, updates_per_step=1,
+            batch_size=256, buffer_size=300_000, train_start=5_000, updates_per_step=2,
             target_update=500, tau=1.0, epsilon_schedule="linear", epsilon_start=1.0,
             epsilon_min=0.02, epsilon_decay_steps=300_000, checkpoint_every=500,
         )

@@ -212,15 +212,19 @@ def plot_trajectories(result: EvalResult, out: str | os.PathLike, title: str | N
                           extent=(ox, ox + wd * grid.resolution, oy, oy + h * grid.resolution))
             except Exception:
                 pass
-    colors = {OUTCOME_GOAL: "tab:green", OUTCOME_COLLISION: "tab:red"}
+    cmap = plt.get_cmap("tab20")
     for k, tr in enumerate(result.trajectories):
         s = result.scenarios[k]
         oc = result.per_episode[k]["outcome"]
-        c = colors.get(oc, "tab:orange")
+        c = cmap(k % 20)
         if len(tr):
-            ax.plot(tr[:, 0], tr[:, 1], color=c, lw=1.0, alpha=0.9)
-        ax.plot(s.start_x, s.start_y, "o", color=c, ms=4)
-        ax.plot(s.goal_x, s.goal_y, "*", color=c, ms=9)
+            ax.plot(tr[:, 0], tr[:, 1], color=c, lw=1.3, alpha=0.95)
+            if oc == OUTCOME_COLLISION:
+                ax.plot(tr[-1, 0], tr[-1, 1], "X", color="red", ms=10, mec="k")
+            elif oc != OUTCOME_GOAL:
+                ax.plot(tr[-1, 0], tr[-1, 1], "s", color="orange", ms=7, mec="k")
+        ax.plot(s.start_x, s.start_y, "o", color=c, ms=5, mec="k", mew=0.5)
+        ax.plot(s.goal_x, s.goal_y, "*", color=c, ms=12, mec="k", mew=0.5)
     ax.set_aspect("equal")
     b = getattr(w, "bounds", None) if w is not None else None
     if b is not None:
@@ -230,7 +234,7 @@ def plot_trajectories(result: EvalResult, out: str | os.PathLike, title: str | N
     s = result.summary
     ax.set_title(title or f"stage {s['stage']}: success {s['success_rate']:.3f}, collision "
                  f"{s['collision_rate']:.3f}, timeout {s['timeout_rate']:.3f} (n={s['episodes']})\n"
-                 f"green = goal, red = collision, orange = timeout; o start, * goal", fontsize=9)
+                 f"o start, * goal (one colour per episode); red X collision, orange square timeout", fontsize=9)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     fig.tight_layout()

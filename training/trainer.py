@@ -144,6 +144,17 @@ def _restore_rng(state: dict[str, Any], np_rng: np.random.Generator, buffer: Rep
         torch.set_rng_state(state["torch"])
 
 
+def _git_revision() -> str:
+    """``git rev-parse HEAD`` of the source tree (empty if not a git checkout)."""
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
+                              cwd=Path(__file__).resolve().parent, check=True).stdout.strip()
+    except Exception:
+        return ""
+
+
 def prepare_run_folder(out: Path, resume: bool, force: bool) -> None:
     """Create ``out``; refuse to overwrite another run unless ``force``; check resumability."""
     has_run = out.exists() and any((out / f).exists() for f in RUN_FILES)
@@ -207,6 +218,7 @@ class Trainer:
             env_factory = make_train_env
         self.env_factory = env_factory
         self._stop_reason: str | None = None
+        self._git_rev = _git_revision()
         self.log_every_s = 30.0  # a log line this often when there is no progress bar
 
     # ---- signals ------------------------------------------------------------------------
@@ -239,6 +251,7 @@ class Trainer:
             "counters": dict(counters),
             "rng": _rng_state(np_rng, buffer),
             "command": self.command or "",
+            "git_revision": self._git_rev,
         }
         if with_optimizer:
             d["optimizer"] = learner.optimizer.state_dict()
