@@ -206,6 +206,7 @@ def main(args: argparse.Namespace) -> int:
         config = config_from_parameters(overrides)
         session_cfg = session_config_from_args(args)
         session_cfg.resolved_mode()
+        session_cfg.resolved_file()
         wire.normalize_namespace(args.namespace)
     except ValueError as exc:
         print(f"tb3nav run: {exc}", file=sys.stderr)

@@ -1,0 +1,143 @@
+"""The mock robot publishes what a TurtleBot3 Jazzy bringup publishes (checked on the wire)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from tb3nav.bridge import builders, codec, wire
+from tb3nav.bridge.mock_robot import MockRobot, MockRobotConfig, firmware_command
+from tb3nav.bridge.node import ZenohNode
+from tb3nav.runtime.contract import ROBOT_MODELS
+from tb3nav.runtime.messages import scan_from_laserscan
+from tb3nav.runtime.scan import ScanGeometry
+
+
+def test_firmware_command() -> None:
+    lim = ROBOT_MODELS["burger"]
+    mv, mw = lim["max_linear_m_s"], lim["max_angular_rad_s"]
+    assert firmware_command(0.157, -0.759, mv, mw) == (0.15, -0.75)   # truncated to 0.01 steps
+    assert firmware_command(1.0, -9.0, mv, mw) == (mv, -mw)          # clamped to the model's limits
+    assert firmware_command(float("nan"), float("inf"), mv, mw) == (0.0, 0.0)
+    assert firmware_command(0.15, 1.5, mv, mw) == (0.15, 1.5)
+
+
+@pytest.fixture
+def robot_and_listener(session_pair, request):
+    a, b = session_pair
+    cfg = getattr(request, "param", MockRobotConfig())
+    rnode = ZenohNode(a, "tb3_mock_robot", "/tb3_0")
+    robot = MockRobot(rnode, cfg)
+    lnode = ZenohNode(b, "listener", "/tb3_0")
+    subs = {name: lnode.create_subscription(name, t, depth=10_000) for name, t in (
+        ("scan", codec.LASER_SCAN), ("odom", codec.ODOMETRY), ("mock_robot/status", codec.STRING),
+        ("/clock", codec.CLOCK))}
+    cmd_type = codec.TWIST_STAMPED if cfg.cmd_vel == "stamped" else codec.TWIST
+    cmd_pub = lnode.create_publisher("cmd_vel", cmd_type)
+    goal_pub = lnode.create_publisher("goal_pose", codec.POSE_STAMPED)
+    import time
+
+    time.sleep(0.3)
+    yield robot, lnode, subs, cmd_pub, goal_pub
+    rnode.close()
+    lnode.close()
+
+
+def _run(robot: MockRobot, sim_s: float) -> None:
+    for _ in range(int(round(sim_s / robot.config.physics_dt_s))):
+        robot.step()
+
+
+def _collect(node: ZenohNode, wait: float = 0.5) -> dict[str, list]:
+    import time
+
+    out: dict[str, list] = {}
+    end = time.monotonic() + wait
+    while time.monotonic() < end:
+        for r in node.poll(0.05):
+            out.setdefault(r.topic, []).append(r.msg)
+    return out
+
+
+def test_lds01_scan_odom_clock_rates_and_format(robot_and_listener) -> None:
+    robot, lnode, subs, _, _ = robot_and_listener
+    _run(robot, 2.0)
+    got = _collect(lnode)
+    scans, odoms, clocks = got["/tb3_0/scan"], got["/tb3_0/odom"], got["/clock"]
+    # 5 Hz, 20 Hz, 20 Hz of sim time (the first at the first step)
+    assert len(scans) in (10, 11) and len(odoms) in (40, 41) and len(clocks) in (40, 41)
+    s = scans[-1]
+    lds = ScanGeometry.lds01()
+    assert s.header.frame_id == "base_scan" and s.angle_min == 0.0 and len(s.ranges) == 360
+    assert math.isclose(s.angle_increment, 2 * math.pi / 360, rel_tol=1e-6)
+    assert math.isclose(s.angle_max, 2 * math.pi - 2 * math.pi / 360, rel_tol=1e-6)
+    assert (s.range_min, s.range_max) == pytest.approx((lds.range_min, lds.range_max))
+    r = np.asarray(s.ranges)
+    assert np.all(np.isfinite(r)) and np.all((r == 0.0) | ((r >= 0.12) & (r <= 3.5)))
+    assert r[0] > 1.5  # stage 1 from the origin: the +x wall at 1.85 m (lidar 0.032 m behind)
+    assert len(s.intensities) == 360 and math.isclose(s.scan_time, 0.2, rel_tol=1e-6)
+    assert codec.stamp_to_sec(s.header.stamp) == pytest.approx(2.0, abs=0.21)
+    o = odoms[-1]
+    assert o.header.frame_id == "odom" and o.child_frame_id == "base_footprint"
+    assert codec.stamp_to_sec(clocks[-1].clock) == pytest.approx(2.0, abs=0.051)
+    scan_from_laserscan(s)  # the runtime's own conversion accepts it
+
+
+@pytest.mark.parametrize("robot_and_listener", [MockRobotConfig(lidar="lds02", seed=5)], indirect=True)
+def test_lds02_scans_vary(robot_and_listener) -> None:
+    robot, lnode, *_ = robot_and_listener
+    _run(robot, 2.0)
+    scans = _collect(lnode)["/tb3_0/scan"]
+    counts = {len(s.ranges) for s in scans}
+    assert len(counts) > 1 and all(370 <= c <= 400 for c in counts)
+    for s in scans:
+        assert (s.range_min, s.range_max) == (0.0, 100.0)
+        assert abs(s.angle_min) < 0.05 and abs(s.angle_max - 2 * math.pi) < 0.05
+        r = np.asarray(s.ranges)
+        assert not np.any(r == 0.0) and np.all(np.isnan(r) | (r > 0))
+        scan_from_laserscan(s)
+    assert len({s.angle_min for s in scans}) > 1
+
+
+@pytest.mark.parametrize("robot_and_listener", [MockRobotConfig(cmd_vel="twist")], indirect=True)
+def test_cmd_vel_held_truncated_and_goal_events(robot_and_listener, wait_until) -> None:
+    robot, lnode, subs, cmd_pub, goal_pub = robot_and_listener
+    goal_pub.publish(builders.pose_stamped(0.6, 0.0, 0.0, "odom"))
+    cmd_pub.publish(builders.twist_msg(0.159, 0.0))
+    assert wait_until(lambda: robot.cmd_sub.received == 1 and robot.goal_sub.received == 1)
+    _run(robot, 0.02)
+    assert (robot.v, robot.w) == (0.15, 0.0)
+    _run(robot, 6.0)  # no new command: held (no timeout), the robot drives through the goal
+    assert robot.v == 0.15 and robot.goals_reached == 1
+    statuses = [json.loads(m.data) for m in _collect(lnode)["/tb3_0/mock_robot/status"]]
+    events = [e for st in statuses for e in st["events"]]
+    kinds = [e["type"] for e in events]
+    assert kinds[:2] == ["goal_set", "reached"]
+    reached = events[1]
+    assert reached["goal"] == [0.6, 0.0] and 0.6 / 0.15 - 2 < reached["time_s"] < 0.6 / 0.15
+    # ... and on into the wall at 1.85 m: one collision event, the robot stops at contact
+    _run(robot, 12.0)
+    assert robot.collisions == 1 and robot.in_contact
+    x, _, _ = robot.pose()
+    assert x == pytest.approx(1.85 - robot.sim.radius_m, abs=0.02)
+    statuses = [json.loads(m.data) for m in _collect(lnode)["/tb3_0/mock_robot/status"]]
+    assert statuses[-1]["collisions"] == 1
+    assert any(e["type"] == "collision" for st in statuses for e in st["events"])
+
+
+def test_config_errors() -> None:
+    with pytest.raises(ValueError, match="rate_factor"):
+        MockRobotConfig(rate_factor=0)
+    with pytest.raises(ValueError, match="lidar"):
+        MockRobotConfig(lidar="lds03")
+
+
+def test_wire_qos_of_robot_topics(robot_and_listener) -> None:
+    robot, *_ = robot_and_listener
+    assert robot.scan_pub.qos == wire.SENSOR_QOS and not robot.scan_pub.qos.reliable
+    assert robot.odom_pub.qos.reliable and robot.cmd_sub.qos.reliable
+    assert robot.scan_pub.key.startswith("0/tb3_0/scan/sensor_msgs::msg::dds_::LaserScan_/RIHS01_")
+    assert robot.clock_pub.key.startswith("0/clock/rosgraph_msgs::msg::dds_::Clock_/RIHS01_")
