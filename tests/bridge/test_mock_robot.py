@@ -141,3 +141,25 @@ def test_wire_qos_of_robot_topics(robot_and_listener) -> None:
     assert robot.odom_pub.qos.reliable and robot.cmd_sub.qos.reliable
     assert robot.scan_pub.key.startswith("0/tb3_0/scan/sensor_msgs::msg::dds_::LaserScan_/RIHS01_")
     assert robot.clock_pub.key.startswith("0/clock/rosgraph_msgs::msg::dds_::Clock_/RIHS01_")
+
+
+def test_nav2_map_world(session_pair) -> None:
+    """--world FILE: a Nav2 map (the shipped example) instead of a stage."""
+    from pathlib import Path
+
+    import tb3nav.sim
+
+    yaml_path = Path(tb3nav.sim.__file__).resolve().parent / "maps" / "plaza.yaml"
+    if not yaml_path.is_file():
+        pytest.skip(f"{yaml_path} not present")
+    a, _ = session_pair
+    node = ZenohNode(a, "map_robot")
+    try:
+        robot = MockRobot(node, MockRobotConfig(world_yaml=str(yaml_path)))
+        assert robot.world.grid is not None
+        _run(robot, 0.5)
+        scan = robot.make_scan()
+        assert len(scan.ranges) == 360 and np.any(np.asarray(scan.ranges) > 0)
+        assert robot.scans_published >= 2 and robot.collisions == 0
+    finally:
+        node.close()
