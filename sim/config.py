@@ -13,6 +13,7 @@ from typing import Any
 from tb3nav.runtime.contract import PolicyContract
 
 ON_GOAL_MODES = ("reset", "new_goal")
+LIDAR_MODELS = ("lds01", "lds02")
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,10 @@ class SimConfig:
             boundary as one-sided segments; same hits, faster for clean maps) or "auto" (edges
             when the boundary has at most 1500 straight runs).
         dr: domain randomisation (:class:`DomainRandomization`).
+        lidar_model: the scan the observation is built from: "lds01" (360 rays from 0, 0.0 =
+            no return) or "lds02" (ld08_driver-like: a new ray count and jittered end angles
+            every scan, NaN = no return, reported limits 0-100 m, real ones 0.16-8 m),
+            reduced by the runtime's ScanReducer like on the robot.
     """
 
     stage: int = 1
@@ -98,6 +103,7 @@ class SimConfig:
     kernel_dispatch: str = "auto"
     grid_rays: str = "auto"
     dr: DomainRandomization = field(default_factory=DomainRandomization)
+    lidar_model: str = "lds01"
 
     def __post_init__(self) -> None:
         if isinstance(self.contract, dict):
@@ -127,6 +133,8 @@ class SimConfig:
             raise ValueError(f"SimConfig.grid_rays: must be auto, dda or edges, got {self.grid_rays!r}")
         if self.kernel_dispatch not in ("auto", "serial", "parallel"):
             raise ValueError(f"SimConfig.kernel_dispatch: must be auto, serial or parallel, got {self.kernel_dispatch!r}")
+        if self.lidar_model not in LIDAR_MODELS:
+            raise ValueError(f"SimConfig.lidar_model: must be one of {LIDAR_MODELS}, got {self.lidar_model!r}")
         if not (isinstance(self.parallel_threshold, int) and self.parallel_threshold >= 1):
             raise ValueError(f"SimConfig.parallel_threshold: must be an int >= 1, got {self.parallel_threshold!r}")
 

@@ -32,6 +32,13 @@ from tb3nav.sim.worlds import World
 # range_max; farther primitives are skipped by the raycaster.
 _CULL_SIGMAS = 8.0
 
+# LDS-02 (ld08_driver) scans, REFERENCE.md section 3: ray count per scan, jitter of the end
+# angles (rad), the real range limits (m; outside them: NaN) and the reported limits.
+LDS02_RAY_COUNT = (378, 392)
+LDS02_ANGLE_JITTER_RAD = 0.004
+LDS02_RANGE_M = (0.16, 8.0)
+LDS02_REPORTED_RANGE_M = (0.0, 100.0)
+
 
 def _as_indices(mask_or_indices, n: int) -> np.ndarray:
     if mask_or_indices is None:
@@ -317,14 +324,36 @@ class BatchSim:
         return self._raycast(np.cos(ang), np.sin(ang), ang[0], inc if uniform else 1.0, uniform,
                              rmin, rmax, best, out)
 
+    def scan_lds02(self, rows=None) -> tuple[np.ndarray, ScanGeometry]:
+        """An LDS-02-like scan of all envs (or ``rows``): (M, R) float32 ranges with NaN for
+        no return, and its geometry (R, angle_min and angle_increment drawn anew per call,
+        the same for the whole batch; range_min/max as ld08_driver reports them)."""
+        lo, hi = LDS02_RAY_COUNT
+        n = int(self.rng.integers(lo, hi + 1))
+        amin = float(self.rng.normal(0.0, LDS02_ANGLE_JITTER_RAD))
+        amax = 2.0 * math.pi + float(self.rng.normal(0.0, LDS02_ANGLE_JITTER_RAD))
+        inc = (amax - amin) / (n - 1)
+        ang = amin + inc * np.arange(n)
+        m = self.num_envs if rows is None else len(rows)
+        best = np.empty((m, n))
+        out = np.empty((m, n), dtype=np.float32)
+        self._raycast(np.cos(ang), np.sin(ang), amin, inc, True, LDS02_RANGE_M[0], LDS02_RANGE_M[1],
+                      best, out, rows=rows)
+        out[out == 0.0] = np.nan
+        geometry = ScanGeometry(amin, inc, n, *LDS02_REPORTED_RANGE_M)
+        return out, geometry
+
     def observe_rows(self, rows) -> np.ndarray:
         """(len(rows), state_dim) states of some envs only (e.g. those just reset)."""
         rows = _as_indices(rows, self.num_envs)
-        g = self.geometry
-        best = self._best[: rows.size]
-        out = self._scan[: rows.size]
-        ranges = self._raycast(self._co, self._so, g.angle_min, g.angle_increment, True,
-                               g.range_min, g.range_max, best, out, rows=rows)
+        if self.config.lidar_model == "lds02":
+            ranges, g = self.scan_lds02(rows)
+        else:
+            g = self.geometry
+            best = self._best[: rows.size]
+            out = self._scan[: rows.size]
+            ranges = self._raycast(self._co, self._so, g.angle_min, g.angle_increment, True,
+                                   g.range_min, g.range_max, best, out, rows=rows)
         beams = self.reducer.reduce(ranges, g)
         d, h = goal_distance_heading(self.x[rows], self.y[rows], self.yaw[rows],
                                      self.goal_x[rows], self.goal_y[rows])
@@ -335,21 +364,28 @@ class BatchSim:
         return goal_distance_heading(self.x, self.y, self.yaw, self.goal_x, self.goal_y)
 
     def observe(self, scan: np.ndarray | None = None) -> np.ndarray:
-        """(N, state_dim) float32 policy states: LDS scan -> runtime reduction -> state.
+        """(N, state_dim) float32 policy states: LDS scan (``config.lidar_model``) -> runtime
+        reduction -> state.
 
         Also stores the unclipped goal distance / heading in ``last_goal_distance`` /
         ``last_goal_heading`` (N,).
         """
-        ranges = self._scan_lds() if scan is None else scan
+        geometry = self.geometry
+        if scan is not None:
+            ranges = scan
+        elif self.config.lidar_model == "lds02":
+            ranges, geometry = self.scan_lds02()
+        else:
+            ranges = self._scan_lds()
         spec = self.contract.state
         if self.num_envs == 1:  # the runtime's scalar path: far less numpy overhead
-            beams = self.reducer.reduce(ranges[0], self.geometry)
+            beams = self.reducer.reduce(ranges[0], geometry)
             d, h = goal_distance_heading(float(self.x[0]), float(self.y[0]), float(self.yaw[0]),
                                          float(self.goal_x[0]), float(self.goal_y[0]))
             self.last_goal_distance[0] = d
             self.last_goal_heading[0] = h
             return build_state(beams, d, h, spec)[None]
-        beams = self.reducer.reduce(ranges, self.geometry)
+        beams = self.reducer.reduce(ranges, geometry)
         d, h = self.goal_distance_heading()
         self.last_goal_distance[:] = d
         self.last_goal_heading[:] = h

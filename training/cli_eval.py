@@ -13,7 +13,10 @@ from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("model", type=Path, help="checkpoint (.pt) or exported model (.onnx)")
+    parser.add_argument("model", type=Path, nargs="?", default=None,
+                        help="checkpoint (.pt) or exported model (.onnx); with --policy optional (its contract is used)")
+    parser.add_argument("--policy", choices=("model", "dwa", "apf", "astar"), default="model",
+                        help="evaluate MODEL (default) or a classical baseline (training/baselines.py)")
     parser.add_argument("--stage", type=int, default=None, help="stage 1-4 (default: the model's stage)")
     parser.add_argument("--episodes", type=int, default=200, help="number of seeded scenarios (each run once)")
     parser.add_argument("--seed", type=int, default=0, help="scenario seed (same scenarios for every model)")
@@ -33,13 +36,14 @@ def git_revision(cwd: Path | None = None) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
+    from tb3nav.training.baselines import cli_policy
     from tb3nav.training.evaluate import evaluate, load_policy, plot_trajectories, sha256_of
 
     if args.episodes < 1:
         print(f"tb3nav eval: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
         return 2
     try:
-        policy = load_policy(args.model)
+        policy = cli_policy(args)  # the MODEL, or a baseline with --policy
     except Exception as exc:  # CheckpointError, PolicyLoadError, FileNotFoundError, ImportError
         print(f"tb3nav eval: {exc}", file=sys.stderr)
         return 2

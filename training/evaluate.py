@@ -135,6 +135,7 @@ def evaluate(
         env = make_vector_env(sim_cfg, n)
         world = getattr(env, "world", None) or getattr(getattr(env, "sim", None), "world", None)
         obs, _ = env.reset(seed=seed + start, options={"scenarios": chunk})
+        getattr(policy, "bind", lambda _env: None)(env)  # map-aware policies (training/baselines.py)
         done = np.zeros(n, dtype=bool)
         outcome = np.zeros(n, dtype=np.int64)
         steps = np.zeros(n, dtype=np.int64)
