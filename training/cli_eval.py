@@ -61,9 +61,10 @@ def main(args: argparse.Namespace) -> int:
         print(f"tb3nav eval: {exc}", file=sys.stderr)
         return 2
     s = dict(res.summary)
-    s["model"] = str(args.model)
-    s["model_sha256"] = sha256_of(args.model)
-    s["model_format"] = "onnx" if args.model.suffix.lower() == ".onnx" else "checkpoint"
+    s["model"] = str(args.model) if args.model else args.policy
+    s["model_sha256"] = sha256_of(args.model) if args.model else ""
+    s.update(getattr(policy, "describe", dict)())
+    s["model_format"] = ("onnx" if args.model.suffix.lower() == ".onnx" else "checkpoint") if args.model else "baseline"
     s["eval_wall_s"] = round(time.perf_counter() - t0, 2)
     s["eval_command"] = "tb3nav eval " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     ck = getattr(policy, "checkpoint", None)
