@@ -71,6 +71,7 @@ def atomic_write_bytes(path: str | os.PathLike, write: Any) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     try:
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; checkpoints are shared artefacts
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()

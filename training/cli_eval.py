@@ -71,6 +71,7 @@ def main(args: argparse.Namespace) -> int:
     if ck is not None:
         s["train_command"] = ck.get("command", "")
         s["train_counters"] = ck.get("counters", {})
+        s["train_git_revision"] = ck.get("git_revision", "")
     if tc:
         s["train_config"] = tc
     s["git_revision"] = git_revision()
