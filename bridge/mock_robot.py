@@ -231,6 +231,10 @@ class MockRobot:
         cfg = self.config
         self._handle_inputs()
         collided = bool(self.sim.step_velocity(self.v, self.w, cfg.physics_dt_s)[0])
+        if collided and self.w != 0.0:
+            # In contact the simulator stops the whole motion; a real TurtleBot3 can still turn
+            # in place (its wheels slip on the forward part), so apply the rotation alone.
+            self.sim.step_velocity(0.0, self.w, cfg.physics_dt_s)
         self.t += cfg.physics_dt_s
         if collided and not self.in_contact:
             self.collisions += 1

@@ -126,6 +126,17 @@ def test_cmd_vel_held_truncated_and_goal_events(robot_and_listener, wait_until) 
     statuses = [json.loads(m.data) for m in _collect(lnode)["/tb3_0/mock_robot/status"]]
     assert statuses[-1]["collisions"] == 1
     assert any(e["type"] == "collision" for st in statuses for e in st["events"])
+    # in contact it can still turn in place (wheels slip), then drive away
+    cmd_pub.publish(builders.twist_msg(0.15, 1.5))
+    assert wait_until(lambda: robot.cmd_sub.received == 2)
+    _, _, yaw0 = robot.pose()
+    _run(robot, 2.0)
+    x1, _, yaw1 = robot.pose()
+    assert abs(yaw1 - yaw0) > 2.5 and x1 <= x + 0.01
+    cmd_pub.publish(builders.twist_msg(0.15, 0.0))
+    assert wait_until(lambda: robot.cmd_sub.received == 3)
+    _run(robot, 1.0)
+    assert not robot.in_contact and robot.pose()[0] < x1 - 0.1
 
 
 def test_config_errors() -> None:
