@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 
 
@@ -39,6 +40,10 @@ def main(args: argparse.Namespace) -> int:
                      model=args.model, out_dir=args.out, goal_timeout_s=args.goal_timeout, lidar=args.lidar,
                      flavour=args.flavour, cmd_vel=args.cmd_vel, namespace=args.namespace,
                      record=not args.no_record)
+    def on_term(_signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt  # unwind through run_demo's cleanup: the children are stopped
+
+    signal.signal(signal.SIGTERM, on_term)
     try:
         result = run_demo(cfg, say=lambda s: print(s, flush=True))
     except KeyboardInterrupt:

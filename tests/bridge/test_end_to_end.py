@@ -86,3 +86,32 @@ def test_shipped_model_reaches_goals(tmp_path, stage: int) -> None:
     print(res.summary())
     assert res.runtime_alive
     assert res.reached >= 9, [(o.goal, o.outcome) for o in res.outcomes]
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_demo_interrupted_stops_children(tmp_path, heading_model, sig) -> None:
+    import signal
+    import time
+
+    psutil = pytest.importorskip("psutil")
+    p = subprocess.Popen([sys.executable, "-m", "tb3nav", "demo", "--model", str(heading_model), "--goals", "20",
+                          "--rate-factor", "1", "--out", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        end = time.monotonic() + 60
+        kids: list = []
+        while time.monotonic() < end:  # until both children run and the first goal is out
+            kids = psutil.Process(p.pid).children()
+            if len(kids) == 2 and (tmp_path / "mock_robot.log").exists() and "goal" in (
+                    tmp_path / "runtime.log").read_text():
+                break
+            time.sleep(0.2)
+        assert len(kids) == 2
+        p.send_signal(getattr(signal, sig))
+        _, err = p.communicate(timeout=20)
+        assert p.returncode == 130 and "child processes stopped" in err
+        gone, alive = psutil.wait_procs(kids, timeout=5)
+        assert not alive
+    finally:
+        if p.poll() is None:
+            p.kill()
