@@ -56,7 +56,8 @@ TUNE_GRIDS: dict[str, dict[str, tuple]] = {
     "dwa": {"horizon_s": (1.0, 1.5, 2.5), "w_clearance": (0.2, 0.5, 1.0), "safety_m": (0.02, 0.05),
             "w_progress": (0.5, 1.0)},
     "apf": {"k_rep": (0.005, 0.02, 0.05), "influence_m": (0.3, 0.5, 0.8), "k_w": (1.0, 2.0, 4.0)},
-    "astar": {"margin_m": (0.02, 0.05, 0.08), "lookahead_m": (0.2, 0.3, 0.45), "cost_weight": (0.0, 2.0)},
+    "astar": {"margin_m": (0.02, 0.05, 0.08), "lookahead_m": (0.2, 0.3, 0.45), "cost_weight": (0.0, 2.0),
+              "check_horizon_s": (1.0, 2.0)},
 }
 
 
@@ -70,6 +71,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tune-seed", type=int, default=1000, help="scenario seed of the baseline grid search")
     parser.add_argument("--tune-episodes", type=int, default=100, help="scenarios per stage and grid point")
     parser.add_argument("--no-tune", action="store_true", help="skip the grid search, use the code's TUNED values")
+    parser.add_argument("--tune-only", action="store_true", help="only run the grid search and print the winners")
     parser.add_argument("--models", type=Path, default=Path("models"), help="folder with stage<N>[_dr].pt")
     parser.add_argument("--out", type=Path, default=Path("docs/evaluation.md"), help="the markdown report")
     parser.add_argument("--img", type=Path, default=Path("docs/img"), help="folder of the PNGs")
@@ -165,20 +167,28 @@ def plot_sweeps(robust: dict, stages: list[int], out: Path) -> Path | None:
     sweeps = [(NOISE_SWEEP, [0.01, 0.03, 0.05], "range noise sigma (m)"),
               (DROPOUT_SWEEP, [0.0, 10.0, 30.0], "beam dropout (%)")]
     fig, axes = plt.subplots(2, len(stages), figsize=(3.6 * len(stages), 6.4), squeeze=False)
+    colours = {"model": "C0", "model (DR)": "C3", "dwa": "C1", "apf": "C2", "astar": "C7"}
     for j, st in enumerate(stages):
         for i, (conds, xs, label) in enumerate(sweeps):
             ax = axes[i, j]
+            lo = 1.0
             for pol, by_cond in robust.get(st, {}).items():
                 pts = [(x, by_cond[c]["success"]) for c, x in zip(conds, xs) if c in by_cond]
+                name = "model (DR)" if pol.endswith("_dr") else "model" if pol.startswith("stage") else pol
                 if pts:
-                    ax.plot(*zip(*pts), "o-", label=pol)
+                    ax.plot(*zip(*pts), "o-", label=name, color=colours.get(name))
+                    lo = min(lo, min(p[1] for p in pts))
             ax.set_xlabel(label)
-            ax.set_ylim(-0.02, 1.02)
+            ax.set_ylim(max(0.0, math.floor((lo - 0.05) * 10) / 10), 1.01)
             ax.grid(alpha=0.3)
             if j == 0:
                 ax.set_ylabel("success rate")
             ax.set_title(f"stage {st}", fontsize=10)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
+    seen: dict[str, Any] = {}
+    for ax in axes.ravel():
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            seen.setdefault(lab, h)
+    handles, labels = list(seen.values()), list(seen)
     if not handles:
         plt.close(fig)
         return None
@@ -266,6 +276,17 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
           f"    {report['command']}", "",
           f"git revision `{report['git_revision']}`, {report['date']}, {report['machine']}, "
           f"wall time {report['wall_s']:.0f} s.", ""]
+    L += ["## How to use", "",
+          "    tb3nav eval --policy dwa --stage 2                  # a baseline on tb3nav eval's scenarios",
+          "    tb3nav eval models/stage2.pt --policy astar         # a baseline with that model's contract",
+          "    tb3nav eval models/stage2.pt --stage 2 --json r.json  # the model itself",
+          "    python benchmarks/eval_table.py [--stages 1,2] [--episodes 200] [--robust-episodes N]",
+          "        [--conditions nominal,drop0.3,...] [--no-tune | --tune-only] [--json all.json]", "",
+          "In code: `tb3nav.training.baselines.make_baseline('dwa' | 'apf' | 'astar', contract, "
+          "linear_m_s=None, **params)` gives a policy (`.contract`, `.act_batch(states)`; the A* one also "
+          "`.bind(env)`, which `evaluate()` calls once the vector env exists) for "
+          "`tb3nav.training.evaluate.evaluate(policy, stage, episodes, seed, sim_overrides=...)`. "
+          "`SimConfig(lidar_model=\"lds02\")` builds observations from LDS-02-like scans.", ""]
     L += ["## Set-up", "",
           f"- Scenarios: `make_scenarios(config, episodes, seed)` of `tb3nav eval` (random free start and "
           f"yaw, a goal by the stage's rule >= 0.5 m away, random obstacle phase), seed {a['seed']}, "
@@ -442,6 +463,14 @@ def main(args: argparse.Namespace) -> int:
             tuned[name] = best
             d = {k: getattr(defaults[name], k) for k in best}
             tuning_report[name] = {"best": best, "rows": rows, "defaults": d, "matches_defaults": d == best}
+        if args.tune_only:
+            for name, t in tuning_report.items():
+                print(f"{name}: best {t['best']} (success {t['rows'][0]['success']:.4f}); code defaults "
+                      f"{'match' if t['matches_defaults'] else 'differ: ' + str(t['defaults'])}")
+                for r in t["rows"][:5]:
+                    print(f"    {r['params']} success {r['success']:.4f} collision {r['collision']:.4f} "
+                          f"steps {r['steps']:.1f} per stage {r['per_stage']}")
+            return 0
 
     def baseline(name: str, st: int, linear: float | None = None):
         return B.make_baseline(name, contracts[st], linear_m_s=linear, **tuned.get(name, {}))

@@ -267,6 +267,10 @@ class AStarPolicy(_Baseline):
         self._plen = np.zeros(n, dtype=np.int64)
         self._prog = np.zeros(n, dtype=np.int64)
         self.map = self._map_for(sim.world)
+        from tb3nav.sim.freespace import WorldArrays
+        from tb3nav.training.astar import static_world
+
+        self._static = WorldArrays(static_world(sim.world))
 
     def _map_for(self, world):
         from tb3nav.training.astar import rasterise
@@ -356,15 +360,11 @@ class AStarPolicy(_Baseline):
     def arc_clearance(self) -> np.ndarray:
         """(N, A) smallest static-map clearance (m) along each action's arc from the true pose."""
         sim = self.sim
-        m = self.map[0]
         c, s = np.cos(sim.yaw)[:, None, None], np.sin(sim.yaw)[:, None, None]
         wx = sim.x[:, None, None] + c * self.arc_x[None] - s * self.arc_y[None]
         wy = sim.y[:, None, None] + s * self.arc_x[None] + c * self.arc_y[None]
-        h, w = m.blocked.shape
-        col = np.floor((wx - m.x0) / m.resolution).astype(np.int64)
-        row = np.floor((wy - m.y0) / m.resolution).astype(np.int64)
-        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-        cl = np.where(inside, m.clearance_m[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)], 0.0)
+        # exact distance to the static obstacles (the world's geometry, not the raster)
+        cl = self._static.clearance(wx.ravel(), wy.ravel(), 0.0, grid_max_r=1.0).reshape(wx.shape)
         return cl.min(axis=2)
 
     def act_batch(self, states: np.ndarray) -> np.ndarray:
