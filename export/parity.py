@@ -88,15 +88,26 @@ def recorded_sim_states(contract: PolicyContract, n: int, *, seed: int = 0, stag
 
 @dataclass(frozen=True)
 class ParityResult:
-    """Outcome of one parity check (numbers are over all states)."""
+    """Outcome of one parity check.
+
+    ``max_abs_dq`` / ``argmax_mismatches`` cover both paths the runtime uses: one batched run
+    over all states and the single-state path (``q_values`` of a (1, D) batch and ``act``) for
+    every state; ``*_batch1`` give the single-state part on its own. onnxruntime's batch-1
+    Gemm kernel can round differently from the batched one, so both are checked.
+    ``min_top2_gap`` is the smallest gap between the best and second-best torch Q-value (an
+    argmax flip needs a |dQ| of about that size).
+    """
 
     n_states: int
     n_random: int
     n_sim: int
     max_abs_dq: float
     mean_abs_dq: float
-    argmax_agreement: float  # fraction of states where the graph's action == torch argmax
+    argmax_agreement: float  # fraction of (state, path) pairs where the action == torch argmax
     argmax_mismatches: int
+    max_abs_dq_batch1: float = float("nan")
+    argmax_mismatches_batch1: int = 0
+    min_top2_gap: float = float("nan")
     tolerance: float = MAX_ABS_DQ
 
     @property
@@ -110,10 +121,11 @@ class ParityResult:
 
     def line(self) -> str:
         return (
-            f"parity over {self.n_states} states ({self.n_random} random, {self.n_sim} from the sim): "
-            f"max |dQ| = {self.max_abs_dq:.3g} (tolerance {self.tolerance:g}), mean |dQ| = "
-            f"{self.mean_abs_dq:.3g}, argmax agreement {100.0 * self.argmax_agreement:.3f} % "
-            f"({self.argmax_mismatches} mismatches) -> {'PASS' if self.passed else 'FAIL'}"
+            f"parity over {self.n_states} states ({self.n_random} random, {self.n_sim} from the sim), "
+            f"batched and one by one: max |dQ| = {self.max_abs_dq:.3g} (tolerance {self.tolerance:g}; "
+            f"batch-1 path {self.max_abs_dq_batch1:.3g}), mean |dQ| = {self.mean_abs_dq:.3g}, argmax "
+            f"agreement {100.0 * self.argmax_agreement:.3f} % ({self.argmax_mismatches} mismatches; "
+            f"smallest top-2 Q gap {self.min_top2_gap:.3g}) -> {'PASS' if self.passed else 'FAIL'}"
         )
 
 
@@ -126,33 +138,70 @@ def torch_q_values(qnet, states: np.ndarray) -> np.ndarray:
         return qnet(torch.from_numpy(np.ascontiguousarray(states, dtype=np.float32))).numpy()
 
 
+def _top2_gap(q: np.ndarray) -> float:
+    if q.shape[0] == 0 or q.shape[1] < 2:
+        return float("nan")
+    s = np.sort(q.astype(np.float64), axis=1)
+    return float((s[:, -1] - s[:, -2]).min())
+
+
 def compare(q_torch: np.ndarray, q_onnx: np.ndarray, a_onnx: np.ndarray, *, n_random: int, n_sim: int,
-            tolerance: float = MAX_ABS_DQ) -> ParityResult:
-    """Parity numbers from torch Q-values and the ONNX model's (q_values, action) outputs."""
+            tolerance: float = MAX_ABS_DQ, q_onnx_batch1: np.ndarray | None = None,
+            a_onnx_batch1: np.ndarray | None = None) -> ParityResult:
+    """Parity numbers from torch Q-values and the ONNX model's outputs (batched and, if given,
+    single-state)."""
     if q_torch.shape != q_onnx.shape:
         raise ValueError(f"q shapes differ: torch {q_torch.shape} vs onnx {q_onnx.shape}")
     n = q_torch.shape[0]
-    dq = np.abs(q_torch.astype(np.float64) - q_onnx.astype(np.float64))
-    mismatches = int(np.count_nonzero(np.asarray(a_onnx) != np.argmax(q_torch, axis=1)))
+    ref = q_torch.astype(np.float64)
+    greedy = np.argmax(q_torch, axis=1)
+    dq = np.abs(ref - q_onnx.astype(np.float64))
+    mismatches = int(np.count_nonzero(np.asarray(a_onnx) != greedy))
+    checks = n
+    dq1_max, mm1 = float("nan"), 0
+    if q_onnx_batch1 is not None and a_onnx_batch1 is not None:
+        dq1 = np.abs(ref - q_onnx_batch1.astype(np.float64))
+        dq1_max = float(dq1.max()) if n else float("nan")
+        mm1 = int(np.count_nonzero(np.asarray(a_onnx_batch1) != greedy))
+        dq = np.concatenate([dq, dq1])
+        checks += n
+    total_mm = mismatches + mm1
     return ParityResult(
         n_states=int(n),
         n_random=int(n_random),
         n_sim=int(n_sim),
         max_abs_dq=float(dq.max()) if n else float("nan"),
         mean_abs_dq=float(dq.mean()) if n else float("nan"),
-        argmax_agreement=float(1.0 - mismatches / n) if n else 0.0,
-        argmax_mismatches=mismatches,
+        argmax_agreement=float(1.0 - total_mm / checks) if n else 0.0,
+        argmax_mismatches=total_mm,
+        max_abs_dq_batch1=dq1_max,
+        argmax_mismatches_batch1=mm1,
+        min_top2_gap=_top2_gap(q_torch),
         tolerance=float(tolerance),
     )
 
 
+def single_state_outputs(policy, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(q (N, A) from N batch-1 runs, actions (N,) from ``policy.act``): the robot's path."""
+    n = states.shape[0]
+    q = np.empty((n, policy.num_actions), dtype=np.float32)
+    a = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        q[i] = policy.q_values(states[i:i + 1])[0]
+        a[i] = policy.act(states[i])
+    return q, a
+
+
 def check_parity(qnet, policy, random_part: np.ndarray, sim_part: np.ndarray | None = None,
                  tolerance: float = MAX_ABS_DQ) -> tuple[ParityResult, np.ndarray, np.ndarray]:
-    """Run torch and the ONNX policy on the same states; returns (result, q_onnx, a_onnx)."""
+    """Run torch and the ONNX policy (batched and one state at a time) on the same states;
+    returns (result, batched q_onnx, batched a_onnx)."""
     parts = [random_part] + ([sim_part] if sim_part is not None and len(sim_part) else [])
     states = np.concatenate(parts).astype(np.float32, copy=False)
     q_t = torch_q_values(qnet, states)
     q_o, a_o = policy.run_all(states)
+    q_1, a_1 = single_state_outputs(policy, states)
     result = compare(q_t, q_o, a_o, n_random=len(random_part),
-                     n_sim=0 if sim_part is None else len(sim_part), tolerance=tolerance)
+                     n_sim=0 if sim_part is None else len(sim_part), tolerance=tolerance,
+                     q_onnx_batch1=q_1, a_onnx_batch1=a_1)
     return result, q_o, a_o

@@ -258,3 +258,12 @@ def test_inspect_refused_and_unreadable(exported, tmp_path):
     (tmp_path / "junk.onnx").write_text("junk")
     rc, _, err = run_cli("inspect", str(tmp_path / "junk.onnx"))
     assert rc == 2 and "not an ONNX model" in err
+
+
+def test_compare_counts_the_single_state_path():
+    q = np.array([[0.0, 1.0], [2.0, 1.0]], np.float32)
+    r = compare(q, q, np.array([1, 0]), n_random=2, n_sim=0, q_onnx_batch1=q + 2e-5, a_onnx_batch1=np.array([0, 0]))
+    assert not r.passed
+    assert r.max_abs_dq == pytest.approx(2e-5, rel=1e-2) and r.max_abs_dq_batch1 == r.max_abs_dq
+    assert r.argmax_mismatches == r.argmax_mismatches_batch1 == 1 and r.argmax_agreement == 0.75
+    assert r.min_top2_gap == pytest.approx(1.0)

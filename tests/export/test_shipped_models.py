@@ -1,0 +1,47 @@
+"""The shipped models: every models/stage<N>.pt has an up-to-date models/stage<N>.onnx that the
+runtime accepts, with passing parity, and that evaluates exactly like its checkpoint."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from tb3nav.runtime.contract import PolicyContract
+from tb3nav.runtime.policy import OnnxPolicy
+from tb3nav.training.evaluate import evaluate, load_policy
+
+MODELS = Path(__file__).resolve().parents[2] / "models"
+SHIPPED = sorted(MODELS.glob("stage*.pt"))
+
+
+def test_models_are_shipped():
+    assert SHIPPED, f"no models/stage<N>.pt in {MODELS}"
+
+
+@pytest.mark.parametrize("pt", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_shipped_onnx_is_exported_from_the_shipped_checkpoint(pt):
+    onnx_path = pt.with_suffix(".onnx")
+    assert onnx_path.is_file(), f"{onnx_path} missing: run `tb3nav export {pt} -o {onnx_path}`"
+    policy = OnnxPolicy.load(onnx_path)
+    meta = policy.metadata
+    assert meta["tb3nav.checkpoint_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest(), (
+        f"{onnx_path} is stale: re-export it from {pt}")
+    ckpt = torch.load(pt, map_location="cpu", weights_only=True)
+    assert policy.contract == PolicyContract.from_json(ckpt["contract"])
+    assert meta["tb3nav.stage"] == str(ckpt["stage"]) == pt.stem.removeprefix("stage")
+    parity = json.loads(meta["tb3nav.parity"])
+    assert parity["passed"] and parity["n_random"] >= 10_000 and parity["n_sim"] > 0
+    assert parity["max_abs_dq"] <= 1e-5 and parity["argmax_agreement"] == 1.0
+
+
+@pytest.mark.parametrize("pt", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_shipped_onnx_evaluates_like_its_checkpoint(pt):
+    stage = int(pt.stem.removeprefix("stage"))
+    r_pt = evaluate(load_policy(pt), stage, episodes=16, seed=11, record=0)
+    r_onnx = evaluate(load_policy(pt.with_suffix(".onnx")), stage, episodes=16, seed=11, record=0)
+    assert r_onnx.per_episode == r_pt.per_episode
+    assert r_onnx.summary == r_pt.summary
