@@ -77,9 +77,17 @@ class Learner:
         self.target.eval()
         self.optimizer = build_optimizer(cfg, self.online.parameters())
         self.updates = 0
+        # Only dropout depends on train/eval mode: flip just those modules (Module.train()
+        # recurses over every submodule and costs ~10% of a paper-preset step).
+        self._dropouts = [m for m in self.online.modules() if isinstance(m, torch.nn.Dropout)]
+        self.online.train()
+
+    def _dropout(self, on: bool) -> None:
+        for m in self._dropouts:
+            m.training = on
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
-        self.online.eval()
+        self._dropout(False)
         with torch.no_grad():
             return self.online(torch.from_numpy(np.asarray(obs, dtype=np.float32))).numpy()
 
@@ -90,9 +98,9 @@ class Learner:
         act = torch.from_numpy(batch["action"])
         rew = torch.from_numpy(batch["reward"])
         term = torch.from_numpy(batch["terminated"])
-        self.online.eval()  # no dropout when evaluating s' (as Keras predict)
+        self._dropout(False)  # no dropout when evaluating s' (as Keras predict)
         y = td_target(cfg.target, rew, term, nxt, self.online, self.target, cfg.gamma)
-        self.online.train()
+        self._dropout(True)
         q = self.online(obs).gather(1, act.unsqueeze(1)).squeeze(1)
         if cfg.loss == "mse":
             loss = F.mse_loss(q, y)

@@ -157,3 +157,19 @@ def test_sigterm_saves_checkpoint(tmp_path):
     n = int(stdout.split()[-1])
     assert ck.load_checkpoint(out / "last.pt")["counters"]["episodes"] == n
     assert not (out / "final.pt").exists()
+
+
+def test_dropout_off_when_acting_and_on_in_the_loss():
+    import numpy as np
+    import torch
+
+    from tb3nav.training.trainer import Learner
+
+    cfg = make_config("paper", {"stage": 1}, parse_set(["dropout=0.5"]))
+    learner = Learner(cfg, 26, 5)
+    x = np.random.default_rng(0).random((8, 26), dtype=np.float32)
+    assert np.array_equal(learner.q_values(x), learner.q_values(x))  # deterministic: no dropout
+    assert learner._dropouts
+    learner._dropout(True)  # as in the loss forward of update()
+    t = torch.from_numpy(x)
+    assert not torch.equal(learner.online(t), learner.online(t))  # train-mode forward drops units
