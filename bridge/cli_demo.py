@@ -27,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flavour", choices=("rmw", "ros2dds"), default="rmw")
     parser.add_argument("--cmd-vel", choices=("stamped", "twist"), default="stamped")
     parser.add_argument("--namespace", default="/")
+    parser.add_argument("--runtime-arg", action="append", default=[], metavar="ARG",
+                        help="extra flag for `tb3nav run` (repeatable), e.g. --runtime-arg=--no-collision-guard")
     parser.add_argument("--no-record", action="store_true", help="do not write the MCAP file")
 
 
@@ -39,7 +41,7 @@ def main(args: argparse.Namespace) -> int:
     cfg = DemoConfig(stage=args.stage, goals=args.goals, rate_factor=args.rate_factor, seed=args.seed,
                      model=args.model, out_dir=args.out, goal_timeout_s=args.goal_timeout, lidar=args.lidar,
                      flavour=args.flavour, cmd_vel=args.cmd_vel, namespace=args.namespace,
-                     record=not args.no_record)
+                     record=not args.no_record, runtime_args=list(args.runtime_arg))
     def on_term(_signum: int, _frame: object) -> None:
         raise KeyboardInterrupt  # unwind through run_demo's cleanup: the children are stopped
 

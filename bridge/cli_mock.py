@@ -33,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--namespace", default="/", help="ROS namespace of the robot's topics")
     parser.add_argument("--flavour", choices=wire.FLAVOURS, default="rmw")
     parser.add_argument("--domain-id", type=int, default=None)
+    parser.add_argument("--lockstep-ms", type=float, default=20.0, metavar="MS",
+                        help="after a scan, hold the sim clock up to this long for the answering cmd_vel "
+                             "while the controller answers scans (0 = off, pure real-time pacing)")
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="stop after this much sim time")
     add_session_arguments(parser)
 
@@ -44,7 +47,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         cfg = MockRobotConfig(stage=args.stage, variant=args.variant, world_yaml=args.world,
                               rate_factor=args.rate_factor, lidar=args.lidar, cmd_vel=args.cmd_vel,
-                              robot_model=args.robot_model, seed=args.seed)
+                              robot_model=args.robot_model, seed=args.seed, lockstep_s=args.lockstep_ms / 1000.0)
         session_cfg = session_config_from_args(args)
         session = open_session(session_cfg)
     except ValueError as exc:

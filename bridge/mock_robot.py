@@ -51,6 +51,10 @@ class MockRobotConfig:
     scan_hz / odom_hz / clock_hz / status_hz: publication rates in sim time.
     physics_dt_s: the physics step (commands take effect at the next step).
     lidar_noise_sigma_m: range noise of the simulated lidar.
+    lockstep_s: after a scan, hold the sim clock up to this long (wall s) for the cmd_vel
+        that answers it, while the controller is answering scans (0 = off). Keeps the command
+        latency in sim time below one physics step at any rate factor (Gazebo-style lockstep);
+        a silent or dead controller is not waited for.
     """
 
     stage: int = 1
@@ -67,6 +71,7 @@ class MockRobotConfig:
     status_hz: float = 2.0
     physics_dt_s: float = 0.01
     lidar_noise_sigma_m: float = 0.01
+    lockstep_s: float = 0.02
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate_factor) and self.rate_factor > 0):
@@ -75,6 +80,8 @@ class MockRobotConfig:
             raise ValueError(f"lidar: {self.lidar!r} is not one of {LIDARS}")
         if self.cmd_vel not in ("stamped", "twist"):
             raise ValueError(f"cmd_vel: {self.cmd_vel!r} is not 'stamped' or 'twist'")
+        if not (math.isfinite(self.lockstep_s) and self.lockstep_s >= 0):
+            raise ValueError(f"lockstep_s: must be >= 0, got {self.lockstep_s}")
         for name in ("scan_hz", "odom_hz", "clock_hz", "status_hz", "physics_dt_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -143,6 +150,9 @@ class MockRobot:
         self._pending_events: list[dict[str, Any]] = []
         self._next = {"scan": 0.0, "odom": 0.0, "clock": 0.0, "status": 0.0}
         self._wall0: float | None = None
+        self._cmds_at_last_scan = 0
+        self.lockstep_waits = 0
+        self.lockstep_timeouts = 0
         self.last_cmd_wall: float | None = None
 
     # ---- state ---------------------------------------------------------------------
@@ -156,8 +166,8 @@ class MockRobot:
         return self.t / wall if wall > 0 else None
 
     # ---- inputs --------------------------------------------------------------------
-    def _handle_inputs(self) -> None:
-        for rec in self.node.poll(0.0):
+    def _handle_inputs(self, timeout: float = 0.0) -> None:
+        for rec in self.node.poll(timeout):
             if rec.topic == self.cmd_sub.topic:
                 v, w = builders.twist_of(rec.msg)
                 self.v, self.w = firmware_command(v, w, self.max_v, self.max_w)
@@ -210,6 +220,7 @@ class MockRobot:
             "collisions": self.collisions, "in_contact": self.in_contact,
             "commands_received": self.commands_received, "scans_published": self.scans_published,
             "rate_factor": self.config.rate_factor, "achieved_rate_factor": self.achieved_rate_factor(),
+            "lockstep_waits": self.lockstep_waits, "lockstep_timeouts": self.lockstep_timeouts,
             "events": list(self._pending_events),
         }
 
@@ -254,10 +265,26 @@ class MockRobot:
         if self._due("clock", cfg.clock_hz):
             self.clock_pub.publish(builders.clock(self.t))
         if self._due("scan", cfg.scan_hz):
+            answering = self.commands_received > self._cmds_at_last_scan
+            self._cmds_at_last_scan = self.commands_received
             self.scan_pub.publish(self.make_scan())
             self.scans_published += 1
+            if answering and cfg.lockstep_s > 0:
+                self._await_command(cfg.lockstep_s)
         if self._pending_events or self._due("status", cfg.status_hz):
             self._publish_status()
+
+    def _await_command(self, limit_s: float) -> None:
+        """Hold the sim clock until a cmd_vel arrives (at most ``limit_s`` wall s)."""
+        n0 = self.commands_received
+        end = time.monotonic() + limit_s
+        while self.commands_received == n0:
+            left = end - time.monotonic()
+            if left <= 0:
+                self.lockstep_timeouts += 1
+                return
+            self._handle_inputs(left)
+        self.lockstep_waits += 1
 
     def run(self, stop: threading.Event, max_sim_time_s: float | None = None) -> None:
         """Step paced at ``rate_factor`` x real time until ``stop`` is set (or the time limit)."""
