@@ -85,6 +85,8 @@ class TrainConfig:
     epsilon_min: float = 0.05
     epsilon_decay: float = 0.99
     epsilon_decay_steps: int = 100_000
+    # --- initialisation ---------------------------------------------------------------
+    init_from: str = ""  # checkpoint whose weights start the run (curriculum), "" = random
     # --- bookkeeping ------------------------------------------------------------------
     checkpoint_every: int = 100  # episodes
     torch_threads: int = 1

@@ -204,12 +204,24 @@ def plot_trajectories(result: EvalResult, out: str | os.PathLike, title: str | N
             ax.plot([x1, x2], [y1, y2], color="k", lw=1.2)
         for cx, cy, r in np.asarray(getattr(w, "circles", np.zeros((0, 3)))).reshape(-1, 3):
             ax.add_patch(Circle((cx, cy), r, color="0.4"))
+        for mc in getattr(w, "moving", ()) or ():  # moving cylinders: their paths, dashed
+            try:
+                if mc.kind == "rotate":
+                    rr = float(np.hypot(*mc.base))
+                    ax.add_patch(Circle((0.0, 0.0), rr, fill=False, ls="--", color="0.5", lw=0.8))
+                    ax.add_patch(Circle(tuple(mc.base), mc.radius, color="0.6", alpha=0.5))
+                elif mc.waypoints:
+                    wp = np.asarray(list(mc.waypoints) + [mc.waypoints[0]], dtype=float)
+                    ax.plot(wp[:, 0], wp[:, 1], ls="--", color="0.5", lw=0.8)
+                    ax.add_patch(Circle(tuple(wp[0]), mc.radius, color="0.6", alpha=0.5))
+            except (AttributeError, TypeError, ValueError):
+                pass
         grid = getattr(w, "grid", None)
-        if grid is not None and hasattr(grid, "occupied"):
+        if grid is not None and hasattr(grid, "blocked"):
             try:
                 ox, oy = grid.origin[0], grid.origin[1]
-                h, wd = grid.occupied.shape
-                ax.imshow(grid.occupied, cmap="Greys", origin="lower", alpha=0.6,
+                h, wd = grid.blocked.shape
+                ax.imshow(grid.blocked, cmap="Greys", origin="lower", alpha=0.6,
                           extent=(ox, ox + wd * grid.resolution, oy, oy + h * grid.resolution))
             except Exception:
                 pass

@@ -291,6 +291,17 @@ class Trainer:
             _restore_rng(ck.get("rng", {}), np_rng, buffer)
             _truncate_csv(csv_path, int(counters["episodes"]))
         else:
+            if cfg.init_from:
+                init = ckpt_io.load_checkpoint(cfg.init_from)
+                if ckpt_io.contract_of(init, cfg.init_from) != contract:
+                    raise ckpt_io.CheckpointError(
+                        f"init_from {cfg.init_from}: its contract differs from this run's contract")
+                src = ckpt_io.build_qnetwork(init, "model", cfg.init_from)
+                if src.config != learner.net_cfg:
+                    raise ckpt_io.CheckpointError(
+                        f"init_from {cfg.init_from}: network {src.config} differs from this run's {learner.net_cfg}")
+                learner.online.load_state_dict(src.state_dict())
+                learner.target.load_state_dict(src.state_dict())
             (self.out / "config.json").write_text(cfg.to_json() + "\n")
             (self.out / "contract.json").write_text(json.dumps(contract.to_dict(), indent=2, sort_keys=True) + "\n")
             with csv_path.open("w", newline="") as f:

@@ -173,3 +173,22 @@ def test_dropout_off_when_acting_and_on_in_the_loss():
     learner._dropout(True)  # as in the loss forward of update()
     t = torch.from_numpy(x)
     assert not torch.equal(learner.online(t), learner.online(t))  # train-mode forward drops units
+
+
+def test_init_from_starts_from_a_checkpoint(tmp_path, toy_env_factory):
+    import torch
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    prepare_run_folder(a, resume=False, force=False)
+    Trainer(_cfg("total_steps=400"), a, env_factory=toy_env_factory, progress=False).run()
+    prepare_run_folder(b, resume=False, force=False)
+    # train_start above the run length: no updates, so b ends with a's weights
+    Trainer(_cfg("total_steps=40", "train_start=100000", f"init_from={a / 'final.pt'}"), b,
+            env_factory=toy_env_factory, progress=False).run()
+    wa, wb = ck.load_checkpoint(a / "final.pt"), ck.load_checkpoint(b / "final.pt")
+    assert all(torch.equal(wa["model"][k], wb["model"][k]) for k in wa["model"])
+    assert all(torch.equal(wa["model"][k], wb["target_model"][k]) for k in wa["model"])
+    prepare_run_folder(tmp_path / "c", resume=False, force=False)
+    with pytest.raises(ck.CheckpointError, match="network"):
+        Trainer(_cfg("total_steps=40", "hidden=8,8", f"init_from={a / 'final.pt'}"), tmp_path / "c",
+                env_factory=toy_env_factory, progress=False).run()
