@@ -267,6 +267,10 @@ def main(args: argparse.Namespace) -> int:
 
         scan_bytes = codec.encode(builders.laserscan(np.ones(360, np.float32), 0.0, 2 * np.pi / 360, 0.12, 3.5,
                                                      1.0, intensities=np.ones(360, np.float32)), codec.LASER_SCAN)
+        import gc
+
+        gc.collect()
+        gc.freeze()  # as the runner does: no multi-ms full collections inside the timed loops
         base = _baseline_round_trip(endpoint, hub, scan_bytes, args.n, args.warmup)
         ours, runtime_log = _tb3nav_round_trip(endpoint, hub, model, args.n, args.warmup)
         thr = _throughput(endpoint, hub, args.throughput_s)

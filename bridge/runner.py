@@ -20,6 +20,7 @@ SIGTERM / an error in the loop: a zero command is published before the session c
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import logging
 import signal
@@ -250,6 +251,11 @@ def main(args: argparse.Namespace) -> int:
         log.info(f"tb3nav: zenoh {session_cfg.resolved_mode()} session {node.zid}, flavour {node.flavour}, "
                  f"namespace {node.namespace}, domain {node.domain_id}, model {args.model}, robot "
                  f"{controller.robot_model}, cmd_vel {'TwistStamped' if runner.stamped else 'Twist'}")
+        # Everything loaded so far (typestore, onnxruntime, zenoh, numpy) lives for the whole run:
+        # move it out of the collector's reach, so a full collection in the control loop costs
+        # microseconds instead of the ~5-9 ms measured with it (the p99 latency tail).
+        gc.collect()
+        gc.freeze()
         runner.run(stop)
     except Exception as exc:  # noqa: BLE001
         log.error(f"tb3nav: fatal error {type(exc).__name__}: {exc}: zero command and exit")
