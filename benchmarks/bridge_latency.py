@@ -5,9 +5,10 @@
 
 1. Round trip (ping-pong, one scan in flight): the mock robot's scan publisher (an LDS-01
    scan of stage 1, CDR by rosbags, rmw attachment) -> ``tb3nav run --transport zenoh`` in its
-   own process (decode, controller, ONNX policy, safety, TwistStamped) -> cmd_vel received and
-   decoded back here. Baseline in the same run: a raw zenoh echo process that sends the same
-   payload bytes straight back (transport + two process hops only).
+   own process (decode, controller, ONNX policy, safety, TwistStamped) -> cmd_vel back in this
+   process (timed when its zenoh callback runs). Baseline in the same run: a raw zenoh echo
+   process that sends the same payload bytes straight back (transport + two process hops
+   only), timed the same way.
 2. Throughput: the mock robot's scan+odom publishers (serialise + attachment + put) as fast as
    possible into a second session over loopback TCP that decodes every sample; baseline: raw
    puts of pre-serialised bytes to a subscriber that only counts.
@@ -103,7 +104,13 @@ def _baseline_round_trip(endpoint: str, hub: Any, payload: bytes, n: int, warmup
     import threading
 
     got = threading.Event()
-    sub = hub.declare_subscriber("bench/pong", lambda _s: got.set())
+    arrived = [0.0]
+
+    def on_pong(_s: Any) -> None:
+        arrived[0] = time.monotonic()  # when the reply reaches this process (callback)
+        got.set()
+
+    sub = hub.declare_subscriber("bench/pong", on_pong)
     pub = hub.declare_publisher("bench/ping")
     echo = _spawn([sys.executable, "-m", "tb3nav.benchmarks.bridge_latency", "--echo", endpoint])
     try:
@@ -116,12 +123,12 @@ def _baseline_round_trip(endpoint: str, hub: Any, payload: bytes, n: int, warmup
         rtt = []
         for i in range(warmup + n):
             got.clear()
-            t0 = time.perf_counter()
+            t0 = time.monotonic()
             pub.put(payload)
             if not got.wait(1.0):
                 continue
             if i >= warmup:
-                rtt.append(time.perf_counter() - t0)
+                rtt.append(arrived[0] - t0)
         return rtt
     finally:
         _stop(echo)
@@ -147,8 +154,8 @@ def _tb3nav_round_trip(endpoint: str, hub: Any, model: Path, n: int, warmup: int
         robot.t = t_sim
         robot.odom_pub.publish(builders.odometry(0.0, 0.0, 0.0, 0.0, 0.0, t_sim))
         scan = robot.make_scan()
-        t0 = time.perf_counter()
-        robot.scan_pub.publish(scan)
+        t0 = time.monotonic()
+        robot.scan_pub.publish(scan)  # includes the rosbags CDR serialisation
         return t0
 
     try:
@@ -165,7 +172,7 @@ def _tb3nav_round_trip(endpoint: str, hub: Any, model: Path, n: int, warmup: int
             t0 = send_scan()
             rec = _wait_reply(node, cmd.topic, 1.0)
             if rec is not None and i >= warmup:
-                rtt.append(time.perf_counter() - t0)
+                rtt.append(rec.recv_monotonic_s - t0)  # cmd_vel reaches this process (callback)
         return rtt, _stop(runtime)
     finally:
         if runtime.poll() is None:
