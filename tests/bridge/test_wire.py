@@ -285,3 +285,17 @@ def test_session_config(tmp_path, monkeypatch) -> None:
     monkeypatch.setenv(CONFIG_ENV, str(f))
     assert get(SessionConfig(), "mode", "connect/endpoints") == ["peer", ["tcp/127.0.0.1:7555"]]
     assert get(SessionConfig(mode="client"), "mode") == ["client"]
+
+
+def test_liveliness_keys_match_rmw_zenoh_design_doc() -> None:
+    """The examples in rmw_zenoh's docs/design.md (jazzy), rebuilt from our functions."""
+    talker = ("@ros2_lv/0/8b20917502ee955ac4476e0266340d5c/0/10/MP/%/%/talker/%chatter/"
+              "std_msgs::msg::dds_::String_/RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18/"
+              "::,7:,:,:,,")
+    listener = "@ros2_lv/0/aac3178e146ba6f1fc6e6a4085e77f21/0/0/NN/%/%/listener"
+    assert wire.liveliness_key(0, "8b20917502ee955ac4476e0266340d5c", 0, 10, wire.ENTITY_PUB, "/", "talker",
+                               "/chatter", codec.STRING, wire.TopicQos(reliable=True, depth=7)) == talker
+    assert wire.liveliness_key(0, "aac3178e146ba6f1fc6e6a4085e77f21", 0, 0, wire.ENTITY_NODE, "/",
+                               "listener") == listener
+    info = wire.parse_liveliness_key(talker)
+    assert (info.kind, info.topic, info.node_name, info.qos) == ("MP", "/chatter", "talker", "::,7:,:,:,,")
