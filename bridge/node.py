@@ -179,7 +179,9 @@ class ZenohNode:
         own_session: close the session in :meth:`close`.
     """
 
-    _node_counter = itertools.count()
+    # One process-wide counter for node and entity ids, as rmw_zenoh's context (from 0; a node's
+    # token repeats its own id: .../<nid>/<nid>/NN/...).
+    _ids = itertools.count()
 
     def __init__(self, session: Any, name: str, namespace: str = "/", flavour: str = "rmw",
                  domain_id: int | None = None, key_prefix: str = "",
@@ -191,8 +193,8 @@ class ZenohNode:
         self.domain_id = wire.domain_id_from_env() if domain_id is None else int(domain_id)
         self.key_prefix, self.max_payload, self.own_session = key_prefix, int(max_payload), own_session
         self.zid = str(session.zid())
-        self.node_id = next(ZenohNode._node_counter)
-        self._entity_ids = itertools.count(self.node_id * 1000 + 1)
+        self.node_id = next(ZenohNode._ids)
+        self._entity_ids = ZenohNode._ids
         self._arrival = itertools.count()
         self._wake = threading.Event()
         self._tokens: list[Any] = []
