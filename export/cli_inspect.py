@@ -26,9 +26,9 @@ def describe(path: Path) -> dict[str, Any]:
     """Everything ``inspect`` shows, as a dict; raises PolicyLoadError if ORT cannot read it."""
     import onnxruntime as ort
 
-    from tb3nav.runtime.policy import OnnxPolicy, PolicyLoadError, _open_session, session_options
+    from tb3nav.runtime.policy import OnnxPolicy, PolicyLoadError, open_session, session_options
 
-    session = _open_session(path, session_options(1))
+    session = open_session(path, session_options(1))
     meta = dict(session.get_modelmeta().custom_metadata_map)
     info: dict[str, Any] = {
         "path": str(path),

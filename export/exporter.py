@@ -10,6 +10,7 @@ is removed and an existing output file is left untouched.
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 import time
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import onnx
 
+from tb3nav import __version__
 from tb3nav.export import graph as graph_mod
 from tb3nav.export.graph import DEFAULT_OPSET, ExportError, graph_summary
 from tb3nav.export.metadata import build_metadata, find_eval_file, set_metadata, sha256_file
@@ -115,8 +117,6 @@ def export_checkpoint(
     t = time.perf_counter()
     model = graph_mod.export_graph(qnet, contract.state.state_dim, opset=opset, exporter=exporter)
     model.producer_name = "tb3nav"
-    from tb3nav import __version__
-
     model.producer_version = __version__
     model.doc_string = (
         f"tb3nav Q-network policy: input 'state' float32 [batch, {contract.state.state_dim}] "
@@ -185,7 +185,7 @@ def export_checkpoint(
         parity["sim_states"] = sim_note or "not requested"
         parity["seed"] = int(seed)
         meta = dict(base_meta)
-        meta["tb3nav.parity"] = build_parity_json(parity)
+        meta["tb3nav.parity"] = json.dumps(parity, sort_keys=True, separators=(",", ":"))
         set_metadata(model, meta)
         final = tmp()
         _save(model, final)
@@ -209,8 +209,3 @@ def export_checkpoint(
     return ExportReport(output=output, parity=result, metadata=meta, graph=graph_summary(model),
                         sim_note=sim_note, timings=timings)
 
-
-def build_parity_json(parity: dict) -> str:
-    import json
-
-    return json.dumps(parity, sort_keys=True, separators=(",", ":"))

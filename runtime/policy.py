@@ -58,7 +58,9 @@ def session_options(intra_op_threads: int = 1) -> ort.SessionOptions:
     return so
 
 
-def _open_session(path: Path, options: ort.SessionOptions) -> ort.InferenceSession:
+def open_session(path: Path, options: ort.SessionOptions) -> ort.InferenceSession:
+    """An InferenceSession for ``path`` (no tb3nav checks); :class:`PolicyLoadError` if the file
+    is missing, empty, not ONNX, or corrupt/truncated."""
     if not path.exists():
         raise PolicyLoadError(f"policy model {path}: no such file")
     if not path.is_file():
@@ -145,7 +147,7 @@ class OnnxPolicy:
 
     def __init__(self, path: str | os.PathLike, *, intra_op_threads: int = 1) -> None:
         self.path = Path(path)
-        self._session = _open_session(self.path, session_options(intra_op_threads))
+        self._session = open_session(self.path, session_options(intra_op_threads))
         try:
             meta = dict(self._session.get_modelmeta().custom_metadata_map)
         except Exception as exc:  # pragma: no cover - defensive, ORT parsed the file already
