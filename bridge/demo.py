@@ -180,7 +180,9 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
                                should_stop=lambda: any(p.poll() is not None for _, p, _ in children.procs))
         node = ZenohNode(session, "tb3nav_demo", cfg.namespace, flavour=cfg.flavour, own_session=True)
         if cfg.record:
-            recorder = McapRecorderLazy(out / "demo.mcap")
+            from tb3nav.bridge.recorder import McapRecorder
+
+            recorder = McapRecorder(out / "demo.mcap")
         subs = {
             "scan": (codec.LASER_SCAN, wire.SENSOR_QOS, 1), "odom": (codec.ODOMETRY, wire.RELIABLE_QOS, 50),
             "cmd_vel": (codec.TWIST_STAMPED if cfg.cmd_vel == "stamped" else codec.TWIST, wire.RELIABLE_QOS, 50), "tb3nav/status": (codec.STRING, wire.RELIABLE_QOS, 50),
@@ -279,12 +281,6 @@ def _json_default(v: Any) -> Any:
     if isinstance(v, float) and not math.isfinite(v):
         return None
     return str(v)
-
-
-def McapRecorderLazy(path: Path) -> Any:  # noqa: N802 - a factory that imports mcap only when recording
-    from tb3nav.bridge.recorder import McapRecorder
-
-    return McapRecorder(path)
 
 
 def _draw(stage: int, trajectory: list[tuple[float, float]], goals: list[tuple[float, float]],
