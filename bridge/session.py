@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 DEFAULT_ROUTER = "tcp/localhost:7447"
+DEFAULT_PEER_LISTEN = "tcp/localhost:0"  # a peer without --listen (zenoh's own default is all interfaces)
 CONFIG_ENV = "ZENOH_SESSION_CONFIG_URI"
 MODES = ("client", "peer")
 
@@ -27,7 +28,8 @@ class SessionConfig:
     mode: ``client`` (through a router / a listening peer) or ``peer``; None = ``peer`` when
         ``listen`` is given, else ``client``.
     connect / listen: zenoh endpoints, e.g. ``tcp/127.0.0.1:7447``. With neither (and no file),
-        connect defaults to ``tcp/localhost:7447``.
+        connect defaults to ``tcp/localhost:7447``; a peer without ``listen`` (and no file)
+        listens on ``tcp/localhost:0`` (loopback, any port), as rmw_zenoh's default config.
     config_file: a zenoh JSON5 config file; None = ``$ZENOH_SESSION_CONFIG_URI`` if set.
     multicast_scouting: None = off unless the file enables it.
     """
@@ -100,8 +102,11 @@ def build_zenoh_config(cfg: SessionConfig) -> Any:
     try:
         if connect:
             conf.insert_json5("connect/endpoints", json.dumps(connect))
-        if cfg.listen:
-            conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
+        listen = list(cfg.listen)
+        if not path and not listen and mode == "peer":
+            listen = [DEFAULT_PEER_LISTEN]  # as rmw_zenoh's default: loopback only, any port
+        if listen:
+            conf.insert_json5("listen/endpoints", json.dumps(listen))
     except Exception as exc:
         raise ValueError(f"zenoh endpoints {connect + list(cfg.listen)}: {exc}") from None
     if cfg.multicast_scouting is not None or not path:

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+import zenoh
 
 from tb3nav.bridge import builders, codec, wire
 from tb3nav.bridge.node import ZenohNode
@@ -186,7 +187,12 @@ def test_ros2dds_flavour_has_plain_keys_and_no_attachment(session_pair, wait_unt
 def test_liveliness_tokens(session_pair, wait_until) -> None:
     a, b = session_pair
     tokens: set[str] = set()
-    ls = b.liveliness().declare_subscriber("@ros2_lv/**", lambda s: tokens.add(str(s.key_expr)), history=True)
+    deleted: set[str] = set()
+
+    def on_token(s) -> None:
+        (deleted if s.kind == zenoh.SampleKind.DELETE else tokens).add(str(s.key_expr))
+
+    ls = b.liveliness().declare_subscriber("@ros2_lv/**", on_token, history=True)
     node = ZenohNode(a, "tb3nav_runtime", "/tb3_0", domain_id=3)
     node.create_subscription("scan", codec.LASER_SCAN, wire.SENSOR_QOS, depth=1)
     pub = node.create_publisher("cmd_vel", codec.TWIST_STAMPED, wire.RELIABLE_QOS)
@@ -206,11 +212,7 @@ def test_liveliness_tokens(session_pair, wait_until) -> None:
         assert f"/{zid}/" in pub.liveliness_key and "/%/%tb3_0/tb3nav_runtime/%tb3_0%cmd_vel/" in pub.liveliness_key
         node.close()
         # tokens are withdrawn on close (DELETE samples), so graph tools forget the node
-        gone: list[str] = []
-        ls2 = b.liveliness().declare_subscriber("@ros2_lv/**", lambda s: gone.append(str(s.key_expr)), history=True)
-        time.sleep(0.3)
-        ls2.undeclare()
-        assert not [k for k in gone if "tb3nav_runtime" in k]
+        assert wait_until(lambda: deleted >= tokens), tokens - deleted
     finally:
         ls.undeclare()
         node.close()
@@ -276,6 +278,8 @@ def test_session_config(tmp_path, monkeypatch) -> None:
         "client", ["tcp/localhost:7447"], False]
     assert get(SessionConfig(listen=["tcp/127.0.0.1:7999"]), "mode", "listen/endpoints", "connect/endpoints") == [
         "peer", ["tcp/127.0.0.1:7999"], []]
+    assert get(SessionConfig(mode="peer", connect=["tcp/127.0.0.1:7999"]), "listen/endpoints") == [
+        ["tcp/localhost:0"]]  # loopback only, not zenoh's all-interfaces default
     with pytest.raises(ValueError, match="client cannot"):
         build_zenoh_config(SessionConfig(mode="client", listen=["tcp/127.0.0.1:7999"]))
     with pytest.raises(ValueError, match="--zenoh-config"):
