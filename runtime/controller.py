@@ -200,7 +200,9 @@ class Controller:
         self.robot_model = self.config.robot_model or self.contract.robot_model
         self.spec = self.contract.state
         self.reducer = ScanReducer(self.spec)
-        self.guard = SafetyGuard(self.config.safety, ROBOT_MODELS[self.robot_model], self.spec.max_range_m)
+        turns = [abs(w) for w in self.contract.actions.omegas_rad_s if abs(w) > 0.0]
+        self.guard = SafetyGuard(self.config.safety, ROBOT_MODELS[self.robot_model], self.spec.max_range_m,
+                                 escape_rate_rad_s=min(turns) if turns else 0.75)
         self.goal_tolerance_m = self.config.goal_tolerance_m or self.contract.goal_tolerance_m
         self._state = np.zeros(self.spec.state_dim, dtype=np.float32)
         self._goal: tuple[float, float] | None = None

@@ -57,6 +57,8 @@ PARAMETERS: dict[str, Any] = {
     "max_angular_rad_s": 0.0,  # 0: the robot model's limit (lower values only)
     "clock_reset_s": _S.clock_reset_s,
     "refuse_blind_scans": _S.refuse_blind_scans,
+    "escape_turn": _S.escape_turn,
+    "escape_angular_rad_s": 0.0,  # 0: the contract's slowest non-zero turn
 }
 
 
@@ -101,6 +103,8 @@ def config_from_parameters(values: dict[str, Any]) -> ControllerConfig:
         max_angular_rad_s=p["max_angular_rad_s"] or None,
         clock_reset_s=p["clock_reset_s"],
         refuse_blind_scans=p["refuse_blind_scans"],
+        escape_turn=p["escape_turn"],
+        escape_angular_rad_s=p["escape_angular_rad_s"] or None,
     )
     return ControllerConfig(
         robot_model=p["robot_model"] or None,

@@ -14,6 +14,11 @@ controller's status when it intervenes:
   offset ``lidar_x_m`` is applied): the corridor ``|y| <= radius + lateral_margin_m`` ahead of
   the robot, from its body (a disc of ``radius_m``) out to ``stop_distance_m`` of clearance. It
   releases once the zone, grown to ``release_distance_m``, is clear (hysteresis).
+  **Escape turn** (``collision_escape``): a policy trained without the guard may keep choosing
+  "straight" (omega 0) in front of an obstacle; stopped, its state no longer changes and the
+  robot would wait forever. So while stopped with a non-turning command, the guard turns in
+  place toward the more open front quadrant at ``escape_angular_rad_s`` (default: the
+  contract's slowest non-zero turn), keeping that side until the stop releases.
 - **limits** (``clamp_linear`` / ``clamp_angular`` / ``non_finite_command``): the command is
   clamped to the robot model's limits (``ROBOT_MODELS``, or lower overrides) and never NaN/inf.
 
@@ -42,6 +47,7 @@ CLAMP_LINEAR = "clamp_linear"
 CLAMP_ANGULAR = "clamp_angular"
 NON_FINITE_COMMAND = "non_finite_command"
 BLIND_SCAN = "blind_scan"
+COLLISION_ESCAPE = "collision_escape"
 
 
 @dataclass(frozen=True)
@@ -62,6 +68,10 @@ class SafetyConfig:
         refuse_blind_scans: a scan without a single valid return (all 0/NaN/inf/out of
             limits: lidar blocked, unplugged or failing) gives a zero command instead of
             driving "into free space".
+        escape_turn: while a collision stop holds and the policy does not turn, turn in place
+            toward the more open side (avoids a stop that never releases).
+        escape_angular_rad_s: rate of the escape turn (rad/s); None = the contract's slowest
+            non-zero turn.
     """
 
     enabled: bool = True
@@ -74,6 +84,8 @@ class SafetyConfig:
     max_angular_rad_s: float | None = None
     clock_reset_s: float = 1.0
     refuse_blind_scans: bool = True
+    escape_turn: bool = True
+    escape_angular_rad_s: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("stale_timeout_s", "clock_reset_s"):
@@ -89,7 +101,7 @@ class SafetyConfig:
                 f"safety release_distance_m: {self.release_distance_m} is below stop_distance_m "
                 f"{self.stop_distance_m}"
             )
-        for name in ("max_linear_m_s", "max_angular_rad_s"):
+        for name in ("max_linear_m_s", "max_angular_rad_s", "escape_angular_rad_s"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"safety {name}: must be None or finite and >= 0, got {v}")
@@ -113,9 +125,13 @@ class SafetyGuard:
         robot: one entry of ``ROBOT_MODELS`` (radius_m, max_linear_m_s, max_angular_rad_s,
             lidar_x_m).
         max_range_m: the contract's max range (value of "no return" after cleaning).
+        escape_rate_rad_s: escape turn rate (rad/s) when ``config.escape_angular_rad_s`` is None.
     """
 
-    def __init__(self, config: SafetyConfig, robot: dict[str, float], max_range_m: float) -> None:
+    def __init__(
+        self, config: SafetyConfig, robot: dict[str, float], max_range_m: float,
+        escape_rate_rad_s: float = 0.75,
+    ) -> None:
         self.config = config
         self.robot = dict(robot)
         self.radius_m = float(robot["radius_m"])
@@ -126,6 +142,9 @@ class SafetyGuard:
         self.max_range_m = float(max_range_m)
         self.collision_active = False
         self.nearest_front_m: float | None = None  # clearance of the nearest point in the corridor
+        rate = config.escape_angular_rad_s if config.escape_angular_rad_s is not None else escape_rate_rad_s
+        self.escape_rate_rad_s = float(rate)
+        self.escape_sign = 0.0  # +1 left / -1 right while an escape turn holds
 
     # ---- stale input ----------------------------------------------------------------
     def stale_reasons(self, now: float, last_scan_rx: float | None, last_odom_rx: float | None) -> list[str]:
@@ -231,11 +250,30 @@ class SafetyGuard:
         if self.collision_check(ranges, geometry):
             interventions.append(COLLISION_STOP)
             linear = min(float(linear), 0.0)  # no forward motion; rotation (and reverse) pass
+            if self.config.escape_turn and abs(float(angular)) < 1e-6:
+                if self.escape_sign == 0.0:
+                    self.escape_sign = self.open_side(ranges, geometry)
+                angular = self.escape_sign * self.escape_rate_rad_s
+                interventions.append(COLLISION_ESCAPE)
+        else:
+            self.escape_sign = 0.0
         return self.limit(linear, angular, interventions)
+
+    def open_side(self, ranges: np.ndarray, geometry: ScanGeometry) -> float:
+        """+1.0 if the front-left quadrant is more open (mean cleaned range) than the right, else -1.0."""
+        r = clean_ranges(ranges, geometry.range_min, geometry.range_max, self.max_range_m)
+        cos_a, sin_a = _ray_directions(float(geometry.angle_min), float(geometry.angle_increment),
+                                       int(geometry.num_ranges))
+        front = cos_a > 0.0
+        left, right = r[front & (sin_a > 0.0)], r[front & (sin_a < 0.0)]
+        mean_left = float(left.mean()) if left.size else 0.0
+        mean_right = float(right.mean()) if right.size else 0.0
+        return 1.0 if mean_left >= mean_right else -1.0
 
     def reset(self) -> None:
         self.collision_active = False
         self.nearest_front_m = None
+        self.escape_sign = 0.0
 
 
 def _lower(model_limit: float, override: float | None) -> float:

@@ -23,3 +23,5 @@
     max_angular_rad_s: 0.0
     clock_reset_s: 1.0          # stamps jumping back more than this = clock reset (accepted)
     refuse_blind_scans: true    # a scan without any valid return -> zero command
+    escape_turn: true           # stopped by the guard and not turning: turn toward the open side
+    escape_angular_rad_s: 0.0   # escape turn rate; 0 = the model's slowest turn (0.75 rad/s)

@@ -9,7 +9,7 @@ import pytest
 
 from tb3nav.runtime.contract import ROBOT_MODELS
 from tb3nav.runtime.safety import (
-    CLAMP_ANGULAR, CLAMP_LINEAR, COLLISION_STOP, NO_ODOM, NO_SCAN, NON_FINITE_COMMAND, STALE_ODOM, STALE_SCAN,
+    CLAMP_ANGULAR, CLAMP_LINEAR, COLLISION_ESCAPE, COLLISION_STOP, NO_ODOM, NO_SCAN, NON_FINITE_COMMAND, STALE_ODOM, STALE_SCAN,
     SafetyConfig, SafetyGuard,
 )
 from tb3nav.runtime.scan import ScanGeometry
@@ -111,6 +111,29 @@ def test_apply_keeps_rotation_and_reports():
     ev = []
     assert guard(collision_guard=False).apply(0.15, 0.75, scan_with_point(r + 0.05, 0.0), LDS, ev) == (0.15, 0.75)
     assert ev == []
+
+
+def test_escape_turn_breaks_a_straight_command_deadlock():
+    """Stopped with omega 0 the state never changes: the guard turns toward the open side."""
+    r = ROBOT_MODELS["burger"]["radius_m"]
+    ranges = scan_with_point(r + 0.05, 0.0)
+    ranges[30:60] = 0.4  # front-left is cluttered, front-right (no returns) is open
+    g = guard()
+    ev: list[str] = []
+    v, w = g.apply(0.15, 0.0, ranges, LDS, ev)
+    assert v == 0.0 and w == pytest.approx(-0.75) and ev == [COLLISION_STOP, COLLISION_ESCAPE]
+    # the side is kept while the stop holds, even if the scan now looks more open on the left
+    ranges2 = scan_with_point(r + 0.05, 0.0)
+    ranges2[300:330] = 0.4
+    assert g.apply(0.15, 0.0, ranges2, LDS, [])[1] == pytest.approx(-0.75)
+    # a turning policy command passes unchanged; a cleared stop forgets the side
+    assert g.apply(0.15, 1.5, ranges2, LDS, []) == (0.0, 1.5)
+    assert g.apply(0.15, 0.0, np.zeros(360, dtype=np.float32), LDS, []) == (0.15, 0.0)
+    assert g.escape_sign == 0.0
+    assert g.apply(0.15, 0.0, ranges2, LDS, [])[1] == pytest.approx(0.75)  # now the left is open
+    # configurable rate, and off
+    assert guard(escape_angular_rad_s=0.3).apply(0.15, 0.0, ranges, LDS, [])[1] == pytest.approx(-0.3)
+    assert guard(escape_turn=False).apply(0.15, 0.0, ranges, LDS, []) == (0.0, 0.0)
 
 
 def test_limits_and_non_finite():
