@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--img", type=Path, default=Path("docs/img"), help="folder of the PNGs")
     parser.add_argument("--window", type=int, default=50, help="moving-average window (episodes)")
     parser.add_argument("--plot-only", action="store_true", help="only draw figures from existing runs")
+    parser.add_argument("--eval-episodes", type=int, default=200,
+                        help="greedy eval of each finished run on this many seeded scenarios (0 = off; "
+                             "cached as RUN/eval.json)")
     parser.add_argument("--measure", action="store_true",
                         help="measure the paper preset's env-steps/s on stage 1 and estimate the total")
     parser.add_argument("--deadline-min", type=float, default=0.0,
@@ -135,20 +138,39 @@ def _measure(args: argparse.Namespace) -> int:
     return 0
 
 
+def _eval_run(run: Path, episodes: int) -> dict | None:
+    """Greedy eval of a finished run's final.pt (cached in RUN/eval.json)."""
+    if episodes <= 0 or not (run / "final.pt").exists():
+        return None
+    cache = run / "eval.json"
+    if cache.exists():
+        d = json.loads(cache.read_text())
+        if d.get("episodes") == episodes:
+            return d
+    cmd = [sys.executable, "-m", "tb3nav", "eval", str(run / "final.pt"), "--episodes", str(episodes),
+           "--seed", "0", "--json", str(cache)]
+    if subprocess.run(cmd, capture_output=True, text=True).returncode != 0:
+        return None
+    return json.loads(cache.read_text())
+
+
 def _plot(args: argparse.Namespace, stages: list[int]) -> None:
     from tb3nav.training.plots import load_run, plot_runs, summarize
 
     args.img.mkdir(parents=True, exist_ok=True)
     summary = {}
     for st in stages:
-        runs = []
+        runs, partial = [], []
         for d in sorted(args.runs.glob(f"stage{st}-*-seed*")):
             try:
                 r = load_run(d)
             except (ValueError, OSError, KeyError):
                 continue
-            if r.episodes:
+            # Only finished runs are compared: a partial run would cut every curve to its length.
+            if (d / "final.pt").exists() and r.episodes:
                 runs.append(r)
+            elif r.episodes:
+                partial.append(f"{d.name} ({r.episodes} episodes)")
         if not runs:
             print(f"paper_figures: no runs for stage {st} yet")
             continue
@@ -160,12 +182,23 @@ def _plot(args: argparse.Namespace, stages: list[int]) -> None:
             row["finished"] = [
                 (args.runs / run_name(st, row["target"], s) / "final.pt").exists() for s in row["seeds"]
             ]
+            evals = [_eval_run(args.runs / run_name(st, row["target"], s), args.eval_episodes)
+                     for s, done in zip(row["seeds"], row["finished"]) if done]
+            evals = [e for e in evals if e is not None]
+            if evals:
+                v = [e["success_rate"] for e in evals]
+                row["greedy_eval_success"] = {"per_seed": v, "mean": sum(v) / len(v),
+                                              "episodes": args.eval_episodes, "scenario_seed": 0}
         summary[f"stage{st}"] = rows
+        summary[f"stage{st}_unfinished_runs_not_plotted"] = partial
+        if partial:
+            print(f"paper_figures: stage {st}: not plotted (unfinished): {', '.join(partial)}")
         for row in rows:
             print(f"stage {st} {row['target']:6s} seeds {row['seeds']} episodes {row['episodes']} "
                   f"finished {row['finished']}: reward(last 200) {row['reward_last'][0]:.1f} +- "
                   f"{row['reward_last'][1]:.1f}, success(last 200) {row['success_last'][0]:.3f}, "
-                  f"max-Q(last 200) {row['maxq_last'][0]:.1f}")
+                  f"max-Q(last 200) {row['maxq_last'][0]:.1f}, greedy eval success "
+                  f"{row.get('greedy_eval_success', {}).get('per_seed', '-')}")
         print(f"paper_figures: wrote {out}")
     (args.img / "paper_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 
