@@ -53,11 +53,10 @@ GOAL_MAX_DROP = 0.05
 
 # ---------------------------------------------------------------- tuning grids
 TUNE_GRIDS: dict[str, dict[str, tuple]] = {
-    "dwa": {"horizon_s": (1.0, 1.5, 2.5), "w_clearance": (0.2, 0.5, 1.0), "safety_m": (0.02, 0.05),
+    "dwa": {"horizon_s": (1.5, 2.5, 3.5), "w_clearance": (0.2, 0.5), "safety_m": (0.05, 0.08, 0.12, 0.16),
             "w_progress": (0.5, 1.0)},
-    "apf": {"k_rep": (0.005, 0.02, 0.05), "influence_m": (0.3, 0.5, 0.8), "k_w": (1.0, 2.0, 4.0)},
-    "astar": {"margin_m": (0.02, 0.05, 0.08), "lookahead_m": (0.2, 0.3, 0.45), "cost_weight": (0.0, 2.0),
-              "check_horizon_s": (1.0, 2.0)},
+    "apf": {"k_rep": (0.05, 0.1, 0.2, 0.4), "influence_m": (0.3, 0.5, 0.8), "k_w": (0.5, 1.0, 2.0)},
+    "astar": {"margin_m": (0.02, 0.05, 0.08), "lookahead_m": (0.2, 0.3, 0.45), "cost_weight": (0.0, 2.0)},
 }
 
 

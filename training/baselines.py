@@ -110,7 +110,8 @@ class _Baseline:
 # ----------------------------------------------------------------------------- DWA
 @dataclass(frozen=True)
 class DWAConfig:
-    """DWA parameters (tuned by ``benchmarks/eval_table.py --tune``; see docs/evaluation.md).
+    """DWA parameters; the defaults are the grid search's choice (``benchmarks/eval_table.py
+    --tune-only``, tuning seed 1000; see docs/evaluation.md).
 
     horizon_s: rollout time of each arc (s); dt_s: its sampling step (s); safety_m: the
     smallest admissible gap between robot surface and an obstacle point along the arc (m);
@@ -118,9 +119,9 @@ class DWAConfig:
     w_progress: weights of the three scores (each in about [0, 1]).
     """
 
-    horizon_s: float = 1.5
+    horizon_s: float = 2.5
     dt_s: float = 0.1
-    safety_m: float = 0.03
+    safety_m: float = 0.12
     clearance_cap_m: float = 0.5
     w_heading: float = 1.0
     w_clearance: float = 0.5
@@ -177,14 +178,14 @@ class DWAPolicy(_Baseline):
 # ----------------------------------------------------------------------------- APF
 @dataclass(frozen=True)
 class APFConfig:
-    """APF parameters: k_att (attractive force, unit direction x this), k_rep (repulsion gain,
+    """APF parameters (defaults: the grid search's choice, like DWAConfig): k_att (attractive force, unit direction x this), k_rep (repulsion gain,
     m^2), influence_m (rho0: repulsion acts within this distance of the robot surface, m),
     k_w (rad/s per rad of force angle), min_rho_m (distance floor of the repulsion, m)."""
 
     k_att: float = 1.0
-    k_rep: float = 0.02
+    k_rep: float = 0.2
     influence_m: float = 0.5
-    k_w: float = 2.0
+    k_w: float = 1.0
     min_rho_m: float = 0.02
 
 
@@ -222,7 +223,7 @@ class APFPolicy(_Baseline):
 # ----------------------------------------------------------------------------- A*
 @dataclass(frozen=True)
 class AStarConfig:
-    """A* + pure pursuit: resolution_m (grid cell, m), margin_m (inflation beyond the robot
+    """A* + pure pursuit (defaults: the grid search's choice, like DWAConfig): resolution_m (grid cell, m), margin_m (inflation beyond the robot
     radius, m), cost_weight / cost_band_m (extra step cost up to cost_weight for cells within
     cost_band_m of the inflated obstacles), lookahead_m (pure pursuit, m). The follower checks
     each action's arc over check_horizon_s against the static map (clearance > radius +
@@ -230,9 +231,9 @@ class AStarConfig:
 
     resolution_m: float = 0.05
     margin_m: float = 0.05
-    cost_weight: float = 2.0
+    cost_weight: float = 0.0
     cost_band_m: float = 0.2
-    lookahead_m: float = 0.3
+    lookahead_m: float = 0.2
     check_horizon_s: float = 1.0
     check_margin_m: float = 0.02
 
