@@ -52,7 +52,7 @@ PARAMETERS: dict[str, Any] = {
     "collision_guard": _S.collision_guard,
     "stop_distance_m": _S.stop_distance_m,
     "release_distance_m": _S.release_distance_m,
-    "lateral_margin_m": _S.lateral_margin_m,
+    "horizon_s": _S.horizon_s,
     "max_linear_m_s": 0.0,  # 0: the robot model's limit (lower values only)
     "max_angular_rad_s": 0.0,  # 0: the robot model's limit (lower values only)
     "clock_reset_s": _S.clock_reset_s,
@@ -98,7 +98,7 @@ def config_from_parameters(values: dict[str, Any]) -> ControllerConfig:
         collision_guard=p["collision_guard"],
         stop_distance_m=p["stop_distance_m"],
         release_distance_m=max(p["release_distance_m"], p["stop_distance_m"]),
-        lateral_margin_m=p["lateral_margin_m"],
+        horizon_s=p["horizon_s"],
         max_linear_m_s=p["max_linear_m_s"] or None,
         max_angular_rad_s=p["max_angular_rad_s"] or None,
         clock_reset_s=p["clock_reset_s"],

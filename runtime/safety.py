@@ -8,12 +8,15 @@ controller's status when it intervenes:
   ``use_sim_time`` works) -> zero command. The TurtleBot3 firmware holds the last command
   forever, so the adapter calls the controller's watchdog ``tick(now)`` on a timer and publishes
   the zeros it returns.
-- **collision guard** (``collision_stop``): a valid return of the *raw cleaned scan* (full lidar
-  resolution, not the 24 reduced beams) inside the stop zone ahead of the robot -> linear
-  velocity 0, the policy's rotation continues. The zone is in the base frame (the lidar mount
-  offset ``lidar_x_m`` is applied): the corridor ``|y| <= radius + lateral_margin_m`` ahead of
-  the robot, from its body (a disc of ``radius_m``) out to ``stop_distance_m`` of clearance. It
-  releases once the zone, grown to ``release_distance_m``, is clear (hysteresis).
+- **collision guard** (``collision_stop``): the commanded motion ``(v, w)``, held for
+  ``horizon_s``, is swept along its arc; if the robot's body (a disc of ``radius_m``) would come
+  closer than ``stop_distance_m`` to a valid return of the *raw cleaned scan* (full lidar
+  resolution, not the 24 reduced beams) AND closer than it is now, the linear velocity is set to
+  0 and the policy's rotation continues. Returns are moved to the base frame with the lidar
+  mount offset ``lidar_x_m``. It releases once the swept clearance exceeds
+  ``release_distance_m`` (hysteresis). Sweeping the arc instead of a straight corridor lets the
+  policy graze past an obstacle it is turning away from (as it was trained to) and still stops
+  it driving into one.
   **Escape turn** (``collision_escape``): a policy trained without the guard may keep choosing
   "straight" (omega 0) in front of an obstacle; stopped, its state no longer changes and the
   robot would wait forever. So while stopped with a non-turning command, the guard turns in
@@ -57,10 +60,12 @@ class SafetyConfig:
     Attributes:
         enabled: stale-input and collision guards on (limits are always on).
         stale_timeout_s: max age of the last scan and the last odometry (adapter clock).
-        collision_guard: the front collision guard on.
-        stop_distance_m: clearance ahead of the robot's body below which linear velocity is 0.
-        release_distance_m: clearance needed to release a collision stop (>= stop distance).
-        lateral_margin_m: the stop corridor's half width is the robot radius plus this.
+        collision_guard: the collision guard on.
+        stop_distance_m: clearance (body to nearest return) along the commanded arc below
+            which linear velocity is 0.
+        release_distance_m: swept clearance needed to release a collision stop (>= stop).
+        horizon_s: how long the commanded motion is swept ahead (s); about two control
+            periods covers a scan period plus latency.
         max_linear_m_s: lower linear limit than the robot model's (None = the model's).
         max_angular_rad_s: lower angular limit than the robot model's (None = the model's).
         clock_reset_s: a stamp going backwards by more than this is taken as a clock reset
@@ -77,9 +82,9 @@ class SafetyConfig:
     enabled: bool = True
     stale_timeout_s: float = 0.5
     collision_guard: bool = True
-    stop_distance_m: float = 0.10
-    release_distance_m: float = 0.15
-    lateral_margin_m: float = 0.02
+    stop_distance_m: float = 0.0
+    release_distance_m: float = 0.01
+    horizon_s: float = 0.4
     max_linear_m_s: float | None = None
     max_angular_rad_s: float | None = None
     clock_reset_s: float = 1.0
@@ -92,7 +97,7 @@ class SafetyConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"safety {name}: must be finite and > 0, got {v}")
-        for name in ("stop_distance_m", "release_distance_m", "lateral_margin_m"):
+        for name in ("stop_distance_m", "release_distance_m", "horizon_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"safety {name}: must be finite and >= 0, got {v}")
@@ -136,12 +141,11 @@ class SafetyGuard:
         self.robot = dict(robot)
         self.radius_m = float(robot["radius_m"])
         self.lidar_x_m = float(robot.get("lidar_x_m", 0.0))
-        self.half_width_m = self.radius_m + config.lateral_margin_m
         self.max_linear_m_s = _lower(float(robot["max_linear_m_s"]), config.max_linear_m_s)
         self.max_angular_rad_s = _lower(float(robot["max_angular_rad_s"]), config.max_angular_rad_s)
         self.max_range_m = float(max_range_m)
         self.collision_active = False
-        self.nearest_front_m: float | None = None  # clearance of the nearest point in the corridor
+        self.clearance_m: float | None = None  # swept clearance (m) of the last stop
         rate = config.escape_angular_rad_s if config.escape_angular_rad_s is not None else escape_rate_rad_s
         self.escape_rate_rad_s = float(rate)
         self.escape_sign = 0.0  # +1 left / -1 right while an escape turn holds
@@ -168,55 +172,57 @@ class SafetyGuard:
         return reasons
 
     # ---- collision guard ------------------------------------------------------------
-    def front_clearance(self, ranges: np.ndarray, geometry: ScanGeometry) -> float:
-        """Clearance (m) ahead of the robot's body of the nearest valid return in the corridor.
-
-        ``inf`` when the corridor is empty. Points are moved from the laser frame to the base
-        frame with ``lidar_x_m``; the body is a disc of ``radius_m``, so the clearance of a
-        point (x, y) with |y| <= half width is ``x - sqrt(max(r^2 - y^2, 0))``.
-        """
-        r = clean_ranges(ranges, geometry.range_min, geometry.range_max, self.max_range_m)
+    def points(self, ranges: np.ndarray, geometry: ScanGeometry, reach_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Valid returns within ``reach_m`` of the base centre, as base-frame x, y (m)."""
+        r = ranges if isinstance(ranges, np.ndarray) else np.asarray(ranges, dtype=np.float32)
+        lo = geometry.range_min if geometry.range_min > 0.0 else float(np.finfo(np.float32).tiny)
+        # NaN fails both comparisons; 0.0/negatives are below lo; +inf/out of range above.
+        idx = np.flatnonzero((r >= lo) & (r <= min(geometry.range_max, reach_m + abs(self.lidar_x_m))))
         cos_a, sin_a = _ray_directions(float(geometry.angle_min), float(geometry.angle_increment),
                                        int(geometry.num_ranges))
-        x = r * cos_a
-        x += np.float32(self.lidar_x_m)
-        y = r * sin_a
-        np.abs(y, out=y)
-        inside = (y <= self.half_width_m) & (x > 0.0) & (r < self.max_range_m)
-        if not inside.any():
-            return math.inf
-        xi = x[inside]
-        yi = y[inside]
-        body = np.sqrt(np.maximum(self.radius_m * self.radius_m - yi * yi, 0.0))
-        return float(np.min(xi - body))
+        rr = r[idx].astype(np.float64)
+        return rr * cos_a[idx] + self.lidar_x_m, rr * sin_a[idx]
 
-    def zone_hit(self, ranges: np.ndarray, geometry: ScanGeometry, clearance_m: float) -> bool:
-        """True if a valid return lies in the corridor within ``clearance_m`` of the body.
+    def swept_clearance(
+        self, ranges: np.ndarray, geometry: ScanGeometry, linear: float, angular: float,
+    ) -> tuple[float, float]:
+        """(clearance now, smallest clearance along the arc) in m; ``inf`` when nothing is near.
 
-        Same answer as ``front_clearance(...) < clearance_m`` (up to float rounding), but per
-        scan only two comparisons: the range interval of each ray that falls in the zone is
-        computed once per geometry (:func:`_zone_intervals`).
+        The arc is the unicycle motion ``(linear m/s, angular rad/s)`` held for ``horizon_s``,
+        sampled every ~5 mm of travel; clearance = distance from the body disc to a return.
         """
-        lo, hi = _zone_intervals(
-            float(geometry.angle_min), float(geometry.angle_increment), int(geometry.num_ranges),
-            float(geometry.range_min), min(float(geometry.range_max), self.max_range_m),
-            self.lidar_x_m, self.radius_m, self.half_width_m, float(clearance_m),
-        )
-        r = ranges if isinstance(ranges, np.ndarray) else np.asarray(ranges, dtype=np.float32)
-        # NaN fails both comparisons; 0.0/negatives are below lo; +inf/out of range above hi.
-        return bool(np.logical_and(r >= lo, r <= hi).any())
+        horizon = self.config.horizon_s
+        travel = abs(linear) * horizon
+        reach = travel + self.radius_m + self.config.release_distance_m
+        px, py = self.points(ranges, geometry, reach)
+        if px.size == 0:
+            return math.inf, math.inf
+        now = float(np.min(np.hypot(px, py))) - self.radius_m
+        k = max(2, int(math.ceil(travel / 0.005)))
+        t = np.linspace(horizon / k, horizon, k)
+        if abs(angular) > 1e-6:
+            cx = linear / angular * np.sin(angular * t)
+            cy = linear / angular * (1.0 - np.cos(angular * t))
+        else:
+            cx, cy = linear * t, np.zeros_like(t)
+        d = np.hypot(px[None, :] - cx[:, None], py[None, :] - cy[:, None])
+        return now, float(d.min()) - self.radius_m
 
-    def collision_check(self, ranges: np.ndarray, geometry: ScanGeometry) -> bool:
-        """Update and return the collision stop state for a new scan (with hysteresis).
+    def collision_check(self, ranges: np.ndarray, geometry: ScanGeometry, linear: float, angular: float) -> bool:
+        """Update and return the collision stop state for a new scan and command (hysteresis).
 
-        While stopped, ``nearest_front_m`` holds the clearance (m) of the nearest return.
+        Stops when the swept clearance is below the stop (or, while stopped, the release)
+        distance and the motion would bring the body closer than it is now (so moving away
+        from something already close is allowed). ``clearance_m`` holds the swept clearance.
         """
-        if not (self.config.enabled and self.config.collision_guard):
+        if not (self.config.enabled and self.config.collision_guard) or linear <= 0.0:
             self.collision_active = False
+            self.clearance_m = None
             return False
         limit = self.config.release_distance_m if self.collision_active else self.config.stop_distance_m
-        self.collision_active = self.zone_hit(ranges, geometry, limit)
-        self.nearest_front_m = self.front_clearance(ranges, geometry) if self.collision_active else None
+        now, along = self.swept_clearance(ranges, geometry, linear, angular)
+        self.collision_active = along < limit and along < now - 1e-4
+        self.clearance_m = along if self.collision_active else None
         return self.collision_active
 
     def is_blind(self, ranges: np.ndarray, geometry: ScanGeometry) -> bool:
@@ -247,7 +253,7 @@ class SafetyGuard:
         interventions: list[str],
     ) -> tuple[float, float]:
         """Collision guard then limits for a policy command; appends intervention names."""
-        if self.collision_check(ranges, geometry):
+        if self.collision_check(ranges, geometry, float(linear), float(angular)):
             interventions.append(COLLISION_STOP)
             linear = min(float(linear), 0.0)  # no forward motion; rotation (and reverse) pass
             if self.config.escape_turn and abs(float(angular)) < 1e-6:
@@ -272,44 +278,9 @@ class SafetyGuard:
 
     def reset(self) -> None:
         self.collision_active = False
-        self.nearest_front_m = None
+        self.clearance_m = None
         self.escape_sign = 0.0
 
 
 def _lower(model_limit: float, override: float | None) -> float:
     return model_limit if override is None else min(model_limit, float(override))
-
-
-@lru_cache(maxsize=16)
-def _zone_intervals(
-    angle_min: float, angle_increment: float, n: int, range_min: float, range_max: float,
-    lidar_x: float, radius: float, half_width: float, clearance: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per ray, the ranges [lo, hi] (float32, m) whose point lies in the stop zone.
-
-    Zone (base frame): ``x > 0``, ``|y| <= half_width``, ``x <= sqrt(max(radius^2 - y^2, 0)) +
-    clearance``. Along a ray from the lidar at (lidar_x, 0) with direction (c, s), c > 0, x and
-    |y| grow with the range while the body's front edge recedes, so the zone is one interval:
-    it is entered where x = 0 and left at the first of |y| = half_width and the front
-    boundary. Rays with c <= 0 (pointing sideways/backwards) never stop the robot. Rays outside
-    the zone get an empty interval (lo = inf).
-    """
-    a = angle_min + angle_increment * np.arange(n, dtype=np.float64)
-    c, s = np.cos(a), np.abs(np.sin(a))
-    fwd = c > 1e-9
-    cs = np.where(fwd, c, 1.0)
-    lo = np.maximum(np.where(fwd, -lidar_x / cs, np.inf), 0.0)
-    lo = np.maximum(lo, max(range_min, float(np.finfo(np.float32).tiny)))
-    with np.errstate(divide="ignore"):
-        r_side = np.where(s > 0, half_width / np.where(s > 0, s, 1.0), np.inf)
-    dx = clearance - lidar_x  # distance from the lidar to the line x = clearance
-    r_line = dx / cs  # where the ray crosses x = clearance
-    on_line = r_line * s >= radius  # there the body edge is already behind: exit on the line
-    disc = np.maximum(radius * radius - (s * dx) ** 2, 0.0)
-    r_arc = c * dx + np.sqrt(disc)  # exit through the disc of radius `radius` centred at x = clearance
-    r_front = np.where(on_line, r_line, r_arc)
-    hi = np.minimum(np.minimum(r_side, r_front), range_max)
-    empty = ~fwd | (hi < lo)
-    lo = np.where(empty, np.inf, lo)
-    # Widen by a float32 ulp-scale margin so the comparison agrees with the exact test.
-    return (lo * (1 - 1e-6)).astype(np.float32), (hi * (1 + 1e-6)).astype(np.float32)

@@ -16,9 +16,9 @@
     safety_enabled: true
     stale_timeout_s: 0.5        # zero command when scan or odom is older (node clock)
     collision_guard: true
-    stop_distance_m: 0.10       # clearance ahead of the body that stops forward motion
-    release_distance_m: 0.15    # clearance needed to drive forward again
-    lateral_margin_m: 0.02      # stop corridor half width = robot radius + this
+    stop_distance_m: 0.0        # swept clearance (body to a return along the commanded arc) that stops forward motion; 0 = predicted contact
+    release_distance_m: 0.01    # swept clearance needed to drive forward again
+    horizon_s: 0.4              # how far ahead (s) the commanded motion is swept
     max_linear_m_s: 0.0
     max_angular_rad_s: 0.0
     clock_reset_s: 1.0          # stamps jumping back more than this = clock reset (accepted)

@@ -75,14 +75,7 @@ def test_demo_cli_fails_cleanly_without_model(tmp_path) -> None:
     assert p.returncode == 2 and "not found" in p.stderr
 
 
-# The runtime's collision guard stops forward motion near obstacles while the learned policy
-# (trained without it) keeps asking for "straight": the robot then waits forever (measured:
-# stage 2 6/10 and 7/10 with the guard, 10/10 without, same seeds). That is a runtime-side
-# issue reported to the lead; this test measures the policy + bridge, so the guard is off here
-# (it is tested by tests/runtime). Seed 0 = the demo's default sequence.
-GUARD_OFF = ["--no-collision-guard"]
-
-
+# With the runtime's defaults (safety layer and collision guard on), as `make demo` runs it.
 @pytest.mark.slow
 @pytest.mark.parametrize("stage", [1, 2])
 def test_shipped_model_reaches_goals(tmp_path, stage: int) -> None:
@@ -90,7 +83,7 @@ def test_shipped_model_reaches_goals(tmp_path, stage: int) -> None:
     if not model.is_file():
         pytest.skip(f"{model} is not shipped in this checkout (trained models are added by the training/export step)")
     res = run_demo(DemoConfig(stage=stage, goals=10, rate_factor=10.0, seed=0, model=str(model),
-                              out_dir=str(tmp_path), record=False, png=False, runtime_args=GUARD_OFF), say=print)
+                              out_dir=str(tmp_path), record=False, png=False), say=print)
     print(res.summary())
     assert res.runtime_alive
     assert res.reached >= 9, [(o.goal, o.outcome) for o in res.outcomes]

@@ -53,77 +53,110 @@ def test_stale_reasons():
     assert guard(enabled=False).stale_reasons(9.0, None, None) == []
 
 
+V = 0.15  # the contract's linear speed (m/s)
+
+
 @pytest.mark.parametrize("model", sorted(ROBOT_MODELS))
-def test_front_clearance_uses_lidar_offset_and_radius(model):
+def test_swept_clearance_uses_lidar_offset_radius_and_arc(model):
     g = guard(model)
     r = ROBOT_MODELS[model]["radius_m"]
-    ranges = scan_with_point(r + 0.08, 0.0, model)  # 8 cm ahead of the body's front
-    assert g.front_clearance(ranges, LDS) == pytest.approx(0.08, abs=1e-3)
-    assert g.collision_check(ranges, LDS) is True  # default stop distance 0.10
-    assert g.nearest_front_m == pytest.approx(0.08, abs=1e-3)
+    ranges = scan_with_point(r + 0.05, 0.0, model)  # 5 cm ahead of the body's front
+    now, along = g.swept_clearance(ranges, LDS, V, 0.0)
+    assert now == pytest.approx(0.05, abs=1e-3)
+    assert along == pytest.approx(0.05 - V * g.config.horizon_s, abs=2e-3)  # 6 cm of travel
+    # returns out of reach of the swept body are not looked at
+    assert g.swept_clearance(scan_with_point(r + 0.3, 0.0, model), LDS, V, 0.0) == (math.inf, math.inf)
+    # turning hard away from a point ahead-left keeps the clearance; turning into it loses it
+    side = scan_with_point(r + 0.02, 0.1, model)
+    _, away = g.swept_clearance(side, LDS, V, -1.5)
+    _, into = g.swept_clearance(side, LDS, V, 1.5)
+    assert away > into
 
 
-def test_points_outside_corridor_or_behind_do_not_stop():
+def test_stop_only_when_the_commanded_motion_would_touch():
     g = guard()
     r = ROBOT_MODELS["burger"]["radius_m"]
-    assert not g.collision_check(scan_with_point(0.05, r + 0.08, "burger"), LDS)  # beside, outside corridor
-    assert not g.collision_check(scan_with_point(-0.2, 0.0, "burger"), LDS)  # behind
-    assert not g.collision_check(scan_with_point(r + 0.3, 0.0, "burger"), LDS)  # far ahead
-    assert g.front_clearance(np.zeros(360, np.float32), LDS) == math.inf  # all no-return
+    assert g.collision_check(scan_with_point(r + 0.05, 0.0), LDS, V, 0.0)  # 5 cm ahead, 6 cm travel
+    g.reset()
+    assert not g.collision_check(scan_with_point(r + 0.08, 0.0), LDS, V, 0.0)  # 8 cm: not yet
+    assert not g.collision_check(scan_with_point(0.05, r + 0.08), LDS, V, 0.0)  # beside the path
+    assert not g.collision_check(scan_with_point(-0.2, 0.0), LDS, V, 0.0)  # behind
+    assert not g.collision_check(scan_with_point(r + 0.3, 0.0), LDS, V, 0.0)  # far ahead
+    assert not g.collision_check(scan_with_point(r + 0.05, 0.0), LDS, 0.0, 1.5)  # turning in place
+    assert g.swept_clearance(np.zeros(360, np.float32), LDS, V, 0.0) == (math.inf, math.inf)
+    # already close but driving away from it is allowed
+    assert not g.collision_check(scan_with_point(-0.02, r + 0.005), LDS, V, -1.5)
 
 
 def test_invalid_values_never_trigger():
     g = guard()
     for bad in (0.0, -0.05, float("nan"), float("inf"), 0.01):  # 0.01 < range_min 0.12
         ranges = np.full(360, bad, dtype=np.float32)
-        assert not g.collision_check(ranges, LDS), bad
+        assert not g.collision_check(ranges, LDS, V, 0.0), bad
 
 
 def test_hysteresis_release_distance():
-    g = guard(stop_distance_m=0.10, release_distance_m=0.15)
+    g = guard(stop_distance_m=0.02, release_distance_m=0.05)
     r = ROBOT_MODELS["burger"]["radius_m"]
-    assert not g.collision_check(scan_with_point(r + 0.12, 0.0), LDS)  # 12 cm: not yet
-    assert g.collision_check(scan_with_point(r + 0.09, 0.0), LDS)  # 9 cm: stop
-    assert g.collision_check(scan_with_point(r + 0.12, 0.0), LDS)  # 12 cm: still stopped
-    assert not g.collision_check(scan_with_point(r + 0.16, 0.0), LDS)  # 16 cm: released
+    travel = V * g.config.horizon_s
+    assert not g.collision_check(scan_with_point(r + travel + 0.03, 0.0), LDS, V, 0.0)  # 3 cm swept: go
+    assert g.collision_check(scan_with_point(r + travel + 0.01, 0.0), LDS, V, 0.0)  # 1 cm: stop
+    assert g.collision_check(scan_with_point(r + travel + 0.03, 0.0), LDS, V, 0.0)  # 3 cm: still stopped
+    assert not g.collision_check(scan_with_point(r + travel + 0.06, 0.0), LDS, V, 0.0)  # 6 cm: released
 
 
-def test_zone_hit_matches_exact_clearance():
+def test_swept_clearance_matches_a_brute_force_sweep():
     rng = np.random.default_rng(0)
     geometries = [LDS, ScanGeometry(-2.0862, 0.00614, 681, 0.02, 5.6),
                   ScanGeometry(0.013, 2 * math.pi / 385, 385, 0.0, 100.0)]
     for model in ROBOT_MODELS:
         g = guard(model)
+        rad, lx = ROBOT_MODELS[model]["radius_m"], ROBOT_MODELS[model]["lidar_x_m"]
         for geom in geometries:
-            for _ in range(150):
-                ranges = rng.uniform(0.0, 0.6, geom.num_ranges).astype(np.float32)
+            ang = geom.angle_min + geom.angle_increment * np.arange(geom.num_ranges)
+            for _ in range(40):
+                ranges = rng.uniform(0.0, 0.35, geom.num_ranges).astype(np.float32)
                 ranges[rng.random(geom.num_ranges) < 0.95] = np.nan
-                d = float(rng.uniform(0.0, 0.25))
-                assert g.zone_hit(ranges, geom, d) == (g.front_clearance(ranges, geom) < d)
+                w = float(rng.choice([-1.5, -0.75, 0.0, 0.75, 1.5]))
+                ok = np.isfinite(ranges) & (ranges >= max(geom.range_min, 1e-30))
+                px, py = ranges[ok] * np.cos(ang[ok]) + lx, ranges[ok] * np.sin(ang[ok])
+                if px.size and float(np.min(np.hypot(px, py))) < rad:
+                    continue  # a return inside the body: no meaningful sweep
+                best = math.inf
+                for t in np.linspace(0.0, g.config.horizon_s, 400)[1:]:
+                    cx, cy = ((V / w * math.sin(w * t), V / w * (1 - math.cos(w * t))) if w else (V * t, 0.0))
+                    if px.size:
+                        best = min(best, float(np.min(np.hypot(px - cx, py - cy))) - rad)
+                _, along = g.swept_clearance(ranges, geom, V, w)
+                release = g.config.release_distance_m
+                if best < release:  # the region where the guard decides: exact
+                    assert along == pytest.approx(best, abs=2e-3)
+                else:  # farther returns may be skipped, never reported closer than they are
+                    assert along >= release - 2e-3
 
 
 def test_apply_keeps_rotation_and_reports():
     g = guard()
     r = ROBOT_MODELS["burger"]["radius_m"]
     ev: list[str] = []
-    v, w = g.apply(0.15, 0.75, scan_with_point(r + 0.05, 0.0), LDS, ev)
+    v, w = g.apply(0.15, 0.75, scan_with_point(r + 0.02, 0.0), LDS, ev)
     assert (v, w) == (0.0, 0.75) and ev == [COLLISION_STOP]
     ev = []
-    assert guard(collision_guard=False).apply(0.15, 0.75, scan_with_point(r + 0.05, 0.0), LDS, ev) == (0.15, 0.75)
+    assert guard(collision_guard=False).apply(0.15, 0.75, scan_with_point(r + 0.02, 0.0), LDS, ev) == (0.15, 0.75)
     assert ev == []
 
 
 def test_escape_turn_breaks_a_straight_command_deadlock():
     """Stopped with omega 0 the state never changes: the guard turns toward the open side."""
     r = ROBOT_MODELS["burger"]["radius_m"]
-    ranges = scan_with_point(r + 0.05, 0.0)
+    ranges = scan_with_point(r + 0.03, 0.0)
     ranges[30:60] = 0.4  # front-left is cluttered, front-right (no returns) is open
     g = guard()
     ev: list[str] = []
     v, w = g.apply(0.15, 0.0, ranges, LDS, ev)
     assert v == 0.0 and w == pytest.approx(-0.75) and ev == [COLLISION_STOP, COLLISION_ESCAPE]
     # the side is kept while the stop holds, even if the scan now looks more open on the left
-    ranges2 = scan_with_point(r + 0.05, 0.0)
+    ranges2 = scan_with_point(r + 0.03, 0.0)
     ranges2[300:330] = 0.4
     assert g.apply(0.15, 0.0, ranges2, LDS, [])[1] == pytest.approx(-0.75)
     # a turning policy command passes unchanged; a cleared stop forgets the side
