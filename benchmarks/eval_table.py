@@ -291,8 +291,8 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
           f"yaw, a goal by the stage's rule >= 0.5 m away, random obstacle phase), seed {a['seed']}, "
           f"{a['episodes']} per stage and policy (robustness: {report['robust_episodes']}); each run once, "
           f"all of a stage in one batched vector env, `reset` mode, 500-step limit (100 s).",
-          "- Every policy sees the same observation (the shipped model's contract: 24 beams, "
-          f"`{report['reduction']}` reduction, goal distance and heading) and drives the same robot "
+          "- Every policy sees the same observation (the stage's shipped model's contract: 24 beams, "
+          "goal distance and heading; its reduction is given per stage) and drives the same robot "
           f"({report['robot']}: radius {report['radius_m']} m) with the same discrete action table "
           f"(omega {report['omegas']} rad/s at a constant {report['linear_m_s']} m/s). The env executes only "
           "these actions, so DWA's velocity search space is exactly that table (no acceleration limits in "
@@ -329,7 +329,9 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
     L += ["## Nominal conditions", ""]
     for st in report["stages"]:
         rows = report["nominal"][st]
-        L += [f"### Stage {st}", "", "| policy | success % | collision % | timeout % | time to goal (s) | path (m) |",
+        L += [f"### Stage {st}", "", f"Observation: `{report['reductions'][st]}` reduction (the stage's model "
+              "contract; every row uses it).", "",
+              "| policy | success % | collision % | timeout % | time to goal (s) | path (m) |",
               "|---|---:|---:|---:|---:|---:|"]
         for name, r in rows.items():
             L.append(f"| {name} | {_pct(r['success'])} | {_pct(r['collision'])} | {_pct(r['timeout'])} | "
@@ -523,7 +525,7 @@ def main(args: argparse.Namespace) -> int:
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "machine": f"{platform.machine()}, {__import__('os').cpu_count()} CPUs, Python {platform.python_version()}",
         "stages": stages, "conditions": conds, "robust_episodes": robust_eps,
-        "reduction": c0.state.reduction, "robot": c0.robot_model, "radius_m": c0.robot["radius_m"],
+        "reductions": {st: contracts[st].state.reduction for st in stages}, "robot": c0.robot_model, "radius_m": c0.robot["radius_m"],
         "omegas": list(c0.actions.omegas_rad_s), "linear_m_s": c0.actions.linear_m_s, "vmax": vmax,
         "tune_stages": stages, "tuning": tuning_report, "nominal": nominal, "robust": robust,
         "missing_models": missing, "dr_models": dr_models,
