@@ -63,9 +63,23 @@ def describe(path: Path) -> dict[str, Any]:
     return info
 
 
-def _fmt(value: Any, indent: int = 4) -> str:
-    text = json.dumps(value, indent=2, sort_keys=True)
-    return "\n".join(" " * indent + line for line in text.splitlines())
+def _fmt(value: Any, contract: Any = None, indent: int = 4, width: int = 110) -> str:
+    """A JSON value, one top-level key per line (compact, long values cut; --json has all)."""
+    if not isinstance(value, dict):
+        return " " * indent + json.dumps(value)
+    lines = []
+    keys = [k for k in sorted(value) if k != "contract"]  # the contract is printed above
+    w = max((len(k) for k in keys), default=0)
+    for k in keys:
+        text = json.dumps(value[k], sort_keys=True, separators=(",", ":"))
+        if len(text) > width:
+            text = text[: width - 3] + "..."
+        lines.append(f"{' ' * indent}{k:{w}s}  {text}")
+    if "contract" in value:
+        lines.append(f"{' ' * indent}{'contract':{w}s}  (same as above)" if value["contract"] == contract
+                     else f"{' ' * indent}{'contract':{w}s}  {json.dumps(value['contract'], sort_keys=True)[:width]}")
+    return "\n".join(lines)
+
 
 
 def format_text(info: dict[str, Any]) -> str:
@@ -102,7 +116,7 @@ def format_text(info: dict[str, Any]) -> str:
     for k in JSON_KEYS:
         if k in parsed and k != "tb3nav.contract":
             lines.append(f"{k}")
-            lines.append(_fmt(parsed[k]))
+            lines.append(_fmt(parsed[k], contract))
     return "\n".join(lines)
 
 
