@@ -32,7 +32,8 @@ def test_shipped_onnx_is_exported_from_the_shipped_checkpoint(pt):
         f"{onnx_path} is stale: re-export it from {pt}")
     ckpt = torch.load(pt, map_location="cpu", weights_only=True)
     assert policy.contract == PolicyContract.from_json(ckpt["contract"])
-    assert meta["tb3nav.stage"] == str(ckpt["stage"]) == pt.stem.removeprefix("stage")
+    assert meta["tb3nav.stage"] == str(ckpt["stage"])
+    assert pt.stem.removeprefix("stage").startswith(str(ckpt["stage"]))  # stage<N>[_variant].pt
     parity = json.loads(meta["tb3nav.parity"])
     assert parity["passed"] and parity["n_random"] >= 10_000 and parity["n_sim"] > 0
     assert parity["max_abs_dq"] <= 1e-5 and parity["argmax_agreement"] == 1.0
@@ -40,7 +41,7 @@ def test_shipped_onnx_is_exported_from_the_shipped_checkpoint(pt):
 
 @pytest.mark.parametrize("pt", SHIPPED, ids=[p.stem for p in SHIPPED])
 def test_shipped_onnx_evaluates_like_its_checkpoint(pt):
-    stage = int(pt.stem.removeprefix("stage"))
+    stage = int(torch.load(pt, map_location="cpu", weights_only=True)["stage"])
     r_pt = evaluate(load_policy(pt), stage, episodes=16, seed=11, record=0)
     r_onnx = evaluate(load_policy(pt.with_suffix(".onnx")), stage, episodes=16, seed=11, record=0)
     assert r_onnx.per_episode == r_pt.per_episode
