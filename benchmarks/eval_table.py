@@ -360,7 +360,13 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
     L += ["![success vs noise and dropout](img/eval_robustness.png)", ""]
     # DR model
     if report.get("dr_models"):
-        L += ["## The domain-randomised model", ""]
+        L += ["## The domain-randomised model", "",
+              "Same preset, stage and env-step budget as the plain model (`--total-steps` = its env steps), "
+              "with `SimConfig.dr` options on. Two DR runs were trained (this one and a stronger one: "
+              "`range_noise_sigma_m=0.05, beam_dropout_prob=0.2, v/w_scale_sigma=0.1, w_add_sigma_rad_s=0.05, "
+              "control_period_jitter_s=0.02`); the shipped one was picked by mean success over nominal and "
+              "the shifts on the tuning seed, not on the evaluation seed. One training seed each: "
+              "differences of a few points between runs are within run-to-run noise.", ""]
         for st, info in report["dr_models"].items():
             L.append(f"- stage {st}: `{info['path']}`, trained with `{info['command']}` "
                      f"({info['counters']}).")
