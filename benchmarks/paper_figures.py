@@ -154,6 +154,21 @@ def _eval_run(run: Path, episodes: int) -> dict | None:
     return json.loads(cache.read_text())
 
 
+def _value_bias(run: Path, stage: int, episodes: int = 100) -> dict | None:
+    """max-Q minus the realised discounted return on greedy episodes (cached in RUN/qbias.json)."""
+    cache = run / "qbias.json"
+    if cache.exists():
+        return json.loads(cache.read_text())
+    if not (run / "final.pt").exists():
+        return None
+    from tb3nav.training.evaluate import TorchPolicy, value_bias
+
+    policy = TorchPolicy(run / "final.pt")
+    d = value_bias(policy, stage, episodes=episodes, seed=0, gamma=float(policy.train_config.get("gamma", 0.99)))
+    cache.write_text(json.dumps(d, indent=2) + "\n")
+    return d
+
+
 def _plot(args: argparse.Namespace, stages: list[int]) -> None:
     from tb3nav.training.plots import load_run, plot_runs, summarize
 
@@ -189,6 +204,12 @@ def _plot(args: argparse.Namespace, stages: list[int]) -> None:
                 v = [e["success_rate"] for e in evals]
                 row["greedy_eval_success"] = {"per_seed": v, "mean": sum(v) / len(v),
                                               "episodes": args.eval_episodes, "scenario_seed": 0}
+            biases = [_value_bias(args.runs / run_name(st, row["target"], s), st)
+                      for s, done in zip(row["seeds"], row["finished"]) if done]
+            biases = [b for b in biases if b is not None]
+            if biases:
+                row["value_bias"] = {k: [b[k] for b in biases] for k in ("mean_max_q", "mean_return", "bias")}
+                row["value_bias"]["mean_bias"] = sum(b["bias"] for b in biases) / len(biases)
         summary[f"stage{st}"] = rows
         summary[f"stage{st}_unfinished_runs_not_plotted"] = partial
         if partial:
@@ -198,7 +219,8 @@ def _plot(args: argparse.Namespace, stages: list[int]) -> None:
                   f"finished {row['finished']}: reward(last 200) {row['reward_last'][0]:.1f} +- "
                   f"{row['reward_last'][1]:.1f}, success(last 200) {row['success_last'][0]:.3f}, "
                   f"max-Q(last 200) {row['maxq_last'][0]:.1f}, greedy eval success "
-                  f"{row.get('greedy_eval_success', {}).get('per_seed', '-')}")
+                  f"{row.get('greedy_eval_success', {}).get('per_seed', '-')}, max-Q minus return "
+                  f"{[round(b, 1) for b in row.get('value_bias', {}).get('bias', [])]}")
         print(f"paper_figures: wrote {out}")
     (args.img / "paper_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 

@@ -256,3 +256,44 @@ def plot_trajectories(result: EvalResult, out: str | os.PathLike, title: str | N
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def value_bias(
+    policy, stage: int, episodes: int = 100, seed: int = 0, gamma: float = 0.99, variant: str = "ros1",
+) -> dict[str, float]:
+    """Overestimation check: mean of ``max_a Q(s_t, a) - G_t`` along greedy episodes.
+
+    ``G_t`` is the discounted return actually collected from step t (the env's raw rewards; no
+    bootstrap at the end: terminal steps end the sum, and timeouts are counted as ends too, a
+    small underestimate of G for the rare timeouts). Needs ``policy.q_values``; the seeded
+    scenarios are those of :func:`evaluate`.
+    """
+    from tb3nav.sim.scenarios import make_scenarios
+    from tb3nav.training.envs import make_sim_config, make_vector_env
+
+    sim_cfg = make_sim_config(stage=stage, contract=policy.contract, variant=variant, on_goal="reset",
+                              random_start=False)
+    scenarios = make_scenarios(sim_cfg, episodes, seed)
+    env = make_vector_env(sim_cfg, episodes)
+    obs, _ = env.reset(seed=seed, options={"scenarios": scenarios})
+    done = np.zeros(episodes, dtype=bool)
+    qs: list[np.ndarray] = []
+    rs: list[np.ndarray] = []
+    alive: list[np.ndarray] = []
+    while not done.all():
+        q = policy.q_values(obs)
+        obs, r, term, trunc, _ = env.step(q.argmax(axis=1))
+        qs.append(q.max(axis=1))
+        rs.append(np.where(done, 0.0, r))
+        alive.append(~done)
+        done |= np.asarray(term) | np.asarray(trunc)
+    env.close()
+    q, r, m = np.array(qs), np.array(rs), np.array(alive)
+    g = np.zeros_like(r)
+    acc = np.zeros(episodes)
+    for t in range(len(r) - 1, -1, -1):
+        acc = np.where(m[t], r[t] + gamma * acc, 0.0)
+        g[t] = acc
+    diff = (q - g)[m]
+    return {"mean_max_q": float(q[m].mean()), "mean_return": float(g[m].mean()),
+            "bias": float(diff.mean()), "q0_minus_g0": float((q[0] - g[0]).mean()), "steps": int(m.sum())}

@@ -52,6 +52,14 @@ def test_train_resume_eval_plot(tmp_path, capsys):
     r2 = json.loads(j2.read_text())
     assert (r2["success_rate"], r2["mean_steps"]) == (res["success_rate"], res["mean_steps"])
 
+    import math
+
+    from tb3nav.training.evaluate import TorchPolicy, value_bias
+
+    vb = value_bias(TorchPolicy(out / "final.pt"), 1, episodes=3, seed=0)
+    assert vb["steps"] > 0 and all(math.isfinite(vb[k]) for k in ("mean_max_q", "mean_return", "bias"))
+    assert abs(vb["bias"] - (vb["mean_max_q"] - vb["mean_return"])) < 1e-6
+
     fig = tmp_path / "curves.png"
     assert tb3nav(["plot", str(out), "-o", str(fig), "--window", "5"]) == 0
     assert fig.stat().st_size > 1000
