@@ -75,6 +75,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("docs/evaluation.md"), help="the markdown report")
     parser.add_argument("--img", type=Path, default=Path("docs/img"), help="folder of the PNGs")
     parser.add_argument("--json", type=Path, default=None, help="also write every number as JSON")
+    parser.add_argument("--render-json", type=Path, default=None,
+                        help="only re-write the markdown from a --json file of an earlier run (same numbers)")
     parser.add_argument("--conditions", default=",".join(CONDITIONS),
                         help=f"robustness conditions (default all: {','.join(CONDITIONS)})")
 
@@ -368,8 +370,9 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
               "the shifts on the tuning seed, not on the evaluation seed. One training seed each: "
               "differences of a few points between runs are within run-to-run noise.", ""]
         for st, info in report["dr_models"].items():
+            cnt = info.get("counters") or {}
             L.append(f"- stage {st}: `{info['path']}`, trained with `{info['command']}` "
-                     f"({info['counters']}).")
+                     f"({cnt.get('env_steps')} env steps, {_num(cnt.get('wall_s'), '{:.0f}')} s).")
         L.append("")
     # goal
     L += ["## Goal check", "",
@@ -401,7 +404,7 @@ def goal_lines(report: dict[str, Any]) -> list[str]:
                 if c in rob and "nominal" in rob:
                     d = rob["nominal"]["success"] - rob[c]["success"]
                     ok = d <= GOAL_MAX_DROP + 1e-12
-                    drops.append(f"{c} -{100 * d:.1f} pts ({'ok' if ok else 'too much'})")
+                    drops.append(f"{c} {-100 * d:+.1f} pts ({'ok' if ok else 'too much'})")
             parts.append("; ".join(drops))
             robust_ok = all("too much" not in d for d in drops)
             parts.append("**holds**" if ok_all and robust_ok else
@@ -418,6 +421,14 @@ def main(args: argparse.Namespace) -> int:
     from tb3nav.training.evaluate import load_policy
 
     t0 = time.perf_counter()
+    if args.render_json:
+        report = json.loads(args.render_json.read_text())
+        for key in ("nominal", "robust", "reductions", "dr_models"):
+            report[key] = {int(k): v for k, v in report.get(key, {}).items()}
+        report["goal_lines"] = goal_lines(report)
+        write_markdown(report, args.out)
+        print(f"eval_table: wrote {args.out} from {args.render_json}")
+        return 0
     try:
         stages = [int(s) for s in str(args.stages).split(",") if s.strip()]
     except ValueError:
