@@ -167,6 +167,10 @@ def test_eval_table_writes_the_report(tmp_path, capsys):
         assert row["success"] + row["collision"] + row["timeout"] == pytest.approx(1.0)
     assert rep["robust"]["1"]["dwa"]["nominal"] == nominal["dwa"]
     assert len(rep["goal_lines"]) == 2  # one per model
+    # --render-json re-writes the same report from the numbers of that run
+    again = tmp_path / "again.md"
+    assert ET.main(parser.parse_args(["--render-json", str(tmp_path / "r.json"), "--out", str(again)])) == 0
+    assert again.read_text() == text
 
 
 def test_eval_table_bad_arguments(capsys):
