@@ -59,6 +59,7 @@ PARAMETERS: dict[str, Any] = {
     "refuse_blind_scans": _S.refuse_blind_scans,
     "escape_turn": _S.escape_turn,
     "escape_angular_rad_s": 0.0,  # 0: the contract's slowest non-zero turn
+    "shield": _S.shield,
 }
 
 
@@ -105,6 +106,7 @@ def config_from_parameters(values: dict[str, Any]) -> ControllerConfig:
         refuse_blind_scans=p["refuse_blind_scans"],
         escape_turn=p["escape_turn"],
         escape_angular_rad_s=p["escape_angular_rad_s"] or None,
+        shield=p["shield"],
     )
     return ControllerConfig(
         robot_model=p["robot_model"] or None,

@@ -17,6 +17,10 @@ controller's status when it intervenes:
   ``release_distance_m`` (hysteresis). Sweeping the arc instead of a straight corridor lets the
   policy graze past an obstacle it is turning away from (as it was trained to) and still stops
   it driving into one.
+  **Shield** (``collision_shield``): before stopping, the guard tries the other commands of the
+  contract's action table (same linear speed, turn rates nearest to the policy's first) and
+  drives the first whose swept arc is clear — the smallest change to the policy's choice that
+  keeps the robot moving. Only when none is clear does it stop.
   **Escape turn** (``collision_escape``): a policy trained without the guard may keep choosing
   "straight" (omega 0) in front of an obstacle; stopped, its state no longer changes and the
   robot would wait forever. So while stopped with a non-turning command, the guard turns in
@@ -51,6 +55,7 @@ CLAMP_ANGULAR = "clamp_angular"
 NON_FINITE_COMMAND = "non_finite_command"
 BLIND_SCAN = "blind_scan"
 COLLISION_ESCAPE = "collision_escape"
+COLLISION_SHIELD = "collision_shield"
 
 
 @dataclass(frozen=True)
@@ -77,6 +82,8 @@ class SafetyConfig:
             toward the more open side (avoids a stop that never releases).
         escape_angular_rad_s: rate of the escape turn (rad/s); None = the contract's slowest
             non-zero turn.
+        shield: when the policy's command is blocked, drive the nearest clear command of the
+            contract's action table instead of stopping.
     """
 
     enabled: bool = True
@@ -91,6 +98,7 @@ class SafetyConfig:
     refuse_blind_scans: bool = True
     escape_turn: bool = True
     escape_angular_rad_s: float | None = None
+    shield: bool = True
 
     def __post_init__(self) -> None:
         for name in ("stale_timeout_s", "clock_reset_s"):
@@ -131,11 +139,12 @@ class SafetyGuard:
             lidar_x_m).
         max_range_m: the contract's max range (value of "no return" after cleaning).
         escape_rate_rad_s: escape turn rate (rad/s) when ``config.escape_angular_rad_s`` is None.
+        turn_rates_rad_s: the contract's angular velocities, the shield's alternatives.
     """
 
     def __init__(
         self, config: SafetyConfig, robot: dict[str, float], max_range_m: float,
-        escape_rate_rad_s: float = 0.75,
+        escape_rate_rad_s: float = 0.75, turn_rates_rad_s: tuple[float, ...] = (),
     ) -> None:
         self.config = config
         self.robot = dict(robot)
@@ -149,6 +158,7 @@ class SafetyGuard:
         rate = config.escape_angular_rad_s if config.escape_angular_rad_s is not None else escape_rate_rad_s
         self.escape_rate_rad_s = float(rate)
         self.escape_sign = 0.0  # +1 left / -1 right while an escape turn holds
+        self.turn_rates_rad_s = tuple(float(w) for w in turn_rates_rad_s)
 
     # ---- stale input ----------------------------------------------------------------
     def stale_reasons(self, now: float, last_scan_rx: float | None, last_odom_rx: float | None) -> list[str]:
@@ -254,6 +264,10 @@ class SafetyGuard:
     ) -> tuple[float, float]:
         """Collision guard then limits for a policy command; appends intervention names."""
         if self.collision_check(ranges, geometry, float(linear), float(angular)):
+            alternative = self.clear_alternative(ranges, geometry, float(linear), float(angular))
+            if alternative is not None:
+                interventions.append(COLLISION_SHIELD)
+                return self.limit(linear, alternative, interventions)
             interventions.append(COLLISION_STOP)
             linear = min(float(linear), 0.0)  # no forward motion; rotation (and reverse) pass
             if self.config.escape_turn and abs(float(angular)) < 1e-6:
@@ -264,6 +278,20 @@ class SafetyGuard:
         else:
             self.escape_sign = 0.0
         return self.limit(linear, angular, interventions)
+
+    def clear_alternative(
+        self, ranges: np.ndarray, geometry: ScanGeometry, linear: float, angular: float,
+    ) -> float | None:
+        """The contract turn rate nearest to ``angular`` whose swept arc is clear, or None."""
+        if not self.config.shield:
+            return None
+        for w in sorted(self.turn_rates_rad_s, key=lambda w: abs(w - angular)):
+            if abs(w - angular) < 1e-9:
+                continue
+            now, along = self.swept_clearance(ranges, geometry, linear, w)
+            if not (along < self.config.stop_distance_m and along < now - 1e-4):
+                return w
+        return None
 
     def open_side(self, ranges: np.ndarray, geometry: ScanGeometry) -> float:
         """+1.0 if the front-left quadrant is more open (mean cleaned range) than the right, else -1.0."""

@@ -25,3 +25,4 @@
     refuse_blind_scans: true    # a scan without any valid return -> zero command
     escape_turn: true           # stopped by the guard and not turning: turn toward the open side
     escape_angular_rad_s: 0.0   # escape turn rate; 0 = the model's slowest turn (0.75 rad/s)
+    shield: true                # blocked: drive the nearest clear action of the model's table instead of stopping

@@ -9,7 +9,7 @@ import pytest
 
 from tb3nav.runtime.contract import ROBOT_MODELS
 from tb3nav.runtime.safety import (
-    CLAMP_ANGULAR, CLAMP_LINEAR, COLLISION_ESCAPE, COLLISION_STOP, NO_ODOM, NO_SCAN, NON_FINITE_COMMAND, STALE_ODOM, STALE_SCAN,
+    CLAMP_ANGULAR, CLAMP_LINEAR, COLLISION_ESCAPE, COLLISION_SHIELD, COLLISION_STOP, NO_ODOM, NO_SCAN, NON_FINITE_COMMAND, STALE_ODOM, STALE_SCAN,
     SafetyConfig, SafetyGuard,
 )
 from tb3nav.runtime.scan import ScanGeometry
@@ -167,6 +167,34 @@ def test_escape_turn_breaks_a_straight_command_deadlock():
     # configurable rate, and off
     assert guard(escape_angular_rad_s=0.3).apply(0.15, 0.0, ranges, LDS, [])[1] == pytest.approx(-0.3)
     assert guard(escape_turn=False).apply(0.15, 0.0, ranges, LDS, []) == (0.0, 0.0)
+
+
+def test_shield_drives_the_nearest_clear_action_instead_of_stopping():
+    """Turning into an obstacle ahead-left: the nearest clear turn rate of the table is taken."""
+    rates = (-1.5, -0.75, 0.0, 0.75, 1.5)
+    g = SafetyGuard(SafetyConfig(), ROBOT_MODELS["burger"], MAX_RANGE, turn_rates_rad_s=rates)
+    r = ROBOT_MODELS["burger"]["radius_m"]
+    ranges = scan_with_point(r + 0.03, 0.06)  # just ahead, a little to the left
+    ev: list[str] = []
+    v, w = g.apply(V, 0.75, ranges, LDS, ev)
+    assert ev == [COLLISION_SHIELD] and v == V and w < 0.75
+    now, along = g.swept_clearance(ranges, LDS, V, w)
+    assert not (along < 0.0 and along < now)  # the substitute is clear
+    for w_closer in rates:  # and no rate nearer to the policy's 0.75 is clear
+        if abs(w_closer - 0.75) < abs(w - 0.75):
+            n2, a2 = g.swept_clearance(ranges, LDS, V, w_closer)
+            assert a2 < 0.0 and a2 < n2
+    # boxed in (a wall ahead at 3 cm): nothing is clear -> stop, rotation continues
+    wall = np.zeros(360, dtype=np.float32)
+    for i in range(-60, 61):
+        a = math.radians(i)
+        wall[i % 360] = (r + 0.03 - ROBOT_MODELS["burger"]["lidar_x_m"]) / math.cos(a)
+    ev = []
+    assert g.apply(V, 0.75, wall, LDS, ev) == (0.0, 0.75) and ev == [COLLISION_STOP]
+    # shield off: the old stop
+    off = SafetyGuard(SafetyConfig(shield=False), ROBOT_MODELS["burger"], MAX_RANGE, turn_rates_rad_s=rates)
+    ev = []
+    assert off.apply(V, 0.75, ranges, LDS, ev) == (0.0, 0.75) and ev == [COLLISION_STOP]
 
 
 def test_limits_and_non_finite():
