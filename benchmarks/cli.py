@@ -15,12 +15,14 @@ BENCHMARKS = {
     "policy": "tb3nav.benchmarks.policy_latency",
     "runtime": "tb3nav.benchmarks.runtime_latency",
     "bridge": "tb3nav.benchmarks.bridge_latency",
+    "eval": "tb3nav.benchmarks.eval_table",  # writes docs/evaluation.md (~15 min); not in "all"
 }
+QUICK = ("sim", "policy", "runtime", "bridge")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bench", choices=[*BENCHMARKS, "all"], metavar="NAME",
-                        help=f"one of {', '.join(BENCHMARKS)}, or all (each with its defaults)")
+                        help=f"one of {', '.join(BENCHMARKS)}, or all (= {', '.join(QUICK)}, each with its defaults)")
     parser.add_argument("bench_args", nargs=argparse.REMAINDER,
                         help="arguments for that benchmark (see tb3nav bench NAME --help)")
 
@@ -36,7 +38,7 @@ def main(args: argparse.Namespace) -> int:
     if args.bench != "all":
         return _run(args.bench, list(args.bench_args))
     rc = 0
-    for name in BENCHMARKS:
+    for name in QUICK:
         print(f"== bench {name} ==", flush=True)
         rc |= _run(name, [])
     return rc
