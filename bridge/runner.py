@@ -194,33 +194,21 @@ def main(args: argparse.Namespace) -> int:
     """Run until SIGINT/SIGTERM (exit 0), or an error (zero command, exit 1)."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s: %(message)s",
                         stream=sys.stderr)
-    from tb3nav.runtime.cli import parameter_overrides
-    from tb3nav.runtime.controller import Controller, parse_goal_arg
-    from tb3nav.runtime.node import config_from_parameters, resolve_parameters
-    from tb3nav.runtime.policy import OnnxPolicy, PolicyLoadError
+    from tb3nav.runtime.cli import RunSetupError, prepare
+    from tb3nav.runtime.controller import parse_goal_arg
+    from tb3nav.runtime.node import resolve_parameters
 
     from tb3nav.bridge.node import ZenohNode
 
     try:
-        overrides = parameter_overrides(args)
-        params = resolve_parameters(overrides)
-        config = config_from_parameters(overrides)
         session_cfg = session_config_from_args(args)
         session_cfg.resolved_mode()
         session_cfg.resolved_file()
         wire.normalize_namespace(args.namespace)
-    except ValueError as exc:
+        overrides, config, policy, controller = prepare(args, logger=log)
+        params = resolve_parameters(overrides)
+    except (ValueError, RunSetupError) as exc:
         print(f"tb3nav run: {exc}", file=sys.stderr)
-        return 2
-    try:
-        policy = OnnxPolicy.load(args.model)
-    except PolicyLoadError as exc:
-        print(f"tb3nav run: model refused: {exc}", file=sys.stderr)
-        return 2
-    try:
-        controller = Controller(policy, config, logger=log)
-    except (ValueError, KeyError) as exc:
-        print(f"tb3nav run: cannot run {args.model} with this configuration: {exc}", file=sys.stderr)
         return 2
 
     stop = threading.Event()

@@ -50,19 +50,6 @@ class ExportReport:
     timings: dict[str, float] = field(default_factory=dict)
 
 
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:  # pragma: no cover
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
-
-
 def _save(model: onnx.ModelProto, path: Path) -> None:
     data = model.SerializeToString()
     with open(path, "wb") as f:
@@ -89,7 +76,7 @@ def export_checkpoint(
     ``n_sim`` states are recorded from the simulator (stage of the checkpoint, the model's
     contract, random policy) when ``tb3nav.sim`` is importable; ``n_sim=0`` skips them.
     """
-    from tb3nav.training.checkpoint import CheckpointError, load_qnetwork
+    from tb3nav.training.checkpoint import CheckpointError, fsync_dir, load_qnetwork
 
     t0 = time.perf_counter()
     checkpoint = Path(checkpoint)
@@ -198,7 +185,7 @@ def export_checkpoint(
         os.chmod(final, 0o644)  # mkstemp makes 0600; a model is meant to be copied and read
         os.replace(final, output)
         tmp_paths.remove(final)
-        _fsync_dir(folder)
+        fsync_dir(folder)
     finally:
         for p in tmp_paths:
             try:

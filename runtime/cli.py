@@ -122,6 +122,36 @@ def parameter_overrides(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+class RunSetupError(ValueError):
+    """A flag, parameter or model that ``tb3nav run`` refuses before starting a transport."""
+
+
+def prepare(args: argparse.Namespace, logger: Any = None) -> tuple[dict[str, Any], Any, Any, Any]:
+    """(parameter overrides, ControllerConfig, OnnxPolicy, Controller) for ``tb3nav run``.
+
+    Shared by both transports; raises :class:`RunSetupError` naming the bad flag or the model's
+    mismatch, so the caller can exit 2 before any transport starts.
+    """
+    from tb3nav.runtime.controller import Controller
+    from tb3nav.runtime.node import config_from_parameters
+    from tb3nav.runtime.policy import OnnxPolicy, PolicyLoadError
+
+    try:
+        overrides = parameter_overrides(args)
+        config = config_from_parameters(overrides)
+    except ValueError as exc:
+        raise RunSetupError(str(exc)) from None
+    try:
+        policy = OnnxPolicy.load(args.model)
+    except PolicyLoadError as exc:
+        raise RunSetupError(f"model refused: {exc}") from None
+    try:
+        controller = Controller(policy, config, logger=logger)
+    except (ValueError, KeyError) as exc:
+        raise RunSetupError(f"cannot run {args.model} with this configuration: {exc}") from None
+    return overrides, config, policy, controller
+
+
 def main(args: argparse.Namespace) -> int:
     if args.transport == "zenoh" and not args.check:
         try:
@@ -135,26 +165,10 @@ def main(args: argparse.Namespace) -> int:
             return 2
         return int(runner.main(args) or 0)
 
-    from tb3nav.runtime.node import config_from_parameters
-    from tb3nav.runtime.policy import OnnxPolicy, PolicyLoadError
-
     try:
-        overrides = parameter_overrides(args)
-        config = config_from_parameters(overrides)
-    except ValueError as exc:
+        overrides, config, policy, controller = prepare(args)
+    except RunSetupError as exc:
         print(f"tb3nav run: {exc}", file=sys.stderr)
-        return 2
-    try:
-        policy = OnnxPolicy.load(args.model)
-    except PolicyLoadError as exc:
-        print(f"tb3nav run: model refused: {exc}", file=sys.stderr)
-        return 2
-    try:
-        from tb3nav.runtime.controller import Controller
-
-        controller = Controller(policy, config)
-    except (ValueError, KeyError) as exc:
-        print(f"tb3nav run: cannot run {args.model} with this configuration: {exc}", file=sys.stderr)
         return 2
     if args.check:
         print(json.dumps({

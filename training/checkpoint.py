@@ -47,7 +47,8 @@ class CheckpointWriteError(OSError):
     """Writing a checkpoint failed (e.g. no space left); the previous file is intact."""
 
 
-def _fsync_dir(folder: Path) -> None:
+def fsync_dir(folder: Path) -> None:
+    """fsync a directory so a rename inside it is durable (no-op where unsupported)."""
     try:
         fd = os.open(folder, os.O_RDONLY)
     except OSError:  # pragma: no cover - platforms without directory fds
@@ -90,7 +91,7 @@ def atomic_write_bytes(path: str | os.PathLike, write: Any) -> None:
             err.errno = exc.errno
             raise err from exc
         raise
-    _fsync_dir(folder)
+    fsync_dir(folder)
 
 
 def save_checkpoint(path: str | os.PathLike, ckpt: dict[str, Any]) -> None:
