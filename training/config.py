@@ -307,7 +307,7 @@ def preset_overrides(preset: str) -> dict[str, Any]:
         # Tuned by measurement on stage 1 (see docs/training.md for what was tried).
         return dict(
             preset="fast", num_envs=32, episodes=0, minutes=5.0, on_goal="new_goal",
-            reduction="nearest", random_start=True, hidden=(128, 128), dropout=0.0,
+            reduction="sector_min", random_start=True, hidden=(128, 128), dropout=0.0,
             activation="relu", optimizer="adam", lr=1e-3, opt_eps=1e-8, loss="huber",
             huber_delta=1.0, grad_clip=10.0, gamma=0.98, reward_scale=0.01,
             batch_size=256, buffer_size=300_000, train_start=5_000, updates_per_step=2,
