@@ -159,6 +159,9 @@ class SafetyGuard:
         self.escape_rate_rad_s = float(rate)
         self.escape_sign = 0.0  # +1 left / -1 right while an escape turn holds
         self.turn_rates_rad_s = tuple(float(w) for w in turn_rates_rad_s)
+        self._dir_geometry: ScanGeometry | None = None
+        self._dirs: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.float32), np.zeros(0, np.float32))
+        self._arcs: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
 
     # ---- stale input ----------------------------------------------------------------
     def stale_reasons(self, now: float, last_scan_rx: float | None, last_odom_rx: float | None) -> list[str]:
@@ -185,13 +188,32 @@ class SafetyGuard:
     def points(self, ranges: np.ndarray, geometry: ScanGeometry, reach_m: float) -> tuple[np.ndarray, np.ndarray]:
         """Valid returns within ``reach_m`` of the base centre, as base-frame x, y (m)."""
         r = ranges if isinstance(ranges, np.ndarray) else np.asarray(ranges, dtype=np.float32)
+        if geometry != self._dir_geometry:  # ray directions once per geometry
+            self._dirs = _ray_directions(float(geometry.angle_min), float(geometry.angle_increment),
+                                         int(geometry.num_ranges))
+            self._dir_geometry = geometry
         lo = geometry.range_min if geometry.range_min > 0.0 else float(np.finfo(np.float32).tiny)
         # NaN fails both comparisons; 0.0/negatives are below lo; +inf/out of range above.
         idx = np.flatnonzero((r >= lo) & (r <= min(geometry.range_max, reach_m + abs(self.lidar_x_m))))
-        cos_a, sin_a = _ray_directions(float(geometry.angle_min), float(geometry.angle_increment),
-                                       int(geometry.num_ranges))
+        cos_a, sin_a = self._dirs
         rr = r[idx].astype(np.float64)
         return rr * cos_a[idx] + self.lidar_x_m, rr * sin_a[idx]
+
+    def _arc(self, linear: float, angular: float) -> tuple[np.ndarray, np.ndarray]:
+        """Centres (x, y) of the body along the commanded arc, every ~5 mm; cached per command."""
+        key = (linear, angular)
+        arc = self._arcs.get(key)
+        if arc is None:
+            horizon = self.config.horizon_s
+            k = max(2, int(math.ceil(abs(linear) * horizon / 0.005)))
+            t = np.linspace(horizon / k, horizon, k)
+            if abs(angular) > 1e-6:
+                arc = (linear / angular * np.sin(angular * t), linear / angular * (1.0 - np.cos(angular * t)))
+            else:
+                arc = (linear * t, np.zeros_like(t))
+            if len(self._arcs) < 64:  # the contract's few commands; bounded for odd callers
+                self._arcs[key] = arc
+        return arc
 
     def swept_clearance(
         self, ranges: np.ndarray, geometry: ScanGeometry, linear: float, angular: float,
@@ -201,22 +223,18 @@ class SafetyGuard:
         The arc is the unicycle motion ``(linear m/s, angular rad/s)`` held for ``horizon_s``,
         sampled every ~5 mm of travel; clearance = distance from the body disc to a return.
         """
-        horizon = self.config.horizon_s
-        travel = abs(linear) * horizon
-        reach = travel + self.radius_m + self.config.release_distance_m
+        reach = abs(linear) * self.config.horizon_s + self.radius_m + self.config.release_distance_m
         px, py = self.points(ranges, geometry, reach)
         if px.size == 0:
             return math.inf, math.inf
-        now = float(np.min(np.hypot(px, py))) - self.radius_m
-        k = max(2, int(math.ceil(travel / 0.005)))
-        t = np.linspace(horizon / k, horizon, k)
-        if abs(angular) > 1e-6:
-            cx = linear / angular * np.sin(angular * t)
-            cy = linear / angular * (1.0 - np.cos(angular * t))
-        else:
-            cx, cy = linear * t, np.zeros_like(t)
-        d = np.hypot(px[None, :] - cx[:, None], py[None, :] - cy[:, None])
-        return now, float(d.min()) - self.radius_m
+        return self._clearances(px, py, linear, angular)
+
+    def _clearances(self, px: np.ndarray, py: np.ndarray, linear: float, angular: float) -> tuple[float, float]:
+        cx, cy = self._arc(linear, angular)
+        now = math.sqrt(float(np.min(px * px + py * py))) - self.radius_m
+        dx = px[None, :] - cx[:, None]
+        dy = py[None, :] - cy[:, None]
+        return now, math.sqrt(float(np.min(dx * dx + dy * dy))) - self.radius_m
 
     def collision_check(self, ranges: np.ndarray, geometry: ScanGeometry, linear: float, angular: float) -> bool:
         """Update and return the collision stop state for a new scan and command (hysteresis).
@@ -285,10 +303,14 @@ class SafetyGuard:
         """The contract turn rate nearest to ``angular`` whose swept arc is clear, or None."""
         if not self.config.shield:
             return None
+        reach = abs(linear) * self.config.horizon_s + self.radius_m + self.config.release_distance_m
+        px, py = self.points(ranges, geometry, reach)
         for w in sorted(self.turn_rates_rad_s, key=lambda w: abs(w - angular)):
             if abs(w - angular) < 1e-9:
                 continue
-            now, along = self.swept_clearance(ranges, geometry, linear, w)
+            if px.size == 0:
+                return w
+            now, along = self._clearances(px, py, linear, w)
             if not (along < self.config.stop_distance_m and along < now - 1e-4):
                 return w
         return None
