@@ -57,6 +57,8 @@ BLIND_SCAN = "blind_scan"
 COLLISION_ESCAPE = "collision_escape"
 COLLISION_SHIELD = "collision_shield"
 
+_EMPTY = np.zeros(0, dtype=np.float64)
+
 
 @dataclass(frozen=True)
 class SafetyConfig:
@@ -195,6 +197,8 @@ class SafetyGuard:
         lo = geometry.range_min if geometry.range_min > 0.0 else float(np.finfo(np.float32).tiny)
         # NaN fails both comparisons; 0.0/negatives are below lo; +inf/out of range above.
         idx = np.flatnonzero((r >= lo) & (r <= min(geometry.range_max, reach_m + abs(self.lidar_x_m))))
+        if idx.size == 0:  # open space, the usual case: nothing to sweep against
+            return _EMPTY, _EMPTY
         cos_a, sin_a = self._dirs
         rr = r[idx].astype(np.float64)
         return rr * cos_a[idx] + self.lidar_x_m, rr * sin_a[idx]
