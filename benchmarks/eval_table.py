@@ -165,6 +165,8 @@ def plot_sweeps(robust: dict, stages: list[int], out: Path) -> Path | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from tb3nav.training.plots import save_figure
+
     sweeps = [(NOISE_SWEEP, [0.01, 0.03, 0.05], "range noise sigma (m)"),
               (DROPOUT_SWEEP, [0.0, 10.0, 30.0], "beam dropout (%)")]
     fig, axes = plt.subplots(2, len(stages), figsize=(3.6 * len(stages), 6.4), squeeze=False)
@@ -195,10 +197,7 @@ def plot_sweeps(robust: dict, stages: list[int], out: Path) -> Path | None:
         return None
     fig.legend(handles, labels, loc="lower center", ncol=min(6, len(labels)), fontsize=9)
     fig.tight_layout(rect=(0, 0.06, 1, 1))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, dpi=100)
 
 
 def plot_trajectory_panels(results: dict[str, Any], stage: int, out: Path, n: int = 8) -> Path:
@@ -209,6 +208,8 @@ def plot_trajectory_panels(results: dict[str, Any], stage: int, out: Path, n: in
     import matplotlib.pyplot as plt
     import numpy as np
     from matplotlib.patches import Circle
+
+    from tb3nav.training.plots import save_figure
 
     from tb3nav.sim.env import OUTCOME_COLLISION, OUTCOME_GOAL
 
@@ -246,10 +247,7 @@ def plot_trajectory_panels(results: dict[str, Any], stage: int, out: Path, n: in
     fig.suptitle(f"stage {stage}, first {n} scenarios (o start, * goal, X collision, square timeout{moving})",
                  fontsize=9)
     fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, dpi=100)
 
 
 # ---------------------------------------------------------------- markdown

@@ -26,7 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO_MODELS = Path(__file__).resolve().parents[1] / "models"
+from tb3nav.benchmarks.models import resolve_model
+
 TARGET_P99_US = 50.0
 TARGET_SPEEDUP = 3.0
 
@@ -65,43 +66,6 @@ def _time_calls(fn, states, warmup: int) -> dict[str, float]:
         fn(s)
         out[i] = clock() - t
     return _percentiles(out)
-
-
-def _resolve_model(checkpoint: Path | None, tmp: Path) -> tuple[Path, Path, str]:
-    """(checkpoint, onnx model, description)."""
-    from tb3nav.export.exporter import export_checkpoint
-    from tb3nav.export.metadata import sha256_file
-
-    if checkpoint is None:
-        shipped = REPO_MODELS / "stage1.pt"
-        if shipped.is_file():
-            checkpoint = shipped
-        else:
-            from tb3nav.runtime.contract import PolicyContract
-            from tb3nav.training.checkpoint import save_checkpoint
-            from tb3nav.training.network import NetworkConfig, QNetwork
-
-            contract = PolicyContract()
-            net = QNetwork(contract.state.state_dim, contract.actions.num_actions, NetworkConfig())
-            checkpoint = tmp / "untrained.pt"
-            save_checkpoint(checkpoint, {
-                "model": net.state_dict(), "network": NetworkConfig().to_dict(),
-                "state_dim": contract.state.state_dim, "num_actions": contract.actions.num_actions,
-                "contract": contract.to_json(), "config": "{}", "stage": 0,
-            })
-    onnx_next = checkpoint.with_suffix(".onnx")
-    if onnx_next.is_file():
-        from tb3nav.runtime.policy import OnnxPolicy, PolicyLoadError
-
-        try:
-            meta = OnnxPolicy.load(onnx_next).metadata
-            if meta.get("tb3nav.checkpoint_sha256") == sha256_file(checkpoint):
-                return checkpoint, onnx_next, f"{checkpoint} (shipped {onnx_next.name})"
-        except PolicyLoadError:
-            pass
-    model = tmp / "bench.onnx"
-    export_checkpoint(checkpoint, model, n_sim=0, log=lambda *a, **k: None)
-    return checkpoint, model, f"{checkpoint} (exported to a temp file)"
 
 
 _RUNTIME_CHILD = r"""
@@ -160,7 +124,7 @@ def main(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     results: dict[str, dict] = {}
     with tempfile.TemporaryDirectory(prefix="tb3nav-bench-") as tmpdir:
-        ckpt, model, desc = _resolve_model(args.checkpoint, Path(tmpdir))
+        ckpt, model, desc = resolve_model(args.checkpoint, Path(tmpdir))
         net, contract, _ = load_qnetwork(ckpt)
         policy = OnnxPolicy.load(model, intra_op_threads=args.threads)
         states = random_states(contract.state, args.calls, np.random.default_rng(0))

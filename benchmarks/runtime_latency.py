@@ -27,7 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO_MODELS = Path(__file__).resolve().parents[1] / "models"
+from tb3nav.benchmarks.models import resolve_model
+
 TARGET_P99_US = 100.0
 TARGET_RSS_MB = 120.0
 TARGET_LOAD_S = 1.0
@@ -77,30 +78,6 @@ class TorchPolicy:
         with self.torch.no_grad():
             q = self.net(self.torch.from_numpy(state).unsqueeze(0))
         return int(q.argmax(dim=1)[0])
-
-
-def _resolve_model(checkpoint: Path | None, tmp: Path) -> tuple[Path, Path]:
-    """(checkpoint, ONNX exported from it into tmp)."""
-    from tb3nav.export.exporter import export_checkpoint
-
-    if checkpoint is None and (REPO_MODELS / "stage1.pt").is_file():
-        checkpoint = REPO_MODELS / "stage1.pt"
-    if checkpoint is None:
-        from tb3nav.runtime.contract import PolicyContract
-        from tb3nav.training.checkpoint import save_checkpoint
-        from tb3nav.training.network import NetworkConfig, QNetwork
-
-        contract = PolicyContract()
-        net = QNetwork(contract.state.state_dim, contract.actions.num_actions, NetworkConfig())
-        checkpoint = tmp / "untrained.pt"
-        save_checkpoint(checkpoint, {
-            "model": net.state_dict(), "network": NetworkConfig().to_dict(),
-            "state_dim": contract.state.state_dim, "num_actions": contract.actions.num_actions,
-            "contract": contract.to_json(), "config": "{}", "stage": 0,
-        })
-    model = tmp / "bench_runtime.onnx"
-    export_checkpoint(checkpoint, model, n_sim=0, log=lambda *a, **k: None)
-    return checkpoint, model
 
 
 def _controller(policy):
@@ -178,7 +155,7 @@ def run(args: argparse.Namespace) -> dict:
 
     n = max(int(args.scans), 1)
     with tempfile.TemporaryDirectory(prefix="tb3nav-bench-runtime-") as d:
-        checkpoint, model = _resolve_model(args.checkpoint, Path(d))
+        checkpoint, model, _ = resolve_model(args.checkpoint, Path(d))
         onnx_policy = OnnxPolicy.load(model)
         net, contract, _ = load_qnetwork(checkpoint)
         torch_policy = TorchPolicy(net, contract)

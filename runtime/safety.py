@@ -227,11 +227,19 @@ class SafetyGuard:
         The arc is the unicycle motion ``(linear m/s, angular rad/s)`` held for ``horizon_s``,
         sampled every ~5 mm of travel; clearance = distance from the body disc to a return.
         """
-        reach = abs(linear) * self.config.horizon_s + self.radius_m + self.config.release_distance_m
-        px, py = self.points(ranges, geometry, reach)
+        px, py = self.points(ranges, geometry, self._reach(linear))
         if px.size == 0:
             return math.inf, math.inf
         return self._clearances(px, py, linear, angular)
+
+    def _reach(self, linear: float) -> float:
+        """Distance (m) from the base centre beyond which no return can matter to the sweep."""
+        return abs(linear) * self.config.horizon_s + self.radius_m + self.config.release_distance_m
+
+    @staticmethod
+    def _blocks(now: float, along: float, limit: float) -> bool:
+        """The swept motion comes within ``limit`` of a return and closer than the body is now."""
+        return along < limit and along < now - 1e-4
 
     def _clearances(self, px: np.ndarray, py: np.ndarray, linear: float, angular: float) -> tuple[float, float]:
         cx, cy = self._arc(linear, angular)
@@ -253,7 +261,7 @@ class SafetyGuard:
             return False
         limit = self.config.release_distance_m if self.collision_active else self.config.stop_distance_m
         now, along = self.swept_clearance(ranges, geometry, linear, angular)
-        self.collision_active = along < limit and along < now - 1e-4
+        self.collision_active = self._blocks(now, along, limit)
         self.clearance_m = along if self.collision_active else None
         return self.collision_active
 
@@ -307,15 +315,14 @@ class SafetyGuard:
         """The contract turn rate nearest to ``angular`` whose swept arc is clear, or None."""
         if not self.config.shield:
             return None
-        reach = abs(linear) * self.config.horizon_s + self.radius_m + self.config.release_distance_m
-        px, py = self.points(ranges, geometry, reach)
+        px, py = self.points(ranges, geometry, self._reach(linear))
         for w in sorted(self.turn_rates_rad_s, key=lambda w: abs(w - angular)):
             if abs(w - angular) < 1e-9:
                 continue
             if px.size == 0:
                 return w
             now, along = self._clearances(px, py, linear, w)
-            if not (along < self.config.stop_distance_m and along < now - 1e-4):
+            if not self._blocks(now, along, self.config.stop_distance_m):
                 return w
         return None
 

@@ -251,11 +251,9 @@ def plot_trajectories(result: EvalResult, out: str | os.PathLike, title: str | N
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    from tb3nav.training.plots import save_figure
+
+    return save_figure(fig, out)
 
 
 def value_bias(

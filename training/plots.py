@@ -39,6 +39,17 @@ class RunCurves:
         return len(self.series.get("total_reward", ()))
 
 
+def save_figure(fig, out: str | Path, dpi: int = 110) -> Path:
+    """Write a matplotlib figure to ``out`` (parent folders created) and close it."""
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return out
+
+
 def load_run(path: str | Path) -> RunCurves:
     """Read a run folder; ValueError naming the file if it is not a run."""
     path = Path(path)
@@ -120,11 +131,7 @@ def plot_runs(
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)
 
 
 def summarize(runs: list[RunCurves], last: int = 200) -> list[dict]:
