@@ -17,7 +17,11 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-CONTRACT_VERSION = 1
+CONTRACT_VERSION = 2
+# Versions this tb3nav reads. v1: the paper's 26-D state (24 beams, goal distance, heading)
+# and a table of turn rates at one linear speed. v2 adds a scan history, extra state parts
+# (the previous command) and a per-action linear speed (e.g. a stop action).
+SUPPORTED_VERSIONS = (1, 2)
 
 REDUCTION_MODES = ("nearest", "sector_min")
 
@@ -31,6 +35,11 @@ CLEANING_RULE_TEXT = (
 )
 
 STATE_ORDER = ("ranges", "goal_distance", "goal_heading")
+# v2 state extras, appended after the goal heading in this order when listed in ``extras``.
+STATE_EXTRAS = ("prev_linear", "prev_angular")
+# Fields that exist only from a contract version on (absent from older JSON, refused there).
+V2_STATE_FIELDS = ("history_len", "extras")
+V2_ACTION_FIELDS = ("linears_m_s",)
 
 # Robot models: radius (m, for collision), limits (firmware-side), lidar mount offset (m, x
 # in base frame; burger's LDS sits 0.032 m behind the base centre).
@@ -51,7 +60,12 @@ def _default_beam_angles() -> tuple[float, ...]:
 
 @dataclass(frozen=True)
 class StateSpec:
-    """The 26-D policy input: ``[24 ranges (m), goal distance (m), goal heading (rad)]``.
+    """The policy input.
+
+    v1 (the paper, 26-D): ``[24 ranges (m), goal distance (m), goal heading (rad)]``.
+    v2: ``[ranges of the newest scan, ranges one control period earlier, ..., (history_len
+    scans, newest first), goal distance (m), goal heading (rad), *extras]`` where extras are
+    ``prev_linear`` (m/s) and ``prev_angular`` (rad/s) of the command sent one period earlier.
 
     Attributes:
         beam_angles_deg: beam directions in the robot frame (deg, CCW, 0 = forward).
@@ -61,6 +75,9 @@ class StateSpec:
         cleaning: id of the cleaning rule (see ``CLEANING_RULE_TEXT``).
         goal_distance_clip_m: goal distance is clipped to [0, this] (the training range).
         order: the order of the state's parts.
+        history_len: (v2) number of reduced scans in the state, one per control period,
+            newest first (1 = the current scan only, as v1).
+        extras: (v2) parts after the goal heading, a subsequence of ``STATE_EXTRAS``.
     """
 
     beam_angles_deg: tuple[float, ...] = field(default_factory=_default_beam_angles)
@@ -69,10 +86,20 @@ class StateSpec:
     cleaning: str = CLEANING_RULE
     goal_distance_clip_m: float = 5.0
     order: tuple[str, ...] = STATE_ORDER
+    history_len: int = 1
+    extras: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "beam_angles_deg", tuple(float(a) for a in self.beam_angles_deg))
         object.__setattr__(self, "order", tuple(self.order))
+        object.__setattr__(self, "extras", tuple(self.extras))
+        if not (isinstance(self.history_len, int) and 1 <= self.history_len <= 16):
+            raise ContractError(f"StateSpec.history_len: must be an int in [1, 16], got {self.history_len!r}")
+        unknown = [e for e in self.extras if e not in STATE_EXTRAS]
+        if unknown or len(set(self.extras)) != len(self.extras):
+            raise ContractError(f"StateSpec.extras: {list(self.extras)} must be distinct names from {STATE_EXTRAS}")
+        if self.extras != tuple(e for e in STATE_EXTRAS if e in self.extras):
+            raise ContractError(f"StateSpec.extras: must follow the order {STATE_EXTRAS}, got {list(self.extras)}")
         if len(self.beam_angles_deg) < 1:
             raise ContractError("StateSpec.beam_angles_deg: at least one beam is needed")
         if self.reduction not in REDUCTION_MODES:
@@ -98,7 +125,37 @@ class StateSpec:
 
     @property
     def state_dim(self) -> int:
-        return self.num_beams + 2
+        return self.history_len * self.num_beams + 2 + len(self.extras)
+
+    @property
+    def goal_distance_index(self) -> int:
+        """Index of the goal distance in the state (after all scans of the history)."""
+        return self.history_len * self.num_beams
+
+    @property
+    def goal_heading_index(self) -> int:
+        return self.history_len * self.num_beams + 1
+
+    @property
+    def is_v1(self) -> bool:
+        """True if this spec is expressible in contract v1 (no history, no extras)."""
+        return self.history_len == 1 and not self.extras
+
+    def layout(self) -> list[dict[str, Any]]:
+        """The state layout as data: one entry per part with its slice ``[start, stop)`` and unit."""
+        parts, i, b = [], 0, self.num_beams
+        for k in range(self.history_len):
+            parts.append({"name": "ranges" if k == 0 else f"ranges_t-{k}", "start": i, "stop": i + b,
+                          "unit": "m", "age_periods": k})
+            i += b
+        for name, unit in (("goal_distance", "m"), ("goal_heading", "rad")):
+            parts.append({"name": name, "start": i, "stop": i + 1, "unit": unit})
+            i += 1
+        for name in self.extras:
+            parts.append({"name": name, "start": i, "stop": i + 1,
+                          "unit": "m/s" if name == "prev_linear" else "rad/s"})
+            i += 1
+        return parts
 
     @property
     def beam_angles_rad(self) -> tuple[float, ...]:
@@ -115,13 +172,23 @@ class ActionSpec:
     """Discrete actions: index -> angular velocity (rad/s, CCW +) at a constant linear speed.
 
     Default is the paper's Table III order: 0:-1.5, 1:-0.75, 2:0, 3:+0.75, 4:+1.5 rad/s.
+    v2: ``linears_m_s`` gives each action its own linear speed in [0, linear_m_s] (e.g. 0.0
+    for a stop); empty = every action drives at ``linear_m_s`` (the top speed).
     """
 
     omegas_rad_s: tuple[float, ...] = (-1.5, -0.75, 0.0, 0.75, 1.5)
     linear_m_s: float = 0.15
+    linears_m_s: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "omegas_rad_s", tuple(float(w) for w in self.omegas_rad_s))
+        object.__setattr__(self, "linears_m_s", tuple(float(v) for v in self.linears_m_s))
+        if self.linears_m_s:
+            if len(self.linears_m_s) != len(self.omegas_rad_s):
+                raise ContractError(
+                    f"ActionSpec.linears_m_s: {len(self.linears_m_s)} values for {len(self.omegas_rad_s)} actions")
+            if not all(math.isfinite(v) and 0.0 <= v <= self.linear_m_s for v in self.linears_m_s):
+                raise ContractError(f"ActionSpec.linears_m_s: values must be in [0, linear_m_s={self.linear_m_s}]")
         if len(self.omegas_rad_s) < 1:
             raise ContractError("ActionSpec.omegas_rad_s: at least one action is needed")
         if not all(math.isfinite(w) for w in self.omegas_rad_s):
@@ -133,12 +200,17 @@ class ActionSpec:
     def num_actions(self) -> int:
         return len(self.omegas_rad_s)
 
+    @property
+    def linears(self) -> tuple[float, ...]:
+        """The linear speed (m/s) of each action."""
+        return self.linears_m_s or (self.linear_m_s,) * self.num_actions
+
     def command(self, action: int) -> tuple[float, float]:
         """(linear m/s, angular rad/s) for an action index; ValueError if out of range."""
         a = int(action)
         if not 0 <= a < self.num_actions:
             raise ValueError(f"action: index {action} outside [0, {self.num_actions - 1}]")
-        return self.linear_m_s, self.omegas_rad_s[a]
+        return (self.linears_m_s[a] if self.linears_m_s else self.linear_m_s), self.omegas_rad_s[a]
 
 
 @dataclass(frozen=True)
@@ -150,13 +222,17 @@ class PolicyContract:
     control_period_s: float = 0.2
     robot_model: str = "burger"
     goal_tolerance_m: float = 0.2
-    version: int = CONTRACT_VERSION
+    version: int = 1
 
     def __post_init__(self) -> None:
-        if self.version != CONTRACT_VERSION:
+        if self.version not in SUPPORTED_VERSIONS:
             raise ContractError(
-                f"PolicyContract.version: {self.version} is not supported (this tb3nav reads {CONTRACT_VERSION})"
+                f"PolicyContract.version: {self.version} is not supported (this tb3nav reads {SUPPORTED_VERSIONS})"
             )
+        if self.version == 1 and not (self.state.is_v1 and not self.actions.linears_m_s):
+            raise ContractError(
+                "PolicyContract.version: 1 has no scan history, state extras or per-action linear "
+                "speeds; use version 2")
         if self.robot_model not in ROBOT_MODELS:
             raise ContractError(
                 f"PolicyContract.robot_model: {self.robot_model!r} is not one of {sorted(ROBOT_MODELS)}"
@@ -173,10 +249,18 @@ class PolicyContract:
 
     # ---- serialisation -------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict; a v1 contract has exactly the v1 fields (no v2 keys)."""
         d = asdict(self)
         d["state"]["beam_angles_deg"] = list(self.state.beam_angles_deg)
         d["state"]["order"] = list(self.state.order)
+        d["state"]["extras"] = list(self.state.extras)
         d["actions"]["omegas_rad_s"] = list(self.actions.omegas_rad_s)
+        d["actions"]["linears_m_s"] = list(self.actions.linears_m_s)
+        if self.version == 1:
+            for k in V2_STATE_FIELDS:
+                del d["state"][k]
+            for k in V2_ACTION_FIELDS:
+                del d["actions"][k]
         return d
 
     def to_json(self) -> str:
@@ -189,13 +273,16 @@ class PolicyContract:
             raise ContractError(f"contract: expected a JSON object, got {type(d).__name__}")
         d = dict(d)
         version = d.get("version")
-        if version != CONTRACT_VERSION:
+        if version not in SUPPORTED_VERSIONS:
             raise ContractError(
-                f"contract version {version!r} is not supported (this tb3nav reads {CONTRACT_VERSION})"
+                f"contract version {version!r} is not supported (this tb3nav reads {SUPPORTED_VERSIONS})"
             )
+        v1 = version == 1
         try:
-            state = StateSpec(**_checked_keys(d.pop("state"), StateSpec, "state"))
-            actions = ActionSpec(**_checked_keys(d.pop("actions"), ActionSpec, "actions"))
+            state = StateSpec(**_checked_keys(d.pop("state"), StateSpec, "state",
+                                              skip=V2_STATE_FIELDS if v1 else ()))
+            actions = ActionSpec(**_checked_keys(d.pop("actions"), ActionSpec, "actions",
+                                                 skip=V2_ACTION_FIELDS if v1 else ()))
             return cls(state=state, actions=actions, **_checked_keys(d, cls, "contract", skip=("state", "actions")))
         except KeyError as exc:
             raise ContractError(f"contract: missing field {exc}") from None

@@ -37,7 +37,9 @@ from tb3nav.runtime import messages
 from tb3nav.runtime.contract import ROBOT_MODELS, PolicyContract
 from tb3nav.runtime.safety import BLIND_SCAN, SafetyConfig, SafetyGuard
 from tb3nav.runtime.scan import ScanGeometry, ScanReducer
-from tb3nav.runtime.state import build_state, check_goal, check_pose, goal_distance_heading
+from tb3nav.runtime.state import (
+    ScanHistory, build_state, build_state_v2, check_goal, check_pose, goal_distance_heading,
+)
 
 STATES = ("idle", "driving", "reached", "stale", "error", "stopped")
 
@@ -206,6 +208,13 @@ class Controller:
                                  turn_rates_rad_s=self.contract.actions.omegas_rad_s)
         self.goal_tolerance_m = self.config.goal_tolerance_m or self.contract.goal_tolerance_m
         self._state = np.zeros(self.spec.state_dim, dtype=np.float32)
+        # Contract v2: the scan history (one reduced scan per control period, newest first)
+        # and the previous command, built with the simulator's own functions. Any zero command
+        # (start-up, stale input, errors, goal reached) resets both: the next scan fills every
+        # slot, as at the start of a training episode.
+        self._history = None if self.spec.is_v1 else ScanHistory(self.spec, 1)
+        self._prev_cmd = np.zeros(2)
+        self._last_push: float | None = None
         self._goal: tuple[float, float] | None = None
         self._reached = False
         self._idle_sent = False
@@ -360,12 +369,16 @@ class Controller:
         if dist > self.spec.goal_distance_clip_m:
             interventions.append(GOAL_DISTANCE_CLIPPED)
             self.counters["goal_clips"] += 1
-        build_state(beams, dist, head, self.spec, out=self._state)
+        if self._history is None:
+            build_state(beams, dist, head, self.spec, out=self._state)
+        else:
+            self._state[:] = self._state_v2(beams, dist, head, stamp)
         t2 = time.perf_counter_ns()
         action = int(self.policy.act(self._state))
         t3 = time.perf_counter_ns()
         v, w = self.contract.actions.command(action)
         v, w = self.guard.apply(v, w, r, geometry, interventions)
+        self._prev_cmd[0], self._prev_cmd[1] = v, w
         if interventions:
             self._count_interventions(interventions)
         t4 = time.perf_counter_ns()
@@ -376,6 +389,28 @@ class Controller:
         self.status = self._status("driving", now, distance=dist, heading=head, action=action,
                                    command=command, interventions=interventions, timings=timings)
         return ControlOutput(command, self.status)
+
+    def _state_v2(self, beams: np.ndarray, dist: float, head: float, stamp: float) -> np.ndarray:
+        """Push the scan into the history and build the v2 state (see the contract's layout).
+
+        A gap of more than 1.5 control periods since the last pushed scan breaks the history's
+        spacing: the history restarts from this scan (and the gap is logged).
+        """
+        period = self.contract.control_period_s
+        if self._last_push is not None and stamp - self._last_push > 1.5 * period:
+            self._warn(f"tb3nav: {stamp - self._last_push:.2f} s between scans (control period {period} s): "
+                       "scan history restarted", key="history_gap")
+            self._history.reset()
+            self._prev_cmd[:] = 0.0
+        self._last_push = stamp
+        hist = self._history.push(beams[None])
+        return build_state_v2(hist[0], dist, head, self._prev_cmd, self.spec)
+
+    def _reset_history(self) -> None:
+        if self._history is not None:
+            self._history.reset()
+        self._prev_cmd[:] = 0.0
+        self._last_push = None
 
     # ---- watchdog / shutdown --------------------------------------------------------
     def tick(self, now: float) -> ControlOutput | None:
@@ -443,6 +478,7 @@ class Controller:
 
     def _zero(self, state: str, now: float | None, **kw: Any) -> ControlOutput:
         self.counters["zero_commands"] += 1
+        self._reset_history()
         self.status = self._status(state, now, **kw)
         return ControlOutput(ZERO, self.status)
 

@@ -110,3 +110,106 @@ def check_goal(gx: float, gy: float) -> None:
     for name, v in (("x", gx), ("y", gy)):
         if not math.isfinite(v):
             raise ValueError(f"goal {name}: must be finite, got {v}")
+
+
+# ---- contract v2: scan history and extras ------------------------------------------------
+class ScanHistory:
+    """The last ``spec.history_len`` reduced scans of N robots, newest first (ring of rows).
+
+    One instance per batch: the simulator holds one for all its envs, the robot one with
+    N = 1, and both build the state through :func:`build_state_v2`. ``push`` adds a scan one
+    control period after the previous one; rows marked by :meth:`reset` (start-up, a new
+    episode, input that went stale) are filled with their next scan in every slot, i.e. the
+    robot is assumed to have stood still before it.
+
+    Attributes:
+        beams: (N, history_len, num_beams) float32, ``beams[:, 0]`` the newest scan (m).
+    """
+
+    def __init__(self, spec: StateSpec, num: int = 1) -> None:
+        self.spec = spec
+        self.num = int(num)
+        self.beams = np.zeros((self.num, spec.history_len, spec.num_beams), dtype=np.float32)
+        self.fresh = np.ones(self.num, dtype=bool)
+
+    def reset(self, rows: np.ndarray | slice | None = None) -> None:
+        """Mark rows (indices, mask or None = all) to be filled by their next scan."""
+        self.fresh[slice(None) if rows is None else rows] = True
+
+    def push(self, beams: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """Add the newest reduced scans ``(N, num_beams)`` (or ``(len(rows), num_beams)``).
+
+        Returns the history of those rows ``(n, history_len, num_beams)`` (a view for all rows).
+        """
+        b = np.asarray(beams, dtype=np.float32).reshape(-1, self.spec.num_beams)
+        if rows is None:
+            h, fresh = self.beams, self.fresh
+            if self.spec.history_len > 1:
+                h[:, 1:] = h[:, :-1]
+            h[:, 0] = b
+            if fresh.any():
+                h[fresh] = b[fresh][:, None, :]
+                fresh[:] = False
+            return h
+        rows = np.asarray(rows)
+        h = self.beams[rows]
+        if self.spec.history_len > 1:
+            h[:, 1:] = h[:, :-1]
+        h[:, 0] = b
+        f = self.fresh[rows]
+        if f.any():
+            h[f] = b[f][:, None, :]
+        self.beams[rows] = h
+        self.fresh[rows] = False
+        return h
+
+
+def build_state_v2(
+    history: np.ndarray,
+    goal_distance_m: np.ndarray | float,
+    goal_heading_rad: np.ndarray | float,
+    prev_command: np.ndarray | None,
+    spec: StateSpec,
+) -> np.ndarray:
+    """The state of any contract version, float32 ``(..., spec.state_dim)``.
+
+    ``history`` (..., history_len, num_beams): reduced scans, newest first (see
+    :class:`ScanHistory`); ``prev_command`` (..., 2): (linear m/s, angular rad/s) sent one
+    period earlier, used when ``spec.extras`` lists them. With history_len 1 and no extras this
+    is exactly :func:`build_state` (the v1 state).
+    """
+    h = np.asarray(history, dtype=np.float32)
+    if h.shape[-2:] != (spec.history_len, spec.num_beams):
+        raise ValueError(f"history: expected trailing shape ({spec.history_len}, {spec.num_beams}), got {h.shape}")
+    lead = h.shape[:-2]
+    flat = h.reshape(lead + (spec.history_len * spec.num_beams,))
+    if spec.is_v1:
+        return build_state(flat, goal_distance_m, goal_heading_rad, spec)
+    out = np.empty(lead + (spec.state_dim,), dtype=np.float32)
+    k = spec.goal_distance_index
+    if not np.all(np.isfinite(flat)):
+        raise ValueError("beams: contain non-finite values (reduce scans with ScanReducer first)")
+    dist = np.asarray(goal_distance_m, dtype=np.float64)
+    head = np.asarray(goal_heading_rad, dtype=np.float64)
+    if not (np.all(np.isfinite(dist)) and np.all(np.isfinite(head))):
+        raise ValueError("goal: distance/heading are not finite (check pose and goal)")
+    out[..., :k] = flat
+    out[..., k] = np.clip(dist, 0.0, spec.goal_distance_clip_m)
+    out[..., k + 1] = head
+    if spec.extras:
+        if prev_command is None:
+            raise ValueError("prev_command: the contract's state needs the previous command")
+        pc = np.asarray(prev_command, dtype=np.float64)
+        if pc.shape[-1:] != (2,) or not np.all(np.isfinite(pc)):
+            raise ValueError(f"prev_command: expected finite (..., 2) (linear, angular), got shape {pc.shape}")
+        for j, name in enumerate(spec.extras):
+            out[..., k + 2 + j] = pc[..., 0] if name == "prev_linear" else pc[..., 1]
+    return out
+
+
+def set_goal_part(state: np.ndarray, goal_distance_m: np.ndarray, goal_heading_rad: np.ndarray,
+                  spec: StateSpec) -> None:
+    """Overwrite the goal distance/heading of states (..., state_dim) in place (new goal, same scans)."""
+    k = spec.goal_distance_index
+    state[..., k] = np.clip(goal_distance_m, 0.0, spec.goal_distance_clip_m)
+    state[..., k + 1] = goal_heading_rad

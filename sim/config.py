@@ -30,6 +30,9 @@ class DomainRandomization:
             step's action (the first step of an episode applies its own action).
         random_start: start each episode at a random free pose with a random yaw.
         control_period_jitter_s: each step lasts control_period_s + U(-j, j) s.
+        latency_max_s: each episode draws a command latency U(0, this) s: for that long at the
+            start of a step the previous command still drives (0-0.1 s on a real robot).
+        radius_margin_m: the collision disc is this much larger than the robot model's radius.
     """
 
     range_noise_sigma_m: float = 0.0
@@ -41,10 +44,12 @@ class DomainRandomization:
     action_latency_steps: int = 0
     random_start: bool = False
     control_period_jitter_s: float = 0.0
+    latency_max_s: float = 0.0
+    radius_margin_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("range_noise_sigma_m", "v_scale_sigma", "w_scale_sigma", "v_add_sigma_m_s",
-                     "w_add_sigma_rad_s", "control_period_jitter_s"):
+                     "w_add_sigma_rad_s", "control_period_jitter_s", "latency_max_s", "radius_margin_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"DomainRandomization.{name}: must be a finite number >= 0, got {v!r}")
@@ -86,6 +91,8 @@ class SimConfig:
             no return) or "lds02" (ld08_driver-like: a new ray count and jittered end angles
             every scan, NaN = no return, reported limits 0-100 m, real ones 0.16-8 m),
             reduced by the runtime's ScanReducer like on the robot.
+        reward: "paper" (the paper's yaw/distance-rate reward, per stage) or "progress"
+            (:class:`tb3nav.sim.reward.ProgressRewards`: goal progress, time cost, clearance).
     """
 
     stage: int = 1
@@ -104,6 +111,7 @@ class SimConfig:
     grid_rays: str = "auto"
     dr: DomainRandomization = field(default_factory=DomainRandomization)
     lidar_model: str = "lds01"
+    reward: str = "paper"
 
     def __post_init__(self) -> None:
         if isinstance(self.contract, dict):
@@ -135,6 +143,8 @@ class SimConfig:
             raise ValueError(f"SimConfig.kernel_dispatch: must be auto, serial or parallel, got {self.kernel_dispatch!r}")
         if self.lidar_model not in LIDAR_MODELS:
             raise ValueError(f"SimConfig.lidar_model: must be one of {LIDAR_MODELS}, got {self.lidar_model!r}")
+        if self.reward not in ("paper", "progress"):
+            raise ValueError(f"SimConfig.reward: must be 'paper' or 'progress', got {self.reward!r}")
         if not (isinstance(self.parallel_threshold, int) and self.parallel_threshold >= 1):
             raise ValueError(f"SimConfig.parallel_threshold: must be an int >= 1, got {self.parallel_threshold!r}")
 

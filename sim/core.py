@@ -21,7 +21,7 @@ import numpy as np
 
 from tb3nav.runtime.contract import PolicyContract
 from tb3nav.runtime.scan import ScanGeometry, ScanReducer
-from tb3nav.runtime.state import build_state, goal_distance_heading
+from tb3nav.runtime.state import ScanHistory, build_state, build_state_v2, goal_distance_heading
 from tb3nav.sim import kernels
 from tb3nav.sim.config import SimConfig
 from tb3nav.sim.freespace import FreeSpaceSampler, WorldArrays
@@ -68,7 +68,7 @@ class BatchSim:
         self.world = world
         self.num_envs = n = int(num_envs)
         robot = self.contract.robot
-        self.radius_m = float(robot["radius_m"])
+        self.radius_m = float(robot["radius_m"]) + float(config.dr.radius_margin_m)
         self.lidar_x_m = float(robot["lidar_x_m"])
         self.arrays = WorldArrays(world, config.grid_rays)
         self.free = FreeSpaceSampler(self.arrays)
@@ -104,6 +104,10 @@ class BatchSim:
         self._scan_fn = kernels.Dispatch(kernels.scan_serial, kernels.scan_parallel, thr, mode, probe_n=n)
         self.last_goal_distance = np.zeros(n)
         self.last_goal_heading = np.zeros(n)
+        # Contract v2: the scan history and the previous command (linear, angular) per env,
+        # built with the runtime's own ScanHistory / build_state_v2.
+        self.history = ScanHistory(self.contract.state, n)
+        self.prev_cmd = np.zeros((n, 2))
         self.seed(seed)
         self.reset_envs(None)
 
@@ -156,6 +160,8 @@ class BatchSim:
         cfg = self.config
         self.path_length[idx] = 0.0
         self.collided[idx] = False
+        self.history.reset(idx)
+        self.prev_cmd[idx] = 0.0
         if cfg.dr.range_noise_sigma_m > 0:
             self.sigma[idx] = cfg.lidar_noise_sigma_m + self.rng.uniform(0, cfg.dr.range_noise_sigma_m, idx.size)
             self._update_cull()
@@ -357,7 +363,10 @@ class BatchSim:
         beams = self.reducer.reduce(ranges, g)
         d, h = goal_distance_heading(self.x[rows], self.y[rows], self.yaw[rows],
                                      self.goal_x[rows], self.goal_y[rows])
-        return build_state(beams, d, h, self.contract.state)
+        spec = self.contract.state
+        if spec.is_v1:
+            return build_state(beams, d, h, spec)
+        return build_state_v2(self.history.push(beams, rows), d, h, self.prev_cmd[rows], spec)
 
     def goal_distance_heading(self) -> tuple[np.ndarray, np.ndarray]:
         """Distance (m) and heading (rad, + = left) from each robot to its goal."""
@@ -378,6 +387,12 @@ class BatchSim:
         else:
             ranges = self._scan_lds()
         spec = self.contract.state
+        if not spec.is_v1:
+            beams = self.reducer.reduce(ranges, geometry)
+            d, h = self.goal_distance_heading()
+            self.last_goal_distance[:] = d
+            self.last_goal_heading[:] = h
+            return build_state_v2(self.history.push(beams.reshape(self.num_envs, -1)), d, h, self.prev_cmd, spec)
         if self.num_envs == 1:  # the runtime's scalar path: far less numpy overhead
             beams = self.reducer.reduce(ranges[0], geometry)
             d, h = goal_distance_heading(float(self.x[0]), float(self.y[0]), float(self.yaw[0]),

@@ -24,11 +24,11 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from tb3nav.runtime.state import build_state
+from tb3nav.runtime.state import set_goal_part
 from tb3nav.sim.config import DomainRandomization, SimConfig
 from tb3nav.sim.core import BatchSim
-from tb3nav.sim.reward import reward_scalar, rewards, stage_rewards, yaw_changes
-from tb3nav.sim.worlds import world_from_config
+from tb3nav.sim.reward import ProgressRewards, progress_rewards, reward_scalar, rewards, stage_rewards, yaw_changes
+from tb3nav.sim.worlds import World, world_from_config
 
 __all__ = [
     "SimConfig", "DomainRandomization", "Tb3NavVectorEnv", "Tb3NavEnv", "make_config",
@@ -63,28 +63,39 @@ def make_config(config: SimConfig | dict | None = None, **overrides: Any) -> Sim
 
 
 def observation_space(config: SimConfig) -> spaces.Box:
-    spec = config.contract.state
+    spec, actions = config.contract.state, config.contract.actions
     low = np.zeros(spec.state_dim, dtype=np.float32)
     high = np.full(spec.state_dim, spec.max_range_m, dtype=np.float32)
-    high[spec.num_beams] = spec.goal_distance_clip_m
-    low[spec.num_beams + 1] = -math.pi
-    high[spec.num_beams + 1] = math.pi
+    k = spec.goal_distance_index
+    high[k] = spec.goal_distance_clip_m
+    low[k + 1] = -math.pi
+    high[k + 1] = math.pi
+    w_max = max(abs(w) for w in actions.omegas_rad_s)
+    for j, name in enumerate(spec.extras):
+        if name == "prev_linear":
+            low[k + 2 + j], high[k + 2 + j] = min(0.0, min(actions.linears)), max(actions.linears)
+        else:
+            low[k + 2 + j], high[k + 2 + j] = -w_max, w_max
     return spaces.Box(low=low, high=high, dtype=np.float32)
 
 
 class _Task:
     """The batched episode logic shared by both envs (no autoreset)."""
 
-    def __init__(self, config: SimConfig, num_envs: int, seed: int | None = None) -> None:
+    def __init__(self, config: SimConfig, num_envs: int, seed: int | None = None,
+                 world: World | None = None) -> None:
         self.config = config
         c = config.contract
-        self.world = world_from_config(config.stage, config.variant, config.map_yaml)
+        self.world = world if world is not None else world_from_config(config.stage, config.variant, config.map_yaml)
         self.sim = BatchSim(self.world, num_envs, c, config, seed)
         self.n = num_envs
         self.omegas = np.asarray(c.actions.omegas_rad_s, dtype=np.float64)
-        self.linear = float(c.actions.linear_m_s)
+        self.linears = np.asarray(c.actions.linears, dtype=np.float64)
         self.dpsi = yaw_changes(self.omegas)
         self.rewards = stage_rewards(self.world.stage)
+        self.progress = ProgressRewards() if config.reward == "progress" else None
+        self.latency = np.zeros(num_envs)
+        self.prev_dist = np.zeros(num_envs)
         self.steps = np.zeros(num_envs, dtype=np.int64)
         self.ep_return = np.zeros(num_envs)
         self.ep_goals = np.zeros(num_envs, dtype=np.int64)
@@ -100,7 +111,14 @@ class _Task:
         self.ep_return[idx] = 0.0
         self.ep_goals[idx] = 0
         self.prev_action[idx] = -1
+        if self.config.dr.latency_max_s > 0:
+            self.latency[idx] = self.sim.rng.uniform(0.0, self.config.dr.latency_max_s, idx.size)
+        self._set_prev_dist(idx)
         return idx
+
+    def _set_prev_dist(self, idx) -> None:
+        s = self.sim
+        self.prev_dist[idx] = np.hypot(s.goal_x[idx] - s.x[idx], s.goal_y[idx] - s.y[idx])
 
     def _check_actions(self, actions) -> np.ndarray:
         a = actions if isinstance(actions, np.ndarray) else np.asarray(actions)
@@ -122,15 +140,15 @@ class _Task:
         a = self._check_actions(actions)
         cfg, dr, sim = self.config, self.config.dr, self.sim
         applied = a
+        prev = np.where(self.prev_action >= 0, self.prev_action, a)
         if dr.action_latency_steps:
-            applied = np.where(self.prev_action >= 0, self.prev_action, a)
+            applied = prev
         self.prev_action[:] = a
-        v = self.linear
+        v = self.linears[applied]
         w = self.omegas[applied]
         dt = cfg.contract.control_period_s
         if dr.enabled:
             rng = sim.rng
-            v = np.full(self.n, self.linear)
             if dr.v_scale_sigma:
                 v = v * (1.0 + rng.normal(0.0, dr.v_scale_sigma, self.n))
             if dr.w_scale_sigma:
@@ -142,12 +160,25 @@ class _Task:
             if dr.control_period_jitter_s:
                 j = dr.control_period_jitter_s
                 dt = np.maximum(dt + rng.uniform(-j, j, self.n), 1e-3)
-        collided = sim.step_velocity(v, w, dt).copy()
+        if dr.latency_max_s > 0:
+            # The previous command drives for the first `latency` s of the step.
+            lat = np.minimum(self.latency, dt)
+            early = sim.step_velocity(self.linears[prev], self.omegas[prev], lat).copy()
+            collided = sim.step_velocity(v, w, dt - lat, active=~early).copy() | early
+        else:
+            collided = sim.step_velocity(v, w, dt).copy()
+        sim.prev_cmd[:, 0] = self.linears[a]
+        sim.prev_cmd[:, 1] = self.omegas[a]
         obs = sim.observe()
         dc, heading = sim.last_goal_distance, sim.last_goal_heading
         tol = cfg.contract.goal_tolerance_m
         self.steps += 1
-        if self.n == 1:
+        if self.progress is not None:
+            reached = (dc < tol) & ~collided
+            clear = sim.clearance() - sim.radius_m
+            r = progress_rewards(self.prev_dist, dc, clear, collided, reached, self.progress)
+            self.prev_dist[:] = dc
+        elif self.n == 1:
             c = bool(collided[0])
             got = (not c) and float(dc[0]) < tol
             mr = float(obs[0, : self.nb].min()) if self.rewards.proximity_penalty else 0.0
@@ -171,8 +202,11 @@ class _Task:
             keep = np.nonzero(reached)[0]
             if keep.size:
                 sim.new_goals(keep)
+                self._set_prev_dist(keep)
                 d2, h2 = goal_distance_heading_rows(sim, keep)
-                obs[keep] = build_state(obs[keep, : self.nb], d2, h2, cfg.contract.state)
+                sub = obs[keep]
+                set_goal_part(sub, d2, h2, cfg.contract.state)
+                obs[keep] = sub
         truncated = (self.steps >= cfg.max_steps) & ~terminated
         if truncated.any():
             outcome[truncated & (outcome == OUTCOME_NONE)] = OUTCOME_TIMEOUT
@@ -218,11 +252,11 @@ class Tb3NavVectorEnv(gymnasium.vector.VectorEnv):
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 1, config: SimConfig | dict | None = None,
-                 render_mode: str | None = None, **overrides: Any) -> None:
+                 render_mode: str | None = None, world: World | None = None, **overrides: Any) -> None:
         overrides.pop("max_episode_steps", None)
         self.config = make_config(config, **overrides)
         self.num_envs = int(num_envs)
-        self._task = _Task(self.config, self.num_envs, seed=None)
+        self._task = _Task(self.config, self.num_envs, seed=None, world=world)
         self.sim = self._task.sim
         self.single_observation_space = observation_space(self.config)
         self.single_action_space = spaces.Discrete(self.config.contract.actions.num_actions)

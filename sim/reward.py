@@ -106,3 +106,36 @@ def robotis_yaw_reward(heading_rad: float, robotis_action: int) -> float:
     """The ROBOTIS ROS 1 formula (their action order 0:+1.5 ... 4:-1.5), for cross-checking."""
     angle = -math.pi / 4 + heading_rad + (math.pi / 8 * robotis_action) + math.pi / 2
     return 1 - 4 * math.fabs(0.5 - math.modf(0.25 + 0.5 * angle % (2 * math.pi) / math.pi)[0])
+
+
+# ---- the progress reward (the ``general`` preset; not the paper's) ----------------------
+REWARD_MODES = ("paper", "progress")
+
+
+@dataclass(frozen=True)
+class ProgressRewards:
+    """A progress-and-clearance reward for general navigation (units: reward per event).
+
+    Per step: ``progress_per_m * (D_prev - D_now)`` (metres of goal distance gained, can be
+    negative) + ``step`` (a time cost) - ``clearance_penalty * max(0, 1 - c / clearance_margin_m)``
+    where c is the true clearance (m) between the robot's disc and the nearest obstacle. Terminal
+    steps replace it: collision -> ``collision``, goal -> ``goal``.
+    """
+
+    goal: float = 100.0
+    collision: float = -100.0
+    progress_per_m: float = 40.0
+    step: float = -0.1
+    clearance_margin_m: float = 0.12
+    clearance_penalty: float = 2.0
+
+
+def progress_rewards(prev_dist_m, dist_m, clearance_m, collided, reached,
+                     cfg: ProgressRewards) -> np.ndarray:
+    """Reward per env (n,) of :class:`ProgressRewards` (collision takes precedence)."""
+    r = cfg.progress_per_m * (np.asarray(prev_dist_m) - np.asarray(dist_m)) + cfg.step
+    if cfg.clearance_penalty:
+        near = np.clip(1.0 - np.asarray(clearance_m) / cfg.clearance_margin_m, 0.0, 1.0)
+        r = r - cfg.clearance_penalty * near
+    r = np.where(reached, cfg.goal, r)
+    return np.where(collided, cfg.collision, r)

@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--total-steps", type=int, help="stop after this many env steps (0 = no limit)")
     parser.add_argument("--num-envs", type=int, help="number of vectorized envs")
     parser.add_argument("--config", type=Path, help="JSON/YAML file of config fields")
-    parser.add_argument("--preset", choices=PRESETS, default=None, help="fast (default) or paper")
+    parser.add_argument("--preset", choices=PRESETS, default=None, help="fast (default), paper or general")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override any config field (repeatable), e.g. --set lr=1e-3 --set sim.noise_sigma=0.02")
     parser.add_argument("--out", type=Path, help="run folder, e.g. runs/NAME")
@@ -52,8 +52,8 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
     preset = args.preset or (layers[0].get("preset") if layers and "preset" in layers[0] else "fast")
     layers.append(_typed_flags(args))
     layers.append(parse_set(args.overrides))
-    if not any("stage" in layer for layer in layers):
-        raise ConfigError("--stage: required for a new run (1-4)")
+    if preset != "general" and not any("stage" in layer for layer in layers):
+        raise ConfigError("--stage: required for a new run (1-4; the general preset trains on all worlds)")
     return make_config(preset, *layers)
 
 
@@ -126,7 +126,8 @@ def main(args: argparse.Namespace) -> int:
         print(f"tb3nav train: {exc}", file=sys.stderr)
         return 2
     command = "tb3nav train " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 1 else ""
-    print(f"tb3nav train: stage {cfg.stage}, preset {cfg.preset}, target {cfg.target}, seed {cfg.seed}, "
+    where = "mixture of worlds" if cfg.worlds == "mixture" else f"stage {cfg.stage}"
+    print(f"tb3nav train: {where}, preset {cfg.preset}, target {cfg.target}, seed {cfg.seed}, "
           f"{cfg.num_envs} env(s) -> {out}{' (resumed)' if resume else ''}", file=sys.stderr, flush=True)
     try:
         result = Trainer(cfg, out, resume=resume, progress=not args.no_progress, command=command).run()

@@ -23,7 +23,8 @@ from typing import Any
 from tb3nav.runtime.contract import REDUCTION_MODES, ContractError, PolicyContract
 from tb3nav.training.targets import TARGET_RULES
 
-PRESETS = ("fast", "paper")
+PRESETS = ("fast", "paper", "general")
+WORLD_SOURCES = ("stage", "mixture")
 STAGES = (1, 2, 3, 4)
 OPTIMIZERS = ("rmsprop", "adam")
 LOSSES = ("mse", "huber")
@@ -58,6 +59,8 @@ class TrainConfig:
     random_start: bool = False  # random free-space start pose and yaw
     goal_is_terminal: bool = True  # in new_goal mode, do not bootstrap across a goal switch
     sim: dict = field(default_factory=dict)  # extra SimConfig fields (e.g. domain randomisation)
+    worlds: str = "stage"  # stage (one world: `stage`) | mixture (stages + procedural worlds)
+    mixture: dict = field(default_factory=dict)  # tb3nav.sim.mixture.MixtureConfig fields
     contract: dict = field(default_factory=dict)  # PolicyContract.to_dict() overrides ({} = default)
     # --- network ----------------------------------------------------------------------
     hidden: tuple[int, ...] = (64, 64)
@@ -95,11 +98,13 @@ class TrainConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         object.__setattr__(self, "sim", dict(self.sim))
+        object.__setattr__(self, "mixture", dict(self.mixture))
         object.__setattr__(self, "contract", dict(self.contract))
         _choice("preset", self.preset, PRESETS)
         _choice("stage", self.stage, STAGES)
         _choice("target", self.target, TARGET_RULES)
         _choice("variant", self.variant, VARIANTS)
+        _choice("worlds", self.worlds, WORLD_SOURCES)
         _choice("on_goal", self.on_goal, ON_GOAL_MODES)
         _choice("reduction", self.reduction, REDUCTION_MODES)
         _choice("optimizer", self.optimizer, OPTIMIZERS)
@@ -272,7 +277,7 @@ def parse_set(items: list[str]) -> dict[str, Any]:
         key = key.strip()
         if "." in key:
             head, *rest = key.split(".")
-            if head not in ("sim", "contract"):
+            if head not in ("sim", "contract", "mixture"):
                 raise _unknown(key) if head not in _FIELDS else ConfigError(f"--set {key}: {head} is not a mapping")
             try:
                 parsed: Any = json.loads(value)
@@ -314,7 +319,36 @@ def preset_overrides(preset: str) -> dict[str, Any]:
             target_update=500, tau=1.0, epsilon_schedule="linear", epsilon_start=1.0,
             epsilon_min=0.02, epsilon_decay_steps=300_000, checkpoint_every=500,
         )
+    if preset == "general":
+        # One policy for every world: the fast preset's learner on a mixture of the ROBOTIS
+        # stages and procedural worlds with domain randomisation, contract v2 (3 scans,
+        # previous command; the paper's five turns at 0.15 m/s plus stop and turns in place)
+        # and the progress + clearance reward (docs/training.md).
+        return dict(
+            preset="general", worlds="mixture", num_envs=96, episodes=0, minutes=100.0,
+            on_goal="new_goal", max_steps=800, reduction="sector_min", random_start=True,
+            hidden=(256, 256), dropout=0.0, activation="relu", optimizer="adam", lr=5e-4,
+            opt_eps=1e-8, loss="huber", huber_delta=1.0, grad_clip=10.0, gamma=0.99,
+            reward_scale=0.01, batch_size=256, buffer_size=1_000_000, train_start=20_000,
+            updates_per_step=4, target_update=1000, tau=1.0, epsilon_schedule="linear",
+            epsilon_start=1.0, epsilon_min=0.02, epsilon_decay_steps=3_000_000,
+            checkpoint_every=2000, torch_threads=1,
+            sim={"reward": "progress"},
+            contract=GENERAL_CONTRACT,
+        )
     raise ConfigError(f"preset: {preset!r} is not one of {list(PRESETS)}")
+
+
+# The general preset's contract overrides (v2): see PolicyContract / StateSpec docs.
+GENERAL_CONTRACT: dict[str, Any] = {
+    "version": 2,
+    "state": {"history_len": 3, "extras": ["prev_linear", "prev_angular"]},
+    "actions": {
+        "omegas_rad_s": [-1.5, -0.75, 0.0, 0.75, 1.5, 0.0, -1.5, 1.5],
+        "linears_m_s": [0.15, 0.15, 0.15, 0.15, 0.15, 0.0, 0.0, 0.0],
+        "linear_m_s": 0.15,
+    },
+}
 
 
 def load_config_file(path: str | Path) -> dict[str, Any]:
@@ -346,7 +380,7 @@ def make_config(preset: str = "fast", *layers: dict[str, Any]) -> TrainConfig:
     d: dict[str, Any] = preset_overrides(preset)
     for layer in layers:
         for k, v in layer.items():
-            if k in ("sim", "contract") and isinstance(v, dict):
+            if k in ("sim", "contract", "mixture") and isinstance(v, dict):
                 d[k] = _deep_merge(d.get(k, {}), v)
             else:
                 d[k] = v

@@ -68,5 +68,11 @@ def make_vector_env(sim_cfg, num_envs: int):
 
 
 def make_train_env(cfg):
-    """The training vector env of a TrainConfig (``cfg.num_envs`` envs)."""
+    """The training vector env of a TrainConfig: ``cfg.num_envs`` envs in the stage's world,
+    or (``worlds="mixture"``) a :class:`tb3nav.sim.mixture.MixtureVectorEnv` whose size is the
+    mixture's (slots x envs per slot)."""
+    if cfg.worlds == "mixture":
+        from tb3nav.sim.mixture import MixtureConfig, MixtureVectorEnv
+
+        return MixtureVectorEnv(sim_config_for(cfg), MixtureConfig.from_dict(cfg.mixture))
     return make_vector_env(sim_config_for(cfg), cfg.num_envs)

@@ -239,9 +239,9 @@ def test_unknown_format(tmp_path):
 
 def test_unknown_contract_version(tmp_path):
     d = CONTRACT.to_dict()
-    d["version"] = 2
+    d["version"] = 99
     meta = {FORMAT_KEY: FORMAT_VERSION, CONTRACT_KEY: json.dumps(d)}
-    _refused(make_model(tmp_path / "m.onnx", meta=meta), "contract version 2 is not supported")
+    _refused(make_model(tmp_path / "m.onnx", meta=meta), "contract version 99 is not supported")
 
 
 def test_contract_not_json(tmp_path):
