@@ -15,6 +15,7 @@ BENCHMARKS = {
     "policy": "tb3nav.benchmarks.policy_latency",
     "runtime": "tb3nav.benchmarks.runtime_latency",
     "bridge": "tb3nav.benchmarks.bridge_latency",
+    "learner": "tb3nav.benchmarks.learner_speed",
     "eval": "tb3nav.benchmarks.eval_table",  # writes docs/evaluation.md (~15 min); not in "all"
 }
 QUICK = ("sim", "policy", "runtime", "bridge")

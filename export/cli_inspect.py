@@ -103,8 +103,10 @@ def format_text(info: dict[str, Any]) -> str:
             "contract",
             f"    state      {len(angles)} beams at {beams} deg, reduction {st.get('reduction')}, "
             f"max range {st.get('max_range_m')} m, cleaning {st.get('cleaning')}",
-            f"               goal distance clip {st.get('goal_distance_clip_m')} m, order {st.get('order')}",
-            f"    actions    omegas {ac.get('omegas_rad_s')} rad/s at {ac.get('linear_m_s')} m/s",
+            f"               goal distance clip {st.get('goal_distance_clip_m')} m, order {st.get('order')}"
+            + (f", history {st['history_len']} scans, extras {st.get('extras')}" if "history_len" in st else ""),
+            f"    actions    omegas {ac.get('omegas_rad_s')} rad/s at "
+            + (f"{ac['linears_m_s']} m/s" if ac.get("linears_m_s") else f"{ac.get('linear_m_s')} m/s"),
             f"    control    period {contract.get('control_period_s')} s, robot {contract.get('robot_model')}, "
             f"goal tolerance {contract.get('goal_tolerance_m')} m, contract version {contract.get('version')}",
         ]

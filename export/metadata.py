@@ -10,6 +10,7 @@ tb3nav.stages               stage(s) trained on (JSON list)
 tb3nav.training_config      the run's training config (JSON, as stored in the checkpoint)
 tb3nav.network              NetworkConfig JSON (hidden sizes, dropout, activation)
 tb3nav.state_dim            input width (== contract state_dim)
+tb3nav.state_layout         the state's parts with their index ranges and units (JSON list)
 tb3nav.num_actions          output width (== contract num_actions)
 tb3nav.counters             training counters of the checkpoint (JSON: steps, episodes, ...)
 tb3nav.version              tb3nav version that exported the model
@@ -38,12 +39,13 @@ from typing import Any
 
 import onnx
 
+from tb3nav.runtime.contract import PolicyContract
 from tb3nav.runtime.policy import CONTRACT_KEY, FORMAT_KEY, FORMAT_VERSION
 
 KEY_PREFIX = "tb3nav."
 # keys whose values are JSON (pretty-printed by `tb3nav inspect`)
 JSON_KEYS = (
-    CONTRACT_KEY, "tb3nav.stages", "tb3nav.training_config", "tb3nav.network", "tb3nav.counters",
+    CONTRACT_KEY, "tb3nav.stages", "tb3nav.state_layout", "tb3nav.training_config", "tb3nav.network", "tb3nav.counters",
     "tb3nav.parity", "tb3nav.eval",
 )
 
@@ -147,6 +149,7 @@ def build_metadata(
         "tb3nav.training_config": config if isinstance(config, str) else _json(config),
         "tb3nav.network": _json(checkpoint.get("network")),
         "tb3nav.state_dim": str(int(checkpoint["state_dim"])),
+        "tb3nav.state_layout": _json(PolicyContract.from_json(contract_json).state.layout()),
         "tb3nav.num_actions": str(int(checkpoint["num_actions"])),
         "tb3nav.counters": _json(_jsonable(checkpoint.get("counters", {}))),
         "tb3nav.version": __version__,

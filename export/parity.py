@@ -24,19 +24,28 @@ MAX_ABS_DQ = 1e-5
 
 
 def random_states(spec: StateSpec, n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` float32 states uniformly within the spec's valid ranges, corners first."""
+    """``n`` float32 states uniformly within the spec's valid ranges, corners first.
+
+    Ranges (every scan of a v2 history) in [0, max_range_m], goal distance in [0, clip],
+    heading in (-pi, pi]; v2 extras: previous linear in [0, 0.26] m/s, angular in +-2.84 rad/s
+    (the TurtleBot3 limits).
+    """
     if n < 0:
         raise ValueError(f"n: must be >= 0, got {n}")
-    b = spec.num_beams
+    b = spec.goal_distance_index  # all beams of the history
     x = np.empty((n, spec.state_dim), dtype=np.float64)
     x[:, :b] = rng.uniform(0.0, spec.max_range_m, size=(n, b))
     x[:, b] = rng.uniform(0.0, spec.goal_distance_clip_m, size=n)
     x[:, b + 1] = math.pi - rng.uniform(0.0, 2.0 * math.pi, size=n)  # (-pi, pi]
+    for j, name in enumerate(spec.extras):
+        lo, hi = (0.0, 0.26) if name == "prev_linear" else (-2.84, 2.84)
+        x[:, b + 2 + j] = rng.uniform(lo, hi, size=n)
+    tail = [0.0] * len(spec.extras)
     corners = [
-        [0.0] * b + [0.0, 0.0],
-        [spec.max_range_m] * b + [spec.goal_distance_clip_m, math.pi],
-        [spec.max_range_m] * b + [0.0, math.pi],
-        [0.0] * b + [spec.goal_distance_clip_m, -math.pi / 2],
+        [0.0] * b + [0.0, 0.0] + tail,
+        [spec.max_range_m] * b + [spec.goal_distance_clip_m, math.pi] + tail,
+        [spec.max_range_m] * b + [0.0, math.pi] + tail,
+        [0.0] * b + [spec.goal_distance_clip_m, -math.pi / 2] + tail,
     ]
     k = min(n, len(corners))
     x[:k] = np.asarray(corners[:k])
