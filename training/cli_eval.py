@@ -25,6 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, default=None, help="write the result as JSON")
     parser.add_argument("--plot", type=Path, default=None, help="write a PNG of sample trajectories")
     parser.add_argument("--trajectories", type=int, default=12, help="episodes drawn in --plot")
+    parser.add_argument("--worlds", choices=("procedural_static", "procedural_moving"), default=None,
+                        help="evaluate on held-out procedural worlds (one scenario per world, seeds never "
+                             "used in training) instead of a stage; metrics include clearance and time efficiency")
 
 
 def git_revision(cwd: Path | None = None) -> str:
@@ -47,6 +50,8 @@ def main(args: argparse.Namespace) -> int:
     except Exception as exc:  # CheckpointError, PolicyLoadError, FileNotFoundError, ImportError
         print(f"tb3nav eval: {exc}", file=sys.stderr)
         return 2
+    if args.worlds:
+        return _main_worlds(args, policy)
     stage = args.stage if args.stage is not None else policy.stage
     if stage not in (1, 2, 3, 4):
         print(f"tb3nav eval: --stage must be 1-4 (model stage {policy.stage!r}), got {stage!r}", file=sys.stderr)
@@ -86,3 +91,34 @@ def main(args: argparse.Namespace) -> int:
         plot_trajectories(res, args.plot)
         print(f"tb3nav eval: wrote {args.plot}")
     return 0
+
+
+def _main_worlds(args: argparse.Namespace, policy) -> int:
+    """``--worlds``: a held-out procedural set through :func:`tb3nav.training.eval_sets.evaluate_set`."""
+    from tb3nav.training.evaluate import sha256_of
+    from tb3nav.training.eval_sets import evaluate_set
+    from tb3nav.training.worldsets import procedural_set
+
+    t0 = time.perf_counter()
+    ws = procedural_set(args.episodes, moving=args.worlds == "procedural_moving")
+    make = (lambda: policy) if not hasattr(policy, "bind") else (lambda: cli_policy_again(args))
+    s = dict(evaluate_set(make, ws, seed=args.seed).summary)
+    s["model"] = str(args.model) if args.model else args.policy
+    s["model_sha256"] = sha256_of(args.model) if args.model else ""
+    s["eval_wall_s"] = round(time.perf_counter() - t0, 2)
+    s["eval_command"] = "tb3nav eval " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    s["git_revision"] = git_revision()
+    print(f"{s['set']}: {s['episodes']} worlds: success {s['success_rate']:.3f}, collision {s['collision_rate']:.3f}, "
+          f"timeout {s['timeout_rate']:.3f}, time efficiency {s['time_efficiency']:.3f}, p5 clearance "
+          f"{s['p5_clearance_m']:.3f} m ({s['eval_wall_s']} s)")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in s.items()}
+        args.json.write_text(json.dumps(clean, indent=2, sort_keys=True) + "\n")
+    return 0
+
+
+def cli_policy_again(args: argparse.Namespace):
+    from tb3nav.training.baselines import cli_policy
+
+    return cli_policy(args)
