@@ -1,6 +1,6 @@
 """Bridge benchmark: scan -> cmd_vel round trip over loopback Zenoh, and scan+odom throughput.
 
-    tb3nav bench bridge [--n 2000] [--model M] [--json FILE]
+    tb3nav bench bridge [--n 2000] [--model M] [--json FILE] [--tls]
     python benchmarks/bridge_latency.py
 
 1. Round trip (ping-pong, one scan in flight): the mock robot's scan publisher (an LDS-01
@@ -12,6 +12,10 @@
 2. Throughput: the mock robot's scan+odom publishers (serialise + attachment + put) as fast as
    possible into a second session over loopback TCP that decodes every sample; baseline: raw
    puts of pre-serialised bytes to a subscriber that only counts.
+
+With ``--tls`` both measurements run twice in the same run, over ``tcp/`` and over ``tls/`` with
+mutual TLS (a fresh CA and EC P-256 certificates from ``tb3nav.bridge.security``, every
+session presenting one), and the TLS / TCP ratios are printed.
 
 Target here: p99 <= 2 ms round trip. No heavy imports at module level (``tb3nav bench``
 imports this module to build its parser).
@@ -35,7 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--throughput-s", type=float, default=3.0, help="seconds per throughput run")
     parser.add_argument("--model", default=None, help="ONNX policy (default models/stage1.onnx, else a scripted one)")
     parser.add_argument("--json", default=None, metavar="FILE", help="also write the numbers as JSON")
+    parser.add_argument("--tls", action="store_true",
+                        help="also measure over tls/ with mutual TLS (fresh certificates) and print TLS / TCP ratios")
     parser.add_argument("--echo", default=None, help=argparse.SUPPRESS)  # internal: run the echo process
+    parser.add_argument("--echo-tls", nargs=3, default=None, help=argparse.SUPPRESS)  # internal: CA, cert, key
 
 
 def _pct(xs: list[float], q: float) -> float:
@@ -44,21 +51,51 @@ def _pct(xs: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(xs), q)) if xs else float("nan")
 
 
-def _free_endpoint() -> str:
+def _free_endpoint(proto: str = "tcp") -> str:
     import socket
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+        return f"{proto}/127.0.0.1:{s.getsockname()[1]}"
 
 
-def _echo(endpoint: str) -> int:
+class Link:
+    """How this run's sessions meet: the endpoint and, for tls, (CA, cert, key) per side."""
+
+    def __init__(self, endpoint: str, hub_tls: tuple[str, str, str] | None = None,
+                 client_tls: tuple[str, str, str] | None = None):
+        self.endpoint, self.hub_tls, self.client_tls = endpoint, hub_tls, client_tls
+        self.name = endpoint.split("/", 1)[0]
+
+    def hub_config(self) -> Any:
+        return _session_config("peer", self.endpoint, self.hub_tls, listen=True)
+
+    def client_config(self) -> Any:
+        return _session_config("client", self.endpoint, self.client_tls)
+
+    def client_args(self) -> list[str]:
+        """The flags that give a tb3nav CLI process this link's client side."""
+        if self.client_tls is None:
+            return []
+        ca, cert, key = self.client_tls
+        return ["--tls-ca", ca, "--tls-cert", cert, "--tls-key", key]
+
+
+def _session_config(mode: str, endpoint: str, tls: tuple[str, str, str] | None, listen: bool = False) -> Any:
+    from tb3nav.bridge.session import SessionConfig
+
+    ca, cert, key = tls or (None, None, None)
+    return SessionConfig(mode=mode, listen=[endpoint] if listen else [], connect=[] if listen else [endpoint],
+                         tls_ca=ca, tls_cert=cert, tls_key=key)
+
+
+def _echo(endpoint: str, tls: list[str] | None = None) -> int:
     """Baseline process: every sample on bench/ping is put back on bench/pong, unchanged."""
     import threading
 
-    from tb3nav.bridge.session import SessionConfig, open_session
+    from tb3nav.bridge.session import open_session
 
-    s = open_session(SessionConfig(mode="client", connect=[endpoint]), wait_s=30)
+    s = open_session(_session_config("client", endpoint, tuple(tls) if tls else None), wait_s=30)
     pub = s.declare_publisher("bench/pong")
     sub = s.declare_subscriber("bench/ping", lambda smp: pub.put(smp.payload.to_bytes()))
     threading.Event().wait(600)  # killed by the benchmark
@@ -100,7 +137,7 @@ def _wait_reply(node: Any, topic: str, timeout: float) -> Any:
                 return rec
 
 
-def _baseline_round_trip(endpoint: str, hub: Any, payload: bytes, n: int, warmup: int) -> list[float]:
+def _baseline_round_trip(link: Link, hub: Any, payload: bytes, n: int, warmup: int) -> list[float]:
     import threading
 
     got = threading.Event()
@@ -112,7 +149,8 @@ def _baseline_round_trip(endpoint: str, hub: Any, payload: bytes, n: int, warmup
 
     sub = hub.declare_subscriber("bench/pong", on_pong)
     pub = hub.declare_publisher("bench/ping")
-    echo = _spawn([sys.executable, "-m", "tb3nav.benchmarks.bridge_latency", "--echo", endpoint])
+    echo = _spawn([sys.executable, "-m", "tb3nav.benchmarks.bridge_latency", "--echo", link.endpoint]
+                  + (["--echo-tls", *link.client_tls] if link.client_tls else []))
     try:
         end = time.monotonic() + 30
         while not got.is_set():  # until the echo process is connected and matched
@@ -136,7 +174,7 @@ def _baseline_round_trip(endpoint: str, hub: Any, payload: bytes, n: int, warmup
         pub.undeclare()
 
 
-def _tb3nav_round_trip(endpoint: str, hub: Any, model: Path, n: int, warmup: int) -> tuple[list[float], str]:
+def _tb3nav_round_trip(link: Link, hub: Any, model: Path, n: int, warmup: int) -> tuple[list[float], str]:
     from tb3nav.bridge import builders, codec
     from tb3nav.bridge.mock_robot import MockRobot, MockRobotConfig
     from tb3nav.bridge.node import ZenohNode
@@ -145,7 +183,7 @@ def _tb3nav_round_trip(endpoint: str, hub: Any, model: Path, n: int, warmup: int
     robot = MockRobot(node, MockRobotConfig(stage=1))
     cmd = robot.cmd_sub  # the mock robot's own cmd_vel subscription (TwistStamped)
     runtime = _spawn([sys.executable, "-m", "tb3nav", "run", "--transport", "zenoh", "--model", str(model),
-                      "--connect", endpoint, "--goal=4.0,4.0", "--no-collision-guard"])
+                      "--connect", link.endpoint, *link.client_args(), "--goal=4.0,4.0", "--no-collision-guard"])
     t_sim = 0.0
 
     def send_scan() -> float:
@@ -180,14 +218,14 @@ def _tb3nav_round_trip(endpoint: str, hub: Any, model: Path, n: int, warmup: int
         node.close()
 
 
-def _throughput(endpoint: str, hub: Any, seconds: float) -> dict[str, float]:
+def _throughput(link: Link, hub: Any, seconds: float) -> dict[str, float]:
     """Mock robot scan+odom publishers -> a second session decoding everything."""
     from tb3nav.bridge import builders, codec, wire
     from tb3nav.bridge.mock_robot import MockRobot, MockRobotConfig
     from tb3nav.bridge.node import ZenohNode
-    from tb3nav.bridge.session import SessionConfig, open_session
+    from tb3nav.bridge.session import open_session
 
-    rx_sess = open_session(SessionConfig(mode="client", connect=[endpoint]))
+    rx_sess = open_session(link.client_config())
     rx = ZenohNode(rx_sess, "bench_rx", own_session=True)
     rx.create_subscription("scan", codec.LASER_SCAN, wire.SENSOR_QOS, depth=100_000)
     rx.create_subscription("odom", codec.ODOMETRY, wire.RELIABLE_QOS, depth=100_000)
@@ -249,25 +287,93 @@ def _throughput(endpoint: str, hub: Any, seconds: float) -> dict[str, float]:
     return out
 
 
+def _measure(link: Link, model: Path, scan_bytes: bytes, args: argparse.Namespace) -> dict[str, Any]:
+    """Round trips (raw echo baseline, tb3nav runtime; raw samples in s) and throughput over one link."""
+    from tb3nav.bridge.session import open_session
+
+    hub = open_session(link.hub_config())
+    try:
+        base = _baseline_round_trip(link, hub, scan_bytes, args.n, args.warmup)
+        ours, runtime_log = _tb3nav_round_trip(link, hub, model, args.n, args.warmup)
+        thr = _throughput(link, hub, args.throughput_s)
+    finally:
+        hub.close()
+    runtime_stats = None
+    for line in reversed(runtime_log.splitlines()):
+        if "tb3nav: stats " in line:
+            runtime_stats = json.loads(line.split("tb3nav: stats ", 1)[1])
+            break
+    return {"transport": link.name, "base": base, "ours": ours, "throughput": thr,
+            "scan_to_cmd_us": (runtime_stats or {}).get("scan_to_cmd_us")}
+
+
+def _summarise(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """One transport's runs pooled: percentiles over all round trips, mean throughput."""
+    base = [x for p in parts for x in p["base"]]
+    ours = [x for p in parts for x in p["ours"]]
+    thr = {k: sum(p["throughput"][k] for p in parts) / len(parts) for k in parts[0]["throughput"]}
+    return {
+        "transport": parts[0]["transport"], "runs": len(parts),
+        "round_trip_ms": {"tb3nav": {"n": len(ours), "p50": _pct(ours, 50) * 1e3, "p99": _pct(ours, 99) * 1e3,
+                                     "max": max(ours) * 1e3 if ours else None},
+                          "raw_zenoh_echo": {"n": len(base), "p50": _pct(base, 50) * 1e3, "p99": _pct(base, 99) * 1e3}},
+        "runtime_scan_to_cmd_us": parts[-1]["scan_to_cmd_us"],
+        "throughput": thr,
+    }
+
+
+def _report(res: dict[str, Any], scan_len: int) -> None:
+    rt, b, thr = res["round_trip_ms"]["tb3nav"], res["round_trip_ms"]["raw_zenoh_echo"], res["throughput"]
+    runs = f", {res['runs']} runs pooled" if res["runs"] > 1 else ""
+    print(f"round trip scan -> cmd_vel over loopback zenoh {res['transport']} ({scan_len} B scan, {rt['n']} samples{runs}):")
+    print(f"  tb3nav runtime process   p50 {rt['p50']:.3f} ms   p99 {rt['p99']:.3f} ms   (target p99 <= 2 ms: "
+          f"{'met' if rt['p99'] <= 2.0 else 'NOT met'})")
+    print(f"  raw zenoh echo baseline  p50 {b['p50']:.3f} ms   p99 {b['p99']:.3f} ms")
+    print(f"  ratio tb3nav / baseline  p50 {rt['p50'] / b['p50']:.2f}x   p99 {rt['p99'] / b['p99']:.2f}x")
+    if res["runtime_scan_to_cmd_us"]:
+        s = res["runtime_scan_to_cmd_us"]
+        print(f"  inside the runtime (callback -> cmd_vel put): p50 {s['p50']:.0f} us, p99 {s['p99']:.0f} us")
+    print(f"throughput scan+odom over {res['transport']} (msgs/s{', mean of runs' if runs else ''}):")
+    print(f"  tb3nav publish {thr['tb3nav_publish_msgs_s']:.0f}, decoded by receiver {thr['tb3nav_decoded_msgs_s']:.0f} "
+          f"({thr['tb3nav_delivered_fraction'] * 100:.1f} % delivered)")
+    print(f"  raw zenoh publish {thr['raw_zenoh_publish_msgs_s']:.0f}, received {thr['raw_zenoh_received_msgs_s']:.0f}"
+          f"  -> tb3nav/raw publish ratio {thr['tb3nav_publish_msgs_s'] / thr['raw_zenoh_publish_msgs_s']:.2f}")
+
+
+def _tls_ratios(tcp: dict[str, Any], tls: dict[str, Any]) -> dict[str, float]:
+    out = {}
+    for who in ("raw_zenoh_echo", "tb3nav"):
+        for q in ("p50", "p99"):
+            out[f"{who}_{q}"] = tls["round_trip_ms"][who][q] / tcp["round_trip_ms"][who][q]
+    for k in ("tb3nav_publish_msgs_s", "tb3nav_decoded_msgs_s", "raw_zenoh_publish_msgs_s"):
+        out[k] = tls["throughput"][k] / tcp["throughput"][k]
+    return out
+
+
 def main(args: argparse.Namespace) -> int:
     if getattr(args, "echo", None):
-        return _echo(args.echo)
+        return _echo(args.echo, getattr(args, "echo_tls", None))
     import tempfile
 
     from tb3nav.bridge import codec
-    from tb3nav.bridge.session import SessionConfig, open_session
 
     model = Path(args.model) if args.model else REPO / "models" / "stage1.onnx"
-    tmp = None
+    tmp = tempfile.TemporaryDirectory()
     if not model.is_file():
         from tb3nav.bridge.scripted_policy import write_heading_policy
 
-        tmp = tempfile.TemporaryDirectory()
         model = write_heading_policy(Path(tmp.name) / "heading.onnx")
         print(f"note: {REPO / 'models' / 'stage1.onnx'} absent; using a scripted heading-follower ONNX model "
               f"(same onnxruntime path and graph size class)")
-    endpoint = _free_endpoint()
-    hub = open_session(SessionConfig(mode="peer", listen=[endpoint]))
+    links = [Link(_free_endpoint("tcp"))]
+    if args.tls:
+        from tb3nav.bridge import security
+
+        certs = security.make_certs(Path(tmp.name) / "pki")
+        ids = certs.identities
+        files = lambda n: (str(certs.ca_cert), str(ids[n].cert), str(ids[n].key))  # noqa: E731
+        tls = Link(_free_endpoint("tls"), hub_tls=files("robot"), client_tls=files("planner"))
+        links = [links[0], tls, tls, links[0]]  # ABBA order: load drift on a shared machine cancels out
     try:
         from tb3nav.bridge import builders
         import numpy as np
@@ -278,41 +384,23 @@ def main(args: argparse.Namespace) -> int:
 
         gc.collect()
         gc.freeze()  # as the runner does: no multi-ms full collections inside the timed loops
-        base = _baseline_round_trip(endpoint, hub, scan_bytes, args.n, args.warmup)
-        ours, runtime_log = _tb3nav_round_trip(endpoint, hub, model, args.n, args.warmup)
-        thr = _throughput(endpoint, hub, args.throughput_s)
+        parts = [_measure(link, model, scan_bytes, args) for link in links]
     finally:
-        hub.close()
-        if tmp is not None:
-            tmp.cleanup()
-    runtime_stats = None
-    for line in reversed(runtime_log.splitlines()):
-        if "tb3nav: stats " in line:
-            runtime_stats = json.loads(line.split("tb3nav: stats ", 1)[1])
-            break
-    res = {
-        "model": str(model if tmp is None else "scripted heading follower"),
-        "scan_bytes": len(scan_bytes),
-        "round_trip_ms": {"tb3nav": {"n": len(ours), "p50": _pct(ours, 50) * 1e3, "p99": _pct(ours, 99) * 1e3,
-                                     "max": max(ours) * 1e3 if ours else None},
-                          "raw_zenoh_echo": {"n": len(base), "p50": _pct(base, 50) * 1e3, "p99": _pct(base, 99) * 1e3}},
-        "runtime_scan_to_cmd_us": (runtime_stats or {}).get("scan_to_cmd_us"),
-        "throughput": thr,
-    }
-    rt, b = res["round_trip_ms"]["tb3nav"], res["round_trip_ms"]["raw_zenoh_echo"]
-    print(f"round trip scan -> cmd_vel over loopback zenoh ({len(scan_bytes)} B scan, {rt['n']} samples):")
-    print(f"  tb3nav runtime process   p50 {rt['p50']:.3f} ms   p99 {rt['p99']:.3f} ms   (target p99 <= 2 ms: "
-          f"{'met' if rt['p99'] <= 2.0 else 'NOT met'})")
-    print(f"  raw zenoh echo baseline  p50 {b['p50']:.3f} ms   p99 {b['p99']:.3f} ms")
-    print(f"  ratio tb3nav / baseline  p50 {rt['p50'] / b['p50']:.2f}x   p99 {rt['p99'] / b['p99']:.2f}x")
-    if res["runtime_scan_to_cmd_us"]:
-        s = res["runtime_scan_to_cmd_us"]
-        print(f"  inside the runtime (callback -> cmd_vel put): p50 {s['p50']:.0f} us, p99 {s['p99']:.0f} us")
-    print("throughput scan+odom (msgs/s):")
-    print(f"  tb3nav publish {thr['tb3nav_publish_msgs_s']:.0f}, decoded by receiver {thr['tb3nav_decoded_msgs_s']:.0f} "
-          f"({thr['tb3nav_delivered_fraction'] * 100:.1f} % delivered)")
-    print(f"  raw zenoh publish {thr['raw_zenoh_publish_msgs_s']:.0f}, received {thr['raw_zenoh_received_msgs_s']:.0f}"
-          f"  -> tb3nav/raw publish ratio {thr['tb3nav_publish_msgs_s'] / thr['raw_zenoh_publish_msgs_s']:.2f}")
+        tmp.cleanup()
+    runs = [_summarise([p for p in parts if p["transport"] == t]) for t in dict.fromkeys(p["transport"] for p in parts)]
+    res: dict[str, Any] = {"model": str(model) if args.model or (REPO / "models" / "stage1.onnx").is_file()
+                           else "scripted heading follower", "scan_bytes": len(scan_bytes), **runs[0]}
+    for r in runs:
+        _report(r, len(scan_bytes))
+    if len(runs) > 1:
+        res["tls"] = runs[1]
+        ratio = res["tls_over_tcp"] = _tls_ratios(runs[0], runs[1])
+        print("TLS (mutual, EC P-256) / TCP, same run (order tcp, tls, tls, tcp):")
+        print(f"  round trip raw echo   p50 {ratio['raw_zenoh_echo_p50']:.2f}x   p99 {ratio['raw_zenoh_echo_p99']:.2f}x")
+        print(f"  round trip tb3nav     p50 {ratio['tb3nav_p50']:.2f}x   p99 {ratio['tb3nav_p99']:.2f}x   "
+              f"({runs[1]['round_trip_ms']['tb3nav']['p50'] - runs[0]['round_trip_ms']['tb3nav']['p50']:+.3f} ms p50)")
+        print(f"  throughput            tb3nav publish {ratio['tb3nav_publish_msgs_s']:.2f}x, decoded "
+              f"{ratio['tb3nav_decoded_msgs_s']:.2f}x, raw publish {ratio['raw_zenoh_publish_msgs_s']:.2f}x")
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=2))
     return 0

@@ -30,7 +30,7 @@ import time
 from typing import Any, Callable
 
 from tb3nav.bridge import codec, wire
-from tb3nav.bridge.session import add_session_arguments, open_session, session_config_from_args
+from tb3nav.bridge.session import add_session_arguments, build_zenoh_config, open_session, session_config_from_args
 
 NODE_NAME = "tb3nav"
 log = logging.getLogger("tb3nav.bridge.runner")
@@ -204,6 +204,7 @@ def main(args: argparse.Namespace) -> int:
         session_cfg = session_config_from_args(args)
         session_cfg.resolved_mode()
         session_cfg.resolved_file()
+        zenoh_conf = build_zenoh_config(session_cfg)  # checks the TLS files before anything starts
         wire.normalize_namespace(args.namespace)
         overrides, config, policy, controller = prepare(args, logger=log)
         params = resolve_parameters(overrides)
@@ -228,11 +229,13 @@ def main(args: argparse.Namespace) -> int:
     node = ZenohNode(session, args.node_name, args.namespace, flavour=args.flavour, domain_id=args.domain_id,
                      key_prefix=args.key_prefix, max_payload=args.max_payload, own_session=True)
     runner = None
+    audit = None
     rc = 0
     try:
         runner = ZenohRunner(node, controller, cmd_vel_stamped=bool(params["cmd_vel_stamped"]),
                              cmd_frame_id=params["cmd_vel_frame_id"], watchdog_hz=params["watchdog_rate_hz"],
                              status_rate_hz=params["status_rate_hz"])
+        audit = _link_audit(session, zenoh_conf, runner)
         if params["goal"]:
             gx, gy = parse_goal_arg(params["goal"])
             runner.publish(controller.set_goal(gx, gy, params["odom_frame"], runner.clock()))
@@ -253,5 +256,19 @@ def main(args: argparse.Namespace) -> int:
         if runner is not None:
             runner.shutdown(stop_reason[0] if stop_reason else "shutdown")
             log.info(f"tb3nav: stats {json.dumps(runner.stats(), sort_keys=True)}")
+        if audit is not None:
+            audit.close()
         node.close()
     return rc
+
+
+def _link_audit(session: Any, zenoh_conf: Any, runner: ZenohRunner) -> Any:
+    """With an access-control list in the config: log each peer that connects and which of the
+    runtime's inputs (goal_pose, scan, odom) it may publish (see :class:`tb3nav.bridge.acl.LinkAudit`)."""
+    from tb3nav.bridge import acl
+
+    policy = acl.acl_of(zenoh_conf)
+    if not policy or not policy.get("enabled"):
+        return None
+    watched = {s.topic.rsplit("/", 1)[-1]: s.key for s in (runner.goal_sub, runner.scan_sub, runner.odom_sub)}
+    return acl.LinkAudit(session, policy, watched, log)

@@ -1,9 +1,11 @@
 """Zenoh session configuration, like rmw_zenoh's: client or peer, endpoints, a config file.
 
 Precedence: a config file (``--zenoh-config FILE``, else ``ZENOH_SESSION_CONFIG_URI``) is the
-base; then the mode, connect/listen endpoints and multicast scouting given on the command
-line override it. Without a file: client mode connecting to ``tcp/localhost:7447`` (the
-rmw_zenohd router on the robot), multicast scouting off.
+base; then the mode, connect/listen endpoints, multicast scouting and TLS files
+(``--tls-ca/--tls-cert/--tls-key``) given on the command line override it. Without a file:
+client mode connecting to ``tcp/localhost:7447`` (the rmw_zenohd router on the robot),
+multicast scouting off. Every TLS file the resulting config names is checked before the
+session opens (:func:`tb3nav.bridge.acl.check_config_tls`: a CertificateError naming the file).
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ class SessionConfig:
         listens on ``tcp/localhost:0`` (loopback, any port), as rmw_zenoh's default config.
     config_file: a zenoh JSON5 config file; None = ``$ZENOH_SESSION_CONFIG_URI`` if set.
     multicast_scouting: None = off unless the file enables it.
+    tls_ca / tls_cert / tls_key: PEM files (root CA; this instance's certificate and key, used
+        both to listen and to connect, mutual TLS on); None = as in the file.
     """
 
     mode: str | None = None
@@ -39,6 +43,9 @@ class SessionConfig:
     listen: list[str] = field(default_factory=list)
     config_file: str | None = None
     multicast_scouting: bool | None = None
+    tls_ca: str | None = None
+    tls_cert: str | None = None
+    tls_key: str | None = None
 
     def resolved_mode(self) -> str:
         mode = self.mode or ("peer" if self.listen else "client")
@@ -72,6 +79,11 @@ def add_session_arguments(parser: argparse.ArgumentParser | Any, group: bool = T
                    help=f"zenoh JSON5 config file (default ${CONFIG_ENV} if set)")
     g.add_argument("--multicast-scouting", action="store_true", default=None,
                    help="enable multicast scouting (off by default)")
+    g.add_argument("--tls-ca", default=None, metavar="PEM",
+                   help="root CA certificate for tls/ endpoints (trust only it; see tb3nav security)")
+    g.add_argument("--tls-cert", default=None, metavar="PEM",
+                   help="this instance's certificate (mutual TLS: shown when listening and connecting)")
+    g.add_argument("--tls-key", default=None, metavar="PEM", help="the private key of --tls-cert")
 
 
 def session_config_from_args(args: argparse.Namespace) -> SessionConfig:
@@ -81,6 +93,9 @@ def session_config_from_args(args: argparse.Namespace) -> SessionConfig:
         listen=list(getattr(args, "listen", []) or []),
         config_file=getattr(args, "zenoh_config", None),
         multicast_scouting=getattr(args, "multicast_scouting", None),
+        tls_ca=getattr(args, "tls_ca", None),
+        tls_cert=getattr(args, "tls_cert", None),
+        tls_key=getattr(args, "tls_key", None),
     )
 
 
@@ -111,7 +126,35 @@ def build_zenoh_config(cfg: SessionConfig) -> Any:
         raise ValueError(f"zenoh endpoints {connect + list(cfg.listen)}: {exc}") from None
     if cfg.multicast_scouting is not None or not path:
         conf.insert_json5("scouting/multicast/enabled", json.dumps(bool(cfg.multicast_scouting)))
+    _apply_tls(conf, cfg)
     return conf
+
+
+def _apply_tls(conf: Any, cfg: SessionConfig) -> None:
+    """Put the --tls-* files into ``conf``, then check every TLS file it names (CertificateError)."""
+    from tb3nav.bridge import acl
+
+    tls: dict[str, Any] = {}
+    if cfg.tls_ca:
+        tls["root_ca_certificate"] = os.path.abspath(cfg.tls_ca)
+    if cfg.tls_cert or cfg.tls_key:
+        if not (cfg.tls_cert and cfg.tls_key):
+            raise ValueError("--tls-cert and --tls-key go together")
+        cert, key = os.path.abspath(cfg.tls_cert), os.path.abspath(cfg.tls_key)
+        tls.update(listen_certificate=cert, listen_private_key=key, connect_certificate=cert,
+                   connect_private_key=key, enable_mtls=True, verify_name_on_connect=True)
+    for k, v in tls.items():
+        conf.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
+    endpoints: list[str] = []
+    for k in ("connect/endpoints", "listen/endpoints"):
+        try:
+            v = json.loads(conf.get_json(k))
+        except Exception:  # noqa: BLE001
+            continue
+        if isinstance(v, dict):  # per-mode endpoints: {"router": [...], "peer": [...]}
+            v = [e for eps in v.values() for e in (eps or [])]
+        endpoints.extend(str(e) for e in v or [])
+    acl.check_config_tls(conf, endpoints)
 
 
 def open_session(cfg: SessionConfig, wait_s: float = 0.0, log: Any = None,

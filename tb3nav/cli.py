@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("tb3nav.runtime.cli", "run the policy on a robot (ROS 2 or Zenoh transport)"),
     "mock-robot": ("tb3nav.bridge.cli_mock", "simulated TurtleBot3 behind ROS 2 topics over Zenoh"),
     "demo": ("tb3nav.bridge.cli_demo", "mock robot + runtime over Zenoh, driving to goals"),
+    "security": ("tb3nav.bridge.cli_security", "certificates and zenoh access control: who may drive the robot"),
     "bench": ("tb3nav.benchmarks.cli", "benchmarks: sim, policy, runtime, bridge"),
 }
 
