@@ -8,6 +8,7 @@ message that no rule allows) is dropped:
 
 =============  ================================================================================
 router         relaying anything (it enforces this same list on what it receives)
+on the robot   router, robot, planner: ROS services (queryables, queries, replies: parameters ...)
 everyone       ROS graph (liveliness tokens, queries, subscribers on ``@ros2_lv/**``),
 listed         declaring subscribers on anything, and receiving what it subscribed to (egress put)
 robot          publishing anything except ``cmd_vel``, ``goal_pose`` and ``plan`` (explicit deny)
@@ -70,6 +71,7 @@ def robot_policy(router_cns: list[str] | tuple[str, ...] = (security.ROUTER_CN,)
             _rule("ros-graph", "allow", graph, [GRAPH_KEY]),
             _rule("subscribe", "allow", ["declare_subscriber"], ["**"]),
             _rule("receive", "allow", ["put"], ["**"], ["egress"]),
+            _rule("services", "allow", ["declare_queryable", "query", "reply"], ["**"]),
             _rule("relay", "allow", ["put", "delete"], ["**"], ["ingress"]),
             _rule("robot-publish", "allow", ["put"], ["**"], ["ingress"]),
             _rule("robot-may-not-drive", "deny", ["put", "delete"], topic_keys(DRIVE_TOPICS + GOAL_TOPICS), ["ingress"]),
@@ -85,6 +87,7 @@ def robot_policy(router_cns: list[str] | tuple[str, ...] = (security.ROUTER_CN,)
         "policies": [
             {"rules": ["ros-graph", "subscribe", "receive"], "subjects": ["router", "robot", "planner", "operators"]},
             {"rules": ["relay"], "subjects": ["router"]},
+            {"rules": ["services"], "subjects": ["router", "robot", "planner"]},
             {"rules": ["robot-publish", "robot-may-not-drive"], "subjects": ["robot"]},
             {"rules": ["planner-publish"], "subjects": ["planner"]},
             {"rules": ["operator-publish"], "subjects": ["operators"]},
@@ -239,14 +242,16 @@ def session_config(mode: str, tls: dict[str, Any], listen: list[str] | None = No
 
 def write_configs(certs: security.CertSet, directory: str | os.PathLike[str] | None = None,
                   robot_host: str = "localhost", port: int = DEFAULT_PORT,
-                  listen_host: str = "0.0.0.0", planner_node: str = "tb3nav") -> ConfigSet:
+                  listen_host: str = "0.0.0.0", planner_node: str = "tb3nav",
+                  target_dir: str | os.PathLike[str] | None = None) -> ConfigSet:
     """Write ``router.json5`` (rmw_zenohd: ``ZENOH_ROUTER_CONFIG_URI``), ``robot.json5`` (the
     robot's nodes / ``tb3nav mock-robot``), ``planner.json5`` (``tb3nav run``) and
     ``operator-<name>.json5`` per operator certificate in ``certs``.
 
     The router listens on ``tls/<listen_host>:<port>``; robot and planner connect to
     ``tls/localhost:<port>``; operators to ``tls/<robot_host>:<port>`` (must be a name or IP in
-    the robot certificate's SANs). Paths inside are absolute.
+    the robot certificate's SANs). Paths inside are absolute: the certificates' directory, or
+    ``target_dir`` (where the files will be copied on the robot / the operator's machine).
     """
     d = Path(directory or certs.directory)
     d.mkdir(parents=True, exist_ok=True)
@@ -260,9 +265,14 @@ def write_configs(certs: security.CertSet, directory: str | os.PathLike[str] | N
                        [certs.common_names[n] for n in operators], planner_node=planner_node)
     local = f"tls/localhost:{port}"
 
+    base = Path(target_dir) if target_dir is not None else None
+
+    def where(p: Path) -> Path:
+        return base / p.name if base is not None else p.resolve()
+
     def tls(name: str) -> dict[str, Any]:
         f = ids[name]
-        return tls_section(f.ca.resolve(), f.cert.resolve(), f.key.resolve())
+        return tls_section(where(f.ca), where(f.cert), where(f.key))
 
     confs = {
         "router": session_config("router", tls("router"), listen=[f"tls/{listen_host}:{port}"], acl=acl),

@@ -29,6 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     mk.add_argument("--robot-host", default=None, metavar="NAME_OR_IP",
                     help="where operators connect (default: the first --host, else localhost)")
     mk.add_argument("--port", type=int, default=7447, help="the router's TLS port")
+    mk.add_argument("--target-dir", default=None, metavar="DIR",
+                    help="name the files in the configs as under DIR, where you will copy them "
+                         "(default: DIR itself, absolute)")
     mk.add_argument("--days", type=float, default=365.0, help="validity of the leaf certificates (days)")
     mk.add_argument("--force", action="store_true", help="replace existing files in DIR")
     ck = sub.add_parser("check", help="validate a CA / certificate / key as tb3nav run does at start-up")
@@ -56,7 +59,7 @@ def main(args: argparse.Namespace) -> int:
         ids = security.default_identities(tuple(args.operator) or security.DEFAULT_OPERATORS, hosts)
         certs = security.make_certs(args.directory, ids, days=args.days, overwrite=args.force)
         robot_host = args.robot_host or (args.host[0] if args.host else "localhost")
-        confs = acl.write_configs(certs, robot_host=robot_host, port=args.port)
+        confs = acl.write_configs(certs, robot_host=robot_host, port=args.port, target_dir=args.target_dir)
     except (ValueError, FileExistsError, OSError) as exc:
         print(f"tb3nav security make-certs: {exc}", file=sys.stderr)
         return 2

@@ -329,6 +329,8 @@ def test_robot_policy_matrix(pki) -> None:
     assert acl.permits(policy, "operator-alice", "declare_subscriber", key("scan"))
     assert not acl.permits(policy, "intruder", "declare_subscriber", key("scan"))
     assert acl.permits(policy, "intruder", "liveliness_token", "@ros2_lv/0/x") is False
+    assert acl.permits(policy, security.ROBOT_CN, "query", "0/tb3_mock_robot/get_parameters/x/y")  # services on the robot
+    assert not acl.permits(policy, "operator-alice", "query", "0/tb3_mock_robot/get_parameters/x/y")
 
 
 def test_make_certs_cli_writes_files_zenoh_accepts(tmp_path) -> None:
@@ -336,14 +338,16 @@ def test_make_certs_cli_writes_files_zenoh_accepts(tmp_path) -> None:
 
     out = tmp_path / "keys"
     p = subprocess.run([sys.executable, "-m", "tb3nav", "security", "make-certs", str(out), "--operator", "alice",
-                        "--operator", "bob", "--host", "192.168.1.20"], capture_output=True, text=True, timeout=120)
+                        "--operator", "bob", "--host", "192.168.1.20", "--target-dir", "/home/ubuntu/tb3-pki"],
+                       capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     for name in ("ca", "router", "robot", "planner", "operator-alice", "operator-bob"):
         assert (out / f"{name}.pem").is_file() and (out / f"{name}.key").stat().st_mode & 0o077 == 0
     for name in ("router", "robot", "planner", "operator-alice", "operator-bob"):
-        zenoh.Config.from_file(str(out / f"{name}.json5"))
+        zenoh.Config.from_file(str(out / f"{name}.json5"))  # zenoh parses them (paths are not opened here)
     op = json.loads((out / "operator-bob.json5").read_text())
     assert op["connect"]["endpoints"] == ["tls/192.168.1.20:7447"]
+    assert op["transport"]["link"]["tls"]["connect_certificate"] == "/home/ubuntu/tb3-pki/operator-bob.pem"
     cert = security.load_certificate(out / "robot.pem")
     from cryptography import x509
 
