@@ -29,9 +29,14 @@ def wait_until(pred: Callable[[], bool], timeout: float = 5.0, period: float = 0
     return pred()
 
 
-@pytest.fixture(name="wait_until")
+@pytest.fixture(name="wait_until", scope="session")
 def wait_until_fixture() -> Callable[..., bool]:
     return wait_until
+
+
+@pytest.fixture(name="free_port", scope="session")
+def free_port_fixture() -> Callable[[], int]:
+    return free_port
 
 
 @pytest.fixture

@@ -12,7 +12,6 @@ from __future__ import annotations
 import datetime as dt
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -27,21 +26,6 @@ from tb3nav.bridge.node import ZenohNode  # noqa: E402
 from tb3nav.bridge.session import SessionConfig, build_zenoh_config, open_session  # noqa: E402
 
 GOAL = (0.8, 0.6)
-
-
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _wait(pred, timeout: float, period: float = 0.02) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(period)
-    return pred()
 
 
 @pytest.fixture(scope="session")
@@ -77,9 +61,9 @@ def _client(pki, name: str | None, endpoint: str, certs=None, ca=None):
 class Robot:
     """Router (this process) + ``tb3nav mock-robot`` over mTLS; the runtime on demand."""
 
-    def __init__(self, pki, folder: Path):
-        self.pki, self.folder = pki, folder
-        self.endpoint = f"tls/127.0.0.1:{_port()}"
+    def __init__(self, pki, folder: Path, free_port, wait_until):
+        self.pki, self.folder, self.free_port, self.wait_until = pki, folder, free_port, wait_until
+        self.endpoint = f"tls/127.0.0.1:{free_port()}"
         self.router = open_session(SessionConfig(config_file=str(pki["confs"].files["router"]),
                                                  listen=[self.endpoint]))
         self.procs: list = []
@@ -109,11 +93,11 @@ class Robot:
     def start_runtime(self, model: Path) -> None:
         if self.runtime is not None:
             return
-        self.runtime_endpoint = f"tls/127.0.0.1:{_port()}"
+        self.runtime_endpoint = f"tls/127.0.0.1:{self.free_port()}"
         self.runtime = self.start("runtime", "run", "--transport", "zenoh", "--model", str(model),
                                   "--zenoh-config", str(self.pki["confs"].files["planner"]), "--mode", "peer",
                                   "--connect", self.endpoint, "--listen", self.runtime_endpoint)
-        assert _wait(lambda: (self.poll() or True) and len(self.rt_statuses) > 0, 60), self.log("runtime")
+        assert self.wait_until(lambda: (self.poll() or True) and len(self.rt_statuses) > 0, 60), self.log("runtime")
 
     def poll(self) -> None:
         for rec in self.obs.poll(0):
@@ -123,7 +107,7 @@ class Robot:
         """Until ``n_more`` further mock robot statuses arrived (event-based waiting)."""
         self.poll()
         target = len(self.statuses) + n_more
-        return _wait(lambda: (self.poll() or True) and len(self.statuses) >= target, timeout)
+        return self.wait_until(lambda: (self.poll() or True) and len(self.statuses) >= target, timeout)
 
     def close(self) -> None:
         self.obs.close()
@@ -141,8 +125,8 @@ class Robot:
 
 
 @pytest.fixture(scope="module")
-def robot(pki, tmp_path_factory):
-    r = Robot(pki, tmp_path_factory.mktemp("secure_robot"))
+def robot(pki, tmp_path_factory, free_port, wait_until):
+    r = Robot(pki, tmp_path_factory.mktemp("secure_robot"), free_port, wait_until)
     try:
         yield r
     finally:
@@ -250,7 +234,7 @@ def test_a_goal_from_a_peer_not_allowed_to_send_goals_is_dropped(pki, robot, hea
     assert "certificate CN 'tb3-router': may publish goal_pose, scan, odom" in log
 
 
-def test_an_operator_goal_is_driven_to_over_mtls(pki, robot, heading_model) -> None:
+def test_an_operator_goal_is_driven_to_over_mtls(pki, robot, heading_model, wait_until) -> None:
     robot.start_runtime(heading_model)
     sess = _client(pki, "operator-alice", robot.endpoint)
     node = ZenohNode(sess, "operator", own_session=True)
@@ -261,7 +245,7 @@ def test_an_operator_goal_is_driven_to_over_mtls(pki, robot, heading_model) -> N
         while "goal (0.800, 0.600)" not in robot.log("runtime") and time.monotonic() < end:
             pub.publish(builders.pose_stamped(GOAL[0], GOAL[1], 0.0))  # reliable; repeat until the runtime has it
             time.sleep(0.2)
-        assert _wait(lambda: reached in robot.log("runtime"), 60), robot.log("runtime")[-3000:]
+        assert wait_until(lambda: reached in robot.log("runtime"), 60), robot.log("runtime")[-3000:]
     finally:
         node.close()
     robot.poll()
@@ -277,9 +261,9 @@ def test_an_operator_goal_is_driven_to_over_mtls(pki, robot, heading_model) -> N
     ("planner.pem", "robot.key", "does not belong to the certificate"),
     ("missing.pem", "planner.key", "file does not exist"),
 ])
-def test_bad_certificates_are_refused_at_start_up(pki, heading_model, cert, key, problem) -> None:
+def test_bad_certificates_are_refused_at_start_up(pki, heading_model, free_port, cert, key, problem) -> None:
     d = pki["dir"]
-    args = ["--connect", f"tls/127.0.0.1:{_port()}", "--tls-ca", str(d / "ca.pem"),
+    args = ["--connect", f"tls/127.0.0.1:{free_port()}", "--tls-ca", str(d / "ca.pem"),
             "--tls-cert", str(d / cert), "--tls-key", str(d / key)]
     for cmd in (["run", "--transport", "zenoh", "--model", str(heading_model), "--connect-wait", "0"], ["mock-robot"]):
         p = subprocess.run([sys.executable, "-m", "tb3nav", *cmd, *args], capture_output=True, text=True, timeout=120)
