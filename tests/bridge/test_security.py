@@ -295,6 +295,10 @@ def test_check_tls_files(pki) -> None:
     bad.write_text(json.dumps(conf))
     with pytest.raises(security.CertificateError, match="expired"):
         build_zenoh_config(SessionConfig(config_file=str(bad)))
+    # the same file through ZENOH_SESSION_CONFIG_URI: tb3nav mock-robot refuses it at start-up
+    p = subprocess.run([sys.executable, "-m", "tb3nav", "mock-robot"], capture_output=True, text=True, timeout=120,
+                       env=dict(os.environ, ZENOH_SESSION_CONFIG_URI=str(bad)))
+    assert p.returncode == 2 and f"{d / 'expired.pem'}: the certificate expired on" in p.stderr, p.stderr
 
 
 # ---- the policy itself -----------------------------------------------------------------------
