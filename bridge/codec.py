@@ -18,7 +18,8 @@ TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 STRING = "std_msgs/msg/String"
 CLOCK = "rosgraph_msgs/msg/Clock"
-ALL_TYPES = (LASER_SCAN, ODOMETRY, TWIST, TWIST_STAMPED, POSE_STAMPED, STRING, CLOCK)
+PATH = "nav_msgs/msg/Path"
+ALL_TYPES = (LASER_SCAN, ODOMETRY, TWIST, TWIST_STAMPED, POSE_STAMPED, STRING, CLOCK, PATH)
 
 # CDR encapsulation headers rosbags can read: CDR_BE (00 00) and CDR_LE (00 01), options 00 00.
 _HEADERS = (b"\x00\x01", b"\x00\x00")

@@ -8,6 +8,8 @@ The same :class:`tb3nav.runtime.controller.Controller` and the same message conv
 ``scan`` (sub)        sensor_msgs/LaserScan             best effort, latest wins
 ``odom`` (sub)        nav_msgs/Odometry                 reliable, keep last 10
 ``goal_pose`` (sub)   geometry_msgs/PoseStamped         reliable, keep last 10
+``plan`` (sub|pub)    nav_msgs/Path                     reliable; followed (sub) or, with
+                                                        ``--map``, planned here and published
 ``cmd_vel`` (pub)     geometry_msgs/TwistStamped|Twist  reliable (zenoh RELIABLE, DROP)
 ``tb3nav/status``     std_msgs/String (JSON)            reliable (the node's ``~/status``)
 ====================  ================================  ===================================
@@ -70,7 +72,8 @@ class ZenohRunner:
 
     def __init__(self, node: Any, controller: Any, cmd_vel_stamped: bool = True,
                  cmd_frame_id: str = "base_footprint", watchdog_hz: float = 10.0,
-                 status_rate_hz: float = 1.0, clock: Callable[[], float] = time.monotonic):
+                 status_rate_hz: float = 1.0, clock: Callable[[], float] = time.monotonic,
+                 navigator: Any = None):
         from tb3nav.runtime import messages
 
         self.messages = messages
@@ -91,6 +94,16 @@ class ZenohRunner:
             self.odom_sub.topic: controller.handle_odometry,
             self.goal_sub.topic: controller.handle_goal_pose,
         }
+        self.navigator = navigator  # tb3nav.runtime.navigator.MapNavigator (--map) or None
+        if navigator is None:  # follow a global path from Nav2's planner
+            self.plan_sub = node.create_subscription("plan", codec.PATH, wire.RELIABLE_QOS, depth=1)
+            self._handlers[self.plan_sub.topic] = controller.handle_path
+        else:  # plan here; publish the path for RViz / Foxglove
+            from tb3nav.runtime.path_msgs import PathClasses
+
+            self.path_classes = PathClasses.from_typestore(codec.typestore())
+            self.plan_pub = node.create_publisher("plan", codec.PATH, wire.RELIABLE_QOS)
+            self._handlers[self.goal_sub.topic] = lambda msg, now: self.publish_nav(navigator.handle_goal_pose(msg, now))
         now = clock()
         self._next_tick = now + self.watchdog_period
         self._last_status = now
@@ -123,6 +136,15 @@ class ZenohRunner:
             self.zeros_sent += 1
         self.publish_status(out.status)
 
+    def publish_nav(self, nav: Any) -> Any:
+        """Publish a NavOutput's path on ``plan``; returns its ControlOutput (to publish)."""
+        if nav.path is not None:
+            from tb3nav.runtime.path_msgs import path_to_msg
+
+            self.plan_pub.publish(path_to_msg(nav.path, self.controller.config.odom_frame, time.time(),
+                                              self.path_classes))
+        return nav.control
+
     def publish_status(self, status: Any) -> None:
         self.status_pub.publish(self.messages.status_to_string(status, self.classes))
         self._last_status = self.clock()
@@ -153,6 +175,12 @@ class ZenohRunner:
             except Exception as exc:  # noqa: BLE001 - never die with the robot driving
                 log.error(f"tb3nav: error handling {rec.topic}: {type(exc).__name__}: {exc}: zero command")
                 self.publish_zero("handler error")
+        if handled and self.navigator is not None:
+            try:
+                self.publish(self.publish_nav(self.navigator.poll(self.clock())))
+            except Exception as exc:  # noqa: BLE001
+                log.error(f"tb3nav: navigator error {type(exc).__name__}: {exc}: zero command")
+                self.publish_zero("navigator error")
         now = self.clock()
         if now >= self._next_tick:
             self._next_tick = now + self.watchdog_period
@@ -207,6 +235,9 @@ def main(args: argparse.Namespace) -> int:
         wire.normalize_namespace(args.namespace)
         overrides, config, policy, controller = prepare(args, logger=log)
         params = resolve_parameters(overrides)
+        from tb3nav.runtime.navigator import navigator_from_parameters
+
+        navigator = navigator_from_parameters(controller, params)
     except (ValueError, RunSetupError) as exc:
         print(f"tb3nav run: {exc}", file=sys.stderr)
         return 2
@@ -232,10 +263,13 @@ def main(args: argparse.Namespace) -> int:
     try:
         runner = ZenohRunner(node, controller, cmd_vel_stamped=bool(params["cmd_vel_stamped"]),
                              cmd_frame_id=params["cmd_vel_frame_id"], watchdog_hz=params["watchdog_rate_hz"],
-                             status_rate_hz=params["status_rate_hz"])
+                             status_rate_hz=params["status_rate_hz"], navigator=navigator)
         if params["goal"]:
             gx, gy = parse_goal_arg(params["goal"])
-            runner.publish(controller.set_goal(gx, gy, params["odom_frame"], runner.clock()))
+            if navigator is not None:
+                runner.publish(runner.publish_nav(navigator.set_goal(gx, gy, params["odom_frame"], runner.clock())))
+            else:
+                runner.publish(controller.set_goal(gx, gy, params["odom_frame"], runner.clock()))
         log.info(f"tb3nav: zenoh {session_cfg.resolved_mode()} session {node.zid}, flavour {node.flavour}, "
                  f"namespace {node.namespace}, domain {node.domain_id}, model {args.model}, robot "
                  f"{controller.robot_model}, cmd_vel {'TwistStamped' if runner.stamped else 'Twist'}")

@@ -33,7 +33,7 @@ COPY export/ export/
 COPY bridge/ bridge/
 COPY benchmarks/ benchmarks/
 
-# Base install only (numpy + onnxruntime): the robot path never imports torch, gymnasium or zenoh.
+# Base install only (numpy + onnxruntime; PyYAML is the base image's python3-yaml): the robot path never imports torch, gymnasium or zenoh.
 RUN python3 -m venv --system-site-packages /opt/tb3nav/venv \
  && /opt/tb3nav/venv/bin/pip install --no-cache-dir "onnxruntime==${ONNXRUNTIME_VERSION}" \
  && /opt/tb3nav/venv/bin/pip install --no-cache-dir --no-deps . \

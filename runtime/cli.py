@@ -33,6 +33,9 @@ _FLAG_PARAMS = {
     "max_linear": "max_linear_m_s",
     "max_angular": "max_angular_rad_s",
     "watchdog_hz": "watchdog_rate_hz",
+    "map": "map_yaml",
+    "plan_margin": "plan_margin_m",
+    "lookahead": "lookahead_m",
 }
 
 
@@ -88,6 +91,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="disable the stale-input and collision guards (limits stay on)")
     parser.add_argument("--no-collision-guard", action="store_true", help="disable the collision guard only")
     parser.add_argument("--watchdog-hz", type=float, default=None, help="watchdog timer rate (Hz, default 10)")
+    parser.add_argument("--map", default=None, metavar="YAML",
+                        help="Nav2 map (yaml + pgm): plan each goal on it and publish the path on `plan` "
+                             "(else follow a `plan` from Nav2's planner)")
+    parser.add_argument("--plan-margin", type=float, default=None, metavar="M",
+                        help="global planner: inflation beyond the robot radius (m, default 0.05)")
+    parser.add_argument("--lookahead", type=float, default=None, metavar="M",
+                        help="path following lookahead (m, default 0.8)")
     parser.add_argument("--check", action="store_true",
                         help="load and validate the model, print contract and controller config, exit")
     parser.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None, dest="ros_args",
@@ -149,6 +159,13 @@ def prepare(args: argparse.Namespace, logger: Any = None) -> tuple[dict[str, Any
         controller = Controller(policy, config, logger=logger)
     except (ValueError, KeyError) as exc:
         raise RunSetupError(f"cannot run {args.model} with this configuration: {exc}") from None
+    if overrides.get("map_yaml"):
+        from tb3nav.runtime.mapfile import load_map_grid
+
+        try:
+            load_map_grid(overrides["map_yaml"])
+        except ValueError as exc:
+            raise RunSetupError(f"--map: {exc}") from None
     return overrides, config, policy, controller
 
 

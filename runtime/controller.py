@@ -35,6 +35,7 @@ import numpy as np
 
 from tb3nav.runtime import messages
 from tb3nav.runtime.contract import ROBOT_MODELS, PolicyContract
+from tb3nav.runtime.path_follow import PathFollowConfig, PathFollower, check_path
 from tb3nav.runtime.safety import BLIND_SCAN, SafetyConfig, SafetyGuard
 from tb3nav.runtime.scan import ScanGeometry, ScanReducer
 from tb3nav.runtime.state import build_state, check_goal, check_pose, goal_distance_heading
@@ -44,6 +45,7 @@ STATES = ("idle", "driving", "reached", "stale", "error", "stopped")
 # Intervention / event names beyond the safety layer's (stable strings in the status JSON).
 GOAL_DISTANCE_CLIPPED = "goal_distance_clipped"
 GOAL_REFUSED = "goal_refused"
+PATH_REFUSED = "path_refused"
 BAD_SCAN = "bad_scan"
 BAD_ODOM = "bad_odom"
 SCAN_STAMP_BACKWARDS = "scan_stamp_backwards"
@@ -151,12 +153,14 @@ class ControllerConfig:
             The frame id seen on incoming odometry is accepted too (namespaced frames).
         goal_tolerance_m: goal reached radius (None = the contract's).
         safety: the safety layer's thresholds.
+        path: path following (``plan`` topic): lookahead, search window, maximum age.
     """
 
     robot_model: str | None = None
     odom_frame: str = "odom"
     goal_tolerance_m: float | None = None
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    path: PathFollowConfig = field(default_factory=PathFollowConfig)
 
     def __post_init__(self) -> None:
         if self.robot_model is not None and self.robot_model not in ROBOT_MODELS:
@@ -207,6 +211,7 @@ class Controller:
         self.goal_tolerance_m = self.config.goal_tolerance_m or self.contract.goal_tolerance_m
         self._state = np.zeros(self.spec.state_dim, dtype=np.float32)
         self._goal: tuple[float, float] | None = None
+        self.path: PathFollower | None = None  # set_path: the goal is a lookahead point on it
         self._reached = False
         self._idle_sent = False
         self._stopped = False
@@ -247,6 +252,7 @@ class Controller:
                 )
         except (TypeError, ValueError) as exc:
             return self._refuse_goal(str(exc), now)
+        self.path = None
         self._goal = (float(x), float(y))
         self._reached = False
         self._idle_sent = False
@@ -256,20 +262,42 @@ class Controller:
         self.status = self._status("driving", now, message="goal accepted", command=ZERO)
         return None
 
+    def set_path(self, points: Any, frame_id: str = "", stamp: float | None = None,
+                 now: float | None = None) -> ControlOutput | None:
+        """Follow a path ((K, 2) points, odom frame, m): the policy drives toward a lookahead
+        point on it (:mod:`tb3nav.runtime.path_follow`), the last pose is the goal. Replaces any
+        goal or path. Empty / NaN / unknown-frame / stale paths are refused (current goal
+        cancelled, zero command, status says why). Accepted -> None. ``stamp`` (header, s) is
+        judged against the last odometry stamp (the robot's clock, sim or wall); None: no age
+        check (a path planned here)."""
+        frames = {self.config.odom_frame} | self._odom_frames
+        try:
+            pts = check_path(points, str(frame_id or ""), stamp, self._odom_stamp, frames, self.config.path)
+        except (TypeError, ValueError) as exc:
+            return self._refuse_goal(f"path refused: {exc}", now, PATH_REFUSED)
+        follower = PathFollower(pts, self.config.path)
+        out = self.set_goal(*follower.goal, frame_id, now)
+        if out is None:
+            self.path = follower
+            self.log.info(f"tb3nav: following a path of {len(pts)} poses, {follower.length_m:.2f} m")
+        return out
+
     def clear_goal(self, now: float | None = None, message: str = "goal cleared") -> ControlOutput:
         """Cancel the goal; returns a zero command (state idle)."""
+        self.path = None
         self._goal = None
         self._reached = False
         self._idle_sent = True
         return self._zero("idle", now, message=message)
 
-    def _refuse_goal(self, reason: str, now: float | None) -> ControlOutput:
+    def _refuse_goal(self, reason: str, now: float | None, event: str = GOAL_REFUSED) -> ControlOutput:
         self.counters["refused_goals"] += 1
-        self._warn(f"tb3nav: goal refused: {reason}; current goal cancelled, stopping", key="goal")
+        self._warn(f"tb3nav: goal refused: {reason}; current goal cancelled, stopping", key=event)
         self._goal = None
+        self.path = None
         self._reached = False
         self._idle_sent = True
-        return self._zero("idle", now, interventions=[GOAL_REFUSED], message=f"goal refused: {reason}")
+        return self._zero("idle", now, interventions=[event], message=f"goal refused: {reason}")
 
     # ---- odometry -------------------------------------------------------------------
     def on_odom(
@@ -356,6 +384,9 @@ class Controller:
             self.counters["reached"] += 1
             self.log.info(f"tb3nav: goal ({gx:.3f}, {gy:.3f}) reached (distance {dist:.3f} m)")
             return self._zero("reached", now, distance=dist, heading=head, message="goal reached")
+        goal_dist, goal_head = dist, head  # the status reports the final goal
+        if self.path is not None:  # path following: the policy's goal is the lookahead point
+            dist, head = (float(v) for v in goal_distance_heading(x, y, yaw, *self.path.target(x, y)))
         interventions: list[str] = []
         if dist > self.spec.goal_distance_clip_m:
             interventions.append(GOAL_DISTANCE_CLIPPED)
@@ -373,7 +404,7 @@ class Controller:
         self.counters["commands"] += 1
         timings = {"reduce": (t1 - t0) / 1e3, "state": (t2 - t1) / 1e3, "policy": (t3 - t2) / 1e3,
                    "total": (t4 - t0) / 1e3}
-        self.status = self._status("driving", now, distance=dist, heading=head, action=action,
+        self.status = self._status("driving", now, distance=goal_dist, heading=goal_head, action=action,
                                    command=command, interventions=interventions, timings=timings)
         return ControlOutput(command, self.status)
 
@@ -427,6 +458,23 @@ class Controller:
         except Exception as exc:  # noqa: BLE001
             return self._refuse_goal(str(exc), now)
         return self.set_goal(goal.x, goal.y, goal.frame_id, now)
+
+    def handle_path(self, msg: Any, now: float | None = None) -> ControlOutput | None:
+        """nav_msgs/Path -> :meth:`set_path`; an unusable message -> refused, zero command."""
+        if self._stopped:
+            return None
+        from tb3nav.runtime.path_msgs import path_from_msg
+
+        try:
+            path = path_from_msg(msg)
+        except Exception as exc:  # noqa: BLE001
+            return self._refuse_goal(f"path refused: {exc}", now, PATH_REFUSED)
+        return self.set_path(path.points, path.frame_id, path.stamp, now)
+
+    @property
+    def pose(self) -> tuple[float, float, float] | None:
+        """The last accepted odometry pose (x, y, yaw; odom frame, m/rad), or None."""
+        return self._pose
 
     # ---- internals ------------------------------------------------------------------
     def _status(

@@ -9,6 +9,9 @@ Topics (relative names, so ``--ros-args -r __ns:=/tb3_0`` namespaces them all):
 ``scan`` (sub)          sensor_msgs/LaserScan            sensor data QoS: best effort, last 5
 ``odom`` (sub)          nav_msgs/Odometry                reliable, keep last 10
 ``goal_pose`` (sub)     geometry_msgs/PoseStamped        reliable, keep last 10 (RViz)
+``plan`` (sub)          nav_msgs/Path                    reliable, keep last 1 (Nav2's planner);
+                                                         with ``map_yaml`` tb3nav plans itself
+                                                         and publishes ``plan`` instead
 ``cmd_vel`` (pub)       geometry_msgs/TwistStamped       reliable, keep last 10
                         (or Twist: ``cmd_vel_stamped``
                         false)
@@ -60,6 +63,10 @@ PARAMETERS: dict[str, Any] = {
     "escape_turn": _S.escape_turn,
     "escape_angular_rad_s": 0.0,  # 0: the contract's slowest non-zero turn
     "shield": _S.shield,
+    "map_yaml": "",  # Nav2 map YAML: plan goals on it (tb3nav.runtime.navigator); empty: follow `plan`
+    "plan_margin_m": 0.05,  # global planner inflation beyond the robot radius (m)
+    "lookahead_m": 0.8,  # path following lookahead (m)
+    "path_max_age_s": 5.0,  # refuse `plan` messages older than this vs the odometry stamp (s)
 }
 
 
@@ -108,11 +115,14 @@ def config_from_parameters(values: dict[str, Any]) -> ControllerConfig:
         escape_angular_rad_s=p["escape_angular_rad_s"] or None,
         shield=p["shield"],
     )
+    from tb3nav.runtime.path_follow import PathFollowConfig
+
     return ControllerConfig(
         robot_model=p["robot_model"] or None,
         odom_frame=p["odom_frame"] or "odom",
         goal_tolerance_m=p["goal_tolerance_m"] or None,
         safety=safety,
+        path=PathFollowConfig(lookahead_m=p["lookahead_m"], max_age_s=p["path_max_age_s"]),
     )
 
 
@@ -170,7 +180,7 @@ def _make_node(policy: Policy, overrides: dict[str, Any]) -> Any:
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from rcl_interfaces.msg import ParameterDescriptor
     from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-    from nav_msgs.msg import Odometry
+    from nav_msgs.msg import Odometry, Path
     from sensor_msgs.msg import LaserScan
     from std_msgs.msg import String
 
@@ -190,6 +200,11 @@ def _make_node(policy: Policy, overrides: dict[str, Any]) -> Any:
             self.params = resolve_parameters(params)
             self.controller = Controller(policy, config_from_parameters(self.params), logger=self.get_logger())
             self.classes = messages.MessageClasses.from_rclpy()
+            from tb3nav.runtime.navigator import navigator_from_parameters
+            from tb3nav.runtime.path_msgs import PathClasses, path_to_msg
+
+            self.navigator = navigator_from_parameters(self.controller, self.params)
+            self._path_to_msg, self._path_classes = path_to_msg, PathClasses.from_rclpy()
             reliable = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
             self.stamped = bool(self.params["cmd_vel_stamped"])
             self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist, "cmd_vel", reliable)
@@ -197,13 +212,20 @@ def _make_node(policy: Policy, overrides: dict[str, Any]) -> Any:
             self.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data)
             self.create_subscription(Odometry, "odom", self._on_odom, reliable)
             self.create_subscription(PoseStamped, "goal_pose", self._on_goal, reliable)
+            if self.navigator is None:  # follow Nav2's global path
+                self.create_subscription(Path, "plan", self._on_plan, reliable)
+            else:  # plan here and show it (RViz, Foxglove)
+                self.plan_pub = self.create_publisher(Path, "plan", reliable)
             steady = Clock(clock_type=ClockType.STEADY_TIME)
             self.create_timer(1.0 / max(self.params["watchdog_rate_hz"], 0.1), self._on_tick, clock=steady)
             self.create_timer(1.0 / max(self.params["status_rate_hz"], 0.01), self._on_heartbeat, clock=steady)
             self._published_since_heartbeat = False
             if self.params["goal"]:
                 gx, gy = parse_goal_arg(self.params["goal"])
-                self._publish(self.controller.set_goal(gx, gy, self.params["odom_frame"], self._now()))
+                if self.navigator is not None:
+                    self._publish_nav(self.navigator.set_goal(gx, gy, self.params["odom_frame"], self._now()))
+                else:
+                    self._publish(self.controller.set_goal(gx, gy, self.params["odom_frame"], self._now()))
             c = self.controller
             self.get_logger().info(
                 f"tb3nav: policy {getattr(policy, 'path', policy)!r}, robot {c.robot_model}, cmd_vel "
@@ -222,12 +244,30 @@ def _make_node(policy: Policy, overrides: dict[str, Any]) -> Any:
 
         def _on_scan(self, msg: Any) -> None:
             self._guard(self.controller.handle_laserscan, msg)
+            self._poll_nav()
 
         def _on_odom(self, msg: Any) -> None:
             self._guard(self.controller.handle_odometry, msg)
+            self._poll_nav()
 
         def _on_goal(self, msg: Any) -> None:
-            self._guard(self.controller.handle_goal_pose, msg)
+            if self.navigator is None:
+                self._guard(self.controller.handle_goal_pose, msg)
+            else:
+                self._guard(lambda m, now: self._publish_nav(self.navigator.handle_goal_pose(m, now)), msg)
+
+        def _on_plan(self, msg: Any) -> None:
+            self._guard(self.controller.handle_path, msg)
+
+        def _poll_nav(self) -> None:
+            if self.navigator is not None:
+                self._guard(lambda _m, now: self._publish_nav(self.navigator.poll(now)), None)
+
+        def _publish_nav(self, nav: Any) -> None:
+            if nav.path is not None:
+                self.plan_pub.publish(self._path_to_msg(nav.path, self.controller.config.odom_frame, self._now(),
+                                                        self._path_classes))
+            self._publish(nav.control)
 
         def _on_tick(self) -> None:
             self._guard(lambda _m, now: self.controller.tick(now), None)

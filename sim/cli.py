@@ -25,8 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             p.add_argument("--steps", type=int, default=150,
                            help="steps of the built-in goal-seeking demo policy for the trajectory")
             p.add_argument("--random-start", action="store_true", help="random free start pose")
-    p = sub.add_parser("make-map", help="write the example Nav2 map (stage 4 plaza rasterised)")
-    p.add_argument("-o", "--out", default=None, help="YAML path (default: the shipped sim/maps/plaza.yaml)")
+    p = sub.add_parser("make-map", help="write an example Nav2 map (stage 4 plaza, or the 16 x 10 m office)")
+    p.add_argument("-o", "--out", default=None, help="YAML path (default: the shipped sim/maps/<kind>.yaml)")
+    p.add_argument("--kind", choices=("plaza", "office"), default="plaza", help="which map")
     p.add_argument("--resolution", type=float, default=0.05)
 
 
@@ -57,9 +58,12 @@ def greedy_action(obs, dpsi, num_beams: int):
 
 def main(args: argparse.Namespace) -> int:
     if args.sim_command == "make-map":
-        from tb3nav.sim.nav2map import EXAMPLE_MAP, make_example_map
+        from tb3nav.sim.nav2map import EXAMPLE_MAP, OFFICE_MAP, make_example_map, make_office_map
 
-        path = make_example_map(args.out or EXAMPLE_MAP, args.resolution)
+        if args.kind == "office":
+            path = make_office_map(args.out or OFFICE_MAP, args.resolution)
+        else:
+            path = make_example_map(args.out or EXAMPLE_MAP, args.resolution)
         print(f"wrote {path} and {path.with_suffix('.pgm')}")
         return 0
     try:

@@ -1,12 +1,7 @@
 """Nav2 maps (map_server YAML + PGM/PNG occupancy image) as simulator worlds, and back.
 
-The YAML fields follow nav2_map_server: ``image`` (relative to the YAML), ``resolution``
-(m/cell), ``origin`` ``[x, y, yaw]`` (pose of the lower-left pixel in the map frame),
-``negate``, ``occupied_thresh``, ``free_thresh``, ``mode`` (``trinary`` default, ``scale``,
-``raw``). Classification (trinary/scale): ``p = (255 - v) / 255`` (``v / 255`` when negate),
-occupied if ``p > occupied_thresh``, free if ``p < free_thresh``, else unknown; raw: ``v`` is
-the occupancy in percent, 255 (or > 100) unknown. Image row 0 is the top of the map, so rows
-are flipped: grid row 0 is at the origin's y.
+The file format and its parsing (numpy + PyYAML, shared with the robot runtime) are in
+:mod:`tb3nav.runtime.mapfile`.
 
 Unknown cells are obstacles by default (``unknown="occupied"``: the robot never drives or
 looks into unmapped space); ``unknown="free"`` lets rays and the robot pass. The map frame is
@@ -20,104 +15,25 @@ from pathlib import Path
 
 import numpy as np
 
+from tb3nav.runtime.mapfile import FREE, MODES, OCCUPIED, UNKNOWN, classify, load_map_grid, read_map_yaml
 from tb3nav.sim.worlds import GoalRule, OccupancyGrid, World
 
-FREE, OCCUPIED, UNKNOWN = 0, 1, 2
-MODES = ("trinary", "scale", "raw")
-
-
-def _err(path: Path, msg: str) -> ValueError:
-    return ValueError(f"map {path}: {msg}")
-
-
-def read_map_yaml(yaml_path: str | Path) -> dict:
-    """The map YAML as a dict with defaults filled in and values checked."""
-    import yaml
-
-    path = Path(yaml_path)
-    if not path.is_file():
-        raise ValueError(f"map {path}: file not found")
-    try:
-        meta = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise _err(path, f"not valid YAML ({exc})") from None
-    if not isinstance(meta, dict):
-        raise _err(path, "expected a mapping with image, resolution, origin")
-    for key in ("image", "resolution", "origin"):
-        if key not in meta:
-            raise _err(path, f"missing field '{key}'")
-    out = {
-        "image": str(meta["image"]),
-        "resolution": meta["resolution"],
-        "origin": meta["origin"],
-        "negate": meta.get("negate", 0),
-        "occupied_thresh": meta.get("occupied_thresh", 0.65),
-        "free_thresh": meta.get("free_thresh", 0.196),
-        "mode": meta.get("mode", "trinary"),
-    }
-    try:
-        out["resolution"] = float(out["resolution"])
-        out["origin"] = [float(v) for v in out["origin"]]
-        out["negate"] = int(out["negate"])
-        out["occupied_thresh"] = float(out["occupied_thresh"])
-        out["free_thresh"] = float(out["free_thresh"])
-    except (TypeError, ValueError):
-        raise _err(path, "resolution/origin/negate/thresholds must be numbers") from None
-    if not (math.isfinite(out["resolution"]) and out["resolution"] > 0):
-        raise _err(path, f"resolution must be > 0, got {out['resolution']}")
-    if len(out["origin"]) != 3 or not all(math.isfinite(v) for v in out["origin"]):
-        raise _err(path, f"origin must be [x, y, yaw], got {meta['origin']}")
-    if out["negate"] not in (0, 1):
-        raise _err(path, f"negate must be 0 or 1, got {out['negate']}")
-    if not (0.0 <= out["free_thresh"] <= out["occupied_thresh"] <= 1.0):
-        raise _err(path, "need 0 <= free_thresh <= occupied_thresh <= 1")
-    if out["mode"] not in MODES:
-        raise _err(path, f"mode {out['mode']!r} is not one of {MODES}")
-    return out
-
-
-def classify(pixels: np.ndarray, negate: int, occupied_thresh: float, free_thresh: float,
-             mode: str = "trinary") -> np.ndarray:
-    """Cell states (FREE/OCCUPIED/UNKNOWN) from 8-bit grey pixels, image orientation kept."""
-    v = np.asarray(pixels, dtype=np.float64)
-    state = np.full(v.shape, UNKNOWN, dtype=np.uint8)
-    if mode == "raw":
-        known = v <= 100
-        p = v / 100.0
-    else:
-        known = np.ones(v.shape, dtype=bool)
-        p = v / 255.0 if negate else (255.0 - v) / 255.0
-    state[known & (p > occupied_thresh)] = OCCUPIED
-    state[known & (p < free_thresh)] = FREE
-    return state
+__all__ = ["FREE", "OCCUPIED", "UNKNOWN", "MODES", "classify", "read_map_yaml", "load_nav2_map",
+           "grid_boundary_segments", "write_nav2_map", "rasterize_world", "make_example_map", "make_office_map"]
 
 
 def load_nav2_map(yaml_path: str | Path, unknown: str = "occupied", goal_clearance_m: float = 0.3,
                   min_goal_distance_m: float = 0.5) -> World:
-    """A grid :class:`World` from a map_server YAML (see the module docstring)."""
-    from PIL import Image
-
+    """A grid :class:`World` from a map_server YAML (see the module docstring; parsing is
+    :func:`tb3nav.runtime.mapfile.load_map_grid`, shared with the robot runtime)."""
     path = Path(yaml_path)
-    meta = read_map_yaml(path)
     if unknown not in ("occupied", "free"):
         raise ValueError(f"unknown: must be 'occupied' or 'free', got {unknown!r}")
-    img_path = Path(meta["image"])
-    if not img_path.is_absolute():
-        img_path = path.parent / img_path
-    if not img_path.is_file():
-        raise _err(path, f"image {img_path} not found")
-    try:
-        with Image.open(img_path) as im:
-            pixels = np.asarray(im.convert("L"), dtype=np.uint8)
-    except OSError as exc:
-        raise _err(path, f"cannot read image {img_path} ({exc})") from None
-    state = classify(pixels, meta["negate"], meta["occupied_thresh"], meta["free_thresh"], meta["mode"])
-    state = np.ascontiguousarray(state[::-1])
-    if not (state == FREE).any():
-        raise _err(path, "the image has no free cells")
-    blocked = (state == OCCUPIED) | ((state == UNKNOWN) if unknown == "occupied" else False)
-    res = meta["resolution"]
-    ox, oy, oyaw = meta["origin"]
+    m = load_map_grid(path)
+    meta, state = m.meta, m.state
+    blocked = m.blocked(unknown)
+    res = m.resolution
+    ox, oy, oyaw = m.origin
     grid = OccupancyGrid(np.ascontiguousarray(blocked.astype(np.uint8)), state, res, (ox, oy, oyaw), str(path))
     rows, cols = np.nonzero(state == FREE)
     cx, cy = grid.cell_centres_world(rows, cols)
@@ -224,4 +140,15 @@ def make_example_map(yaml_path: str | Path = EXAMPLE_MAP, resolution: float = 0.
     from tb3nav.sim.worlds import stage_world
 
     state, origin = rasterize_world(stage_world(4), resolution)
+    return write_nav2_map(yaml_path, state, resolution, origin)
+
+
+OFFICE_MAP = Path(__file__).parent / "maps" / "office.yaml"
+
+
+def make_office_map(yaml_path: str | Path = OFFICE_MAP, resolution: float = 0.05) -> Path:
+    """Write the shipped large example map: the 16 m x 10 m office of :mod:`tb3nav.sim.office`."""
+    from tb3nav.sim.office import office_world
+
+    state, origin = rasterize_world(office_world(), resolution)
     return write_nav2_map(yaml_path, state, resolution, origin)

@@ -1,0 +1,210 @@
+"""A global planner on a Nav2 map for robots without Nav2: inflate, A*, a path in the map frame.
+
+Pure numpy + the standard library (the robot path). :class:`GridPlanner` inflates the map's
+blocked cells by the robot radius plus a margin (a cell is free only if its centre is at least
+that far from every blocked cell centre), adds a soft cost band beyond it (paths keep off the
+walls where there is room), and runs an 8-connected A* (octile heuristic, no corner cutting;
+step cost = step length x (1 + band cost)) from the robot's cell to the goal's cell.
+
+Why the project's own A*: the maintained grid A* packages on PyPI (pyastar2d, scikit-fmm) ship
+no aarch64 (Raspberry Pi) wheels, so the robot image would need a C++ toolchain, and pyastar2d
+pulls imageio + Pillow into the runtime; the numba A* of ``tb3nav.training.astar`` cannot run
+on the robot (no numba there). A heap-based A* in pure Python plans a 20 m x 12 m map at
+5 cm (~100 k cells) in well under a second, and it runs once per goal (and on a stall).
+
+Frames: the map frame is taken as the odom frame (tb3nav does no tf); paths are (K, 2) arrays
+of (x, y) in metres, from the start pose to the exact goal.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tb3nav.runtime.mapfile import MapGrid, load_map_grid
+
+SQRT2 = math.sqrt(2.0)
+
+
+class PlanningError(ValueError):
+    """No path: the start or goal is outside the map or blocked, or the goal is unreachable."""
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Global planner parameters (m).
+
+    robot_radius_m: the robot's radius; margin_m: extra inflation beyond it (a path cell keeps
+    at least radius + margin from every obstacle cell); cost_band_m / cost_weight: cells within
+    cost_band_m beyond the inflation cost up to cost_weight extra per step (0 = shortest path);
+    unknown: ``occupied`` (never plan through unmapped cells) or ``free``; start_snap_m: a start
+    inside the inflation (robot close to a wall) moves to the nearest free cell within this.
+    """
+
+    robot_radius_m: float = 0.105
+    margin_m: float = 0.05
+    cost_band_m: float = 0.3
+    cost_weight: float = 3.0
+    unknown: str = "occupied"
+    start_snap_m: float = 0.3
+
+    def __post_init__(self) -> None:
+        for name in ("robot_radius_m", "margin_m", "cost_band_m", "cost_weight", "start_snap_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name}: must be finite and >= 0, got {v}")
+        if self.unknown not in ("occupied", "free"):
+            raise ValueError(f"unknown: must be 'occupied' or 'free', got {self.unknown!r}")
+
+
+def clearance_cells(blocked: np.ndarray, max_cells: int) -> np.ndarray:
+    """(H, W) distance (in cells, centre to centre) from each cell to the nearest blocked cell,
+    exact up to ``max_cells`` (farther cells read ``inf``); cells outside the grid count as free."""
+    b = np.asarray(blocked, dtype=bool)
+    h, w = b.shape
+    out = np.where(b, 0.0, np.inf)
+    r = int(max_cells)
+    pad = np.pad(b, r, constant_values=False)
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
+            d = math.hypot(dy, dx)
+            if d == 0.0 or d > r:
+                continue
+            shifted = pad[r + dy:r + dy + h, r + dx:r + dx + w]
+            np.minimum(out, np.where(shifted, d, np.inf), out=out)
+    return out
+
+
+def astar_grid(free: np.ndarray, cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> list[int]:
+    """Flat cell indices of the cheapest 8-connected path start -> goal (both included), or
+    ``[]`` when unreachable. ``free`` (H, W) bool, ``cost`` (H, W) extra cost >= 0 per step."""
+    h, w = free.shape
+    fr = free.ravel().tolist()
+    cs = (1.0 + cost.ravel()).tolist()
+    s = start[0] * w + start[1]
+    g_idx = goal[0] * w + goal[1]
+    gr, gc = goal
+    g = {s: 0.0}
+    parent = {s: -1}
+    closed = bytearray(h * w)
+    heap = [(0.0, s)]
+    moves = ((-1, -1, SQRT2), (-1, 0, 1.0), (-1, 1, SQRT2), (0, -1, 1.0), (0, 1, 1.0),
+             (1, -1, SQRT2), (1, 0, 1.0), (1, 1, SQRT2))
+    k2 = SQRT2 - 2.0
+    while heap:
+        _, cur = heapq.heappop(heap)
+        if closed[cur]:
+            continue
+        closed[cur] = 1
+        if cur == g_idx:
+            break
+        r0, c0 = divmod(cur, w)
+        gcur = g[cur]
+        for dr, dc, step in moves:
+            r1, c1 = r0 + dr, c0 + dc
+            if r1 < 0 or r1 >= h or c1 < 0 or c1 >= w:
+                continue
+            nb = r1 * w + c1
+            if not fr[nb] or closed[nb]:
+                continue
+            if dr and dc and not (fr[r0 * w + c1] and fr[r1 * w + c0]):
+                continue  # no corner cutting
+            ng = gcur + step * cs[nb]
+            if ng < g.get(nb, math.inf):
+                g[nb] = ng
+                parent[nb] = cur
+                ddr, ddc = abs(r1 - gr), abs(c1 - gc)
+                heapq.heappush(heap, (ng + ddr + ddc + k2 * min(ddr, ddc), nb))
+    if g_idx not in parent:
+        return []
+    out = [g_idx]
+    while out[-1] != s:
+        out.append(parent[out[-1]])
+    return out[::-1]
+
+
+def path_length(points: np.ndarray) -> float:
+    """Length (m) of a (K, 2) polyline."""
+    p = np.asarray(points, dtype=np.float64)
+    return float(np.hypot(*np.diff(p, axis=0).T).sum()) if len(p) > 1 else 0.0
+
+
+class GridPlanner:
+    """Plans on one Nav2 map (see the module docstring)."""
+
+    def __init__(self, grid: MapGrid, config: PlannerConfig | None = None) -> None:
+        self.grid = grid
+        self.config = c = config or PlannerConfig()
+        res = grid.resolution
+        blocked = grid.blocked(c.unknown)
+        self.inflation_cells = (c.robot_radius_m + c.margin_m) / res
+        reach = int(math.ceil(self.inflation_cells + c.cost_band_m / res)) + 1
+        self.clearance_m = clearance_cells(blocked, reach) * res
+        infl = c.robot_radius_m + c.margin_m
+        self.free = self.clearance_m >= infl
+        if c.cost_band_m > 0 and c.cost_weight > 0:
+            band = np.clip(1.0 - (self.clearance_m - infl) / c.cost_band_m, 0.0, 1.0)
+            self.cost = c.cost_weight * np.where(np.isfinite(self.clearance_m), band, 0.0)
+        else:
+            self.cost = np.zeros(blocked.shape)
+        self.plans = 0
+
+    @classmethod
+    def from_yaml(cls, yaml_path: str, config: PlannerConfig | None = None) -> "GridPlanner":
+        return cls(load_map_grid(yaml_path), config)
+
+    def cell(self, x: float, y: float, name: str) -> tuple[int, int]:
+        """The (row, col) of a map-frame point; PlanningError when outside the map."""
+        r, c = self.grid.world_to_cell(x, y)
+        h, w = self.free.shape
+        ri, ci = int(math.floor(float(r))), int(math.floor(float(c)))
+        if not (0 <= ri < h and 0 <= ci < w):
+            raise PlanningError(f"{name} ({x:.3f}, {y:.3f}) is outside the map {self.grid.source}")
+        return ri, ci
+
+    def _snap(self, rc: tuple[int, int], radius_m: float) -> tuple[int, int] | None:
+        if self.free[rc]:
+            return rc
+        k = int(math.ceil(radius_m / self.grid.resolution))
+        h, w = self.free.shape
+        r0, r1, c0, c1 = max(0, rc[0] - k), min(h, rc[0] + k + 1), max(0, rc[1] - k), min(w, rc[1] + k + 1)
+        rows, cols = np.nonzero(self.free[r0:r1, c0:c1])
+        if rows.size == 0:
+            return None
+        d = np.hypot(rows + r0 - rc[0], cols + c0 - rc[1])
+        j = int(d.argmin())
+        if d[j] * self.grid.resolution > radius_m:
+            return None
+        return int(rows[j] + r0), int(cols[j] + c0)
+
+    def plan(self, start_xy: tuple[float, float], goal_xy: tuple[float, float]) -> np.ndarray:
+        """(K, 2) path (map frame, m) from ``start_xy`` to ``goal_xy``; PlanningError naming why
+        there is none (outside the map, inside an obstacle, unreachable)."""
+        sx, sy = (float(v) for v in start_xy)
+        gx, gy = (float(v) for v in goal_xy)
+        for name, (x, y) in (("start", (sx, sy)), ("goal", (gx, gy))):
+            if not (math.isfinite(x) and math.isfinite(y)):
+                raise PlanningError(f"{name}: must be finite, got ({x}, {y})")
+        s = self.cell(sx, sy, "start")
+        g = self.cell(gx, gy, "goal")
+        infl = self.config.robot_radius_m + self.config.margin_m
+        if not self.free[g]:
+            raise PlanningError(f"goal ({gx:.3f}, {gy:.3f}) is inside an obstacle or too close to one (clearance "
+                                f"{min(self.clearance_m[g], 9.99):.2f} m < robot radius + margin {infl:.2f} m)")
+        s2 = self._snap(s, self.config.start_snap_m)
+        if s2 is None:
+            raise PlanningError(f"start ({sx:.3f}, {sy:.3f}) is inside an obstacle (no free cell within "
+                                f"{self.config.start_snap_m} m)")
+        cells = astar_grid(self.free, self.cost, s2, g)
+        self.plans += 1
+        if not cells:
+            raise PlanningError(f"goal ({gx:.3f}, {gy:.3f}) is unreachable from ({sx:.3f}, {sy:.3f}) on "
+                                f"{self.grid.source} (inflated by {infl:.2f} m)")
+        w = self.free.shape[1]
+        idx = np.asarray(cells, dtype=np.int64)
+        px, py = self.grid.cell_centre(idx // w, idx % w)
+        mid = np.stack([px, py], axis=1)[1:-1]
+        return np.concatenate([[[sx, sy]], mid, [[gx, gy]]])
