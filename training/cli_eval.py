@@ -25,6 +25,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, default=None, help="write the result as JSON")
     parser.add_argument("--plot", type=Path, default=None, help="write a PNG of sample trajectories")
     parser.add_argument("--trajectories", type=int, default=12, help="episodes drawn in --plot")
+    parser.add_argument("--map", type=Path, default=None, metavar="YAML",
+                        help="evaluate on a Nav2 map (yaml + pgm) instead of a stage: local policies follow "
+                             "the global planner's path (training/map_eval.py)")
+    parser.add_argument("--scenarios", default=None, metavar="FILE|N",
+                        help="with --map: a scenario file (YAML/CSV, start pose + goal per line) or a number "
+                             "of seeded scenarios (default: --episodes seeded, >= --min-distance apart)")
+    parser.add_argument("--compare", default=None, metavar="LIST",
+                        help="with --map: comma list of policies on the same scenarios, e.g. model,dwa,apf,astar "
+                             "(default: --policy alone)")
+    parser.add_argument("--min-distance", type=float, default=5.0, metavar="M",
+                        help="with --map and seeded scenarios: straight-line start-goal distance (m)")
+    parser.add_argument("--lookahead", type=float, default=0.8, metavar="M", help="with --map: path lookahead (m)")
 
 
 def git_revision(cwd: Path | None = None) -> str:
@@ -42,6 +54,8 @@ def main(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         print(f"tb3nav eval: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
         return 2
+    if args.map is not None:
+        return main_map(args)
     try:
         policy = cli_policy(args)  # the MODEL, or a baseline with --policy
     except Exception as exc:  # CheckpointError, PolicyLoadError, FileNotFoundError, ImportError
@@ -86,3 +100,59 @@ def main(args: argparse.Namespace) -> int:
         plot_trajectories(res, args.plot)
         print(f"tb3nav eval: wrote {args.plot}")
     return 0
+
+
+def main_map(args: argparse.Namespace) -> int:
+    """``tb3nav eval --map``: every policy of --compare (or --policy) on the map's scenarios."""
+    import argparse as _ap
+
+    from tb3nav.training.baselines import cli_policy
+    from tb3nav.training.map_eval import (MapEvalConfig, evaluate_sets, format_table, nav2_world_set, plot_set,
+                                          results_to_json, seeded_world_set)
+
+    names = [n.strip() for n in (args.compare or args.policy).split(",") if n.strip()]
+    policies = {}
+    try:
+        for name in names:
+            policies[name] = cli_policy(_ap.Namespace(policy=name, model=args.model))
+    except Exception as exc:  # noqa: BLE001 - CheckpointError, PolicyLoadError, FileNotFoundError, ValueError
+        print(f"tb3nav eval: {exc}", file=sys.stderr)
+        return 2
+    radius = float(next(iter(policies.values())).contract.robot["radius_m"])
+    t0 = time.perf_counter()
+    try:
+        scen = args.scenarios
+        if scen is not None and not str(scen).isdigit():
+            wset = nav2_world_set(args.map, scen, radius)
+        else:
+            from tb3nav.sim.nav2map import load_nav2_map
+
+            n = int(scen) if scen is not None else args.episodes
+            wset = seeded_world_set(load_nav2_map(args.map), n, args.seed, args.min_distance, radius)
+        cfg = MapEvalConfig(lookahead_m=args.lookahead, seed=args.seed)
+        results = evaluate_sets(policies, [wset], cfg)
+    except ValueError as exc:  # ScenarioFileError, map errors, unreachable scenarios
+        print(f"tb3nav eval: {exc}", file=sys.stderr)
+        return 2
+    print(format_table(results))
+    out = results_to_json(results, cfg)
+    out.update(map=str(args.map), scenarios=str(args.scenarios or f"{args.episodes} seeded"), seed=args.seed,
+               model=str(args.model) if args.model else "", eval_wall_s=round(time.perf_counter() - t0, 1),
+               eval_command="tb3nav eval " + " ".join(shlex.quote(a) for a in sys.argv[2:]),
+               git_revision=git_revision())
+    if args.model:
+        out["model_sha256"] = sha256_of_model(args.model)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+        print(f"tb3nav eval: wrote {args.json}")
+    if args.plot:
+        plot_set(wset.world, results[wset.name], args.plot, title=f"{wset.name}: {len(wset.scenarios)} scenarios")
+        print(f"tb3nav eval: wrote {args.plot}")
+    return 0
+
+
+def sha256_of_model(path: Path) -> str:
+    from tb3nav.training.evaluate import sha256_of
+
+    return sha256_of(path)

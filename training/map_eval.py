@@ -321,8 +321,12 @@ def plot_set(wset_world: Any, results: dict[str, PolicyResult], out: str | os.Pa
 
     codes = {v: k for k, v in OUTCOMES.items()}
     k = len(results)
-    fig, axes = plt.subplots(1, k, figsize=(6.0 * k, 4.4), dpi=110, squeeze=False)
-    for ax, (pname, r) in zip(axes[0], results.items()):
+    cols = min(k, 2)
+    rows = (k + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(7.0 * cols, 4.8 * rows), dpi=110, squeeze=False)
+    for ax in axes.ravel()[k:]:
+        ax.axis("off")
+    for ax, (pname, r) in zip(axes.ravel(), results.items()):
         _draw_world(ax, wset_world)
         for p in r.paths:
             ax.plot(p[:, 0], p[:, 1], ls="--", color="0.55", lw=0.6, zorder=3)
