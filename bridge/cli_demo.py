@@ -30,6 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runtime-arg", action="append", default=[], metavar="ARG",
                         help="extra flag for `tb3nav run` (repeatable), e.g. --runtime-arg=--no-collision-guard")
     parser.add_argument("--no-record", action="store_true", help="do not write the MCAP file")
+    parser.add_argument("--map", default=None, metavar="YAML",
+                        help="a Nav2 map (e.g. sim/maps/office.yaml): the mock robot drives in it, the runtime "
+                             "plans each goal on it (goals >= 5 m apart; default model models/stage2.onnx)")
+    parser.add_argument("--start", default=None, metavar="X,Y,YAW", help="with --map: the start pose (default: seeded)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -38,7 +42,15 @@ def main(args: argparse.Namespace) -> int:
     if args.goals < 1:
         print("tb3nav demo: --goals must be >= 1", file=sys.stderr)
         return 2
-    cfg = DemoConfig(stage=args.stage, goals=args.goals, rate_factor=args.rate_factor, seed=args.seed,
+    start = None
+    if args.start:
+        try:
+            start = tuple(float(v) for v in args.start.split(","))
+            assert len(start) == 3
+        except (ValueError, AssertionError):
+            print(f"tb3nav demo: --start: expected X,Y,YAW, got {args.start!r}", file=sys.stderr)
+            return 2
+    cfg = DemoConfig(stage=args.stage, map_yaml=args.map, start=start, goals=args.goals, rate_factor=args.rate_factor, seed=args.seed,
                      model=args.model, out_dir=args.out, goal_timeout_s=args.goal_timeout, lidar=args.lidar,
                      flavour=args.flavour, cmd_vel=args.cmd_vel, namespace=args.namespace,
                      record=not args.no_record, runtime_args=list(args.runtime_arg))

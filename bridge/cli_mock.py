@@ -2,6 +2,7 @@
 
     tb3nav mock-robot --stage 1 --listen tcp/127.0.0.1:7447 --rate-factor 5
     tb3nav mock-robot --world sim/maps/plaza.yaml --lidar lds02 --cmd-vel twist
+    tb3nav mock-robot --map sim/maps/office.yaml --start 1.0,5.0,0.0
 
 See :mod:`tb3nav.bridge.mock_robot` for the topics. Runs until SIGINT/SIGTERM (or
 ``--duration`` sim seconds); prints a JSON summary line at exit.
@@ -24,7 +25,10 @@ from tb3nav.bridge.session import add_session_arguments, open_session, session_c
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stage", type=int, choices=(1, 2, 3, 4), default=1, help="ROBOTIS stage world")
     parser.add_argument("--variant", choices=("ros1", "jazzy"), default="ros1", help="stage geometry")
-    parser.add_argument("--world", default=None, metavar="FILE", help="a Nav2 map YAML instead of a stage")
+    parser.add_argument("--world", "--map", dest="world", default=None, metavar="FILE",
+                        help="a Nav2 map YAML (yaml + pgm) instead of a stage")
+    parser.add_argument("--start", default=None, metavar="X,Y,YAW",
+                        help="start pose (m, m, rad; map frame = odom); default: the world's start")
     parser.add_argument("--rate-factor", type=float, default=1.0, help="sim seconds per wall second")
     parser.add_argument("--lidar", choices=("lds01", "lds02"), default="lds01", help="lidar driver to imitate")
     parser.add_argument("--cmd-vel", choices=("stamped", "twist"), default="stamped",
@@ -46,7 +50,15 @@ def main(args: argparse.Namespace) -> int:
     from tb3nav.bridge.node import ZenohNode
 
     try:
-        cfg = MockRobotConfig(stage=args.stage, variant=args.variant, world_yaml=args.world,
+        start = None
+        if args.start:
+            try:
+                start = tuple(float(v) for v in args.start.split(","))
+            except ValueError:
+                raise ValueError(f"--start: expected X,Y,YAW in m, m, rad, got {args.start!r}") from None
+            if len(start) != 3:
+                raise ValueError(f"--start: expected X,Y,YAW in m, m, rad, got {args.start!r}")
+        cfg = MockRobotConfig(stage=args.stage, variant=args.variant, world_yaml=args.world, start=start,
                               rate_factor=args.rate_factor, lidar=args.lidar, cmd_vel=args.cmd_vel,
                               robot_model=args.robot_model, seed=args.seed, lockstep_s=args.lockstep_ms / 1000.0)
         session_cfg = session_config_from_args(args)
@@ -64,7 +76,11 @@ def main(args: argparse.Namespace) -> int:
     node = ZenohNode(session, "tb3_mock_robot", args.namespace, flavour=args.flavour,
                      domain_id=args.domain_id, own_session=True)
     try:
-        robot = MockRobot(node, cfg)
+        try:
+            robot = MockRobot(node, cfg)
+        except ValueError as exc:  # a bad map or start pose
+            print(f"tb3nav mock-robot: {exc}", file=sys.stderr)
+            return 2
         print(f"tb3nav mock-robot: {robot.world.name}, {cfg.lidar}, cmd_vel {cfg.cmd_vel}, x{cfg.rate_factor} "
               f"real time, zenoh {session_cfg.resolved_mode()} {node.zid} listen {session_cfg.listen} "
               f"connect {session_cfg.connect}", file=sys.stderr, flush=True)

@@ -45,6 +45,9 @@ class DemoConfig:
     record: bool = True
     png: bool = True
     runtime_args: list[str] = field(default_factory=list)
+    map_yaml: str | None = None       # a Nav2 map: the runtime plans on it (tb3nav run --map)
+    start: tuple[float, float, float] | None = None  # start pose on the map (default: seeded)
+    min_goal_distance_m: float = 5.0  # map goals: straight-line distance from the previous one
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -94,6 +97,44 @@ def free_port() -> int:
 
 def default_model(stage: int) -> Path:
     return REPO_ROOT / "models" / f"stage{stage}.onnx"
+
+
+def map_demo_goals(map_yaml: str, n: int, seed: int, start: tuple[float, float, float] | None = None,
+                   min_distance_m: float = 5.0, robot_radius_m: float = 0.105
+                   ) -> tuple[tuple[float, float, float], list[tuple[float, float]]]:
+    """(start pose, goals) on a Nav2 map, seeded: free cells (0.3 m clearance), each goal at least
+    ``min_distance_m`` in a straight line from the previous position and reachable by the planner."""
+    import numpy as np
+
+    from tb3nav.runtime.global_planner import PlanningError
+    from tb3nav.sim.freespace import FreeSpaceSampler, WorldArrays
+    from tb3nav.sim.nav2map import load_nav2_map
+    from tb3nav.training.map_eval import MapEvalConfig, planners_for
+
+    world = load_nav2_map(map_yaml)
+    rng = np.random.default_rng(seed)
+    free = FreeSpaceSampler(WorldArrays(world))
+    planner, _ = planners_for(world, robot_radius_m, MapEvalConfig())
+    if start is None:
+        p = free.sample(rng, 1, 0.3, np.zeros(1))[0]
+        start = (float(p[0]), float(p[1]), float(rng.uniform(-math.pi, math.pi)))
+    goals: list[tuple[float, float]] = []
+    here = (start[0], start[1])
+    for _ in range(200 * n):
+        if len(goals) == n:
+            break
+        g = free.sample(rng, 1, 0.3, np.zeros(1))[0]
+        if math.hypot(g[0] - here[0], g[1] - here[1]) < min_distance_m:
+            continue
+        try:
+            planner.plan(here, (float(g[0]), float(g[1])))
+        except PlanningError:
+            continue
+        here = (float(g[0]), float(g[1]))
+        goals.append(here)
+    if len(goals) < n:
+        raise ValueError(f"map: found only {len(goals)} of {n} reachable goals >= {min_distance_m} m apart")
+    return start, goals
 
 
 def demo_goals(stage: int, n: int, seed: int) -> list[tuple[float, float]]:
@@ -150,14 +191,21 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
     from tb3nav.bridge.node import ZenohNode
     from tb3nav.bridge.session import SessionConfig, open_session
 
-    model = Path(cfg.model) if cfg.model else default_model(cfg.stage)
+    model = Path(cfg.model) if cfg.model else default_model(2 if cfg.map_yaml else cfg.stage)
     if not model.is_file():
         raise ValueError(f"model: {model} not found (train and export one, or pass --model)")
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "demo_config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
     t_start = time.monotonic()
-    goals = demo_goals(cfg.stage, cfg.goals, cfg.seed)
+    if cfg.map_yaml:
+        start, goals = map_demo_goals(cfg.map_yaml, cfg.goals, cfg.seed, cfg.start, cfg.min_goal_distance_m)
+        world_args = ["--map", str(cfg.map_yaml), "--start=" + ",".join(f"{v:.4f}" for v in start)]
+        plan_args = ["--map", str(cfg.map_yaml)]
+    else:
+        goals = demo_goals(cfg.stage, cfg.goals, cfg.seed)
+        world_args, plan_args = ["--stage", str(cfg.stage)], []
+    plans: list[Any] = []
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     children = _Children()
     recorder = None
@@ -169,13 +217,13 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
     runtime_alive = False
     try:
         children.start("mock-robot", _tb3nav(
-            "mock-robot", "--stage", str(cfg.stage), "--listen", endpoint, "--rate-factor", str(cfg.rate_factor),
+            "mock-robot", *world_args, "--listen", endpoint, "--rate-factor", str(cfg.rate_factor),
             "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--flavour", cfg.flavour, "--cmd-vel", cfg.cmd_vel,
             "--namespace", cfg.namespace), out / "mock_robot.log")
         runtime = children.start("runtime", _tb3nav(
             "run", "--transport", "zenoh", "--model", str(model), "--connect", endpoint, "--flavour", cfg.flavour,
             "--cmd-vel", cfg.cmd_vel, "--namespace", cfg.namespace,
-            "--connect-wait", str(cfg.startup_timeout_wall_s), *cfg.runtime_args), out / "runtime.log")
+            "--connect-wait", str(cfg.startup_timeout_wall_s), *plan_args, *cfg.runtime_args), out / "runtime.log")
         session = open_session(SessionConfig(mode="client", connect=[endpoint]), wait_s=cfg.startup_timeout_wall_s,
                                should_stop=lambda: any(p.poll() is not None for _, p, _ in children.procs))
         node = ZenohNode(session, "tb3nav_demo", cfg.namespace, flavour=cfg.flavour, own_session=True)
@@ -188,6 +236,8 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
             "cmd_vel": (codec.TWIST_STAMPED if cfg.cmd_vel == "stamped" else codec.TWIST, wire.RELIABLE_QOS, 50), "tb3nav/status": (codec.STRING, wire.RELIABLE_QOS, 50),
             "mock_robot/status": (codec.STRING, wire.RELIABLE_QOS, 50), "/clock": (codec.CLOCK, wire.TopicQos(False, 1), 1),
         }
+        if cfg.map_yaml:
+            subs["plan"] = (codec.PATH, wire.RELIABLE_QOS, 10)
         topics = {name: node.create_subscription(name, t, q, depth=d).topic for name, (t, q, d) in subs.items()}
         goal_pub = node.create_publisher("goal_pose", codec.POSE_STAMPED, wire.RELIABLE_QOS)
 
@@ -206,13 +256,17 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
                 elif rec.topic == topics["odom"]:
                     p = rec.msg.pose.pose.position
                     trajectory.append((float(p.x), float(p.y)))
+                elif rec.topic == topics.get("plan"):
+                    from tb3nav.runtime.path_msgs import path_from_msg
+
+                    plans.append(path_from_msg(rec.msg).points)
 
         def check_children() -> None:
             for name, p, _ in children.procs:
                 if p.poll() is not None:
                     raise RuntimeError(f"{name} exited with code {p.returncode} (see {out / (name.replace('-', '_') + '.log')})")
 
-        say(f"demo: stage {cfg.stage}, {cfg.goals} goals, x{cfg.rate_factor} real time, model {model}, zenoh {endpoint}")
+        say(f"demo: {cfg.map_yaml or f'stage {cfg.stage}'}, {cfg.goals} goals, x{cfg.rate_factor} real time, model {model}, zenoh {endpoint}")
         deadline = time.monotonic() + cfg.startup_timeout_wall_s
         while mock_status is None or runtime_status is None:
             check_children()
@@ -227,7 +281,11 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
             goal_t0 = None
             outcome = None
             next_send = 0.0
-            wall_limit = sent_wall + cfg.goal_timeout_s / cfg.rate_factor * 3 + 10
+            limit_s = cfg.goal_timeout_s
+            if cfg.map_yaml:  # long paths: 3 x the straight-line time at 0.15 m/s, at least the configured
+                prev = goals[k - 1] if k else (start[0], start[1])
+                limit_s = max(limit_s, 3.0 * math.hypot(gx - prev[0], gy - prev[1]) / 0.15 + 30.0)
+            wall_limit = sent_wall + limit_s / cfg.rate_factor * 3 + 10
             while outcome is None:
                 check_children()
                 now = time.monotonic()
@@ -249,7 +307,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
                         elif ev["type"] == "collision":
                             outcome = ("collision", float(ev["t"]) - goal_t0)
                 if outcome is None and acked_id is not None and mock_status is not None:
-                    if mock_status["t"] - goal_t0 > cfg.goal_timeout_s:
+                    if mock_status["t"] - goal_t0 > limit_s:
                         outcome = ("timeout", float(mock_status["t"]) - goal_t0)
                 if outcome is None and time.monotonic() > wall_limit:
                     outcome = ("timeout", float("nan"))
@@ -268,7 +326,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
     png = None
     if cfg.png and trajectory:
         png = str(out / "demo_trajectory.png")
-        _draw(cfg.stage, trajectory, goals, outcomes, png)
+        _draw(cfg.stage, trajectory, goals, outcomes, png, cfg.map_yaml, plans)
     result = DemoResult(outcomes, str(out / "demo.mcap") if recorder is not None else None, png,
                         time.monotonic() - t_start, runtime_alive, runtime_status, mock_status)
     (out / "demo_summary.json").write_text(json.dumps({
@@ -284,12 +342,22 @@ def _json_default(v: Any) -> Any:
 
 
 def _draw(stage: int, trajectory: list[tuple[float, float]], goals: list[tuple[float, float]],
-          outcomes: list[GoalOutcome], path: str) -> None:
+          outcomes: list[GoalOutcome], path: str, map_yaml: str | None = None, plans: list | None = None) -> None:
     import numpy as np
 
     from tb3nav.sim.render import render
-    from tb3nav.sim.worlds import stage_world
+    from tb3nav.sim.worlds import load_nav2_map, stage_world
 
     n_ok = sum(o.outcome == "reached" for o in outcomes)
-    render(stage_world(stage), path, trajectory=np.asarray(trajectory), goal=np.asarray(goals),
-           title=f"tb3nav demo: stage {stage}, {n_ok}/{len(outcomes)} goals reached over Zenoh")
+    world = load_nav2_map(map_yaml) if map_yaml else stage_world(stage)
+    where = f"map {Path(map_yaml).stem}" if map_yaml else f"stage {stage}"
+    fig = render(world, None, trajectory=np.asarray(trajectory), goal=np.asarray(goals),
+                 title=f"tb3nav demo: {where}, {n_ok}/{len(outcomes)} goals reached over Zenoh"
+                       + (" (dashed: planned paths)" if plans else ""))
+    ax = fig.axes[0]
+    for p in plans or []:
+        ax.plot(p[:, 0], p[:, 1], ls="--", color="tab:orange", lw=0.8, zorder=3)
+    fig.savefig(path, bbox_inches="tight")
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)

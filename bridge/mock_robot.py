@@ -46,6 +46,8 @@ class MockRobotConfig:
     """The mock robot's parameters (sim s, Hz, m).
 
     stage / variant / world_yaml: the world (``world_yaml`` = a Nav2 map YAML wins over stage).
+    start: the start pose (x, y, yaw; m, rad, map = odom frame); None = the world's start (a
+        random free pose on maps). Refused when the robot would overlap an obstacle.
     rate_factor: sim seconds per wall second. lidar: ``lds01`` | ``lds02``.
     cmd_vel: ``stamped`` (TwistStamped, Jazzy) | ``twist``. robot_model: limits and radius.
     scan_hz / odom_hz / clock_hz / status_hz: publication rates in sim time.
@@ -72,8 +74,11 @@ class MockRobotConfig:
     physics_dt_s: float = 0.01
     lidar_noise_sigma_m: float = 0.01
     lockstep_s: float = 0.02
+    start: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
+        if self.start is not None and (len(self.start) != 3 or not all(math.isfinite(float(v)) for v in self.start)):
+            raise ValueError(f"start: expected finite (x, y, yaw), got {self.start!r}")
         if not (math.isfinite(self.rate_factor) and self.rate_factor > 0):
             raise ValueError(f"rate_factor: must be > 0, got {self.rate_factor}")
         if self.lidar not in LIDARS:
@@ -119,6 +124,8 @@ class MockRobot:
         sim_cfg = SimConfig(stage=cfg.stage, variant=cfg.variant, contract=self.contract,
                             lidar_noise_sigma_m=cfg.lidar_noise_sigma_m, kernel_dispatch="serial")
         self.sim = BatchSim(self.world, 1, self.contract, sim_cfg, seed=cfg.seed)
+        if cfg.start is not None:
+            self._place(*cfg.start)
         self.rng = np.random.default_rng(cfg.seed + 1)
         robot = self.contract.robot
         self.max_v, self.max_w = float(robot["max_linear_m_s"]), float(robot["max_angular_rad_s"])
@@ -156,6 +163,15 @@ class MockRobot:
         self.last_cmd_wall: float | None = None
 
     # ---- state ---------------------------------------------------------------------
+    def _place(self, x: float, y: float, yaw: float) -> None:
+        """Put the robot at (x, y, yaw) (world frame); ValueError if it would touch an obstacle."""
+        clear = float(self.sim.arrays.clearance([x], [y], float(self.sim.t[0]), grid_max_r=1.0)[0])
+        if clear <= self.sim.radius_m:
+            raise ValueError(f"start ({x}, {y}): {clear:.3f} m from an obstacle in {self.world.name}, less than the "
+                             f"robot radius {self.sim.radius_m} m")
+        self.sim.x[0], self.sim.y[0], self.sim.yaw[0] = float(x), float(y), float(yaw)
+        self.sim.path_length[0] = 0.0
+
     def pose(self) -> tuple[float, float, float]:
         return float(self.sim.x[0]), float(self.sim.y[0]), float(self.sim.yaw[0])
 

@@ -266,7 +266,7 @@ def main(args: argparse.Namespace) -> int:
                              status_rate_hz=params["status_rate_hz"], navigator=navigator)
         if params["goal"]:
             gx, gy = parse_goal_arg(params["goal"])
-            if navigator is not None:
+            if navigator is not None:  # planned once odometry arrives
                 runner.publish(runner.publish_nav(navigator.set_goal(gx, gy, params["odom_frame"], runner.clock())))
             else:
                 runner.publish(controller.set_goal(gx, gy, params["odom_frame"], runner.clock()))

@@ -4,7 +4,9 @@ Pure (no I/O): the transports call :meth:`MapNavigator.handle_goal_pose` instead
 controller's for ``goal_pose``, call :meth:`MapNavigator.poll` after each input, publish the
 :class:`NavOutput` command/status as usual and the path (when one is given) on ``plan``.
 
-- a goal with no odometry yet waits (pending) until a pose arrives, then is planned;
+- a new goal stops the robot at once (a zero command) and is planned on the next ``poll``,
+  so the old command is never held while A* runs; with no odometry yet it waits (pending)
+  until a pose arrives;
 - planning failure (goal outside the map, in an obstacle, unreachable): one log line, the
   goal is cancelled, a zero command and a status naming why;
 - stall: when the remaining distance to the goal has not shrunk by ``stall_progress_m`` within
@@ -66,7 +68,10 @@ class MapNavigator:
         self.last_error = ""
 
     def set_goal(self, x: float, y: float, frame_id: str = "", now: float | None = None) -> NavOutput:
-        """A new goal (odom frame): validated by the controller, planned now or on first odom."""
+        """A new goal (odom frame): validated by the controller; a zero command now, the plan on
+        the next :meth:`poll` (once odometry is there)."""
+        from tb3nav.runtime.controller import ZERO, ControlOutput
+
         ctl = self.controller
         out = ctl.set_goal(x, y, frame_id, now)
         if ctl.goal is None:  # refused by the controller (frame, NaN)
@@ -74,11 +79,10 @@ class MapNavigator:
             return NavOutput(out, None)
         self.goal = (float(x), float(y))
         self.replans = 0
+        self.pending = True
         if ctl.pose is None:
-            self.pending = True
             self.log.info("tb3nav: goal waits for odometry before planning")
-            return NavOutput(out, None)
-        return self._plan(now, frame_id)
+        return NavOutput(ControlOutput(ZERO, ctl.status), None)
 
     def handle_goal_pose(self, msg: Any, now: float | None = None) -> NavOutput:
         """geometry_msgs/PoseStamped -> :meth:`set_goal` (bad message: refused, zero command)."""

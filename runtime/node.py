@@ -255,6 +255,7 @@ def _make_node(policy: Policy, overrides: dict[str, Any]) -> Any:
                 self._guard(self.controller.handle_goal_pose, msg)
             else:
                 self._guard(lambda m, now: self._publish_nav(self.navigator.handle_goal_pose(m, now)), msg)
+                self._poll_nav()  # plan now (after the zero command went out)
 
         def _on_plan(self, msg: Any) -> None:
             self._guard(self.controller.handle_path, msg)

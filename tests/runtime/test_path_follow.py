@@ -178,11 +178,14 @@ def test_navigator_unreachable_goal_gives_error_and_zero_command(fake_policy) ->
     c = _driving_controller(fake_policy)
     nav = MapNavigator(c, GridPlanner(_grid(b), PlannerConfig(robot_radius_m=0.1, margin_m=0.0)))
     c.on_odom(0.5, 0.5, 0.0, 1.0, 1.0)
-    out = nav.set_goal(2.5, 0.5, "odom", 1.0)
+    first = nav.set_goal(2.5, 0.5, "odom", 1.0)
+    assert first.path is None and first.control.command.is_zero  # stop at once, plan on the next poll
+    out = nav.poll(1.0)
     assert out.path is None and out.control.command.is_zero
     assert PLAN_FAILED in out.control.status.interventions and "unreachable" in out.control.status.message
     assert c.goal is None
-    ok = nav.set_goal(1.2, 1.5, "odom", 1.0)
+    nav.set_goal(1.2, 1.5, "odom", 1.0)
+    ok = nav.poll(1.0)
     assert ok.control is None and ok.path is not None and c.path is not None and c.goal == (1.2, 1.5)
 
 
