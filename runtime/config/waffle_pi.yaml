@@ -26,3 +26,7 @@
     escape_turn: true           # stopped by the guard and not turning: turn toward the open side
     escape_angular_rad_s: 0.0   # escape turn rate; 0 = the model's slowest turn (0.75 rad/s)
     shield: true                # blocked: drive the nearest clear action of the model's table instead of stopping
+    map_yaml: ""                # Nav2 map YAML: plan goals on it and publish `plan`; empty: follow Nav2's `plan`
+    plan_margin_m: 0.05         # global planner inflation beyond the robot radius
+    lookahead_m: 0.8            # path following: the policy's goal is this far ahead on the path
+    path_max_age_s: 5.0         # refuse a `plan` older than this (vs the odometry stamp)
