@@ -214,3 +214,29 @@ def test_map_loader_without_the_simulator(tmp_path) -> None:
     ascii_pgm = tmp_path / "a.pgm"
     ascii_pgm.write_text("P2\n# comment\n3 2\n15\n0 15 7\n15 15 0\n")
     np.testing.assert_array_equal(read_pgm(ascii_pgm), [[0, 255, 119], [255, 255, 0]])
+
+
+def test_robot_path_planning_imports_no_sim_or_torch(onnx_policy_file, tmp_path) -> None:
+    """`tb3nav run --map` loads the map and plans with numpy + PyYAML only; a bad map exits 2."""
+    import subprocess
+    import sys
+
+    from tb3nav.sim.nav2map import OFFICE_MAP
+
+    code = (
+        "import sys\n"
+        "from tb3nav.runtime.controller import Controller\n"
+        "from tb3nav.runtime.navigator import navigator_from_parameters\n"
+        "from tb3nav.runtime.policy import OnnxPolicy\n"
+        f"c = Controller(OnnxPolicy.load({str(onnx_policy_file)!r}))\n"
+        f"nav = navigator_from_parameters(c, {{'map_yaml': {str(OFFICE_MAP)!r}}})\n"
+        "p = nav.planner.plan((1.0, 5.0), (14.5, 8.5))\n"
+        "heavy = [m for m in ('torch', 'gymnasium', 'numba', 'matplotlib', 'PIL', 'tb3nav.sim') if m in sys.modules]\n"
+        "print('HEAVY', heavy, len(p))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "HEAVY []" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "tb3nav", "run", "--model", str(onnx_policy_file), "--check", "--map",
+                        str(tmp_path / "none.yaml")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--map" in r.stderr and "file not found" in r.stderr

@@ -58,3 +58,21 @@ def test_shipped_office_scenarios_are_valid(office) -> None:
     s = read_scenario_file(Path(OFFICE_MAP).with_name("office_scenarios.yaml"), office)
     assert len(s) == 50
     assert min(((x.goal_x - x.start_x) ** 2 + (x.goal_y - x.start_y) ** 2) ** 0.5 for x in s) >= 5.0
+
+
+def test_shipped_office_map_is_the_generated_one(tmp_path) -> None:
+    """sim/maps/office.{yaml,pgm} equal a fresh `tb3nav sim make-map --kind office`; every
+    free region of it is one connected area for the planner (all doorways passable)."""
+    from tb3nav.runtime.global_planner import GridPlanner
+    from tb3nav.runtime.mapfile import load_map_grid
+    from tb3nav.sim.nav2map import make_office_map
+
+    fresh = make_office_map(tmp_path / "office.yaml")
+    assert fresh.read_text() == OFFICE_MAP.read_text()
+    assert fresh.with_suffix(".pgm").read_bytes() == OFFICE_MAP.with_suffix(".pgm").read_bytes()
+    g = load_map_grid(OFFICE_MAP)
+    assert g.state.shape == (210, 330)  # 16.5 m x 10.5 m at 0.05 m
+    p = GridPlanner(g)
+    for a, b in (((1.0, 1.0), (14.5, 8.5)), ((15.5, 1.5), (1.0, 9.0)), ((9.0, 2.0), (11.0, 8.0))):
+        path = p.plan(a, b)
+        assert len(path) > 2
