@@ -111,3 +111,15 @@ def test_plans_on_the_map_and_publishes_plan(procs, endpoint, heading_model) -> 
         assert math.hypot(x - 6.0, y - 3.8) < 0.3 and c.collisions == 0, c.mock
     finally:
         c.close()
+
+
+def test_mock_robot_refuses_a_start_inside_an_obstacle(endpoint) -> None:
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-m", "tb3nav", "mock-robot", "--map", str(OFFICE_MAP), "--start=2.0,1.6,0",
+                        "--listen", endpoint, "--duration", "1"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "start (2.0, 1.6)" in p.stderr and "robot radius" in p.stderr
+    p = subprocess.run([sys.executable, "-m", "tb3nav", "mock-robot", "--map", str(OFFICE_MAP), "--start=2,1",
+                        "--listen", endpoint], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "X,Y,YAW" in p.stderr

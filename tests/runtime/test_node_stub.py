@@ -117,8 +117,9 @@ def fake_rclpy(monkeypatch, ros_msgs):
     mod("rcl_interfaces")
     mod("rcl_interfaces.msg", ParameterDescriptor=lambda dynamic_typing=False: types.SimpleNamespace(
         dynamic_typing=dynamic_typing))
-    for pkg, names in (("geometry_msgs", ("PoseStamped", "Twist", "TwistStamped", "Vector3")),
-                       ("nav_msgs", ("Odometry",)), ("sensor_msgs", ("LaserScan",)),
+    for pkg, names in (("geometry_msgs", ("PoseStamped", "Twist", "TwistStamped", "Vector3", "Pose", "Point",
+                                          "Quaternion")),
+                       ("nav_msgs", ("Odometry", "Path")), ("sensor_msgs", ("LaserScan",)),
                        ("std_msgs", ("String", "Header")), ("builtin_interfaces", ("Time",))):
         mod(pkg)
         mod(f"{pkg}.msg", **{n: T[f"{pkg}/msg/{n}"] for n in names})
@@ -129,7 +130,7 @@ def fake_rclpy(monkeypatch, ros_msgs):
 
 def test_node_wiring_drive_stale_shutdown(fake_rclpy, fake_policy, ros_msgs):
     n = node._make_node(fake_policy(), {"goal": "1.0,0.0", "stale_timeout_s": 0.5})
-    assert set(n.subs) == {"scan", "odom", "goal_pose"}
+    assert set(n.subs) == {"scan", "odom", "goal_pose", "plan"}  # plan: a Nav2 global path to follow
     assert n.subs["scan"][2].name == "sensor_data"  # best effort, keep last 5
     assert n.subs["odom"][2].reliability == "RELIABLE" and n.subs["odom"][2].depth == 10
     assert set(n.pubs) == {"cmd_vel", "~/status"}
