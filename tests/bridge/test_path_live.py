@@ -123,3 +123,30 @@ def test_mock_robot_refuses_a_start_inside_an_obstacle(endpoint) -> None:
     p = subprocess.run([sys.executable, "-m", "tb3nav", "mock-robot", "--map", str(OFFICE_MAP), "--start=2,1",
                         "--listen", endpoint], capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "X,Y,YAW" in p.stderr
+
+
+def test_demo_on_the_office_map(tmp_path) -> None:
+    """`tb3nav demo --map`: the shipped stage 2 model crosses the office map to seeded goals
+    >= 5 m apart with the runtime's planner; the MCAP has the plan, the PNG is drawn."""
+    from pathlib import Path
+
+    from tb3nav.bridge.demo import DemoConfig, map_demo_goals, run_demo
+
+    model = Path(__file__).resolve().parents[2] / "models" / "stage2.onnx"
+    if not model.is_file():
+        pytest.skip("models/stage2.onnx not shipped in this checkout")
+    start, goals = map_demo_goals(str(OFFICE_MAP), 3, seed=0)
+    assert (start, goals) == map_demo_goals(str(OFFICE_MAP), 3, seed=0)
+    prev = start[:2]
+    for g in goals:
+        assert math.hypot(g[0] - prev[0], g[1] - prev[1]) >= 5.0
+        prev = g
+    res = run_demo(DemoConfig(map_yaml=str(OFFICE_MAP), goals=2, rate_factor=6.0, out_dir=str(tmp_path)),
+                   say=lambda s: None)
+    assert [o.outcome for o in res.outcomes] == ["reached"] * 2, res.summary()
+    assert res.runtime_alive and Path(res.png).stat().st_size > 10_000
+    from mcap.reader import make_reader
+
+    with open(res.mcap, "rb") as f:
+        topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
+    assert "/plan" in topics and "/goal_pose" in topics
