@@ -28,6 +28,8 @@ REFERENCE_PREFIXES = {
 
 
 def sample_messages() -> dict[str, object]:
+    from tb3nav.runtime.path_msgs import PathClasses, path_to_msg
+
     rng = np.random.default_rng(0)
     ranges = rng.uniform(0.12, 3.5, 360).astype(np.float32)
     ranges[::7] = 0.0
@@ -40,6 +42,8 @@ def sample_messages() -> dict[str, object]:
         codec.POSE_STAMPED: builders.pose_stamped(1.2, -0.8, 3.0, "odom"),
         codec.STRING: builders.string('{"state": "driving"}'),
         codec.CLOCK: builders.clock(1234.5),
+        codec.PATH: path_to_msg(np.array([[0.0, 0.0], [1.0, 0.5], [2.0, 0.5]]), "odom", 12.7,
+                                PathClasses.from_typestore(codec.typestore())),
     }
 
 
