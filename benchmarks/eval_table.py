@@ -381,7 +381,13 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
         L.append(f"- {line}")
     L.append("")
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(L) + "\n")
+    # keep the general model's block (benchmarks/general_table.py) at the top of the file
+    old = out.read_text() if out.exists() else ""
+    keep = ""
+    if "<!-- general-table:begin -->" in old and "<!-- general-table:end -->" in old:
+        end = "<!-- general-table:end -->"
+        keep = old[old.index("<!-- general-table:begin -->"): old.index(end) + len(end)] + "\n\n"
+    out.write_text(keep + "\n".join(L) + "\n")
 
 
 def goal_lines(report: dict[str, Any]) -> list[str]:

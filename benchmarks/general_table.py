@@ -70,13 +70,47 @@ def run(policies: list[str], sets: list[str], conditions: list[str], episodes: i
                 if s not in cache:
                     cache[s] = _world_set(s, episodes, seed)
                 t0 = time.perf_counter()
-                res = evaluate_set(_factory(pol, model), cache[s], sim_overrides=CONDITIONS[c][1], seed=seed)
+                plot = pol == "model" and c == "nominal" and s.startswith("procedural")
+                res = evaluate_set(_factory(pol, model), cache[s], sim_overrides=CONDITIONS[c][1], seed=seed,
+                                   record=8 if plot else 0)
+                if plot:
+                    plot_worlds(res, Path(f"docs/img/general_{s}.png"), f"general model, held-out {s.replace('_', ' ')}")
                 summary = dict(res.summary, policy=pol, condition=c, model=model if pol == "model" else None,
                                seed=seed, wall_s=round(time.perf_counter() - t0, 1))
                 out.write_text(json.dumps({"summary": summary, "per_episode": res.per_episode}, indent=1) + "\n")
                 print(f"{pol:6s} {s:18s} {c:14s} success {summary['success_rate']:.3f} collision "
                       f"{summary['collision_rate']:.3f} eff {summary['time_efficiency']:.3f} p5 clearance "
                       f"{summary['p5_clearance_m']:.3f} m ({summary['wall_s']} s)", flush=True)
+
+
+def plot_worlds(res, path: Path, title: str) -> None:
+    """The recorded episodes, one held-out world per panel (goal green, collision red, timeout orange)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from tb3nav.sim.render import OUTCOME_COLOURS, _draw_world
+
+    n = len(res.trajectories)
+    fig, axes = plt.subplots(2, (n + 1) // 2, figsize=(3.2 * ((n + 1) // 2), 6.4), dpi=90)
+    outcomes = {p["world"]: p["outcome"] for p in res.per_episode}
+    for ax, (world, xy, scen) in zip(axes.flat, res.trajectories):
+        _draw_world(ax, world)
+        col = OUTCOME_COLOURS.get(outcomes.get(world.name, 0), "tab:blue")
+        if len(xy):
+            ax.plot(xy[:, 0], xy[:, 1], color=col, lw=1.2)
+        ax.plot(scen.start_x, scen.start_y, "ko", ms=3)
+        ax.plot(scen.goal_x, scen.goal_y, "*", color=col, ms=9)
+        ax.set_aspect("equal")
+        ax.set_title(world.name, fontsize=7)
+        ax.tick_params(labelsize=6)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    fig.suptitle(title, fontsize=9)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
 
 
 def _load() -> dict[tuple[str, str, str], dict]:
@@ -138,9 +172,27 @@ def render(path: Path) -> str:
             if x is not None:
                 drop = 100 * (m["success_rate"] - x["success_rate"])
                 lines.append(f"| {s} {CONDITIONS[c][0]}: at most 2 points lost | {drop:+.1f} points lost | {'yes' if drop <= 2.0 else '**no**'} |")
+    for s in ("procedural_static", "procedural_moving"):
+        if Path(f"docs/img/general_{s}.png").exists():
+            lines += ["", f"![general model on held-out {s}](img/general_{s}.png)"]
     text = "\n".join(lines) + "\n"
-    path.write_text(text)
+    write_block(path, text)
     return text
+
+
+BEGIN, END = "<!-- general-table:begin -->", "<!-- general-table:end -->"
+
+
+def write_block(path: Path, text: str) -> None:
+    """Put ``text`` between the general-table markers of ``path`` (at the top if absent),
+    keeping the rest of the file (e.g. benchmarks/eval_table.py's tables)."""
+    old = path.read_text() if path.exists() else ""
+    block = f"{BEGIN}\n{text}{END}\n"
+    if BEGIN in old and END in old:
+        new = old[: old.index(BEGIN)] + block + old[old.index(END) + len(END) + 1:]
+    else:
+        new = block + ("\n" + old if old else "")
+    path.write_text(new)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -152,7 +204,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", default="models/general.onnx")
     parser.add_argument("--force", action="store_true", help="recompute cached results")
     parser.add_argument("--render", action="store_true", help="only write the markdown from the JSON files")
-    parser.add_argument("--out", default="docs/evaluation_general.md")
+    parser.add_argument("--out", default="docs/evaluation.md")
+    parser.add_argument("--write-eval", default=None, metavar="JSON",
+                        help="also write the model's eval report (e.g. models/general.eval.json) with the "
+                             "train command/config/counters of --checkpoint and every set's summary")
+    parser.add_argument("--checkpoint", default="models/general.pt", help="the checkpoint the model was exported from")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -160,7 +216,38 @@ def main(args: argparse.Namespace) -> int:
         run([p for p in args.policies.split(",") if p], [s for s in args.sets.split(",") if s],
             [c for c in args.conditions.split(",") if c], args.episodes, args.seed, args.model, args.force)
     print(render(Path(args.out)))
+    if args.write_eval:
+        write_eval(Path(args.write_eval), args)
     return 0
+
+
+def write_eval(path: Path, args: argparse.Namespace) -> None:
+    """The shipped model's report: how it was trained (from the checkpoint) and evaluated."""
+    import shlex
+    import sys
+
+    import torch
+
+    from tb3nav.training.evaluate import sha256_of
+    from tb3nav.export.metadata import git_revision
+
+    ck = torch.load(args.checkpoint, map_location="cpu", weights_only=True)
+    sets = {f"{s}/{c}": v for (p, s, c), v in _load().items() if p == "model"}
+    report = {
+        "model": args.model, "model_sha256": sha256_of(args.checkpoint), "onnx_sha256": sha256_of(args.model),
+        "checkpoint": args.checkpoint,
+        "train_command": ck.get("command", ""), "train_config": json.loads(ck["config"]) if isinstance(ck.get("config"), str) else ck.get("config"),
+        "train_counters": ck.get("counters", {}), "train_git_revision": ck.get("git_revision", ""),
+        "eval_command": "python benchmarks/general_table.py " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+        "eval_seed": args.seed, "episodes_per_set": args.episodes, "git_revision": git_revision(),
+        "sets": sets,
+    }
+    nominal = {k.split("/")[0]: v for k, v in sets.items() if k.endswith("/nominal")}
+    if nominal:
+        report["success_rate"] = {k: v["success_rate"] for k, v in nominal.items()}
+    clean = json.loads(json.dumps(report, default=str).replace("NaN", "null"))
+    path.write_text(json.dumps(clean, indent=2, sort_keys=True) + "\n")
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":

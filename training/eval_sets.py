@@ -31,6 +31,7 @@ V_MAX_M_S = 0.15  # the design's top speed: optimal times are measured at it
 class SetResult:
     summary: dict[str, Any]
     per_episode: list[dict[str, Any]]
+    trajectories: list[tuple[Any, np.ndarray, Any]]  # (world, (T, 2) xy, scenario) of recorded episodes
 
 
 def stage_set(stage: int, episodes: int, seed: int, contract: PolicyContract | None = None) -> WorldSet:
@@ -52,8 +53,11 @@ def stage_set(stage: int, episodes: int, seed: int, contract: PolicyContract | N
 
 
 def evaluate_set(make_policy: Callable[[], Any], world_set: WorldSet, *, sim_overrides: dict | None = None,
-                 min_steps: int = 500, time_factor: float = 10.0, seed: int = 0) -> SetResult:
-    """Run every scenario of ``world_set`` once with the greedy policy (see the module doc)."""
+                 min_steps: int = 500, time_factor: float = 10.0, seed: int = 0, record: int = 0) -> SetResult:
+    """Run every scenario of ``world_set`` once with the greedy policy (see the module doc).
+
+    ``record``: keep the xy trajectory of the first episode of the first ``record`` worlds.
+    """
     from tb3nav.sim.env import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_TIMEOUT, Tb3NavVectorEnv
     from tb3nav.training.envs import make_sim_config
 
@@ -75,7 +79,8 @@ def evaluate_set(make_policy: Callable[[], Any], world_set: WorldSet, *, sim_ove
         n = len(scen)
         runs.append({"env": env, "obs": obs, "policy": policy, "t_opt": t_opt, "done": np.zeros(n, bool),
                      "outcome": np.zeros(n, np.int64), "steps": np.zeros(n, np.int64), "path": np.zeros(n),
-                     "min_clear": np.full(n, np.inf), "clear": []})
+                     "min_clear": np.full(n, np.inf), "clear": [], "traj": [] if j < record else None,
+                     "scen": scen[0]})
     while not all(r["done"].all() for r in runs):
         live = [r for r in runs if not r["done"].all()]
         if bindable:
@@ -85,6 +90,8 @@ def evaluate_set(make_policy: Callable[[], Any], world_set: WorldSet, *, sim_ove
             acts = np.split(a, np.cumsum([len(r["obs"]) for r in live])[:-1])
         for r, act in zip(live, acts):
             env = r["env"]
+            if r["traj"] is not None and not r["done"][0]:
+                r["traj"].append((float(env.sim.x[0]), float(env.sim.y[0])))
             obs, _, term, trunc, info = env.step(act)
             active = ~r["done"]
             sim = env.sim
@@ -134,7 +141,8 @@ def evaluate_set(make_policy: Callable[[], Any], world_set: WorldSet, *, sim_ove
         "p5_clearance_m": float(np.percentile(clear, 5)) if clear.size else math.nan,
         "time_efficiency": float(np.mean([p["time_efficiency"] for p in per])),
     }
-    return SetResult(summary, per)
+    trajs = [(r["env"].sim.world, np.asarray(r["traj"]), r["scen"]) for r in runs if r["traj"]]
+    return SetResult(summary, per, trajs)
 
 
 __all__ = ["SetResult", "V_MAX_M_S", "astar_length", "evaluate_set", "stage_set"]
