@@ -209,6 +209,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also write the model's eval report (e.g. models/general.eval.json) with the "
                              "train command/config/counters of --checkpoint and every set's summary")
     parser.add_argument("--checkpoint", default="models/general.pt", help="the checkpoint the model was exported from")
+    parser.add_argument("--train-command", default=None, help="the run's first command (default: the checkpoint's last)")
+    parser.add_argument("--train-note", default="", help="how the run went (resumes, ...), stored in the report")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -234,9 +236,10 @@ def write_eval(path: Path, args: argparse.Namespace) -> None:
     ck = torch.load(args.checkpoint, map_location="cpu", weights_only=True)
     sets = {f"{s}/{c}": v for (p, s, c), v in _load().items() if p == "model"}
     report = {
-        "model": args.model, "model_sha256": sha256_of(args.checkpoint), "onnx_sha256": sha256_of(args.model),
+        "model": args.model, "model_sha256": sha256_of(args.checkpoint),
         "checkpoint": args.checkpoint,
-        "train_command": ck.get("command", ""), "train_config": json.loads(ck["config"]) if isinstance(ck.get("config"), str) else ck.get("config"),
+        "train_command": args.train_command or ck.get("command", ""), "train_last_command": ck.get("command", ""),
+        "train_note": args.train_note, "train_config": json.loads(ck["config"]) if isinstance(ck.get("config"), str) else ck.get("config"),
         "train_counters": ck.get("counters", {}), "train_git_revision": ck.get("git_revision", ""),
         "eval_command": "python benchmarks/general_table.py " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
         "eval_seed": args.seed, "episodes_per_set": args.episodes, "git_revision": git_revision(),
