@@ -1,7 +1,8 @@
-"""``tb3nav mock-robot``: a simulated TurtleBot3 behind ROS 2 topics over Zenoh.
+"""``tb3nav mock-robot``: a simulated TurtleBot3 behind ROS 2 topics over Zenoh or DDS (rclpy).
 
     tb3nav mock-robot --stage 1 --listen tcp/127.0.0.1:7447 --rate-factor 5
     tb3nav mock-robot --world sim/maps/plaza.yaml --lidar lds02 --cmd-vel twist
+    tb3nav mock-robot --transport ros --stage 2 --namespace /tb3_0    # rclpy (tb3nav[ros])
 
 See :mod:`tb3nav.bridge.mock_robot` for the topics. Runs until SIGINT/SIGTERM (or
 ``--duration`` sim seconds); prints a JSON summary line at exit.
@@ -22,6 +23,8 @@ from tb3nav.bridge.session import add_session_arguments, open_session, session_c
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--transport", choices=("zenoh", "ros"), default="zenoh",
+                        help="zenoh: rmw_zenoh wire protocol, no ROS; ros: an rclpy node on DDS (tb3nav[ros])")
     parser.add_argument("--stage", type=int, choices=(1, 2, 3, 4), default=1, help="ROBOTIS stage world")
     parser.add_argument("--variant", choices=("ros1", "jazzy"), default="ros1", help="stage geometry")
     parser.add_argument("--world", default=None, metavar="FILE", help="a Nav2 map YAML instead of a stage")
@@ -49,6 +52,8 @@ def main(args: argparse.Namespace) -> int:
         cfg = MockRobotConfig(stage=args.stage, variant=args.variant, world_yaml=args.world,
                               rate_factor=args.rate_factor, lidar=args.lidar, cmd_vel=args.cmd_vel,
                               robot_model=args.robot_model, seed=args.seed, lockstep_s=args.lockstep_ms / 1000.0)
+        if args.transport == "ros":
+            return _main_ros(args, cfg)
         session_cfg = session_config_from_args(args)
         session = open_session(session_cfg)
     except ValueError as exc:
@@ -76,3 +81,9 @@ def main(args: argparse.Namespace) -> int:
     finally:
         node.close()
     return 0
+
+
+def _main_ros(args: argparse.Namespace, cfg: Any) -> int:
+    from tb3nav.bridge.ros_mock import run_ros_mock
+
+    return run_ros_mock(cfg, namespace=args.namespace, domain_id=args.domain_id, duration_s=args.duration)

@@ -30,6 +30,7 @@ import json
 import math
 import threading
 import time
+from collections import deque
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -154,6 +155,9 @@ class MockRobot:
         self.lockstep_waits = 0
         self.lockstep_timeouts = 0
         self.last_cmd_wall: float | None = None
+        # scan -> cmd_vel latency (wall s): from publishing a scan to receiving the next command
+        self._scan_sent_wall: float | None = None
+        self.scan_to_cmd_s: deque[float] = deque(maxlen=100_000)
 
     # ---- state ---------------------------------------------------------------------
     def pose(self) -> tuple[float, float, float]:
@@ -173,6 +177,10 @@ class MockRobot:
                 self.v, self.w = firmware_command(v, w, self.max_v, self.max_w)
                 self.commands_received += 1
                 self.last_cmd_wall = time.monotonic()
+                if self._scan_sent_wall is not None:
+                    rx = getattr(rec, "recv_monotonic_s", None) or self.last_cmd_wall
+                    self.scan_to_cmd_s.append(max(0.0, rx - self._scan_sent_wall))
+                    self._scan_sent_wall = None
             elif rec.topic == self.goal_sub.topic:
                 p = rec.msg.pose.position
                 gx, gy = float(p.x), float(p.y)
@@ -221,8 +229,18 @@ class MockRobot:
             "commands_received": self.commands_received, "scans_published": self.scans_published,
             "rate_factor": self.config.rate_factor, "achieved_rate_factor": self.achieved_rate_factor(),
             "lockstep_waits": self.lockstep_waits, "lockstep_timeouts": self.lockstep_timeouts,
+            "scan_to_cmd_ms": self.latency_summary_ms(),
             "events": list(self._pending_events),
         }
+
+    def latency_summary_ms(self) -> dict[str, float | int | None]:
+        """scan -> cmd_vel latency measured here (wall ms): count, p50, p99, max."""
+        n = len(self.scan_to_cmd_s)
+        if n == 0:
+            return {"n": 0, "p50": None, "p99": None, "max": None}
+        ms = np.asarray(self.scan_to_cmd_s, dtype=np.float64) * 1e3
+        return {"n": n, "p50": round(float(np.percentile(ms, 50)), 3),
+                "p99": round(float(np.percentile(ms, 99)), 3), "max": round(float(ms.max()), 3)}
 
     def _publish_status(self) -> None:
         self.status_pub.publish(builders.string(json.dumps(self.status_dict(), allow_nan=False)))
@@ -267,7 +285,9 @@ class MockRobot:
         if self._due("scan", cfg.scan_hz):
             answering = self.commands_received > self._cmds_at_last_scan
             self._cmds_at_last_scan = self.commands_received
-            self.scan_pub.publish(self.make_scan())
+            scan = self.make_scan()
+            self._scan_sent_wall = time.monotonic()
+            self.scan_pub.publish(scan)
             self.scans_published += 1
             if answering and cfg.lockstep_s > 0:
                 self._await_command(cfg.lockstep_s)

@@ -52,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser | Any) -> None:
                         help="drop (and count) samples larger than this")
     parser.add_argument("--cmd-vel", choices=("stamped", "twist"), default=None,
                         help="cmd_vel type: TwistStamped (Jazzy default) or Twist (Humble)")
-    parser.add_argument("--watchdog-hz", type=float, default=None, help="watchdog timer rate (Hz, default 10)")
+    parser.add_argument("--watchdog-hz", type=float, default=None, help="watchdog timer rate (Hz, default 20)")
 
 
 class ZenohRunner:
@@ -69,7 +69,7 @@ class ZenohRunner:
     """
 
     def __init__(self, node: Any, controller: Any, cmd_vel_stamped: bool = True,
-                 cmd_frame_id: str = "base_footprint", watchdog_hz: float = 10.0,
+                 cmd_frame_id: str = "base_footprint", watchdog_hz: float = 20.0,
                  status_rate_hz: float = 1.0, clock: Callable[[], float] = time.monotonic):
         from tb3nav.runtime import messages
 
@@ -196,7 +196,7 @@ def main(args: argparse.Namespace) -> int:
                         stream=sys.stderr)
     from tb3nav.runtime.cli import RunSetupError, prepare
     from tb3nav.runtime.controller import parse_goal_arg
-    from tb3nav.runtime.node import resolve_parameters
+    from tb3nav.runtime.node import log_hold_budget, resolve_parameters
 
     from tb3nav.bridge.node import ZenohNode
 
@@ -239,6 +239,7 @@ def main(args: argparse.Namespace) -> int:
         log.info(f"tb3nav: zenoh {session_cfg.resolved_mode()} session {node.zid}, flavour {node.flavour}, "
                  f"namespace {node.namespace}, domain {node.domain_id}, model {args.model}, robot "
                  f"{controller.robot_model}, cmd_vel {'TwistStamped' if runner.stamped else 'Twist'}")
+        log_hold_budget(log, controller, params["watchdog_rate_hz"])
         # Everything loaded so far (typestore, onnxruntime, zenoh, numpy) lives for the whole run:
         # move it out of the collector's reach, so a full collection in the control loop costs
         # microseconds instead of the ~5-9 ms measured with it (the p99 latency tail).

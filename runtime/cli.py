@@ -69,6 +69,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--goal", default=None, metavar="X,Y", help="goal in the odom frame (m; write --goal=-1,2 for a negative X); else wait for goal_pose")
     parser.add_argument("--robot-model", choices=sorted(ROBOT_MODELS), default=None,
                         help="robot whose limits/radius/lidar offset apply (default: the model's contract)")
+    parser.add_argument("--allow-robot-model-mismatch", action="store_true",
+                        help="run a model on a robot model other than its contract's (refused otherwise)")
     parser.add_argument("--odom-frame", default=None, help="name of the odom frame goals must be in (default odom)")
     parser.add_argument("--goal-tolerance", type=float, default=None, metavar="M",
                         help="goal reached radius (m; default: the contract's)")
@@ -87,7 +89,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-safety", action="store_true",
                         help="disable the stale-input and collision guards (limits stay on)")
     parser.add_argument("--no-collision-guard", action="store_true", help="disable the collision guard only")
-    parser.add_argument("--watchdog-hz", type=float, default=None, help="watchdog timer rate (Hz, default 10)")
+    parser.add_argument("--watchdog-hz", type=float, default=None, help="watchdog timer rate (Hz, default 20)")
     parser.add_argument("--check", action="store_true",
                         help="load and validate the model, print contract and controller config, exit")
     parser.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None, dest="ros_args",
@@ -115,6 +117,8 @@ def parameter_overrides(args: argparse.Namespace) -> dict[str, Any]:
         out["safety_enabled"] = False
     if getattr(args, "no_collision_guard", False):
         out["collision_guard"] = False
+    if getattr(args, "allow_robot_model_mismatch", False):
+        out["allow_robot_model_mismatch"] = True
     if "goal" in out:
         from tb3nav.runtime.controller import parse_goal_arg
 

@@ -19,8 +19,12 @@ command, the status says why, and the logger gets one clear line.
 Per scan (the hot path): reduce (``ScanReducer``) -> goal distance/heading -> ``build_state``
 into a preallocated buffer -> ``policy.act`` -> ``contract.actions.command`` -> safety layer
 (:mod:`tb3nav.runtime.safety`). Times: ``now`` is the adapter's clock (the ROS node clock,
-so ``use_sim_time`` works) and drives staleness; ``stamp`` is the message header stamp and is
-only checked for going backwards. Poses and goals are in the odom frame (m, rad).
+so ``use_sim_time`` works) and drives staleness; ``stamp`` is the message header stamp: it
+gives the data age where the clocks agree and is rejected far from the node clock
+(:mod:`tb3nav.runtime.stamps`), and is checked for going backwards. The policy acts at the
+contract's ``control_period_s`` by stamps (faster scans are decimated; on a skipped scan only
+the collision guard re-checks the held command). Sparse and empty scans follow
+:mod:`tb3nav.runtime.scan_memory`. Poses and goals are in the odom frame (m, rad).
 """
 
 from __future__ import annotations
@@ -37,6 +41,8 @@ from tb3nav.runtime import messages
 from tb3nav.runtime.contract import ROBOT_MODELS, PolicyContract
 from tb3nav.runtime.safety import BLIND_SCAN, SafetyConfig, SafetyGuard
 from tb3nav.runtime.scan import ScanGeometry, ScanReducer
+from tb3nav.runtime.scan_memory import SPARSE_SCAN_SLOW, VANISHED_RETURNS, SparseScanRule
+from tb3nav.runtime.stamps import StampCheck
 from tb3nav.runtime.state import build_state, check_goal, check_pose, goal_distance_heading
 
 STATES = ("idle", "driving", "reached", "stale", "error", "stopped")
@@ -48,7 +54,12 @@ BAD_SCAN = "bad_scan"
 BAD_ODOM = "bad_odom"
 SCAN_STAMP_BACKWARDS = "scan_stamp_backwards"
 ODOM_STAMP_BACKWARDS = "odom_stamp_backwards"
+SCAN_STAMP_SKEW = "scan_stamp_skew"
+ODOM_STAMP_SKEW = "odom_stamp_skew"
 INTERNAL_ERROR = "internal_error"
+# A scan is acted on once this fraction of the control period has passed since the last acted
+# scan (by stamps): 5 Hz scans with jitter all act at 0.2 s, 10 Hz scans act on every other one.
+DECIMATION_SLACK = 0.75
 
 
 @runtime_checkable
@@ -151,12 +162,15 @@ class ControllerConfig:
             The frame id seen on incoming odometry is accepted too (namespaced frames).
         goal_tolerance_m: goal reached radius (None = the contract's).
         safety: the safety layer's thresholds.
+        allow_robot_model_mismatch: run a model on a robot model other than the one its
+            contract was trained for (refused otherwise: radius and limits would change).
     """
 
     robot_model: str | None = None
     odom_frame: str = "odom"
     goal_tolerance_m: float | None = None
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    allow_robot_model_mismatch: bool = False
 
     def __post_init__(self) -> None:
         if self.robot_model is not None and self.robot_model not in ROBOT_MODELS:
@@ -168,6 +182,20 @@ class ControllerConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def check_robot_model(trained: str, selected: str, allow: bool, log: Any) -> None:
+    """Refuse (ValueError) a robot model other than the contract's unless ``allow``; warn if allowed."""
+    if selected == trained:
+        return
+    a, b = ROBOT_MODELS[trained], ROBOT_MODELS[selected]
+    what = (f"robot_model {selected!r} (radius {b['radius_m']} m, max {b['max_linear_m_s']} m/s) differs from "
+            f"the model's contract {trained!r} (radius {a['radius_m']} m, max {a['max_linear_m_s']} m/s)")
+    if not allow:
+        raise ValueError(f"{what}: the policy was trained for a {trained}; pass --allow-robot-model-mismatch "
+                         f"(parameter allow_robot_model_mismatch) to run it anyway")
+    log.warning(f"tb3nav: {what}; running anyway (allow_robot_model_mismatch): the safety layer uses the "
+                f"{selected}'s radius and limits, the policy still acts as for a {trained}")
 
 
 def parse_goal_arg(text: str) -> tuple[float, float]:
@@ -198,6 +226,8 @@ class Controller:
         self.config = config or ControllerConfig()
         self.log = logger if logger is not None else logging.getLogger("tb3nav.runtime")
         self.robot_model = self.config.robot_model or self.contract.robot_model
+        check_robot_model(self.contract.robot_model, self.robot_model, self.config.allow_robot_model_mismatch,
+                          self.log)
         self.spec = self.contract.state
         self.reducer = ScanReducer(self.spec)
         turns = [abs(w) for w in self.contract.actions.omegas_rad_s if abs(w) > 0.0]
@@ -217,10 +247,20 @@ class Controller:
         self._scan_stamp: float | None = None
         self._scan_rx: float | None = None
         self._last_log: dict[str, float] = {}
+        robot = ROBOT_MODELS[self.robot_model]
+        s = self.config.safety
+        self.sparse_rule = SparseScanRule(s.near_field_m, s.memory_s, s.sparse_valid_fraction,
+                                          lidar_x_m=float(robot.get("lidar_x_m", 0.0)))
+        self._scan_stamps = StampCheck("scan", s.max_stamp_skew_s)
+        self._odom_stamps = StampCheck("odom", s.max_stamp_skew_s)
+        self._acted_stamp: float | None = None  # stamp of the last scan the policy acted on
+        self._policy_cmd: tuple[float, float] = (0.0, 0.0)  # its command before the guard
+        self._last_cmd: Command = ZERO
         self.counters: dict[str, int] = {
             "scans": 0, "odoms": 0, "goals": 0, "commands": 0, "zero_commands": 0,
             "rejected_scans": 0, "rejected_odoms": 0, "refused_goals": 0, "errors": 0,
             "stale": 0, "collision_stops": 0, "clamps": 0, "goal_clips": 0, "reached": 0,
+            "decimated": 0, "sparse_slow": 0,
         }
         self.status = Status(state="idle", robot_model=self.robot_model, message="no goal",
                              counters=dict(self.counters))
@@ -247,6 +287,8 @@ class Controller:
                 )
         except (TypeError, ValueError) as exc:
             return self._refuse_goal(str(exc), now)
+        if self._goal == (float(x), float(y)):
+            return None  # the same goal re-sent (RViz, a retrying sender): nothing changes, no log
         self._goal = (float(x), float(y))
         self._reached = False
         self._idle_sent = False
@@ -287,6 +329,11 @@ class Controller:
                 raise ValueError(f"odom stamp: must be finite, got {stamp}")
         except (TypeError, ValueError) as exc:
             return self._reject("odom", BAD_ODOM, str(exc), now)
+        checked = self._odom_stamps.check(stamp, now)
+        if checked.note:
+            self._note(checked.note, key="odom_clock")
+        if checked.reject:
+            return self._reject("odom", ODOM_STAMP_SKEW, checked.reject, now)
         if self._odom_stamp is not None and stamp < self._odom_stamp:
             back = self._odom_stamp - stamp
             if back <= self.config.safety.clock_reset_s:
@@ -295,7 +342,7 @@ class Controller:
             self._warn(f"tb3nav: odom stamp jumped back {back:.1f} s: taking it as a clock reset", key="odom_reset")
         self._pose = (float(x), float(y), float(yaw))
         self._odom_stamp = stamp
-        self._odom_rx = now
+        self._odom_rx = checked.data_time
         if frame_id:
             self._odom_frames.add(messages.normalize_frame(frame_id))
         return None
@@ -322,13 +369,20 @@ class Controller:
         self.counters["scans"] += 1
         if not math.isfinite(stamp):
             return self._reject("scan", BAD_SCAN, f"scan stamp: must be finite, got {stamp}", now)
+        checked = self._scan_stamps.check(stamp, now)
+        if checked.note:
+            self._note(checked.note, key="scan_clock")
+        if checked.reject:
+            return self._reject("scan", SCAN_STAMP_SKEW, checked.reject, now)
         if self._scan_stamp is not None and stamp < self._scan_stamp:
             back = self._scan_stamp - stamp
             if back <= self.config.safety.clock_reset_s:
                 return self._reject("scan", SCAN_STAMP_BACKWARDS, f"scan stamp went backwards by {back:.3f} s", now)
             self._warn(f"tb3nav: scan stamp jumped back {back:.1f} s: taking it as a clock reset", key="scan_reset")
+            self._acted_stamp = None
+            self.sparse_rule.reset()
         self._scan_stamp = stamp
-        self._scan_rx = now
+        self._scan_rx = checked.data_time
 
         if self._goal is None:
             if self._idle_sent:
@@ -342,10 +396,12 @@ class Controller:
             return self._stale(stale, now)
 
         r = np.asarray(ranges, dtype=np.float32)
-        beams = self.reducer.reduce(r, geometry)
-        if float(beams.min()) >= self.spec.max_range_m and self.guard.is_blind(r, geometry):
+        sparse = self._sparse_verdict(r, geometry, now)
+        if sparse is not None and sparse.blind:
             return self._reject("scan", BLIND_SCAN, "no valid return in the scan (all 0/NaN/inf/outside "
-                                f"[{geometry.range_min}, {geometry.range_max}] m): lidar blocked or failing?", now)
+                                f"[{geometry.range_min}, {geometry.range_max}] m) and no evidence of open space: "
+                                "lidar blocked or failing?", now)
+        beams = self.reducer.reduce(r, geometry)
         t1 = time.perf_counter_ns()
         x, y, yaw = self._pose  # type: ignore[misc]  (not stale -> odom seen)
         gx, gy = self._goal
@@ -356,6 +412,8 @@ class Controller:
             self.counters["reached"] += 1
             self.log.info(f"tb3nav: goal ({gx:.3f}, {gy:.3f}) reached (distance {dist:.3f} m)")
             return self._zero("reached", now, distance=dist, heading=head, message="goal reached")
+        if self._decimated(stamp):
+            return self._recheck_held(r, geometry, now, sparse)
         interventions: list[str] = []
         if dist > self.spec.goal_distance_clip_m:
             interventions.append(GOAL_DISTANCE_CLIPPED)
@@ -365,17 +423,65 @@ class Controller:
         action = int(self.policy.act(self._state))
         t3 = time.perf_counter_ns()
         v, w = self.contract.actions.command(action)
+        self._acted_stamp, self._policy_cmd = stamp, (float(v), float(w))
         v, w = self.guard.apply(v, w, r, geometry, interventions)
+        v = self._sparse_cap(v, sparse, interventions)
         if interventions:
             self._count_interventions(interventions)
         t4 = time.perf_counter_ns()
-        command = Command(v, w)
+        command = self._last_cmd = Command(v, w)
         self.counters["commands"] += 1
         timings = {"reduce": (t1 - t0) / 1e3, "state": (t2 - t1) / 1e3, "policy": (t3 - t2) / 1e3,
                    "total": (t4 - t0) / 1e3}
         self.status = self._status("driving", now, distance=dist, heading=head, action=action,
                                    command=command, interventions=interventions, timings=timings)
         return ControlOutput(command, self.status)
+
+    # ---- control period, sparse scans (localized checks around the hot path) -----------
+    def _decimated(self, stamp: float) -> bool:
+        """True if the policy acted less than the contract's control period ago (by stamps)."""
+        last = self._acted_stamp
+        if last is None or stamp < last or stamp - last >= DECIMATION_SLACK * self.contract.control_period_s:
+            return False
+        self.counters["decimated"] += 1
+        return True
+
+    def _recheck_held(self, r: np.ndarray, geometry: ScanGeometry, now: float, sparse: Any) -> ControlOutput | None:
+        """A decimated scan: the collision guard re-checks the held command; publish only a change."""
+        if self._policy_cmd[0] <= 0.0 or self.status.state != "driving":
+            return None  # nothing to guard (no forward motion wanted, or stopped for another reason)
+        interventions: list[str] = []
+        v, w = self.guard.apply(*self._policy_cmd, r, geometry, interventions)
+        v = self._sparse_cap(v, sparse, interventions)
+        command = Command(v, w)
+        if command == self._last_cmd:
+            return None
+        self._count_interventions(interventions)
+        self._last_cmd = command
+        self.counters["commands"] += 1
+        self.status = self._status("driving", now, command=command, interventions=interventions,
+                                   message="held command re-checked between control periods")
+        return ControlOutput(command, self.status)
+
+    def _sparse_verdict(self, r: np.ndarray, geometry: ScanGeometry, now: float) -> Any:
+        """The sparse-scan rule's verdict (None when off); hands vanished returns to the guard."""
+        s = self.config.safety
+        if not (s.enabled and s.refuse_blind_scans and s.sparse_valid_fraction > 0.0):
+            return None
+        verdict = self.sparse_rule.assess(r, geometry, self._pose, now)  # type: ignore[arg-type]
+        self.guard.extra_points = (verdict.vanished_x, verdict.vanished_y)
+        return verdict
+
+    def _sparse_cap(self, v: float, sparse: Any, interventions: list[str]) -> float:
+        if sparse is None:
+            return v
+        if sparse.vanished:
+            interventions.append(VANISHED_RETURNS)
+        if sparse.slow and v > self.config.safety.sparse_max_linear_m_s:
+            interventions.append(SPARSE_SCAN_SLOW)
+            self.counters["sparse_slow"] += 1
+            return self.config.safety.sparse_max_linear_m_s
+        return v
 
     # ---- watchdog / shutdown --------------------------------------------------------
     def tick(self, now: float) -> ControlOutput | None:
@@ -443,6 +549,7 @@ class Controller:
 
     def _zero(self, state: str, now: float | None, **kw: Any) -> ControlOutput:
         self.counters["zero_commands"] += 1
+        self._last_cmd = ZERO
         self.status = self._status(state, now, **kw)
         return ControlOutput(ZERO, self.status)
 
@@ -476,6 +583,13 @@ class Controller:
                 self.counters["collision_stops"] += 1
             elif name.startswith("clamp_"):
                 self.counters["clamps"] += 1
+
+    def _note(self, text: str, key: str) -> None:
+        """A regime line: info while the clocks agree, else a warning (rate-limited per key)."""
+        if "agree with the node clock" in text:
+            self.log.info(text)
+        else:
+            self._warn(text, key=key)
 
     def _warn(self, text: str, key: str, error: bool = False) -> None:
         """Log, at most once per second per key (a 5 Hz fault does not flood the log)."""

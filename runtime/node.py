@@ -30,7 +30,7 @@ import sys
 from typing import Any
 
 from tb3nav.runtime.controller import Controller, ControllerConfig, ControlOutput, Policy, parse_goal_arg
-from tb3nav.runtime.safety import SafetyConfig
+from tb3nav.runtime.safety import SafetyConfig, worst_case_hold
 
 NODE_NAME = "tb3nav"
 _S = SafetyConfig()
@@ -41,11 +41,12 @@ _S = SafetyConfig()
 PARAMETERS: dict[str, Any] = {
     "goal": "",  # "X,Y" (m, odom frame); empty: wait for goal_pose
     "robot_model": "",  # burger | waffle | waffle_pi; empty: the model's contract
+    "allow_robot_model_mismatch": False,  # run a model trained for another robot model
     "odom_frame": "odom",
     "goal_tolerance_m": 0.0,  # 0: the contract's
     "cmd_vel_stamped": True,  # TwistStamped (Jazzy bringup default) or Twist
     "cmd_vel_frame_id": "base_footprint",
-    "watchdog_rate_hz": 10.0,
+    "watchdog_rate_hz": 20.0,
     "status_rate_hz": 1.0,  # status heartbeat when nothing else is published
     "safety_enabled": _S.enabled,
     "stale_timeout_s": _S.stale_timeout_s,
@@ -60,6 +61,11 @@ PARAMETERS: dict[str, Any] = {
     "escape_turn": _S.escape_turn,
     "escape_angular_rad_s": 0.0,  # 0: the contract's slowest non-zero turn
     "shield": _S.shield,
+    "sparse_valid_fraction": _S.sparse_valid_fraction,
+    "sparse_max_linear_m_s": _S.sparse_max_linear_m_s,
+    "near_field_m": _S.near_field_m,
+    "memory_s": _S.memory_s,
+    "max_stamp_skew_s": _S.max_stamp_skew_s,
 }
 
 
@@ -107,13 +113,33 @@ def config_from_parameters(values: dict[str, Any]) -> ControllerConfig:
         escape_turn=p["escape_turn"],
         escape_angular_rad_s=p["escape_angular_rad_s"] or None,
         shield=p["shield"],
+        sparse_valid_fraction=p["sparse_valid_fraction"],
+        sparse_max_linear_m_s=p["sparse_max_linear_m_s"],
+        near_field_m=p["near_field_m"],
+        memory_s=p["memory_s"],
+        max_stamp_skew_s=p["max_stamp_skew_s"],
     )
     return ControllerConfig(
         robot_model=p["robot_model"] or None,
         odom_frame=p["odom_frame"] or "odom",
         goal_tolerance_m=p["goal_tolerance_m"] or None,
         safety=safety,
+        allow_robot_model_mismatch=p["allow_robot_model_mismatch"],
     )
+
+
+def log_hold_budget(log: Any, controller: Controller, watchdog_rate_hz: float) -> tuple[float, float]:
+    """Log the worst case a command is held on old data (s, m); warn if beyond the guard's look-ahead."""
+    s = controller.config.safety
+    hold, travel = worst_case_hold(s, watchdog_rate_hz, controller.guard.max_linear_m_s)
+    text = (f"tb3nav: stale input stops the robot within {hold:.2f} s of the last scan/odom (timeout "
+            f"{s.stale_timeout_s:g} s + watchdog period {1.0 / watchdog_rate_hz:.3f} s): at most {travel * 100:.1f} cm")
+    if s.enabled and hold > s.horizon_s:
+        log.warning(f"{text}, beyond the collision guard's {s.horizon_s:g} s look-ahead: lower stale_timeout_s "
+                    f"or raise watchdog_rate_hz/horizon_s")
+    else:
+        log.info(text)
+    return hold, travel
 
 
 def run(policy: Policy, overrides: dict[str, Any], ros_args: list[str] | None = None) -> int:
@@ -209,6 +235,7 @@ def _make_node(policy: Policy, overrides: dict[str, Any]) -> Any:
                 f"tb3nav: policy {getattr(policy, 'path', policy)!r}, robot {c.robot_model}, cmd_vel "
                 f"{'TwistStamped' if self.stamped else 'Twist'}, safety {c.config.safety.to_dict()}"
             )
+            log_hold_budget(self.get_logger(), c, self.params["watchdog_rate_hz"])
 
         def _now(self) -> float:
             return self.get_clock().now().nanoseconds * 1e-9

@@ -4,10 +4,16 @@ Three guards, each configurable in :class:`SafetyConfig` and each reported by na
 controller's status when it intervenes:
 
 - **stale input** (``stale_scan`` / ``stale_odom`` / ``no_scan`` / ``no_odom``): no scan or no
-  odometry received within ``stale_timeout_s`` (adapter clock, i.e. the ROS node clock, so
-  ``use_sim_time`` works) -> zero command. The TurtleBot3 firmware holds the last command
+  odometry within ``stale_timeout_s`` (adapter clock, i.e. the ROS node clock, so
+  ``use_sim_time`` works; data age from the stamps where the clocks agree, see
+  :mod:`tb3nav.runtime.stamps`) -> zero command. The TurtleBot3 firmware holds the last command
   forever, so the adapter calls the controller's watchdog ``tick(now)`` on a timer and publishes
-  the zeros it returns.
+  the zeros it returns. Worst case a command is held ``stale_timeout_s`` + one watchdog period
+  after the last input (:func:`worst_case_hold`); the defaults (0.3 s + 1/20 Hz = 0.35 s) stay
+  within the collision guard's look-ahead ``horizon_s`` (0.4 s), so the robot never drives
+  further on old data than the guard checked (at most 0.35 s x 0.22 m/s = 7.7 cm for a burger).
+- **sparse scans** (``sparse_scan_slow``, ``vanished_returns``, ``blind_scan``): the rule of
+  :mod:`tb3nav.runtime.scan_memory` (open space vs a blind lidar or a dead-zone obstacle).
 - **collision guard** (``collision_stop``): the commanded motion ``(v, w)``, held for
   ``horizon_s``, is swept along its arc; if the robot's body (a disc of ``radius_m``) would come
   closer than ``stop_distance_m`` to a valid return of the *raw cleaned scan* (full lidar
@@ -86,10 +92,17 @@ class SafetyConfig:
             non-zero turn.
         shield: when the policy's command is blocked, drive the nearest clear command of the
             contract's action table instead of stopping.
+        sparse_valid_fraction: a scan with fewer valid rays than this fraction is sparse (see
+            :mod:`tb3nav.runtime.scan_memory`; 0 = the sparse rule off).
+        sparse_max_linear_m_s: linear speed cap on sparse scans that are not open space.
+        near_field_m: valid returns this close to the lidar are remembered (dead-zone memory).
+        memory_s: a remembered return is forgotten after this long (s).
+        max_stamp_skew_s: stamps further than this from the node clock (once the clocks are
+            found to agree) are rejected; 0 = stamps never judged (see :mod:`tb3nav.runtime.stamps`).
     """
 
     enabled: bool = True
-    stale_timeout_s: float = 0.5
+    stale_timeout_s: float = 0.3
     collision_guard: bool = True
     stop_distance_m: float = 0.0
     release_distance_m: float = 0.01
@@ -101,8 +114,20 @@ class SafetyConfig:
     escape_turn: bool = True
     escape_angular_rad_s: float | None = None
     shield: bool = True
+    sparse_valid_fraction: float = 0.1
+    sparse_max_linear_m_s: float = 0.05
+    near_field_m: float = 0.5
+    memory_s: float = 5.0
+    max_stamp_skew_s: float = 0.5
 
     def __post_init__(self) -> None:
+        for name in ("sparse_valid_fraction", "sparse_max_linear_m_s", "near_field_m", "memory_s",
+                     "max_stamp_skew_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"safety {name}: must be finite and >= 0, got {v}")
+        if self.sparse_valid_fraction > 1.0:
+            raise ValueError(f"safety sparse_valid_fraction: must be <= 1, got {self.sparse_valid_fraction}")
         for name in ("stale_timeout_s", "clock_reset_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -123,6 +148,13 @@ class SafetyConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def worst_case_hold(config: SafetyConfig, watchdog_rate_hz: float, max_linear_m_s: float) -> tuple[float, float]:
+    """(s, m): how long a command can be held after the last input before the watchdog's zero
+    leaves, and how far the robot travels meanwhile at ``max_linear_m_s``."""
+    hold = config.stale_timeout_s + 1.0 / max(float(watchdog_rate_hz), 1e-9)
+    return hold, hold * float(max_linear_m_s)
 
 
 @lru_cache(maxsize=16)
@@ -164,6 +196,8 @@ class SafetyGuard:
         self._dir_geometry: ScanGeometry | None = None
         self._dirs: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.float32), np.zeros(0, np.float32))
         self._arcs: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
+        # obstacles not in this scan (base frame x, y; m): vanished near returns, see scan_memory
+        self.extra_points: tuple[np.ndarray, np.ndarray] = (_EMPTY, _EMPTY)
 
     # ---- stale input ----------------------------------------------------------------
     def stale_reasons(self, now: float, last_scan_rx: float | None, last_odom_rx: float | None) -> list[str]:
@@ -197,11 +231,18 @@ class SafetyGuard:
         lo = geometry.range_min if geometry.range_min > 0.0 else float(np.finfo(np.float32).tiny)
         # NaN fails both comparisons; 0.0/negatives are below lo; +inf/out of range above.
         idx = np.flatnonzero((r >= lo) & (r <= min(geometry.range_max, reach_m + abs(self.lidar_x_m))))
-        if idx.size == 0:  # open space, the usual case: nothing to sweep against
+        ex, ey = self.extra_points
+        if ex.size:
+            near = ex * ex + ey * ey <= reach_m * reach_m
+            ex, ey = ex[near], ey[near]
+        if idx.size == 0 and ex.size == 0:  # open space, the usual case: nothing to sweep against
             return _EMPTY, _EMPTY
         cos_a, sin_a = self._dirs
         rr = r[idx].astype(np.float64)
-        return rr * cos_a[idx] + self.lidar_x_m, rr * sin_a[idx]
+        px, py = rr * cos_a[idx] + self.lidar_x_m, rr * sin_a[idx]
+        if ex.size:
+            return np.concatenate([px, ex]), np.concatenate([py, ey])
+        return px, py
 
     def _arc(self, linear: float, angular: float) -> tuple[np.ndarray, np.ndarray]:
         """Centres (x, y) of the body along the commanded arc, every ~5 mm; cached per command."""
@@ -338,6 +379,7 @@ class SafetyGuard:
         return 1.0 if mean_left >= mean_right else -1.0
 
     def reset(self) -> None:
+        self.extra_points = (_EMPTY, _EMPTY)
         self.collision_active = False
         self.clearance_m = None
         self.escape_sign = 0.0

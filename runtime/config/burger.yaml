@@ -6,15 +6,16 @@
 /**/tb3nav:
   ros__parameters:
     robot_model: burger
+    allow_robot_model_mismatch: false  # true: run a model trained for another robot model (warned)
     odom_frame: odom
     goal: ""                    # "X,Y" in the odom frame; empty: wait for goal_pose
     goal_tolerance_m: 0.0
     cmd_vel_stamped: true       # Jazzy bringup: TwistStamped; set false for Twist (Humble)
     cmd_vel_frame_id: base_footprint
-    watchdog_rate_hz: 10.0
+    watchdog_rate_hz: 20.0      # with stale_timeout_s: a command is held at most 0.35 s on old data (< horizon_s)
     status_rate_hz: 1.0
     safety_enabled: true
-    stale_timeout_s: 0.5        # zero command when scan or odom is older (node clock)
+    stale_timeout_s: 0.3        # zero command when scan or odom is older (node clock; stamps where the clocks agree)
     collision_guard: true
     stop_distance_m: 0.0        # swept clearance (body to a return along the commanded arc) that stops forward motion; 0 = predicted contact
     release_distance_m: 0.01    # swept clearance needed to drive forward again
@@ -26,3 +27,8 @@
     escape_turn: true           # stopped by the guard and not turning: turn toward the open side
     escape_angular_rad_s: 0.0   # escape turn rate; 0 = the model's slowest turn (0.75 rad/s)
     shield: true                # blocked: drive the nearest clear action of the model's table instead of stopping
+    sparse_valid_fraction: 0.1  # fewer valid rays than this: sparse scan (open space or a blind lidar? see docs/runtime.md)
+    sparse_max_linear_m_s: 0.05 # speed cap on sparse scans that are not explained as open space
+    near_field_m: 0.5           # returns this close are remembered (an obstacle vanishing into the lidar's dead zone)
+    memory_s: 5.0               # remembered returns are forgotten after this long
+    max_stamp_skew_s: 0.5       # stamps further from the node clock are rejected (once the clocks agree); 0 = off

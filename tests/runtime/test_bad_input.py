@@ -64,8 +64,9 @@ def test_lds02_variable_lengths_and_angle_min(ctl, ros_msgs):
         inc = 2 * math.pi / n
         ranges = rng.uniform(0.5, 6.0, n).astype(np.float32)
         ranges[rng.random(n) < 0.2] = np.nan  # LDS-02: NaN for no return
-        msg = ros_msgs.laserscan(ranges, t=0.1 * (k + 1), angle_min=amin, angle_increment=inc,
+        msg = ros_msgs.laserscan(ranges, t=0.2 * (k + 1), angle_min=amin, angle_increment=inc,
                                  range_min=0.0, range_max=100.0)
+        ctl.handle_odometry(ros_msgs.odometry(0.0, 0.0, 0.0, t=0.2 * (k + 1)))
         assert drives(ctl.handle_laserscan(msg), ctl)
         beams = ctl.policy.seen[-1][:24]
         assert np.all((beams > 0) & (beams <= ctl.spec.max_range_m))
@@ -146,12 +147,14 @@ def test_bad_goal_refused(ctl, ros_msgs, caplog, x, frame, word):
 
 
 def test_scan_stamp_backwards(ctl, ros_msgs, caplog):
+    ctl.handle_odometry(ros_msgs.odometry(0.0, 0.0, 0.0, t=0.25))
     assert drives(ctl.handle_laserscan(ros_msgs.laserscan(np.full(360, 2.0), t=0.3)), ctl)
     with caplog.at_level(logging.WARNING, logger=LOGGER):
         out = ctl.handle_laserscan(ros_msgs.laserscan(np.full(360, 2.0), t=0.2))
     assert_refused(out, caplog, "scan_stamp_backwards", "backwards")
     assert out.status.counters["rejected_scans"] == 1
-    assert drives(ctl.handle_laserscan(ros_msgs.laserscan(np.full(360, 2.0), t=0.4)), ctl)
+    ctl.handle_odometry(ros_msgs.odometry(0.0, 0.0, 0.0, t=0.45))
+    assert drives(ctl.handle_laserscan(ros_msgs.laserscan(np.full(360, 2.0), t=0.5)), ctl)
 
 
 def test_odom_stamp_backwards(ctl, ros_msgs, caplog):

@@ -46,7 +46,7 @@ def test_check_prints_config_and_imports_no_torch(onnx_policy_file):
     code = (
         "import sys, json\n"
         "from tb3nav.cli import main\n"
-        f"rc = main(['run', '--model', {str(onnx_policy_file)!r}, '--check', '--robot-model', 'waffle',"
+        f"rc = main(['run', '--model', {str(onnx_policy_file)!r}, '--check', '--robot-model', 'waffle', '--allow-robot-model-mismatch',"
         " '--stale-timeout', '0.3', '--cmd-vel', 'twist', '--no-collision-guard'])\n"
         "heavy = [m for m in ('torch', 'gymnasium', 'numba', 'matplotlib') if m in sys.modules]\n"
         "print('HEAVY', heavy)\n"
@@ -68,13 +68,11 @@ def test_bad_goal_flag(onnx_policy_file):
 
 
 def test_ros_transport_without_rclpy_is_a_clear_error(onnx_policy_file):
-    try:
-        import rclpy  # noqa: F401
-    except ImportError:
-        pass
-    else:
-        pytest.skip("rclpy present: the node would really start")
-    r = tb3nav("run", "--model", str(onnx_policy_file), "--ros-args", "-r", "__ns:=/tb3_0")
+    # rclpy is installed in CI (tb3nav[ros]); hide it, as on a machine without ROS 2
+    code = ("import sys; sys.modules['rclpy'] = None\n"
+            "from tb3nav.cli import main\n"
+            f"sys.exit(main(['run', '--model', {str(onnx_policy_file)!r}, '--ros-args', '-r', '__ns:=/tb3_0']))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "rclpy" in r.stderr and "/opt/ros/jazzy" in r.stderr
 
 

@@ -107,7 +107,7 @@ def test_parse_goal_arg():
 
 
 def test_stale_odom_and_watchdog(fake_policy):
-    c = running(fake_policy(), t=0.0)
+    c = running(fake_policy(), t=0.0, safety=SafetyConfig(stale_timeout_s=0.5))
     assert c.on_scan(CLEAR, LDS, 0.2, now=0.2).status.state == "driving"
     assert c.tick(0.4) is None  # fresh
     out = c.tick(0.8)  # scan age 0.6 > 0.5, odom age 0.8
@@ -155,7 +155,9 @@ def test_robot_model_override_changes_limits(fake_policy):
     out = running(fake_policy(contract=fast, fixed=2)).on_scan(CLEAR, LDS, 0.1)
     assert out.command.angular_rad_s == 2.5 and out.command.linear_m_s == 0.22  # burger
     assert out.status.interventions == ["clamp_linear"]
-    c = running(fake_policy(contract=fast, fixed=2), robot_model="waffle")
+    with pytest.raises(ValueError, match="allow-robot-model-mismatch"):  # trained for a burger
+        running(fake_policy(contract=fast, fixed=2), robot_model="waffle")
+    c = running(fake_policy(contract=fast, fixed=2), robot_model="waffle", allow_robot_model_mismatch=True)
     out = c.on_scan(CLEAR, LDS, 0.1)
     w = ROBOT_MODELS["waffle"]
     assert (out.command.linear_m_s, out.command.angular_rad_s) == (0.25, w["max_angular_rad_s"])

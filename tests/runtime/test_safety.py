@@ -40,7 +40,7 @@ def test_config_validation_names_field():
         SafetyConfig(stop_distance_m=0.2, release_distance_m=0.1)
     with pytest.raises(ValueError, match="max_linear_m_s"):
         SafetyConfig(max_linear_m_s=float("nan"))
-    assert SafetyConfig().to_dict()["stale_timeout_s"] == 0.5
+    assert SafetyConfig().to_dict()["stale_timeout_s"] == 0.3
 
 
 def test_stale_reasons():

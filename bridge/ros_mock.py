@@ -1,0 +1,72 @@
+"""``tb3nav mock-robot --transport ros``: the mock robot as an rclpy node on DDS.
+
+The same simulation and topics as :mod:`tb3nav.bridge.mock_robot` (LaserScan with sensor-data
+QoS, odom, cmd_vel held forever like the OpenCR firmware, /clock, ``mock_robot/status``
+ground truth), on a :class:`tb3nav.bridge.ros_node.RosNode` instead of a Zenoh node, so
+``tb3nav run --transport ros`` and any ROS 2 tool (``ros2 topic echo``, RViz) can drive it.
+
+DDS traffic follows the environment: ``ROS_DOMAIN_ID`` and, for a loopback-only graph,
+``FASTRTPS_DEFAULT_PROFILES_FILE`` = :data:`LOOPBACK_PROFILE` (see docs/runtime.md).
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import os
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+import tb3nav.runtime
+from tb3nav.bridge.mock_robot import MockRobot, MockRobotConfig
+
+# Fast DDS profile shipped with tb3nav: UDPv4 on 127.0.0.1 only, 127.0.0.1 as the initial peer.
+LOOPBACK_PROFILE = Path(tb3nav.runtime.__file__).resolve().parent / "config" / "fastdds-localhost.xml"
+
+
+def loopback_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
+    """An environment for ROS 2 processes on a loopback-only DDS graph in ``domain_id``."""
+    env = dict(os.environ if base is None else base)
+    profile = str(LOOPBACK_PROFILE)
+    env.update({"ROS_DOMAIN_ID": str(int(domain_id)), "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
+                "FASTRTPS_DEFAULT_PROFILES_FILE": profile, "FASTDDS_DEFAULT_PROFILES_FILE": profile})
+    env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+    env.pop("ROS_STATIC_PEERS", None)
+    return env
+
+
+def run_ros_mock(cfg: MockRobotConfig, namespace: str = "/", domain_id: int | None = None,
+                 duration_s: float | None = None) -> int:
+    """Run the mock robot on rclpy until SIGINT/SIGTERM (or ``duration_s`` sim s); prints a
+    JSON summary line at exit. Returns the exit code (2: rclpy not importable)."""
+    from tb3nav.bridge.ros_node import RosNode
+
+    stop = threading.Event()
+
+    def on_signal(_signum: int, _frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        node = RosNode("tb3_mock_robot", namespace, domain_id=domain_id)
+    except ImportError as exc:
+        print(f"tb3nav mock-robot --transport ros: rclpy is not importable ({exc}); install "
+              f"tb3nav[ros] or source a ROS 2 Jazzy install", file=sys.stderr)
+        return 2
+    try:
+        robot = MockRobot(node, cfg)
+        print(f"tb3nav mock-robot: {robot.world.name}, {cfg.lidar}, cmd_vel {cfg.cmd_vel}, x{cfg.rate_factor} "
+              f"real time, rclpy node {node.zid} domain {node.domain_id} (profile "
+              f"{os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', 'Fast DDS default')})", file=sys.stderr, flush=True)
+        gc.collect()
+        gc.freeze()
+        robot.run(stop, duration_s)
+        summary = {k: v for k, v in robot.status_dict().items() if k != "events"}
+        print(json.dumps({"mock_robot": summary, "stats": node.stats()}), flush=True)
+    finally:
+        node.close()
+    return 0
