@@ -8,7 +8,9 @@ States come from two sources:
 
 Pass criteria (:data:`MAX_ABS_DQ`, 100 % argmax agreement): the graph's ``action`` output
 equals ``torch.argmax`` of the torch Q-values for every state, and max |Q_onnx - Q_torch|
-<= 1e-5.
+<= 1e-5 x max(1, max |Q_torch|) (:func:`q_tolerance`: float32 rounding grows with the Q scale,
+and onnxruntime's and torch's kernels round differently on different CPUs, so an absolute
+bound alone fails on some machines for nets with larger Q-values).
 """
 
 from __future__ import annotations
@@ -21,6 +23,13 @@ import numpy as np
 from tb3nav.runtime.contract import PolicyContract, StateSpec
 
 MAX_ABS_DQ = 1e-5
+
+
+def q_tolerance(q_torch: np.ndarray, tolerance: float = MAX_ABS_DQ) -> float:
+    """The |dQ| bound for these Q-values: ``tolerance`` relative to the Q scale (absolute below 1)."""
+    q = np.asarray(q_torch, dtype=np.float64)
+    scale = float(np.abs(q).max()) if q.size else 1.0
+    return float(tolerance) * max(1.0, scale)
 
 
 def random_states(spec: StateSpec, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -109,10 +118,12 @@ class ParityResult:
     argmax_mismatches_batch1: int = 0
     min_top2_gap: float = float("nan")
     tolerance: float = MAX_ABS_DQ
+    q_scale: float = 1.0  # max(1, max |Q_torch|): the bound is tolerance x q_scale
 
     @property
     def passed(self) -> bool:
-        return self.n_states > 0 and self.max_abs_dq <= self.tolerance and self.argmax_mismatches == 0
+        return (self.n_states > 0 and self.max_abs_dq <= self.tolerance * self.q_scale
+                and self.argmax_mismatches == 0)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -122,7 +133,8 @@ class ParityResult:
     def line(self) -> str:
         return (
             f"parity over {self.n_states} states ({self.n_random} random, {self.n_sim} from the sim), "
-            f"batched and one by one: max |dQ| = {self.max_abs_dq:.3g} (tolerance {self.tolerance:g}; "
+            f"batched and one by one: max |dQ| = {self.max_abs_dq:.3g} (tolerance {self.tolerance:g} x Q scale "
+            f"{self.q_scale:.3g}; "
             f"batch-1 path {self.max_abs_dq_batch1:.3g}), mean |dQ| = {self.mean_abs_dq:.3g}, argmax "
             f"agreement {100.0 * self.argmax_agreement:.3f} % ({self.argmax_mismatches} mismatches; "
             f"smallest top-2 Q gap {self.min_top2_gap:.3g}) -> {'PASS' if self.passed else 'FAIL'}"
@@ -178,6 +190,7 @@ def compare(q_torch: np.ndarray, q_onnx: np.ndarray, a_onnx: np.ndarray, *, n_ra
         argmax_mismatches_batch1=mm1,
         min_top2_gap=_top2_gap(q_torch),
         tolerance=float(tolerance),
+        q_scale=q_tolerance(q_torch, 1.0),
     )
 
 

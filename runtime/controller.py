@@ -57,9 +57,6 @@ ODOM_STAMP_BACKWARDS = "odom_stamp_backwards"
 SCAN_STAMP_SKEW = "scan_stamp_skew"
 ODOM_STAMP_SKEW = "odom_stamp_skew"
 INTERNAL_ERROR = "internal_error"
-# A scan is acted on once this fraction of the control period has passed since the last acted
-# scan (by stamps): 5 Hz scans with jitter all act at 0.2 s, 10 Hz scans act on every other one.
-DECIMATION_SLACK = 0.75
 
 
 @runtime_checkable
@@ -254,6 +251,7 @@ class Controller:
         self._scan_stamps = StampCheck("scan", s.max_stamp_skew_s)
         self._odom_stamps = StampCheck("odom", s.max_stamp_skew_s)
         self._acted_stamp: float | None = None  # stamp of the last scan the policy acted on
+        self._scan_dt = 0.0  # stamp interval of the last two scans (s)
         self._policy_cmd: tuple[float, float] = (0.0, 0.0)  # its command before the guard
         self._last_cmd: Command = ZERO
         self.counters: dict[str, int] = {
@@ -381,6 +379,8 @@ class Controller:
             self._warn(f"tb3nav: scan stamp jumped back {back:.1f} s: taking it as a clock reset", key="scan_reset")
             self._acted_stamp = None
             self.sparse_rule.reset()
+        if self._scan_stamp is not None and stamp >= self._scan_stamp:
+            self._scan_dt = stamp - self._scan_stamp
         self._scan_stamp = stamp
         self._scan_rx = checked.data_time
 
@@ -439,9 +439,14 @@ class Controller:
 
     # ---- control period, sparse scans (localized checks around the hot path) -----------
     def _decimated(self, stamp: float) -> bool:
-        """True if the policy acted less than the contract's control period ago (by stamps)."""
+        """True if this scan comes before the next control period (by stamps).
+
+        The policy acts on the scan nearest the period boundary: once ``stamp - last acted +
+        half a scan interval >= control_period_s`` (5 Hz scans with jitter all act at a 0.2 s
+        period; 10 Hz scans act on every other one; at a 1.0 s period, every fifth 5 Hz scan).
+        """
         last = self._acted_stamp
-        if last is None or stamp < last or stamp - last >= DECIMATION_SLACK * self.contract.control_period_s:
+        if last is None or stamp < last or stamp - last + 0.5 * self._scan_dt >= self.contract.control_period_s:
             return False
         self.counters["decimated"] += 1
         return True

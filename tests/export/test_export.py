@@ -18,7 +18,7 @@ import torch
 from tb3nav.cli import main
 from tb3nav.export import graph as graph_mod
 from tb3nav.export.exporter import ExportError, export_checkpoint
-from tb3nav.export.parity import MAX_ABS_DQ, compare, random_states, torch_q_values
+from tb3nav.export.parity import MAX_ABS_DQ, compare, q_tolerance, random_states, torch_q_values
 from tb3nav.runtime.contract import ActionSpec, PolicyContract, StateSpec
 from tb3nav.runtime.policy import OnnxPolicy
 from tb3nav.training.network import NetworkConfig
@@ -67,7 +67,7 @@ def test_onnx_matches_torch_for_any_batch(exported):
     for n in (1, 2, 7, 1000):
         x = random_states(policy.contract.state, n, rng)
         q_t = torch_q_values(net, x)
-        np.testing.assert_allclose(policy.q_values(x), q_t, atol=MAX_ABS_DQ, rtol=0)
+        np.testing.assert_allclose(policy.q_values(x), q_t, atol=q_tolerance(q_t), rtol=0)
         np.testing.assert_array_equal(policy.act_batch(x), np.argmax(q_t, axis=1))
         assert [policy.act(r) for r in x[:50]] == np.argmax(q_t[:50], axis=1).tolist()
 
@@ -81,7 +81,8 @@ def test_dropout_is_removed(tmp_path, make_ckpt):
     q1, q2 = policy.q_values(x), policy.q_values(x)
     np.testing.assert_array_equal(q1, q2)  # deterministic: no dropout at inference
     net.train()  # even a net left in train mode by the caller is exported in eval mode
-    np.testing.assert_allclose(q1, torch_q_values(net, x), atol=MAX_ABS_DQ, rtol=0)
+    q_t = torch_q_values(net, x)
+    np.testing.assert_allclose(q1, q_t, atol=q_tolerance(q_t), rtol=0)  # relative to the Q scale
 
 
 def test_legacy_exporter_gives_the_same_model_outputs(exported, tmp_path):
@@ -91,7 +92,7 @@ def test_legacy_exporter_gives_the_same_model_outputs(exported, tmp_path):
     assert rc == 0, err
     x = random_states(PolicyContract().state, 500, np.random.default_rng(1))
     a, b = OnnxPolicy.load(out), OnnxPolicy.load(tmp_path / "legacy.onnx")
-    np.testing.assert_allclose(a.q_values(x), b.q_values(x), atol=MAX_ABS_DQ, rtol=0)
+    np.testing.assert_allclose(a.q_values(x), b.q_values(x), atol=q_tolerance(a.q_values(x)), rtol=0)
     assert "legacy" in b.metadata["tb3nav.exporter"]
 
 
@@ -127,7 +128,7 @@ def test_metadata_carries_contract_and_provenance(exported):
     assert "dynamo" in meta["tb3nav.exporter"] and torch.__version__ in meta["tb3nav.exporter"]
     parity = json.loads(meta["tb3nav.parity"])
     assert parity["passed"] is True and parity["n_states"] >= 10_000
-    assert parity["max_abs_dq"] <= MAX_ABS_DQ and parity["argmax_agreement"] == 1.0
+    assert parity["max_abs_dq"] <= MAX_ABS_DQ * parity["q_scale"] and parity["argmax_agreement"] == 1.0
     assert parity["n_states"] == parity["n_random"] + parity["n_sim"]
     # the eval summary beside the checkpoint (stage1.eval.json) is embedded
     assert json.loads(meta["tb3nav.eval"])["success_rate"] == 0.99
