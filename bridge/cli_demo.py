@@ -1,6 +1,6 @@
-"""``tb3nav demo`` (the README's ``make demo``): mock robot + runtime over Zenoh, driving to goals.
+"""``tb3nav demo`` (the README's ``make demo``): mock robot + runtime over Zenoh or DDS, driving to goals.
 
-    tb3nav demo [--stage 1] [--goals 5] [--rate-factor 5] [--out out/demo]
+    tb3nav demo [--stage 1] [--goals 5] [--rate-factor 5] [--out out/demo] [--transport ros]
 
 Prints each goal's outcome as it goes and a summary; writes ``demo.mcap`` (all topics, ROS 2
 CDR, open it in Foxglove), ``demo_trajectory.png``, ``demo_summary.json`` and the two
@@ -30,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runtime-arg", action="append", default=[], metavar="ARG",
                         help="extra flag for `tb3nav run` (repeatable), e.g. --runtime-arg=--no-collision-guard")
     parser.add_argument("--no-record", action="store_true", help="do not write the MCAP file")
+    parser.add_argument("--transport", choices=("zenoh", "ros"), default="zenoh",
+                        help="zenoh (no ROS needed) or ros: rclpy nodes on a loopback DDS graph (tb3nav[ros])")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -41,7 +43,7 @@ def main(args: argparse.Namespace) -> int:
     cfg = DemoConfig(stage=args.stage, goals=args.goals, rate_factor=args.rate_factor, seed=args.seed,
                      model=args.model, out_dir=args.out, goal_timeout_s=args.goal_timeout, lidar=args.lidar,
                      flavour=args.flavour, cmd_vel=args.cmd_vel, namespace=args.namespace,
-                     record=not args.no_record, runtime_args=list(args.runtime_arg))
+                     record=not args.no_record, runtime_args=list(args.runtime_arg), transport=args.transport)
     def on_term(_signum: int, _frame: object) -> None:
         raise KeyboardInterrupt  # unwind through run_demo's cleanup: the children are stopped
 

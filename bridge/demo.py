@@ -5,6 +5,10 @@ multicast scouting off) and ``tb3nav run --transport zenoh`` (client, connecting
 joins as a third zenoh client to send a seeded series of goals on ``goal_pose``, judge each
 by the mock robot's ground truth (``mock_robot/status`` events), record every topic to MCAP and
 draw the trajectory over the map. The children are always terminated on exit (also on Ctrl-C).
+
+With ``transport="ros"`` the same three take part as rclpy nodes on DDS instead
+(``mock-robot --transport ros``, ``run --transport ros``, a :class:`tb3nav.bridge.ros_node.RosNode`),
+on a loopback-only Fast DDS graph in a random ROS domain unless ROS_DOMAIN_ID is set.
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ class DemoConfig:
     record: bool = True
     png: bool = True
     runtime_args: list[str] = field(default_factory=list)
+    transport: str = "zenoh"          # zenoh | ros (rclpy on DDS)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -120,9 +125,9 @@ class _Children:
     def __init__(self) -> None:
         self.procs: list[tuple[str, subprocess.Popen, Any]] = []
 
-    def start(self, name: str, argv: list[str], log_path: Path) -> subprocess.Popen:
+    def start(self, name: str, argv: list[str], log_path: Path, env: dict[str, str] | None = None) -> subprocess.Popen:
         log = open(log_path, "wb")
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        env = dict(os.environ if env is None else env, PYTHONUNBUFFERED="1")
         p = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
         self.procs.append((name, p, log))
         return p
@@ -145,11 +150,52 @@ def _tb3nav(*args: str) -> list[str]:
     return [sys.executable, "-m", "tb3nav", *args]
 
 
-def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
-    """Run the demo (see the module doc); raises ValueError for a missing model."""
+def _start_zenoh(cfg: DemoConfig, model: Path, out: Path, children: _Children, endpoint: str) -> tuple[Any, Any]:
+    """Mock robot (zenoh peer) and runtime (client) as children; the demo's own zenoh node."""
     from tb3nav.bridge.node import ZenohNode
     from tb3nav.bridge.session import SessionConfig, open_session
 
+    children.start("mock-robot", _tb3nav(
+        "mock-robot", "--stage", str(cfg.stage), "--listen", endpoint, "--rate-factor", str(cfg.rate_factor),
+        "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--flavour", cfg.flavour, "--cmd-vel", cfg.cmd_vel,
+        "--namespace", cfg.namespace), out / "mock_robot.log")
+    runtime = children.start("runtime", _tb3nav(
+        "run", "--transport", "zenoh", "--model", str(model), "--connect", endpoint, "--flavour", cfg.flavour,
+        "--cmd-vel", cfg.cmd_vel, "--namespace", cfg.namespace,
+        "--connect-wait", str(cfg.startup_timeout_wall_s), *cfg.runtime_args), out / "runtime.log")
+    session = open_session(SessionConfig(mode="client", connect=[endpoint]), wait_s=cfg.startup_timeout_wall_s,
+                           should_stop=lambda: any(p.poll() is not None for _, p, _ in children.procs))
+    return ZenohNode(session, "tb3nav_demo", cfg.namespace, flavour=cfg.flavour, own_session=True), runtime
+
+
+def _start_ros(cfg: DemoConfig, model: Path, out: Path, children: _Children) -> tuple[Any, Any]:
+    """Mock robot and runtime as rclpy children on DDS; the demo's own rclpy node.
+
+    Loopback-only Fast DDS profile; ROS_DOMAIN_ID from the environment, else a random one.
+    """
+    import random
+
+    from tb3nav.bridge.ros_node import RosNode
+    from tb3nav.runtime.dds import loopback_env
+
+    domain = int(os.environ.get("ROS_DOMAIN_ID") or random.SystemRandom().randint(1, 100))
+    env = loopback_env(domain)
+    os.environ.update(env)  # this process's own participant: the same profile and domain
+    ns = wire.normalize_namespace(cfg.namespace)
+    children.start("mock-robot", _tb3nav(
+        "mock-robot", "--transport", "ros", "--stage", str(cfg.stage), "--rate-factor", str(cfg.rate_factor),
+        "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--cmd-vel", cfg.cmd_vel, "--namespace", ns),
+        out / "mock_robot.log", env=env)
+    runtime = children.start("runtime", _tb3nav(
+        "run", "--transport", "ros", "--model", str(model), "--cmd-vel", cfg.cmd_vel, *cfg.runtime_args,
+        "--ros-args", "-r", f"__ns:={ns}"), out / "runtime.log", env=env)
+    return RosNode("tb3nav_demo", ns, domain_id=domain), runtime
+
+
+def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
+    """Run the demo (see the module doc); raises ValueError for a missing model."""
+    if cfg.transport not in ("zenoh", "ros"):
+        raise ValueError(f"transport: {cfg.transport!r} is not 'zenoh' or 'ros'")
     model = Path(cfg.model) if cfg.model else default_model(cfg.stage)
     if not model.is_file():
         raise ValueError(f"model: {model} not found (train and export one, or pass --model)")
@@ -168,17 +214,10 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
     trajectory: list[tuple[float, float]] = []
     runtime_alive = False
     try:
-        children.start("mock-robot", _tb3nav(
-            "mock-robot", "--stage", str(cfg.stage), "--listen", endpoint, "--rate-factor", str(cfg.rate_factor),
-            "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--flavour", cfg.flavour, "--cmd-vel", cfg.cmd_vel,
-            "--namespace", cfg.namespace), out / "mock_robot.log")
-        runtime = children.start("runtime", _tb3nav(
-            "run", "--transport", "zenoh", "--model", str(model), "--connect", endpoint, "--flavour", cfg.flavour,
-            "--cmd-vel", cfg.cmd_vel, "--namespace", cfg.namespace,
-            "--connect-wait", str(cfg.startup_timeout_wall_s), *cfg.runtime_args), out / "runtime.log")
-        session = open_session(SessionConfig(mode="client", connect=[endpoint]), wait_s=cfg.startup_timeout_wall_s,
-                               should_stop=lambda: any(p.poll() is not None for _, p, _ in children.procs))
-        node = ZenohNode(session, "tb3nav_demo", cfg.namespace, flavour=cfg.flavour, own_session=True)
+        if cfg.transport == "ros":
+            node, runtime = _start_ros(cfg, model, out, children)
+        else:
+            node, runtime = _start_zenoh(cfg, model, out, children, endpoint)
         if cfg.record:
             from tb3nav.bridge.recorder import McapRecorder
 
@@ -212,7 +251,8 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
                 if p.poll() is not None:
                     raise RuntimeError(f"{name} exited with code {p.returncode} (see {out / (name.replace('-', '_') + '.log')})")
 
-        say(f"demo: stage {cfg.stage}, {cfg.goals} goals, x{cfg.rate_factor} real time, model {model}, zenoh {endpoint}")
+        where = f"zenoh {endpoint}" if cfg.transport == "zenoh" else f"rclpy/DDS domain {node.domain_id} (loopback)"
+        say(f"demo: stage {cfg.stage}, {cfg.goals} goals, x{cfg.rate_factor} real time, model {model}, {where}")
         deadline = time.monotonic() + cfg.startup_timeout_wall_s
         while mock_status is None or runtime_status is None:
             check_children()
@@ -292,4 +332,4 @@ def _draw(stage: int, trajectory: list[tuple[float, float]], goals: list[tuple[f
 
     n_ok = sum(o.outcome == "reached" for o in outcomes)
     render(stage_world(stage), path, trajectory=np.asarray(trajectory), goal=np.asarray(goals),
-           title=f"tb3nav demo: stage {stage}, {n_ok}/{len(outcomes)} goals reached over Zenoh")
+           title=f"tb3nav demo: stage {stage}, {n_ok}/{len(outcomes)} goals reached")

@@ -6,7 +6,7 @@ ground truth), on a :class:`tb3nav.bridge.ros_node.RosNode` instead of a Zenoh n
 ``tb3nav run --transport ros`` and any ROS 2 tool (``ros2 topic echo``, RViz) can drive it.
 
 DDS traffic follows the environment: ``ROS_DOMAIN_ID`` and, for a loopback-only graph,
-``FASTRTPS_DEFAULT_PROFILES_FILE`` = :data:`LOOPBACK_PROFILE` (see docs/runtime.md).
+``FASTRTPS_DEFAULT_PROFILES_FILE`` = :data:`tb3nav.runtime.dds.LOOPBACK_PROFILE` (docs/runtime.md).
 """
 
 from __future__ import annotations
@@ -17,25 +17,9 @@ import os
 import signal
 import sys
 import threading
-from pathlib import Path
 from typing import Any
 
-import tb3nav.runtime
 from tb3nav.bridge.mock_robot import MockRobot, MockRobotConfig
-
-# Fast DDS profile shipped with tb3nav: UDPv4 on 127.0.0.1 only, 127.0.0.1 as the initial peer.
-LOOPBACK_PROFILE = Path(tb3nav.runtime.__file__).resolve().parent / "config" / "fastdds-localhost.xml"
-
-
-def loopback_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
-    """An environment for ROS 2 processes on a loopback-only DDS graph in ``domain_id``."""
-    env = dict(os.environ if base is None else base)
-    profile = str(LOOPBACK_PROFILE)
-    env.update({"ROS_DOMAIN_ID": str(int(domain_id)), "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
-                "FASTRTPS_DEFAULT_PROFILES_FILE": profile, "FASTDDS_DEFAULT_PROFILES_FILE": profile})
-    env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-    env.pop("ROS_STATIC_PEERS", None)
-    return env
 
 
 def run_ros_mock(cfg: MockRobotConfig, namespace: str = "/", domain_id: int | None = None,

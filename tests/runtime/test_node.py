@@ -1,4 +1,4 @@
-"""The ROS 2 node: parameter table, YAML configs and launch file here; the live node where rclpy exists."""
+"""The ROS 2 node: parameter table, YAML configs, launch file, and the node live on rclpy."""
 
 from __future__ import annotations
 
@@ -105,9 +105,9 @@ def test_launch_file(monkeypatch):
     assert args.goal == "-1.0,2.0" and args.ros_args[0] == "--params-file"
 
 
-# ---- the live node (only where ROS 2 Jazzy's rclpy is installed) ------------------------
-def test_live_node_drives_and_stops(fake_policy):
-    rclpy = pytest.importorskip("rclpy")
+# ---- the live node in this process (real rclpy, tb3nav[ros]; more in tests/ros) ----------
+def test_live_node_drives_and_stops(fake_policy, ros_domain):
+    import rclpy
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
