@@ -12,14 +12,16 @@ TORCH  := torch==2.13.0
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
-$(STAMP): pyproject.toml | $(BIN)/python
+$(STAMP): pyproject.toml setup.py | $(BIN)/python
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet $(TORCH)
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -e '.[dev]'  # dev includes ros: rclpy + messages (Fast DDS) from the index
 	touch $(STAMP)
 
 setup: $(STAMP)
 
+# The live ROS 2 tests keep DDS on loopback (tests/conftest.py sets the Fast DDS profile
+# runtime/config/fastdds-localhost.xml and a random ROS_DOMAIN_ID per test).
 test: setup
 	$(BIN)/python -m pytest -q
 

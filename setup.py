@@ -1,0 +1,20 @@
+"""ament_python entry for colcon (the metadata lives in pyproject.toml).
+
+`colcon build` in a ROS 2 workspace runs this; it adds the ament index marker, package.xml,
+the launch file and the parameter files under share/tb3nav, so `ros2 launch tb3nav
+tb3nav.launch.py` and `ros2 run tb3nav tb3nav` find them. `pip install .` runs it too (the
+same files land under <prefix>/share/tb3nav, harmless).
+"""
+
+from glob import glob
+
+from setuptools import setup
+
+setup(
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/tb3nav"]),
+        ("share/tb3nav", ["package.xml"]),
+        ("share/tb3nav/launch", glob("runtime/launch/*.launch.py")),
+        ("share/tb3nav/config", glob("runtime/config/*.yaml") + glob("runtime/config/*.xml")),
+    ],
+)
