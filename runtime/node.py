@@ -24,6 +24,7 @@ same and exits non-zero.
 
 from __future__ import annotations
 
+import gc
 import math
 import signal
 import sys
@@ -150,6 +151,7 @@ def run(policy: Policy, overrides: dict[str, Any], ros_args: list[str] | None = 
     """
     try:
         import rclpy
+        from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
     except ImportError as exc:
         print(
@@ -170,8 +172,14 @@ def run(policy: Policy, overrides: dict[str, Any], ros_args: list[str] | None = 
     rc = 0
     try:
         node = _make_node(policy, overrides)
+        # One executor for the whole run: rclpy.spin_once(node) adds and removes the node (and
+        # rebuilds its wait set) on every call, milliseconds per message on a small CPU.
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        gc.collect()
+        gc.freeze()  # long-lived state out of the collector's reach (as the Zenoh runner does)
         while rclpy.ok() and not stop_reason:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
     except Exception as exc:  # noqa: BLE001 - always try to stop the robot below
         print(f"tb3nav run: node error: {type(exc).__name__}: {exc}", file=sys.stderr)
         stop_reason.append(f"error: {type(exc).__name__}")

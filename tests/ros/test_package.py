@@ -3,6 +3,13 @@
 from __future__ import annotations
 
 import ast
+import importlib.util
+import os
+import re
+import shutil
+import subprocess
+import sys
+import types
 from pathlib import Path
 
 from catkin_pkg.package import parse_package
@@ -14,10 +21,8 @@ def test_package_xml_parses_with_catkin_pkg():
     pkg = parse_package(str(REPO / "package.xml"))
     pkg.validate()
     assert (pkg.name, pkg.package_format, pkg.get_build_type()) == ("tb3nav", 3, "ament_python")
-    import tomllib
-
-    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
-    assert pkg.version == project["version"]
+    version = re.search(r'^version = "([^"]+)"', (REPO / "pyproject.toml").read_text(), re.M).group(1)
+    assert pkg.version == version
     assert {"rclpy", "geometry_msgs", "nav_msgs", "sensor_msgs", "std_msgs"} <= {d.name for d in pkg.exec_depends}
 
 
@@ -32,3 +37,58 @@ def test_ament_python_install_layout():
     assert list((REPO / "runtime" / "launch").glob("*.launch.py")) and list((REPO / "runtime" / "config").glob("*.yaml"))
     cfg = (REPO / "setup.cfg").read_text()
     assert "install_scripts=$base/lib/tb3nav" in cfg and "script_dir=$base/lib/tb3nav" in cfg
+
+
+def _source_tree(dest: Path) -> None:
+    """The repository's tracked and new (not ignored) files, as a fresh clone would have them."""
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO, capture_output=True,
+                           text=True, check=True).stdout.split()
+    for rel in files:
+        src = REPO / rel
+        if src.is_file() and not rel.startswith(("models/", "docs/img/")):  # weights/images: not needed
+            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dest / rel)
+
+
+def test_colcon_build_installs_node_launch_and_config(tmp_path):
+    """`colcon build` (colcon-core + colcon-ros) in a temporary workspace: the ament index marker,
+    the executable in lib/tb3nav, the launch file and parameters in share/tb3nav, found through
+    ament_index_python the way `ros2 run` / `ros2 launch` look them up."""
+    ws = tmp_path / "ws"
+    _source_tree(ws / "src" / "tb3nav")
+    colcon = Path(sys.executable).with_name("colcon")
+    r = subprocess.run([str(colcon), "build", "--base-paths", "src"], cwd=ws, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    prefix = ws / "install" / "tb3nav"
+    assert (prefix / "lib" / "tb3nav" / "tb3nav").is_file()
+    share = prefix / "share" / "tb3nav"
+    assert (share / "package.xml").is_file() and (share / "launch" / "tb3nav.launch.py").is_file()
+    assert {p.name for p in (share / "config").glob("*.yaml")} == {"burger.yaml", "waffle.yaml", "waffle_pi.yaml"}
+    code = ("from ament_index_python.packages import get_package_prefix, get_package_share_directory\n"
+            "print(get_package_prefix('tb3nav')); print(get_package_share_directory('tb3nav'))\n")
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
+    assert out.split() == [str(prefix), str(share)]
+    # the installed launch file runs the installed executable with the installed parameters
+    spec = importlib.util.spec_from_file_location("installed_launch", share / "launch" / "tb3nav.launch.py")
+    stub = {name: types.ModuleType(name) for name in ("launch", "launch.actions", "launch.substitutions")}
+    for mod in stub.values():
+        for attr in ("LaunchDescription", "DeclareLaunchArgument", "ExecuteProcess", "OpaqueFunction",
+                     "EnvironmentVariable", "LaunchConfiguration"):
+            setattr(mod, attr, object)
+    saved = {k: sys.modules.get(k) for k in stub}
+    sys.modules.update(stub)  # the ROS `launch` package has no wheel; only command() is used here
+    try:
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                sys.modules.pop(k, None)
+            else:
+                sys.modules[k] = v
+    exe = mod.default_executable()
+    assert exe == str(prefix / "lib" / "tb3nav" / "tb3nav")
+    cmd = mod.command("m.onnx", "burger", "", "false", "", "", exe)
+    assert cmd[0] == exe and str(share / "config" / "burger.yaml") in cmd
