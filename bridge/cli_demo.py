@@ -58,7 +58,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     s = result.summary()
     print(f"summary: {s['reached']}/{s['goals']} goals reached ({s['collisions']} collisions, {s['timeouts']} "
-          f"timeouts), mean time to goal {s['mean_time_to_goal_sim_s']} s sim, {s['wall_s']} s wall")
+          f"timeouts), mean time to goal {s['mean_time_to_goal_sim_s']} s sim, {s['wall_s']} s wall; "
+          f"scan -> cmd_vel at the robot {s['scan_to_cmd_ms']} ms")
     print(f"wrote {s['png']}, {s['mcap']}, {args.out}/demo_summary.json")
     print(json.dumps(s))
     return 0 if result.reached == len(result.outcomes) and result.runtime_alive else 1

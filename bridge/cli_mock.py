@@ -11,7 +11,6 @@ See :mod:`tb3nav.bridge.mock_robot` for the topics. Runs until SIGINT/SIGTERM (o
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import signal
 import sys
@@ -73,11 +72,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"tb3nav mock-robot: {robot.world.name}, {cfg.lidar}, cmd_vel {cfg.cmd_vel}, x{cfg.rate_factor} "
               f"real time, zenoh {session_cfg.resolved_mode()} {node.zid} listen {session_cfg.listen} "
               f"connect {session_cfg.connect}", file=sys.stderr, flush=True)
-        gc.collect()
-        gc.freeze()  # long-lived state out of the collector's reach: no multi-ms pauses in the loop
-        robot.run(stop, args.duration)
-        summary = {k: v for k, v in robot.status_dict().items() if k != "events"}
-        print(json.dumps({"mock_robot": summary, "stats": node.stats()}), flush=True)
+        print(json.dumps(robot.serve(stop, args.duration)), flush=True)
     finally:
         node.close()
     return 0

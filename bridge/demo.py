@@ -50,6 +50,7 @@ class DemoConfig:
     png: bool = True
     runtime_args: list[str] = field(default_factory=list)
     transport: str = "zenoh"          # zenoh | ros (rclpy on DDS)
+    lockstep_ms: float | None = None  # mock robot's --lockstep-ms (None: its default)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -88,6 +89,7 @@ class DemoResult:
             "mean_time_to_goal_sim_s": round(sum(times) / len(times), 2) if times else None,
             "wall_s": round(self.wall_s, 1), "mcap": self.mcap, "png": self.png,
             "runtime_alive": self.runtime_alive,
+            "scan_to_cmd_ms": (self.mock_status or {}).get("scan_to_cmd_ms"),  # measured at the mock robot
         }
 
 
@@ -150,6 +152,10 @@ def _tb3nav(*args: str) -> list[str]:
     return [sys.executable, "-m", "tb3nav", *args]
 
 
+def _lockstep(cfg: DemoConfig) -> list[str]:
+    return [] if cfg.lockstep_ms is None else ["--lockstep-ms", str(cfg.lockstep_ms)]
+
+
 def _start_zenoh(cfg: DemoConfig, model: Path, out: Path, children: _Children, endpoint: str) -> tuple[Any, Any]:
     """Mock robot (zenoh peer) and runtime (client) as children; the demo's own zenoh node."""
     from tb3nav.bridge.node import ZenohNode
@@ -158,7 +164,7 @@ def _start_zenoh(cfg: DemoConfig, model: Path, out: Path, children: _Children, e
     children.start("mock-robot", _tb3nav(
         "mock-robot", "--stage", str(cfg.stage), "--listen", endpoint, "--rate-factor", str(cfg.rate_factor),
         "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--flavour", cfg.flavour, "--cmd-vel", cfg.cmd_vel,
-        "--namespace", cfg.namespace), out / "mock_robot.log")
+        "--namespace", cfg.namespace, *_lockstep(cfg)), out / "mock_robot.log")
     runtime = children.start("runtime", _tb3nav(
         "run", "--transport", "zenoh", "--model", str(model), "--connect", endpoint, "--flavour", cfg.flavour,
         "--cmd-vel", cfg.cmd_vel, "--namespace", cfg.namespace,
@@ -184,7 +190,7 @@ def _start_ros(cfg: DemoConfig, model: Path, out: Path, children: _Children) -> 
     ns = wire.normalize_namespace(cfg.namespace)
     children.start("mock-robot", _tb3nav(
         "mock-robot", "--transport", "ros", "--stage", str(cfg.stage), "--rate-factor", str(cfg.rate_factor),
-        "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--cmd-vel", cfg.cmd_vel, "--namespace", ns),
+        "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--cmd-vel", cfg.cmd_vel, "--namespace", ns, *_lockstep(cfg)),
         out / "mock_robot.log", env=env)
     runtime = children.start("runtime", _tb3nav(
         "run", "--transport", "ros", "--model", str(model), "--cmd-vel", cfg.cmd_vel, *cfg.runtime_args,

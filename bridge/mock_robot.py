@@ -26,6 +26,7 @@ machine cannot keep up, sim time simply runs slower (the achieved factor is in t
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import threading
@@ -305,6 +306,14 @@ class MockRobot:
                 return
             self._handle_inputs(left)
         self.lockstep_waits += 1
+
+    def serve(self, stop: threading.Event, max_sim_time_s: float | None = None) -> dict[str, Any]:
+        """:meth:`run` as a long-lived process does it; returns the exit summary (status and node stats)."""
+        gc.collect()
+        gc.freeze()  # long-lived state out of the collector's reach: no multi-ms pauses in the loop
+        self.run(stop, max_sim_time_s)
+        summary = {k: v for k, v in self.status_dict().items() if k != "events"}
+        return {"mock_robot": summary, "stats": self.node.stats()}
 
     def run(self, stop: threading.Event, max_sim_time_s: float | None = None) -> None:
         """Step paced at ``rate_factor`` x real time until ``stop`` is set (or the time limit)."""

@@ -165,7 +165,51 @@ class Subscription:
         self._token = None
 
 
-class ZenohNode:
+class QueuedNode:
+    """What the zenoh and rclpy nodes share: ``poll`` over the subscriptions' bounded queues and
+    ``stats``. A subclass sets ``_wake`` (an Event its callbacks set), ``subscriptions`` (with
+    ``_drain()`` -> ``[(arrival index, ...)]`` and ``_decode(item)``) and ``publishers``."""
+
+    _wake: threading.Event
+    subscriptions: list[Any]
+    publishers: list[Any]
+
+    def poll(self, timeout: float | None = 0.0) -> list[Received]:
+        """Decoded samples that arrived since the last poll, in arrival order.
+
+        Waits up to ``timeout`` s (None = forever) for the first one; returns [] on timeout.
+        Undecodable samples are skipped (their subscription counts them).
+        """
+        if timeout is None or timeout > 0:
+            self._wake.wait(timeout)
+        self._wake.clear()
+        items = [(it, sub) for sub in self.subscriptions for it in sub._drain()]
+        items.sort(key=lambda p: p[0][0])
+        out = []
+        for it, sub in items:
+            rec = sub._decode(it)
+            if rec is not None:
+                out.append(rec)
+        return out
+
+    def stats(self) -> dict[str, Any]:
+        """Counters per subscribed topic (received, overflow, dropped, ...) and published counts."""
+        return {
+            "subscriptions": {s.topic: s.stats() for s in self.subscriptions},
+            "published": {p.topic: p.published for p in self.publishers},
+        }
+
+    def close(self) -> None:  # pragma: no cover - every subclass defines it
+        raise NotImplementedError
+
+    def __enter__(self) -> "QueuedNode":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+class ZenohNode(QueuedNode):
     """A ROS 2 node's presence on a zenoh session.
 
     Args:
@@ -227,32 +271,6 @@ class ZenohNode:
         self.subscriptions.append(sub)
         return sub
 
-    def poll(self, timeout: float | None = 0.0) -> list[Received]:
-        """Decoded samples that arrived since the last poll, in arrival order.
-
-        Waits up to ``timeout`` s (None = forever) for the first one; returns [] on timeout.
-        """
-        if timeout is None or timeout > 0:
-            self._wake.wait(timeout)
-        self._wake.clear()
-        items = []
-        for sub in self.subscriptions:
-            items.extend((it, sub) for it in sub._drain())
-        items.sort(key=lambda p: p[0][0])
-        out = []
-        for it, sub in items:
-            rec = sub._decode(it)
-            if rec is not None:
-                out.append(rec)
-        return out
-
-    def stats(self) -> dict[str, Any]:
-        """Counters per subscribed topic (received, overflow, dropped by reason, lost) and published."""
-        return {
-            "subscriptions": {s.topic: s.stats() for s in self.subscriptions},
-            "published": {p.topic: p.published for p in self.publishers},
-        }
-
     def close(self) -> None:
         """Undeclare everything (tokens, publishers, subscribers), then close an owned session."""
         if self._closed:
@@ -266,12 +284,6 @@ class ZenohNode:
                 self.session.close()
             except Exception:
                 pass
-
-    def __enter__(self) -> "ZenohNode":
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
 
 
 def _undeclare(obj: Any) -> None:

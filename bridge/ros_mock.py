@@ -11,7 +11,6 @@ DDS traffic follows the environment: ``ROS_DOMAIN_ID`` and, for a loopback-only 
 
 from __future__ import annotations
 
-import gc
 import json
 import os
 import signal
@@ -46,11 +45,7 @@ def run_ros_mock(cfg: MockRobotConfig, namespace: str = "/", domain_id: int | No
         print(f"tb3nav mock-robot: {robot.world.name}, {cfg.lidar}, cmd_vel {cfg.cmd_vel}, x{cfg.rate_factor} "
               f"real time, rclpy node {node.zid} domain {node.domain_id} (profile "
               f"{os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', 'Fast DDS default')})", file=sys.stderr, flush=True)
-        gc.collect()
-        gc.freeze()
-        robot.run(stop, duration_s)
-        summary = {k: v for k, v in robot.status_dict().items() if k != "events"}
-        print(json.dumps({"mock_robot": summary, "stats": node.stats()}), flush=True)
+        print(json.dumps(robot.serve(stop, duration_s)), flush=True)
     finally:
         node.close()
     return 0

@@ -10,7 +10,8 @@ Messages cross the rclpy boundary as serialized CDR (rclpy publishes ``bytes`` w
 ``publish_raw`` and delivers them with ``raw=True`` subscriptions); rosbags (de)serialises
 them, so no message is converted field by field and no CDR is written by hand.
 
-Threading: an rclpy executor spins the node on a background thread; a subscription callback
+Threading: an rclpy executor (the C++ EventsExecutor where rclpy has it) spins the node on a
+background thread; a subscription callback
 only appends ``(arrival, monotonic s, bytes)`` to a bounded deque and sets an event, as in
 ``ZenohNode``. rclpy is imported in the constructor (this module imports without ROS).
 The node has its own rclpy ``Context`` (several nodes per process, no global state) and
@@ -27,7 +28,7 @@ from collections import deque
 from typing import Any
 
 from tb3nav.bridge import codec, wire
-from tb3nav.bridge.node import Received
+from tb3nav.bridge.node import QueuedNode, Received
 from tb3nav.bridge.wire import TopicQos
 
 
@@ -118,7 +119,7 @@ class RosSubscription:
         return {"received": self.received, "overflow": self.overflow, "dropped": self.dropped}
 
 
-class RosNode:
+class RosNode(QueuedNode):
     """A ROS 2 node on rclpy with :class:`~tb3nav.bridge.node.ZenohNode`'s interface.
 
     Args:
@@ -130,8 +131,9 @@ class RosNode:
     def __init__(self, name: str, namespace: str = "/", domain_id: int | None = None,
                  ros_args: list[str] | None = None) -> None:
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
+
+        from tb3nav.runtime.node import make_executor
 
         self.name = name
         self.namespace = wire.normalize_namespace(namespace)
@@ -145,7 +147,7 @@ class RosNode:
         self._wake = threading.Event()
         self.publishers: list[RosPublisher] = []
         self.subscriptions: list[RosSubscription] = []
-        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor = make_executor("events", context=self.context)
         self._executor.add_node(self.node)
         self._closed = False
         self._thread = threading.Thread(target=self._spin, name=f"rclpy-{name}", daemon=True)
@@ -176,27 +178,6 @@ class RosNode:
         self.subscriptions.append(sub)
         return sub
 
-    def poll(self, timeout: float | None = 0.0) -> list[Received]:
-        """Decoded samples that arrived since the last poll, in arrival order (waits up to
-        ``timeout`` s for the first; None = forever)."""
-        if timeout is None or timeout > 0:
-            self._wake.wait(timeout)
-        self._wake.clear()
-        items = [(it, sub) for sub in self.subscriptions for it in sub._drain()]
-        items.sort(key=lambda p: p[0][0])
-        out = []
-        for it, sub in items:
-            rec = sub._decode(it)
-            if rec is not None:
-                out.append(rec)
-        return out
-
-    def stats(self) -> dict[str, Any]:
-        return {
-            "subscriptions": {s.topic: s.stats() for s in self.subscriptions},
-            "published": {p.topic: p.published for p in self.publishers},
-        }
-
     def close(self) -> None:
         """Stop spinning, destroy the node and shut its context down."""
         if self._closed:
@@ -209,9 +190,3 @@ class RosNode:
         finally:
             if self.context.ok():
                 self.context.try_shutdown()
-
-    def __enter__(self) -> "RosNode":
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()

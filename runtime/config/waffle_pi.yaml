@@ -14,6 +14,7 @@
     cmd_vel_frame_id: base_footprint
     watchdog_rate_hz: 20.0      # with stale_timeout_s: a command is held at most 0.35 s on old data (< horizon_s)
     status_rate_hz: 1.0
+    executor: events            # rclpy executor: events (C++ EventsExecutor where available) | single (Python)
     safety_enabled: true
     stale_timeout_s: 0.3        # zero command when scan or odom is older (node clock; stamps where the clocks agree)
     collision_guard: true

@@ -82,8 +82,10 @@ def test_shipped_model_reaches_goals(tmp_path, stage: int) -> None:
     model = default_model(stage)
     if not model.is_file():
         pytest.skip(f"{model} is not shipped in this checkout (trained models are added by the training/export step)")
+    # lockstep up to 1 s: the sim waits for each scan's answer, so a loaded machine (late answers at
+    # x10) cannot change the outcome
     res = run_demo(DemoConfig(stage=stage, goals=10, rate_factor=10.0, seed=0, model=str(model),
-                              out_dir=str(tmp_path), record=False, png=False), say=print)
+                              out_dir=str(tmp_path), record=False, png=False, lockstep_ms=1000.0), say=print)
     print(res.summary())
     assert res.runtime_alive
     assert res.reached >= 9, [(o.goal, o.outcome) for o in res.outcomes]

@@ -52,7 +52,9 @@ def test_scans_at_100hz_for_30s(endpoint, procs, heading_model, wait_until, runt
 
         def publish_pair() -> float:
             nonlocal t_stamp
-            t_stamp += 1.0 / RATE_HZ
+            # stamps one control period (0.2 s) apart, sent at RATE_HZ: every scan is one the
+            # policy acts on (scans stamped faster than the contract's period are decimated)
+            t_stamp += 0.2
             odom_pub.publish(builders.odometry(0.0, 0.0, 0.0, 0.0, 0.0, t_stamp))
             t = time.monotonic()
             scan_pub.publish(builders.laserscan(ranges, 0.0, 2 * np.pi / 360, 0.12, 3.5, t_stamp, scan_time=0.2))

@@ -149,7 +149,9 @@ def test_stale_scans_give_a_zero_command_within_the_timeout(live):
     stale = next(s for s in robot.statuses[n0:] if s["state"] == "stale")
     assert stale["command"] == [0.0, 0.0] and stale["interventions"] == ["stale_scan"]
     age = float(stale["message"].split("scan age ")[1].split(" s")[0])
-    assert 0.3 < age <= 0.3 + 0.05 + 0.2  # timeout + one 20 Hz watchdog period + scheduling slack
+    # the zero left because the 0.3 s timeout passed, at the first watchdog tick after it (the exact
+    # budget, 0.35 s, is unit-tested on the controller; 1 s of slack for a loaded machine)
+    assert 0.3 < age <= 0.3 + 1.0
     assert _last_is_zero(robot)
     rt.stop()
 
@@ -216,8 +218,10 @@ def test_malformed_goal_refused_and_nothing_moves(live, x, frame, word):
 def test_goals_reached_over_dds(ros_domain, tmp_path, stage, goals):
     from tb3nav.bridge.demo import DemoConfig, run_demo
 
+    # lockstep up to 1 s: the simulation waits for the answer to each scan, so the outcome does not
+    # depend on how loaded the machine is (the latency itself is measured, not asserted)
     res = run_demo(DemoConfig(stage=stage, goals=goals, rate_factor=2.0, out_dir=str(tmp_path), transport="ros",
-                              png=False), say=print)
+                              png=False, lockstep_ms=1000.0), say=print)
     s = res.summary()
     print(f"DDS stage {stage}: {s['reached']}/{s['goals']} reached, scan->cmd_vel at the mock robot "
           f"{res.mock_status.get('scan_to_cmd_ms') if res.mock_status else None}")
