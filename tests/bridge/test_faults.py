@@ -177,8 +177,12 @@ def test_garbage_flood_on_scan(endpoint, procs, heading_model, wait_until, runti
         assert wait_until(lambda: watch.first_zero_after(t_term) is not None, timeout=3), "no final zero"
         stats = runtime_stats(runtime.log_path.read_text())
         dropped = stats["subscriptions"]["/scan"]["dropped"]
-        assert dropped.get("bad_cdr", 0) > 100 and dropped.get("missing_attachment", 0) > 100
-        assert dropped.get("bad_attachment", 0) > 100 and dropped.get("too_large", 0) >= 1
+        # attachment and size checks run in zenoh's callback: one count per sample sent. Bad CDR is
+        # found when the consumer decodes, and the latest-wins queue replaces most garbage before
+        # that, so how many are decoded depends on how much CPU the consumer gets: only > 0 here.
+        sent = stats["subscriptions"]["/scan"]
+        assert dropped.get("missing_attachment", 0) > 100 and dropped.get("bad_attachment", 0) > 100
+        assert dropped.get("bad_cdr", 0) > 0 and dropped.get("too_large", 0) >= 1, sent
         assert "scan rejected" in runtime.log_path.read_text()
     finally:
         stop.set()
