@@ -83,9 +83,10 @@ class SafetyConfig:
         max_angular_rad_s: lower angular limit than the robot model's (None = the model's).
         clock_reset_s: a stamp going backwards by more than this is taken as a clock reset
             (simulation reset, bag loop) and accepted; smaller steps back are rejected.
-        refuse_blind_scans: a scan without a single valid return (all 0/NaN/inf/out of
-            limits: lidar blocked, unplugged or failing) gives a zero command instead of
-            driving "into free space".
+        refuse_blind_scans: the sparse-scan rule on (:mod:`tb3nav.runtime.scan_memory`): a
+            scan without a single valid return (lidar blocked, unplugged or failing) that is not
+            explained as open space gives a zero command instead of driving "into free space";
+            sparse scans that are not open space are slowed.
         escape_turn: while a collision stop holds and the policy does not turn, turn in place
             toward the more open side (avoids a stop that never releases).
         escape_angular_rad_s: rate of the escape turn (rad/s); None = the contract's slowest
@@ -305,13 +306,6 @@ class SafetyGuard:
         self.collision_active = self._blocks(now, along, limit)
         self.clearance_m = along if self.collision_active else None
         return self.collision_active
-
-    def is_blind(self, ranges: np.ndarray, geometry: ScanGeometry) -> bool:
-        """True if the scan has no valid return at all (and the guard is on)."""
-        if not (self.config.enabled and self.config.refuse_blind_scans):
-            return False
-        lo = geometry.range_min if geometry.range_min > 0.0 else float(np.finfo(np.float32).tiny)
-        return not bool(np.logical_and(ranges >= lo, ranges <= geometry.range_max).any())
 
     # ---- limits ---------------------------------------------------------------------
     def limit(self, linear: float, angular: float, interventions: list[str]) -> tuple[float, float]:

@@ -39,6 +39,7 @@ from tb3nav.runtime.scan import ScanGeometry
 SPARSE_SCAN_SLOW = "sparse_scan_slow"
 VANISHED_RETURNS = "vanished_returns"
 _EMPTY = np.zeros(0, dtype=np.float64)
+_NO_POINTS = np.zeros((0, 3), dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -87,51 +88,47 @@ class SparseScanRule:
         self.lidar_x_m = float(lidar_x_m)
         self.max_points = int(max_points)
         self.trusted = False
-        self._px = _EMPTY  # remembered returns, odom frame (m)
-        self._py = _EMPTY
-        self._pt = _EMPTY  # when each was last seen (s)
+        self._mem = _NO_POINTS  # remembered returns: rows (x m, y m in the odom frame, seen at t s)
 
     def reset(self) -> None:
         """Forget everything (a clock reset or a new session); trust is kept."""
-        self._px = self._py = self._pt = _EMPTY
+        self._mem = _NO_POINTS
 
     def assess(self, ranges: np.ndarray, geometry: ScanGeometry, pose: tuple[float, float, float],
                t: float) -> SparseVerdict:
         """Update the memory with one scan at odom pose ``pose`` and time ``t``; the verdict."""
-        r = np.asarray(ranges, dtype=np.float64)
+        r = np.asarray(ranges)
         ok = valid_mask(r, geometry)
         n = r.size
         fraction = float(np.count_nonzero(ok)) / n if n else 0.0
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
         lx, ly = x + c * self.lidar_x_m, y + s * self.lidar_x_m  # lidar position, odom frame
-        # 1. which remembered returns are still unexplained?
-        keep = np.zeros(self._px.size, dtype=bool)
-        if self._px.size:
-            dx, dy = self._px - lx, self._py - ly
-            dist = np.hypot(dx, dy)
-            bearing = np.arctan2(dy, dx) - yaw  # laser frame
-            idx = np.rint(np.mod(bearing - geometry.angle_min, 2.0 * math.pi) / geometry.angle_increment)
-            idx = idx.astype(np.int64)
-            in_scan = idx < n
-            idx = np.where(in_scan, idx, 0)
-            ray_valid = ok[idx] & in_scan
-            keep = (dist <= self.near_field_m) & ~ray_valid & ((t - self._pt) <= self.memory_s)
-        kx, ky = self._px[keep], self._py[keep]
-        vx, vy, vt = kx, ky, self._pt[keep]
+        # 1. remembered returns still near and young whose ray now reads nothing: vanished
+        kept = _NO_POINTS
+        mem = self._mem
+        if mem.shape[0]:
+            dx, dy = mem[:, 0] - lx, mem[:, 1] - ly
+            cand = np.flatnonzero((dx * dx + dy * dy <= self.near_field_m ** 2) & (t - mem[:, 2] <= self.memory_s))
+            if cand.size:
+                bearing = np.arctan2(dy[cand], dx[cand]) - (yaw + geometry.angle_min)  # from the first ray
+                idx = np.rint(np.mod(bearing, 2.0 * math.pi) / geometry.angle_increment).astype(np.int64)
+                seen = np.zeros(cand.size, dtype=bool)
+                inside = idx < n  # a ray of this scan points there (partial scans: not behind)
+                seen[inside] = ok[idx[inside]]
+                kept = mem[cand[~seen]]
         # 2. remember this scan's near returns
-        near = ok & (r <= self.near_field_m)
-        if near.any():
-            a = geometry.angle_min + geometry.angle_increment * np.flatnonzero(near) + yaw
-            rr = r[near]
-            vx = np.concatenate([vx, lx + rr * np.cos(a)])
-            vy = np.concatenate([vy, ly + rr * np.sin(a)])
-            vt = np.concatenate([vt, np.full(rr.size, float(t))])
-        if vx.size > self.max_points:
-            vx, vy, vt = vx[-self.max_points:], vy[-self.max_points:], vt[-self.max_points:]
-        self._px, self._py, self._pt = vx, vy, vt
+        near = np.flatnonzero(ok & (r <= self.near_field_m))
+        if near.size:
+            a = geometry.angle_min + geometry.angle_increment * near + yaw
+            rr = r[near].astype(np.float64)
+            fresh = np.column_stack([lx + rr * np.cos(a), ly + rr * np.sin(a), np.full(near.size, float(t))])
+            mem = np.concatenate([kept, fresh]) if kept.shape[0] else fresh
+        else:
+            mem = kept
+        self._mem = mem[-self.max_points:]
         # 3. the verdict
-        n_vanished = int(kx.size)
+        n_vanished = int(kept.shape[0])
         if fraction >= self.sparse_valid_fraction:
             self.trusted = True
         sparse = fraction < self.sparse_valid_fraction
@@ -139,7 +136,7 @@ class SparseScanRule:
         slow = sparse and not open_space
         blind = slow and fraction == 0.0
         if n_vanished:  # to the base frame for the collision guard
-            ox, oy = kx - x, ky - y
+            ox, oy = kept[:, 0] - x, kept[:, 1] - y
             bx, by = c * ox + s * oy, -s * ox + c * oy
         else:
             bx = by = _EMPTY
