@@ -30,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runtime-arg", action="append", default=[], metavar="ARG",
                         help="extra flag for `tb3nav run` (repeatable), e.g. --runtime-arg=--no-collision-guard")
     parser.add_argument("--no-record", action="store_true", help="do not write the MCAP file")
+    parser.add_argument("--lockstep-ms", type=float, default=None, metavar="MS",
+                        help="the mock robot's lockstep wait for each scan's answer (default: its own, 20)")
     parser.add_argument("--transport", choices=("zenoh", "ros"), default="zenoh",
                         help="zenoh (no ROS needed) or ros: rclpy nodes on a loopback DDS graph (tb3nav[ros])")
 
@@ -43,7 +45,8 @@ def main(args: argparse.Namespace) -> int:
     cfg = DemoConfig(stage=args.stage, goals=args.goals, rate_factor=args.rate_factor, seed=args.seed,
                      model=args.model, out_dir=args.out, goal_timeout_s=args.goal_timeout, lidar=args.lidar,
                      flavour=args.flavour, cmd_vel=args.cmd_vel, namespace=args.namespace,
-                     record=not args.no_record, runtime_args=list(args.runtime_arg), transport=args.transport)
+                     record=not args.no_record, runtime_args=list(args.runtime_arg), transport=args.transport,
+                     lockstep_ms=args.lockstep_ms)
     def on_term(_signum: int, _frame: object) -> None:
         raise KeyboardInterrupt  # unwind through run_demo's cleanup: the children are stopped
 
