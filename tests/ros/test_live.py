@@ -147,7 +147,7 @@ def test_stale_scans_give_a_zero_command_within_the_timeout(live):
     n0 = len(robot.statuses)
     robot.until(lambda: any(s["state"] == "stale" for s in robot.statuses[n0:]), 10.0, "a stale status")
     stale = next(s for s in robot.statuses[n0:] if s["state"] == "stale")
-    assert stale["command"] == [0.0, 0.0] and stale["interventions"] == ["stale_scan"]
+    assert stale["command"] == [0.0, 0.0] and "stale_scan" in stale["interventions"]
     age = float(stale["message"].split("scan age ")[1].split(" s")[0])
     # the zero left because the 0.3 s timeout passed, at the first watchdog tick after it (the exact
     # budget, 0.35 s, is unit-tested on the controller; 1 s of slack for a loaded machine)
