@@ -93,8 +93,14 @@ def replay(ctl: Controller, scans) -> list:
 
 
 def check_replay(ctl: Controller, outs: list, policy) -> None:
-    assert all(o is not None and o.status.state == "driving" for o in outs), \
-        {o.status.state: o.status.message for o in outs if o is None or o.status.state != "driving"}
+    # these lidars scan at ~10 Hz: the policy acts once per control period (0.2 s), the scans in
+    # between are decimated (the held command is re-checked by the guard, nothing to publish)
+    silent = sum(o is None for o in outs)
+    assert silent == ctl.counters["decimated"] and len(policy.seen) == len(outs) - silent
+    outs = [o for o in outs if o is not None]
+    assert len(outs) >= len(policy.seen) > 0
+    assert all(o.status.state == "driving" for o in outs), \
+        {o.status.state: o.status.message for o in outs if o.status.state != "driving"}
     for o in outs:
         assert math.isfinite(o.command.linear_m_s) and math.isfinite(o.command.angular_rad_s)
     beams = np.stack([s[: ctl.spec.num_beams] for s in policy.seen])
