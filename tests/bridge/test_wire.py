@@ -224,17 +224,19 @@ def test_malformed_samples_are_dropped_and_counted(session_pair, wait_until) -> 
     sub = rx.create_subscription("scan", codec.LASER_SCAN, wire.SENSOR_QOS, depth=100)
     good = codec.encode(sample_messages()[codec.LASER_SCAN], codec.LASER_SCAN)
     att = wire.pack_attachment(1, time.time_ns(), bytes(16))
-    key = sub.key
-    time.sleep(0.2)
+    put = a.declare_publisher(sub.key)
     try:
-        a.put(key, good)                                    # missing attachment
-        a.put(key, good, attachment=att[:10])               # short attachment
-        a.put(key, b"\x00\x01\x00\x00" + b"\xff" * 40, attachment=att)  # garbage CDR
-        a.put(key, good[: len(good) // 2], attachment=att)   # truncated
-        a.put(key, b"\x07\x07", attachment=att)             # shorter than a header
-        a.put(key, b"\x00" * (128 * 1024), attachment=att)  # too large
-        a.put(key, codec.encode(builders.string("not a scan"), codec.STRING), attachment=att)  # wrong type
-        a.put(key, good, attachment=wire.pack_attachment(2, time.time_ns(), bytes(16)))  # the good one
+        # wait until the subscription is known to the sender (a fixed sleep loses samples on a
+        # loaded machine), then send on that publisher
+        assert wait_until(lambda: put.matching_status.matching, timeout=30)
+        put.put(good)                                    # missing attachment
+        put.put(good, attachment=att[:10])               # short attachment
+        put.put(b"\x00\x01\x00\x00" + b"\xff" * 40, attachment=att)  # garbage CDR
+        put.put(good[: len(good) // 2], attachment=att)   # truncated
+        put.put(b"\x07\x07", attachment=att)             # shorter than a header
+        put.put(b"\x00" * (128 * 1024), attachment=att)  # too large
+        put.put(codec.encode(builders.string("not a scan"), codec.STRING), attachment=att)  # wrong type
+        put.put(good, attachment=wire.pack_attachment(2, time.time_ns(), bytes(16)))  # the good one
         assert wait_until(lambda: sub.received + sum(sub.dropped.values()) >= 8)
         out = rx.poll(0.5)
         d = sub.dropped
@@ -243,6 +245,7 @@ def test_malformed_samples_are_dropped_and_counted(session_pair, wait_until) -> 
         assert len(out) == 1
         np.testing.assert_array_equal(out[0].msg.ranges, sample_messages()[codec.LASER_SCAN].ranges)
     finally:
+        put.undeclare()
         rx.close()
 
 
