@@ -1,6 +1,6 @@
-"""``tb3nav demo`` (the README's ``make demo``): mock robot + runtime over Zenoh, driving to goals.
+"""``tb3nav demo`` (the README's ``make demo``): mock robot + runtime over Zenoh or DDS, driving to goals.
 
-    tb3nav demo [--stage 1] [--goals 5] [--rate-factor 5] [--out out/demo]
+    tb3nav demo [--stage 1] [--goals 5] [--rate-factor 5] [--out out/demo] [--transport ros]
 
 Prints each goal's outcome as it goes and a summary; writes ``demo.mcap`` (all topics, ROS 2
 CDR, open it in Foxglove), ``demo_trajectory.png``, ``demo_summary.json`` and the two
@@ -34,6 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a Nav2 map (e.g. sim/maps/office.yaml): the mock robot drives in it, the runtime "
                              "plans each goal on it (goals >= 5 m apart; default model models/stage2.onnx)")
     parser.add_argument("--start", default=None, metavar="X,Y,YAW", help="with --map: the start pose (default: seeded)")
+    parser.add_argument("--lockstep-ms", type=float, default=None, metavar="MS",
+                        help="the mock robot's lockstep wait for each scan's answer (default: its own, 20)")
+    parser.add_argument("--transport", choices=("zenoh", "ros"), default="zenoh",
+                        help="zenoh (no ROS needed) or ros: rclpy nodes on a loopback DDS graph (tb3nav[ros])")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -53,7 +57,8 @@ def main(args: argparse.Namespace) -> int:
     cfg = DemoConfig(stage=args.stage, map_yaml=args.map, start=start, goals=args.goals, rate_factor=args.rate_factor, seed=args.seed,
                      model=args.model, out_dir=args.out, goal_timeout_s=args.goal_timeout, lidar=args.lidar,
                      flavour=args.flavour, cmd_vel=args.cmd_vel, namespace=args.namespace,
-                     record=not args.no_record, runtime_args=list(args.runtime_arg))
+                     record=not args.no_record, runtime_args=list(args.runtime_arg), transport=args.transport,
+                     lockstep_ms=args.lockstep_ms)
     def on_term(_signum: int, _frame: object) -> None:
         raise KeyboardInterrupt  # unwind through run_demo's cleanup: the children are stopped
 
@@ -68,7 +73,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     s = result.summary()
     print(f"summary: {s['reached']}/{s['goals']} goals reached ({s['collisions']} collisions, {s['timeouts']} "
-          f"timeouts), mean time to goal {s['mean_time_to_goal_sim_s']} s sim, {s['wall_s']} s wall")
+          f"timeouts), mean time to goal {s['mean_time_to_goal_sim_s']} s sim, {s['wall_s']} s wall; "
+          f"scan -> cmd_vel at the robot {s['scan_to_cmd_ms']} ms")
     print(f"wrote {s['png']}, {s['mcap']}, {args.out}/demo_summary.json")
     print(json.dumps(s))
     return 0 if result.reached == len(result.outcomes) and result.runtime_alive else 1

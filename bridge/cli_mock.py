@@ -1,8 +1,9 @@
-"""``tb3nav mock-robot``: a simulated TurtleBot3 behind ROS 2 topics over Zenoh.
+"""``tb3nav mock-robot``: a simulated TurtleBot3 behind ROS 2 topics over Zenoh or DDS (rclpy).
 
     tb3nav mock-robot --stage 1 --listen tcp/127.0.0.1:7447 --rate-factor 5
     tb3nav mock-robot --world sim/maps/plaza.yaml --lidar lds02 --cmd-vel twist
     tb3nav mock-robot --map sim/maps/office.yaml --start 1.0,5.0,0.0
+    tb3nav mock-robot --transport ros --stage 2 --namespace /tb3_0    # rclpy (tb3nav[ros])
 
 See :mod:`tb3nav.bridge.mock_robot` for the topics. Runs until SIGINT/SIGTERM (or
 ``--duration`` sim seconds); prints a JSON summary line at exit.
@@ -11,7 +12,6 @@ See :mod:`tb3nav.bridge.mock_robot` for the topics. Runs until SIGINT/SIGTERM (o
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import signal
 import sys
@@ -23,6 +23,8 @@ from tb3nav.bridge.session import add_session_arguments, open_session, session_c
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--transport", choices=("zenoh", "ros"), default="zenoh",
+                        help="zenoh: rmw_zenoh wire protocol, no ROS; ros: an rclpy node on DDS (tb3nav[ros])")
     parser.add_argument("--stage", type=int, choices=(1, 2, 3, 4), default=1, help="ROBOTIS stage world")
     parser.add_argument("--variant", choices=("ros1", "jazzy"), default="ros1", help="stage geometry")
     parser.add_argument("--world", "--map", dest="world", default=None, metavar="FILE",
@@ -61,6 +63,8 @@ def main(args: argparse.Namespace) -> int:
         cfg = MockRobotConfig(stage=args.stage, variant=args.variant, world_yaml=args.world, start=start,
                               rate_factor=args.rate_factor, lidar=args.lidar, cmd_vel=args.cmd_vel,
                               robot_model=args.robot_model, seed=args.seed, lockstep_s=args.lockstep_ms / 1000.0)
+        if args.transport == "ros":
+            return _main_ros(args, cfg)
         session_cfg = session_config_from_args(args)
         session = open_session(session_cfg)
     except ValueError as exc:
@@ -84,11 +88,13 @@ def main(args: argparse.Namespace) -> int:
         print(f"tb3nav mock-robot: {robot.world.name}, {cfg.lidar}, cmd_vel {cfg.cmd_vel}, x{cfg.rate_factor} "
               f"real time, zenoh {session_cfg.resolved_mode()} {node.zid} listen {session_cfg.listen} "
               f"connect {session_cfg.connect}", file=sys.stderr, flush=True)
-        gc.collect()
-        gc.freeze()  # long-lived state out of the collector's reach: no multi-ms pauses in the loop
-        robot.run(stop, args.duration)
-        summary = {k: v for k, v in robot.status_dict().items() if k != "events"}
-        print(json.dumps({"mock_robot": summary, "stats": node.stats()}), flush=True)
+        print(json.dumps(robot.serve(stop, args.duration)), flush=True)
     finally:
         node.close()
     return 0
+
+
+def _main_ros(args: argparse.Namespace, cfg: Any) -> int:
+    from tb3nav.bridge.ros_mock import run_ros_mock
+
+    return run_ros_mock(cfg, namespace=args.namespace, domain_id=args.domain_id, duration_s=args.duration)

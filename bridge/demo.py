@@ -5,6 +5,10 @@ multicast scouting off) and ``tb3nav run --transport zenoh`` (client, connecting
 joins as a third zenoh client to send a seeded series of goals on ``goal_pose``, judge each
 by the mock robot's ground truth (``mock_robot/status`` events), record every topic to MCAP and
 draw the trajectory over the map. The children are always terminated on exit (also on Ctrl-C).
+
+With ``transport="ros"`` the same three take part as rclpy nodes on DDS instead
+(``mock-robot --transport ros``, ``run --transport ros``, a :class:`tb3nav.bridge.ros_node.RosNode`),
+on a loopback-only Fast DDS graph in a random ROS domain unless ROS_DOMAIN_ID is set.
 """
 
 from __future__ import annotations
@@ -48,6 +52,8 @@ class DemoConfig:
     map_yaml: str | None = None       # a Nav2 map: the runtime plans on it (tb3nav run --map)
     start: tuple[float, float, float] | None = None  # start pose on the map (default: seeded)
     min_goal_distance_m: float = 5.0  # map goals: straight-line distance from the previous one
+    transport: str = "zenoh"          # zenoh | ros (rclpy on DDS)
+    lockstep_ms: float | None = None  # mock robot's --lockstep-ms (None: its default)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -86,6 +92,7 @@ class DemoResult:
             "mean_time_to_goal_sim_s": round(sum(times) / len(times), 2) if times else None,
             "wall_s": round(self.wall_s, 1), "mcap": self.mcap, "png": self.png,
             "runtime_alive": self.runtime_alive,
+            "scan_to_cmd_ms": (self.mock_status or {}).get("scan_to_cmd_ms"),  # measured at the mock robot
         }
 
 
@@ -161,9 +168,9 @@ class _Children:
     def __init__(self) -> None:
         self.procs: list[tuple[str, subprocess.Popen, Any]] = []
 
-    def start(self, name: str, argv: list[str], log_path: Path) -> subprocess.Popen:
+    def start(self, name: str, argv: list[str], log_path: Path, env: dict[str, str] | None = None) -> subprocess.Popen:
         log = open(log_path, "wb")
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        env = dict(os.environ if env is None else env, PYTHONUNBUFFERED="1")
         p = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
         self.procs.append((name, p, log))
         return p
@@ -186,11 +193,58 @@ def _tb3nav(*args: str) -> list[str]:
     return [sys.executable, "-m", "tb3nav", *args]
 
 
-def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
-    """Run the demo (see the module doc); raises ValueError for a missing model."""
+def _lockstep(cfg: DemoConfig) -> list[str]:
+    return [] if cfg.lockstep_ms is None else ["--lockstep-ms", str(cfg.lockstep_ms)]
+
+
+def _start_zenoh(cfg: DemoConfig, model: Path, out: Path, children: _Children, endpoint: str,
+                 world_args: list[str], plan_args: list[str]) -> tuple[Any, Any]:
+    """Mock robot (zenoh peer) and runtime (client) as children; the demo's own zenoh node."""
     from tb3nav.bridge.node import ZenohNode
     from tb3nav.bridge.session import SessionConfig, open_session
 
+    children.start("mock-robot", _tb3nav(
+        "mock-robot", *world_args, "--listen", endpoint, "--rate-factor", str(cfg.rate_factor),
+        "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--flavour", cfg.flavour, "--cmd-vel", cfg.cmd_vel,
+        "--namespace", cfg.namespace, *_lockstep(cfg)), out / "mock_robot.log")
+    runtime = children.start("runtime", _tb3nav(
+        "run", "--transport", "zenoh", "--model", str(model), "--connect", endpoint, "--flavour", cfg.flavour,
+        "--cmd-vel", cfg.cmd_vel, "--namespace", cfg.namespace,
+        "--connect-wait", str(cfg.startup_timeout_wall_s), *plan_args, *cfg.runtime_args), out / "runtime.log")
+    session = open_session(SessionConfig(mode="client", connect=[endpoint]), wait_s=cfg.startup_timeout_wall_s,
+                           should_stop=lambda: any(p.poll() is not None for _, p, _ in children.procs))
+    return ZenohNode(session, "tb3nav_demo", cfg.namespace, flavour=cfg.flavour, own_session=True), runtime
+
+
+def _start_ros(cfg: DemoConfig, model: Path, out: Path, children: _Children, world_args: list[str],
+               plan_args: list[str]) -> tuple[Any, Any]:
+    """Mock robot and runtime as rclpy children on DDS; the demo's own rclpy node.
+
+    Loopback-only Fast DDS profile; ROS_DOMAIN_ID from the environment, else a random one.
+    """
+    import random
+
+    from tb3nav.bridge.ros_node import RosNode
+    from tb3nav.runtime.dds import loopback_env
+
+    domain = int(os.environ.get("ROS_DOMAIN_ID") or random.SystemRandom().randint(1, 100))
+    env = loopback_env(domain)
+    os.environ.update(env)  # this process's own participant: the same profile and domain
+    ns = wire.normalize_namespace(cfg.namespace)
+    children.start("mock-robot", _tb3nav(
+        "mock-robot", "--transport", "ros", *world_args, "--rate-factor", str(cfg.rate_factor),
+        "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--cmd-vel", cfg.cmd_vel, "--namespace", ns, *_lockstep(cfg)),
+        out / "mock_robot.log", env=env)
+    runtime = children.start("runtime", _tb3nav(
+        "run", "--transport", "ros", "--model", str(model), "--cmd-vel", cfg.cmd_vel, *plan_args, *cfg.runtime_args,
+        "--ros-args", "-r", f"__ns:={ns}"), out / "runtime.log", env=env)
+    return RosNode("tb3nav_demo", ns, domain_id=domain), runtime
+
+
+def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
+    """Run the demo (see the module doc); raises ValueError for a missing model."""
+    if cfg.transport not in ("zenoh", "ros"):
+        raise ValueError(f"transport: {cfg.transport!r} is not 'zenoh' or 'ros'")
     model = Path(cfg.model) if cfg.model else default_model(2 if cfg.map_yaml else cfg.stage)
     if not model.is_file():
         raise ValueError(f"model: {model} not found (train and export one, or pass --model)")
@@ -216,17 +270,10 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
     trajectory: list[tuple[float, float]] = []
     runtime_alive = False
     try:
-        children.start("mock-robot", _tb3nav(
-            "mock-robot", *world_args, "--listen", endpoint, "--rate-factor", str(cfg.rate_factor),
-            "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--flavour", cfg.flavour, "--cmd-vel", cfg.cmd_vel,
-            "--namespace", cfg.namespace), out / "mock_robot.log")
-        runtime = children.start("runtime", _tb3nav(
-            "run", "--transport", "zenoh", "--model", str(model), "--connect", endpoint, "--flavour", cfg.flavour,
-            "--cmd-vel", cfg.cmd_vel, "--namespace", cfg.namespace,
-            "--connect-wait", str(cfg.startup_timeout_wall_s), *plan_args, *cfg.runtime_args), out / "runtime.log")
-        session = open_session(SessionConfig(mode="client", connect=[endpoint]), wait_s=cfg.startup_timeout_wall_s,
-                               should_stop=lambda: any(p.poll() is not None for _, p, _ in children.procs))
-        node = ZenohNode(session, "tb3nav_demo", cfg.namespace, flavour=cfg.flavour, own_session=True)
+        if cfg.transport == "ros":
+            node, runtime = _start_ros(cfg, model, out, children, world_args, plan_args)
+        else:
+            node, runtime = _start_zenoh(cfg, model, out, children, endpoint, world_args, plan_args)
         if cfg.record:
             from tb3nav.bridge.recorder import McapRecorder
 
@@ -266,7 +313,8 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
                 if p.poll() is not None:
                     raise RuntimeError(f"{name} exited with code {p.returncode} (see {out / (name.replace('-', '_') + '.log')})")
 
-        say(f"demo: {cfg.map_yaml or f'stage {cfg.stage}'}, {cfg.goals} goals, x{cfg.rate_factor} real time, model {model}, zenoh {endpoint}")
+        where = f"zenoh {endpoint}" if cfg.transport == "zenoh" else f"rclpy/DDS domain {node.domain_id} (loopback)"
+        say(f"demo: {cfg.map_yaml or f'stage {cfg.stage}'}, {cfg.goals} goals, x{cfg.rate_factor} real time, model {model}, {where}")
         deadline = time.monotonic() + cfg.startup_timeout_wall_s
         while mock_status is None or runtime_status is None:
             check_children()
@@ -352,7 +400,7 @@ def _draw(stage: int, trajectory: list[tuple[float, float]], goals: list[tuple[f
     world = load_nav2_map(map_yaml) if map_yaml else stage_world(stage)
     where = f"map {Path(map_yaml).stem}" if map_yaml else f"stage {stage}"
     fig = render(world, None, trajectory=np.asarray(trajectory), goal=np.asarray(goals),
-                 title=f"tb3nav demo: {where}, {n_ok}/{len(outcomes)} goals reached over Zenoh"
+                 title=f"tb3nav demo: {where}, {n_ok}/{len(outcomes)} goals reached"
                        + (" (dashed: planned paths)" if plans else ""))
     ax = fig.axes[0]
     for p in plans or []:

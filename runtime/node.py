@@ -27,13 +27,14 @@ same and exits non-zero.
 
 from __future__ import annotations
 
+import gc
 import math
 import signal
 import sys
 from typing import Any
 
 from tb3nav.runtime.controller import Controller, ControllerConfig, ControlOutput, Policy, parse_goal_arg
-from tb3nav.runtime.safety import SafetyConfig
+from tb3nav.runtime.safety import SafetyConfig, worst_case_hold
 
 NODE_NAME = "tb3nav"
 _S = SafetyConfig()
@@ -44,12 +45,14 @@ _S = SafetyConfig()
 PARAMETERS: dict[str, Any] = {
     "goal": "",  # "X,Y" (m, odom frame); empty: wait for goal_pose
     "robot_model": "",  # burger | waffle | waffle_pi; empty: the model's contract
+    "allow_robot_model_mismatch": False,  # run a model trained for another robot model
     "odom_frame": "odom",
     "goal_tolerance_m": 0.0,  # 0: the contract's
     "cmd_vel_stamped": True,  # TwistStamped (Jazzy bringup default) or Twist
     "cmd_vel_frame_id": "base_footprint",
-    "watchdog_rate_hz": 10.0,
+    "watchdog_rate_hz": 20.0,
     "status_rate_hz": 1.0,  # status heartbeat when nothing else is published
+    "executor": "events",  # rclpy executor: events (C++ EventsExecutor, where available) | single
     "safety_enabled": _S.enabled,
     "stale_timeout_s": _S.stale_timeout_s,
     "collision_guard": _S.collision_guard,
@@ -67,6 +70,11 @@ PARAMETERS: dict[str, Any] = {
     "plan_margin_m": 0.05,  # global planner inflation beyond the robot radius (m)
     "lookahead_m": 0.8,  # path following lookahead (m)
     "path_max_age_s": 5.0,  # refuse `plan` messages older than this vs the odometry stamp (s)
+    "sparse_valid_fraction": _S.sparse_valid_fraction,
+    "sparse_max_linear_m_s": _S.sparse_max_linear_m_s,
+    "near_field_m": _S.near_field_m,
+    "memory_s": _S.memory_s,
+    "max_stamp_skew_s": _S.max_stamp_skew_s,
 }
 
 
@@ -114,6 +122,11 @@ def config_from_parameters(values: dict[str, Any]) -> ControllerConfig:
         escape_turn=p["escape_turn"],
         escape_angular_rad_s=p["escape_angular_rad_s"] or None,
         shield=p["shield"],
+        sparse_valid_fraction=p["sparse_valid_fraction"],
+        sparse_max_linear_m_s=p["sparse_max_linear_m_s"],
+        near_field_m=p["near_field_m"],
+        memory_s=p["memory_s"],
+        max_stamp_skew_s=p["max_stamp_skew_s"],
     )
     from tb3nav.runtime.path_follow import PathFollowConfig
 
@@ -123,7 +136,22 @@ def config_from_parameters(values: dict[str, Any]) -> ControllerConfig:
         goal_tolerance_m=p["goal_tolerance_m"] or None,
         safety=safety,
         path=PathFollowConfig(lookahead_m=p["lookahead_m"], max_age_s=p["path_max_age_s"]),
+        allow_robot_model_mismatch=p["allow_robot_model_mismatch"],
     )
+
+
+def log_hold_budget(log: Any, controller: Controller, watchdog_rate_hz: float) -> tuple[float, float]:
+    """Log the worst case a command is held on old data (s, m); warn if beyond the guard's look-ahead."""
+    s = controller.config.safety
+    hold, travel = worst_case_hold(s, watchdog_rate_hz, controller.guard.max_linear_m_s)
+    text = (f"tb3nav: stale input stops the robot within {hold:.2f} s of the last scan/odom (timeout "
+            f"{s.stale_timeout_s:g} s + watchdog period {1.0 / watchdog_rate_hz:.3f} s): at most {travel * 100:.1f} cm")
+    if s.enabled and hold > s.horizon_s:
+        log.warning(f"{text}, beyond the collision guard's {s.horizon_s:g} s look-ahead: lower stale_timeout_s "
+                    f"or raise watchdog_rate_hz/horizon_s")
+    else:
+        log.info(text)
+    return hold, travel
 
 
 def run(policy: Policy, overrides: dict[str, Any], ros_args: list[str] | None = None) -> int:
@@ -151,11 +179,18 @@ def run(policy: Policy, overrides: dict[str, Any], ros_args: list[str] | None = 
 
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
+    executor = None
     rc = 0
     try:
         node = _make_node(policy, overrides)
+        # One executor for the whole run (rclpy.spin_once(node) adds and removes the node, and
+        # rebuilds its wait set, on every call): milliseconds per message on a small CPU.
+        executor = make_executor(node.params["executor"])
+        executor.add_node(node)
+        gc.collect()
+        gc.freeze()  # long-lived state out of the collector's reach (as the Zenoh runner does)
         while rclpy.ok() and not stop_reason:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
     except Exception as exc:  # noqa: BLE001 - always try to stop the robot below
         print(f"tb3nav run: node error: {type(exc).__name__}: {exc}", file=sys.stderr)
         stop_reason.append(f"error: {type(exc).__name__}")
@@ -163,12 +198,32 @@ def run(policy: Policy, overrides: dict[str, Any], ros_args: list[str] | None = 
     finally:
         if node is not None:
             node.shutdown_zero(stop_reason[0] if stop_reason else "shutdown")
+            if executor is not None:
+                executor.remove_node(node)
             node.destroy_node()
         for s, h in old.items():
             signal.signal(s, h)
         if rclpy.ok():
             rclpy.shutdown()
     return rc
+
+
+def make_executor(kind: str = "events", context: Any = None) -> Any:
+    """An rclpy executor: ``events`` = rclpy's C++ EventsExecutor where this rclpy has it
+    (rclpy.experimental; measured here: scan -> cmd_vel p50 2.6 ms vs 8.5 ms with the Python
+    SingleThreadedExecutor, same load), else / ``single`` = SingleThreadedExecutor."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    if kind == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor(context=context)
+    elif kind != "single":
+        raise ValueError(f"parameter executor: {kind!r} is not 'events' or 'single'")
+    return SingleThreadedExecutor(context=context)
 
 
 def _make_node(policy: Policy, overrides: dict[str, Any]) -> Any:
@@ -231,6 +286,7 @@ def _make_node(policy: Policy, overrides: dict[str, Any]) -> Any:
                 f"tb3nav: policy {getattr(policy, 'path', policy)!r}, robot {c.robot_model}, cmd_vel "
                 f"{'TwistStamped' if self.stamped else 'Twist'}, safety {c.config.safety.to_dict()}"
             )
+            log_hold_budget(self.get_logger(), c, self.params["watchdog_rate_hz"])
 
         def _now(self) -> float:
             return self.get_clock().now().nanoseconds * 1e-9
