@@ -98,7 +98,7 @@ def test_new_path_replaces_the_old_and_goal_pose_still_works(fake_policy) -> Non
     assert c.goal == (0.0, -3.0) and c.path.progress_m == 0.0
     c.set_goal(1.0, 1.0, "odom", 1.0)
     assert c.path is None and c.goal == (1.0, 1.0)
-    c.on_scan(OPEN, GEOM, 1.05, 1.05)
+    c.on_scan(OPEN, GEOM, 1.25, 1.25)  # one control period later (earlier scans are decimated)
     assert c.policy.seen[-1][-2] == pytest.approx(math.sqrt(2.0), abs=1e-5)
 
 
