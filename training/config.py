@@ -1,6 +1,6 @@
-"""Training configuration: one frozen dataclass, two presets, and checked overrides.
+"""Training configuration: one frozen dataclass, presets, and checked overrides.
 
-Precedence when a run is configured: preset (``fast`` | ``paper``) -> ``--config FILE``
+Precedence when a run is configured: preset (``fast`` | ``paper`` | ``paper_v0``) -> ``--config FILE``
 (JSON or YAML mapping of fields) -> typed CLI flags (``--seed`` ...) -> ``--set key=value``.
 Every field can be overridden; unknown keys and bad values raise :class:`ConfigError` naming
 the key. The resolved config (including the full :class:`PolicyContract`) is saved as
@@ -23,13 +23,16 @@ from typing import Any
 from tb3nav.runtime.contract import REDUCTION_MODES, ContractError, PolicyContract
 from tb3nav.training.targets import TARGET_RULES
 
-PRESETS = ("fast", "paper")
+PRESETS = ("fast", "paper", "paper_v0")
 STAGES = (1, 2, 3, 4)
 OPTIMIZERS = ("rmsprop", "adam")
 LOSSES = ("mse", "huber")
 EPSILON_SCHEDULES = ("episode", "linear")
 ON_GOAL_MODES = ("reset", "new_goal")
 VARIANTS = ("ros1", "jazzy")
+TARGET_SYNCS = ("updates", "episode")
+LOSS_OUTPUTS = ("taken", "all")
+INITS = ("torch", "lecun_uniform")
 
 
 class ConfigError(ValueError):
@@ -77,7 +80,12 @@ class TrainConfig:
     buffer_size: int = 1_000_000
     train_start: int = 64  # transitions in the buffer before the first update
     updates_per_step: int = 1  # gradient updates per vector-env step
-    target_update: int = 2000  # hard update every N gradient updates (when tau == 1)
+    target_update: int = 2000  # hard update every N gradient updates (when tau == 1, target_sync updates)
+    target_sync: str = "updates"  # updates: every target_update updates | episode: at every episode end (ROBOTIS)
+    online_bootstrap_steps: int = 0  # bootstrap from the online net while ROBOTIS's global_step <= this
+    loss_outputs: str = "taken"  # taken: loss on Q(s, a) only | all: Keras MSE over all outputs (ROBOTIS)
+    terminal_rows: bool = False  # loss_outputs all: add ROBOTIS's row (s', [r]*A) per terminal transition
+    keras_batches: bool = False  # loss_outputs all: fit the rows in shuffled batches of batch_size (Keras fit)
     tau: float = 1.0  # < 1: Polyak averaging after every update instead
     # --- exploration ------------------------------------------------------------------
     epsilon_schedule: str = "episode"
@@ -87,6 +95,7 @@ class TrainConfig:
     epsilon_decay_steps: int = 100_000
     # --- initialisation ---------------------------------------------------------------
     init_from: str = ""  # checkpoint whose weights start the run (curriculum), "" = random
+    init: str = "torch"  # weight init of a fresh network: torch (nn.Linear default) | lecun_uniform (Keras)
     # --- bookkeeping ------------------------------------------------------------------
     checkpoint_every: int = 100  # episodes
     torch_threads: int = 1
@@ -106,7 +115,10 @@ class TrainConfig:
         _choice("loss", self.loss, LOSSES)
         _choice("epsilon_schedule", self.epsilon_schedule, EPSILON_SCHEDULES)
         _choice("activation", self.activation, ("relu", "tanh", "elu"))
-        for name in ("episodes", "total_steps", "train_start", "checkpoint_every"):
+        _choice("target_sync", self.target_sync, TARGET_SYNCS)
+        _choice("loss_outputs", self.loss_outputs, LOSS_OUTPUTS)
+        _choice("init", self.init, INITS)
+        for name in ("episodes", "total_steps", "train_start", "checkpoint_every", "online_bootstrap_steps"):
             _check(name, getattr(self, name) >= 0, "must be >= 0")
         for name in ("num_envs", "max_steps", "batch_size", "buffer_size", "target_update",
                      "torch_threads", "epsilon_decay_steps"):
@@ -126,6 +138,10 @@ class TrainConfig:
         _check("epsilon_min", 0.0 <= self.epsilon_min <= self.epsilon_start, "must be in [0, epsilon_start]")
         _check("epsilon_decay", 0.0 < self.epsilon_decay <= 1.0, "must be in (0, 1]")
         _check("hidden", len(self.hidden) >= 1 and all(h >= 1 for h in self.hidden), "need >= 1 layer of width >= 1")
+        if self.target_sync == "episode" and self.tau < 1.0:
+            raise ConfigError("target_sync: 'episode' is a hard copy; it needs tau = 1")
+        if self.loss_outputs == "taken" and (self.terminal_rows or self.keras_batches):
+            raise ConfigError("terminal_rows/keras_batches: need loss_outputs=all (they shape the Keras rows)")
         if self.episodes == 0 and self.minutes == 0 and self.total_steps == 0:
             raise ConfigError("episodes/minutes/total_steps: at least one stop condition must be > 0")
         # Validate and store the fully resolved contract, so to_dict/from_dict round-trips.
@@ -292,16 +308,30 @@ def parse_set(items: list[str]) -> dict[str, Any]:
 def preset_overrides(preset: str) -> dict[str, Any]:
     """Field values of a preset (on top of the dataclass defaults)."""
     if preset == "paper":
-        # Table IV + the ROBOTIS network/optimiser: one env, one update per step, hard target
-        # update every 2000 steps, per-episode epsilon decay, reset on goal, 24-sample sensor.
+        # Table IV and the ROBOTIS ROS 1 loop (turtlebot3_dqn_stage_1 at 71ed1f9; each choice
+        # cited in docs/training.md): the paper_v0 values plus the target synced at every
+        # episode end, online-net targets for the first 2000 steps, Keras MSE over all 5
+        # outputs with ROBOTIS's terminal rows and fit batches, lecun_uniform init, t >= 500.
         return dict(
-            preset="paper", num_envs=1, episodes=2000, on_goal="reset", reduction="nearest",
+            preset_overrides("paper_v0"), preset="paper", target_sync="episode",
+            online_bootstrap_steps=2000, loss_outputs="all", terminal_rows=True, keras_batches=True,
+            init="lecun_uniform", max_steps=501,
+        )
+    if preset == "paper_v0":
+        # The first paper preset (kept to measure each ROBOTIS difference): Table IV + the
+        # ROBOTIS network/optimiser: one env, one update per step, hard target update every
+        # 2000 updates, target net from the first step, MSE on the taken action, torch init,
+        # 500-step episodes, per-episode epsilon decay, reset on goal, 24-sample sensor.
+        return dict(
+            preset="paper_v0", num_envs=1, episodes=2000, on_goal="reset", reduction="nearest",
             random_start=False, hidden=(64, 64), dropout=0.2, activation="relu",
             optimizer="rmsprop", lr=0.00025, rms_alpha=0.9, opt_eps=1e-6, loss="mse",
             grad_clip=0.0, gamma=0.99, reward_scale=1.0, batch_size=64,
             buffer_size=1_000_000, train_start=64, updates_per_step=1, target_update=2000,
             tau=1.0, epsilon_schedule="episode", epsilon_start=1.0, epsilon_min=0.05,
-            epsilon_decay=0.99, checkpoint_every=100,
+            epsilon_decay=0.99, checkpoint_every=100, max_steps=500, target_sync="updates",
+            online_bootstrap_steps=0, loss_outputs="taken", terminal_rows=False, keras_batches=False,
+            init="torch",
         )
     if preset == "fast":
         # Tuned by measurement on stage 1 (see docs/training.md for what was tried).

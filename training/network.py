@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import torch
@@ -52,3 +53,16 @@ class QNetwork(nn.Module):
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
         return self.net(state)
+
+
+def lecun_uniform_(module: nn.Module, generator: torch.Generator | None = None) -> nn.Module:
+    """Keras ``kernel_initializer='lecun_uniform'`` on every Linear of ``module`` (in place):
+    weights U(-sqrt(3 / fan_in), +sqrt(3 / fan_in)), biases 0 (Keras Dense's default)."""
+    with torch.no_grad():
+        for m in module.modules():
+            if isinstance(m, nn.Linear):
+                limit = math.sqrt(3.0 / m.in_features)
+                m.weight.uniform_(-limit, limit, generator=generator)
+                if m.bias is not None:
+                    m.bias.zero_()
+    return module

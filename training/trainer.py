@@ -37,9 +37,10 @@ import torch.nn.functional as F
 
 from tb3nav.training import checkpoint as ckpt_io
 from tb3nav.training.config import TrainConfig
-from tb3nav.training.network import QNetwork
+from tb3nav.training.network import QNetwork, lecun_uniform_
 from tb3nav.training.replay import ReplayBuffer
-from tb3nav.training.targets import td_target
+from tb3nav.training.targets import (bootstrap_from_online, keras_fit_batches, keras_rows, robotis_global_step,
+                                     td_target)
 
 OUTCOME_NAMES = {0: "none", 1: "goal", 2: "collision", 3: "timeout"}
 CSV_FIELDS = ["episode", "env", "total_reward", "steps", "outcome", "goals", "epsilon",
@@ -72,6 +73,8 @@ class Learner:
         self.cfg = cfg
         self.net_cfg = cfg.network_config()
         self.online = QNetwork(state_dim, num_actions, self.net_cfg)
+        if cfg.init == "lecun_uniform":  # drawn from the run's seed (torch init: the process RNG)
+            lecun_uniform_(self.online, torch.Generator().manual_seed(cfg.seed))
         self.target = QNetwork(state_dim, num_actions, self.net_cfg)
         self.target.load_state_dict(self.online.state_dict())
         self.target.eval()
@@ -91,7 +94,8 @@ class Learner:
         with torch.no_grad():
             return self.online(torch.from_numpy(np.asarray(obs, dtype=np.float32))).numpy()
 
-    def update(self, batch: dict[str, np.ndarray]) -> float:
+    def update(self, batch: dict[str, np.ndarray], online_targets: bool = False) -> float:
+        """One TD update; ``online_targets``: bootstrap from the online net (ROBOTIS's first steps)."""
         cfg = self.cfg
         obs = torch.from_numpy(batch["obs"])
         nxt = torch.from_numpy(batch["next_obs"])
@@ -99,13 +103,40 @@ class Learner:
         rew = torch.from_numpy(batch["reward"])
         term = torch.from_numpy(batch["terminated"])
         self._dropout(False)  # no dropout when evaluating s' (as Keras predict)
-        y = td_target(cfg.target, rew, term, nxt, self.online, self.target, cfg.gamma)
+        y = td_target(cfg.target, rew, term, nxt, self.online, self.online if online_targets else self.target,
+                      cfg.gamma)
+        if cfg.loss_outputs == "all":
+            return self._fit_all_outputs(obs, act, y, nxt, rew, term)
         self._dropout(True)
         q = self.online(obs).gather(1, act.unsqueeze(1)).squeeze(1)
-        if cfg.loss == "mse":
-            loss = F.mse_loss(q, y)
-        else:
-            loss = F.smooth_l1_loss(q, y, beta=cfg.huber_delta)
+        loss = self._loss(q, y)
+        self._step(loss)
+        return float(loss.item())
+
+    def _loss(self, pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        if self.cfg.loss == "mse":
+            return F.mse_loss(pred, target)  # mean over all elements (= Keras 'mse' for 2-D rows)
+        return F.smooth_l1_loss(pred, target, beta=self.cfg.huber_delta)
+
+    def _fit_all_outputs(self, obs, act, y, nxt, rew, term) -> float:
+        """ROBOTIS's Keras fit: rows from :func:`targets.keras_rows`, the loss over all outputs,
+        in shuffled batches of ``batch_size`` when ``keras_batches`` (else one step on all rows)."""
+        cfg = self.cfg
+        with torch.no_grad():
+            q_pred = self.online(obs)  # dropout is off here (model.predict)
+        x, target = keras_rows(obs, act, y, q_pred, nxt, rew, term, cfg.terminal_rows)
+        parts = keras_fit_batches(len(x), cfg.batch_size) if cfg.keras_batches else [torch.arange(len(x))]
+        self._dropout(True)
+        total = 0.0
+        for idx in parts:
+            loss = self._loss(self.online(x[idx]), target[idx])
+            self._step(loss)
+            total += float(loss.item()) * len(idx)
+        return total / len(x)
+
+    def _step(self, loss: torch.Tensor) -> None:
+        """One optimizer step, then the Polyak / every-``target_update`` hard sync."""
+        cfg = self.cfg
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.grad_clip > 0:
@@ -116,9 +147,12 @@ class Learner:
             with torch.no_grad():
                 for p_t, p in zip(self.target.parameters(), self.online.parameters()):
                     p_t.mul_(1.0 - cfg.tau).add_(p, alpha=cfg.tau)
-        elif self.updates % cfg.target_update == 0:
-            self.target.load_state_dict(self.online.state_dict())
-        return float(loss.item())
+        elif cfg.target_sync == "updates" and self.updates % cfg.target_update == 0:
+            self.sync_target()
+
+    def sync_target(self) -> None:
+        """Hard copy online -> target (ROBOTIS ``updateTargetModel``)."""
+        self.target.load_state_dict(self.online.state_dict())
 
 
 def _rng_state(np_rng: np.random.Generator, buffer: ReplayBuffer) -> dict[str, Any]:
@@ -353,6 +387,8 @@ class Trainer:
                 if self._stop_reason:
                     break
                 eps = epsilon_at(cfg, int(counters["episodes"]), int(counters["env_steps"]))
+                online_targets = bootstrap_from_online(
+                    robotis_global_step(counters["env_steps"], counters["episodes"]), cfg.online_bootstrap_steps)
                 counters["epsilon"] = eps
                 q = learner.q_values(obs)
                 greedy = q.argmax(axis=1)
@@ -415,9 +451,11 @@ class Trainer:
                         bar.update(int(done.sum()))
                 if len(buffer) >= max(cfg.train_start, cfg.batch_size):
                     for _ in range(cfg.updates_per_step):
-                        loss_sum += learner.update(buffer.sample(cfg.batch_size))
+                        loss_sum += learner.update(buffer.sample(cfg.batch_size), online_targets)
                         loss_n += 1
                     counters["updates"] = learner.updates
+                if cfg.target_sync == "episode" and np.any(done):
+                    learner.sync_target()  # after this step's update, as ROBOTIS (inside `if done:`)
                 now = time.perf_counter()
                 if now - rate_t >= 2.0:
                     sps = (counters["env_steps"] - rate_steps) / (now - rate_t)
