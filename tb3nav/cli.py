@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("tb3nav.training.cli_train", "train a DDQN policy in the simulator"),
     "eval": ("tb3nav.training.cli_eval", "evaluate a checkpoint or ONNX model on seeded scenarios"),
     "plot": ("tb3nav.training.cli_plot", "plot learning curves of runs"),
+    "sweep": ("tb3nav.training.cli_sweep", "a grid of training runs on Ray (resumable) and the study summary"),
     "export": ("tb3nav.export.cli", "export a checkpoint to ONNX with the policy contract"),
     "inspect": ("tb3nav.export.cli_inspect", "print the contract inside an ONNX model"),
     "run": ("tb3nav.runtime.cli", "run the policy on a robot (ROS 2 or Zenoh transport)"),

@@ -1,0 +1,130 @@
+"""``tb3nav sweep``: spec checks, the skip/resume/new logic, the study statistics, and a tiny
+real sweep on a local Ray (127.0.0.1) that is killed mid-run and resumed."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tb3nav.training.sweep import SweepError, SweepSpec, job_state, parse_seeds, parse_variant, plan
+from tb3nav.training.study import compare, mean_ci
+
+
+def test_unknown_spec_keys_are_refused_with_a_hint():
+    with pytest.raises(SweepError, match=r"unknown key 'seed'.*did you mean seeds"):
+        SweepSpec.from_dict({"seed": [0, 1]})
+    with pytest.raises(SweepError, match=r"stage1-double-seed0.*unknown key 'lrr'.*lr"):
+        SweepSpec.from_dict({"set": ["lrr=1e-3"]})
+    with pytest.raises(SweepError, match=r"variant 'v'.*unknown key 'target_synk'"):
+        SweepSpec.from_dict({"variants": {"v": {"target_synk": "episode"}}})
+    with pytest.raises(SweepError, match="targets"):
+        SweepSpec.from_dict({"targets": "double,ddqn"})
+    with pytest.raises(SweepError, match="set by the sweep grid"):
+        SweepSpec.from_dict({"set": ["seed=3"]})
+    with pytest.raises(SweepError, match="NAME:key=value"):
+        parse_variant("no_colon")
+
+
+def test_grid_names_order_and_variants():
+    spec = SweepSpec.from_dict({"stages": "1,2", "targets": ["double", "dqn"], "seeds": "0-1",
+                                "set": {"episodes": 7},
+                                "variants": {"v0": {"preset": "paper_v0"}, "sync": "target_sync=updates;init=torch"}})
+    jobs = spec.jobs()
+    assert len(jobs) == 16 and jobs[0].name == "v0-stage1-double-seed0" and jobs[-1].name == "sync-stage2-dqn-seed1"
+    assert {j.seed for j in jobs[:8]} == {0}  # seed-major
+    assert jobs[0].config().preset == "paper_v0" and jobs[0].config().episodes == 7
+    c = next(j for j in jobs if j.variant == "sync").config()
+    assert (c.preset, c.target_sync, c.init) == ("paper", "updates", "torch")
+    assert parse_seeds("0,3,5") == (0, 3, 5) and parse_seeds(3) == (3,) and parse_seeds("2-4") == (2, 3, 4) and parse_seeds([4]) == (4,)
+    assert SweepSpec.from_dict({}).jobs()[0].name == "stage1-double-seed0"
+
+
+def test_job_state_new_resume_done_and_refusal(tmp_path):
+    spec = SweepSpec.from_dict({"seeds": [0], "targets": ["dqn"], "set": ["episodes=10"]})
+    job = spec.jobs()[0]
+    cfg = job.config()
+    folder = tmp_path / job.name
+    assert job_state(folder, cfg) == "new"
+    folder.mkdir()
+    (folder / "config.json").write_text(cfg.to_json())
+    assert job_state(folder, cfg) == "new"  # killed before its first checkpoint
+    (folder / "last.pt").write_bytes(b"x")
+    assert job_state(folder, cfg) == "resume"
+    (folder / "final.pt").write_bytes(b"x")
+    assert job_state(folder, cfg) == "done"
+    longer = SweepSpec.from_dict({"seeds": [0], "targets": ["dqn"], "set": ["episodes=20"]}).jobs()[0].config()
+    assert job_state(folder, longer) == "resume"  # more episodes: continue the finished run
+    other = SweepSpec.from_dict({"seeds": [0], "targets": ["dqn"], "set": ["episodes=10", "lr=1e-3"]})
+    with pytest.raises(SweepError, match=r"differs in \['lr'\]"):
+        plan(other, tmp_path)
+
+
+def test_mean_ci_and_tests():
+    s = mean_ci([1.0, 2.0, 3.0, float("nan")])
+    assert s["n"] == 3 and s["mean"] == 2.0 and s["sd"] == 1.0
+    half = 4.302652729911275 / math.sqrt(3)  # t(0.975, df=2)
+    assert s["ci95"] == pytest.approx([2.0 - half, 2.0 + half], rel=1e-6)
+    c = compare([10.0, 11.0, 12.0, 13.0], [0.0, 1.0, 2.0, 3.0])
+    assert c["diff"] == 10.0 and c["welch_p"] < 1e-3 and c["mannwhitney_p"] == pytest.approx(2 / 70 * 1, rel=1e-6)
+    same = compare([1.0, 2.0, 3.0], [1.0, 2.0, 3.0])
+    assert same["diff"] == 0.0 and same["welch_p"] == pytest.approx(1.0)
+    assert math.isnan(compare([1.0], [2.0, 3.0])["welch_p"])
+
+
+def _rows(path: Path) -> list[dict]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.slow
+def test_tiny_sweep_on_local_ray_killed_then_resumed(tmp_path):
+    """2 runs in parallel: the short one finishes, the long one is killed (the whole sweep,
+    SIGKILL) after a checkpoint; the rerun skips the short run and resumes the long one."""
+    root = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "tb3nav", "sweep", "--out", str(root), "--stages", "1", "--targets", "dqn",
+           "--seeds", "0", "--workers", "2", "--no-progress", "--eval-episodes", "4", "--bias-episodes", "4",
+           "--set", "max_steps=30", "--set", "checkpoint_every=1", "--set", "tensorboard=false",
+           "--set", "hidden=16,16", "--variant", "short:episodes=3", "--variant", "long:episodes=120"]
+    env = dict(os.environ, OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
+    env.pop("RAY_ADDRESS", None)
+    short, long_ = root / "short-stage1-dqn-seed0", root / "long-stage1-dqn-seed0"
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and p.poll() is None:
+            if (short / "qbias.json").exists() and (long_ / "last.pt").exists() and not (long_ / "final.pt").exists():
+                break
+            time.sleep(0.05)
+        assert p.poll() is None, f"the sweep ended before the kill: {p.communicate()[0].decode()[-2000:]}"
+        assert (long_ / "last.pt").exists() and not (long_ / "final.pt").exists()
+    finally:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)  # the driver and the local Ray it started
+        except ProcessLookupError:
+            pass
+        p.wait()
+    short_mtime = (short / "final.pt").stat().st_mtime_ns
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    runs = {x["name"]: x for x in json.loads((root / "sweep.json").read_text())["runs"]}
+    assert runs[short.name]["state_before"] == "done" and runs[short.name]["status"] == "finished"
+    assert runs[long_.name]["state_before"] == "resume" and runs[long_.name]["status"] == "finished"
+    assert (short / "final.pt").stat().st_mtime_ns == short_mtime  # not retrained
+    from tb3nav.training import checkpoint as ck
+
+    counters = ck.load_checkpoint(long_ / "final.pt")["counters"]
+    assert counters["resumes"] == 1 and counters["episodes"] == 120
+    assert [int(x["episode"]) for x in _rows(long_ / "episodes.csv")] == list(range(1, 121))
+    summary = json.loads((root / "summary.json").read_text())
+    assert {(c["variant"], c["episodes"][0]) for c in summary["cells"]} == {("short", 3), ("long", 120)}
+    assert all((root / Path(f).name).exists() for f in summary["figures"])
+    assert json.loads((long_ / "eval.json").read_text())["episodes"] == 4
