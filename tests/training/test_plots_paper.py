@@ -50,15 +50,19 @@ def _paper_module():
     return mod
 
 
-def test_paper_jobs_skip_finished_and_resume_killed(tmp_path):
+def test_paper_figures_builds_the_sweep_grid(tmp_path):
+    import argparse
+
     pf = _paper_module()
-    jobs = pf.job_list([1, 2], ["double", "dqn"], 5)
-    assert len(jobs) == 20 and jobs[:4] == [(1, "double", 0), (1, "dqn", 0), (2, "double", 0), (2, "dqn", 0)]
-    new = pf.job_command(tmp_path, 1, "dqn", 3, 2000)
-    assert "--preset" in new and "paper" in new and "--seed" in new and str(tmp_path / "stage1-dqn-seed3") in new
-    killed = tmp_path / "stage1-dqn-seed3"
-    killed.mkdir()
-    (killed / "last.pt").write_bytes(b"x")
-    assert "--resume" in pf.job_command(tmp_path, 1, "dqn", 3, 2000)
-    (killed / "final.pt").write_bytes(b"x")
-    assert pf.job_command(tmp_path, 1, "dqn", 3, 2000) is None
+    parser = argparse.ArgumentParser()
+    pf.add_arguments(parser)
+    args = parser.parse_args(["--stages", "1,2", "--seeds", "0-4", "--episodes", "300", "--runs", str(tmp_path)])
+    spec = pf.build_spec(args)
+    jobs = spec.jobs()
+    assert len(jobs) == 20 and [j.name for j in jobs[:4]] == [
+        "stage1-double-seed0", "stage1-dqn-seed0", "stage2-double-seed0", "stage2-dqn-seed0"]
+    cfg = jobs[0].config()
+    assert cfg.preset == "paper" and cfg.episodes == 300 and cfg.target_sync == "episode"
+    from tb3nav.training.sweep import plan
+
+    assert {state for _, state in plan(spec, tmp_path)} == {"new"}
