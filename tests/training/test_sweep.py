@@ -128,3 +128,19 @@ def test_tiny_sweep_on_local_ray_killed_then_resumed(tmp_path):
     assert {(c["variant"], c["episodes"][0]) for c in summary["cells"]} == {("short", 3), ("long", 120)}
     assert all((root / Path(f).name).exists() for f in summary["figures"])
     assert json.loads((long_ / "eval.json").read_text())["episodes"] == 4
+
+
+def test_cli_refuses_bad_keys_and_prints_the_plan(tmp_path, capsys):
+    from tb3nav.cli import main
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text("stages: [1]\nseeds: 0-1\nvariants: {v0: {preset: paper_v0}}\nepisodez: 3\n")
+    assert main(["sweep", "--out", str(tmp_path / "s"), "--spec", str(spec)]) == 2
+    assert "unknown key 'episodez'" in capsys.readouterr().err
+    assert main(["sweep", "--out", str(tmp_path / "s"), "--set", "lrr=1e-3"]) == 2
+    assert "unknown key 'lrr'" in capsys.readouterr().err
+    spec.write_text("stages: [1]\nseeds: 0-1\nvariants: {v0: {preset: paper_v0}}\n")
+    assert main(["sweep", "--out", str(tmp_path / "s"), "--spec", str(spec), "--targets", "dqn", "--dry-run"]) == 0
+    out = capsys.readouterr().out.split()
+    assert out == ["v0-stage1-dqn-seed0", "new", "v0-stage1-dqn-seed1", "new"]
+    assert not (tmp_path / "s").exists()  # a dry run writes nothing
