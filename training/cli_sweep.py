@@ -87,7 +87,7 @@ def _load_spec_file(path: Path) -> dict:
 
 
 def main(args: argparse.Namespace) -> int:
-    from tb3nav.training.study import build_summary, format_table
+    from tb3nav.training.study import build_summary, format_per_seed, format_table
 
     try:
         if not args.summary_only:
@@ -113,6 +113,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     summary = build_summary(args.out, args.img, last=args.last, prefix=args.prefix)
     print(format_table(summary))
+    print()
+    print(format_per_seed(summary))
     print(f"tb3nav sweep: summary {args.out / 'summary.json'}; figures {', '.join(summary['figures'])}",
           file=sys.stderr)
     return 1 if (not args.summary_only and bad) else 0

@@ -206,6 +206,7 @@ def plot_metrics(records: list[RunRecord], out: str | Path, title: str) -> Path:
             else:
                 ax.plot([i + 0.3], [s["mean"]], "ko")
         ax.set_xticks(range(len(targets)), [TARGET_NAMES.get(t, t) for t in targets], fontsize=8)
+        ax.set_xlim(-0.5, len(targets) - 0.2)
         ax.set_title(LABELS[m], fontsize=8)
         ax.grid(alpha=0.3)
         if m == "overestimation":
@@ -272,4 +273,19 @@ def format_table(summary: dict[str, Any]) -> str:
 
             lines.append(f"| {comp['variant'] or '-'} | {comp['stage']} | {m} | {num(d['diff'])} | "
                          f"{num(d.get('welch_p'))} | {num(d.get('mannwhitney_p'))} |")
+    return "\n".join(lines)
+
+
+def format_per_seed(summary: dict[str, Any], metrics: tuple[str, ...] = METRICS) -> str:
+    """A markdown table with one row per (cell, seed): every metric's per-seed value."""
+    lines = ["| variant | stage | target | seed | episodes | " + " | ".join(metrics) + " |",
+             "|---|---|---|---|---|" + "---|" * len(metrics)]
+    for c in summary["cells"]:
+        for i, seed in enumerate(c["seeds"]):
+            vals = []
+            for m in metrics:
+                v = c["metrics"][m]["per_seed"][i]
+                vals.append("-" if v is None or not math.isfinite(v) else f"{v:.3g}")
+            lines.append(f"| {c['variant'] or '-'} | {c['stage']} | {c['target']} | {seed} | {c['episodes'][i]} | "
+                         + " | ".join(vals) + " |")
     return "\n".join(lines)
