@@ -108,6 +108,10 @@ def main(args: argparse.Namespace) -> int:
     except (SweepError, ConfigError) as exc:
         print(f"tb3nav sweep: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("tb3nav sweep: interrupted; run the same command again to resume (runs continue from their "
+              "last checkpoints)", file=sys.stderr)
+        return 130
     if not args.out.exists():
         print(f"tb3nav sweep: --out {args.out} does not exist", file=sys.stderr)
         return 2
