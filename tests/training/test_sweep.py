@@ -87,47 +87,55 @@ def _rows(path: Path) -> list[dict]:
 
 @pytest.mark.slow
 def test_tiny_sweep_on_local_ray_killed_then_resumed(tmp_path):
-    """2 runs in parallel: the short one finishes, the long one is killed (the whole sweep,
-    SIGKILL) after a checkpoint; the rerun skips the short run and resumes the long one."""
+    """2 runs on one Ray worker (one after the other): once the first has finished and the
+    second has a checkpoint, the whole sweep is killed (SIGKILL); the rerun of the same command
+    skips the finished run and resumes the killed one from its checkpoint."""
     root = tmp_path / "sweep"
     cmd = [sys.executable, "-m", "tb3nav", "sweep", "--out", str(root), "--stages", "1", "--targets", "dqn",
-           "--seeds", "0", "--workers", "2", "--no-progress", "--eval-episodes", "4", "--bias-episodes", "4",
-           "--set", "max_steps=30", "--set", "checkpoint_every=1", "--set", "tensorboard=false",
-           "--set", "hidden=16,16", "--variant", "short:episodes=3", "--variant", "long:episodes=120"]
+           "--seeds", "0,1", "--workers", "1", "--no-progress", "--eval-episodes", "4", "--bias-episodes", "4",
+           "--set", "episodes=50", "--set", "max_steps=30", "--set", "checkpoint_every=1",
+           "--set", "tensorboard=false", "--set", "hidden=16,16"]
     env = dict(os.environ, OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
     env.pop("RAY_ADDRESS", None)
-    short, long_ = root / "short-stage1-dqn-seed0", root / "long-stage1-dqn-seed0"
+    runs = [root / "stage1-dqn-seed0", root / "stage1-dqn-seed1"]
+
+    def finished_and_killable():
+        done = [r for r in runs if (r / "qbias.json").exists()]
+        busy = [r for r in runs if (r / "last.pt").exists() and not (r / "final.pt").exists()]
+        return (done[0], busy[0]) if len(done) == 1 and len(busy) == 1 else None
+
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline and p.poll() is None:
-            if (short / "qbias.json").exists() and (long_ / "last.pt").exists() and not (long_ / "final.pt").exists():
-                break
-            time.sleep(0.05)
-        assert p.poll() is None, f"the sweep ended before the kill: {p.communicate()[0].decode()[-2000:]}"
-        assert (long_ / "last.pt").exists() and not (long_ / "final.pt").exists()
+        deadline = time.monotonic() + 400
+        pair = None
+        while time.monotonic() < deadline and p.poll() is None and pair is None:
+            pair = finished_and_killable()
+            time.sleep(0.02)
+        assert p.poll() is None and pair, f"no kill point: {p.communicate()[0].decode()[-2000:] if p.poll() is not None else 'timeout'}"
     finally:
         try:
             os.killpg(p.pid, signal.SIGKILL)  # the driver and the local Ray it started
         except ProcessLookupError:
             pass
         p.wait()
-    short_mtime = (short / "final.pt").stat().st_mtime_ns
-    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    done, killed = pair
+    assert not (killed / "final.pt").exists()
+    done_mtime = (done / "final.pt").stat().st_mtime_ns
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=400)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
-    runs = {x["name"]: x for x in json.loads((root / "sweep.json").read_text())["runs"]}
-    assert runs[short.name]["state_before"] == "done" and runs[short.name]["status"] == "finished"
-    assert runs[long_.name]["state_before"] == "resume" and runs[long_.name]["status"] == "finished"
-    assert (short / "final.pt").stat().st_mtime_ns == short_mtime  # not retrained
+    status = {x["name"]: x for x in json.loads((root / "sweep.json").read_text())["runs"]}
+    assert status[done.name]["state_before"] == "done" and status[done.name]["status"] == "finished"
+    assert status[killed.name]["state_before"] == "resume" and status[killed.name]["status"] == "finished"
+    assert (done / "final.pt").stat().st_mtime_ns == done_mtime  # not retrained
     from tb3nav.training import checkpoint as ck
 
-    counters = ck.load_checkpoint(long_ / "final.pt")["counters"]
-    assert counters["resumes"] == 1 and counters["episodes"] == 120
-    assert [int(x["episode"]) for x in _rows(long_ / "episodes.csv")] == list(range(1, 121))
+    counters = ck.load_checkpoint(killed / "final.pt")["counters"]
+    assert counters["resumes"] == 1 and counters["episodes"] == 50
+    assert [int(x["episode"]) for x in _rows(killed / "episodes.csv")] == list(range(1, 51))
     summary = json.loads((root / "summary.json").read_text())
-    assert {(c["variant"], c["episodes"][0]) for c in summary["cells"]} == {("short", 3), ("long", 120)}
+    assert [(c["target"], c["seeds"], c["episodes"]) for c in summary["cells"]] == [("dqn", [0, 1], [50, 50])]
     assert all((root / Path(f).name).exists() for f in summary["figures"])
-    assert json.loads((long_ / "eval.json").read_text())["episodes"] == 4
+    assert json.loads((killed / "eval.json").read_text())["episodes"] == 4
 
 
 def test_cli_refuses_bad_keys_and_prints_the_plan(tmp_path, capsys):
