@@ -12,7 +12,8 @@ and ``qbias.json``; ``sweep_job.json`` names the variant). Per run:
 Per cell (variant, stage, target): the per-seed values, mean and a two-sided 95 % t interval.
 Per (variant, stage): Double DQN minus DQN for each metric, Welch's t-test and the
 Mann-Whitney U test (scipy; without scipy a normal approximation of Welch's test is used and
-the U test is skipped, marked in the output).
+the U test is skipped, marked in the output), and the seed-paired differences (same seed =
+same RNG streams; paired t-test and Wilcoxon signed-rank).
 """
 
 from __future__ import annotations
@@ -145,6 +146,28 @@ def compare(a: list[float], b: list[float]) -> dict[str, Any]:
     return out
 
 
+def compare_paired(a: dict[int, float], b: dict[int, float]) -> dict[str, Any]:
+    """Seed-paired ``a - b`` (the two rules share a seed's RNG streams and, in the ``paper``
+    preset, their first 2000 steps exactly): mean difference, paired t-test, Wilcoxon signed-rank."""
+    seeds = sorted(s for s in set(a) & set(b) if math.isfinite(a[s]) and math.isfinite(b[s]))
+    d = np.array([a[s] - b[s] for s in seeds], dtype=np.float64)
+    out: dict[str, Any] = {"seeds": seeds, "per_seed_diff": d.tolist(), **mean_ci(d.tolist()),
+                           "paired_t_p": math.nan, "wilcoxon_p": math.nan}
+    if len(d) < 2 or not np.any(d):
+        return out
+    try:
+        from scipy import stats
+
+        if d.std(ddof=1) > 0:
+            out["paired_t_p"] = float(stats.ttest_1samp(d, 0.0).pvalue)
+        out["wilcoxon_p"] = float(stats.wilcoxon(d).pvalue)
+    except ImportError:
+        pass
+    except ValueError:  # wilcoxon: all differences zero
+        pass
+    return out
+
+
 def summarize_records(records: list[RunRecord]) -> dict[str, Any]:
     """{"cells": [...], "comparisons": [...]} (JSON-ready; NaN -> null by :func:`write_summary`)."""
     cells: dict[tuple[str, int, str], list[RunRecord]] = {}
@@ -165,7 +188,9 @@ def summarize_records(records: list[RunRecord]) -> dict[str, Any]:
         if not a or not b:
             continue
         comps.append({"variant": variant, "stage": stage, "a": "double", "b": "dqn", "metrics": {
-            m: compare([r.metrics.get(m, math.nan) for r in a], [r.metrics.get(m, math.nan) for r in b])
+            m: {**compare([r.metrics.get(m, math.nan) for r in a], [r.metrics.get(m, math.nan) for r in b]),
+                "paired": compare_paired({r.seed: r.metrics.get(m, math.nan) for r in a},
+                                         {r.seed: r.metrics.get(m, math.nan) for r in b})}
             for m in METRICS}})
     return {"cells": out_cells, "comparisons": comps}
 
@@ -263,7 +288,8 @@ def format_table(summary: dict[str, Any]) -> str:
     for c in summary["cells"]:
         lines.append(f"| {c['variant'] or '-'} | {c['stage']} | {c['target']} | {len(c['seeds'])} | "
                      + " | ".join(fmt(c["metrics"][m]) for m in METRICS) + " |")
-    lines += ["", "| variant | stage | metric | Double - DQN | Welch p | Mann-Whitney p |", "|---|---|---|---|---|---|"]
+    lines += ["", "| variant | stage | metric | Double - DQN (mean, 95 % CI of the seed-paired differences) | Welch p | "
+              "Mann-Whitney p | paired t p | Wilcoxon p |", "|---|---|---|---|---|---|---|---|"]
     for comp in summary["comparisons"]:
         for m in METRICS:
             d = comp["metrics"][m]
@@ -271,8 +297,12 @@ def format_table(summary: dict[str, Any]) -> str:
             def num(x):
                 return "-" if x is None or not math.isfinite(x) else f"{x:.3g}"
 
-            lines.append(f"| {comp['variant'] or '-'} | {comp['stage']} | {m} | {num(d['diff'])} | "
-                         f"{num(d.get('welch_p'))} | {num(d.get('mannwhitney_p'))} |")
+            pr = d.get("paired", {})
+            ci = pr.get("ci95") or [None, None]
+            paired = f" ([{num(ci[0])}, {num(ci[1])}], {len(pr.get('seeds', []))} pairs)" if pr else ""
+            lines.append(f"| {comp['variant'] or '-'} | {comp['stage']} | {m} | {num(d['diff'])}{paired} | "
+                         f"{num(d.get('welch_p'))} | {num(d.get('mannwhitney_p'))} | {num(pr.get('paired_t_p'))} | "
+                         f"{num(pr.get('wilcoxon_p'))} |")
     return "\n".join(lines)
 
 

@@ -152,3 +152,12 @@ def test_cli_refuses_bad_keys_and_prints_the_plan(tmp_path, capsys):
     out = capsys.readouterr().out.split()
     assert out == ["v0-stage1-dqn-seed0", "new", "v0-stage1-dqn-seed1", "new"]
     assert not (tmp_path / "s").exists()  # a dry run writes nothing
+
+
+def test_paired_comparison():
+    from tb3nav.training.study import compare_paired
+
+    c = compare_paired({0: 5.0, 1: 7.0, 2: 9.0, 3: 4.0}, {0: 4.0, 1: 5.0, 2: 6.0, 5: 0.0})
+    assert c["seeds"] == [0, 1, 2] and c["per_seed_diff"] == [1.0, 2.0, 3.0] and c["mean"] == 2.0
+    assert 0 < c["paired_t_p"] < 0.2 and c["wilcoxon_p"] == pytest.approx(0.25)
+    assert math.isnan(compare_paired({0: 1.0}, {0: 1.0})["paired_t_p"])
