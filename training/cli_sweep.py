@@ -29,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, help="local Ray: parallel runs (default: one per core)")
     parser.add_argument("--img", type=Path, help="folder of the summary PNGs (default: --out)")
     parser.add_argument("--prefix", default="sweep", help="file-name prefix of the summary PNGs")
+    parser.add_argument("--window", type=int, default=50, help="moving-average window of the curves (episodes)")
     parser.add_argument("--last", type=int, default=100, help="episodes at the end of a run for the final metrics")
     parser.add_argument("--summary-only", action="store_true", help="only build the summary from the run folders")
     parser.add_argument("--dry-run", action="store_true", help="print the plan (run, state) and exit")
@@ -115,7 +116,7 @@ def main(args: argparse.Namespace) -> int:
     if not args.out.exists():
         print(f"tb3nav sweep: --out {args.out} does not exist", file=sys.stderr)
         return 2
-    summary = build_summary(args.out, args.img, last=args.last, prefix=args.prefix)
+    summary = build_summary(args.out, args.img, last=args.last, window=args.window, prefix=args.prefix)
     print(format_table(summary))
     print()
     print(format_per_seed(summary))
