@@ -262,9 +262,11 @@ def value_bias(
     """Overestimation check: mean of ``max_a Q(s_t, a) - G_t`` along greedy episodes.
 
     ``G_t`` is the discounted return actually collected from step t (the env's raw rewards; no
-    bootstrap at the end: terminal steps end the sum, and timeouts are counted as ends too, a
-    small underestimate of G for the rare timeouts). Needs ``policy.q_values``; the seeded
-    scenarios are those of :func:`evaluate`.
+    bootstrap at the end: terminal steps end the sum, and timeouts are counted as ends too, an
+    underestimate of G near the end of a timed-out episode). ``bias_ended`` is the same mean over
+    the episodes that ended in a goal or a collision only (free of that truncation; NaN if none;
+    ``ended_episodes`` counts them). Needs ``policy.q_values``; the seeded scenarios are those of
+    :func:`evaluate`.
     """
     from tb3nav.sim.scenarios import make_scenarios
     from tb3nav.training.envs import make_sim_config, make_vector_env
@@ -275,6 +277,7 @@ def value_bias(
     env = make_vector_env(sim_cfg, episodes)
     obs, _ = env.reset(seed=seed, options={"scenarios": scenarios})
     done = np.zeros(episodes, dtype=bool)
+    ended = np.zeros(episodes, dtype=bool)  # terminated (goal / collision), not timed out
     qs: list[np.ndarray] = []
     rs: list[np.ndarray] = []
     alive: list[np.ndarray] = []
@@ -284,6 +287,7 @@ def value_bias(
         qs.append(q.max(axis=1))
         rs.append(np.where(done, 0.0, r))
         alive.append(~done)
+        ended |= ~done & np.asarray(term)
         done |= np.asarray(term) | np.asarray(trunc)
     env.close()
     q, r, m = np.array(qs), np.array(rs), np.array(alive)
@@ -293,5 +297,8 @@ def value_bias(
         acc = np.where(m[t], r[t] + gamma * acc, 0.0)
         g[t] = acc
     diff = (q - g)[m]
+    me = m & ended[None, :]
     return {"mean_max_q": float(q[m].mean()), "mean_return": float(g[m].mean()),
-            "bias": float(diff.mean()), "q0_minus_g0": float((q[0] - g[0]).mean()), "steps": int(m.sum())}
+            "bias": float(diff.mean()), "q0_minus_g0": float((q[0] - g[0]).mean()), "steps": int(m.sum()),
+            "bias_ended": float((q - g)[me].mean()) if me.any() else float("nan"),
+            "ended_episodes": int(ended.sum())}

@@ -7,7 +7,9 @@ and ``qbias.json``; ``sweep_job.json`` names the variant). Per run:
 - ``reward_last`` / ``reward_all``: mean total reward per episode over the last ``last`` / all;
 - ``greedy_success``: the greedy eval's success rate (``eval.json``, seeded scenarios);
 - ``overestimation``: mean over greedy steps of ``max_a Q(s_t, a) - G_t`` (``qbias.json``;
-  G_t = the discounted return actually collected from s_t; > 0 = over-estimation).
+  G_t = the discounted return actually collected from s_t; > 0 = over-estimation; G_t is cut
+  at a timeout, which inflates the number for policies that time out);
+- ``overestimation_ended``: the same over the episodes that ended in a goal or a collision.
 
 Per cell (variant, stage, target): the per-seed values, mean and a two-sided 95 % t interval.
 Per (variant, stage): Double DQN minus DQN for each metric, Welch's t-test and the
@@ -28,13 +30,14 @@ import numpy as np
 
 from tb3nav.training.plots import RunCurves, load_run, plot_runs, save_figure
 
-METRICS = ("final_success", "greedy_success", "reward_last", "reward_all", "overestimation")
+METRICS = ("final_success", "greedy_success", "reward_last", "reward_all", "overestimation", "overestimation_ended")
 LABELS = {
     "final_success": "training success, last episodes",
     "greedy_success": "greedy eval success",
     "reward_last": "total reward / episode, last episodes",
     "reward_all": "total reward / episode, all episodes",
     "overestimation": "max-Q minus realised return (greedy)",
+    "overestimation_ended": "same, episodes ending in goal/collision",
 }
 TARGET_NAMES = {"double": "Double DQN", "dqn": "DQN"}
 
@@ -76,6 +79,7 @@ def load_record(folder: Path, last: int = 100) -> RunRecord:
         "reward_all": float(s["total_reward"].mean()) if n else math.nan,
         "greedy_success": float(ev.get("success_rate", math.nan)),
         "overestimation": float(qb.get("bias", math.nan)),
+        "overestimation_ended": float(qb.get("bias_ended", math.nan)),
     }
     return RunRecord(folder.name, str(job.get("variant", "")), curves.stage, curves.target, curves.seed, n,
                      (folder / "final.pt").exists(), m, curves)

@@ -59,6 +59,7 @@ def test_train_resume_eval_plot(tmp_path, capsys):
     vb = value_bias(TorchPolicy(out / "final.pt"), 1, episodes=3, seed=0)
     assert vb["steps"] > 0 and all(math.isfinite(vb[k]) for k in ("mean_max_q", "mean_return", "bias"))
     assert abs(vb["bias"] - (vb["mean_max_q"] - vb["mean_return"])) < 1e-6
+    assert 0 <= vb["ended_episodes"] <= 3 and math.isfinite(vb["bias_ended"]) == (vb["ended_episodes"] > 0)
 
     fig = tmp_path / "curves.png"
     assert tb3nav(["plot", str(out), "-o", str(fig), "--window", "5"]) == 0
