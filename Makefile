@@ -15,7 +15,7 @@ $(BIN)/python:
 $(STAMP): pyproject.toml setup.py | $(BIN)/python
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet $(TORCH)
-	$(BIN)/python -m pip install --quiet -e '.[dev]'  # dev includes ros: rclpy + messages (Fast DDS) from the index
+	$(BIN)/python -m pip install --quiet -e '.[dev,sweep]'  # dev includes ros: rclpy + messages (Fast DDS) from the index; sweep: Ray
 	touch $(STAMP)
 
 setup: $(STAMP)

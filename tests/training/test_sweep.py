@@ -1,0 +1,163 @@
+"""``tb3nav sweep``: spec checks, the skip/resume/new logic, the study statistics, and a tiny
+real sweep on a local Ray (127.0.0.1) that is killed mid-run and resumed."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tb3nav.training.sweep import SweepError, SweepSpec, job_state, parse_seeds, parse_variant, plan
+from tb3nav.training.study import compare, mean_ci
+
+
+def test_unknown_spec_keys_are_refused_with_a_hint():
+    with pytest.raises(SweepError, match=r"unknown key 'seed'.*did you mean seeds"):
+        SweepSpec.from_dict({"seed": [0, 1]})
+    with pytest.raises(SweepError, match=r"stage1-double-seed0.*unknown key 'lrr'.*lr"):
+        SweepSpec.from_dict({"set": ["lrr=1e-3"]})
+    with pytest.raises(SweepError, match=r"variant 'v'.*unknown key 'target_synk'"):
+        SweepSpec.from_dict({"variants": {"v": {"target_synk": "episode"}}})
+    with pytest.raises(SweepError, match="targets"):
+        SweepSpec.from_dict({"targets": "double,ddqn"})
+    with pytest.raises(SweepError, match="set by the sweep grid"):
+        SweepSpec.from_dict({"set": ["seed=3"]})
+    with pytest.raises(SweepError, match="NAME:key=value"):
+        parse_variant("no_colon")
+
+
+def test_grid_names_order_and_variants():
+    spec = SweepSpec.from_dict({"stages": "1,2", "targets": ["double", "dqn"], "seeds": "0-1",
+                                "set": {"episodes": 7},
+                                "variants": {"v0": {"preset": "paper_v0"}, "sync": "target_sync=updates;init=torch"}})
+    jobs = spec.jobs()
+    assert len(jobs) == 16 and jobs[0].name == "v0-stage1-double-seed0" and jobs[-1].name == "sync-stage2-dqn-seed1"
+    assert {j.seed for j in jobs[:8]} == {0}  # seed-major
+    assert jobs[0].config().preset == "paper_v0" and jobs[0].config().episodes == 7
+    c = next(j for j in jobs if j.variant == "sync").config()
+    assert (c.preset, c.target_sync, c.init) == ("paper", "updates", "torch")
+    assert parse_seeds("0,3,5") == (0, 3, 5) and parse_seeds(3) == (3,) and parse_seeds("2-4") == (2, 3, 4) and parse_seeds([4]) == (4,)
+    assert SweepSpec.from_dict({}).jobs()[0].name == "stage1-double-seed0"
+
+
+def test_job_state_new_resume_done_and_refusal(tmp_path):
+    spec = SweepSpec.from_dict({"seeds": [0], "targets": ["dqn"], "set": ["episodes=10"]})
+    job = spec.jobs()[0]
+    cfg = job.config()
+    folder = tmp_path / job.name
+    assert job_state(folder, cfg) == "new"
+    folder.mkdir()
+    (folder / "config.json").write_text(cfg.to_json())
+    assert job_state(folder, cfg) == "new"  # killed before its first checkpoint
+    (folder / "last.pt").write_bytes(b"x")
+    assert job_state(folder, cfg) == "resume"
+    (folder / "final.pt").write_bytes(b"x")
+    assert job_state(folder, cfg) == "done"
+    longer = SweepSpec.from_dict({"seeds": [0], "targets": ["dqn"], "set": ["episodes=20"]}).jobs()[0].config()
+    assert job_state(folder, longer) == "resume"  # more episodes: continue the finished run
+    other = SweepSpec.from_dict({"seeds": [0], "targets": ["dqn"], "set": ["episodes=10", "lr=1e-3"]})
+    with pytest.raises(SweepError, match=r"differs in \['lr'\]"):
+        plan(other, tmp_path)
+
+
+def test_mean_ci_and_tests():
+    s = mean_ci([1.0, 2.0, 3.0, float("nan")])
+    assert s["n"] == 3 and s["mean"] == 2.0 and s["sd"] == 1.0
+    half = 4.302652729911275 / math.sqrt(3)  # t(0.975, df=2)
+    assert s["ci95"] == pytest.approx([2.0 - half, 2.0 + half], rel=1e-6)
+    c = compare([10.0, 11.0, 12.0, 13.0], [0.0, 1.0, 2.0, 3.0])
+    assert c["diff"] == 10.0 and c["welch_p"] < 1e-3 and c["mannwhitney_p"] == pytest.approx(2 / 70 * 1, rel=1e-6)
+    same = compare([1.0, 2.0, 3.0], [1.0, 2.0, 3.0])
+    assert same["diff"] == 0.0 and same["welch_p"] == pytest.approx(1.0)
+    assert math.isnan(compare([1.0], [2.0, 3.0])["welch_p"])
+
+
+def _rows(path: Path) -> list[dict]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.slow
+def test_tiny_sweep_on_local_ray_killed_then_resumed(tmp_path):
+    """2 runs on one Ray worker (one after the other): once the first has finished and the
+    second has a checkpoint, the whole sweep is killed (SIGKILL); the rerun of the same command
+    skips the finished run and resumes the killed one from its checkpoint."""
+    root = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "tb3nav", "sweep", "--out", str(root), "--stages", "1", "--targets", "dqn",
+           "--seeds", "0,1", "--workers", "1", "--no-progress", "--eval-episodes", "4", "--bias-episodes", "4",
+           "--set", "episodes=50", "--set", "max_steps=30", "--set", "checkpoint_every=1",
+           "--set", "tensorboard=false", "--set", "hidden=16,16"]
+    env = dict(os.environ, OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
+    env.pop("RAY_ADDRESS", None)
+    runs = [root / "stage1-dqn-seed0", root / "stage1-dqn-seed1"]
+
+    def finished_and_killable():
+        done = [r for r in runs if (r / "qbias.json").exists()]
+        busy = [r for r in runs if (r / "last.pt").exists() and not (r / "final.pt").exists()]
+        return (done[0], busy[0]) if len(done) == 1 and len(busy) == 1 else None
+
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 400
+        pair = None
+        while time.monotonic() < deadline and p.poll() is None and pair is None:
+            pair = finished_and_killable()
+            time.sleep(0.02)
+        assert p.poll() is None and pair, f"no kill point: {p.communicate()[0].decode()[-2000:] if p.poll() is not None else 'timeout'}"
+    finally:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)  # the driver and the local Ray it started
+        except ProcessLookupError:
+            pass
+        p.wait()
+    done, killed = pair
+    assert not (killed / "final.pt").exists()
+    done_mtime = (done / "final.pt").stat().st_mtime_ns
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=400)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    status = {x["name"]: x for x in json.loads((root / "sweep.json").read_text())["runs"]}
+    assert status[done.name]["state_before"] == "done" and status[done.name]["status"] == "finished"
+    assert status[killed.name]["state_before"] == "resume" and status[killed.name]["status"] == "finished"
+    assert (done / "final.pt").stat().st_mtime_ns == done_mtime  # not retrained
+    from tb3nav.training import checkpoint as ck
+
+    counters = ck.load_checkpoint(killed / "final.pt")["counters"]
+    assert counters["resumes"] == 1 and counters["episodes"] == 50
+    assert [int(x["episode"]) for x in _rows(killed / "episodes.csv")] == list(range(1, 51))
+    summary = json.loads((root / "summary.json").read_text())
+    assert [(c["target"], c["seeds"], c["episodes"]) for c in summary["cells"]] == [("dqn", [0, 1], [50, 50])]
+    assert all((root / Path(f).name).exists() for f in summary["figures"])
+    assert json.loads((killed / "eval.json").read_text())["episodes"] == 4
+
+
+def test_cli_refuses_bad_keys_and_prints_the_plan(tmp_path, capsys):
+    from tb3nav.cli import main
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text("stages: [1]\nseeds: 0-1\nvariants: {v0: {preset: paper_v0}}\nepisodez: 3\n")
+    assert main(["sweep", "--out", str(tmp_path / "s"), "--spec", str(spec)]) == 2
+    assert "unknown key 'episodez'" in capsys.readouterr().err
+    assert main(["sweep", "--out", str(tmp_path / "s"), "--set", "lrr=1e-3"]) == 2
+    assert "unknown key 'lrr'" in capsys.readouterr().err
+    spec.write_text("stages: [1]\nseeds: 0-1\nvariants: {v0: {preset: paper_v0}}\n")
+    assert main(["sweep", "--out", str(tmp_path / "s"), "--spec", str(spec), "--targets", "dqn", "--dry-run"]) == 0
+    out = capsys.readouterr().out.split()
+    assert out == ["v0-stage1-dqn-seed0", "new", "v0-stage1-dqn-seed1", "new"]
+    assert not (tmp_path / "s").exists()  # a dry run writes nothing
+
+
+def test_paired_comparison():
+    from tb3nav.training.study import compare_paired
+
+    c = compare_paired({0: 5.0, 1: 7.0, 2: 9.0, 3: 4.0}, {0: 4.0, 1: 5.0, 2: 6.0, 5: 0.0})
+    assert c["seeds"] == [0, 1, 2] and c["per_seed_diff"] == [1.0, 2.0, 3.0] and c["mean"] == 2.0
+    assert 0 < c["paired_t_p"] < 0.2 and c["wilcoxon_p"] == pytest.approx(0.25)
+    assert math.isnan(compare_paired({0: 1.0}, {0: 1.0})["paired_t_p"])
