@@ -76,7 +76,7 @@ def find_eval_file(checkpoint: str | os.PathLike, stage: int | None) -> Path | N
     ``stage<N>.eval.json`` (first that exists), else None."""
     ckpt = Path(checkpoint)
     candidates = [ckpt.with_name(ckpt.name + ".eval.json"), ckpt.with_suffix(".eval.json")]
-    if stage is not None:
+    if stage is not None and ckpt.name.startswith("stage"):  # a stage model's report, not a general one's
         candidates.append(ckpt.with_name(f"stage{int(stage)}.eval.json"))
     for c in candidates:
         if c.is_file():
