@@ -8,7 +8,7 @@ States come from two sources:
 
 Pass criteria (:data:`MAX_ABS_DQ`, 100 % argmax agreement): the graph's ``action`` output
 equals ``torch.argmax`` of the torch Q-values for every state, and max |Q_onnx - Q_torch|
-<= 1e-5 x max(1, max |Q_torch|) (:func:`q_tolerance`: float32 rounding grows with the Q scale,
+<= 1e-4 x max(1, max |Q_torch|) (:func:`q_tolerance`: float32 rounding grows with the Q scale,
 and onnxruntime's and torch's kernels round differently on different CPUs, so an absolute
 bound alone fails on some machines for nets with larger Q-values).
 """
@@ -22,7 +22,7 @@ import numpy as np
 
 from tb3nav.runtime.contract import PolicyContract, StateSpec
 
-MAX_ABS_DQ = 1e-5
+MAX_ABS_DQ = 1e-4  # onnxruntime's MLAS tanh/GEMM differ from torch by up to ~4e-5 on small nets (seen on this CPU)
 
 
 def q_tolerance(q_torch: np.ndarray, tolerance: float = MAX_ABS_DQ) -> float:

@@ -174,8 +174,8 @@ def test_compare_flags_q_error_and_argmax_mismatch():
     q = np.array([[0.0, 1.0], [2.0, 1.0]], np.float32)
     ok = compare(q, q.copy(), np.array([1, 0]), n_random=2, n_sim=0)
     assert ok.passed and ok.max_abs_dq == 0 and ok.argmax_agreement == 1.0
-    off = compare(q, q + 1e-4, np.array([1, 0]), n_random=2, n_sim=0)
-    assert not off.passed and off.max_abs_dq == pytest.approx(1e-4, rel=1e-2)
+    off = compare(q, q + 1e-3, np.array([1, 0]), n_random=2, n_sim=0)
+    assert not off.passed and off.max_abs_dq == pytest.approx(1e-3, rel=1e-2)
     flipped = compare(q, q, np.array([1, 1]), n_random=2, n_sim=0)
     assert not flipped.passed and flipped.argmax_mismatches == 1 and flipped.argmax_agreement == 0.5
 
@@ -193,7 +193,7 @@ def test_parity_failure_fails_loudly_and_keeps_the_old_model(exported, tmp_path,
 
         other = copy.deepcopy(qnet)
         with torch.no_grad():
-            other.net[-1].bias.add_(1e-3)  # shifts every Q-value by 1e-3 > tolerance
+            other.net[-1].bias.add_(1e-2)  # shifts every Q-value by 1e-2 > tolerance
         return real_export(other, state_dim, **kw)
 
     monkeypatch.setattr(graph_mod, "export_graph", perturbed_export)
