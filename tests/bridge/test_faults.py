@@ -76,9 +76,14 @@ def test_mock_robot_killed_then_replaced(endpoint, procs, heading_model, wait_un
         assert wait_until(lambda: watch.first_zero_after(t_kill) is not None, timeout=5)
         delay = watch.first_zero_after(t_kill) - t_kill
         assert delay <= STALE_S + 2 * WATCHDOG_S + SLACK_S, f"first zero {delay:.3f} s after the kill"
-        time.sleep(1.0)
-        late = [(v, w) for t, v, w in watch.cmds if t > t_kill + STALE_S + 2 * WATCHDOG_S + SLACK_S]
-        assert late and all(v == 0.0 and w == 0.0 for v, w in late)  # the watchdog keeps sending zeros
+        bound = t_kill + STALE_S + 2 * WATCHDOG_S + SLACK_S
+
+        def late() -> list:
+            return [(v, w) for t, v, w in watch.cmds if t > bound]
+        # the watchdog keeps sending zeros: wait for several commands after the bound (an event,
+        # not a fixed sleep: under load the window after a sleep could hold none)
+        assert wait_until(lambda: len(late()) >= 3, timeout=10), "no commands after the stale bound"
+        assert all(v == 0.0 and w == 0.0 for v, w in late())
         assert any(s == "stale" for t, s in watch.states if t > t_kill)
         t_new = time.monotonic()
         procs.start("mock2", "mock-robot", "--stage", "1", "--connect", endpoint, "--mode", "client", "--seed", "1")
