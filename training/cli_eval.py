@@ -42,6 +42,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lookahead", type=float, default=0.8, metavar="M", help="with --map: path lookahead (m)")
 
 
+def _write_json(path: Path, summary: dict) -> None:
+    """The summary as JSON (NaN -> null)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in summary.items()}
+    path.write_text(json.dumps(clean, indent=2, sort_keys=True) + "\n")
+
+
 def git_revision(cwd: Path | None = None) -> str:
     try:
         return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
@@ -98,9 +105,7 @@ def main(args: argparse.Namespace) -> int:
           f"collision {s['collision_rate']:.3f}, timeout {s['timeout_rate']:.3f}, mean steps to goal "
           f"{s['mean_steps_to_goal']:.1f}, mean path {s['mean_path_length_m']:.2f} m ({s['eval_wall_s']} s)")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in s.items()}
-        args.json.write_text(json.dumps(clean, indent=2, sort_keys=True) + "\n")
+        _write_json(args.json, s)
     if args.plot:
         plot_trajectories(res, args.plot)
         print(f"tb3nav eval: wrote {args.plot}")
@@ -115,7 +120,9 @@ def _main_worlds(args: argparse.Namespace, policy) -> int:
 
     t0 = time.perf_counter()
     ws = procedural_set(args.episodes, moving=args.worlds == "procedural_moving")
-    make = (lambda: policy) if not hasattr(policy, "bind") else (lambda: cli_policy_again(args))
+    from tb3nav.training.baselines import cli_policy
+
+    make = (lambda: policy) if not hasattr(policy, "bind") else (lambda: cli_policy(args))
     s = dict(evaluate_set(make, ws, seed=args.seed).summary)
     s["model"] = str(args.model) if args.model else args.policy
     s["model_sha256"] = sha256_of(args.model) if args.model else ""
@@ -126,16 +133,10 @@ def _main_worlds(args: argparse.Namespace, policy) -> int:
           f"timeout {s['timeout_rate']:.3f}, time efficiency {s['time_efficiency']:.3f}, p5 clearance "
           f"{s['p5_clearance_m']:.3f} m ({s['eval_wall_s']} s)")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in s.items()}
-        args.json.write_text(json.dumps(clean, indent=2, sort_keys=True) + "\n")
+        _write_json(args.json, s)
     return 0
 
 
-def cli_policy_again(args: argparse.Namespace):
-    from tb3nav.training.baselines import cli_policy
-
-    return cli_policy(args)
 def main_map(args: argparse.Namespace) -> int:
     """``tb3nav eval --map``: every policy of --compare (or --policy) on the map's scenarios."""
     import argparse as _ap

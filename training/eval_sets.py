@@ -22,7 +22,7 @@ from typing import Any, Callable
 import numpy as np
 
 from tb3nav.runtime.contract import PolicyContract
-from tb3nav.training.worldsets import WorldSet, astar_length
+from tb3nav.training.worldsets import WorldSet, path_length
 
 V_MAX_M_S = 0.15  # the design's top speed: optimal times are measured at it
 
@@ -39,7 +39,6 @@ def stage_set(stage: int, episodes: int, seed: int, contract: PolicyContract | N
     from tb3nav.sim.scenarios import make_scenarios
     from tb3nav.sim.worlds import stage_world
     from tb3nav.training.astar import rasterise
-    from tb3nav.training.worldsets import _length
 
     contract = contract or PolicyContract()
     world = stage_world(stage)
@@ -47,7 +46,7 @@ def stage_set(stage: int, episodes: int, seed: int, contract: PolicyContract | N
     occ = rasterise(world, 0.05, float(contract.robot["radius_m"]) + 0.02)
     lengths = []
     for s in scen:
-        length = _length(occ, s.start_x, s.start_y, s.goal_x, s.goal_y)
+        length = path_length(occ, s.start_x, s.start_y, s.goal_x, s.goal_y)
         lengths.append(length if math.isfinite(length) else math.hypot(s.goal_x - s.start_x, s.goal_y - s.start_y))
     return WorldSet(f"stage{stage}", (world,), (tuple(scen),), (tuple(lengths),))
 
@@ -145,4 +144,4 @@ def evaluate_set(make_policy: Callable[[], Any], world_set: WorldSet, *, sim_ove
     return SetResult(summary, per, trajs)
 
 
-__all__ = ["SetResult", "V_MAX_M_S", "astar_length", "evaluate_set", "stage_set"]
+__all__ = ["SetResult", "V_MAX_M_S", "evaluate_set", "stage_set"]

@@ -40,14 +40,8 @@ class WorldSet:
         return [(w, list(s)) for w, s in zip(self.worlds, self.scenarios)]
 
 
-def astar_length(world: World, sx: float, sy: float, gx: float, gy: float, inflation_m: float,
-                 resolution: float = 0.05) -> float:
-    """Length (m) of the A* path start -> goal on the static obstacles (inf if none)."""
-    occ = rasterise(world, resolution=resolution, inflation_m=inflation_m)
-    return _length(occ, sx, sy, gx, gy)
-
-
-def _length(occ, sx: float, sy: float, gx: float, gy: float) -> float:
+def path_length(occ, sx: float, sy: float, gx: float, gy: float) -> float:
+    """Length (m) of the A* path start -> goal on a rasterised map ``occ`` (inf if none)."""
     (r0,), (c0,) = occ.cell_of(np.array([sx]), np.array([sy]))
     (r1,), (c1,) = occ.cell_of(np.array([gx]), np.array([gy]))
     cells = astar(occ.blocked, (int(r0), int(c0)), (int(r1), int(c1)))
@@ -85,7 +79,7 @@ def procedural_set(n: int, moving: bool, offset: int | None = None, min_goal_dis
                                       min_goal_distance_m=min_goal_distance_m)
             except ValueError:
                 continue
-            length = _length(occ, s.start_x, s.start_y, s.goal_x, s.goal_y)
+            length = path_length(occ, s.start_x, s.start_y, s.goal_x, s.goal_y)
             if math.isfinite(length):
                 found = (s, length)
                 break
