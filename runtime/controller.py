@@ -645,7 +645,7 @@ class Controller:
         self.counters["stale"] += 1
         age = []
         for name, rx in (("scan", self._scan_rx), ("odom", self._odom_rx)):
-            age.append(f"{name} never received" if rx is None else f"{name} age {now - rx:.2f} s")
+            age.append(f"{name} never received" if rx is None else f"{name} age {now - rx:.3f} s")
         msg = f"stale input ({', '.join(reasons)}; {', '.join(age)}; timeout {self.config.safety.stale_timeout_s} s)"
         self._warn(f"tb3nav: {msg}: zero command", key="stale")
         return self._zero("stale", now, interventions=list(reasons), message=msg)

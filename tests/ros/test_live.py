@@ -151,7 +151,7 @@ def test_stale_scans_give_a_zero_command_within_the_timeout(live):
     age = float(stale["message"].split("scan age ")[1].split(" s")[0])
     # the zero left because the 0.3 s timeout passed, at the first watchdog tick after it (the exact
     # budget, 0.35 s, is unit-tested on the controller; 1 s of slack for a loaded machine)
-    assert 0.3 < age <= 0.3 + 1.0
+    assert 0.3 <= age <= 0.3 + 1.0  # printed to the ms
     assert _last_is_zero(robot)
     rt.stop()
 
