@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from tb3nav.runtime.contract import PolicyContract
+from tb3nav.sim.reward import ProgressRewards
 
 ON_GOAL_MODES = ("reset", "new_goal")
 LIDAR_MODELS = ("lds01", "lds02")
@@ -93,6 +94,7 @@ class SimConfig:
             reduced by the runtime's ScanReducer like on the robot.
         reward: "paper" (the paper's yaw/distance-rate reward, per stage) or "progress"
             (:class:`tb3nav.sim.reward.ProgressRewards`: goal progress, time cost, clearance).
+        progress: the weights of the "progress" reward (:class:`ProgressRewards`).
     """
 
     stage: int = 1
@@ -112,12 +114,17 @@ class SimConfig:
     dr: DomainRandomization = field(default_factory=DomainRandomization)
     lidar_model: str = "lds01"
     reward: str = "paper"
+    progress: ProgressRewards = field(default_factory=ProgressRewards)
 
     def __post_init__(self) -> None:
         if isinstance(self.contract, dict):
             object.__setattr__(self, "contract", PolicyContract.from_dict(self.contract))
         if isinstance(self.dr, dict):
             object.__setattr__(self, "dr", _dataclass_from_dict(DomainRandomization, self.dr, "dr"))
+        if isinstance(self.progress, dict):
+            object.__setattr__(self, "progress", _dataclass_from_dict(ProgressRewards, self.progress, "progress"))
+        if not isinstance(self.progress, ProgressRewards):
+            raise ValueError(f"SimConfig.progress: expected ProgressRewards, got {type(self.progress).__name__}")
         if not isinstance(self.contract, PolicyContract):
             raise ValueError(f"SimConfig.contract: expected a PolicyContract, got {type(self.contract).__name__}")
         if self.map_yaml is None and self.stage not in (1, 2, 3, 4):
@@ -155,6 +162,7 @@ class SimConfig:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         d["contract"] = self.contract.to_dict()
         d["dr"] = dataclasses.asdict(self.dr)
+        d["progress"] = dataclasses.asdict(self.progress)
         return d
 
     @classmethod

@@ -27,7 +27,7 @@ from gymnasium import spaces
 from tb3nav.runtime.state import set_goal_part
 from tb3nav.sim.config import DomainRandomization, SimConfig
 from tb3nav.sim.core import BatchSim
-from tb3nav.sim.reward import ProgressRewards, progress_rewards, reward_scalar, rewards, stage_rewards, yaw_changes
+from tb3nav.sim.reward import progress_rewards, reward_scalar, rewards, stage_rewards, yaw_changes
 from tb3nav.sim.worlds import World, world_from_config
 
 __all__ = [
@@ -93,7 +93,7 @@ class _Task:
         self.linears = np.asarray(c.actions.linears, dtype=np.float64)
         self.dpsi = yaw_changes(self.omegas)
         self.rewards = stage_rewards(self.world.stage)
-        self.progress = ProgressRewards() if config.reward == "progress" else None
+        self.progress = config.progress if config.reward == "progress" else None
         self.latency = np.zeros(num_envs)
         self.prev_dist = np.zeros(num_envs)
         self.steps = np.zeros(num_envs, dtype=np.int64)
@@ -176,7 +176,8 @@ class _Task:
         if self.progress is not None:
             reached = (dc < tol) & ~collided
             clear = sim.clearance() - sim.radius_m
-            r = progress_rewards(self.prev_dist, dc, clear, collided, reached, self.progress)
+            r = progress_rewards(self.prev_dist, dc, clear, collided, reached, self.progress,
+                                 self.omegas[prev], self.omegas[a])
             self.prev_dist[:] = dc
         elif self.n == 1:
             c = bool(collided[0])

@@ -12,6 +12,7 @@ adds ``proximity_penalty`` (-5) to r while the minimum range is below 0.5 m.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -118,8 +119,10 @@ class ProgressRewards:
 
     Per step: ``progress_per_m * (D_prev - D_now)`` (metres of goal distance gained, can be
     negative) + ``step`` (a time cost) - ``clearance_penalty * max(0, 1 - c / clearance_margin_m)``
-    where c is the true clearance (m) between the robot's disc and the nearest obstacle. Terminal
-    steps replace it: collision -> ``collision``, goal -> ``goal``.
+    where c is the true clearance (m) between the robot's disc and the nearest obstacle, minus
+    ``reversal_penalty`` on a step whose commanded turn rate has the opposite sign of the
+    previous step's (left <-> right: the dithering that deadlocks a greedy policy in front of an
+    obstacle; 0 = off). Terminal steps replace it: collision -> ``collision``, goal -> ``goal``.
     """
 
     goal: float = 100.0
@@ -128,14 +131,32 @@ class ProgressRewards:
     step: float = -0.1
     clearance_margin_m: float = 0.12
     clearance_penalty: float = 2.0
+    reversal_penalty: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"ProgressRewards.{f.name}: must be a finite number, got {v!r}")
+        if self.clearance_margin_m <= 0:
+            raise ValueError(f"ProgressRewards.clearance_margin_m: must be > 0, got {self.clearance_margin_m!r}")
+        if self.reversal_penalty < 0 or self.clearance_penalty < 0:
+            raise ValueError("ProgressRewards: clearance_penalty and reversal_penalty must be >= 0 (penalties)")
 
 
 def progress_rewards(prev_dist_m, dist_m, clearance_m, collided, reached,
-                     cfg: ProgressRewards) -> np.ndarray:
-    """Reward per env (n,) of :class:`ProgressRewards` (collision takes precedence)."""
+                     cfg: ProgressRewards, prev_omega=None, omega=None) -> np.ndarray:
+    """Reward per env (n,) of :class:`ProgressRewards` (collision takes precedence).
+
+    ``prev_omega``/``omega``: the previous and this step's commanded turn rates (rad/s, (n,)),
+    needed only when ``cfg.reversal_penalty`` is set."""
     r = cfg.progress_per_m * (np.asarray(prev_dist_m) - np.asarray(dist_m)) + cfg.step
     if cfg.clearance_penalty:
         near = np.clip(1.0 - np.asarray(clearance_m) / cfg.clearance_margin_m, 0.0, 1.0)
         r = r - cfg.clearance_penalty * near
+    if cfg.reversal_penalty:
+        if prev_omega is None or omega is None:
+            raise ValueError("progress_rewards: reversal_penalty needs prev_omega and omega")
+        r = r - cfg.reversal_penalty * (np.asarray(prev_omega) * np.asarray(omega) < 0)
     r = np.where(reached, cfg.goal, r)
     return np.where(collided, cfg.collision, r)

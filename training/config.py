@@ -78,6 +78,7 @@ class TrainConfig:
     huber_delta: float = 1.0
     grad_clip: float = 0.0  # max grad norm, 0 = off
     gamma: float = 0.99
+    n_step: int = 1  # n-step returns (1 = the paper's one-step TD target); see replay.NStepFolder
     reward_scale: float = 1.0  # rewards are multiplied by this before learning
     batch_size: int = 64
     buffer_size: int = 1_000_000
@@ -132,6 +133,9 @@ class TrainConfig:
         _check("minutes", math.isfinite(self.minutes) and self.minutes >= 0, "must be >= 0")
         _check("lr", self.lr > 0 and math.isfinite(self.lr), "must be > 0")
         _check("gamma", 0.0 <= self.gamma <= 1.0, "must be in [0, 1]")
+        _check("n_step", 1 <= self.n_step <= 20, "must be in 1..20")
+        if self.n_step > 1 and self.loss_outputs == "all":
+            raise ConfigError("n_step: > 1 needs loss_outputs=taken (ROBOTIS's Keras rows are one-step)")
         _check("tau", 0.0 < self.tau <= 1.0, "must be in (0, 1]")
         _check("dropout", 0.0 <= self.dropout < 1.0, "must be in [0, 1)")
         _check("rms_alpha", 0.0 < self.rms_alpha < 1.0, "must be in (0, 1)")

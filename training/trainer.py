@@ -38,7 +38,7 @@ import torch.nn.functional as F
 from tb3nav.training import checkpoint as ckpt_io
 from tb3nav.training.config import TrainConfig
 from tb3nav.training.network import QNetwork, lecun_uniform_
-from tb3nav.training.replay import ReplayBuffer
+from tb3nav.training.replay import NStepFolder, ReplayBuffer
 from tb3nav.training.targets import (bootstrap_from_online, keras_fit_batches, keras_rows, robotis_global_step,
                                      td_target)
 
@@ -102,9 +102,11 @@ class Learner:
         act = torch.from_numpy(batch["action"])
         rew = torch.from_numpy(batch["reward"])
         term = torch.from_numpy(batch["terminated"])
+        # n-step transitions carry their own bootstrap discount gamma**m
+        gamma = torch.from_numpy(batch["discount"]) if "discount" in batch else cfg.gamma
         self._dropout(False)  # no dropout when evaluating s' (as Keras predict)
         y = td_target(cfg.target, rew, term, nxt, self.online, self.online if online_targets else self.target,
-                      cfg.gamma)
+                      gamma)
         if cfg.loss_outputs == "all":
             return self._fit_all_outputs(obs, act, y, nxt, rew, term)
         self._dropout(True)
@@ -306,7 +308,7 @@ class Trainer:
         contract = cfg.policy_contract()
         state_dim, num_actions = contract.state.state_dim, contract.actions.num_actions
         learner = Learner(cfg, state_dim, num_actions)
-        buffer = ReplayBuffer(cfg.buffer_size, state_dim, seed=cfg.seed + 1)
+        buffer = ReplayBuffer(cfg.buffer_size, state_dim, seed=cfg.seed + 1, with_discount=cfg.n_step > 1)
         np_rng = np.random.default_rng(cfg.seed)
         random.seed(cfg.seed)
         np.random.seed(cfg.seed % (2**32))
@@ -343,6 +345,7 @@ class Trainer:
 
         env = self.env_factory(cfg)
         k = int(env.num_envs)
+        folder = NStepFolder(k, cfg.n_step, cfg.gamma, state_dim) if cfg.n_step > 1 else None
         writer = None
         if cfg.tensorboard:
             try:
@@ -407,7 +410,11 @@ class Trainer:
                 learn_term = terminated.copy()
                 if cfg.goal_is_terminal:
                     learn_term |= outcome == outcome_goal
-                buffer.add(obs, actions, reward * cfg.reward_scale, real_next, learn_term, truncated & ~learn_term)
+                if folder is None:
+                    buffer.add(obs, actions, reward * cfg.reward_scale, real_next, learn_term, truncated & ~learn_term)
+                elif (folded := folder.push(obs, actions, reward * cfg.reward_scale, real_next, learn_term,
+                                            truncated & ~learn_term)) is not None:
+                    buffer.add(**folded)
                 obs = next_obs
                 counters["vector_steps"] += 1
                 counters["env_steps"] += k

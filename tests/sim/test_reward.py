@@ -78,3 +78,27 @@ def test_env_reward_uses_heading_after_step():
     obs, r, *_ = env.step(np.array([3]))
     dc, h = sim.goal_distance_heading()
     assert r[0] == pytest.approx(round(5 * float(yaw_reward(h[0], DPSI[3])), 2) * 2 ** (dc[0] / dg))
+
+
+def test_progress_reversal_penalty_only_on_a_left_right_flip():
+    from tb3nav.sim.reward import ProgressRewards, progress_rewards
+
+    cfg = ProgressRewards(reversal_penalty=0.5, clearance_penalty=0.0)
+    z = np.zeros(4)
+    prev_w = np.array([1.5, 1.5, 0.0, -0.75])
+    w = np.array([-1.5, 0.75, -1.5, 1.5])
+    r = progress_rewards(z, z, z + 1.0, z.astype(bool), z.astype(bool), cfg, prev_w, w)
+    assert np.allclose(r, cfg.step - np.array([0.5, 0.0, 0.0, 0.5]))
+    with pytest.raises(ValueError, match="prev_omega"):
+        progress_rewards(z, z, z, z.astype(bool), z.astype(bool), cfg)
+    with pytest.raises(ValueError, match="reversal_penalty"):
+        ProgressRewards(reversal_penalty=-1.0)
+
+
+def test_progress_weights_come_from_the_sim_config():
+    from tb3nav.sim.config import SimConfig
+
+    c = SimConfig.from_dict({"reward": "progress", "progress": {"reversal_penalty": 0.25}})
+    assert c.progress.reversal_penalty == 0.25 and SimConfig.from_dict(c.to_dict()) == c
+    with pytest.raises(ValueError, match="unknown field"):
+        SimConfig.from_dict({"progress": {"reversl_penalty": 1.0}})
