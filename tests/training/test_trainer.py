@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -192,3 +193,24 @@ def test_init_from_starts_from_a_checkpoint(tmp_path, toy_env_factory):
     with pytest.raises(ck.CheckpointError, match="network"):
         Trainer(_cfg("total_steps=40", "hidden=8,8", f"init_from={a / 'final.pt'}"), tmp_path / "c",
                 env_factory=toy_env_factory, progress=False).run()
+
+
+def test_toy_run_learns_with_n_step_returns(tmp_path, toy_env_factory):
+    """n_step=3: the buffer holds gamma**m discounts (m <= 3) and the toy task is still learnt."""
+    out = tmp_path / "run"
+    cfg = _cfg("total_steps=6000", "n_step=3")
+    prepare_run_folder(out, resume=False, force=False)
+    res = Trainer(cfg, out, env_factory=toy_env_factory, progress=False).run()
+    assert res["counters"]["env_steps"] == 6000
+    late = _rows(out / "episodes.csv")[-100:]
+    assert sum(r["outcome"] == "goal" for r in late) / len(late) > 0.8
+    assert json.loads((out / "config.json").read_text())["n_step"] == 3
+
+
+def test_n_step_is_checked():
+    from tb3nav.training.config import ConfigError
+
+    with pytest.raises(ConfigError, match="n_step"):
+        _cfg("n_step=0")
+    with pytest.raises(ConfigError, match="n_step"):
+        make_config("paper", {"stage": 1}, parse_set(["n_step=3"]))

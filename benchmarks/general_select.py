@@ -1,0 +1,81 @@
+"""Model choice for the general preset: checkpoints scored on VALIDATION sets only.
+
+The test sets of ``benchmarks/general_table.py`` (stage scenario seed 2027, procedural held-out
+seeds from 0 / 500,000) are never used to choose a model. Validation uses other seeds: stage
+scenarios from seed 999, procedural worlds from 300,000 (static) and 800,000 (moving), all below
+the training range (``sim.procgen.TRAIN_SEED_MIN``). Each candidate's (success, collision) per
+set goes to ``benchmarks/results/general_validation.json`` (merged with what is there, so
+candidates can be scored as a run goes on); the score is the mean success minus the mean
+collision rate over the sets. Usage::
+
+    python benchmarks/general_select.py runs/general2_snaps/*.pt --episodes 100
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+OUT = Path("benchmarks/results/general_validation.json")
+STAGE_SEED = 999
+PROCEDURAL_OFFSETS = {"procedural_static": 300_000, "procedural_moving": 800_000}
+SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural_moving")
+
+
+def validation_set(name: str, episodes: int):
+    from tb3nav.training.eval_sets import stage_set
+    from tb3nav.training.worldsets import procedural_set
+
+    if name.startswith("stage"):
+        return stage_set(int(name[5:]), episodes, STAGE_SEED)
+    return procedural_set(episodes, moving=name.endswith("moving"), offset=PROCEDURAL_OFFSETS[name])
+
+
+def score(row: dict[str, list[float]]) -> float:
+    """Mean success minus mean collision rate over the sets of one candidate."""
+    vals = list(row.values())
+    return sum(s for s, _ in vals) / len(vals) - sum(c for _, c in vals) / len(vals)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("checkpoints", nargs="+", help=".pt or .onnx files")
+    p.add_argument("--episodes", type=int, default=100, help="scenarios per validation set")
+    p.add_argument("--sets", default=",".join(SETS))
+    p.add_argument("--out", default=str(OUT))
+    args = p.parse_args(argv)
+    from tb3nav.training.eval_sets import evaluate_set
+    from tb3nav.training.evaluate import load_policy
+
+    out = Path(args.out)
+    data = json.loads(out.read_text()) if out.exists() else {}
+    data["note"] = (f"general-model choice on validation sets disjoint from the test sets (stage scenario seed "
+                    f"{STAGE_SEED}; procedural held-out seeds from {PROCEDURAL_OFFSETS['procedural_static']:,} static "
+                    f"/ {PROCEDURAL_OFFSETS['procedural_moving']:,} moving); [success, collision] per set; "
+                    f"score = mean success - mean collision")
+    cands = data.setdefault("candidates", {})
+    sets = [s for s in args.sets.split(",") if s]
+    cache = {s: validation_set(s, args.episodes) for s in sets}
+    for ck in args.checkpoints:
+        policy = load_policy(ck)
+        row: dict[str, list[float]] = {}
+        t0 = time.perf_counter()
+        for s in sets:
+            res = evaluate_set(lambda: policy, cache[s], seed=STAGE_SEED).summary
+            row[s] = [round(res["success_rate"], 4), round(res["collision_rate"], 4)]
+        key = f"{ck} ({args.episodes}/set)"
+        cands[key] = dict(row, score=round(score(row), 4))
+        print(f"{key}: score {cands[key]['score']:.3f} " + " ".join(f"{s} {v[0]:.2f}/{v[1]:.2f}" for s, v in row.items())
+              + f"  [{time.perf_counter() - t0:.0f} s]", flush=True)
+        out.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    scored = [k for k in cands if "score" in cands[k]]  # earlier entries without a score: other sets
+    best = max(scored, key=lambda k: cands[k]["score"])
+    print(f"best on validation: {best} (score {cands[best]['score']:.3f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
