@@ -25,6 +25,7 @@ removes the temp file and leaves the previous checkpoint intact.
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -174,3 +175,22 @@ def load_qnetwork(path: str | os.PathLike) -> tuple[QNetwork, PolicyContract, di
     net = build_qnetwork(ckpt, "model", path)
     net.eval()
     return net, contract, ckpt
+
+
+def average_checkpoints(paths: list[str | os.PathLike]) -> dict[str, Any]:
+    """A checkpoint whose online weights are the mean of ``paths``' (stochastic weight averaging
+    over snapshots of ONE run, Izmailov et al. 2018); the rest (contract, config, counters) is
+    the last file's, plus ``averaged_from`` (the file names). Contracts and networks must match."""
+    if not paths:
+        raise CheckpointError("average_checkpoints: no checkpoints given")
+    cks = [load_checkpoint(p) for p in paths]
+    contracts = {contract_of(c, p).to_json() for c, p in zip(cks, paths)}
+    if len(contracts) != 1 or len({json.dumps(c["network"], sort_keys=True) for c in cks}) != 1:
+        raise CheckpointError("average_checkpoints: the checkpoints have different contracts or networks")
+    out = dict(cks[-1])
+    out["model"] = {k: sum(c["model"][k].double() for c in cks).div(len(cks)).to(cks[-1]["model"][k].dtype)
+                    for k in cks[-1]["model"]}
+    out["target_model"] = out["model"]
+    out.pop("optimizer", None)
+    out["averaged_from"] = [Path(p).name for p in paths]
+    return out

@@ -87,3 +87,27 @@ def test_disk_full_keeps_previous_checkpoint(tmp_path, monkeypatch):
     assert info.value.errno == errno.ENOSPC
     assert p.read_bytes() == before
     assert sorted(f.name for f in tmp_path.iterdir()) == ["last.pt"]
+
+
+def test_average_checkpoints_is_the_weight_mean_and_checks_compatibility(tmp_path):
+    torch.manual_seed(0)
+    paths = []
+    for i in range(3):
+        p = tmp_path / f"c{i}.pt"
+        ck.save_checkpoint(p, _ckpt())
+        paths.append(p)
+    avg = ck.average_checkpoints(paths)
+    parts = [ck.load_checkpoint(p)["model"] for p in paths]
+    for k, v in avg["model"].items():
+        assert torch.allclose(v, sum(m[k] for m in parts) / 3, atol=1e-7)
+    assert avg["averaged_from"] == ["c0.pt", "c1.pt", "c2.pt"] and "optimizer" not in avg
+    out = tmp_path / "avg.pt"
+    ck.save_checkpoint(out, avg)
+    net, contract, _ = ck.load_qnetwork(out)  # loads like any checkpoint
+    assert contract == PolicyContract()
+    other = tmp_path / "wide.pt"
+    ck.save_checkpoint(other, _ckpt(hidden=(8, 8)))
+    with pytest.raises(ck.CheckpointError, match="different"):
+        ck.average_checkpoints([paths[0], other])
+    with pytest.raises(ck.CheckpointError, match="no checkpoints"):
+        ck.average_checkpoints([])
