@@ -16,7 +16,8 @@ Every method returns a :class:`ControlOutput` ``(command, status)`` when somethi
 published, or ``None`` for silence. No method raises on bad input: the robot gets a zero
 command, the status says why, and the logger gets one clear line.
 
-Per scan (the hot path): reduce (``ScanReducer``) -> goal distance/heading -> ``build_state``
+Per scan (the hot path): read once (``ScanReducer.read``: cleaned ranges, valid mask, ray
+directions, beams; the sparse-scan rule and the safety guard use this reading) -> goal distance/heading -> ``build_state``
 into a preallocated buffer -> ``policy.act`` -> ``contract.actions.command`` -> safety layer
 (:mod:`tb3nav.runtime.safety`). Times: ``now`` is the adapter's clock (the ROS node clock,
 so ``use_sim_time`` works) and drives staleness; ``stamp`` is the message header stamp: it
@@ -41,7 +42,7 @@ from tb3nav.runtime import messages
 from tb3nav.runtime.contract import ROBOT_MODELS, PolicyContract
 from tb3nav.runtime.path_follow import PathFollowConfig, PathFollower, check_path
 from tb3nav.runtime.safety import BLIND_SCAN, SafetyConfig, SafetyGuard
-from tb3nav.runtime.scan import ScanGeometry, ScanReducer
+from tb3nav.runtime.scan import ScanGeometry, ScanReading, ScanReducer
 from tb3nav.runtime.scan_memory import SPARSE_SCAN_SLOW, VANISHED_RETURNS, SparseScanRule
 from tb3nav.runtime.stamps import StampCheck
 from tb3nav.runtime.state import (
@@ -432,13 +433,13 @@ class Controller:
         if stale:
             return self._stale(stale, now)
 
-        r = np.asarray(ranges, dtype=np.float32)
-        sparse = self._sparse_verdict(r, geometry, now)
+        scan = self.reducer.read(ranges, geometry)  # read once: beams, and the guards use it
+        sparse = self._sparse_verdict(scan, now)
         if sparse is not None and sparse.blind:
             return self._reject("scan", BLIND_SCAN, "no valid return in the scan (all 0/NaN/inf/outside "
                                 f"[{geometry.range_min}, {geometry.range_max}] m) and no evidence of open space: "
                                 "lidar blocked or failing?", now)
-        beams = self.reducer.reduce(r, geometry)
+        beams = scan.beams
         t1 = time.perf_counter_ns()
         x, y, yaw = self._pose  # type: ignore[misc]  (not stale -> odom seen)
         gx, gy = self._goal
@@ -453,7 +454,7 @@ class Controller:
         if self.path is not None:  # path following: the policy's goal is the lookahead point
             dist, head = (float(v) for v in goal_distance_heading(x, y, yaw, *self.path.target(x, y)))
         if self._decimated(stamp):
-            return self._recheck_held(r, geometry, now, sparse)
+            return self._recheck_held(scan, now, sparse)
         interventions: list[str] = []
         if dist > self.spec.goal_distance_clip_m:
             interventions.append(GOAL_DISTANCE_CLIPPED)
@@ -467,7 +468,7 @@ class Controller:
         t3 = time.perf_counter_ns()
         v, w = self.contract.actions.command(action)
         self._acted_stamp, self._policy_cmd = stamp, (float(v), float(w))
-        v, w = self.guard.apply(v, w, r, geometry, interventions)
+        v, w = self.guard.apply(v, w, scan, geometry, interventions)
         v = self._sparse_cap(v, sparse, interventions)
         self._prev_cmd[0], self._prev_cmd[1] = v, w
         if interventions:
@@ -516,12 +517,12 @@ class Controller:
         self.counters["decimated"] += 1
         return True
 
-    def _recheck_held(self, r: np.ndarray, geometry: ScanGeometry, now: float, sparse: Any) -> ControlOutput | None:
+    def _recheck_held(self, scan: ScanReading, now: float, sparse: Any) -> ControlOutput | None:
         """A decimated scan: the collision guard re-checks the held command; publish only a change."""
         if self._policy_cmd[0] <= 0.0 or self.status.state != "driving":
             return None  # nothing to guard (no forward motion wanted, or stopped for another reason)
         interventions: list[str] = []
-        v, w = self.guard.apply(*self._policy_cmd, r, geometry, interventions)
+        v, w = self.guard.apply(*self._policy_cmd, scan, scan.geometry, interventions)
         v = self._sparse_cap(v, sparse, interventions)
         command = Command(v, w)
         if command == self._last_cmd:
@@ -533,13 +534,13 @@ class Controller:
                                    message="held command re-checked between control periods")
         return ControlOutput(command, self.status)
 
-    def _sparse_verdict(self, r: np.ndarray, geometry: ScanGeometry, now: float) -> Any:
+    def _sparse_verdict(self, scan: ScanReading, now: float) -> Any:
         """The sparse-scan rule's verdict (None when off); hands vanished returns to the guard."""
         s = self.config.safety
         if not (s.enabled and s.refuse_blind_scans and s.sparse_valid_fraction > 0.0):
             return None
-        verdict = self.sparse_rule.assess(r, geometry, self._pose, now)  # type: ignore[arg-type]
-        self.guard.extra_points = (verdict.vanished_x, verdict.vanished_y)
+        verdict = self.sparse_rule.assess(scan, self._pose, now)  # type: ignore[arg-type]
+        self.guard.extra_points = verdict.vanished_points
         return verdict
 
     def _sparse_cap(self, v: float, sparse: Any, interventions: list[str]) -> float:

@@ -43,12 +43,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
-from tb3nav.runtime.scan import ScanGeometry, clean_ranges
+from tb3nav.runtime.scan import ScanGeometry, ScanReading, read_scan
 
 # Intervention names (stable strings: they appear in the status JSON).
 STALE_SCAN = "stale_scan"
@@ -63,7 +62,7 @@ BLIND_SCAN = "blind_scan"
 COLLISION_ESCAPE = "collision_escape"
 COLLISION_SHIELD = "collision_shield"
 
-_EMPTY = np.zeros(0, dtype=np.float64)
+_NO_POINTS = np.zeros(0, dtype=np.complex128)
 
 
 @dataclass(frozen=True)
@@ -158,13 +157,6 @@ def worst_case_hold(config: SafetyConfig, watchdog_rate_hz: float, max_linear_m_
     return hold, hold * float(max_linear_m_s)
 
 
-@lru_cache(maxsize=16)
-def _ray_directions(angle_min: float, angle_increment: float, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """cos and sin (float32) of each ray's direction in the laser frame."""
-    a = angle_min + angle_increment * np.arange(n, dtype=np.float64)
-    return np.cos(a).astype(np.float32), np.sin(a).astype(np.float32)
-
-
 class SafetyGuard:
     """Applies :class:`SafetyConfig` to commands; holds the collision guard's hysteresis state.
 
@@ -194,11 +186,9 @@ class SafetyGuard:
         self.escape_rate_rad_s = float(rate)
         self.escape_sign = 0.0  # +1 left / -1 right while an escape turn holds
         self.turn_rates_rad_s = tuple(float(w) for w in turn_rates_rad_s)
-        self._dir_geometry: ScanGeometry | None = None
-        self._dirs: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.float32), np.zeros(0, np.float32))
         self._arcs: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
-        # obstacles not in this scan (base frame x, y; m): vanished near returns, see scan_memory
-        self.extra_points: tuple[np.ndarray, np.ndarray] = (_EMPTY, _EMPTY)
+        # obstacles not in this scan (base frame x + i y; m): vanished near returns, see scan_memory
+        self.extra_points: np.ndarray = _NO_POINTS
 
     # ---- stale input ----------------------------------------------------------------
     def stale_reasons(self, now: float, last_scan_rx: float | None, last_odom_rx: float | None) -> list[str]:
@@ -222,57 +212,61 @@ class SafetyGuard:
         return reasons
 
     # ---- collision guard ------------------------------------------------------------
-    def points(self, ranges: np.ndarray, geometry: ScanGeometry, reach_m: float) -> tuple[np.ndarray, np.ndarray]:
-        """Valid returns within ``reach_m`` of the base centre, as base-frame x, y (m)."""
-        r = ranges if isinstance(ranges, np.ndarray) else np.asarray(ranges, dtype=np.float32)
-        if geometry != self._dir_geometry:  # ray directions once per geometry
-            self._dirs = _ray_directions(float(geometry.angle_min), float(geometry.angle_increment),
-                                         int(geometry.num_ranges))
-            self._dir_geometry = geometry
-        lo = geometry.range_min if geometry.range_min > 0.0 else float(np.finfo(np.float32).tiny)
-        # NaN fails both comparisons; 0.0/negatives are below lo; +inf/out of range above.
-        idx = np.flatnonzero((r >= lo) & (r <= min(geometry.range_max, reach_m + abs(self.lidar_x_m))))
-        ex, ey = self.extra_points
-        if ex.size:
-            near = ex * ex + ey * ey <= reach_m * reach_m
-            ex, ey = ex[near], ey[near]
-        if idx.size == 0 and ex.size == 0:  # open space, the usual case: nothing to sweep against
-            return _EMPTY, _EMPTY
-        cos_a, sin_a = self._dirs
-        rr = r[idx].astype(np.float64)
-        px, py = rr * cos_a[idx] + self.lidar_x_m, rr * sin_a[idx]
-        if ex.size:
-            return np.concatenate([px, ex]), np.concatenate([py, ey])
-        return px, py
+    # The public methods take the scan either as the reducer's ScanReading (the controller: the
+    # scan is read once) or as raw ranges with their geometry (read here).
+    def _read(self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry) -> ScanReading:
+        return ranges if isinstance(ranges, ScanReading) else read_scan(ranges, geometry, self.max_range_m)
 
-    def _arc(self, linear: float, angular: float) -> tuple[np.ndarray, np.ndarray]:
-        """Centres (x, y) of the body along the commanded arc, every ~5 mm; cached per command."""
+    def points(
+        self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry, reach_m: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Valid returns within ``reach_m`` of the base centre, as base-frame x, y (m)."""
+        z = self._points(self._read(ranges, geometry), reach_m)
+        return z.real, z.imag
+
+    def _points(self, scan: ScanReading, reach_m: float) -> np.ndarray:
+        """:meth:`points` as complex base-frame positions ``x + i y`` (m), vanished returns included."""
+        idx = np.flatnonzero(scan.within(reach_m + abs(self.lidar_x_m)))
+        extra = self.extra_points
+        if extra.size:
+            extra = extra[np.abs(extra) <= reach_m]
+        if idx.size == 0 and extra.size == 0:  # open space, the usual case: nothing to sweep against
+            return _NO_POINTS
+        z = scan.points(idx)
+        if self.lidar_x_m:
+            z += self.lidar_x_m  # laser -> base frame
+        return np.concatenate((z, extra)) if extra.size else z
+
+    def _arc(self, linear: float, angular: float) -> np.ndarray:
+        """Centres ``x + i y`` of the body along the commanded arc, every ~5 mm; cached per command."""
         key = (linear, angular)
         arc = self._arcs.get(key)
         if arc is None:
             horizon = self.config.horizon_s
             k = max(2, int(math.ceil(abs(linear) * horizon / 0.005)))
             t = np.linspace(horizon / k, horizon, k)
+            arc = np.empty(k, dtype=np.complex128)
             if abs(angular) > 1e-6:
-                arc = (linear / angular * np.sin(angular * t), linear / angular * (1.0 - np.cos(angular * t)))
+                arc.real, arc.imag = linear / angular * np.sin(angular * t), linear / angular * (1.0 - np.cos(angular * t))
             else:
-                arc = (linear * t, np.zeros_like(t))
+                arc.real, arc.imag = linear * t, 0.0
+            arc = arc[:, None]  # (k, 1): broadcasts against the points
             if len(self._arcs) < 64:  # the contract's few commands; bounded for odd callers
                 self._arcs[key] = arc
         return arc
 
     def swept_clearance(
-        self, ranges: np.ndarray, geometry: ScanGeometry, linear: float, angular: float,
+        self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry, linear: float, angular: float,
     ) -> tuple[float, float]:
         """(clearance now, smallest clearance along the arc) in m; ``inf`` when nothing is near.
 
         The arc is the unicycle motion ``(linear m/s, angular rad/s)`` held for ``horizon_s``,
         sampled every ~5 mm of travel; clearance = distance from the body disc to a return.
         """
-        px, py = self.points(ranges, geometry, self._reach(linear))
-        if px.size == 0:
+        z = self._points(self._read(ranges, geometry), self._reach(linear))
+        if z.size == 0:
             return math.inf, math.inf
-        return self._clearances(px, py, linear, angular)
+        return self._clearances(z, linear, angular)
 
     def _reach(self, linear: float) -> float:
         """Distance (m) from the base centre beyond which no return can matter to the sweep."""
@@ -283,26 +277,35 @@ class SafetyGuard:
         """The swept motion comes within ``limit`` of a return and closer than the body is now."""
         return along < limit and along < now - 1e-4
 
-    def _clearances(self, px: np.ndarray, py: np.ndarray, linear: float, angular: float) -> tuple[float, float]:
-        cx, cy = self._arc(linear, angular)
-        now = math.sqrt(float(np.min(px * px + py * py))) - self.radius_m
-        dx = px[None, :] - cx[:, None]
-        dy = py[None, :] - cy[:, None]
-        return now, math.sqrt(float(np.min(dx * dx + dy * dy))) - self.radius_m
+    def _clearances(self, z: np.ndarray, linear: float, angular: float) -> tuple[float, float]:
+        """(now, along the arc) clearances (m) of the base-frame points ``z`` (complex, non-empty)."""
+        now = float(np.abs(z).min()) - self.radius_m
+        return now, float(np.abs(z - self._arc(linear, angular)).min()) - self.radius_m
 
-    def collision_check(self, ranges: np.ndarray, geometry: ScanGeometry, linear: float, angular: float) -> bool:
+    def _guarding(self, linear: float) -> bool:
+        return self.config.enabled and self.config.collision_guard and linear > 0.0
+
+    def collision_check(
+        self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry, linear: float, angular: float,
+    ) -> bool:
         """Update and return the collision stop state for a new scan and command (hysteresis).
 
         Stops when the swept clearance is below the stop (or, while stopped, the release)
         distance and the motion would bring the body closer than it is now (so moving away
         from something already close is allowed). ``clearance_m`` holds the swept clearance.
         """
-        if not (self.config.enabled and self.config.collision_guard) or linear <= 0.0:
+        if not self._guarding(linear):
+            return self._collision(_NO_POINTS, linear, angular)
+        return self._collision(self._points(self._read(ranges, geometry), self._reach(linear)), linear, angular)
+
+    def _collision(self, z: np.ndarray, linear: float, angular: float) -> bool:
+        """:meth:`collision_check` on the points within reach of ``linear``."""
+        if not self._guarding(linear):
             self.collision_active = False
             self.clearance_m = None
             return False
         limit = self.config.release_distance_m if self.collision_active else self.config.stop_distance_m
-        now, along = self.swept_clearance(ranges, geometry, linear, angular)
+        now, along = self._clearances(z, linear, angular) if z.size else (math.inf, math.inf)
         self.collision_active = self._blocks(now, along, limit)
         self.clearance_m = along if self.collision_active else None
         return self.collision_active
@@ -324,20 +327,29 @@ class SafetyGuard:
         return linear, angular
 
     def apply(
-        self, linear: float, angular: float, ranges: np.ndarray, geometry: ScanGeometry,
+        self, linear: float, angular: float, ranges: np.ndarray | ScanReading, geometry: ScanGeometry,
         interventions: list[str],
     ) -> tuple[float, float]:
-        """Collision guard then limits for a policy command; appends intervention names."""
-        if self.collision_check(ranges, geometry, float(linear), float(angular)):
-            alternative = self.clear_alternative(ranges, geometry, float(linear), float(angular))
+        """Collision guard then limits for a policy command; appends intervention names.
+
+        ``ranges``: the reducer's :class:`ScanReading` of the scan (or raw ranges, read here).
+        """
+        linear, angular = float(linear), float(angular)
+        if self._guarding(linear):
+            scan = self._read(ranges, geometry)
+            z = self._points(scan, self._reach(linear))  # once: the check and the shield share them
+        else:
+            scan, z = None, _NO_POINTS
+        if self._collision(z, linear, angular):
+            alternative = self._alternative(z, linear, angular)
             if alternative is not None:
                 interventions.append(COLLISION_SHIELD)
                 return self.limit(linear, alternative, interventions)
             interventions.append(COLLISION_STOP)
-            linear = min(float(linear), 0.0)  # no forward motion; rotation (and reverse) pass
-            if self.config.escape_turn and abs(float(angular)) < 1e-6:
+            linear = min(linear, 0.0)  # no forward motion; rotation (and reverse) pass
+            if self.config.escape_turn and abs(angular) < 1e-6:
                 if self.escape_sign == 0.0:
-                    self.escape_sign = self.open_side(ranges, geometry)
+                    self.escape_sign = self._open_side(scan)  # type: ignore[arg-type]  (guarding -> read)
                 angular = self.escape_sign * self.escape_rate_rad_s
                 interventions.append(COLLISION_ESCAPE)
         else:
@@ -345,35 +357,43 @@ class SafetyGuard:
         return self.limit(linear, angular, interventions)
 
     def clear_alternative(
-        self, ranges: np.ndarray, geometry: ScanGeometry, linear: float, angular: float,
+        self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry, linear: float, angular: float,
     ) -> float | None:
         """The contract turn rate nearest to ``angular`` whose swept arc is clear, or None."""
         if not self.config.shield:
             return None
-        px, py = self.points(ranges, geometry, self._reach(linear))
+        return self._alternative(self._points(self._read(ranges, geometry), self._reach(linear)), linear, angular)
+
+    def _alternative(self, z: np.ndarray, linear: float, angular: float) -> float | None:
+        """:meth:`clear_alternative` on the points within reach of ``linear``."""
+        if not self.config.shield:
+            return None
         for w in sorted(self.turn_rates_rad_s, key=lambda w: abs(w - angular)):
             if abs(w - angular) < 1e-9:
                 continue
-            if px.size == 0:
+            if z.size == 0:
                 return w
-            now, along = self._clearances(px, py, linear, w)
+            now, along = self._clearances(z, linear, w)
             if not self._blocks(now, along, self.config.stop_distance_m):
                 return w
         return None
 
-    def open_side(self, ranges: np.ndarray, geometry: ScanGeometry) -> float:
+    def open_side(self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry) -> float:
         """+1.0 if the front-left quadrant is more open (mean cleaned range) than the right, else -1.0."""
-        r = clean_ranges(ranges, geometry.range_min, geometry.range_max, self.max_range_m)
-        cos_a, sin_a = _ray_directions(float(geometry.angle_min), float(geometry.angle_increment),
-                                       int(geometry.num_ranges))
+        return self._open_side(self._read(ranges, geometry))
+
+    @staticmethod
+    def _open_side(scan: ScanReading) -> float:
+        cos_a, sin_a = scan.unit.real, scan.unit.imag
         front = cos_a > 0.0
+        r = scan.ranges
         left, right = r[front & (sin_a > 0.0)], r[front & (sin_a < 0.0)]
         mean_left = float(left.mean()) if left.size else 0.0
         mean_right = float(right.mean()) if right.size else 0.0
         return 1.0 if mean_left >= mean_right else -1.0
 
     def reset(self) -> None:
-        self.extra_points = (_EMPTY, _EMPTY)
+        self.extra_points = _NO_POINTS
         self.collision_active = False
         self.clearance_m = None
         self.escape_sign = 0.0

@@ -33,6 +33,7 @@ import numpy as np
 from tb3nav.runtime.contract import StateSpec
 
 TWO_PI = 2.0 * math.pi
+_TINY = float(np.finfo(np.float32).tiny)  # range_min 0: a valid return is > 0
 
 
 @dataclass(frozen=True)
@@ -104,30 +105,104 @@ def _index_table(
     return table
 
 
+def valid_mask(ranges: np.ndarray, range_min: float, range_max: float) -> np.ndarray:
+    """Rays with a valid return: finite, > 0 and within the sensor's [range_min, range_max]."""
+    lo = range_min if range_min > 0.0 else _TINY
+    # NaN fails both comparisons; 0.0 and negatives fail the lower one; +inf the upper one.
+    return (ranges >= lo) & (ranges <= range_max)
+
+
 def clean_ranges(
     ranges: np.ndarray, range_min: float, range_max: float, max_range_m: float,
-    out: np.ndarray | None = None,
+    out: np.ndarray | None = None, valid: np.ndarray | None = None,
 ) -> np.ndarray:
     """Apply the cleaning rule to ``ranges`` (any shape): no return -> ``max_range_m``.
 
     Returns a float32 array (``out`` if given: a preallocated float32 array of the same shape).
+    ``valid``: the :func:`valid_mask` of ``ranges`` if already computed.
     """
     r = np.asarray(ranges, dtype=np.float32)
-    lo = range_min if range_min > 0.0 else float(np.finfo(np.float32).tiny)
+    if valid is None:
+        valid = valid_mask(r, range_min, range_max)
     top = np.float32(max_range_m)
-    # NaN fails both comparisons; 0.0 and negatives fail the lower one; +inf the upper one.
-    invalid = ~((r >= lo) & (r <= range_max))
     out = np.minimum(r, top, out=out)
-    np.copyto(out, top, where=invalid)
+    np.putmask(out, ~valid, top)
     return out
+
+
+@lru_cache(maxsize=16)
+def ray_units(angle_min: float, angle_increment: float, n: int) -> np.ndarray:
+    """Unit vector of each ray's direction in the laser frame as complex128 ``cos + i sin``
+    (read-only; cached per geometry)."""
+    a = angle_min + angle_increment * np.arange(n, dtype=np.float64)
+    unit = np.empty(n, dtype=np.complex128)
+    unit.real, unit.imag = np.cos(a), np.sin(a)
+    unit.flags.writeable = False
+    return unit
+
+
+@dataclass(slots=True)
+class ScanReading:
+    """One scan, read once: what the state, the sparse-scan rule and the safety guard use.
+
+    Attributes:
+        geometry: the scan's layout (laser frame).
+        raw: the ranges as received, float32 (m; 0/NaN/inf kept).
+        ranges: the cleaned ranges, float32 (m): no return -> ``max_range_m``, valid clipped to it.
+        valid: bool mask of rays with a valid return (:func:`valid_mask`).
+        valid_count: number of valid rays.
+        unit: each ray's direction in the laser frame, complex ``cos + i sin`` (:func:`ray_units`).
+        ranges_max: the cleaning's ``max_range_m`` (the value of "no return" in ``ranges``).
+        beams: the contract's reduced beams (float32, m), or None if not reduced.
+    """
+
+    geometry: ScanGeometry
+    raw: np.ndarray
+    ranges: np.ndarray
+    valid: np.ndarray
+    valid_count: int
+    unit: np.ndarray
+    ranges_max: np.float32
+    beams: np.ndarray | None = None
+
+    @property
+    def valid_fraction(self) -> float:
+        """Valid rays / all rays (0 for an empty scan)."""
+        n = self.raw.size
+        return self.valid_count / n if n else 0.0
+
+    def within(self, reach_m: float) -> np.ndarray:
+        """Mask of the rays with a valid return at most ``reach_m`` (m) from the lidar."""
+        if np.float32(reach_m) < self.ranges_max:  # (float32, as compared) "no return" is beyond reach
+            return self.ranges <= reach_m
+        return self.valid & (self.raw <= reach_m)
+
+    def points(self, idx: np.ndarray) -> np.ndarray:
+        """Laser-frame positions ``x + i y`` (complex128, m) of the raw returns of rays ``idx``."""
+        return self.raw[idx] * self.unit[idx]
+
+
+def read_scan(ranges: np.ndarray, geometry: ScanGeometry, max_range_m: float) -> ScanReading:
+    """A :class:`ScanReading` without beams (no reducer: e.g. the safety guard on its own).
+
+    Raises ValueError (naming the field) for an invalid geometry or a length mismatch.
+    """
+    geometry.validate()
+    r = np.asarray(ranges, dtype=np.float32)
+    if r.shape != (geometry.num_ranges,):
+        raise ValueError(f"scan ranges: expected {geometry.num_ranges} values (from the angles), got shape {r.shape}")
+    valid = valid_mask(r, geometry.range_min, geometry.range_max)
+    cleaned = clean_ranges(r, geometry.range_min, geometry.range_max, max_range_m, valid=valid)
+    unit = ray_units(float(geometry.angle_min), float(geometry.angle_increment), int(geometry.num_ranges))
+    return ScanReading(geometry, r, cleaned, valid, int(np.count_nonzero(valid)), unit, np.float32(max_range_m))
 
 
 class ScanReducer:
     """Reduces scans to ``spec.num_beams`` beams; caches index tables per geometry.
 
-    Use one per process (or per env batch). For single scans ``(N,)`` it keeps the last
-    geometry's validated index table and a scratch buffer (not thread-safe: one reducer per
-    thread), so an unchanged geometry costs no re-validation and no allocation but the result.
+    Use one per process (or per env batch). For single scans ``(N,)`` (:meth:`read`) it keeps
+    the last geometry's validated index table and ray directions (not thread-safe: one reducer
+    per thread), so an unchanged geometry costs no re-validation.
     """
 
     def __init__(self, spec: StateSpec) -> None:
@@ -136,7 +211,7 @@ class ScanReducer:
         self._max = np.float32(spec.max_range_m)
         self._geometry: ScanGeometry | None = None  # last validated geometry (1-D fast path)
         self._table: np.ndarray | None = None
-        self._buf: np.ndarray | None = None  # [cleaned ranges..., NO_RETURN]
+        self._unit = np.zeros(0, dtype=np.complex128)
 
     def table(self, geometry: ScanGeometry) -> np.ndarray:
         return _index_table(
@@ -147,6 +222,35 @@ class ScanReducer:
             self.spec.reduction,
         )
 
+    def read(self, ranges: np.ndarray, geometry: ScanGeometry) -> ScanReading:
+        """Read one scan ``(N,)``: cleaned ranges, valid mask, ray directions and beams.
+
+        Raises ValueError (naming the field) if the geometry is invalid or ``ranges`` does not
+        have ``geometry.num_ranges`` entries.
+        """
+        r = np.asarray(ranges, dtype=np.float32)
+        if r.ndim != 1:
+            raise ValueError(f"scan ranges: expected one scan of shape ({geometry.num_ranges},), got shape {r.shape}")
+        self._check_length(r, geometry)
+        if geometry is not self._geometry and geometry != self._geometry:  # once per geometry
+            geometry.validate()
+            table = self.table(geometry)
+            self._table = table if table.ndim == 1 else np.ascontiguousarray(table.T)
+            self._unit = ray_units(float(geometry.angle_min), float(geometry.angle_increment),
+                                   int(geometry.num_ranges))
+            self._geometry = geometry
+        table = self._table
+        valid = valid_mask(r, geometry.range_min, geometry.range_max)
+        buf = np.empty(geometry.num_ranges + 1, dtype=np.float32)  # [cleaned ranges..., NO_RETURN]
+        buf[-1] = self._max
+        cleaned = clean_ranges(r, geometry.range_min, geometry.range_max, self.spec.max_range_m,
+                               out=buf[:-1], valid=valid)
+        # the table indexes into buf; sector_min's is kept transposed, (M, B): the minimum over
+        # its first axis runs along contiguous rows (~4x faster than over the last axis of (B, M))
+        beams = buf.take(table) if table.ndim == 1 else buf.take(table).min(axis=0)
+        return ScanReading(geometry, r, cleaned, valid, int(np.count_nonzero(valid)), self._unit,
+                           self._max, beams)
+
     def reduce(self, ranges: np.ndarray, geometry: ScanGeometry) -> np.ndarray:
         """Beams (float32, m) from ``ranges`` of shape ``(N,)`` or ``(..., N)``.
 
@@ -154,25 +258,23 @@ class ScanReducer:
         ``ranges`` does not have ``geometry.num_ranges`` entries.
         """
         r = np.asarray(ranges)
+        self._check_length(r, geometry)
+        if r.ndim == 1:
+            return self.read(r, geometry).beams  # type: ignore[return-value]
+        geometry.validate()
+        table = self.table(geometry)
+        buf = np.empty(r.shape[:-1] + (geometry.num_ranges + 1,), dtype=np.float32)
+        buf[..., -1] = self._max
+        # buf = [cleaned ranges..., NO_RETURN]; the table indexes into it.
+        clean_ranges(r, geometry.range_min, geometry.range_max, self.spec.max_range_m, out=buf[..., :-1])
+        picked = buf[..., table]
+        return picked if table.ndim == 1 else picked.min(axis=-1)
+
+    @staticmethod
+    def _check_length(r: np.ndarray, geometry: ScanGeometry) -> None:
         if r.ndim == 0 or r.shape[-1] != geometry.num_ranges:
             got = "a scalar" if r.ndim == 0 else f"{r.shape[-1]} values"
             raise ValueError(f"scan ranges: expected {geometry.num_ranges} values (from the angles), got {got}")
-        if r.ndim == 1:
-            if geometry != self._geometry:  # validate and look up the table once per geometry
-                geometry.validate()
-                self._table = self.table(geometry)
-                self._buf = np.full(geometry.num_ranges + 1, self._max, dtype=np.float32)
-                self._geometry = geometry
-            buf, table = self._buf, self._table
-        else:
-            geometry.validate()
-            table = self.table(geometry)
-            buf = np.empty(r.shape[:-1] + (geometry.num_ranges + 1,), dtype=np.float32)
-            buf[..., -1] = self._max
-        # buf = [cleaned ranges..., NO_RETURN]; the table indexes into it.
-        clean_ranges(r, geometry.range_min, geometry.range_max, self.spec.max_range_m, out=buf[..., :-1])
-        picked = buf.take(table) if r.ndim == 1 else buf[..., table]
-        return picked if table.ndim == 1 else picked.min(axis=-1)
 
 
 def geometry_from_laserscan_fields(

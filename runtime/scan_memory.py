@@ -30,43 +30,36 @@ watchdog when it stops publishing) are the guard there.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from tb3nav.runtime.scan import ScanGeometry
+from tb3nav.runtime.scan import ScanReading
 
 SPARSE_SCAN_SLOW = "sparse_scan_slow"
 VANISHED_RETURNS = "vanished_returns"
 _EMPTY = np.zeros(0, dtype=np.float64)
-_NO_POINTS = np.zeros((0, 3), dtype=np.float64)
+_NO_POS = np.zeros(0, dtype=np.complex128)
+TWO_PI = 2.0 * math.pi
 
 
-@dataclass(frozen=True)
-class SparseVerdict:
-    """What to do with one scan.
+class SparseVerdict(NamedTuple):
+    """What to do with one scan (a NamedTuple: built on every scan, ~5x cheaper than a dataclass).
 
     valid_fraction: valid rays / all rays. open_space: sparse but explained by motion.
     slow: cap the linear speed. blind: no valid ray and not open space (refuse).
-    vanished_x / vanished_y: vanished near returns in the base frame (m), for the guard.
+    vanished_points: vanished near returns in the base frame, complex ``x + i y`` (m), for the guard.
     """
 
     valid_fraction: float
     open_space: bool
     slow: bool
     blind: bool
-    vanished_x: np.ndarray
-    vanished_y: np.ndarray
+    vanished_points: np.ndarray
 
     @property
     def vanished(self) -> int:
-        return int(self.vanished_x.size)
-
-
-def valid_mask(ranges: np.ndarray, geometry: ScanGeometry) -> np.ndarray:
-    """Rays with a valid return (finite, > 0, within [range_min, range_max])."""
-    lo = geometry.range_min if geometry.range_min > 0.0 else float(np.finfo(np.float32).tiny)
-    return (ranges >= lo) & (ranges <= geometry.range_max)
+        return int(self.vanished_points.size)
 
 
 class SparseScanRule:
@@ -88,56 +81,57 @@ class SparseScanRule:
         self.lidar_x_m = float(lidar_x_m)
         self.max_points = int(max_points)
         self.trusted = False
-        self._mem = _NO_POINTS  # remembered returns: rows (x m, y m in the odom frame, seen at t s)
+        # remembered returns: odom-frame positions x + i y (m) and when they were seen (s)
+        self._pos = _NO_POS
+        self._seen_t = _EMPTY
 
     def reset(self) -> None:
         """Forget everything (a clock reset or a new session); trust is kept."""
-        self._mem = _NO_POINTS
+        self._pos, self._seen_t = _NO_POS, _EMPTY
 
-    def assess(self, ranges: np.ndarray, geometry: ScanGeometry, pose: tuple[float, float, float],
-               t: float) -> SparseVerdict:
-        """Update the memory with one scan at odom pose ``pose`` and time ``t``; the verdict."""
-        r = np.asarray(ranges)
-        ok = valid_mask(r, geometry)
+    def assess(self, scan: ScanReading, pose: tuple[float, float, float], t: float) -> SparseVerdict:
+        """Update the memory with one scan (read by the reducer) at odom pose ``pose`` and time
+        ``t``; the verdict.
+
+        Positions are complex (x + i y): rotating by the yaw is one multiplication by ``e^{i yaw}``.
+        """
+        geometry, r, ok = scan.geometry, scan.raw, scan.valid
         n = r.size
-        fraction = float(np.count_nonzero(ok)) / n if n else 0.0
+        fraction = scan.valid_fraction
         x, y, yaw = pose
-        c, s = math.cos(yaw), math.sin(yaw)
-        lx, ly = x + c * self.lidar_x_m, y + s * self.lidar_x_m  # lidar position, odom frame
-        # 1. remembered returns still near and young whose ray now reads nothing: vanished
-        kept = _NO_POINTS
-        mem = self._mem
-        if mem.shape[0]:
-            dx, dy = mem[:, 0] - lx, mem[:, 1] - ly
-            cand = np.flatnonzero((dx * dx + dy * dy <= self.near_field_m ** 2) & (t - mem[:, 2] <= self.memory_s))
-            if cand.size:
-                bearing = np.arctan2(dy[cand], dx[cand]) - (yaw + geometry.angle_min)  # from the first ray
-                idx = np.rint(np.mod(bearing, 2.0 * math.pi) / geometry.angle_increment).astype(np.int64)
-                seen = np.zeros(cand.size, dtype=bool)
-                inside = idx < n  # a ray of this scan points there (partial scans: not behind)
-                seen[inside] = ok[idx[inside]]
-                kept = mem[cand[~seen]]
+        rot = complex(math.cos(yaw), math.sin(yaw))
+        lidar = complex(x, y) + rot * self.lidar_x_m  # lidar position, odom frame
+        # 1. remembered returns still near and young whose ray now reads nothing: vanished.
+        # The memory holds only returns that were near at the last scan or new in it, so the
+        # test runs on all of them (no index gathering).
+        kept, kept_t = _NO_POS, _EMPTY
+        pos = self._pos
+        if pos.size:
+            d = pos - lidar
+            live = (np.abs(d) <= self.near_field_m) & (self._seen_t >= t - self.memory_s)
+            bearing = np.arctan2(d.imag, d.real) - (yaw + geometry.angle_min)  # from the first ray
+            idx = np.rint(np.mod(bearing, TWO_PI) / geometry.angle_increment).astype(np.intp)
+            # a ray of this scan points there (partial scans: not behind) and has a return
+            seen = ok.take(idx, mode="clip") & (idx < n)
+            vanished = live & ~seen
+            kept, kept_t = pos[vanished], self._seen_t[vanished]
         # 2. remember this scan's near returns
-        near = np.flatnonzero(ok & (r <= self.near_field_m))
+        near = np.flatnonzero(scan.within(self.near_field_m))
         if near.size:
-            a = geometry.angle_min + geometry.angle_increment * near + yaw
-            rr = r[near].astype(np.float64)
-            fresh = np.column_stack([lx + rr * np.cos(a), ly + rr * np.sin(a), np.full(near.size, float(t))])
-            mem = np.concatenate([kept, fresh]) if kept.shape[0] else fresh
+            fresh = scan.points(near) * rot + lidar  # laser frame -> odom frame
+            pos = np.concatenate((kept, fresh))
+            seen_t = np.concatenate((kept_t, np.full(near.size, float(t))))
         else:
-            mem = kept
-        self._mem = mem[-self.max_points:]
+            pos, seen_t = kept, kept_t
+        self._pos, self._seen_t = pos[-self.max_points:], seen_t[-self.max_points:]
         # 3. the verdict
-        n_vanished = int(kept.shape[0])
+        n_vanished = int(kept.size)
         if fraction >= self.sparse_valid_fraction:
             self.trusted = True
         sparse = fraction < self.sparse_valid_fraction
         open_space = sparse and self.trusted and n_vanished == 0
         slow = sparse and not open_space
         blind = slow and fraction == 0.0
-        if n_vanished:  # to the base frame for the collision guard
-            ox, oy = kept[:, 0] - x, kept[:, 1] - y
-            bx, by = c * ox + s * oy, -s * ox + c * oy
-        else:
-            bx = by = _EMPTY
-        return SparseVerdict(fraction, open_space, slow, blind, bx, by)
+        # to the base frame for the collision guard
+        vanished_base = (kept - complex(x, y)) * rot.conjugate() if n_vanished else _NO_POS
+        return SparseVerdict(fraction, open_space, slow, blind, vanished_base)

@@ -155,7 +155,8 @@ def test_decisions_equal_the_old_path(name, golden):
         if b["clearance_m"] is None:
             assert a["clearance_m"] is None, where
         else:
-            assert a["clearance_m"] == pytest.approx(b["clearance_m"], rel=1e-9, abs=1e-9), where
+            # float64 ray directions now (float32 before): the same clearance to well under 1 um
+            assert a["clearance_m"] == pytest.approx(b["clearance_m"], rel=0, abs=1e-6), where
     assert exercised, f"{name}: no intervention exercised"
 
 
