@@ -30,6 +30,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from tb3nav.benchmarks import results as results_io
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -38,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--warmup", type=int, default=200, help="round trips before measuring")
     parser.add_argument("--throughput-s", type=float, default=3.0, help="seconds per throughput run")
     parser.add_argument("--model", default=None, help="ONNX policy (default models/stage1.onnx, else a scripted one)")
-    parser.add_argument("--json", default=None, metavar="FILE", help="also write the numbers as JSON")
+    results_io.add_json_argument(parser, "bridge")
     parser.add_argument("--tls", action="store_true",
                         help="also measure over tls/ with mutual TLS (fresh certificates) and print TLS / TCP ratios")
     parser.add_argument("--echo", default=None, help=argparse.SUPPRESS)  # internal: run the echo process
@@ -401,8 +403,7 @@ def main(args: argparse.Namespace) -> int:
               f"({runs[1]['round_trip_ms']['tb3nav']['p50'] - runs[0]['round_trip_ms']['tb3nav']['p50']:+.3f} ms p50)")
         print(f"  throughput            tb3nav publish {ratio['tb3nav_publish_msgs_s']:.2f}x, decoded "
               f"{ratio['tb3nav_decoded_msgs_s']:.2f}x, raw publish {ratio['raw_zenoh_publish_msgs_s']:.2f}x")
-    if args.json:
-        Path(args.json).write_text(json.dumps(res, indent=2))
+    results_io.save("bridge", res, args.json)
     return 0
 
 

@@ -2,7 +2,8 @@
 
 Each benchmark module (also runnable as a script) provides ``add_arguments(parser)`` and
 ``main(args) -> int``, and prints its numbers with ratios against a baseline measured in the same
-run. Only the chosen benchmark's module is imported.
+run; ``sim``, ``policy``, ``runtime`` and ``bridge`` write ``benchmarks/results/NAME.json``, from which
+``tb3nav bench docs`` generates the README and docs tables. Only the chosen module is imported.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ BENCHMARKS = {
     "bridge": "tb3nav.benchmarks.bridge_latency",
     "learner": "tb3nav.benchmarks.learner_speed",
     "eval": "tb3nav.benchmarks.eval_table",  # writes docs/evaluation.md (~15 min); not in "all"
+    "docs": "tb3nav.benchmarks.docs_numbers",  # README/docs tables from benchmarks/results/*.json
 }
 QUICK = ("sim", "policy", "runtime", "bridge")
 

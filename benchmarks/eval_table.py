@@ -23,11 +23,12 @@ import json
 import math
 import platform
 import shlex
-import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Any
+
+from tb3nav.provenance import git_revision
 
 # ---------------------------------------------------------------- conditions
 # name -> (label, sim_overrides, control period (s) or None, max_steps or None)
@@ -206,45 +207,25 @@ def plot_trajectory_panels(results: dict[str, Any], stage: int, out: Path, n: in
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
-    from matplotlib.patches import Circle
 
+    from tb3nav.sim.render import draw_trajectories
     from tb3nav.training.plots import save_figure
-
-    from tb3nav.sim.env import OUTCOME_COLLISION, OUTCOME_GOAL
 
     names = list(results)
     fig, axes = plt.subplots(1, len(names), figsize=(3.4 * len(names), 3.7), squeeze=False)
-    cmap = plt.get_cmap("tab10")
     for ax, name in zip(axes[0], names):
         res = results[name]
-        w = res.world
-        for x1, y1, x2, y2 in np.asarray(w.segments):
-            ax.plot([x1, x2], [y1, y2], color="k", lw=0.8)
-        for cx, cy, r in np.asarray(w.circles).reshape(-1, 3):
-            ax.add_patch(Circle((cx, cy), r, color="0.45"))
-        for k, tr in enumerate(res.trajectories[:n]):
-            sc = res.scenarios[k]
-            oc = res.per_episode[k]["outcome"]
-            c = cmap(k % 10)
-            if len(tr):
-                ax.plot(tr[:, 0], tr[:, 1], color=c, lw=1.1)
-                if oc == OUTCOME_COLLISION:
-                    ax.plot(tr[-1, 0], tr[-1, 1], "X", color="red", ms=8, mec="k")
-                elif oc != OUTCOME_GOAL:
-                    ax.plot(tr[-1, 0], tr[-1, 1], "s", color="orange", ms=6, mec="k")
-            ax.plot(sc.start_x, sc.start_y, "o", color=c, ms=4, mec="k", mew=0.4)
-            ax.plot(sc.goal_x, sc.goal_y, "*", color=c, ms=10, mec="k", mew=0.4)
-        b = w.bounds
-        ax.set_xlim(b[0] - 0.2, b[1] + 0.2)
-        ax.set_ylim(b[2] - 0.2, b[3] + 0.2)
-        ax.set_aspect("equal")
+        trajs = res.trajectories[:n]
+        scen = res.scenarios[:len(trajs)]
+        draw_trajectories(ax, res.world, trajs, [res.per_episode[k]["outcome"] for k in range(len(trajs))],
+                          starts=[(c.start_x, c.start_y) for c in scen], goals=[(c.goal_x, c.goal_y) for c in scen],
+                          title=f"{name}: success {res.summary['success_rate']:.2f}", legend=False)
         ax.set_xticks([])
         ax.set_yticks([])
-        s = res.summary
-        ax.set_title(f"{name}: success {s['success_rate']:.2f}", fontsize=9)
-    moving = "; moving obstacles not drawn" if results[names[0]].world.moving else ""
-    fig.suptitle(f"stage {stage}, first {n} scenarios (o start, * goal, X collision, square timeout{moving})",
+        ax.set_xlabel("")
+        ax.set_ylabel("")
+    fig.suptitle(f"stage {stage}, first {n} scenarios (o start, * goal; green goal, red X collision, "
+                 f"orange square timeout)",
                  fontsize=9)
     fig.tight_layout()
     return save_figure(fig, out, dpi=100)
@@ -257,13 +238,6 @@ def _pct(x: float) -> str:
 
 def _num(x: float, fmt: str = "{:.1f}") -> str:
     return "-" if x is None or x != x else fmt.format(x)
-
-
-def _git(*args: str) -> str:
-    try:
-        return subprocess.run(["git", *args], capture_output=True, text=True, timeout=10).stdout.strip()
-    except Exception:
-        return ""
 
 
 def write_markdown(report: dict[str, Any], out: Path) -> None:
@@ -542,7 +516,7 @@ def main(args: argparse.Namespace) -> int:
     report = {
         "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items() if k != "func"},
         "command": "python benchmarks/eval_table.py " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
-        "git_revision": _git("rev-parse", "--short", "HEAD"),
+        "git_revision": git_revision(short=True),
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "machine": f"{platform.machine()}, {__import__('os').cpu_count()} CPUs, Python {platform.python_version()}",
         "stages": stages, "conditions": conds, "robust_episodes": robust_eps,

@@ -90,20 +90,15 @@ def plot_worlds(res, path: Path, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from tb3nav.sim.render import OUTCOME_COLOURS, _draw_world
+    from tb3nav.sim.render import draw_trajectories
 
     n = len(res.trajectories)
     fig, axes = plt.subplots(2, (n + 1) // 2, figsize=(3.2 * ((n + 1) // 2), 6.4), dpi=90)
     outcomes = {p["world"]: p["outcome"] for p in res.per_episode}
     for ax, (world, xy, scen) in zip(axes.flat, res.trajectories):
-        _draw_world(ax, world)
-        col = OUTCOME_COLOURS.get(outcomes.get(world.name, 0), "tab:blue")
-        if len(xy):
-            ax.plot(xy[:, 0], xy[:, 1], color=col, lw=1.2)
-        ax.plot(scen.start_x, scen.start_y, "ko", ms=3)
-        ax.plot(scen.goal_x, scen.goal_y, "*", color=col, ms=9)
-        ax.set_aspect("equal")
-        ax.set_title(world.name, fontsize=7)
+        draw_trajectories(ax, world, [xy], [outcomes.get(world.name, 0)], starts=[(scen.start_x, scen.start_y)],
+                          goals=[(scen.goal_x, scen.goal_y)], title=world.name, legend=False)
+        ax.title.set_fontsize(7)
         ax.tick_params(labelsize=6)
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
@@ -230,13 +225,12 @@ def write_eval(path: Path, args: argparse.Namespace) -> None:
 
     import torch
 
-    from tb3nav.training.evaluate import sha256_of
-    from tb3nav.export.metadata import git_revision
+    from tb3nav.provenance import git_revision, sha256_file
 
     ck = torch.load(args.checkpoint, map_location="cpu", weights_only=True)
     sets = {f"{s}/{c}": v for (p, s, c), v in _load().items() if p == "model"}
     report = {
-        "model": args.model, "model_sha256": sha256_of(args.checkpoint),
+        "model": args.model, "model_sha256": sha256_file(args.checkpoint),
         "checkpoint": args.checkpoint,
         "train_command": args.train_command or ck.get("command", ""), "train_last_command": ck.get("command", ""),
         "train_note": args.train_note, "train_config": json.loads(ck["config"]) if isinstance(ck.get("config"), str) else ck.get("config"),

@@ -18,7 +18,7 @@ def resolve_model(checkpoint: Path | None, tmp: Path) -> tuple[Path, Path, str]:
     names that checkpoint's sha256, else a fresh export into ``tmp``.
     """
     from tb3nav.export.exporter import export_checkpoint
-    from tb3nav.export.metadata import sha256_file
+    from tb3nav.provenance import sha256_file
 
     if checkpoint is None:
         shipped = REPO_MODELS / "stage1.pt"

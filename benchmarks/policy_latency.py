@@ -26,6 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from tb3nav.benchmarks import results as results_io
 from tb3nav.benchmarks.models import resolve_model
 
 TARGET_P99_US = 50.0
@@ -40,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1,
                         help="intra-op threads for onnxruntime AND torch (default 1, as on the robot)")
     parser.add_argument("--no-compile", action="store_true", help="skip torch.compile (slow to compile)")
-    parser.add_argument("--json", type=Path, default=None, help="also write the numbers to this JSON file")
+    results_io.add_json_argument(parser, "policy")
 
 
 # ---- helpers ------------------------------------------------------------------------------
@@ -233,10 +234,8 @@ def main(args: argparse.Namespace) -> int:
             rc = 1
         else:
             print("check: 'torch' not in sys.modules of the runtime process: OK")
-        if args.json is not None:
-            args.json.write_text(json.dumps({"model": desc, "latency": results, "agreement": agree,
-                                             "runtime_process": rt, "torch_process": tc,
-                                             "threads": args.threads, "calls": args.calls}, indent=2))
+        results_io.save("policy", {"model": desc, "latency": results, "agreement": agree, "runtime_process": rt,
+                                   "torch_process": tc, "threads": args.threads, "calls": args.calls}, args.json)
     return rc
 
 

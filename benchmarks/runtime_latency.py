@@ -5,14 +5,18 @@ The same pipeline (:class:`tb3nav.runtime.controller.Controller`: reduce -> stat
 zeros and a few over-range values) with two policies on the same weights: ``OnnxPolicy``
 (what the robot runs) and a torch eager adapter defined here (``torch.no_grad()``,
 1 thread). Both are timed in one run, alternating blocks of scans, >= 10,000 scans each
-after warm-up; the ratio is torch / onnxruntime. Also timed: the message path
+after warm-up; the ratio is torch / onnxruntime. The timed scans are replayed ``--replays``
+times through fresh controllers: the first replay gives the plain percentiles, the per-scan
+minimum over the replays those of the pipeline's own cost (what other processes' preemption
+adds on a shared machine drops out). Also timed: the message path
 (``handle_laserscan`` on a rosbags LaserScan + building the TwistStamped), and a fresh
 subprocess that imports the runtime and loads the model (import + load time, RSS after
 1,000 scans, and whether torch got imported).
 
 Model: ``--checkpoint`` (default ``models/stage1.pt`` if present, else a fresh untrained
 QNetwork checkpoint in a temp dir), exported with ``tb3nav.export`` to a temp ONNX file.
-Run: ``tb3nav bench runtime`` or ``python -m tb3nav.benchmarks.runtime_latency``.
+Run: ``tb3nav bench runtime`` or ``python -m tb3nav.benchmarks.runtime_latency``; the numbers go
+to ``benchmarks/results/runtime.json`` (``--json``).
 
 No heavy imports at module level (``tb3nav bench`` imports this to build its parser).
 """
@@ -27,6 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from tb3nav.benchmarks import results as results_io
 from tb3nav.benchmarks.models import resolve_model
 
 TARGET_P99_US = 100.0
@@ -40,7 +45,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scans", type=int, default=10_000, help="timed scans per variant (default 10000)")
     parser.add_argument("--warmup", type=int, default=1_000, help="warm-up scans per variant (default 1000)")
     parser.add_argument("--block", type=int, default=500, help="scans per alternating block (default 500)")
-    parser.add_argument("--json", type=Path, default=None, help="also write the numbers to this JSON file")
+    parser.add_argument("--replays", type=int, default=3,
+                        help="replay the timed scans this often with fresh controllers; the per-scan minimum "
+                             "over replays removes other processes' preemption (default 3)")
+    results_io.add_json_argument(parser, "runtime")
 
 
 # ---- helpers ------------------------------------------------------------------------------
@@ -161,21 +169,28 @@ def run(args: argparse.Namespace) -> dict:
         torch_policy = TorchPolicy(net, contract)
         geometry = ScanGeometry.lds01()
         scans = make_scans(n + args.warmup)
-        ctl = {"onnxruntime": _controller(onnx_policy), "torch_eager": _controller(torch_policy)}
+        policies = {"onnxruntime": onnx_policy, "torch_eager": torch_policy}
         clock = time.perf_counter_ns
-        for name, c in ctl.items():  # warm-up
-            _time_pipeline(c, scans[: args.warmup], geometry, 0.0, clock)
-        # same weights -> same actions on the same states
-        agree = np.mean([onnx_policy.act(s) == torch_policy.act(s) for s in onnx_policy_states(ctl["onnxruntime"], scans[:500], geometry)])
-        lat: dict[str, list[int]] = {k: [] for k in ctl}
-        stage: dict[str, list[dict]] = {k: [] for k in ctl}
-        t0 = 1000.0
-        for start in range(args.warmup, args.warmup + n, args.block):
-            block = scans[start: min(start + args.block, args.warmup + n)]
-            for name, c in ctl.items():
-                lat[name] += _time_pipeline(c, block, geometry, t0, clock)
-                stage[name].append(dict(c.status.timings_us))
-            t0 += len(block) * 0.2 + 10.0
+        replays = max(1, int(args.replays))
+        lat: dict[str, list[list[int]]] = {k: [] for k in policies}
+        stage: dict[str, list[dict]] = {k: [] for k in policies}
+        for r in range(replays):  # the same scans through fresh controllers
+            ctl = {name: _controller(p) for name, p in policies.items()}
+            for name, c in ctl.items():  # warm-up
+                _time_pipeline(c, scans[: args.warmup], geometry, 0.0, clock)
+            if r == 0:  # same weights -> same actions on the same states
+                agree = np.mean([onnx_policy.act(s) == torch_policy.act(s)
+                                 for s in onnx_policy_states(ctl["onnxruntime"], scans[:500], geometry)])
+            for name in ctl:
+                lat[name].append([])
+            t0 = 1000.0
+            for start in range(args.warmup, args.warmup + n, args.block):
+                block = scans[start: min(start + args.block, args.warmup + n)]
+                order = list(ctl.items()) if (start // args.block + r) % 2 == 0 else list(ctl.items())[::-1]
+                for name, c in order:
+                    lat[name][-1] += _time_pipeline(c, block, geometry, t0, clock)
+                    stage[name].append(dict(c.status.timings_us))
+                t0 += len(block) * 0.2 + 10.0
         # message path: rosbags LaserScan in -> rosbags TwistStamped out
         msg_ns = _message_path(ctl["onnxruntime"], scans[: min(n, 5000)], messages, clock)
         lds02_ns = _lds02(ctl["onnxruntime"], min(n, 2000), clock)
@@ -188,16 +203,22 @@ def run(args: argparse.Namespace) -> dict:
         "model": str(checkpoint),
         "scans": n,
         "action_agreement": float(agree),
-        "onnxruntime": _stats(lat["onnxruntime"]),
-        "torch_eager": _stats(lat["torch_eager"]),
+        "replays": replays,
+        "onnxruntime": _stats(lat["onnxruntime"][0]),
+        "torch_eager": _stats(lat["torch_eager"][0]),
+        # per scan, the fastest of the replays: the pipeline's own cost without preemption
+        "onnxruntime_min_over_replays": _stats(np.min(lat["onnxruntime"], axis=0)),
+        "torch_eager_min_over_replays": _stats(np.min(lat["torch_eager"], axis=0)),
         "message_path_onnxruntime": _stats(msg_ns),
         "lds02_varying_geometry_onnxruntime": _stats(lds02_ns),
         "fresh_process": child,
     }
     res["torch_over_onnxruntime_p50"] = res["torch_eager"]["p50_us"] / res["onnxruntime"]["p50_us"]
     res["torch_over_onnxruntime_p99"] = res["torch_eager"]["p99_us"] / res["onnxruntime"]["p99_us"]
+    res["torch_over_onnxruntime_min_p99"] = (res["torch_eager_min_over_replays"]["p99_us"]
+                                             / res["onnxruntime_min_over_replays"]["p99_us"])
     # per-stage medians of the last scan of each block (the status timings)
-    for name in ctl:
+    for name in policies:
         keys = stage[name][0].keys()
         res[f"{name}_stages_us"] = {k: float(np.median([s[k] for s in stage[name]])) for k in keys}
     return res
@@ -270,10 +291,13 @@ def main(args: argparse.Namespace) -> int:
     print(f"  machine: {res['cpus']} CPUs, load average {res['load_average_1min']:.2f} (latency tails grow with load)")
     print(f"  model: {res['model']}  (action agreement onnxruntime vs torch: {100 * res['action_agreement']:.1f} %)")
     print(f"  {'pipeline':<28} {'p50 us':>9} {'p99 us':>9} {'mean us':>9} {'max us':>9}")
-    for name, s in (("core + onnxruntime", o), ("core + torch eager", t), ("msg path + onnxruntime", m),
-                    ("LDS-02 varying geometry", l2)):
+    om, tm = res["onnxruntime_min_over_replays"], res["torch_eager_min_over_replays"]
+    for name, s in (("core + onnxruntime", o), ("core + torch eager", t),
+                    (f"  min of {res['replays']} replays", om), (f"  min of {res['replays']} replays (torch)", tm),
+                    ("msg path + onnxruntime", m), ("LDS-02 varying geometry", l2)):
         print(f"  {name:<28} {s['p50_us']:9.1f} {s['p99_us']:9.1f} {s['mean_us']:9.1f} {s['max_us']:9.1f}")
-    print(f"  torch / onnxruntime: p50 x{res['torch_over_onnxruntime_p50']:.2f}, p99 x{res['torch_over_onnxruntime_p99']:.2f}")
+    print(f"  torch / onnxruntime: p50 x{res['torch_over_onnxruntime_p50']:.2f}, p99 x{res['torch_over_onnxruntime_p99']:.2f}"
+          f" (min of replays: p99 x{res['torch_over_onnxruntime_min_p99']:.2f})")
     for name in ("onnxruntime", "torch_eager"):
         st = res[f"{name}_stages_us"]
         print(f"  stages ({name}, median us): " + ", ".join(f"{k} {v:.1f}" for k, v in st.items()))
@@ -281,13 +305,14 @@ def main(args: argparse.Namespace) -> int:
           f"RSS {c['rss_mb']:.1f} MB (peak {c['peak_rss_mb']:.1f}), heavy modules imported: {c['heavy_modules'] or 'none'}")
     checks = {
         f"p99 <= {TARGET_P99_US:g} us": o["p99_us"] <= TARGET_P99_US,
+        f"p99 <= {TARGET_P99_US:g} us without preemption (min of replays)": om["p99_us"] <= TARGET_P99_US,
         "no torch in the runtime process": "torch" not in c["heavy_modules"],
         f"RSS <= {TARGET_RSS_MB:g} MB": c["rss_mb"] <= TARGET_RSS_MB,
         f"import + load <= {TARGET_LOAD_S:g} s": c["import_s"] + c["load_s"] <= TARGET_LOAD_S,
     }
     print("  targets: " + "; ".join(f"{k}: {'met' if v else 'MISSED'}" for k, v in checks.items()))
-    if args.json:
-        args.json.write_text(json.dumps(res, indent=2))
+    res["targets"] = checks
+    results_io.save("runtime", res, args.json)
     return 0
 
 

@@ -1,7 +1,7 @@
 """Simulator speed: env-steps/s of the vector env (full 360-ray LDS model, stage 2) vs ir-sim.
 
     python benchmarks/sim_speed.py [--num-envs 1 64 1024] [--seconds 3] [--json FILE]
-    tb3nav bench sim --json FILE
+    tb3nav bench sim [--json FILE]   (default: benchmarks/results/sim.json)
 
 Measures our ``Tb3NavVectorEnv`` (random actions, autoreset on) for each batch size, and in
 the same run the same world (ROBOTIS stage 2: 4 walls, 4 cylinders) in ir-sim (PyPI
@@ -15,13 +15,14 @@ Nothing heavy is imported at module level.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from tb3nav.benchmarks import results as results_io
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stage", type=int, default=2)
     parser.add_argument("--no-irsim", action="store_true", help="skip the ir-sim comparison")
     parser.add_argument("--irsim-steps", type=int, default=300)
-    parser.add_argument("--json", default=None, help="write the results to this JSON file")
+    results_io.add_json_argument(parser, "sim")
 
 
 def bench_ours(num_envs: int, seconds: float, stage: int) -> dict:
@@ -222,9 +223,7 @@ def main(args: argparse.Namespace) -> int:
             results["ratio_ours_1env_vs_irsim"] = one[0]["env_steps_per_s"] / irs["env_steps_per_s"]
         print(f"\n  ratio ours ({best['num_envs']} envs) / ir-sim: {ratio:,.0f}x"
               + (f"; ours (1 env) / ir-sim: {results['ratio_ours_1env_vs_irsim']:,.1f}x" if one else ""))
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=2))
-        print(f"  wrote {args.json}")
+    results_io.save("sim", results, args.json)
     return 0
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +22,7 @@ import onnx
 from tb3nav import __version__
 from tb3nav.export import graph as graph_mod
 from tb3nav.export.graph import DEFAULT_OPSET, ExportError, graph_summary
-from tb3nav.export.metadata import build_metadata, find_eval_file, set_metadata, sha256_file
+from tb3nav.export.metadata import build_metadata, find_eval_file, set_metadata
 from tb3nav.export.parity import (
     MAX_ABS_DQ,
     ParityResult,
@@ -32,6 +31,7 @@ from tb3nav.export.parity import (
     recorded_sim_states,
     sim_available,
 )
+from tb3nav.provenance import commit, sha256_file, temp_beside
 from tb3nav.runtime.policy import OnnxPolicy, PolicyLoadError
 
 DEFAULT_RANDOM_STATES = 10_000
@@ -76,7 +76,7 @@ def export_checkpoint(
     ``n_sim`` states are recorded from the simulator (stage of the checkpoint, the model's
     contract, random policy) when ``tb3nav.sim`` is importable; ``n_sim=0`` skips them.
     """
-    from tb3nav.training.checkpoint import CheckpointError, fsync_dir, load_qnetwork
+    from tb3nav.training.checkpoint import CheckpointError, load_qnetwork
 
     t0 = time.perf_counter()
     checkpoint = Path(checkpoint)
@@ -131,15 +131,11 @@ def export_checkpoint(
             sim_note = "tb3nav.sim is not installed: parity on random states only"
             log(f"warning: {sim_note}")
 
-    folder = output.parent if str(output.parent) else Path(".")
-    folder.mkdir(parents=True, exist_ok=True)
     tmp_paths: list[Path] = []
 
     def tmp() -> Path:
-        fd, name = tempfile.mkstemp(prefix=f".{output.name}.", suffix=".tmp", dir=folder)
-        os.close(fd)
-        tmp_paths.append(Path(name))
-        return Path(name)
+        tmp_paths.append(temp_beside(output))
+        return tmp_paths[-1]
 
     try:
         # 1) graph + metadata without parity numbers -> check -> runtime load -> parity
@@ -182,10 +178,8 @@ def export_checkpoint(
         q2, a2 = final_policy.run_all(states)
         if not (np.array_equal(q1, q2) and np.array_equal(a1, a2)):
             raise ExportError("the final model file does not reproduce the parity-checked outputs")
-        os.chmod(final, 0o644)  # mkstemp makes 0600; a model is meant to be copied and read
-        os.replace(final, output)
+        commit(final, output)  # 0644: a model is meant to be copied and read
         tmp_paths.remove(final)
-        fsync_dir(folder)
     finally:
         for p in tmp_paths:
             try:

@@ -29,16 +29,15 @@ tb3nav.eval_matches         ``true``/``false``/``unknown``: the eval's model sha
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
-import subprocess
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 import onnx
 
+from tb3nav.provenance import git_revision
 from tb3nav.runtime.contract import PolicyContract
 from tb3nav.runtime.policy import CONTRACT_KEY, FORMAT_KEY, FORMAT_VERSION
 
@@ -48,27 +47,6 @@ JSON_KEYS = (
     CONTRACT_KEY, "tb3nav.stages", "tb3nav.state_layout", "tb3nav.training_config", "tb3nav.network", "tb3nav.counters",
     "tb3nav.parity", "tb3nav.eval",
 )
-
-
-def sha256_file(path: str | os.PathLike) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def git_revision(start: str | os.PathLike | None = None) -> str:
-    """``git rev-parse HEAD`` of the tree holding ``start`` (this package by default)."""
-    folder = Path(start) if start is not None else Path(__file__).resolve().parent
-    try:
-        out = subprocess.run(
-            ["git", "-C", str(folder), "rev-parse", "HEAD"],
-            capture_output=True, text=True, timeout=10, check=True,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return out.stdout.strip() or "unknown"
 
 
 def find_eval_file(checkpoint: str | os.PathLike, stage: int | None) -> Path | None:
@@ -153,7 +131,7 @@ def build_metadata(
         "tb3nav.num_actions": str(int(checkpoint["num_actions"])),
         "tb3nav.counters": _json(_jsonable(checkpoint.get("counters", {}))),
         "tb3nav.version": __version__,
-        "tb3nav.git_revision": git_revision(),
+        "tb3nav.git_revision": git_revision() or "unknown",
         "tb3nav.checkpoint": Path(checkpoint_path).name,
         "tb3nav.checkpoint_sha256": checkpoint_sha256,
         "tb3nav.export_time": datetime.now(timezone.utc).isoformat(timespec="seconds"),

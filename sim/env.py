@@ -27,6 +27,7 @@ from gymnasium import spaces
 from tb3nav.runtime.state import set_goal_part
 from tb3nav.sim.config import DomainRandomization, SimConfig
 from tb3nav.sim.core import BatchSim
+from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_NONE, OUTCOME_TIMEOUT
 from tb3nav.sim.reward import ProgressRewards, progress_rewards, reward_scalar, rewards, stage_rewards, yaw_changes
 from tb3nav.sim.worlds import World, world_from_config
 
@@ -35,12 +36,6 @@ __all__ = [
     "OUTCOME_NONE", "OUTCOME_GOAL", "OUTCOME_COLLISION", "OUTCOME_TIMEOUT", "OUTCOME_NAMES",
 ]
 
-OUTCOME_NONE = 0
-OUTCOME_GOAL = 1
-OUTCOME_COLLISION = 2
-OUTCOME_TIMEOUT = 3
-OUTCOME_NAMES = {OUTCOME_NONE: "none", OUTCOME_GOAL: "goal", OUTCOME_COLLISION: "collision",
-                 OUTCOME_TIMEOUT: "timeout"}
 
 
 def make_config(config: SimConfig | dict | None = None, **overrides: Any) -> SimConfig:

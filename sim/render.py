@@ -16,9 +16,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import patches, transforms  # noqa: E402
 
+from tb3nav.sim.outcomes import (  # noqa: E402
+    OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_NONE, OUTCOME_TIMEOUT,
+)
 from tb3nav.sim.worlds import World  # noqa: E402
 
-OUTCOME_COLOURS = {0: "tab:gray", 1: "tab:green", 2: "tab:red", 3: "tab:orange"}
+OUTCOME_COLOURS = {OUTCOME_NONE: "tab:gray", OUTCOME_GOAL: "tab:green", OUTCOME_COLLISION: "tab:red",
+                   OUTCOME_TIMEOUT: "tab:orange"}
 
 
 def _draw_world(ax, world: World, obstacles: np.ndarray | None = None, t: float | None = None) -> None:
@@ -115,33 +119,50 @@ def _finish(ax, world: World, title: str | None) -> None:
         ax.set_title(title, fontsize=10)
 
 
-def render_trajectories(world: World, trajectories: Sequence[np.ndarray], path: str | Path | None = None,
-                        goals=None, starts=None, outcomes: Sequence[int] | None = None,
-                        title: str | None = None, goal_tolerance_m: float = 0.2):
-    """Several trajectories (eval plots), coloured by outcome code (goal green, collision red,
-    timeout orange); ``goals``/``starts`` (K, 2) marked. Saves a PNG to ``path`` if given."""
-    fig, ax = plt.subplots(figsize=(6, 6), dpi=120)
+def draw_trajectories(ax, world: World, trajectories: Sequence[np.ndarray], outcomes: Sequence[int] | None = None,
+                      starts=None, goals=None, paths: Sequence[np.ndarray] = (), title: str | None = None,
+                      legend: bool = True) -> None:
+    """The trajectory plot (every eval plot draws with it): the world, then per episode its
+    (T, 2) trajectory coloured by outcome code (goal green, collision red, timeout orange),
+    start o and goal * in that colour, an X where it collided and a square where it timed out;
+    planned ``paths`` (K, 2) dashed grey; a legend with the counts per outcome."""
     _draw_world(ax, world)
+    for p in paths:
+        p = np.asarray(p).reshape(-1, 2)
+        ax.plot(p[:, 0], p[:, 1], ls="--", color="0.55", lw=0.6, zorder=3)
+    starts = None if starts is None else np.asarray(starts, dtype=np.float64).reshape(-1, 2)
     goals = None if goals is None else np.asarray(goals, dtype=np.float64).reshape(-1, 2)
     for k, tr in enumerate(trajectories):
         tr = np.asarray(tr).reshape(-1, 2)
-        col = OUTCOME_COLOURS.get(int(outcomes[k]), "tab:blue") if outcomes is not None else "tab:blue"
-        ax.plot(tr[:, 0], tr[:, 1], color=col, lw=1.0, alpha=0.8, zorder=4)
+        oc = int(outcomes[k]) if outcomes is not None else None
+        col = OUTCOME_COLOURS.get(oc, "tab:blue")
         if len(tr):
+            ax.plot(tr[:, 0], tr[:, 1], color=col, lw=1.0, alpha=0.85, zorder=4)
+            if oc == OUTCOME_COLLISION:
+                ax.plot(tr[-1, 0], tr[-1, 1], "X", color="red", ms=8, mec="k", zorder=7)
+            elif oc == OUTCOME_TIMEOUT:
+                ax.plot(tr[-1, 0], tr[-1, 1], "s", color="orange", ms=6, mec="k", zorder=7)
+        if starts is not None and k < len(starts):
+            ax.plot(starts[k, 0], starts[k, 1], "o", color=col, ms=4, mec="k", mew=0.4, zorder=5)
+        elif len(tr):
             ax.plot(tr[0, 0], tr[0, 1], "o", color=col, ms=3, zorder=5)
         if goals is not None and k < len(goals):
-            ax.plot(goals[k, 0], goals[k, 1], marker="*", color=col, ms=8, zorder=6)
-    if starts is not None:
-        s = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
-        ax.scatter(s[:, 0], s[:, 1], s=8, color="k", zorder=5)
-    if outcomes is not None:
+            ax.plot(goals[k, 0], goals[k, 1], marker="*", color=col, ms=8, mec="k", mew=0.4, zorder=6)
+    if outcomes is not None and legend:
         from matplotlib.lines import Line2D
 
-        names = {1: "goal", 2: "collision", 3: "timeout"}
-        handles = [Line2D([], [], color=OUTCOME_COLOURS[c], label=f"{n} ({sum(int(o) == c for o in outcomes)})")
-                   for c, n in names.items()]
+        handles = [Line2D([], [], color=OUTCOME_COLOURS[c], label=f"{OUTCOME_NAMES[c]} ({sum(int(o) == c for o in outcomes)})")
+                   for c in (OUTCOME_GOAL, OUTCOME_COLLISION, OUTCOME_TIMEOUT)]
         ax.legend(handles=handles, loc="upper right", fontsize=7)
     _finish(ax, world, title)
+
+
+def render_trajectories(world: World, trajectories: Sequence[np.ndarray], path: str | Path | None = None,
+                        goals=None, starts=None, outcomes: Sequence[int] | None = None,
+                        title: str | None = None, goal_tolerance_m: float = 0.2, paths: Sequence[np.ndarray] = ()):
+    """One figure of :func:`draw_trajectories`; saves a PNG to ``path`` if given; the figure."""
+    fig, ax = plt.subplots(figsize=(6, 6), dpi=120)
+    draw_trajectories(ax, world, trajectories, outcomes, starts=starts, goals=goals, paths=paths, title=title)
     if path is not None:
         fig.savefig(path, bbox_inches="tight")
         plt.close(fig)

@@ -17,8 +17,9 @@ dicts. Layout (``CKPT_FORMAT``)::
     optimizer     optimizer state_dict (optional in shipped models)
     rng           {"python", "numpy", "torch", ...} (optional)
 
-Saving is atomic: the bytes go to a temp file in the same folder, are flushed and fsynced,
-then ``os.replace`` puts them in place and the folder is fsynced. A crash (even ``kill -9``)
+Saving is atomic (:func:`tb3nav.provenance.atomic_write_bytes`): the bytes go to a temp file
+in the same folder, are flushed and fsynced, then ``os.replace`` puts them in place and the
+folder is fsynced. A crash (even ``kill -9``)
 leaves either the old or the new file, never a torn one; a failed write (e.g. disk full)
 removes the temp file and leaves the previous checkpoint intact.
 """
@@ -26,12 +27,12 @@ removes the temp file and leaves the previous checkpoint intact.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from tb3nav.provenance import AtomicWriteError, atomic_write_bytes
 from tb3nav.runtime.contract import ContractError, PolicyContract
 from tb3nav.training.network import NetworkConfig, QNetwork
 
@@ -43,55 +44,8 @@ class CheckpointError(ValueError):
     """A checkpoint file that cannot be read or does not hold a valid tb3nav checkpoint."""
 
 
-class CheckpointWriteError(OSError):
+class CheckpointWriteError(AtomicWriteError):
     """Writing a checkpoint failed (e.g. no space left); the previous file is intact."""
-
-
-def fsync_dir(folder: Path) -> None:
-    """fsync a directory so a rename inside it is durable (no-op where unsupported)."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:  # pragma: no cover - platforms without directory fds
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
-
-
-def atomic_write_bytes(path: str | os.PathLike, write: Any) -> None:
-    """Atomically create ``path`` by calling ``write(fileobj)`` on a temp file beside it.
-
-    Raises :class:`CheckpointWriteError` (an OSError) naming ``path`` if writing fails; the
-    temp file is removed and an existing ``path`` is left untouched.
-    """
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; checkpoints are shared artefacts
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException as exc:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        if isinstance(exc, OSError):
-            err = CheckpointWriteError(
-                f"checkpoint {path}: write failed ({exc.strerror or exc}); "
-                f"the previous checkpoint (if any) is intact"
-            )
-            err.errno = exc.errno
-            raise err from exc
-        raise
-    fsync_dir(folder)
 
 
 def save_checkpoint(path: str | os.PathLike, ckpt: dict[str, Any]) -> None:
@@ -100,7 +54,7 @@ def save_checkpoint(path: str | os.PathLike, ckpt: dict[str, Any]) -> None:
         raise TypeError(f"checkpoint: expected a dict, got {type(ckpt).__name__}")
     ckpt = dict(ckpt)
     ckpt.setdefault("format", CKPT_FORMAT)
-    atomic_write_bytes(path, lambda f: torch.save(ckpt, f))
+    atomic_write_bytes(path, lambda f: torch.save(ckpt, f), what="checkpoint", error=CheckpointWriteError)
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:

@@ -6,10 +6,11 @@ import argparse
 import json
 import math
 import shlex
-import subprocess
 import sys
 import time
 from pathlib import Path
+
+from tb3nav.provenance import atomic_write_text, git_revision, sha256_file
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,23 +44,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _write_json(path: Path, summary: dict) -> None:
-    """The summary as JSON (NaN -> null)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """The summary as JSON (NaN -> null), written atomically."""
     clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in summary.items()}
-    path.write_text(json.dumps(clean, indent=2, sort_keys=True) + "\n")
-
-
-def git_revision(cwd: Path | None = None) -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
-                              cwd=cwd, timeout=10).stdout.strip()
-    except Exception:
-        return ""
+    atomic_write_text(path, json.dumps(clean, indent=2, sort_keys=True) + "\n")
 
 
 def main(args: argparse.Namespace) -> int:
     from tb3nav.training.baselines import cli_policy
-    from tb3nav.training.evaluate import evaluate, load_policy, plot_trajectories, sha256_of
+    from tb3nav.training.evaluate import evaluate, load_policy, plot_trajectories
 
     if args.episodes < 1:
         print(f"tb3nav eval: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
@@ -88,7 +80,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     s = dict(res.summary)
     s["model"] = str(args.model) if args.model else args.policy
-    s["model_sha256"] = sha256_of(args.model) if args.model else ""
+    s["model_sha256"] = sha256_file(args.model) if args.model else ""
     s.update(getattr(policy, "describe", dict)())
     s["model_format"] = ("onnx" if args.model.suffix.lower() == ".onnx" else "checkpoint") if args.model else "baseline"
     s["eval_wall_s"] = round(time.perf_counter() - t0, 2)
@@ -114,7 +106,6 @@ def main(args: argparse.Namespace) -> int:
 
 def _main_worlds(args: argparse.Namespace, policy) -> int:
     """``--worlds``: a held-out procedural set through :func:`tb3nav.training.eval_sets.evaluate_set`."""
-    from tb3nav.training.evaluate import sha256_of
     from tb3nav.training.eval_sets import evaluate_set
     from tb3nav.training.worldsets import procedural_set
 
@@ -125,7 +116,7 @@ def _main_worlds(args: argparse.Namespace, policy) -> int:
     make = (lambda: policy) if not hasattr(policy, "bind") else (lambda: cli_policy(args))
     s = dict(evaluate_set(make, ws, seed=args.seed).summary)
     s["model"] = str(args.model) if args.model else args.policy
-    s["model_sha256"] = sha256_of(args.model) if args.model else ""
+    s["model_sha256"] = sha256_file(args.model) if args.model else ""
     s["eval_wall_s"] = round(time.perf_counter() - t0, 2)
     s["eval_command"] = "tb3nav eval " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     s["git_revision"] = git_revision()
@@ -176,18 +167,11 @@ def main_map(args: argparse.Namespace) -> int:
                eval_command="tb3nav eval " + " ".join(shlex.quote(a) for a in sys.argv[2:]),
                git_revision=git_revision())
     if args.model:
-        out["model_sha256"] = sha256_of_model(args.model)
+        out["model_sha256"] = sha256_file(args.model)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+        atomic_write_text(args.json, json.dumps(out, indent=2, sort_keys=True) + "\n")
         print(f"tb3nav eval: wrote {args.json}")
     if args.plot:
         plot_set(wset.world, results[wset.name], args.plot, title=f"{wset.name}: {len(wset.scenarios)} scenarios")
         print(f"tb3nav eval: wrote {args.plot}")
     return 0
-
-
-def sha256_of_model(path: Path) -> str:
-    from tb3nav.training.evaluate import sha256_of
-
-    return sha256_of(path)

@@ -157,7 +157,7 @@ class TrainConfig:
         """The contract of this run: defaults, ``contract`` overrides, then ``reduction``."""
         base = PolicyContract().to_dict()
         try:
-            merged = _deep_merge(base, self.contract)
+            merged = deep_merge(base, self.contract)
             merged["state"]["reduction"] = self.reduction
             return PolicyContract.from_dict(merged)
         except ContractError as exc:
@@ -195,10 +195,11 @@ def _check(name: str, ok: bool, why: str) -> None:
         raise ConfigError(f"{name}: {why}")
 
 
-def _deep_merge(base: dict, over: dict) -> dict:
+def deep_merge(base: dict, over: dict) -> dict:
+    """``base`` updated by ``over``, recursively into nested dicts (neither is modified)."""
     out = dict(base)
     for k, v in over.items():
-        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+        out[k] = deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
     return out
 
 
@@ -411,7 +412,7 @@ def make_config(preset: str = "fast", *layers: dict[str, Any]) -> TrainConfig:
     for layer in layers:
         for k, v in layer.items():
             if k in ("sim", "contract", "mixture") and isinstance(v, dict):
-                d[k] = _deep_merge(d.get(k, {}), v)
+                d[k] = deep_merge(d.get(k, {}), v)
             else:
                 d[k] = v
     d["preset"] = preset if "preset" not in d else d["preset"]

@@ -9,13 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from tb3nav.runtime.contract import PolicyContract
-
-
-def _merge(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
+from tb3nav.training.config import deep_merge
 
 
 def make_sim_config(
@@ -42,7 +36,7 @@ def make_sim_config(
     for key in ("contract", "stage"):
         if key in over:
             raise ValueError(f"sim.{key}: set it with the training config's {key} field, not sim.{key}")
-    d = _merge(d, over)
+    d = deep_merge(d, over)
     try:
         return SimConfig.from_dict(d)
     except TypeError as exc:

@@ -11,7 +11,6 @@ limit).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -85,14 +84,6 @@ def load_policy(path: str | os.PathLike):
     if p.suffix.lower() == ".onnx":
         return OnnxPolicyAdapter(p)
     return TorchPolicy(p)
-
-
-def sha256_of(path: str | os.PathLike) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 @dataclass
@@ -188,71 +179,18 @@ def evaluate(
 
 
 def plot_trajectories(result: EvalResult, out: str | os.PathLike, title: str | None = None) -> Path:
-    """PNG of the recorded trajectories over the map (start o, goal *, end coloured by outcome)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle
-
-    from tb3nav.sim.env import OUTCOME_COLLISION, OUTCOME_GOAL
-
-    fig, ax = plt.subplots(figsize=(6.5, 6.5))
-    w = result.world
-    if w is not None:
-        for x1, y1, x2, y2 in np.asarray(getattr(w, "segments", np.zeros((0, 4)))):
-            ax.plot([x1, x2], [y1, y2], color="k", lw=1.2)
-        for cx, cy, r in np.asarray(getattr(w, "circles", np.zeros((0, 3)))).reshape(-1, 3):
-            ax.add_patch(Circle((cx, cy), r, color="0.4"))
-        for mc in getattr(w, "moving", ()) or ():  # moving cylinders: their paths, dashed
-            try:
-                if mc.kind == "rotate":
-                    rr = float(np.hypot(*mc.base))
-                    ax.add_patch(Circle((0.0, 0.0), rr, fill=False, ls="--", color="0.5", lw=0.8))
-                    ax.add_patch(Circle(tuple(mc.base), mc.radius, color="0.6", alpha=0.5))
-                elif mc.waypoints:
-                    wp = np.asarray(list(mc.waypoints) + [mc.waypoints[0]], dtype=float)
-                    ax.plot(wp[:, 0], wp[:, 1], ls="--", color="0.5", lw=0.8)
-                    ax.add_patch(Circle(tuple(wp[0]), mc.radius, color="0.6", alpha=0.5))
-            except (AttributeError, TypeError, ValueError):
-                pass
-        grid = getattr(w, "grid", None)
-        if grid is not None and hasattr(grid, "blocked"):
-            try:
-                ox, oy = grid.origin[0], grid.origin[1]
-                h, wd = grid.blocked.shape
-                ax.imshow(grid.blocked, cmap="Greys", origin="lower", alpha=0.6,
-                          extent=(ox, ox + wd * grid.resolution, oy, oy + h * grid.resolution))
-            except Exception:
-                pass
-    cmap = plt.get_cmap("tab20")
-    for k, tr in enumerate(result.trajectories):
-        s = result.scenarios[k]
-        oc = result.per_episode[k]["outcome"]
-        c = cmap(k % 20)
-        if len(tr):
-            ax.plot(tr[:, 0], tr[:, 1], color=c, lw=1.3, alpha=0.95)
-            if oc == OUTCOME_COLLISION:
-                ax.plot(tr[-1, 0], tr[-1, 1], "X", color="red", ms=10, mec="k")
-            elif oc != OUTCOME_GOAL:
-                ax.plot(tr[-1, 0], tr[-1, 1], "s", color="orange", ms=7, mec="k")
-        ax.plot(s.start_x, s.start_y, "o", color=c, ms=5, mec="k", mew=0.5)
-        ax.plot(s.goal_x, s.goal_y, "*", color=c, ms=12, mec="k", mew=0.5)
-    ax.set_aspect("equal")
-    b = getattr(w, "bounds", None) if w is not None else None
-    if b is not None:
-        m = 0.3
-        ax.set_xlim(b[0] - m, b[1] + m)
-        ax.set_ylim(b[2] - m, b[3] + m)
-    s = result.summary
-    ax.set_title(title or f"stage {s['stage']}: success {s['success_rate']:.3f}, collision "
-                 f"{s['collision_rate']:.3f}, timeout {s['timeout_rate']:.3f} (n={s['episodes']})\n"
-                 f"o start, * goal (one colour per episode); red X collision, orange square timeout", fontsize=9)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    fig.tight_layout()
+    """PNG of the recorded trajectories over the map (:func:`tb3nav.sim.render.draw_trajectories`)."""
+    from tb3nav.sim.render import render_trajectories
     from tb3nav.training.plots import save_figure
 
+    n = len(result.trajectories)
+    scen = result.scenarios[:n]
+    s = result.summary
+    fig = render_trajectories(
+        result.world, result.trajectories, outcomes=[result.per_episode[k]["outcome"] for k in range(n)],
+        starts=[(c.start_x, c.start_y) for c in scen], goals=[(c.goal_x, c.goal_y) for c in scen],
+        title=title or f"stage {s['stage']}: success {s['success_rate']:.3f}, collision "
+                       f"{s['collision_rate']:.3f}, timeout {s['timeout_rate']:.3f} (n={s['episodes']})")
     return save_figure(fig, out)
 
 

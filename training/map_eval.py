@@ -34,9 +34,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from tb3nav.runtime.path_follow import PathFollowConfig, PathFollower
+from tb3nav.sim.outcomes import OUTCOME_CODES, OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_TIMEOUT
 
-OUTCOME_GOAL, OUTCOME_COLLISION, OUTCOME_TIMEOUT = 1, 2, 3
-OUTCOMES = {OUTCOME_GOAL: "goal", OUTCOME_COLLISION: "collision", OUTCOME_TIMEOUT: "timeout"}
 
 
 @dataclass(frozen=True)
@@ -191,7 +190,7 @@ def run_policy_on_set(policy: Any, wset: WorldSet, config: MapEvalConfig | None 
     goal = outcome == OUTCOME_GOAL
     score = time_efficiency(goal, np.where(goal, time_s, np.nan), optimal_s)
     pooled = np.concatenate(clear_log) if clear_log else np.zeros(0)
-    per = [{"scenario": i, "outcome": OUTCOMES[int(outcome[i])], "time_s": round(float(time_s[i]), 3),
+    per = [{"scenario": i, "outcome": OUTCOME_NAMES[int(outcome[i])], "time_s": round(float(time_s[i]), 3),
             "path_length_m": round(float(sim.path_length[i]), 4), "min_clearance_m": round(float(min_clear[i]), 4),
             "optimal_path_m": round(float(optimal_m[i]), 4), "optimal_time_s": round(float(optimal_s[i]), 3),
             "time_efficiency": round(float(score[i]), 4), "start": [scenarios[i].start_x, scenarios[i].start_y],
@@ -317,9 +316,8 @@ def plot_set(wset_world: Any, results: dict[str, PolicyResult], out: str | os.Pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from tb3nav.sim.render import OUTCOME_COLOURS, _draw_world, _finish
+    from tb3nav.sim.render import draw_trajectories
 
-    codes = {v: k for k, v in OUTCOMES.items()}
     k = len(results)
     cols = min(k, 2)
     rows = (k + cols - 1) // cols
@@ -327,18 +325,11 @@ def plot_set(wset_world: Any, results: dict[str, PolicyResult], out: str | os.Pa
     for ax in axes.ravel()[k:]:
         ax.axis("off")
     for ax, (pname, r) in zip(axes.ravel(), results.items()):
-        _draw_world(ax, wset_world)
-        for p in r.paths:
-            ax.plot(p[:, 0], p[:, 1], ls="--", color="0.55", lw=0.6, zorder=3)
-        for j, tr in enumerate(r.trajectories):
-            oc = codes[r.per_episode[j]["outcome"]]
-            ax.plot(tr[:, 0], tr[:, 1], color=OUTCOME_COLOURS[oc], lw=0.9, alpha=0.85, zorder=4)
-            g = r.per_episode[j]["goal"]
-            ax.plot(g[0], g[1], marker="*", color=OUTCOME_COLOURS[oc], ms=6, zorder=6)
-            if oc == OUTCOME_COLLISION:
-                ax.plot(tr[-1, 0], tr[-1, 1], "X", color="red", ms=8, mec="k", zorder=7)
+        n = len(r.trajectories)
         s = r.summary
-        _finish(ax, wset_world, f"{pname}: success {s['success_rate']:.2f}, collision {s['collision_rate']:.2f}, "
+        draw_trajectories(ax, wset_world, r.trajectories, [OUTCOME_CODES[e["outcome"]] for e in r.per_episode[:n]],
+                          goals=[e["goal"] for e in r.per_episode[:n]], paths=r.paths,
+                          title=f"{pname}: success {s['success_rate']:.2f}, collision {s['collision_rate']:.2f}, "
                                 f"timeout {s['timeout_rate']:.2f}")
     if title:
         fig.suptitle(title, fontsize=10)

@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from tb3nav.provenance import atomic_write_text
 from tb3nav.training.config import PRESETS, STAGES, ConfigError, TrainConfig, make_config, parse_set
 from tb3nav.training.targets import TARGET_RULES
 
@@ -290,9 +291,7 @@ def evaluate_run(out: Path, cfg: TrainConfig, eval_episodes: int, bias_episodes:
 
 
 def _write_json(path: Path, d: dict[str, Any]) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(d, indent=2, sort_keys=True, default=str) + "\n")
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(d, indent=2, sort_keys=True, default=str) + "\n")
 
 
 def init_ray(address: str | None, workers: int | None):

@@ -20,6 +20,7 @@ are removed from ``episodes.csv``).
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -35,6 +36,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from tb3nav.provenance import atomic_write_text, git_revision
 from tb3nav.training import checkpoint as ckpt_io
 from tb3nav.training.config import TrainConfig
 from tb3nav.training.network import QNetwork, lecun_uniform_
@@ -186,17 +188,6 @@ def _restore_rng(state: dict[str, Any], np_rng: np.random.Generator, buffer: Rep
         torch.set_rng_state(state["torch"])
 
 
-def _git_revision() -> str:
-    """``git rev-parse HEAD`` of the source tree (empty if not a git checkout)."""
-    import subprocess
-
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
-                              cwd=Path(__file__).resolve().parent, check=True).stdout.strip()
-    except Exception:
-        return ""
-
-
 def prepare_run_folder(out: Path, resume: bool, force: bool) -> None:
     """Create ``out``; refuse to overwrite another run unless ``force``; check resumability."""
     has_run = out.exists() and any((out / f).exists() for f in RUN_FILES)
@@ -229,12 +220,9 @@ def _truncate_csv(path: Path, max_episode: int) -> None:
     if not rows:
         return
     kept = [rows[0]] + [r for r in rows[1:] if r and r[0].isdigit() and int(r[0]) <= max_episode]
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as f:
-        csv.writer(f).writerows(kept)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    text = io.StringIO(newline="")
+    csv.writer(text).writerows(kept)
+    atomic_write_text(path, text.getvalue())
 
 
 class Trainer:
@@ -260,7 +248,7 @@ class Trainer:
             env_factory = make_train_env
         self.env_factory = env_factory
         self._stop_reason: str | None = None
-        self._git_rev = _git_revision()
+        self._git_rev = git_revision()
         self.log_every_s = 30.0  # a log line this often when there is no progress bar
 
     # ---- signals ------------------------------------------------------------------------

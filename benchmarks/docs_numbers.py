@@ -1,0 +1,252 @@
+"""The README and docs speed tables, generated from ``benchmarks/results/*.json``.
+
+``tb3nav bench docs`` rewrites every block between ``<!-- bench:ID:begin -->`` and
+``<!-- bench:ID:end -->`` in README.md and docs/*.md from the measured files (see
+:mod:`tb3nav.benchmarks.results`); ``--check`` only reports blocks that disagree (exit 1).
+``tests/test_docs_numbers.py`` runs the check, so a quoted number is always the measured one.
+Numbers are never typed into these blocks: rerun the benchmark, then ``tb3nav bench docs``.
+
+Blocks: ``speed`` (README summary), ``sim`` (docs/sim.md), ``policy`` (docs/export.md),
+``runtime`` (docs/runtime.md), ``bridge`` (docs/bridge.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+from pathlib import Path
+from typing import Any, Callable
+
+from tb3nav.benchmarks import results as results_io
+
+REPO = Path(__file__).resolve().parents[1]
+DOC_FILES = ("README.md", "docs/sim.md", "docs/export.md", "docs/runtime.md", "docs/bridge.md")
+BENCHES = ("sim", "policy", "runtime", "bridge")
+
+# Targets (the issue's): sim 1 env / largest batch env-steps/s and ratio to ir-sim; policy p99
+# and speed-up over torch eager; runtime scan -> command p99; bridge round trip p99.
+SIM_TARGETS = {"one_env": 10_000, "batch": 100_000, "ratio": 100.0}
+POLICY_P99_US, POLICY_SPEEDUP = 50.0, 3.0
+RUNTIME_P99_US = 100.0
+BRIDGE_P99_MS = 2.0
+ORT, EAGER = "onnxruntime OnnxPolicy.act", "torch eager (no_grad)"
+
+_BLOCK = re.compile(r"(<!-- bench:(?P<id>[a-z0-9-]+):begin -->\n)(?P<body>.*?)(<!-- bench:(?P=id):end -->)", re.S)
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "**missed**"
+
+
+def _n(x: float, d: int = 1) -> str:
+    return f"{x:,.{d}f}"
+
+
+def _where(r: dict[str, Any]) -> str:
+    """When and on what a result file was measured (from its provenance entry)."""
+    p = r.get("provenance", {})
+    m = p.get("machine", {})
+    rev = (p.get("git_revision") or "?")[:10]
+    return (f"`{p.get('command', '?')}`, {p.get('measured_utc', '?')}, {m.get('cpus', '?')} CPUs at load "
+            f"{m.get('load_average_1min', '?')}, revision {rev}")
+
+
+# ---- one renderer per block ---------------------------------------------------------------
+def sim_parts(s: dict[str, Any]) -> dict[str, Any]:
+    ours = {r["num_envs"]: r["env_steps_per_s"] for r in s["ours"]}
+    irs = s.get("irsim", {})
+    big = max(ours)
+    ratio = s.get("ratio_ours_largest_batch_vs_irsim")
+    ok = [ours.get(1, 0) >= SIM_TARGETS["one_env"], ours[big] >= SIM_TARGETS["batch"]]
+    if ratio is not None:
+        ok.append(ratio >= SIM_TARGETS["ratio"])
+    return {"ours": ours, "big": big, "irsim": irs, "ratio": ratio, "met": all(ok)}
+
+
+def render_sim(res: dict[str, dict]) -> str:
+    s = res["sim"]
+    p = sim_parts(s)
+    rows = ["| simulator | envs | env-steps/s |", "|---|---|---|"]
+    rows += [f"| tb3nav (numba, 360 rays) | {n} | {_n(v, 0)} |" for n, v in sorted(p["ours"].items())]
+    irs = p["irsim"]
+    if "env_steps_per_s" in irs:
+        rows.append(f"| ir-sim {irs['version']}, {irs['lidar_beams']} beams, same world | 1 | {_n(irs['env_steps_per_s'], 0)} |")
+        tail = (f"Ratio ours ({p['big']} envs) / ir-sim: **{p['ratio']:,.0f}x**; ours (1 env) / ir-sim: "
+                f"{s['ratio_ours_1env_vs_irsim']:,.1f}x.")
+    else:
+        tail = f"ir-sim comparison skipped in this run ({irs.get('skipped', 'not run')})."
+    return "\n".join(rows) + (f"\n\n{tail} Targets (1 env >= {SIM_TARGETS['one_env']:,}, {p['big']} envs >= "
+                              f"{SIM_TARGETS['batch']:,} env-steps/s, >= {SIM_TARGETS['ratio']:g}x ir-sim): "
+                              f"{_met(p['met'])}.\nMeasured by {_where(s)}.\n")
+
+
+def render_policy(res: dict[str, dict]) -> str:
+    d = res["policy"]
+    lat = d["latency"]
+    rows = ["| variant | p50 us | p99 us | vs torch eager (p50) |", "|---|---|---|---|"]
+    for name, r in lat.items():
+        extra = f" ({r['compile_s']:.1f} s to compile)" if "compile_s" in r else ""
+        rows.append(f"| {name}{extra} | {r['p50_us']:.1f} | {r['p99_us']:.1f} | {r['speedup_p50_vs_eager']:.2f}x |")
+    o = lat[ORT]
+    rt, tc = d["runtime_process"], d["torch_process"]
+    return "\n".join(rows) + (
+        f"\n\n{d['calls']:,} single-state calls per variant, {d['threads']} thread(s), model {d['model']}; actions "
+        f"agree {100 * d['agreement']:.1f} % with torch. Targets: onnxruntime p99 <= {POLICY_P99_US:g} us "
+        f"({o['p99_us']:.1f} us: {_met(o['p99_us'] <= POLICY_P99_US)}), >= {POLICY_SPEEDUP:g}x faster than torch "
+        f"eager ({o['speedup_p50_vs_eager']:.1f}x: {_met(o['speedup_p50_vs_eager'] >= POLICY_SPEEDUP)}). Fresh "
+        f"process, import + load: runtime {rt['import_s'] + rt['load_s']:.2f} s, {rt['rss_mb']:.1f} MB RSS, torch "
+        f"imported: {rt['torch_imported']}; torch + checkpoint {tc['import_s'] + tc['load_s']:.2f} s, "
+        f"{tc['rss_mb']:.1f} MB.\nMeasured by {_where(d)}.\n")
+
+
+def render_runtime(res: dict[str, dict]) -> str:
+    r = res["runtime"]
+    rows = ["| pipeline | p50 us | p99 us | mean us |", "|---|---|---|---|"]
+    for label, key in (("core + onnxruntime", "onnxruntime"), ("core + torch eager", "torch_eager"),
+                       (f"core + onnxruntime, per-scan min of {r['replays']} replays (no preemption)",
+                        "onnxruntime_min_over_replays"),
+                       (f"core + torch eager, per-scan min of {r['replays']} replays", "torch_eager_min_over_replays"),
+                       ("message path + onnxruntime", "message_path_onnxruntime"),
+                       ("LDS-02-like, geometry changing every scan", "lds02_varying_geometry_onnxruntime")):
+        s = r[key]
+        rows.append(f"| {label} | {s['p50_us']:.1f} | {s['p99_us']:.1f} | {s['mean_us']:.1f} |")
+    st = r["onnxruntime_stages_us"]
+    c = r["fresh_process"]
+    o, om = r["onnxruntime"], r["onnxruntime_min_over_replays"]
+    return "\n".join(rows) + (
+        f"\n\n{r['scans']:,} LDS-01 scans per pipeline, model {r['model'].rsplit('/', 1)[-1]}. torch / onnxruntime: "
+        f"x{r['torch_over_onnxruntime_p50']:.2f} at p50, x{r['torch_over_onnxruntime_p99']:.2f} at p99. Stage "
+        f"medians (onnxruntime, us): " + ", ".join(f"{k} {v:.1f}" for k, v in st.items()) + ". Fresh process: "
+        f"import {c['import_s']:.2f} s + model load and first scan {c['load_s']:.3f} s, RSS {c['rss_mb']:.1f} MB, "
+        f"heavy modules imported: {', '.join(c['heavy_modules']) or 'none'}. Target p99 <= {RUNTIME_P99_US:g} us: "
+        f"{_met(o['p99_us'] <= RUNTIME_P99_US)} ({o['p99_us']:.1f} us); without preemption "
+        f"{_met(om['p99_us'] <= RUNTIME_P99_US)} ({om['p99_us']:.1f} us).\nMeasured by {_where(r)}.\n")
+
+
+def render_bridge(res: dict[str, dict]) -> str:
+    b = res["bridge"]
+    rt, raw = b["round_trip_ms"]["tb3nav"], b["round_trip_ms"]["raw_zenoh_echo"]
+    rows = ["| | p50 | p99 |", "|---|---|---|",
+            f"| scan (mock robot) -> `tb3nav run --transport zenoh` process -> cmd_vel back, loopback "
+            f"{b['transport']} | {rt['p50']:.2f} ms | {rt['p99']:.2f} ms |",
+            f"| raw zenoh echo process, same {b['scan_bytes']}-byte payload (baseline, same run) | "
+            f"{raw['p50']:.2f} ms | {raw['p99']:.2f} ms |"]
+    inside = b.get("runtime_scan_to_cmd_us")
+    if inside:
+        rows.append(f"| inside the runtime: zenoh callback -> cmd_vel put | {inside['p50'] / 1e3:.2f} ms | "
+                    f"{inside['p99'] / 1e3:.2f} ms |")
+    t = b["throughput"]
+    return "\n".join(rows) + (
+        f"\n\n{rt['n']:,} round trips, model {b['model'].rsplit('/', 1)[-1]}. Target p99 <= {BRIDGE_P99_MS:g} ms: "
+        f"{_met(rt['p99'] <= BRIDGE_P99_MS)}. Throughput (scan+odom, serialise + attachment + put into a decoding "
+        f"subscriber): {_n(t['tb3nav_publish_msgs_s'], 0)} msgs/s published, {100 * t['tb3nav_delivered_fraction']:.1f} % "
+        f"decoded; raw zenoh puts of the pre-serialised bytes {_n(t['raw_zenoh_publish_msgs_s'], 0)} msgs/s.\n"
+        f"Measured by {_where(b)}.\n")
+
+
+def render_speed(res: dict[str, dict]) -> str:
+    """The README's summary table: one or two rows per benchmark."""
+    s, p = res["sim"], sim_parts(res["sim"])
+    ours, irs = p["ours"], p["irsim"]
+    sim_meas = "; ".join(f"{n} env{'s' if n > 1 else ''} {_n(v, 0)}" for n, v in sorted(ours.items()) if n != p["big"])
+    sim_meas += f"; **{p['big']} envs {_n(ours[p['big']], 0)}**"
+    sim_base = (f"ir-sim {irs['version']}, {irs['lidar_beams']} beams: {_n(irs['env_steps_per_s'], 0)} -> "
+                f"**{p['ratio']:,.0f}x**") if "env_steps_per_s" in irs else f"ir-sim: skipped ({irs.get('skipped', '?')})"
+    pol = res["policy"]
+    lat = pol["latency"]
+    o, e = lat[ORT], lat[EAGER]
+    others = "; ".join(f"{k.split(' ')[0].replace('torch.', '')} {v['p50_us']:.1f}" for k, v in lat.items()
+                       if k.startswith("torch.") and k != EAGER)
+    rp, tp = pol["runtime_process"], pol["torch_process"]
+    r = res["runtime"]
+    ro, rte, rc = r["onnxruntime"], r["torch_eager"], r["fresh_process"]
+    rom, rtm = r["onnxruntime_min_over_replays"], r["torch_eager_min_over_replays"]
+    b = res["bridge"]
+    brt, braw, bt = b["round_trip_ms"]["tb3nav"], b["round_trip_ms"]["raw_zenoh_echo"], b["throughput"]
+    rows = [
+        "| benchmark | measured | baseline in the same run | target |", "|---|---|---|---|",
+        f"| `sim`: env-steps/s, stage {s['stage']}, full 360-ray LDS model | {sim_meas} | {sim_base} | "
+        f">= 10 k, >= 100 k, >= 100x: {_met(p['met'])} |",
+        f"| `policy`: single-state inference | onnxruntime p50 {o['p50_us']:.1f} us, **p99 {o['p99_us']:.1f} us** | "
+        f"torch eager p50 {e['p50_us']:.1f} us (**{o['speedup_p50_vs_eager']:.1f}x** slower); {others} | "
+        f"p99 <= {POLICY_P99_US:g} us, >= {POLICY_SPEEDUP:g}x: "
+        f"{_met(o['p99_us'] <= POLICY_P99_US and o['speedup_p50_vs_eager'] >= POLICY_SPEEDUP)} |",
+        f"| `policy`: fresh process (import + load) | {rp['import_s'] + rp['load_s']:.2f} s, {rp['rss_mb']:.1f} MB RSS, "
+        f"torch imported: {rp['torch_imported']} | torch + checkpoint: {tp['import_s'] + tp['load_s']:.2f} s, "
+        f"{tp['rss_mb']:.1f} MB | — |",
+        f"| `runtime`: LDS-01 scan in -> command out (reduce, state, policy, safety) | p50 {ro['p50_us']:.1f} us, "
+        f"**p99 {ro['p99_us']:.1f} us**; without preemption (per-scan min of {r['replays']} replays) p50 "
+        f"{rom['p50_us']:.1f}, **p99 {rom['p99_us']:.1f} us** | same pipeline with torch eager: p50 {rte['p50_us']:.1f}, "
+        f"p99 {rte['p99_us']:.1f} us; without preemption p99 {rtm['p99_us']:.1f} us | p99 <= {RUNTIME_P99_US:g} us: "
+        f"{_met(ro['p99_us'] <= RUNTIME_P99_US)}; without preemption: {_met(rom['p99_us'] <= RUNTIME_P99_US)} |",
+        f"| `runtime`: process | import + load {rc['import_s'] + rc['load_s']:.2f} s, RSS {rc['rss_mb']:.1f} MB, "
+        f"heavy modules: {', '.join(rc['heavy_modules']) or 'none'} | — | <= 1 s, <= 120 MB: "
+        f"{_met(rc['import_s'] + rc['load_s'] <= 1.0 and rc['rss_mb'] <= 120.0)} |",
+        f"| `bridge`: scan -> cmd_vel round trip over loopback Zenoh | p50 {brt['p50']:.2f} ms, **p99 {brt['p99']:.2f} "
+        f"ms** | raw zenoh echo p50 {braw['p50']:.2f}, p99 {braw['p99']:.2f} ms | p99 <= {BRIDGE_P99_MS:g} ms: "
+        f"{_met(brt['p99'] <= BRIDGE_P99_MS)} |",
+        f"| `bridge`: scan + odom throughput | {_n(bt['tb3nav_publish_msgs_s'], 0)} msgs/s published, "
+        f"{100 * bt['tb3nav_delivered_fraction']:.1f} % decoded | raw zenoh puts {_n(bt['raw_zenoh_publish_msgs_s'], 0)}/s | — |",
+    ]
+    when = "\n".join(f"- `{n}`: {_where(res[n])}" for n in BENCHES)
+    return "\n".join(rows) + f"\n\nGenerated from `benchmarks/results/*.json` (`tb3nav bench docs`); measured:\n\n{when}\n"
+
+
+RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
+    "speed": render_speed, "sim": render_sim, "policy": render_policy, "runtime": render_runtime,
+    "bridge": render_bridge,
+}
+
+
+# ---- the blocks in the files ------------------------------------------------------------------
+def load_results(folder: str | Path | None = None) -> dict[str, dict]:
+    return {name: results_io.load(name, folder) for name in BENCHES}
+
+
+def blocks(text: str) -> list[tuple[str, str]]:
+    """(id, body) of every ``bench:ID`` block in a markdown text."""
+    return [(m.group("id"), m.group("body")) for m in _BLOCK.finditer(text)]
+
+
+def render_file(text: str, res: dict[str, dict]) -> str:
+    """``text`` with every ``bench:ID`` block regenerated (ValueError for an unknown ID)."""
+    def sub(m: re.Match) -> str:
+        bid = m.group("id")
+        if bid not in RENDERERS:
+            raise ValueError(f"bench block {bid!r}: unknown (one of {sorted(RENDERERS)})")
+        return m.group(1) + RENDERERS[bid](res) + m.group(4)
+
+    return _BLOCK.sub(sub, text)
+
+
+def stale_files(repo: Path = REPO, res: dict[str, dict] | None = None) -> list[str]:
+    """Files whose blocks differ from the results (empty: the docs agree with the measurements)."""
+    res = load_results(repo / "benchmarks" / "results") if res is None else res
+    return [f for f in DOC_FILES if (repo / f).read_text() != render_file((repo / f).read_text(), res)]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--check", action="store_true", help="only report the files whose numbers disagree (exit 1)")
+
+
+def main(args: argparse.Namespace) -> int:
+    res = load_results()
+    if args.check:
+        stale = stale_files(REPO, res)
+        for f in stale:
+            print(f"{f}: its bench blocks disagree with benchmarks/results/*.json (run `tb3nav bench docs`)")
+        return 1 if stale else 0
+    for f in DOC_FILES:
+        path = REPO / f
+        text = path.read_text()
+        new = render_file(text, res)
+        if new != text:
+            path.write_text(new)
+            print(f"updated {f}")
+    return 0
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_arguments(p)
+    raise SystemExit(main(p.parse_args()))
