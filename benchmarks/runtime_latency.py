@@ -45,9 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scans", type=int, default=10_000, help="timed scans per variant (default 10000)")
     parser.add_argument("--warmup", type=int, default=1_000, help="warm-up scans per variant (default 1000)")
     parser.add_argument("--block", type=int, default=500, help="scans per alternating block (default 500)")
-    parser.add_argument("--replays", type=int, default=3,
+    parser.add_argument("--replays", type=int, default=5,
                         help="replay the timed scans this often with fresh controllers; the per-scan minimum "
-                             "over replays removes other processes' preemption (default 3)")
+                             "over replays removes other processes' preemption (default 5)")
     results_io.add_json_argument(parser, "runtime")
 
 

@@ -20,6 +20,10 @@ to ``max_range_m``.
 Index tables depend only on the geometry (angle_min, angle_increment, N); they are computed
 once per geometry and cached, so the per-scan work is a few vectorised numpy operations.
 The same functions reduce a batch ``(..., N)`` of scans with one geometry (the simulator).
+
+On the robot each scan is read once (:meth:`ScanReducer.read` -> :class:`ScanReading`: the
+cleaned ranges, the valid-return mask, the ray directions and the beams); the sparse-scan
+rule and the safety guard work on that reading instead of reading the ranges again.
 """
 
 from __future__ import annotations
