@@ -186,7 +186,7 @@ class SafetyGuard:
         self.escape_rate_rad_s = float(rate)
         self.escape_sign = 0.0  # +1 left / -1 right while an escape turn holds
         self.turn_rates_rad_s = tuple(float(w) for w in turn_rates_rad_s)
-        self._arcs: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
+        self._arcs: dict[tuple[float, float], np.ndarray] = {}  # (k, 1) complex arc per command
         # obstacles not in this scan (base frame x + i y; m): vanished near returns, see scan_memory
         self.extra_points: np.ndarray = _NO_POINTS
 

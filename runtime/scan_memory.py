@@ -34,13 +34,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tb3nav.runtime.scan import ScanReading
+from tb3nav.runtime.scan import TWO_PI, ScanReading
 
 SPARSE_SCAN_SLOW = "sparse_scan_slow"
 VANISHED_RETURNS = "vanished_returns"
 _EMPTY = np.zeros(0, dtype=np.float64)
 _NO_POS = np.zeros(0, dtype=np.complex128)
-TWO_PI = 2.0 * math.pi
 
 
 class SparseVerdict(NamedTuple):
