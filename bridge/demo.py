@@ -113,15 +113,14 @@ def map_demo_goals(map_yaml: str, n: int, seed: int, start: tuple[float, float, 
     ``min_distance_m`` in a straight line from the previous position and reachable by the planner."""
     import numpy as np
 
-    from tb3nav.runtime.global_planner import PlanningError
+    from tb3nav.runtime.global_planner import GridPlanner, PlannerConfig, PlanningError
     from tb3nav.sim.freespace import FreeSpaceSampler, WorldArrays
-    from tb3nav.sim.nav2map import load_nav2_map
-    from tb3nav.training.map_eval import MapEvalConfig, planners_for
+    from tb3nav.sim.nav2map import load_nav2_map, map_grid_of
 
     world = load_nav2_map(map_yaml)
     rng = np.random.default_rng(seed)
     free = FreeSpaceSampler(WorldArrays(world))
-    planner, _ = planners_for(world, robot_radius_m, MapEvalConfig())
+    planner = GridPlanner(map_grid_of(world), PlannerConfig(robot_radius_m=robot_radius_m))  # as tb3nav run --map
     if start is None:
         p = free.sample(rng, 1, 0.3, np.zeros(1))[0]
         start = (float(p[0]), float(p[1]), float(rng.uniform(-math.pi, math.pi)))

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tb3nav.runtime.mapfile import FREE, MODES, OCCUPIED, UNKNOWN, classify, load_map_grid, read_map_yaml
+from tb3nav.runtime.mapfile import FREE, MODES, OCCUPIED, UNKNOWN, MapGrid, classify, load_map_grid, read_map_yaml
 from tb3nav.sim.worlds import GoalRule, OccupancyGrid, World
 
 __all__ = ["FREE", "OCCUPIED", "UNKNOWN", "MODES", "classify", "read_map_yaml", "load_nav2_map",
@@ -133,6 +133,16 @@ def rasterize_world(world: World, resolution: float, margin_m: float = 0.25) -> 
 
 
 EXAMPLE_MAP = Path(__file__).parent / "maps" / "plaza.yaml"
+
+
+def map_grid_of(world: World, resolution: float = 0.05) -> "MapGrid":
+    """A :class:`tb3nav.runtime.mapfile.MapGrid` of a world: its occupancy grid, or its
+    geometry rasterised like a SLAM map (walls and static cylinders occupied; m)."""
+    g = world.grid
+    if g is not None:
+        return MapGrid(np.asarray(g.state), float(g.resolution), tuple(g.origin), g.source or world.name, {})
+    state, origin = rasterize_world(world, resolution)
+    return MapGrid(state, float(resolution), origin, world.name, {})
 
 
 def make_example_map(yaml_path: str | Path = EXAMPLE_MAP, resolution: float = 0.05) -> Path:

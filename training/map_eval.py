@@ -80,23 +80,10 @@ class PolicyResult:
     paths: list[np.ndarray] = field(default_factory=list)
 
 
-def map_grid_of(world: Any, resolution: float = 0.05):
-    """A :class:`tb3nav.runtime.mapfile.MapGrid` of a world: its occupancy grid, or its
-    geometry rasterised like a SLAM map (walls and static cylinders occupied)."""
-    from tb3nav.runtime.mapfile import MapGrid
-
-    g = world.grid
-    if g is not None:
-        return MapGrid(np.asarray(g.state), float(g.resolution), tuple(g.origin), g.source or world.name, {})
-    from tb3nav.sim.nav2map import rasterize_world
-
-    state, origin = rasterize_world(world, resolution)
-    return MapGrid(state, float(resolution), origin, world.name, {})
-
-
 def planners_for(world: Any, radius_m: float, config: MapEvalConfig):
     """(planner for the followed path, planner for the optimal length) on ``world``."""
     from tb3nav.runtime.global_planner import GridPlanner, PlannerConfig
+    from tb3nav.sim.nav2map import map_grid_of
 
     grid = map_grid_of(world, config.map_resolution_m)
     follow = GridPlanner(grid, PlannerConfig(robot_radius_m=radius_m, margin_m=config.plan_margin_m,

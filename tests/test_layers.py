@@ -1,0 +1,39 @@
+"""The layer rules of docs/architecture.md, enforced by import-linter (``[tool.importlinter]``).
+
+The editable install maps ``tb3nav.runtime`` etc. onto top-level folders (setuptools
+package-dir), which grimp cannot follow; so the sources are copied into a temporary tree laid
+out as the installed package (``tb3nav/runtime/...``) and ``lint-imports`` runs on that.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _stage(dest: Path) -> Path:
+    """Copy every package's .py files to ``dest/tb3nav/...`` as pyproject's package-dir says."""
+    cfg = tomllib.loads((REPO / "pyproject.toml").read_text())
+    for pkg, src in cfg["tool"]["setuptools"]["package-dir"].items():
+        shutil.copytree(REPO / src, dest.joinpath(*pkg.split(".")), dirs_exist_ok=True,
+                        ignore=lambda d, names: [n for n in names if not (n.endswith(".py") or (Path(d) / n).is_dir())
+                                                 or n == "__pycache__"])
+    return dest
+
+
+def test_import_linter_contracts_hold(tmp_path: Path) -> None:
+    root = _stage(tmp_path / "src")
+    assert (root / "tb3nav" / "runtime" / "controller.py").is_file()
+    lint = Path(sys.executable).with_name("lint-imports")
+    env = dict(os.environ, PYTHONPATH=str(root))
+    proc = subprocess.run([str(lint), "--config", str(REPO / "pyproject.toml"), "--no-cache", "--no-logo"],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out
+    assert "4 kept, 0 broken" in out, out
