@@ -1,14 +1,19 @@
 """Bridge benchmark: scan -> cmd_vel round trip over loopback Zenoh, and scan+odom throughput.
 
-    tb3nav bench bridge [--n 2000] [--model M] [--json FILE] [--tls]
+    tb3nav bench bridge [--n 1000] [--rate-hz 20] [--model M] [--json FILE] [--tls]
     python benchmarks/bridge_latency.py
 
-1. Round trip (ping-pong, one scan in flight): the mock robot's scan publisher (an LDS-01
-   scan of stage 1, CDR by rosbags, rmw attachment) -> ``tb3nav run --transport zenoh`` in its
-   own process (decode, controller, ONNX policy, safety, TwistStamped) -> cmd_vel back in this
-   process (timed when its zenoh callback runs). Baseline in the same run: a raw zenoh echo
-   process that sends the same payload bytes straight back (transport + two process hops
-   only), timed the same way.
+1. Round trip, measured as a robot sees it: this process is the robot. It publishes odometry
+   and an LDS-01 LaserScan of stage 1 (the mock robot's publishers: CDR by rosbags, rmw
+   attachment) at ``--rate-hz`` (a sensor's pace: the processes sleep between scans, as on a
+   robot; stamps advance by the contract's 0.2 s control period, so every scan is acted on),
+   to ``tb3nav run --transport zenoh`` in its own process (decode, controller, ONNX policy,
+   safety, TwistStamped), and times the cmd_vel that answers each scan (t0 just before the
+   scan is serialised and put; t1 when this process's zenoh callback for cmd_vel runs).
+   Baseline in the same run, interleaved scan by scan (same pace, same load): a raw zenoh echo
+   process that puts each scan's bytes straight back (transport + the same process hops, no
+   work), published and timed the same way. ``--rate-hz 0``: back to back (ping-pong), the
+   old way of this benchmark, which hides the wake-up costs a paced robot sees.
 2. Throughput: the mock robot's scan+odom publishers (serialise + attachment + put) as fast as
    possible into a second session over loopback TCP that decodes every sample; baseline: raw
    puts of pre-serialised bytes to a subscriber that only counts.
@@ -34,8 +39,10 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--n", type=int, default=2000, help="round trips to measure")
-    parser.add_argument("--warmup", type=int, default=200, help="round trips before measuring")
+    parser.add_argument("--n", type=int, default=1000, help="round trips to measure (each, tb3nav and baseline)")
+    parser.add_argument("--warmup", type=int, default=50, help="round trips before measuring")
+    parser.add_argument("--rate-hz", type=float, default=20.0,
+                        help="scans per second to each responder (0: back to back, ping-pong)")
     parser.add_argument("--throughput-s", type=float, default=3.0, help="seconds per throughput run")
     parser.add_argument("--model", default=None, help="ONNX policy (default models/stage1.onnx, else a scripted one)")
     parser.add_argument("--json", default=None, metavar="FILE", help="also write the numbers as JSON")
@@ -89,15 +96,18 @@ def _session_config(mode: str, endpoint: str, tls: tuple[str, str, str] | None, 
                          tls_ca=ca, tls_cert=cert, tls_key=key)
 
 
+ECHO_IN, ECHO_OUT = "bench/scan", "bench/cmd_vel"
+
+
 def _echo(endpoint: str, tls: list[str] | None = None) -> int:
-    """Baseline process: every sample on bench/ping is put back on bench/pong, unchanged."""
+    """Baseline process: every sample on bench/scan is put back on bench/cmd_vel, unchanged."""
     import threading
 
     from tb3nav.bridge.session import open_session
 
     s = open_session(_session_config("client", endpoint, tuple(tls) if tls else None), wait_s=30)
-    pub = s.declare_publisher("bench/pong")
-    sub = s.declare_subscriber("bench/ping", lambda smp: pub.put(smp.payload.to_bytes()))
+    pub = s.declare_publisher(ECHO_OUT)
+    sub = s.declare_subscriber(ECHO_IN, lambda smp: pub.put(smp.payload.to_bytes()))
     threading.Event().wait(600)  # killed by the benchmark
     sub.undeclare()
     s.close()
@@ -126,95 +136,79 @@ def _stop(p: Any) -> str:
     return err.decode(errors="replace") if err else ""
 
 
-def _wait_reply(node: Any, topic: str, timeout: float) -> Any:
-    end = time.perf_counter() + timeout
-    while True:
-        left = end - time.perf_counter()
-        if left <= 0:
-            return None
-        for rec in node.poll(left):
-            if rec.topic == topic:
-                return rec
+class _Answers:
+    """When this process's zenoh callback saw each reply on a key (time.monotonic, s)."""
+
+    def __init__(self, hub: Any, key: str) -> None:
+        import threading
+
+        self.event = threading.Event()
+        self.t = 0.0
+        self.sub = hub.declare_subscriber(key, self._on)
+
+    def _on(self, _sample: Any) -> None:
+        self.t = time.monotonic()
+        self.event.set()
+
+    def close(self) -> None:
+        self.sub.undeclare()
 
 
-def _baseline_round_trip(link: Link, hub: Any, payload: bytes, n: int, warmup: int) -> list[float]:
-    import threading
-
-    got = threading.Event()
-    arrived = [0.0]
-
-    def on_pong(_s: Any) -> None:
-        arrived[0] = time.monotonic()  # when the reply reaches this process (callback)
-        got.set()
-
-    sub = hub.declare_subscriber("bench/pong", on_pong)
-    pub = hub.declare_publisher("bench/ping")
-    echo = _spawn([sys.executable, "-m", "tb3nav.benchmarks.bridge_latency", "--echo", link.endpoint]
-                  + (["--echo-tls", *link.client_tls] if link.client_tls else []))
-    try:
-        end = time.monotonic() + 30
-        while not got.is_set():  # until the echo process is connected and matched
-            if time.monotonic() > end or echo.poll() is not None:
-                raise RuntimeError(f"echo process did not answer: {_stop(echo)[-500:]}")
-            pub.put(payload)
-            got.wait(0.1)
-        rtt = []
-        for i in range(warmup + n):
-            got.clear()
-            t0 = time.monotonic()
-            pub.put(payload)
-            if not got.wait(1.0):
-                continue
-            if i >= warmup:
-                rtt.append(arrived[0] - t0)
-        return rtt
-    finally:
-        _stop(echo)
-        sub.undeclare()
-        pub.undeclare()
-
-
-def _tb3nav_round_trip(link: Link, hub: Any, model: Path, n: int, warmup: int) -> tuple[list[float], str]:
-    from tb3nav.bridge import builders, codec
+def _round_trips(link: Link, hub: Any, model: Path, n: int, warmup: int, rate_hz: float
+                 ) -> tuple[list[float], list[float], str, int]:
+    """(baseline round trips, tb3nav round trips (s), the runtime's log, scan bytes), interleaved
+    scan by scan."""
+    from tb3nav.bridge import builders, codec, wire
     from tb3nav.bridge.mock_robot import MockRobot, MockRobotConfig
     from tb3nav.bridge.node import ZenohNode
 
-    node = ZenohNode(hub, "bench_mock_robot")
+    node = ZenohNode(hub, "bench_robot")
     robot = MockRobot(node, MockRobotConfig(stage=1))
-    cmd = robot.cmd_sub  # the mock robot's own cmd_vel subscription (TwistStamped)
+    echo_pub = node.create_publisher(ECHO_IN, codec.LASER_SCAN, wire.SENSOR_QOS)  # the same publisher path
+    ours = _Answers(hub, wire.topic_key(node.flavour, node.domain_id, robot.cmd_sub.topic, robot.cmd_sub.typename))
+    base = _Answers(hub, ECHO_OUT)
     runtime = _spawn([sys.executable, "-m", "tb3nav", "run", "--transport", "zenoh", "--model", str(model),
                       "--connect", link.endpoint, *link.client_args(), "--goal=4.0,4.0", "--no-collision-guard"])
+    echo = _spawn([sys.executable, "-m", "tb3nav.benchmarks.bridge_latency", "--echo", link.endpoint]
+                  + (["--echo-tls", *link.client_tls] if link.client_tls else []))
     t_sim = 0.0
 
-    def send_scan() -> float:
+    def trip(pub: Any, answers: _Answers, timeout: float = 1.0) -> float | None:
         nonlocal t_sim
-        t_sim += 0.2
+        t_sim += 0.2  # the contract's control period: every scan is acted on
         robot.t = t_sim
         robot.odom_pub.publish(builders.odometry(0.0, 0.0, 0.0, 0.0, 0.0, t_sim))
         scan = robot.make_scan()
+        answers.event.clear()
         t0 = time.monotonic()
-        robot.scan_pub.publish(scan)  # includes the rosbags CDR serialisation
-        return t0
+        pub.publish(scan)  # rosbags CDR serialisation + attachment + put
+        return answers.t - t0 if answers.event.wait(timeout) else None
 
     try:
         end = time.monotonic() + 60
-        while True:  # until the runtime is up and answering
-            if time.monotonic() > end or runtime.poll() is not None:
-                raise RuntimeError(f"runtime did not answer: {_stop(runtime)[-800:]}")
-            send_scan()
-            if _wait_reply(node, cmd.topic, 0.2) is not None:
-                break
-        rtt = []
+        for who, pub, ans, proc in (("runtime", robot.scan_pub, ours, runtime), ("echo", echo_pub, base, echo)):
+            while trip(pub, ans, 0.2) is None:  # until the process is up and answering
+                if time.monotonic() > end or proc.poll() is not None:
+                    raise RuntimeError(f"{who} process did not answer: {_stop(proc)[-800:]}")
+        period = 1.0 / rate_hz if rate_hz > 0 else 0.0
+        rtt_ours: list[float] = []
+        rtt_base: list[float] = []
+        next_t = time.monotonic()
         for i in range(warmup + n):
-            node.poll(0)  # drop anything stale
-            t0 = send_scan()
-            rec = _wait_reply(node, cmd.topic, 1.0)
-            if rec is not None and i >= warmup:
-                rtt.append(rec.recv_monotonic_s - t0)  # cmd_vel reaches this process (callback)
-        return rtt, _stop(runtime)
+            for pub, ans, out in ((robot.scan_pub, ours, rtt_ours), (echo_pub, base, rtt_base)):
+                if period:  # each responder gets a scan every `period` s; the two alternate
+                    next_t += period / 2
+                    time.sleep(max(0.0, next_t - time.monotonic()))
+                dt = trip(pub, ans)
+                if dt is not None and i >= warmup:
+                    out.append(dt)
+        return rtt_base, rtt_ours, _stop(runtime), len(codec.encode(robot.make_scan(), codec.LASER_SCAN))
     finally:
-        if runtime.poll() is None:
-            _stop(runtime)
+        for p in (runtime, echo):
+            if p.poll() is None:
+                _stop(p)
+        ours.close()
+        base.close()
         node.close()
 
 
@@ -287,14 +281,13 @@ def _throughput(link: Link, hub: Any, seconds: float) -> dict[str, float]:
     return out
 
 
-def _measure(link: Link, model: Path, scan_bytes: bytes, args: argparse.Namespace) -> dict[str, Any]:
+def _measure(link: Link, model: Path, args: argparse.Namespace) -> dict[str, Any]:
     """Round trips (raw echo baseline, tb3nav runtime; raw samples in s) and throughput over one link."""
     from tb3nav.bridge.session import open_session
 
     hub = open_session(link.hub_config())
     try:
-        base = _baseline_round_trip(link, hub, scan_bytes, args.n, args.warmup)
-        ours, runtime_log = _tb3nav_round_trip(link, hub, model, args.n, args.warmup)
+        base, ours, runtime_log, scan_bytes = _round_trips(link, hub, model, args.n, args.warmup, args.rate_hz)
         thr = _throughput(link, hub, args.throughput_s)
     finally:
         hub.close()
@@ -303,7 +296,7 @@ def _measure(link: Link, model: Path, scan_bytes: bytes, args: argparse.Namespac
         if "tb3nav: stats " in line:
             runtime_stats = json.loads(line.split("tb3nav: stats ", 1)[1])
             break
-    return {"transport": link.name, "base": base, "ours": ours, "throughput": thr,
+    return {"transport": link.name, "base": base, "ours": ours, "throughput": thr, "scan_bytes": scan_bytes,
             "scan_to_cmd_us": (runtime_stats or {}).get("scan_to_cmd_us")}
 
 
@@ -322,13 +315,15 @@ def _summarise(parts: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def _report(res: dict[str, Any], scan_len: int) -> None:
+def _report(res: dict[str, Any], scan_len: int, rate_hz: float) -> None:
     rt, b, thr = res["round_trip_ms"]["tb3nav"], res["round_trip_ms"]["raw_zenoh_echo"], res["throughput"]
     runs = f", {res['runs']} runs pooled" if res["runs"] > 1 else ""
-    print(f"round trip scan -> cmd_vel over loopback zenoh {res['transport']} ({scan_len} B scan, {rt['n']} samples{runs}):")
+    pace = f"scans at {rate_hz:g} Hz" if rate_hz > 0 else "back to back"
+    print(f"round trip scan -> cmd_vel over loopback zenoh {res['transport']}, timed by the robot process "
+          f"({scan_len} B scan, {pace}, {rt['n']} samples{runs}):")
     print(f"  tb3nav runtime process   p50 {rt['p50']:.3f} ms   p99 {rt['p99']:.3f} ms   (target p99 <= 2 ms: "
           f"{'met' if rt['p99'] <= 2.0 else 'NOT met'})")
-    print(f"  raw zenoh echo baseline  p50 {b['p50']:.3f} ms   p99 {b['p99']:.3f} ms")
+    print(f"  raw zenoh echo baseline  p50 {b['p50']:.3f} ms   p99 {b['p99']:.3f} ms   (interleaved, same pace)")
     print(f"  ratio tb3nav / baseline  p50 {rt['p50'] / b['p50']:.2f}x   p99 {rt['p99'] / b['p99']:.2f}x")
     if res["runtime_scan_to_cmd_us"]:
         s = res["runtime_scan_to_cmd_us"]
@@ -375,23 +370,20 @@ def main(args: argparse.Namespace) -> int:
         tls = Link(_free_endpoint("tls"), hub_tls=files("robot"), client_tls=files("planner"))
         links = [links[0], tls, tls, links[0]]  # ABBA order: load drift on a shared machine cancels out
     try:
-        from tb3nav.bridge import builders
-        import numpy as np
-
-        scan_bytes = codec.encode(builders.laserscan(np.ones(360, np.float32), 0.0, 2 * np.pi / 360, 0.12, 3.5,
-                                                     1.0, intensities=np.ones(360, np.float32)), codec.LASER_SCAN)
         import gc
 
         gc.collect()
         gc.freeze()  # as the runner does: no multi-ms full collections inside the timed loops
-        parts = [_measure(link, model, scan_bytes, args) for link in links]
+        parts = [_measure(link, model, args) for link in links]
     finally:
         tmp.cleanup()
     runs = [_summarise([p for p in parts if p["transport"] == t]) for t in dict.fromkeys(p["transport"] for p in parts)]
+    scan_bytes = parts[0]["scan_bytes"]
     res: dict[str, Any] = {"model": str(model) if args.model or (REPO / "models" / "stage1.onnx").is_file()
-                           else "scripted heading follower", "scan_bytes": len(scan_bytes), **runs[0]}
+                           else "scripted heading follower", "scan_bytes": scan_bytes,
+                           "rate_hz": args.rate_hz, **runs[0]}
     for r in runs:
-        _report(r, len(scan_bytes))
+        _report(r, scan_bytes, args.rate_hz)
     if len(runs) > 1:
         res["tls"] = runs[1]
         ratio = res["tls_over_tcp"] = _tls_ratios(runs[0], runs[1])

@@ -3,12 +3,19 @@
 :class:`ZenohNode` speaks the rmw_zenoh wire format (flavour ``rmw``) or zenoh-bridge-ros2dds'
 (flavour ``ros2dds``), see :mod:`tb3nav.bridge.wire`.
 
-Threading: zenoh calls subscription callbacks on its own threads. A callback only copies the
-payload bytes, checks the attachment and size, and appends to the subscription's bounded
-deque (``depth`` entries, oldest dropped first; depth 1 = latest wins), then sets an event.
-No zenoh call, no decoding and no blocking happen there. The consumer calls
-:meth:`ZenohNode.poll`, which decodes (rosbags) what has arrived, in arrival order; malformed
-samples are dropped and counted per reason (see :meth:`ZenohNode.stats`), never raised.
+Threading: zenoh calls subscription callbacks on its own threads. Two ways to consume:
+
+- queued (default): a callback only copies the payload bytes, checks the attachment and size,
+  and appends to the subscription's bounded deque (``depth`` entries, oldest dropped first;
+  depth 1 = latest wins), then sets an event. No zenoh call, no decoding and no blocking
+  happen there. The consumer calls :meth:`ZenohNode.poll`, which decodes (rosbags) what has
+  arrived, in arrival order.
+- direct (``create_subscription(..., callback=fn)``): the same checks, then the sample is
+  decoded and ``fn(Received)`` runs on zenoh's callback thread (no queue, no hand-over to
+  another thread: the lowest latency; ``fn`` must be quick and thread-safe). The Zenoh runner
+  uses this for its control loop.
+
+Malformed samples are dropped and counted per reason (see :meth:`ZenohNode.stats`), never raised.
 """
 
 from __future__ import annotations
@@ -18,7 +25,7 @@ import threading
 import time
 from collections import Counter, deque
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 from tb3nav.bridge import codec, wire
 from tb3nav.bridge.wire import TopicQos
@@ -91,8 +98,9 @@ class Subscription:
     """Receives one topic into a bounded deque (see the module doc)."""
 
     def __init__(self, node: "ZenohNode", topic: str, typename: str, qos: TopicQos, entity_id: int,
-                 depth: int | None = None):
+                 depth: int | None = None, callback: Callable[[Received], Any] | None = None):
         self.node, self.topic, self.typename, self.qos = node, topic, typename, qos
+        self.callback = callback
         self.depth = int(depth or qos.depth)
         self.key = wire.topic_key(node.flavour, node.domain_id, topic, typename, node.key_prefix)
         self.liveliness_key = wire.liveliness_key(
@@ -124,14 +132,12 @@ class Subscription:
                     self.dropped["missing_attachment" if raw is None else "bad_attachment"] += 1
                     return
             item = (next(self.node._arrival), time.monotonic(), payload, att)
+            if self.callback is not None:
+                self._deliver(item)
+                return
             with self._lock:
                 if att is not None:
-                    last = self._last_seq.get(att.gid)
-                    if last is not None and att.sequence_number > last + 1:
-                        self.lost += att.sequence_number - last - 1
-                    if len(self._last_seq) >= 1024 and att.gid not in self._last_seq:
-                        self._last_seq.clear()  # bounded under a flood of forged GIDs
-                    self._last_seq[att.gid] = att.sequence_number
+                    self._track_seq(att)
                 if len(self._buf) == self.depth:
                     self.overflow += 1
                 self._buf.append(item)
@@ -139,6 +145,28 @@ class Subscription:
             self.node._wake.set()
         except Exception:  # never let a sample kill zenoh's thread
             self.dropped["callback_error"] += 1
+
+    def _deliver(self, item: tuple[int, float, bytes, wire.Attachment | None]) -> None:
+        """Direct mode: sequence bookkeeping, decode, then the callback (on this zenoh thread)."""
+        att = item[3]
+        with self._lock:
+            if att is not None:
+                self._track_seq(att)
+            self.received += 1
+        rec = self._decode(item)
+        if rec is not None:
+            try:
+                self.callback(rec)  # type: ignore[misc]
+            except Exception:  # noqa: BLE001 - the callback's own errors must not kill zenoh's thread
+                self.dropped["handler_error"] += 1
+
+    def _track_seq(self, att: wire.Attachment) -> None:
+        last = self._last_seq.get(att.gid)
+        if last is not None and att.sequence_number > last + 1:
+            self.lost += att.sequence_number - last - 1
+        if len(self._last_seq) >= 1024 and att.gid not in self._last_seq:
+            self._last_seq.clear()  # bounded under a flood of forged GIDs
+        self._last_seq[att.gid] = att.sequence_number
 
     def _drain(self) -> list[tuple[int, float, bytes, wire.Attachment | None]]:
         with self._lock:
@@ -265,9 +293,14 @@ class ZenohNode(QueuedNode):
         return pub
 
     def create_subscription(self, topic: str, typename: str, qos: TopicQos = wire.RELIABLE_QOS,
-                            depth: int | None = None) -> Subscription:
-        """Subscribe; ``depth`` (default ``qos.depth``) bounds the queue, 1 = latest wins."""
-        sub = Subscription(self, self.resolve(topic), typename, qos, next(self._entity_ids), depth)
+                            depth: int | None = None, callback: Callable[[Received], Any] | None = None
+                            ) -> Subscription:
+        """Subscribe; ``depth`` (default ``qos.depth``) bounds the queue, 1 = latest wins.
+
+        ``callback``: direct mode (see the module doc): each decoded sample is handed to it on
+        zenoh's thread and never queued (:meth:`poll` does not return it).
+        """
+        sub = Subscription(self, self.resolve(topic), typename, qos, next(self._entity_ids), depth, callback)
         self.subscriptions.append(sub)
         return sub
 

@@ -1,11 +1,11 @@
-"""``tb3nav run --transport zenoh``: the runtime controller over Zenoh, no ROS needed.
+"""``tb3nav run --transport zenoh``: the runtime's control loop over Zenoh, no ROS needed.
 
-The same :class:`tb3nav.runtime.controller.Controller` and the same message conversions
-(:mod:`tb3nav.runtime.messages`, here with rosbags' message classes) as the rclpy node, over
+A thin adapter: the same :class:`tb3nav.runtime.loop.ControlLoop` as the rclpy node (controller,
+navigator, message conversions, here with rosbags' message classes) over
 :class:`tb3nav.bridge.node.ZenohNode`. Topics are the node's (relative, under ``--namespace``):
 
 ====================  ================================  ===================================
-``scan`` (sub)        sensor_msgs/LaserScan             best effort, latest wins
+``scan`` (sub)        sensor_msgs/LaserScan             best effort
 ``odom`` (sub)        nav_msgs/Odometry                 reliable, keep last 10
 ``goal_pose`` (sub)   geometry_msgs/PoseStamped         reliable, keep last 10
 ``plan`` (sub|pub)    nav_msgs/Path                     reliable; followed (sub) or, with
@@ -14,9 +14,13 @@ The same :class:`tb3nav.runtime.controller.Controller` and the same message conv
 ``tb3nav/status``     std_msgs/String (JSON)            reliable (the node's ``~/status``)
 ====================  ================================  ===================================
 
-Clock: ``time.monotonic`` drives staleness (a dead robot or link is detected in real time);
-the watchdog runs at ``--watchdog-hz`` and publishes zeros while input is stale. SIGINT /
-SIGTERM / an error in the loop: a zero command is published before the session closes.
+Threads: each sample is decoded and handed to the loop on zenoh's callback thread (direct
+subscriptions): scan -> cmd_vel put happens there, with no queue and no hand-over to another
+thread (each hand-over was a thread wake-up on the latency path). The main thread runs the
+timers: the watchdog at ``--watchdog-hz`` (zeros while input is stale) and the status
+heartbeat. Clock: ``time.monotonic`` drives staleness (a dead robot or link is detected in
+real time); header stamps are wall time. SIGINT / SIGTERM / an error in the loop: a zero
+command is published before the session closes.
 """
 
 from __future__ import annotations
@@ -58,163 +62,75 @@ def add_arguments(parser: argparse.ArgumentParser | Any) -> None:
 
 
 class ZenohRunner:
-    """Feeds a controller from a :class:`ZenohNode` and publishes what it returns.
+    """Subscribes a :class:`ControlLoop` to a :class:`ZenohNode` and runs its timers.
 
     Args:
         node: the zenoh node (its namespace resolves the relative topics).
         controller: a :class:`tb3nav.runtime.controller.Controller`.
         cmd_vel_stamped: TwistStamped (True) or Twist.
         cmd_frame_id: frame of TwistStamped headers.
-        watchdog_hz: rate of ``controller.tick`` (zeros while stale).
+        watchdog_hz: rate of the loop's watchdog (zeros while stale).
         status_rate_hz: status heartbeat when nothing else was published.
         clock: the time source for staleness (s).
+        navigator: a :class:`tb3nav.runtime.navigator.MapNavigator` (``--map``) or None.
     """
 
     def __init__(self, node: Any, controller: Any, cmd_vel_stamped: bool = True,
                  cmd_frame_id: str = "base_footprint", watchdog_hz: float = 20.0,
                  status_rate_hz: float = 1.0, clock: Callable[[], float] = time.monotonic,
                  navigator: Any = None):
-        from tb3nav.runtime import messages
+        from tb3nav.runtime.loop import ControlLoop, LoopIO
+        from tb3nav.runtime.messages import MessageClasses
 
-        self.messages = messages
         self.node, self.controller, self.clock = node, controller, clock
-        self.classes = messages.MessageClasses.from_typestore(codec.typestore())
         self.stamped = bool(cmd_vel_stamped)
-        self.cmd_frame_id = cmd_frame_id
         self.watchdog_period = 1.0 / max(float(watchdog_hz), 0.1)
         self.status_period = 1.0 / max(float(status_rate_hz), 0.01)
-        self.scan_sub = node.create_subscription("scan", codec.LASER_SCAN, wire.SENSOR_QOS, depth=1)
-        self.odom_sub = node.create_subscription("odom", codec.ODOMETRY, wire.RELIABLE_QOS)
-        self.goal_sub = node.create_subscription("goal_pose", codec.POSE_STAMPED, wire.RELIABLE_QOS)
-        self.cmd_pub = node.create_publisher(
-            "cmd_vel", codec.TWIST_STAMPED if self.stamped else codec.TWIST, wire.RELIABLE_QOS)
-        self.status_pub = node.create_publisher(f"{node.name}/status", codec.STRING, wire.RELIABLE_QOS)
-        self._handlers = {
-            self.scan_sub.topic: controller.handle_laserscan,
-            self.odom_sub.topic: controller.handle_odometry,
-            self.goal_sub.topic: controller.handle_goal_pose,
-        }
-        self.navigator = navigator  # tb3nav.runtime.navigator.MapNavigator (--map) or None
-        if navigator is None:  # follow a global path from Nav2's planner
-            self.plan_sub = node.create_subscription("plan", codec.PATH, wire.RELIABLE_QOS, depth=1)
-            self._handlers[self.plan_sub.topic] = controller.handle_path
-        else:  # plan here; publish the path for RViz / Foxglove
+        io = LoopIO(cmd_pub=node.create_publisher("cmd_vel", codec.TWIST_STAMPED if self.stamped else codec.TWIST,
+                                                  wire.RELIABLE_QOS),
+                    status_pub=node.create_publisher(f"{node.name}/status", codec.STRING, wire.RELIABLE_QOS),
+                    classes=MessageClasses.from_typestore(codec.typestore()), stamped=self.stamped,
+                    frame_id=cmd_frame_id)
+        if navigator is not None:  # plan here; publish the path for RViz / Foxglove
             from tb3nav.runtime.path_msgs import PathClasses
 
-            self.path_classes = PathClasses.from_typestore(codec.typestore())
-            self.plan_pub = node.create_publisher("plan", codec.PATH, wire.RELIABLE_QOS)
-            self._handlers[self.goal_sub.topic] = lambda msg, now: self.publish_nav(navigator.handle_goal_pose(msg, now))
-        now = clock()
-        self._next_tick = now + self.watchdog_period
-        self._last_status = now
-        self.commands_sent = 0
-        self.zeros_sent = 0
-        self.scan_latency_s: list[float] = []  # zenoh callback -> cmd_vel put, per answered scan (s)
-        self._latency_cap = 100_000
-
-    # ---- publishing ----------------------------------------------------------------
-    def _command_msg(self, linear: float, angular: float) -> Any:
-        if self.stamped:
-            return self.messages.command_to_twist_stamped(linear, angular, time.time(), self.cmd_frame_id,
-                                                          self.classes)
-        return self.messages.command_to_twist(linear, angular, self.classes)
-
-    def publish(self, out: Any, received_s: float | None = None) -> None:
-        """Publish a ControlOutput's command and status (None: nothing).
-
-        ``received_s``: when the input that caused it arrived (time.monotonic), to record the
-        runtime's own latency up to the cmd_vel put.
-        """
-        if out is None:
-            return
-        cmd = out.command
-        self.cmd_pub.publish(self._command_msg(cmd.linear_m_s, cmd.angular_rad_s))
-        if received_s is not None and len(self.scan_latency_s) < self._latency_cap:
-            self.scan_latency_s.append(time.monotonic() - received_s)
-        self.commands_sent += 1
-        if cmd.is_zero:
-            self.zeros_sent += 1
-        self.publish_status(out.status)
-
-    def publish_nav(self, nav: Any) -> Any:
-        """Publish a NavOutput's path on ``plan``; returns its ControlOutput (to publish)."""
-        if nav.path is not None:
-            from tb3nav.runtime.path_msgs import path_to_msg
-
-            self.plan_pub.publish(path_to_msg(nav.path, self.controller.config.odom_frame, time.time(),
-                                              self.path_classes))
-        return nav.control
-
-    def publish_status(self, status: Any) -> None:
-        self.status_pub.publish(self.messages.status_to_string(status, self.classes))
-        self._last_status = self.clock()
-
-    def publish_zero(self, reason: str) -> None:
-        try:
-            self.cmd_pub.publish(self._command_msg(0.0, 0.0))
-            self.zeros_sent += 1
-        except Exception as exc:  # noqa: BLE001
-            log.error(f"tb3nav: cannot publish the zero command ({reason}): {exc}")
-
-    # ---- loop ----------------------------------------------------------------------
-    def spin_once(self, timeout: float = 0.05) -> int:
-        """Handle what arrived (waiting up to ``timeout`` s, less if the watchdog is due).
-
-        Returns the number of samples handled. Errors give a zero command, never an exception.
-        """
-        wait = max(0.0, min(timeout, self._next_tick - self.clock()))
-        handled = 0
-        for rec in self.node.poll(wait):
-            handled += 1
-            handler = self._handlers.get(rec.topic)
-            if handler is None:
-                continue
-            try:
-                is_scan = rec.topic == self.scan_sub.topic
-                self.publish(handler(rec.msg, self.clock()), rec.recv_monotonic_s if is_scan else None)
-            except Exception as exc:  # noqa: BLE001 - never die with the robot driving
-                log.error(f"tb3nav: error handling {rec.topic}: {type(exc).__name__}: {exc}: zero command")
-                self.publish_zero("handler error")
-        if handled and self.navigator is not None:
-            try:
-                self.publish(self.publish_nav(self.navigator.poll(self.clock())))
-            except Exception as exc:  # noqa: BLE001
-                log.error(f"tb3nav: navigator error {type(exc).__name__}: {exc}: zero command")
-                self.publish_zero("navigator error")
-        now = self.clock()
-        if now >= self._next_tick:
-            self._next_tick = now + self.watchdog_period
-            try:
-                self.publish(self.controller.tick(now))
-            except Exception as exc:  # noqa: BLE001
-                log.error(f"tb3nav: watchdog error {type(exc).__name__}: {exc}: zero command")
-                self.publish_zero("watchdog error")
-        if now - self._last_status >= self.status_period:
-            self.publish_status(self.controller.status)
-        return handled
+            io.plan_pub = node.create_publisher("plan", codec.PATH, wire.RELIABLE_QOS)
+            io.path_classes = PathClasses.from_typestore(codec.typestore())
+        self.loop = loop = ControlLoop(controller, io, now=clock, stamp_now=time.time, log=log, navigator=navigator)
+        self.scan_sub = node.create_subscription("scan", codec.LASER_SCAN, wire.SENSOR_QOS,
+                                                 callback=lambda rec: loop.on_scan(rec.msg, rec.recv_monotonic_s))
+        self.odom_sub = node.create_subscription("odom", codec.ODOMETRY, wire.RELIABLE_QOS,
+                                                 callback=lambda rec: loop.on_odom(rec.msg))
+        self.goal_sub = node.create_subscription("goal_pose", codec.POSE_STAMPED, wire.RELIABLE_QOS,
+                                                 callback=lambda rec: loop.on_goal(rec.msg))
+        if navigator is None:  # follow a global path from Nav2's planner
+            self.plan_sub = node.create_subscription("plan", codec.PATH, wire.RELIABLE_QOS,
+                                                     callback=lambda rec: loop.on_plan(rec.msg))
 
     def run(self, stop: threading.Event) -> None:
-        while not stop.is_set():
-            self.spin_once(0.05)
+        """The timers until ``stop`` is set: watchdog every ``watchdog_period``, heartbeat every
+        ``status_period`` (s, steady clock; a late timer fires once, not to catch up)."""
+        now = time.monotonic()
+        next_tick, next_beat = now + self.watchdog_period, now + self.status_period
+        while not stop.wait(max(0.0, min(next_tick, next_beat) - time.monotonic())):
+            now = time.monotonic()
+            if now >= next_tick:
+                next_tick = max(next_tick + self.watchdog_period, now)
+                self.loop.watchdog()
+            if now >= next_beat:
+                next_beat = max(next_beat + self.status_period, now)
+                self.loop.heartbeat()
 
     def shutdown(self, reason: str) -> None:
-        """Final zero command (the controller's ``stop``), then a short flush before close."""
-        try:
-            self.publish(self.controller.stop(reason, self.clock()))
-        except Exception as exc:  # noqa: BLE001
-            log.error(f"tb3nav: shutdown zero failed ({exc}); retrying once")
-            self.publish_zero(reason)
+        """Final zero command, then a short flush before the session closes."""
+        self.loop.shutdown(reason)
         time.sleep(0.05)  # let zenoh's TX thread send it before the session closes
 
     def stats(self) -> dict[str, Any]:
-        """Node counters, commands sent, and the scan handling latency (zenoh callback ->
-        cmd_vel put, i.e. queue wait + decode + controller + serialise + put; microseconds)."""
+        """Node counters (per topic), commands sent, and the scan handling latency (zenoh
+        callback -> cmd_vel put: decode + controller + serialise + put; microseconds)."""
         d = self.node.stats()
-        d.update(commands_sent=self.commands_sent, zeros_sent=self.zeros_sent)
-        lat = sorted(self.scan_latency_s)
-        if lat:
-            pick = lambda q: round(lat[min(len(lat) - 1, int(q * len(lat)))] * 1e6, 1)  # noqa: E731
-            d["scan_to_cmd_us"] = {"n": len(lat), "p50": pick(0.5), "p99": pick(0.99), "max": round(lat[-1] * 1e6, 1)}
+        d.update(self.loop.stats())
         return d
 
 
@@ -223,8 +139,7 @@ def main(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s: %(message)s",
                         stream=sys.stderr)
     from tb3nav.runtime.cli import RunSetupError, prepare
-    from tb3nav.runtime.controller import parse_goal_arg
-    from tb3nav.runtime.node import log_hold_budget, resolve_parameters
+    from tb3nav.runtime.params import resolve_parameters
 
     from tb3nav.bridge.node import ZenohNode
 
@@ -268,15 +183,11 @@ def main(args: argparse.Namespace) -> int:
                              status_rate_hz=params["status_rate_hz"], navigator=navigator)
         audit = _link_audit(session, zenoh_conf, runner)
         if params["goal"]:
-            gx, gy = parse_goal_arg(params["goal"])
-            if navigator is not None:  # planned once odometry arrives
-                runner.publish(runner.publish_nav(navigator.set_goal(gx, gy, params["odom_frame"], runner.clock())))
-            else:
-                runner.publish(controller.set_goal(gx, gy, params["odom_frame"], runner.clock()))
+            runner.loop.set_goal_arg(params["goal"], params["odom_frame"])
         log.info(f"tb3nav: zenoh {session_cfg.resolved_mode()} session {node.zid}, flavour {node.flavour}, "
                  f"namespace {node.namespace}, domain {node.domain_id}, model {args.model}, robot "
                  f"{controller.robot_model}, cmd_vel {'TwistStamped' if runner.stamped else 'Twist'}")
-        log_hold_budget(log, controller, params["watchdog_rate_hz"])
+        runner.loop.log_hold_budget(params["watchdog_rate_hz"])
         # Everything loaded so far (typestore, onnxruntime, zenoh, numpy) lives for the whole run:
         # move it out of the collector's reach, so a full collection in the control loop costs
         # microseconds instead of the ~5-9 ms measured with it (the p99 latency tail).

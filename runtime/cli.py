@@ -1,25 +1,24 @@
-"""``tb3nav run``: the policy on a robot, over ROS 2 (rclpy) or Zenoh (``tb3nav.bridge.runner``).
+"""``tb3nav run``'s runtime half: the shared flags, model loading and the ROS 2 transport.
 
     tb3nav run --model models/stage1.onnx [--goal X,Y] [--robot-model burger] [--ros-args ...]
-    tb3nav run --transport zenoh --model models/stage1.onnx [zenoh flags, see --help]
     tb3nav run --model M --check       # load + validate the model, print the config, exit
 
+The command itself (:mod:`tb3nav.cli_run`) chooses the transport: ``--transport ros`` (and
+``--check``) runs :func:`main` here, ``--transport zenoh`` runs ``tb3nav.bridge.runner``, which
+uses :func:`prepare` from here; this module imports no transport but rclpy (lazily).
 The model is loaded (and refused with a non-zero exit and the mismatch named) before any
-transport is started. Every flag of the ROS transport is also a ROS parameter of the node
-(:data:`tb3nav.runtime.node.PARAMETERS`); flags given here win over ``--params-file``.
+transport is started. Every flag is also a parameter (:data:`tb3nav.runtime.params.PARAMETERS`);
+flags given here win over ``--params-file``.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import sys
 from typing import Any
 
 from tb3nav.runtime.contract import ROBOT_MODELS
-
-BRIDGE_RUNNER = "tb3nav.bridge.runner"
 
 # flag dest -> ROS parameter name (only flags the user gave become overrides).
 _FLAG_PARAMS = {
@@ -39,35 +38,8 @@ _FLAG_PARAMS = {
 }
 
 
-class _SkipExisting:
-    """Hands the bridge runner a parser whose ``add_argument`` skips flags already defined.
-
-    Shared flags (``--model``, ``--goal``, ...) keep this module's definition; the runner reads
-    them from the same ``args``.
-    """
-
-    def __init__(self, parser: argparse.ArgumentParser, group: Any) -> None:
-        self._parser = parser
-        self._group = group
-
-    def add_argument(self, *names: str, **kwargs: Any) -> Any:
-        if any(n in self._parser._option_string_actions for n in names):  # noqa: SLF001
-            return None
-        return self._group.add_argument(*names, **kwargs)
-
-    def __getattr__(self, name: str) -> Any:
-        if name in ("set_defaults", "get_default", "parse_args", "error", "prog"):
-            return getattr(self._parser, name)
-        return getattr(self._group, name)
-
-
-def _bridge_runner() -> Any:
-    return importlib.import_module(BRIDGE_RUNNER)
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--transport", choices=("ros", "zenoh"), default="ros",
-                        help="ros: rclpy node (needs ROS 2 Jazzy); zenoh: rmw_zenoh wire protocol, no ROS")
+    """The flags every transport shares (``tb3nav.cli_run`` adds ``--transport`` and the zenoh ones)."""
     parser.add_argument("--model", required=True, help="ONNX policy exported by `tb3nav export`")
     parser.add_argument("--goal", default=None, metavar="X,Y", help="goal in the odom frame (m; write --goal=-1,2 for a negative X); else wait for goal_pose")
     parser.add_argument("--robot-model", choices=sorted(ROBOT_MODELS), default=None,
@@ -104,14 +76,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="load and validate the model, print contract and controller config, exit")
     parser.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None, dest="ros_args",
                         help="everything after this goes to ROS (e.g. -r __ns:=/tb3_0 -p use_sim_time:=true)")
-    try:
-        runner = _bridge_runner()
-    except Exception:  # noqa: BLE001 - the zenoh transport is optional (tb3nav[bridge])
-        return
-    add = getattr(runner, "add_arguments", None)
-    if callable(add):
-        group = parser.add_argument_group("zenoh transport (--transport zenoh)")
-        add(_SkipExisting(parser, group))
 
 
 def parameter_overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -147,7 +111,7 @@ def prepare(args: argparse.Namespace, logger: Any = None) -> tuple[dict[str, Any
     mismatch, so the caller can exit 2 before any transport starts.
     """
     from tb3nav.runtime.controller import Controller
-    from tb3nav.runtime.node import config_from_parameters
+    from tb3nav.runtime.params import config_from_parameters
     from tb3nav.runtime.policy import OnnxPolicy, PolicyLoadError
 
     try:
@@ -174,18 +138,7 @@ def prepare(args: argparse.Namespace, logger: Any = None) -> tuple[dict[str, Any
 
 
 def main(args: argparse.Namespace) -> int:
-    if args.transport == "zenoh" and not args.check:
-        try:
-            runner = _bridge_runner()
-        except ImportError as exc:
-            print(f"tb3nav run --transport zenoh: the Zenoh transport is not available ({exc}); "
-                  f"install it with pip install 'tb3nav[bridge]'", file=sys.stderr)
-            return 2
-        if not callable(getattr(runner, "main", None)):
-            print(f"tb3nav run --transport zenoh: {BRIDGE_RUNNER} has no main(args)", file=sys.stderr)
-            return 2
-        return int(runner.main(args) or 0)
-
+    """``--check``, or the ROS 2 transport (rclpy) until SIGINT/SIGTERM; returns the exit code."""
     try:
         overrides, config, policy, controller = prepare(args)
     except RunSetupError as exc:
@@ -200,6 +153,10 @@ def main(args: argparse.Namespace) -> int:
             "overrides": overrides,
         }, indent=2, sort_keys=True))
         return 0
-    from tb3nav.runtime import node
-
-    return node.run(policy, overrides, args.ros_args or [])
+    try:
+        from tb3nav.runtime import node
+    except ImportError as exc:
+        print(f"tb3nav run --transport ros: rclpy is not importable ({exc}). Source a ROS 2 Jazzy install "
+              f"first (source /opt/ros/jazzy/setup.bash), or use --transport zenoh.", file=sys.stderr)
+        return 2
+    return node.run(policy, overrides, getattr(args, "ros_args", None) or [])

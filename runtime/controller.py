@@ -1,8 +1,8 @@
 """The controller core: scans, odometry and goals in; the command to publish and a status out.
 
-Transport-agnostic and pure (numpy, no ROS, no I/O besides a logger). The rclpy node
-(:mod:`tb3nav.runtime.node`) and the Zenoh runner (``tb3nav.bridge.runner``) are thin
-adapters around one :class:`Controller`:
+Transport-agnostic and pure (numpy, no ROS, no I/O besides a logger). The control loop
+(:mod:`tb3nav.runtime.loop`), which the rclpy node (:mod:`tb3nav.runtime.node`) and the Zenoh
+runner (``tb3nav.bridge.runner``) both run, drives one :class:`Controller`:
 
     ctl = Controller(policy, ControllerConfig())
     out = ctl.handle_laserscan(msg, now)   # or ctl.on_scan(ranges, geometry, stamp, now)

@@ -1,7 +1,9 @@
-"""The ROS 2 node: a thin rclpy adapter around :class:`tb3nav.runtime.controller.Controller`.
+"""The ROS 2 node: a thin rclpy adapter around :class:`tb3nav.runtime.loop.ControlLoop`.
 
-rclpy is imported only inside :func:`run` (this module imports without ROS, so the parameter
-table and its mapping to a :class:`ControllerConfig` are testable anywhere).
+:class:`Tb3NavNode` declares the parameters (:mod:`tb3nav.runtime.params`), creates the
+publishers, subscriptions and timers, and hands every callback to the loop. This module imports
+rclpy: ``tb3nav run`` imports it only for ``--transport ros`` (the parameter table, the loop
+and the controller import without ROS).
 
 Topics (relative names, so ``--ros-args -r __ns:=/tb3_0`` namespaces them all):
 
@@ -28,130 +30,89 @@ same and exits non-zero.
 from __future__ import annotations
 
 import gc
-import math
 import signal
 import sys
+import time
 from typing import Any
 
-from tb3nav.runtime.controller import Controller, ControllerConfig, ControlOutput, Policy, parse_goal_arg
-from tb3nav.runtime.safety import SafetyConfig, worst_case_hold
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
 
-NODE_NAME = "tb3nav"
-_S = SafetyConfig()
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry, Path
+from sensor_msgs.msg import LaserScan
+from std_msgs.msg import String
 
-# ROS parameter -> default. The type of the default is the parameter's type; for floats
-# 0.0 means "use the contract's / robot model's value" where noted. Safety defaults come
-# from SafetyConfig (one source of truth).
-PARAMETERS: dict[str, Any] = {
-    "goal": "",  # "X,Y" (m, odom frame); empty: wait for goal_pose
-    "robot_model": "",  # burger | waffle | waffle_pi; empty: the model's contract
-    "allow_robot_model_mismatch": False,  # run a model trained for another robot model
-    "odom_frame": "odom",
-    "goal_tolerance_m": 0.0,  # 0: the contract's
-    "cmd_vel_stamped": True,  # TwistStamped (Jazzy bringup default) or Twist
-    "cmd_vel_frame_id": "base_footprint",
-    "watchdog_rate_hz": 20.0,
-    "status_rate_hz": 1.0,  # status heartbeat when nothing else is published
-    "executor": "events",  # rclpy executor: events (C++ EventsExecutor, where available) | single
-    "safety_enabled": _S.enabled,
-    "stale_timeout_s": _S.stale_timeout_s,
-    "collision_guard": _S.collision_guard,
-    "stop_distance_m": _S.stop_distance_m,
-    "release_distance_m": _S.release_distance_m,
-    "horizon_s": _S.horizon_s,
-    "max_linear_m_s": 0.0,  # 0: the robot model's limit (lower values only)
-    "max_angular_rad_s": 0.0,  # 0: the robot model's limit (lower values only)
-    "clock_reset_s": _S.clock_reset_s,
-    "refuse_blind_scans": _S.refuse_blind_scans,
-    "escape_turn": _S.escape_turn,
-    "escape_angular_rad_s": 0.0,  # 0: the contract's slowest non-zero turn
-    "shield": _S.shield,
-    "map_yaml": "",  # Nav2 map YAML: plan goals on it (tb3nav.runtime.navigator); empty: follow `plan`
-    "plan_margin_m": 0.05,  # global planner inflation beyond the robot radius (m)
-    "lookahead_m": 0.8,  # path following lookahead (m)
-    "path_max_age_s": 5.0,  # refuse `plan` messages older than this vs the odometry stamp (s)
-    "sparse_valid_fraction": _S.sparse_valid_fraction,
-    "sparse_max_linear_m_s": _S.sparse_max_linear_m_s,
-    "near_field_m": _S.near_field_m,
-    "memory_s": _S.memory_s,
-    "max_stamp_skew_s": _S.max_stamp_skew_s,
-}
+from tb3nav.runtime import messages
+from tb3nav.runtime.controller import Controller, Policy
+from tb3nav.runtime.loop import ControlLoop, LoopIO
+from tb3nav.runtime.navigator import navigator_from_parameters
+from tb3nav.runtime.params import NODE_NAME, PARAMETERS, config_from_parameters, resolve_parameters
+from tb3nav.runtime.path_msgs import PathClasses
 
 
-def _coerce(name: str, value: Any) -> Any:
-    default = PARAMETERS[name]
-    if isinstance(default, bool):
-        if isinstance(value, str):
-            return value.strip().lower() in ("1", "true", "yes", "on")
-        return bool(value)
-    if isinstance(default, float):
+class Tb3NavNode(Node):
+    """The rclpy node (name ``tb3nav``): topics and QoS as in the module doc.
+
+    Args:
+        policy: the policy (``OnnxPolicy``).
+        overrides: parameters given on the tb3nav command line (they win over ``--params-file``).
+    """
+
+    def __init__(self, policy: Policy, overrides: dict[str, Any]) -> None:
+        values = resolve_parameters(overrides)
+        super().__init__(NODE_NAME, parameter_overrides=[Parameter(k, value=values[k]) for k in overrides])
+        dyn = ParameterDescriptor(dynamic_typing=True)
+        for name, default in PARAMETERS.items():
+            self.declare_parameter(name, default, dyn)
+        self.params = resolve_parameters({name: self.get_parameter(name).value for name in PARAMETERS})
+        p = self.params
+        log = self.get_logger()
+        self.controller = Controller(policy, config_from_parameters(p), logger=log)
+        self.navigator = navigator_from_parameters(self.controller, p)
+        reliable = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
+        stamped = bool(p["cmd_vel_stamped"])
+        self.cmd_pub = self.create_publisher(TwistStamped if stamped else Twist, "cmd_vel", reliable)
+        io = LoopIO(cmd_pub=self.cmd_pub, status_pub=self.create_publisher(String, "~/status", reliable),
+                    classes=messages.MessageClasses.from_rclpy(), stamped=stamped, frame_id=p["cmd_vel_frame_id"])
+        if self.navigator is not None:  # plan here and show it (RViz, Foxglove)
+            io.plan_pub, io.path_classes = self.create_publisher(Path, "plan", reliable), PathClasses.from_rclpy()
+        self.loop = ControlLoop(self.controller, io, now=self._now, stamp_now=self._now, log=log,
+                                navigator=self.navigator)
+        loop = self.loop
+        self.create_subscription(LaserScan, "scan", lambda m: loop.on_scan(m, time.monotonic()),
+                                 qos_profile_sensor_data)
+        self.create_subscription(Odometry, "odom", loop.on_odom, reliable)
+        self.create_subscription(PoseStamped, "goal_pose", loop.on_goal, reliable)
+        if self.navigator is None:  # follow Nav2's global path
+            self.create_subscription(Path, "plan", loop.on_plan, reliable)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)  # fires even when a simulation clock stalls
+        self.create_timer(1.0 / max(p["watchdog_rate_hz"], 0.1), loop.watchdog, clock=steady)
+        self.create_timer(1.0 / max(p["status_rate_hz"], 0.01), loop.heartbeat, clock=steady)
+        if p["goal"]:
+            loop.set_goal_arg(p["goal"], p["odom_frame"])
+        c = self.controller
+        log.info(f"tb3nav: policy {getattr(policy, 'path', policy)!r}, robot {c.robot_model}, cmd_vel "
+                 f"{'TwistStamped' if stamped else 'Twist'}, safety {c.config.safety.to_dict()}")
+        loop.log_hold_budget(p["watchdog_rate_hz"])
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def shutdown_zero(self, reason: str) -> None:
+        """Publish the final zero command and wait (up to 1 s) until it is acknowledged."""
+        self.loop.shutdown(reason)
         try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"parameter {name}: expected a number, got {value!r}") from None
-        if not math.isfinite(v):
-            raise ValueError(f"parameter {name}: must be finite, got {value!r}")
-        return v
-    return "" if value is None else str(value)
-
-
-def resolve_parameters(values: dict[str, Any]) -> dict[str, Any]:
-    """Defaults overlaid with ``values`` (coerced to the parameters' types); unknown -> ValueError."""
-    unknown = set(values) - set(PARAMETERS)
-    if unknown:
-        raise ValueError(f"unknown parameter(s) {sorted(unknown)} (known: {sorted(PARAMETERS)})")
-    out = dict(PARAMETERS)
-    out.update({k: _coerce(k, v) for k, v in values.items()})
-    return out
-
-
-def config_from_parameters(values: dict[str, Any]) -> ControllerConfig:
-    """A :class:`ControllerConfig` from node parameters (ValueError naming a bad one)."""
-    p = resolve_parameters(values)
-    safety = SafetyConfig(
-        enabled=p["safety_enabled"],
-        stale_timeout_s=p["stale_timeout_s"],
-        collision_guard=p["collision_guard"],
-        stop_distance_m=p["stop_distance_m"],
-        release_distance_m=max(p["release_distance_m"], p["stop_distance_m"]),
-        horizon_s=p["horizon_s"],
-        max_linear_m_s=p["max_linear_m_s"] or None,
-        max_angular_rad_s=p["max_angular_rad_s"] or None,
-        clock_reset_s=p["clock_reset_s"],
-        refuse_blind_scans=p["refuse_blind_scans"],
-        escape_turn=p["escape_turn"],
-        escape_angular_rad_s=p["escape_angular_rad_s"] or None,
-        shield=p["shield"],
-        sparse_valid_fraction=p["sparse_valid_fraction"],
-        sparse_max_linear_m_s=p["sparse_max_linear_m_s"],
-        near_field_m=p["near_field_m"],
-        memory_s=p["memory_s"],
-        max_stamp_skew_s=p["max_stamp_skew_s"],
-    )
-    from tb3nav.runtime.path_follow import PathFollowConfig
-
-    return ControllerConfig(
-        robot_model=p["robot_model"] or None,
-        odom_frame=p["odom_frame"] or "odom",
-        goal_tolerance_m=p["goal_tolerance_m"] or None,
-        safety=safety,
-        path=PathFollowConfig(lookahead_m=p["lookahead_m"], max_age_s=p["path_max_age_s"]),
-        allow_robot_model_mismatch=p["allow_robot_model_mismatch"],
-    )
-
-
-def log_hold_budget(log: Any, controller: Controller, watchdog_rate_hz: float) -> tuple[float, float]:
-    """Log the worst case a command is held on old data (s, m); warn if beyond the guard's look-ahead."""
-    s = controller.config.safety
-    hold, travel = worst_case_hold(s, watchdog_rate_hz, controller.guard.max_linear_m_s)
-    text = (f"tb3nav: stale input stops the robot within {hold:.2f} s of the last scan/odom (timeout "
-            f"{s.stale_timeout_s:g} s + watchdog period {1.0 / watchdog_rate_hz:.3f} s): at most {travel * 100:.1f} cm")
-    if s.enabled and hold > s.horizon_s:
-        log.warning(f"{text}, beyond the collision guard's {s.horizon_s:g} s look-ahead: lower stale_timeout_s "
-                    f"or raise watchdog_rate_hz/horizon_s")
-    else:
-        log.info(text)
-    return hold, travel
+            self.cmd_pub.wait_for_all_acked(Duration(seconds=1.0))
+        except Exception as exc:  # noqa: BLE001
+            self.get_logger().error(f"tb3nav: zero command not acknowledged ({exc}); publishing it again")
+            self.loop.publish_zero(reason)
 
 
 def run(policy: Policy, overrides: dict[str, Any], ros_args: list[str] | None = None) -> int:
@@ -160,16 +121,6 @@ def run(policy: Policy, overrides: dict[str, Any], ros_args: list[str] | None = 
     ``overrides``: parameters given on the tb3nav command line (they win over
     ``--params-file``); ``ros_args``: everything after ``--ros-args``.
     """
-    try:
-        import rclpy
-        from rclpy.signals import SignalHandlerOptions
-    except ImportError as exc:
-        print(
-            f"tb3nav run --transport ros: rclpy is not importable ({exc}). Source a ROS 2 Jazzy "
-            f"install first (source /opt/ros/jazzy/setup.bash), or use --transport zenoh.",
-            file=sys.stderr,
-        )
-        return 2
     argv = [NODE_NAME] + (["--ros-args", *ros_args] if ros_args else [])
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop_reason: list[str] = []
@@ -182,7 +133,7 @@ def run(policy: Policy, overrides: dict[str, Any], ros_args: list[str] | None = 
     executor = None
     rc = 0
     try:
-        node = _make_node(policy, overrides)
+        node = Tb3NavNode(policy, overrides)
         # One executor for the whole run (rclpy.spin_once(node) adds and removes the node, and
         # rebuilds its wait set, on every call): milliseconds per message on a small CPU.
         executor = make_executor(node.params["executor"])
@@ -224,142 +175,3 @@ def make_executor(kind: str = "events", context: Any = None) -> Any:
     elif kind != "single":
         raise ValueError(f"parameter executor: {kind!r} is not 'events' or 'single'")
     return SingleThreadedExecutor(context=context)
-
-
-def _make_node(policy: Policy, overrides: dict[str, Any]) -> Any:
-    """Build the rclpy node (classes defined here so that rclpy is imported lazily)."""
-    from rclpy.clock import Clock, ClockType
-    from rclpy.duration import Duration
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-    from rcl_interfaces.msg import ParameterDescriptor
-    from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-    from nav_msgs.msg import Odometry, Path
-    from sensor_msgs.msg import LaserScan
-    from std_msgs.msg import String
-
-    from tb3nav.runtime import messages
-
-    class Tb3NavNode(Node):
-        def __init__(self) -> None:
-            values = resolve_parameters(overrides)
-            super().__init__(
-                NODE_NAME,
-                parameter_overrides=[Parameter(k, value=values[k]) for k in overrides],
-            )
-            dyn = ParameterDescriptor(dynamic_typing=True)
-            for name, default in PARAMETERS.items():
-                self.declare_parameter(name, default, dyn)
-            params = {name: self.get_parameter(name).value for name in PARAMETERS}
-            self.params = resolve_parameters(params)
-            self.controller = Controller(policy, config_from_parameters(self.params), logger=self.get_logger())
-            self.classes = messages.MessageClasses.from_rclpy()
-            from tb3nav.runtime.navigator import navigator_from_parameters
-            from tb3nav.runtime.path_msgs import PathClasses, path_to_msg
-
-            self.navigator = navigator_from_parameters(self.controller, self.params)
-            self._path_to_msg, self._path_classes = path_to_msg, PathClasses.from_rclpy()
-            reliable = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
-            self.stamped = bool(self.params["cmd_vel_stamped"])
-            self.cmd_pub = self.create_publisher(TwistStamped if self.stamped else Twist, "cmd_vel", reliable)
-            self.status_pub = self.create_publisher(String, "~/status", reliable)
-            self.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data)
-            self.create_subscription(Odometry, "odom", self._on_odom, reliable)
-            self.create_subscription(PoseStamped, "goal_pose", self._on_goal, reliable)
-            if self.navigator is None:  # follow Nav2's global path
-                self.create_subscription(Path, "plan", self._on_plan, reliable)
-            else:  # plan here and show it (RViz, Foxglove)
-                self.plan_pub = self.create_publisher(Path, "plan", reliable)
-            steady = Clock(clock_type=ClockType.STEADY_TIME)
-            self.create_timer(1.0 / max(self.params["watchdog_rate_hz"], 0.1), self._on_tick, clock=steady)
-            self.create_timer(1.0 / max(self.params["status_rate_hz"], 0.01), self._on_heartbeat, clock=steady)
-            self._published_since_heartbeat = False
-            if self.params["goal"]:
-                gx, gy = parse_goal_arg(self.params["goal"])
-                if self.navigator is not None:
-                    self._publish_nav(self.navigator.set_goal(gx, gy, self.params["odom_frame"], self._now()))
-                else:
-                    self._publish(self.controller.set_goal(gx, gy, self.params["odom_frame"], self._now()))
-            c = self.controller
-            self.get_logger().info(
-                f"tb3nav: policy {getattr(policy, 'path', policy)!r}, robot {c.robot_model}, cmd_vel "
-                f"{'TwistStamped' if self.stamped else 'Twist'}, safety {c.config.safety.to_dict()}"
-            )
-            log_hold_budget(self.get_logger(), c, self.params["watchdog_rate_hz"])
-
-        def _now(self) -> float:
-            return self.get_clock().now().nanoseconds * 1e-9
-
-        def _guard(self, fn: Any, msg: Any) -> None:
-            try:
-                self._publish(fn(msg, self._now()))
-            except Exception as exc:  # noqa: BLE001 - never let a callback kill the node
-                self.get_logger().error(f"tb3nav: callback error {type(exc).__name__}: {exc}: zero command")
-                self._publish_zero("callback error")
-
-        def _on_scan(self, msg: Any) -> None:
-            self._guard(self.controller.handle_laserscan, msg)
-            self._poll_nav()
-
-        def _on_odom(self, msg: Any) -> None:
-            self._guard(self.controller.handle_odometry, msg)
-            self._poll_nav()
-
-        def _on_goal(self, msg: Any) -> None:
-            if self.navigator is None:
-                self._guard(self.controller.handle_goal_pose, msg)
-            else:
-                self._guard(lambda m, now: self._publish_nav(self.navigator.handle_goal_pose(m, now)), msg)
-                self._poll_nav()  # plan now (after the zero command went out)
-
-        def _on_plan(self, msg: Any) -> None:
-            self._guard(self.controller.handle_path, msg)
-
-        def _poll_nav(self) -> None:
-            if self.navigator is not None:
-                self._guard(lambda _m, now: self._publish_nav(self.navigator.poll(now)), None)
-
-        def _publish_nav(self, nav: Any) -> None:
-            if nav.path is not None:
-                self.plan_pub.publish(self._path_to_msg(nav.path, self.controller.config.odom_frame, self._now(),
-                                                        self._path_classes))
-            self._publish(nav.control)
-
-        def _on_tick(self) -> None:
-            self._guard(lambda _m, now: self.controller.tick(now), None)
-
-        def _on_heartbeat(self) -> None:
-            if not self._published_since_heartbeat:
-                self.status_pub.publish(messages.status_to_string(self.controller.status, self.classes))
-            self._published_since_heartbeat = False
-
-        def _command_msg(self, linear: float, angular: float) -> Any:
-            if self.stamped:
-                return messages.command_to_twist_stamped(
-                    linear, angular, self._now(), self.params["cmd_vel_frame_id"], self.classes)
-            return messages.command_to_twist(linear, angular, self.classes)
-
-        def _publish(self, out: ControlOutput | None) -> None:
-            if out is None:
-                return
-            self.cmd_pub.publish(self._command_msg(out.command.linear_m_s, out.command.angular_rad_s))
-            self.status_pub.publish(messages.status_to_string(out.status, self.classes))
-            self._published_since_heartbeat = True
-
-        def _publish_zero(self, reason: str) -> None:
-            try:
-                self.cmd_pub.publish(self._command_msg(0.0, 0.0))
-            except Exception as exc:  # noqa: BLE001
-                self.get_logger().error(f"tb3nav: cannot publish the zero command ({reason}): {exc}")
-
-        def shutdown_zero(self, reason: str) -> None:
-            """Publish the final zero command and wait (up to 1 s) until it is acknowledged."""
-            try:
-                self._publish(self.controller.stop(reason, self._now()))
-                self.cmd_pub.wait_for_all_acked(Duration(seconds=1.0))
-            except Exception as exc:  # noqa: BLE001
-                self.get_logger().error(f"tb3nav: shutdown zero failed ({exc}); retrying once")
-                self._publish_zero(reason)
-
-    return Tb3NavNode()

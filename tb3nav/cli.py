@@ -24,7 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("tb3nav.training.cli_sweep", "a grid of training runs on Ray (resumable) and the study summary"),
     "export": ("tb3nav.export.cli", "export a checkpoint to ONNX with the policy contract"),
     "inspect": ("tb3nav.export.cli_inspect", "print the contract inside an ONNX model"),
-    "run": ("tb3nav.runtime.cli", "run the policy on a robot (ROS 2 or Zenoh transport)"),
+    "run": ("tb3nav.cli_run", "run the policy on a robot (ROS 2 or Zenoh transport)"),
     "mock-robot": ("tb3nav.bridge.cli_mock", "simulated TurtleBot3 behind ROS 2 topics over Zenoh"),
     "demo": ("tb3nav.bridge.cli_demo", "mock robot + runtime over Zenoh, driving to goals"),
     "security": ("tb3nav.bridge.cli_security", "certificates and zenoh access control: who may drive the robot"),

@@ -9,6 +9,7 @@ import sys
 
 import pytest
 
+from tb3nav import cli_run
 from tb3nav.runtime import cli
 
 
@@ -18,7 +19,7 @@ def tb3nav(*argv: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
 
 def parse(*argv: str) -> argparse.Namespace:
     p = argparse.ArgumentParser()
-    cli.add_arguments(p)
+    cli_run.add_arguments(p)  # tb3nav run's parser: --transport, the runtime's and the zenoh flags
     return p.parse_args(list(argv))
 
 
@@ -93,14 +94,17 @@ def test_zenoh_transport_dispatches_to_bridge_runner(monkeypatch):
     fake = types.ModuleType("tb3nav.bridge.runner")
     fake.add_arguments = lambda p: (p.add_argument("--connect"), p.add_argument("--model"))  # --model is shared
     fake.main = lambda args: calls.append(args) or 7
-    monkeypatch.setitem(sys.modules, "tb3nav.bridge.runner", fake)
+    monkeypatch.setattr(cli_run, "_zenoh_runner", lambda: fake)
     a = parse("--transport", "zenoh", "--model", "m.onnx", "--connect", "tcp/127.0.0.1:7447")
     assert a.connect == "tcp/127.0.0.1:7447"
-    assert cli.main(a) == 7 and calls[0].model == "m.onnx"
+    assert cli_run.main(a) == 7 and calls[0].model == "m.onnx"
 
 
 def test_zenoh_transport_missing_runner_is_a_clear_error(monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "tb3nav.bridge.runner", None)  # import raises ImportError
+    def missing():
+        raise ImportError("No module named 'zenoh'")
+
+    monkeypatch.setattr(cli_run, "_zenoh_runner", missing)
     a = parse("--transport", "zenoh", "--model", "m.onnx")
-    assert cli.main(a) == 2
+    assert cli_run.main(a) == 2
     assert "Zenoh transport is not available" in capsys.readouterr().err

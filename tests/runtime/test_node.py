@@ -1,4 +1,4 @@
-"""The ROS 2 node: parameter table, YAML configs, launch file, and the node live on rclpy."""
+"""The ROS 2 node: parameter table (runtime.params), YAML configs, launch file, and the node live on rclpy."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tb3nav.runtime import node
+from tb3nav.runtime import params
 from tb3nav.runtime.contract import ROBOT_MODELS
 from tb3nav.runtime.controller import ControllerConfig
 
@@ -21,11 +21,11 @@ RUNTIME = Path(__file__).resolve().parents[2] / "runtime"
 
 
 def test_default_parameters_give_default_config():
-    assert node.config_from_parameters({}) == ControllerConfig()
+    assert params.config_from_parameters({}) == ControllerConfig()
 
 
 def test_parameters_map_and_coerce():
-    cfg = node.config_from_parameters({
+    cfg = params.config_from_parameters({
         "robot_model": "waffle_pi", "stale_timeout_s": 1, "stop_distance_m": "0.2", "release_distance_m": 0.1,
         "max_linear_m_s": 0.1, "safety_enabled": "false", "goal_tolerance_m": 0.3, "odom_frame": "tb3_0/odom",
     })
@@ -35,24 +35,24 @@ def test_parameters_map_and_coerce():
     assert s.release_distance_m == 0.2  # never below the stop distance
     assert s.max_angular_rad_s is None  # 0 = the robot model's
     with pytest.raises(ValueError, match="unknown parameter"):
-        node.config_from_parameters({"stale_timeout": 1.0})
+        params.config_from_parameters({"stale_timeout": 1.0})
     with pytest.raises(ValueError, match="stale_timeout_s"):
-        node.config_from_parameters({"stale_timeout_s": "soon"})
+        params.config_from_parameters({"stale_timeout_s": "soon"})
     with pytest.raises(ValueError, match="robot_model"):
-        node.config_from_parameters({"robot_model": "kobuki"})
+        params.config_from_parameters({"robot_model": "kobuki"})
 
 
 @pytest.mark.parametrize("model", sorted(ROBOT_MODELS))
 def test_yaml_config_per_robot_model(model):
     yaml = pytest.importorskip("yaml")
     doc = yaml.safe_load((RUNTIME / "config" / f"{model}.yaml").read_text())
-    params = doc["/**/tb3nav"]["ros__parameters"]
-    assert set(params) == set(node.PARAMETERS)
-    assert params["robot_model"] == model
-    for k, v in params.items():
+    values = doc["/**/tb3nav"]["ros__parameters"]
+    assert set(values) == set(params.PARAMETERS)
+    assert values["robot_model"] == model
+    for k, v in values.items():
         if k != "robot_model":
-            assert v == node.PARAMETERS[k] and type(v) is type(node.PARAMETERS[k]), k  # noqa: E721
-    assert node.config_from_parameters(params).robot_model == model
+            assert v == params.PARAMETERS[k] and type(v) is type(params.PARAMETERS[k]), k  # noqa: E721
+    assert params.config_from_parameters(values).robot_model == model
 
 
 def _load_launch_file_with_stub_launch(monkeypatch):
@@ -97,10 +97,10 @@ def test_launch_file(monkeypatch):
     # the command line parses with tb3nav run's own parser
     import argparse
 
-    from tb3nav.runtime import cli
+    from tb3nav import cli_run
 
     p = argparse.ArgumentParser()
-    cli.add_arguments(p)
+    cli_run.add_arguments(p)
     args = p.parse_args(cmd[2:])
     assert args.goal == "-1.0,2.0" and args.ros_args[0] == "--params-file"
 
@@ -115,9 +115,11 @@ def test_live_node_drives_and_stops(fake_policy, ros_domain):
     from sensor_msgs.msg import LaserScan
     from std_msgs.msg import String
 
+    from tb3nav.runtime.node import Tb3NavNode
+
     rclpy.init(args=["test", "--ros-args", "-r", "__ns:=/tb3_test"])
     try:
-        tb = node._make_node(fake_policy(), {"stale_timeout_s": 2.0})
+        tb = Tb3NavNode(fake_policy(), {"stale_timeout_s": 2.0})
         peer = rclpy.create_node("peer", namespace="/tb3_test")
         cmds, statuses = [], []
         peer.create_subscription(TwistStamped, "cmd_vel", cmds.append, 10)

@@ -108,9 +108,9 @@ class Robot:
 
 
 def test_live_node_follows_a_path(ros, fake_policy) -> None:
-    from tb3nav.runtime import node
+    from tb3nav.runtime.node import Tb3NavNode
 
-    tb = node._make_node(fake_policy(), {"stale_timeout_s": 2.0, "lookahead_m": 0.3})
+    tb = Tb3NavNode(fake_policy(), {"stale_timeout_s": 2.0, "lookahead_m": 0.3})
     r = Robot(ros, tb)
     try:
         r.spin(0.5)  # discovery
@@ -133,10 +133,10 @@ def test_live_node_follows_a_path(ros, fake_policy) -> None:
 
 
 def test_live_node_plans_on_a_map(ros, fake_policy) -> None:
-    from tb3nav.runtime import node
+    from tb3nav.runtime.node import Tb3NavNode
     from tb3nav.sim.nav2map import OFFICE_MAP
 
-    tb = node._make_node(fake_policy(), {"stale_timeout_s": 2.0, "map_yaml": str(OFFICE_MAP)})
+    tb = Tb3NavNode(fake_policy(), {"stale_timeout_s": 2.0, "map_yaml": str(OFFICE_MAP)})
     r = Robot(ros, tb)
     try:
         r.pose = [1.0, 5.0, 0.0]

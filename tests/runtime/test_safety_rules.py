@@ -127,7 +127,7 @@ def test_stale_budget_within_the_guard_look_ahead():
     hold, travel = worst_case_hold(s, 20.0, ROBOT_MODELS["burger"]["max_linear_m_s"])
     assert hold == pytest.approx(0.35) and hold <= s.horizon_s
     assert travel == pytest.approx(0.35 * 0.22)
-    from tb3nav.runtime.node import PARAMETERS
+    from tb3nav.runtime.params import PARAMETERS
 
     assert PARAMETERS["watchdog_rate_hz"] == 20.0 and PARAMETERS["stale_timeout_s"] == s.stale_timeout_s
 
@@ -141,7 +141,7 @@ def test_watchdog_zero_within_timeout(fake_policy):
 
 
 def test_hold_budget_warning(fake_policy, caplog):
-    from tb3nav.runtime.node import log_hold_budget
+    from tb3nav.runtime.loop import log_hold_budget
 
     log = logging.getLogger("tb3nav.test")
     c = drive(fake_policy(), safety=SafetyConfig(stale_timeout_s=1.0))

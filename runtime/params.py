@@ -1,0 +1,115 @@
+"""The runtime's parameters: one table for both transports (ROS parameters of the rclpy node,
+flags of ``tb3nav run --transport zenoh``), and their mapping to a :class:`ControllerConfig`.
+
+Pure (no ROS import): :data:`PARAMETERS` maps each name to its default, whose type is the
+parameter's type. For floats, 0.0 means "use the contract's / robot model's value" where
+noted. Safety defaults come from :class:`tb3nav.runtime.safety.SafetyConfig` (one source of
+truth). Units are in the names (m, s, Hz, rad/s); positions are in the odom frame.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from tb3nav.runtime.controller import ControllerConfig
+from tb3nav.runtime.path_follow import PathFollowConfig
+from tb3nav.runtime.safety import SafetyConfig
+
+NODE_NAME = "tb3nav"
+_S = SafetyConfig()
+
+PARAMETERS: dict[str, Any] = {
+    "goal": "",  # "X,Y" (m, odom frame); empty: wait for goal_pose
+    "robot_model": "",  # burger | waffle | waffle_pi; empty: the model's contract
+    "allow_robot_model_mismatch": False,  # run a model trained for another robot model
+    "odom_frame": "odom",
+    "goal_tolerance_m": 0.0,  # 0: the contract's
+    "cmd_vel_stamped": True,  # TwistStamped (Jazzy bringup default) or Twist
+    "cmd_vel_frame_id": "base_footprint",
+    "watchdog_rate_hz": 20.0,
+    "status_rate_hz": 1.0,  # status heartbeat when nothing else is published
+    "executor": "events",  # rclpy executor: events (C++ EventsExecutor, where available) | single
+    "safety_enabled": _S.enabled,
+    "stale_timeout_s": _S.stale_timeout_s,
+    "collision_guard": _S.collision_guard,
+    "stop_distance_m": _S.stop_distance_m,
+    "release_distance_m": _S.release_distance_m,
+    "horizon_s": _S.horizon_s,
+    "max_linear_m_s": 0.0,  # 0: the robot model's limit (lower values only)
+    "max_angular_rad_s": 0.0,  # 0: the robot model's limit (lower values only)
+    "clock_reset_s": _S.clock_reset_s,
+    "refuse_blind_scans": _S.refuse_blind_scans,
+    "escape_turn": _S.escape_turn,
+    "escape_angular_rad_s": 0.0,  # 0: the contract's slowest non-zero turn
+    "shield": _S.shield,
+    "map_yaml": "",  # Nav2 map YAML: plan goals on it (tb3nav.runtime.navigator); empty: follow `plan`
+    "plan_margin_m": 0.05,  # global planner inflation beyond the robot radius (m)
+    "lookahead_m": 0.8,  # path following lookahead (m)
+    "path_max_age_s": 5.0,  # refuse `plan` messages older than this vs the odometry stamp (s)
+    "sparse_valid_fraction": _S.sparse_valid_fraction,
+    "sparse_max_linear_m_s": _S.sparse_max_linear_m_s,
+    "near_field_m": _S.near_field_m,
+    "memory_s": _S.memory_s,
+    "max_stamp_skew_s": _S.max_stamp_skew_s,
+}
+
+
+def _coerce(name: str, value: Any) -> Any:
+    default = PARAMETERS[name]
+    if isinstance(default, bool):
+        if isinstance(value, str):
+            return value.strip().lower() in ("1", "true", "yes", "on")
+        return bool(value)
+    if isinstance(default, float):
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"parameter {name}: expected a number, got {value!r}") from None
+        if not math.isfinite(v):
+            raise ValueError(f"parameter {name}: must be finite, got {value!r}")
+        return v
+    return "" if value is None else str(value)
+
+
+def resolve_parameters(values: dict[str, Any]) -> dict[str, Any]:
+    """Defaults overlaid with ``values`` (coerced to the parameters' types); unknown -> ValueError."""
+    unknown = set(values) - set(PARAMETERS)
+    if unknown:
+        raise ValueError(f"unknown parameter(s) {sorted(unknown)} (known: {sorted(PARAMETERS)})")
+    out = dict(PARAMETERS)
+    out.update({k: _coerce(k, v) for k, v in values.items()})
+    return out
+
+
+def config_from_parameters(values: dict[str, Any]) -> ControllerConfig:
+    """A :class:`ControllerConfig` from parameters (ValueError naming a bad one)."""
+    p = resolve_parameters(values)
+    safety = SafetyConfig(
+        enabled=p["safety_enabled"],
+        stale_timeout_s=p["stale_timeout_s"],
+        collision_guard=p["collision_guard"],
+        stop_distance_m=p["stop_distance_m"],
+        release_distance_m=max(p["release_distance_m"], p["stop_distance_m"]),
+        horizon_s=p["horizon_s"],
+        max_linear_m_s=p["max_linear_m_s"] or None,
+        max_angular_rad_s=p["max_angular_rad_s"] or None,
+        clock_reset_s=p["clock_reset_s"],
+        refuse_blind_scans=p["refuse_blind_scans"],
+        escape_turn=p["escape_turn"],
+        escape_angular_rad_s=p["escape_angular_rad_s"] or None,
+        shield=p["shield"],
+        sparse_valid_fraction=p["sparse_valid_fraction"],
+        sparse_max_linear_m_s=p["sparse_max_linear_m_s"],
+        near_field_m=p["near_field_m"],
+        memory_s=p["memory_s"],
+        max_stamp_skew_s=p["max_stamp_skew_s"],
+    )
+    return ControllerConfig(
+        robot_model=p["robot_model"] or None,
+        odom_frame=p["odom_frame"] or "odom",
+        goal_tolerance_m=p["goal_tolerance_m"] or None,
+        safety=safety,
+        path=PathFollowConfig(lookahead_m=p["lookahead_m"], max_age_s=p["path_max_age_s"]),
+        allow_robot_model_mismatch=p["allow_robot_model_mismatch"],
+    )
