@@ -96,18 +96,21 @@ def _session_config(mode: str, endpoint: str, tls: tuple[str, str, str] | None, 
                          tls_ca=ca, tls_cert=cert, tls_key=key)
 
 
-ECHO_IN, ECHO_OUT = "bench/scan", "bench/cmd_vel"
+ECHO_TOPIC, ECHO_OUT = "bench/scan", "bench/cmd_vel"
+ECHO_IN = "*/bench/scan/**"  # the rmw key of the topic bench/scan (<domain>/bench/scan/<type>/<hash>)
 
 
 def _echo(endpoint: str, tls: list[str] | None = None) -> int:
-    """Baseline process: every sample on bench/scan is put back on bench/cmd_vel, unchanged."""
+    """Baseline process: every sample on the topic bench/scan is put back on bench/cmd_vel, unchanged
+    (from zenoh's receiving thread, as the runtime's direct subscriptions answer)."""
     import threading
 
+    from tb3nav.bridge.node import zenoh_handler
     from tb3nav.bridge.session import open_session
 
     s = open_session(_session_config("client", endpoint, tuple(tls) if tls else None), wait_s=30)
     pub = s.declare_publisher(ECHO_OUT)
-    sub = s.declare_subscriber(ECHO_IN, lambda smp: pub.put(smp.payload.to_bytes()))
+    sub = s.declare_subscriber(ECHO_IN, zenoh_handler(lambda smp: pub.put(smp.payload.to_bytes()), direct=True))
     threading.Event().wait(600)  # killed by the benchmark
     sub.undeclare()
     s.close()
@@ -164,7 +167,7 @@ def _round_trips(link: Link, hub: Any, model: Path, n: int, warmup: int, rate_hz
 
     node = ZenohNode(hub, "bench_robot")
     robot = MockRobot(node, MockRobotConfig(stage=1))
-    echo_pub = node.create_publisher(ECHO_IN, codec.LASER_SCAN, wire.SENSOR_QOS)  # the same publisher path
+    echo_pub = node.create_publisher(ECHO_TOPIC, codec.LASER_SCAN, wire.SENSOR_QOS)  # the same publisher path
     ours = _Answers(hub, wire.topic_key(node.flavour, node.domain_id, robot.cmd_sub.topic, robot.cmd_sub.typename))
     base = _Answers(hub, ECHO_OUT)
     runtime = _spawn([sys.executable, "-m", "tb3nav", "run", "--transport", "zenoh", "--model", str(model),

@@ -11,9 +11,9 @@ Threading: zenoh calls subscription callbacks on its own threads. Two ways to co
   happen there. The consumer calls :meth:`ZenohNode.poll`, which decodes (rosbags) what has
   arrived, in arrival order.
 - direct (``create_subscription(..., callback=fn)``): the same checks, then the sample is
-  decoded and ``fn(Received)`` runs on zenoh's callback thread (no queue, no hand-over to
-  another thread: the lowest latency; ``fn`` must be quick and thread-safe). The Zenoh runner
-  uses this for its control loop.
+  decoded and ``fn(Received)`` runs on the zenoh thread that received it (no queue, no
+  hand-over to another thread: the lowest latency; ``fn`` must be quick and thread-safe, and
+  holds that zenoh thread while it runs). The Zenoh runner uses this for its control loop.
 
 Malformed samples are dropped and counted per reason (see :meth:`ZenohNode.stats`), never raised.
 """
@@ -113,7 +113,8 @@ class Subscription:
         self.dropped: Counter[str] = Counter()   # malformed, by reason
         self.lost = 0               # gaps in publishers' sequence numbers (lost on the way)
         self._last_seq: dict[bytes, int] = {}
-        self._sub = node.session.declare_subscriber(self.key, self._on_sample)
+        self._sub = node.session.declare_subscriber(self.key,
+                                                    zenoh_handler(self._on_sample, direct=callback is not None))
         self._token = node._declare_token(self.liveliness_key)
 
     # zenoh thread: copy, check, enqueue. No zenoh calls, no decode, no blocking.
@@ -317,6 +318,22 @@ class ZenohNode(QueuedNode):
                 self.session.close()
             except Exception:
                 pass
+
+
+def zenoh_handler(fn: Callable[[Any], None], direct: bool) -> Any:
+    """zenoh's handler for ``fn``. Direct subscriptions run it on the zenoh thread that received
+    the sample (zenoh-python's ``Callback(indirect=False)``, marked unstable there; a zenoh
+    without it falls back to its default): no hand-over to a Python thread, and samples of one
+    link (odom, then scan) are handled in order on one thread. Queued ones keep zenoh's default
+    (a Python thread per subscriber), since their callbacks only enqueue."""
+    if not direct:
+        return fn
+    import zenoh
+
+    try:
+        return zenoh.handlers.Callback(fn, indirect=False)
+    except TypeError:  # a zenoh-python before the indirect option
+        return fn
 
 
 def _undeclare(obj: Any) -> None:
