@@ -353,8 +353,6 @@ def main(args: argparse.Namespace) -> int:
         return _echo(args.echo, getattr(args, "echo_tls", None))
     import tempfile
 
-    from tb3nav.bridge import codec
-
     model = Path(args.model) if args.model else REPO / "models" / "stage1.onnx"
     tmp = tempfile.TemporaryDirectory()
     if not model.is_file():
