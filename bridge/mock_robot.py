@@ -125,7 +125,7 @@ class MockRobot:
         self.contract = PolicyContract(robot_model=cfg.robot_model)
         sim_cfg = SimConfig(stage=cfg.stage, variant=cfg.variant, contract=self.contract,
                             lidar_noise_sigma_m=cfg.lidar_noise_sigma_m, kernel_dispatch="serial")
-        self.sim = BatchSim(self.world, 1, self.contract, sim_cfg, seed=cfg.seed)
+        self.sim = BatchSim(self.world, 1, sim_cfg, seed=cfg.seed)
         if cfg.start is not None:
             self._place(*cfg.start)
         self.rng = np.random.default_rng(cfg.seed + 1)

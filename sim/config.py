@@ -8,7 +8,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping
 
 from tb3nav.runtime.contract import PolicyContract
 from tb3nav.sim.reward import ProgressRewards
@@ -158,6 +158,19 @@ class SimConfig:
     def replace(self, **changes: Any) -> "SimConfig":
         return dataclasses.replace(self, **changes)
 
+    def with_overrides(self, over: Mapping[str, Any]) -> "SimConfig":
+        """This config with the fields in ``over`` replaced; ``dr`` and ``progress`` may be partial
+        mappings of their fields. Unknown fields or bad values raise ValueError naming them."""
+        changes = dict(_checked(type(self), over, "SimConfig"))
+        for name, klass in (("dr", DomainRandomization), ("progress", ProgressRewards)):
+            sub = changes.get(name)
+            if isinstance(sub, Mapping):
+                changes[name] = dataclasses.replace(getattr(self, name), **_checked(klass, sub, name))
+        try:
+            return dataclasses.replace(self, **changes)
+        except TypeError as exc:
+            raise ValueError(f"SimConfig: {exc}") from None
+
     def to_dict(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         d["contract"] = self.contract.to_dict()
@@ -171,11 +184,15 @@ class SimConfig:
         return _dataclass_from_dict(cls, d, "SimConfig")
 
 
-def _dataclass_from_dict(klass: type, d: Any, where: str) -> Any:
-    if not isinstance(d, dict):
+def _checked(klass: type, d: Any, where: str) -> Mapping[str, Any]:
+    if not isinstance(d, Mapping):
         raise ValueError(f"{where}: expected a mapping, got {type(d).__name__}")
     known = {f.name for f in dataclasses.fields(klass)}
     unknown = sorted(set(d) - known)
     if unknown:
         raise ValueError(f"{where}: unknown field(s) {unknown}")
-    return klass(**d)
+    return d
+
+
+def _dataclass_from_dict(klass: type, d: Any, where: str) -> Any:
+    return klass(**_checked(klass, d, where))

@@ -57,14 +57,17 @@ def _as_indices(mask_or_indices, n: int) -> np.ndarray:
 class BatchSim:
     """Batched TurtleBot3 physics and lidar for ``num_envs`` robots in ``world``."""
 
-    def __init__(self, world: World, num_envs: int, contract: PolicyContract | None = None,
-                 config: SimConfig | None = None, seed: int | None = None) -> None:
+    def __init__(self, world: World, num_envs: int, config: SimConfig | None = None,
+                 seed: int | None = None) -> None:
+        """``config`` carries the contract (robot, state spec, control period); default SimConfig()."""
         if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
             raise ValueError(f"num_envs: must be an int >= 1, got {num_envs!r}")
         if config is None:
-            config = SimConfig(contract=contract) if contract is not None else SimConfig()
+            config = SimConfig()
+        if not isinstance(config, SimConfig):
+            raise ValueError(f"config: expected a SimConfig, got {type(config).__name__}")
         self.config = config
-        self.contract = contract if contract is not None else config.contract
+        self.contract: PolicyContract = config.contract
         self.world = world
         self.num_envs = n = int(num_envs)
         robot = self.contract.robot

@@ -87,7 +87,7 @@ class _Task:
         self.config = config
         c = config.contract
         self.world = world if world is not None else world_from_config(config.stage, config.variant, config.map_yaml)
-        self.sim = BatchSim(self.world, num_envs, c, config, seed)
+        self.sim = BatchSim(self.world, num_envs, config, seed)
         self.n = num_envs
         self.omegas = np.asarray(c.actions.omegas_rad_s, dtype=np.float64)
         self.linears = np.asarray(c.actions.linears, dtype=np.float64)

@@ -6,6 +6,13 @@ Every field can be overridden; unknown keys and bad values raise :class:`ConfigE
 the key. The resolved config (including the full :class:`PolicyContract`) is saved as
 ``config.json`` in the run folder and as a JSON string in every checkpoint.
 
+One home per setting: the observation's reduction lives in the contract
+(``contract.state.reduction``); ``reduction`` is accepted in a layer as its alias (and in
+config.json files written before the contract held it), and a layer giving both with different
+values is refused. Settings the training config owns (``stage``, ``variant``, ``on_goal``,
+``max_steps``, ``random_start``, ``contract``) are refused under ``sim.``. The contract is a
+:class:`PolicyContract` (``contract`` mappings in layers are partial overrides, deep-merged).
+
 Units: ``minutes`` wall clock; ``max_steps`` env steps (one per control period);
 ``target_update`` in gradient updates; ``epsilon_decay`` a factor per finished episode
 (schedule ``episode``) while ``epsilon_decay_steps`` are env steps (schedule ``linear``).
@@ -16,11 +23,12 @@ from __future__ import annotations
 import difflib
 import json
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 from tb3nav.runtime.contract import REDUCTION_MODES, ContractError, PolicyContract
+from tb3nav.training.envs import check_sim_overrides
 from tb3nav.training.targets import TARGET_RULES
 
 PRESETS = ("fast", "paper", "paper_v0", "general")
@@ -58,13 +66,12 @@ class TrainConfig:
     variant: str = "ros1"
     on_goal: str = "reset"  # reset (paper) | new_goal (ROBOTIS ROS 1)
     max_steps: int = 500
-    reduction: str = "nearest"  # contract StateSpec.reduction
     random_start: bool = False  # random free-space start pose and yaw
     goal_is_terminal: bool = True  # in new_goal mode, do not bootstrap across a goal switch
     sim: dict = field(default_factory=dict)  # extra SimConfig fields (e.g. domain randomisation)
     worlds: str = "stage"  # stage (one world: `stage`) | mixture (stages + procedural worlds)
     mixture: dict = field(default_factory=dict)  # tb3nav.sim.mixture.MixtureConfig fields
-    contract: dict = field(default_factory=dict)  # PolicyContract.to_dict() overrides ({} = default)
+    contract: PolicyContract = field(default_factory=PolicyContract)  # a mapping = overrides of the default
     # --- network ----------------------------------------------------------------------
     hidden: tuple[int, ...] = (64, 64)
     dropout: float = 0.2
@@ -109,14 +116,13 @@ class TrainConfig:
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         object.__setattr__(self, "sim", dict(self.sim))
         object.__setattr__(self, "mixture", dict(self.mixture))
-        object.__setattr__(self, "contract", dict(self.contract))
+        object.__setattr__(self, "contract", _contract(self.contract))
         _choice("preset", self.preset, PRESETS)
         _choice("stage", self.stage, STAGES)
         _choice("target", self.target, TARGET_RULES)
         _choice("variant", self.variant, VARIANTS)
         _choice("worlds", self.worlds, WORLD_SOURCES)
         _choice("on_goal", self.on_goal, ON_GOAL_MODES)
-        _choice("reduction", self.reduction, REDUCTION_MODES)
         _choice("optimizer", self.optimizer, OPTIMIZERS)
         _choice("loss", self.loss, LOSSES)
         _choice("epsilon_schedule", self.epsilon_schedule, EPSILON_SCHEDULES)
@@ -153,19 +159,15 @@ class TrainConfig:
             raise ConfigError("terminal_rows/keras_batches: need loss_outputs=all (they shape the Keras rows)")
         if self.episodes == 0 and self.minutes == 0 and self.total_steps == 0:
             raise ConfigError("episodes/minutes/total_steps: at least one stop condition must be > 0")
-        # Validate and store the fully resolved contract, so to_dict/from_dict round-trips.
-        object.__setattr__(self, "contract", self.policy_contract().to_dict())
+        try:
+            check_sim_overrides(self.sim)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
 
     # ---- derived objects ----------------------------------------------------------------
     def policy_contract(self) -> PolicyContract:
-        """The contract of this run: defaults, ``contract`` overrides, then ``reduction``."""
-        base = PolicyContract().to_dict()
-        try:
-            merged = _deep_merge(base, self.contract)
-            merged["state"]["reduction"] = self.reduction
-            return PolicyContract.from_dict(merged)
-        except ContractError as exc:
-            raise ConfigError(f"contract: {exc}") from None
+        """The contract of this run (``self.contract``)."""
+        return self.contract
 
     def network_config(self):  # -> NetworkConfig (import torch lazily)
         from tb3nav.training.network import NetworkConfig
@@ -174,9 +176,10 @@ class TrainConfig:
 
     # ---- serialisation ------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
         d["hidden"] = list(self.hidden)
-        d["contract"] = self.policy_contract().to_dict()
+        d["sim"], d["mixture"] = json.loads(json.dumps(self.sim)), json.loads(json.dumps(self.mixture))
+        d["contract"] = self.contract.to_dict()
         return d
 
     def to_json(self) -> str:
@@ -199,23 +202,64 @@ def _check(name: str, ok: bool, why: str) -> None:
         raise ConfigError(f"{name}: {why}")
 
 
-def _deep_merge(base: dict, over: dict) -> dict:
+def deep_merge(base: Mapping, over: Mapping) -> dict:
+    """``base`` with ``over`` on top; nested mappings merge key by key (the one merge of tb3nav
+    configs: preset/file/flag layers, contract overrides, sim overrides)."""
     out = dict(base)
     for k, v in over.items():
-        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+        out[k] = deep_merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) else v
+    return out
+
+
+def _contract(value: Any) -> PolicyContract:
+    """A PolicyContract from a contract or a mapping of overrides of the default contract."""
+    if isinstance(value, PolicyContract):
+        return value
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"contract: expected a mapping or a PolicyContract, got {type(value).__name__}")
+    try:
+        return PolicyContract.from_dict(deep_merge(PolicyContract().to_dict(), value))
+    except ContractError as exc:
+        raise ConfigError(f"contract: {exc}") from None
+
+
+# ``reduction`` (a TrainConfig field before the contract held it) -> contract.state.reduction.
+REDUCTION_ALIAS = "reduction"
+
+
+def _resolve_alias(layer: dict[str, Any]) -> dict[str, Any]:
+    """Move the ``reduction`` alias of one layer into ``contract.state.reduction``; ConfigError
+    naming both keys when the layer also sets that key to another value."""
+    if REDUCTION_ALIAS not in layer:
+        return layer
+    out = dict(layer)
+    value = out.pop(REDUCTION_ALIAS)
+    _choice(REDUCTION_ALIAS, value, REDUCTION_MODES)
+    contract = out.get("contract", {})
+    if isinstance(contract, PolicyContract):
+        contract = contract.to_dict()
+    if not isinstance(contract, Mapping):
+        raise ConfigError(f"contract: expected a mapping, got {type(contract).__name__}")
+    state = contract.get("state", {})
+    if isinstance(state, Mapping) and state.get("reduction", value) != value:
+        raise ConfigError(
+            f"reduction: {value!r} conflicts with contract.state.reduction {state['reduction']!r} "
+            f"(reduction is an alias of contract.state.reduction; set one)")
+    out["contract"] = deep_merge(contract, {"state": {"reduction": value}})
     return out
 
 
 _FIELDS = {f.name: f for f in fields(TrainConfig)}
 _KINDS = {
-    f.name: {"int": int, "float": float, "str": str, "bool": bool, "dict": dict}.get(
+    f.name: {"int": int, "float": float, "str": str, "bool": bool, "dict": dict, "PolicyContract": dict}.get(
         str(f.type), tuple if str(f.type).startswith("tuple") else None)
     for f in fields(TrainConfig)
 }
+_KEYS = [*_FIELDS, REDUCTION_ALIAS]
 
 
 def _unknown(key: str) -> ConfigError:
-    close = difflib.get_close_matches(key, list(_FIELDS), n=3)
+    close = difflib.get_close_matches(key, _KEYS, n=3)
     hint = f" (did you mean {', '.join(close)}?)" if close else ""
     return ConfigError(f"config: unknown key {key!r}{hint}")
 
@@ -263,6 +307,8 @@ def _coerce(name: str, value: Any) -> Any:
                 value = [p for p in s.replace(" ", "").split(",") if p]
             return tuple(int(v) for v in value)
         if kind is dict:
+            if isinstance(value, PolicyContract):
+                return value
             if isinstance(value, str):
                 value = json.loads(value)
             if not isinstance(value, dict):
@@ -274,20 +320,24 @@ def _coerce(name: str, value: Any) -> Any:
 
 
 def coerce_fields(d: dict[str, Any]) -> dict[str, Any]:
-    """Check keys and coerce values of a (partial) config mapping."""
+    """Check keys and coerce values of a (partial) config mapping (``reduction`` -> the contract)."""
     out = {}
     for k, v in d.items():
-        if k not in _FIELDS:
+        if k == REDUCTION_ALIAS:
+            out[k] = _coerce("preset", v)  # a string; checked by _resolve_alias
+        elif k not in _FIELDS:
             raise _unknown(k)
-        out[k] = _coerce(k, v)
-    return out
+        else:
+            out[k] = _coerce(k, v)
+    return _resolve_alias(out)
 
 
 def parse_set(items: list[str]) -> dict[str, Any]:
     """``["lr=1e-3", "sim.noise_sigma=0.02", "hidden=128,128"]`` -> checked overrides.
 
-    Dotted keys ``sim.X`` / ``contract.a.b`` set entries of the dict fields (values parsed as
-    JSON where possible, else kept as strings).
+    Dotted keys ``sim.X`` / ``contract.a.b`` / ``mixture.X`` set entries of the mapping fields
+    (values parsed as JSON where possible, else kept as strings). ``reduction=X`` is the alias of
+    ``contract.state.reduction=X`` (both with different values: ConfigError).
     """
     out: dict[str, Any] = {}
     for item in items:
@@ -307,11 +357,13 @@ def parse_set(items: list[str]) -> dict[str, Any]:
             for part in rest[:-1]:
                 node = node.setdefault(part, {})
             node[rest[-1]] = parsed
+        elif key == REDUCTION_ALIAS:
+            out[key] = value
         else:
             if key not in _FIELDS:
                 raise _unknown(key)
             out[key] = _coerce(key, value)
-    return out
+    return _resolve_alias(out)
 
 
 def preset_overrides(preset: str) -> dict[str, Any]:
@@ -332,7 +384,7 @@ def preset_overrides(preset: str) -> dict[str, Any]:
         # 2000 updates, target net from the first step, MSE on the taken action, torch init,
         # 500-step episodes, per-episode epsilon decay, reset on goal, 24-sample sensor.
         return dict(
-            preset="paper_v0", num_envs=1, episodes=2000, on_goal="reset", reduction="nearest",
+            preset="paper_v0", num_envs=1, episodes=2000, on_goal="reset", contract=NEAREST_CONTRACT,
             random_start=False, hidden=(64, 64), dropout=0.2, activation="relu",
             optimizer="rmsprop", lr=0.00025, rms_alpha=0.9, opt_eps=1e-6, loss="mse",
             grad_clip=0.0, gamma=0.99, reward_scale=1.0, batch_size=64,
@@ -346,7 +398,7 @@ def preset_overrides(preset: str) -> dict[str, Any]:
         # Tuned by measurement on stage 1 (see docs/training.md for what was tried).
         return dict(
             preset="fast", num_envs=32, episodes=0, minutes=5.0, on_goal="new_goal",
-            reduction="sector_min", random_start=True, hidden=(128, 128), dropout=0.0,
+            contract=SECTOR_MIN_CONTRACT, random_start=True, hidden=(128, 128), dropout=0.0,
             activation="relu", optimizer="adam", lr=1e-3, opt_eps=1e-8, loss="huber",
             huber_delta=1.0, grad_clip=10.0, gamma=0.98, reward_scale=0.01,
             batch_size=256, buffer_size=300_000, train_start=5_000, updates_per_step=2,
@@ -360,7 +412,7 @@ def preset_overrides(preset: str) -> dict[str, Any]:
         # and the progress + clearance reward (docs/training.md).
         return dict(
             preset="general", worlds="mixture", num_envs=96, episodes=0, minutes=100.0,
-            on_goal="new_goal", max_steps=800, reduction="sector_min", random_start=True,
+            on_goal="new_goal", max_steps=800, random_start=True,
             hidden=(256, 256), dropout=0.0, activation="relu", optimizer="adam", lr=5e-4,
             opt_eps=1e-8, loss="huber", huber_delta=1.0, grad_clip=10.0, gamma=0.99,
             reward_scale=0.01, batch_size=256, buffer_size=1_000_000, train_start=20_000,
@@ -368,12 +420,15 @@ def preset_overrides(preset: str) -> dict[str, Any]:
             epsilon_start=1.0, epsilon_min=0.02, epsilon_decay_steps=3_000_000,
             checkpoint_every=2000, torch_threads=1,
             sim={"reward": "progress"},
-            contract=GENERAL_CONTRACT,
+            contract=deep_merge(GENERAL_CONTRACT, SECTOR_MIN_CONTRACT),
         )
     raise ConfigError(f"preset: {preset!r} is not one of {list(PRESETS)}")
 
 
-# The general preset's contract overrides (v2): see PolicyContract / StateSpec docs.
+# Contract overrides of the presets (see PolicyContract / StateSpec docs).
+NEAREST_CONTRACT: dict[str, Any] = {"state": {"reduction": "nearest"}}
+SECTOR_MIN_CONTRACT: dict[str, Any] = {"state": {"reduction": "sector_min"}}
+# The general preset's (v2)
 GENERAL_CONTRACT: dict[str, Any] = {
     "version": 2,
     "state": {"history_len": 3, "extras": ["prev_linear", "prev_angular"]},
@@ -410,12 +465,15 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
 
 
 def make_config(preset: str = "fast", *layers: dict[str, Any]) -> TrainConfig:
-    """Preset, then each mapping in ``layers`` in order (later wins), checked."""
+    """Preset, then each mapping in ``layers`` in order (later wins; mappings of ``sim``,
+    ``contract`` and ``mixture`` merge key by key), checked."""
     d: dict[str, Any] = preset_overrides(preset)
     for layer in layers:
-        for k, v in layer.items():
-            if k in ("sim", "contract", "mixture") and isinstance(v, dict):
-                d[k] = _deep_merge(d.get(k, {}), v)
+        for k, v in _resolve_alias(dict(layer)).items():
+            if k == "contract" and isinstance(v, PolicyContract):
+                d[k] = v.to_dict()
+            elif k in ("sim", "contract", "mixture") and isinstance(v, Mapping):
+                d[k] = deep_merge(d.get(k, {}), v)
             else:
                 d[k] = v
     d["preset"] = preset if "preset" not in d else d["preset"]
@@ -426,4 +484,8 @@ def make_config(preset: str = "fast", *layers: dict[str, Any]) -> TrainConfig:
 
 
 def with_changes(cfg: TrainConfig, **changes: Any) -> TrainConfig:
-    return replace(cfg, **coerce_fields(changes))
+    """``cfg`` with fields replaced (a ``contract`` mapping overrides ``cfg.contract``), checked."""
+    d = coerce_fields(changes)
+    if isinstance(d.get("contract"), Mapping):
+        d["contract"] = deep_merge(cfg.contract.to_dict(), d["contract"])
+    return replace(cfg, **d)

@@ -6,16 +6,25 @@ native gymnasium vector env from it.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Mapping
 
 from tb3nav.runtime.contract import PolicyContract
 
 
-def _merge(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
+# Settings the training config owns (``sim.`` key -> TrainConfig field); a sim override of one
+# would silently disagree with the field (the SimConfig is built from the fields).
+SIM_OWNED = {"stage": "stage", "contract": "contract", "variant": "variant", "on_goal": "on_goal",
+             "max_steps": "max_steps", "dr.random_start": "random_start"}
+
+
+def check_sim_overrides(over: Mapping[str, Any]) -> None:
+    """Refuse SimConfig overrides of settings the training config owns (ValueError naming both)."""
+    dr = over.get("dr")
+    keys = set(over) | ({f"dr.{k}" for k in dr} if isinstance(dr, Mapping) else set())
+    for key, owner in SIM_OWNED.items():
+        if key in keys:
+            raise ValueError(f"sim.{key}: conflicts with the training config's {owner}; set {owner} "
+                              f"(one home per setting)")
 
 
 def make_sim_config(
@@ -27,26 +36,22 @@ def make_sim_config(
     random_start: bool | None = None,
     overrides: dict[str, Any] | None = None,
 ):
-    """A SimConfig; ``overrides`` are SimConfig fields (``dr`` may be a partial mapping).
+    """A SimConfig; ``overrides`` are SimConfig fields (``dr``/``progress`` may be partial mappings).
 
-    Raises ValueError naming the field for unknown keys or bad values.
+    Raises ValueError naming the field for unknown keys or bad values, and for overrides of the
+    settings given here (``stage``, ``contract``, ``variant``, ``on_goal``, ``max_steps``,
+    ``dr.random_start``: one home per setting).
     """
-    from tb3nav.sim.env import SimConfig
+    from tb3nav.sim.env import DomainRandomization, SimConfig
 
-    d = SimConfig(stage=stage, variant=variant, contract=contract, on_goal=on_goal).to_dict()
-    if max_steps is not None:
-        d["max_steps"] = int(max_steps)
-    if random_start is not None:
-        d["dr"]["random_start"] = bool(random_start)
     over = dict(overrides or {})
-    for key in ("contract", "stage"):
-        if key in over:
-            raise ValueError(f"sim.{key}: set it with the training config's {key} field, not sim.{key}")
-    d = _merge(d, over)
-    try:
-        return SimConfig.from_dict(d)
-    except TypeError as exc:
-        raise ValueError(f"sim config: {exc}") from None
+    check_sim_overrides(over)
+    cfg = SimConfig(stage=stage, variant=variant, contract=contract, on_goal=on_goal)
+    if max_steps is not None:
+        cfg = cfg.replace(max_steps=int(max_steps))
+    if random_start is not None:
+        cfg = cfg.replace(dr=DomainRandomization(random_start=bool(random_start)))
+    return cfg.with_overrides(over)
 
 
 def sim_config_for(cfg) -> Any:

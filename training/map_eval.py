@@ -150,7 +150,7 @@ def run_policy_on_set(policy: Any, wset: WorldSet, config: MapEvalConfig | None 
             raise ValueError(f"world set {wset.name}, scenario {i}: {exc}") from None
     optimal_s = optimal_m / speed
     limit_s = config.timeout_factor * optimal_s + config.timeout_extra_s
-    sim = BatchSim(wset.world, n, contract, SimConfig(contract=contract), seed=config.seed)
+    sim = BatchSim(wset.world, n, SimConfig(contract=contract), seed=config.seed)
     sim.reset_envs(None, scenarios)
     final = np.array([[s.goal_x, s.goal_y] for s in scenarios])
     local = not _is_map_aware(policy)

@@ -120,7 +120,7 @@ def test_robot_radius_from_contract_model():
 
     for model in ("burger", "waffle"):
         c = PolicyContract(robot_model=model)
-        sim = BatchSim(world_with(circles=[(1.0, 0.0, 0.15)]), 1, contract=c, seed=0)
+        sim = BatchSim(world_with(circles=[(1.0, 0.0, 0.15)]), 1, SimConfig(contract=c), seed=0)
         sim.x[:], sim.y[:], sim.yaw[:] = 0.0, 0.0, 0.0
         while not sim.step_velocity(0.5, 0.0)[0]:
             pass

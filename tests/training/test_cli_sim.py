@@ -21,10 +21,10 @@ def _train(out, *extra):
 
 def test_train_resume_eval_plot(tmp_path, capsys):
     out = tmp_path / "run"
-    assert _train(out, "--set", "reduction=sector_min", "--target", "dqn") == 0
+    assert _train(out, "--set", "reduction=nearest", "--target", "dqn") == 0
     d = ck.load_checkpoint(out / "final.pt")
     assert d["counters"]["env_steps"] == 300 and d["stage"] == 1 and d["target_rule"] == "dqn"
-    assert json.loads(d["config"])["reduction"] == "sector_min"
+    assert json.loads(d["config"])["contract"]["state"]["reduction"] == "nearest"  # the alias's one home
     # the same folder again: refused without --resume/--force
     assert _train(out) == 2
     assert "holds another run" in capsys.readouterr().err
@@ -43,8 +43,8 @@ def test_train_resume_eval_plot(tmp_path, capsys):
         assert k in res
     assert res["episodes"] == 6 and res["stage"] == 1 and res["seed"] == 3
     assert abs(res["success_rate"] + res["collision_rate"] + res["timeout_rate"] - 1.0) < 1e-9
-    # the env was built from the MODEL's contract (sector_min), not the default
-    assert res["contract"]["state"]["reduction"] == "sector_min"
+    # the env was built from the MODEL's contract (nearest), not the default (sector_min)
+    assert res["contract"]["state"]["reduction"] == "nearest"
     assert png.stat().st_size > 1000
     # the same scenarios give the same numbers
     j2 = tmp_path / "eval2.json"

@@ -65,3 +65,58 @@ def test_config_files(tmp_path):
         load_config_file(bad)
     with pytest.raises(ConfigError, match="missing.json"):
         load_config_file(tmp_path / "missing.json")
+
+
+def test_reduction_has_one_home_the_contract():
+    fast = make_config("fast", {"stage": 1})
+    assert fast.contract.state.reduction == "sector_min" and isinstance(fast.contract, PolicyContract)
+    assert "reduction" not in fast.to_dict()
+    # the contract key is honoured over the preset (it was ignored before), and the alias works
+    for item in ("contract.state.reduction=nearest", "reduction=nearest"):
+        assert make_config("fast", {"stage": 1}, parse_set([item])).contract.state.reduction == "nearest"
+    # a later layer overrides an earlier one, whichever key each uses
+    c = make_config("fast", {"stage": 1}, parse_set(["reduction=nearest"]),
+                    parse_set(["contract.state.reduction=sector_min"]))
+    assert c.contract.state.reduction == "sector_min"
+    # both keys with different values in one layer: refused, naming both
+    with pytest.raises(ConfigError, match=r"reduction: 'nearest' conflicts with contract.state.reduction 'sector_min'"):
+        parse_set(["reduction=nearest", "contract.state.reduction=sector_min"])
+    assert parse_set(["reduction=nearest", "contract.state.reduction=nearest"]) == {
+        "contract": {"state": {"reduction": "nearest"}}}
+    with pytest.raises(ConfigError, match="reduction: 'mean' is not one of"):
+        parse_set(["reduction=mean"])
+
+
+def test_config_json_written_with_a_reduction_field_still_loads():
+    c = make_config("paper", {"stage": 2})
+    old = json.loads(c.to_json())
+    old["reduction"] = "nearest"  # config.json files before the contract held the reduction
+    assert TrainConfig.from_dict(old) == c
+    old["reduction"] = "sector_min"
+    with pytest.raises(ConfigError, match="conflicts with contract.state.reduction"):
+        TrainConfig.from_dict(old)
+
+
+@pytest.mark.parametrize("item,owner", [("sim.max_steps=9", "max_steps"), ("sim.on_goal=reset", "on_goal"),
+                                        ("sim.variant=jazzy", "variant"), ("sim.stage=2", "stage"),
+                                        ("sim.dr.random_start=false", "random_start"),
+                                        ('sim.contract={"version": 1}', "contract")])
+def test_sim_overrides_of_training_fields_are_refused(item, owner):
+    key = item.split("=")[0]
+    with pytest.raises(ConfigError, match=rf"{key}: conflicts with the training config's {owner}; set {owner}"):
+        make_config("fast", {"stage": 1}, parse_set([item]))
+
+
+def test_contract_is_typed_and_layers_merge():
+    from tb3nav.runtime.contract import StateSpec
+    from tb3nav.training.config import with_changes
+
+    g = make_config("general")
+    assert g.contract.version == 2 and g.contract.state.history_len == 3
+    c = make_config("general", parse_set(["contract.goal_tolerance_m=0.3"]))
+    assert c.contract.goal_tolerance_m == 0.3 and c.contract.state == g.contract.state
+    typed = PolicyContract(state=StateSpec(reduction="nearest"))
+    assert make_config("fast", {"stage": 1, "contract": typed}).contract == typed
+    assert with_changes(g, reduction="nearest").contract.state.history_len == 3
+    with pytest.raises(ConfigError, match="contract: expected a mapping"):
+        TrainConfig(contract=3)

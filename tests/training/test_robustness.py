@@ -98,7 +98,7 @@ def test_dropout_condition_changes_the_observation():
     nearest = PolicyContract(state=StateSpec(reduction="nearest"))
 
     def beams(contract, **kw):
-        sim = BatchSim(stage_world(1), 64, contract, SimConfig(contract=contract, **kw), seed=0)
+        sim = BatchSim(stage_world(1), 64, SimConfig(contract=contract, **kw), seed=0)
         sim.x[:], sim.y[:] = 0.0, 0.0
         return sim.observe()[:, :24]
 
