@@ -1,0 +1,366 @@
+"""The run recorder: everything of a training run around the DQN algorithm.
+
+:class:`RunRecorder` owns the run folder (``config.json``, ``contract.json``, ``episodes.csv``,
+``last.pt``, ``final.pt``, ``tb/``), the run's counters (env steps, vector steps, episodes,
+updates, goals, wall-clock seconds, resumes), the per-episode statistics, TensorBoard scalars,
+the tqdm bar or a log line every ``log_every_s`` seconds, periodic and final checkpoints,
+resume (weights, optimizer, counters and RNG states from ``last.pt``; CSV rows after it
+dropped) and SIGINT/SIGTERM (stop after the current step, leave a consistent ``last.pt``).
+It draws no random numbers, so recording never changes a seeded run.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import random
+import signal
+import sys
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from tb3nav.runtime.contract import PolicyContract
+from tb3nav.training import checkpoint as ckpt_io
+from tb3nav.training.config import TrainConfig
+from tb3nav.training.replay import ReplayBuffer
+
+OUTCOME_NAMES = {0: "none", 1: "goal", 2: "collision", 3: "timeout"}
+OUTCOME_GOAL = 1
+CSV_FIELDS = ["episode", "env", "total_reward", "steps", "outcome", "goals", "epsilon",
+              "mean_max_q", "path_length_m", "env_steps", "wall_s"]
+RUN_FILES = ("config.json", "contract.json", "episodes.csv", "last.pt", "final.pt")
+
+
+class RunFolderError(ValueError):
+    """The output folder holds another run (or no run to resume)."""
+
+
+def prepare_run_folder(out: Path, resume: bool, force: bool) -> None:
+    """Create ``out``; refuse to overwrite another run unless ``force``; check resumability."""
+    has_run = out.exists() and any((out / f).exists() for f in RUN_FILES)
+    if resume:
+        if not (out / "last.pt").exists():
+            raise RunFolderError(f"--resume {out}: no checkpoint last.pt to resume from")
+        for stale in out.glob(".*.pt.*.tmp"):  # temp files of a write killed mid-way
+            stale.unlink(missing_ok=True)
+        return
+    if has_run:
+        if not force:
+            raise RunFolderError(
+                f"--out {out}: holds another run (config.json/last.pt); use --resume to continue it "
+                f"or --force to replace it"
+            )
+        for f in RUN_FILES:
+            (out / f).unlink(missing_ok=True)
+        import shutil
+
+        shutil.rmtree(out / "tb", ignore_errors=True)
+    out.mkdir(parents=True, exist_ok=True)
+
+
+def _truncate_csv(path: Path, max_episode: int) -> None:
+    """Keep the header and rows with episode <= max_episode (drop rows after a checkpoint)."""
+    if not path.exists():
+        return
+    with path.open(newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        return
+    kept = [rows[0]] + [r for r in rows[1:] if r and r[0].isdigit() and int(r[0]) <= max_episode]
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as f:
+        csv.writer(f).writerows(kept)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _rng_state(np_rng: np.random.Generator, buffer: ReplayBuffer) -> dict[str, Any]:
+    return {
+        "python": random.getstate(),
+        "numpy_global": _np_global_state(),
+        "numpy": np_rng.bit_generator.state,
+        "replay": buffer.rng.bit_generator.state,
+        "torch": torch.get_rng_state(),
+    }
+
+
+def _np_global_state() -> dict[str, Any]:
+    name, keys, pos, has_gauss, gauss = np.random.get_state()
+    return {"name": name, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos),
+            "has_gauss": int(has_gauss), "gauss": float(gauss)}
+
+
+def _restore_rng(state: dict[str, Any], np_rng: np.random.Generator, buffer: ReplayBuffer) -> None:
+    if "python" in state:
+        v, internal, g = state["python"]
+        random.setstate((v, tuple(internal), g))
+    if "numpy_global" in state:
+        s = state["numpy_global"]
+        np.random.set_state((s["name"], s["keys"].numpy().astype(np.uint32), s["pos"], s["has_gauss"], s["gauss"]))
+    if "numpy" in state:
+        np_rng.bit_generator.state = state["numpy"]
+    if "replay" in state:
+        buffer.rng.bit_generator.state = state["replay"]
+    if "torch" in state:
+        torch.set_rng_state(state["torch"])
+
+
+class RunRecorder:
+    """Run files, counters, episode rows, TensorBoard, progress, checkpoints, resume and signals
+    of one training run (see the module docstring). Call order: :meth:`open` (before the env
+    is built), :meth:`start`, then per vector step :meth:`should_stop`, :meth:`record_step`,
+    :meth:`record_loss` (per update), :meth:`tick`; :meth:`close` (always), :meth:`finish`.
+    """
+
+    def __init__(self, cfg: TrainConfig, out: Path, contract: PolicyContract, *, resume: bool,
+                 progress: bool, command: str | None, git_revision: str, log_every_s: float = 30.0) -> None:
+        self.cfg, self.out, self.contract = cfg, Path(out), contract
+        self.resume, self.progress, self.command = resume, progress, command
+        self.git_revision = git_revision
+        self.log_every_s = log_every_s  # a log line this often when there is no progress bar
+        self.stop_reason: str | None = None
+        self.csv_path = self.out / "episodes.csv"
+        self.counters: dict[str, Any] = {"env_steps": 0, "vector_steps": 0, "episodes": 0, "updates": 0, "goals": 0,
+                                         "wall_s": 0.0, "resumes": 0, "epsilon": cfg.epsilon_start}
+        self.recent: deque = deque(maxlen=100)  # 1 = goal, 0 = collision/timeout, per goal attempt
+        self.recent_returns: deque = deque(maxlen=100)
+
+    # ---- start ----------------------------------------------------------------------------
+    def open(self, learner, np_rng: np.random.Generator, buffer: ReplayBuffer) -> dict[str, Any]:
+        """Resume (weights, optimizer, counters, RNG states from last.pt; CSV rows after it
+        dropped) or start the run files (``init_from`` weights, config.json, contract.json, the
+        CSV header). Returns the counters (shared with the caller)."""
+        cfg, contract, counters = self.cfg, self.contract, self.counters
+        self.learner, self.np_rng, self.buffer = learner, np_rng, buffer
+        if self.resume:
+            ck = ckpt_io.load_checkpoint(self.out / "last.pt")
+            learner.online.load_state_dict(ck["model"])
+            learner.target.load_state_dict(ck["target_model"])
+            if "optimizer" in ck:
+                learner.optimizer.load_state_dict(ck["optimizer"])
+            counters.update(ck.get("counters", {}))
+            counters["resumes"] = int(counters.get("resumes", 0)) + 1
+            learner.updates = int(counters["updates"])
+            _restore_rng(ck.get("rng", {}), np_rng, buffer)
+            _truncate_csv(self.csv_path, int(counters["episodes"]))
+            return counters
+        if cfg.init_from:
+            init = ckpt_io.load_checkpoint(cfg.init_from)
+            if ckpt_io.contract_of(init, cfg.init_from) != contract:
+                raise ckpt_io.CheckpointError(
+                    f"init_from {cfg.init_from}: its contract differs from this run's contract")
+            src = ckpt_io.build_qnetwork(init, "model", cfg.init_from)
+            if src.config != learner.net_cfg:
+                raise ckpt_io.CheckpointError(
+                    f"init_from {cfg.init_from}: network {src.config} differs from this run's {learner.net_cfg}")
+            learner.online.load_state_dict(src.state_dict())
+            learner.target.load_state_dict(src.state_dict())
+        (self.out / "config.json").write_text(cfg.to_json() + "\n")
+        (self.out / "contract.json").write_text(json.dumps(contract.to_dict(), indent=2, sort_keys=True) + "\n")
+        with self.csv_path.open("w", newline="") as f:
+            csv.writer(f).writerow(CSV_FIELDS)
+        return counters
+
+    def start(self, num_envs: int) -> None:
+        """TensorBoard, signal handlers, the CSV file, the progress bar and the clocks."""
+        cfg, counters = self.cfg, self.counters
+        self.writer = None
+        if cfg.tensorboard:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+
+                self.writer = SummaryWriter(str(self.out / "tb"), purge_step=int(counters["episodes"]) + 1)
+            except Exception as exc:  # tensorboard missing or broken: keep training
+                print(f"tb3nav train: TensorBoard disabled ({exc})", file=sys.stderr)
+        k = int(num_envs)
+        self.ep_ret = np.zeros(k)
+        self.ep_len = np.zeros(k, dtype=np.int64)
+        self.ep_q = np.zeros(k)
+        self.ep_goals = np.zeros(k, dtype=np.int64)
+        self._old_handlers = self._install_signals()
+        self.csv_file = self.csv_path.open("a", newline="")
+        self.csv_w = csv.writer(self.csv_file)
+        self.bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=cfg.episodes or None, initial=int(counters["episodes"]), unit="ep",
+                            dynamic_ncols=True, mininterval=1.0, file=sys.stderr)
+        self.t0 = time.perf_counter()
+        self.wall0 = float(counters["wall_s"])
+        self.last_ckpt_ep = int(counters["episodes"])
+        self.rate_t, self.rate_steps, self.sps = self.t0, int(counters["env_steps"]), 0.0
+        self.last_log = self.t0
+        self.loss_sum, self.loss_n = 0.0, 0
+
+    def wall(self) -> float:
+        """Wall-clock seconds of the run, over all resumes."""
+        return self.wall0 + time.perf_counter() - self.t0
+
+    # ---- signals --------------------------------------------------------------------------
+    def _on_signal(self, signum, frame) -> None:  # noqa: ARG002
+        self.stop_reason = signal.Signals(signum).name
+
+    def _install_signals(self) -> dict:
+        old = {}
+        if hasattr(signal, "SIGTERM"):
+            try:
+                for s in (signal.SIGINT, signal.SIGTERM):
+                    old[s] = signal.signal(s, self._on_signal)
+            except ValueError:  # not the main thread
+                pass
+        return old
+
+    # ---- per step -------------------------------------------------------------------------
+    def should_stop(self) -> bool:
+        """A stop condition (episodes, minutes, total_steps) is reached or a signal came."""
+        cfg, counters, wall = self.cfg, self.counters, self.wall()
+        if cfg.episodes and counters["episodes"] >= cfg.episodes:
+            self.stop_reason = self.stop_reason or "episodes"
+        if cfg.minutes and wall >= cfg.minutes * 60.0:
+            self.stop_reason = self.stop_reason or "minutes"
+        if cfg.total_steps and counters["env_steps"] >= cfg.total_steps:
+            self.stop_reason = self.stop_reason or "total_steps"
+        return bool(self.stop_reason)
+
+    def record_step(self, eps: float, q: np.ndarray, reward: np.ndarray, outcome: np.ndarray,
+                    done: np.ndarray, info: dict) -> None:
+        """Count one vector step (``reward`` unscaled, ``q`` the acting Q-values); a CSV row and
+        TensorBoard scalars per finished episode."""
+        cfg, counters, k = self.cfg, self.counters, len(reward)
+        counters["epsilon"] = eps
+        counters["vector_steps"] += 1
+        counters["env_steps"] += k
+        self.ep_ret += reward
+        self.ep_len += 1
+        self.ep_q += q.max(axis=1) / cfg.reward_scale
+        goal_now = outcome == OUTCOME_GOAL
+        self.ep_goals += goal_now
+        for _ in range(int(goal_now.sum())):
+            self.recent.append(1)
+        counters["goals"] += int(goal_now.sum())
+        if not np.any(done):
+            return
+        wall = self.wall()
+        path_len = info.get("path_length")
+        for i in np.nonzero(done)[0]:
+            oc = int(outcome[i])
+            if oc != OUTCOME_GOAL:
+                self.recent.append(0)
+            counters["episodes"] += 1
+            mean_max_q = round(float(self.ep_q[i] / max(1, self.ep_len[i])), 4)
+            self.csv_w.writerow([
+                int(counters["episodes"]), int(i), round(float(self.ep_ret[i]), 3), int(self.ep_len[i]),
+                OUTCOME_NAMES.get(oc, str(oc)), int(self.ep_goals[i]), round(eps, 5), mean_max_q,
+                round(float(path_len[i]), 3) if path_len is not None else "", int(counters["env_steps"]),
+                round(wall, 2)])
+            self.recent_returns.append(float(self.ep_ret[i]))
+            if self.writer is not None:
+                e = int(counters["episodes"])
+                self.writer.add_scalar("episode/total_reward", self.ep_ret[i], e)
+                self.writer.add_scalar("episode/steps", self.ep_len[i], e)
+                self.writer.add_scalar("episode/mean_max_q", mean_max_q, e)
+                self.writer.add_scalar("episode/epsilon", eps, e)
+                self.writer.add_scalar("episode/success_rate_100", np.mean(self.recent) if self.recent else 0.0, e)
+            self.ep_ret[i] = 0.0
+            self.ep_len[i] = 0
+            self.ep_q[i] = 0.0
+            self.ep_goals[i] = 0
+        self.csv_file.flush()
+        if self.bar is not None:
+            self.bar.update(int(done.sum()))
+
+    def record_loss(self, loss: float) -> None:
+        self.loss_sum += loss
+        self.loss_n += 1
+
+    def tick(self, eps: float) -> None:
+        """After a step's updates: every 2 s the rate, bar or log line and TensorBoard loss;
+        a checkpoint every ``checkpoint_every`` episodes."""
+        cfg, counters = self.cfg, self.counters
+        now = time.perf_counter()
+        if now - self.rate_t >= 2.0:
+            self.sps = (counters["env_steps"] - self.rate_steps) / (now - self.rate_t)
+            self.rate_t, self.rate_steps = now, int(counters["env_steps"])
+            self._report(now, eps)
+            if self.writer is not None and self.loss_n:
+                self.writer.add_scalar("train/loss", self.loss_sum / self.loss_n, counters["updates"])
+                self.writer.add_scalar("train/env_steps_per_s", self.sps, counters["env_steps"])
+            self.loss_sum, self.loss_n = 0.0, 0
+        if cfg.checkpoint_every and counters["episodes"] - self.last_ckpt_ep >= cfg.checkpoint_every:
+            counters["wall_s"] = self.wall()
+            ckpt_io.save_checkpoint(self.out / "last.pt", self._checkpoint())
+            self.last_ckpt_ep = int(counters["episodes"])
+
+    def _report(self, now: float, eps: float) -> None:
+        counters, recent, returns = self.counters, self.recent, self.recent_returns
+        minutes = (self.wall0 + now - self.t0) / 60
+        if self.bar is not None:
+            self.bar.set_postfix(steps_s=f"{self.sps:,.0f}", eps=f"{eps:.3f}",
+                                 succ100=f"{np.mean(recent):.2f}" if recent else "-",
+                                 ret100=f"{np.mean(returns):.0f}" if returns else "-", refresh=False)
+            if not self.cfg.episodes:
+                self.bar.set_description(f"{minutes:.1f} min", refresh=False)
+        elif now - self.last_log >= self.log_every_s:
+            self.last_log = now
+            print(f"[{minutes:.1f} min] episodes {counters['episodes']}, env steps {counters['env_steps']}, "
+                  f"{self.sps:,.0f} steps/s, eps {eps:.3f}, success100 "
+                  f"{np.mean(recent) if recent else float('nan'):.3f}, return100 "
+                  f"{np.mean(returns) if returns else float('nan'):.1f}", file=sys.stderr, flush=True)
+
+    # ---- end ------------------------------------------------------------------------------
+    def _checkpoint(self, with_optimizer: bool = True) -> dict:
+        learner, contract, cfg = self.learner, self.contract, self.cfg
+        d = {
+            "format": ckpt_io.CKPT_FORMAT,
+            "model": learner.online.state_dict(),
+            "target_model": learner.target.state_dict(),
+            "network": learner.net_cfg.to_dict(),
+            "state_dim": contract.state.state_dim,
+            "num_actions": contract.actions.num_actions,
+            "contract": contract.to_json(),
+            "config": cfg.to_json(),
+            "stage": cfg.stage,
+            "target_rule": cfg.target,
+            "counters": dict(self.counters),
+            "rng": _rng_state(self.np_rng, self.buffer),
+            "command": self.command or "",
+            "git_revision": self.git_revision,
+        }
+        if with_optimizer:
+            d["optimizer"] = learner.optimizer.state_dict()
+        return d
+
+    def close(self) -> None:
+        """Restore the signal handlers, close the CSV, bar and TensorBoard and always leave a
+        consistent last.pt (also on errors and signals)."""
+        for s, h in self._old_handlers.items():
+            signal.signal(s, h)
+        self.csv_file.close()
+        if self.bar is not None:
+            self.bar.close()
+        self.counters["wall_s"] = self.wall()
+        ckpt_io.save_checkpoint(self.out / "last.pt", self._checkpoint())
+        if self.writer is not None:
+            self.writer.close()
+
+    def finish(self) -> dict[str, Any]:
+        """final.pt unless a signal stopped the run; the run's summary."""
+        interrupted = self.stop_reason in ("SIGINT", "SIGTERM")
+        if not interrupted:
+            ckpt_io.save_checkpoint(self.out / "final.pt", self._checkpoint())
+        return {
+            "stop_reason": self.stop_reason,
+            "interrupted": interrupted,
+            "counters": dict(self.counters),
+            "success_rate_100": float(np.mean(self.recent)) if self.recent else math.nan,
+            "mean_return_100": float(np.mean(self.recent_returns)) if self.recent_returns else math.nan,
+        }
