@@ -57,8 +57,20 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
     return make_config(preset, *layers)
 
 
+def _same_value(cfg: TrainConfig, key: str, value) -> bool:
+    """``value`` (a mapping: overrides of it) leaves field ``key`` of ``cfg`` as it is."""
+    from tb3nav.training.config import deep_merge
+
+    current = getattr(cfg, key)
+    if key == "contract":
+        current = current.to_dict()
+    if isinstance(value, dict) and isinstance(current, dict):
+        return deep_merge(current, value) == current
+    return current == value
+
+
 def _resume_config(args: argparse.Namespace, out: Path) -> TrainConfig:
-    from tb3nav.training.config import coerce_fields
+    from tb3nav.training.config import with_changes
 
     path = out / "config.json"
     try:
@@ -71,15 +83,14 @@ def _resume_config(args: argparse.Namespace, out: Path) -> TrainConfig:
         raise ConfigError(f"--resume: the run uses preset {cfg.preset!r}; --preset cannot change it")
     if args.config is not None:
         raise ConfigError("--resume: --config cannot be combined with --resume (the run's config.json is used)")
-    bad = {k: v for k, v in changes.items() if k not in RESUMABLE_CHANGES and getattr(cfg, k) != v}
+    bad = {k: v for k, v in changes.items() if k not in RESUMABLE_CHANGES and not _same_value(cfg, k, v)}
     if bad:
         raise ConfigError(
             f"--resume: cannot change {sorted(bad)} of an existing run (only {list(RESUMABLE_CHANGES)})"
         )
-    if changes:
-        d = cfg.to_dict()
-        d.update(coerce_fields({k: v for k, v in changes.items() if k in RESUMABLE_CHANGES}))
-        cfg = TrainConfig.from_dict(d)
+    stops = {k: v for k, v in changes.items() if k in RESUMABLE_CHANGES}
+    if stops:
+        cfg = with_changes(cfg, **stops)
         path.write_text(cfg.to_json() + "\n")
     return cfg
 

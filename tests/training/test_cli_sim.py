@@ -33,6 +33,10 @@ def test_train_resume_eval_plot(tmp_path, capsys):
     # resume cannot change the recipe
     assert tb3nav(["train", "--resume", str(out), "--set", "lr=0.1", "--no-progress"]) == 2
     assert "cannot change ['lr']" in capsys.readouterr().err
+    assert tb3nav(["train", "--resume", str(out), "--set", "reduction=sector_min", "--no-progress"]) == 2
+    assert "cannot change ['contract']" in capsys.readouterr().err
+    # the run's own value is no change (nothing left to train: the stop condition is reached)
+    assert tb3nav(["train", "--resume", str(out), "--set", "contract.state.reduction=nearest", "--no-progress"]) == 0
 
     j, png = tmp_path / "eval.json", tmp_path / "traj.png"
     assert tb3nav(["eval", str(out / "final.pt"), "--episodes", "6", "--seed", "3",
