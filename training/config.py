@@ -324,7 +324,7 @@ def coerce_fields(d: dict[str, Any]) -> dict[str, Any]:
     out = {}
     for k, v in d.items():
         if k == REDUCTION_ALIAS:
-            out[k] = _coerce("preset", v)  # a string; checked by _resolve_alias
+            out[k] = v  # checked by _resolve_alias
         elif k not in _FIELDS:
             raise _unknown(k)
         else:
