@@ -21,10 +21,10 @@ def _train(out, *extra):
 
 def test_train_resume_eval_plot(tmp_path, capsys):
     out = tmp_path / "run"
-    assert _train(out, "--set", "reduction=sector_min", "--target", "dqn") == 0
+    assert _train(out, "--set", "reduction=nearest", "--target", "dqn") == 0
     d = ck.load_checkpoint(out / "final.pt")
     assert d["counters"]["env_steps"] == 300 and d["stage"] == 1 and d["target_rule"] == "dqn"
-    assert json.loads(d["config"])["reduction"] == "sector_min"
+    assert json.loads(d["config"])["contract"]["state"]["reduction"] == "nearest"  # the alias's one home
     # the same folder again: refused without --resume/--force
     assert _train(out) == 2
     assert "holds another run" in capsys.readouterr().err
@@ -33,6 +33,10 @@ def test_train_resume_eval_plot(tmp_path, capsys):
     # resume cannot change the recipe
     assert tb3nav(["train", "--resume", str(out), "--set", "lr=0.1", "--no-progress"]) == 2
     assert "cannot change ['lr']" in capsys.readouterr().err
+    assert tb3nav(["train", "--resume", str(out), "--set", "reduction=sector_min", "--no-progress"]) == 2
+    assert "cannot change ['contract']" in capsys.readouterr().err
+    # the run's own value is no change (nothing left to train: the stop condition is reached)
+    assert tb3nav(["train", "--resume", str(out), "--set", "contract.state.reduction=nearest", "--no-progress"]) == 0
 
     j, png = tmp_path / "eval.json", tmp_path / "traj.png"
     assert tb3nav(["eval", str(out / "final.pt"), "--episodes", "6", "--seed", "3",
@@ -43,8 +47,8 @@ def test_train_resume_eval_plot(tmp_path, capsys):
         assert k in res
     assert res["episodes"] == 6 and res["stage"] == 1 and res["seed"] == 3
     assert abs(res["success_rate"] + res["collision_rate"] + res["timeout_rate"] - 1.0) < 1e-9
-    # the env was built from the MODEL's contract (sector_min), not the default
-    assert res["contract"]["state"]["reduction"] == "sector_min"
+    # the env was built from the MODEL's contract (nearest), not the default (sector_min)
+    assert res["contract"]["state"]["reduction"] == "nearest"
     assert png.stat().st_size > 1000
     # the same scenarios give the same numbers
     j2 = tmp_path / "eval2.json"
