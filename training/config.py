@@ -109,6 +109,7 @@ class TrainConfig:
     init: str = "torch"  # weight init of a fresh network: torch (nn.Linear default) | lecun_uniform (Keras)
     # --- bookkeeping ------------------------------------------------------------------
     checkpoint_every: int = 100  # episodes
+    keep_checkpoints: bool = False  # also keep each checkpoint (weights) as checkpoints/ep<N>.pt
     torch_threads: int = 1
     tensorboard: bool = True
 

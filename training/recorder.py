@@ -62,6 +62,7 @@ def prepare_run_folder(out: Path, resume: bool, force: bool) -> None:
         import shutil
 
         shutil.rmtree(out / "tb", ignore_errors=True)
+        shutil.rmtree(out / "checkpoints", ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)
 
 
@@ -294,7 +295,13 @@ class RunRecorder:
             self.loss_sum, self.loss_n = 0.0, 0
         if cfg.checkpoint_every and counters["episodes"] - self.last_ckpt_ep >= cfg.checkpoint_every:
             counters["wall_s"] = self.wall()
-            ckpt_io.save_checkpoint(self.out / "last.pt", self._checkpoint())
+            ckpt = self._checkpoint()
+            ckpt_io.save_checkpoint(self.out / "last.pt", ckpt)
+            if cfg.keep_checkpoints:  # weights only, for `tb3nav average` / model choice
+                ckpt.pop("optimizer", None)
+                (self.out / "checkpoints").mkdir(exist_ok=True)
+                ckpt_io.save_checkpoint(
+                    self.out / "checkpoints" / f"ep{int(counters['episodes']):09d}.pt", ckpt)
             self.last_ckpt_ep = int(counters["episodes"])
 
     def _report(self, now: float, eps: float) -> None:

@@ -214,3 +214,15 @@ def test_n_step_is_checked():
         _cfg("n_step=0")
     with pytest.raises(ConfigError, match="n_step"):
         make_config("paper", {"stage": 1}, parse_set(["n_step=3"]))
+
+
+def test_keep_checkpoints_keeps_each_one_for_averaging(tmp_path, toy_env_factory):
+    out = tmp_path / "run"
+    prepare_run_folder(out, resume=False, force=False)
+    Trainer(_cfg("total_steps=3000", "keep_checkpoints=true"), out, env_factory=toy_env_factory, progress=False).run()
+    kept = sorted((out / "checkpoints").glob("ep*.pt"))
+    assert len(kept) >= 2 and all("optimizer" not in ck.load_checkpoint(p) for p in kept)
+    avg = ck.average_checkpoints(kept)
+    assert avg["averaged_from"] == [p.name for p in kept]
+    prepare_run_folder(out, resume=False, force=True)  # --force clears them with the run
+    assert not (out / "checkpoints").exists()
