@@ -2,9 +2,9 @@
 
 Every run writes its usual run folder ``ROOT/[VARIANT-]stage<S>-<target>-seed<N>`` (see
 ``trainer.py``) plus ``sweep_job.json`` (the job), and, once finished, the greedy evaluation
-``eval.json`` and the over-estimation check ``qbias.json`` (both cached). A rerun of the same
-sweep skips finished runs, resumes interrupted ones from ``last.pt`` and starts the rest; a run
-folder whose config differs from the job's (beyond the stop conditions) is refused, never
+``eval.json`` and the over-estimation check ``qbias.json`` (both cached; dropped when a run
+trains on, e.g. with more episodes). A rerun of the same sweep skips finished runs, resumes
+interrupted ones from ``last.pt`` and starts the rest; a run folder whose config differs from the job's (beyond the stop conditions) is refused, never
 overwritten. ``ROOT/sweep.json`` records the spec and every run's status.
 
 Ray: locally by default (``ray.init`` on 127.0.0.1 without the dashboard, one worker per core
@@ -250,7 +250,9 @@ def run_job(job_d: dict[str, Any], root: str, eval_episodes: int = 200, bias_epi
             out.mkdir(parents=True, exist_ok=True)
             with open(out / "train.log", "a") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
                 if state == "resume":
-                    (out / "final.pt").unlink(missing_ok=True)  # stale once the stop conditions change
+                    # stale once the run trains on: the model, its greedy eval and its value bias
+                    for stale in ("final.pt", "eval.json", "qbias.json"):
+                        (out / stale).unlink(missing_ok=True)
                     prepare_run_folder(out, resume=True, force=False)
                     (out / "config.json").write_text(cfg.to_json() + "\n")
                 else:

@@ -161,3 +161,41 @@ def test_paired_comparison():
     assert c["seeds"] == [0, 1, 2] and c["per_seed_diff"] == [1.0, 2.0, 3.0] and c["mean"] == 2.0
     assert 0 < c["paired_t_p"] < 0.2 and c["wilcoxon_p"] == pytest.approx(0.25)
     assert math.isnan(compare_paired({0: 1.0}, {0: 1.0})["paired_t_p"])
+
+
+def test_a_run_trained_on_is_evaluated_again(tmp_path, toy_env_factory, monkeypatch):
+    """run_job twice on one folder (10 then 14 episodes, the toy env): the second call resumes
+    the finished run and must evaluate the new final.pt, not reuse the first run's cached
+    eval.json / qbias.json (same episode counts, so only the model changed)."""
+    import functools
+
+    from tb3nav.training import evaluate as evaluate_mod
+    from tb3nav.training import trainer as trainer_mod
+    from tb3nav.training.sweep import run_job
+
+    calls = []
+
+    def fake_evaluate(policy, stage, episodes, seed, variant, record):
+        calls.append("eval")
+        return type("R", (), {"summary": {"episodes": episodes, "success_rate": float(len(calls))}})()
+
+    def fake_bias(policy, stage, episodes, seed, gamma, variant):
+        calls.append("bias")
+        return {"mean_bias": float(len(calls))}
+
+    monkeypatch.setattr(evaluate_mod, "evaluate", fake_evaluate)
+    monkeypatch.setattr(evaluate_mod, "value_bias", fake_bias)
+    monkeypatch.setattr(trainer_mod, "Trainer", functools.partial(trainer_mod.Trainer, env_factory=toy_env_factory))
+    common = ["max_steps=20", "tensorboard=false", "hidden=16,16"]
+    first, longer = (SweepSpec.from_dict({"seeds": [0], "targets": ["dqn"], "set": [f"episodes={n}", *common]}).jobs()[0]
+                     for n in (10, 14))
+    run = tmp_path / first.name
+    assert run_job(first.to_dict(), str(tmp_path), 3, 2)["status"] == "finished"
+    assert calls == ["eval", "bias"]
+    assert run_job(first.to_dict(), str(tmp_path), 3, 2)["state_before"] == "done"
+    assert calls == ["eval", "bias"]  # done and evaluated: nothing recomputed
+    rec = run_job(longer.to_dict(), str(tmp_path), 3, 2)
+    assert (rec["state_before"], rec["status"]) == ("resume", "finished"), rec
+    assert calls == ["eval", "bias", "eval", "bias"]  # the trained-on model is evaluated again
+    assert json.loads((run / "eval.json").read_text())["success_rate"] == 3.0
+    assert json.loads((run / "qbias.json").read_text())["mean_bias"] == 4.0
