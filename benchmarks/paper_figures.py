@@ -91,7 +91,7 @@ def _measure(args: argparse.Namespace) -> int:
 
 
 def main(args: argparse.Namespace) -> int:
-    from tb3nav.training.study import build_summary, format_table
+    from tb3nav.training.study import build_summary, format_per_seed, format_table
     from tb3nav.training.sweep import SweepError, run_sweep
 
     if args.measure:
@@ -108,6 +108,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     summary = build_summary(args.runs, args.img, last=args.last, window=args.window, prefix=args.prefix)
     print(format_table(summary))
+    print()
+    print(format_per_seed(summary))
     print(f"paper_figures: wrote {args.runs / 'summary.json'} and {', '.join(summary['figures'])}")
     return 0
 

@@ -173,9 +173,13 @@ def compare_paired(a: dict[int, float], b: dict[int, float]) -> dict[str, Any]:
 
 
 def summarize_records(records: list[RunRecord]) -> dict[str, Any]:
-    """{"cells": [...], "comparisons": [...]} (JSON-ready; NaN -> null by :func:`write_summary`)."""
+    """{"cells": [...], "comparisons": [...], "unfinished": [...]} (JSON-ready; NaN -> null by
+    :func:`write_summary`). Only finished runs (``final.pt``) enter the cells and tests; a run
+    still training (or cut off) is listed under ``unfinished`` with its episode count."""
     cells: dict[tuple[str, int, str], list[RunRecord]] = {}
     for r in records:
+        if not r.finished:
+            continue
         cells.setdefault((r.variant, r.stage, r.target), []).append(r)
     out_cells = []
     for (variant, stage, target), rs in sorted(cells.items()):
@@ -196,7 +200,9 @@ def summarize_records(records: list[RunRecord]) -> dict[str, Any]:
                 "paired": compare_paired({r.seed: r.metrics.get(m, math.nan) for r in a},
                                          {r.seed: r.metrics.get(m, math.nan) for r in b})}
             for m in METRICS}})
-    return {"cells": out_cells, "comparisons": comps}
+    unfinished = [{"name": r.name, "episodes": r.episodes} for r in sorted(records, key=lambda r: r.name)
+                  if not r.finished]
+    return {"cells": out_cells, "comparisons": comps, "unfinished": unfinished}
 
 
 def _clean(x: Any) -> Any:
@@ -247,13 +253,14 @@ def plot_metrics(records: list[RunRecord], out: str | Path, title: str) -> Path:
 
 def build_summary(root: str | Path, img: str | Path | None = None, last: int = 100, window: int = 50,
                   prefix: str = "sweep") -> dict[str, Any]:
-    """Summary of every run under ``root``: ``root/summary.json`` and, per (variant, stage),
+    """Summary of every finished run under ``root``: ``root/summary.json`` and, per (variant, stage),
     ``IMG/<prefix>[_<variant>]_stage<S>_curves.png`` (learning curves) and ``..._seeds.png``
     (per-seed metrics). ``img`` defaults to ``root``. Returns the summary dict."""
     root = Path(root)
     img = Path(img) if img is not None else root
     records = collect(root, last)
     summary = summarize_records(records)
+    records = [r for r in records if r.finished]
     summary["last_episodes"] = last
     summary["root"] = str(root)
     figures = []
@@ -307,6 +314,9 @@ def format_table(summary: dict[str, Any]) -> str:
             lines.append(f"| {comp['variant'] or '-'} | {comp['stage']} | {m} | {num(d['diff'])}{paired} | "
                          f"{num(d.get('welch_p'))} | {num(d.get('mannwhitney_p'))} | {num(pr.get('paired_t_p'))} | "
                          f"{num(pr.get('wilcoxon_p'))} |")
+    if summary.get("unfinished"):
+        lines += ["", "Not in the statistics (unfinished): "
+                  + ", ".join(f"{u['name']} ({u['episodes']} episodes)" for u in summary["unfinished"])]
     return "\n".join(lines)
 
 

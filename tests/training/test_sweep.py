@@ -163,6 +163,24 @@ def test_paired_comparison():
     assert math.isnan(compare_paired({0: 1.0}, {0: 1.0})["paired_t_p"])
 
 
+def test_unfinished_runs_stay_out_of_the_statistics():
+    """A run still training (no final.pt, fewer episodes) must not pull its cell's mean: it is
+    listed under ``unfinished`` and named by the table."""
+    from tb3nav.training.study import RunRecord, format_table, summarize_records
+
+    def rec(target, seed, finished, value):
+        return RunRecord(f"stage1-{target}-seed{seed}", "", 1, target, seed, 100 if finished else 7, finished,
+                         {"final_success": value})
+
+    s = summarize_records([rec("double", 0, True, 1.0), rec("double", 1, True, 0.5), rec("double", 2, False, 0.0),
+                           rec("dqn", 0, True, 0.25), rec("dqn", 1, True, 0.75)])
+    double = next(c for c in s["cells"] if c["target"] == "double")
+    assert double["seeds"] == [0, 1] and double["metrics"]["final_success"]["mean"] == 0.75
+    assert s["comparisons"][0]["metrics"]["final_success"]["paired"]["seeds"] == [0, 1]
+    assert s["unfinished"] == [{"name": "stage1-double-seed2", "episodes": 7}]
+    assert "stage1-double-seed2 (7 episodes)" in format_table(s)
+
+
 def test_a_run_trained_on_is_evaluated_again(tmp_path, toy_env_factory, monkeypatch):
     """run_job twice on one folder (10 then 14 episodes, the toy env): the second call resumes
     the finished run and must evaluate the new final.pt, not reuse the first run's cached
