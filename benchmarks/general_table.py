@@ -230,8 +230,9 @@ def write_eval(path: Path, args: argparse.Namespace) -> None:
     ck = torch.load(args.checkpoint, map_location="cpu", weights_only=True)
     sets = {f"{s}/{c}": v for (p, s, c), v in _load().items() if p == "model"}
     report = {
-        "model": args.model, "model_sha256": sha256_file(args.checkpoint),
+        "model": args.model, "model_sha256": sha256_file(args.checkpoint),  # the checkpoint's (tb3nav export checks it)
         "checkpoint": args.checkpoint,
+        "averaged_from": ck.get("averaged_from", []),
         "train_command": args.train_command or ck.get("command", ""), "train_last_command": ck.get("command", ""),
         "train_note": args.train_note, "train_config": json.loads(ck["config"]) if isinstance(ck.get("config"), str) else ck.get("config"),
         "train_counters": ck.get("counters", {}), "train_git_revision": ck.get("git_revision", ""),

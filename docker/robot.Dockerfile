@@ -12,7 +12,7 @@ ARG ROS_IMAGE=ros:jazzy-ros-base-noble
 FROM ${ROS_IMAGE}
 
 ARG ONNXRUNTIME_VERSION=1.32.0
-ARG MODEL=models/stage2.onnx
+ARG MODEL=models/general.onnx
 ARG ROBOT_MODEL=burger
 
 SHELL ["/bin/bash", "-o", "pipefail", "-c"]
