@@ -26,12 +26,9 @@ SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural
 
 
 def validation_set(name: str, episodes: int):
-    from tb3nav.training.eval_sets import stage_set
-    from tb3nav.training.worldsets import procedural_set
+    from tb3nav.benchmarks.general_table import _world_set
 
-    if name.startswith("stage"):
-        return stage_set(int(name[5:]), episodes, STAGE_SEED)
-    return procedural_set(episodes, moving=name.endswith("moving"), offset=PROCEDURAL_OFFSETS[name])
+    return _world_set(name, episodes, STAGE_SEED, PROCEDURAL_OFFSETS.get(name))
 
 
 def score(row: dict[str, list[float]]) -> float:
@@ -47,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sets", default=",".join(SETS))
     p.add_argument("--out", default=str(OUT))
     args = p.parse_args(argv)
+    from tb3nav.provenance import atomic_write_text
     from tb3nav.training.eval_sets import evaluate_set
     from tb3nav.training.evaluate import load_policy
 
@@ -70,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         cands[key] = dict(row, score=round(score(row), 4))
         print(f"{key}: score {cands[key]['score']:.3f} " + " ".join(f"{s} {v[0]:.2f}/{v[1]:.2f}" for s, v in row.items())
               + f"  [{time.perf_counter() - t0:.0f} s]", flush=True)
-        out.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+        atomic_write_text(out, json.dumps(data, indent=1, sort_keys=True) + "\n")
     scored = [k for k in cands if "score" in cands[k]]  # earlier entries without a score: other sets
     best = max(scored, key=lambda k: cands[k]["score"])
     print(f"best on validation: {best} (score {cands[best]['score']:.3f})")

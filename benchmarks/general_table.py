@@ -35,13 +35,15 @@ TARGET_SUCCESS = {"stage1": 0.99, "stage2": 0.99, "stage3": 0.90, "stage4": 0.97
 CLEARANCE_SETS = ("stage1", "stage2", "stage4", "procedural_static")
 
 
-def _world_set(name: str, episodes: int, seed: int):
+def _world_set(name: str, episodes: int, seed: int, procedural_offset: int | None = None):
+    """A stage set (scenario ``seed``) or a held-out procedural set (from ``procedural_offset``,
+    default: the test offsets of ``training.worldsets``)."""
     from tb3nav.training.eval_sets import stage_set
     from tb3nav.training.worldsets import procedural_set
 
     if name.startswith("stage"):
         return stage_set(int(name[5:]), episodes, seed)
-    return procedural_set(episodes, moving=name.endswith("moving"))
+    return procedural_set(episodes, moving=name.endswith("moving"), offset=procedural_offset)
 
 
 def _factory(policy: str, model: str | None):

@@ -6,7 +6,6 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 MODELS = ("models/stage2.onnx", "models/stage2_dr.onnx")
@@ -15,8 +14,7 @@ KEYS = ("success_rate", "collision_rate", "timeout_rate", "p5_clearance_m", "tim
 
 
 def main() -> int:
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-    from benchmarks.general_table import _world_set
+    from tb3nav.benchmarks.general_table import _world_set
     from tb3nav.training.eval_sets import evaluate_set
     from tb3nav.training.evaluate import load_policy
 

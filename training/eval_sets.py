@@ -22,6 +22,7 @@ from typing import Any, Callable
 import numpy as np
 
 from tb3nav.runtime.contract import PolicyContract
+from tb3nav.training.map_eval import time_efficiency
 from tb3nav.training.worldsets import WorldSet, path_length
 
 V_MAX_M_S = 0.15  # the design's top speed: optimal times are measured at it
@@ -117,14 +118,13 @@ def evaluate_set(make_policy: Callable[[], Any], world_set: WorldSet, *, sim_ove
     all_clear = []
     for j, r in enumerate(runs):
         all_clear += r["clear"]
+        times = r["steps"] * dt
+        scores = time_efficiency(r["outcome"] == OUTCOME_GOAL, times, np.asarray(r["t_opt"], dtype=float))
         for i in range(len(r["outcome"])):
-            t = float(r["steps"][i]) * dt
-            t_opt = float(r["t_opt"][i])
-            success = r["outcome"][i] == OUTCOME_GOAL
-            score = (t_opt / min(max(t, 2 * t_opt), 8 * t_opt)) if success else 0.0
             per.append({"world": r["env"].sim.world.name, "scenario": i, "outcome": int(r["outcome"][i]),
-                        "time_s": t, "path_length_m": float(r["path"][i]), "optimal_time_s": t_opt,
-                        "min_clearance_m": float(r["min_clear"][i]), "time_efficiency": score})
+                        "time_s": float(times[i]), "path_length_m": float(r["path"][i]),
+                        "optimal_time_s": float(r["t_opt"][i]), "min_clearance_m": float(r["min_clear"][i]),
+                        "time_efficiency": float(scores[i])})
         r["env"].close()
     oc = np.array([p["outcome"] for p in per])
     goal = oc == OUTCOME_GOAL
