@@ -54,7 +54,8 @@ def epsilon_at(cfg: TrainConfig, episodes: int, env_steps: int) -> float:
 def build_optimizer(cfg: TrainConfig, params) -> torch.optim.Optimizer:
     if cfg.optimizer == "rmsprop":
         return torch.optim.RMSprop(params, lr=cfg.lr, alpha=cfg.rms_alpha, eps=cfg.opt_eps)
-    return torch.optim.Adam(params, lr=cfg.lr, eps=cfg.opt_eps)
+    # fused: one kernel for the whole Adam step instead of ~10 small ops per tensor
+    return torch.optim.Adam(params, lr=cfg.lr, eps=cfg.opt_eps, fused=cfg.fused_optimizer or None)
 
 
 class Learner:

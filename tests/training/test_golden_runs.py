@@ -35,7 +35,10 @@ GOLDEN = HERE / "golden_runs.json"
 RECORD = os.environ.get("TB3NAV_RECORD_GOLDEN") == "1"
 EXACT = os.environ.get("TB3NAV_GOLDEN_EXACT") == "1"
 
-TOY = ["minutes=0", "episodes=0", "tensorboard=false", "hidden=8", "batch_size=16", "train_start=32"]
+# fused_optimizer=false: the recordings predate the fused Adam kernel, whose float rounding
+# differs in the last digits (test_learner_speed checks both kernels take the same steps).
+TOY = ["minutes=0", "episodes=0", "tensorboard=false", "hidden=8", "batch_size=16", "train_start=32",
+       "fused_optimizer=false"]
 CASES: dict[str, tuple[str, list[str], str]] = {
     "toy_fast": ("fast", TOY + ["num_envs=4", "total_steps=1600", "epsilon_decay_steps=800",
                                 "target_update=25", "checkpoint_every=7", "on_goal=reset"], "toy"),
