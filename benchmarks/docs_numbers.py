@@ -7,7 +7,7 @@
 Numbers are never typed into these blocks: rerun the benchmark, then ``tb3nav bench docs``.
 
 Blocks: ``speed`` (README summary), ``sim`` (docs/sim.md), ``policy`` (docs/export.md),
-``runtime`` (docs/runtime.md), ``bridge`` (docs/bridge.md).
+``runtime`` (docs/runtime.md), ``bridge`` (docs/bridge.md), ``learner`` (docs/training.md).
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from typing import Any, Callable
 from tb3nav.benchmarks import results as results_io
 
 REPO = Path(__file__).resolve().parents[1]
-DOC_FILES = ("README.md", "docs/sim.md", "docs/export.md", "docs/runtime.md", "docs/bridge.md")
-BENCHES = ("sim", "policy", "runtime", "bridge")
+DOC_FILES = ("README.md", "docs/sim.md", "docs/export.md", "docs/runtime.md", "docs/bridge.md", "docs/training.md")
+BENCHES = ("sim", "policy", "runtime", "bridge", "learner")
 
 # Targets (the issue's): sim 1 env / largest batch env-steps/s and ratio to ir-sim; policy p99
 # and speed-up over torch eager; runtime scan -> command p99; bridge round trip p99.
@@ -144,6 +144,21 @@ def render_bridge(res: dict[str, dict]) -> str:
         f"Measured by {_where(b)}.\n")
 
 
+def render_learner(res: dict[str, dict]) -> str:
+    d = res["learner"]
+    rows = ["| preset | net, batch | learner updates/s (ms) | baseline: for-loop Adam | speed-up | envs only: env-steps/s "
+            "| training loop: env-steps/s, updates/s |", "|---|---|---|---|---|---|---|"]
+    for name, r in d["presets"].items():
+        u, ms = r["updates_per_s"], r["update_ms"]
+        rows.append(f"| `{name}` ({r['num_envs']:.0f} envs) | {'-'.join(str(h) for h in r['hidden'])}, "
+                    f"{r['batch_size']:.0f} | {_n(u['fused_adam'], 0)} ({ms['fused_adam']:.2f}) | "
+                    f"{_n(u['baseline_unfused_adam'], 0)} ({ms['baseline_unfused_adam']:.2f}) | "
+                    f"**{r['speedup_vs_baseline']:.2f}x** | {_n(r['env_steps_per_s_envs_only'], 0)} | "
+                    f"{_n(r['train_env_steps_per_s'], 0)}, {_n(r['train_updates_per_s'], 0)} |")
+    return "\n".join(rows) + (f"\n\nOne torch thread; {d['seconds']:g} s per measurement, the two learners "
+                              f"alternating on the same replay buffer.\nMeasured by {_where(d)}.\n")
+
+
 def render_speed(res: dict[str, dict]) -> str:
     """The README's summary table: one or two rows per benchmark."""
     s, p = res["sim"], sim_parts(res["sim"])
@@ -163,6 +178,7 @@ def render_speed(res: dict[str, dict]) -> str:
     rom, rtm = r["onnxruntime_min_over_replays"], r["torch_eager_min_over_replays"]
     b = res["bridge"]
     brt, braw, bt = b["round_trip_ms"]["tb3nav"], b["round_trip_ms"]["raw_zenoh_echo"], b["throughput"]
+    lg = res["learner"]["presets"]["general"]
     rows = [
         "| benchmark | measured | baseline in the same run | target |", "|---|---|---|---|",
         f"| `sim`: env-steps/s, stage {s['stage']}, full 360-ray LDS model | {sim_meas} | {sim_base} | "
@@ -185,6 +201,10 @@ def render_speed(res: dict[str, dict]) -> str:
         f"| `bridge`: scan -> cmd_vel round trip over loopback Zenoh | p50 {brt['p50']:.2f} ms, **p99 {brt['p99']:.2f} "
         f"ms** | raw zenoh echo p50 {braw['p50']:.2f}, p99 {braw['p99']:.2f} ms | p99 <= {BRIDGE_P99_MS:g} ms: "
         f"{_met(brt['p99'] <= BRIDGE_P99_MS)} |",
+        f"| `learner`: TD updates/s, `general` preset (256-256, batch 256) | "
+        f"{_n(lg['updates_per_s']['fused_adam'], 0)}/s ({lg['update_ms']['fused_adam']:.2f} ms); training loop "
+        f"{_n(lg['train_env_steps_per_s'], 0)} env-steps/s | for-loop Adam {_n(lg['updates_per_s']['baseline_unfused_adam'], 0)}/s: "
+        f"**{lg['speedup_vs_baseline']:.2f}x** | faster than before: {_met(lg['speedup_vs_baseline'] > 1.0)} |",
         f"| `bridge`: scan + odom throughput | {_n(bt['tb3nav_publish_msgs_s'], 0)} msgs/s published, "
         f"{100 * bt['tb3nav_delivered_fraction']:.1f} % decoded | raw zenoh puts {_n(bt['raw_zenoh_publish_msgs_s'], 0)}/s | — |",
     ]
@@ -194,7 +214,7 @@ def render_speed(res: dict[str, dict]) -> str:
 
 RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
     "speed": render_speed, "sim": render_sim, "policy": render_policy, "runtime": render_runtime,
-    "bridge": render_bridge,
+    "bridge": render_bridge, "learner": render_learner,
 }
 
 

@@ -1,26 +1,33 @@
-"""``tb3nav bench learner``: training throughput — env-steps/s of the training envs, gradient
-updates/s of the learner, and the whole loop — for the ``fast`` preset (baseline, stage 2) and
-the ``general`` preset (mixture of worlds, contract v2), measured in the same run.
+"""``tb3nav bench learner``: training throughput — gradient updates/s of the learner against the
+learner before it was made faster (same run, interleaved), env-steps/s of the training envs, and
+the whole training loop, for the ``general`` preset (mixture of worlds, contract v2, 256-256 net)
+and the ``fast`` preset (stage 2, 128-128 net).
 
-Prints one line per measurement with the ratio general / fast and writes the numbers as JSON
-(``--json``, default ``benchmarks/results/learner.json``).
+The baseline is the same TD update with torch's default (per-tensor, for-loop) Adam; ours uses
+the fused Adam kernel (``fused_optimizer``, the default). Both learners update from the same
+replay buffer in alternating chunks, so machine load hits both alike. One torch thread, as the
+presets train (``torch_threads=2`` beside a busy second core measured 4 updates/s: OpenMP's
+barrier waits on the preempted thread). Writes ``benchmarks/results/learner.json``; the docs quote that file.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from tb3nav.benchmarks import results as results_io
+
+CHUNK = 50  # updates per alternation
+
 
 def _configs():
     from tb3nav.training.config import make_config
 
-    return {"fast": make_config("fast", {"stage": 2}), "general": make_config("general")}
+    return {"general": make_config("general"), "fast": make_config("fast", {"stage": 2})}
 
 
 def _env_rate(cfg, seconds: float) -> float:
@@ -39,28 +46,43 @@ def _env_rate(cfg, seconds: float) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def _update_rate(cfg, seconds: float) -> float:
+def _buffer(cfg):
+    from tb3nav.training.replay import ReplayBuffer
+
+    c = cfg.policy_contract()
+    d, na = c.state.state_dim, c.actions.num_actions
+    buf = ReplayBuffer(50_000, d, seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        buf.add(rng.random((256, d), dtype=np.float32), rng.integers(0, na, 256), rng.random(256),
+                rng.random((256, d), dtype=np.float32), np.zeros(256, bool), np.zeros(256, bool))
+    return buf
+
+
+def _update_rates(cfgs: dict, seconds: float) -> dict[str, float]:
+    """updates/s of one Learner per config, alternating chunks of CHUNK updates for ``seconds`` each."""
     import torch
 
-    from tb3nav.training.replay import ReplayBuffer
     from tb3nav.training.trainer import Learner
 
-    torch.set_num_threads(cfg.torch_threads)
-    c = cfg.policy_contract()
-    d = c.state.state_dim
-    learner = Learner(cfg, d, c.actions.num_actions)
-    buf = ReplayBuffer(20_000, d, seed=0)
-    rng = np.random.default_rng(0)
-    for _ in range(40):
-        buf.add(rng.random((256, d), dtype=np.float32), rng.integers(0, c.actions.num_actions, 256),
-                rng.random(256), rng.random((256, d), dtype=np.float32), np.zeros(256, bool), np.zeros(256, bool))
-    for _ in range(20):
-        learner.update(buf.sample(cfg.batch_size))
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        learner.update(buf.sample(cfg.batch_size))
-        n += 1
-    return n / (time.perf_counter() - t0)
+    first = next(iter(cfgs.values()))
+    torch.set_num_threads(first.torch_threads)
+    c = first.policy_contract()
+    buf = _buffer(first)
+    learners = {k: Learner(cfg, c.state.state_dim, c.actions.num_actions) for k, cfg in cfgs.items()}
+    spent = {k: 0.0 for k in cfgs}
+    done = {k: 0 for k in cfgs}
+    for lr in learners.values():  # warm-up
+        for _ in range(20):
+            lr.update(buf.sample(first.batch_size))
+    while min(spent.values()) < seconds:
+        for k, lr in learners.items():
+            t0 = time.perf_counter()
+            for _ in range(CHUNK):
+                lr.update(buf.sample(first.batch_size))
+            spent[k] += time.perf_counter() - t0
+            done[k] += CHUNK
+    return {k: done[k] / spent[k] for k in cfgs}
 
 
 def _loop_rate(cfg, seconds: float) -> tuple[float, float]:
@@ -77,33 +99,36 @@ def _loop_rate(cfg, seconds: float) -> tuple[float, float]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, default=10.0, help="seconds per measurement")
-    parser.add_argument("--json", default="benchmarks/results/learner.json", help="where to write the numbers")
+    results_io.add_json_argument(parser, "learner")
 
 
 def main(args: argparse.Namespace) -> int:
-    results: dict[str, dict[str, float]] = {}
+    from tb3nav.training.config import with_changes
+    from tb3nav.training.envs import train_env_count
+
+    presets: dict[str, dict[str, float]] = {}
     for name, cfg in _configs().items():
-        env_sps = _env_rate(cfg, args.seconds)
-        ups = _update_rate(cfg, args.seconds)
+        ups = _update_rates({"baseline_unfused_adam": with_changes(cfg, fused_optimizer=False),
+                             "fused_adam": cfg}, args.seconds)
         loop_sps, loop_ups = _loop_rate(cfg, args.seconds)
-        results[name] = {"num_envs": float(cfg.num_envs if cfg.worlds == "stage" else 0),
-                         "env_steps_per_s_envs_only": env_sps, "updates_per_s_learner_only": ups,
-                         "update_ms": 1e3 / ups, "train_env_steps_per_s": loop_sps,
-                         "train_updates_per_s": loop_ups, "batch_size": float(cfg.batch_size),
-                         "updates_per_step": float(cfg.updates_per_step)}
-    f, g = results["fast"], results["general"]
-    print("learner/training throughput (fast = stage 2 baseline, general = mixture + contract v2)")
-    for key in ("env_steps_per_s_envs_only", "updates_per_s_learner_only", "update_ms",
-                "train_env_steps_per_s", "train_updates_per_s"):
-        print(f"  {key:28s} fast {f[key]:>10,.1f}   general {g[key]:>10,.1f}   general/fast {g[key] / f[key]:.2f}x")
-    out = Path(args.json)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"seconds": args.seconds, "results": results}, indent=2, sort_keys=True) + "\n")
-    print(f"wrote {out}")
+        presets[name] = {
+            "num_envs": float(train_env_count(cfg)), "batch_size": float(cfg.batch_size),
+            "hidden": list(cfg.hidden), "updates_per_step": float(cfg.updates_per_step),
+            "updates_per_s": ups, "update_ms": {k: 1e3 / v for k, v in ups.items()},
+            "speedup_vs_baseline": ups["fused_adam"] / ups["baseline_unfused_adam"],
+            "env_steps_per_s_envs_only": _env_rate(cfg, args.seconds),
+            "train_env_steps_per_s": loop_sps, "train_updates_per_s": loop_ups,
+        }
+        p = presets[name]
+        print(f"{name}: learner {ups['fused_adam']:,.0f} updates/s ({p['update_ms']['fused_adam']:.2f} ms, batch "
+              f"{cfg.batch_size}) vs baseline {ups['baseline_unfused_adam']:,.0f} ({p['speedup_vs_baseline']:.2f}x); envs only "
+              f"{p['env_steps_per_s_envs_only']:,.0f} env-steps/s; training loop {loop_sps:,.0f} env-steps/s, "
+              f"{loop_ups:,.0f} updates/s")
+    results_io.save("learner", {"seconds": args.seconds, "presets": presets}, args.json)
     return 0
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__)
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_arguments(p)
     raise SystemExit(main(p.parse_args()))

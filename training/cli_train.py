@@ -137,9 +137,11 @@ def main(args: argparse.Namespace) -> int:
         print(f"tb3nav train: {exc}", file=sys.stderr)
         return 2
     command = "tb3nav train " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 1 else ""
+    from tb3nav.training.envs import train_env_count
+
     where = "mixture of worlds" if cfg.worlds == "mixture" else f"stage {cfg.stage}"
     print(f"tb3nav train: {where}, preset {cfg.preset}, target {cfg.target}, seed {cfg.seed}, "
-          f"{cfg.num_envs} env(s) -> {out}{' (resumed)' if resume else ''}", file=sys.stderr, flush=True)
+          f"{train_env_count(cfg)} env(s) -> {out}{' (resumed)' if resume else ''}", file=sys.stderr, flush=True)
     try:
         result = Trainer(cfg, out, resume=resume, progress=not args.no_progress, command=command).run()
     except (CheckpointError, CheckpointWriteError, ConfigError) as exc:

@@ -81,3 +81,13 @@ def make_train_env(cfg):
 
         return MixtureVectorEnv(sim_config_for(cfg), MixtureConfig.from_dict(cfg.mixture))
     return make_vector_env(sim_config_for(cfg), cfg.num_envs)
+
+
+def train_env_count(cfg) -> int:
+    """How many envs :func:`make_train_env` builds for ``cfg`` (without building them)."""
+    if cfg.worlds == "mixture":
+        from tb3nav.sim.mixture import MixtureConfig
+
+        m = MixtureConfig.from_dict(cfg.mixture)
+        return m.num_slots * m.envs_per_slot
+    return int(cfg.num_envs)

@@ -226,3 +226,28 @@ def test_keep_checkpoints_keeps_each_one_for_averaging(tmp_path, toy_env_factory
     assert avg["averaged_from"] == [p.name for p in kept]
     prepare_run_folder(out, resume=False, force=True)  # --force clears them with the run
     assert not (out / "checkpoints").exists()
+
+
+def test_fused_adam_takes_the_same_steps_as_the_for_loop_kernel():
+    """fused_optimizer only changes the kernel: 50 TD updates from the same weights and batches
+    end at the same weights (to float rounding, relative to their scale)."""
+    import numpy as np
+    import torch
+
+    from tb3nav.training.trainer import Learner
+
+    rng = np.random.default_rng(0)
+    batches = [{"obs": rng.standard_normal((32, 6), dtype=np.float32),
+                "next_obs": rng.standard_normal((32, 6), dtype=np.float32),
+                "action": rng.integers(0, 5, 32), "reward": rng.standard_normal(32).astype(np.float32),
+                "terminated": rng.random(32) < 0.1} for _ in range(50)]
+    finals = {}
+    for fused in (False, True):
+        torch.manual_seed(7)
+        learner = Learner(_cfg(f"fused_optimizer={str(fused).lower()}", "target_update=10", "total_steps=1"), 6, 5)
+        assert learner.optimizer.defaults["fused"] is (True if fused else None)
+        for b in batches:
+            learner.update(b)
+        finals[fused] = torch.cat([p.detach().reshape(-1) for p in learner.online.parameters()])
+    scale = finals[False].abs().max()
+    assert torch.max(torch.abs(finals[True] - finals[False])) <= 1e-4 * scale
