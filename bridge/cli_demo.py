@@ -20,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--goals", type=int, default=5, help="number of goals to send")
     parser.add_argument("--rate-factor", type=float, default=5.0, help="sim seconds per wall second")
     parser.add_argument("--seed", type=int, default=0, help="seed of the goal sequence and the simulator")
-    parser.add_argument("--model", default=None, help="ONNX policy (default models/stage<N>.onnx)")
+    parser.add_argument("--model", default=None, help="ONNX policy (default models/general.onnx, the one general model)")
     parser.add_argument("--out", default="out/demo", help="output folder")
     parser.add_argument("--goal-timeout", type=float, default=60.0, metavar="S", help="sim seconds per goal")
     parser.add_argument("--lidar", choices=("lds01", "lds02"), default="lds01")
@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-record", action="store_true", help="do not write the MCAP file")
     parser.add_argument("--map", default=None, metavar="YAML",
                         help="a Nav2 map (e.g. sim/maps/office.yaml): the mock robot drives in it, the runtime "
-                             "plans each goal on it (goals >= 5 m apart; default model models/stage2.onnx)")
+                             "plans each goal on it (goals >= 5 m apart; default model models/general.onnx)")
     parser.add_argument("--start", default=None, metavar="X,Y,YAW", help="with --map: the start pose (default: seeded)")
     parser.add_argument("--lockstep-ms", type=float, default=None, metavar="MS",
                         help="the mock robot's lockstep wait for each scan's answer (default: its own, 20)")

@@ -38,7 +38,7 @@ class DemoConfig:
     goals: int = 5
     rate_factor: float = 5.0
     seed: int = 0
-    model: str | None = None          # default: models/stage<N>.onnx
+    model: str | None = None          # default: models/general.onnx (every stage and map)
     out_dir: str = "out/demo"
     goal_timeout_s: float = 60.0      # sim seconds per goal
     startup_timeout_wall_s: float = 90.0
@@ -102,8 +102,9 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def default_model(stage: int) -> Path:
-    return REPO_ROOT / "models" / f"stage{stage}.onnx"
+def default_model() -> Path:
+    """The shipped general model (issue 11): one policy for every stage, map and procedural world."""
+    return REPO_ROOT / "models" / "general.onnx"
 
 
 def map_demo_goals(map_yaml: str, n: int, seed: int, start: tuple[float, float, float] | None = None,
@@ -244,7 +245,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
     """Run the demo (see the module doc); raises ValueError for a missing model."""
     if cfg.transport not in ("zenoh", "ros"):
         raise ValueError(f"transport: {cfg.transport!r} is not 'zenoh' or 'ros'")
-    model = Path(cfg.model) if cfg.model else default_model(2 if cfg.map_yaml else cfg.stage)
+    model = Path(cfg.model) if cfg.model else default_model()
     if not model.is_file():
         raise ValueError(f"model: {model} not found (train and export one, or pass --model)")
     out = Path(cfg.out_dir)

@@ -79,7 +79,7 @@ def test_demo_cli_fails_cleanly_without_model(tmp_path) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("stage", [1, 2])
 def test_shipped_model_reaches_goals(tmp_path, stage: int) -> None:
-    model = default_model(stage)
+    model = default_model()
     if not model.is_file():
         pytest.skip(f"{model} is not shipped in this checkout (trained models are added by the training/export step)")
     # lockstep up to 1 s: the sim waits for each scan's answer, so a loaded machine (late answers at
