@@ -65,6 +65,9 @@ def main(argv: list[str] | None = None) -> int:
             res = evaluate_set(lambda: policy, cache[s], seed=STAGE_SEED).summary
             row[s] = [round(res["success_rate"], 4), round(res["collision_rate"], 4)]
         key = f"{ck} ({args.episodes}/set)"
+        if out.exists():  # merge with what other selections wrote meanwhile (they may run in parallel)
+            data["candidates"] = {**json.loads(out.read_text()).get("candidates", {}), **cands}
+            cands = data["candidates"]
         cands[key] = dict(row, score=round(score(row), 4))
         print(f"{key}: score {cands[key]['score']:.3f} " + " ".join(f"{s} {v[0]:.2f}/{v[1]:.2f}" for s, v in row.items())
               + f"  [{time.perf_counter() - t0:.0f} s]", flush=True)
