@@ -13,6 +13,7 @@ import argparse
 import json
 import signal
 import sys
+import threading
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,12 +60,20 @@ def main(args: argparse.Namespace) -> int:
                      flavour=args.flavour, cmd_vel=args.cmd_vel, namespace=args.namespace,
                      record=not args.no_record, runtime_args=list(args.runtime_arg), transport=args.transport,
                      lockstep_ms=args.lockstep_ms)
-    def on_term(_signum: int, _frame: object) -> None:
-        raise KeyboardInterrupt  # unwind through run_demo's cleanup: the children are stopped
+    stop = threading.Event()
 
-    signal.signal(signal.SIGTERM, on_term)
+    def on_signal(_signum: int, _frame: object) -> None:
+        # the first signal asks run_demo to unwind at its next check (never inside a zenoh or
+        # DDS call, whose locks an exception there could leave held); its cleanup stops the
+        # children. A second one interrupts at once.
+        if stop.is_set():
+            raise KeyboardInterrupt
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
     try:
-        result = run_demo(cfg, say=lambda s: print(s, flush=True))
+        result = run_demo(cfg, say=lambda s: print(s, flush=True), stop=stop)
     except KeyboardInterrupt:
         print("tb3nav demo: interrupted; child processes stopped", file=sys.stderr)
         return 130

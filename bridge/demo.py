@@ -20,6 +20,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -241,8 +242,13 @@ def _start_ros(cfg: DemoConfig, model: Path, out: Path, children: _Children, wor
     return RosNode("tb3nav_demo", ns, domain_id=domain), runtime
 
 
-def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
-    """Run the demo (see the module doc); raises ValueError for a missing model."""
+def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print,
+             stop: threading.Event | None = None) -> DemoResult:
+    """Run the demo (see the module doc); raises ValueError for a missing model.
+
+    ``stop``: when set (e.g. by a signal handler), the demo raises KeyboardInterrupt at its next
+    check (every 50-100 ms wall), never inside a transport call, and stops the children.
+    """
     if cfg.transport not in ("zenoh", "ros"):
         raise ValueError(f"transport: {cfg.transport!r} is not 'zenoh' or 'ros'")
     model = Path(cfg.model) if cfg.model else default_model()
@@ -309,6 +315,8 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
                     plans.append(path_from_msg(rec.msg).points)
 
         def check_children() -> None:
+            if stop is not None and stop.is_set():
+                raise KeyboardInterrupt
             for name, p, _ in children.procs:
                 if p.poll() is not None:
                     raise RuntimeError(f"{name} exited with code {p.returncode} (see {out / (name.replace('-', '_') + '.log')})")
@@ -366,9 +374,9 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print) -> DemoResult:
         runtime_alive = runtime.poll() is None
         pump(0.2)
     finally:
+        children.stop()  # first: the robot processes stop even if closing the session hangs
         if node is not None:
             node.close()
-        children.stop()
         if recorder is not None:
             recorder.close()
     png = None

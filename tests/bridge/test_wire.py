@@ -228,7 +228,10 @@ def test_malformed_samples_are_dropped_and_counted(session_pair, wait_until) -> 
     sub = rx.create_subscription("scan", codec.LASER_SCAN, wire.SENSOR_QOS, depth=100)
     good = codec.encode(sample_messages()[codec.LASER_SCAN], codec.LASER_SCAN)
     att = wire.pack_attachment(1, time.time_ns(), bytes(16))
-    put = a.declare_publisher(sub.key)
+    # reliable and blocking: the transport may not drop any of the 8 samples (with the default
+    # congestion control a burst that fills the queue on a loaded machine is dropped unseen)
+    put = a.declare_publisher(sub.key, congestion_control=zenoh.CongestionControl.BLOCK,
+                              reliability=zenoh.Reliability.RELIABLE)
     try:
         # wait until the subscription is known to the sender (a fixed sleep loses samples on a
         # loaded machine), then send on that publisher
@@ -241,7 +244,7 @@ def test_malformed_samples_are_dropped_and_counted(session_pair, wait_until) -> 
         put.put(b"\x00" * (128 * 1024), attachment=att)  # too large
         put.put(codec.encode(builders.string("not a scan"), codec.STRING), attachment=att)  # wrong type
         put.put(good, attachment=wire.pack_attachment(2, time.time_ns(), bytes(16)))  # the good one
-        assert wait_until(lambda: sub.received + sum(sub.dropped.values()) >= 8)
+        assert wait_until(lambda: sub.received + sum(sub.dropped.values()) >= 8, timeout=30)
         out = rx.poll(0.5)
         d = sub.dropped
         assert d["missing_attachment"] == 1 and d["bad_attachment"] == 1 and d["too_large"] == 1
