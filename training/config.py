@@ -81,7 +81,7 @@ class TrainConfig:
     lr: float = 0.00025
     rms_alpha: float = 0.9
     opt_eps: float = 1e-6
-    fused_optimizer: bool = True  # Adam: torch's fused kernel (same update rule; ~15 % faster learner)
+    fused_optimizer: bool = True  # Adam as torch's fused kernel (same rule; see `tb3nav bench learner`)
     loss: str = "mse"
     huber_delta: float = 1.0
     grad_clip: float = 0.0  # max grad norm, 0 = off
