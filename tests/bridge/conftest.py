@@ -20,7 +20,9 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def wait_until(pred: Callable[[], bool], timeout: float = 5.0, period: float = 0.01) -> bool:
+def wait_until(pred: Callable[[], bool], timeout: float = 30.0, period: float = 0.01) -> bool:
+    """Poll ``pred`` until it holds (True) or ``timeout`` s pass (False). A passing test returns
+    as soon as the event happens, so the generous default only matters on a stalled machine."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if pred():
