@@ -9,6 +9,7 @@ truth). Units are in the names (m, s, Hz, rad/s); positions are in the odom fram
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -85,26 +86,16 @@ def resolve_parameters(values: dict[str, Any]) -> dict[str, Any]:
 def config_from_parameters(values: dict[str, Any]) -> ControllerConfig:
     """A :class:`ControllerConfig` from parameters (ValueError naming a bad one)."""
     p = resolve_parameters(values)
-    safety = SafetyConfig(
-        enabled=p["safety_enabled"],
-        stale_timeout_s=p["stale_timeout_s"],
-        collision_guard=p["collision_guard"],
-        stop_distance_m=p["stop_distance_m"],
-        release_distance_m=max(p["release_distance_m"], p["stop_distance_m"]),
-        horizon_s=p["horizon_s"],
-        max_linear_m_s=p["max_linear_m_s"] or None,
-        max_angular_rad_s=p["max_angular_rad_s"] or None,
-        clock_reset_s=p["clock_reset_s"],
-        refuse_blind_scans=p["refuse_blind_scans"],
-        escape_turn=p["escape_turn"],
-        escape_angular_rad_s=p["escape_angular_rad_s"] or None,
-        shield=p["shield"],
-        sparse_valid_fraction=p["sparse_valid_fraction"],
-        sparse_max_linear_m_s=p["sparse_max_linear_m_s"],
-        near_field_m=p["near_field_m"],
-        memory_s=p["memory_s"],
-        max_stamp_skew_s=p["max_stamp_skew_s"],
-    )
+    # every SafetyConfig field but `enabled` is a parameter of the same name; these few are mapped
+    same = {f.name: p[f.name] for f in dataclasses.fields(SafetyConfig) if f.name in p}
+    safety = SafetyConfig(**{
+        **same,
+        "enabled": p["safety_enabled"],
+        "release_distance_m": max(p["release_distance_m"], p["stop_distance_m"]),
+        "max_linear_m_s": p["max_linear_m_s"] or None,  # 0: the robot model's limit
+        "max_angular_rad_s": p["max_angular_rad_s"] or None,
+        "escape_angular_rad_s": p["escape_angular_rad_s"] or None,  # 0: the contract's slowest turn
+    })
     return ControllerConfig(
         robot_model=p["robot_model"] or None,
         odom_frame=p["odom_frame"] or "odom",
