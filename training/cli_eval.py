@@ -49,6 +49,15 @@ def _write_json(path: Path, summary: dict) -> None:
     atomic_write_text(path, json.dumps(clean, indent=2, sort_keys=True) + "\n")
 
 
+def _run_info(args: argparse.Namespace, t0: float, model: str) -> dict:
+    """What every eval report records about its run: model (and its sha256), wall time (s),
+    the command line and the git revision."""
+    return {"model": model, "model_sha256": sha256_file(args.model) if args.model else "",
+            "eval_wall_s": round(time.perf_counter() - t0, 2),
+            "eval_command": "tb3nav eval " + " ".join(shlex.quote(a) for a in sys.argv[2:]),
+            "git_revision": git_revision()}
+
+
 def main(args: argparse.Namespace) -> int:
     from tb3nav.training.baselines import cli_policy
     from tb3nav.training.evaluate import evaluate, load_policy, plot_trajectories
@@ -79,12 +88,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"tb3nav eval: {exc}", file=sys.stderr)
         return 2
     s = dict(res.summary)
-    s["model"] = str(args.model) if args.model else args.policy
-    s["model_sha256"] = sha256_file(args.model) if args.model else ""
+    s.update(_run_info(args, t0, str(args.model) if args.model else args.policy))
     s.update(getattr(policy, "describe", dict)())
     s["model_format"] = ("onnx" if args.model.suffix.lower() == ".onnx" else "checkpoint") if args.model else "baseline"
-    s["eval_wall_s"] = round(time.perf_counter() - t0, 2)
-    s["eval_command"] = "tb3nav eval " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     ck = getattr(policy, "checkpoint", None)
     if ck is not None:
         s["train_command"] = ck.get("command", "")
@@ -92,7 +98,6 @@ def main(args: argparse.Namespace) -> int:
         s["train_git_revision"] = ck.get("git_revision", "")
     if tc:
         s["train_config"] = tc
-    s["git_revision"] = git_revision()
     print(f"stage {stage} ({variant}), {args.episodes} scenarios, seed {args.seed}: success {s['success_rate']:.3f}, "
           f"collision {s['collision_rate']:.3f}, timeout {s['timeout_rate']:.3f}, mean steps to goal "
           f"{s['mean_steps_to_goal']:.1f}, mean path {s['mean_path_length_m']:.2f} m ({s['eval_wall_s']} s)")
@@ -115,11 +120,7 @@ def _main_worlds(args: argparse.Namespace, policy) -> int:
 
     make = (lambda: policy) if not hasattr(policy, "bind") else (lambda: cli_policy(args))
     s = dict(evaluate_set(make, ws, seed=args.seed).summary)
-    s["model"] = str(args.model) if args.model else args.policy
-    s["model_sha256"] = sha256_file(args.model) if args.model else ""
-    s["eval_wall_s"] = round(time.perf_counter() - t0, 2)
-    s["eval_command"] = "tb3nav eval " + " ".join(shlex.quote(a) for a in sys.argv[2:])
-    s["git_revision"] = git_revision()
+    s.update(_run_info(args, t0, str(args.model) if args.model else args.policy))
     print(f"{s['set']}: {s['episodes']} worlds: success {s['success_rate']:.3f}, collision {s['collision_rate']:.3f}, "
           f"timeout {s['timeout_rate']:.3f}, time efficiency {s['time_efficiency']:.3f}, p5 clearance "
           f"{s['p5_clearance_m']:.3f} m ({s['eval_wall_s']} s)")
@@ -163,11 +164,7 @@ def main_map(args: argparse.Namespace) -> int:
     print(format_table(results))
     out = results_to_json(results, cfg)
     out.update(map=str(args.map), scenarios=str(args.scenarios or f"{args.episodes} seeded"), seed=args.seed,
-               model=str(args.model) if args.model else "", eval_wall_s=round(time.perf_counter() - t0, 1),
-               eval_command="tb3nav eval " + " ".join(shlex.quote(a) for a in sys.argv[2:]),
-               git_revision=git_revision())
-    if args.model:
-        out["model_sha256"] = sha256_file(args.model)
+               **_run_info(args, t0, str(args.model) if args.model else ""))
     if args.json:
         atomic_write_text(args.json, json.dumps(out, indent=2, sort_keys=True) + "\n")
         print(f"tb3nav eval: wrote {args.json}")
