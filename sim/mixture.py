@@ -77,6 +77,11 @@ class MixtureConfig:
     def num_slots(self) -> int:
         return len(self.stages) + self.procedural_slots
 
+    @property
+    def num_envs(self) -> int:
+        """Robots in the whole mixture (slots x envs per slot)."""
+        return self.num_slots * self.envs_per_slot
+
 
 class MixtureVectorEnv(gymnasium.vector.VectorEnv):
     """``num_slots * envs_per_slot`` envs over stage and procedural worlds (see module doc)."""
@@ -87,7 +92,7 @@ class MixtureVectorEnv(gymnasium.vector.VectorEnv):
         self.base = config
         self.mix = mixture or MixtureConfig()
         self.k = self.mix.envs_per_slot
-        self.num_envs = self.mix.num_slots * self.k
+        self.num_envs = self.mix.num_envs
         self.single_observation_space = observation_space(config)
         self.single_action_space = spaces.Discrete(config.contract.actions.num_actions)
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, self.num_envs)

@@ -88,6 +88,5 @@ def train_env_count(cfg) -> int:
     if cfg.worlds == "mixture":
         from tb3nav.sim.mixture import MixtureConfig
 
-        m = MixtureConfig.from_dict(cfg.mixture)
-        return m.num_slots * m.envs_per_slot
+        return MixtureConfig.from_dict(cfg.mixture).num_envs
     return int(cfg.num_envs)
