@@ -26,9 +26,9 @@ SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural
 
 
 def validation_set(name: str, episodes: int):
-    from tb3nav.benchmarks.general_table import _world_set
+    from tb3nav.training.eval_sets import named_set
 
-    return _world_set(name, episodes, STAGE_SEED, PROCEDURAL_OFFSETS.get(name))
+    return named_set(name, episodes, STAGE_SEED, PROCEDURAL_OFFSETS.get(name))
 
 
 def score(row: dict[str, list[float]]) -> float:

@@ -35,17 +35,6 @@ TARGET_SUCCESS = {"stage1": 0.99, "stage2": 0.99, "stage3": 0.90, "stage4": 0.97
 CLEARANCE_SETS = ("stage1", "stage2", "stage4", "procedural_static")
 
 
-def _world_set(name: str, episodes: int, seed: int, procedural_offset: int | None = None):
-    """A stage set (scenario ``seed``) or a held-out procedural set (from ``procedural_offset``,
-    default: the test offsets of ``training.worldsets``)."""
-    from tb3nav.training.eval_sets import stage_set
-    from tb3nav.training.worldsets import procedural_set
-
-    if name.startswith("stage"):
-        return stage_set(int(name[5:]), episodes, seed)
-    return procedural_set(episodes, moving=name.endswith("moving"), offset=procedural_offset)
-
-
 def _factory(policy: str, model: str | None):
     from tb3nav.training.baselines import make_baseline
     from tb3nav.training.evaluate import load_policy
@@ -58,7 +47,7 @@ def _factory(policy: str, model: str | None):
 
 def run(policies: list[str], sets: list[str], conditions: list[str], episodes: int, seed: int,
         model: str | None, force: bool) -> None:
-    from tb3nav.training.eval_sets import evaluate_set
+    from tb3nav.training.eval_sets import evaluate_set, named_set
 
     RESULTS.mkdir(parents=True, exist_ok=True)
     cache: dict[str, Any] = {}
@@ -70,7 +59,7 @@ def run(policies: list[str], sets: list[str], conditions: list[str], episodes: i
                 if out.exists() and not force:
                     continue
                 if s not in cache:
-                    cache[s] = _world_set(s, episodes, seed)
+                    cache[s] = named_set(s, episodes, seed)
                 t0 = time.perf_counter()
                 plot = pol == "model" and c == "nominal" and s.startswith("procedural")
                 res = evaluate_set(_factory(pol, model), cache[s], sim_overrides=CONDITIONS[c][1], seed=seed,

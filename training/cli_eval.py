@@ -111,11 +111,10 @@ def main(args: argparse.Namespace) -> int:
 
 def _main_worlds(args: argparse.Namespace, policy) -> int:
     """``--worlds``: a held-out procedural set through :func:`tb3nav.training.eval_sets.evaluate_set`."""
-    from tb3nav.training.eval_sets import evaluate_set
-    from tb3nav.training.worldsets import procedural_set
+    from tb3nav.training.eval_sets import evaluate_set, named_set
 
     t0 = time.perf_counter()
-    ws = procedural_set(args.episodes, moving=args.worlds == "procedural_moving")
+    ws = named_set(args.worlds, args.episodes, args.seed)
     from tb3nav.training.baselines import cli_policy
 
     make = (lambda: policy) if not hasattr(policy, "bind") else (lambda: cli_policy(args))

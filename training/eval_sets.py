@@ -52,6 +52,19 @@ def stage_set(stage: int, episodes: int, seed: int, contract: PolicyContract | N
     return WorldSet(f"stage{stage}", (world,), (tuple(scen),), (tuple(lengths),))
 
 
+def named_set(name: str, episodes: int, seed: int, procedural_offset: int | None = None) -> WorldSet:
+    """A set by name: ``stage1``..``stage4`` (scenarios drawn from ``seed``) or
+    ``procedural_static`` / ``procedural_moving`` (held-out worlds from ``procedural_offset``,
+    default: the test offsets of :mod:`tb3nav.training.worldsets`)."""
+    from tb3nav.training.worldsets import procedural_set
+
+    if name.startswith("stage"):
+        return stage_set(int(name[5:]), episodes, seed)
+    if name not in ("procedural_static", "procedural_moving"):
+        raise ValueError(f"set {name!r}: not stage1-4, procedural_static or procedural_moving")
+    return procedural_set(episodes, moving=name == "procedural_moving", offset=procedural_offset)
+
+
 def evaluate_set(make_policy: Callable[[], Any], world_set: WorldSet, *, sim_overrides: dict | None = None,
                  min_steps: int = 500, time_factor: float = 10.0, seed: int = 0, record: int = 0) -> SetResult:
     """Run every scenario of ``world_set`` once with the greedy policy (see the module doc).
