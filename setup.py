@@ -11,6 +11,7 @@ from glob import glob
 from setuptools import setup
 
 setup(
+    license="Apache-2.0",
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/tb3nav"]),
         ("share/tb3nav", ["package.xml"]),
