@@ -2,14 +2,16 @@
 
 Each benchmark module (also runnable as a script) provides ``add_arguments(parser)`` and
 ``main(args) -> int``, and prints its numbers with ratios against a baseline measured in the same
-run; ``sim``, ``policy``, ``runtime`` and ``bridge`` write ``benchmarks/results/NAME.json``, from which
-``tb3nav bench docs`` generates the README and docs tables. Only the chosen module is imported.
+run; ``sim``, ``policy``, ``runtime``, ``bridge`` and ``learner`` write ``out/bench/NAME.json``, or
+with ``--update-results`` the tracked ``benchmarks/results/NAME.json`` from which ``tb3nav bench
+docs`` generates the README and docs tables. Only the chosen module is imported.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import sys
 
 BENCHMARKS = {
     "sim": "tb3nav.benchmarks.sim_speed",
@@ -25,7 +27,8 @@ QUICK = ("sim", "policy", "runtime", "bridge")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bench", choices=[*BENCHMARKS, "all"], metavar="NAME",
-                        help=f"one of {', '.join(BENCHMARKS)}, or all (= {', '.join(QUICK)}, each with its defaults)")
+                        help=f"one of {', '.join(BENCHMARKS)}, or all (= {', '.join(QUICK)}, each with its defaults; "
+                             f"all --update-results writes the tracked results)")
     parser.add_argument("bench_args", nargs=argparse.REMAINDER,
                         help="arguments for that benchmark (see tb3nav bench NAME --help)")
 
@@ -40,8 +43,13 @@ def _run(name: str, argv: list[str]) -> int:
 def main(args: argparse.Namespace) -> int:
     if args.bench != "all":
         return _run(args.bench, list(args.bench_args))
+    extra = [a for a in args.bench_args if a == "--update-results"]
+    unknown = [a for a in args.bench_args if a != "--update-results"]
+    if unknown:
+        print(f"tb3nav bench all: only --update-results applies to all, got {unknown}", file=sys.stderr)
+        return 2
     rc = 0
     for name in QUICK:
         print(f"== bench {name} ==", flush=True)
-        rc |= _run(name, [])
+        rc |= _run(name, extra)
     return rc

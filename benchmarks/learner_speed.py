@@ -7,7 +7,7 @@ The baseline is the same TD update with torch's default (per-tensor, for-loop) A
 the fused Adam kernel (``fused_optimizer``, the default). Both learners update from the same
 replay buffer in alternating chunks, so machine load hits both alike. One torch thread, as the
 presets train (``torch_threads=2`` beside a busy second core measured 4 updates/s: OpenMP's
-barrier waits on the preempted thread). Writes ``benchmarks/results/learner.json``; the docs quote that file.
+barrier waits on the preempted thread). Writes ``out/bench/learner.json`` (``--update-results``: ``benchmarks/results/learner.json``, the file the docs quote).
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """Benchmark results as JSON files in the repository: ``benchmarks/results/NAME.json``.
 
-The one source of the measured numbers: ``tb3nav bench NAME`` writes its file here (``--json
-PATH`` elsewhere, ``--json -`` nowhere), with a ``provenance`` entry (command, UTC time, git
+The one source of the measured numbers: ``tb3nav bench NAME --update-results`` writes its file
+here (by default a run goes to ``out/bench/NAME.json``, ``--json PATH`` elsewhere, ``--json -``
+nowhere), with a ``provenance`` entry (command, UTC time, git
 revision, CPUs, load average); the README and docs tables are generated from these files by
 :mod:`tb3nav.benchmarks.docs_numbers` and a test checks that they agree.
 
@@ -30,11 +31,23 @@ def default_path(name: str) -> Path:
     return RESULTS_DIR / f"{name}.json"
 
 
+SCRATCH_DIR = Path("out") / "bench"  # relative to the working directory
+
+
+def scratch_path(name: str) -> Path:
+    """``out/bench/<name>.json``: where a run goes unless ``--update-results`` is given."""
+    return SCRATCH_DIR / f"{name}.json"
+
+
 def add_json_argument(parser: argparse.ArgumentParser, name: str) -> None:
-    """``--json PATH``: where the results go (default ``benchmarks/results/<name>.json``; ``-``: not written)."""
-    parser.add_argument("--json", type=str, default=str(default_path(name)), metavar="PATH",
-                        help=f"write the results to this JSON file (default: benchmarks/results/{name}.json, "
-                             f"the file the docs are generated from; '-' = do not write)")
+    """``--json PATH`` (default ``out/bench/<name>.json``; ``-``: not written) and
+    ``--update-results`` (= ``--json benchmarks/results/<name>.json``, the tracked file the docs
+    are generated from). Either option overrides the other; the last one given wins."""
+    parser.add_argument("--json", type=str, default=str(scratch_path(name)), metavar="PATH",
+                        help=f"write the results to this JSON file (default: {scratch_path(name)}; '-' = do not write)")
+    parser.add_argument("--update-results", dest="json", action="store_const", const=str(default_path(name)),
+                        help=f"write benchmarks/results/{name}.json instead, the tracked file the docs are "
+                             f"generated from (then run tb3nav bench docs)")
 
 
 def machine() -> dict[str, Any]:

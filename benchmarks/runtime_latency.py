@@ -16,7 +16,7 @@ subprocess that imports the runtime and loads the model (import + load time, RSS
 Model: ``--checkpoint`` (default ``models/stage1.pt`` if present, else a fresh untrained
 QNetwork checkpoint in a temp dir), exported with ``tb3nav.export`` to a temp ONNX file.
 Run: ``tb3nav bench runtime`` or ``python -m tb3nav.benchmarks.runtime_latency``; the numbers go
-to ``benchmarks/results/runtime.json`` (``--json``).
+to ``out/bench/runtime.json`` (``--json``; ``--update-results``: ``benchmarks/results/runtime.json``).
 
 No heavy imports at module level (``tb3nav bench`` imports this to build its parser).
 """

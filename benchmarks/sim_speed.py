@@ -1,7 +1,7 @@
 """Simulator speed: env-steps/s of the vector env (full 360-ray LDS model, stage 2) vs ir-sim.
 
     python benchmarks/sim_speed.py [--num-envs 1 64 1024] [--seconds 3] [--json FILE]
-    tb3nav bench sim [--json FILE]   (default: benchmarks/results/sim.json)
+    tb3nav bench sim [--json FILE | --update-results]   (default: out/bench/sim.json)
 
 Measures our ``Tb3NavVectorEnv`` (random actions, autoreset on) for each batch size, and in
 the same run the same world (ROBOTIS stage 2: 4 walls, 4 cylinders) in ir-sim (PyPI

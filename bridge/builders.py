@@ -58,6 +58,19 @@ def odometry(x: float, y: float, yaw: float, v: float, w: float, stamp_s: float,
                                      pose=pose, twist=twist)
 
 
+def transform_stamped(parent: str, child: str, x: float, y: float, z: float, yaw: float, stamp_s: float) -> Any:
+    """geometry_msgs/TransformStamped: ``child``'s pose in ``parent`` (m; rotation about z, rad)."""
+    Transform = msg_class("geometry_msgs/msg/Transform")
+    return msg_class("geometry_msgs/msg/TransformStamped")(
+        header=header(stamp_s, parent), child_frame_id=child,
+        transform=Transform(translation=_vec3(x, y, z), rotation=quaternion_from_yaw(yaw)))
+
+
+def tf_message(transforms: list[Any]) -> Any:
+    """tf2_msgs/TFMessage of TransformStamped messages (what /tf and /tf_static carry)."""
+    return msg_class(codec.TF_MESSAGE)(transforms=list(transforms))
+
+
 def twist_msg(v: float, w: float) -> Any:
     return msg_class(codec.TWIST)(linear=_vec3(v), angular=_vec3(0.0, 0.0, w))
 

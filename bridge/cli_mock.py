@@ -1,12 +1,14 @@
 """``tb3nav mock-robot``: a simulated TurtleBot3 behind ROS 2 topics over Zenoh or DDS (rclpy).
 
-    tb3nav mock-robot --stage 1 --listen tcp/127.0.0.1:7447 --rate-factor 5
+    tb3nav mock-robot --stage 2           # listens on tcp/127.0.0.1:7447: `tb3nav run MODEL` finds it
+    tb3nav mock-robot --stage 1 --listen tcp/127.0.0.1:7450 --rate-factor 5
     tb3nav mock-robot --world sim/maps/plaza.yaml --lidar lds02 --cmd-vel twist
     tb3nav mock-robot --map sim/maps/office.yaml --start 1.0,5.0,0.0
     tb3nav mock-robot --transport ros --stage 2 --namespace /tb3_0    # rclpy (tb3nav[ros])
 
 See :mod:`tb3nav.bridge.mock_robot` for the topics. Runs until SIGINT/SIGTERM (or
-``--duration`` sim seconds); prints a JSON summary line at exit.
+``--duration`` sim seconds); prints a JSON summary line at exit. Exit 2: a bad flag, map or
+start pose; 1: the session cannot be opened (e.g. the port is taken).
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ import threading
 from typing import Any
 
 from tb3nav.bridge import wire
-from tb3nav.bridge.session import add_session_arguments, open_session, session_config_from_args
+from tb3nav.bridge.session import (DEFAULT_ROBOT_LISTEN, add_session_arguments, open_session, robot_defaults,
+                                   session_config_from_args)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,16 +38,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lidar", choices=("lds01", "lds02"), default="lds01", help="lidar driver to imitate")
     parser.add_argument("--cmd-vel", choices=("stamped", "twist"), default="stamped",
                         help="cmd_vel type: TwistStamped (Jazzy bringup) or Twist")
-    parser.add_argument("--robot-model", choices=("burger", "waffle", "waffle_pi"), default="burger")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--robot-model", choices=("burger", "waffle", "waffle_pi"), default="burger",
+                        help="limits, radius and the /tf_static offsets of this TurtleBot3")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the lidar noise and the start pose")
     parser.add_argument("--namespace", default="/", help="ROS namespace of the robot's topics")
-    parser.add_argument("--flavour", choices=wire.FLAVOURS, default="rmw")
-    parser.add_argument("--domain-id", type=int, default=None)
+    parser.add_argument("--flavour", choices=wire.FLAVOURS, default="rmw",
+                        help="rmw: rmw_zenoh keys and attachments; ros2dds: zenoh-bridge-ros2dds keys")
+    parser.add_argument("--domain-id", type=int, default=None, help="ROS domain id (default $ROS_DOMAIN_ID or 0)")
     parser.add_argument("--lockstep-ms", type=float, default=20.0, metavar="MS",
                         help="after a scan, hold the sim clock up to this long for the answering cmd_vel "
                              "while the controller answers scans (0 = off, pure real-time pacing)")
-    parser.add_argument("--duration", type=float, default=None, metavar="S", help="stop after this much sim time")
-    add_session_arguments(parser)
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="stop after this much sim time (default: run until Ctrl-C)")
+    add_session_arguments(parser, robot=True)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -65,11 +71,22 @@ def main(args: argparse.Namespace) -> int:
                               robot_model=args.robot_model, seed=args.seed, lockstep_s=args.lockstep_ms / 1000.0)
         if args.transport == "ros":
             return _main_ros(args, cfg)
-        session_cfg = session_config_from_args(args)
-        session = open_session(session_cfg)
+        session_cfg = robot_defaults(session_config_from_args(args))
+        session_cfg.resolved_mode()
+        session_cfg.resolved_file()
     except ValueError as exc:
         print(f"tb3nav mock-robot: {exc}", file=sys.stderr)
         return 2
+    try:
+        session = open_session(session_cfg)
+    except ValueError as exc:
+        hint = ""
+        if session_cfg.listen == [DEFAULT_ROBOT_LISTEN]:
+            hint = (f"\n  {DEFAULT_ROBOT_LISTEN} is probably taken (a zenoh router such as rmw_zenohd, or another "
+                    f"mock robot): join it with --connect tcp/localhost:7447, or listen elsewhere with "
+                    f"--listen tcp/127.0.0.1:PORT (and give tb3nav run --connect tcp/127.0.0.1:PORT)")
+        print(f"tb3nav mock-robot: {exc}{hint}", file=sys.stderr)
+        return 1
     stop = threading.Event()
 
     def on_signal(_signum: int, _frame: Any) -> None:
@@ -88,6 +105,8 @@ def main(args: argparse.Namespace) -> int:
         print(f"tb3nav mock-robot: {robot.world.name}, {cfg.lidar}, cmd_vel {cfg.cmd_vel}, x{cfg.rate_factor} "
               f"real time, zenoh {session_cfg.resolved_mode()} {node.zid} listen {session_cfg.listen} "
               f"connect {session_cfg.connect}", file=sys.stderr, flush=True)
+        for note in robot.notes:
+            print(f"tb3nav mock-robot: {note}", file=sys.stderr, flush=True)
         print(json.dumps(robot.serve(stop, args.duration)), flush=True)
     finally:
         node.close()

@@ -19,7 +19,8 @@ POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 STRING = "std_msgs/msg/String"
 CLOCK = "rosgraph_msgs/msg/Clock"
 PATH = "nav_msgs/msg/Path"
-ALL_TYPES = (LASER_SCAN, ODOMETRY, TWIST, TWIST_STAMPED, POSE_STAMPED, STRING, CLOCK, PATH)
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+ALL_TYPES = (LASER_SCAN, ODOMETRY, TWIST, TWIST_STAMPED, POSE_STAMPED, STRING, CLOCK, PATH, TF_MESSAGE)
 
 # CDR encapsulation headers rosbags can read: CDR_BE (00 00) and CDR_LE (00 01), options 00 00.
 _HEADERS = (b"\x00\x01", b"\x00\x00")

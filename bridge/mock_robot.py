@@ -17,7 +17,18 @@ commands it receives and publishing what a TurtleBot3 publishes:
 ``mock_robot/status`` std_msgs/String (JSON)         ground truth: pose, command, goal, collisions,
                                                      events (goal_set, reached, collision)
 ``/clock`` (pub)    rosgraph_msgs/Clock              sim time, for use_sim_time users
+``/tf`` (pub)       tf2_msgs/TFMessage               odom -> base_footprint with each odom (as
+                                                     turtlebot3_node), reliable
+``/tf_static``      tf2_msgs/TFMessage               base_footprint -> base_link -> base_scan (the
+(pub)                                                turtlebot3_description URDF joints, as
+                                                     robot_state_publisher), reliable, transient
+                                                     local, re-sent every ``tf_static_period_s``
 ==================  ===============================  ==================================================
+
+``/tf_static`` is re-sent because the Zenoh transport here keeps no transient-local cache for
+late subscribers (rclpy does; the repeats are harmless there). On rclpy without the
+``tf2_msgs`` Python package (the PyPI ROS wheels lack it; ROS 2 from apt has it) the two tf
+topics are left out and :attr:`MockRobot.notes` says so.
 
 Time: the simulation advances in physics steps of ``physics_dt_s`` (sim s); stamps are sim
 time. ``rate_factor`` F paces it at F x real time (F > 1: faster than real time). If the
@@ -40,6 +51,16 @@ import numpy as np
 from tb3nav.bridge import builders, codec, wire
 
 LIDARS = ("lds01", "lds02")
+# The fixed joints of turtlebot3_description (urdf/turtlebot3_<model>.urdf): (parent, child,
+# (x, y, z) m), no rotation. base_footprint is on the floor under the wheel axle centre.
+STATIC_FRAMES: dict[str, tuple[tuple[str, str, tuple[float, float, float]], ...]] = {
+    "burger": (("base_footprint", "base_link", (0.0, 0.0, 0.010)), ("base_link", "base_scan", (-0.032, 0.0, 0.172))),
+    "waffle": (("base_footprint", "base_link", (0.0, 0.0, 0.010)), ("base_link", "base_scan", (-0.064, 0.0, 0.122))),
+    "waffle_pi": (("base_footprint", "base_link", (0.0, 0.0, 0.010)),
+                  ("base_link", "base_scan", (-0.064, 0.0, 0.122))),
+}
+TF_QOS = wire.TopicQos(reliable=True, depth=100)
+TF_STATIC_QOS = wire.TopicQos(reliable=True, depth=1, transient_local=True)
 TWO_PI = 2.0 * math.pi
 
 
@@ -52,7 +73,8 @@ class MockRobotConfig:
         random free pose on maps). Refused when the robot would overlap an obstacle.
     rate_factor: sim seconds per wall second. lidar: ``lds01`` | ``lds02``.
     cmd_vel: ``stamped`` (TwistStamped, Jazzy) | ``twist``. robot_model: limits and radius.
-    scan_hz / odom_hz / clock_hz / status_hz: publication rates in sim time.
+    scan_hz / odom_hz / clock_hz / status_hz: publication rates in sim time (``/tf`` goes with odom).
+    tf_static_period_s: ``/tf_static`` is re-sent this often (sim s).
     physics_dt_s: the physics step (commands take effect at the next step).
     lidar_noise_sigma_m: range noise of the simulated lidar.
     lockstep_s: after a scan, hold the sim clock up to this long (wall s) for the cmd_vel
@@ -77,6 +99,7 @@ class MockRobotConfig:
     lidar_noise_sigma_m: float = 0.01
     lockstep_s: float = 0.02
     start: tuple[float, float, float] | None = None
+    tf_static_period_s: float = 1.0
 
     def __post_init__(self) -> None:
         if self.start is not None and (len(self.start) != 3 or not all(math.isfinite(float(v)) for v in self.start)):
@@ -89,7 +112,9 @@ class MockRobotConfig:
             raise ValueError(f"cmd_vel: {self.cmd_vel!r} is not 'stamped' or 'twist'")
         if not (math.isfinite(self.lockstep_s) and self.lockstep_s >= 0):
             raise ValueError(f"lockstep_s: must be >= 0, got {self.lockstep_s}")
-        for name in ("scan_hz", "odom_hz", "clock_hz", "status_hz", "physics_dt_s"):
+        if self.robot_model not in STATIC_FRAMES:
+            raise ValueError(f"robot_model: {self.robot_model!r} is not one of {sorted(STATIC_FRAMES)}")
+        for name in ("scan_hz", "odom_hz", "clock_hz", "status_hz", "physics_dt_s", "tf_static_period_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: must be > 0, got {v}")
@@ -137,6 +162,13 @@ class MockRobot:
         self.odom_pub = node.create_publisher("odom", codec.ODOMETRY, wire.RELIABLE_QOS)
         self.status_pub = node.create_publisher("mock_robot/status", codec.STRING, wire.RELIABLE_QOS)
         self.clock_pub = node.create_publisher("/clock", codec.CLOCK, wire.TopicQos(reliable=False, depth=1))
+        self.notes: list[str] = []
+        try:
+            self.tf_pub = node.create_publisher("/tf", codec.TF_MESSAGE, TF_QOS)
+            self.tf_static_pub = node.create_publisher("/tf_static", codec.TF_MESSAGE, TF_STATIC_QOS)
+        except ValueError as exc:  # rclpy without tf2_msgs
+            self.tf_pub = self.tf_static_pub = None
+            self.notes.append(f"/tf and /tf_static not published: {exc}")
         cmd_type = codec.TWIST_STAMPED if cfg.cmd_vel == "stamped" else codec.TWIST
         self.cmd_sub = node.create_subscription("cmd_vel", cmd_type, wire.RELIABLE_QOS)
         self.goal_sub = node.create_subscription("goal_pose", codec.POSE_STAMPED, wire.RELIABLE_QOS)
@@ -157,7 +189,7 @@ class MockRobot:
         self.path: list[tuple[float, float, float]] = [self.pose()]
         self.events: list[dict[str, Any]] = []
         self._pending_events: list[dict[str, Any]] = []
-        self._next = {"scan": 0.0, "odom": 0.0, "clock": 0.0, "status": 0.0}
+        self._next = {"scan": 0.0, "odom": 0.0, "clock": 0.0, "status": 0.0, "tf_static": 0.0}
         self._wall0: float | None = None
         self._cmds_at_last_scan = 0
         self.lockstep_waits = 0
@@ -236,6 +268,11 @@ class MockRobot:
         return builders.laserscan(ranges, amin, inc, 0.0, 100.0, self.t, "base_scan",
                                   scan_time=1.0 / cfg.scan_hz, intensities=intensities)
 
+    def static_transforms(self) -> Any:
+        """The TFMessage of /tf_static: :data:`STATIC_FRAMES` of the robot model, stamped now."""
+        return builders.tf_message([builders.transform_stamped(parent, child, *xyz, 0.0, self.t)
+                                    for parent, child, xyz in STATIC_FRAMES[self.config.robot_model]])
+
     def status_dict(self) -> dict[str, Any]:
         x, y, yaw = self.pose()
         return {
@@ -296,7 +333,12 @@ class MockRobot:
                 self._event("reached", goal=list(self.goal), time_s=round(self.t - self.goal_set_t, 3))
         if self._due("odom", cfg.odom_hz):
             self.odom_pub.publish(builders.odometry(x, y, yaw, self.v, self.w, self.t))
+            if self.tf_pub is not None:
+                self.tf_pub.publish(builders.tf_message([
+                    builders.transform_stamped("odom", "base_footprint", x, y, 0.0, yaw, self.t)]))
             self.path.append((x, y, yaw))
+        if self.tf_static_pub is not None and self._due("tf_static", 1.0 / cfg.tf_static_period_s):
+            self.tf_static_pub.publish(self.static_transforms())
         if self._due("clock", cfg.clock_hz):
             self.clock_pub.publish(builders.clock(self.t))
         if self._due("scan", cfg.scan_hz):

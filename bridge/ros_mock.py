@@ -45,6 +45,8 @@ def run_ros_mock(cfg: MockRobotConfig, namespace: str = "/", domain_id: int | No
         print(f"tb3nav mock-robot: {robot.world.name}, {cfg.lidar}, cmd_vel {cfg.cmd_vel}, x{cfg.rate_factor} "
               f"real time, rclpy node {node.zid} domain {node.domain_id} (profile "
               f"{os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', 'Fast DDS default')})", file=sys.stderr, flush=True)
+        for note in robot.notes:
+            print(f"tb3nav mock-robot: {note}", file=sys.stderr, flush=True)
         print(json.dumps(robot.serve(stop, duration_s)), flush=True)
     finally:
         node.close()

@@ -106,6 +106,8 @@ class ZenohRunner:
         if navigator is None:  # follow a global path from Nav2's planner
             self.plan_sub = node.create_subscription("plan", codec.PATH, wire.RELIABLE_QOS,
                                                      callback=lambda rec: loop.on_plan(rec.msg))
+        for name, sub in (("scan", self.scan_sub), ("odom", self.odom_sub), ("goal_pose", self.goal_sub)):
+            loop.inputs.set_topic(name, sub.topic)
 
     def run(self, stop: threading.Event) -> None:
         """The timers until ``stop`` is set: watchdog every ``watchdog_period``, heartbeat every
@@ -143,6 +145,16 @@ def main(args: argparse.Namespace) -> int:
 
     from tb3nav.bridge.node import ZenohNode
 
+    stop = threading.Event()
+    stop_reason: list[str] = []
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop_reason.append(signal.Signals(signum).name)
+        stop.set()
+
+    # first: a Ctrl-C while the model loads or zenoh connects ends the start-up cleanly (exit 0)
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
     try:
         session_cfg = session_config_from_args(args)
         session_cfg.resolved_mode()
@@ -157,19 +169,17 @@ def main(args: argparse.Namespace) -> int:
     except (ValueError, RunSetupError) as exc:
         print(f"tb3nav run: {exc}", file=sys.stderr)
         return 2
-
-    stop = threading.Event()
-    stop_reason: list[str] = []
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        stop_reason.append(signal.Signals(signum).name)
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    endpoints = session_cfg.connect or session_cfg.listen or ["the endpoints of the config file"]
+    if not stop.is_set():
+        log.info(f"tb3nav: zenoh {session_cfg.resolved_mode()} connecting to {', '.join(endpoints)} "
+                 f"(waiting up to {args.connect_wait:g} s)")
     try:
         session = open_session(session_cfg, wait_s=args.connect_wait, log=log.warning, should_stop=stop.is_set)
     except ValueError as exc:
+        if stop.is_set():
+            print(f"tb3nav run: {stop_reason[0]} while connecting: no session was open, so no command was sent",
+                  file=sys.stderr)
+            return 0
         print(f"tb3nav run: {exc}", file=sys.stderr)
         return 1
     node = ZenohNode(session, args.node_name, args.namespace, flavour=args.flavour, domain_id=args.domain_id,

@@ -4,13 +4,16 @@ Precedence: a config file (``--zenoh-config FILE``, else ``ZENOH_SESSION_CONFIG_
 base; then the mode, connect/listen endpoints, multicast scouting and TLS files
 (``--tls-ca/--tls-cert/--tls-key``) given on the command line override it. Without a file:
 client mode connecting to ``tcp/localhost:7447`` (the rmw_zenohd router on the robot),
-multicast scouting off. Every TLS file the resulting config names is checked before the
+multicast scouting off. The robot side (``tb3nav mock-robot``) without any of these listens on
+``tcp/127.0.0.1:7447`` as a peer (:func:`robot_defaults`), so ``tb3nav run`` with no flags finds
+it, as it would find the robot's router. Every TLS file the resulting config names is checked before the
 session opens (:func:`tb3nav.bridge.acl.check_config_tls`: a CertificateError naming the file).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import time
@@ -18,6 +21,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 DEFAULT_ROUTER = "tcp/localhost:7447"
+DEFAULT_ROBOT_LISTEN = "tcp/127.0.0.1:7447"  # tb3nav mock-robot without --listen/--connect/config
 DEFAULT_PEER_LISTEN = "tcp/localhost:0"  # a peer without --listen (zenoh's own default is all interfaces)
 CONFIG_ENV = "ZENOH_SESSION_CONFIG_URI"
 MODES = ("client", "peer")
@@ -66,15 +70,21 @@ class SessionConfig:
         return asdict(self)
 
 
-def add_session_arguments(parser: argparse.ArgumentParser | Any, group: bool = True) -> None:
-    """Add --mode/--connect/--listen/--zenoh-config/--multicast-scouting (in a group if ``group``)."""
+def add_session_arguments(parser: argparse.ArgumentParser | Any, group: bool = True, robot: bool = False) -> None:
+    """Add --mode/--connect/--listen/--zenoh-config/--multicast-scouting (in a group if ``group``).
+
+    ``robot``: the robot side's help (listens on :data:`DEFAULT_ROBOT_LISTEN` by default)."""
     g = parser.add_argument_group("zenoh session") if group else parser
     g.add_argument("--mode", choices=MODES, default=None,
                    help="zenoh mode (default: peer with --listen, else client)")
-    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help=f"endpoint to connect to, repeatable (default {DEFAULT_ROUTER} without --listen)")
-    g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint to listen on, repeatable (peer mode)")
+    if robot:
+        connect_help = "endpoint to connect to, e.g. a router's, repeatable (default: none, listen instead)"
+        listen_help = f"endpoint to listen on, repeatable (default {DEFAULT_ROBOT_LISTEN} without --connect)"
+    else:
+        connect_help = f"endpoint to connect to, repeatable (default {DEFAULT_ROUTER} without --listen)"
+        listen_help = "endpoint to listen on, repeatable (peer mode; default: none)"
+    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT", help=connect_help)
+    g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT", help=listen_help)
     g.add_argument("--zenoh-config", default=None, metavar="FILE",
                    help=f"zenoh JSON5 config file (default ${CONFIG_ENV} if set)")
     g.add_argument("--multicast-scouting", action="store_true", default=None,
@@ -84,6 +94,15 @@ def add_session_arguments(parser: argparse.ArgumentParser | Any, group: bool = T
     g.add_argument("--tls-cert", default=None, metavar="PEM",
                    help="this instance's certificate (mutual TLS: shown when listening and connecting)")
     g.add_argument("--tls-key", default=None, metavar="PEM", help="the private key of --tls-cert")
+
+
+def robot_defaults(cfg: SessionConfig) -> SessionConfig:
+    """The robot side's session: with no mode, endpoint or config file (also none in the
+    environment), a peer listening on :data:`DEFAULT_ROBOT_LISTEN` (where ``tb3nav run``'s
+    default client connects); else ``cfg`` unchanged."""
+    if cfg.mode or cfg.connect or cfg.listen or cfg.config_file or os.environ.get(CONFIG_ENV):
+        return cfg
+    return dataclasses.replace(cfg, listen=[DEFAULT_ROBOT_LISTEN])
 
 
 def session_config_from_args(args: argparse.Namespace) -> SessionConfig:
@@ -182,5 +201,6 @@ def open_session(cfg: SessionConfig, wait_s: float = 0.0, log: Any = None,
                 ) from None
             if log is not None and now - last_log >= 5.0:
                 last_log = now
-                log(f"zenoh: waiting for {cfg.connect or [DEFAULT_ROUTER]} ({exc})")
+                log(f"zenoh: waiting for {', '.join(cfg.connect or [DEFAULT_ROUTER])} to accept the connection "
+                    f"(start tb3nav mock-robot, or the robot's zenoh router; {exc})")
             time.sleep(0.25)

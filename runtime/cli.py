@@ -1,7 +1,7 @@
 """``tb3nav run``'s runtime half: the shared flags, model loading and the ROS 2 transport.
 
-    tb3nav run --model models/stage1.onnx [--goal X,Y] [--robot-model burger] [--ros-args ...]
-    tb3nav run --model M --check       # load + validate the model, print the config, exit
+    tb3nav run models/general.onnx --transport ros [--goal X,Y] [--robot-model burger] [--ros-args ...]
+    tb3nav run MODEL --check           # load + validate the model, print the config, exit
 
 The command itself (:mod:`tb3nav.cli_run`) chooses the transport: ``--transport ros`` (and
 ``--check``) runs :func:`main` here, ``--transport zenoh`` runs ``tb3nav.bridge.runner``, which
@@ -40,7 +40,9 @@ _FLAG_PARAMS = {
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags every transport shares (``tb3nav.cli_run`` adds ``--transport`` and the zenoh ones)."""
-    parser.add_argument("--model", required=True, help="ONNX policy exported by `tb3nav export`")
+    parser.add_argument("model", nargs="?", default=None, metavar="MODEL",
+                        help="ONNX policy exported by `tb3nav export`, e.g. models/general.onnx")
+    parser.add_argument("--model", dest="model_flag", default=None, help=argparse.SUPPRESS)  # the old spelling
     parser.add_argument("--goal", default=None, metavar="X,Y", help="goal in the odom frame (m; write --goal=-1,2 for a negative X); else wait for goal_pose")
     parser.add_argument("--robot-model", choices=sorted(ROBOT_MODELS), default=None,
                         help="robot whose limits/radius/lidar offset apply (default: the model's contract)")
@@ -76,6 +78,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="load and validate the model, print contract and controller config, exit")
     parser.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None, dest="ros_args",
                         help="everything after this goes to ROS (e.g. -r __ns:=/tb3_0 -p use_sim_time:=true)")
+
+
+def model_argument(args: argparse.Namespace) -> str:
+    """The MODEL positional (or the old ``--model M``; RunSetupError when neither or both)."""
+    pos, flag = getattr(args, "model", None), getattr(args, "model_flag", None)
+    if pos and flag and pos != flag:
+        raise RunSetupError(f"two models given ({pos} and --model {flag}); give one: tb3nav run MODEL")
+    model = pos or flag
+    if not model:
+        raise RunSetupError("the MODEL argument is missing: tb3nav run MODEL (e.g. models/general.onnx)")
+    args.model = model
+    return model
 
 
 def parameter_overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -114,6 +128,7 @@ def prepare(args: argparse.Namespace, logger: Any = None) -> tuple[dict[str, Any
     from tb3nav.runtime.params import config_from_parameters
     from tb3nav.runtime.policy import OnnxPolicy, PolicyLoadError
 
+    model_argument(args)
     try:
         overrides = parameter_overrides(args)
         config = config_from_parameters(overrides)

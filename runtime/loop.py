@@ -11,7 +11,9 @@ and timers:
 ``on_goal(msg)``            each PoseStamped on ``goal_pose`` (planned first with ``--map``)
 ``on_plan(msg)``            each nav_msgs/Path on ``plan`` (no map: follow Nav2's path)
 ``watchdog()``              every 1 / ``watchdog_rate_hz`` s: zeros while scan/odom is stale
-``heartbeat()``             every 1 / ``status_rate_hz`` s: the status, if none went out since
+``heartbeat()``             every 1 / ``status_rate_hz`` s: the status, if none went out since,
+                            and the inputs report (:class:`~tb3nav.runtime.inputs.InputMonitor`:
+                            "waiting for /scan and /odom", then what arrived)
 ``shutdown(reason)``        once, last: the final zero command
 ==========================  ==================================================================
 
@@ -31,6 +33,7 @@ from typing import Any, Callable
 
 from tb3nav.runtime import messages
 from tb3nav.runtime.controller import Controller, ControlOutput, parse_goal_arg
+from tb3nav.runtime.inputs import InputMonitor
 from tb3nav.runtime.safety import worst_case_hold
 
 LATENCY_CAP = 100_000  # scan latencies kept for the exit stats
@@ -75,6 +78,7 @@ class ControlLoop:
         self.zeros_sent = 0
         self.scan_latency_s: list[float] = []  # callback -> cmd_vel published, per answered scan (s)
         self._status_since_heartbeat = False
+        self.inputs = InputMonitor(time.monotonic())  # the adapter sets the subscribed topic names
 
     # ---- inputs (callbacks) ----------------------------------------------------------
     def on_scan(self, msg: Any, received_s: float | None = None) -> None:
@@ -82,14 +86,17 @@ class ControlLoop:
         with self.lock:
             self._guard(self.controller.handle_laserscan, msg, received_s)
             self._poll_nav()
+            self._seen("scan", msg)
 
     def on_odom(self, msg: Any) -> None:
         with self.lock:
             self._guard(self.controller.handle_odometry, msg)
             self._poll_nav()
+            self._seen("odom", msg)
 
     def on_goal(self, msg: Any) -> None:
         with self.lock:
+            self._seen("goal_pose", msg)
             if self.navigator is None:
                 self._guard(self.controller.handle_goal_pose, msg)
             else:
@@ -115,6 +122,20 @@ class ControlLoop:
             except Exception as exc:  # noqa: BLE001 - a lost heartbeat is not worth dying for
                 self.log.error(f"tb3nav: heartbeat failed: {type(exc).__name__}: {exc}")
             self._status_since_heartbeat = False
+            line = self.inputs.report(time.monotonic())
+        if line:
+            self.log.info(line)
+
+    def _seen(self, name: str, msg: Any) -> None:
+        """Count an input for :attr:`inputs` (described from its first message only)."""
+        stream = self.inputs.streams[name]
+        detail = None
+        if stream.count == 0:
+            try:
+                detail = _describe(name, msg)
+            except Exception:  # noqa: BLE001 - a description is not worth an error
+                detail = None
+        self.inputs.seen(name, time.monotonic(), detail)
 
     # ---- start / stop ----------------------------------------------------------------
     def set_goal_arg(self, text: str, frame_id: str) -> None:
@@ -199,6 +220,15 @@ class ControlLoop:
             pick = lambda q: round(lat[min(len(lat) - 1, int(q * len(lat)))] * 1e6, 1)  # noqa: E731
             d["scan_to_cmd_us"] = {"n": len(lat), "p50": pick(0.5), "p99": pick(0.99), "max": round(lat[-1] * 1e6, 1)}
         return d
+
+
+def _describe(name: str, msg: Any) -> str:
+    """A short description of an input's first message for the inputs report."""
+    if name == "scan":
+        return f"{len(msg.ranges)} rays, frame {msg.header.frame_id}"
+    if name == "odom":
+        return f"{msg.header.frame_id} -> {msg.child_frame_id}"
+    return f"frame {msg.header.frame_id}"
 
 
 def log_hold_budget(log: Any, controller: Controller, watchdog_rate_hz: float) -> tuple[float, float]:

@@ -86,10 +86,14 @@ class Tb3NavNode(Node):
         self.loop = ControlLoop(self.controller, io, now=self._now, stamp_now=self._now, log=log,
                                 navigator=self.navigator)
         loop = self.loop
-        self.create_subscription(LaserScan, "scan", lambda m: loop.on_scan(m, time.monotonic()),
-                                 qos_profile_sensor_data)
-        self.create_subscription(Odometry, "odom", loop.on_odom, reliable)
-        self.create_subscription(PoseStamped, "goal_pose", loop.on_goal, reliable)
+        subs = {
+            "scan": self.create_subscription(LaserScan, "scan", lambda m: loop.on_scan(m, time.monotonic()),
+                                             qos_profile_sensor_data),
+            "odom": self.create_subscription(Odometry, "odom", loop.on_odom, reliable),
+            "goal_pose": self.create_subscription(PoseStamped, "goal_pose", loop.on_goal, reliable),
+        }
+        for name, sub in subs.items():
+            loop.inputs.set_topic(name, sub.topic_name)
         if self.navigator is None:  # follow Nav2's global path
             self.create_subscription(Path, "plan", loop.on_plan, reliable)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # fires even when a simulation clock stalls

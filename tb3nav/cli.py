@@ -25,18 +25,36 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("tb3nav.training.cli_sweep", "a grid of training runs on Ray (resumable) and the study summary"),
     "export": ("tb3nav.export.cli", "export a checkpoint to ONNX with the policy contract"),
     "inspect": ("tb3nav.export.cli_inspect", "print the contract inside an ONNX model"),
-    "run": ("tb3nav.cli_run", "run the policy on a robot (ROS 2 or Zenoh transport)"),
-    "mock-robot": ("tb3nav.bridge.cli_mock", "simulated TurtleBot3 behind ROS 2 topics over Zenoh"),
-    "demo": ("tb3nav.bridge.cli_demo", "mock robot + runtime over Zenoh, driving to goals"),
+    "run": ("tb3nav.cli_run", "run the policy on a robot (Zenoh by default, or ROS 2 with --transport ros)"),
+    "mock-robot": ("tb3nav.bridge.cli_mock", "simulated TurtleBot3 behind ROS 2 topics (Zenoh: listens on "
+                                             "tcp/127.0.0.1:7447; or --transport ros)"),
+    "demo": ("tb3nav.bridge.cli_demo", "mock robot + runtime over Zenoh (or --transport ros), driving to goals"),
     "security": ("tb3nav.bridge.cli_security", "certificates and zenoh access control: who may drive the robot"),
-    "bench": ("tb3nav.benchmarks.cli", "benchmarks: sim, policy, runtime, bridge"),
+    "bench": ("tb3nav.benchmarks.cli", "benchmarks: sim, policy, runtime, bridge, learner, eval, docs or all "
+                                        "(writes out/bench/ unless --update-results)"),
 }
+
+
+EXIT_CODES = "exit codes: 0 success, 1 runtime failure, 2 usage or input error (bad flag, file or model)"
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """Every option's help ends with its default, where it has one the help does not already state."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (action.option_strings and default not in (None, False, [], "", argparse.SUPPRESS)
+                and "default" not in text and text is not argparse.SUPPRESS):
+            text += " (default: %(default)s)"
+        return text
 
 
 def _top_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tb3nav",
         description="Learned local planner for TurtleBot3: train, export, run.",
+        epilog=EXIT_CODES,
     )
     parser.add_argument("--version", action="version", version=f"tb3nav {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -65,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
-    parser = argparse.ArgumentParser(prog=f"tb3nav {name}", description=help_text)
+    parser = argparse.ArgumentParser(prog=f"tb3nav {name}", description=help_text, formatter_class=HelpFormatter,
+                                     epilog=EXIT_CODES)
     module.add_arguments(parser)
     args = parser.parse_args(rest)
     return int(module.main(args) or 0)

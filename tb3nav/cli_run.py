@@ -1,12 +1,15 @@
 """``tb3nav run``: choose the transport, then run the policy on a robot.
 
-    tb3nav run --model models/stage1.onnx [--goal X,Y] [--robot-model burger] [--ros-args ...]
-    tb3nav run --transport zenoh --model models/stage1.onnx [zenoh flags, see --help]
-    tb3nav run --model M --check       # load + validate the model, print the config, exit
+    tb3nav run models/general.onnx                    # zenoh (the default): tcp/localhost:7447
+    tb3nav run models/general.onnx --transport ros [--goal X,Y] [--ros-args ...]
+    tb3nav run MODEL --check                          # load + validate the model, print the config, exit
 
-``--transport ros`` (and ``--check``): :func:`tb3nav.runtime.cli.main` (rclpy node);
-``--transport zenoh``: :func:`tb3nav.bridge.runner.main` (no ROS). The runtime imports no
-transport package: the choice is made here, at the top of the layers.
+``--transport zenoh`` (the default of every tb3nav command: it needs no ROS install and reaches
+a robot on rmw_zenoh, or ``tb3nav mock-robot``): :func:`tb3nav.bridge.runner.main`;
+``--transport ros`` (and ``--check``): :func:`tb3nav.runtime.cli.main` (rclpy node). The runtime
+imports no transport package: the choice is made here, at the top of the layers. Exit codes:
+0 after SIGINT/SIGTERM (a zero command sent where a session was open), 2 for a usage or input
+error (flag, model, map, certificate), 1 for a runtime failure.
 """
 
 from __future__ import annotations
@@ -48,8 +51,8 @@ def _zenoh_runner() -> Any:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--transport", choices=("ros", "zenoh"), default="ros",
-                        help="ros: rclpy node (needs ROS 2 Jazzy); zenoh: rmw_zenoh wire protocol, no ROS")
+    parser.add_argument("--transport", choices=("zenoh", "ros"), default="zenoh",
+                        help="zenoh: rmw_zenoh wire protocol, no ROS needed; ros: rclpy node (needs ROS 2 Jazzy)")
     runtime_cli.add_arguments(parser)
     try:
         runner = _zenoh_runner()
@@ -59,6 +62,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    try:
+        runtime_cli.model_argument(args)
+    except runtime_cli.RunSetupError as exc:
+        print(f"tb3nav run: {exc}", file=sys.stderr)
+        return 2
+    try:
+        return _dispatch(args)
+    except KeyboardInterrupt:  # Ctrl-C before a transport installed its handler: nothing was sent yet
+        print("tb3nav run: interrupted before the transport started (no command was sent)", file=sys.stderr)
+        return 0
+
+
+def _dispatch(args: argparse.Namespace) -> int:
     if args.transport == "zenoh" and not args.check:
         try:
             runner = _zenoh_runner()

@@ -18,7 +18,7 @@ from tb3nav.bridge import builders, codec, wire
 from tb3nav.bridge.node import ZenohNode
 from tb3nav.bridge.session import CONFIG_ENV, SessionConfig, build_zenoh_config
 
-KEY_RE = re.compile(r"^(\d+)/(.+)/([a-z_]+)::msg::dds_::([A-Za-z]+)_/RIHS01_([0-9a-f]{64})$")
+KEY_RE = re.compile(r"^(\d+)/(.+)/([a-z0-9_]+)::msg::dds_::([A-Za-z]+)_/RIHS01_([0-9a-f]{64})$")
 
 # The hash prefixes listed in REFERENCE.md section 5 (a cross-check of rosbags' computation).
 REFERENCE_PREFIXES = {
@@ -44,6 +44,8 @@ def sample_messages() -> dict[str, object]:
         codec.CLOCK: builders.clock(1234.5),
         codec.PATH: path_to_msg(np.array([[0.0, 0.0], [1.0, 0.5], [2.0, 0.5]]), "odom", 12.7,
                                 PathClasses.from_typestore(codec.typestore())),
+        codec.TF_MESSAGE: builders.tf_message([builders.transform_stamped("odom", "base_footprint", 0.5, -0.25, 0.0,
+                                                                          0.3, 12.55)]),
     }
 
 
