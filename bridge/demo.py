@@ -108,6 +108,30 @@ def default_model() -> Path:
     return REPO_ROOT / "models" / "general.onnx"
 
 
+OUTPUTS = ("demo.mcap", "demo_trajectory.png", "demo_summary.json", "demo_config.json", "mock_robot.log",
+           "runtime.log")  # what a demo run writes to its out_dir (the previous run's are removed first)
+
+
+def check_model(model: Path) -> None:
+    """ValueError naming the problem unless ``model`` loads as the runtime would load it."""
+    from tb3nav.runtime.policy import OnnxPolicy, PolicyLoadError
+
+    if not model.is_file():
+        raise ValueError(f"--model {model}: no such file (the shipped one is {default_model()}; "
+                         f"or train and export one: docs/training.md)")
+    try:
+        OnnxPolicy.load(str(model))
+    except PolicyLoadError as exc:
+        raise ValueError(f"--model {model}: refused by the runtime: {exc}") from None
+
+
+def clear_outputs(out: Path) -> None:
+    """Create ``out`` and remove the files a previous demo left there (only :data:`OUTPUTS`)."""
+    out.mkdir(parents=True, exist_ok=True)
+    for name in OUTPUTS:
+        (out / name).unlink(missing_ok=True)
+
+
 def map_demo_goals(map_yaml: str, n: int, seed: int, start: tuple[float, float, float] | None = None,
                    min_distance_m: float = 5.0, robot_radius_m: float = 0.105
                    ) -> tuple[tuple[float, float, float], list[tuple[float, float]]]:
@@ -126,6 +150,12 @@ def map_demo_goals(map_yaml: str, n: int, seed: int, start: tuple[float, float, 
     if start is None:
         p = free.sample(rng, 1, 0.3, np.zeros(1))[0]
         start = (float(p[0]), float(p[1]), float(rng.uniform(-math.pi, math.pi)))
+    else:
+        clear = float(free.arrays.clearance([start[0]], [start[1]], 0.0)[0])
+        if clear <= robot_radius_m:
+            raise ValueError(f"--start {start[0]:g},{start[1]:g}: the robot (radius {robot_radius_m} m) would overlap "
+                             f"an obstacle or the map's edge there ({clear:.2f} m clearance) in {map_yaml}; pick a "
+                             f"free pose (white in the map image), or leave --start out for a seeded one")
     goals: list[tuple[float, float]] = []
     here = (start[0], start[1])
     for _ in range(200 * n):
@@ -209,7 +239,7 @@ def _start_zenoh(cfg: DemoConfig, model: Path, out: Path, children: _Children, e
         "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--flavour", cfg.flavour, "--cmd-vel", cfg.cmd_vel,
         "--namespace", cfg.namespace, *_lockstep(cfg)), out / "mock_robot.log")
     runtime = children.start("runtime", _tb3nav(
-        "run", "--transport", "zenoh", "--model", str(model), "--connect", endpoint, "--flavour", cfg.flavour,
+        "run", str(model), "--transport", "zenoh", "--use-sim-time", "--connect", endpoint, "--flavour", cfg.flavour,
         "--cmd-vel", cfg.cmd_vel, "--namespace", cfg.namespace,
         "--connect-wait", str(cfg.startup_timeout_wall_s), *plan_args, *cfg.runtime_args), out / "runtime.log")
     session = open_session(SessionConfig(mode="client", connect=[endpoint]), wait_s=cfg.startup_timeout_wall_s,
@@ -237,8 +267,8 @@ def _start_ros(cfg: DemoConfig, model: Path, out: Path, children: _Children, wor
         "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--cmd-vel", cfg.cmd_vel, "--namespace", ns, *_lockstep(cfg)),
         out / "mock_robot.log", env=env)
     runtime = children.start("runtime", _tb3nav(
-        "run", "--transport", "ros", "--model", str(model), "--cmd-vel", cfg.cmd_vel, *plan_args, *cfg.runtime_args,
-        "--ros-args", "-r", f"__ns:={ns}"), out / "runtime.log", env=env)
+        "run", str(model), "--transport", "ros", "--cmd-vel", cfg.cmd_vel, *plan_args, *cfg.runtime_args,
+        "--ros-args", "-r", f"__ns:={ns}", "-p", "use_sim_time:=true"), out / "runtime.log", env=env)
     return RosNode("tb3nav_demo", ns, domain_id=domain), runtime
 
 
@@ -252,11 +282,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print,
     if cfg.transport not in ("zenoh", "ros"):
         raise ValueError(f"transport: {cfg.transport!r} is not 'zenoh' or 'ros'")
     model = Path(cfg.model) if cfg.model else default_model()
-    if not model.is_file():
-        raise ValueError(f"model: {model} not found (train and export one, or pass --model)")
-    out = Path(cfg.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "demo_config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
+    check_model(model)
     t_start = time.monotonic()
     if cfg.map_yaml:
         start, goals = map_demo_goals(cfg.map_yaml, cfg.goals, cfg.seed, cfg.start, cfg.min_goal_distance_m)
@@ -265,6 +291,9 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print,
     else:
         goals = demo_goals(cfg.stage, cfg.goals, cfg.seed)
         world_args, plan_args = ["--stage", str(cfg.stage)], []
+    out = Path(cfg.out_dir)
+    clear_outputs(out)
+    (out / "demo_config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
     plans: list[Any] = []
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     children = _Children()
@@ -292,6 +321,12 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print,
         if cfg.map_yaml:
             subs["plan"] = (codec.PATH, wire.RELIABLE_QOS, 10)
         topics = {name: node.create_subscription(name, t, q, depth=d).topic for name, (t, q, d) in subs.items()}
+        for name, qos in (("/tf", wire.TopicQos(reliable=True, depth=100)),
+                          ("/tf_static", wire.TopicQos(reliable=True, depth=10, transient_local=True))):
+            try:  # recorded only (RViz / Foxglove 3D place base_scan with them)
+                topics[name] = node.create_subscription(name, codec.TF_MESSAGE, qos, depth=qos.depth).topic
+            except ValueError as exc:  # rclpy without tf2_msgs
+                say(f"demo: {name} not recorded ({exc})")
         goal_pub = node.create_publisher("goal_pose", codec.POSE_STAMPED, wire.RELIABLE_QOS)
 
         events: list[dict[str, Any]] = []
@@ -399,7 +434,10 @@ def _json_default(v: Any) -> Any:
 
 def _draw(stage: int, trajectory: list[tuple[float, float]], goals: list[tuple[float, float]],
           outcomes: list[GoalOutcome], path: str, map_yaml: str | None = None, plans: list | None = None) -> None:
+    """The trajectory over the world: start marker, goals numbered in the order sent (coloured by
+    outcome), planned paths dashed, and a legend."""
     import numpy as np
+    from matplotlib.lines import Line2D
 
     from tb3nav.sim.render import render
     from tb3nav.sim.worlds import load_nav2_map, stage_world
@@ -407,12 +445,26 @@ def _draw(stage: int, trajectory: list[tuple[float, float]], goals: list[tuple[f
     n_ok = sum(o.outcome == "reached" for o in outcomes)
     world = load_nav2_map(map_yaml) if map_yaml else stage_world(stage)
     where = f"map {Path(map_yaml).stem}" if map_yaml else f"stage {stage}"
-    fig = render(world, None, trajectory=np.asarray(trajectory), goal=np.asarray(goals),
-                 title=f"tb3nav demo: {where}, {n_ok}/{len(outcomes)} goals reached"
-                       + (" (dashed: planned paths)" if plans else ""))
+    traj = np.asarray(trajectory)
+    fig = render(world, None, trajectory=traj, goal=np.asarray(goals),
+                 title=f"tb3nav demo: {where}, {n_ok}/{len(outcomes)} goals reached")
     ax = fig.axes[0]
     for p in plans or []:
         ax.plot(p[:, 0], p[:, 1], ls="--", color="tab:orange", lw=0.8, zorder=3)
+    ax.plot(traj[0, 0], traj[0, 1], marker="o", ms=9, mfc="white", mec="black", mew=1.5, zorder=7)
+    colours = {"reached": "tab:green", "collision": "tab:red", "timeout": "tab:gray"}
+    for k, (gx, gy) in enumerate(goals):
+        outcome = outcomes[k].outcome if k < len(outcomes) else "not sent"
+        ax.annotate(str(k + 1), (gx, gy), xytext=(6, 6), textcoords="offset points", fontsize=10, weight="bold",
+                    color=colours.get(outcome, "black"), zorder=8)
+    handles = [Line2D([], [], marker="o", ls="", mfc="white", mec="black", label="start"),
+               Line2D([], [], color="tab:blue", lw=1.2, label="driven (odom)"),
+               Line2D([], [], marker="*", ls="", color="tab:green", ms=10, label="goal N (in order sent)")]
+    handles += [Line2D([], [], marker="$1$", ls="", color=c, label=f"number colour: {o}")
+                for o, c in colours.items() if any(x.outcome == o for x in outcomes)]
+    if plans:
+        handles.append(Line2D([], [], ls="--", color="tab:orange", label="planned path"))
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     fig.savefig(path, bbox_inches="tight")
     import matplotlib.pyplot as plt
 

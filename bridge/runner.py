@@ -36,7 +36,8 @@ import time
 from typing import Any, Callable
 
 from tb3nav.bridge import codec, wire
-from tb3nav.bridge.session import add_session_arguments, build_zenoh_config, open_session, session_config_from_args
+from tb3nav.bridge.session import (DEFAULT_ROUTER, add_session_arguments, build_zenoh_config, open_session,
+                                   session_config_from_args)
 
 NODE_NAME = "tb3nav"
 log = logging.getLogger("tb3nav.bridge.runner")
@@ -59,6 +60,9 @@ def add_arguments(parser: argparse.ArgumentParser | Any) -> None:
     parser.add_argument("--cmd-vel", choices=("stamped", "twist"), default=None,
                         help="cmd_vel type: TwistStamped (Jazzy default) or Twist (Humble)")
     parser.add_argument("--watchdog-hz", type=float, default=None, help="watchdog timer rate (Hz, default 20)")
+    parser.add_argument("--use-sim-time", action="store_true",
+                        help="node clock = /clock (sim time), as ROS's use_sim_time: for a simulator such as "
+                             "tb3nav mock-robot, whose stamps are sim time")
 
 
 class ZenohRunner:
@@ -71,14 +75,15 @@ class ZenohRunner:
         cmd_frame_id: frame of TwistStamped headers.
         watchdog_hz: rate of the loop's watchdog (zeros while stale).
         status_rate_hz: status heartbeat when nothing else was published.
-        clock: the time source for staleness (s).
+        clock: the time source for staleness (s): steady time, or a :class:`SimClock`.
+        stamp_clock: the clock of outgoing header stamps (s): wall time, or the same SimClock.
         navigator: a :class:`tb3nav.runtime.navigator.MapNavigator` (``--map``) or None.
     """
 
     def __init__(self, node: Any, controller: Any, cmd_vel_stamped: bool = True,
                  cmd_frame_id: str = "base_footprint", watchdog_hz: float = 20.0,
                  status_rate_hz: float = 1.0, clock: Callable[[], float] = time.monotonic,
-                 navigator: Any = None):
+                 navigator: Any = None, stamp_clock: Callable[[], float] = time.time):
         from tb3nav.runtime.loop import ControlLoop, LoopIO
         from tb3nav.runtime.messages import MessageClasses
 
@@ -96,7 +101,8 @@ class ZenohRunner:
 
             io.plan_pub = node.create_publisher("plan", codec.PATH, wire.RELIABLE_QOS)
             io.path_classes = PathClasses.from_typestore(codec.typestore())
-        self.loop = loop = ControlLoop(controller, io, now=clock, stamp_now=time.time, log=log, navigator=navigator)
+        self.loop = loop = ControlLoop(controller, io, now=clock, stamp_now=stamp_clock, log=log,
+                                       navigator=navigator)
         self.scan_sub = node.create_subscription("scan", codec.LASER_SCAN, wire.SENSOR_QOS,
                                                  callback=lambda rec: loop.on_scan(rec.msg, rec.recv_monotonic_s))
         self.odom_sub = node.create_subscription("odom", codec.ODOMETRY, wire.RELIABLE_QOS,
@@ -136,6 +142,25 @@ class ZenohRunner:
         return d
 
 
+class SimClock:
+    """``--use-sim-time``: the node clock is the last ``/clock`` message (sim s; 0 before the
+    first), as a ROS node with ``use_sim_time`` sees it. Staleness is then judged in sim time, and
+    sim-time stamps (``tb3nav mock-robot``, Gazebo) are compared with a clock they agree with.
+    A simulator that stops publishing ``/clock`` freezes this clock (as in ROS): use it with
+    simulators only."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+        self.received = 0
+
+    def on_clock(self, rec: Any) -> None:
+        self.t = codec.stamp_to_sec(rec.msg.clock)
+        self.received += 1
+
+    def __call__(self) -> float:
+        return self.t
+
+
 def main(args: argparse.Namespace) -> int:
     """Run until SIGINT/SIGTERM (exit 0), or an error (zero command, exit 1)."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s: %(message)s",
@@ -169,7 +194,8 @@ def main(args: argparse.Namespace) -> int:
     except (ValueError, RunSetupError) as exc:
         print(f"tb3nav run: {exc}", file=sys.stderr)
         return 2
-    endpoints = session_cfg.connect or session_cfg.listen or ["the endpoints of the config file"]
+    endpoints = session_cfg.connect or session_cfg.listen or (
+        [f"the endpoints of {session_cfg.resolved_file()}"] if session_cfg.resolved_file() else [DEFAULT_ROUTER])
     if not stop.is_set():
         log.info(f"tb3nav: zenoh {session_cfg.resolved_mode()} connecting to {', '.join(endpoints)} "
                  f"(waiting up to {args.connect_wait:g} s)")
@@ -188,9 +214,15 @@ def main(args: argparse.Namespace) -> int:
     audit = None
     rc = 0
     try:
+        clocks: dict[str, Any] = {}
+        if args.use_sim_time:
+            sim_clock = SimClock()
+            node.create_subscription("/clock", codec.CLOCK, wire.TopicQos(reliable=False, depth=1),
+                                     callback=sim_clock.on_clock)
+            clocks = {"clock": sim_clock, "stamp_clock": sim_clock}
         runner = ZenohRunner(node, controller, cmd_vel_stamped=bool(params["cmd_vel_stamped"]),
                              cmd_frame_id=params["cmd_vel_frame_id"], watchdog_hz=params["watchdog_rate_hz"],
-                             status_rate_hz=params["status_rate_hz"], navigator=navigator)
+                             status_rate_hz=params["status_rate_hz"], navigator=navigator, **clocks)
         audit = _link_audit(session, zenoh_conf, runner)
         if params["goal"]:
             runner.loop.set_goal_arg(params["goal"], params["odom_frame"])

@@ -37,13 +37,17 @@ class InputMonitor:
         topics: input name (``scan``, ``odom``, ``goal_pose``) -> the topic as subscribed
             (e.g. ``/tb3_0/scan``); names not given keep ``/<name>``.
         period_s: how often a waiting or silent input is reported (s).
+        settle_s: what was received is reported once both inputs have arrived for this long (s),
+            so the rates are measured over at least this span.
         start_s: when the loop started (steady s).
     """
 
-    def __init__(self, start_s: float, topics: dict[str, str] | None = None, period_s: float = 5.0) -> None:
+    def __init__(self, start_s: float, topics: dict[str, str] | None = None, period_s: float = 5.0,
+                 settle_s: float = 2.0) -> None:
         names = ("scan", "odom", "goal_pose")
         self.streams = {n: _Stream((topics or {}).get(n, "/" + n)) for n in names}
         self.period_s = float(period_s)
+        self.settle_s = float(settle_s)
         self.start_s = float(start_s)
         self._next_s = self.start_s + self.period_s
         self._announced = False
@@ -68,11 +72,13 @@ class InputMonitor:
     def report(self, now_s: float) -> str | None:
         """The line to log now, or None (see the module doc)."""
         waiting = self.waiting_for()
-        if not waiting and not self._announced:
+        settled = all(self.streams[n].first_s is not None and now_s - self.streams[n].first_s >= self.settle_s
+                      for n in INPUTS)
+        if not waiting and not self._announced and settled:
             self._announced = True
             self._next_s = now_s + self.period_s
             return self._received_line(now_s)
-        if now_s < self._next_s:
+        if now_s < self._next_s or (not waiting and not self._announced):
             return None
         self._next_s = now_s + self.period_s
         if waiting:
@@ -91,7 +97,7 @@ class InputMonitor:
             rate = f", {(s.count - 1) / span:.1f} Hz" if s.count > 1 and span > 0 else ""
             parts.append(f"{s.topic} ({s.detail or 'first message'}{rate})")
         g = self.streams["goal_pose"]
-        goal = (f"{g.count} goal(s) on {g.topic}" if g.count else f"waiting for a goal on {g.topic}")
+        goal = f"{g.count} goal(s) received on {g.topic}" if g.count else f"no goal received on {g.topic} yet"
         return f"tb3nav: receiving {_join(parts)}; {goal}"
 
 
