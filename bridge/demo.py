@@ -171,7 +171,9 @@ def map_demo_goals(map_yaml: str, n: int, seed: int, start: tuple[float, float, 
         here = (float(g[0]), float(g[1]))
         goals.append(here)
     if len(goals) < n:
-        raise ValueError(f"map: found only {len(goals)} of {n} reachable goals >= {min_distance_m} m apart")
+        raise ValueError(f"map: found only {len(goals)} of {n} goals >= {min_distance_m} m apart that the planner can "
+                         f"reach from the start ({start[0]:g}, {start[1]:g}) in {map_yaml}: fewer --goals, or another "
+                         f"--start")
     return start, goals
 
 

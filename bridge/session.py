@@ -196,7 +196,8 @@ def open_session(cfg: SessionConfig, wait_s: float = 0.0, log: Any = None,
             now = time.monotonic()
             if now >= end or (should_stop is not None and should_stop()):
                 raise ValueError(
-                    f"zenoh: cannot open a {cfg.resolved_mode()} session (connect {cfg.connect or [DEFAULT_ROUTER]}, "
+                    f"zenoh: cannot open a {cfg.resolved_mode()} session (connect "
+                    f"{cfg.connect or ([] if cfg.listen or cfg.resolved_file() else [DEFAULT_ROUTER])}, "
                     f"listen {cfg.listen}): {exc}"
                 ) from None
             if log is not None and now - last_log >= 5.0:

@@ -7,6 +7,7 @@ tested with a scripted heading-follower ONNX model in stage 1 (walls only), so i
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -44,8 +45,12 @@ def test_demo_with_scripted_policy(tmp_path, heading_model) -> None:
         for schema, channel, _msg, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
             seen[channel.topic] = seen.get(channel.topic, 0) + 1
             assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
-    assert {"/scan", "/odom", "/cmd_vel", "/goal_pose", "/tb3nav/status", "/mock_robot/status", "/clock"} <= set(seen)
+    assert {"/scan", "/odom", "/cmd_vel", "/goal_pose", "/tb3nav/status", "/mock_robot/status", "/clock", "/tf",
+            "/tf_static"} <= set(seen)
     assert seen["/goal_pose"] == 3
+    # the runtime ran on sim time (--use-sim-time): the mock robot's sim-time stamps agree with its clock
+    log = (out / "runtime.log").read_text()
+    assert "odom stamps agree with the node clock" in log and "off the node clock" not in log
     # the children are gone
     for log in ("mock_robot.log", "runtime.log"):
         assert (out / log).exists()
@@ -72,7 +77,40 @@ def test_demo_variants(tmp_path, heading_model, lidar, flavour, cmd_vel, namespa
 def test_demo_cli_fails_cleanly_without_model(tmp_path) -> None:
     p = subprocess.run([sys.executable, "-m", "tb3nav", "demo", "--model", str(tmp_path / "none.onnx"),
                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
-    assert p.returncode == 2 and "not found" in p.stderr
+    assert p.returncode == 2 and "no such file" in p.stderr
+
+
+def test_demo_bad_model_refused_before_processes_start(tmp_path) -> None:
+    """A corrupt model is refused by the runtime's own loader before any child starts."""
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not an onnx model" * 10)
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "tb3nav", "demo", "--model", str(bad), "--out", str(out)],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "refused by the runtime" in p.stderr and str(bad) in p.stderr
+    assert not (out / "runtime.log").exists() and not (out / "mock_robot.log").exists()
+
+
+def test_demo_removes_the_previous_runs_outputs(tmp_path, heading_model) -> None:
+    out = tmp_path / "demo"
+    out.mkdir()
+    for name in ("demo_trajectory.png", "demo.mcap", "demo_summary.json"):
+        (out / name).write_text("from an earlier run")
+    (out / "notes.txt").write_text("the user's own file")
+    run_demo(DemoConfig(stage=1, goals=1, rate_factor=8.0, model=str(heading_model), out_dir=str(out), png=False,
+                        record=False), say=lambda s: None)
+    assert not (out / "demo_trajectory.png").exists() and not (out / "demo.mcap").exists()
+    assert json.loads((out / "demo_summary.json").read_text())["summary"]["goals"] == 1
+    assert (out / "notes.txt").read_text() == "the user's own file"
+
+
+def test_demo_start_inside_an_obstacle_is_named(tmp_path) -> None:
+    p = subprocess.run([sys.executable, "-m", "tb3nav", "demo", "--map", "sim/maps/office.yaml", "--start=0.05,0.05,0",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=120,
+                       cwd=Path(__file__).resolve().parents[2])
+    assert p.returncode == 2, p.stderr
+    assert "--start 0.05,0.05: the robot (radius 0.105 m) would overlap an obstacle" in p.stderr
+    assert not (tmp_path / "runtime.log").exists()
 
 
 # With the runtime's defaults (safety layer and collision guard on), as `make demo` runs it.
