@@ -21,8 +21,8 @@ import threading
 from typing import Any
 
 from tb3nav.bridge import wire
-from tb3nav.bridge.session import (DEFAULT_ROBOT_LISTEN, add_session_arguments, open_session, robot_defaults,
-                                   session_config_from_args)
+from tb3nav.bridge.session import (DEFAULT_ROBOT_LISTEN, add_session_arguments, build_zenoh_config, open_session,
+                                   robot_defaults, session_config_from_args)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -72,8 +72,7 @@ def main(args: argparse.Namespace) -> int:
         if args.transport == "ros":
             return _main_ros(args, cfg)
         session_cfg = robot_defaults(session_config_from_args(args))
-        session_cfg.resolved_mode()
-        session_cfg.resolved_file()
+        build_zenoh_config(session_cfg)  # mode, config file and TLS files checked: exit 2 naming the problem
     except ValueError as exc:
         print(f"tb3nav mock-robot: {exc}", file=sys.stderr)
         return 2

@@ -22,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     mk = sub.add_parser("make-certs", help="write a CA, certificates and zenoh configs into DIR")
     mk.add_argument("directory", metavar="DIR")
     mk.add_argument("--operator", action="append", default=[], metavar="NAME",
-                    help="an operator certificate operator-NAME (repeatable; default: one named 'operator')")
+                    help="an operator certificate operator-NAME (repeatable; default: one named 'default', i.e. operator-default)")
     mk.add_argument("--host", action="append", default=[], metavar="NAME_OR_IP",
                     help="extra DNS name / IP for the certificates' SANs, e.g. the robot's address "
                          "(localhost and 127.0.0.1 are always in)")

@@ -27,7 +27,7 @@ from typing import Any
 ROUTER_CN = "tb3-router"
 ROBOT_CN = "tb3-robot"
 PLANNER_CN = "tb3nav-planner"
-DEFAULT_OPERATORS = ("operator",)
+DEFAULT_OPERATORS = ("default",)  # -> operator-default.pem / .key / .json5
 DEFAULT_HOSTS = ("localhost", "127.0.0.1")
 
 

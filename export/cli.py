@@ -35,6 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from tb3nav.export.exporter import ExportError, export_checkpoint
+    from tb3nav.export.graph import ExportInputError
 
     output = args.output if args.output is not None else args.checkpoint.with_suffix(".onnx")
     log = (lambda *a, **k: print(*a, file=sys.stderr, **k)) if args.json else print
@@ -43,10 +44,10 @@ def main(args: argparse.Namespace) -> int:
             args.checkpoint, output, opset=args.opset, exporter=args.exporter, n_random=args.states,
             n_sim=args.sim_states, seed=args.seed, eval_file=args.eval_json, log=log,
         )
-    except (ExportError, ValueError) as exc:
+    except (ExportError, ValueError) as exc:  # 2: a bad checkpoint, name or option; 1: the export failed
         print(f"tb3nav export: FAILED: {exc}", file=sys.stderr)
         print(f"tb3nav export: {output} was not written", file=sys.stderr)
-        return 1
+        return 2 if isinstance(exc, (ExportInputError, ValueError)) else 1
     if args.json:
         print(json.dumps({
             "output": str(report.output),

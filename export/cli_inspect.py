@@ -131,4 +131,4 @@ def main(args: argparse.Namespace) -> int:
         print(f"tb3nav inspect: {exc}", file=sys.stderr)
         return 2
     print(json.dumps(info, indent=2, sort_keys=True) if args.json else format_text(info))
-    return 0 if info["runtime_check"] == "ok" else 1
+    return 0 if info["runtime_check"] == "ok" else 2  # a model the runtime refuses: an input error, as in tb3nav run

@@ -21,7 +21,7 @@ import onnx
 
 from tb3nav import __version__
 from tb3nav.export import graph as graph_mod
-from tb3nav.export.graph import DEFAULT_OPSET, ExportError, graph_summary
+from tb3nav.export.graph import DEFAULT_OPSET, ExportError, ExportInputError, graph_summary
 from tb3nav.export.metadata import build_metadata, find_eval_file, set_metadata
 from tb3nav.export.parity import (
     MAX_ABS_DQ,
@@ -82,15 +82,15 @@ def export_checkpoint(
     checkpoint = Path(checkpoint)
     output = Path(output)
     if output.suffix != ".onnx":
-        raise ExportError(f"output {output}: the model file name must end in .onnx")
+        raise ExportInputError(f"output {output}: the model file name must end in .onnx")
     if n_random < 1:
-        raise ExportError(f"n_random: parity needs random states, got {n_random}")
+        raise ExportInputError(f"n_random: parity needs random states, got {n_random}")
     if n_random + n_sim < 10_000:
         log(f"note: parity on {n_random + n_sim} states (fewer than the default 10,000)")
     try:
         qnet, contract, ckpt = load_qnetwork(checkpoint)
     except (CheckpointError, OSError) as exc:
-        raise ExportError(str(exc)) from None
+        raise ExportInputError(str(exc)) from None
     ckpt_sha = sha256_file(checkpoint)
     stage = ckpt.get("stage")
     if eval_file is None:
@@ -98,7 +98,7 @@ def export_checkpoint(
     else:
         eval_path = Path(eval_file)
         if not eval_path.is_file():
-            raise ExportError(f"eval summary {eval_path}: no such file")
+            raise ExportInputError(f"eval summary {eval_path}: no such file")
     timings: dict[str, float] = {"load": time.perf_counter() - t0}
 
     t = time.perf_counter()

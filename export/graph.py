@@ -27,7 +27,11 @@ EXPORTERS = ("dynamo", "legacy")
 
 
 class ExportError(RuntimeError):
-    """Export failed (exporter error, bad graph, or parity outside tolerance)."""
+    """Export failed (exporter error, bad graph, or parity outside tolerance): exit 1."""
+
+
+class ExportInputError(ExportError):
+    """A bad input to the export (checkpoint, output name, option): ``tb3nav export`` exits 2."""
 
 
 class PolicyGraph(nn.Module):
@@ -74,7 +78,7 @@ def export_graph(
     the same Gemm/Relu/ArgMax graph here. Raises :class:`ExportError`.
     """
     if exporter not in EXPORTERS:
-        raise ExportError(f"exporter: {exporter!r} is not one of {EXPORTERS}")
+        raise ExportInputError(f"exporter: {exporter!r} is not one of {EXPORTERS}")
     qnet.eval()
     graph = PolicyGraph(qnet).eval()
     example = torch.zeros((2, int(state_dim)), dtype=torch.float32)

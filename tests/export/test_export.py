@@ -154,7 +154,7 @@ def test_bad_eval_json_fails_cleanly(tmp_path, make_ckpt):
     make_ckpt(tmp_path / "m.pt")
     (tmp_path / "m.eval.json").write_text("{broken")
     rc, _, err = run_cli("export", str(tmp_path / "m.pt"), "--sim-states", "0")
-    assert rc == 1 and "m.eval.json" in err and "not readable JSON" in err
+    assert rc == 2 and "m.eval.json" in err and "not readable JSON" in err
     assert not (tmp_path / "m.onnx").exists() and leftovers(tmp_path) == []
 
 
@@ -212,16 +212,16 @@ def test_bad_checkpoint_gives_clear_error(tmp_path, content):
     p = tmp_path / "bad.pt"
     p.write_bytes(content)
     rc, _, err = run_cli("export", str(p), "-o", str(tmp_path / "bad.onnx"))
-    assert rc == 1 and "bad.pt" in err and "cannot be read" in err
+    assert rc == 2 and "bad.pt" in err and "cannot be read" in err
     assert not (tmp_path / "bad.onnx").exists()
 
 
 def test_missing_checkpoint_and_bad_output_name(tmp_path, make_ckpt):
     rc, _, err = run_cli("export", str(tmp_path / "none.pt"), "-o", str(tmp_path / "x.onnx"))
-    assert rc == 1 and "no such file" in err
+    assert rc == 2 and "no such file" in err
     make_ckpt(tmp_path / "m.pt")
     rc, _, err = run_cli("export", str(tmp_path / "m.pt"), "-o", str(tmp_path / "x.bin"))
-    assert rc == 1 and "must end in .onnx" in err
+    assert rc == 2 and "must end in .onnx" in err
 
 
 def test_json_report(exported, tmp_path):
@@ -255,7 +255,7 @@ def test_inspect_refused_and_unreadable(exported, tmp_path):
     del model.metadata_props[:]
     onnx.save(model, str(tmp_path / "plain.onnx"))
     rc, text, _ = run_cli("inspect", str(tmp_path / "plain.onnx"))
-    assert rc == 1 and "REFUSES" in text and "no tb3nav metadata" in text
+    assert rc == 2 and "REFUSES" in text and "no tb3nav metadata" in text
     (tmp_path / "junk.onnx").write_text("junk")
     rc, _, err = run_cli("inspect", str(tmp_path / "junk.onnx"))
     assert rc == 2 and "not an ONNX model" in err

@@ -72,7 +72,7 @@ def test_ros_transport_without_rclpy_is_a_clear_error(onnx_policy_file):
     # rclpy is installed in CI (tb3nav[ros]); hide it, as on a machine without ROS 2
     code = ("import sys; sys.modules['rclpy'] = None\n"
             "from tb3nav.cli import main\n"
-            f"sys.exit(main(['run', '--model', {str(onnx_policy_file)!r}, '--ros-args', '-r', '__ns:=/tb3_0']))\n")
+            f"sys.exit(main(['run', {str(onnx_policy_file)!r}, '--transport', 'ros', '--ros-args', '-r', '__ns:=/tb3_0']))\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "rclpy" in r.stderr and "/opt/ros/jazzy" in r.stderr
 
