@@ -51,6 +51,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after this much sim time (default: run until Ctrl-C)")
     add_session_arguments(parser, robot=True)
+    parser.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None, dest="ros_args",
+                        help="--transport ros: everything after this goes to ROS (e.g. -r __ns:=/tb3_0; "
+                             "ros2 launch's Node adds it)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -115,4 +118,5 @@ def main(args: argparse.Namespace) -> int:
 def _main_ros(args: argparse.Namespace, cfg: Any) -> int:
     from tb3nav.bridge.ros_mock import run_ros_mock
 
-    return run_ros_mock(cfg, namespace=args.namespace, domain_id=args.domain_id, duration_s=args.duration)
+    return run_ros_mock(cfg, namespace=args.namespace, domain_id=args.domain_id, duration_s=args.duration,
+                        ros_args=args.ros_args)

@@ -22,9 +22,10 @@ from tb3nav.bridge.mock_robot import MockRobot, MockRobotConfig
 
 
 def run_ros_mock(cfg: MockRobotConfig, namespace: str = "/", domain_id: int | None = None,
-                 duration_s: float | None = None) -> int:
+                 duration_s: float | None = None, ros_args: list[str] | None = None) -> int:
     """Run the mock robot on rclpy until SIGINT/SIGTERM (or ``duration_s`` sim s); prints a
-    JSON summary line at exit. Returns the exit code (2: rclpy not importable)."""
+    JSON summary line at exit. ``ros_args``: after ``--ros-args`` (remaps such as ``__ns``, as
+    ``ros2 launch`` passes them). Returns the exit code (2: rclpy not importable)."""
     from tb3nav.bridge.ros_node import RosNode
 
     stop = threading.Event()
@@ -35,7 +36,7 @@ def run_ros_mock(cfg: MockRobotConfig, namespace: str = "/", domain_id: int | No
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
-        node = RosNode("tb3_mock_robot", namespace, domain_id=domain_id)
+        node = RosNode("tb3_mock_robot", namespace, domain_id=domain_id, ros_args=ros_args)
     except ImportError as exc:
         print(f"tb3nav mock-robot --transport ros: rclpy is not importable ({exc}); install "
               f"tb3nav[ros] or source a ROS 2 Jazzy install", file=sys.stderr)

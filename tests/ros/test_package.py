@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import ast
-import importlib.util
 import os
 import re
 import shutil
 import subprocess
 import sys
-import types
 from pathlib import Path
 
 from catkin_pkg.package import parse_package
@@ -70,25 +68,11 @@ def test_colcon_build_installs_node_launch_and_config(tmp_path):
     env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
     assert out.split() == [str(prefix), str(share)]
-    # the installed launch file runs the installed executable with the installed parameters
-    spec = importlib.util.spec_from_file_location("installed_launch", share / "launch" / "tb3nav.launch.py")
-    stub = {name: types.ModuleType(name) for name in ("launch", "launch.actions", "launch.substitutions")}
-    for mod in stub.values():
-        for attr in ("LaunchDescription", "DeclareLaunchArgument", "ExecuteProcess", "OpaqueFunction",
-                     "EnvironmentVariable", "LaunchConfiguration"):
-            setattr(mod, attr, object)
-    saved = {k: sys.modules.get(k) for k in stub}
-    sys.modules.update(stub)  # the ROS `launch` package has no wheel; only command() is used here
-    try:
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                sys.modules.pop(k, None)
-            else:
-                sys.modules[k] = v
-    exe = mod.default_executable()
-    assert exe == str(prefix / "lib" / "tb3nav" / "tb3nav")
-    cmd = mod.command("m.onnx", "burger", "", "false", "", "", exe)
-    assert cmd[0] == exe and str(share / "config" / "burger.yaml") in cmd
+    # the installed launch files start the installed executable (Node(package="tb3nav",
+    # executable="tb3nav") resolves to lib/tb3nav/tb3nav) with the installed config and model
+    for name in ("tb3nav.launch.py", "mock_robot.launch.py", "demo.launch.py"):
+        tree = ast.parse((share / "launch" / name).read_text())
+        calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "Node"]
+        kw = {k.arg: getattr(k.value, "value", None) for k in calls[0].keywords}
+        assert (kw["package"], kw["executable"]) == ("tb3nav", "tb3nav"), name
+    assert (share / "config" / "tb3nav.rviz").is_file()

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import sys
 import time
-import types
 from pathlib import Path
 
 import numpy as np
@@ -55,54 +53,7 @@ def test_yaml_config_per_robot_model(model):
     assert params.config_from_parameters(values).robot_model == model
 
 
-def _load_launch_file_with_stub_launch(monkeypatch):
-    """Import the launch file with tiny stand-ins for the ROS `launch` package (not installed here)."""
-    class Obj:
-        def __init__(self, *a, **kw):
-            self.args, self.kwargs = a, kw
-
-    launch = types.ModuleType("launch")
-    launch.LaunchDescription = Obj
-    actions = types.ModuleType("launch.actions")
-    actions.DeclareLaunchArgument = actions.ExecuteProcess = actions.OpaqueFunction = Obj
-    subs = types.ModuleType("launch.substitutions")
-    subs.EnvironmentVariable = subs.LaunchConfiguration = Obj
-    for name, mod in (("launch", launch), ("launch.actions", actions), ("launch.substitutions", subs)):
-        monkeypatch.setitem(sys.modules, name, mod)
-    spec = importlib.util.spec_from_file_location("tb3nav_launch", RUNTIME / "launch" / "tb3nav.launch.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_launch_file(monkeypatch):
-    try:
-        import launch  # noqa: F401
-    except ImportError:
-        mod = _load_launch_file_with_stub_launch(monkeypatch)
-    else:  # real ROS 2 launch available
-        spec = importlib.util.spec_from_file_location("tb3nav_launch", RUNTIME / "launch" / "tb3nav.launch.py")
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-    ld = mod.generate_launch_description()
-    assert ld is not None
-    cmd = mod.command("m.onnx", "waffle", "tb3_0", "true", "-1.0,2.0", "")
-    assert cmd[:6] == ["tb3nav", "run", "--transport", "ros", "--model", "m.onnx"]
-    assert "--goal=-1.0,2.0" in cmd
-    ros = cmd[cmd.index("--ros-args") + 1:]
-    params = Path(ros[ros.index("--params-file") + 1])
-    assert params.name == "waffle.yaml" and params.is_file()
-    assert "use_sim_time:=true" in ros and "__ns:=/tb3_0" in ros
-    assert not any(a.startswith("--goal") for a in mod.command("m.onnx", "burger", "", "false", "", ""))
-    # the command line parses with tb3nav run's own parser
-    import argparse
-
-    from tb3nav import cli_run
-
-    p = argparse.ArgumentParser()
-    cli_run.add_arguments(p)
-    args = p.parse_args(cmd[2:])
-    assert args.goal == "-1.0,2.0" and args.ros_args[0] == "--params-file"
+# The launch files (Node actions, parameters, includes): tests/ros/test_launch.py.
 
 
 # ---- the live node in this process (real rclpy, tb3nav[ros]; more in tests/ros) ----------
