@@ -70,7 +70,9 @@ def test_colcon_build_installs_node_launch_and_config(tmp_path):
     assert out.split() == [str(prefix), str(share)]
     # the installed launch files start the installed executable (Node(package="tb3nav",
     # executable="tb3nav") resolves to lib/tb3nav/tb3nav) with the installed config and model
-    for name in ("tb3nav.launch.py", "mock_robot.launch.py", "demo.launch.py"):
+    demo = (share / "launch" / "demo.launch.py").read_text()  # includes the other two from share/tb3nav/launch
+    assert '"mock_robot.launch.py"' in demo and '"tb3nav.launch.py"' in demo
+    for name in ("tb3nav.launch.py", "mock_robot.launch.py"):
         tree = ast.parse((share / "launch" / name).read_text())
         calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "Node"]
         kw = {k.arg: getattr(k.value, "value", None) for k in calls[0].keywords}
