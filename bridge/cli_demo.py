@@ -17,17 +17,19 @@ import threading
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--stage", type=int, choices=(1, 2, 3, 4), default=1)
+    parser.add_argument("--stage", type=int, choices=(1, 2, 3, 4), default=1, help="ROBOTIS stage world (without --map)")
     parser.add_argument("--goals", type=int, default=5, help="number of goals to send")
     parser.add_argument("--rate-factor", type=float, default=5.0, help="sim seconds per wall second")
     parser.add_argument("--seed", type=int, default=0, help="seed of the goal sequence and the simulator")
-    parser.add_argument("--model", default=None, help="ONNX policy (default models/general.onnx, the one general model)")
+    parser.add_argument("--model", default=None, help="ONNX policy (default: models/general.onnx, the one general model)")
     parser.add_argument("--out", default="out/demo", help="output folder")
     parser.add_argument("--goal-timeout", type=float, default=60.0, metavar="S", help="sim seconds per goal")
-    parser.add_argument("--lidar", choices=("lds01", "lds02"), default="lds01")
-    parser.add_argument("--flavour", choices=("rmw", "ros2dds"), default="rmw")
-    parser.add_argument("--cmd-vel", choices=("stamped", "twist"), default="stamped")
-    parser.add_argument("--namespace", default="/")
+    parser.add_argument("--lidar", choices=("lds01", "lds02"), default="lds01", help="lidar the mock robot imitates")
+    parser.add_argument("--flavour", choices=("rmw", "ros2dds"), default="rmw",
+                        help="zenoh key format: rmw_zenoh's, or zenoh-bridge-ros2dds'")
+    parser.add_argument("--cmd-vel", choices=("stamped", "twist"), default="stamped",
+                        help="cmd_vel type: TwistStamped (Jazzy) or Twist")
+    parser.add_argument("--namespace", default="/", help="ROS namespace of the robot's topics")
     parser.add_argument("--runtime-arg", action="append", default=[], metavar="ARG",
                         help="extra flag for `tb3nav run` (repeatable), e.g. --runtime-arg=--no-collision-guard")
     parser.add_argument("--no-record", action="store_true", help="do not write the MCAP file")

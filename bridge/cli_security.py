@@ -20,7 +20,7 @@ import sys
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="action", required=True, metavar="ACTION")
     mk = sub.add_parser("make-certs", help="write a CA, certificates and zenoh configs into DIR")
-    mk.add_argument("directory", metavar="DIR")
+    mk.add_argument("directory", metavar="DIR", help="folder for the CA, certificates and zenoh configs")
     mk.add_argument("--operator", action="append", default=[], metavar="NAME",
                     help="an operator certificate operator-NAME (repeatable; default: one named 'default', i.e. operator-default)")
     mk.add_argument("--host", action="append", default=[], metavar="NAME_OR_IP",
@@ -35,9 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     mk.add_argument("--days", type=float, default=365.0, help="validity of the leaf certificates (days)")
     mk.add_argument("--force", action="store_true", help="replace existing files in DIR")
     ck = sub.add_parser("check", help="validate a CA / certificate / key as tb3nav run does at start-up")
-    ck.add_argument("--tls-ca", required=True, metavar="PEM")
-    ck.add_argument("--tls-cert", default=None, metavar="PEM")
-    ck.add_argument("--tls-key", default=None, metavar="PEM")
+    ck.add_argument("--tls-ca", required=True, metavar="PEM", help="the root CA certificate")
+    ck.add_argument("--tls-cert", default=None, metavar="PEM", help="a certificate to check against the CA")
+    ck.add_argument("--tls-key", default=None, metavar="PEM", help="the private key of --tls-cert")
 
 
 def main(args: argparse.Namespace) -> int:

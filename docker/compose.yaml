@@ -22,7 +22,7 @@ services:
     image: tb3nav-sim:0.1.0
     depends_on:
       - mock-robot
-    command: ["run", "--transport", "zenoh", "--model", "models/general.onnx",
+    command: ["run", "models/general.onnx", "--transport", "zenoh",
               "--connect", "tcp/mock-robot:7447", "--goal", "1.0,0.5"]
     restart: unless-stopped
 

@@ -50,5 +50,5 @@ ENV TB3NAV_ROBOT_MODEL=${ROBOT_MODEL} \
 
 # The ros image's entrypoint sources /opt/ros/jazzy/setup.bash, then runs CMD.
 ENTRYPOINT ["/ros_entrypoint.sh"]
-CMD ["tb3nav", "run", "--transport", "ros", "--model", "/opt/tb3nav/model.onnx", \
+CMD ["tb3nav", "run", "/opt/tb3nav/model.onnx", "--transport", "ros", \
      "--ros-args", "--params-file", "/opt/tb3nav/config/burger.yaml"]

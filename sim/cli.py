@@ -16,10 +16,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     for name, help_text in (("render", "draw the world, robot, goal, rays and a trajectory to a PNG"),
                             ("info", "print the world and the simulator config")):
         p = sub.add_parser(name, help=help_text)
-        p.add_argument("--stage", type=int, default=1, choices=(1, 2, 3, 4))
-        p.add_argument("--variant", default="ros1", choices=("ros1", "jazzy"))
+        p.add_argument("--stage", type=int, default=1, choices=(1, 2, 3, 4), help="ROBOTIS stage world")
+        p.add_argument("--variant", default="ros1", choices=("ros1", "jazzy"), help="stage geometry")
         p.add_argument("--map", dest="map_yaml", default=None, help="Nav2 map YAML (instead of a stage)")
-        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--seed", type=int, default=0, help="seed of the start pose, goal and obstacle phase")
         if name == "render":
             p.add_argument("-o", "--out", default="world.png", help="output PNG")
             p.add_argument("--steps", type=int, default=150,
@@ -28,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("make-map", help="write an example Nav2 map (stage 4 plaza, or the 16 x 10 m office)")
     p.add_argument("-o", "--out", default=None, help="YAML path (default: the shipped sim/maps/<kind>.yaml)")
     p.add_argument("--kind", choices=("plaza", "office"), default="plaza", help="which map")
-    p.add_argument("--resolution", type=float, default=0.05)
+    p.add_argument("--resolution", type=float, default=0.05, help="map cell size (m)")
 
 
 def _config(args):

@@ -15,7 +15,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="comma-separated panels: reward, success, maxq, steps")
     parser.add_argument("--window", type=int, default=50, help="moving-average window (episodes)")
     parser.add_argument("--episodes", type=int, default=None, help="plot at most this many episodes")
-    parser.add_argument("--title", default=None)
+    parser.add_argument("--title", default=None, help="figure title (default: none)")
     parser.add_argument("--summary", type=Path, default=None, help="also write a JSON summary per group")
 
 
