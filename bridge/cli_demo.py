@@ -15,6 +15,8 @@ import signal
 import sys
 import threading
 
+from tb3nav.bridge.live_view import add_view_arguments
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stage", type=int, choices=(1, 2, 3, 4), default=1, help="ROBOTIS stage world (without --map)")
@@ -41,6 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the mock robot's lockstep wait for each scan's answer (default: its own, 20)")
     parser.add_argument("--transport", choices=("zenoh", "ros"), default="zenoh",
                         help="zenoh (no ROS needed) or ros: rclpy nodes on a loopback DDS graph (tb3nav[ros])")
+    add_view_arguments(parser)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -61,7 +64,7 @@ def main(args: argparse.Namespace) -> int:
                      model=args.model, out_dir=args.out, goal_timeout_s=args.goal_timeout, lidar=args.lidar,
                      flavour=args.flavour, cmd_vel=args.cmd_vel, namespace=args.namespace,
                      record=not args.no_record, runtime_args=list(args.runtime_arg), transport=args.transport,
-                     lockstep_ms=args.lockstep_ms)
+                     lockstep_ms=args.lockstep_ms, view_port=args.view_port if args.view else None)
     stop = threading.Event()
 
     def on_signal(_signum: int, _frame: object) -> None:

@@ -55,6 +55,7 @@ class DemoConfig:
     min_goal_distance_m: float = 5.0  # map goals: straight-line distance from the previous one
     transport: str = "zenoh"          # zenoh | ros (rclpy on DDS)
     lockstep_ms: float | None = None  # mock robot's --lockstep-ms (None: its default)
+    view_port: int | None = None      # serve the live view (Foxglove WebSocket) on this port; None: off
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -300,6 +301,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print,
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     children = _Children()
     recorder = None
+    view = None
     node = None
     outcomes: list[GoalOutcome] = []
     mock_status: dict[str, Any] | None = None
@@ -315,6 +317,13 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print,
             from tb3nav.bridge.recorder import McapRecorder
 
             recorder = McapRecorder(out / "demo.mcap")
+        if cfg.view_port is not None:
+            from tb3nav.bridge.live_view import LiveView
+
+            view = LiveView(cfg.view_port)
+            say(f"demo: live view on {view.url} (Foxglove: Open connection -> Foxglove WebSocket; "
+                f"layout docs/foxglove-layout.json)")
+        sinks = [s for s in (recorder, view) if s is not None]  # each takes the CDR as it came
         subs = {
             "scan": (codec.LASER_SCAN, wire.SENSOR_QOS, 1), "odom": (codec.ODOMETRY, wire.RELIABLE_QOS, 50),
             "cmd_vel": (codec.TWIST_STAMPED if cfg.cmd_vel == "stamped" else codec.TWIST, wire.RELIABLE_QOS, 50), "tb3nav/status": (codec.STRING, wire.RELIABLE_QOS, 50),
@@ -336,8 +345,8 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print,
         def pump(timeout: float) -> None:
             nonlocal mock_status, runtime_status
             for rec in node.poll(timeout):
-                if recorder is not None:
-                    recorder.write_received(rec)
+                for sink in sinks:
+                    sink.write_received(rec)
                 if rec.topic == topics["mock_robot/status"]:
                     mock_status = json.loads(rec.msg.data)
                     events.extend(mock_status.get("events", []))
@@ -386,8 +395,8 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print,
                     t_sim = mock_status["t"] if mock_status else 0.0
                     pose = builders.pose_stamped(gx, gy, t_sim, "odom")
                     cdr = goal_pub.publish(pose)
-                    if recorder is not None:
-                        recorder.write(goal_pub.topic, codec.POSE_STAMPED, cdr)
+                    for sink in sinks:
+                        sink.write(goal_pub.topic, codec.POSE_STAMPED, cdr)
                     next_send = now + 2.0
                 pump(0.05)
                 while events:
@@ -416,6 +425,8 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print,
             node.close()
         if recorder is not None:
             recorder.close()
+        if view is not None:
+            view.close()
     png = None
     if cfg.png and trajectory:
         png = str(out / "demo_trajectory.png")

@@ -36,6 +36,7 @@ import time
 from typing import Any, Callable
 
 from tb3nav.bridge import codec, wire
+from tb3nav.bridge.live_view import add_view_arguments
 from tb3nav.bridge.session import (DEFAULT_ROUTER, add_session_arguments, build_zenoh_config, open_session,
                                    session_config_from_args)
 
@@ -60,6 +61,7 @@ def add_arguments(parser: argparse.ArgumentParser | Any) -> None:
     parser.add_argument("--cmd-vel", choices=("stamped", "twist"), default=None,
                         help="cmd_vel type: TwistStamped (Jazzy default) or Twist (Humble)")
     parser.add_argument("--watchdog-hz", type=float, default=None, help="watchdog timer rate (Hz, default 20)")
+    add_view_arguments(parser)
     parser.add_argument("--use-sim-time", action="store_true",
                         help="node clock = /clock (sim time), as ROS's use_sim_time: for a simulator such as "
                              "tb3nav mock-robot, whose stamps are sim time")
@@ -212,6 +214,7 @@ def main(args: argparse.Namespace) -> int:
                      key_prefix=args.key_prefix, max_payload=args.max_payload, own_session=True)
     runner = None
     audit = None
+    view = None
     rc = 0
     try:
         clocks: dict[str, Any] = {}
@@ -224,6 +227,8 @@ def main(args: argparse.Namespace) -> int:
                              cmd_frame_id=params["cmd_vel_frame_id"], watchdog_hz=params["watchdog_rate_hz"],
                              status_rate_hz=params["status_rate_hz"], navigator=navigator, **clocks)
         audit = _link_audit(session, zenoh_conf, runner)
+        if args.view:
+            view = _live_view(node, runner, args.view_port)
         if params["goal"]:
             runner.loop.set_goal_arg(params["goal"], params["odom_frame"])
         log.info(f"tb3nav: zenoh {session_cfg.resolved_mode()} session {node.zid}, flavour {node.flavour}, "
@@ -247,7 +252,27 @@ def main(args: argparse.Namespace) -> int:
         if audit is not None:
             audit.close()
         node.close()
+        if view is not None:
+            view.close()
     return rc
+
+
+def _live_view(node: Any, runner: ZenohRunner, port: int) -> Any:
+    """``--view``: a :class:`tb3nav.bridge.live_view.LiveView` fed by subscriptions (on the same
+    session) to the runtime's inputs, its outputs (cmd_vel, plan, status) and the robot's tf.
+    Each costs one decode per message on zenoh's callback threads."""
+    from tb3nav.bridge.live_view import VIEW_TOPICS, LiveView
+
+    view = LiveView(port)
+    topics = {"scan": (codec.LASER_SCAN, wire.SENSOR_QOS), "odom": (codec.ODOMETRY, wire.RELIABLE_QOS),
+              "goal_pose": (codec.POSE_STAMPED, wire.RELIABLE_QOS), "plan": (codec.PATH, wire.RELIABLE_QOS),
+              "cmd_vel": (codec.TWIST_STAMPED if runner.stamped else codec.TWIST, wire.RELIABLE_QOS),
+              f"{node.name}/status": (codec.STRING, wire.RELIABLE_QOS)}
+    topics.update({t: (typename, wire.RELIABLE_QOS) for t, typename in VIEW_TOPICS.items()})
+    for topic, (typename, qos) in topics.items():
+        node.create_subscription(topic, typename, qos, callback=view.write_received)
+    log.info(f"tb3nav: live view on {view.url} (Foxglove: Open connection -> Foxglove WebSocket)")
+    return view
 
 
 def _link_audit(session: Any, zenoh_conf: Any, runner: ZenohRunner) -> Any:

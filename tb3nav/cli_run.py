@@ -75,6 +75,10 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _dispatch(args: argparse.Namespace) -> int:
+    if getattr(args, "view", False) and args.transport != "zenoh":
+        print("tb3nav run: --view serves the Zenoh transport's topics; with --transport ros use "
+              "foxglove_bridge (ros-jazzy-foxglove-bridge)", file=sys.stderr)
+        return 2
     if args.transport == "zenoh" and not args.check:
         try:
             runner = _zenoh_runner()
