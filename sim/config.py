@@ -190,7 +190,10 @@ def _checked(klass: type, d: Any, where: str) -> Mapping[str, Any]:
     known = {f.name for f in dataclasses.fields(klass)}
     unknown = sorted(set(d) - known)
     if unknown:
-        raise ValueError(f"{where}: unknown field(s) {unknown}")
+        import difflib
+
+        close = sorted({m for k in unknown for m in difflib.get_close_matches(k, sorted(known), n=2)})
+        raise ValueError(f"{where}: unknown field(s) {unknown}" + (f" (did you mean {', '.join(close)}?)" if close else ""))
     return d
 
 

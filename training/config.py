@@ -261,7 +261,9 @@ _KEYS = [*_FIELDS, REDUCTION_ALIAS]
 
 
 def _unknown(key: str) -> ConfigError:
-    close = difflib.get_close_matches(key, _KEYS, n=3)
+    head, dot, rest = key.partition(".")  # a dotted key: suggest for its first part, keep the rest
+    close = [c + dot + rest for c in difflib.get_close_matches(head, _KEYS, n=3)] if dot else \
+        difflib.get_close_matches(key, _KEYS, n=3)
     hint = f" (did you mean {', '.join(close)}?)" if close else ""
     return ConfigError(f"config: unknown key {key!r}{hint}")
 
@@ -335,7 +337,7 @@ def coerce_fields(d: dict[str, Any]) -> dict[str, Any]:
 
 
 def parse_set(items: list[str]) -> dict[str, Any]:
-    """``["lr=1e-3", "sim.noise_sigma=0.02", "hidden=128,128"]`` -> checked overrides.
+    """``["lr=1e-3", "sim.lidar_noise_sigma_m=0.02", "hidden=128,128"]`` -> checked overrides.
 
     Dotted keys ``sim.X`` / ``contract.a.b`` / ``mixture.X`` set entries of the mapping fields
     (values parsed as JSON where possible, else kept as strings). ``reduction=X`` is the alias of
