@@ -107,6 +107,8 @@ def main(args: argparse.Namespace) -> int:
         print(f"tb3nav mock-robot: {robot.world.name}, {cfg.lidar}, cmd_vel {cfg.cmd_vel}, x{cfg.rate_factor} "
               f"real time, zenoh {session_cfg.resolved_mode()} {node.zid} listen {session_cfg.listen} "
               f"connect {session_cfg.connect}", file=sys.stderr, flush=True)
+        print("tb3nav mock-robot: stamps are sim time (/clock): run the planner with tb3nav run MODEL --use-sim-time",
+              file=sys.stderr, flush=True)
         for note in robot.notes:
             print(f"tb3nav mock-robot: {note}", file=sys.stderr, flush=True)
         print(json.dumps(robot.serve(stop, args.duration)), flush=True)
