@@ -135,6 +135,7 @@ def _last_is_zero(robot: Robot) -> bool:
 def test_signal_leaves_a_zero_command(live, sig):
     robot, rt = live("--goal", "3,0")
     robot.until(robot.drives, STARTUP_S, "a forward command")
+    robot.until(lambda: "tb3nav: receiving /scan" in rt.log(), 30.0, "the inputs report on rclpy")
     rc = rt.stop(sig)
     robot.until(lambda: _last_is_zero(robot), 10.0, "the final zero command")
     assert rc == 0 and f"stopping ({signal.Signals(sig).name}): zero command" in rt.log()
