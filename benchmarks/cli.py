@@ -34,8 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _run(name: str, argv: list[str]) -> int:
+    from tb3nav.cli import HelpFormatter
+
     module = importlib.import_module(BENCHMARKS[name])
-    parser = argparse.ArgumentParser(prog=f"tb3nav bench {name}")
+    parser = argparse.ArgumentParser(prog=f"tb3nav bench {name}", formatter_class=HelpFormatter)
     module.add_arguments(parser)
     return int(module.main(parser.parse_args(argv)) or 0)
 

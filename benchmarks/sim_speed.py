@@ -26,11 +26,12 @@ from tb3nav.benchmarks import results as results_io
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--num-envs", type=int, nargs="+", default=[1, 64, 1024])
+    parser.add_argument("--num-envs", type=int, nargs="+", default=[1, 64, 1024],
+                        help="batch sizes to time (default: 1 64 1024)")
     parser.add_argument("--seconds", type=float, default=3.0, help="measuring time per batch size")
-    parser.add_argument("--stage", type=int, default=2)
+    parser.add_argument("--stage", type=int, default=2, help="ROBOTIS stage world (default: 2)")
     parser.add_argument("--no-irsim", action="store_true", help="skip the ir-sim comparison")
-    parser.add_argument("--irsim-steps", type=int, default=300)
+    parser.add_argument("--irsim-steps", type=int, default=300, help="steps of the ir-sim baseline (default: 300)")
     results_io.add_json_argument(parser, "sim")
 
 

@@ -91,3 +91,28 @@ def test_every_option_has_help_and_shows_its_default(command) -> None:
     missing = [f"{p.prog} {'/'.join(a.option_strings) or a.dest}" for p in parsers for a in p._actions  # noqa: SLF001
                if a.help is None and not isinstance(a, argparse._SubParsersAction)]  # noqa: SLF001
     assert not missing, f"options without help: {missing}"
+
+
+def test_every_benchmark_option_has_help() -> None:
+    import argparse
+    import importlib
+
+    from tb3nav.benchmarks.cli import BENCHMARKS
+
+    for name, module_name in BENCHMARKS.items():
+        parser = argparse.ArgumentParser(prog=f"tb3nav bench {name}")
+        importlib.import_module(module_name).add_arguments(parser)
+        missing = [a.option_strings or a.dest for a in parser._actions if a.help is None]  # noqa: SLF001
+        assert not missing, f"tb3nav bench {name}: options without help: {missing}"
+
+
+def test_bench_writes_out_bench_unless_update_results() -> None:
+    import argparse
+
+    from tb3nav.benchmarks import results
+
+    p = argparse.ArgumentParser()
+    results.add_json_argument(p, "sim")
+    assert p.parse_args([]).json == str(Path("out") / "bench" / "sim.json")
+    assert p.parse_args(["--update-results"]).json == str(results.default_path("sim"))
+    assert results.default_path("sim") == REPO / "benchmarks" / "results" / "sim.json"
