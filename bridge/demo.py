@@ -317,13 +317,6 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print,
             from tb3nav.bridge.recorder import McapRecorder
 
             recorder = McapRecorder(out / "demo.mcap")
-        if cfg.view_port is not None:
-            from tb3nav.bridge.live_view import LiveView
-
-            view = LiveView(cfg.view_port)
-            say(f"demo: live view on {view.url} (Foxglove: Open connection -> Foxglove WebSocket; "
-                f"layout docs/foxglove-layout.json)")
-        sinks = [s for s in (recorder, view) if s is not None]  # each takes the CDR as it came
         subs = {
             "scan": (codec.LASER_SCAN, wire.SENSOR_QOS, 1), "odom": (codec.ODOMETRY, wire.RELIABLE_QOS, 50),
             "cmd_vel": (codec.TWIST_STAMPED if cfg.cmd_vel == "stamped" else codec.TWIST, wire.RELIABLE_QOS, 50), "tb3nav/status": (codec.STRING, wire.RELIABLE_QOS, 50),
@@ -339,6 +332,16 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print,
             except ValueError as exc:  # rclpy without tf2_msgs
                 say(f"demo: {name} not recorded ({exc})")
         goal_pub = node.create_publisher("goal_pose", codec.POSE_STAMPED, wire.RELIABLE_QOS)
+        if cfg.view_port is not None:  # after the subscriptions: its channels exist before a client connects
+            from tb3nav.bridge.live_view import LiveView
+
+            types_ = {topics[name]: t for name, (t, _, _) in subs.items()}
+            types_.update({topics[n]: codec.TF_MESSAGE for n in ("/tf", "/tf_static") if n in topics})
+            types_[goal_pub.topic] = codec.POSE_STAMPED
+            view = LiveView(cfg.view_port, topics=types_)
+            say(f"demo: live view on {view.url} (Foxglove: Open connection -> Foxglove WebSocket; "
+                f"layout docs/foxglove-layout.json)")
+        sinks = [s for s in (recorder, view) if s is not None]  # each takes the CDR as it came
 
         events: list[dict[str, Any]] = []
 

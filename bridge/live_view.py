@@ -27,22 +27,31 @@ VIEW_TOPICS = {  # what `tb3nav run --view` shows besides its own inputs: the ro
 
 
 class LiveView:
-    """A Foxglove WebSocket server (``host``:``port``; port 0 = any free port, see :attr:`port`)."""
+    """A Foxglove WebSocket server (``host``:``port``; port 0 = any free port, see :attr:`port`).
 
-    def __init__(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1", name: str = "tb3nav") -> None:
+    ``topics`` (topic -> type): channels created before the server starts, so a client that
+    connects at once sees them all and can subscribe (a channel created while a client
+    subscribes can be refused by foxglove-sdk 0.30 with "Unknown channel ID"; measured here
+    about 1 run in 4). Topics written later get a channel on their first message.
+    """
+
+    def __init__(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1", name: str = "tb3nav",
+                 topics: dict[str, str] | None = None) -> None:
         try:
             import foxglove
         except ImportError as exc:
             raise ValueError(f"--view needs the foxglove-sdk package ({exc}): pip install 'tb3nav[view]'") from None
         self._foxglove = foxglove
         self._context = foxglove.Context()  # our own channels only, not the process-wide default
+        self._channels: dict[str, Any] = {}
+        for topic, typename in (topics or {}).items():
+            self._channel(topic, typename)
         try:
             self.server = foxglove.start_server(name=name, host=host, port=port, context=self._context)
         except Exception as exc:  # noqa: BLE001 - foxglove raises its own error type (port taken, ...)
             raise ValueError(f"--view: cannot serve the live view on {host}:{port}: {exc}") from None
         self.port = int(self.server.port)
         self.url = f"ws://{host}:{self.port}"
-        self._channels: dict[str, Any] = {}
         self.count = 0
 
     def _channel(self, topic: str, typename: str) -> Any:

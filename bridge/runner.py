@@ -263,12 +263,12 @@ def _live_view(node: Any, runner: ZenohRunner, port: int) -> Any:
     Each costs one decode per message on zenoh's callback threads."""
     from tb3nav.bridge.live_view import VIEW_TOPICS, LiveView
 
-    view = LiveView(port)
     topics = {"scan": (codec.LASER_SCAN, wire.SENSOR_QOS), "odom": (codec.ODOMETRY, wire.RELIABLE_QOS),
               "goal_pose": (codec.POSE_STAMPED, wire.RELIABLE_QOS), "plan": (codec.PATH, wire.RELIABLE_QOS),
               "cmd_vel": (codec.TWIST_STAMPED if runner.stamped else codec.TWIST, wire.RELIABLE_QOS),
               f"{node.name}/status": (codec.STRING, wire.RELIABLE_QOS)}
     topics.update({t: (typename, wire.RELIABLE_QOS) for t, typename in VIEW_TOPICS.items()})
+    view = LiveView(port, topics={node.resolve(t): typename for t, (typename, _) in topics.items()})
     for topic, (typename, qos) in topics.items():
         node.create_subscription(topic, typename, qos, callback=view.write_received)
     log.info(f"tb3nav: live view on {view.url} (Foxglove: Open connection -> Foxglove WebSocket)")

@@ -32,7 +32,7 @@ def connect(port: int, timeout: float = 60.0):
             time.sleep(0.2)
 
 
-def receive_one(ws, topic: str, poke=None, timeout: float = 60.0) -> tuple[dict, bytes]:
+def receive_one(ws, topic: str, poke=None, timeout: float = 60.0, must: bool = True) -> tuple[dict, bytes | None]:
     """Subscribe to ``topic`` once it is advertised; return (its channel, the first payload).
     ``poke()`` (optional) is called between reads, e.g. to publish."""
     channel = None
@@ -55,6 +55,8 @@ def receive_one(ws, topic: str, poke=None, timeout: float = 60.0) -> tuple[dict,
             sub_id, _log_time = struct.unpack_from("<IQ", frame, 1)
             assert sub_id == 7
             return channel, bytes(frame[13:])
+    if not must:
+        return channel, None
     raise AssertionError(f"no message on {topic} within {timeout} s (advertised: {channel is not None})")
 
 
@@ -83,14 +85,16 @@ def test_demo_view_sends_the_scan(tmp_path, heading_model, free_port) -> None:
                              "--model", str(heading_model), "--goals", "20", "--rate-factor", "1",
                              "--no-record", "--out", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
+    payload = None
     try:
         with connect(port) as ws:
-            _, payload = receive_one(ws, "/scan")
-        scan = codec.decode(payload, codec.LASER_SCAN)
-        assert len(scan.ranges) == 360 and scan.header.frame_id == "base_scan"
+            _, payload = receive_one(ws, "/scan", must=False)
     finally:
         demo.terminate()
         out, _ = demo.communicate(timeout=30)
+    assert payload is not None, out
+    scan = codec.decode(payload, codec.LASER_SCAN)
+    assert len(scan.ranges) == 360 and scan.header.frame_id == "base_scan"
     assert f"live view on ws://127.0.0.1:{port}" in out
 
 
