@@ -1,82 +1,21 @@
-"""Grid planning for the map-aware baseline: rasterise a world's static obstacles, A* on it.
+"""Grid planning for the map-aware baseline: A* on a world's rasterised static obstacles.
 
-Frames and units: world frame = odom frame (m). :func:`rasterise` samples the static part of
-a :class:`tb3nav.sim.worlds.World` (segments, static circles, an occupancy grid; moving
-cylinders are left out) at ``resolution`` m: cell (row, col) has its centre at
-``(x0 + (col + 0.5) * res, y0 + (row + 0.5) * res)``; a cell is blocked when the exact
-distance from its centre to the nearest static obstacle is below ``inflation_m`` (the robot
-radius plus a margin). :func:`astar` is an 8-connected A* with the octile heuristic (numba),
-plus an optional per-cell cost that keeps paths away from obstacles.
+The grid (:class:`OccupancyMap`, :func:`rasterise`, :func:`static_world`) lives in
+:mod:`tb3nav.sim.occupancy` (the teacher uses it too) and is imported here for the planners.
+:func:`astar` is an 8-connected A* with the octile heuristic (numba), plus an optional
+per-cell cost that keeps paths away from obstacles.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
+from tb3nav.sim.occupancy import OccupancyMap, rasterise, static_world  # noqa: F401 (the planners' grid)
+
 SQRT2 = math.sqrt(2.0)
-
-
-@dataclass(frozen=True)
-class OccupancyMap:
-    """A rasterised static world: ``blocked`` (H, W) bool, ``clearance_m`` (H, W) float (m)."""
-
-    blocked: np.ndarray
-    clearance_m: np.ndarray
-    resolution: float
-    x0: float
-    y0: float
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return tuple(self.blocked.shape)  # type: ignore[return-value]
-
-    def cell_of(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(row, col) int arrays of world points (clipped into the map)."""
-        h, w = self.blocked.shape
-        col = np.clip(np.floor((np.asarray(x) - self.x0) / self.resolution).astype(np.int64), 0, w - 1)
-        row = np.clip(np.floor((np.asarray(y) - self.y0) / self.resolution).astype(np.int64), 0, h - 1)
-        return row, col
-
-    def centre_of(self, row: np.ndarray, col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World (x, y) of cell centres."""
-        return (self.x0 + (np.asarray(col) + 0.5) * self.resolution,
-                self.y0 + (np.asarray(row) + 0.5) * self.resolution)
-
-
-def static_world(world):
-    """The world without its moving cylinders."""
-    from tb3nav.sim.worlds import World
-
-    return World(world.name, world.segments, world.segment_one_sided, world.circles, (), world.bounds,
-                 world.start, world.goal_rule, world.grid, world.stage, world.variant)
-
-
-def rasterise(world, resolution: float = 0.05, inflation_m: float = 0.15) -> OccupancyMap:
-    """The static obstacles of ``world`` on a grid over its bounds (see the module docstring)."""
-    from tb3nav.sim.freespace import WorldArrays
-
-    if not (resolution > 0 and math.isfinite(resolution)):
-        raise ValueError(f"resolution: must be > 0, got {resolution!r}")
-    if not (inflation_m >= 0 and math.isfinite(inflation_m)):
-        raise ValueError(f"inflation_m: must be >= 0, got {inflation_m!r}")
-    xmin, xmax, ymin, ymax = world.bounds
-    w = int(math.ceil((xmax - xmin) / resolution))
-    h = int(math.ceil((ymax - ymin) / resolution))
-    x0 = 0.5 * (xmin + xmax) - 0.5 * w * resolution
-    y0 = 0.5 * (ymin + ymax) - 0.5 * h * resolution
-    cx = x0 + (np.arange(w) + 0.5) * resolution
-    cy = y0 + (np.arange(h) + 0.5) * resolution
-    gx, gy = np.meshgrid(cx, cy)
-    arrays = WorldArrays(static_world(world))
-    clear = arrays.clearance(gx.ravel(), gy.ravel(), 0.0, grid_max_r=max(1.0, 2 * inflation_m)).reshape(h, w)
-    # points beyond the world's free box are outside the arena
-    outside = (gx < xmin) | (gx > xmax) | (gy < ymin) | (gy > ymax)
-    clear = np.where(outside, 0.0, clear)
-    return OccupancyMap(clear < inflation_m, clear, float(resolution), float(x0), float(y0))
 
 
 @njit(cache=True)

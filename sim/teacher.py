@@ -1,0 +1,278 @@
+"""The privileged teacher: a planner that sees what the robot cannot (training time only).
+
+It reads the simulator's truth: the static map, the robot's true pose, and the moving
+cylinders' true trajectories. Per world it rasterises the static obstacles
+(:func:`tb3nav.sim.occupancy.rasterise`: exact clearance of every cell centre) and per goal
+it computes a cost-to-go field by Dijkstra (:func:`tb3nav.sim.teacher_kernels.distance_field`)
+over the cells where the robot's disc fits, with a cost multiplier that grows near obstacles
+(paths keep to the middle of free space). Every control period it runs a receding-horizon
+search over the contract's action table (:func:`tb3nav.sim.teacher_kernels.score_actions`,
+one numba call for all envs of a :class:`~tb3nav.sim.core.BatchSim`): each primitive is
+"action a for s periods, then action b until the horizon" (``switch_steps``), rolled out with
+exact unicycle arcs, checked against the static clearance and against the movers at their
+true future positions; the first action of the best collision-free primitive is taken (cost:
+the field at the end + the turn still needed, minus a bonus for reaching the goal).
+
+It has no random state: the same sim state gives the same actions (deterministic per seed).
+Frames and units: world frame = odom frame, m, s, rad.
+
+- :class:`Teacher`: the teacher of one BatchSim (``act() -> (N,) actions``).
+- :class:`TeacherPolicy`: the same as a map-aware policy for evaluation (``bind(env)``,
+  ``act_batch(states)``), like the A* baseline.
+- :class:`VectorTeacher`: actions for every env of a ``Tb3NavVectorEnv`` or a
+  ``MixtureVectorEnv`` (one Teacher per slot, rebuilt when a slot gets a new world).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tb3nav.runtime.contract import PolicyContract
+from tb3nav.sim import teacher_kernels as tk
+from tb3nav.sim.kernels import INF
+from tb3nav.sim.occupancy import rasterise
+
+# The goal-field cache of one Teacher holds at most this many fields (oldest dropped first).
+MAX_CACHED_FIELDS = 256
+
+
+@dataclass(frozen=True)
+class TeacherConfig:
+    """Teacher parameters (m, s, rad).
+
+    horizon_s: rollout length; switch_steps: control periods after which a primitive switches
+    from its first to its second action; samples_per_step: collision checks per control
+    period; resolution_m: grid cell; static_margin_m / mover_margin_m: the smallest gap
+    between the robot's disc and a static obstacle / a mover that counts as collision-free;
+    near_band_m / near_weight: the field's cost multiplier is 1 + near_weight x (how far
+    inside near_band_m of the robot's surface the cell is, as a fraction of it); mover_band_m /
+    mover_weight: a mover nearer than the band costs mover_weight x (band - gap) m;
+    turn_weight: the cost of the remaining heading error, in m per rad at the contract's
+    speed over its top turn rate (turning in place takes that long); time_weight: the cost of
+    time along a rollout, as a fraction of the contract's speed (m per s; < 1, so driving
+    down the field pays and waiting does not); goal_tolerance_factor:
+    the goal counts as reached within this fraction of the contract's tolerance.
+    """
+
+    horizon_s: float = 2.4
+    switch_steps: tuple[int, ...] = (1, 3, 6)
+    samples_per_step: int = 2
+    resolution_m: float = 0.05
+    static_margin_m: float = 0.01
+    mover_margin_m: float = 0.05
+    near_band_m: float = 0.25
+    near_weight: float = 3.0
+    mover_band_m: float = 0.3
+    mover_weight: float = 1.0
+    turn_weight: float = 1.0
+    time_weight: float = 0.5
+    goal_tolerance_factor: float = 0.8
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "switch_steps", tuple(int(s) for s in self.switch_steps))
+        for name in ("horizon_s", "resolution_m"):
+            if not (getattr(self, name) > 0 and math.isfinite(getattr(self, name))):
+                raise ValueError(f"TeacherConfig.{name}: must be > 0")
+        for name in ("static_margin_m", "mover_margin_m", "near_band_m", "near_weight", "mover_band_m",
+                     "mover_weight", "turn_weight", "time_weight"):
+            if not (getattr(self, name) >= 0 and math.isfinite(getattr(self, name))):
+                raise ValueError(f"TeacherConfig.{name}: must be >= 0")
+        if self.samples_per_step < 1:
+            raise ValueError("TeacherConfig.samples_per_step: must be >= 1")
+        if not all(s >= 1 for s in self.switch_steps):
+            raise ValueError("TeacherConfig.switch_steps: must be >= 1")
+        if not 0 < self.goal_tolerance_factor <= 1:
+            raise ValueError("TeacherConfig.goal_tolerance_factor: must be in (0, 1]")
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TeacherConfig":
+        unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
+        if unknown:
+            raise ValueError(f"teacher: unknown field(s) {unknown}")
+        return cls(**d)
+
+
+def primitives(linears: np.ndarray, omegas: np.ndarray, period_s: float, horizon_steps: int,
+               switch_steps: tuple[int, ...], samples_per_step: int) -> tuple[np.ndarray, ...]:
+    """The motion primitives: (first action (P,), x, y, theta (P, S)) in the start's robot frame.
+
+    One constant primitive per action, and for each switch step s < horizon and each other
+    action b: a for s periods, then b. Poses are exact unicycle arcs at the end of each of
+    the S = horizon_steps x samples_per_step sub-periods.
+    """
+    na = len(omegas)
+    seqs: list[tuple[int, list[int]]] = []
+    for a in range(na):
+        seqs.append((a, [a] * horizon_steps))
+        for s in switch_steps:
+            if s >= horizon_steps:
+                continue
+            for b in range(na):
+                if b != a:
+                    seqs.append((a, [a] * s + [b] * (horizon_steps - s)))
+    h = period_s / samples_per_step
+    ns = horizon_steps * samples_per_step
+    first = np.array([a for a, _ in seqs], dtype=np.int64)
+    px = np.zeros((len(seqs), ns))
+    py = np.zeros((len(seqs), ns))
+    pth = np.zeros((len(seqs), ns))
+    for p, (_, seq) in enumerate(seqs):
+        x = y = th = 0.0
+        for k in range(ns):
+            v, w = float(linears[seq[k // samples_per_step]]), float(omegas[seq[k // samples_per_step]])
+            if abs(w) > 1e-9:
+                th1 = th + w * h
+                x += v / w * (math.sin(th1) - math.sin(th))
+                y -= v / w * (math.cos(th1) - math.cos(th))
+                th = th1
+            else:
+                x += v * h * math.cos(th)
+                y += v * h * math.sin(th)
+            px[p, k], py[p, k], pth[p, k] = x, y, th
+    return first, px, py, pth
+
+
+class Teacher:
+    """The teacher of one :class:`~tb3nav.sim.core.BatchSim` (see the module docstring)."""
+
+    def __init__(self, sim: Any, config: TeacherConfig | None = None) -> None:
+        self.sim = sim
+        self.config = c = config or TeacherConfig()
+        contract: PolicyContract = sim.contract
+        period = float(contract.control_period_s)
+        self.num_actions = contract.actions.num_actions
+        linears = np.asarray(contract.actions.linears, dtype=np.float64)
+        omegas = np.asarray(contract.actions.omegas_rad_s, dtype=np.float64)
+        steps = max(1, int(round(c.horizon_s / period)))
+        self.prim_first, self.px, self.py, self.pth = primitives(
+            linears, omegas, period, steps, c.switch_steps, c.samples_per_step)
+        self.sample_dt = period / c.samples_per_step
+        self.radius = float(sim.radius_m)
+        self.goal_tol = float(contract.goal_tolerance_m) * c.goal_tolerance_factor
+        w_max = float(np.abs(omegas).max()) or 1.0
+        v_max = float(np.abs(linears).max())
+        self.turn_m_per_rad = c.turn_weight * v_max / w_max
+        self.time_m_per_s = c.time_weight * v_max
+        occ = rasterise(sim.world, c.resolution_m, self.radius)
+        self.occ = occ
+        self.clear = np.ascontiguousarray(occ.clearance_m, dtype=np.float64)
+        surface = self.clear - self.radius
+        frac = np.clip((c.near_band_m - surface) / max(c.near_band_m, 1e-9), 0.0, 1.0)
+        self.cell_cost = np.ascontiguousarray(1.0 + c.near_weight * frac)
+        self.passable = np.ascontiguousarray(surface >= 0.0)
+        a = sim.arrays
+        self._movers = (a.mkind, a.mparam, a.mrad, a.wp, a.wpcum)
+        n = sim.num_envs
+        h, w = occ.shape
+        self.fields = np.full((n, h, w), INF)
+        self._goal = np.full((n, 2), np.nan)
+        self._cache: dict[tuple[int, int], np.ndarray] = {}
+        self.fields_computed = 0
+        self.cost = np.zeros((n, self.num_actions))
+        self.actions = np.zeros(n, dtype=np.int64)
+
+    # ---- cost-to-go fields -------------------------------------------------------------
+    def field_for(self, gx: float, gy: float) -> np.ndarray:
+        """The cost-to-go field (H, W) of a goal (cached per goal cell)."""
+        (r,), (c,) = self.occ.cell_of(np.array([gx]), np.array([gy]))
+        key = (int(r), int(c))
+        f = self._cache.get(key)
+        if f is None:
+            f = np.empty(self.occ.shape)
+            tk.distance_field(self.cell_cost, self.passable, key[0], key[1], self.occ.resolution, f)
+            if len(self._cache) >= MAX_CACHED_FIELDS:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[key] = f
+            self.fields_computed += 1
+        return f
+
+    def _refresh_fields(self) -> None:
+        sim = self.sim
+        goal = np.stack([sim.goal_x, sim.goal_y], axis=1)
+        changed = np.nonzero(~np.all(goal == self._goal, axis=1))[0]
+        for i in changed:
+            self.fields[i] = self.field_for(float(goal[i, 0]), float(goal[i, 1]))
+        self._goal[changed] = goal[changed]
+
+    # ---- acting ------------------------------------------------------------------------
+    def act(self) -> np.ndarray:
+        """(N,) int64 actions for the sim's current state (a view, overwritten next call);
+        ``self.cost`` (N, A) holds each first action's best primitive cost (m)."""
+        self._refresh_fields()
+        sim, c, occ = self.sim, self.config, self.occ
+        tk.score_actions(sim.x, sim.y, sim.yaw, sim.t, sim.goal_x, sim.goal_y, self.fields, self.clear,
+                         occ.x0, occ.y0, occ.resolution, self.prim_first, self.px, self.py, self.pth,
+                         self.sample_dt, c.samples_per_step, *self._movers, self.radius, c.static_margin_m,
+                         c.mover_margin_m, self.goal_tol, self.turn_m_per_rad, self.time_m_per_s, c.mover_band_m,
+                         c.mover_weight, self.cost, self.actions)
+        return self.actions
+
+
+def _sim_of(env: Any) -> Any:
+    sim = getattr(env, "sim", None) or getattr(getattr(env, "unwrapped", None), "sim", None)
+    if sim is None:
+        raise ValueError("teacher: the env has no .sim (a tb3nav simulator env is needed)")
+    return sim
+
+
+class TeacherPolicy:
+    """The teacher as a map-aware evaluation policy: ``bind(env)`` then ``act_batch(states)``
+    (the states are ignored: the teacher reads the simulator)."""
+
+    name = "teacher"
+
+    def __init__(self, contract: PolicyContract | None = None, config: TeacherConfig | None = None) -> None:
+        self.contract = contract or PolicyContract()
+        self.config = config or TeacherConfig()
+        self.teacher: Teacher | None = None
+
+    def bind(self, env: Any) -> None:
+        sim = _sim_of(env)
+        if sim.contract.actions != self.contract.actions:
+            raise ValueError("TeacherPolicy.bind: the env's action table differs from the policy's contract")
+        self.teacher = Teacher(sim, self.config)
+
+    def act_batch(self, states: np.ndarray) -> np.ndarray:
+        if self.teacher is None:
+            raise RuntimeError("TeacherPolicy: call bind(env) first")
+        if len(states) != self.teacher.sim.num_envs:
+            raise ValueError(f"states: {len(states)} rows for {self.teacher.sim.num_envs} bound envs")
+        return self.teacher.act().copy()
+
+    def describe(self) -> dict[str, Any]:
+        return {"policy": self.name, "config": dataclasses.asdict(self.config)}
+
+
+class VectorTeacher:
+    """Teacher actions for every env of a ``Tb3NavVectorEnv`` (one BatchSim) or a
+    ``MixtureVectorEnv`` (its slots in order; a slot's Teacher is rebuilt with its world)."""
+
+    def __init__(self, env: Any, config: TeacherConfig | None = None) -> None:
+        self.env = env
+        self.config = config or TeacherConfig()
+        self._teachers: dict[int, Teacher] = {}
+
+    def _sims(self) -> list[Any]:
+        slots = getattr(self.env, "slots", None)
+        if slots is not None:
+            return [s.sim for s in slots]
+        return [_sim_of(self.env)]
+
+    def act(self) -> np.ndarray:
+        """(num_envs,) int64 teacher actions for the env's current state."""
+        sims = self._sims()
+        live = {id(s) for s in sims}
+        for key in [k for k in self._teachers if k not in live]:
+            del self._teachers[key]
+        out = []
+        for s in sims:
+            t = self._teachers.get(id(s))
+            if t is None or t.sim is not s:
+                t = self._teachers[id(s)] = Teacher(s, self.config)
+            out.append(t.act())
+        return np.concatenate(out).astype(np.int64)

@@ -1,0 +1,251 @@
+"""Numba kernels of the privileged teacher (:mod:`tb3nav.sim.teacher`).
+
+- :func:`distance_field`: Dijkstra from a goal cell over an 8-connected grid: the cost-to-go
+  (m, weighted by a per-cell cost multiplier) of every cell; no diagonal corner cutting.
+- :func:`score_actions`: for every env of a batch at once, rolls every motion primitive of the
+  action table forward from the true pose, against the static clearance grid and the movers'
+  true trajectories (:func:`tb3nav.sim.kernels.moving_xy` at the future world times), and
+  writes each first action's best cost and the chosen action.
+
+Grid convention (as :class:`tb3nav.sim.occupancy.OccupancyMap`): cell (row, col) has its
+centre at ``(x0 + (col + 0.5) res, y0 + (row + 0.5) res)``; world frame, m, rad.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from tb3nav.sim.kernels import FM, INF, moving_xy
+
+SQRT2 = math.sqrt(2.0)
+# Costs of a primitive (see score_actions): reaching the goal < any free rollout < any collision.
+GOAL_COST = -1.0e3
+COLLISION_COST = 1.0e6
+
+
+@njit(cache=True)
+def distance_field(cost, passable, gr, gc, res, out):
+    """Cheapest path cost (m) from every cell to cell (gr, gc); ``INF`` where unreachable.
+
+    A step from cell a to a neighbour b costs ``res * length (1 or sqrt 2) * (cost[a] +
+    cost[b]) / 2``; impassable cells are never entered (the goal cell is the source even if
+    impassable); a diagonal step needs both orthogonal neighbours passable.
+    """
+    h, w = passable.shape
+    n = h * w
+    for r in range(h):
+        for c in range(w):
+            out[r, c] = INF
+    cap = 8 * n + 16
+    hk = np.empty(cap)
+    hv = np.empty(cap, dtype=np.int64)
+    done = np.zeros(n, dtype=np.bool_)
+    dr = (-1, -1, -1, 0, 0, 1, 1, 1)
+    dc = (-1, 0, 1, -1, 1, -1, 0, 1)
+    out[gr, gc] = 0.0
+    hk[0] = 0.0
+    hv[0] = gr * w + gc
+    size = 1
+    while size > 0:
+        key = hk[0]
+        cur = hv[0]
+        size -= 1
+        lk = hk[size]
+        lv = hv[size]
+        i = 0
+        while True:  # sift the last element down from the root
+            child = 2 * i + 1
+            if child >= size:
+                break
+            if child + 1 < size and hk[child + 1] < hk[child]:
+                child += 1
+            if hk[child] < lk:
+                hk[i] = hk[child]
+                hv[i] = hv[child]
+                i = child
+            else:
+                break
+        if size > 0:
+            hk[i] = lk
+            hv[i] = lv
+        if done[cur]:
+            continue
+        done[cur] = True
+        r0 = cur // w
+        c0 = cur - r0 * w
+        for k in range(8):
+            r1 = r0 + dr[k]
+            c1 = c0 + dc[k]
+            if r1 < 0 or r1 >= h or c1 < 0 or c1 >= w or not passable[r1, c1]:
+                continue
+            diag = dr[k] != 0 and dc[k] != 0
+            if diag and not (passable[r0, c1] and passable[r1, c0]):
+                continue
+            nb = r1 * w + c1
+            if done[nb]:
+                continue
+            step = (SQRT2 if diag else 1.0) * res * 0.5 * (cost[r0, c0] + cost[r1, c1])
+            nk = key + step
+            if nk < out[r1, c1]:
+                out[r1, c1] = nk
+                j = size
+                size += 1
+                while j > 0:  # sift up
+                    p = (j - 1) // 2
+                    if hk[p] > nk:
+                        hk[j] = hk[p]
+                        hv[j] = hv[p]
+                        j = p
+                    else:
+                        break
+                hk[j] = nk
+                hv[j] = nb
+    return out
+
+
+@njit(cache=True, fastmath=FM)
+def field_at(field, x0, y0, res, px, py):
+    """Cost-to-go (m) at a point: the min over the 3x3 nearest cells of field + distance to the
+    cell centre (continuous, finite next to any reachable cell); INF if none is reachable."""
+    h, w = field.shape
+    c = int(math.floor((px - x0) / res))
+    r = int(math.floor((py - y0) / res))
+    best = INF
+    for rr in range(r - 1, r + 2):
+        if rr < 0 or rr >= h:
+            continue
+        for cc in range(c - 1, c + 2):
+            if cc < 0 or cc >= w:
+                continue
+            f = field[rr, cc]
+            if f >= INF:
+                continue
+            d = math.sqrt((px - (x0 + (cc + 0.5) * res)) ** 2 + (py - (y0 + (rr + 0.5) * res)) ** 2)
+            if f + d < best:
+                best = f + d
+    return best
+
+
+@njit(cache=True, fastmath=FM)
+def descent_heading(field, x0, y0, res, px, py, fallback):
+    """Direction (rad, world frame) of steepest descent of the cost-to-go at a point (central
+    differences of :func:`field_at` 1.5 cells apart); ``fallback`` where a neighbour is
+    unreachable or the field is flat."""
+    h = 1.5 * res
+    fxp = field_at(field, x0, y0, res, px + h, py)
+    fxm = field_at(field, x0, y0, res, px - h, py)
+    fyp = field_at(field, x0, y0, res, px, py + h)
+    fym = field_at(field, x0, y0, res, px, py - h)
+    if fxp >= INF or fxm >= INF or fyp >= INF or fym >= INF:
+        return fallback
+    gx = fxp - fxm
+    gy = fyp - fym
+    if gx * gx + gy * gy < 1e-12:
+        return fallback
+    return math.atan2(-gy, -gx)
+
+
+@njit(cache=True, fastmath=FM)
+def static_clearance(clear, x0, y0, res, px, py):
+    """A lower bound (m) of the distance from a point to the static obstacles: the nearest cell
+    centre's exact clearance minus the distance to that centre (clearance is 1-Lipschitz);
+    0 outside the grid."""
+    h, w = clear.shape
+    c = int(math.floor((px - x0) / res))
+    r = int(math.floor((py - y0) / res))
+    if r < 0 or r >= h or c < 0 or c >= w:
+        return 0.0
+    d = math.sqrt((px - (x0 + (c + 0.5) * res)) ** 2 + (py - (y0 + (r + 0.5) * res)) ** 2)
+    return clear[r, c] - d
+
+
+@njit(cache=True, fastmath=FM)
+def score_actions(x, y, yaw, t, gx, gy, fields, clear, x0, y0, res, prim_first, px, py, pth, sample_dt,
+                  sps, mkind, mparam, mrad, wp, wpcum, radius, static_margin, mover_margin, goal_tol,
+                  turn_m_per_rad, time_m_per_s, mover_band, band_weight, cost, action):
+    """Best cost per first action (``cost`` (N, A)) and the chosen action (``action`` (N,)).
+
+    Primitive p starts with action ``prim_first[p]``; its pose at sample k (time (k + 1)
+    sample_dt ahead, ``sps`` samples per control period) is (px, py, pth)[p, k] in the robot
+    frame at the start. A sample collides when the static clearance bound minus ``radius`` is
+    below ``static_margin`` or a mover's surface is nearer than ``mover_margin``. Cost (m):
+
+    - reaching the goal (within ``goal_tol`` at a period end): GOAL_COST + periods taken;
+    - collision-free over the whole horizon: the best point along the rollout, min over period
+      ends of ``time_m_per_s`` x time + cost-to-go + ``turn_m_per_rad`` x the heading error to
+      the field's descent (a rollout is not blamed for going on past its best point; waiting
+      costs time), plus ``band_weight`` x how far the closest mover came inside ``mover_band``;
+    - colliding: COLLISION_COST + the samples it survived counted down (later is better).
+
+    Ties go to the lower action index (deterministic).
+    """
+    n = x.shape[0]
+    num_p, ns = px.shape
+    nm = mkind.shape[0]
+    na = cost.shape[1]
+    mx = np.empty((ns, max(nm, 1)))
+    my = np.empty((ns, max(nm, 1)))
+    for i in range(n):
+        for a in range(na):
+            cost[i, a] = INF
+        ti = t[i]
+        for k in range(ns):
+            for m in range(nm):
+                mx[k, m], my[k, m] = moving_xy(m, ti + (k + 1) * sample_dt, mkind, mparam, wp, wpcum)
+        field = fields[i]
+        c = math.cos(yaw[i])
+        s = math.sin(yaw[i])
+        xi = x[i]
+        yi = y[i]
+        for p in range(num_p):
+            hit = -1
+            reached = -1
+            worst = INF  # closest mover surface distance beyond the robot (m)
+            best = INF
+            wx = xi
+            wy = yi
+            for k in range(ns):
+                wx = xi + c * px[p, k] - s * py[p, k]
+                wy = yi + s * px[p, k] + c * py[p, k]
+                end = (k + 1) % sps == 0
+                if end and (wx - gx[i]) ** 2 + (wy - gy[i]) ** 2 < goal_tol * goal_tol:
+                    reached = (k + 1) // sps
+                    break
+                if static_clearance(clear, x0, y0, res, wx, wy) - radius < static_margin:
+                    hit = k
+                    break
+                for m in range(nm):
+                    d = math.sqrt((wx - mx[k, m]) ** 2 + (wy - my[k, m]) ** 2) - mrad[m] - radius
+                    if d < worst:
+                        worst = d
+                if worst < mover_margin:
+                    hit = k
+                    break
+                if end:
+                    f = field_at(field, x0, y0, res, wx, wy)
+                    if f < INF:
+                        want = descent_heading(field, x0, y0, res, wx, wy, math.atan2(gy[i] - wy, gx[i] - wx))
+                        err = yaw[i] + pth[p, k] - want
+                        err = abs(err - 2.0 * math.pi * math.floor((err + math.pi) / (2.0 * math.pi)))
+                        jk = time_m_per_s * (k + 1) * sample_dt + f + turn_m_per_rad * err
+                        if jk < best:
+                            best = jk
+            if reached >= 0:
+                j = GOAL_COST + reached
+            elif hit >= 0:
+                j = COLLISION_COST + (ns - hit) * 1.0e3 + min(field_at(field, x0, y0, res, wx, wy), 1.0e3 - 1.0)
+            else:
+                j = min(best, 1.0e5)
+                if worst < mover_band:
+                    j += band_weight * (mover_band - worst)
+            a = prim_first[p]
+            if j < cost[i, a]:
+                cost[i, a] = j
+        best_a = 0
+        for a in range(1, na):
+            if cost[i, a] < cost[i, best_a]:
+                best_a = a
+        action[i] = best_a
