@@ -55,12 +55,14 @@ class TeacherConfig:
     turn_weight: the cost of the remaining heading error, in m per rad at the contract's
     speed over its top turn rate (turning in place takes that long); time_weight: the cost of
     time along a rollout, as a fraction of the contract's speed (m per s; < 1, so driving
-    down the field pays and waiting does not); goal_tolerance_factor:
+    down the field pays and waiting does not); reversal_m: the extra cost of turning against
+    the previous action's turn direction (hysteresis against left/right dithering);
+    goal_tolerance_factor:
     the goal counts as reached within this fraction of the contract's tolerance.
     """
 
-    horizon_s: float = 2.4
-    switch_steps: tuple[int, ...] = (1, 3, 6)
+    horizon_s: float = 3.2
+    switch_steps: tuple[int, ...] = (1, 2, 4, 8)
     samples_per_step: int = 2
     resolution_m: float = 0.05
     static_margin_m: float = 0.01
@@ -71,6 +73,7 @@ class TeacherConfig:
     mover_weight: float = 1.0
     turn_weight: float = 1.0
     time_weight: float = 0.5
+    reversal_m: float = 0.1
     goal_tolerance_factor: float = 0.8
 
     def __post_init__(self) -> None:
@@ -79,7 +82,7 @@ class TeacherConfig:
             if not (getattr(self, name) > 0 and math.isfinite(getattr(self, name))):
                 raise ValueError(f"TeacherConfig.{name}: must be > 0")
         for name in ("static_margin_m", "mover_margin_m", "near_band_m", "near_weight", "mover_band_m",
-                     "mover_weight", "turn_weight", "time_weight"):
+                     "mover_weight", "turn_weight", "time_weight", "reversal_m"):
             if not (getattr(self, name) >= 0 and math.isfinite(getattr(self, name))):
                 raise ValueError(f"TeacherConfig.{name}: must be >= 0")
         if self.samples_per_step < 1:
@@ -154,6 +157,7 @@ class Teacher:
         self.sample_dt = period / c.samples_per_step
         self.radius = float(sim.radius_m)
         self.goal_tol = float(contract.goal_tolerance_m) * c.goal_tolerance_factor
+        self.omegas = omegas
         w_max = float(np.abs(omegas).max()) or 1.0
         v_max = float(np.abs(linears).max())
         self.turn_m_per_rad = c.turn_weight * v_max / w_max
@@ -170,34 +174,41 @@ class Teacher:
         n = sim.num_envs
         h, w = occ.shape
         self.fields = np.full((n, h, w), INF)
+        self.headings = np.full((n, h, w), np.nan)
         self._goal = np.full((n, 2), np.nan)
-        self._cache: dict[tuple[int, int], np.ndarray] = {}
+        self._cache: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self.fields_computed = 0
         self.cost = np.zeros((n, self.num_actions))
         self.actions = np.zeros(n, dtype=np.int64)
+        self.prev_omega = np.zeros(n)  # turn rate of each env's last teacher action (0: none yet)
 
     # ---- cost-to-go fields -------------------------------------------------------------
-    def field_for(self, gx: float, gy: float) -> np.ndarray:
-        """The cost-to-go field (H, W) of a goal (cached per goal cell)."""
-        (r,), (c,) = self.occ.cell_of(np.array([gx]), np.array([gy]))
+    def field_for(self, gx: float, gy: float) -> tuple[np.ndarray, np.ndarray]:
+        """The cost-to-go field (H, W) of a goal (m) and its descent headings (rad), cached per
+        goal cell."""
+        occ = self.occ
+        (r,), (c,) = occ.cell_of(np.array([gx]), np.array([gy]))
         key = (int(r), int(c))
-        f = self._cache.get(key)
-        if f is None:
-            f = np.empty(self.occ.shape)
-            tk.distance_field(self.cell_cost, self.passable, key[0], key[1], self.occ.resolution, f)
+        out = self._cache.get(key)
+        if out is None:
+            f = np.empty(occ.shape)
+            tk.distance_field(self.cell_cost, self.passable, key[0], key[1], occ.resolution, f)
+            head = tk.descent_field(f, occ.x0, occ.y0, occ.resolution, np.empty(occ.shape))
             if len(self._cache) >= MAX_CACHED_FIELDS:
                 self._cache.pop(next(iter(self._cache)))
-            self._cache[key] = f
+            out = self._cache[key] = (f, head)
             self.fields_computed += 1
-        return f
+        return out
 
     def _refresh_fields(self) -> None:
+        """New fields for envs whose goal changed (a new goal also forgets the last turn)."""
         sim = self.sim
         goal = np.stack([sim.goal_x, sim.goal_y], axis=1)
         changed = np.nonzero(~np.all(goal == self._goal, axis=1))[0]
         for i in changed:
-            self.fields[i] = self.field_for(float(goal[i, 0]), float(goal[i, 1]))
+            self.fields[i], self.headings[i] = self.field_for(float(goal[i, 0]), float(goal[i, 1]))
         self._goal[changed] = goal[changed]
+        self.prev_omega[changed] = 0.0
 
     # ---- acting ------------------------------------------------------------------------
     def act(self) -> np.ndarray:
@@ -205,11 +216,12 @@ class Teacher:
         ``self.cost`` (N, A) holds each first action's best primitive cost (m)."""
         self._refresh_fields()
         sim, c, occ = self.sim, self.config, self.occ
-        tk.score_actions(sim.x, sim.y, sim.yaw, sim.t, sim.goal_x, sim.goal_y, self.fields, self.clear,
+        tk.score_actions(sim.x, sim.y, sim.yaw, sim.t, sim.goal_x, sim.goal_y, self.fields, self.headings, self.clear,
                          occ.x0, occ.y0, occ.resolution, self.prim_first, self.px, self.py, self.pth,
                          self.sample_dt, c.samples_per_step, *self._movers, self.radius, c.static_margin_m,
                          c.mover_margin_m, self.goal_tol, self.turn_m_per_rad, self.time_m_per_s, c.mover_band_m,
-                         c.mover_weight, self.cost, self.actions)
+                         c.mover_weight, self.omegas, self.prev_omega, c.reversal_m, self.cost, self.actions)
+        self.prev_omega[:] = self.omegas[self.actions]
         return self.actions
 
 

@@ -149,6 +149,29 @@ def descent_heading(field, x0, y0, res, px, py, fallback):
 
 
 @njit(cache=True, fastmath=FM)
+def descent_field(field, x0, y0, res, out):
+    """:func:`descent_heading` at every cell centre (rad; NaN where it has no direction), so a
+    rollout looks the heading up in O(1)."""
+    h, w = field.shape
+    for r in range(h):
+        for c in range(w):
+            out[r, c] = descent_heading(field, x0, y0, res, x0 + (c + 0.5) * res, y0 + (r + 0.5) * res, np.nan)
+    return out
+
+
+@njit(cache=True, fastmath=FM)
+def heading_at(headings, x0, y0, res, px, py, fallback):
+    """The descent heading of the cell holding the point; ``fallback`` where it has none."""
+    h, w = headings.shape
+    c = int(math.floor((px - x0) / res))
+    r = int(math.floor((py - y0) / res))
+    if r < 0 or r >= h or c < 0 or c >= w:
+        return fallback
+    a = headings[r, c]
+    return fallback if math.isnan(a) else a
+
+
+@njit(cache=True, fastmath=FM)
 def static_clearance(clear, x0, y0, res, px, py):
     """A lower bound (m) of the distance from a point to the static obstacles: the nearest cell
     centre's exact clearance minus the distance to that centre (clearance is 1-Lipschitz);
@@ -163,14 +186,16 @@ def static_clearance(clear, x0, y0, res, px, py):
 
 
 @njit(cache=True, fastmath=FM)
-def score_actions(x, y, yaw, t, gx, gy, fields, clear, x0, y0, res, prim_first, px, py, pth, sample_dt,
+def score_actions(x, y, yaw, t, gx, gy, fields, headings, clear, x0, y0, res, prim_first, px, py, pth, sample_dt,
                   sps, mkind, mparam, mrad, wp, wpcum, radius, static_margin, mover_margin, goal_tol,
-                  turn_m_per_rad, time_m_per_s, mover_band, band_weight, cost, action):
+                  turn_m_per_rad, time_m_per_s, mover_band, band_weight, omegas, prev_omega, reversal_m,
+                  cost, action):
     """Best cost per first action (``cost`` (N, A)) and the chosen action (``action`` (N,)).
 
     Primitive p starts with action ``prim_first[p]``; its pose at sample k (time (k + 1)
     sample_dt ahead, ``sps`` samples per control period) is (px, py, pth)[p, k] in the robot
-    frame at the start. A sample collides when the static clearance bound minus ``radius`` is
+    frame at the start; ``fields`` / ``headings`` (N, H, W) are each env's cost-to-go and its
+    descent direction (:func:`descent_field`). A sample collides when the static clearance bound minus ``radius`` is
     below ``static_margin`` or a mover's surface is nearer than ``mover_margin``. Cost (m):
 
     - reaching the goal (within ``goal_tol`` at a period end): GOAL_COST + periods taken;
@@ -180,7 +205,9 @@ def score_actions(x, y, yaw, t, gx, gy, fields, clear, x0, y0, res, prim_first, 
       costs time), plus ``band_weight`` x how far the closest mover came inside ``mover_band``;
     - colliding: COLLISION_COST + the samples it survived counted down (later is better).
 
-    Ties go to the lower action index (deterministic).
+    A first action that turns against ``prev_omega`` (rad/s, the env's previous turn rate)
+    costs ``reversal_m`` more (no left/right dithering between near-equal plans). Ties go to
+    the lower action index (deterministic).
     """
     n = x.shape[0]
     num_p, ns = px.shape
@@ -196,6 +223,7 @@ def score_actions(x, y, yaw, t, gx, gy, fields, clear, x0, y0, res, prim_first, 
             for m in range(nm):
                 mx[k, m], my[k, m] = moving_xy(m, ti + (k + 1) * sample_dt, mkind, mparam, wp, wpcum)
         field = fields[i]
+        heads = headings[i]
         c = math.cos(yaw[i])
         s = math.sin(yaw[i])
         xi = x[i]
@@ -227,7 +255,7 @@ def score_actions(x, y, yaw, t, gx, gy, fields, clear, x0, y0, res, prim_first, 
                 if end:
                     f = field_at(field, x0, y0, res, wx, wy)
                     if f < INF:
-                        want = descent_heading(field, x0, y0, res, wx, wy, math.atan2(gy[i] - wy, gx[i] - wx))
+                        want = heading_at(heads, x0, y0, res, wx, wy, math.atan2(gy[i] - wy, gx[i] - wx))
                         err = yaw[i] + pth[p, k] - want
                         err = abs(err - 2.0 * math.pi * math.floor((err + math.pi) / (2.0 * math.pi)))
                         jk = time_m_per_s * (k + 1) * sample_dt + f + turn_m_per_rad * err
@@ -244,6 +272,9 @@ def score_actions(x, y, yaw, t, gx, gy, fields, clear, x0, y0, res, prim_first, 
             a = prim_first[p]
             if j < cost[i, a]:
                 cost[i, a] = j
+        for a in range(na):
+            if omegas[a] * prev_omega[i] < 0.0:
+                cost[i, a] += reversal_m
         best_a = 0
         for a in range(1, na):
             if cost[i, a] < cost[i, best_a]:

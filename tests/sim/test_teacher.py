@@ -1,0 +1,151 @@
+"""The privileged teacher: cost-to-go field, motion primitives, determinism, no collisions on the
+static test worlds it is scored on, and evasion of a mover it can only avoid by prediction."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tb3nav.runtime.contract import PolicyContract
+from tb3nav.sim import teacher_kernels as tk
+from tb3nav.sim.config import SimConfig
+from tb3nav.sim.core import BatchSim
+from tb3nav.sim.env import OUTCOME_COLLISION, OUTCOME_GOAL, Tb3NavVectorEnv
+from tb3nav.sim.kernels import INF
+from tb3nav.sim.scenarios import Scenario
+from tb3nav.sim.teacher import Teacher, TeacherConfig, TeacherPolicy, VectorTeacher, primitives
+from tb3nav.sim.worlds import GoalRule, MovingCircle, World, stage_world
+
+GENERAL = PolicyContract.from_dict({
+    **PolicyContract().to_dict(), "version": 2,
+    "state": {**PolicyContract().to_dict()["state"], "history_len": 3, "extras": ["prev_linear", "prev_angular"]},
+    "actions": {"omegas_rad_s": [-1.5, -0.75, 0.0, 0.75, 1.5, 0.0, -1.5, 1.5],
+                "linears_m_s": [0.15, 0.15, 0.15, 0.15, 0.15, 0.0, 0.0, 0.0], "linear_m_s": 0.15},
+})
+
+
+def run_teacher(world: World, scenarios: list, contract: PolicyContract = GENERAL, max_steps: int = 500,
+                config: TeacherConfig | None = None):
+    """(outcomes (N,), actions (T, N), xy (T, N, 2)) of the teacher on each scenario once."""
+    cfg = SimConfig(stage=world.stage or 1, contract=contract, on_goal="reset", max_steps=max_steps)
+    env = Tb3NavVectorEnv(len(scenarios), config=cfg, world=world)
+    obs, _ = env.reset(seed=3, options={"scenarios": scenarios})
+    policy = TeacherPolicy(contract, config)
+    policy.bind(env)
+    n = len(scenarios)
+    done = np.zeros(n, dtype=bool)
+    outcome = np.zeros(n, dtype=np.int64)
+    acts, xy = [], []
+    for _ in range(max_steps):
+        a = policy.act_batch(obs)
+        acts.append(a.copy())
+        xy.append(np.stack([env.sim.x, env.sim.y], axis=1).copy())
+        obs, _, term, trunc, info = env.step(a)
+        fin = (term | trunc) & ~done
+        outcome[fin] = info["outcome"][fin]
+        done |= term | trunc
+        if done.all():
+            break
+    return outcome, np.array(acts), np.array(xy)
+
+
+def test_distance_field_is_the_grid_path_length_around_walls():
+    passable = np.ones((5, 7), dtype=bool)
+    cost = np.ones((5, 7))
+    out = np.empty((5, 7))
+    tk.distance_field(cost, passable, 2, 0, 0.1, out)
+    assert out[2, 6] == pytest.approx(0.6)               # straight: 6 cells of 0.1 m
+    assert out[0, 2] == pytest.approx(0.2 * math.sqrt(2))  # two diagonal steps
+    passable[:4, 3] = False                              # a wall with a gap in the bottom row
+    tk.distance_field(cost, passable, 0, 0, 0.1, out)
+    assert out[0, 4] > 0.6 and np.isfinite(out[0, 4])    # around the wall, not through it
+    assert out[0, 3] >= INF                              # inside the wall: unreachable
+    cost[:, 5] = 3.0                                     # entering / leaving a costly column
+    tk.distance_field(cost, np.ones((5, 7), dtype=bool), 2, 4, 0.1, out)
+    assert out[2, 6] == pytest.approx(2 * 0.1 * (1.0 + 3.0) / 2)  # each step: the mean of its two cells
+
+
+def test_primitives_are_exact_unicycle_arcs():
+    first, px, py, pth = primitives(np.array([0.15, 0.0]), np.array([0.0, 1.5]), 0.2, 10, (1, 4), 2)
+    assert px.shape == (len(first), 20) and sorted(set(first.tolist())) == [0, 1]
+    straight = np.nonzero(first == 0)[0][0]
+    assert px[straight, -1] == pytest.approx(0.15 * 2.0) and py[straight, -1] == pytest.approx(0.0)
+    spin = np.nonzero(first == 1)[0][0]
+    assert np.allclose(px[spin], 0.0) and pth[spin, -1] == pytest.approx(1.5 * 2.0)
+    # "spin 4 periods, then straight": ends 1.2 s of straight driving along heading 1.2 rad
+    k = [p for p in range(len(first)) if first[p] == 1 and abs(pth[p, -1] - 1.2) < 1e-9][0]
+    assert (px[k, -1], py[k, -1]) == pytest.approx((0.18 * math.cos(1.2), 0.18 * math.sin(1.2)))
+
+
+def test_deterministic_per_seed_and_reaches_every_stage2_goal():
+    from tb3nav.sim.scenarios import make_scenarios
+
+    world = stage_world(2)
+    scen = make_scenarios(world, 40, seed=11, contract=GENERAL)
+    out1, a1, xy1 = run_teacher(world, scen)
+    out2, a2, xy2 = run_teacher(world, scen)
+    assert np.array_equal(a1, a2) and np.array_equal(xy1, xy2) and np.array_equal(out1, out2)
+    assert (out1 == OUTCOME_GOAL).all(), np.bincount(out1)
+
+
+def test_never_collides_on_the_static_test_worlds_it_is_scored_on():
+    from tb3nav.training.eval_sets import named_set
+
+    for name, n in (("stage2", 50), ("procedural_static", 12)):
+        ws = named_set(name, n, 2027)
+        for world, scen in ws.pairs():
+            out, _, _ = run_teacher(world, scen, max_steps=1500)
+            assert not (out == OUTCOME_COLLISION).any(), f"{name} {world.name}: teacher collided"
+            assert (out == OUTCOME_GOAL).all(), f"{name} {world.name}: {np.bincount(out)}"
+
+
+def _crossing_world() -> World:
+    seg = np.array([[-3, -2, 3, -2], [3, -2, 3, 2], [3, 2, -3, 2], [-3, 2, -3, -2]], dtype=float)
+    mover = MovingCircle(0.2, "loop", waypoints=((0.8, -1.6), (0.8, 1.6)), speed=0.4)
+    return World("crossing", seg, np.zeros(4, dtype=bool), np.zeros((0, 3)), (mover,), (-2.9, 2.9, -1.9, 1.9),
+                 (0.0, 0.0, 0.0), GoalRule("free_space"))
+
+
+def test_predicts_a_crossing_mover_that_a_straight_drive_would_hit():
+    world = _crossing_world()
+    # the mover reaches the robot's straight line at about the time the robot does
+    scen = [Scenario(-0.5, 0.0, 0.0, 2.0, 0.0, obstacle_phase_s=phase) for phase in np.linspace(0.0, 7.5, 16)]
+    straight = BatchSim(world, len(scen), SimConfig(contract=GENERAL), seed=0)
+    straight.reset_envs(None, scen)
+    hit = np.zeros(len(scen), dtype=bool)
+    for _ in range(120):
+        hit |= straight.step_velocity(np.where(hit, 0.0, 0.15), 0.0).copy()
+    assert hit.sum() >= 3  # a blind straight drive collides for several phases
+    out, _, _ = run_teacher(world, scen)
+    assert (out == OUTCOME_GOAL).all(), np.bincount(out)
+
+
+def test_teacher_cost_marks_a_certain_collision():
+    world = _crossing_world()
+    sim = BatchSim(world, 1, SimConfig(contract=GENERAL), seed=0)
+    # the mover 0.05 m from the robot's surface, coming at 0.4 m/s from the side
+    m_t = 1.6 / 0.4 - (0.105 + 0.2 + 0.05) / 0.4
+    sim.reset_envs(None, [Scenario(0.8, 0.0, math.pi / 2, 2.0, 0.0, obstacle_phase_s=m_t)])
+    t = Teacher(sim)
+    t.act()
+    assert (t.cost >= tk.COLLISION_COST).all()
+
+
+def test_policy_refuses_another_action_table_and_vector_teacher_follows_mixture_slots():
+    from tb3nav.sim.mixture import MixtureConfig, MixtureVectorEnv
+
+    env = Tb3NavVectorEnv(2, config=SimConfig(stage=1))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action table"):
+        TeacherPolicy(GENERAL).bind(env)
+    mix = MixtureVectorEnv(SimConfig(contract=GENERAL, reward="progress"),
+                           MixtureConfig(stages=(1,), procedural_slots=1, envs_per_slot=3, regenerate_steps=4))
+    mix.reset(seed=5)
+    vt = VectorTeacher(mix)
+    for _ in range(6):  # past a regeneration of both slots
+        a = vt.act()
+        assert a.shape == (6,) and a.dtype == np.int64 and ((0 <= a) & (a < 8)).all()
+        mix.step(a)
+    assert {id(s.sim) for s in mix.slots} == set(vt._teachers)
