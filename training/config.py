@@ -42,6 +42,7 @@ VARIANTS = ("ros1", "jazzy")
 TARGET_SYNCS = ("updates", "episode")
 LOSS_OUTPUTS = ("taken", "all")
 INITS = ("torch", "lecun_uniform")
+DEVICES = ("auto", "cpu", "cuda")
 
 
 class ConfigError(ValueError):
@@ -99,6 +100,17 @@ class TrainConfig:
     terminal_rows: bool = False  # loss_outputs all: add ROBOTIS's row (s', [r]*A) per terminal transition
     keras_batches: bool = False  # loss_outputs all: fit the rows in shuffled batches of batch_size (Keras fit)
     tau: float = 1.0  # < 1: Polyak averaging after every update instead
+    device: str = "auto"  # auto (cuda if torch sees a GPU, else cpu) | cpu | cuda: the learner's nets, replay, updates
+    # --- learning from the privileged teacher (DQfD; tb3nav.sim.teacher, docs/training.md) --
+    demo_steps: int = 0  # env steps (over all envs) of teacher demonstrations collected before training
+    pretrain_updates: int = 0  # updates on the demonstrations alone before the agent acts
+    demo_share: float = 0.0  # share of every later batch drawn from the demonstrations (replay.MixedReplay)
+    margin: float = 0.05  # large-margin loss: Q units (reward x reward_scale) the teacher's action must lead by
+    margin_weight: float = 0.0  # weight of the margin loss on teacher (expert) transitions, 0 = off
+    l2_weight: float = 0.0  # weight of the L2 penalty on the online net's weights (sum of squares), 0 = off
+    teacher_explore_start: float = 0.0  # share of the agent's env actions the teacher takes at the start
+    teacher_explore_steps: int = 1_000_000  # env steps over which that share decays linearly to 0
+    teacher: dict = field(default_factory=dict)  # tb3nav.sim.teacher.TeacherConfig fields
     # --- exploration ------------------------------------------------------------------
     epsilon_schedule: str = "episode"
     epsilon_start: float = 1.0
@@ -118,6 +130,7 @@ class TrainConfig:
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         object.__setattr__(self, "sim", dict(self.sim))
         object.__setattr__(self, "mixture", dict(self.mixture))
+        object.__setattr__(self, "teacher", dict(self.teacher))
         object.__setattr__(self, "contract", _contract(self.contract))
         _choice("preset", self.preset, PRESETS)
         _choice("stage", self.stage, STAGES)
@@ -132,10 +145,12 @@ class TrainConfig:
         _choice("target_sync", self.target_sync, TARGET_SYNCS)
         _choice("loss_outputs", self.loss_outputs, LOSS_OUTPUTS)
         _choice("init", self.init, INITS)
-        for name in ("episodes", "total_steps", "train_start", "checkpoint_every", "online_bootstrap_steps"):
+        _choice("device", self.device, DEVICES)
+        for name in ("episodes", "total_steps", "train_start", "checkpoint_every", "online_bootstrap_steps",
+                     "demo_steps", "pretrain_updates"):
             _check(name, getattr(self, name) >= 0, "must be >= 0")
         for name in ("num_envs", "max_steps", "batch_size", "buffer_size", "target_update",
-                     "torch_threads", "epsilon_decay_steps"):
+                     "torch_threads", "epsilon_decay_steps", "teacher_explore_steps"):
             _check(name, getattr(self, name) >= 1, "must be >= 1")
         _check("updates_per_step", self.updates_per_step >= 0, "must be >= 0")
         _check("minutes", math.isfinite(self.minutes) and self.minutes >= 0, "must be >= 0")
@@ -159,12 +174,32 @@ class TrainConfig:
             raise ConfigError("target_sync: 'episode' is a hard copy; it needs tau = 1")
         if self.loss_outputs == "taken" and (self.terminal_rows or self.keras_batches):
             raise ConfigError("terminal_rows/keras_batches: need loss_outputs=all (they shape the Keras rows)")
+        self._check_teacher()
         if self.episodes == 0 and self.minutes == 0 and self.total_steps == 0:
             raise ConfigError("episodes/minutes/total_steps: at least one stop condition must be > 0")
         try:
             check_sim_overrides(self.sim)
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
+
+    def _check_teacher(self) -> None:
+        """The DQfD fields: ranges, and demonstrations where a setting needs them."""
+        _check("demo_share", 0.0 <= self.demo_share < 1.0, "must be in [0, 1)")
+        _check("teacher_explore_start", 0.0 <= self.teacher_explore_start <= 1.0, "must be in [0, 1]")
+        for name in ("margin", "margin_weight", "l2_weight"):
+            _check(name, math.isfinite(getattr(self, name)) and getattr(self, name) >= 0, "must be >= 0")
+        if (self.pretrain_updates or self.demo_share) and not self.demo_steps:
+            raise ConfigError("pretrain_updates/demo_share: need demonstrations (demo_steps > 0)")
+        uses_teacher = self.demo_steps or self.teacher_explore_start
+        if uses_teacher and self.loss_outputs == "all":
+            raise ConfigError("demo_steps/teacher_explore_start: need loss_outputs=taken (DQfD's losses)")
+        if self.teacher:
+            from tb3nav.sim.teacher import TeacherConfig
+
+            try:
+                TeacherConfig.from_dict(self.teacher)
+            except (TypeError, ValueError) as exc:
+                raise ConfigError(str(exc)) from None
 
     # ---- derived objects ----------------------------------------------------------------
     def policy_contract(self) -> PolicyContract:
@@ -181,6 +216,7 @@ class TrainConfig:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
         d["hidden"] = list(self.hidden)
         d["sim"], d["mixture"] = json.loads(json.dumps(self.sim)), json.loads(json.dumps(self.mixture))
+        d["teacher"] = json.loads(json.dumps(self.teacher))
         d["contract"] = self.contract.to_dict()
         return d
 
@@ -349,7 +385,7 @@ def parse_set(items: list[str]) -> dict[str, Any]:
         key = key.strip()
         if "." in key:
             head, *rest = key.split(".")
-            if head not in ("sim", "contract", "mixture"):
+            if head not in ("sim", "contract", "mixture", "teacher"):
                 raise _unknown(key) if head not in _FIELDS else ConfigError(f"--set {key}: {head} is not a mapping")
             try:
                 parsed: Any = json.loads(value)
@@ -474,7 +510,7 @@ def make_config(preset: str = "fast", *layers: dict[str, Any]) -> TrainConfig:
         for k, v in _resolve_alias(dict(layer)).items():
             if k == "contract" and isinstance(v, PolicyContract):
                 d[k] = v.to_dict()
-            elif k in ("sim", "contract", "mixture") and isinstance(v, Mapping):
+            elif k in ("sim", "contract", "mixture", "teacher") and isinstance(v, Mapping):
                 d[k] = deep_merge(d.get(k, {}), v)
             else:
                 d[k] = v

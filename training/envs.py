@@ -90,3 +90,11 @@ def train_env_count(cfg) -> int:
 
         return MixtureConfig.from_dict(cfg.mixture).num_envs
     return int(cfg.num_envs)
+
+
+def make_teacher(cfg, env):
+    """The privileged teacher of a training env (``tb3nav.sim.teacher.VectorTeacher``: every
+    env of a vector env or of a mixture's slots), with ``cfg.teacher``'s parameters."""
+    from tb3nav.sim.teacher import TeacherConfig, VectorTeacher
+
+    return VectorTeacher(env, TeacherConfig.from_dict(cfg.teacher))

@@ -1,12 +1,24 @@
-"""Uniform experience replay in preallocated numpy arrays (a ring buffer), and the n-step fold.
+"""Uniform experience replay in preallocated arrays (a ring buffer), the n-step fold, what a
+step stores, and the mix of teacher and own data.
 
-Stores ``obs, action, reward, next_obs, terminated`` and, separately, ``truncated`` (kept for
-analysis; truncated transitions bootstrap, so the learner only reads ``terminated``); with
-``with_discount`` also each transition's bootstrap discount (gamma**m of an m-step return).
-Memory: ``capacity * (2 * obs_dim * 4 + 1 + 4 + 2)`` bytes, about 216 MB for 1,000,000 x 26 floats.
+Stores ``obs, action, reward, next_obs, terminated``, separately ``truncated`` (kept for
+analysis; truncated transitions bootstrap, so the learner only reads ``terminated``) and
+``expert`` (the action was the teacher's: DQfD's margin loss applies); with ``with_discount``
+also each transition's bootstrap discount (gamma**m of an m-step return). Memory:
+``capacity * (2 * obs_dim * 4 + 1 + 4 + 3)`` bytes, about 216 MB for 1,000,000 x 26 floats.
+With ``device`` (a torch device) the arrays are torch tensors there and :meth:`sample`
+returns tensors on it (the GPU path; the indices come from the same numpy generator).
+
+- :func:`make_transition`: the one rule for what a vector-env step stores (s' from
+  ``final_obs`` on done steps; terminated = collision, or goal when goal_is_terminal; a
+  timeout is truncated and bootstraps).
+- :class:`TransitionStore`: a buffer behind an optional :class:`NStepFolder`.
+- :class:`MixedReplay`: batches that draw a configured share from a demonstration buffer.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -14,23 +26,43 @@ import numpy as np
 class ReplayBuffer:
     """Fixed-capacity FIFO of transitions with uniform sampling."""
 
-    def __init__(self, capacity: int, obs_dim: int, seed: int | None = None, with_discount: bool = False) -> None:
+    def __init__(self, capacity: int, obs_dim: int, seed: int | None = None, with_discount: bool = False,
+                 device: Any = None) -> None:
         if int(capacity) < 1:
             raise ValueError(f"replay capacity: must be >= 1, got {capacity}")
         if int(obs_dim) < 1:
             raise ValueError(f"replay obs_dim: must be >= 1, got {obs_dim}")
         self.capacity = int(capacity)
         self.obs_dim = int(obs_dim)
-        self.obs = np.zeros((self.capacity, self.obs_dim), dtype=np.float32)
-        self.next_obs = np.zeros((self.capacity, self.obs_dim), dtype=np.float32)
-        self.action = np.zeros(self.capacity, dtype=np.int64)
-        self.reward = np.zeros(self.capacity, dtype=np.float32)
-        self.terminated = np.zeros(self.capacity, dtype=np.float32)
-        self.truncated = np.zeros(self.capacity, dtype=bool)
-        self.discount = np.zeros(self.capacity, dtype=np.float32) if with_discount else None
+        self.device = device
+        c, d = self.capacity, self.obs_dim
+        self.obs = self._zeros((c, d), np.float32)
+        self.next_obs = self._zeros((c, d), np.float32)
+        self.action = self._zeros(c, np.int64)
+        self.reward = self._zeros(c, np.float32)
+        self.terminated = self._zeros(c, np.float32)
+        self.truncated = self._zeros(c, np.bool_)
+        self.expert = self._zeros(c, np.bool_)
+        self.discount = self._zeros(c, np.float32) if with_discount else None
         self.pos = 0
         self.size = 0
         self.rng = np.random.default_rng(seed)
+
+    def _zeros(self, shape, dtype):
+        if self.device is None:
+            return np.zeros(shape, dtype=dtype)
+        import torch
+
+        return torch.zeros(shape, dtype=getattr(torch, np.dtype(dtype).name if dtype is not np.bool_ else "bool"),
+                           device=self.device)
+
+    def _put(self, arr, idx: np.ndarray, values: np.ndarray) -> None:
+        if self.device is None:
+            arr[idx] = values
+        else:
+            import torch
+
+            arr[torch.as_tensor(idx, device=self.device)] = torch.as_tensor(values, device=self.device).to(arr.dtype)
 
     def __len__(self) -> int:
         return self.size
@@ -44,9 +76,11 @@ class ReplayBuffer:
         terminated: np.ndarray,
         truncated: np.ndarray | None = None,
         discount: np.ndarray | None = None,
+        expert: np.ndarray | None = None,
     ) -> None:
         """Add a batch of K transitions (arrays with leading dimension K); ``discount`` (K,) is
-        required exactly when the buffer was made ``with_discount``."""
+        required exactly when the buffer was made ``with_discount``; ``expert`` (K,) bool
+        marks teacher actions (default none)."""
         obs = np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim)
         k = obs.shape[0]
         next_obs = np.asarray(next_obs, dtype=np.float32).reshape(k, self.obs_dim)
@@ -57,28 +91,32 @@ class ReplayBuffer:
         if (discount is None) != (self.discount is None):
             raise ValueError("replay: pass discount exactly when the buffer was made with_discount")
         disc = None if discount is None else np.asarray(discount, dtype=np.float32).reshape(k)
+        expert = np.zeros(k, dtype=bool) if expert is None else np.asarray(expert, dtype=bool).reshape(k)
         if k > self.capacity:  # keep only the newest
             obs, next_obs, action, reward = obs[-self.capacity:], next_obs[-self.capacity:], action[-self.capacity:], reward[-self.capacity:]
             terminated, truncated = terminated[-self.capacity:], truncated[-self.capacity:]
             disc = None if disc is None else disc[-self.capacity:]
+            expert = expert[-self.capacity:]
             k = self.capacity
         idx = (self.pos + np.arange(k)) % self.capacity
-        self.obs[idx] = obs
-        self.next_obs[idx] = next_obs
-        self.action[idx] = action
-        self.reward[idx] = reward
-        self.terminated[idx] = terminated
-        self.truncated[idx] = truncated
+        for arr, val in ((self.obs, obs), (self.next_obs, next_obs), (self.action, action), (self.reward, reward),
+                         (self.terminated, terminated), (self.truncated, truncated), (self.expert, expert)):
+            self._put(arr, idx, val)
         if disc is not None:
-            self.discount[idx] = disc
+            self._put(self.discount, idx, disc)
         self.pos = int((self.pos + k) % self.capacity)
         self.size = int(min(self.size + k, self.capacity))
 
-    def sample(self, batch_size: int) -> dict[str, np.ndarray]:
-        """A uniform sample (with replacement) of ``batch_size`` transitions."""
+    def sample(self, batch_size: int) -> dict[str, Any]:
+        """A uniform sample (with replacement) of ``batch_size`` transitions (numpy arrays, or
+        tensors on ``device``)."""
         if self.size == 0:
             raise ValueError("replay: cannot sample from an empty buffer")
         idx = self.rng.integers(0, self.size, size=int(batch_size))
+        if self.device is not None:
+            import torch
+
+            idx = torch.as_tensor(idx, device=self.device)
         batch = {
             "obs": self.obs[idx],
             "action": self.action[idx],
@@ -86,6 +124,7 @@ class ReplayBuffer:
             "next_obs": self.next_obs[idx],
             "terminated": self.terminated[idx],
             "truncated": self.truncated[idx],
+            "expert": self.expert[idx],
         }
         if self.discount is not None:
             batch["discount"] = self.discount[idx]
@@ -109,13 +148,16 @@ class NStepFolder:
         self.obs = np.zeros((self.n, self.k, int(obs_dim)), dtype=np.float32)
         self.action = np.zeros((self.n, self.k), dtype=np.int64)
         self.reward = np.zeros((self.n, self.k), dtype=np.float64)
+        self.expert = np.zeros((self.n, self.k), dtype=bool)
         self.count = np.zeros(self.k, dtype=np.int64)  # pending starts per env (<= n)
         self.t = 0
 
-    def push(self, obs, action, reward, next_obs, terminated, truncated) -> dict[str, np.ndarray] | None:
-        """Add one vector step (arrays (K, ...)); the complete n-step transitions, or None."""
+    def push(self, obs, action, reward, next_obs, terminated, truncated, expert=None) -> dict[str, np.ndarray] | None:
+        """Add one vector step (arrays (K, ...)); the complete n-step transitions, or None.
+        ``expert`` (K,) marks teacher actions; a folded transition keeps its first step's."""
         n, slot = self.n, self.t % self.n
         self.obs[slot], self.action[slot], self.reward[slot] = obs, action, reward
+        self.expert[slot] = False if expert is None else expert
         self.count = np.minimum(self.count + 1, n)
         done = np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
         rows, ages, returns = [], [], []
@@ -136,4 +178,83 @@ class NStepFolder:
             "obs": self.obs[starts, i], "action": self.action[starts, i], "reward": np.concatenate(returns),
             "next_obs": np.asarray(next_obs)[i], "terminated": np.asarray(terminated, dtype=bool)[i],
             "truncated": np.asarray(truncated, dtype=bool)[i], "discount": self.gamma ** (age + 1.0),
+            "expert": self.expert[starts, i],
         }
+
+
+def next_obs_of(next_obs: np.ndarray, info: dict) -> np.ndarray:
+    """The transitions' s': ``next_obs`` with the ``final_obs`` of the envs that just ended
+    (SAME_STEP autoreset returns the next episode's first obs there)."""
+    if "_final_obs" not in info or not np.any(info["_final_obs"]):
+        return next_obs
+    real_next = np.array(next_obs, dtype=np.float32, copy=True)
+    m = np.asarray(info["_final_obs"], dtype=bool)
+    real_next[m] = np.stack([np.asarray(info["final_obs"][i], dtype=np.float32) for i in np.nonzero(m)[0]])
+    return real_next
+
+
+def make_transition(obs, actions, reward, next_obs, terminated, truncated, info: dict, *, reward_scale: float,
+                    goal_is_terminal: bool, goal_outcome: int) -> dict[str, np.ndarray]:
+    """What one vector-env step stores (K rows): ``(s, a, r * reward_scale, s', terminated,
+    truncated)``. s' is the true final obs on done steps; ``terminated`` stops bootstrapping
+    (the env's termination, and a goal, ``info["outcome"] == goal_outcome``, when
+    ``goal_is_terminal``); a timeout stays ``truncated`` and bootstraps."""
+    k = len(actions)
+    terminated = np.asarray(terminated, dtype=bool)
+    truncated = np.asarray(truncated, dtype=bool)
+    outcome = np.asarray(info.get("outcome", np.zeros(k, dtype=np.int64)))
+    term = terminated | (outcome == goal_outcome) if goal_is_terminal else terminated.copy()
+    return {"obs": obs, "action": actions, "reward": np.asarray(reward, dtype=np.float64) * reward_scale,
+            "next_obs": next_obs_of(next_obs, info), "terminated": term, "truncated": truncated & ~term}
+
+
+class TransitionStore:
+    """A replay buffer behind an optional n-step fold (``n_step`` > 1) of K lockstep envs."""
+
+    def __init__(self, buffer: ReplayBuffer, num_envs: int, n_step: int, gamma: float) -> None:
+        self.buffer = buffer
+        self.folder = NStepFolder(num_envs, n_step, gamma, buffer.obs_dim) if n_step > 1 else None
+
+    def add(self, t: dict[str, np.ndarray], expert: np.ndarray | None = None) -> None:
+        """Store one step's transitions (:func:`make_transition`); ``expert`` (K,) bool."""
+        if self.folder is None:
+            self.buffer.add(t["obs"], t["action"], t["reward"], t["next_obs"], t["terminated"], t["truncated"],
+                            expert=expert)
+        elif (folded := self.folder.push(t["obs"], t["action"], t["reward"], t["next_obs"], t["terminated"],
+                                         t["truncated"], expert)) is not None:
+            self.buffer.add(**folded)
+
+
+class MixedReplay:
+    """Batches with a share of demonstrations: each batch of B draws ``round_stochastic(share x
+    B)`` transitions from ``demo`` (all flagged expert) and the rest from ``own`` (DQfD's
+    replay with teacher data kept in it); the demo count per batch is floor(share B) or one
+    more, so its mean over batches is exactly share x B."""
+
+    def __init__(self, own: ReplayBuffer, demo: ReplayBuffer, share: float, seed: int | None = None) -> None:
+        if not 0.0 <= share <= 1.0:
+            raise ValueError(f"demo share: must be in [0, 1], got {share}")
+        self.own, self.demo, self.share = own, demo, float(share)
+        self.rng = np.random.default_rng(seed)
+
+    def __len__(self) -> int:
+        return len(self.own)
+
+    def demo_count(self, batch_size: int) -> int:
+        x = self.share * batch_size
+        lo = int(np.floor(x))
+        return lo + int(self.rng.random() < x - lo)
+
+    def sample(self, batch_size: int) -> dict[str, Any]:
+        m = self.demo_count(int(batch_size))
+        parts = [b.sample(c) for b, c in ((self.demo, m), (self.own, batch_size - m)) if c > 0]
+        if m > 0:  # every demonstration is the teacher's action
+            parts[0]["expert"] = parts[0]["expert"].astype(bool) | True if self.demo.device is None \
+                else parts[0]["expert"].fill_(True)
+        if len(parts) == 1:
+            return parts[0]
+        if self.own.device is None:
+            return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        import torch
+
+        return {k: torch.cat([p[k] for p in parts]) for k in parts[0]}

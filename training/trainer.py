@@ -4,10 +4,18 @@ One loop serves both presets: K envs step together; each vector step adds K tran
 the replay buffer and runs ``updates_per_step`` gradient updates (``paper``: K = 1, one update
 per env step, as ROBOTIS). The two target rules differ only in :func:`targets.td_target`.
 
-Transitions: on a done step the env returns the next episode's first obs; the transition's
-``next_obs`` is taken from ``infos["final_obs"]``. ``terminated`` (collision, goal in reset
-mode, and goal in new_goal mode when ``goal_is_terminal``) stops bootstrapping; a timeout is
-stored as truncated and bootstraps.
+Transitions (:func:`tb3nav.training.replay.make_transition`): on a done step the env returns
+the next episode's first obs; the transition's ``next_obs`` is taken from
+``infos["final_obs"]``. ``terminated`` (collision, goal in reset mode, and goal in new_goal mode
+when ``goal_is_terminal``) stops bootstrapping; a timeout is stored as truncated and bootstraps.
+
+Learning from the privileged teacher (DQfD, :mod:`tb3nav.training.dqfd`), all off by default:
+``demo_steps`` of teacher demonstrations are collected first (every env driven by the teacher),
+then ``pretrain_updates`` on them alone; later batches draw ``demo_share`` from them
+(:class:`~tb3nav.training.replay.MixedReplay`), and the teacher takes a decaying share
+``teacher_explore_start`` of the agent's own actions. The update is Double DQN's (n-step) TD
+loss plus ``margin_weight`` x the large-margin loss on expert transitions plus ``l2_weight`` x
+the weights' sum of squares. ``device`` puts the networks, the replay and the update on a GPU.
 
 :meth:`Trainer.run` is the algorithm, readable top to bottom (CleanRL's dqn.py layout): act
 epsilon-greedy, step the envs, store, TD updates, target sync. Everything around it (files,
@@ -26,6 +34,7 @@ from __future__ import annotations
 
 import os
 import random
+import sys
 from pathlib import Path
 from typing import Any, Callable
 
@@ -38,7 +47,8 @@ from tb3nav.training.network import QNetwork, lecun_uniform_
 from tb3nav.provenance import git_revision
 from tb3nav.training.recorder import (CSV_FIELDS, OUTCOME_GOAL, OUTCOME_NAMES, RUN_FILES,  # noqa: F401 (re-exported)
                                       RunFolderError, RunRecorder, prepare_run_folder)
-from tb3nav.training.replay import NStepFolder, ReplayBuffer
+from tb3nav.training.dqfd import collect_demonstrations, l2_penalty, large_margin_loss, pretrain, teacher_share_at
+from tb3nav.training.replay import MixedReplay, ReplayBuffer, TransitionStore, make_transition
 from tb3nav.training.targets import (bootstrap_from_online, keras_fit_batches, keras_rows, robotis_global_step,
                                      td_target)
 
@@ -58,17 +68,36 @@ def build_optimizer(cfg: TrainConfig, params) -> torch.optim.Optimizer:
     return torch.optim.Adam(params, lr=cfg.lr, eps=cfg.opt_eps, fused=cfg.fused_optimizer or None)
 
 
+class DeviceError(RuntimeError):
+    """The configured learner device does not exist on this machine."""
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` -> cuda when torch sees a GPU, else cpu; ``cuda`` without one: DeviceError."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise DeviceError("device=cuda: torch sees no CUDA GPU here (torch.cuda.is_available() is False; torch "
+                          f"{torch.__version__}); use device=auto or device=cpu")
+    if name not in ("cpu", "cuda"):
+        raise DeviceError(f"device: {name!r} is not auto, cpu or cuda")
+    return torch.device(name)
+
+
 class Learner:
-    """Online/target networks, optimizer and the TD update."""
+    """Online/target networks, optimizer and the TD update (on ``cfg.device``)."""
 
     def __init__(self, cfg: TrainConfig, state_dim: int, num_actions: int) -> None:
         self.cfg = cfg
+        self.device = resolve_device(cfg.device)
         self.net_cfg = cfg.network_config()
         self.online = QNetwork(state_dim, num_actions, self.net_cfg)
         if cfg.init == "lecun_uniform":  # drawn from the run's seed (torch init: the process RNG)
             lecun_uniform_(self.online, torch.Generator().manual_seed(cfg.seed))
         self.target = QNetwork(state_dim, num_actions, self.net_cfg)
         self.target.load_state_dict(self.online.state_dict())
+        self.online.to(self.device)
+        self.target.to(self.device)
         self.target.eval()
         self.optimizer = build_optimizer(cfg, self.online.parameters())
         self.updates = 0
@@ -84,26 +113,43 @@ class Learner:
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         self._dropout(False)
         with torch.no_grad():
-            return self.online(torch.from_numpy(np.asarray(obs, dtype=np.float32))).numpy()
+            x = torch.from_numpy(np.asarray(obs, dtype=np.float32)).to(self.device)
+            return self.online(x).cpu().numpy()
 
-    def update(self, batch: dict[str, np.ndarray], online_targets: bool = False) -> float:
-        """One TD update; ``online_targets``: bootstrap from the online net (ROBOTIS's first steps)."""
+    def _tensor(self, x) -> torch.Tensor:
+        return (torch.from_numpy(x) if isinstance(x, np.ndarray) else x).to(self.device)
+
+    def td_targets(self, batch: dict, online_targets: bool = False) -> torch.Tensor:
+        """(B,) TD targets of a batch: ``r + discount (1 - terminated) Q'(s')`` by the target
+        rule; ``discount`` per sample (n-step: gamma**m) when the batch has it, else gamma."""
         cfg = self.cfg
-        obs = torch.from_numpy(batch["obs"])
-        nxt = torch.from_numpy(batch["next_obs"])
-        act = torch.from_numpy(batch["action"])
-        rew = torch.from_numpy(batch["reward"])
-        term = torch.from_numpy(batch["terminated"])
         # n-step transitions carry their own bootstrap discount gamma**m
-        gamma = torch.from_numpy(batch["discount"]) if "discount" in batch else cfg.gamma
+        gamma = self._tensor(batch["discount"]) if "discount" in batch else cfg.gamma
         self._dropout(False)  # no dropout when evaluating s' (as Keras predict)
-        y = td_target(cfg.target, rew, term, nxt, self.online, self.online if online_targets else self.target,
-                      gamma)
+        return td_target(cfg.target, self._tensor(batch["reward"]), self._tensor(batch["terminated"]),
+                         self._tensor(batch["next_obs"]), self.online,
+                         self.online if online_targets else self.target, gamma)
+
+    def update(self, batch: dict, online_targets: bool = False) -> float:
+        """One TD update (+ the margin loss on the batch's expert rows and the L2 penalty when
+        their weights are > 0); ``online_targets``: bootstrap from the online net (ROBOTIS's
+        first steps)."""
+        cfg = self.cfg
+        y = self.td_targets(batch, online_targets)
+        obs, act = self._tensor(batch["obs"]), self._tensor(batch["action"])
         if cfg.loss_outputs == "all":
-            return self._fit_all_outputs(obs, act, y, nxt, rew, term)
+            return self._fit_all_outputs(obs, act, y, self._tensor(batch["next_obs"]), self._tensor(batch["reward"]),
+                                         self._tensor(batch["terminated"]))
         self._dropout(True)
-        q = self.online(obs).gather(1, act.unsqueeze(1)).squeeze(1)
+        q_all = self.online(obs)
+        q = q_all.gather(1, act.unsqueeze(1)).squeeze(1)
         loss = self._loss(q, y)
+        if cfg.margin_weight > 0 and "expert" in batch:
+            expert = self._tensor(batch["expert"]).to(torch.bool)
+            if bool(expert.any()):
+                loss = loss + cfg.margin_weight * large_margin_loss(q_all[expert], act[expert], cfg.margin).mean()
+        if cfg.l2_weight > 0:
+            loss = loss + cfg.l2_weight * l2_penalty(self.online)
         self._step(loss)
         return float(loss.item())
 
@@ -149,17 +195,6 @@ class Learner:
         self.target.load_state_dict(self.online.state_dict())
 
 
-def _next_obs(next_obs: np.ndarray, info: dict) -> np.ndarray:
-    """The transitions' s': ``next_obs`` with the ``final_obs`` of the envs that just ended
-    (SAME_STEP autoreset returns the next episode's first obs there)."""
-    if "_final_obs" not in info or not np.any(info["_final_obs"]):
-        return next_obs
-    real_next = np.array(next_obs, dtype=np.float32, copy=True)
-    m = np.asarray(info["_final_obs"], dtype=bool)
-    real_next[m] = np.stack([np.asarray(info["final_obs"][i], dtype=np.float32) for i in np.nonzero(m)[0]])
-    return real_next
-
-
 class Trainer:
     """Runs one training run into a run folder (see module docstring): :meth:`run` is the DQN
     algorithm; files, logs, checkpoints, resume and signals are the :class:`RunRecorder`'s."""
@@ -193,7 +228,9 @@ class Trainer:
         contract = cfg.contract
         state_dim, num_actions = contract.state.state_dim, contract.actions.num_actions
         learner = Learner(cfg, state_dim, num_actions)  # torch init before the seeding below (kept as trained)
-        buffer = ReplayBuffer(cfg.buffer_size, state_dim, seed=cfg.seed + 1, with_discount=cfg.n_step > 1)
+        device = None if learner.device.type == "cpu" else learner.device  # replay storage on the GPU
+        buffer = ReplayBuffer(cfg.buffer_size, state_dim, seed=cfg.seed + 1, with_discount=cfg.n_step > 1,
+                              device=device)
         np_rng = np.random.default_rng(cfg.seed)
         random.seed(cfg.seed)
         np.random.seed(cfg.seed % (2**32))
@@ -203,10 +240,28 @@ class Trainer:
         counters = rec.open(learner, np_rng, buffer)  # resume: weights, counters and RNG states
         env = self.env_factory(cfg)
         k = int(env.num_envs)
-        folder = NStepFolder(k, cfg.n_step, cfg.gamma, state_dim) if cfg.n_step > 1 else None
+        store = TransitionStore(buffer, k, cfg.n_step, cfg.gamma)
+        teacher = None
+        if cfg.demo_steps or cfg.teacher_explore_start:
+            from tb3nav.training.envs import make_teacher
+
+            teacher = make_teacher(cfg, env)
         obs, _ = env.reset(seed=cfg.seed + 7919 * int(counters["resumes"]))
         rec.start(k)
+        sampler: ReplayBuffer | MixedReplay = buffer
         try:
+            if cfg.demo_steps:  # teacher demonstrations (not saved: a resumed run collects them again)
+                demo = ReplayBuffer(cfg.demo_steps + cfg.n_step * k, state_dim, seed=cfg.seed + 2,
+                                    with_discount=cfg.n_step > 1, device=device)
+                obs, stats = collect_demonstrations(env, teacher, obs, TransitionStore(demo, k, cfg.n_step, cfg.gamma),
+                                                    cfg.demo_steps, cfg.reward_scale, cfg.goal_is_terminal)
+                print(f"tb3nav train: {stats['env_steps']} teacher demonstration steps ({stats['goals']} goals, "
+                      f"{stats['collisions']} collisions)", file=sys.stderr, flush=True)
+                if cfg.pretrain_updates and learner.updates == 0:
+                    pretrain(learner, demo, cfg.pretrain_updates, cfg.batch_size, rec.record_loss)
+                    counters["updates"] = learner.updates
+                if cfg.demo_share > 0:
+                    sampler = MixedReplay(buffer, demo, cfg.demo_share, seed=cfg.seed + 3)
             while not rec.should_stop():
                 # act: epsilon-greedy on the online net (dropout off)
                 eps = epsilon_at(cfg, int(counters["episodes"]), int(counters["env_steps"]))
@@ -215,6 +270,10 @@ class Trainer:
                 q = learner.q_values(obs)
                 explore = np_rng.random(k) < eps
                 actions = np.where(explore, np_rng.integers(0, num_actions, size=k), q.argmax(axis=1))
+                expert = None  # the teacher takes a decaying share of the actions
+                share = teacher_share_at(cfg, int(counters["env_steps"])) if teacher is not None else 0.0
+                if share > 0 and (expert := np_rng.random(k) < share).any():
+                    actions = np.where(expert, teacher.act(), actions)
                 # step the K envs
                 next_obs, reward, terminated, truncated, info = env.step(actions)
                 reward = np.asarray(reward, dtype=np.float64)
@@ -222,20 +281,16 @@ class Trainer:
                 truncated = np.asarray(truncated, dtype=bool)
                 outcome = np.asarray(info.get("outcome", np.zeros(k, dtype=np.int64)))
                 # store (s, a, r * scale, s', terminated, truncated); a goal ends bootstrapping when goal_is_terminal
-                learn_term = terminated | (outcome == OUTCOME_GOAL) if cfg.goal_is_terminal else terminated.copy()
-                transition = (obs, actions, reward * cfg.reward_scale, _next_obs(next_obs, info), learn_term,
-                              truncated & ~learn_term)
-                if folder is None:
-                    buffer.add(*transition)
-                elif (folded := folder.push(*transition)) is not None:  # n-step returns
-                    buffer.add(**folded)
+                store.add(make_transition(obs, actions, reward, next_obs, terminated, truncated, info,
+                                          reward_scale=cfg.reward_scale, goal_is_terminal=cfg.goal_is_terminal,
+                                          goal_outcome=OUTCOME_GOAL), expert)
                 obs = next_obs
                 done = terminated | truncated
                 rec.record_step(eps, q, reward, outcome, done, info)
                 # TD updates
                 if len(buffer) >= max(cfg.train_start, cfg.batch_size):
                     for _ in range(cfg.updates_per_step):
-                        rec.record_loss(learner.update(buffer.sample(cfg.batch_size), online_targets))
+                        rec.record_loss(learner.update(sampler.sample(cfg.batch_size), online_targets))
                     counters["updates"] = learner.updates
                 # target sync (the every-target_update / Polyak rules run inside learner.update)
                 if cfg.target_sync == "episode" and np.any(done):
