@@ -1,0 +1,146 @@
+"""DQfD around Double DQN: the large-margin loss, L2, the teacher/own replay mix, the decaying
+teacher share, the config fields, the learner device, and a short run with demonstrations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from tb3nav.training.config import ConfigError, make_config, parse_set
+from tb3nav.training.dqfd import l2_penalty, large_margin_loss, teacher_share_at
+from tb3nav.training.replay import MixedReplay, ReplayBuffer
+from tb3nav.training.trainer import DeviceError, Learner, Trainer, prepare_run_folder, resolve_device
+
+
+def test_margin_loss_is_zero_when_the_teacher_leads_by_the_margin():
+    q = torch.tensor([[1.0, 0.5, 0.2],    # a_E = 0 leads by 0.5 >= margin 0.4: zero
+                      [1.0, 0.7, 0.2],    # a_E = 0 leads by only 0.3: 0.4 - 0.3
+                      [0.0, 2.0, 1.0]])   # a_E = 2, action 1 is 1.0 above: 1.0 + 0.4
+    a = torch.tensor([0, 0, 2])
+    loss = large_margin_loss(q, a, 0.4)
+    assert loss.tolist() == pytest.approx([0.0, 0.1, 1.4])
+    assert (large_margin_loss(torch.randn(64, 5), torch.randint(0, 5, (64,)), 0.3) >= 0).all()
+    # exactly at the margin: zero; the gradient raises Q(a_E) and lowers the best other
+    q = torch.tensor([[1.0, 0.6, 0.0], [1.0, 0.9, 0.0]], requires_grad=True)
+    loss = large_margin_loss(q, torch.tensor([0, 0]), 0.4)
+    assert loss[0].item() == pytest.approx(0.0, abs=1e-7)
+    loss[1].backward()
+    assert q.grad[1].tolist() == [-1.0, 1.0, 0.0]
+
+
+def test_l2_penalty_sums_the_weights_not_the_biases():
+    lin = torch.nn.Linear(3, 2)
+    with torch.no_grad():
+        lin.weight.fill_(2.0)
+        lin.bias.fill_(100.0)
+    assert l2_penalty(lin).item() == pytest.approx(6 * 4.0)
+
+
+def _filled(n: int, value: float, dim: int = 2) -> ReplayBuffer:
+    b = ReplayBuffer(n, dim, seed=int(value))
+    obs = np.full((n, dim), value, dtype=np.float32)
+    b.add(obs, np.zeros(n, dtype=np.int64), np.zeros(n), obs, np.zeros(n))
+    return b
+
+
+@pytest.mark.parametrize("share", [0.0, 0.25, 0.37, 0.9])
+def test_replay_mix_matches_its_configured_share(share):
+    own, demo = _filled(500, 1.0), _filled(300, 7.0)
+    mix = MixedReplay(own, demo, share, seed=3)
+    b, counts = 64, []
+    for _ in range(3000):
+        s = mix.sample(b)
+        from_demo = s["obs"][:, 0] == 7.0
+        assert s["obs"].shape == (b, 2)
+        assert np.array_equal(s["expert"], from_demo)  # demonstrations and only they are expert
+        counts.append(int(from_demo.sum()))
+    lo = int(np.floor(share * b))
+    assert set(counts) <= {lo, lo + 1}
+    assert np.mean(counts) / b == pytest.approx(share, abs=0.004)
+
+
+def test_teacher_share_decays_linearly_to_zero():
+    cfg = make_config("fast", parse_set(["teacher_explore_start=0.5", "teacher_explore_steps=1000"]))
+    assert [teacher_share_at(cfg, s) for s in (0, 500, 1000, 5000)] == [0.5, 0.25, 0.0, 0.0]
+    assert teacher_share_at(make_config("fast"), 0) == 0.0
+
+
+def test_config_fields_are_checked_and_saved():
+    cfg = make_config("general", parse_set(["demo_steps=100", "pretrain_updates=5", "demo_share=0.25",
+                                            "margin_weight=1", "l2_weight=1e-5", "teacher.horizon_s=2.0",
+                                            "device=cpu"]))
+    d = cfg.to_dict()
+    assert d["demo_share"] == 0.25 and d["teacher"] == {"horizon_s": 2.0} and d["device"] == "cpu"
+    assert type(cfg).from_dict(d) == cfg
+    for bad, match in ((["demo_share=0.2"], "demo_steps"), (["pretrain_updates=3"], "demo_steps"),
+                       (["demo_share=1.0", "demo_steps=5"], "demo_share"), (["device=tpu"], "device"),
+                       (["teacher.horizon=2"], "teacher"), (["margin=-1"], "margin")):
+        with pytest.raises(ConfigError, match=match):
+            make_config("fast", parse_set(bad))
+    with pytest.raises(ConfigError, match="loss_outputs"):
+        make_config("paper", parse_set(["demo_steps=10"]))
+
+
+def test_device_cuda_is_refused_without_a_gpu_and_auto_runs_here():
+    cfg = make_config("fast")
+    assert cfg.device == "auto"
+    learner = Learner(cfg, 26, 5)
+    assert learner.device.type == ("cuda" if torch.cuda.is_available() else "cpu")
+    assert next(learner.online.parameters()).device.type == learner.device.type
+    if not torch.cuda.is_available():
+        with pytest.raises(DeviceError, match="device=cuda: torch sees no CUDA GPU"):
+            resolve_device("cuda")
+        with pytest.raises(DeviceError, match="no CUDA GPU"):
+            Learner(make_config("fast", parse_set(["device=cuda"])), 26, 5)
+    else:
+        assert resolve_device("cuda").type == "cuda"
+
+
+def test_replay_on_a_torch_device_samples_what_the_numpy_replay_samples():
+    a, b = ReplayBuffer(50, 3, seed=4, with_discount=True), ReplayBuffer(50, 3, seed=4, with_discount=True,
+                                                                          device=torch.device("cpu"))
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        k = 20
+        args = (rng.random((k, 3)), rng.integers(0, 5, k), rng.random(k), rng.random((k, 3)), rng.random(k) < 0.3,
+                rng.random(k) < 0.2)
+        a.add(*args, discount=rng.random(k), expert=rng.random(k) < 0.5)
+        b.add(*args, discount=a.discount[(a.pos - k + np.arange(k)) % 50], expert=a.expert[(a.pos - k + np.arange(k)) % 50])
+    sa, sb = a.sample(32), b.sample(32)
+    assert set(sa) == set(sb)
+    for key in sa:
+        assert isinstance(sb[key], torch.Tensor)
+        assert np.array_equal(sa[key], sb[key].numpy()), key
+    # the learner takes either kind of batch and gives the same targets
+    learner = Learner(make_config("fast", parse_set(["n_step=3"])), 3, 5)
+    assert torch.equal(learner.td_targets(sa), learner.td_targets(sb))
+
+
+def test_a_short_run_with_demonstrations_pretrains_toward_the_teacher(tmp_path):
+    from tb3nav.training.envs import make_teacher, make_train_env
+
+    out = tmp_path / "run"
+    cfg = make_config("fast", {"stage": 2}, parse_set([
+        "num_envs=4", "minutes=0", "episodes=0", "total_steps=400", "train_start=100", "batch_size=64",
+        "hidden=32,32", "tensorboard=false", "checkpoint_every=0", "demo_steps=1200", "pretrain_updates=400",
+        "demo_share=0.25", "margin_weight=1.0", "margin=0.05", "l2_weight=1e-5", "teacher_explore_start=0.5",
+        "teacher_explore_steps=400", "epsilon_start=0.2", "epsilon_decay_steps=400", "lr=0.003"]))
+    prepare_run_folder(out, resume=False, force=False)
+    summary = Trainer(cfg, out, progress=False).run()
+    assert summary["counters"]["updates"] >= 400 and summary["counters"]["env_steps"] >= 400
+    # the pre-trained greedy policy agrees with the teacher far above chance (1 in 5) on fresh states
+    import tb3nav.training.checkpoint as ck
+
+    net, _, _ = ck.load_qnetwork(out / "final.pt")
+    env = make_train_env(cfg)
+    obs, _ = env.reset(seed=99)
+    teacher = make_teacher(cfg, env)
+    agree = []
+    for _ in range(60):
+        a_t = teacher.act().copy()
+        with torch.no_grad():
+            a_s = net(torch.from_numpy(obs)).argmax(dim=1).numpy()
+        agree.append(a_s == a_t)
+        obs, *_ = env.step(a_t)
+    assert np.mean(agree) > 0.5, np.mean(agree)
