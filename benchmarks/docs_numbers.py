@@ -7,7 +7,8 @@
 Numbers are never typed into these blocks: rerun the benchmark, then ``tb3nav bench docs``.
 
 Blocks: ``speed`` (README summary), ``sim`` (docs/sim.md), ``policy`` (docs/export.md),
-``runtime`` (docs/runtime.md), ``bridge`` (docs/bridge.md), ``learner`` (docs/training.md).
+``runtime`` (docs/runtime.md), ``bridge`` (docs/bridge.md), ``learner`` (docs/training.md),
+``teacher`` (docs/teacher.md: the privileged teacher on the test sets, ``tb3nav bench teacher``).
 """
 
 from __future__ import annotations
@@ -20,8 +21,10 @@ from typing import Any, Callable
 from tb3nav.benchmarks import results as results_io
 
 REPO = Path(__file__).resolve().parents[1]
-DOC_FILES = ("README.md", "docs/sim.md", "docs/export.md", "docs/runtime.md", "docs/bridge.md", "docs/training.md")
+DOC_FILES = ("README.md", "docs/sim.md", "docs/export.md", "docs/runtime.md", "docs/bridge.md", "docs/training.md",
+             "docs/teacher.md")
 BENCHES = ("sim", "policy", "runtime", "bridge", "learner")
+RESULT_FILES = (*BENCHES, "teacher")  # teacher: a score, not a speed (not in the README summary)
 
 # Targets (the issue's): sim 1 env / largest batch env-steps/s and ratio to ir-sim; policy p99
 # and speed-up over torch eager; runtime scan -> command p99; bridge round trip p99.
@@ -159,6 +162,35 @@ def render_learner(res: dict[str, dict]) -> str:
                               f"alternating on the same replay buffer.\nMeasured by {_where(d)}.\n")
 
 
+TEACHER_STATIC_SUCCESS = 0.99  # "close to 100 % on static sets"
+TEACHER_NAMES = {"stage1": "stage 1", "stage2": "stage 2", "stage3": "stage 3", "stage4": "stage 4",
+                 "procedural_static": "procedural, static", "procedural_moving": "procedural, moving"}
+
+
+def render_teacher(res: dict[str, dict]) -> str:
+    d = res["teacher"]
+    rows = ["| set | success | collision | timeout | time efficiency | p5 clearance (m) | no safe first step | "
+            "DWA success | DWA collision |", "|---|---|---|---|---|---|---|---|---|"]
+    checks = []
+    for name, r in d["sets"].items():
+        dwa = r.get("dwa")
+        ds, dc = (f"{100 * dwa['success_rate']:.1f} %", f"{100 * dwa['collision_rate']:.1f} %") if dwa else ("-", "-")
+        rows.append(f"| {TEACHER_NAMES.get(name, name)} | {100 * r['success_rate']:.1f} % | "
+                    f"{100 * r['collision_rate']:.1f} % | {100 * r['timeout_rate']:.1f} % | {r['time_efficiency']:.3f} | "
+                    f"{r['p5_clearance_m']:.3f} | {r['unsafe_at_start']} | {ds} | {dc} |")
+        if name in ("stage1", "stage2", "procedural_static"):
+            ok = r["success_rate"] >= TEACHER_STATIC_SUCCESS and r["collision_rate"] == 0.0
+            checks.append(f"{TEACHER_NAMES[name]} >= {100 * TEACHER_STATIC_SUCCESS:g} % without collisions: {_met(ok)}")
+        elif dwa:
+            ok = r["success_rate"] > dwa["success_rate"] and r["collision_rate"] < dwa["collision_rate"]
+            checks.append(f"{TEACHER_NAMES.get(name, name)} above DWA (success and collisions): {_met(ok)}")
+    return "\n".join(rows) + (
+        f"\n\n{d['episodes']} scenarios per set (stage scenario seed {d['seed']}, held-out procedural worlds), the "
+        f"general contract's {len(d['contract']['actions']['omegas_rad_s'])} actions. \"No safe first step\": "
+        f"scenarios where every rollout of the teacher's first search collides (a mover arrives before any "
+        f"escape). Targets: " + "; ".join(checks) + f".\nMeasured by {_where(d)}.\n")
+
+
 def render_speed(res: dict[str, dict]) -> str:
     """The README's summary table: one or two rows per benchmark."""
     s, p = res["sim"], sim_parts(res["sim"])
@@ -214,13 +246,13 @@ def render_speed(res: dict[str, dict]) -> str:
 
 RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
     "speed": render_speed, "sim": render_sim, "policy": render_policy, "runtime": render_runtime,
-    "bridge": render_bridge, "learner": render_learner,
+    "bridge": render_bridge, "learner": render_learner, "teacher": render_teacher,
 }
 
 
 # ---- the blocks in the files ------------------------------------------------------------------
 def load_results(folder: str | Path | None = None) -> dict[str, dict]:
-    return {name: results_io.load(name, folder) for name in BENCHES}
+    return {name: results_io.load(name, folder) for name in RESULT_FILES}
 
 
 def blocks(text: str) -> list[tuple[str, str]]:
