@@ -30,6 +30,52 @@ INF = 1e30
 FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
+# ---------------------------------------------------------------- binary min-heap (grid searches)
+@njit(cache=True)
+def heap_push(hk, hv, size, key, val):
+    """Push (key, val) onto the min-heap held in ``hk[:size]`` (keys) / ``hv[:size]`` (values);
+    returns the new size (the arrays must have room)."""
+    j = size
+    while j > 0:
+        p = (j - 1) // 2
+        if hk[p] > key:
+            hk[j] = hk[p]
+            hv[j] = hv[p]
+            j = p
+        else:
+            break
+    hk[j] = key
+    hv[j] = val
+    return size + 1
+
+
+@njit(cache=True)
+def heap_pop(hk, hv, size):
+    """Pop the smallest key of the min-heap: (key, value, new size); size must be > 0."""
+    key = hk[0]
+    val = hv[0]
+    size -= 1
+    lk = hk[size]
+    lv = hv[size]
+    i = 0
+    while True:  # sift the last element down from the root
+        child = 2 * i + 1
+        if child >= size:
+            break
+        if child + 1 < size and hk[child + 1] < hk[child]:
+            child += 1
+        if hk[child] < lk:
+            hk[i] = hk[child]
+            hv[i] = hv[child]
+            i = child
+        else:
+            break
+    if size > 0:
+        hk[i] = lk
+        hv[i] = lv
+    return key, val, size
+
+
 # ---------------------------------------------------------------- moving obstacles
 @njit(cache=True, fastmath=FM)
 def moving_xy(k, tt, mkind, mparam, wp, wpcum):

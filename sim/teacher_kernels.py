@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
-from tb3nav.sim.kernels import FM, INF, moving_xy
+from tb3nav.sim.kernels import FM, INF, heap_pop, heap_push, moving_xy
 
 SQRT2 = math.sqrt(2.0)
 # Costs of a primitive (see score_actions): reaching the goal < any free rollout < any collision.
@@ -46,31 +46,9 @@ def distance_field(cost, passable, gr, gc, res, out):
     dr = (-1, -1, -1, 0, 0, 1, 1, 1)
     dc = (-1, 0, 1, -1, 1, -1, 0, 1)
     out[gr, gc] = 0.0
-    hk[0] = 0.0
-    hv[0] = gr * w + gc
-    size = 1
+    size = heap_push(hk, hv, 0, 0.0, gr * w + gc)
     while size > 0:
-        key = hk[0]
-        cur = hv[0]
-        size -= 1
-        lk = hk[size]
-        lv = hv[size]
-        i = 0
-        while True:  # sift the last element down from the root
-            child = 2 * i + 1
-            if child >= size:
-                break
-            if child + 1 < size and hk[child + 1] < hk[child]:
-                child += 1
-            if hk[child] < lk:
-                hk[i] = hk[child]
-                hv[i] = hv[child]
-                i = child
-            else:
-                break
-        if size > 0:
-            hk[i] = lk
-            hv[i] = lv
+        key, cur, size = heap_pop(hk, hv, size)
         if done[cur]:
             continue
         done[cur] = True
@@ -91,18 +69,7 @@ def distance_field(cost, passable, gr, gc, res, out):
             nk = key + step
             if nk < out[r1, c1]:
                 out[r1, c1] = nk
-                j = size
-                size += 1
-                while j > 0:  # sift up
-                    p = (j - 1) // 2
-                    if hk[p] > nk:
-                        hk[j] = hk[p]
-                        hv[j] = hv[p]
-                        j = p
-                    else:
-                        break
-                hk[j] = nk
-                hv[j] = nb
+                size = heap_push(hk, hv, size, nk, nb)
     return out
 
 

@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
+from tb3nav.sim.kernels import heap_pop, heap_push
 from tb3nav.sim.occupancy import OccupancyMap, rasterise, static_world  # noqa: F401 (the planners' grid)
 
 SQRT2 = math.sqrt(2.0)
@@ -28,7 +29,6 @@ def _astar(blocked, cost, sr, sc, gr, gc):
     cap = 8 * n + 16
     hk = np.empty(cap)            # heap keys (f)
     hv = np.empty(cap, dtype=np.int64)  # heap values (cell)
-    size = 0
     s = sr * w + sc
     goal = gr * w + gc
     g[s] = 0.0
@@ -36,34 +36,9 @@ def _astar(blocked, cost, sr, sc, gr, gc):
     dc = np.array([-1, 0, 1, -1, 1, -1, 0, 1])
     step = np.array([1.4142135623730951, 1.0, 1.4142135623730951, 1.0, 1.0, 1.4142135623730951, 1.0,
                      1.4142135623730951])
-    # push s
-    hk[0] = 0.0
-    hv[0] = s
-    size = 1
+    size = heap_push(hk, hv, 0, 0.0, s)
     while size > 0:
-        # pop min
-        cur = hv[0]
-        lastk = hk[size - 1]
-        lastv = hv[size - 1]
-        size -= 1
-        i = 0
-        while True:
-            l = 2 * i + 1
-            if l >= size:
-                break
-            r = l + 1
-            m = l
-            if r < size and hk[r] < hk[l]:
-                m = r
-            if hk[m] < lastk:
-                hk[i] = hk[m]
-                hv[i] = hv[m]
-                i = m
-            else:
-                break
-        if size > 0:
-            hk[i] = lastk
-            hv[i] = lastv
+        _, cur, size = heap_pop(hk, hv, size)
         if closed[cur]:
             continue
         closed[cur] = True
@@ -91,20 +66,7 @@ def _astar(blocked, cost, sr, sc, gr, gc):
                 ddr = abs(r1 - gr)
                 ddc = abs(c1 - gc)
                 hh = (ddr + ddc) + (1.4142135623730951 - 2.0) * min(ddr, ddc)
-                # push
-                j = size
-                size += 1
-                key = ng + hh
-                while j > 0:
-                    p = (j - 1) // 2
-                    if hk[p] > key:
-                        hk[j] = hk[p]
-                        hv[j] = hv[p]
-                        j = p
-                    else:
-                        break
-                hk[j] = key
-                hv[j] = nb
+                size = heap_push(hk, hv, size, ng + hh, nb)
     if parent[goal] < 0 and goal != s:
         return np.empty(0, dtype=np.int64), np.inf
     # walk back
