@@ -172,7 +172,9 @@ def render_teacher(res: dict[str, dict]) -> str:
     rows = ["| set | success | collision | timeout | time efficiency | p5 clearance (m) | no safe first step | "
             "DWA success | DWA collision |", "|---|---|---|---|---|---|---|---|---|"]
     checks = []
-    for name, r in d["sets"].items():
+    order = [n for n in TEACHER_NAMES if n in d["sets"]] + sorted(set(d["sets"]) - set(TEACHER_NAMES))
+    for name in order:
+        r = d["sets"][name]
         dwa = r.get("dwa")
         ds, dc = (f"{100 * dwa['success_rate']:.1f} %", f"{100 * dwa['collision_rate']:.1f} %") if dwa else ("-", "-")
         rows.append(f"| {TEACHER_NAMES.get(name, name)} | {100 * r['success_rate']:.1f} % | "

@@ -20,7 +20,7 @@ def res() -> dict:
 
 
 def test_every_benchmark_has_a_results_file_with_provenance(res):
-    for name in D.BENCHES:
+    for name in D.RESULT_FILES:
         p = res[name]["provenance"]
         assert p["benchmark"] == name and p["command"].startswith(f"tb3nav bench {name}")
         assert p["measured_utc"] and p["machine"]["cpus"] >= 1
