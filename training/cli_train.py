@@ -129,7 +129,13 @@ def main(args: argparse.Namespace) -> int:
     if args.print_config:
         print(cfg.to_json())
         return 0
-    from tb3nav.training.trainer import RunFolderError, Trainer, prepare_run_folder
+    from tb3nav.training.trainer import DeviceError, RunFolderError, Trainer, prepare_run_folder, resolve_device
+
+    try:
+        resolve_device(cfg.device)  # device=cuda without a GPU: refused before the run folder is touched
+    except DeviceError as exc:
+        print(f"tb3nav train: {exc}", file=sys.stderr)
+        return 2
 
     try:
         prepare_run_folder(out, resume=resume, force=args.force)

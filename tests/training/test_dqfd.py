@@ -144,3 +144,17 @@ def test_a_short_run_with_demonstrations_pretrains_toward_the_teacher(tmp_path):
         agree.append(a_s == a_t)
         obs, *_ = env.step(a_t)
     assert np.mean(agree) > 0.5, np.mean(agree)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has a GPU: device=cuda is accepted")
+def test_tb3nav_train_refuses_device_cuda_without_a_gpu_before_writing_anything(tmp_path, capsys):
+    import argparse
+
+    from tb3nav.training import cli_train
+
+    parser = argparse.ArgumentParser()
+    cli_train.add_arguments(parser)
+    out = tmp_path / "run"
+    rc = cli_train.main(parser.parse_args(["--stage", "1", "--out", str(out), "--set", "device=cuda"]))
+    assert rc == 2 and not out.exists()
+    assert "device=cuda: torch sees no CUDA GPU" in capsys.readouterr().err
