@@ -149,3 +149,13 @@ def test_policy_refuses_another_action_table_and_vector_teacher_follows_mixture_
         assert a.shape == (6,) and a.dtype == np.int64 and ((0 <= a) & (a < 8)).all()
         mix.step(a)
     assert {id(s.sim) for s in mix.slots} == set(vt._teachers)
+
+
+def test_reaches_goals_on_a_nav2_grid_map():
+    from tb3nav.sim.nav2map import EXAMPLE_MAP, load_nav2_map
+    from tb3nav.sim.scenarios import make_scenarios
+
+    world = load_nav2_map(str(EXAMPLE_MAP))  # occupancy grid, no segments: clearance from the cells
+    scen = make_scenarios(world, 12, seed=5, contract=GENERAL, min_goal_distance_m=1.5)
+    out, _, _ = run_teacher(world, scen, max_steps=800)
+    assert (out == OUTCOME_GOAL).all(), np.bincount(out)
