@@ -17,15 +17,16 @@ published, or ``None`` for silence. No method raises on bad input: the robot get
 command, the status says why, and the logger gets one clear line.
 
 Per scan (the hot path): read once (``ScanReducer.read``: cleaned ranges, valid mask, ray
-directions, beams; the sparse-scan rule and the safety guard use this reading) -> goal distance/heading -> ``build_state``
-into a preallocated buffer -> ``policy.act`` -> ``contract.actions.command`` -> safety layer
-(:mod:`tb3nav.runtime.safety`). Times: ``now`` is the adapter's clock (the ROS node clock,
-so ``use_sim_time`` works) and drives staleness; ``stamp`` is the message header stamp: it
-gives the data age where the clocks agree and is rejected far from the node clock
-(:mod:`tb3nav.runtime.stamps`), and is checked for going backwards. The policy acts at the
-contract's ``control_period_s`` by stamps (faster scans are decimated; on a skipped scan only
-the collision guard re-checks the held command). Sparse and empty scans follow
-:mod:`tb3nav.runtime.scan_memory`. Poses and goals are in the odom frame (m, rad).
+directions, beams) -> the safety guard observes it (frozen? obstacle memory, scan period) -> the
+input rules (a STOP is a zero command) -> goal distance/heading -> ``build_state`` into a
+preallocated buffer -> ``policy.act`` -> ``contract.actions.command`` -> the command rules
+(:mod:`tb3nav.runtime.safety`, :mod:`tb3nav.runtime.rules`). Times: ``now`` is the adapter's
+clock, the receive time of each message, and drives staleness whatever the stamps say;
+``stamp`` is the message header stamp: rejected far from the node clock once the clocks agree
+(:mod:`tb3nav.runtime.stamps`), checked for going backwards, and a stamp that is not newer is
+a frozen input. The policy acts at the contract's ``control_period_s`` by stamps (faster scans
+are decimated; on a skipped scan only the command rules re-check the held command; slower scans
+are used as they come). Poses and goals are in the odom frame (m, rad).
 """
 
 from __future__ import annotations
@@ -41,15 +42,18 @@ import numpy as np
 from tb3nav.runtime import messages
 from tb3nav.runtime.contract import ROBOT_MODELS, PolicyContract
 from tb3nav.runtime.path_follow import PathFollowConfig, PathFollower, check_path
-from tb3nav.runtime.safety import BLIND_SCAN, SafetyConfig, SafetyGuard
-from tb3nav.runtime.scan import ScanGeometry, ScanReading, ScanReducer
-from tb3nav.runtime.scan_memory import SPARSE_SCAN_SLOW, VANISHED_RETURNS, SparseScanRule
+from tb3nav.runtime.rules.base import Verdict
+from tb3nav.runtime.rules.stale import PeriodEstimator
+from tb3nav.runtime.safety import SafetyConfig, SafetyGuard
+from tb3nav.runtime.scan import ScanGeometry, ScanReducer
 from tb3nav.runtime.stamps import StampCheck
 from tb3nav.runtime.state import (
     ScanHistory, build_state, build_state_v2, check_goal, check_pose, goal_distance_heading,
 )
 
-STATES = ("idle", "driving", "reached", "stale", "error", "stopped")
+STATES = ("idle", "driving", "reached", "stale", "error", "stopped", "lidar_failed", "odom_frozen", "stuck")
+# States in which the watchdog keeps publishing zeros (silence is never safe after a fault).
+FAULT_STATES = frozenset({"stale", "error", "lidar_failed", "odom_frozen", "stuck"})
 
 # Intervention / event names beyond the safety layer's (stable strings in the status JSON).
 GOAL_DISTANCE_CLIPPED = "goal_distance_clipped"
@@ -110,6 +114,8 @@ class Status:
         action: the policy's action index (None when the policy was not asked).
         command: (linear m/s, angular rad/s) sent with this status.
         interventions: names of the safety/guard events that shaped this command.
+        rule: the rule that acted most restrictively (a STOP's, else the first that changed the
+            command; "" when none did), as Nav2's collision_monitor names its polygon.
         message: a human-readable reason for non-driving states.
         timings_us: reduce / state / policy / total time of the last scan (microseconds).
         counters: cumulative counts (scans, odoms, commands, rejected inputs, errors, ...).
@@ -124,6 +130,7 @@ class Status:
     action: int | None = None
     command: tuple[float, float] = (0.0, 0.0)
     interventions: list[str] = field(default_factory=list)
+    rule: str = ""
     message: str = ""
     timings_us: dict[str, float] = field(default_factory=dict)
     counters: dict[str, int] = field(default_factory=dict)
@@ -140,6 +147,7 @@ class Status:
             "action": self.action,
             "command": [_num(self.command[0]) or 0.0, _num(self.command[1]) or 0.0],
             "interventions": list(self.interventions),
+            "rule": self.rule,
             "message": self.message,
             "timings_us": {k: round(float(v), 2) for k, v in self.timings_us.items()},
             "counters": dict(self.counters),
@@ -254,26 +262,23 @@ class Controller:
         self._stopped = False
         self._pose: tuple[float, float, float] | None = None
         self._odom_stamp: float | None = None
-        self._odom_rx: float | None = None
         self._odom_frames: set[str] = set()
         self._scan_stamp: float | None = None
-        self._scan_rx: float | None = None
         self._last_log: dict[str, float] = {}
-        robot = ROBOT_MODELS[self.robot_model]
         s = self.config.safety
-        self.sparse_rule = SparseScanRule(s.near_field_m, s.memory_s, s.sparse_valid_fraction,
-                                          lidar_x_m=float(robot.get("lidar_x_m", 0.0)))
         self._scan_stamps = StampCheck("scan", s.max_stamp_skew_s)
         self._odom_stamps = StampCheck("odom", s.max_stamp_skew_s)
         self._acted_stamp: float | None = None  # stamp of the last scan the policy acted on
         self._scan_dt = 0.0  # stamp interval of the last two scans (s)
+        self._scan_period = PeriodEstimator()  # by stamps: the history's spacing
         self._policy_cmd: tuple[float, float] = (0.0, 0.0)  # its command before the guard
         self._last_cmd: Command = ZERO
         self.counters: dict[str, int] = {
             "scans": 0, "odoms": 0, "goals": 0, "commands": 0, "zero_commands": 0,
             "rejected_scans": 0, "rejected_odoms": 0, "refused_goals": 0, "errors": 0,
             "stale": 0, "collision_stops": 0, "clamps": 0, "goal_clips": 0, "reached": 0,
-            "decimated": 0, "sparse_slow": 0,
+            "decimated": 0, "open_space_slow": 0, "frozen": 0, "lidar_failed": 0, "odom_frozen": 0,
+            "stuck": 0,
         }
         self.status = Status(state="idle", robot_model=self.robot_model, message="no goal",
                              counters=dict(self.counters))
@@ -376,9 +381,13 @@ class Controller:
                 return self._reject("odom", ODOM_STAMP_BACKWARDS,
                                     f"odom stamp went backwards by {back:.3f} s", now)
             self._warn(f"tb3nav: odom stamp jumped back {back:.1f} s: taking it as a clock reset", key="odom_reset")
-        self._pose = (float(x), float(y), float(yaw))
+            self.guard.clock_reset()
+        pose = (float(x), float(y), float(yaw))
+        if not self.guard.observe_odom(pose, stamp, now):
+            self.counters["frozen"] += 1
+            return self._frozen("odom", now)
+        self._pose = pose
         self._odom_stamp = stamp
-        self._odom_rx = checked.data_time
         if frame_id:
             self._odom_frames.add(messages.normalize_frame(frame_id))
         return None
@@ -405,6 +414,10 @@ class Controller:
         self.counters["scans"] += 1
         if not math.isfinite(stamp):
             return self._reject("scan", BAD_SCAN, f"scan stamp: must be finite, got {stamp}", now)
+        if self._scan_stamp is not None and stamp == self._scan_stamp:  # re-sent: frozen, whatever the clocks
+            self.guard.frozen.scan_is_new(np.asarray(ranges, dtype=np.float32), 0, stamp)
+            self.counters["frozen"] += 1
+            return self._frozen("scan", now)
         checked = self._scan_stamps.check(stamp, now)
         if checked.note:
             self._note(checked.note, key="scan_clock")
@@ -416,11 +429,16 @@ class Controller:
                 return self._reject("scan", SCAN_STAMP_BACKWARDS, f"scan stamp went backwards by {back:.3f} s", now)
             self._warn(f"tb3nav: scan stamp jumped back {back:.1f} s: taking it as a clock reset", key="scan_reset")
             self._acted_stamp = None
-            self.sparse_rule.reset()
-        if self._scan_stamp is not None and stamp >= self._scan_stamp:
+            self.guard.clock_reset()
+            self._scan_period.reset()
+        scan = self.reducer.read(ranges, geometry)  # read once: the beams, and every rule uses it
+        if not self.guard.observe_scan(scan, stamp, now):
+            self.counters["frozen"] += 1
+            return self._frozen("scan", now)
+        if self._scan_stamp is not None:
             self._scan_dt = stamp - self._scan_stamp
+        self._scan_period.observe(stamp)
         self._scan_stamp = stamp
-        self._scan_rx = checked.data_time
 
         if self._goal is None:
             if self._idle_sent:
@@ -429,16 +447,9 @@ class Controller:
             return self._zero("idle", now, message="no goal")
         if self._reached:
             return None
-        stale = self.guard.stale_reasons(now, self._scan_rx, self._odom_rx)
-        if stale:
-            return self._stale(stale, now)
-
-        scan = self.reducer.read(ranges, geometry)  # read once: beams, and the guards use it
-        sparse = self._sparse_verdict(scan, now)
-        if sparse is not None and sparse.blind:
-            return self._reject("scan", BLIND_SCAN, "no valid return in the scan (all 0/NaN/inf/outside "
-                                f"[{geometry.range_min}, {geometry.range_max}] m) and no evidence of open space: "
-                                "lidar blocked or failing?", now)
+        stops = self.guard.check(now)
+        if stops:
+            return self._stop_for(stops, now)
         beams = scan.beams
         t1 = time.perf_counter_ns()
         x, y, yaw = self._pose  # type: ignore[misc]  (not stale -> odom seen)
@@ -454,7 +465,8 @@ class Controller:
         if self.path is not None:  # path following: the policy's goal is the lookahead point
             dist, head = (float(v) for v in goal_distance_heading(x, y, yaw, *self.path.target(x, y)))
         if self._decimated(stamp):
-            return self._recheck_held(scan, now, sparse)
+            return self._recheck_held(now)
+        self.guard.observe_progress(goal_dist if self.path is None else self.path.remaining_m, now)
         interventions: list[str] = []
         if dist > self.spec.goal_distance_clip_m:
             interventions.append(GOAL_DISTANCE_CLIPPED)
@@ -468,27 +480,26 @@ class Controller:
         t3 = time.perf_counter_ns()
         v, w = self.contract.actions.command(action)
         self._acted_stamp, self._policy_cmd = stamp, (float(v), float(w))
-        v, w = self.guard.apply(v, w, scan, geometry, interventions)
-        v = self._sparse_cap(v, sparse, interventions)
+        v, w = self._filter(v, w, interventions, now)
         self._prev_cmd[0], self._prev_cmd[1] = v, w
-        if interventions:
-            self._count_interventions(interventions)
         t4 = time.perf_counter_ns()
         command = self._last_cmd = Command(v, w)
         self.counters["commands"] += 1
         timings = {"reduce": (t1 - t0) / 1e3, "state": (t2 - t1) / 1e3, "policy": (t3 - t2) / 1e3,
                    "total": (t4 - t0) / 1e3}
         self.status = self._status("driving", now, distance=goal_dist, heading=goal_head, action=action,
-                                   command=command, interventions=interventions, timings=timings)
+                                   command=command, interventions=interventions, timings=timings,
+                                   rule=interventions[0] if interventions else "")
         return ControlOutput(command, self.status)
 
     def _state_v2(self, beams: np.ndarray, dist: float, head: float, stamp: float) -> np.ndarray:
         """Push the scan into the history and build the v2 state (see the contract's layout).
 
-        A gap of more than 1.5 control periods since the last pushed scan breaks the history's
-        spacing: the history restarts from this scan (and the gap is logged).
+        A gap of more than 1.5 spacings (the control period, or the lidar's measured period when
+        it is slower) since the last pushed scan breaks the history's spacing: the history
+        restarts from this scan (and the gap is logged). A slow lidar's scans are used as they come.
         """
-        period = self.contract.control_period_s
+        period = max(self.contract.control_period_s, self._scan_period.period or 0.0)
         if self._last_push is not None and stamp - self._last_push > 1.5 * period:
             self._warn(f"tb3nav: {stamp - self._last_push:.2f} s between scans (control period {period} s): "
                        "scan history restarted", key="history_gap")
@@ -517,53 +528,51 @@ class Controller:
         self.counters["decimated"] += 1
         return True
 
-    def _recheck_held(self, scan: ScanReading, now: float, sparse: Any) -> ControlOutput | None:
-        """A decimated scan: the collision guard re-checks the held command; publish only a change."""
+    def _recheck_held(self, now: float) -> ControlOutput | None:
+        """A decimated scan: the command rules re-check the held command; publish only a change."""
         if self._policy_cmd[0] <= 0.0 or self.status.state != "driving":
             return None  # nothing to guard (no forward motion wanted, or stopped for another reason)
         interventions: list[str] = []
-        v, w = self.guard.apply(*self._policy_cmd, scan, scan.geometry, interventions)
-        v = self._sparse_cap(v, sparse, interventions)
-        command = Command(v, w)
+        command = Command(*self._filter(*self._policy_cmd, interventions, now))
         if command == self._last_cmd:
             return None
-        self._count_interventions(interventions)
         self._last_cmd = command
         self.counters["commands"] += 1
         self.status = self._status("driving", now, command=command, interventions=interventions,
-                                   message="held command re-checked between control periods")
+                                   message="held command re-checked between control periods",
+                                   rule=interventions[0] if interventions else "")
         return ControlOutput(command, self.status)
 
-    def _sparse_verdict(self, scan: ScanReading, now: float) -> Any:
-        """The sparse-scan rule's verdict (None when off); hands vanished returns to the guard."""
-        s = self.config.safety
-        if not (s.enabled and s.refuse_blind_scans and s.sparse_valid_fraction > 0.0):
-            return None
-        verdict = self.sparse_rule.assess(scan, self._pose, now)  # type: ignore[arg-type]
-        self.guard.extra_points = verdict.vanished_points
-        return verdict
-
-    def _sparse_cap(self, v: float, sparse: Any, interventions: list[str]) -> float:
-        if sparse is None:
-            return v
-        if sparse.vanished:
-            interventions.append(VANISHED_RETURNS)
-        if sparse.slow and v > self.config.safety.sparse_max_linear_m_s:
-            interventions.append(SPARSE_SCAN_SLOW)
-            self.counters["sparse_slow"] += 1
-            return self.config.safety.sparse_max_linear_m_s
-        return v
+    def _filter(self, v: float, w: float, interventions: list[str], now: float) -> tuple[float, float]:
+        """The command rules on a policy command; the guard is told what is sent."""
+        v, w = self.guard.filter(v, w, interventions)
+        self.guard.observe_command(v, w, now)
+        if interventions:
+            self._count_interventions(interventions)
+        return v, w
 
     # ---- watchdog / shutdown --------------------------------------------------------
     def tick(self, now: float) -> ControlOutput | None:
-        """Watchdog: a zero command while a goal is active and scan or odometry is stale.
+        """Watchdog: zeros while a goal is active and an input rule STOPs (stale, frozen, failed
+        input), and while the controller is in a fault state (``FAULT_STATES``). Silence only
+        when idle, reached or stopped.
 
-        Call on a timer (e.g. 10 Hz) with the adapter clock; publish what it returns.
+        Call on a timer (e.g. 20 Hz) with the adapter clock; publish what it returns.
         """
-        if self._stopped or self._goal is None or self._reached:
+        if self._stopped:
             return None
-        stale = self.guard.stale_reasons(now, self._scan_rx, self._odom_rx)
-        return self._stale(stale, now) if stale else None
+        if self._goal is None or self._reached:
+            if self.status.state in FAULT_STATES:  # e.g. stuck: the goal was dropped, keep it stopped
+                return self._zero(self.status.state, now, interventions=list(self.status.interventions),
+                                  message=self.status.message, rule=self.status.rule)
+            return None
+        stops = self.guard.check(now)
+        if stops:
+            return self._stop_for(stops, now)
+        if self.status.state in FAULT_STATES:
+            return self._zero(self.status.state, now, interventions=list(self.status.interventions),
+                              message=self.status.message, rule=self.status.rule)
+        return None
 
     def stop(self, reason: str = "shutdown", now: float | None = None) -> ControlOutput:
         """Final zero command (state ``stopped``); later inputs are ignored."""
@@ -626,36 +635,48 @@ class Controller:
     def _status(
         self, state: str, now: float | None, *, distance: float | None = None, heading: float | None = None,
         action: int | None = None, command: Command = ZERO, interventions: list[str] | None = None,
-        message: str = "", timings: dict[str, float] | None = None,
+        message: str = "", timings: dict[str, float] | None = None, rule: str = "",
     ) -> Status:
         return Status(
             state=state, stamp=now, goal=self._goal, distance_m=distance, heading_rad=heading,
             action=action, command=(command.linear_m_s, command.angular_rad_s),
-            interventions=interventions or [], message=message, timings_us=timings or {},
+            interventions=interventions or [], rule=rule, message=message, timings_us=timings or {},
             counters=dict(self.counters), robot_model=self.robot_model,
         )
 
     def _zero(self, state: str, now: float | None, **kw: Any) -> ControlOutput:
         self.counters["zero_commands"] += 1
+        if now is not None:
+            self.guard.observe_command(0.0, 0.0, now)
         self._reset_history()
         self._last_cmd = ZERO
         self.status = self._status(state, now, **kw)
         return ControlOutput(ZERO, self.status)
 
-    def _stale(self, reasons: list[str], now: float) -> ControlOutput:
-        self.counters["stale"] += 1
-        age = []
-        for name, rx in (("scan", self._scan_rx), ("odom", self._odom_rx)):
-            age.append(f"{name} never received" if rx is None else f"{name} age {now - rx:.3f} s")
-        msg = f"stale input ({', '.join(reasons)}; {', '.join(age)}; timeout {self.config.safety.stale_timeout_s} s)"
-        self._warn(f"tb3nav: {msg}: zero command", key="stale")
-        return self._zero("stale", now, interventions=list(reasons), message=msg)
+    def _stop_for(self, stops: list[Verdict], now: float) -> ControlOutput:
+        """A zero command for the input rules' STOPs; the first names the state and the rule."""
+        first = stops[0]
+        names = [n for v in stops for n in v.rule.split(",")]
+        key = first.state if first.state in self.counters else "stale"
+        self.counters[key] += 1
+        self._warn(f"tb3nav: {first.message}: zero command", key=first.rule)
+        if any(v.drop_goal for v in stops):
+            self._goal, self.path, self._reached = None, None, False
+            self._idle_sent = True
+        return self._zero(first.state, now, interventions=names, message=first.message, rule=first.rule)
+
+    def _frozen(self, kind: str, now: float) -> ControlOutput | None:
+        """A message that is not new: a zero (once a goal is active), named by the frozen rule."""
+        if self._goal is None or self._reached:
+            return None
+        stops = self.guard.check(now)
+        return self._stop_for(stops, now) if stops else None
 
     def _reject(self, kind: str, event: str, reason: str, now: float | None) -> ControlOutput:
         self.counters["rejected_scans" if kind == "scan" else "rejected_odoms"] += 1
         self._warn(f"tb3nav: {kind} rejected: {reason}: zero command", key=event)
         state = "stale" if event in (SCAN_STAMP_BACKWARDS, ODOM_STAMP_BACKWARDS) else "error"
-        return self._zero(state, now, interventions=[event], message=f"{kind} rejected: {reason}")
+        return self._zero(state, now, interventions=[event], message=f"{kind} rejected: {reason}", rule=event)
 
     def _fault(self, exc: BaseException, now: float | None) -> ControlOutput:
         self.counters["errors"] += 1
@@ -672,13 +693,15 @@ class Controller:
                 self.counters["collision_stops"] += 1
             elif name.startswith("clamp_"):
                 self.counters["clamps"] += 1
+            elif name == "open_space_slow":
+                self.counters["open_space_slow"] += 1
 
     def _note(self, text: str, key: str) -> None:
-        """A regime line: info while the clocks agree, else a warning (rate-limited per key)."""
-        if "agree with the node clock" in text:
-            self.log.info(text)
-        else:
+        """A regime line: info (staleness never depends on stamps); a clock change is a warning."""
+        if text.startswith("clock change"):
             self._warn(text, key=key)
+        else:
+            self.log.info(text)
 
     def _warn(self, text: str, key: str, error: bool = False) -> None:
         """Log, at most once per second per key (a 5 Hz fault does not flood the log)."""

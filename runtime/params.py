@@ -40,7 +40,9 @@ PARAMETERS: dict[str, Any] = {
     "max_linear_m_s": 0.0,  # 0: the robot model's limit (lower values only)
     "max_angular_rad_s": 0.0,  # 0: the robot model's limit (lower values only)
     "clock_reset_s": _S.clock_reset_s,
-    "refuse_blind_scans": _S.refuse_blind_scans,
+    "stale_timeout_max_s": _S.stale_timeout_max_s,
+    "lidar_check": _S.lidar_check,
+    "scan_encoding": _S.scan_encoding,  # lds (0.0/NaN = no return) | rep117 (+inf / -inf / NaN)
     "escape_turn": _S.escape_turn,
     "escape_angular_rad_s": 0.0,  # 0: the contract's slowest non-zero turn
     "shield": _S.shield,
@@ -49,9 +51,16 @@ PARAMETERS: dict[str, Any] = {
     "lookahead_m": 0.8,  # path following lookahead (m)
     "path_max_age_s": 5.0,  # refuse `plan` messages older than this vs the odometry stamp (s)
     "sparse_valid_fraction": _S.sparse_valid_fraction,
-    "sparse_max_linear_m_s": _S.sparse_max_linear_m_s,
-    "near_field_m": _S.near_field_m,
-    "memory_s": _S.memory_s,
+    "open_space_max_linear_m_s": _S.open_space_max_linear_m_s,
+    "memory_window_m": _S.memory_window_m,
+    "memory_resolution_m": _S.memory_resolution_m,
+    "expect_range_m": _S.expect_range_m,
+    "lidar_fail_fraction": _S.lidar_fail_fraction,
+    "lidar_fail_min_rays": _S.lidar_fail_min_rays,
+    "frozen_scan_repeats": _S.frozen_scan_repeats,
+    "odom_frozen_s": _S.odom_frozen_s,
+    "progress_required_m": _S.progress_required_m,
+    "progress_time_s": _S.progress_time_s,
     "max_stamp_skew_s": _S.max_stamp_skew_s,
 }
 
@@ -62,6 +71,14 @@ def _coerce(name: str, value: Any) -> Any:
         if isinstance(value, str):
             return value.strip().lower() in ("1", "true", "yes", "on")
         return bool(value)
+    if isinstance(default, int):
+        try:
+            v = float(value)
+            if not v.is_integer():
+                raise ValueError
+        except (TypeError, ValueError):
+            raise ValueError(f"parameter {name}: expected an integer, got {value!r}") from None
+        return int(v)
     if isinstance(default, float):
         try:
             v = float(value)

@@ -1,108 +1,94 @@
 """The safety layer between the policy and the robot (pure numpy, no I/O).
 
-Three guards, each configurable in :class:`SafetyConfig` and each reported by name in the
-controller's status when it intervenes:
+:class:`SafetyConfig` holds every threshold; :class:`SafetyGuard` owns the rule objects of
+:mod:`tb3nav.runtime.rules` (one small class per rule, Nav2 collision_monitor style), the
+obstacle memory (:mod:`tb3nav.runtime.obstacle_memory`) and what the rules know of the inputs
+(:class:`~tb3nav.runtime.rules.base.SafetyContext`), and applies them: the most restrictive
+wins, and the status names the rule that acted.
 
-- **stale input** (``stale_scan`` / ``stale_odom`` / ``no_scan`` / ``no_odom``): no scan or no
-  odometry within ``stale_timeout_s`` (adapter clock, i.e. the ROS node clock, so
-  ``use_sim_time`` works; data age from the stamps where the clocks agree, see
-  :mod:`tb3nav.runtime.stamps`) -> zero command. The TurtleBot3 firmware holds the last command
-  forever, so the adapter calls the controller's watchdog ``tick(now)`` on a timer and publishes
-  the zeros it returns. Worst case a command is held ``stale_timeout_s`` + one watchdog period
-  after the last input (:func:`worst_case_hold`); the defaults (0.3 s + 1/20 Hz = 0.35 s) stay
-  within the collision guard's look-ahead ``horizon_s`` (0.4 s), so the robot never drives
-  further on old data than the guard checked (at most 0.35 s x 0.22 m/s = 7.7 cm for a burger).
-- **sparse scans** (``sparse_scan_slow``, ``vanished_returns``, ``blind_scan``): the rule of
-  :mod:`tb3nav.runtime.scan_memory` (open space vs a blind lidar or a dead-zone obstacle).
-- **collision guard** (``collision_stop``): the commanded motion ``(v, w)``, held for
-  ``horizon_s``, is swept along its arc; if the robot's body (a disc of ``radius_m``) would come
-  closer than ``stop_distance_m`` to a valid return of the *raw cleaned scan* (full lidar
-  resolution, not the 24 reduced beams) AND closer than it is now, the linear velocity is set to
-  0 and the policy's rotation continues. Returns are moved to the base frame with the lidar
-  mount offset ``lidar_x_m``. It releases once the swept clearance exceeds
-  ``release_distance_m`` (hysteresis). Sweeping the arc instead of a straight corridor lets the
-  policy graze past an obstacle it is turning away from (as it was trained to) and still stops
-  it driving into one.
-  **Shield** (``collision_shield``): before stopping, the guard tries the other commands of the
-  contract's action table (same linear speed, turn rates nearest to the policy's first) and
-  drives the first whose swept arc is clear — the smallest change to the policy's choice that
-  keeps the robot moving. Only when none is clear does it stop.
-  **Escape turn** (``collision_escape``): a policy trained without the guard may keep choosing
-  "straight" (omega 0) in front of an obstacle; stopped, its state no longer changes and the
-  robot would wait forever. So while stopped with a non-turning command, the guard turns in
-  place toward the more open front quadrant at ``escape_angular_rad_s`` (default: the
-  contract's slowest non-zero turn), keeping that side until the stop releases.
-- **limits** (``clamp_linear`` / ``clamp_angular`` / ``non_finite_command``): the command is
-  clamped to the robot model's limits (``ROBOT_MODELS``, or lower overrides) and never NaN/inf.
+- **input rules** (on every scan and every watchdog tick; a STOP is a zero command, republished
+  at the watchdog rate while it holds): frozen input (``scan_frozen``, ``odom_frozen_stamp``),
+  stale input (``no_scan``, ``stale_scan``, ``no_odom``, ``stale_odom``; the scan timeout follows
+  the lidar's measured period), lidar failed (``lidar_failed``, ``blind_scan``), odometry frozen
+  (``odom_frozen``), progress (``stuck``: the goal is dropped).
+- **command rules** (on the policy's command): the collision arc (``collision_stop``,
+  ``collision_shield``, ``collision_escape``; against the scan AND the remembered obstacles the
+  scan no longer shows), open space (``open_space_slow``), speed limits (``clamp_linear``,
+  ``clamp_angular``, ``non_finite_command``).
 
-``SafetyConfig.enabled = False`` turns off the stale and collision guards (for benches and
-tests); limits and the finite check always apply.
+Worst case a command is held ``stale_timeout_s`` + one watchdog period after the last input
+(:func:`worst_case_hold`; 0.3 s + 1/20 Hz = 0.35 s), within the collision arc's ``horizon_s``
+(0.4 s). ``SafetyConfig.enabled = False`` turns off every rule but the speed limits (benches, tests).
+Every rule object is the same on the robot and in the simulator's deployed-stack evaluation
+(:meth:`SafetyGuard.step`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
+from tb3nav.runtime.obstacle_memory import ENCODINGS, ObstacleMemory
+from tb3nav.runtime.rules.base import STOP, CommandRule, InputRule, SafetyContext, Verdict
+from tb3nav.runtime.rules.collision import COLLISION_ESCAPE, COLLISION_SHIELD, COLLISION_STOP, CollisionArcRule
+from tb3nav.runtime.rules.frozen import ODOM_FROZEN_STAMP, SCAN_FROZEN, FrozenInputRule
+from tb3nav.runtime.rules.lidar import BLIND_SCAN, LIDAR_FAILED, OPEN_SPACE_SLOW, LidarFailedRule, OpenSpaceRule
+from tb3nav.runtime.rules.limits import CLAMP_ANGULAR, CLAMP_LINEAR, NON_FINITE_COMMAND, SpeedLimitRule
+from tb3nav.runtime.rules.odom import ODOM_FROZEN, OdomFrozenRule
+from tb3nav.runtime.rules.progress import STUCK, ProgressRule
+from tb3nav.runtime.rules.stale import NO_ODOM, NO_SCAN, STALE_ODOM, STALE_SCAN, StaleInputRule
 from tb3nav.runtime.scan import ScanGeometry, ScanReading, read_scan
 
-# Intervention names (stable strings: they appear in the status JSON).
-STALE_SCAN = "stale_scan"
-STALE_ODOM = "stale_odom"
-NO_SCAN = "no_scan"
-NO_ODOM = "no_odom"
-COLLISION_STOP = "collision_stop"
-CLAMP_LINEAR = "clamp_linear"
-CLAMP_ANGULAR = "clamp_angular"
-NON_FINITE_COMMAND = "non_finite_command"
-BLIND_SCAN = "blind_scan"
-COLLISION_ESCAPE = "collision_escape"
-COLLISION_SHIELD = "collision_shield"
-
-_NO_POINTS = np.zeros(0, dtype=np.complex128)
+__all__ = [
+    "BLIND_SCAN", "CLAMP_ANGULAR", "CLAMP_LINEAR", "COLLISION_ESCAPE", "COLLISION_SHIELD", "COLLISION_STOP",
+    "LIDAR_FAILED", "NON_FINITE_COMMAND", "NO_ODOM", "NO_SCAN", "ODOM_FROZEN", "ODOM_FROZEN_STAMP",
+    "OPEN_SPACE_SLOW", "SCAN_FROZEN", "STALE_ODOM", "STALE_SCAN", "STUCK", "GuardStep", "SafetyConfig",
+    "SafetyGuard", "build_rules", "worst_case_hold",
+]
 
 
 @dataclass(frozen=True)
 class SafetyConfig:
-    """Thresholds of the safety layer (m, s, m/s, rad/s).
+    """Thresholds of the safety layer (m, s, m/s, rad/s). Each is a ROS parameter of the same name.
 
     Attributes:
-        enabled: stale-input and collision guards on (limits are always on).
-        stale_timeout_s: max age of the last scan and the last odometry (adapter clock).
-        collision_guard: the collision guard on.
-        stop_distance_m: clearance (body to nearest return) along the commanded arc below
-            which linear velocity is 0.
+        enabled: every rule on (the speed limits are always on).
+        stale_timeout_s: max age of the last new scan and odometry (receive time, runtime clock).
+        stale_timeout_max_s: the scan timeout follows the lidar's measured period (1.5 periods)
+            up to this.
+        collision_guard: the collision arc on.
+        stop_distance_m: swept clearance (body to the nearest return along the commanded arc)
+            below which forward motion stops.
         release_distance_m: swept clearance needed to release a collision stop (>= stop).
-        horizon_s: how long the commanded motion is swept ahead (s); about two control
-            periods covers a scan period plus latency.
-        max_linear_m_s: lower linear limit than the robot model's (None = the model's).
-        max_angular_rad_s: lower angular limit than the robot model's (None = the model's).
-        clock_reset_s: a stamp going backwards by more than this is taken as a clock reset
-            (simulation reset, bag loop) and accepted; smaller steps back are rejected.
-        refuse_blind_scans: the sparse-scan rule on (:mod:`tb3nav.runtime.scan_memory`): a
-            scan without a single valid return (lidar blocked, unplugged or failing) that is not
-            explained as open space gives a zero command instead of driving "into free space";
-            sparse scans that are not open space are slowed.
-        escape_turn: while a collision stop holds and the policy does not turn, turn in place
-            toward the more open side (avoids a stop that never releases).
-        escape_angular_rad_s: rate of the escape turn (rad/s); None = the contract's slowest
-            non-zero turn.
-        shield: when the policy's command is blocked, drive the nearest clear command of the
-            contract's action table instead of stopping.
-        sparse_valid_fraction: a scan with fewer valid rays than this fraction is sparse (see
-            :mod:`tb3nav.runtime.scan_memory`; 0 = the sparse rule off).
-        sparse_max_linear_m_s: linear speed cap on sparse scans that are not open space.
-        near_field_m: valid returns this close to the lidar are remembered (dead-zone memory).
-        memory_s: a remembered return is forgotten after this long (s).
-        max_stamp_skew_s: stamps further than this from the node clock (once the clocks are
-            found to agree) are rejected; 0 = stamps never judged (see :mod:`tb3nav.runtime.stamps`).
+        horizon_s: how long the commanded motion is swept ahead (s).
+        max_linear_m_s / max_angular_rad_s: lower limits than the robot model's (None = the model's).
+        clock_reset_s: a stamp going backwards by more than this is a clock reset (simulation
+            reset, bag loop): accepted, memory cleared; smaller steps back are rejected.
+        lidar_check: the obstacle memory, the lidar-failed and open-space rules on.
+        scan_encoding: ``lds`` (0.0/NaN = no return, LDS-01/02 drivers) or ``rep117``
+            (+inf = nothing in range, -inf = too close, NaN = invalid).
+        escape_turn / escape_angular_rad_s / shield: the collision arc's escape turn (rate None =
+            the contract's slowest non-zero turn) and shield.
+        sparse_valid_fraction: fewer valid rays than this share: a sparse scan.
+        open_space_max_linear_m_s: forward cap on sparse scans the memory cannot verify.
+        memory_window_m / memory_resolution_m: the obstacle memory's window around the robot and
+            cell size (m).
+        expect_range_m: a remembered return closer than this to the lidar must be seen (m).
+        lidar_fail_fraction / lidar_fail_min_rays: how many of the rays that must show a
+            remembered return may read "no return" before the lidar counts as failed.
+        frozen_scan_repeats: a scan bit-identical to this many scans before it is frozen.
+        odom_frozen_s: commanded motion this long with no odometry pose change: odom frozen (0 = off).
+        progress_required_m / progress_time_s: the progress checker (0 s = off).
+        max_stamp_skew_s: stamps further than this from the node clock (once the clocks agree)
+            are rejected; 0 = stamps never judged (:mod:`tb3nav.runtime.stamps`).
     """
 
     enabled: bool = True
     stale_timeout_s: float = 0.3
+    stale_timeout_max_s: float = 1.0
     collision_guard: bool = True
     stop_distance_m: float = 0.0
     release_distance_m: float = 0.01
@@ -110,44 +96,56 @@ class SafetyConfig:
     max_linear_m_s: float | None = None
     max_angular_rad_s: float | None = None
     clock_reset_s: float = 1.0
-    refuse_blind_scans: bool = True
+    lidar_check: bool = True
+    scan_encoding: str = "lds"
     escape_turn: bool = True
     escape_angular_rad_s: float | None = None
     shield: bool = True
     sparse_valid_fraction: float = 0.1
-    sparse_max_linear_m_s: float = 0.05
-    near_field_m: float = 0.5
-    memory_s: float = 5.0
+    open_space_max_linear_m_s: float = 0.1
+    memory_window_m: float = 4.0
+    memory_resolution_m: float = 0.05
+    expect_range_m: float = 3.0
+    lidar_fail_fraction: float = 0.6
+    lidar_fail_min_rays: int = 8
+    frozen_scan_repeats: int = 3
+    odom_frozen_s: float = 1.0
+    progress_required_m: float = 0.5
+    progress_time_s: float = 20.0
     max_stamp_skew_s: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("sparse_valid_fraction", "sparse_max_linear_m_s", "near_field_m", "memory_s",
-                     "max_stamp_skew_s"):
+        for name in ("sparse_valid_fraction", "open_space_max_linear_m_s", "max_stamp_skew_s", "stop_distance_m",
+                     "release_distance_m", "horizon_s", "progress_required_m", "progress_time_s", "odom_frozen_s"):
+            _check(name, getattr(self, name), lo=0.0)
+        for name in ("stale_timeout_s", "stale_timeout_max_s", "clock_reset_s", "memory_window_m",
+                     "memory_resolution_m", "expect_range_m"):
+            _check(name, getattr(self, name), lo=0.0, strict=True)
+        for name in ("sparse_valid_fraction", "lidar_fail_fraction"):
+            _check(name, getattr(self, name), lo=0.0, hi=1.0)
+        for name in ("lidar_fail_min_rays", "frozen_scan_repeats"):
             v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"safety {name}: must be finite and >= 0, got {v}")
-        if self.sparse_valid_fraction > 1.0:
-            raise ValueError(f"safety sparse_valid_fraction: must be <= 1, got {self.sparse_valid_fraction}")
-        for name in ("stale_timeout_s", "clock_reset_s"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"safety {name}: must be finite and > 0, got {v}")
-        for name in ("stop_distance_m", "release_distance_m", "horizon_s"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"safety {name}: must be finite and >= 0, got {v}")
+            if not (isinstance(v, int) and v >= 1):
+                raise ValueError(f"safety {name}: must be an integer >= 1, got {v!r}")
+        if self.scan_encoding not in ENCODINGS:
+            raise ValueError(f"safety scan_encoding: {self.scan_encoding!r} is not one of {ENCODINGS}")
         if self.release_distance_m < self.stop_distance_m:
-            raise ValueError(
-                f"safety release_distance_m: {self.release_distance_m} is below stop_distance_m "
-                f"{self.stop_distance_m}"
-            )
+            raise ValueError(f"safety release_distance_m: {self.release_distance_m} is below stop_distance_m "
+                             f"{self.stop_distance_m}")
         for name in ("max_linear_m_s", "max_angular_rad_s", "escape_angular_rad_s"):
             v = getattr(self, name)
-            if v is not None and not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"safety {name}: must be None or finite and >= 0, got {v}")
+            if v is not None:
+                _check(name, v, lo=0.0)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def _check(name: str, v: float, lo: float, hi: float = math.inf, strict: bool = False) -> None:
+    if not (math.isfinite(v) and (v > lo if strict else v >= lo) and v <= hi):
+        bound = f"> {lo:g}" if strict else f">= {lo:g}"
+        raise ValueError(f"safety {name}: must be finite and {bound}" + (f" and <= {hi:g}" if math.isfinite(hi) else "")
+                         + f", got {v}")
 
 
 def worst_case_hold(config: SafetyConfig, watchdog_rate_hz: float, max_linear_m_s: float) -> tuple[float, float]:
@@ -157,246 +155,165 @@ def worst_case_hold(config: SafetyConfig, watchdog_rate_hz: float, max_linear_m_
     return hold, hold * float(max_linear_m_s)
 
 
+class GuardStep(NamedTuple):
+    """One :meth:`SafetyGuard.step`: the command to send (m/s, rad/s), the names of the rules
+    that acted, and the state a STOP put the robot in ("" when none stopped it)."""
+
+    linear: float
+    angular: float
+    names: list[str]
+    state: str
+
+
+def build_rules(config: SafetyConfig, guard: "SafetyGuard") -> tuple[list[InputRule], list[CommandRule]]:
+    """The rule objects the config turns on, in order (the first STOP names the state).
+
+    A new rule is a new class in :mod:`tb3nav.runtime.rules`, added here.
+    """
+    if not config.enabled:
+        return [], [guard.limits]
+    inputs: list[InputRule] = [guard.frozen, guard.stale]
+    if config.lidar_check:
+        inputs.append(LidarFailedRule(config.scan_encoding))
+    if config.odom_frozen_s > 0.0:
+        inputs.append(OdomFrozenRule(config.odom_frozen_s))
+    if config.progress_time_s > 0.0:
+        inputs.append(ProgressRule(config.progress_required_m, config.progress_time_s))
+    commands: list[CommandRule] = [guard.collision] if config.collision_guard else []
+    if config.lidar_check and config.sparse_valid_fraction > 0.0:
+        commands.append(OpenSpaceRule(config.sparse_valid_fraction, config.open_space_max_linear_m_s))
+    commands.append(guard.limits)
+    return inputs, commands
+
+
 class SafetyGuard:
-    """Applies :class:`SafetyConfig` to commands; holds the collision guard's hysteresis state.
+    """Every safety rule of :class:`SafetyConfig`, the obstacle memory, and what they know.
 
     Args:
         config: thresholds.
-        robot: one entry of ``ROBOT_MODELS`` (radius_m, max_linear_m_s, max_angular_rad_s,
-            lidar_x_m).
+        robot: one entry of ``ROBOT_MODELS`` (radius_m, max_linear_m_s, max_angular_rad_s, lidar_x_m).
         max_range_m: the contract's max range (value of "no return" after cleaning).
         escape_rate_rad_s: escape turn rate (rad/s) when ``config.escape_angular_rad_s`` is None.
         turn_rates_rad_s: the contract's angular velocities, the shield's alternatives.
+
+    Feed it the inputs (:meth:`observe_scan`, :meth:`observe_odom`, :meth:`observe_command`,
+    :meth:`observe_progress`), ask the input rules (:meth:`check`) and filter the policy's command
+    (:meth:`filter`); :meth:`step` does all of it for one scan (the simulator's deployed stack).
     """
 
-    def __init__(
-        self, config: SafetyConfig, robot: dict[str, float], max_range_m: float,
-        escape_rate_rad_s: float = 0.75, turn_rates_rad_s: tuple[float, ...] = (),
-    ) -> None:
+    def __init__(self, config: SafetyConfig, robot: dict[str, float], max_range_m: float,
+                 escape_rate_rad_s: float = 0.75, turn_rates_rad_s: tuple[float, ...] = ()) -> None:
         self.config = config
         self.robot = dict(robot)
-        self.radius_m = float(robot["radius_m"])
-        self.lidar_x_m = float(robot.get("lidar_x_m", 0.0))
-        self.max_linear_m_s = _lower(float(robot["max_linear_m_s"]), config.max_linear_m_s)
-        self.max_angular_rad_s = _lower(float(robot["max_angular_rad_s"]), config.max_angular_rad_s)
         self.max_range_m = float(max_range_m)
-        self.collision_active = False
-        self.clearance_m: float | None = None  # swept clearance (m) of the last stop
+        lidar_x = float(robot.get("lidar_x_m", 0.0))
         rate = config.escape_angular_rad_s if config.escape_angular_rad_s is not None else escape_rate_rad_s
-        self.escape_rate_rad_s = float(rate)
-        self.escape_sign = 0.0  # +1 left / -1 right while an escape turn holds
-        self.turn_rates_rad_s = tuple(float(w) for w in turn_rates_rad_s)
-        self._arcs: dict[tuple[float, float], np.ndarray] = {}  # (k, 1) complex arc per command
-        # obstacles not in this scan (base frame x + i y; m): vanished near returns, see scan_memory
-        self.extra_points: np.ndarray = _NO_POINTS
+        self.memory = ObstacleMemory(config.memory_window_m, config.memory_resolution_m, config.expect_range_m,
+                                     config.lidar_fail_fraction, config.lidar_fail_min_rays, lidar_x_m=lidar_x,
+                                     encoding=config.scan_encoding)
+        self.ctx = SafetyContext(self.memory)
+        self.frozen = FrozenInputRule(config.frozen_scan_repeats)
+        self.stale = StaleInputRule(config.stale_timeout_s, config.stale_timeout_max_s)
+        self.collision = CollisionArcRule(
+            config.stop_distance_m, config.release_distance_m, config.horizon_s, config.shield, config.escape_turn,
+            float(rate), float(robot["radius_m"]), lidar_x, max_range_m, turn_rates_rad_s)
+        self.limits = SpeedLimitRule(_lower(float(robot["max_linear_m_s"]), config.max_linear_m_s),
+                                     _lower(float(robot["max_angular_rad_s"]), config.max_angular_rad_s))
+        self.max_linear_m_s = self.limits.max_linear_m_s
+        self.max_angular_rad_s = self.limits.max_angular_rad_s
+        self.input_rules, self.command_rules = build_rules(config, self)
+        self._memory_on = config.enabled and config.lidar_check
 
-    # ---- stale input ----------------------------------------------------------------
-    def stale_reasons(self, now: float, last_scan_rx: float | None, last_odom_rx: float | None) -> list[str]:
-        """Names of the stale inputs at ``now`` (s, adapter clock); empty when all fresh.
-
-        A receive time in the future by more than the timeout (the clock jumped back) also
-        counts as stale.
-        """
-        if not self.config.enabled:
-            return []
-        timeout = self.config.stale_timeout_s
-        reasons = []
-        if last_scan_rx is None:
-            reasons.append(NO_SCAN)
-        elif abs(now - last_scan_rx) > timeout:
-            reasons.append(STALE_SCAN)
-        if last_odom_rx is None:
-            reasons.append(NO_ODOM)
-        elif abs(now - last_odom_rx) > timeout:
-            reasons.append(STALE_ODOM)
-        return reasons
-
-    # ---- collision guard ------------------------------------------------------------
-    # The public methods take the scan either as the reducer's ScanReading (the controller: the
-    # scan is read once) or as raw ranges with their geometry (read here).
-    def _read(self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry) -> ScanReading:
-        return ranges if isinstance(ranges, ScanReading) else read_scan(ranges, geometry, self.max_range_m)
-
-    def points(
-        self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry, reach_m: float,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Valid returns within ``reach_m`` of the base centre, as base-frame x, y (m)."""
-        z = self._points(self._read(ranges, geometry), reach_m)
-        return z.real, z.imag
-
-    def _points(self, scan: ScanReading, reach_m: float) -> np.ndarray:
-        """:meth:`points` as complex base-frame positions ``x + i y`` (m), vanished returns included."""
-        idx = np.flatnonzero(scan.within(reach_m + abs(self.lidar_x_m)))
-        extra = self.extra_points
-        if extra.size:
-            extra = extra[np.abs(extra) <= reach_m]
-        if idx.size == 0 and extra.size == 0:  # open space, the usual case: nothing to sweep against
-            return _NO_POINTS
-        z = scan.points(idx)
-        if self.lidar_x_m:
-            z += self.lidar_x_m  # laser -> base frame
-        return np.concatenate((z, extra)) if extra.size else z
-
-    def _arc(self, linear: float, angular: float) -> np.ndarray:
-        """Centres ``x + i y`` of the body along the commanded arc, every ~5 mm; cached per command."""
-        key = (linear, angular)
-        arc = self._arcs.get(key)
-        if arc is None:
-            horizon = self.config.horizon_s
-            k = max(2, int(math.ceil(abs(linear) * horizon / 0.005)))
-            t = np.linspace(horizon / k, horizon, k)
-            arc = np.empty(k, dtype=np.complex128)
-            if abs(angular) > 1e-6:
-                arc.real, arc.imag = linear / angular * np.sin(angular * t), linear / angular * (1.0 - np.cos(angular * t))
-            else:
-                arc.real, arc.imag = linear * t, 0.0
-            arc = arc[:, None]  # (k, 1): broadcasts against the points
-            if len(self._arcs) < 64:  # the contract's few commands; bounded for odd callers
-                self._arcs[key] = arc
-        return arc
-
-    def swept_clearance(
-        self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry, linear: float, angular: float,
-    ) -> tuple[float, float]:
-        """(clearance now, smallest clearance along the arc) in m; ``inf`` when nothing is near.
-
-        The arc is the unicycle motion ``(linear m/s, angular rad/s)`` held for ``horizon_s``,
-        sampled every ~5 mm of travel; clearance = distance from the body disc to a return.
-        """
-        z = self._points(self._read(ranges, geometry), self._reach(linear))
-        if z.size == 0:
-            return math.inf, math.inf
-        return self._clearances(z, linear, angular)
-
-    def _reach(self, linear: float) -> float:
-        """Distance (m) from the base centre beyond which no return can matter to the sweep."""
-        return abs(linear) * self.config.horizon_s + self.radius_m + self.config.release_distance_m
-
-    @staticmethod
-    def _blocks(now: float, along: float, limit: float) -> bool:
-        """The swept motion comes within ``limit`` of a return and closer than the body is now."""
-        return along < limit and along < now - 1e-4
-
-    def _clearances(self, z: np.ndarray, linear: float, angular: float) -> tuple[float, float]:
-        """(now, along the arc) clearances (m) of the base-frame points ``z`` (complex, non-empty)."""
-        now = float(np.abs(z).min()) - self.radius_m
-        return now, float(np.abs(z - self._arc(linear, angular)).min()) - self.radius_m
-
-    def _guarding(self, linear: float) -> bool:
-        return self.config.enabled and self.config.collision_guard and linear > 0.0
-
-    def collision_check(
-        self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry, linear: float, angular: float,
-    ) -> bool:
-        """Update and return the collision stop state for a new scan and command (hysteresis).
-
-        Stops when the swept clearance is below the stop (or, while stopped, the release)
-        distance and the motion would bring the body closer than it is now (so moving away
-        from something already close is allowed). ``clearance_m`` holds the swept clearance.
-        """
-        if not self._guarding(linear):
-            return self._collision(_NO_POINTS, linear, angular)
-        return self._collision(self._points(self._read(ranges, geometry), self._reach(linear)), linear, angular)
-
-    def _collision(self, z: np.ndarray, linear: float, angular: float) -> bool:
-        """:meth:`collision_check` on the points within reach of ``linear``."""
-        if not self._guarding(linear):
-            self.collision_active = False
-            self.clearance_m = None
+    # ---- inputs -----------------------------------------------------------------------
+    def observe_scan(self, scan: ScanReading, stamp: float, now: float) -> bool:
+        """A scan (read once) with its stamp (s) received at ``now``; False when it is not new
+        (frozen: it refreshes nothing). A new one updates the obstacle memory at the last pose."""
+        if self.config.enabled and not self.frozen.scan_is_new(scan.raw, scan.valid_count, stamp):
             return False
-        limit = self.config.release_distance_m if self.collision_active else self.config.stop_distance_m
-        now, along = self._clearances(z, linear, angular) if z.size else (math.inf, math.inf)
-        self.collision_active = self._blocks(now, along, limit)
-        self.clearance_m = along if self.collision_active else None
-        return self.collision_active
+        ctx = self.ctx
+        ctx.scan, ctx.scan_rx = scan, now
+        if self._memory_on and ctx.pose is not None:
+            ctx.check = self.memory.update(scan, ctx.pose)
+        for rule in self.input_rules:
+            rule.observe_scan(ctx, now)
+        return True
 
-    # ---- limits ---------------------------------------------------------------------
-    def limit(self, linear: float, angular: float, interventions: list[str]) -> tuple[float, float]:
-        """Clamp (m/s, rad/s) to the limits; non-finite -> 0. Appends intervention names."""
-        linear = float(linear)
-        angular = float(angular)
-        if not (math.isfinite(linear) and math.isfinite(angular)):
-            interventions.append(NON_FINITE_COMMAND)
-            return 0.0, 0.0
-        if abs(linear) > self.max_linear_m_s:
-            interventions.append(CLAMP_LINEAR)
-            linear = math.copysign(self.max_linear_m_s, linear)
-        if abs(angular) > self.max_angular_rad_s:
-            interventions.append(CLAMP_ANGULAR)
-            angular = math.copysign(self.max_angular_rad_s, angular)
+    def observe_odom(self, pose: tuple[float, float, float], stamp: float, now: float) -> bool:
+        """An odometry pose (odom frame) with its stamp; False when it is not new."""
+        if self.config.enabled and not self.frozen.odom_is_new(stamp):
+            return False
+        ctx = self.ctx
+        ctx.pose, ctx.odom_rx = pose, now
+        for rule in self.input_rules:
+            rule.observe_odom(ctx, now)
+        return True
+
+    def observe_command(self, linear: float, angular: float, now: float) -> None:
+        """The command that was sent (m/s, rad/s)."""
+        self.ctx.command = (linear, angular)
+        for rule in self.input_rules:
+            rule.observe_command(self.ctx, linear, angular, now)
+
+    def observe_progress(self, distance_m: float, now: float) -> None:
+        """The distance still to go (m) on a driving step."""
+        for rule in self.input_rules:
+            rule.observe_progress(distance_m, now)
+
+    # ---- decisions --------------------------------------------------------------------
+    def check(self, now: float) -> list[Verdict]:
+        """The input rules' STOPs at ``now`` (empty: the inputs may drive)."""
+        return [v for rule in self.input_rules if (v := rule.check(self.ctx, now)) is not None and v.action == STOP]
+
+    def filter(self, linear: float, angular: float, names: list[str]) -> tuple[float, float]:
+        """The command rules on the policy's command, against the last scan and the memory."""
+        for rule in self.command_rules:
+            linear, angular = rule.filter(self.ctx, linear, angular, names)
         return linear, angular
 
-    def apply(
-        self, linear: float, angular: float, ranges: np.ndarray | ScanReading, geometry: ScanGeometry,
-        interventions: list[str],
-    ) -> tuple[float, float]:
-        """Collision guard then limits for a policy command; appends intervention names.
-
-        ``ranges``: the reducer's :class:`ScanReading` of the scan (or raw ranges, read here).
-        """
-        linear, angular = float(linear), float(angular)
-        if self._guarding(linear):
-            scan = self._read(ranges, geometry)
-            z = self._points(scan, self._reach(linear))  # once: the check and the shield share them
+    def step(self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry, pose: tuple[float, float, float],
+             now: float, linear: float, angular: float) -> GuardStep:
+        """One scan and the pose it was taken at (odom frame), through every rule, for a proposed
+        command: what the robot's runtime would send (the deployed stack in the simulator)."""
+        self.observe_odom(pose, now, now)
+        scan = self._read(ranges, geometry)
+        self.observe_scan(scan, now, now)
+        stops = self.check(now)
+        names: list[str] = []
+        if stops:
+            names = [v.rule for v in stops]
+            v, w, state = 0.0, 0.0, stops[0].state
         else:
-            scan, z = None, _NO_POINTS
-        if self._collision(z, linear, angular):
-            alternative = self._alternative(z, linear, angular)
-            if alternative is not None:
-                interventions.append(COLLISION_SHIELD)
-                return self.limit(linear, alternative, interventions)
-            interventions.append(COLLISION_STOP)
-            linear = min(linear, 0.0)  # no forward motion; rotation (and reverse) pass
-            if self.config.escape_turn and abs(angular) < 1e-6:
-                if self.escape_sign == 0.0:
-                    self.escape_sign = self._open_side(scan)  # type: ignore[arg-type]  (guarding -> read)
-                angular = self.escape_sign * self.escape_rate_rad_s
-                interventions.append(COLLISION_ESCAPE)
-        else:
-            self.escape_sign = 0.0
-        return self.limit(linear, angular, interventions)
+            (v, w), state = self.filter(linear, angular, names), ""
+        self.observe_command(v, w, now)
+        return GuardStep(v, w, names, state)
 
-    def clear_alternative(
-        self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry, linear: float, angular: float,
-    ) -> float | None:
-        """The contract turn rate nearest to ``angular`` whose swept arc is clear, or None."""
-        if not self.config.shield:
-            return None
-        return self._alternative(self._points(self._read(ranges, geometry), self._reach(linear)), linear, angular)
+    def apply(self, linear: float, angular: float, ranges: np.ndarray | ScanReading, geometry: ScanGeometry,
+              names: list[str]) -> tuple[float, float]:
+        """The command rules for one scan on its own (no pose, no memory): collision arc and limits."""
+        scan = self._read(ranges, geometry)
+        if self.collision in self.command_rules:
+            linear, angular = self.collision.apply(linear, angular, scan, names)
+        return self.limits.limit(linear, angular, names)
 
-    def _alternative(self, z: np.ndarray, linear: float, angular: float) -> float | None:
-        """:meth:`clear_alternative` on the points within reach of ``linear``."""
-        if not self.config.shield:
-            return None
-        for w in sorted(self.turn_rates_rad_s, key=lambda w: abs(w - angular)):
-            if abs(w - angular) < 1e-9:
-                continue
-            if z.size == 0:
-                return w
-            now, along = self._clearances(z, linear, w)
-            if not self._blocks(now, along, self.config.stop_distance_m):
-                return w
-        return None
+    def limit(self, linear: float, angular: float, names: list[str]) -> tuple[float, float]:
+        """The speed limits alone (always on)."""
+        return self.limits.limit(linear, angular, names)
 
-    def open_side(self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry) -> float:
-        """+1.0 if the front-left quadrant is more open (mean cleaned range) than the right, else -1.0."""
-        return self._open_side(self._read(ranges, geometry))
-
-    @staticmethod
-    def _open_side(scan: ScanReading) -> float:
-        cos_a, sin_a = scan.unit.real, scan.unit.imag
-        front = cos_a > 0.0
-        r = scan.ranges
-        left, right = r[front & (sin_a > 0.0)], r[front & (sin_a < 0.0)]
-        mean_left = float(left.mean()) if left.size else 0.0
-        mean_right = float(right.mean()) if right.size else 0.0
-        return 1.0 if mean_left >= mean_right else -1.0
-
+    # ---- goal / clock ---------------------------------------------------------------
     def reset(self) -> None:
-        self.extra_points = _NO_POINTS
-        self.collision_active = False
-        self.clearance_m = None
-        self.escape_sign = 0.0
+        """A new goal: every rule's per-goal state (hysteresis, escape side, progress, odom
+        freeze) starts again. The obstacle memory is kept: the world did not change."""
+        for rule in (*self.input_rules, *self.command_rules):
+            rule.reset()
+
+    def clock_reset(self) -> None:
+        """The stamps jumped back (simulation reset): the memory and the stamp sequence restart."""
+        self.memory.reset()
+        self.ctx.check = None
+        self.frozen.forget_stamps()
+
+    def _read(self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry) -> ScanReading:
+        return ranges if isinstance(ranges, ScanReading) else read_scan(ranges, geometry, self.max_range_m)
 
 
 def _lower(model_limit: float, override: float | None) -> float:

@@ -16,7 +16,8 @@
     status_rate_hz: 1.0
     executor: events            # rclpy executor: events (C++ EventsExecutor where available) | single (Python)
     safety_enabled: true
-    stale_timeout_s: 0.3        # zero command when scan or odom is older (node clock; stamps where the clocks agree)
+    stale_timeout_s: 0.3        # zero command when no new scan or odom arrived for this long (receive time)
+    stale_timeout_max_s: 1.0    # the scan timeout follows the lidar's measured period (1.5 periods) up to this
     collision_guard: true
     stop_distance_m: 0.0        # swept clearance (body to a return along the commanded arc) that stops forward motion; 0 = predicted contact
     release_distance_m: 0.01    # swept clearance needed to drive forward again
@@ -24,7 +25,8 @@
     max_linear_m_s: 0.0
     max_angular_rad_s: 0.0
     clock_reset_s: 1.0          # stamps jumping back more than this = clock reset (accepted)
-    refuse_blind_scans: true    # a scan without any valid return -> zero command
+    lidar_check: true           # obstacle memory: a lidar that stops seeing what it saw has failed (lidar_failed)
+    scan_encoding: lds          # lds: 0.0/NaN = no return (LDS-01/02 drivers) | rep117: +inf none in range, -inf too close, NaN invalid
     escape_turn: true           # stopped by the guard and not turning: turn toward the open side
     escape_angular_rad_s: 0.0   # escape turn rate; 0 = the model's slowest turn (0.75 rad/s)
     shield: true                # blocked: drive the nearest clear action of the model's table instead of stopping
@@ -33,7 +35,14 @@
     lookahead_m: 0.8            # path following: the policy's goal is this far ahead on the path
     path_max_age_s: 5.0         # refuse a `plan` older than this (vs the odometry stamp)
     sparse_valid_fraction: 0.1  # fewer valid rays than this: sparse scan (open space or a blind lidar? see docs/runtime.md)
-    sparse_max_linear_m_s: 0.05 # speed cap on sparse scans that are not explained as open space
-    near_field_m: 0.5           # returns this close are remembered (an obstacle vanishing into the lidar's dead zone)
-    memory_s: 5.0               # remembered returns are forgotten after this long
+    open_space_max_linear_m_s: 0.1  # speed cap on sparse scans the obstacle memory cannot verify (open space)
+    memory_window_m: 4.0        # remembered returns are kept within this of the robot (cleared by raytracing only)
+    memory_resolution_m: 0.05   # one remembered return per cell of this size
+    expect_range_m: 3.0         # a remembered return closer than this to the lidar must be seen
+    lidar_fail_fraction: 0.6    # this share of the rays that must see a remembered return read nothing: lidar failed
+    lidar_fail_min_rays: 8      # ... and at least this many (fewer on a scan with no valid return at all)
+    frozen_scan_repeats: 3      # a scan bit-identical to this many before it is a frozen driver (scan_frozen)
+    odom_frozen_s: 1.0          # commanded motion this long with no odometry pose change: odom_frozen
+    progress_required_m: 0.5    # progress checker: the goal must come this much closer ...
+    progress_time_s: 20.0       # ... within this much driving, else stuck and the goal is dropped (0 = off)
     max_stamp_skew_s: 0.5       # stamps further from the node clock are rejected (once the clocks agree); 0 = off

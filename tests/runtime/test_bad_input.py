@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tb3nav.runtime.controller import BAD_ODOM, BAD_SCAN, GOAL_REFUSED, ZERO, Controller, ControllerConfig
-from tb3nav.runtime.safety import BLIND_SCAN
+from tb3nav.runtime.safety import LIDAR_FAILED, SafetyConfig
 
 LOGGER = "tb3nav.runtime"
 INC = 2 * math.pi / 360
@@ -49,12 +49,22 @@ def test_invalid_values_are_no_return(ctl, ros_msgs, fake_policy, bad):
 
 
 @pytest.mark.parametrize("bad", [0.0, float("nan"), float("inf"), -1.0])
-def test_blind_scan_refused(ctl, ros_msgs, caplog, bad):
+def test_blind_scan_after_walls_is_a_failed_lidar(ctl, ros_msgs, caplog, bad):
+    """Walls seen, then no valid return anywhere (LDS encoding: every bad value is "no return"):
+    the lidar failed; with nothing remembered the same scan is open space (capped)."""
+    assert drives(ctl.handle_laserscan(ros_msgs.laserscan(np.full(360, 2.0), t=0.05)), ctl)
+    ctl.handle_odometry(ros_msgs.odometry(0.0, 0.0, 0.0, t=0.08))
     with caplog.at_level(logging.WARNING, logger=LOGGER):
         out = ctl.handle_laserscan(ros_msgs.laserscan(np.full(360, bad, dtype=np.float32), t=0.1))
-    assert_refused(out, caplog, BLIND_SCAN, "no valid return")
-    assert out.status.state == "error"
-    assert drives(ctl.handle_laserscan(ros_msgs.laserscan(np.full(360, 2.0), t=0.2)), ctl)  # recovers
+    assert_refused(out, caplog, LIDAR_FAILED, "lidar failed")
+    assert out.status.state == "lidar_failed"
+    ctl.handle_odometry(ros_msgs.odometry(0.0, 0.0, 0.0, t=0.15))
+    assert drives(ctl.handle_laserscan(ros_msgs.laserscan(np.full(360, 2.001), t=0.2)), ctl)  # recovers
+    fresh = Controller(ctl.policy)
+    fresh.set_goal(1.0, 1.0, "odom", now=0.0)
+    fresh.on_odom(0.0, 0.0, 0.0, stamp=0.0)
+    out = fresh.handle_laserscan(ros_msgs.laserscan(np.full(360, bad, dtype=np.float32), t=0.1))
+    assert out.status.state == "driving" and 0.0 < out.command.linear_m_s <= SafetyConfig().open_space_max_linear_m_s
 
 
 def test_lds02_variable_lengths_and_angle_min(ctl, ros_msgs):

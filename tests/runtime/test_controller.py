@@ -66,16 +66,16 @@ def test_turns_toward_goal_on_the_left(fake_policy):
 
 def test_goal_reached_zero_then_silence(fake_policy):
     c = running(fake_policy(), goal=(1.0, 0.0))
-    assert c.on_scan(CLEAR, LDS, 0.1).status.state == "driving"
+    assert c.on_scan(CLEAR + 1e-4, LDS, 0.1).status.state == "driving"
     tol = c.contract.goal_tolerance_m
     c.on_odom(1.0 - 0.5 * tol, 0.0, 0.0, stamp=0.2)
-    out = c.on_scan(CLEAR, LDS, 0.2)
+    out = c.on_scan(CLEAR + 2e-4, LDS, 0.2)
     assert out.command == ZERO and out.status.state == "reached"
-    assert c.on_scan(CLEAR, LDS, 0.3) is None and c.tick(5.0) is None
+    assert c.on_scan(CLEAR + 3e-4, LDS, 0.3) is None and c.tick(5.0) is None
     # a new goal replaces the old one
     c.set_goal(-1.0, 0.0, "", now=0.3)
     c.on_odom(1.0 - 0.5 * tol, 0.0, 0.0, stamp=0.3)
-    out = c.on_scan(CLEAR, LDS, 0.35)
+    out = c.on_scan(CLEAR + 4e-4, LDS, 0.35)
     assert out.status.state == "driving" and out.status.goal == (-1.0, 0.0)
 
 
@@ -129,7 +129,7 @@ def test_no_odom_yet_is_stale(fake_policy):
 
 
 def test_stale_timeout_is_a_parameter(fake_policy):
-    c = running(fake_policy(), safety=SafetyConfig(stale_timeout_s=2.0))
+    c = running(fake_policy(), safety=SafetyConfig(stale_timeout_s=2.0, stale_timeout_max_s=2.0, odom_frozen_s=5.0))
     c.on_scan(CLEAR, LDS, 0.0)
     assert c.tick(1.5) is None
     assert c.tick(2.5).status.state == "stale"
@@ -222,7 +222,8 @@ def test_status_json_is_strict(fake_policy):
 def test_states_list_covers_outputs(fake_policy):
     from tb3nav.runtime.controller import STATES
 
-    assert set(STATES) == {"idle", "driving", "reached", "stale", "error", "stopped"}
+    assert set(STATES) == {"idle", "driving", "reached", "stale", "error", "stopped", "lidar_failed", "odom_frozen",
+                           "stuck"}
 
 
 def test_scalar_fast_paths_match_array_paths():

@@ -91,7 +91,8 @@ class Robot:
         scan.angle_increment = 2 * math.pi / 360
         scan.angle_max = 2 * math.pi - scan.angle_increment
         scan.range_min, scan.range_max = 0.12, 3.5
-        scan.ranges = np.full(360, range_m, dtype=np.float32).tolist()
+        self._k = getattr(self, '_k', 0) + 1  # a real lidar's scans never repeat bit for bit
+        scan.ranges = (np.full(360, range_m, dtype=np.float32) + np.float32(1e-4 * (self._k % 50))).tolist()
         self.scan_pub.publish(scan)
         self.spin(0.1)
 

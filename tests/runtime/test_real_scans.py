@@ -13,7 +13,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from tb3nav.runtime.controller import Controller
+from tb3nav.runtime.controller import Controller, ControllerConfig
+from tb3nav.runtime.safety import SafetyConfig
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real-scans"
 
@@ -82,6 +83,11 @@ def bag_messages(path: Path) -> list[bytes]:
     return out
 
 
+# These recordings have no odometry (the robot "stands still"): the rules that check the scans and
+# the progress against odometry are off.
+NO_ODOM_RULES = ControllerConfig(safety=SafetyConfig(odom_frozen_s=0.0, lidar_check=False, progress_time_s=0.0))
+
+
 def replay(ctl: Controller, scans) -> list:
     """Drive toward a goal while replaying scans (odometry fresh, robot standing still)."""
     outs = []
@@ -116,7 +122,7 @@ def test_exp1_dat_replay(fake_policy):
     scans = list(exp1_scans(_need("exp1.dat")))
     assert len(scans) == 756
     policy = fake_policy()
-    ctl = Controller(policy)
+    ctl = Controller(policy, NO_ODOM_RULES)
     ctl.set_goal(2.0, 1.0)
     check_replay(ctl, replay(ctl, scans), policy)
     assert ctl.status.counters["rejected_scans"] == 0
@@ -130,6 +136,6 @@ def test_lsm_demo_bag_replay(fake_policy):
     scans = [ts.deserialize_ros1(r, "sensor_msgs/msg/LaserScan") for r in raw]
     assert {len(s.ranges) for s in scans} == {681} and scans[0].header.frame_id == "/laser"
     policy = fake_policy()
-    ctl = Controller(policy)
+    ctl = Controller(policy, NO_ODOM_RULES)
     ctl.set_goal(2.0, -1.0)
     check_replay(ctl, replay(ctl, scans), policy)

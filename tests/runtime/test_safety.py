@@ -45,12 +45,12 @@ def test_config_validation_names_field():
 
 def test_stale_reasons():
     g = guard()
-    assert g.stale_reasons(1.0, None, None) == [NO_SCAN, NO_ODOM]
-    assert g.stale_reasons(1.0, 0.9, 0.8) == []
-    assert g.stale_reasons(1.0, 0.4, 0.8) == [STALE_SCAN]
-    assert g.stale_reasons(1.0, 0.9, 0.3) == [STALE_ODOM]
-    assert g.stale_reasons(1.0, 2.0, 0.9) == [STALE_SCAN]  # clock went back
-    assert guard(enabled=False).stale_reasons(9.0, None, None) == []
+    assert g.stale.reasons(1.0, None, None) == [NO_SCAN, NO_ODOM]
+    assert g.stale.reasons(1.0, 0.9, 0.8) == []
+    assert g.stale.reasons(1.0, 0.4, 0.8) == [STALE_SCAN]
+    assert g.stale.reasons(1.0, 0.9, 0.3) == [STALE_ODOM]
+    assert g.stale.reasons(1.0, 2.0, 0.9) == [STALE_SCAN]  # clock went back
+    assert guard(enabled=False).check(9.0) == []
 
 
 V = 0.15  # the contract's linear speed (m/s)
@@ -61,48 +61,48 @@ def test_swept_clearance_uses_lidar_offset_radius_and_arc(model):
     g = guard(model)
     r = ROBOT_MODELS[model]["radius_m"]
     ranges = scan_with_point(r + 0.05, 0.0, model)  # 5 cm ahead of the body's front
-    now, along = g.swept_clearance(ranges, LDS, V, 0.0)
+    now, along = g.collision.swept_clearance(ranges, LDS, V, 0.0)
     assert now == pytest.approx(0.05, abs=1e-3)
     assert along == pytest.approx(0.05 - V * g.config.horizon_s, abs=2e-3)  # 6 cm of travel
     # returns out of reach of the swept body are not looked at
-    assert g.swept_clearance(scan_with_point(r + 0.3, 0.0, model), LDS, V, 0.0) == (math.inf, math.inf)
+    assert g.collision.swept_clearance(scan_with_point(r + 0.3, 0.0, model), LDS, V, 0.0) == (math.inf, math.inf)
     # turning hard away from a point ahead-left keeps the clearance; turning into it loses it
     side = scan_with_point(r + 0.02, 0.1, model)
-    _, away = g.swept_clearance(side, LDS, V, -1.5)
-    _, into = g.swept_clearance(side, LDS, V, 1.5)
+    _, away = g.collision.swept_clearance(side, LDS, V, -1.5)
+    _, into = g.collision.swept_clearance(side, LDS, V, 1.5)
     assert away > into
 
 
 def test_stop_only_when_the_commanded_motion_would_touch():
     g = guard()
     r = ROBOT_MODELS["burger"]["radius_m"]
-    assert g.collision_check(scan_with_point(r + 0.05, 0.0), LDS, V, 0.0)  # 5 cm ahead, 6 cm travel
+    assert g.collision.check(scan_with_point(r + 0.05, 0.0), LDS, V, 0.0)  # 5 cm ahead, 6 cm travel
     g.reset()
-    assert not g.collision_check(scan_with_point(r + 0.08, 0.0), LDS, V, 0.0)  # 8 cm: not yet
-    assert not g.collision_check(scan_with_point(0.05, r + 0.08), LDS, V, 0.0)  # beside the path
-    assert not g.collision_check(scan_with_point(-0.2, 0.0), LDS, V, 0.0)  # behind
-    assert not g.collision_check(scan_with_point(r + 0.3, 0.0), LDS, V, 0.0)  # far ahead
-    assert not g.collision_check(scan_with_point(r + 0.05, 0.0), LDS, 0.0, 1.5)  # turning in place
-    assert g.swept_clearance(np.zeros(360, np.float32), LDS, V, 0.0) == (math.inf, math.inf)
+    assert not g.collision.check(scan_with_point(r + 0.08, 0.0), LDS, V, 0.0)  # 8 cm: not yet
+    assert not g.collision.check(scan_with_point(0.05, r + 0.08), LDS, V, 0.0)  # beside the path
+    assert not g.collision.check(scan_with_point(-0.2, 0.0), LDS, V, 0.0)  # behind
+    assert not g.collision.check(scan_with_point(r + 0.3, 0.0), LDS, V, 0.0)  # far ahead
+    assert not g.collision.check(scan_with_point(r + 0.05, 0.0), LDS, 0.0, 1.5)  # turning in place
+    assert g.collision.swept_clearance(np.zeros(360, np.float32), LDS, V, 0.0) == (math.inf, math.inf)
     # already close but driving away from it is allowed
-    assert not g.collision_check(scan_with_point(-0.02, r + 0.005), LDS, V, -1.5)
+    assert not g.collision.check(scan_with_point(-0.02, r + 0.005), LDS, V, -1.5)
 
 
 def test_invalid_values_never_trigger():
     g = guard()
     for bad in (0.0, -0.05, float("nan"), float("inf"), 0.01):  # 0.01 < range_min 0.12
         ranges = np.full(360, bad, dtype=np.float32)
-        assert not g.collision_check(ranges, LDS, V, 0.0), bad
+        assert not g.collision.check(ranges, LDS, V, 0.0), bad
 
 
 def test_hysteresis_release_distance():
     g = guard(stop_distance_m=0.02, release_distance_m=0.05)
     r = ROBOT_MODELS["burger"]["radius_m"]
     travel = V * g.config.horizon_s
-    assert not g.collision_check(scan_with_point(r + travel + 0.03, 0.0), LDS, V, 0.0)  # 3 cm swept: go
-    assert g.collision_check(scan_with_point(r + travel + 0.01, 0.0), LDS, V, 0.0)  # 1 cm: stop
-    assert g.collision_check(scan_with_point(r + travel + 0.03, 0.0), LDS, V, 0.0)  # 3 cm: still stopped
-    assert not g.collision_check(scan_with_point(r + travel + 0.06, 0.0), LDS, V, 0.0)  # 6 cm: released
+    assert not g.collision.check(scan_with_point(r + travel + 0.03, 0.0), LDS, V, 0.0)  # 3 cm swept: go
+    assert g.collision.check(scan_with_point(r + travel + 0.01, 0.0), LDS, V, 0.0)  # 1 cm: stop
+    assert g.collision.check(scan_with_point(r + travel + 0.03, 0.0), LDS, V, 0.0)  # 3 cm: still stopped
+    assert not g.collision.check(scan_with_point(r + travel + 0.06, 0.0), LDS, V, 0.0)  # 6 cm: released
 
 
 def test_swept_clearance_matches_a_brute_force_sweep():
@@ -127,7 +127,7 @@ def test_swept_clearance_matches_a_brute_force_sweep():
                     cx, cy = ((V / w * math.sin(w * t), V / w * (1 - math.cos(w * t))) if w else (V * t, 0.0))
                     if px.size:
                         best = min(best, float(np.min(np.hypot(px - cx, py - cy))) - rad)
-                _, along = g.swept_clearance(ranges, geom, V, w)
+                _, along = g.collision.swept_clearance(ranges, geom, V, w)
                 release = g.config.release_distance_m
                 if best < release:  # the region where the guard decides: exact
                     assert along == pytest.approx(best, abs=2e-3)
@@ -162,7 +162,7 @@ def test_escape_turn_breaks_a_straight_command_deadlock():
     # a turning policy command passes unchanged; a cleared stop forgets the side
     assert g.apply(0.15, 1.5, ranges2, LDS, []) == (0.0, 1.5)
     assert g.apply(0.15, 0.0, np.zeros(360, dtype=np.float32), LDS, []) == (0.15, 0.0)
-    assert g.escape_sign == 0.0
+    assert g.collision.escape_sign == 0.0
     assert g.apply(0.15, 0.0, ranges2, LDS, [])[1] == pytest.approx(0.75)  # now the left is open
     # configurable rate, and off
     assert guard(escape_angular_rad_s=0.3).apply(0.15, 0.0, ranges, LDS, [])[1] == pytest.approx(-0.3)
@@ -178,11 +178,11 @@ def test_shield_drives_the_nearest_clear_action_instead_of_stopping():
     ev: list[str] = []
     v, w = g.apply(V, 0.75, ranges, LDS, ev)
     assert ev == [COLLISION_SHIELD] and v == V and w < 0.75
-    now, along = g.swept_clearance(ranges, LDS, V, w)
+    now, along = g.collision.swept_clearance(ranges, LDS, V, w)
     assert not (along < 0.0 and along < now)  # the substitute is clear
     for w_closer in rates:  # and no rate nearer to the policy's 0.75 is clear
         if abs(w_closer - 0.75) < abs(w - 0.75):
-            n2, a2 = g.swept_clearance(ranges, LDS, V, w_closer)
+            n2, a2 = g.collision.swept_clearance(ranges, LDS, V, w_closer)
             assert a2 < 0.0 and a2 < n2
     # boxed in (a wall ahead at 3 cm): nothing is clear -> stop, rotation continues
     wall = np.zeros(360, dtype=np.float32)

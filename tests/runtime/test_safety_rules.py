@@ -11,9 +11,10 @@ import pytest
 
 from tb3nav.runtime.contract import ROBOT_MODELS, PolicyContract
 from tb3nav.runtime.controller import SCAN_STAMP_SKEW, ZERO, Controller, ControllerConfig
-from tb3nav.runtime.safety import BLIND_SCAN, SafetyConfig, worst_case_hold
+from tb3nav.runtime.safety import (
+    BLIND_SCAN, COLLISION_STOP, LIDAR_FAILED, OPEN_SPACE_SLOW, SafetyConfig, worst_case_hold,
+)
 from tb3nav.runtime.scan import ScanGeometry
-from tb3nav.runtime.scan_memory import SPARSE_SCAN_SLOW, VANISHED_RETURNS
 
 LDS = ScanGeometry.lds01()
 FULL = PolicyContract().actions.linear_m_s  # 0.15 m/s: the policy's forward speed
@@ -35,90 +36,99 @@ def wall_ahead(dist_from_lidar: float) -> np.ndarray:
     return r
 
 
-# ---- sparse scans ---------------------------------------------------------------------------
-def test_near_empty_scan_at_startup_is_slowed(fake_policy):
-    """359 zeros and one return behind: the lidar never showed it works -> slow, not 0.15 m/s."""
+# ---- sparse scans, open space and the obstacle memory ----------------------------------------
+def test_near_empty_scan_at_startup_is_capped(fake_policy):
+    """359 zeros and one return behind, nothing remembered: unverified open space -> capped."""
     c = drive(fake_policy(fixed=STRAIGHT))
     r = np.zeros(360, dtype=np.float32)
     r[180] = 1.0
     out = c.on_scan(r, LDS, 0.0)
     assert out.status.state == "driving"
-    assert out.command.linear_m_s == SafetyConfig().sparse_max_linear_m_s < FULL
-    assert SPARSE_SCAN_SLOW in out.status.interventions
+    assert out.command.linear_m_s == SafetyConfig().open_space_max_linear_m_s < FULL
+    assert OPEN_SPACE_SLOW in out.status.interventions and out.status.rule == OPEN_SPACE_SLOW
 
 
-def test_blind_scan_without_evidence_is_refused(fake_policy):
+def test_open_space_is_drivable_capped_on_a_never_trusted_lidar(fake_policy):
+    """Every ray 0.0 from the first scan on (a hall): drivable at the cap, not refused."""
     c = drive(fake_policy(fixed=STRAIGHT))
-    out = c.on_scan(np.zeros(360, np.float32), LDS, 0.0)
-    assert out.command == ZERO and BLIND_SCAN in out.status.interventions
+    for k in range(3):
+        c.on_odom(0.02 * k, 0.0, 0.0, stamp=0.2 * k)
+        out = c.on_scan(np.zeros(360, np.float32), LDS, 0.2 * k)
+        assert out.status.state == "driving" and out.command.linear_m_s == SafetyConfig().open_space_max_linear_m_s
 
 
-def test_open_space_keeps_full_speed_even_blind(fake_policy):
-    """A trusted lidar whose returns receded out of the near field by the robot's own motion:
-    a hall with every ray beyond 3.5 m drives at full speed (no more stopping short of goals)."""
+def test_open_space_after_a_trusted_lidar_is_capped_too(fake_policy):
+    """Returns far away (beyond expect_range_m) then none: open space, capped, not full speed."""
     c = drive(fake_policy(fixed=STRAIGHT))
-    seen = np.full(360, 2.0, dtype=np.float32)  # a normal, trusted scan
-    assert c.on_scan(seen, LDS, 0.0).command.linear_m_s == FULL
+    far = np.full(360, 3.4, dtype=np.float32) + np.linspace(0, 1e-3, 360, dtype=np.float32)
+    assert c.on_scan(far, LDS, 0.0).command.linear_m_s == FULL
     for k in range(1, 4):
         c.on_odom(0.03 * k, 0.0, 0.0, stamp=0.2 * k)
-        out = c.on_scan(np.zeros(360, np.float32), LDS, 0.2 * k)  # everything beyond 3.5 m
-        assert out.status.state == "driving" and out.command.linear_m_s == FULL, out.status
-        assert not ({SPARSE_SCAN_SLOW, BLIND_SCAN, VANISHED_RETURNS} & set(out.status.interventions))
+        out = c.on_scan(np.zeros(360, np.float32), LDS, 0.2 * k)
+        assert out.status.state == "driving", out.status
+        assert out.command.linear_m_s == SafetyConfig().open_space_max_linear_m_s
 
 
-def test_far_side_of_an_obstacle_field_drives_on(fake_policy):
-    """Returns only behind and far: sparse but explained (nothing near vanished) -> full speed."""
+def test_rep117_all_nan_is_a_blind_lidar(fake_policy):
+    c = drive(fake_policy(fixed=STRAIGHT), safety=SafetyConfig(scan_encoding="rep117"))
+    out = c.on_scan(np.full(360, np.nan, np.float32), LDS, 0.0)
+    assert out.command == ZERO and out.status.state == "lidar_failed" and out.status.rule == BLIND_SCAN
+    c.on_odom(0.0, 0.0, 0.0, stamp=0.2)
+    out = c.on_scan(np.full(360, np.inf, np.float32), LDS, 0.2)  # REP 117: nothing within range
+    assert out.status.state == "driving" and out.command.linear_m_s == SafetyConfig().open_space_max_linear_m_s
+
+
+def test_lidar_that_stops_seeing_the_walls_has_failed(fake_policy):
+    """Walls 2 m around, then every range 0.0 (the issue's dead lidar): stop, lidar_failed, and
+    stay stopped (watchdog zeros) until a scan shows the walls again."""
     c = drive(fake_policy(fixed=STRAIGHT))
-    c.on_scan(np.full(360, 2.0, dtype=np.float32), LDS, 0.0)
-    r = np.zeros(360, dtype=np.float32)
-    r[170:190] = 2.5  # 20 of 360 rays: sparse
-    c.on_odom(0.03, 0.0, 0.0, stamp=0.2)
-    out = c.on_scan(r, LDS, 0.2)
-    assert out.command.linear_m_s == FULL and SPARSE_SCAN_SLOW not in out.status.interventions
+    walls = np.full(360, 2.0, dtype=np.float32)
+    assert c.on_scan(walls, LDS, 0.0).command.linear_m_s == FULL
+    for k in range(1, 6):
+        c.on_odom(0.0, 0.0, 0.0, stamp=0.2 * k)
+        out = c.on_scan(np.zeros(360, np.float32), LDS, 0.2 * k)
+        assert out.command == ZERO and out.status.state == "lidar_failed" and out.status.rule == LIDAR_FAILED
+        tick = c.tick(0.2 * k + 0.05)
+        assert tick.command == ZERO and tick.status.state == "lidar_failed"
+    c.on_odom(0.0, 0.0, 0.0, stamp=1.2)
+    out = c.on_scan(walls + 1e-3, LDS, 1.2)
+    assert out.status.state == "driving" and out.command.linear_m_s == FULL
 
 
 def test_obstacle_vanishing_into_the_dead_zone_stops(fake_policy):
-    """A wall seen ahead that vanishes (0.0) while odometry says the robot cannot have passed
-    it is in the lidar's dead zone (or the lidar failed there): the robot slows down and the
-    collision guard stops it before the remembered wall, as if it were still seen."""
+    """A post seen 0.25 m ahead that the robot then comes within the lidar's 0.12 m dead zone of
+    (the ray reads 0.0): not a failure (it cannot be seen there), yet the collision arc stops the
+    robot at the remembered post."""
     p = fake_policy(fixed=STRAIGHT)
     c = drive(p, safety=SafetyConfig(shield=False, escape_turn=False))
-    robot = ROBOT_MODELS["burger"]
-    wall_x = 0.45  # odom frame; the robot starts at x = 0 facing it
-    x, t = 0.0, 0.0
-    while wall_x - x - robot["lidar_x_m"] > 0.3:  # approach until the wall is 0.3 m from the lidar
-        out = c.on_scan(wall_ahead(wall_x - x - robot["lidar_x_m"]), LDS, t)
-        assert out.command.linear_m_s == FULL
-        x, t = x + out.command.linear_m_s * 0.2, t + 0.2
-        c.on_odom(x, 0.0, 0.0, stamp=t)
-    behind = np.zeros(360, np.float32)
-    behind[175:185] = 3.0  # from now on nothing valid ahead; a little behind
-    stopped = False
-    for _ in range(20):
-        out = c.on_scan(behind, LDS, t)
-        assert VANISHED_RETURNS in out.status.interventions, out.status
-        assert out.command.linear_m_s <= SafetyConfig().sparse_max_linear_m_s
-        if out.command.linear_m_s == 0.0:
-            stopped = "collision_stop" in out.status.interventions
-            break
-        x, t = x + out.command.linear_m_s * 0.2, t + 0.2
-        c.on_odom(x, 0.0, 0.0, stamp=t)
-    assert stopped and x + robot["radius_m"] < wall_x  # stopped short of the wall it no longer sees
-    # with nothing valid at all: refused as blind (no evidence of open space)
-    out = c.on_scan(np.zeros(360, np.float32), LDS, t + 0.2)
-    assert out.command == ZERO
+    lidar_x = ROBOT_MODELS["burger"]["lidar_x_m"]
+    r = np.full(360, 2.0, dtype=np.float32)
+    r[0] = 0.25
+    assert c.on_scan(r, LDS, 0.0).command.linear_m_s == FULL
+    post_x = lidar_x + 0.25
+    x = post_x - lidar_x - 0.11  # now 0.11 m from the lidar: inside range_min 0.12
+    c.on_odom(x, 0.0, 0.0, stamp=0.2)
+    r2 = r + 1e-3
+    r2[0] = 0.0
+    out = c.on_scan(r2, LDS, 0.2)
+    assert out.status.state == "driving" and out.command.linear_m_s == 0.0, out.status
+    assert COLLISION_STOP in out.status.interventions
 
 
-def test_vanished_returns_steer_the_guard_not_the_open_side(fake_policy):
-    """A vanished return to the left does not block driving straight (guard sweeps the arc)."""
+def test_vanished_return_to_the_side_does_not_block_driving_straight(fake_policy):
+    """A post 0.3 m to the left whose ray then reads 0.0: remembered (one missing ray is no
+    failure), checked by the collision arc, and straight ahead stays clear."""
     c = drive(fake_policy(fixed=STRAIGHT))
     r = np.full(360, 2.0, dtype=np.float32)
-    r[90] = 0.3  # a post 0.3 m to the left
+    r[90] = 0.3
     assert c.on_scan(r, LDS, 0.0).command.linear_m_s == FULL
-    r[90] = 0.0  # it vanishes; the rest of the scan is normal (not sparse)
+    r = r + 1e-3
+    r[90] = 0.0
     c.on_odom(0.0, 0.0, 0.0, stamp=0.2)
     out = c.on_scan(r, LDS, 0.2)
-    assert out.command.linear_m_s == FULL and VANISHED_RETURNS in out.status.interventions
+    assert out.command.linear_m_s == FULL and out.status.state == "driving"
+    unseen = c.guard.memory.unseen_near(c.pose, 0.5)
+    assert unseen.size == 1 and abs(unseen[0] - complex(ROBOT_MODELS["burger"]["lidar_x_m"], 0.3)) < 0.01
 
 
 # ---- stale budget ---------------------------------------------------------------------------
@@ -156,18 +166,19 @@ def test_robot_model_mismatch_refused_unless_allowed(fake_policy, caplog):
         Controller(fake_policy(), ControllerConfig(robot_model="waffle"))
     with caplog.at_level(logging.WARNING, logger="tb3nav.runtime"):
         c = Controller(fake_policy(), ControllerConfig(robot_model="waffle", allow_robot_model_mismatch=True))
-    assert c.guard.radius_m == ROBOT_MODELS["waffle"]["radius_m"] and "running anyway" in caplog.text
+    assert c.guard.collision.radius_m == ROBOT_MODELS["waffle"]["radius_m"] and "running anyway" in caplog.text
     assert Controller(fake_policy(), ControllerConfig(robot_model="burger")).robot_model == "burger"
 
 
 # ---- stamps ---------------------------------------------------------------------------------
-def test_stamps_give_data_age_when_clocks_agree(fake_policy):
+def test_staleness_is_receipt_time_whatever_the_stamps_say(fake_policy):
     c = drive(fake_policy(fixed=STRAIGHT), t=100.0)
+    c.on_odom(0.0, 0.0, 0.0, stamp=100.01, now=100.05)
     out = c.on_scan(np.full(360, 2.0, np.float32), LDS, stamp=100.0, now=100.05)
     assert out.command.linear_m_s == FULL
-    # the data is 0.1 s old at receipt: stale 0.2 s later, not 0.3 s later
-    assert c.tick(100.25) is None
-    assert c.tick(100.32).status.state == "stale"
+    # 0.05 s old at receipt: stale 0.3 s after receipt (receive time), not 0.3 s after the stamp
+    assert c.tick(100.32) is None
+    assert c.tick(100.36).status.state == "stale"
 
 
 def test_stamps_far_in_the_past_or_future_rejected(fake_policy, caplog):
@@ -189,12 +200,13 @@ def test_stamps_far_in_the_past_or_future_rejected(fake_policy, caplog):
 
 def test_disagreeing_clocks_use_receive_time(fake_policy, caplog):
     """Sim-time stamps on a wall-clock node (the Zenoh demo): not rejected, ages by receipt."""
-    with caplog.at_level(logging.WARNING, logger="tb3nav.runtime"):
+    with caplog.at_level(logging.INFO, logger="tb3nav.runtime"):
         c = Controller(fake_policy(fixed=STRAIGHT))
         c.set_goal(3.0, 0.0, "odom")
         c.on_odom(0.0, 0.0, 0.0, stamp=0.0, now=5000.0)
         out = c.on_scan(np.full(360, 2.0, np.float32), LDS, stamp=0.0, now=5000.0)
-    assert out.command.linear_m_s == FULL and "receive times" in caplog.text
+    assert out.command.linear_m_s == FULL and "not judged against it" in caplog.text
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING]  # a note, not a warning
     assert c.tick(5000.25) is None and c.tick(5000.31).status.state == "stale"
 
 
@@ -205,11 +217,11 @@ def test_control_period_decimates_fast_scans(fake_policy):
     c = drive(p)
     scan = np.full(360, 2.0, np.float32)
     acted = 0
-    for k in range(26):  # 5 s of 5 Hz scans, odometry fresh
+    for k in range(26):  # 5 s of 5 Hz scans (a real lidar's noise), odometry fresh and following
         t = 0.2 * k
-        c.on_odom(0.0, 0.0, 0.0, stamp=t)
+        c.on_odom(FULL * t, 0.0, 0.0, stamp=t + 1e-3)
         n = len(p.seen)
-        c.on_scan(scan, LDS, t)
+        c.on_scan(scan + 1e-4 * k, LDS, t)
         acted += len(p.seen) > n
     assert acted == 6 and c.counters["decimated"] == 20  # once per second, at t = 0, 1, ..., 5
 

@@ -1,0 +1,88 @@
+"""What every safety rule sees and says (pure, no I/O).
+
+Times are the adapter's clock (s): the receive time of each message on the runtime's clock,
+whatever its stamp says. Poses are the base's (x, y, yaw) in the odom frame (m, rad).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+from tb3nav.runtime.obstacle_memory import MemoryCheck, ObstacleMemory
+from tb3nav.runtime.scan import ScanReading
+
+STOP = "stop"    # zero command (input rules)
+LIMIT = "limit"  # forward speed capped (command rules); a cap of 0 keeps rotation
+
+
+class Verdict(NamedTuple):
+    """One rule's decision.
+
+    rule: the status name of what acted (e.g. ``lidar_failed``). action: STOP or LIMIT.
+    state: the controller state a STOP puts it in (``stale``, ``lidar_failed``, ``odom_frozen``,
+    ``stuck``). message: the reason, for the status and the log. drop_goal: the goal is given up.
+    """
+
+    rule: str
+    action: str
+    state: str = ""
+    message: str = ""
+    drop_goal: bool = False
+
+
+@dataclass
+class SafetyContext:
+    """The inputs as the rules know them, kept by the guard.
+
+    scan: the last new scan (the reducer's reading). scan_rx / odom_rx: receive times of the
+    last new scan and odometry (None: never). pose: the last odometry pose. check: what that
+    scan said about the obstacle memory. memory: the obstacle memory (odom frame).
+    command: the last command sent (m/s, rad/s) and since when it has been moving.
+    """
+
+    memory: ObstacleMemory
+    scan: ScanReading | None = None
+    scan_rx: float | None = None
+    odom_rx: float | None = None
+    pose: tuple[float, float, float] | None = None
+    check: MemoryCheck | None = None
+    command: tuple[float, float] = (0.0, 0.0)
+    extra: dict = field(default_factory=dict)
+
+
+class InputRule:
+    """A rule on the inputs. Subclasses set ``name`` and override what they need."""
+
+    name = ""
+
+    def observe_scan(self, ctx: SafetyContext, now: float) -> None:
+        """A new scan was accepted (``ctx.scan``, ``ctx.check`` are set)."""
+
+    def observe_odom(self, ctx: SafetyContext, now: float) -> None:
+        """A new odometry message was accepted (``ctx.pose`` is set)."""
+
+    def observe_command(self, ctx: SafetyContext, linear: float, angular: float, now: float) -> None:
+        """A command was sent."""
+
+    def observe_progress(self, distance_m: float, now: float) -> None:
+        """The distance still to go (m) on a driving step."""
+
+    def check(self, ctx: SafetyContext, now: float) -> Verdict | None:
+        """STOP, or None when the inputs pass this rule."""
+        return None
+
+    def reset(self) -> None:
+        """A new goal."""
+
+
+class CommandRule:
+    """A rule on the policy's command. ``filter`` appends the names of what it did."""
+
+    name = ""
+
+    def filter(self, ctx: SafetyContext, linear: float, angular: float, names: list[str]) -> tuple[float, float]:
+        return linear, angular
+
+    def reset(self) -> None:
+        """A new goal."""

@@ -1,0 +1,82 @@
+"""The lidar against the obstacle memory: a failed lidar STOPs; unverified open space is capped.
+
+- **lidar failed** (``lidar_failed``): the scan shows no return where the memory says the lidar
+  must see one (:class:`tb3nav.runtime.obstacle_memory.ObstacleMemory`): every range 0.0 from a
+  stalled motor, a loose cable. STOP, and stay stopped until a scan agrees with the memory again.
+  Under REP 117 a scan with no usable ray at all (every range NaN) is ``blind_scan``: STOP too.
+- **open space** (``open_space_slow``): a sparse scan (fewer valid rays than
+  ``sparse_valid_fraction``) with nothing remembered where the lidar could confirm it is open
+  space, or a lidar that died there: nothing can tell the two apart, so the forward speed is
+  capped at ``max_linear_m_s``, whether the lidar was ever trusted or not.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tb3nav.runtime.rules.base import LIMIT, STOP, CommandRule, InputRule, SafetyContext, Verdict
+
+LIDAR_FAILED = "lidar_failed"
+BLIND_SCAN = "blind_scan"
+OPEN_SPACE_SLOW = "open_space_slow"
+
+
+class LidarFailedRule(InputRule):
+    """STOP while the last scan contradicts the memory (or, REP 117, has no usable ray)."""
+
+    name = LIDAR_FAILED
+
+    def __init__(self, encoding: str = "lds") -> None:
+        self.encoding = encoding
+        self.failures = 0
+
+    def observe_scan(self, ctx: SafetyContext, now: float) -> None:
+        if ctx.check is not None and ctx.check.failed:
+            self.failures += 1
+
+    def check(self, ctx: SafetyContext, now: float) -> Verdict | None:
+        c = ctx.check
+        if c is not None and c.failed:
+            return Verdict(LIDAR_FAILED, STOP, "lidar_failed",
+                           f"lidar failed: {c.missing_rays} of {c.expected_rays} rays that must show a remembered "
+                           "return read no return (stalled, unplugged or failing lidar); stopped until scans "
+                           "agree with the memory again")
+        scan = ctx.scan
+        if (self.encoding == "rep117" and scan is not None and scan.valid_count == 0
+                and not np.isinf(scan.raw).any()):
+            return Verdict(BLIND_SCAN, STOP, "lidar_failed",
+                           "no usable ray in the scan (every range NaN: invalid under REP 117): lidar failing?")
+        return None
+
+
+class OpenSpaceRule(CommandRule):
+    """LIMIT the forward speed (m/s) on sparse scans the memory cannot verify.
+
+    Args:
+        sparse_valid_fraction: below this share of valid rays a scan is sparse (0 = rule off).
+        max_linear_m_s: the cap.
+    """
+
+    name = OPEN_SPACE_SLOW
+
+    def __init__(self, sparse_valid_fraction: float = 0.1, max_linear_m_s: float = 0.1) -> None:
+        self.sparse_valid_fraction = float(sparse_valid_fraction)
+        self.max_linear_m_s = float(max_linear_m_s)
+        self.capped = 0
+
+    def unverified(self, ctx: SafetyContext) -> bool:
+        """The last scan is sparse and the memory could not confirm the lidar sees."""
+        scan = ctx.scan
+        if scan is None or scan.valid_fraction >= self.sparse_valid_fraction:
+            return False
+        return ctx.check is None or not ctx.check.verified
+
+    def filter(self, ctx: SafetyContext, linear: float, angular: float, names: list[str]) -> tuple[float, float]:
+        if linear > self.max_linear_m_s and self.unverified(ctx):
+            names.append(OPEN_SPACE_SLOW)
+            self.capped += 1
+            return self.max_linear_m_s, angular
+        return linear, angular
+
+
+__all__ = ["BLIND_SCAN", "LIDAR_FAILED", "OPEN_SPACE_SLOW", "LIMIT", "LidarFailedRule", "OpenSpaceRule"]
