@@ -44,6 +44,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="after a scan, hold the sim clock up to this long for the answering cmd_vel "
                              "while the controller answers scans (0 = off, pure real-time pacing)")
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="stop after this much sim time")
+    parser.add_argument("--fault", action="append", default=[], metavar="KIND@T",
+                        help="inject a sensor fault from sim time T on (repeatable): lidar_dead, scan_frozen, "
+                             "scan_frozen_fresh, odom_frozen (tb3nav.sim.faults)")
+    parser.add_argument("--scan-hz", type=float, default=5.0, help="lidar scan rate (sim Hz)")
+    parser.add_argument("--stamp-clock", choices=("sim", "monotonic"), default="sim",
+                        help="header stamps: sim time from 0, or this machine's monotonic "
+                             "clock (agrees with a tb3nav run on the same machine)")
     add_session_arguments(parser)
 
 
@@ -62,7 +69,9 @@ def main(args: argparse.Namespace) -> int:
                 raise ValueError(f"--start: expected X,Y,YAW in m, m, rad, got {args.start!r}")
         cfg = MockRobotConfig(stage=args.stage, variant=args.variant, world_yaml=args.world, start=start,
                               rate_factor=args.rate_factor, lidar=args.lidar, cmd_vel=args.cmd_vel,
-                              robot_model=args.robot_model, seed=args.seed, lockstep_s=args.lockstep_ms / 1000.0)
+                              robot_model=args.robot_model, seed=args.seed, lockstep_s=args.lockstep_ms / 1000.0,
+                              faults=tuple(args.fault), scan_hz=args.scan_hz,
+                              stamp_clock=args.stamp_clock)
         if args.transport == "ros":
             return _main_ros(args, cfg)
         session_cfg = session_config_from_args(args)

@@ -59,6 +59,10 @@ class MockRobotConfig:
         that answers it, while the controller is answering scans (0 = off). Keeps the command
         latency in sim time below one physics step at any rate factor (Gazebo-style lockstep);
         a silent or dead controller is not waited for.
+    faults: sensor faults to inject (``KIND@T`` specs, :mod:`tb3nav.sim.faults`); each start is
+        an event ``fault`` on ``mock_robot/status``.
+    stamp_clock: ``sim`` (scan and odometry stamps are sim time from 0) or ``monotonic`` (this
+        machine's ``time.monotonic`` at publication: agrees with a ``tb3nav run`` on it).
     """
 
     stage: int = 1
@@ -77,6 +81,8 @@ class MockRobotConfig:
     lidar_noise_sigma_m: float = 0.01
     lockstep_s: float = 0.02
     start: tuple[float, float, float] | None = None
+    faults: tuple[str, ...] = ()
+    stamp_clock: str = "sim"
 
     def __post_init__(self) -> None:
         if self.start is not None and (len(self.start) != 3 or not all(math.isfinite(float(v)) for v in self.start)):
@@ -87,6 +93,12 @@ class MockRobotConfig:
             raise ValueError(f"lidar: {self.lidar!r} is not one of {LIDARS}")
         if self.cmd_vel not in ("stamped", "twist"):
             raise ValueError(f"cmd_vel: {self.cmd_vel!r} is not 'stamped' or 'twist'")
+        from tb3nav.sim.faults import SensorFault
+
+        for spec in self.faults:
+            SensorFault.parse(spec)
+        if self.stamp_clock not in ("sim", "monotonic"):
+            raise ValueError(f"stamp_clock: {self.stamp_clock!r} is not 'sim' or 'monotonic'")
         if not (math.isfinite(self.lockstep_s) and self.lockstep_s >= 0):
             raise ValueError(f"lockstep_s: must be >= 0, got {self.lockstep_s}")
         for name in ("scan_hz", "odom_hz", "clock_hz", "status_hz", "physics_dt_s"):
@@ -129,6 +141,9 @@ class MockRobot:
         if cfg.start is not None:
             self._place(*cfg.start)
         self.rng = np.random.default_rng(cfg.seed + 1)
+        from tb3nav.sim.faults import FaultInjector, SensorFault
+
+        self.faults = FaultInjector([SensorFault.parse(f) for f in cfg.faults])
         robot = self.contract.robot
         self.max_v, self.max_w = float(robot["max_linear_m_s"]), float(robot["max_angular_rad_s"])
         self.goal_tolerance_m = float(self.contract.goal_tolerance_m)
@@ -216,14 +231,18 @@ class MockRobot:
         self._pending_events.append(ev)
 
     # ---- outputs -------------------------------------------------------------------
+    def _stamp(self) -> float:
+        """The header stamp of a scan or odometry message (s): sim time, or this machine's monotonic clock."""
+        return time.monotonic() if self.config.stamp_clock == "monotonic" else self.t
+
     def make_scan(self) -> Any:
         cfg = self.config
         if cfg.lidar == "lds01":
             g = self.sim.geometry
-            ranges = self.sim.scan()[0]
+            ranges, stamp = self.faults.scan(self.sim.scan()[0], self._stamp(), self.t)
             intensities = np.where(ranges > 0, np.float32(100.0), np.float32(0.0))
             return builders.laserscan(ranges, g.angle_min, g.angle_increment, g.range_min, g.range_max,
-                                      self.t, "base_scan", scan_time=1.0 / cfg.scan_hz, intensities=intensities)
+                                      stamp, "base_scan", scan_time=1.0 / cfg.scan_hz, intensities=intensities)
         # LDS-02 (ld08_driver): the count and the end angles vary from scan to scan.
         n = int(self.rng.integers(378, 393))
         amin = float(self.rng.normal(0.0, 0.004))
@@ -233,7 +252,11 @@ class MockRobot:
         ranges = self.sim.scan(angles, range_min=0.16, range_max=8.0)[0].astype(np.float32)
         intensities = np.where(ranges > 0, np.float32(200.0), np.float32(0.0))
         ranges[ranges == 0.0] = np.nan
-        return builders.laserscan(ranges, amin, inc, 0.0, 100.0, self.t, "base_scan",
+        ranges, stamp = self.faults.scan(ranges, self._stamp(), self.t, no_return=np.nan)
+        if ranges.size != n:  # a frozen LDS-02 scan keeps the geometry it had
+            n = ranges.size
+            inc = (amax - amin) / (n - 1)
+        return builders.laserscan(ranges, amin, inc, 0.0, 100.0, stamp, "base_scan",
                                   scan_time=1.0 / cfg.scan_hz, intensities=intensities)
 
     def status_dict(self) -> dict[str, Any]:
@@ -295,7 +318,8 @@ class MockRobot:
                 self.goals_reached += 1
                 self._event("reached", goal=list(self.goal), time_s=round(self.t - self.goal_set_t, 3))
         if self._due("odom", cfg.odom_hz):
-            self.odom_pub.publish(builders.odometry(x, y, yaw, self.v, self.w, self.t))
+            ox, oy, oyaw, ov, ow = self.faults.odom(self.t, x, y, yaw, self.v, self.w)
+            self.odom_pub.publish(builders.odometry(ox, oy, oyaw, ov, ow, self._stamp()))
             self.path.append((x, y, yaw))
         if self._due("clock", cfg.clock_hz):
             self.clock_pub.publish(builders.clock(self.t))
@@ -308,6 +332,8 @@ class MockRobot:
             self.scans_published += 1
             if answering and cfg.lockstep_s > 0:
                 self._await_command(cfg.lockstep_s)
+        for kind in self.faults.newly_started(self.t):
+            self._event("fault", fault=kind)
         if self._pending_events or self._due("status", cfg.status_hz):
             self._publish_status()
 

@@ -72,6 +72,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="global planner: inflation beyond the robot radius (m, default 0.05)")
     parser.add_argument("--lookahead", type=float, default=None, metavar="M",
                         help="path following lookahead (m, default 0.8)")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="set any runtime parameter (runtime/params.py, docs/runtime.md), e.g. "
+                             "--param progress_time_s=10; repeatable; wins over the flags above")
     parser.add_argument("--check", action="store_true",
                         help="load and validate the model, print contract and controller config, exit")
     parser.add_argument("--ros-args", nargs=argparse.REMAINDER, default=None, dest="ros_args",
@@ -93,6 +96,11 @@ def parameter_overrides(args: argparse.Namespace) -> dict[str, Any]:
         out["collision_guard"] = False
     if getattr(args, "allow_robot_model_mismatch", False):
         out["allow_robot_model_mismatch"] = True
+    for item in getattr(args, "param", None) or []:
+        name, sep, value = str(item).partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"--param: expected NAME=VALUE, got {item!r}")
+        out[name.strip()] = value.strip()
     if "goal" in out:
         from tb3nav.runtime.controller import parse_goal_arg
 

@@ -383,3 +383,25 @@ def test_period_estimator_is_the_median_interval():
     for t in (0.0, 0.33, 0.67, 1.0, 5.0, 5.33):  # one 4 s gap among 1/3 s intervals
         p.observe(t)
     assert p.period == pytest.approx(0.333, abs=0.01)
+
+
+def test_unseen_points_are_handed_over_in_the_base_frame():
+    """A remembered point 0.5 m ahead of a robot facing +y (odom) is at base x = +0.5, y = 0."""
+    m = ObstacleMemory()
+    pose = (1.0, 2.0, math.pi / 2)
+    m.update(_reading(_one_return(0, 0.5)), pose)  # straight ahead: odom (1.0, 2.5)
+    m.update(_reading(np.zeros(360, np.float32)), pose)  # not seen again (one ray: no failure)
+    z = m.unseen_near(pose, 1.0)
+    assert z.size == 1 and z[0].real == pytest.approx(0.5) and z[0].imag == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_scan_is_frozen_only_when_it_repeats_every_one_of_the_last_scans():
+    from tb3nav.runtime.rules.frozen import FrozenInputRule
+
+    f = FrozenInputRule(repeats=3)
+    a, b, c = (np.full(360, v, np.float32) for v in (1.0, 1.1, 1.2))
+    assert all(f.scan_is_new(s, 360, t) for t, s in enumerate((a, b, c, a, b, c)))  # repeats one, not all
+    f2 = FrozenInputRule(repeats=3)
+    assert all(f2.scan_is_new(a, 360, t) for t in range(3))
+    assert not f2.scan_is_new(a, 360, 3.0) and "bit-identical" in f2.scan_frozen
+    assert f2.scan_is_new(np.zeros(360, np.float32), 0, 4.0)  # an empty room's scans repeat: no test below min_valid
