@@ -153,7 +153,7 @@ def make_leaf(ca_key: Any, ca_cert: Any, common_name: str, hosts: tuple[str, ...
 
 
 def write_pem(cert: Any, cert_path: Path, key: Any = None, key_path: Path | None = None) -> None:
-    """Write a certificate (and its key, PKCS#8, mode 0600) as PEM."""
+    """Write a certificate (and its key, PKCS#8, mode 0600 whether created or overwritten) as PEM."""
     from cryptography.hazmat.primitives import serialization
 
     cert_path.write_bytes(cert.public_bytes(serialization.Encoding.PEM))
@@ -161,6 +161,7 @@ def write_pem(cert: Any, cert_path: Path, key: Any = None, key_path: Path | None
         data = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
                                  serialization.NoEncryption())
         fd = os.open(key_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        os.fchmod(fd, 0o600)  # O_CREAT's mode applies only to a new file: an overwritten key is 0600 too
         with os.fdopen(fd, "wb") as f:
             f.write(data)
 

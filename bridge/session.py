@@ -154,6 +154,10 @@ def _apply_tls(conf: Any, cfg: SessionConfig) -> None:
         if isinstance(v, dict):  # per-mode endpoints: {"router": [...], "peer": [...]}
             v = [e for eps in v.values() for e in (eps or [])]
         endpoints.extend(str(e) for e in v or [])
+    if tls and not any(e.startswith("tls/") for e in endpoints):
+        given = [f for f, v in (("--tls-ca", cfg.tls_ca), ("--tls-cert", cfg.tls_cert), ("--tls-key", cfg.tls_key)) if v]
+        raise ValueError(f"{'/'.join(given)} given but no tls/ endpoint (connect/listen {endpoints or 'default'}): "
+                         f"the session would run in plain text; add e.g. --connect tls/HOST:7447 or drop the TLS flags")
     acl.check_config_tls(conf, endpoints)
 
 

@@ -349,3 +349,37 @@ def test_make_certs_cli_writes_files_zenoh_accepts(tmp_path) -> None:
                          "--tls-cert", str(out / "planner.pem"), "--tls-key", str(out / "planner.key")],
                         capture_output=True, text=True, timeout=120)
     assert ck.returncode == 0 and json.loads(ck.stdout)["cn"] == security.PLANNER_CN
+
+
+def test_make_certs_force_rewrites_every_key_0600(tmp_path) -> None:
+    """Keys that were world-readable before ``--force`` are 0600 after it, ca.key included."""
+    out = tmp_path / "keys"
+    security.make_certs(out)
+    keys = sorted(out.glob("*.key"))
+    assert {k.name for k in keys} >= {"ca.key", "robot.key", "router.key"}
+    for k in keys:
+        k.chmod(0o644)
+    p = subprocess.run([sys.executable, "-m", "tb3nav", "security", "make-certs", str(out), "--force"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    for k in keys:
+        assert k.stat().st_mode & 0o777 == 0o600, (k.name, oct(k.stat().st_mode))
+
+
+@pytest.mark.parametrize("cmd", [["mock-robot", "--stage", "1"], ["run", "--transport", "zenoh", "--model", "M"]])
+def test_tls_flags_without_a_tls_endpoint_are_refused(tmp_path, cmd) -> None:
+    """--tls-* with only tcp/ endpoints would run in plain text: refused, exit 2, the flags named."""
+    certs = security.make_certs(tmp_path / "pki")
+    planner = certs.identities["planner"]
+    with pytest.raises(ValueError, match="--tls-ca/--tls-cert/--tls-key given but no tls/ endpoint"):
+        build_zenoh_config(SessionConfig(connect=["tcp/127.0.0.1:7447"], tls_ca=str(certs.ca_cert),
+                                         tls_cert=str(planner.cert), tls_key=str(planner.key)))
+    if "M" in cmd:
+        from tb3nav.bridge.scripted_policy import write_heading_policy
+
+        m = write_heading_policy(tmp_path / "heading.onnx")
+        cmd = [c if c != "M" else str(m) for c in cmd]
+    p = subprocess.run([sys.executable, "-m", "tb3nav", *cmd, "--connect", "tcp/127.0.0.1:9",
+                        "--tls-ca", str(certs.ca_cert)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, (p.returncode, p.stderr[-2000:])
+    assert "--tls-ca given but no tls/ endpoint" in p.stderr
