@@ -1,8 +1,10 @@
 """Runtime latency: scan in -> command out through the controller core, onnxruntime vs torch.
 
 The same pipeline (:class:`tb3nav.runtime.controller.Controller`: reduce -> state -> policy
--> command -> safety layer) runs on the same LDS-01 scans (360 rays, realistic no-return
-zeros and a few over-range values) with two policies on the same weights: ``OnnxPolicy``
+-> command -> every safety rule) runs on the same LDS-01 scans (360 rays, a drive down a
+corridor with posts: what the obstacle memory sees on the road; no-return zeros and a few
+over-range values) with two policies on the same weights, and a third time without the
+obstacle memory and its rules (what they cost per scan): ``OnnxPolicy``
 (what the robot runs) and a torch eager adapter defined here (``torch.no_grad()``,
 1 thread). Both are timed in one run, alternating blocks of scans, >= 10,000 scans each
 after warm-up; the ratio is torch / onnxruntime. The timed scans are replayed ``--replays``
@@ -34,7 +36,8 @@ from pathlib import Path
 from tb3nav.benchmarks import results as results_io
 from tb3nav.benchmarks.models import resolve_model
 
-TARGET_P99_US = 100.0
+TARGET_P99_US = 1000.0  # issue 20: every rule, the obstacle memory included: well under 1 ms
+TARGET_NO_MEMORY_P99_US = 100.0  # the pipeline before the memory (issue 5's target)
 TARGET_RSS_MB = 120.0
 TARGET_LOAD_S = 1.0
 
@@ -60,16 +63,40 @@ def _stats(ns) -> dict[str, float]:
             "mean_us": float(us.mean()), "max_us": float(us.max()), "scans": int(us.size)}
 
 
+STEP_M = 0.03  # odometry advance per scan: 0.15 m/s at 5 Hz
+
+
 def make_scans(n: int, seed: int = 0):
-    """``n`` LDS-01-like scans (float32, 360): walls 0.3-3.4 m, ~40% 0.0, ~1% over range_max."""
+    """``n`` LDS-01-like scans (float32, 360) along a drive down a 2 m wide corridor with posts
+    (radius 0.1 m, every 1.5 m, 0.5 m off the centre line), the robot at x = STEP_M * i, y = 0,
+    yaw 0: what the obstacle memory sees on a real drive. 1 cm noise, 5 % dropouts (0.0), no
+    return beyond 3.5 m (0.0), ~1 % over range_max."""
     import numpy as np
 
     rng = np.random.default_rng(seed)
-    base = rng.uniform(0.3, 3.4, (n, 360)).astype(np.float32)
-    base[rng.random((n, 360)) < 0.4] = 0.0
-    over = rng.random((n, 360)) < 0.01
-    base[over] = rng.uniform(3.5, 4.2, int(over.sum())).astype(np.float32)
-    return base
+    a = np.arange(360) * (2 * np.pi / 360)
+    c, s = np.cos(a), np.sin(a)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        wall = np.where(np.abs(s) > 1e-9, 1.0 / np.abs(s), np.inf)  # y = +-1 from y = 0
+    out = np.empty((n, 360), np.float32)
+    for i in range(n):
+        x0 = STEP_M * i
+        r = wall.copy()
+        k0 = int(np.floor((x0 - 4.0) / 1.5))
+        for k in range(k0, k0 + 7):
+            for py in (0.5, -0.5):
+                dx, dy = 1.5 * k - x0, py
+                b = dx * c + dy * s  # ray-circle: t^2 - 2 b t + (|d|^2 - rad^2) = 0
+                disc = b * b - (dx * dx + dy * dy - 0.01)
+                hit = (disc >= 0) & (b > 0)
+                t = np.where(hit, b - np.sqrt(np.maximum(disc, 0.0)), np.inf)
+                r = np.minimum(r, t)
+        r = r + rng.normal(0.0, 0.01, 360)
+        r[(r > 3.5) | (rng.random(360) < 0.05)] = 0.0
+        over = rng.random(360) < 0.01
+        r[over] = rng.uniform(3.5, 4.2, int(over.sum()))
+        out[i] = r
+    return out
 
 
 class TorchPolicy:
@@ -88,20 +115,27 @@ class TorchPolicy:
         return int(q.argmax(dim=1)[0])
 
 
-def _controller(policy):
-    from tb3nav.runtime.controller import Controller
+GOAL = (1.0e4, 0.0)  # far down the corridor: every scan makes progress
 
-    c = Controller(policy)
-    c.set_goal(1.5, 0.7, "odom", now=0.0)
+
+def _controller(policy, lidar_check: bool = True):
+    """A controller with every safety rule (``lidar_check=False``: without the obstacle memory,
+    the lidar-failed and open-space rules: the baseline that prices them)."""
+    from tb3nav.runtime.controller import Controller, ControllerConfig
+    from tb3nav.runtime.safety import SafetyConfig
+
+    c = Controller(policy, ControllerConfig(safety=SafetyConfig(lidar_check=lidar_check)))
+    c.set_goal(*GOAL, "odom", now=0.0)
     return c
 
 
-def _time_pipeline(ctl, scans, geometry, t0: float, clock) -> list[int]:
-    """Per-scan on_scan latency (ns); fresh odometry before every scan (not timed)."""
+def _time_pipeline(ctl, scans, geometry, t0: float, clock, first: int = 0) -> list[int]:
+    """Per-scan on_scan latency (ns); fresh odometry (the corridor pose of scan ``first + i``)
+    before every scan (not timed)."""
     out = []
     for i in range(len(scans)):
         t = t0 + i * 0.2
-        ctl.on_odom(0.0, 0.0, 0.0, t, t)
+        ctl.on_odom(STEP_M * (first + i), 0.0, 0.0, t, t)
         r = scans[i]
         a = clock()
         res = ctl.on_scan(r, geometry, t, t)
@@ -121,7 +155,7 @@ from tb3nav.runtime.scan import ScanGeometry
 t1 = time.perf_counter()
 policy = OnnxPolicy.load(sys.argv[1])
 ctl = Controller(policy)
-ctl.set_goal(1.5, 0.7)
+ctl.set_goal(1.0e4, 0.0)
 g = ScanGeometry.lds01()
 r = np.full(360, 2.0, np.float32)
 ctl.on_odom(0.0, 0.0, 0.0, 0.0)
@@ -129,7 +163,7 @@ ctl.on_scan(r, g, 0.0)
 t2 = time.perf_counter()
 rng = np.random.default_rng(0)
 for i in range(1000):
-    ctl.on_odom(0.0, 0.0, 0.0, 0.2 * i + 0.1)
+    ctl.on_odom(0.03 * i, 0.0, 0.0, 0.2 * i + 0.1)
     ctl.on_scan(rng.uniform(0.2, 3.4, 360).astype(np.float32), g, 0.2 * i + 0.1)
 status = dict(l.split(':', 1) for l in open('/proc/self/status') if ':' in l)
 rss, hwm = (int(status[k].split()[0]) / 1024 for k in ('VmRSS', 'VmHWM'))
@@ -169,13 +203,13 @@ def run(args: argparse.Namespace) -> dict:
         torch_policy = TorchPolicy(net, contract)
         geometry = ScanGeometry.lds01()
         scans = make_scans(n + args.warmup)
-        policies = {"onnxruntime": onnx_policy, "torch_eager": torch_policy}
+        policies = {"onnxruntime": onnx_policy, "torch_eager": torch_policy, "onnxruntime_no_memory": onnx_policy}
         clock = time.perf_counter_ns
         replays = max(1, int(args.replays))
         lat: dict[str, list[list[int]]] = {k: [] for k in policies}
         stage: dict[str, list[dict]] = {k: [] for k in policies}
         for r in range(replays):  # the same scans through fresh controllers
-            ctl = {name: _controller(p) for name, p in policies.items()}
+            ctl = {name: _controller(p, lidar_check=not name.endswith("no_memory")) for name, p in policies.items()}
             for name, c in ctl.items():  # warm-up
                 _time_pipeline(c, scans[: args.warmup], geometry, 0.0, clock)
             if r == 0:  # same weights -> same actions on the same states
@@ -188,12 +222,12 @@ def run(args: argparse.Namespace) -> dict:
                 block = scans[start: min(start + args.block, args.warmup + n)]
                 order = list(ctl.items()) if (start // args.block + r) % 2 == 0 else list(ctl.items())[::-1]
                 for name, c in order:
-                    lat[name][-1] += _time_pipeline(c, block, geometry, t0, clock)
+                    lat[name][-1] += _time_pipeline(c, block, geometry, t0, clock, first=start)
                     stage[name].append(dict(c.status.timings_us))
                 t0 += len(block) * 0.2 + 10.0
         # message path: rosbags LaserScan in -> rosbags TwistStamped out
-        msg_ns = _message_path(ctl["onnxruntime"], scans[: min(n, 5000)], messages, clock)
-        lds02_ns = _lds02(ctl["onnxruntime"], min(n, 2000), clock)
+        msg_ns = _message_path(_controller(onnx_policy), scans[: min(n, 5000)], messages, clock)
+        lds02_ns = _lds02(_controller(onnx_policy), min(n, 2000), clock)
         child = _fresh_process(model)
     import os
 
@@ -209,6 +243,8 @@ def run(args: argparse.Namespace) -> dict:
         # per scan, the fastest of the replays: the pipeline's own cost without preemption
         "onnxruntime_min_over_replays": _stats(np.min(lat["onnxruntime"], axis=0)),
         "torch_eager_min_over_replays": _stats(np.min(lat["torch_eager"], axis=0)),
+        "onnxruntime_no_memory": _stats(lat["onnxruntime_no_memory"][0]),
+        "onnxruntime_no_memory_min_over_replays": _stats(np.min(lat["onnxruntime_no_memory"], axis=0)),
         "message_path_onnxruntime": _stats(msg_ns),
         "lds02_varying_geometry_onnxruntime": _stats(lds02_ns),
         "fresh_process": child,
@@ -217,6 +253,9 @@ def run(args: argparse.Namespace) -> dict:
     res["torch_over_onnxruntime_p99"] = res["torch_eager"]["p99_us"] / res["onnxruntime"]["p99_us"]
     res["torch_over_onnxruntime_min_p99"] = (res["torch_eager_min_over_replays"]["p99_us"]
                                              / res["onnxruntime_min_over_replays"]["p99_us"])
+    # what the obstacle memory and its rules cost per scan (same run, same scans)
+    res["memory_over_no_memory_p50"] = res["onnxruntime"]["p50_us"] / res["onnxruntime_no_memory"]["p50_us"]
+    res["memory_added_p50_us"] = res["onnxruntime"]["p50_us"] - res["onnxruntime_no_memory"]["p50_us"]
     # per-stage medians of the last scan of each block (the status timings)
     for name in policies:
         keys = stage[name][0].keys()
@@ -230,9 +269,9 @@ def onnx_policy_states(ctl, scans, geometry):
 
     from tb3nav.runtime.state import build_state, goal_distance_heading
 
-    d, h = goal_distance_heading(0.0, 0.0, 0.0, *ctl.goal)
-    return [build_state(ctl.reducer.reduce(s, geometry), float(d), float(h), ctl.spec).astype(np.float32)
-            for s in scans]
+    return [build_state(ctl.reducer.reduce(s, geometry),
+                        *(float(v) for v in goal_distance_heading(STEP_M * i, 0.0, 0.0, *ctl.goal)),
+                        ctl.spec).astype(np.float32) for i, s in enumerate(scans)]
 
 
 def _lds02(ctl, n: int, clock) -> list[int]:
@@ -252,7 +291,7 @@ def _lds02(ctl, n: int, clock) -> list[int]:
         g = ScanGeometry(float(rng.uniform(-0.02, 0.02)), 2 * math.pi / k, k, 0.0, 100.0)
         r = rng.uniform(0.3, 6.0, k).astype(np.float32)
         r[rng.random(k) < 0.2] = np.nan
-        ctl.on_odom(0.0, 0.0, 0.0, t, t)
+        ctl.on_odom(STEP_M * (t - 9.0e5) / 0.2, 0.0, 0.0, t, t)
         a = clock()
         ctl.on_scan(r, g, t, t)
         out.append(clock() - a)
@@ -275,7 +314,7 @@ def _message_path(ctl, scans, messages, clock) -> list[int]:
                                             frame_id="base_scan"),
             angle_min=0.0, angle_max=6.2657318, angle_increment=0.0174533, time_increment=0.0, scan_time=0.2,
             range_min=0.12, range_max=3.5, ranges=r, intensities=r)
-        ctl.on_odom(0.0, 0.0, 0.0, t, t)
+        ctl.on_odom(STEP_M * (t - 5.0e5) / 0.2, 0.0, 0.0, t, t)
         a = clock()
         o = ctl.handle_laserscan(msg, t)
         messages.command_to_twist_stamped(o.command.linear_m_s, o.command.angular_rad_s, t, "base_footprint", classes)
@@ -292,20 +331,24 @@ def main(args: argparse.Namespace) -> int:
     print(f"  model: {res['model']}  (action agreement onnxruntime vs torch: {100 * res['action_agreement']:.1f} %)")
     print(f"  {'pipeline':<28} {'p50 us':>9} {'p99 us':>9} {'mean us':>9} {'max us':>9}")
     om, tm = res["onnxruntime_min_over_replays"], res["torch_eager_min_over_replays"]
-    for name, s in (("core + onnxruntime", o), ("core + torch eager", t),
+    nm = res["onnxruntime_no_memory"]
+    for name, s in (("core + onnxruntime", o), ("core + torch eager", t), ("  without obstacle memory", nm),
                     (f"  min of {res['replays']} replays", om), (f"  min of {res['replays']} replays (torch)", tm),
                     ("msg path + onnxruntime", m), ("LDS-02 varying geometry", l2)):
         print(f"  {name:<28} {s['p50_us']:9.1f} {s['p99_us']:9.1f} {s['mean_us']:9.1f} {s['max_us']:9.1f}")
     print(f"  torch / onnxruntime: p50 x{res['torch_over_onnxruntime_p50']:.2f}, p99 x{res['torch_over_onnxruntime_p99']:.2f}"
           f" (min of replays: p99 x{res['torch_over_onnxruntime_min_p99']:.2f})")
+    print(f"  obstacle memory + lidar rules: +{res['memory_added_p50_us']:.1f} us at p50 "
+          f"(x{res['memory_over_no_memory_p50']:.2f} of the pipeline without them)")
     for name in ("onnxruntime", "torch_eager"):
         st = res[f"{name}_stages_us"]
         print(f"  stages ({name}, median us): " + ", ".join(f"{k} {v:.1f}" for k, v in st.items()))
     print(f"  fresh process: import {c['import_s']:.3f} s + load/first scan {c['load_s']:.3f} s, "
           f"RSS {c['rss_mb']:.1f} MB (peak {c['peak_rss_mb']:.1f}), heavy modules imported: {c['heavy_modules'] or 'none'}")
     checks = {
-        f"p99 <= {TARGET_P99_US:g} us": o["p99_us"] <= TARGET_P99_US,
+        f"p99 <= {TARGET_P99_US:g} us (every safety rule)": o["p99_us"] <= TARGET_P99_US,
         f"p99 <= {TARGET_P99_US:g} us without preemption (min of replays)": om["p99_us"] <= TARGET_P99_US,
+        f"p99 <= {TARGET_NO_MEMORY_P99_US:g} us without the obstacle memory": nm["p99_us"] <= TARGET_NO_MEMORY_P99_US,
         "no torch in the runtime process": "torch" not in c["heavy_modules"],
         f"RSS <= {TARGET_RSS_MB:g} MB": c["rss_mb"] <= TARGET_RSS_MB,
         f"import + load <= {TARGET_LOAD_S:g} s": c["import_s"] + c["load_s"] <= TARGET_LOAD_S,

@@ -161,25 +161,37 @@ class ObstacleMemory:
         n = g.num_ranges
         d = pos - lidar
         r = np.abs(d)
-        bearing = np.angle(d) - (yaw + g.angle_min)  # from the first ray, CCW
-        idx = np.rint(np.mod(bearing, TWO_PI) / g.angle_increment).astype(np.intp)
-        if n * g.angle_increment >= TWO_PI - 0.5 * g.angle_increment:
-            idx %= n  # a full turn: the last ray's neighbour is the first
-        in_view = idx < n  # partial scans: nothing is seen behind
-        idx = np.minimum(idx, n - 1)
+        bearing = np.arctan2(d.imag, d.real)
+        bearing -= yaw + g.angle_min  # from the first ray, CCW
+        bearing %= TWO_PI
+        idx = np.rint(bearing * (1.0 / g.angle_increment)).astype(np.intp)
+        full = n * g.angle_increment >= TWO_PI - 0.5 * g.angle_increment
+        if full:
+            idx[idx >= n] -= n  # a full turn: the last ray's neighbour is the first
+            in_view = None
+        else:
+            in_view = idx < n  # partial scans: nothing is seen behind
+            np.minimum(idx, n - 1, out=idx)
         raw = scan.raw.take(idx)
         valid = scan.valid.take(idx)
-        m = self.clear_margin_m
-        cleared = in_view & valid & (raw >= r - m)  # seen again or seen through
+        cleared = valid & (raw >= r - self.clear_margin_m)  # seen again or seen through
         if self.encoding == "rep117":
-            cleared |= in_view & np.isposinf(raw) & (r <= g.range_max)  # nothing within range
-        visible = in_view & (r > g.range_min + m) & (r <= min(self.expect_range_m, g.range_max))
-        exp_idx = idx[visible]
+            cleared |= np.isposinf(raw) & (r <= g.range_max)  # nothing within range
+        visible = (r > g.range_min + self.clear_margin_m) & (r <= min(self.expect_range_m, g.range_max))
+        if in_view is not None:
+            cleared &= in_view
+            visible &= in_view
         miss = visible & ~valid & ~cleared
         if self.encoding == "rep117":
             miss &= ~np.isneginf(raw)  # something too close in front of it: occluded, not missing
-        expected = int(np.unique(exp_idx).size) if exp_idx.size else 0
-        missing = int(np.unique(idx[miss]).size) if miss.any() else 0
+        rays = np.zeros(n + 1, dtype=np.int8)  # distinct rays: a point per ray would be counted once
+        rays[idx[visible]] = 1
+        expected = int(np.count_nonzero(rays))
+        missing = 0
+        if miss.any():
+            rays[:] = 0
+            rays[idx[miss]] = 1
+            missing = int(np.count_nonzero(rays))
         return expected, missing, ~cleared
 
     def _returns(self, scan: ScanReading) -> np.ndarray:
