@@ -432,6 +432,7 @@ class Controller:
             self.guard.clock_reset()
             self._scan_period.reset()
         scan = self.reducer.read(ranges, geometry)  # read once: the beams, and every rule uses it
+        t_read = time.perf_counter_ns()
         if not self.guard.observe_scan(scan, stamp, now):
             self.counters["frozen"] += 1
             return self._frozen("scan", now)
@@ -485,8 +486,8 @@ class Controller:
         t4 = time.perf_counter_ns()
         command = self._last_cmd = Command(v, w)
         self.counters["commands"] += 1
-        timings = {"reduce": (t1 - t0) / 1e3, "state": (t2 - t1) / 1e3, "policy": (t3 - t2) / 1e3,
-                   "total": (t4 - t0) / 1e3}
+        timings = {"reduce": (t_read - t0) / 1e3, "rules": (t1 - t_read) / 1e3, "state": (t2 - t1) / 1e3,
+                   "policy": (t3 - t2) / 1e3, "total": (t4 - t0) / 1e3}
         self.status = self._status("driving", now, distance=goal_dist, heading=goal_head, action=action,
                                    command=command, interventions=interventions, timings=timings,
                                    rule=interventions[0] if interventions else "")

@@ -54,7 +54,7 @@ def test_pipeline_matches_reduce_state_policy_command(fake_policy):
     assert (out.command.linear_m_s, out.command.angular_rad_s) == (v, w)
     assert out.status.distance_m == pytest.approx(float(d))
     assert out.status.heading_rad == pytest.approx(float(h))
-    assert set(out.status.timings_us) == {"reduce", "state", "policy", "total"}
+    assert set(out.status.timings_us) == {"reduce", "rules", "state", "policy", "total"}
     assert out.status.counters["commands"] == 1
 
 
