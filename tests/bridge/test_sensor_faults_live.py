@@ -141,3 +141,52 @@ def test_scans_at_3_hz_drive_without_stale_zeros(live, wait_until) -> None:
     settled = [s for t, s, _ in watch.states if t_drive + 1.0 < t <= t_drive + 4.0]
     assert settled and "stale" not in settled, settled
     assert watch.collisions == 0
+
+
+def _hall(tmp_path):
+    """A 16 m x 16 m empty hall (walls at the border), with a 2 m wall segment at x = 1."""
+    import numpy as np
+
+    from tb3nav.sim.nav2map import FREE, OCCUPIED, write_nav2_map
+
+    res, n = 0.05, 320
+    state = np.full((n, n), FREE, dtype=np.int8)
+    state[0, :] = state[-1, :] = state[:, 0] = state[:, -1] = OCCUPIED
+    col = int((1.0 + 8.0) / res)
+    state[int((-1.0 + 8.0) / res): int((1.0 + 8.0) / res), col: col + 2] = OCCUPIED
+    return write_nav2_map(tmp_path / "hall.yaml", state, res, (-8.0, -8.0, 0.0))
+
+
+@pytest.mark.parametrize("start,goal,trusted", [
+    ("-3.0,0.0,3.1416", "--goal=-5.0,0.0", False),  # nothing within range from the first scan on
+    ("0.6,0.0,3.1416", "--goal=-3.0,0.0", True),    # the wall seen, then driven away from
+])
+def test_open_space_is_driven_at_the_cap_not_refused_or_failed(tmp_path, endpoint, procs, heading_model,
+                                                               wait_until, start, goal, trusted) -> None:
+    """Genuinely open space is drivable at open_space_max_linear_m_s, whether the lidar was ever
+    trusted or not, and never mistaken for a failed lidar."""
+    from tb3nav.runtime.safety import SafetyConfig
+
+    cap = SafetyConfig().open_space_max_linear_m_s
+    hub = open_session(SessionConfig(mode="peer", listen=[endpoint]))
+    node = ZenohNode(hub, "open_watcher")
+    watch = Watcher(node)
+    try:
+        procs.start("runtime", "run", "--transport", "zenoh", "--model", str(heading_model), "--connect", endpoint,
+                    goal)
+        procs.start("mock", "mock-robot", "--map", str(_hall(tmp_path)), "--connect", endpoint, "--mode", "client",
+                    f"--start={start}", "--rate-factor", "4")
+        assert wait_until(lambda: any(s == "reached" for _, s, _ in watch.states), timeout=90), watch.states[-5:]
+        states = {s for _, s, _ in watch.states}
+        assert "lidar_failed" not in states and "error" not in states, states
+        rules = {r for _, _, r in watch.states}
+        assert "open_space_slow" in rules
+        speeds = {round(v, 3) for _, v, _ in watch.cmds if v > 0}
+        assert max(speeds) <= 0.15 + 1e-9 and cap in speeds
+        if trusted:  # near the wall the lidar is verified: full speed before open space
+            assert 0.15 in speeds
+        assert watch.collisions == 0
+    finally:
+        watch.close()
+        node.close()
+        hub.close()
