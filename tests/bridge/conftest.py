@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import socket
+import threading
 import time
 from typing import Callable, Iterator
 
@@ -11,6 +13,8 @@ import pytest
 pytest.importorskip("zenoh")
 pytest.importorskip("rosbags")
 
+from tb3nav.bridge import builders, codec  # noqa: E402
+from tb3nav.bridge.node import ZenohNode  # noqa: E402
 from tb3nav.bridge.session import SessionConfig, open_session  # noqa: E402
 
 
@@ -127,3 +131,48 @@ def runtime_stats(log_text: str) -> dict:
 @pytest.fixture(name="runtime_stats")
 def runtime_stats_fixture():
     return runtime_stats
+
+
+class Watcher:
+    """Collects, in a thread: cmd_vel (monotonic receive time, v, w), the runtime's statuses (t, state,
+    rule) and the mock robot's events (t, event dict) and collision count."""
+
+    def __init__(self, node: ZenohNode) -> None:
+        self.cmd = node.create_subscription("cmd_vel", codec.TWIST_STAMPED, depth=1000)
+        self.status = node.create_subscription("tb3nav/status", codec.STRING, depth=1000)
+        self.mock = node.create_subscription("mock_robot/status", codec.STRING, depth=1000)
+        self.node = node
+        self.cmds: list[tuple[float, float, float]] = []
+        self.states: list[tuple[float, str, str]] = []
+        self.events: list[tuple[float, dict]] = []
+        self.collisions = 0
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            for r in self.node.poll(0.05):
+                if r.topic == self.cmd.topic:
+                    v, w = builders.twist_of(r.msg)
+                    self.cmds.append((r.recv_monotonic_s, v, w))
+                elif r.topic == self.status.topic:
+                    d = json.loads(r.msg.data)
+                    self.states.append((r.recv_monotonic_s, d["state"], d.get("rule", "")))
+                elif r.topic == self.mock.topic:
+                    d = json.loads(r.msg.data)
+                    self.collisions = max(self.collisions, int(d["collisions"]))
+                    self.events += [(r.recv_monotonic_s, e) for e in d.get("events", [])]
+
+    def driving_since(self, t0: float) -> bool:
+        return any(t >= t0 and v > 0 for t, v, _ in self.cmds)
+
+    def first_zero_after(self, t0: float) -> float | None:
+        return next((t for t, v, w in self.cmds if t >= t0 and v == 0.0 and w == 0.0), None)
+
+    def fault_time(self) -> float | None:
+        return next((t for t, e in self.events if e["type"] == "fault"), None)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._t.join(2)

@@ -20,43 +20,11 @@ from tb3nav.bridge import builders, codec, wire
 from tb3nav.bridge.node import ZenohNode
 from tb3nav.bridge.session import SessionConfig, open_session
 from tb3nav.runtime.safety import SafetyConfig
+from tests.bridge.conftest import Watcher
 
 STALE_S = SafetyConfig().stale_timeout_s
 WATCHDOG_S = 0.1  # the runner's default 10 Hz watchdog
 SLACK_S = 0.6     # process scheduling on a loaded 2-core machine
-
-
-class Watcher:
-    """Collects cmd_vel (monotonic receive time, v, w) and the runtime's status in a thread."""
-
-    def __init__(self, node: ZenohNode) -> None:
-        self.node = node
-        self.cmd = node.create_subscription("cmd_vel", codec.TWIST_STAMPED, depth=1000)
-        self.status_sub = node.create_subscription("tb3nav/status", codec.STRING, depth=1000)
-        self.cmds: list[tuple[float, float, float]] = []
-        self.states: list[tuple[float, str]] = []
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            for r in self.node.poll(0.05):
-                if r.topic == self.cmd.topic:
-                    v, w = builders.twist_of(r.msg)
-                    self.cmds.append((r.recv_monotonic_s, v, w))
-                elif r.topic == self.status_sub.topic:
-                    self.states.append((r.recv_monotonic_s, json.loads(r.msg.data)["state"]))
-
-    def driving_since(self, t0: float) -> bool:
-        return any(t >= t0 and v > 0 for t, v, _ in self.cmds)
-
-    def first_zero_after(self, t0: float) -> float | None:
-        return next((t for t, v, w in self.cmds if t >= t0 and v == 0.0 and w == 0.0), None)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._t.join(2)
 
 
 def test_mock_robot_killed_then_replaced(endpoint, procs, heading_model, wait_until) -> None:
@@ -84,7 +52,7 @@ def test_mock_robot_killed_then_replaced(endpoint, procs, heading_model, wait_un
         # not a fixed sleep: under load the window after a sleep could hold none)
         assert wait_until(lambda: len(late()) >= 3, timeout=10), "no commands after the stale bound"
         assert all(v == 0.0 and w == 0.0 for v, w in late())
-        assert any(s == "stale" for t, s in watch.states if t > t_kill)
+        assert any(s == "stale" for t, s, _ in watch.states if t > t_kill)
         t_new = time.monotonic()
         procs.start("mock2", "mock-robot", "--stage", "1", "--connect", endpoint, "--mode", "client", "--seed", "1")
         assert wait_until(lambda: watch.driving_since(t_new), timeout=30), "runtime did not resume"

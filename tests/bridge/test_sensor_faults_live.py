@@ -10,57 +10,17 @@ after an odometry fault); zeros keep coming at the watchdog rate; the status nam
 
 from __future__ import annotations
 
-import json
-import threading
 import time
 
 import pytest
 
-from tb3nav.bridge import builders, codec
 from tb3nav.bridge.node import ZenohNode
 from tb3nav.bridge.session import SessionConfig, open_session
+from tests.bridge.conftest import Watcher
 
 START = "0.5,0.0,0.0"  # stage 1 (ros1): the +x wall's inner face is at ~1.85 m
 BEHIND_WALL = "--goal=3.0,0.0"
 SLACK_S = 0.6  # process scheduling on a loaded 2-core machine
-
-
-class Watcher:
-    """cmd_vel (t, v, w), runtime statuses (t, state, rule) and mock robot events (t, event)."""
-
-    def __init__(self, node: ZenohNode) -> None:
-        self.cmd = node.create_subscription("cmd_vel", codec.TWIST_STAMPED, depth=1000)
-        self.status = node.create_subscription("tb3nav/status", codec.STRING, depth=1000)
-        self.mock = node.create_subscription("mock_robot/status", codec.STRING, depth=1000)
-        self.node = node
-        self.cmds: list[tuple[float, float, float]] = []
-        self.states: list[tuple[float, str, str]] = []
-        self.events: list[tuple[float, dict]] = []
-        self.collisions = 0
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            for r in self.node.poll(0.05):
-                if r.topic == self.cmd.topic:
-                    v, w = builders.twist_of(r.msg)
-                    self.cmds.append((r.recv_monotonic_s, v, w))
-                elif r.topic == self.status.topic:
-                    d = json.loads(r.msg.data)
-                    self.states.append((r.recv_monotonic_s, d["state"], d.get("rule", "")))
-                elif r.topic == self.mock.topic:
-                    d = json.loads(r.msg.data)
-                    self.collisions = max(self.collisions, int(d["collisions"]))
-                    self.events += [(r.recv_monotonic_s, e) for e in d.get("events", [])]
-
-    def fault_time(self) -> float | None:
-        return next((t for t, e in self.events if e["type"] == "fault"), None)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._t.join(2)
 
 
 @pytest.fixture
