@@ -46,6 +46,7 @@ class Robot:
         self.statuses: list[dict] = []
         self.scans = True
         self.ranges = np.full(360, 2.0, dtype=np.float32)
+        self._rng = np.random.default_rng(0)
         self._next = {"scan": 0.0, "odom": 0.0}
 
     def now(self) -> float:
@@ -64,7 +65,8 @@ class Robot:
             self._next["odom"] = t + 0.05
         if self.scans and t >= self._next["scan"]:
             g = (0.0, 2 * math.pi / 360, 0.12, 3.5)
-            self.scan_pub.publish(builders.laserscan(self.ranges, *g, stamp, "base_scan", scan_time=0.2))
+            noisy = self.ranges + self._rng.normal(0.0, 0.005, 360).astype(np.float32)  # a real lidar's noise
+            self.scan_pub.publish(builders.laserscan(noisy, *g, stamp, "base_scan", scan_time=0.2))
             self._next["scan"] = t + 0.2
         for rec in self.node.poll(0.01):
             if rec.topic == self.cmd_sub.topic:
