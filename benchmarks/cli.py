@@ -17,6 +17,7 @@ BENCHMARKS = {
     "runtime": "tb3nav.benchmarks.runtime_latency",
     "bridge": "tb3nav.benchmarks.bridge_latency",
     "learner": "tb3nav.benchmarks.learner_speed",
+    "lockstep": "tb3nav.benchmarks.lockstep_speed",  # N runs in lockstep vs N processes (~2 min)
     "eval": "tb3nav.benchmarks.eval_table",  # writes docs/evaluation.md (~15 min); not in "all"
     "docs": "tb3nav.benchmarks.docs_numbers",  # README/docs tables from benchmarks/results/*.json
 }

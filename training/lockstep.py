@@ -390,8 +390,13 @@ class LockstepTrainer:
         tg = self.tg if full else [t.index_select(0, sel) for t in self.tg]
         o_t, n_t, a_t = torch.from_numpy(obs), torch.from_numpy(nxt), torch.from_numpy(act)
         r_t, d_t = torch.from_numpy(rew), torch.from_numpy(term)
+        keras = any(r.keras for r in runs)
         with torch.no_grad():  # the TD target (targets.td_target), dropout off
-            q_on = _forward(on, n_t)
+            if keras:  # the online net on s' and (Keras's predict) on s in one pass: rows are independent
+                both = _forward(on, torch.cat([n_t, o_t], dim=1))
+                q_on, q_pred = both[:, :bsz], both[:, bsz:]
+            else:
+                q_on, q_pred = _forward(on, n_t), None
             q_tg = _forward(tg, n_t)
             boot = torch.tensor([online_targets[p] for p in ready]).view(m, 1, 1)
             q_t = torch.where(boot, q_on, q_tg)
@@ -399,15 +404,16 @@ class LockstepTrainer:
             dbl = q_t.gather(2, q_on.argmax(dim=2, keepdim=True)).squeeze(2)
             is_dbl = torch.tensor([r.cfg.target == "double" for r in runs]).view(m, 1)
             y = r_t + gamma * (1.0 - d_t) * torch.where(is_dbl, dbl, dqn)
-            q_pred = _forward(on, o_t) if any(r.keras for r in runs) else None
+            if keras:  # each run's Keras row targets: its own prediction, y at the taken action
+                tgt_all = q_pred.clone()
+                tgt_all.scatter_(2, a_t.unsqueeze(2), y.unsqueeze(2))
         # each run's rows and their batches (targets.keras_rows / keras_fit_batches)
         rows: list[tuple[torch.Tensor, torch.Tensor | None, list[torch.Tensor | None]]] = []
         for j, r in enumerate(runs):
             if not r.keras:
                 rows.append((o_t[j], None, [None]))
                 continue
-            tgt = q_pred[j].clone()
-            tgt[torch.arange(bsz), a_t[j]] = y[j]
+            tgt = tgt_all[j]
             x = o_t[j]
             if r.cfg.terminal_rows:
                 mk = d_t[j].to(torch.bool)
@@ -449,17 +455,18 @@ class LockstepTrainer:
         acts: list[torch.Tensor] = []
         with torch.no_grad():
             out = _forward(on, x_b, noise, acts)
-            grad = torch.empty_like(out)
-            for k, ((x, tgt, parts), r, j) in enumerate(zip(rows, runs, js)):
-                if tgt is not None:  # Keras MSE over all outputs: 2 / (rows * A) * (out - Y)
-                    idx = parts[part]
-                    t = tgt if idx is None else tgt[idx]
-                    grad[k] = (2.0 / out[k].numel()) * (out[k] - t)
-                else:  # MSE on Q(s, a): 2 / B * (q - y) at the taken actions
-                    g = torch.zeros_like(out[k])
-                    qa = out[k].gather(1, a_t[j].unsqueeze(1)).squeeze(1)
-                    g.scatter_add_(1, a_t[j].unsqueeze(1), ((2.0 / qa.numel()) * (qa - y[j])).unsqueeze(1))
-                    grad[k] = g
+            is_keras = [tgt is not None for _, tgt, _ in rows]
+            grad = None
+            if any(is_keras):  # Keras MSE over all outputs: 2 / (rows * A) * (out - Y)
+                t_b = torch.stack([(tgt if parts[part] is None else tgt[parts[part]]) if tgt is not None else out[k]
+                                   for k, (_, tgt, parts) in enumerate(rows)])
+                grad = (2.0 / (size * out.shape[2])) * (out - t_b)
+            if not all(is_keras):  # MSE on Q(s, a): 2 / B * (q - y) at the taken actions (gather's backward)
+                jt = torch.tensor(js, dtype=torch.long)
+                a_sel = a_t.index_select(0, jt).unsqueeze(2)
+                qa = out.gather(2, a_sel).squeeze(2)
+                g_t = torch.zeros_like(out).scatter_add_(2, a_sel, ((2.0 / size) * (qa - y.index_select(0, jt))).unsqueeze(2))
+                grad = g_t if grad is None else torch.where(torch.tensor(is_keras).view(-1, 1, 1), grad, g_t)
             grads = _backward(on[0::2], x_b, acts, noise, grad)
             cfg0 = self.cfgs[0]
             sq = self.sq if full else [t.index_select(0, sel) for t in self.sq]
