@@ -95,11 +95,9 @@ class LockstepEnvs:
         self._scan = np.empty((n, s0.geometry.num_ranges), dtype=np.float32)
         self._v, self._w, self._dt = np.zeros(n), np.zeros(n), np.zeros(n)
         self._active = np.ones(n, dtype=bool)
-        cfg = s0.config
-        self._step_fn = kernels.Dispatch(kernels.step_serial, kernels.step_parallel, cfg.parallel_threshold,
-                                         cfg.kernel_dispatch, probe_n=n)
-        self._scan_fn = kernels.Dispatch(kernels.scan_serial, kernels.scan_parallel, cfg.parallel_threshold,
-                                         cfg.kernel_dispatch, probe_n=n)
+        # the serial kernels, as every env alone runs them (the batch is a few dozen robots)
+        self._step_fn = kernels.Dispatch(kernels.step_serial, kernels.step_parallel, n + 1, "serial")
+        self._scan_fn = kernels.Dispatch(kernels.scan_serial, kernels.scan_parallel, n + 1, "serial")
         t0 = self.envs[0]._task
         self._linears, self._omegas, self._dpsi = t0.linears, t0.omegas, t0.dpsi
         self._rewards, self._nb = t0.rewards, t0.nb

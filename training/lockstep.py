@@ -161,7 +161,7 @@ def _backward(ws: list[torch.Tensor], x: torch.Tensor, acts: list[torch.Tensor],
             pre = acts[n_hidden - 1]
         else:
             pre = acts[i - 1]
-        g = torch.where(pre > 0, g, torch.zeros((), dtype=g.dtype))
+        g = torch.ops.aten.threshold_backward(g, pre, 0)  # ReLU's backward, as autograd runs it
     return grads
 
 
