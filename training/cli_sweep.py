@@ -26,7 +26,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bias-episodes", type=int, help="value-bias episodes per finished run (default 100, 0 = off)")
     parser.add_argument("--out", type=Path, required=True, help="folder of the run folders, e.g. runs/sweep")
     parser.add_argument("--address", help="Ray cluster address (default: $RAY_ADDRESS, else a local Ray)")
-    parser.add_argument("--workers", type=int, help="local Ray: parallel runs (default: one per core)")
+    parser.add_argument("--workers", type=int, help="local Ray: parallel tasks (default: one per core)")
+    parser.add_argument("--no-lockstep", action="store_true",
+                        help="one Ray task per run (default: paper/paper_v0 runs train in lockstep groups, "
+                             "one group per task)")
+    parser.add_argument("--group-size", type=int, default=40, help="most runs in one lockstep group (default 40)")
     parser.add_argument("--img", type=Path, help="folder of the summary PNGs (default: --out)")
     parser.add_argument("--prefix", default="sweep", help="file-name prefix of the summary PNGs")
     parser.add_argument("--window", type=int, default=50, help="moving-average window of the curves (episodes)")
@@ -101,8 +105,11 @@ def main(args: argparse.Namespace) -> int:
             n_done = sum(s == "done" for _, s in states)
             print(f"tb3nav sweep: {len(states)} runs ({n_done} finished, {sum(s == 'resume' for _, s in states)} "
                   f"to resume) -> {args.out}", file=sys.stderr, flush=True)
+            if args.group_size < 1:
+                raise SweepError(f"--group-size: must be >= 1, got {args.group_size}")
             records = run_sweep(spec, args.out, address=args.address, workers=args.workers,
-                                progress=not args.no_progress)
+                                progress=not args.no_progress, lockstep=not args.no_lockstep,
+                                group_size=args.group_size)
             bad = [r for r in records if r["status"] != "finished"]
             for r in bad:
                 print(f"tb3nav sweep: {r['name']}: {r['status']} {r.get('error', '')}", file=sys.stderr)

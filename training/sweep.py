@@ -7,6 +7,10 @@ trains on, e.g. with more episodes). A rerun of the same sweep skips finished ru
 interrupted ones from ``last.pt`` and starts the rest; a run folder whose config differs from the job's (beyond the stop conditions) is refused, never
 overwritten. ``ROOT/sweep.json`` records the spec and every run's status.
 
+Runs of the one-env presets (``paper``, ``paper_v0``) that can share a batch are packed into
+lockstep groups (:func:`pack_groups`; ``training/lockstep.py`` trains a group in one process,
+each run exactly as alone), one Ray task per group; resume and skip stay per run.
+
 Ray: locally by default (``ray.init`` on 127.0.0.1 without the dashboard, one worker per core
 or ``workers``), or on a running cluster with ``address`` / ``RAY_ADDRESS`` (every node needs
 tb3nav installed and ``ROOT`` on a shared file system). Ray is imported only by
@@ -274,6 +278,108 @@ def run_job(job_d: dict[str, Any], root: str, eval_episodes: int = 200, bias_epi
     return rec
 
 
+def lockstep_key(job: Job) -> str | None:
+    """The lockstep group key of a job (``training/lockstep.group_key``), or None if the lockstep
+    trainer cannot batch its run (it then runs as a task of its own)."""
+    from tb3nav.training.lockstep import LockstepError, check_supported, group_key
+
+    cfg = job.config()
+    try:
+        check_supported(cfg)
+    except LockstepError:
+        return None
+    return group_key(cfg)
+
+
+def pack_groups(jobs: list[Job], workers: int, group_size: int = 40) -> list[list[Job]]:
+    """Jobs packed into lockstep groups: jobs that share a :func:`lockstep_key` (same stage,
+    network, optimiser, sim) in grid order, at most ``group_size`` per group, and split further
+    (largest first) until there are at least ``workers`` groups where the jobs allow. A job the
+    lockstep trainer cannot batch is a group of one."""
+    if group_size < 1:
+        raise SweepError(f"sweep group size: must be >= 1, got {group_size}")
+    by_key: dict[str, list[Job]] = {}
+    groups: list[list[Job]] = []
+    for job in jobs:
+        key = lockstep_key(job)
+        if key is None:
+            groups.append([job])
+        else:
+            by_key.setdefault(key, []).append(job)
+    for members in by_key.values():
+        n = -(-len(members) // group_size)
+        size = -(-len(members) // n)
+        groups += [members[i:i + size] for i in range(0, len(members), size)]
+    while len(groups) < workers:
+        big = max(range(len(groups)), key=lambda i: len(groups[i]), default=None)
+        if big is None or len(groups[big]) < 2:
+            break
+        g = groups.pop(big)
+        half = (len(g) + 1) // 2
+        groups[big:big] = [g[:half], g[half:]]
+    return groups
+
+
+def run_group(jobs_d: list[dict[str, Any]], root: str, eval_episodes: int = 200,
+              bias_episodes: int = 100) -> list[dict[str, Any]]:
+    """Train a lockstep group (``training/lockstep.py``: every run new or resumed from its own
+    ``last.pt``, finished runs skipped), then evaluate each finished run; the body of a Ray task.
+    Trainer output goes to ``ROOT/groups/<first run>.log``. Returns the jobs' status records."""
+    from tb3nav.training.lockstep import LockstepTrainer
+    from tb3nav.training.trainer import prepare_run_folder
+
+    jobs = [Job(**{k: (tuple(v) if k == "overrides" else v) for k, v in d.items() if k != "name"}) for d in jobs_d]
+    t0 = time.time()
+    host = os.uname().nodename
+    recs = {j.name: {**j.to_dict(), "host": host, "group": [x.name for x in jobs]} for j in jobs}
+    try:
+        train = []
+        for job in jobs:
+            cfg, out = job.config(), Path(root) / job.name
+            state = job_state(out, cfg)
+            recs[job.name]["state_before"] = state
+            if state == "done":
+                continue
+            out.mkdir(parents=True, exist_ok=True)
+            if state == "resume":
+                for stale in ("final.pt", "eval.json", "qbias.json"):
+                    (out / stale).unlink(missing_ok=True)
+                prepare_run_folder(out, resume=True, force=False)
+                (out / "config.json").write_text(cfg.to_json() + "\n")
+            else:
+                prepare_run_folder(out, resume=False, force=True)
+            (out / "sweep_job.json").write_text(json.dumps({**job.to_dict(), "group": recs[job.name]["group"]},
+                                                           indent=2) + "\n")
+            train.append((job, cfg, out, state == "resume"))
+        if train:
+            log_path = Path(root) / "groups" / f"{jobs[0].name}.log"
+            log_path.parent.mkdir(parents=True, exist_ok=True)
+            with open(log_path, "a") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+                print(f"tb3nav sweep: lockstep group of {len(train)} on {host}: "
+                      f"{', '.join(j.name for j, *_ in train)}", flush=True)
+                res = LockstepTrainer([(c, o) for _, c, o, _ in train], resume=[r for *_, r in train],
+                                      commands=[f"tb3nav sweep job {j.name} (lockstep)" for j, *_ in train]).run()
+            for (job, *_), r in zip(train, res):
+                recs[job.name]["stop_reason"] = r["stop_reason"]
+                if r["interrupted"]:
+                    recs[job.name]["status"] = "interrupted"
+        for job in jobs:
+            if "status" in recs[job.name]:
+                continue
+            out = Path(root) / job.name
+            if (out / "final.pt").exists():
+                evaluate_run(out, job.config(), eval_episodes, bias_episodes)
+            recs[job.name]["status"] = "finished"
+    except Exception as exc:  # a failed group must not take the sweep down: its runs are reported
+        for r in recs.values():
+            r.setdefault("status", "error")
+            if r["status"] != "finished":
+                r.update(status="error", error=f"{type(exc).__name__}: {exc}")
+    for r in recs.values():
+        r["wall_s"] = time.time() - t0
+    return [recs[j.name] for j in jobs]
+
+
 def evaluate_run(out: Path, cfg: TrainConfig, eval_episodes: int, bias_episodes: int) -> None:
     """Cache ``eval.json`` (greedy eval, seed 0) and ``qbias.json`` (max-Q minus the realised
     discounted return on greedy episodes) of a finished run."""
@@ -329,9 +435,12 @@ def run_sweep(
     workers: int | None = None,
     progress: bool = True,
     on_result: Callable[[dict[str, Any]], None] | None = None,
+    lockstep: bool = True,
+    group_size: int = 40,
 ) -> list[dict[str, Any]]:
-    """Run every job that is not finished as a Ray task (1 CPU each); returns the status records
-    (also written to ``ROOT/sweep.json``)."""
+    """Run every job that is not finished as a Ray task (1 CPU each); with ``lockstep`` the jobs
+    are packed into lockstep groups (:func:`pack_groups`, at least one per Ray CPU where the grid
+    allows), one task per group. Returns the status records (also written to ``ROOT/sweep.json``)."""
     root = Path(root).resolve()
     root.mkdir(parents=True, exist_ok=True)
     jobs = plan(spec, root)
@@ -346,8 +455,15 @@ def run_sweep(
     bar = None
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(run_job)
-        pending = {task.remote(job.to_dict(), str(root), spec.eval_episodes, spec.bias_episodes): job
-                   for job, _ in todo}
+        group_task = ray.remote(num_cpus=1, max_retries=0)(run_group)
+        args = (str(root), spec.eval_episodes, spec.bias_episodes)
+        if lockstep:
+            cpus = int(ray.cluster_resources().get("CPU", 1))
+            groups = pack_groups([j for j, _ in todo], cpus, group_size)
+        else:
+            groups = [[j] for j, _ in todo]
+        pending = {(task.remote(g[0].to_dict(), *args) if len(g) == 1 else
+                    group_task.remote([j.to_dict() for j in g], *args)): g for g in groups}
         if progress:
             from tqdm import tqdm
 
@@ -356,18 +472,21 @@ def run_sweep(
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:
-                job = pending.pop(ref)
+                group = pending.pop(ref)
                 try:
-                    rec = ray.get(ref)
+                    got = ray.get(ref)
+                    recs = got if isinstance(got, list) else [got]
                 except Exception as exc:  # the worker died (killed, out of memory)
-                    rec = {**job.to_dict(), "status": "error", "error": f"{type(exc).__name__}: {exc}"}
-                records[job.name] = rec
+                    recs = [{**job.to_dict(), "status": "error", "error": f"{type(exc).__name__}: {exc}"}
+                            for job in group]
+                for rec in recs:
+                    records[rec["name"]] = rec
+                    if on_result is not None:
+                        on_result(rec)
+                    if bar is not None:
+                        bar.set_postfix_str(f"{rec['name']}: {rec['status']}", refresh=False)
+                        bar.update(1)
                 _write_sweep_json(root, spec, jobs, records)
-                if on_result is not None:
-                    on_result(rec)
-                if bar is not None:
-                    bar.set_postfix_str(f"{job.name}: {rec['status']}", refresh=False)
-                    bar.update(1)
     finally:
         if bar is not None:
             bar.close()

@@ -87,12 +87,13 @@ def _rows(path: Path) -> list[dict]:
 
 @pytest.mark.slow
 def test_tiny_sweep_on_local_ray_killed_then_resumed(tmp_path):
-    """2 runs on one Ray worker (one after the other): once the first has finished and the
+    """2 runs on one Ray worker, one task per run (``--no-lockstep``: one after the other): once the first has finished and the
     second has a checkpoint, the whole sweep is killed (SIGKILL); the rerun of the same command
     skips the finished run and resumes the killed one from its checkpoint."""
     root = tmp_path / "sweep"
     cmd = [sys.executable, "-m", "tb3nav", "sweep", "--out", str(root), "--stages", "1", "--targets", "dqn",
-           "--seeds", "0,1", "--workers", "1", "--no-progress", "--eval-episodes", "4", "--bias-episodes", "4",
+           "--seeds", "0,1", "--workers", "1", "--no-progress", "--no-lockstep", "--eval-episodes", "4",
+           "--bias-episodes", "4",
            "--set", "episodes=50", "--set", "max_steps=30", "--set", "checkpoint_every=1",
            "--set", "tensorboard=false", "--set", "hidden=16,16"]
     env = dict(os.environ, OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
@@ -217,3 +218,72 @@ def test_a_run_trained_on_is_evaluated_again(tmp_path, toy_env_factory, monkeypa
     assert calls == ["eval", "bias", "eval", "bias"]  # the trained-on model is evaluated again
     assert json.loads((run / "eval.json").read_text())["success_rate"] == 3.0
     assert json.loads((run / "qbias.json").read_text())["mean_bias"] == 4.0
+
+
+def test_grid_is_packed_into_lockstep_groups_per_worker():
+    from tb3nav.training.sweep import pack_groups
+
+    spec = SweepSpec.from_dict({"stages": "1,2", "seeds": "0-9", "set": {"episodes": 5},
+                                "variants": {"robotis": {}, "v0": {"preset": "paper_v0"}, "fast": {"preset": "fast"}}})
+    jobs = spec.jobs()
+    groups = pack_groups(jobs, workers=2)
+    lock = [g for g in groups if len(g) > 1]
+    # paper and paper_v0 share a group per stage (their loop switches are per run); fast runs alone
+    assert sorted(len(g) for g in lock) == [40, 40]
+    assert all(len({j.stage for j in g}) == 1 and {j.variant for j in g} == {"v0", "robotis"} for g in lock)
+    assert sum(len(g) == 1 for g in groups) == 40 and all(g[0].variant == "fast" for g in groups if len(g) == 1)
+    assert sorted(j.name for g in groups for j in g) == sorted(j.name for j in jobs)  # each job once
+    assert [len(g) for g in pack_groups(jobs[:8], workers=4)] == [2, 2, 2, 2]  # 2 stages, split for the workers
+    assert max(len(g) for g in pack_groups(jobs, workers=1, group_size=7)) <= 7
+    with pytest.raises(SweepError, match="group size"):
+        pack_groups(jobs, workers=1, group_size=0)
+
+
+@pytest.mark.slow
+def test_a_killed_lockstep_group_resumes_each_run_where_it_stopped(tmp_path):
+    """3 runs (2 rules, 2 presets) in one lockstep group on one Ray worker, killed (SIGKILL)
+    once every run has a checkpoint and none has finished; the rerun of the same command resumes
+    each run from its own last.pt in one group again and finishes all three."""
+    root = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "tb3nav", "sweep", "--out", str(root), "--stages", "1", "--targets", "double,dqn",
+           "--seeds", "0", "--variant", "v0:preset=paper_v0", "--variant", "robotis:target_update=2000",
+           "--workers", "1", "--no-progress", "--eval-episodes", "2", "--bias-episodes", "0",
+           "--set", "episodes=40", "--set", "max_steps=30", "--set", "checkpoint_every=1",
+           "--set", "tensorboard=false", "--set", "hidden=16,16"]
+    env = dict(os.environ, OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
+    env.pop("RAY_ADDRESS", None)
+    runs = [root / f"{v}-stage1-{t}-seed0" for v in ("v0", "robotis") for t in ("double", "dqn")]
+
+    def killable():
+        return all((r / "last.pt").exists() for r in runs) and not any((r / "final.pt").exists() for r in runs)
+
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 400
+        ok = False
+        while time.monotonic() < deadline and p.poll() is None and not ok:
+            ok = killable()
+            time.sleep(0.02)
+        assert p.poll() is None and ok, f"no kill point: {p.communicate()[0].decode()[-2000:] if p.poll() is not None else 'timeout'}"
+    finally:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        p.wait()
+    from tb3nav.training import checkpoint as ck
+
+    before = {r.name: ck.load_checkpoint(r / "last.pt")["counters"]["episodes"] for r in runs}
+    assert all(0 < e < 40 for e in before.values()), before
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=400)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    status = {x["name"]: x for x in json.loads((root / "sweep.json").read_text())["runs"]}
+    for run in runs:
+        assert status[run.name]["state_before"] == "resume" and status[run.name]["status"] == "finished"
+        assert sorted(status[run.name]["group"]) == sorted(x.name for x in runs)  # one group again
+        counters = ck.load_checkpoint(run / "final.pt")["counters"]
+        assert counters["resumes"] == 1 and counters["episodes"] == 40
+        rows = [int(x["episode"]) for x in _rows(run / "episodes.csv")]
+        assert rows == list(range(1, 41))  # rows after the kill's checkpoint dropped, then continued
+        assert json.loads((run / "eval.json").read_text())["episodes"] == 2
+    assert len(list((root / "groups").glob("*.log"))) == 1
