@@ -7,7 +7,8 @@
 Numbers are never typed into these blocks: rerun the benchmark, then ``tb3nav bench docs``.
 
 Blocks: ``speed`` (README summary), ``sim`` (docs/sim.md), ``policy`` (docs/export.md),
-``runtime`` (docs/runtime.md), ``bridge`` (docs/bridge.md), ``learner`` (docs/training.md).
+``runtime`` (docs/runtime.md), ``bridge`` (docs/bridge.md), ``learner`` (docs/training.md),
+``lockstep`` (docs/results.md: lockstep runs vs separate processes, and the study's wall time).
 """
 
 from __future__ import annotations
@@ -20,8 +21,10 @@ from typing import Any, Callable
 from tb3nav.benchmarks import results as results_io
 
 REPO = Path(__file__).resolve().parents[1]
-DOC_FILES = ("README.md", "docs/sim.md", "docs/export.md", "docs/runtime.md", "docs/bridge.md", "docs/training.md")
-BENCHES = ("sim", "policy", "runtime", "bridge", "learner")
+DOC_FILES = ("README.md", "docs/sim.md", "docs/export.md", "docs/runtime.md", "docs/bridge.md", "docs/training.md",
+             "docs/results.md")
+BENCHES = ("sim", "policy", "runtime", "bridge", "learner", "lockstep")
+README_BENCHES = BENCHES[:5]  # the README summary's measurements (lockstep: docs/results.md)
 
 # Targets (the issue's): sim 1 env / largest batch env-steps/s and ratio to ir-sim; policy p99
 # and speed-up over torch eager; runtime scan -> command p99; bridge round trip p99.
@@ -159,6 +162,32 @@ def render_learner(res: dict[str, dict]) -> str:
                               f"alternating on the same replay buffer.\nMeasured by {_where(d)}.\n")
 
 
+# Steps of one 2000-episode `paper` run: short episodes once the goal is found (~40 steps, as
+# paper_v0 did) up to the 501-step timeout while the policy circles (docs/results.md).
+STUDY_STEPS_PER_RUN = (80_000, 300_000, 1_000_000)
+
+
+def render_lockstep(res: dict[str, dict]) -> str:
+    d = res["lockstep"]
+    rows = ["| runs N | lockstep: env-steps/s summed over runs (one process) | separate runs: env-steps/s "
+            "(processes at once) | speed-up |", "|---|---|---|---|"]
+    for r in d["rows"]:
+        lk, sp = r["lockstep"], r["separate"]
+        rows.append(f"| {r['num_runs']} | {_n(lk['env_steps_per_s'], 0)} ({_n(lk['env_steps_per_s'] / r['num_runs'], 0)} "
+                    f"per run) | {_n(sp['env_steps_per_s'], 0)} ({sp['processes']}) | **{r['speedup']:.1f}x** |")
+    big = max(d["rows"], key=lambda r: r["num_runs"])
+    rate = big["lockstep"]["env_steps_per_s"]
+    est = ", ".join(f"{s // 1000:,} k steps per run: {40 * s / rate / 3600:,.1f} h (stages 1-2) / "
+                    f"{80 * s / rate / 3600:,.1f} h (stages 1-4)" for s in STUDY_STEPS_PER_RUN)
+    return "\n".join(rows) + (
+        f"\n\nStage {d['stage']}, `{d['preset']}` preset, seeds 0..N-1 alternating Double DQN / DQN, each run "
+        f"{d['seconds']:g} s of training; separate runs as `tb3nav sweep --no-lockstep` runs them, one process per "
+        f"core. Target >= {d['target_speedup_40']:g}x at N = {big['num_runs']}: "
+        f"{_met(big['speedup'] >= d['target_speedup_40'])} ({big['speedup']:.1f}x). The study (10 seeds x 2 rules "
+        f"x 2000 episodes per stage) at the N = {big['num_runs']} rate, {_n(rate, 0)} env-steps/s: {est}."
+        f"\nMeasured by {_where(d)}.\n")
+
+
 def render_speed(res: dict[str, dict]) -> str:
     """The README's summary table: one or two rows per benchmark."""
     s, p = res["sim"], sim_parts(res["sim"])
@@ -208,13 +237,13 @@ def render_speed(res: dict[str, dict]) -> str:
         f"| `bridge`: scan + odom throughput | {_n(bt['tb3nav_publish_msgs_s'], 0)} msgs/s published, "
         f"{100 * bt['tb3nav_delivered_fraction']:.1f} % decoded | raw zenoh puts {_n(bt['raw_zenoh_publish_msgs_s'], 0)}/s | — |",
     ]
-    when = "\n".join(f"- `{n}`: {_where(res[n])}" for n in BENCHES)
+    when = "\n".join(f"- `{n}`: {_where(res[n])}" for n in README_BENCHES)
     return "\n".join(rows) + f"\n\nGenerated from `benchmarks/results/*.json` (`tb3nav bench docs`); measured:\n\n{when}\n"
 
 
 RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
     "speed": render_speed, "sim": render_sim, "policy": render_policy, "runtime": render_runtime,
-    "bridge": render_bridge, "learner": render_learner,
+    "bridge": render_bridge, "learner": render_learner, "lockstep": render_lockstep,
 }
 
 

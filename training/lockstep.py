@@ -440,7 +440,7 @@ class LockstepTrainer:
         full = c == n_active
         sel = torch.tensor(pos, dtype=torch.long)
         on = self.on if full else [t.index_select(0, sel) for t in self.on]
-        xs, grad_parts = [], []
+        xs = []
         for (x, tgt, parts) in rows:
             idx = parts[part]
             xs.append(x if idx is None else x[idx])

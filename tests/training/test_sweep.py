@@ -148,6 +148,8 @@ def test_cli_refuses_bad_keys_and_prints_the_plan(tmp_path, capsys):
     assert "unknown key 'episodez'" in capsys.readouterr().err
     assert main(["sweep", "--out", str(tmp_path / "s"), "--set", "lrr=1e-3"]) == 2
     assert "unknown key 'lrr'" in capsys.readouterr().err
+    assert main(["sweep", "--out", str(tmp_path / "s"), "--group-size", "0"]) == 2
+    assert "--group-size: must be >= 1" in capsys.readouterr().err
     spec.write_text("stages: [1]\nseeds: 0-1\nvariants: {v0: {preset: paper_v0}}\n")
     assert main(["sweep", "--out", str(tmp_path / "s"), "--spec", str(spec), "--targets", "dqn", "--dry-run"]) == 0
     out = capsys.readouterr().out.split()
