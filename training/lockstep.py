@@ -336,8 +336,8 @@ class LockstepTrainer:
         for p, r in enumerate(act_runs):
             cfg = r.cfg
             lt = bool(terminated[p] or (outcome[p] == OUTCOME_GOAL)) if cfg.goal_is_terminal else bool(terminated[p])
-            _add_one(r.buffer, obs[p], actions[p], reward[p] * cfg.reward_scale,
-                     final[p] if done[p] else next_obs[p], lt, bool(truncated[p]) and not lt)
+            r.buffer.add_one(obs[p], actions[p], reward[p] * cfg.reward_scale, final[p] if done[p] else next_obs[p],
+                             lt, bool(truncated[p]) and not lt)
             info = {"path_length": path[p:p + 1]} if done[p] else {}
             r.rec.record_step(eps[p], q[p:p + 1], reward[p:p + 1], outcome[p:p + 1], done[p:p + 1], info)
         ready = [p for p, r in enumerate(act_runs) if len(r.buffer) >= max(r.cfg.train_start, r.cfg.batch_size)]
@@ -501,16 +501,3 @@ def _square_avgs(learner: Learner) -> list[torch.Tensor]:
     st = learner.optimizer.state
     return [st[p]["square_avg"] if p in st and "square_avg" in st[p] else torch.zeros_like(p)
             for p in _flat(learner.online)]
-
-
-def _add_one(buf: ReplayBuffer, obs, action, reward: float, next_obs, terminated: bool, truncated: bool) -> None:
-    """``ReplayBuffer.add`` of one transition (same casts, without the batch reshaping)."""
-    i = buf.pos
-    buf.obs[i] = obs
-    buf.next_obs[i] = next_obs
-    buf.action[i] = action
-    buf.reward[i] = reward
-    buf.terminated[i] = terminated
-    buf.truncated[i] = truncated
-    buf.pos = (i + 1) % buf.capacity
-    buf.size = min(buf.size + 1, buf.capacity)

@@ -74,6 +74,16 @@ class ReplayBuffer:
         self.pos = int((self.pos + k) % self.capacity)
         self.size = int(min(self.size + k, self.capacity))
 
+    def add_one(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, terminated: bool,
+                truncated: bool = False) -> None:
+        """:meth:`add` of a single transition (the same casts on assignment, none of the batch
+        reshaping; for a buffer made without ``with_discount``)."""
+        i = self.pos
+        self.obs[i], self.next_obs[i], self.action[i] = obs, next_obs, action
+        self.reward[i], self.terminated[i], self.truncated[i] = reward, terminated, truncated
+        self.pos = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
     def sample(self, batch_size: int) -> dict[str, np.ndarray]:
         """A uniform sample (with replacement) of ``batch_size`` transitions."""
         if self.size == 0:

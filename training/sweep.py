@@ -238,10 +238,27 @@ def plan(spec: SweepSpec, root: Path) -> list[tuple[Job, str]]:
     return [(job, job_state(root / job.name, job.config())) for job in spec.jobs()]
 
 
+def _prepare_job_folder(out: Path, cfg: TrainConfig, state: str, job_record: dict[str, Any]) -> None:
+    """A job's run folder before training: resumed (stale model and evaluations dropped, config
+    with the new stop conditions) or started afresh; ``sweep_job.json`` records the job."""
+    from tb3nav.training.trainer import prepare_run_folder
+
+    out.mkdir(parents=True, exist_ok=True)
+    if state == "resume":
+        # stale once the run trains on: the model, its greedy eval and its value bias
+        for stale in ("final.pt", "eval.json", "qbias.json"):
+            (out / stale).unlink(missing_ok=True)
+        prepare_run_folder(out, resume=True, force=False)
+        (out / "config.json").write_text(cfg.to_json() + "\n")
+    else:
+        prepare_run_folder(out, resume=False, force=True)
+    (out / "sweep_job.json").write_text(json.dumps(job_record, indent=2) + "\n")
+
+
 def run_job(job_d: dict[str, Any], root: str, eval_episodes: int = 200, bias_episodes: int = 100) -> dict[str, Any]:
     """Train (new or resumed), then evaluate one job; the body of a Ray task. Output of the
     trainer goes to ``RUN/train.log``. Returns the job's status record."""
-    from tb3nav.training.trainer import Trainer, prepare_run_folder
+    from tb3nav.training.trainer import Trainer
 
     job = Job(**{k: (tuple(v) if k == "overrides" else v) for k, v in job_d.items() if k != "name"})
     cfg = job.config()
@@ -254,15 +271,7 @@ def run_job(job_d: dict[str, Any], root: str, eval_episodes: int = 200, bias_epi
         if state != "done":
             out.mkdir(parents=True, exist_ok=True)
             with open(out / "train.log", "a") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
-                if state == "resume":
-                    # stale once the run trains on: the model, its greedy eval and its value bias
-                    for stale in ("final.pt", "eval.json", "qbias.json"):
-                        (out / stale).unlink(missing_ok=True)
-                    prepare_run_folder(out, resume=True, force=False)
-                    (out / "config.json").write_text(cfg.to_json() + "\n")
-                else:
-                    prepare_run_folder(out, resume=False, force=True)
-                (out / "sweep_job.json").write_text(json.dumps(job.to_dict(), indent=2) + "\n")
+                _prepare_job_folder(out, cfg, state, job.to_dict())
                 print(f"tb3nav sweep: {job.name} ({state}) on {rec['host']}", flush=True)
                 res = Trainer(cfg, out, resume=state == "resume", progress=False,
                               command=f"tb3nav sweep job {job.name}").run()
@@ -326,7 +335,6 @@ def run_group(jobs_d: list[dict[str, Any]], root: str, eval_episodes: int = 200,
     ``last.pt``, finished runs skipped), then evaluate each finished run; the body of a Ray task.
     Trainer output goes to ``ROOT/groups/<first run>.log``. Returns the jobs' status records."""
     from tb3nav.training.lockstep import LockstepTrainer
-    from tb3nav.training.trainer import prepare_run_folder
 
     jobs = [Job(**{k: (tuple(v) if k == "overrides" else v) for k, v in d.items() if k != "name"}) for d in jobs_d]
     t0 = time.time()
@@ -340,16 +348,7 @@ def run_group(jobs_d: list[dict[str, Any]], root: str, eval_episodes: int = 200,
             recs[job.name]["state_before"] = state
             if state == "done":
                 continue
-            out.mkdir(parents=True, exist_ok=True)
-            if state == "resume":
-                for stale in ("final.pt", "eval.json", "qbias.json"):
-                    (out / stale).unlink(missing_ok=True)
-                prepare_run_folder(out, resume=True, force=False)
-                (out / "config.json").write_text(cfg.to_json() + "\n")
-            else:
-                prepare_run_folder(out, resume=False, force=True)
-            (out / "sweep_job.json").write_text(json.dumps({**job.to_dict(), "group": recs[job.name]["group"]},
-                                                           indent=2) + "\n")
+            _prepare_job_folder(out, cfg, state, {**job.to_dict(), "group": recs[job.name]["group"]})
             train.append((job, cfg, out, state == "resume"))
         if train:
             log_path = Path(root) / "groups" / f"{jobs[0].name}.log"

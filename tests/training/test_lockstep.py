@@ -179,3 +179,18 @@ def test_unknown_or_inconsistent_groups_are_refused(tmp_path):
     v0 = _cfg("paper_v0", "dqn", 5, ["episodes=9", "max_steps=40"])
     check_group([a, v0], [tmp_path / "a", tmp_path / "b"])
     assert group_key(a) == group_key(v0)
+
+
+def test_replay_add_one_equals_add():
+    from tb3nav.training.replay import ReplayBuffer
+
+    rng = np.random.default_rng(0)
+    a, b = ReplayBuffer(3, 4, seed=1), ReplayBuffer(3, 4, seed=1)
+    for _ in range(5):  # wraps around the ring
+        o, n = rng.random(4, dtype=np.float32), rng.random(4, dtype=np.float32)
+        act, r, t = int(rng.integers(0, 5)), float(rng.normal() * 100), bool(rng.random() < 0.5)
+        a.add(o[None], np.array([act]), np.array([r]), n[None], np.array([t]), np.array([not t]))
+        b.add_one(o, act, r, n, t, not t)
+    for k in ("obs", "next_obs", "action", "reward", "terminated", "truncated"):
+        assert np.array_equal(getattr(a, k), getattr(b, k)) and getattr(a, k).dtype == getattr(b, k).dtype
+    assert (a.pos, a.size) == (b.pos, b.size)
