@@ -9,10 +9,16 @@ resume are the :class:`RunRecorder`'s as alone. What is shared is the arithmetic
 
 - one :class:`tb3nav.sim.multi.LockstepEnvs` step moves and scans all N envs (one numba call each);
 - the N networks are stacked weights ``(N, out, in)``: one ``torch.baddbmm`` per layer does the
-  N acting forward passes, the N TD targets (online and target nets on s'), the N Keras fits;
-  the backward pass is written out (``bmm`` in the operand order autograd uses for
-  ``nn.Linear``, so every gradient is bit-identical) and RMSprop runs on the stacked tensors
-  with torch's own single-tensor formula, which equals N separate optimisers element by element.
+  N acting forward passes, the N TD targets (online and target nets on s'), the N Keras fits
+  (products below torch's small-matrix threshold, e.g. one row into the 5 outputs, run per run
+  with ``addmm``/``mm``, which round as ``nn.Linear`` does); the backward pass is written out
+  (``bmm`` in the operand order autograd uses for ``nn.Linear``, ReLU's ``threshold_backward``,
+  so every gradient is bit-identical) and RMSprop runs on the stacked tensors with torch's own
+  single-tensor formula, which equals N separate optimisers element by element.
+- each run's random draws stay on its own streams, in its own order: epsilon and actions
+  (its numpy generator), replay indices (its buffer's generator), dropout masks and Keras
+  shuffles (a ``torch.Generator`` holding the state the trainer's seeded global torch RNG would
+  have; its state is what the run's checkpoint saves as ``rng.torch``).
 
 Runs that finish leave the stacks (no more compute). Runs that differ in target rule, target
 sync, loss rows, init, episode limit, epsilon schedule or stop conditions share the batch; what
