@@ -5,12 +5,12 @@ Writes ``docs/evaluation.md`` (tables generated here, never edited by hand) and 
 domain-randomised ``models/stage<N>_dr.pt`` where it exists, DWA (at the contract's speed,
 and at the burger's top speed as a separate row), APF and A* + pure pursuit, all on the same
 seeded scenarios as ``tb3nav eval`` (``make_scenarios(config, episodes, seed)``), each stage's
-scenarios in one batched vector env. The baselines are first tuned by a small grid search on
-a different scenario seed (``--tune-seed``). Usage::
+scenarios in one batched simulator (``training.rollout.run_set``). The baselines use their
+recorded tuning winners (``benchmarks/tune_baselines.py``). Usage::
 
     python benchmarks/eval_table.py                       # all stages with a model, 200 episodes
     python benchmarks/eval_table.py --stages 1,2 --episodes 50 --robust-episodes 50
-    python benchmarks/eval_table.py --no-tune             # use the code defaults (TUNED)
+    python benchmarks/eval_table.py --render-json benchmarks/results/stage_tables.json  # docs only
 
 Nothing heavy is imported at module level.
 """
@@ -52,15 +52,6 @@ DROPOUT_SWEEP = ("nominal", "drop0.1", "drop0.3")
 GOAL_CONDITIONS = ("drop0.3", "noise0.03", "noise0.03+drop0.3")
 GOAL_MAX_DROP = 0.05
 
-# ---------------------------------------------------------------- tuning grids
-TUNE_GRIDS: dict[str, dict[str, tuple]] = {
-    "dwa": {"horizon_s": (1.5, 2.5, 3.5), "w_clearance": (0.2, 0.5), "safety_m": (0.05, 0.08, 0.12, 0.16),
-            "w_progress": (0.5, 1.0)},
-    "apf": {"k_rep": (0.05, 0.1, 0.2, 0.4), "influence_m": (0.3, 0.5, 0.8), "k_w": (0.5, 1.0, 2.0)},
-    "astar": {"margin_m": (0.02, 0.05, 0.08), "lookahead_m": (0.2, 0.3, 0.45), "cost_weight": (0.0, 2.0)},
-}
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, default=200, help="scenarios per stage and policy (nominal)")
     parser.add_argument("--robust-episodes", type=int, default=None,
@@ -68,14 +59,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stages", default="1,2,3,4", help="comma-separated stages (those without a model "
                         "are evaluated for the baselines only)")
     parser.add_argument("--seed", type=int, default=0, help="evaluation scenario seed (tb3nav eval's default)")
-    parser.add_argument("--tune-seed", type=int, default=1000, help="scenario seed of the baseline grid search")
-    parser.add_argument("--tune-episodes", type=int, default=100, help="scenarios per stage and grid point")
-    parser.add_argument("--no-tune", action="store_true", help="skip the grid search, use the code's TUNED values")
-    parser.add_argument("--tune-only", action="store_true", help="only run the grid search and print the winners")
     parser.add_argument("--models", type=Path, default=Path("models"), help="folder with stage<N>[_dr].pt")
     parser.add_argument("--out", type=Path, default=Path("docs/evaluation.md"), help="the markdown report")
     parser.add_argument("--img", type=Path, default=Path("docs/img"), help="folder of the PNGs")
-    parser.add_argument("--json", type=Path, default=None, help="also write every number as JSON")
+    parser.add_argument("--json", type=Path, default=Path("benchmarks/results/stage_tables.json"),
+                        help="every number as JSON (the docs tables are rendered from it)")
     parser.add_argument("--render-json", type=Path, default=None,
                         help="only re-write the markdown from a --json file of an earlier run (same numbers)")
     parser.add_argument("--conditions", default=",".join(CONDITIONS),
@@ -83,30 +71,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 # ---------------------------------------------------------------- helpers
-class Retimed:
-    """A policy run at another control period (its contract's period replaced)."""
+_SETS: dict[tuple, Any] = {}
 
-    def __init__(self, policy: Any, period_s: float) -> None:
-        self.inner = policy
-        self.contract = dataclasses.replace(policy.contract, control_period_s=float(period_s))
 
-    def act_batch(self, states):
-        return self.inner.act_batch(states)
+def stage_set_for(stage: int, episodes: int, seed: int, contract):
+    """The stage's world set (cached: every policy of a stage runs the same scenarios)."""
+    from tb3nav.training.worldsets import stage_set
 
-    def bind(self, env) -> None:
-        getattr(self.inner, "bind", lambda _e: None)(env)
+    key = (stage, episodes, seed, contract.robot_model)
+    if key not in _SETS:
+        _SETS[key] = stage_set(stage, episodes, seed, contract)
+    return _SETS[key]
 
 
 def run_condition(policy: Any, stage: int, condition: str, episodes: int, seed: int, record: int = 0):
-    """``evaluate`` under one of :data:`CONDITIONS` (EvalResult)."""
-    from tb3nav.training.evaluate import evaluate
+    """``run_set`` on the stage under one of :data:`CONDITIONS` (a SetResult)."""
+    from tb3nav.training.rollout import RolloutConfig, run_set
 
     if condition not in CONDITIONS:
         raise ValueError(f"condition: {condition!r} is not one of {list(CONDITIONS)}")
-    _, overrides, period, max_steps = CONDITIONS[condition]
-    pol = Retimed(policy, period) if period else policy
-    return evaluate(pol, stage, episodes=episodes, seed=seed, max_steps=max_steps,
-                    sim_overrides=json.loads(json.dumps(overrides)), record=record)
+    _, overrides, period, _ = CONDITIONS[condition]
+    cfg = RolloutConfig(sim=json.loads(json.dumps(overrides)), control_period_s=period, seed=seed, record=record)
+    ws = stage_set_for(stage, episodes, seed, policy.contract)
+    from tqdm import tqdm
+
+    with tqdm(total=ws.episodes, desc=f"stage{stage} {getattr(policy, 'name', 'model')} {condition}", unit="ep",
+              leave=False, dynamic_ncols=True) as bar:
+        return run_set(policy, ws, cfg, progress=bar.update)
 
 
 def default_contract():
@@ -116,47 +107,11 @@ def default_contract():
     return make_config("fast").policy_contract()
 
 
-def summary_row(res, period_s: float) -> dict[str, Any]:
+def summary_row(res, period_s: float | None = None) -> dict[str, Any]:
     s = res.summary
-    steps = s["mean_steps_to_goal"]
-    return {
-        "success": s["success_rate"], "collision": s["collision_rate"], "timeout": s["timeout_rate"],
-        "time_s": steps * period_s if steps == steps else math.nan,
-        "path_m": s["mean_path_length_m"], "episodes": s["episodes"],
-    }
-
-
-def tune(name: str, contracts: dict[int, Any], stages: list[int], episodes: int, seed: int,
-         log=print) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Grid search of one baseline: mean success over ``stages`` on the tuning seed.
-
-    Ties are broken by a lower mean collision rate, then fewer steps to the goal. Returns
-    the best parameter dict and every grid point's result.
-    """
-    import itertools
-
-    from tb3nav.training.baselines import make_baseline
-    from tb3nav.training.evaluate import evaluate
-
-    grid = TUNE_GRIDS[name]
-    keys = list(grid)
-    rows = []
-    for values in itertools.product(*(grid[k] for k in keys)):
-        params = dict(zip(keys, values))
-        succ, coll, steps = [], [], []
-        for st in stages:
-            res = evaluate(make_baseline(name, contracts[st], **params), st, episodes=episodes, seed=seed, record=0)
-            succ.append(res.summary["success_rate"])
-            coll.append(res.summary["collision_rate"])
-            m = res.summary["mean_steps_to_goal"]
-            steps.append(m if m == m else 500.0)
-        row = {"params": params, "success": sum(succ) / len(succ), "collision": sum(coll) / len(coll),
-               "steps": sum(steps) / len(steps), "per_stage": dict(zip(stages, succ))}
-        rows.append(row)
-    rows.sort(key=lambda r: (-r["success"], r["collision"], r["steps"]))
-    log(f"  tuned {name}: {rows[0]['params']} -> mean success {rows[0]['success']:.3f} "
-        f"({len(rows)} grid points)")
-    return rows[0]["params"], rows
+    return {"success": s["success_rate"], "collision": s["collision_rate"], "timeout": s["timeout_rate"],
+            "time_s": s["mean_time_to_goal_s"], "path_m": s["mean_path_length_m"], "spl": s["spl"],
+            "time_ratio": s["mean_time_ratio"], "p5_clearance_m": s["p5_clearance_m"], "episodes": s["episodes"]}
 
 
 # ---------------------------------------------------------------- plots
@@ -215,9 +170,12 @@ def plot_trajectory_panels(results: dict[str, Any], stage: int, out: Path, n: in
     fig, axes = plt.subplots(1, len(names), figsize=(3.4 * len(names), 3.7), squeeze=False)
     for ax, name in zip(axes[0], names):
         res = results[name]
-        trajs = res.trajectories[:n]
-        scen = res.scenarios[:len(trajs)]
-        draw_trajectories(ax, res.world, trajs, [res.per_episode[k]["outcome"] for k in range(len(trajs))],
+        from tb3nav.sim.outcomes import OUTCOME_CODES
+
+        trajs = [xy for _, xy, _ in res.trajectories[:n]]
+        scen = [sc for _, _, sc in res.trajectories[:n]]
+        world = res.trajectories[0][0]
+        draw_trajectories(ax, world, trajs, [OUTCOME_CODES[res.episodes[k]["outcome"]] for k in range(len(trajs))],
                           starts=[(c.start_x, c.start_y) for c in scen], goals=[(c.goal_x, c.goal_y) for c in scen],
                           title=f"{name}: success {res.summary['success_rate']:.2f}", legend=False)
         ax.set_xticks([])
@@ -240,7 +198,8 @@ def _num(x: float, fmt: str = "{:.1f}") -> str:
     return "-" if x is None or x != x else fmt.format(x)
 
 
-def write_markdown(report: dict[str, Any], out: Path) -> None:
+def markdown_text(report: dict[str, Any]) -> str:
+    """The stage tables (everything after the general block of docs/evaluation.md)."""
     L: list[str] = []
     a = report["args"]
     L += ["# Evaluation: learned planner vs classical baselines", "",
@@ -254,25 +213,25 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
           "    tb3nav eval models/stage2.pt --policy astar         # a baseline with that model's contract",
           "    tb3nav eval models/stage2.pt --stage 2 --json r.json  # the model itself",
           "    python benchmarks/eval_table.py [--stages 1,2] [--episodes 200] [--robust-episodes N]",
-          "        [--conditions nominal,drop0.3,...] [--no-tune | --tune-only] [--json all.json]", "",
-          "In code: `tb3nav.training.baselines.make_baseline('dwa' | 'apf' | 'astar', contract, "
-          "linear_m_s=None, **params)` gives a policy (`.contract`, `.act_batch(states)`; the A* one also "
-          "`.bind(env)`, which `evaluate()` calls once the vector env exists) for "
-          "`tb3nav.training.evaluate.evaluate(policy, stage, episodes, seed, sim_overrides=...)`. "
-          "`SimConfig(lidar_model=\"lds02\")` builds observations from LDS-02-like scans.", ""]
+          "        [--conditions nominal,drop0.3,...] [--json benchmarks/results/stage_tables.json]",
+          "    python benchmarks/eval_table.py --render-json benchmarks/results/stage_tables.json", "",
+          "In code: `tb3nav.training.baselines.make_baseline(name, contract, **params)` gives a policy "
+          "(`.contract`, `.act_batch(states)`; A* also `.bind(sim)`) for "
+          "`tb3nav.training.rollout.run_set(policy, tb3nav.training.worldsets.stage_set(stage, n, seed, "
+          "contract), RolloutConfig(sim=...))`.", ""]
     L += ["## Set-up", "",
           f"- Scenarios: `make_scenarios(config, episodes, seed)` of `tb3nav eval` (random free start and "
           f"yaw, a goal by the stage's rule >= 0.5 m away, random obstacle phase), seed {a['seed']}, "
           f"{a['episodes']} per stage and policy (robustness: {report['robust_episodes']}); each run once, "
-          f"all of a stage in one batched vector env, `reset` mode, 500-step limit (100 s).",
+          f"all of a stage in one batched simulator (`training.rollout.run_set`); step limit per scenario "
+          f"max(100 s, 10 T_opt).",
           "- Every policy sees the same observation (the stage's shipped model's contract: 24 beams, "
           "goal distance and heading; its reduction is given per stage) and drives the same robot "
           f"({report['robot']}: radius {report['radius_m']} m) with the same discrete action table "
           f"(omega {report['omegas']} rad/s at a constant {report['linear_m_s']} m/s). The env executes only "
           "these actions, so DWA's velocity search space is exactly that table (no acceleration limits in "
           "the sim, so all of it is in the dynamic window), and APF / pure pursuit map their continuous "
-          "omega to the nearest table entry: same action set as the RL policy. There is no continuous-"
-          "command row.",
+          "command to the nearest table entry: same action set as the RL policy.",
           f"- `dwa@{report['vmax']}` is DWA at the burger's top speed {report['vmax']} m/s (same omegas), a "
           "separate row: the learned models and the other rows use the contract's "
           f"{report['linear_m_s']} m/s.",
@@ -283,21 +242,21 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
           "action nearest to the pure-pursuit omega among those whose arc over 1 s keeps clear of the "
           "static map. It does not use the lidar, so it cannot see the moving cylinders of stages 3-4.",
           "- Time to goal = mean steps to goal x control period, over successful episodes; path length "
-          "likewise.", ""]
+          "likewise; SPL = mean of success x optimal / max(path, optimal) over all episodes.", ""]
     # tuning
-    L += ["## Baseline tuning", "",
-          f"Grid search per baseline on a different scenario seed ({a['tune_seed']}, {a['tune_episodes']} "
-          f"scenarios per stage, stages {report['tune_stages']}), one parameter set for all stages, "
-          "chosen by the mean success rate (ties: fewer collisions, then fewer steps).", ""]
-    if report.get("tuning"):
-        for name, t in report["tuning"].items():
-            grid = ", ".join(f"`{k}` in {list(v)}" for k, v in TUNE_GRIDS[name].items())
-            L.append(f"- **{name}** ({len(t['rows'])} points: {grid}): chosen `{t['best']}`; "
-                     f"tuning-seed success {_pct(t['rows'][0]['success'])} % (worst point "
-                     f"{_pct(t['rows'][-1]['success'])} %). Code defaults (`TUNED`) "
-                     f"{'match' if t['matches_defaults'] else 'differ: ' + str(t['defaults'])}.")
-    else:
-        L.append("Skipped (`--no-tune`): the code's `TUNED` defaults were used.")
+    from tb3nav.training import baselines as B
+
+    L += ["## Baseline parameters", ""]
+    if B.TUNING_FILE.exists():
+        t = json.loads(B.TUNING_FILE.read_text())
+        L += [f"The code defaults of every baseline are the winners of `{t['command']}` "
+              f"(`benchmarks/results/baseline_tuning.json`; {t['note']}); `tests/training/test_baselines.py` "
+              "fails if they drift. The stage tables use the same parameters on each stage model's own "
+              "action table.", ""]
+        for name, x in t["baselines"].items():
+            grid = ", ".join(f"`{k}` in {list(v)}" for k, v in x["grid"].items())
+            L.append(f"- **{name}** ({len(x['rows'])} points: {grid}): `{x['best']}`, validation score "
+                     f"{x['rows'][0]['score']:.3f}.")
     L.append("")
     # nominal tables
     L += ["## Nominal conditions", ""]
@@ -305,11 +264,11 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
         rows = report["nominal"][st]
         L += [f"### Stage {st}", "", f"Observation: `{report['reductions'][st]}` reduction (the stage's model "
               "contract; every row uses it).", "",
-              "| policy | success % | collision % | timeout % | time to goal (s) | path (m) |",
-              "|---|---:|---:|---:|---:|---:|"]
+              "| policy | success % | collision % | timeout % | time to goal (s) | path (m) | SPL |",
+              "|---|---:|---:|---:|---:|---:|---:|"]
         for name, r in rows.items():
             L.append(f"| {name} | {_pct(r['success'])} | {_pct(r['collision'])} | {_pct(r['timeout'])} | "
-                     f"{_num(r['time_s'])} | {_num(r['path_m'], '{:.2f}')} |")
+                     f"{_num(r['time_s'])} | {_num(r['path_m'], '{:.2f}')} | {_num(r.get('spl'), '{:.3f}')} |")
         L += ["", f"![stage {st} trajectories](img/eval_trajectories_stage{st}.png)", ""]
     if report["missing_models"]:
         L += [f"No shipped model for stage(s) {report['missing_models']} at the time of this run: "
@@ -354,14 +313,38 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
     for line in report["goal_lines"]:
         L.append(f"- {line}")
     L.append("")
+    return "\n".join(L) + "\n"
+
+
+GENERAL_END = "<!-- general-table:end -->"
+STAGE_BEGIN = "<!-- stage-tables:begin -->"
+
+
+def stage_block(text: str) -> str | None:
+    """The stage tables part of docs/evaluation.md (after ``STAGE_BEGIN``), None if absent."""
+    return text[text.index(STAGE_BEGIN) + len(STAGE_BEGIN) + 1:] if STAGE_BEGIN in text else None
+
+
+def load_report(path: Path) -> dict[str, Any]:
+    report = json.loads(Path(path).read_text())
+    for key in ("nominal", "robust", "reductions", "dr_models"):
+        report[key] = {int(k): v for k, v in report.get(key, {}).items()}
+    report["goal_lines"] = goal_lines(report)
+    return report
+
+
+def write_markdown(report: dict[str, Any], out: Path) -> None:
+    """Rewrite the stage part of ``out``, keeping the general block (general_table.py) and the
+    hand-written text between them."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    # keep the general model's block (benchmarks/general_table.py) at the top of the file
     old = out.read_text() if out.exists() else ""
-    keep = ""
-    if "<!-- general-table:begin -->" in old and "<!-- general-table:end -->" in old:
-        end = "<!-- general-table:end -->"
-        keep = old[old.index("<!-- general-table:begin -->"): old.index(end) + len(end)] + "\n\n"
-    out.write_text(keep + "\n".join(L) + "\n")
+    if STAGE_BEGIN in old:
+        keep = old[: old.index(STAGE_BEGIN)]
+    elif GENERAL_END in old:
+        keep = old[: old.index(GENERAL_END) + len(GENERAL_END)] + "\n\n"
+    else:
+        keep = ""
+    out.write_text(keep + STAGE_BEGIN + "\n" + markdown_text(report))
 
 
 def goal_lines(report: dict[str, Any]) -> list[str]:
@@ -400,10 +383,7 @@ def main(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     if args.render_json:
-        report = json.loads(args.render_json.read_text())
-        for key in ("nominal", "robust", "reductions", "dr_models"):
-            report[key] = {int(k): v for k, v in report.get(key, {}).items()}
-        report["goal_lines"] = goal_lines(report)
+        report = load_report(args.render_json)
         write_markdown(report, args.out)
         print(f"eval_table: wrote {args.out} from {args.render_json}")
         return 0
@@ -422,8 +402,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if "nominal" not in conds:
         conds.insert(0, "nominal")
-    if args.episodes < 1 or args.tune_episodes < 1:
-        print("eval_table: --episodes and --tune-episodes must be >= 1", file=sys.stderr)
+    if args.episodes < 1:
+        print("eval_table: --episodes must be >= 1", file=sys.stderr)
         return 2
     robust_eps = args.robust_episodes or args.episodes
 
@@ -448,28 +428,8 @@ def main(args: argparse.Namespace) -> int:
     vmax = float(base_contract.robot["max_linear_m_s"])
     log(f"stages {stages}; models: " + ", ".join(f"{st}: {list(m) or 'none'}" for st, m in models.items()))
 
-    # tuning
-    tuned: dict[str, dict] = {}
-    tuning_report: dict[str, Any] = {}
-    defaults = {"dwa": B.TUNED.dwa, "apf": B.TUNED.apf, "astar": B.TUNED.astar}
-    if not args.no_tune:
-        log(f"tuning baselines on seed {args.tune_seed} ({args.tune_episodes} scenarios per stage)")
-        for name in TUNE_GRIDS:
-            best, rows = tune(name, contracts, stages, args.tune_episodes, args.tune_seed, log)
-            tuned[name] = best
-            d = {k: getattr(defaults[name], k) for k in best}
-            tuning_report[name] = {"best": best, "rows": rows, "defaults": d, "matches_defaults": d == best}
-        if args.tune_only:
-            for name, t in tuning_report.items():
-                print(f"{name}: best {t['best']} (success {t['rows'][0]['success']:.4f}); code defaults "
-                      f"{'match' if t['matches_defaults'] else 'differ: ' + str(t['defaults'])}")
-                for r in t["rows"][:5]:
-                    print(f"    {r['params']} success {r['success']:.4f} collision {r['collision']:.4f} "
-                          f"steps {r['steps']:.1f} per stage {r['per_stage']}")
-            return 0
-
     def baseline(name: str, st: int, linear: float | None = None):
-        return B.make_baseline(name, contracts[st], linear_m_s=linear, **tuned.get(name, {}))
+        return B.make_baseline(name, contracts[st], linear_m_s=linear)
 
     # nominal + robustness
     nominal: dict[int, dict[str, dict]] = {}
@@ -522,18 +482,18 @@ def main(args: argparse.Namespace) -> int:
         "stages": stages, "conditions": conds, "robust_episodes": robust_eps,
         "reductions": {st: contracts[st].state.reduction for st in stages}, "robot": c0.robot_model, "radius_m": c0.robot["radius_m"],
         "omegas": list(c0.actions.omegas_rad_s), "linear_m_s": c0.actions.linear_m_s, "vmax": vmax,
-        "tune_stages": stages, "tuning": tuning_report, "nominal": nominal, "robust": robust,
+        "nominal": nominal, "robust": robust,
         "missing_models": missing, "dr_models": dr_models,
     }
     report["goal_lines"] = goal_lines(report)
     report["wall_s"] = time.perf_counter() - t0
-    write_markdown(report, args.out)
-    log(f"wrote {args.out} and {args.img}/eval_*.png")
-    for line in report["goal_lines"]:
-        print("goal:", line)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report, indent=1, default=lambda o: dc.asdict(o) if dc.is_dataclass(o) else str(o)))
+    write_markdown(load_report(args.json) if args.json else report, args.out)
+    log(f"wrote {args.out} and {args.img}/eval_*.png")
+    for line in report["goal_lines"]:
+        print("goal:", line)
     return 0
 
 

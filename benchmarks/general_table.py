@@ -5,8 +5,9 @@ tables of ``docs/evaluation.md`` generated from those files.
 Sets (200 scenarios each by default, seeds never used in training or model choice): ROBOTIS
 stages 1-4 (``make_scenarios(stage world, n, --seed)``) and held-out procedural worlds, static
 and with moving obstacles (``training.worldsets.procedural_set``: seeds below the training
-range). Policies: the shipped model (ONNX, as the robot runs it), DWA, APF and A* + pure
-pursuit (tuned defaults, ``training.baselines.TUNED``). Conditions for the model: nominal,
+range). Policies: the shipped model (ONNX, as the robot runs it), and DWA, continuous-command DWA,
+APF and A* + pure pursuit on the model's observation and action table (the tuned defaults of
+``training.baselines``), all through ``training.rollout.run_set``. Conditions for the model: nominal,
 range noise sigma 0.03 m + 30 % dropped returns, and LDS-02 scans. Usage::
 
     python benchmarks/general_table.py --policies dwa,apf,astar      # baselines (cached)
@@ -35,21 +36,34 @@ TARGET_SUCCESS = {"stage1": 0.99, "stage2": 0.99, "stage3": 0.90, "stage4": 0.97
 CLEARANCE_SETS = ("stage1", "stage2", "stage4", "procedural_static")
 
 
-def _factory(policy: str, model: str | None):
-    from tb3nav.training.baselines import make_baseline
-    from tb3nav.training.evaluate import load_policy
+POLICIES = ("model", "dwa", "dwa_continuous", "apf", "astar")
+NAMES = {"model": "general (learned)", "dwa": "DWA", "dwa_continuous": "DWA, continuous (v, w) (*)",
+         "apf": "APF", "astar": "A* + pure pursuit"}
 
-    if policy == "model":
-        loaded = load_policy(model)
-        return lambda: loaded
-    return lambda: make_baseline(policy)
+
+def make_policy(policy: str, model):
+    """The loaded model, or a baseline on the MODEL's contract (its observation and action table)."""
+    from tb3nav.training.baselines import make_baseline
+
+    return model if policy == "model" else make_baseline(policy, model.contract)
+
+
+def progress_bar(total: int, desc: str):
+    """A tqdm bar (stderr) for one set: ``bar.update(k)`` as episodes end."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="ep", leave=False, dynamic_ncols=True)
 
 
 def run(policies: list[str], sets: list[str], conditions: list[str], episodes: int, seed: int,
         model: str | None, force: bool) -> None:
-    from tb3nav.training.eval_sets import evaluate_set, named_set
+    from tb3nav.training.baselines import action_set
+    from tb3nav.training.evaluate import load_policy
+    from tb3nav.training.rollout import RolloutConfig, result_json, run_set
+    from tb3nav.training.worldsets import named_set
 
     RESULTS.mkdir(parents=True, exist_ok=True)
+    loaded = load_policy(model)
     cache: dict[str, Any] = {}
     for pol in policies:
         conds = conditions if pol == "model" else ["nominal"]
@@ -59,18 +73,24 @@ def run(policies: list[str], sets: list[str], conditions: list[str], episodes: i
                 if out.exists() and not force:
                     continue
                 if s not in cache:
-                    cache[s] = named_set(s, episodes, seed)
+                    cache[s] = named_set(s, episodes, seed, contract=loaded.contract)
                 t0 = time.perf_counter()
                 plot = pol == "model" and c == "nominal" and s.startswith("procedural")
-                res = evaluate_set(_factory(pol, model), cache[s], sim_overrides=CONDITIONS[c][1], seed=seed,
-                                   record=8 if plot else 0)
+                policy = make_policy(pol, loaded)
+                cfg = RolloutConfig(sim=json.loads(json.dumps(CONDITIONS[c][1])), seed=seed, record=8 if plot else 0)
+                with progress_bar(cache[s].episodes, f"{pol} {s} {c}") as bar:
+                    res = run_set(policy, cache[s], cfg, progress=bar.update)
                 if plot:
                     plot_worlds(res, Path(f"docs/img/general_{s}.png"), f"general model, held-out {s.replace('_', ' ')}")
                 summary = dict(res.summary, policy=pol, condition=c, model=model if pol == "model" else None,
+                               action_set=getattr(policy, "action_set", lambda: action_set(policy.contract))(),
+                               config=getattr(policy, "describe", dict)().get("config", {}),
                                seed=seed, wall_s=round(time.perf_counter() - t0, 1))
-                out.write_text(json.dumps({"summary": summary, "per_episode": res.per_episode}, indent=1) + "\n")
-                print(f"{pol:6s} {s:18s} {c:14s} success {summary['success_rate']:.3f} collision "
-                      f"{summary['collision_rate']:.3f} eff {summary['time_efficiency']:.3f} p5 clearance "
+                data = result_json(res)
+                data["summary"] = {**data["summary"], **{k: v for k, v in summary.items() if k not in data["summary"]}}
+                out.write_text(json.dumps(data, indent=1) + "\n")
+                print(f"{pol:14s} {s:18s} {c:14s} success {summary['success_rate']:.3f} collision "
+                      f"{summary['collision_rate']:.3f} SPL {summary['spl']:.3f} p5 clearance "
                       f"{summary['p5_clearance_m']:.3f} m ({summary['wall_s']} s)", flush=True)
 
 
@@ -85,7 +105,9 @@ def plot_worlds(res, path: Path, title: str) -> None:
 
     n = len(res.trajectories)
     fig, axes = plt.subplots(2, (n + 1) // 2, figsize=(3.2 * ((n + 1) // 2), 6.4), dpi=90)
-    outcomes = {p["world"]: p["outcome"] for p in res.per_episode}
+    from tb3nav.sim.outcomes import OUTCOME_CODES
+
+    outcomes = {p["world"]: OUTCOME_CODES[p["outcome"]] for p in res.episodes}
     for ax, (world, xy, scen) in zip(axes.flat, res.trajectories):
         draw_trajectories(ax, world, [xy], [outcomes.get(world.name, 0)], starts=[(scen.start_x, scen.start_y)],
                           goals=[(scen.goal_x, scen.goal_y)], title=world.name, legend=False)
@@ -99,10 +121,14 @@ def plot_worlds(res, path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def _load() -> dict[tuple[str, str, str], dict]:
+def _load(folder: Path = RESULTS) -> dict[tuple[str, str, str], dict]:
+    """``{(policy, set, condition): summary}``, every metric recomputed from the stored episodes."""
+    from tb3nav.training.rollout import summarise
+
     out = {}
-    for f in sorted(RESULTS.glob("*.json")):
-        s = json.loads(f.read_text())["summary"]
+    for f in sorted(Path(folder).glob("*.json")):
+        d = json.loads(f.read_text())
+        s = {**d["summary"], **summarise(d["episodes"])}
         out[(s["policy"], s["set"], s["condition"])] = s
     return out
 
@@ -113,28 +139,40 @@ def _f(v: float, pct: bool = False) -> str:
     return f"{100 * v:.1f} %" if pct else f"{v:.3f}"
 
 
-def render(path: Path) -> str:
-    r = _load()
-    names = {"model": "general (learned)", "dwa": "DWA", "apf": "APF", "astar": "A* + pure pursuit"}
+def render_text(folder: Path = RESULTS) -> str:
+    """The markdown block of docs/evaluation.md, from the JSON files in ``folder``."""
+    r = _load(folder)
+    n = sorted({x["episodes"] for x in r.values()})
     lines = ["## The general model against the classical planners", "",
              "Generated by `python benchmarks/general_table.py --render` from "
-             "`benchmarks/results/general/*.json` (never edited by hand). 200 seeded scenarios per set; "
-             "procedural sets are held-out worlds (seeds below the training range). Clearance: robot disc to "
-             "nearest obstacle over every step (m). Time efficiency: success x T_opt / clip(T, 2 T_opt, 8 T_opt), "
-             "T_opt = A* length / 0.15 m/s (0.5 = at least half the top speed along the A* path).", ""]
+             "`benchmarks/results/general/*.json` (never edited by hand; every number is recomputed from the "
+             f"per-episode records stored there). {'/'.join(map(str, n))} seeded scenarios per set; "
+             "procedural sets are held-out worlds (seeds below the training range). Every row runs on the "
+             "model's observation and action table (column 'actions'), except the DWA row marked (*), which "
+             "sends continuous (v, w) commands within the acceleration limits (max 0.15 m/s; the simulator "
+             "accepts those from baselines only). T_opt = optimal A* length (robot radius + 0.05 m, no cost "
+             "band) / 0.15 m/s; T/T_opt is the mean over successes (below 1 is possible: an episode ends "
+             "within the 0.2 m goal tolerance); SPL = mean of success x optimal / max(path, optimal) "
+             "(Anderson et al. 2018). Clearance: robot disc to nearest obstacle (m), min = smallest over "
+             "all episodes, p5 = mean of each episode's 5th percentile. Time efficiency = success x T_opt / "
+             "clip(T, 2 T_opt, 8 T_opt): **saturates at 0.5** (any success within 2 T_opt scores 0.5), kept "
+             "for comparison with earlier tables.", ""]
     model = next((s.get("model") for (p, _, _), s in r.items() if p == "model"), None)
     if model:
         lines += [f"Model: `{model}`.", ""]
-    lines += ["| set | policy | success | collision | timeout | time to goal (s) | path (m) | min clearance | p5 clearance | time efficiency |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+    lines += ["| set | policy | actions | success | collision | timeout | time to goal (s) | T/T_opt | SPL | path (m) "
+              "| min clearance | p5 clearance | time efficiency (max 0.5) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in SETS:
-        for p in ("model", "dwa", "apf", "astar"):
+        for p in POLICIES:
             x = r.get((p, s, "nominal"))
             if x is None:
                 continue
-            lines.append(f"| {s} | {names[p]} | {_f(x['success_rate'], True)} | {_f(x['collision_rate'], True)} | "
-                         f"{_f(x['timeout_rate'], True)} | {_f(x['mean_time_to_goal_s'])} | {_f(x['mean_path_length_m'])} | "
-                         f"{_f(x['min_clearance_m'])} | {_f(x['p5_clearance_m'])} | {_f(x['time_efficiency'])} |")
+            lines.append(f"| {s} | {NAMES[p]} | {x.get('action_set', '-')} | {_f(x['success_rate'], True)} | "
+                         f"{_f(x['collision_rate'], True)} | {_f(x['timeout_rate'], True)} | "
+                         f"{_f(x['mean_time_to_goal_s'])} | {_f(x['mean_time_ratio'])} | {_f(x['spl'])} | "
+                         f"{_f(x['mean_path_length_m'])} | {_f(x['min_clearance_m'])} | {_f(x['p5_clearance_m'])} | "
+                         f"{_f(x['time_efficiency'])} |")
     lines += ["", "### Targets", "", "| target | measured | met |", "|---|---|---|"]
     for s in SETS:
         m = r.get(("model", s, "nominal"))
@@ -147,10 +185,10 @@ def render(path: Path) -> str:
         if base:
             bs = max(b["success_rate"] for b in base)
             bc = min(b["collision_rate"] for b in base)
-            be = max(b["time_efficiency"] for b in base)
+            be = max(b["spl"] for b in base)
             lines.append(f"| {s} success >= best of DWA/APF ({bs:.3f}) | {m['success_rate']:.3f} | {'yes' if m['success_rate'] >= bs else '**no**'} |")
             lines.append(f"| {s} collision <= best of DWA/APF ({bc:.3f}) | {m['collision_rate']:.3f} | {'yes' if m['collision_rate'] <= bc else '**no**'} |")
-            lines.append(f"| {s} time efficiency >= best of DWA/APF ({be:.3f}) | {m['time_efficiency']:.3f} | {'yes' if m['time_efficiency'] >= be else '**no**'} |")
+            lines.append(f"| {s} SPL >= best of DWA/APF ({be:.3f}) | {m['spl']:.3f} | {'yes' if m['spl'] >= be else '**no**'} |")
         if s in CLEARANCE_SETS:
             lines.append(f"| {s} p5 clearance >= 0.05 m | {m['p5_clearance_m']:.3f} | {'yes' if m['p5_clearance_m'] >= 0.05 else '**no**'} |")
         for c in ("noise_dropout", "lds02"):
@@ -161,9 +199,21 @@ def render(path: Path) -> str:
     for s in ("procedural_static", "procedural_moving"):
         if Path(f"docs/img/general_{s}.png").exists():
             lines += ["", f"![general model on held-out {s}](img/general_{s}.png)"]
-    text = "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n"
+
+
+def render(path: Path) -> str:
+    text = render_text()
     write_block(path, text)
     return text
+
+
+def block_of(path: Path) -> str | None:
+    """The text between the general-table markers of ``path`` (None if absent)."""
+    old = Path(path).read_text()
+    if BEGIN not in old or END not in old:
+        return None
+    return old[old.index(BEGIN) + len(BEGIN) + 1: old.index(END)]
 
 
 BEGIN, END = "<!-- general-table:begin -->", "<!-- general-table:end -->"
@@ -182,7 +232,7 @@ def write_block(path: Path, text: str) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--policies", default="model,dwa,apf,astar")
+    parser.add_argument("--policies", default=",".join(POLICIES))
     parser.add_argument("--sets", default=",".join(SETS))
     parser.add_argument("--conditions", default=",".join(CONDITIONS))
     parser.add_argument("--episodes", type=int, default=200)

@@ -25,6 +25,7 @@ import numpy as np
 from gymnasium import spaces
 
 from tb3nav.runtime.state import set_goal_part
+from tb3nav.sim.actuation import Actuator
 from tb3nav.sim.config import DomainRandomization, SimConfig
 from tb3nav.sim.core import BatchSim
 from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_NONE, OUTCOME_TIMEOUT
@@ -89,7 +90,7 @@ class _Task:
         self.dpsi = yaw_changes(self.omegas)
         self.rewards = stage_rewards(self.world.stage)
         self.progress = config.progress if config.reward == "progress" else None
-        self.latency = np.zeros(num_envs)
+        self.actuator = Actuator(config, num_envs)
         self.prev_dist = np.zeros(num_envs)
         self.steps = np.zeros(num_envs, dtype=np.int64)
         self.ep_return = np.zeros(num_envs)
@@ -106,8 +107,7 @@ class _Task:
         self.ep_return[idx] = 0.0
         self.ep_goals[idx] = 0
         self.prev_action[idx] = -1
-        if self.config.dr.latency_max_s > 0:
-            self.latency[idx] = self.sim.rng.uniform(0.0, self.config.dr.latency_max_s, idx.size)
+        self.actuator.reset(idx, self.sim.rng)
         self._set_prev_dist(idx)
         return idx
 
@@ -133,37 +133,10 @@ class _Task:
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         a = self._check_actions(actions)
-        cfg, dr, sim = self.config, self.config.dr, self.sim
-        applied = a
+        cfg, sim = self.config, self.sim
         prev = np.where(self.prev_action >= 0, self.prev_action, a)
-        if dr.action_latency_steps:
-            applied = prev
         self.prev_action[:] = a
-        v = self.linears[applied]
-        w = self.omegas[applied]
-        dt = cfg.contract.control_period_s
-        if dr.enabled:
-            rng = sim.rng
-            if dr.v_scale_sigma:
-                v = v * (1.0 + rng.normal(0.0, dr.v_scale_sigma, self.n))
-            if dr.w_scale_sigma:
-                w = w * (1.0 + rng.normal(0.0, dr.w_scale_sigma, self.n))
-            if dr.v_add_sigma_m_s:
-                v = v + rng.normal(0.0, dr.v_add_sigma_m_s, self.n)
-            if dr.w_add_sigma_rad_s:
-                w = w + rng.normal(0.0, dr.w_add_sigma_rad_s, self.n)
-            if dr.control_period_jitter_s:
-                j = dr.control_period_jitter_s
-                dt = np.maximum(dt + rng.uniform(-j, j, self.n), 1e-3)
-        if dr.latency_max_s > 0:
-            # The previous command drives for the first `latency` s of the step.
-            lat = np.minimum(self.latency, dt)
-            early = sim.step_velocity(self.linears[prev], self.omegas[prev], lat).copy()
-            collided = sim.step_velocity(v, w, dt - lat, active=~early).copy() | early
-        else:
-            collided = sim.step_velocity(v, w, dt).copy()
-        sim.prev_cmd[:, 0] = self.linears[a]
-        sim.prev_cmd[:, 1] = self.omegas[a]
+        collided = self.actuator.drive(sim, self.linears[a], self.omegas[a])
         obs = sim.observe()
         dc, heading = sim.last_goal_distance, sim.last_goal_heading
         tol = cfg.contract.goal_tolerance_m

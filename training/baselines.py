@@ -1,40 +1,49 @@
-"""Classical baselines as policies over the same env API as the learned models.
+"""Classical baselines as policies over the same observation and action table as a model.
 
 Every baseline has ``.contract`` (the :class:`PolicyContract` whose observation, robot and
-action table it uses) and ``.act_batch(states (B, state_dim)) -> (B,) int`` actions, so
-``tb3nav.training.evaluate.evaluate`` runs it on the same seeded scenarios as a model.
+action table it uses: the model's it is compared with) and ``.act_batch(states (B, state_dim))
+-> (B,) int`` actions, so ``tb3nav.training.rollout.run_set`` runs it on the same scenarios as
+the model. ``kind = "baseline"``; the continuous-command DWA row (``dwa_continuous``) also has
+``continuous = True`` and ``commands(states) -> (v, w)``: the engine accepts continuous
+commands from baselines only.
 
-- :class:`DWAPolicy`: dynamic window approach on the 24-beam observation. Each candidate
-  command is rolled out as a constant-(v, w) arc over ``horizon_s``; arcs that come closer
-  than ``safety_m`` to a beam's obstacle point are inadmissible; the rest are scored by
-  heading to the goal at the arc's end, clearance and progress toward the goal.
-- :class:`APFPolicy`: artificial potential field on the same observation: a unit attractive
-  force toward the goal plus Khatib repulsion ``k_rep (1/rho - 1/rho0) / rho^2`` from every
-  beam whose obstacle point is within ``influence_m`` of the robot's surface; the robot
-  turns toward the resulting force (``w = k_w * angle``).
-- :class:`AStarPolicy`: map-aware upper bound. ``bind(env)`` gives it the simulator (true
-  pose in the world = odom frame, and the world); it rasterises the static obstacles
-  (:mod:`tb3nav.training.astar`, robot radius + margin inflation), plans A* start -> goal
-  per episode and follows the path with pure pursuit. It does not use the lidar.
+- :class:`DWAPolicy`: dynamic window approach on the beams. Each action's (v, w) of the table
+  (per-action linear speeds: a stop, turns in place) is rolled out as a constant-(v, w) arc
+  over ``horizon_s``; arcs that come closer than ``safety_m`` to a beam's obstacle point are
+  inadmissible; the rest are scored by heading to the goal at the arc's end, clearance along
+  the arc and progress toward the goal, and a stop (v = w = 0) pays ``w_stop``. Standing
+  still keeps the current clearance, so a stop or a turn in place is what DWA does when no
+  moving arc is admissible; when nothing is, the candidate with the most clearance (a turn in
+  place before a stop).
+- :class:`DWAContinuousPolicy`: the same scores over a (v, w) lattice (``nv`` x ``nw``, v in
+  [0, max linear], w in [-max |omega|, max |omega|] of the table) restricted to the dynamic
+  window of the acceleration limits around its previous command (Nav2's DWB burger limits).
+- :class:`APFPolicy`: artificial potential field: a unit attractive force toward the goal plus
+  Khatib repulsion ``k_rep (1/rho - 1/rho0) / rho^2`` from every beam whose obstacle point is
+  within ``influence_m`` of the robot's surface; the desired command is ``w = k_w x angle``,
+  ``v = v_max x max(cos(angle), 0)``, taken to the nearest table action (in v / v_max,
+  w / w_max).
+- :class:`AStarPolicy`: map-aware upper bound. ``bind(sim)`` gives it the simulator (true
+  pose and the world); it plans with the runtime's ``GridPlanner`` on the static obstacles
+  (robot radius + margin) per episode and follows the path with pure pursuit. No lidar.
 
-Commands -> actions: the env executes only the contract's discrete actions (its constant
-linear speed and omega table), so DWA's candidate set IS that table (the dynamic window of
-a robot without acceleration limits at the contract's speed), and APF / pure pursuit map
-their continuous omega to the nearest table entry. All three are vectorised over the batch
-with numpy (A* itself runs once per episode, in numba). Units: m, s, rad; robot (base) frame
-x forward, y left, angles CCW.
+Vectorised over the batch with numpy. Units: m, s, rad; robot (base) frame x forward, y left.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from tb3nav.runtime.contract import PolicyContract
+
+TUNING_FILE = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "baseline_tuning.json"
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -42,33 +51,54 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 
 
 def with_linear_speed(contract: PolicyContract, linear_m_s: float) -> PolicyContract:
-    """The contract with another constant linear speed (m/s), checked against the robot limit."""
+    """The contract with another constant linear speed (m/s; v1 tables), checked against the robot limit."""
     vmax = float(contract.robot["max_linear_m_s"])
     if not (0 < linear_m_s <= vmax + 1e-9):
         raise ValueError(f"linear_m_s: must be in (0, {vmax}] for {contract.robot_model}, got {linear_m_s}")
+    if contract.actions.linears_m_s:
+        raise ValueError("linear_m_s: the contract has per-action linear speeds; give another contract")
     return dataclasses.replace(contract, actions=dataclasses.replace(contract.actions, linear_m_s=float(linear_m_s)))
 
 
-def arcs(omegas: np.ndarray, linear: float, horizon_s: float, dt_s: float) -> tuple[np.ndarray, ...]:
+def arcs(omegas: np.ndarray, linear, horizon_s: float, dt_s: float) -> tuple[np.ndarray, ...]:
     """(x, y, theta) (A, K) of constant-(linear, omega) arcs from the origin, sampled at
-    dt_s, 2 dt_s, ..., horizon_s (base frame at the start, m / rad)."""
+    dt_s, 2 dt_s, ..., horizon_s (base frame at the start, m / rad); ``linear`` a scalar or
+    one speed per omega."""
     k = max(1, int(round(horizon_s / dt_s)))
     t = dt_s * np.arange(1, k + 1)
     w = np.asarray(omegas, dtype=np.float64)[:, None]
+    v = np.broadcast_to(np.asarray(linear, dtype=np.float64), w.shape[:1])[:, None]
     th = w * t[None, :]
     small = np.abs(w) < 1e-9
     ws = np.where(small, 1.0, w)
-    x = np.where(small, linear * t[None, :], linear / ws * np.sin(th))
-    y = np.where(small, 0.0, linear / ws * (1.0 - np.cos(th)))
+    x = np.where(small, v * t[None, :], v / ws * np.sin(th))
+    y = np.where(small, 0.0, v / ws * (1.0 - np.cos(th)))
     return x, y, th
+
+
+def action_set(contract: PolicyContract) -> str:
+    """A contract's action table in words, e.g. "8 actions (a stop, turns in place)"."""
+    from tb3nav.training.rollout import command_table
+
+    v, w = command_table(contract.actions)
+    extra = []
+    if ((np.abs(v) < 1e-9) & (np.abs(w) < 1e-9)).any():
+        extra.append("a stop")
+    if ((np.abs(v) < 1e-9) & (np.abs(w) >= 1e-9)).any():
+        extra.append("turns in place")
+    return f"{len(v)} actions" + (f" ({', '.join(extra)})" if extra else f" at {float(v.max()):g} m/s")
 
 
 class _Baseline:
     """Shared geometry: beam directions, robot radius, lidar offset, action table."""
 
     name = "baseline"
+    kind = "baseline"
+    continuous = False
 
     def __init__(self, contract: PolicyContract | None = None) -> None:
+        from tb3nav.training.rollout import command_table
+
         self.contract = contract or PolicyContract()
         spec = self.contract.state
         self.nb = spec.num_beams
@@ -77,19 +107,26 @@ class _Baseline:
         robot = self.contract.robot
         self.radius = float(robot["radius_m"])
         self.lidar_x = float(robot["lidar_x_m"])
-        self.omegas = np.asarray(self.contract.actions.omegas_rad_s, dtype=np.float64)
-        self.linear = float(self.contract.actions.linear_m_s)
+        self.linears, self.omegas = command_table(self.contract.actions)
+        self.linear = float(self.linears.max())
         self.w_max = float(np.abs(self.omegas).max())
+        self.is_stop = (np.abs(self.linears) < 1e-9) & (np.abs(self.omegas) < 1e-9)
 
-    def nearest_action(self, w: np.ndarray) -> np.ndarray:
-        """Index of the table omega nearest to each continuous omega (rad/s)."""
-        return np.abs(np.asarray(w, dtype=np.float64)[:, None] - self.omegas[None, :]).argmin(axis=1)
+    def nearest_action(self, w: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
+        """Index of the table action nearest to each continuous command (w rad/s; v m/s, default
+        the top speed), in (v / v_max, w / w_max)."""
+        w = np.asarray(w, dtype=np.float64)
+        v = np.full(w.shape, self.linear) if v is None else np.asarray(v, dtype=np.float64)
+        dv = (v[:, None] - self.linears[None, :]) / max(self.linear, 1e-9)
+        dw = (w[:, None] - self.omegas[None, :]) / max(self.w_max, 1e-9)
+        return (dv * dv + dw * dw).argmin(axis=1)
 
     def _split(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s = np.asarray(states, dtype=np.float64)
         if s.ndim != 2 or s.shape[1] != self.contract.state.state_dim:
             raise ValueError(f"states: expected shape (B, {self.contract.state.state_dim}), got {s.shape}")
-        return s[:, : self.nb], s[:, self.nb], s[:, self.nb + 1]
+        i = self.contract.state.goal_distance_index
+        return s[:, : self.nb], s[:, i], s[:, i + 1]
 
     def obstacle_points(self, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(px, py, valid) (B, P): each beam's return as a point in the base frame (m).
@@ -101,22 +138,25 @@ class _Baseline:
         py = ranges * np.sin(self.beam_rad)[None, :]
         return px, py, valid
 
+    def action_set(self) -> str:
+        """The commands this baseline can send, in words (every table row states it)."""
+        return "continuous (v, w)" if self.continuous else action_set(self.contract)
+
     def describe(self) -> dict[str, Any]:
         cfg = getattr(self, "config", None)
         return {"policy": self.name, "config": dataclasses.asdict(cfg) if cfg is not None else {},
-                "linear_m_s": self.linear}
+                "linear_m_s": self.linear, "action_set": self.action_set()}
 
 
 # ----------------------------------------------------------------------------- DWA
 @dataclass(frozen=True)
 class DWAConfig:
-    """DWA parameters; the defaults are the grid search's choice (``benchmarks/eval_table.py
-    --tune-only``, tuning seed 1000; see docs/evaluation.md).
+    """DWA parameters; the defaults are the recorded tuning winners (``TUNING_FILE``).
 
     horizon_s: rollout time of each arc (s); dt_s: its sampling step (s); safety_m: the
     smallest admissible gap between robot surface and an obstacle point along the arc (m);
     clearance_cap_m: clearance above this scores as this (m); w_heading / w_clearance /
-    w_progress: weights of the three scores (each in about [0, 1]).
+    w_progress: weights of the three scores (each in about [0, 1]); w_stop: cost of a stop.
     """
 
     horizon_s: float = 2.5
@@ -126,6 +166,7 @@ class DWAConfig:
     w_heading: float = 1.0
     w_clearance: float = 0.5
     w_progress: float = 1.0
+    w_stop: float = 0.5
 
 
 class DWAPolicy(_Baseline):
@@ -138,52 +179,129 @@ class DWAPolicy(_Baseline):
         self.config = c = config or DWAConfig()
         if not (c.horizon_s > 0 and c.dt_s > 0):
             raise ValueError("DWAConfig: horizon_s and dt_s must be > 0")
-        self.arc_x, self.arc_y, self.arc_th = arcs(self.omegas, self.linear, c.horizon_s, c.dt_s)  # (A, K)
+        self.arc_x, self.arc_y, self.arc_th = arcs(self.omegas, self.linears, c.horizon_s, c.dt_s)  # (A, K)
         self.travel = self.linear * c.horizon_s
+        self.standing = np.abs(self.linears) < 1e-9
 
-    def scores(self, states: np.ndarray) -> np.ndarray:
-        """(B, A) scores; -inf for inadmissible candidates."""
+    def candidate_scores(self, states: np.ndarray, ax: np.ndarray, ay: np.ndarray, ath: np.ndarray,
+                         stop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(B, C) scores (-inf: inadmissible) and (B, C) clearance (m) of candidate arcs (C, K)."""
         c = self.config
         ranges, dist, head = self._split(states)
         px, py, valid = self.obstacle_points(ranges)
-        # (B, A, K, P) distance from each arc sample to each obstacle point
-        dx = self.arc_x[None, :, :, None] - px[:, None, None, :]
-        dy = self.arc_y[None, :, :, None] - py[:, None, None, :]
+        # (B, C, K, P) distance from each arc sample to each obstacle point (a standing arc's
+        # samples are the current position: its clearance is the current clearance)
+        x, y = ax, ay
+        dx = x[None, :, :, None] - px[:, None, None, :]
+        dy = y[None, :, :, None] - py[:, None, None, :]
         d = np.sqrt(dx * dx + dy * dy)
         d = np.where(valid[:, None, None, :], d, np.inf)
-        clear = d.min(axis=3).min(axis=2) - self.radius        # (B, A)
-        # current clearance too: a candidate is judged by the closest approach along the arc
+        clear = d.min(axis=3).min(axis=2) - self.radius        # (B, C)
         gx = dist * np.cos(head)
         gy = dist * np.sin(head)
-        ex = gx[:, None, None] - self.arc_x[None]
-        ey = gy[:, None, None] - self.arc_y[None]
-        gd = np.sqrt(ex * ex + ey * ey)                          # (B, A, K)
-        ang = _wrap(np.arctan2(ey[:, :, -1], ex[:, :, -1]) - self.arc_th[None, :, -1])
-        heading = 1.0 - np.abs(ang) / math.pi
+        ex = gx[:, None, None] - x[None]
+        ey = gy[:, None, None] - y[None]
+        gd = np.sqrt(ex * ex + ey * ey)                          # (B, C, K)
+        ang = np.abs(_wrap(np.arctan2(ey, ex) - ath[None]))      # (B, C, K)
+        # a turn in place is judged by the heading it reaches in one control period (it can stop then)
+        standing = np.abs(x[:, -1]) + np.abs(y[:, -1]) < 1e-9
+        k = min(ang.shape[2], max(1, int(round(self.contract.control_period_s / c.dt_s)))) - 1
+        # a moving arc by the heading at its closest approach to the goal (not past it)
+        near = np.take_along_axis(ang, gd.argmin(axis=2)[:, :, None], axis=2)[:, :, 0]
+        heading = 1.0 - np.where(standing[None, :], ang[:, :, k], near) / math.pi
         clearance = np.clip(clear, 0.0, c.clearance_cap_m) / c.clearance_cap_m
         progress = (dist[:, None] - gd.min(axis=2)) / max(self.travel, 1e-6)
-        score = c.w_heading * heading + c.w_clearance * clearance + c.w_progress * progress
-        self._last_clear = clear
-        return np.where(clear > c.safety_m, score, -np.inf)
+        score = c.w_heading * heading + c.w_clearance * clearance + c.w_progress * progress - c.w_stop * stop[None, :]
+        return np.where(clear > c.safety_m, score, -np.inf), clear
+
+    def choose(self, score: np.ndarray, clear: np.ndarray, stop: np.ndarray, standing: np.ndarray) -> np.ndarray:
+        """Best admissible moving arc; where none is, the best admissible standing candidate (a turn
+        in place or, at the stop cost, a stop); where none is either, the most clearance (a stop last)."""
+        moving = np.where(standing[None, :], -np.inf, score)
+        best = moving.argmax(axis=1)
+        none = ~np.isfinite(moving.max(axis=1))
+        if none.any():
+            best[none] = score[none].argmax(axis=1)
+        stuck = ~np.isfinite(score.max(axis=1))
+        if stuck.any():
+            best[stuck] = (clear[stuck] - 1e-3 * stop[None, :]).argmax(axis=1)
+        return best.astype(np.int64)
+
+    def scores(self, states: np.ndarray) -> np.ndarray:
+        """(B, A) scores of the table's actions; -inf for inadmissible ones."""
+        return self.candidate_scores(states, self.arc_x, self.arc_y, self.arc_th, self.is_stop)[0]
 
     def act_batch(self, states: np.ndarray) -> np.ndarray:
-        s = self.scores(states)
-        best = s.argmax(axis=1)
-        stuck = ~np.isfinite(s.max(axis=1))
-        if stuck.any():  # nothing admissible: the arc that keeps the most clearance
-            best[stuck] = self._last_clear[stuck].argmax(axis=1)
-        return best.astype(np.int64)
+        s, clear = self.candidate_scores(states, self.arc_x, self.arc_y, self.arc_th, self.is_stop)
+        return self.choose(s, clear, self.is_stop, self.standing)
+
+
+@dataclass(frozen=True)
+class DWAContinuousConfig(DWAConfig):
+    """DWAConfig plus the command lattice (nv x nw) and the acceleration limits (m/s^2, rad/s^2;
+    Nav2 DWB's burger defaults)."""
+
+    nv: int = 4
+    nw: int = 11
+    acc_lim_v: float = 2.5
+    acc_lim_w: float = 3.2
+
+
+class DWAContinuousPolicy(DWAPolicy):
+    """DWA on continuous (v, w) commands within the dynamic window (see the module docstring)."""
+
+    name = "dwa_continuous"
+    continuous = True
+
+    def __init__(self, contract: PolicyContract | None = None, config: DWAContinuousConfig | None = None) -> None:
+        config = config or DWAContinuousConfig()
+        super().__init__(contract, config)
+        c = self.config
+        v, w = np.meshgrid(np.linspace(0.0, self.linear, c.nv), np.linspace(-self.w_max, self.w_max, c.nw))
+        self.cand_v, self.cand_w = v.ravel(), w.ravel()
+        self.cand_x, self.cand_y, self.cand_th = arcs(self.cand_w, self.cand_v, c.horizon_s, c.dt_s)
+        self.cand_stop = (self.cand_v < 1e-9) & (np.abs(self.cand_w) < 1e-9)
+        self.prev = np.zeros((0, 2))
+
+    def reset(self, n: int) -> None:
+        """New episodes in all ``n`` rows: the previous command is a standstill."""
+        self.prev = np.zeros((int(n), 2))
+
+    def commands(self, states: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(v, w) per state; ``rows``: each state's episode row (default 0..B-1) for the previous command."""
+        c = self.config
+        if rows is None:
+            if self.prev.shape[0] != len(states):
+                self.reset(len(states))
+            rows = np.arange(len(states))
+        prev = self.prev[rows]
+        dt = self.contract.control_period_s
+        s, clear = self.candidate_scores(states, self.cand_x, self.cand_y, self.cand_th, self.cand_stop)
+        window = ((np.abs(self.cand_v[None, :] - prev[:, :1]) <= c.acc_lim_v * dt + 1e-9)
+                  & (np.abs(self.cand_w[None, :] - prev[:, 1:]) <= c.acc_lim_w * dt + 1e-9))
+        s = np.where(window, s, -np.inf)
+        clear = np.where(window, clear, -np.inf)
+        best = self.choose(s, clear, self.cand_stop, self.cand_v < 1e-9)
+        v, w = self.cand_v[best], self.cand_w[best]
+        self.prev[rows] = np.stack([v, w], axis=1)
+        return v, w
+
+    def act_batch(self, states: np.ndarray) -> np.ndarray:
+        """The nearest table action to the continuous command (for code that needs an index)."""
+        v, w = self.commands(states)
+        return self.nearest_action(w, v).astype(np.int64)
 
 
 # ----------------------------------------------------------------------------- APF
 @dataclass(frozen=True)
 class APFConfig:
-    """APF parameters (defaults: the grid search's choice, like DWAConfig): k_att (attractive force, unit direction x this), k_rep (repulsion gain,
-    m^2), influence_m (rho0: repulsion acts within this distance of the robot surface, m),
-    k_w (rad/s per rad of force angle), min_rho_m (distance floor of the repulsion, m)."""
+    """APF parameters (defaults: the recorded tuning winners, like DWAConfig): k_att (attractive
+    force, unit direction x this), k_rep (repulsion gain, m^2), influence_m (rho0: repulsion acts
+    within this distance of the robot surface, m), k_w (rad/s per rad of force angle), min_rho_m
+    (distance floor of the repulsion, m)."""
 
     k_att: float = 1.0
-    k_rep: float = 0.2
+    k_rep: float = 0.1
     influence_m: float = 0.5
     k_w: float = 1.0
     min_rho_m: float = 0.02
@@ -212,24 +330,37 @@ class APFPolicy(_Baseline):
         fy = c.k_att * np.sin(head) - (mag * py / norm).sum(axis=1)
         return fx, fy
 
-    def omega(self, states: np.ndarray) -> np.ndarray:
+    def command(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Desired (v m/s, w rad/s) per row: turn toward the force, slow down when it points away."""
         fx, fy = self.force(states)
-        return np.clip(self.config.k_w * np.arctan2(fy, fx), -self.w_max, self.w_max)
+        ang = np.arctan2(fy, fx)
+        w = np.clip(self.config.k_w * ang, -self.w_max, self.w_max)
+        return self.linear * np.maximum(np.cos(ang), 0.0), w
+
+    def omega(self, states: np.ndarray) -> np.ndarray:
+        return self.command(states)[1]
 
     def act_batch(self, states: np.ndarray) -> np.ndarray:
-        return self.nearest_action(self.omega(states)).astype(np.int64)
+        v, w = self.command(states)
+        if not self.linears_vary:
+            return self.nearest_action(w).astype(np.int64)
+        return self.nearest_action(w, v).astype(np.int64)
+
+    @property
+    def linears_vary(self) -> bool:
+        return bool(np.ptp(self.linears) > 1e-9)
 
 
 # ----------------------------------------------------------------------------- A*
 @dataclass(frozen=True)
 class AStarConfig:
-    """A* + pure pursuit (defaults: the grid search's choice, like DWAConfig): resolution_m (grid cell, m), margin_m (inflation beyond the robot
-    radius, m), cost_weight / cost_band_m (extra step cost up to cost_weight for cells within
-    cost_band_m of the inflated obstacles), lookahead_m (pure pursuit, m). The follower checks
-    each action's arc over check_horizon_s against the static map (clearance > radius +
-    check_margin_m) and takes the safe action nearest to the pure-pursuit omega (0 = off)."""
+    """A* + pure pursuit (defaults: the recorded tuning winners, like DWAConfig): margin_m
+    (inflation beyond the robot radius, m), cost_weight / cost_band_m (extra step cost up to
+    cost_weight for cells within cost_band_m of the inflation), lookahead_m (pure pursuit, m).
+    The follower checks each action's arc over check_horizon_s against the static map
+    (clearance > radius + check_margin_m) and takes the safe action nearest to the
+    pure-pursuit command (0 = off)."""
 
-    resolution_m: float = 0.05
     margin_m: float = 0.05
     cost_weight: float = 0.0
     cost_band_m: float = 0.2
@@ -239,7 +370,7 @@ class AStarConfig:
 
 
 class AStarPolicy(_Baseline):
-    """A* on the rasterised static map + pure pursuit, from the true pose (needs ``bind``)."""
+    """The runtime's GridPlanner on the static map + pure pursuit, from the true pose (needs ``bind``)."""
 
     name = "astar"
 
@@ -247,19 +378,19 @@ class AStarPolicy(_Baseline):
         super().__init__(contract)
         self.config = config or AStarConfig()
         self.sim = None
-        self._maps: dict[Any, Any] = {}
-        self._cache: dict[Any, np.ndarray] = {}
         self.plans = 0
         c = self.config
         if c.check_horizon_s > 0:
-            self.arc_x, self.arc_y, self.arc_th = arcs(self.omegas, self.linear, c.check_horizon_s, 0.1)
+            self.arc_x, self.arc_y, self.arc_th = arcs(self.omegas, self.linears, c.check_horizon_s, 0.1)
 
     # -- binding ---------------------------------------------------------------------
-    def bind(self, env) -> None:
-        """Use ``env``'s simulator (``env.sim`` or ``env.unwrapped.sim``: pose and world)."""
-        sim = getattr(env, "sim", None) or getattr(getattr(env, "unwrapped", None), "sim", None)
-        if sim is None:
-            raise ValueError("AStarPolicy.bind: the env has no .sim (a tb3nav simulator env is needed)")
+    def bind(self, sim) -> None:
+        """Use ``sim`` (a :class:`tb3nav.sim.core.BatchSim`: true pose and world)."""
+        from tb3nav.sim.freespace import WorldArrays
+        from tb3nav.training.worldsets import planner_for, static_world
+
+        if not hasattr(sim, "world") or not hasattr(sim, "num_envs"):
+            raise ValueError("AStarPolicy.bind: needs a tb3nav BatchSim")
         self.sim = sim
         n = sim.num_envs
         self._gx = np.full(n, np.nan)
@@ -267,50 +398,19 @@ class AStarPolicy(_Baseline):
         self._paths = np.zeros((n, 1, 2))
         self._plen = np.zeros(n, dtype=np.int64)
         self._prog = np.zeros(n, dtype=np.int64)
-        self.map = self._map_for(sim.world)
-        from tb3nav.sim.freespace import WorldArrays
-        from tb3nav.training.astar import static_world
-
+        c = self.config
+        self.map = planner_for(sim.world, self.radius, c.margin_m, c.cost_band_m, c.cost_weight)
         self._static = WorldArrays(static_world(sim.world))
 
-    def _map_for(self, world):
-        from tb3nav.training.astar import rasterise
-
-        c = self.config
-        key = (world.name, c.resolution_m, c.margin_m, self.radius)
-        if key not in self._maps:
-            m = rasterise(world, c.resolution_m, self.radius + c.margin_m)
-            band = np.clip(1.0 - (m.clearance_m - (self.radius + c.margin_m)) / max(c.cost_band_m, 1e-6), 0.0, 1.0)
-            free = np.argwhere(~m.blocked)
-            self._maps[key] = (m, c.cost_weight * band, free)
-        return self._maps[key]
-
-    def _free_cell(self, rc: tuple[int, int]) -> tuple[int, int]:
-        m, _, free = self.map
-        if not m.blocked[rc]:
-            return rc
-        k = int(((free - np.asarray(rc)) ** 2).sum(axis=1).argmin())
-        return int(free[k, 0]), int(free[k, 1])
-
     def plan(self, x: float, y: float, gx: float, gy: float) -> np.ndarray:
-        """(K, 2) world waypoints from (x, y) to (gx, gy) (m): A* cells, or a straight line."""
-        from tb3nav.training.astar import astar
+        """(K, 2) world waypoints from (x, y) to (gx, gy) (m): the planner's path, or a straight line."""
+        from tb3nav.runtime.global_planner import PlanningError
 
-        m, cost, _ = self.map
-        sr, sc = m.cell_of(x, y)
-        gr, gc = m.cell_of(gx, gy)
-        s = self._free_cell((int(sr), int(sc)))
-        g = self._free_cell((int(gr), int(gc)))
-        key = (id(m), s, g)
-        cells = self._cache.get(key)
-        if cells is None:
-            cells = astar(m.blocked, s, g, cost)
-            self._cache[key] = cells
-            self.plans += 1
-        if len(cells) == 0:
+        self.plans += 1
+        try:
+            return self.map.plan((x, y), (gx, gy))
+        except PlanningError:
             return np.array([[x, y], [gx, gy]])
-        px, py = m.centre_of(cells[:, 0], cells[:, 1])
-        return np.concatenate([[[x, y]], np.stack([px, py], axis=1)[1:-1], [[gx, gy]]])
 
     def _replan(self, rows: np.ndarray) -> None:
         sim = self.sim
@@ -333,7 +433,7 @@ class AStarPolicy(_Baseline):
     def omega(self) -> np.ndarray:
         """Pure-pursuit omega (rad/s) per env from the true pose and the current paths."""
         sim = self.sim
-        fresh = (sim.path_length == 0.0) | (sim.goal_x != self._gx) | (sim.goal_y != self._gy)
+        fresh = (sim.goal_x != self._gx) | (sim.goal_y != self._gy)
         if fresh.any():
             self._replan(np.nonzero(fresh)[0])
         x, y, yaw = sim.x, sim.y, sim.yaw
@@ -356,6 +456,7 @@ class AStarPolicy(_Baseline):
         w = self.linear * 2.0 * ly / l2
         behind = lx < 0
         w = np.where(behind, np.sign(ly + 1e-12) * self.w_max, w)
+        self._want_v = np.where(behind, 0.0, self.linear)  # target behind: turn (in place where the table can)
         return np.clip(w, -self.w_max, self.w_max)
 
     def arc_clearance(self) -> np.ndarray:
@@ -370,15 +471,17 @@ class AStarPolicy(_Baseline):
 
     def act_batch(self, states: np.ndarray) -> np.ndarray:
         if self.sim is None:
-            raise RuntimeError("AStarPolicy: call bind(env) first (tb3nav eval does)")
+            raise RuntimeError("AStarPolicy: call bind(sim) first (the rollout engine does)")
         if len(states) != self.sim.num_envs:
             raise ValueError(f"states: {len(states)} rows for {self.sim.num_envs} bound envs")
         w = self.omega()
+        v = self._want_v if np.ptp(self.linears) > 1e-9 else np.full(len(w), self.linear)
         if self.config.check_horizon_s <= 0:
-            return self.nearest_action(w).astype(np.int64)
+            return self.nearest_action(w, v).astype(np.int64)
         clear = self.arc_clearance()
         safe = clear > self.radius + self.config.check_margin_m
-        pref = np.abs(w[:, None] - self.omegas[None, :])
+        pref = (((v[:, None] - self.linears[None, :]) / max(self.linear, 1e-9)) ** 2
+                + ((w[:, None] - self.omegas[None, :]) / max(self.w_max, 1e-9)) ** 2)
         best = np.where(safe, pref, np.inf).argmin(axis=1)
         none = ~safe.any(axis=1)
         best[none] = clear[none].argmax(axis=1)
@@ -386,33 +489,39 @@ class AStarPolicy(_Baseline):
 
 
 # ----------------------------------------------------------------------------- registry
-@dataclass(frozen=True)
-class TunedParams:
-    """The parameters chosen by the grid search (``benchmarks/eval_table.py --tune``)."""
+CONFIGS: dict[str, tuple[type, type]] = {
+    "dwa": (DWAPolicy, DWAConfig), "dwa_continuous": (DWAContinuousPolicy, DWAContinuousConfig),
+    "apf": (APFPolicy, APFConfig), "astar": (AStarPolicy, AStarConfig),
+}
+BASELINES = tuple(CONFIGS)
+TUNED_NAMES = ("dwa", "apf", "astar")  # grid-searched (``benchmarks/tune_baselines.py``); dwa_continuous shares dwa's
 
-    dwa: DWAConfig = field(default_factory=DWAConfig)
-    apf: APFConfig = field(default_factory=APFConfig)
-    astar: AStarConfig = field(default_factory=AStarConfig)
+
+def defaults(name: str) -> dict[str, Any]:
+    """The code defaults of a baseline's config (they must equal the winners in ``TUNING_FILE``)."""
+    return dataclasses.asdict(CONFIGS[name][1]())
 
 
-TUNED = TunedParams()
-
-BASELINES = ("dwa", "apf", "astar")
+def recorded_winners(path: Path = TUNING_FILE) -> dict[str, dict[str, Any]]:
+    """``{baseline: winning parameters}`` of the recorded grid search."""
+    data = json.loads(Path(path).read_text())
+    return {name: dict(t["best"]) for name, t in data["baselines"].items()}
 
 
 def make_baseline(name: str, contract: PolicyContract | None = None, linear_m_s: float | None = None,
                   **config: Any):
-    """A baseline policy by name (``dwa`` | ``apf`` | ``astar``), with TUNED parameters unless
-    ``config`` fields are given; ``linear_m_s`` replaces the contract's linear speed."""
+    """A baseline policy by name (:data:`BASELINES`) on ``contract``'s observation and action
+    table, with the default (tuned) parameters unless ``config`` fields are given;
+    ``linear_m_s`` replaces a v1 contract's constant linear speed. ``dwa_continuous`` takes
+    ``dwa``'s tuned scores."""
     contract = contract or PolicyContract()
     if linear_m_s is not None:
         contract = with_linear_speed(contract, linear_m_s)
-    kinds = {"dwa": (DWAPolicy, TUNED.dwa), "apf": (APFPolicy, TUNED.apf), "astar": (AStarPolicy, TUNED.astar)}
-    if name not in kinds:
+    if name not in CONFIGS:
         raise ValueError(f"policy: {name!r} is not one of {BASELINES}")
-    klass, base = kinds[name]
+    klass, cfg_class = CONFIGS[name]
     try:
-        cfg = dataclasses.replace(base, **config)
+        cfg = cfg_class(**config)
     except TypeError as exc:
         raise ValueError(f"{name} config: {exc}") from None
     return klass(contract, cfg)
@@ -427,7 +536,7 @@ def cli_policy(args):
     model = getattr(args, "model", None)
     if name == "model":
         if model is None:
-            raise ValueError("MODEL is required unless --policy dwa|apf|astar is given")
+            raise ValueError(f"MODEL is required unless --policy {'|'.join(BASELINES)} is given")
         return load_policy(model)
     contract = load_policy(model).contract if model is not None else None
     policy = make_baseline(name, contract)

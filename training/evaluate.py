@@ -1,32 +1,20 @@
-"""Greedy evaluation on a fixed, seeded scenario set per stage (same for every model).
+"""Learned policies for evaluation, and the value-overestimation check.
 
-A *policy* here is anything with ``.contract`` (PolicyContract) and
-``.act_batch(states (B, state_dim) float32) -> (B,) int`` actions: :class:`TorchPolicy`
-(a checkpoint) or the runtime's ``OnnxPolicy`` (an exported model). The env is built from the
-POLICY's contract, never from defaults. Each of the ``episodes`` scenarios from
-``tb3nav.sim.scenarios.make_scenarios(config, episodes, seed)`` is run once, all in one
-batched vector env in ``reset`` mode (an episode ends at its goal, a collision or the step
-limit).
+A policy is anything with ``.contract`` (PolicyContract) and ``.act_batch(states (B,
+state_dim) float32) -> (B,) int`` actions: :class:`TorchPolicy` (a checkpoint) or the
+runtime's ``OnnxPolicy`` (an exported model, :class:`OnnxPolicyAdapter`). Evaluation runs them
+with the one engine, :func:`tb3nav.training.rollout.run_set`.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import os
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
-from tb3nav.runtime.contract import PolicyContract
-
-
-class Policy(Protocol):
-    contract: PolicyContract
-
-    def act_batch(self, states: np.ndarray) -> np.ndarray: ...
 
 
 class TorchPolicy:
@@ -86,114 +74,6 @@ def load_policy(path: str | os.PathLike):
     return TorchPolicy(p)
 
 
-@dataclass
-class EvalResult:
-    summary: dict[str, Any]
-    per_episode: list[dict[str, Any]]
-    trajectories: list[np.ndarray]  # (T, 2) xy per recorded episode
-    scenarios: list[Any]
-    world: Any
-
-
-def evaluate(
-    policy: Policy,
-    stage: int,
-    episodes: int = 200,
-    seed: int = 0,
-    variant: str = "ros1",
-    max_steps: int | None = None,
-    sim_overrides: dict | None = None,
-    record: int = 12,
-    batch: int | None = None,
-) -> EvalResult:
-    """Run each seeded scenario once with the greedy policy; rates and means over episodes."""
-    from tb3nav.sim.env import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_TIMEOUT
-    from tb3nav.sim.scenarios import make_scenarios
-    from tb3nav.training.envs import make_sim_config, make_vector_env
-
-    if episodes < 1:
-        raise ValueError(f"episodes: must be >= 1, got {episodes}")
-    sim_cfg = make_sim_config(stage=stage, contract=policy.contract, variant=variant, on_goal="reset",
-                              max_steps=max_steps, random_start=False, overrides=sim_overrides or {})
-    scenarios = make_scenarios(sim_cfg, episodes, seed)
-    batch = min(episodes, batch or episodes)
-    per: list[dict[str, Any]] = []
-    trajectories: list[np.ndarray] = []
-    world = None
-    for start in range(0, episodes, batch):
-        chunk = scenarios[start:start + batch]
-        n = len(chunk)
-        env = make_vector_env(sim_cfg, n)
-        world = getattr(env, "world", None) or getattr(getattr(env, "sim", None), "world", None)
-        obs, _ = env.reset(seed=seed + start, options={"scenarios": chunk})
-        getattr(policy, "bind", lambda _env: None)(env)  # map-aware policies (training/baselines.py)
-        done = np.zeros(n, dtype=bool)
-        outcome = np.zeros(n, dtype=np.int64)
-        steps = np.zeros(n, dtype=np.int64)
-        path = np.full(n, np.nan)
-        rec = [i for i in range(n) if start + i < record]
-        traj = {i: [] for i in rec}
-        sim = getattr(env, "sim", None)
-        while not done.all():
-            if sim is not None:
-                for i in rec:
-                    if not done[i]:
-                        traj[i].append((float(sim.x[i]), float(sim.y[i])))
-            actions = np.asarray(policy.act_batch(obs), dtype=np.int64)
-            obs, _, term, trunc, info = env.step(actions)
-            fin = (np.asarray(term) | np.asarray(trunc)) & ~done
-            steps[~done] += 1
-            if fin.any():
-                oc = np.asarray(info["outcome"])
-                outcome[fin] = oc[fin]
-                if "path_length" in info:
-                    path[fin] = np.asarray(info["path_length"])[fin]
-                if "episode_length" in info:
-                    steps[fin] = np.asarray(info["episode_length"])[fin]
-                if sim is not None and "final_obs" in info:
-                    pass
-                done |= fin
-        env.close()
-        for i in range(n):
-            per.append({"scenario": start + i, "outcome": int(outcome[i]), "steps": int(steps[i]),
-                        "path_length_m": float(path[i])})
-        trajectories += [np.asarray(traj[i]) for i in rec]
-    oc = np.array([p["outcome"] for p in per])
-    st = np.array([p["steps"] for p in per])
-    pl = np.array([p["path_length_m"] for p in per])
-    goal = oc == OUTCOME_GOAL
-    summary = {
-        "stage": int(stage),
-        "variant": variant,
-        "episodes": int(episodes),
-        "seed": int(seed),
-        "success_rate": float(goal.mean()),
-        "collision_rate": float((oc == OUTCOME_COLLISION).mean()),
-        "timeout_rate": float((oc == OUTCOME_TIMEOUT).mean()),
-        "mean_steps_to_goal": float(st[goal].mean()) if goal.any() else math.nan,
-        "mean_path_length_m": float(np.nanmean(pl[goal])) if goal.any() and np.isfinite(pl[goal]).any() else math.nan,
-        "mean_steps": float(st.mean()),
-        "contract": policy.contract.to_dict(),
-    }
-    return EvalResult(summary, per, trajectories, scenarios, world)
-
-
-def plot_trajectories(result: EvalResult, out: str | os.PathLike, title: str | None = None) -> Path:
-    """PNG of the recorded trajectories over the map (:func:`tb3nav.sim.render.draw_trajectories`)."""
-    from tb3nav.sim.render import render_trajectories
-    from tb3nav.training.plots import save_figure
-
-    n = len(result.trajectories)
-    scen = result.scenarios[:n]
-    s = result.summary
-    fig = render_trajectories(
-        result.world, result.trajectories, outcomes=[result.per_episode[k]["outcome"] for k in range(n)],
-        starts=[(c.start_x, c.start_y) for c in scen], goals=[(c.goal_x, c.goal_y) for c in scen],
-        title=title or f"stage {s['stage']}: success {s['success_rate']:.3f}, collision "
-                       f"{s['collision_rate']:.3f}, timeout {s['timeout_rate']:.3f} (n={s['episodes']})")
-    return save_figure(fig, out)
-
-
 def value_bias(
     policy, stage: int, episodes: int = 100, seed: int = 0, gamma: float = 0.99, variant: str = "ros1",
 ) -> dict[str, float]:
@@ -204,7 +84,7 @@ def value_bias(
     underestimate of G near the end of a timed-out episode). ``bias_ended`` is the same mean over
     the episodes that ended in a goal or a collision only (free of that truncation; NaN if none;
     ``ended_episodes`` counts them). Needs ``policy.q_values``; the seeded scenarios are those of
-    :func:`evaluate`.
+    ``tb3nav eval --stage``.
     """
     from tb3nav.sim.scenarios import make_scenarios
     from tb3nav.training.envs import make_sim_config, make_vector_env
