@@ -25,10 +25,11 @@ PROCEDURAL_OFFSETS = {"procedural_static": 300_000, "procedural_moving": 800_000
 SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural_moving")
 
 
-def validation_set(name: str, episodes: int):
-    from tb3nav.training.eval_sets import named_set
+def validation_set(name: str, episodes: int, contract=None):
+    """One validation set (the baselines are tuned on exactly these: benchmarks/tune_baselines.py)."""
+    from tb3nav.training.worldsets import named_set
 
-    return named_set(name, episodes, STAGE_SEED, PROCEDURAL_OFFSETS.get(name))
+    return named_set(name, episodes, STAGE_SEED, PROCEDURAL_OFFSETS.get(name), contract=contract)
 
 
 def score(row: dict[str, list[float]]) -> float:
@@ -45,8 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=str(OUT))
     args = p.parse_args(argv)
     from tb3nav.provenance import atomic_write_text
-    from tb3nav.training.eval_sets import evaluate_set
     from tb3nav.training.evaluate import load_policy
+    from tb3nav.training.rollout import RolloutConfig, run_set
 
     out = Path(args.out)
     data = json.loads(out.read_text()) if out.exists() else {}
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         row: dict[str, list[float]] = {}
         t0 = time.perf_counter()
         for s in sets:
-            res = evaluate_set(lambda: policy, cache[s], seed=STAGE_SEED).summary
+            res = run_set(policy, cache[s], RolloutConfig(seed=STAGE_SEED)).summary
             row[s] = [round(res["success_rate"], 4), round(res["collision_rate"], 4)]
         key = f"{ck} ({args.episodes}/set)"
         if out.exists():  # merge with what other selections wrote meanwhile (they may run in parallel)

@@ -14,14 +14,15 @@ KEYS = ("success_rate", "collision_rate", "timeout_rate", "p5_clearance_m", "tim
 
 
 def main() -> int:
-    from tb3nav.training.eval_sets import evaluate_set, named_set
     from tb3nav.training.evaluate import load_policy
+    from tb3nav.training.rollout import RolloutConfig, run_set
+    from tb3nav.training.worldsets import named_set
 
     out: dict[str, dict] = {}
     for m in MODELS:
         pol = load_policy(m)
         for s in SETS:
-            r = evaluate_set(lambda: pol, named_set(s, 200, 2027), seed=2027).summary
+            r = run_set(pol, named_set(s, 200, 2027, contract=pol.contract), RolloutConfig(seed=2027)).summary
             out[f"{m} {s}"] = {k: r[k] for k in KEYS}
             print(m, s, out[f"{m} {s}"], flush=True)
     Path("benchmarks/results/stage_models_unseen.json").write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")

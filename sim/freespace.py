@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from tb3nav.sim import kernels
-from tb3nav.sim.worlds import World
+from tb3nav.sim.worlds import World, grid_blocked, grid_params
 
 
 # Grids whose blocked-cell boundary merges into at most this many straight edges are raycast
@@ -36,14 +36,14 @@ class WorldArrays:
         self.ray_seg, self.ray_one_sided = self.seg, self.one_sided
         self.grid_rays = "none"
         if world.grid is not None:
-            self.grid = np.ascontiguousarray(world.grid.blocked, dtype=np.uint8)
-            self.gp = world.grid.params()
+            self.grid = grid_blocked(world)
+            self.gp = grid_params(world.grid)
             self.ray_grid = self.grid
             self.grid_rays = "dda"
             if grid_rays != "dda":
                 from tb3nav.sim.nav2map import grid_boundary_segments
 
-                edges = grid_boundary_segments(world.grid.blocked)
+                edges = grid_boundary_segments(self.grid)
                 if grid_rays == "edges" or len(edges) <= MAX_GRID_EDGE_SEGMENTS:
                     g = world.grid
                     ox, oy, oyaw = g.origin

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from tb3nav.runtime.mapfile import FREE, MODES, OCCUPIED, UNKNOWN, MapGrid, classify, load_map_grid, read_map_yaml
-from tb3nav.sim.worlds import GoalRule, OccupancyGrid, World
+from tb3nav.sim.worlds import GoalRule, World
 
 __all__ = ["FREE", "OCCUPIED", "UNKNOWN", "MODES", "classify", "read_map_yaml", "load_nav2_map",
            "grid_boundary_segments", "write_nav2_map", "rasterize_world", "make_example_map", "make_office_map"]
@@ -31,12 +31,9 @@ def load_nav2_map(yaml_path: str | Path, unknown: str = "occupied", goal_clearan
         raise ValueError(f"unknown: must be 'occupied' or 'free', got {unknown!r}")
     m = load_map_grid(path)
     meta, state = m.meta, m.state
-    blocked = m.blocked(unknown)
     res = m.resolution
-    ox, oy, oyaw = m.origin
-    grid = OccupancyGrid(np.ascontiguousarray(blocked.astype(np.uint8)), state, res, (ox, oy, oyaw), str(path))
     rows, cols = np.nonzero(state == FREE)
-    cx, cy = grid.cell_centres_world(rows, cols)
+    cx, cy = m.cell_centre(rows, cols)
     bounds = (float(cx.min() - res), float(cx.max() + res), float(cy.min() - res), float(cy.max() + res))
     mid = np.argmin(np.hypot(cx - cx.mean(), cy - cy.mean()))
     return World(
@@ -48,8 +45,9 @@ def load_nav2_map(yaml_path: str | Path, unknown: str = "occupied", goal_clearan
         bounds=bounds,
         start=(float(cx[mid]), float(cy[mid]), 0.0),
         goal_rule=GoalRule("free_space", clearance_m=goal_clearance_m, min_distance_m=min_goal_distance_m),
-        grid=grid,
+        grid=m,
         info={"map_yaml": str(path), **meta},
+        grid_unknown=unknown,
     )
 
 
@@ -138,9 +136,8 @@ EXAMPLE_MAP = Path(__file__).parent / "maps" / "plaza.yaml"
 def map_grid_of(world: World, resolution: float = 0.05) -> "MapGrid":
     """A :class:`tb3nav.runtime.mapfile.MapGrid` of a world: its occupancy grid, or its
     geometry rasterised like a SLAM map (walls and static cylinders occupied; m)."""
-    g = world.grid
-    if g is not None:
-        return MapGrid(np.asarray(g.state), float(g.resolution), tuple(g.origin), g.source or world.name, {})
+    if world.grid is not None:
+        return world.grid
     state, origin = rasterize_world(world, resolution)
     return MapGrid(state, float(resolution), origin, world.name, {})
 

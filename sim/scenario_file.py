@@ -163,7 +163,7 @@ def check_scenarios(path: Path, entries: list[tuple[int, Scenario]], world, robo
                 c, sn = math.cos(oyaw), math.sin(oyaw)
                 col = math.floor((c * (x - ox) + sn * (y - oy)) / grid.resolution)
                 row = math.floor((-sn * (x - ox) + c * (y - oy)) / grid.resolution)
-                h, w = grid.shape
+                h, w = grid.state.shape
                 outside = not (0 <= row < h and 0 <= col < w) or int(grid.state[row, col]) == 2
             if outside:
                 raise ScenarioFileError(f"{path}:{line}: {name} ({x}, {y}) is outside the map {world.name} "

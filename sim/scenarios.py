@@ -18,7 +18,7 @@ from tb3nav.runtime.contract import PolicyContract
 from tb3nav.sim.config import SimConfig
 from tb3nav.sim.freespace import FreeSpaceSampler, WorldArrays
 from tb3nav.sim.goals import GoalSampler
-from tb3nav.sim.worlds import World, world_from_config
+from tb3nav.sim.worlds import World, static_world, world_from_config
 
 
 @dataclass(frozen=True)
@@ -60,8 +60,7 @@ def make_scenarios(world_or_config: World | SimConfig, n: int, seed: int,
     radius = float(contract.robot["radius_m"])
     rng = np.random.default_rng(seed)
     arrays = WorldArrays(world)
-    static = WorldArrays(World(world.name, world.segments, world.segment_one_sided, world.circles, (),
-                               world.bounds, world.start, world.goal_rule, world.grid))
+    static = WorldArrays(static_world(world))
     free = FreeSpaceSampler(arrays)
     goals = GoalSampler(world.goal_rule, FreeSpaceSampler(static))
     period = world.obstacle_period_s if world.moving else 0.0

@@ -9,7 +9,9 @@ Frames and units: everything is in the world frame, which is also the robot's od
 - ``circles`` (C, 3) ``[cx, cy, r]``: static cylinders;
 - ``moving``: moving cylinders (:class:`MovingCircle`: a rigid rotation about the origin or a
   closed waypoint loop at constant speed), positioned by the world clock ``t`` (s);
-- ``grid``: an optional occupancy grid (:class:`OccupancyGrid`, Nav2 maps);
+- ``grid``: an optional occupancy grid (the project's one grid class,
+  :class:`tb3nav.runtime.mapfile.MapGrid`: Nav2 maps), ``grid_unknown`` whether its unknown
+  cells are ``occupied`` (default) or ``free`` for rays and the robot;
 - ``start``: default start pose, ``goal_rule``: how goals are drawn (:class:`GoalRule`);
 - ``bounds`` ``(xmin, xmax, ymin, ymax)``: the free interior used for sampling and rendering.
 
@@ -19,10 +21,13 @@ Frames and units: everything is in the world frame, which is also the robot's od
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from tb3nav.runtime.mapfile import MapGrid
 
 VARIANTS = ("ros1", "jazzy")
 STAGES = (1, 2, 3, 4)
@@ -108,37 +113,17 @@ class MovingCircle:
         return abs(self.speed)
 
 
-@dataclass(frozen=True)
-class OccupancyGrid:
-    """A Nav2-style occupancy grid. ``blocked[row, col]`` with row 0 at the map origin's y.
+def grid_blocked(world: "World") -> np.ndarray:
+    """(H, W) uint8 blocked cells of a grid world (occupied, and unknown unless
+    ``world.grid_unknown == "free"``): what rays and the robot cannot pass."""
+    return np.ascontiguousarray(world.grid.blocked(world.grid_unknown), dtype=np.uint8)
 
-    Cell (row, col) covers ``[col*res, (col+1)*res) x [row*res, (row+1)*res)`` in the grid
-    frame, whose origin and yaw in the world frame are ``origin = (x, y, yaw)``.
-    ``state`` keeps the classification: 0 free, 1 occupied, 2 unknown.
-    """
 
-    blocked: np.ndarray
-    state: np.ndarray
-    resolution: float
-    origin: tuple[float, float, float]
-    source: str = ""
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return tuple(self.blocked.shape)  # type: ignore[return-value]
-
-    def params(self) -> np.ndarray:
-        """Packed for the kernels: [res, ox, oy, cos(yaw), sin(yaw), rows, cols]."""
-        ox, oy, oyaw = self.origin
-        h, w = self.blocked.shape
-        return np.array([self.resolution, ox, oy, math.cos(oyaw), math.sin(oyaw), h, w], dtype=np.float64)
-
-    def cell_centres_world(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        ox, oy, oyaw = self.origin
-        lx = (np.asarray(cols) + 0.5) * self.resolution
-        ly = (np.asarray(rows) + 0.5) * self.resolution
-        c, s = math.cos(oyaw), math.sin(oyaw)
-        return ox + c * lx - s * ly, oy + s * lx + c * ly
+def grid_params(grid: MapGrid) -> np.ndarray:
+    """A grid packed for the kernels: [res, ox, oy, cos(yaw), sin(yaw), rows, cols]."""
+    ox, oy, oyaw = grid.origin
+    h, w = grid.state.shape
+    return np.array([grid.resolution, ox, oy, math.cos(oyaw), math.sin(oyaw), h, w], dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -184,10 +169,11 @@ class World:
     bounds: tuple[float, float, float, float]
     start: tuple[float, float, float]
     goal_rule: GoalRule
-    grid: OccupancyGrid | None = None
+    grid: MapGrid | None = None
     stage: int | None = None
     variant: str | None = None
     info: dict = field(default_factory=dict)
+    grid_unknown: str = "occupied"
 
     def __post_init__(self) -> None:
         seg = np.ascontiguousarray(np.asarray(self.segments, dtype=np.float64).reshape(-1, 4))
@@ -271,7 +257,7 @@ class World:
     def describe(self) -> str:
         lines = [
             f"world {self.name}: {len(self.segments)} wall faces, {len(self.circles)} static cylinders, "
-            f"{len(self.moving)} moving cylinders" + (f", grid {self.grid.shape} @ {self.grid.resolution} m" if self.grid else ""),
+            f"{len(self.moving)} moving cylinders" + (f", grid {self.grid.state.shape} @ {self.grid.resolution} m" if self.grid else ""),
             f"  bounds x [{self.bounds[0]:.3f}, {self.bounds[1]:.3f}] y [{self.bounds[2]:.3f}, {self.bounds[3]:.3f}] m",
             f"  start (x, y, yaw) = ({self.start[0]:.3f}, {self.start[1]:.3f}, {self.start[2]:.3f})",
             f"  goal rule: {self.goal_rule.kind}" + (f", first goal {self.goal_rule.first_goal}" if self.goal_rule.first_goal else ""),
@@ -284,6 +270,11 @@ class World:
             else:
                 lines.append(f"  loop cylinder r {m.radius} speed {m.speed} m/s, {len(m.waypoints)} waypoints, loop {m.loop_length_m:.2f} m")
         return "\n".join(lines)
+
+
+def static_world(world: World) -> World:
+    """The world without its moving cylinders."""
+    return dataclasses.replace(world, moving=())
 
 
 def box_faces(cx: float, cy: float, yaw: float, length: float, width: float) -> np.ndarray:

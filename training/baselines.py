@@ -387,7 +387,8 @@ class AStarPolicy(_Baseline):
     def bind(self, sim) -> None:
         """Use ``sim`` (a :class:`tb3nav.sim.core.BatchSim`: true pose and world)."""
         from tb3nav.sim.freespace import WorldArrays
-        from tb3nav.training.worldsets import planner_for, static_world
+        from tb3nav.sim.worlds import static_world
+        from tb3nav.training.worldsets import planner_for
 
         if not hasattr(sim, "world") or not hasattr(sim, "num_envs"):
             raise ValueError("AStarPolicy.bind: needs a tb3nav BatchSim")
@@ -508,12 +509,19 @@ def recorded_winners(path: Path = TUNING_FILE) -> dict[str, dict[str, Any]]:
     return {name: dict(t["best"]) for name, t in data["baselines"].items()}
 
 
+def tuned(name: str) -> dict[str, Any]:
+    """The recorded winners for baseline ``name`` (``dwa_continuous``: DWA's; {} without the file)."""
+    if not TUNING_FILE.exists():
+        return {}
+    return recorded_winners().get("dwa" if name == "dwa_continuous" else name, {})
+
+
 def make_baseline(name: str, contract: PolicyContract | None = None, linear_m_s: float | None = None,
                   **config: Any):
     """A baseline policy by name (:data:`BASELINES`) on ``contract``'s observation and action
-    table, with the default (tuned) parameters unless ``config`` fields are given;
-    ``linear_m_s`` replaces a v1 contract's constant linear speed. ``dwa_continuous`` takes
-    ``dwa``'s tuned scores."""
+    table, with the recorded tuning winners (:func:`tuned`; equal to the code defaults, a test
+    checks it) unless ``config`` fields are given; ``linear_m_s`` replaces a v1 contract's
+    constant linear speed. ``dwa_continuous`` takes ``dwa``'s tuned scores."""
     contract = contract or PolicyContract()
     if linear_m_s is not None:
         contract = with_linear_speed(contract, linear_m_s)
@@ -521,7 +529,7 @@ def make_baseline(name: str, contract: PolicyContract | None = None, linear_m_s:
         raise ValueError(f"policy: {name!r} is not one of {BASELINES}")
     klass, cfg_class = CONFIGS[name]
     try:
-        cfg = cfg_class(**config)
+        cfg = cfg_class(**{**tuned(name), **config})
     except TypeError as exc:
         raise ValueError(f"{name} config: {exc}") from None
     return klass(contract, cfg)

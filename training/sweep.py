@@ -277,13 +277,15 @@ def run_job(job_d: dict[str, Any], root: str, eval_episodes: int = 200, bias_epi
 def evaluate_run(out: Path, cfg: TrainConfig, eval_episodes: int, bias_episodes: int) -> None:
     """Cache ``eval.json`` (greedy eval, seed 0) and ``qbias.json`` (max-Q minus the realised
     discounted return on greedy episodes) of a finished run."""
-    from tb3nav.training.evaluate import TorchPolicy, evaluate, value_bias
+    from tb3nav.training.evaluate import TorchPolicy, value_bias
+    from tb3nav.training.rollout import run_set
+    from tb3nav.training.worldsets import stage_set
 
     policy = None
     ev = out / "eval.json"
     if eval_episodes and not (ev.exists() and json.loads(ev.read_text()).get("episodes") == eval_episodes):
         policy = TorchPolicy(out / "final.pt")
-        summary = evaluate(policy, cfg.stage, episodes=eval_episodes, seed=0, variant=cfg.variant, record=0).summary
+        summary = run_set(policy, stage_set(cfg.stage, eval_episodes, 0, policy.contract, cfg.variant)).summary
         _write_json(ev, summary)
     qb = out / "qbias.json"
     if bias_episodes and not (qb.exists() and json.loads(qb.read_text()).get("episodes") == bias_episodes):

@@ -30,7 +30,7 @@ import numpy as np
 from tb3nav.runtime.contract import PolicyContract
 from tb3nav.runtime.global_planner import GridPlanner, PlannerConfig, PlanningError, path_length
 from tb3nav.sim.scenarios import Scenario, make_scenarios
-from tb3nav.sim.worlds import World
+from tb3nav.sim.worlds import World, static_world
 
 OPTIMAL_MARGIN_M = 0.05  # inflation beyond the robot radius of the optimal-path planner, every kind
 GRID_RESOLUTION_M = 0.05
@@ -68,12 +68,6 @@ class WorldSet:
     @property
     def episodes(self) -> int:
         return sum(len(s) for s in self.scenarios)
-
-
-def static_world(world: World) -> World:
-    """The world without its moving cylinders."""
-    return World(world.name, world.segments, world.segment_one_sided, world.circles, (), world.bounds,
-                 world.start, world.goal_rule, world.grid, world.stage, world.variant)
 
 
 def planner_for(world: World, radius_m: float, margin_m: float, cost_band_m: float = 0.0,

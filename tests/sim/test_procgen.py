@@ -43,7 +43,7 @@ def test_every_kind_builds_within_spec(kind):
 
 def test_movers_keep_clear_of_static_geometry():
     from tb3nav.sim.freespace import WorldArrays
-    from tb3nav.training.astar import static_world
+    from tb3nav.sim.worlds import static_world
 
     for seed in range(30):
         w = procedural_world(seed, moving=True)
@@ -70,7 +70,7 @@ def test_starts_and_goals_free_and_reachable():
     for moving in (False, True):
         ws = procedural_set(12, moving=moving)
         assert len(ws.worlds) == 12
-        for w, (s,), (length,) in zip(ws.worlds, ws.scenarios, ws.astar_length_m):
+        for w, (s,), (length,) in zip(ws.worlds, ws.scenarios, ws.optimal_m):
             sim = BatchSim(w, 1, seed=0)
             sim.reset_envs(None, [s])
             assert sim.clearance()[0] >= sim.radius_m      # the start is free (at its phase)

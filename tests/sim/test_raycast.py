@@ -134,13 +134,13 @@ def test_custom_angles_uniform_and_nonuniform_agree():
 
 
 def test_grid_dda_exact_cell_boundaries():
-    from tb3nav.sim.worlds import OccupancyGrid
+    from tb3nav.runtime.mapfile import MapGrid
 
     res = 0.05
     blocked = np.zeros((80, 80), np.uint8)
     blocked[:, 60] = 1  # a wall of cells at local x in [3.0, 3.05)
     blocked[10, :] = 1  # wall at local y in [0.5, 0.55)
-    grid = OccupancyGrid(blocked, blocked.copy(), res, (-1.0, -1.0, 0.0))
+    grid = MapGrid(blocked.copy(), res, (-1.0, -1.0, 0.0), "test", {})  # state: 1 = occupied
     world = World("g", np.zeros((0, 4)), np.zeros(0, bool), np.zeros((0, 3)), (), (-1, 3, -1, 3),
                   (0.0, 0.0, 0.0), RULE, grid=grid)
     sim = noiseless_sim(world)

@@ -98,7 +98,7 @@ def test_classify_modes():
 def test_example_map_loads_and_matches_geometry():
     w = load_nav2_map(EXAMPLE_MAP)
     assert w.grid is not None and w.grid.resolution == 0.05
-    assert w.grid.shape == (104, 104)
+    assert w.grid.state.shape == (104, 104)
     # the rasterised plaza seen from the same pose agrees with the exact geometric world
     geo = BatchSim(stage_world(4), 1, config=SimConfig(lidar_noise_sigma_m=0.0), seed=0)
     grid = BatchSim(w, 1, config=SimConfig(lidar_noise_sigma_m=0.0), seed=0)
