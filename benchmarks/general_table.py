@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-RESULTS = Path("benchmarks/results/general")
+RESULTS = Path(__file__).resolve().parent / "results" / "general"
 SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural_moving")
 CONDITIONS: dict[str, tuple[str, dict]] = {
     "nominal": ("nominal", {}),
@@ -197,7 +197,7 @@ def render_text(folder: Path = RESULTS) -> str:
                 drop = 100 * (m["success_rate"] - x["success_rate"])
                 lines.append(f"| {s} {CONDITIONS[c][0]}: at most 2 points lost | {drop:+.1f} points lost | {'yes' if drop <= 2.0 else '**no**'} |")
     for s in ("procedural_static", "procedural_moving"):
-        if Path(f"docs/img/general_{s}.png").exists():
+        if (Path(__file__).resolve().parents[1] / "docs" / "img" / f"general_{s}.png").exists():
             lines += ["", f"![general model on held-out {s}](img/general_{s}.png)"]
     return "\n".join(lines) + "\n"
 

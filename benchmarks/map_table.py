@@ -16,7 +16,7 @@ import math
 import time
 from pathlib import Path
 
-RESULTS = Path("benchmarks/results/maps")
+RESULTS = Path(__file__).resolve().parent / "results" / "maps"
 MAP = "sim/maps/office.yaml"
 SCENARIOS = "sim/maps/office_scenarios.yaml"
 RUNS = {"general": ("models/general.onnx", ("model", "dwa", "dwa_continuous", "apf", "astar")),

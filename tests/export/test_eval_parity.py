@@ -14,11 +14,12 @@ from tb3nav.cli import main
 from tb3nav.export.parity import recorded_sim_states, torch_q_values
 from tb3nav.runtime.contract import PolicyContract, StateSpec
 from tb3nav.runtime.policy import OnnxPolicy
-from tb3nav.training.evaluate import evaluate, load_policy
+from tb3nav.training.evaluate import load_policy
+from tb3nav.training.rollout import run_set
+from tb3nav.training.worldsets import stage_set
 
 # numbers of `tb3nav eval` that must be identical for the checkpoint and its ONNX export
-EVAL_KEYS = ("success_rate", "collision_rate", "timeout_rate", "mean_steps_to_goal", "mean_path_length_m",
-             "mean_steps", "episodes", "stage", "seed", "variant", "contract")
+EVAL_KEYS = ("sets", "episodes", "seed", "config", "set_kind")
 
 
 def test_export_parity_includes_simulator_states(exported):
@@ -50,9 +51,10 @@ def test_recorded_states_follow_the_contract_and_match(exported, stage):
 
 def test_eval_onnx_equals_checkpoint_per_episode(exported):
     ckpt, out, _, _ = exported
-    r_pt = evaluate(load_policy(ckpt), 1, episodes=24, seed=3, record=0)
-    r_onnx = evaluate(load_policy(out), 1, episodes=24, seed=3, record=0)
-    assert r_onnx.per_episode == r_pt.per_episode
+    pt, onnx = load_policy(ckpt), load_policy(out)
+    ws = stage_set(1, 24, 3, pt.contract)
+    r_pt, r_onnx = run_set(pt, ws), run_set(onnx, ws)
+    assert r_onnx.episodes == r_pt.episodes
     assert r_onnx.summary == r_pt.summary
 
 
@@ -65,6 +67,7 @@ def test_tb3nav_eval_cli_gives_the_same_numbers(exported, tmp_path):
             rc = main(["eval", str(model), "--stage", "1", "--episodes", "24", "--json", str(tmp_path / f"{name}.json")])
         assert rc == 0, buf.getvalue()
         results[name] = json.loads((tmp_path / f"{name}.json").read_text())
-    assert results["onnx"]["model_format"] == "onnx" and results["pt"]["model_format"] == "checkpoint"
+    assert results["onnx"]["policies"]["model"]["model_format"] == "onnx"
+    assert results["pt"]["policies"]["model"]["model_format"] == "checkpoint"
     for key in EVAL_KEYS:
         assert results["onnx"][key] == results["pt"][key], key

@@ -12,7 +12,9 @@ import torch
 
 from tb3nav.runtime.contract import PolicyContract
 from tb3nav.runtime.policy import OnnxPolicy
-from tb3nav.training.evaluate import evaluate, load_policy
+from tb3nav.training.evaluate import load_policy
+from tb3nav.training.rollout import run_set
+from tb3nav.training.worldsets import stage_set
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 SHIPPED = sorted(MODELS.glob("stage*.pt"))
@@ -42,7 +44,8 @@ def test_shipped_onnx_is_exported_from_the_shipped_checkpoint(pt):
 @pytest.mark.parametrize("pt", SHIPPED, ids=[p.stem for p in SHIPPED])
 def test_shipped_onnx_evaluates_like_its_checkpoint(pt):
     stage = int(torch.load(pt, map_location="cpu", weights_only=True)["stage"])
-    r_pt = evaluate(load_policy(pt), stage, episodes=16, seed=11, record=0)
-    r_onnx = evaluate(load_policy(pt.with_suffix(".onnx")), stage, episodes=16, seed=11, record=0)
-    assert r_onnx.per_episode == r_pt.per_episode
+    p_pt, p_onnx = load_policy(pt), load_policy(pt.with_suffix(".onnx"))
+    ws = stage_set(stage, 16, 11, p_pt.contract)
+    r_pt, r_onnx = run_set(p_pt, ws), run_set(p_onnx, ws)
+    assert r_onnx.episodes == r_pt.episodes
     assert r_onnx.summary == r_pt.summary

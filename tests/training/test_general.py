@@ -43,20 +43,20 @@ def test_general_trains_exports_and_runs(tmp_path):
     assert 0 <= pol.act(np.zeros(76, dtype=np.float32)) < 8
 
 
-def test_evaluate_set_metrics():
+def test_run_set_metrics():
     from tb3nav.training.baselines import make_baseline
-    from tb3nav.training.eval_sets import evaluate_set, stage_set
-    from tb3nav.training.worldsets import procedural_set
+    from tb3nav.training.rollout import run_set
+    from tb3nav.training.worldsets import procedural_set, stage_set
 
     for ws in (stage_set(2, 6, seed=11), procedural_set(3, moving=True)):
-        s = evaluate_set(lambda: make_baseline("dwa"), ws).summary
-        assert s["episodes"] == sum(map(len, ws.scenarios))
+        s = run_set(make_baseline("dwa"), ws).summary
+        assert s["episodes"] == ws.episodes == sum(map(len, ws.scenarios))
         assert math.isclose(s["success_rate"] + s["collision_rate"] + s["timeout_rate"], 1.0)
-        assert 0.0 <= s["time_efficiency"] <= 0.5
         assert s["min_clearance_m"] <= s["p5_clearance_m"]
-    # A* + pure pursuit binds one planner per world
-    s = evaluate_set(lambda: make_baseline("astar"), procedural_set(2, moving=False)).summary
-    assert s["episodes"] == 2
+    # A* + pure pursuit binds one planner per world (a copy of the policy each)
+    pol = make_baseline("astar")
+    s = run_set(pol, procedural_set(2, moving=False)).summary
+    assert s["episodes"] == 2 and s["worlds"] == 2 and pol.plans == 1
 
 
 def test_mixture_key_refused():

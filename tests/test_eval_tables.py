@@ -1,0 +1,51 @@
+"""Every evaluation table in the docs is the rendering of committed JSON (per-episode records):
+the general table and the stage tables (docs/evaluation.md), the map table (docs/navigation.md).
+A stale table fails here; regenerate with the ``--render`` / ``--render-json`` commands."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+from tb3nav.benchmarks import eval_table, general_table, map_table
+from tb3nav.training import baselines as B
+
+REPO = Path(__file__).resolve().parents[1]
+STAGE_JSON = REPO / "benchmarks" / "results" / "stage_tables.json"
+
+
+def test_general_table_is_generated_from_its_json():
+    block = general_table.block_of(REPO / "docs" / "evaluation.md")
+    assert block is not None
+    assert general_table.render_text() == block, "run `python benchmarks/general_table.py --render`"
+
+
+def test_stage_tables_are_generated_from_their_json():
+    text = (REPO / "docs" / "evaluation.md").read_text()
+    assert eval_table.stage_block(text) == eval_table.markdown_text(eval_table.load_report(STAGE_JSON)), \
+        "run `python benchmarks/eval_table.py --render-json benchmarks/results/stage_tables.json`"
+
+
+def test_map_table_is_generated_from_its_json():
+    assert map_table.render_text() == map_table.block_of(REPO / "docs" / "navigation.md"), \
+        "run `python benchmarks/map_table.py --render`"
+
+
+def test_a_changed_episode_makes_the_table_stale(tmp_path):
+    """The table is recomputed from the episodes, not from a stored summary."""
+    folder = tmp_path / "general"
+    shutil.copytree(general_table.RESULTS, folder)
+    f = folder / "model__stage1__nominal.json"
+    d = json.loads(f.read_text())
+    e = d["episodes"][0]
+    e["outcome"], e["spl"], e["time_ratio"], e["time_efficiency"] = "timeout", 0.0, None, 0.0
+    f.write_text(json.dumps(d))
+    assert general_table.render_text(folder) != general_table.render_text()
+
+
+def test_the_tables_ran_with_the_code_defaults():
+    for f in sorted(general_table.RESULTS.glob("*.json")):
+        s = json.loads(f.read_text())["summary"]
+        if s["policy"] != "model":
+            assert s["config"] == B.defaults(s["policy"]), f.name
