@@ -45,7 +45,7 @@ CONDITIONS: dict[str, tuple[str, dict, float | None, int | None]] = {
     "lds02": ("LDS-02 scans (~385 rays, NaN)", {"lidar_model": "lds02"}, None, None),
     "latency1": ("one-step action latency", {"dr": {"action_latency_steps": 1}}, None, None),
     "actuation": ("actuation noise (v, w x N(1, 0.1), w + N(0, 0.1))", {"dr": ACTUATION_NOISE}, None, None),
-    "period0.1": ("control period 0.1 s (1000 steps)", {}, 0.1, 1000),
+    "period0.1": ("control period 0.1 s", {}, 0.1, None),
 }
 NOISE_SWEEP = ("nominal", "noise0.03", "noise0.05")
 DROPOUT_SWEEP = ("nominal", "drop0.1", "drop0.3")
@@ -236,11 +236,12 @@ def markdown_text(report: dict[str, Any]) -> str:
           "separate row: the learned models and the other rows use the contract's "
           f"{report['linear_m_s']} m/s.",
           "- `astar` is a map-aware upper bound on the static world, not a fair competitor: it gets the "
-          "true pose and the world (`policy.bind(env)`), rasterises the static segments and cylinders "
-          "at 0.05 m inflated by the robot radius + a margin, plans 8-connected A* (octile heuristic, "
-          "an extra cost near obstacles) per episode and follows the path with pure pursuit, taking the "
-          "action nearest to the pure-pursuit omega among those whose arc over 1 s keeps clear of the "
-          "static map. It does not use the lidar, so it cannot see the moving cylinders of stages 3-4.",
+          "true pose and the world (`policy.bind(sim)`), plans with the runtime's `GridPlanner` (the robot's "
+          "`--map` planner: 8-connected A*, octile heuristic) on the static segments and cylinders rasterised "
+          "at 0.05 m, inflated by the robot radius + a margin, per episode, and follows the path with pure "
+          "pursuit, taking the action nearest to the pure-pursuit command among those whose arc over 1 s "
+          "keeps clear of the static map. It does not use the lidar, so it cannot see the moving cylinders "
+          "of stages 3-4.",
           "- Time to goal = mean steps to goal x control period, over successful episodes; path length "
           "likewise; SPL = mean of success x optimal / max(path, optimal) over all episodes.", ""]
     # tuning
@@ -281,7 +282,8 @@ def markdown_text(report: dict[str, Any]) -> str:
           "378-392 and end angles jittered by N(0, 0.004 rad) every scan, NaN for no return and "
           "outside the real 0.16-8 m, reported limits 0-100 m, reduced by the runtime's "
           "`ScanReducer` as on the robot). Control period 0.1 s: the policy's contract period "
-          "replaced (each action lasts half as long), 1000 steps (same 100 s). Columns:", ""]
+          "replaced (each action lasts half as long; the step limits are in time, so twice the steps). "
+          "Columns:", ""]
     L += [f"- `{c}`: {CONDITIONS[c][0]}" for c in conds]
     L.append("")
     for st in report["stages"]:

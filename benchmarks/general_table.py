@@ -24,7 +24,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-RESULTS = Path(__file__).resolve().parent / "results" / "general"
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "benchmarks" / "results" / "general"
 SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural_moving")
 CONDITIONS: dict[str, tuple[str, dict]] = {
     "nominal": ("nominal", {}),
@@ -55,43 +56,57 @@ def progress_bar(total: int, desc: str):
     return tqdm(total=total, desc=desc, unit="ep", leave=False, dynamic_ncols=True)
 
 
-def run(policies: list[str], sets: list[str], conditions: list[str], episodes: int, seed: int,
-        model: str | None, force: bool) -> None:
+_SETS: dict[tuple, Any] = {}
+
+
+def run_one(pol: str, s: str, c: str, episodes: int, seed: int, model: str) -> str:
+    """One (policy, set, condition): runs it and writes its JSON file; returns the printed line."""
     from tb3nav.training.baselines import action_set
     from tb3nav.training.evaluate import load_policy
     from tb3nav.training.rollout import RolloutConfig, result_json, run_set
     from tb3nav.training.worldsets import named_set
 
-    RESULTS.mkdir(parents=True, exist_ok=True)
     loaded = load_policy(model)
-    cache: dict[str, Any] = {}
-    for pol in policies:
-        conds = conditions if pol == "model" else ["nominal"]
-        for s in sets:
-            for c in conds:
-                out = RESULTS / f"{pol}__{s}__{c}.json"
-                if out.exists() and not force:
-                    continue
-                if s not in cache:
-                    cache[s] = named_set(s, episodes, seed, contract=loaded.contract)
-                t0 = time.perf_counter()
-                plot = pol == "model" and c == "nominal" and s.startswith("procedural")
-                policy = make_policy(pol, loaded)
-                cfg = RolloutConfig(sim=json.loads(json.dumps(CONDITIONS[c][1])), seed=seed, record=8 if plot else 0)
-                with progress_bar(cache[s].episodes, f"{pol} {s} {c}") as bar:
-                    res = run_set(policy, cache[s], cfg, progress=bar.update)
-                if plot:
-                    plot_worlds(res, Path(f"docs/img/general_{s}.png"), f"general model, held-out {s.replace('_', ' ')}")
-                summary = dict(res.summary, policy=pol, condition=c, model=model if pol == "model" else None,
-                               action_set=getattr(policy, "action_set", lambda: action_set(policy.contract))(),
-                               config=getattr(policy, "describe", dict)().get("config", {}),
-                               seed=seed, wall_s=round(time.perf_counter() - t0, 1))
-                data = result_json(res)
-                data["summary"] = {**data["summary"], **{k: v for k, v in summary.items() if k not in data["summary"]}}
-                out.write_text(json.dumps(data, indent=1) + "\n")
-                print(f"{pol:14s} {s:18s} {c:14s} success {summary['success_rate']:.3f} collision "
-                      f"{summary['collision_rate']:.3f} SPL {summary['spl']:.3f} p5 clearance "
-                      f"{summary['p5_clearance_m']:.3f} m ({summary['wall_s']} s)", flush=True)
+    key = (s, episodes, seed)
+    if key not in _SETS:
+        _SETS[key] = named_set(s, episodes, seed, contract=loaded.contract)
+    ws = _SETS[key]
+    t0 = time.perf_counter()
+    plot = pol == "model" and c == "nominal" and s.startswith("procedural")
+    policy = make_policy(pol, loaded)
+    cfg = RolloutConfig(sim=json.loads(json.dumps(CONDITIONS[c][1])), seed=seed, record=8 if plot else 0)
+    with progress_bar(ws.episodes, f"{pol} {s} {c}") as bar:
+        res = run_set(policy, ws, cfg, progress=bar.update)
+    if plot:
+        plot_worlds(res, REPO / "docs" / "img" / f"general_{s}.png", f"general model, held-out {s.replace('_', ' ')}")
+    summary = dict(res.summary, policy=pol, condition=c, model=model if pol == "model" else None,
+                   action_set=getattr(policy, "action_set", lambda: action_set(policy.contract))(),
+                   config=getattr(policy, "describe", dict)().get("config", {}),
+                   seed=seed, wall_s=round(time.perf_counter() - t0, 1))
+    data = result_json(res)
+    data["summary"] = {**data["summary"], **{k: v for k, v in summary.items() if k not in data["summary"]}}
+    (RESULTS / f"{pol}__{s}__{c}.json").write_text(json.dumps(data, indent=1) + "\n")
+    return (f"{pol:14s} {s:18s} {c:14s} success {summary['success_rate']:.3f} collision "
+            f"{summary['collision_rate']:.3f} SPL {summary['spl']:.3f} p5 clearance "
+            f"{summary['p5_clearance_m']:.3f} m ({summary['wall_s']} s)")
+
+
+def run(policies: list[str], sets: list[str], conditions: list[str], episodes: int, seed: int,
+        model: str | None, force: bool, jobs: int = 1) -> None:
+    """Every (policy, set, condition) without a JSON file (all with ``force``); ``jobs`` processes."""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    todo = [(p, s, c) for p in policies for s in sets for c in (conditions if p == "model" else ["nominal"])
+            if force or not (RESULTS / f"{p}__{s}__{c}.json").exists()]
+    if jobs <= 1:
+        for p, s, c in todo:
+            print(run_one(p, s, c, episodes, seed, model), flush=True)
+        return
+    from concurrent.futures import ProcessPoolExecutor
+
+    n = len(todo)
+    with ProcessPoolExecutor(max_workers=jobs) as ex:
+        for line in ex.map(run_one, *zip(*todo), [episodes] * n, [seed] * n, [model] * n):
+            print(line, flush=True)
 
 
 def plot_worlds(res, path: Path, title: str) -> None:
@@ -197,7 +212,7 @@ def render_text(folder: Path = RESULTS) -> str:
                 drop = 100 * (m["success_rate"] - x["success_rate"])
                 lines.append(f"| {s} {CONDITIONS[c][0]}: at most 2 points lost | {drop:+.1f} points lost | {'yes' if drop <= 2.0 else '**no**'} |")
     for s in ("procedural_static", "procedural_moving"):
-        if (Path(__file__).resolve().parents[1] / "docs" / "img" / f"general_{s}.png").exists():
+        if (REPO / "docs" / "img" / f"general_{s}.png").exists():
             lines += ["", f"![general model on held-out {s}](img/general_{s}.png)"]
     return "\n".join(lines) + "\n"
 
@@ -239,6 +254,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=2027, help="scenario seed of the stage sets")
     parser.add_argument("--model", default="models/general.onnx")
     parser.add_argument("--force", action="store_true", help="recompute cached results")
+    parser.add_argument("--jobs", type=int, default=1, help="processes (one (policy, set, condition) each)")
     parser.add_argument("--render", action="store_true", help="only write the markdown from the JSON files")
     parser.add_argument("--out", default="docs/evaluation.md")
     parser.add_argument("--write-eval", default=None, metavar="JSON",
@@ -252,7 +268,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     if not args.render:
         run([p for p in args.policies.split(",") if p], [s for s in args.sets.split(",") if s],
-            [c for c in args.conditions.split(",") if c], args.episodes, args.seed, args.model, args.force)
+            [c for c in args.conditions.split(",") if c], args.episodes, args.seed, args.model, args.force, args.jobs)
     print(render(Path(args.out)))
     if args.write_eval:
         write_eval(Path(args.write_eval), args)

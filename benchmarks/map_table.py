@@ -21,7 +21,9 @@ MAP = "sim/maps/office.yaml"
 SCENARIOS = "sim/maps/office_scenarios.yaml"
 RUNS = {"general": ("models/general.onnx", ("model", "dwa", "dwa_continuous", "apf", "astar")),
         "stage2": ("models/stage2.onnx", ("model",))}
-DOC = Path("docs/navigation.md")
+DOC = Path(__file__).resolve().parents[1] / "docs" / "navigation.md"
+PLOT = Path(__file__).resolve().parents[1] / "docs" / "img" / "eval_office.png"
+PLOT_EPISODES = 12
 BEGIN, END = "<!-- map-table:begin -->", "<!-- map-table:end -->"
 
 
@@ -38,6 +40,7 @@ def run(force: bool = False) -> None:
     for key, (path, policies) in RUNS.items():
         model = load_policy(path)
         ws = map_set(MAP, SCENARIOS, robot_radius_m=float(model.contract.robot["radius_m"]))
+        plots = {}
         for pol in policies:
             out = RESULTS / f"{key}__{pol}.json"
             if out.exists() and not force:
@@ -45,7 +48,8 @@ def run(force: bool = False) -> None:
             policy = model if pol == "model" else make_baseline(pol, model.contract)
             t0 = time.perf_counter()
             with tqdm(total=ws.episodes, desc=f"{key} {pol}", unit="ep", leave=False, dynamic_ncols=True) as bar:
-                res = run_set(policy, ws, RolloutConfig(), progress=bar.update)
+                res = run_set(policy, ws, RolloutConfig(record=PLOT_EPISODES), progress=bar.update)
+            plots[pol] = res
             data = result_json(res)
             data["summary"].update(model=path, policy=pol, map=MAP, scenarios=SCENARIOS,
                                    action_set=getattr(policy, "action_set", lambda: action_set(policy.contract))(),
@@ -53,6 +57,10 @@ def run(force: bool = False) -> None:
             out.write_text(json.dumps(data, indent=1) + "\n")
             print(f"{key:8s} {pol:14s} success {res.summary['success_rate']:.3f} SPL {res.summary['spl']:.3f} "
                   f"({data['summary']['wall_s']} s)", flush=True)
+        if key == "general" and len(plots) == len(policies):
+            from tb3nav.training.cli_eval import plot_results
+
+            plot_results(plots, PLOT, f"{ws.name}: first {PLOT_EPISODES} of {ws.episodes} scenarios, {path}")
 
 
 def _f(v, d: int = 3) -> str:

@@ -159,12 +159,12 @@ class DWAConfig:
     w_progress: weights of the three scores (each in about [0, 1]); w_stop: cost of a stop.
     """
 
-    horizon_s: float = 2.5
+    horizon_s: float = 1.5
     dt_s: float = 0.1
     safety_m: float = 0.12
     clearance_cap_m: float = 0.5
     w_heading: float = 1.0
-    w_clearance: float = 0.5
+    w_clearance: float = 0.2
     w_progress: float = 1.0
     w_stop: float = 0.5
 
@@ -301,9 +301,9 @@ class APFConfig:
     (distance floor of the repulsion, m)."""
 
     k_att: float = 1.0
-    k_rep: float = 0.1
+    k_rep: float = 0.05
     influence_m: float = 0.5
-    k_w: float = 1.0
+    k_w: float = 2.0
     min_rho_m: float = 0.02
 
 
@@ -361,10 +361,10 @@ class AStarConfig:
     (clearance > radius + check_margin_m) and takes the safe action nearest to the
     pure-pursuit command (0 = off)."""
 
-    margin_m: float = 0.05
+    margin_m: float = 0.02
     cost_weight: float = 0.0
     cost_band_m: float = 0.2
-    lookahead_m: float = 0.2
+    lookahead_m: float = 0.3
     check_horizon_s: float = 1.0
     check_margin_m: float = 0.02
 

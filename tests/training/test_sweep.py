@@ -188,20 +188,26 @@ def test_a_run_trained_on_is_evaluated_again(tmp_path, toy_env_factory, monkeypa
     import functools
 
     from tb3nav.training import evaluate as evaluate_mod
+    from tb3nav.training import rollout as rollout_mod
     from tb3nav.training import trainer as trainer_mod
+    from tb3nav.training import worldsets as worldsets_mod
     from tb3nav.training.sweep import run_job
 
     calls = []
 
-    def fake_evaluate(policy, stage, episodes, seed, variant, record):
+    def fake_stage_set(stage, episodes, seed, contract, variant):
+        return type("W", (), {"episodes": episodes})()
+
+    def fake_run_set(policy, world_set):
         calls.append("eval")
-        return type("R", (), {"summary": {"episodes": episodes, "success_rate": float(len(calls))}})()
+        return type("R", (), {"summary": {"episodes": world_set.episodes, "success_rate": float(len(calls))}})()
 
     def fake_bias(policy, stage, episodes, seed, gamma, variant):
         calls.append("bias")
         return {"mean_bias": float(len(calls))}
 
-    monkeypatch.setattr(evaluate_mod, "evaluate", fake_evaluate)
+    monkeypatch.setattr(worldsets_mod, "stage_set", fake_stage_set)
+    monkeypatch.setattr(rollout_mod, "run_set", fake_run_set)
     monkeypatch.setattr(evaluate_mod, "value_bias", fake_bias)
     monkeypatch.setattr(trainer_mod, "Trainer", functools.partial(trainer_mod.Trainer, env_factory=toy_env_factory))
     common = ["max_steps=20", "tensorboard=false", "hidden=16,16"]
