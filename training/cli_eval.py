@@ -157,6 +157,7 @@ def _describe(policy: Any, args: argparse.Namespace, name: str) -> dict[str, Any
     d.setdefault("policy", name)
     d.setdefault("action_set", action_set(policy.contract))
     d["guard"] = "runtime SafetyGuard" if args.guard else None
+    d["contract"] = policy.contract.to_dict()
     if name == "model":
         d["model_format"] = "onnx" if args.model.suffix.lower() == ".onnx" else "checkpoint"
         ck = getattr(policy, "checkpoint", None)

@@ -41,20 +41,23 @@ def test_train_resume_eval_plot(tmp_path, capsys):
     j, png = tmp_path / "eval.json", tmp_path / "traj.png"
     assert tb3nav(["eval", str(out / "final.pt"), "--episodes", "6", "--seed", "3",
                    "--json", str(j), "--plot", str(png), "--trajectories", "3"]) == 0
-    res = json.loads(j.read_text())
-    for k in ("success_rate", "collision_rate", "timeout_rate", "episodes", "stage", "seed",
-              "mean_steps_to_goal", "mean_path_length_m", "model", "model_sha256", "git_revision"):
+    rep = json.loads(j.read_text())
+    for k in ("sets", "policies", "episodes", "seed", "set_kind", "model", "model_sha256", "git_revision", "config"):
+        assert k in rep
+    assert rep["episodes"] == 6 and rep["seed"] == 3 and list(rep["sets"]) == ["stage1"]  # the model's stage
+    res = rep["sets"]["stage1"]["model"]["summary"]
+    for k in ("success_rate", "collision_rate", "timeout_rate", "mean_time_to_goal_s", "mean_path_length_m", "spl",
+              "mean_time_ratio", "min_clearance_m", "p5_clearance_m", "time_efficiency"):
         assert k in res
-    assert res["episodes"] == 6 and res["stage"] == 1 and res["seed"] == 3
     assert abs(res["success_rate"] + res["collision_rate"] + res["timeout_rate"] - 1.0) < 1e-9
     # the env was built from the MODEL's contract (nearest), not the default (sector_min)
-    assert res["contract"]["state"]["reduction"] == "nearest"
+    assert rep["policies"]["model"]["contract"]["state"]["reduction"] == "nearest"
     assert png.stat().st_size > 1000
     # the same scenarios give the same numbers
     j2 = tmp_path / "eval2.json"
     assert tb3nav(["eval", str(out / "final.pt"), "--episodes", "6", "--seed", "3", "--json", str(j2)]) == 0
     r2 = json.loads(j2.read_text())
-    assert (r2["success_rate"], r2["mean_steps"]) == (res["success_rate"], res["mean_steps"])
+    assert r2["sets"] == rep["sets"]
 
     import math
 

@@ -114,10 +114,13 @@ def test_retimed_policy_and_condition_run():
     from tb3nav.training.baselines import make_baseline
 
     pol = make_baseline("dwa", C)
-    rt = ET.Retimed(pol, 0.1)
-    assert rt.contract.control_period_s == 0.1 and pol.contract.control_period_s == C.control_period_s
     res = ET.run_condition(pol, 1, "period0.1", episodes=3, seed=0)
-    assert res.summary["contract"]["control_period_s"] == 0.1
+    base = ET.run_condition(pol, 1, "nominal", episodes=3, seed=0)
+    assert pol.contract.control_period_s == C.control_period_s  # the policy's own contract is untouched
+    for e, b in zip(res.episodes, base.episodes):  # half the period: twice the steps, the same time limit
+        assert abs(e["max_steps"] - 2 * b["max_steps"]) <= 1
+        if e["outcome"] == "goal" and b["outcome"] == "goal":
+            assert e["time_s"] == pytest.approx(e["steps"] * 0.1)
     res2 = ET.run_condition(make_baseline("astar", C), 1, "lds02", episodes=3, seed=0)
     assert res2.summary["episodes"] == 3
     with pytest.raises(ValueError, match="condition"):
@@ -150,7 +153,7 @@ def test_eval_table_writes_the_report(tmp_path, capsys):
     parser = argparse.ArgumentParser()
     ET.add_arguments(parser)
     out = tmp_path / "docs" / "evaluation.md"
-    args = parser.parse_args(["--stages", "1", "--episodes", "4", "--no-tune", "--models", str(models),
+    args = parser.parse_args(["--stages", "1", "--episodes", "4", "--models", str(models),
                               "--out", str(out), "--img", str(tmp_path / "img"), "--json", str(tmp_path / "r.json"),
                               "--conditions", "nominal,drop0.3,noise0.03"])
     assert ET.main(args) == 0
@@ -171,6 +174,7 @@ def test_eval_table_writes_the_report(tmp_path, capsys):
     again = tmp_path / "again.md"
     assert ET.main(parser.parse_args(["--render-json", str(tmp_path / "r.json"), "--out", str(again)])) == 0
     assert again.read_text() == text
+    assert ET.stage_block(text) == ET.markdown_text(ET.load_report(tmp_path / "r.json"))
 
 
 def test_eval_table_bad_arguments(capsys):
