@@ -261,7 +261,7 @@ class _Run:
         self.outcome[end_c], self.outcome[end_g], self.outcome[end_t] = OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_TIMEOUT
         self.active = act & ~(end_c | end_g | end_t)
 
-    def records(self, dt: float, set_name: str) -> list[dict[str, Any]]:
+    def records(self, dt: float) -> list[dict[str, Any]]:
         clear = np.array(self.clear) if self.clear else np.zeros((0, self.n))
         out = []
         for i, s in enumerate(self.scen):
@@ -329,7 +329,7 @@ def run_set(policy: Any, world_set: WorldSet, config: RolloutConfig | None = Non
                 progress(before - int(r.active.sum()))
             if r.active.any():
                 r.sense()
-    episodes = [e for r in runs for e in r.records(dt, world_set.name)]
+    episodes = [e for r in runs for e in r.records(dt)]
     summary = dict(summarise(episodes), set=world_set.name, kind=world_set.kind, worlds=len(runs),
                    guidance=world_set.guidance)
     trajs = [(r.world, np.asarray(tr), r.scen[i]) for r in runs for i, tr in enumerate(r.traj)]

@@ -267,3 +267,16 @@ def test_world_set_checks():
     with pytest.raises(ValueError, match="one optimal length"):
         WorldSet("x", "stage", (stage_world(1),), ((Scenario(0, 0, 0, 1, 1),),), ((),))
     assert math.isfinite(stage_set(3, 2, 0).optimal_m[0][0])
+
+
+def test_eval_jobs_give_the_same_episodes(tmp_path):
+    from tb3nav.cli import main
+
+    out = {}
+    for jobs in (1, 2):
+        f = tmp_path / f"j{jobs}.json"
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert main(["eval", "--compare", "dwa,apf", "--stage", "1", "--episodes", "3", "--jobs", str(jobs),
+                         "--json", str(f)]) == 0
+        out[jobs] = json.loads(f.read_text())["sets"]
+    assert out[1] == out[2]
