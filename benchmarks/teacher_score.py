@@ -2,8 +2,8 @@
 
 The teacher sees the true map, pose and mover trajectories, so its scores are the ceiling a
 student learning from it is measured against. Sets, scenarios and seeds are those of the
-general table (``benchmarks/general_table.py``: ``eval_sets.named_set(name, episodes, seed
-2027)``, held-out procedural worlds), evaluated by ``eval_sets.evaluate_set`` with the general
+general table (``benchmarks/general_table.py``: ``worldsets.named_set(name, episodes, seed
+2027)``, held-out procedural worlds), evaluated by the one engine ``rollout.run_set`` with the general
 preset's contract (its eight actions). Beside each set: DWA on the same scenarios, read from
 ``benchmarks/results/general/dwa__<set>__nominal.json`` when that file has as many episodes, and
 how many scenarios have no collision-free primitive at their first step (the teacher's own
@@ -64,7 +64,8 @@ def dwa_row(name: str, episodes: int) -> dict[str, Any] | None:
 def main(args: argparse.Namespace) -> int:
     from tb3nav.sim.teacher import TeacherConfig, TeacherPolicy
     from tb3nav.training.config import make_config
-    from tb3nav.training.eval_sets import evaluate_set, named_set
+    from tb3nav.training.rollout import RolloutConfig, run_set
+    from tb3nav.training.worldsets import named_set
 
     sets = [s for s in args.sets.split(",") if s]
     unknown = sorted(set(sets) - set(SETS))
@@ -76,9 +77,9 @@ def main(args: argparse.Namespace) -> int:
     out: dict[str, Any] = {"episodes": args.episodes, "seed": args.seed, "contract": contract.to_dict(),
                            "teacher_config": json.loads(json.dumps(config.__dict__, default=list)), "sets": {}}
     for name in sets:
-        ws = named_set(name, args.episodes, args.seed)
+        ws = named_set(name, args.episodes, args.seed, contract=contract)
         t0 = time.perf_counter()
-        res = evaluate_set(lambda: TeacherPolicy(contract, config), ws, seed=args.seed)
+        res = run_set(TeacherPolicy(contract, config), ws, RolloutConfig(seed=args.seed))
         wall = time.perf_counter() - t0
         row = {k: res.summary[k] for k in KEYS}
         row.update(wall_s=round(wall, 1), unsafe_at_start=unsafe_at_start(ws, contract), dwa=dwa_row(name, args.episodes))

@@ -1,12 +1,13 @@
-"""The static part of a world on a grid: exact clearance of cell centres, inflated occupancy.
+"""The static part of a world as a clearance raster: the exact clearance of each cell centre (m).
 
 Frames and units: world frame = odom frame (m). :func:`rasterise` samples the static part of
 a :class:`tb3nav.sim.worlds.World` (segments, static circles, an occupancy grid; moving
 cylinders are left out) at ``resolution`` m: cell (row, col) has its centre at
 ``(x0 + (col + 0.5) * res, y0 + (row + 0.5) * res)``; a cell is blocked when the exact
 distance from its centre to the nearest static obstacle is below ``inflation_m`` (the robot
-radius plus a margin). Used by the A* baseline (:mod:`tb3nav.training.astar`) and the
-privileged teacher (:mod:`tb3nav.sim.teacher`).
+radius plus a margin). The privileged teacher's cost-to-go (:mod:`tb3nav.sim.teacher`) needs the
+clearance itself; the project's occupancy grid (FREE/OCCUPIED/UNKNOWN) is
+:class:`tb3nav.runtime.mapfile.MapGrid`.
 """
 
 from __future__ import annotations
@@ -17,11 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from tb3nav.sim.freespace import WorldArrays
-from tb3nav.sim.worlds import World
+from tb3nav.sim.worlds import World, static_world
 
 
 @dataclass(frozen=True)
-class OccupancyMap:
+class ClearanceRaster:
     """A rasterised static world: ``blocked`` (H, W) bool, ``clearance_m`` (H, W) float (m)."""
 
     blocked: np.ndarray
@@ -47,13 +48,7 @@ class OccupancyMap:
                 self.y0 + (np.asarray(row) + 0.5) * self.resolution)
 
 
-def static_world(world: World) -> World:
-    """The world without its moving cylinders."""
-    return World(world.name, world.segments, world.segment_one_sided, world.circles, (), world.bounds,
-                 world.start, world.goal_rule, world.grid, world.stage, world.variant)
-
-
-def rasterise(world: World, resolution: float = 0.05, inflation_m: float = 0.15) -> OccupancyMap:
+def rasterise(world: World, resolution: float = 0.05, inflation_m: float = 0.15) -> ClearanceRaster:
     """The static obstacles of ``world`` on a grid over its bounds (see the module docstring)."""
     if not (resolution > 0 and math.isfinite(resolution)):
         raise ValueError(f"resolution: must be > 0, got {resolution!r}")
@@ -72,4 +67,4 @@ def rasterise(world: World, resolution: float = 0.05, inflation_m: float = 0.15)
     # points beyond the world's free box are outside the arena
     outside = (gx < xmin) | (gx > xmax) | (gy < ymin) | (gy > ymax)
     clear = np.where(outside, 0.0, clear)
-    return OccupancyMap(clear < inflation_m, clear, float(resolution), float(x0), float(y0))
+    return ClearanceRaster(clear < inflation_m, clear, float(resolution), float(x0), float(y0))

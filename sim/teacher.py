@@ -226,6 +226,9 @@ class Teacher:
 
 
 def _sim_of(env: Any) -> Any:
+    """The BatchSim of an env (or the BatchSim itself, as the evaluation engine binds it)."""
+    if callable(getattr(env, "step_velocity", None)) and hasattr(env, "world"):
+        return env
     sim = getattr(env, "sim", None) or getattr(getattr(env, "unwrapped", None), "sim", None)
     if sim is None:
         raise ValueError("teacher: the env has no .sim (a tb3nav simulator env is needed)")
@@ -233,7 +236,7 @@ def _sim_of(env: Any) -> Any:
 
 
 class TeacherPolicy:
-    """The teacher as a map-aware evaluation policy: ``bind(env)`` then ``act_batch(states)``
+    """The teacher as a map-aware evaluation policy: ``bind(sim_or_env)`` then ``act_batch(states)``
     (the states are ignored: the teacher reads the simulator)."""
 
     name = "teacher"

@@ -7,7 +7,7 @@
   true trajectories (:func:`tb3nav.sim.kernels.moving_xy` at the future world times), and
   writes each first action's best cost and the chosen action.
 
-Grid convention (as :class:`tb3nav.sim.occupancy.OccupancyMap`): cell (row, col) has its
+Grid convention (as :class:`tb3nav.sim.occupancy.ClearanceRaster`): cell (row, col) has its
 centre at ``(x0 + (col + 0.5) res, y0 + (row + 0.5) res)``; world frame, m, rad.
 """
 

@@ -91,10 +91,10 @@ def test_deterministic_per_seed_and_reaches_every_stage2_goal():
 
 
 def test_never_collides_on_the_static_test_worlds_it_is_scored_on():
-    from tb3nav.training.eval_sets import named_set
+    from tb3nav.training.worldsets import named_set
 
     for name, n in (("stage2", 50), ("procedural_static", 12)):
-        ws = named_set(name, n, 2027)
+        ws = named_set(name, n, 2027, contract=GENERAL)
         for world, scen in ws.pairs():
             out, _, _ = run_teacher(world, scen, max_steps=1500)
             assert not (out == OUTCOME_COLLISION).any(), f"{name} {world.name}: teacher collided"
