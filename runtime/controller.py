@@ -242,10 +242,7 @@ class Controller:
                           self.log)
         self.spec = self.contract.state
         self.reducer = ScanReducer(self.spec)
-        turns = [abs(w) for w in self.contract.actions.omegas_rad_s if abs(w) > 0.0]
-        self.guard = SafetyGuard(self.config.safety, ROBOT_MODELS[self.robot_model], self.spec.max_range_m,
-                                 escape_rate_rad_s=min(turns) if turns else 0.75,
-                                 turn_rates_rad_s=self.contract.actions.omegas_rad_s)
+        self.guard = SafetyGuard.for_contract(self.config.safety, self.contract, self.robot_model)
         self.goal_tolerance_m = self.config.goal_tolerance_m or self.contract.goal_tolerance_m
         self._state = np.zeros(self.spec.state_dim, dtype=np.float32)
         # Contract v2: the scan history (one reduced scan per control period, newest first)

@@ -224,6 +224,18 @@ class SafetyGuard:
         self.input_rules, self.command_rules = build_rules(config, self)
         self._memory_on = config.enabled and config.lidar_check
 
+    @classmethod
+    def for_contract(cls, config: SafetyConfig, contract: Any, robot_model: str | None = None) -> "SafetyGuard":
+        """The guard a robot running ``contract`` has: its robot model's radius, limits and lidar
+        offset (or ``robot_model``'s), its max range, its turn rates (the shield's alternatives)
+        and its slowest non-zero turn as the escape rate. The controller and the simulator's
+        deployed stack both build it here."""
+        from tb3nav.runtime.contract import ROBOT_MODELS
+
+        turns = [abs(w) for w in contract.actions.omegas_rad_s if abs(w) > 0.0]
+        return cls(config, ROBOT_MODELS[robot_model or contract.robot_model], contract.state.max_range_m,
+                   escape_rate_rad_s=min(turns) if turns else 0.75, turn_rates_rad_s=contract.actions.omegas_rad_s)
+
     # ---- inputs -----------------------------------------------------------------------
     def observe_scan(self, scan: ScanReading, stamp: float, now: float) -> bool:
         """A scan (read once) with its stamp (s) received at ``now``; False when it is not new

@@ -16,23 +16,31 @@ from tb3nav.runtime.scan import ScanGeometry
 
 
 class RuntimeGuard:
-    """``tb3nav.runtime.safety.SafetyGuard`` per env (default ``SafetyConfig``, the contract's robot)."""
+    """The robot's ``SafetyGuard`` per env (built as the controller builds it,
+    ``SafetyGuard.for_contract``), fed each step's scan and true pose as the robot's odometry,
+    and asked what the runtime would send (``SafetyGuard.step``): every rule, the obstacle memory
+    included. ``interventions[i]``: steps in which a rule acted; ``rules[i]``: how often each did.
+    The progress rule needs the goal and stays idle here (the engine's step limit ends a
+    wandering episode)."""
 
     def __init__(self, contract: PolicyContract, num_envs: int, config: SafetyConfig | None = None) -> None:
         self.config = config or SafetyConfig()
-        turns = tuple(float(w) for w in contract.actions.omegas_rad_s)
-        self.guards = [SafetyGuard(self.config, contract.robot, contract.state.max_range_m, turn_rates_rad_s=turns)
-                       for _ in range(int(num_envs))]
+        self.guards = [SafetyGuard.for_contract(self.config, contract) for _ in range(int(num_envs))]
         self.geometry = ScanGeometry.lds01()
         self.interventions = [0] * int(num_envs)
+        self.rules: list[dict[str, int]] = [{} for _ in range(int(num_envs))]
 
     def filter(self, ranges: np.ndarray, pose: np.ndarray, t: np.ndarray, v: np.ndarray,
                w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         out_v, out_w = np.array(v, dtype=np.float64), np.array(w, dtype=np.float64)
         for i, g in enumerate(self.guards):
-            notes: list[str] = []
-            out_v[i], out_w[i] = g.apply(float(v[i]), float(w[i]), ranges[i], self.geometry, notes)
-            self.interventions[i] += bool(notes)
+            step = g.step(ranges[i], self.geometry, (float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 2])),
+                          float(t[i]), float(v[i]), float(w[i]))
+            out_v[i], out_w[i] = step.linear, step.angular
+            if step.names:
+                self.interventions[i] += 1
+                for name in step.names:
+                    self.rules[i][name] = self.rules[i].get(name, 0) + 1
         return out_v, out_w
 
 
