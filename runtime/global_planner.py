@@ -8,8 +8,9 @@ step cost = step length x (1 + band cost)) from the robot's cell to the goal's c
 
 Why the project's own A*: the maintained grid A* packages on PyPI (pyastar2d, scikit-fmm) ship
 no aarch64 (Raspberry Pi) wheels, so the robot image would need a C++ toolchain, and pyastar2d
-pulls imageio + Pillow into the runtime; the numba A* of ``tb3nav.training.astar`` cannot run
-on the robot (no numba there). A heap-based A* in pure Python plans a 20 m x 12 m map at
+pulls imageio + Pillow into the runtime; a numba A* cannot run on the robot (no numba there).
+This is the project's one grid planner (the evaluation's optimal paths and the A* baseline use
+it too). A heap-based A* in pure Python plans a 20 m x 12 m map at
 5 cm (~100 k cells) in well under a second, and it runs once per goal (and on a stall).
 
 Frames: the map frame is taken as the odom frame (tb3nav does no tf); paths are (K, 2) arrays
