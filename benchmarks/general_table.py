@@ -32,7 +32,9 @@ CONDITIONS: dict[str, tuple[str, dict]] = {
     "noise_dropout": ("noise sigma 0.03 m + 30 % dropped returns",
                       {"lidar_noise_sigma_m": 0.03, "dr": {"beam_dropout_prob": 0.3}}),
     "lds02": ("LDS-02 scans", {"lidar_model": "lds02"}),
+    "deployed": ("as deployed: the runtime's safety rules (training/deployed.py) between policy and sim", {}),
 }
+POLICY_CONDITIONS = ("nominal", "deployed")  # what every policy runs; the robustness conditions are the model's
 TARGET_SUCCESS = {"stage1": 0.99, "stage2": 0.99, "stage3": 0.90, "stage4": 0.97, "procedural_moving": 0.90}
 CLEARANCE_SETS = ("stage1", "stage2", "stage4", "procedural_static")
 
@@ -75,8 +77,11 @@ def run_one(pol: str, s: str, c: str, episodes: int, seed: int, model: str) -> s
     plot = pol == "model" and c == "nominal" and s.startswith("procedural")
     policy = make_policy(pol, loaded)
     cfg = RolloutConfig(sim=json.loads(json.dumps(CONDITIONS[c][1])), seed=seed, record=8 if plot else 0)
+    guard = None
+    if c == "deployed":
+        from tb3nav.training.deployed import runtime_guard as guard
     with progress_bar(ws.episodes, f"{pol} {s} {c}") as bar:
-        res = run_set(policy, ws, cfg, progress=bar.update)
+        res = run_set(policy, ws, cfg, guard=guard, progress=bar.update)
     if plot:
         plot_worlds(res, REPO / "docs" / "img" / f"general_{s}.png", f"general model, held-out {s.replace('_', ' ')}")
     summary = dict(res.summary, policy=pol, condition=c, model=model if pol == "model" else None,
@@ -95,7 +100,8 @@ def run(policies: list[str], sets: list[str], conditions: list[str], episodes: i
         model: str | None, force: bool, jobs: int = 1) -> None:
     """Every (policy, set, condition) without a JSON file (all with ``force``); ``jobs`` processes."""
     RESULTS.mkdir(parents=True, exist_ok=True)
-    todo = [(p, s, c) for p in policies for s in sets for c in (conditions if p == "model" else ["nominal"])
+    todo = [(p, s, c) for p in policies for s in sets
+            for c in (conditions if p == "model" else [c for c in conditions if c in POLICY_CONDITIONS])
             if force or not (RESULTS / f"{p}__{s}__{c}.json").exists()]
     if jobs <= 1:
         for p, s, c in todo:
@@ -188,6 +194,24 @@ def render_text(folder: Path = RESULTS) -> str:
                          f"{_f(x['mean_time_to_goal_s'])} | {_f(x['mean_time_ratio'])} | {_f(x['spl'])} | "
                          f"{_f(x['mean_path_length_m'])} | {_f(x['min_clearance_m'])} | {_f(x['p5_clearance_m'])} | "
                          f"{_f(x['time_efficiency'])} |")
+    deployed = [(s, p) for s in SETS for p in POLICIES if (p, s, "deployed") in r]
+    if deployed:
+        lines += ["", "### Alone and as deployed", "",
+                  "The same scenarios with the robot's own safety rules between the policy and the simulator "
+                  "(`tb3nav eval --guard`: `training/deployed.py` runs the runtime's `SafetyGuard` per env, the "
+                  "same rule objects the robot runs: collision arc with shield and escape turn, obstacle memory, "
+                  "lidar-failed and open-space rules, limits; the progress rule stays idle, the step limit "
+                  "ends an episode). Alone -> as deployed.", "",
+                  "| set | policy | success | collision | timeout | T/T_opt | SPL | p5 clearance |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for s, p in deployed:
+            a, d = r.get((p, s, "nominal")), r[(p, s, "deployed")]
+
+            def pair(k: str, pct: bool = False) -> str:
+                return f"{_f(a[k], pct) if a else '-'} -> {_f(d[k], pct)}"
+            lines.append(f"| {s} | {NAMES[p]} | {pair('success_rate', True)} | {pair('collision_rate', True)} | "
+                         f"{pair('timeout_rate', True)} | {pair('mean_time_ratio')} | {pair('spl')} | "
+                         f"{pair('p5_clearance_m')} |")
     lines += ["", "### Targets", "", "| target | measured | met |", "|---|---|---|"]
     for s in SETS:
         m = r.get(("model", s, "nominal"))

@@ -114,7 +114,7 @@ def test_garbage_flood_on_scan(endpoint, procs, heading_model, wait_until, runti
     rng = np.random.default_rng(0)
 
     def good_scan():
-        r = np.full(360, 2.5, np.float32)
+        r = np.full(360, 2.5, np.float32) + rng.normal(0.0, 0.005, 360).astype(np.float32)  # a lidar's noise
         return builders.laserscan(r, 0.0, 2 * np.pi / 360, 0.12, 3.5, clock["t"], scan_time=0.2)
 
     try:
