@@ -137,18 +137,16 @@ class ObstacleMemory:
             return MemoryCheck(expected, missing, True, int(self._pos.size), self.fail_fraction)
         pos = self._pos[keep] if keep is not None else self._pos
         self._unseen = pos
-        fresh = self._returns(scan) * rot + lidar  # laser frame -> odom frame
+        fresh = self._returns(scan)
         if fresh.size:
+            reach = float(np.abs(fresh).max()) + abs(self.lidar_x_m)
+            fresh = fresh * rot + lidar  # laser frame -> odom frame
+            if reach > self.window_m:  # a long-range lidar: only what lies in the window
+                fresh = fresh[np.abs(fresh - base) <= self.window_m]
             pos = self._merge(pos, fresh)
-        d = np.abs(pos - base)
-        inside = d <= self.window_m
-        if not inside.all():
-            pos, d = pos[inside], d[inside]
         if pos.size > self.max_points:
-            pos = pos[np.argsort(d, kind="stable")[: self.max_points]]
+            pos = pos[np.argsort(np.abs(pos - base), kind="stable")[: self.max_points]]
         self._pos = pos
-        if self._unseen.size:
-            self._unseen = self._unseen[np.abs(self._unseen - base) <= self.window_m]
         return MemoryCheck(expected, missing, False, int(pos.size), self.fail_fraction)
 
     # ---- internals ------------------------------------------------------------------

@@ -8,9 +8,8 @@ zero between every pair of scans. The watchdog republishes the zero at its rate 
 
 from __future__ import annotations
 
+import statistics
 from collections import deque
-
-import numpy as np
 
 from tb3nav.runtime.rules.base import STOP, InputRule, SafetyContext, Verdict
 
@@ -26,19 +25,18 @@ class PeriodEstimator:
     def __init__(self, window: int = 11) -> None:
         self._t: float | None = None
         self._dt: deque[float] = deque(maxlen=window)
+        self.period: float | None = None  # recomputed on each new interval (a few floats: no numpy)
 
     def observe(self, t: float) -> None:
         if self._t is not None and t > self._t:
             self._dt.append(t - self._t)
+            self.period = statistics.median(self._dt)
         self._t = t
-
-    @property
-    def period(self) -> float | None:
-        return float(np.median(self._dt)) if self._dt else None
 
     def reset(self) -> None:
         self._t = None
         self._dt.clear()
+        self.period = None
 
 
 class StaleInputRule(InputRule):
