@@ -1,5 +1,5 @@
 # 50 seeded start/goal pairs on office.yaml, >= 5 m apart in a straight line, all reachable
-# (tb3nav.training.map_eval.seeded_world_set(world, 50, seed=0, min_distance_m=5.0))
+# (tb3nav.training.worldsets.seeded_scenarios(world, 50, seed=0, min_distance_m=5.0))
 scenarios:
   - {start: [15.563, 8.501, 0.274], goal: [8.830, 6.536]}
   - {start: [7.191, 9.143, 2.282], goal: [14.036, 9.309]}
