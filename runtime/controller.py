@@ -382,7 +382,7 @@ class Controller:
         pose = (float(x), float(y), float(yaw))
         if not self.guard.observe_odom(pose, stamp, now):
             self.counters["frozen"] += 1
-            return self._frozen("odom", now)
+            return self._frozen(now)
         self._pose = pose
         self._odom_stamp = stamp
         if frame_id:
@@ -411,10 +411,9 @@ class Controller:
         self.counters["scans"] += 1
         if not math.isfinite(stamp):
             return self._reject("scan", BAD_SCAN, f"scan stamp: must be finite, got {stamp}", now)
-        if self._scan_stamp is not None and stamp == self._scan_stamp:  # re-sent: frozen, whatever the clocks
-            self.guard.frozen.scan_is_new(np.asarray(ranges, dtype=np.float32), 0, stamp)
+        if self.guard.scan_stamp_repeated(stamp):  # re-sent (equal stamp): frozen, whatever the clocks say
             self.counters["frozen"] += 1
-            return self._frozen("scan", now)
+            return self._frozen(now)
         checked = self._scan_stamps.check(stamp, now)
         if checked.note:
             self._note(checked.note, key="scan_clock")
@@ -432,7 +431,7 @@ class Controller:
         t_read = time.perf_counter_ns()
         if not self.guard.observe_scan(scan, stamp, now):
             self.counters["frozen"] += 1
-            return self._frozen("scan", now)
+            return self._frozen(now)
         if self._scan_stamp is not None:
             self._scan_dt = stamp - self._scan_stamp
         self._scan_period.observe(stamp)
@@ -663,7 +662,7 @@ class Controller:
             self._idle_sent = True
         return self._zero(first.state, now, interventions=names, message=first.message, rule=first.rule)
 
-    def _frozen(self, kind: str, now: float) -> ControlOutput | None:
+    def _frozen(self, now: float) -> ControlOutput | None:
         """A message that is not new: a zero (once a goal is active), named by the frozen rule."""
         if self._goal is None or self._reached:
             return None

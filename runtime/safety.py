@@ -219,8 +219,6 @@ class SafetyGuard:
             float(rate), float(robot["radius_m"]), lidar_x, max_range_m, turn_rates_rad_s)
         self.limits = SpeedLimitRule(_lower(float(robot["max_linear_m_s"]), config.max_linear_m_s),
                                      _lower(float(robot["max_angular_rad_s"]), config.max_angular_rad_s))
-        self.max_linear_m_s = self.limits.max_linear_m_s
-        self.max_angular_rad_s = self.limits.max_angular_rad_s
         self.input_rules, self.command_rules = build_rules(config, self)
         self._memory_on = config.enabled and config.lidar_check
 
@@ -236,7 +234,18 @@ class SafetyGuard:
         return cls(config, ROBOT_MODELS[robot_model or contract.robot_model], contract.state.max_range_m,
                    escape_rate_rad_s=min(turns) if turns else 0.75, turn_rates_rad_s=contract.actions.omegas_rad_s)
 
+    @property
+    def max_linear_m_s(self) -> float:
+        """The linear limit in force (m/s): the robot model's or the lower override."""
+        return self.limits.max_linear_m_s
+
     # ---- inputs -----------------------------------------------------------------------
+    def scan_stamp_repeated(self, stamp: float) -> bool:
+        """A scan stamp equal to the last new one: frozen (latched); asked before the stamp is judged
+        against the clock, so a re-sent scan is named frozen whatever the clocks say (a stamp that
+        went back is the controller's backwards / clock-reset case)."""
+        return self.config.enabled and stamp == self.frozen.last_scan_stamp and self.frozen.stamp_repeated(stamp)
+
     def observe_scan(self, scan: ScanReading, stamp: float, now: float) -> bool:
         """A scan (read once) with its stamp (s) received at ``now``; False when it is not new
         (frozen: it refreshes nothing). A new one updates the obstacle memory at the last pose."""
@@ -262,7 +271,6 @@ class SafetyGuard:
 
     def observe_command(self, linear: float, angular: float, now: float) -> None:
         """The command that was sent (m/s, rad/s)."""
-        self.ctx.command = (linear, angular)
         for rule in self.input_rules:
             rule.observe_command(self.ctx, linear, angular, now)
 

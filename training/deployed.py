@@ -19,7 +19,7 @@ class RuntimeGuard:
     """The robot's ``SafetyGuard`` per env (built as the controller builds it,
     ``SafetyGuard.for_contract``), fed each step's scan and true pose as the robot's odometry,
     and asked what the runtime would send (``SafetyGuard.step``): every rule, the obstacle memory
-    included. ``interventions[i]``: steps in which a rule acted; ``rules[i]``: how often each did.
+    included. ``interventions[i]``: steps in which a rule acted.
     The progress rule needs the goal and stays idle here (the engine's step limit ends a
     wandering episode)."""
 
@@ -28,7 +28,6 @@ class RuntimeGuard:
         self.guards = [SafetyGuard.for_contract(self.config, contract) for _ in range(int(num_envs))]
         self.geometry = ScanGeometry.lds01()
         self.interventions = [0] * int(num_envs)
-        self.rules: list[dict[str, int]] = [{} for _ in range(int(num_envs))]
 
     def filter(self, ranges: np.ndarray, pose: np.ndarray, t: np.ndarray, v: np.ndarray,
                w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -37,10 +36,7 @@ class RuntimeGuard:
             step = g.step(ranges[i], self.geometry, (float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 2])),
                           float(t[i]), float(v[i]), float(w[i]))
             out_v[i], out_w[i] = step.linear, step.angular
-            if step.names:
-                self.interventions[i] += 1
-                for name in step.names:
-                    self.rules[i][name] = self.rules[i].get(name, 0) + 1
+            self.interventions[i] += bool(step.names)
         return out_v, out_w
 
 

@@ -6,7 +6,7 @@ whatever its stamp says. Poses are the base's (x, y, yaw) in the odom frame (m, 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 from tb3nav.runtime.obstacle_memory import MemoryCheck, ObstacleMemory
@@ -38,7 +38,6 @@ class SafetyContext:
     scan: the last new scan (the reducer's reading). scan_rx / odom_rx: receive times of the
     last new scan and odometry (None: never). pose: the last odometry pose. check: what that
     scan said about the obstacle memory. memory: the obstacle memory (odom frame).
-    command: the last command sent (m/s, rad/s) and since when it has been moving.
     """
 
     memory: ObstacleMemory
@@ -47,8 +46,6 @@ class SafetyContext:
     odom_rx: float | None = None
     pose: tuple[float, float, float] | None = None
     check: MemoryCheck | None = None
-    command: tuple[float, float] = (0.0, 0.0)
-    extra: dict = field(default_factory=dict)
 
 
 class InputRule:

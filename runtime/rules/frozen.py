@@ -42,8 +42,7 @@ class FrozenInputRule(InputRule):
     def scan_is_new(self, ranges: np.ndarray, valid_count: int, stamp: float) -> bool:
         """Judge one scan (float32 ranges as received, its stamp in s); False: frozen (latched)."""
         key = ranges.tobytes()
-        if self._scan_stamp is not None and stamp <= self._scan_stamp:
-            self.scan_frozen = f"scan stamp {stamp:.3f} s is not newer than the last ({self._scan_stamp:.3f} s)"
+        if self.stamp_repeated(stamp):
             return False
         if (valid_count >= self.min_valid and len(self._scans) == self.repeats
                 and all(k == key for k in self._scans)):
@@ -53,6 +52,18 @@ class FrozenInputRule(InputRule):
         self._scans.append(key)
         self.scan_frozen = None
         return True
+
+    @property
+    def last_scan_stamp(self) -> float | None:
+        """The stamp of the last new scan (s), or None."""
+        return self._scan_stamp
+
+    def stamp_repeated(self, stamp: float) -> bool:
+        """True (and latched) when ``stamp`` is not newer than the last new scan's."""
+        if self._scan_stamp is not None and stamp <= self._scan_stamp:
+            self.scan_frozen = f"scan stamp {stamp:.3f} s is not newer than the last ({self._scan_stamp:.3f} s)"
+            return True
+        return False
 
     def odom_is_new(self, stamp: float) -> bool:
         if self._odom_stamp is not None and stamp <= self._odom_stamp:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tb3nav.runtime.rules.base import LIMIT, STOP, CommandRule, InputRule, SafetyContext, Verdict
+from tb3nav.runtime.rules.base import STOP, CommandRule, InputRule, SafetyContext, Verdict
 
 LIDAR_FAILED = "lidar_failed"
 BLIND_SCAN = "blind_scan"
@@ -28,11 +28,6 @@ class LidarFailedRule(InputRule):
 
     def __init__(self, encoding: str = "lds") -> None:
         self.encoding = encoding
-        self.failures = 0
-
-    def observe_scan(self, ctx: SafetyContext, now: float) -> None:
-        if ctx.check is not None and ctx.check.failed:
-            self.failures += 1
 
     def check(self, ctx: SafetyContext, now: float) -> Verdict | None:
         c = ctx.check
@@ -62,7 +57,6 @@ class OpenSpaceRule(CommandRule):
     def __init__(self, sparse_valid_fraction: float = 0.1, max_linear_m_s: float = 0.1) -> None:
         self.sparse_valid_fraction = float(sparse_valid_fraction)
         self.max_linear_m_s = float(max_linear_m_s)
-        self.capped = 0
 
     def unverified(self, ctx: SafetyContext) -> bool:
         """The last scan is sparse and the memory could not confirm the lidar sees."""
@@ -74,9 +68,8 @@ class OpenSpaceRule(CommandRule):
     def filter(self, ctx: SafetyContext, linear: float, angular: float, names: list[str]) -> tuple[float, float]:
         if linear > self.max_linear_m_s and self.unverified(ctx):
             names.append(OPEN_SPACE_SLOW)
-            self.capped += 1
             return self.max_linear_m_s, angular
         return linear, angular
 
 
-__all__ = ["BLIND_SCAN", "LIDAR_FAILED", "OPEN_SPACE_SLOW", "LIMIT", "LidarFailedRule", "OpenSpaceRule"]
+__all__ = ["BLIND_SCAN", "LIDAR_FAILED", "OPEN_SPACE_SLOW", "LidarFailedRule", "OpenSpaceRule"]
