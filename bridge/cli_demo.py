@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import signal
 import sys
 import threading
@@ -34,6 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--namespace", default="/", help="ROS namespace of the robot's topics")
     parser.add_argument("--runtime-arg", action="append", default=[], metavar="ARG",
                         help="extra flag for `tb3nav run` (repeatable), e.g. --runtime-arg=--no-collision-guard")
+    parser.add_argument("--runtime-command", default=None, metavar="CMD",
+                        help="start the runtime's tb3nav with this shell-quoted command instead of this Python's "
+                             "(zenoh only; it gets this host's paths), e.g. an aarch64 root: docker/check-arm64.sh")
     parser.add_argument("--no-record", action="store_true", help="do not write the MCAP file")
     parser.add_argument("--map", default=None, metavar="YAML",
                         help="a Nav2 map (e.g. sim/maps/office.yaml): the mock robot drives in it, the runtime "
@@ -64,7 +68,8 @@ def main(args: argparse.Namespace) -> int:
                      model=args.model, out_dir=args.out, goal_timeout_s=args.goal_timeout, lidar=args.lidar,
                      flavour=args.flavour, cmd_vel=args.cmd_vel, namespace=args.namespace,
                      record=not args.no_record, runtime_args=list(args.runtime_arg), transport=args.transport,
-                     lockstep_ms=args.lockstep_ms, view_port=args.view_port if args.view else None)
+                     lockstep_ms=args.lockstep_ms, view_port=args.view_port if args.view else None,
+                     runtime_command=shlex.split(args.runtime_command) if args.runtime_command is not None else None)
     stop = threading.Event()
 
     def on_signal(_signum: int, _frame: object) -> None:

@@ -56,6 +56,9 @@ class DemoConfig:
     transport: str = "zenoh"          # zenoh | ros (rclpy on DDS)
     lockstep_ms: float | None = None  # mock robot's --lockstep-ms (None: its default)
     view_port: int | None = None      # serve the live view (Foxglove WebSocket) on this port; None: off
+    # argv that starts the runtime's `tb3nav` instead of this Python's `-m tb3nav` (zenoh only),
+    # e.g. an aarch64 root under qemu (docker/check-arm64.sh); paths it is given stay this host's
+    runtime_command: list[str] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -241,10 +244,11 @@ def _start_zenoh(cfg: DemoConfig, model: Path, out: Path, children: _Children, e
         "mock-robot", *world_args, "--listen", endpoint, "--rate-factor", str(cfg.rate_factor),
         "--seed", str(cfg.seed), "--lidar", cfg.lidar, "--flavour", cfg.flavour, "--cmd-vel", cfg.cmd_vel,
         "--namespace", cfg.namespace, *_lockstep(cfg)), out / "mock_robot.log")
-    runtime = children.start("runtime", _tb3nav(
-        "run", str(model), "--transport", "zenoh", "--use-sim-time", "--connect", endpoint, "--flavour", cfg.flavour,
+    runtime_argv = [*cfg.runtime_command, "run"] if cfg.runtime_command else _tb3nav("run")
+    runtime = children.start("runtime", [
+        *runtime_argv, str(model), "--transport", "zenoh", "--use-sim-time", "--connect", endpoint, "--flavour", cfg.flavour,
         "--cmd-vel", cfg.cmd_vel, "--namespace", cfg.namespace,
-        "--connect-wait", str(cfg.startup_timeout_wall_s), *plan_args, *cfg.runtime_args), out / "runtime.log")
+        "--connect-wait", str(cfg.startup_timeout_wall_s), *plan_args, *cfg.runtime_args], out / "runtime.log")
     session = open_session(SessionConfig(mode="client", connect=[endpoint]), wait_s=cfg.startup_timeout_wall_s,
                            should_stop=lambda: any(p.poll() is not None for _, p, _ in children.procs))
     return ZenohNode(session, "tb3nav_demo", cfg.namespace, flavour=cfg.flavour, own_session=True), runtime
@@ -284,6 +288,8 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print,
     """
     if cfg.transport not in ("zenoh", "ros"):
         raise ValueError(f"transport: {cfg.transport!r} is not 'zenoh' or 'ros'")
+    if cfg.runtime_command is not None and (cfg.transport != "zenoh" or not cfg.runtime_command):
+        raise ValueError("runtime command: a non-empty command, with the zenoh transport only")
     model = Path(cfg.model) if cfg.model else default_model()
     check_model(model)
     t_start = time.monotonic()
