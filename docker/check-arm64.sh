@@ -142,7 +142,7 @@ check-arm64 (dry run): nothing is changed
   root         debootstrap --arch=arm64 --variant=minbase --include=python3,python3-venv,ca-certificates $SUITE $ROOTFS $MIRROR
   qemu cpu     QEMU_CPU=$QEMU_CPU_MODEL, /proc/cpuinfo: $( [[ $HOST_CPUINFO = 1 ]] && echo "the host's" || echo "emulated Cortex-A72 ($CPUINFO)")
   install      pip install -c $CONSTRAINTS '$SRC[bridge]' (onnxruntime==$ORT_VERSION) into $VENV
-  check        ${IN_ROOT[*]} $VENV/bin/tb3nav run --check $MODEL
+  check        $(printf "%q " "${IN_ROOT[@]}" "$VENV/bin/tb3nav" run --check "$MODEL")
   closed loop  $(printf "%q " "${DEMO[@]}")
   logs         $LOGS, report $REPORT
 EOF

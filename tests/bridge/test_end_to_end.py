@@ -74,6 +74,29 @@ def test_demo_variants(tmp_path, heading_model, lidar, flavour, cmd_vel, namespa
     assert f"{namespace}/scan" in topics and f"{namespace}/cmd_vel" in topics
 
 
+def test_demo_runtime_command_starts_the_runtime(tmp_path, heading_model) -> None:
+    """--runtime-command (docker/check-arm64.sh: the runtime in an aarch64 root): the runtime is
+    started by that command, with `run` and the demo's flags after it, and drives to the goal."""
+    wrapper = tmp_path / "wrapper.sh"
+    marker = tmp_path / "wrapper.args"
+    wrapper.write_text(f'#!/bin/sh\necho "$@" > {marker}\nexec {sys.executable} -m tb3nav "$@"\n')
+    wrapper.chmod(0o755)
+    p = subprocess.run([sys.executable, "-m", "tb3nav", "demo", "--model", str(heading_model), "--goals", "1",
+                        "--rate-factor", "8", "--no-record", "--out", str(tmp_path / "out"),
+                        "--runtime-command", f"{wrapper} "], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "1/1 goals reached" in p.stdout
+    argv = marker.read_text().split()
+    assert argv[:2] == ["run", str(heading_model)] and "--use-sim-time" in argv and "--connect" in argv
+
+
+def test_demo_runtime_command_is_refused_where_it_cannot_apply(tmp_path, heading_model) -> None:
+    for transport, command in (("ros", ["tb3nav"]), ("zenoh", [])):
+        with pytest.raises(ValueError, match="runtime command"):
+            run_demo(DemoConfig(model=str(heading_model), out_dir=str(tmp_path), transport=transport,
+                                runtime_command=command), say=lambda s: None)
+
+
 def test_demo_cli_fails_cleanly_without_model(tmp_path) -> None:
     p = subprocess.run([sys.executable, "-m", "tb3nav", "demo", "--model", str(tmp_path / "none.onnx"),
                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)

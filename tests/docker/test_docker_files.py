@@ -136,3 +136,66 @@ def test_runtime_commands_pass_models_that_exist():
         cmd = svc.get("command") or []
         if "--model" in cmd:
             assert (ROOT / cmd[cmd.index("--model") + 1]).exists()
+
+
+# ---- docker/check-arm64.sh (the arm64 install under qemu; run by hand, not here): its argument
+# handling and the commands it would run, from --dry-run (no root, no qemu, nothing changed)
+CHECK_ARM64 = ROOT / "docker" / "check-arm64.sh"
+
+
+def _check_arm64(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", str(CHECK_ARM64), *args], capture_output=True, text=True, timeout=60, env=env)
+
+
+def test_check_arm64_is_valid_bash_and_has_help():
+    assert subprocess.run(["bash", "-n", str(CHECK_ARM64)]).returncode == 0
+    r = _check_arm64("--help")
+    assert r.returncode == 0
+    for opt in ("--dir", "--rebuild", "--install-host-tools", "--qemu-cpu", "--onnxruntime", "--host-cpuinfo",
+                "--goals", "--dry-run", "exit codes"):
+        assert opt in r.stdout
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--bogus"], "unknown argument: --bogus"),
+    (["--goals", "0"], "--goals: expected a positive integer"),
+    (["--rate-factor", "fast"], "--rate-factor: expected a positive number"),
+    (["--onnxruntime", "latest"], "--onnxruntime: expected a version"),
+    (["--model", "models/none.onnx"], "no such file"),
+    (["--dir", str(ROOT / "docs" / "arm64-root")], "not git-ignored"),
+    (["--dir"], "--dir needs a value"),
+])
+def test_check_arm64_usage_errors_exit_2(args, message):
+    r = _check_arm64("--dry-run", *args)
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+
+
+def _dry_run_line(out: str, label: str) -> list[str]:
+    import shlex
+
+    line = next(ln for ln in out.splitlines() if ln.startswith(f"  {label}"))
+    return shlex.split(line[len(f"  {label}"):])
+
+
+def test_check_arm64_dry_run_commands_parse_with_the_real_parsers(tmp_path):
+    """The runtime's commands run in the aarch64 root under the Pi 4's CPU model with a clean
+    environment; the closed loop is `tb3nav demo` here with --runtime-command starting that runtime."""
+    cache = tmp_path / "cache"
+    r = _check_arm64("--dry-run", "--dir", str(cache), "--goals", "2")
+    assert r.returncode == 0, r.stderr
+    assert "nothing is changed" in r.stdout and not cache.exists()
+    assert "emulated Cortex-A72" in r.stdout and "onnxruntime==" in r.stdout
+    check = _dry_run_line(r.stdout, "check")
+    exe = next(i for i, a in enumerate(check) if a.endswith("/bin/tb3nav"))
+    assert check[:exe][-2:] == ["chroot", str(cache / "rootfs")]
+    assert "env" in check and "-i" in check and "QEMU_CPU=cortex-a72" in check
+    args = _parse_tb3nav(check[exe + 1:])
+    assert args.check and Path(args.model) == ROOT / "models" / "general.onnx"
+    loop = _dry_run_line(r.stdout, "closed loop")
+    demo = _parse_tb3nav(loop[loop.index("tb3nav") + 1:])
+    assert demo.goals == 2 and demo.lockstep_ms == 1000 and Path(demo.model).is_file()
+    import shlex
+
+    runtime = shlex.split(demo.runtime_command)
+    assert runtime[:-1] == check[:exe]  # the same root, CPU model and environment as the check
+    assert _check_arm64("--dry-run", "--host-cpuinfo", "--qemu-cpu", "max").stdout.count("the host's") == 1
