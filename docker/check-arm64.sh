@@ -23,6 +23,7 @@
 # the host's in place (reproduces the crash). Details and timings: docs/robot.md, "Checking the
 # arm64 install".
 set -uo pipefail
+COMMAND_LINE="docker/check-arm64.sh${*:+ $*}"
 
 REPO=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 DIR=${TB3NAV_ARM64_DIR:-/var/tmp/tb3nav-arm64}
@@ -179,7 +180,8 @@ write_report() {  # $1: overall verdict
     local IFS=,
     mkdir -p "$(dirname "$REPORT")"
     cat > "$REPORT" <<EOF
-{"verdict": "$1", "wall_s": $((SECONDS - T_START)), "measured_utc": "$(date -u +%Y-%m-%dT%H:%M:%SZ)",
+{"command": $(json_str "$COMMAND_LINE"), "verdict": "$1", "wall_s": $((SECONDS - T_START)),
+ "measured_utc": "$(date -u +%Y-%m-%dT%H:%M:%SZ)",
  "host": {"kernel": $(json_str "$(uname -srm)"), "cpus": $(nproc), "load_average_1min": $(cut -d' ' -f1 /proc/loadavg),
           "qemu": $(json_str "$(qemu-aarch64-static --version 2>/dev/null | head -1)")},
  "settings": {"suite": "$SUITE", "qemu_cpu": "$QEMU_CPU_MODEL", "emulated_cpuinfo": $( [[ $HOST_CPUINFO = 1 ]] && echo false || echo true),
@@ -313,6 +315,14 @@ print(", ".join(f"{p} {m.version(p)}" for p in ("tb3nav", "numpy", "onnxruntime"
 }
 
 imports() {
+    local rc hint=
+    "${IN_ROOT[@]}" "$VENV/bin/python" -c "import onnxruntime"
+    rc=$?
+    if (( rc != 0 )); then
+        [[ $HOST_CPUINFO = 1 ]] && hint="; the root has the host's x86 /proc/cpuinfo (--host-cpuinfo), which crashes onnxruntime's cpuinfo under qemu 7.2 (docs/robot.md)"
+        echo "import onnxruntime failed on aarch64: exit $rc$(signal_note $rc)$hint"
+        return 1
+    fi
     "${IN_ROOT[@]}" "$VENV/bin/python" - "$MODEL" <<'EOF'
 import importlib.metadata, platform, sys
 import numpy as np
