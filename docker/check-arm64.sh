@@ -155,6 +155,8 @@ fi
 mkdir -p "$LOGS" "$DIR"
 STEPS_JSON=()
 T_START=$SECONDS
+REVISION=$(git -C "$REPO" rev-parse HEAD 2>/dev/null)  # what gets installed: this commit, plus the changes when dirty
+DIRTY=$(git -C "$REPO" status --porcelain --untracked-files=no 2>/dev/null | grep -q . && echo true || echo false)
 
 mounts_under() {  # the mount points at or below $1, deepest first (mountinfo's 5th field, octal escapes kept)
     awk -v d="$1" '$5 == d || index($5, d "/") == 1 { print $5 }' /proc/self/mountinfo | sort -r
@@ -186,7 +188,7 @@ write_report() {  # $1: overall verdict
           "qemu": $(json_str "$(qemu-aarch64-static --version 2>/dev/null | head -1)")},
  "settings": {"suite": "$SUITE", "qemu_cpu": "$QEMU_CPU_MODEL", "emulated_cpuinfo": $( [[ $HOST_CPUINFO = 1 ]] && echo false || echo true),
               "onnxruntime": "$ORT_VERSION", "goals": $GOALS, "stage": $STAGE, "rate_factor": $RATE_FACTOR},
- "git_revision": "$(git -C "$REPO" rev-parse HEAD 2>/dev/null)",
+ "git_revision": "$REVISION", "git_dirty": $DIRTY,
  "steps": [${STEPS_JSON[*]}]}
 EOF
 }
