@@ -9,7 +9,9 @@ Numbers are never typed into these blocks: rerun the benchmark, then ``tb3nav be
 Blocks: ``speed`` (README summary), ``sim`` (docs/sim.md), ``policy`` (docs/export.md),
 ``runtime`` (docs/runtime.md), ``bridge`` (docs/bridge.md), ``learner`` (docs/training.md),
 ``teacher`` (docs/teacher.md: the privileged teacher on the test sets, ``tb3nav bench teacher``),
-``lockstep`` (docs/results.md: lockstep runs vs separate processes, and the study's wall time).
+``lockstep`` (docs/results.md: lockstep runs vs separate processes, and the study's wall time),
+``arm64`` (docs/robot.md: the robot's install on aarch64 under qemu, ``docker/check-arm64.sh``'s
+reports of a first run and a cached rerun, ``benchmarks/results/arm64/``).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from tb3nav.benchmarks import results as results_io
 
 REPO = Path(__file__).resolve().parents[1]
 DOC_FILES = ("README.md", "docs/sim.md", "docs/export.md", "docs/runtime.md", "docs/bridge.md", "docs/training.md",
-             "docs/results.md", "docs/teacher.md")
+             "docs/results.md", "docs/teacher.md", "docs/robot.md")
 BENCHES = ("sim", "policy", "runtime", "bridge", "learner", "lockstep")
 README_BENCHES = BENCHES[:5]  # the README summary's measurements (lockstep: docs/results.md)
 RESULT_FILES = (*BENCHES, "teacher")  # teacher: a score, not a speed (docs/teacher.md, not in the README summary)
@@ -197,6 +199,32 @@ def render_teacher(res: dict[str, dict]) -> str:
         f"escape). Targets: " + "; ".join(checks) + f".\nMeasured by {_where(d)}.\n")
 
 
+ARM64_RUNS = ("full-run", "cached-run")  # docker/check-arm64.sh --report benchmarks/results/arm64/NAME.json
+
+
+def render_arm64(res: dict[str, dict]) -> str:
+    runs = [res["arm64"][n] for n in ARM64_RUNS]
+    first, cached = runs
+    rows = ["| step | first run (s) | cached rerun (s) | what it found (the cached rerun) |", "|---|---|---|---|"]
+    walls = [{s["step"]: s for s in r["steps"]} for r in runs]
+    for step in cached["steps"]:
+        name = step["step"]
+        full = walls[0].get(name)
+        rows.append(f"| {name} | {full['wall_s'] if full else '-'} | {step['wall_s']} | "
+                    f"{'PASS' if step['ok'] else 'FAIL'}: {step['detail'].replace('|', '/')} |")
+    rows.append(f"| **total** | **{first['wall_s']}** | **{cached['wall_s']}** | {first['verdict']} / "
+                f"{cached['verdict']} |")
+    h, st = cached["host"], cached["settings"]
+    when = "; ".join(f"{n}: `{r.get('command', 'docker/check-arm64.sh')}`, {r['measured_utc']}, load "
+                     f"{r['host']['load_average_1min']}, revision {r['git_revision'][:10]}"
+                     f"{' with uncommitted changes' if r.get('git_dirty') else ''}" for n, r in zip(ARM64_RUNS, runs))
+    return "\n".join(rows) + (
+        f"\n\n{h['qemu']}, QEMU_CPU={st['qemu_cpu']}, emulated Cortex-A72 /proc/cpuinfo: {st['emulated_cpuinfo']}, "
+        f"Debian {st['suite']}, onnxruntime {st['onnxruntime']}; closed loop: ROBOTIS stage {st['stage']}, "
+        f"{st['goals']} goals, x{st['rate_factor']}. {h['cpus']} x86_64 CPUs ({h['kernel']}). "
+        f"Generated from `benchmarks/results/arm64/*.json` (`tb3nav bench docs`); {when}.\n")
+
+
 # Steps of one 2000-episode `paper` run: short episodes once the goal is found (~40 steps, as
 # paper_v0 did) up to the 501-step timeout while the policy circles (docs/results.md).
 STUDY_STEPS_PER_RUN = (80_000, 300_000, 1_000_000)
@@ -279,12 +307,16 @@ def render_speed(res: dict[str, dict]) -> str:
 RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
     "speed": render_speed, "sim": render_sim, "policy": render_policy, "runtime": render_runtime,
     "bridge": render_bridge, "learner": render_learner, "lockstep": render_lockstep, "teacher": render_teacher,
+    "arm64": render_arm64,
 }
 
 
 # ---- the blocks in the files ------------------------------------------------------------------
 def load_results(folder: str | Path | None = None) -> dict[str, dict]:
-    return {name: results_io.load(name, folder) for name in RESULT_FILES}
+    res = {name: results_io.load(name, folder) for name in RESULT_FILES}
+    arm64 = Path(folder if folder is not None else results_io.default_path("arm64").parent) / "arm64"
+    res["arm64"] = {name: results_io.load(name, arm64) for name in ARM64_RUNS}
+    return res
 
 
 def blocks(text: str) -> list[tuple[str, str]]:
