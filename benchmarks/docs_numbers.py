@@ -200,6 +200,8 @@ def render_teacher(res: dict[str, dict]) -> str:
 
 
 ARM64_RUNS = ("full-run", "cached-run")  # docker/check-arm64.sh --report benchmarks/results/arm64/NAME.json
+# the same check on a newer qemu (bookworm-backports), with the host's /proc/cpuinfo and the default
+ARM64_OTHER_QEMU = ("qemu10-host-cpuinfo", "qemu10-default")
 
 
 def render_arm64(res: dict[str, dict]) -> str:
@@ -222,7 +224,17 @@ def render_arm64(res: dict[str, dict]) -> str:
         f"\n\n{h['qemu']}, QEMU_CPU={st['qemu_cpu']}, emulated Cortex-A72 /proc/cpuinfo: {st['emulated_cpuinfo']}, "
         f"Debian {st['suite']}, onnxruntime {st['onnxruntime']}; closed loop: ROBOTIS stage {st['stage']}, "
         f"{st['goals']} goals, x{st['rate_factor']}. {h['cpus']} x86_64 CPUs ({h['kernel']}). "
-        f"Generated from `benchmarks/results/arm64/*.json` (`tb3nav bench docs`); {when}.\n")
+        f"Generated from `benchmarks/results/arm64/*.json` (`tb3nav bench docs`); {when}.\n\n"
+        + "".join(_arm64_other(res["arm64"][n]) for n in ARM64_OTHER_QEMU))
+
+
+def _arm64_other(r: dict[str, Any]) -> str:
+    failed = [s["step"] for s in r["steps"] if not s["ok"]]
+    return (f"- {r['host']['qemu']}, `{r.get('command', 'docker/check-arm64.sh')}` (the host's /proc/cpuinfo: "
+            f"{not r['settings']['emulated_cpuinfo']}): **{r['verdict']}**"
+            f"{' at ' + failed[0] if failed else ''}, {len(r['steps'])} steps in {r['wall_s']} s, "
+            f"{r['measured_utc']}, revision {r['git_revision'][:10]}"
+            f"{' with uncommitted changes' if r.get('git_dirty') else ''}.\n")
 
 
 # Steps of one 2000-episode `paper` run: short episodes once the goal is found (~40 steps, as
@@ -315,7 +327,7 @@ RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
 def load_results(folder: str | Path | None = None) -> dict[str, dict]:
     res = {name: results_io.load(name, folder) for name in RESULT_FILES}
     arm64 = Path(folder if folder is not None else results_io.default_path("arm64").parent) / "arm64"
-    res["arm64"] = {name: results_io.load(name, arm64) for name in ARM64_RUNS}
+    res["arm64"] = {name: results_io.load(name, arm64) for name in (*ARM64_RUNS, *ARM64_OTHER_QEMU)}
     return res
 
 

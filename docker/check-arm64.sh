@@ -5,7 +5,8 @@
 #   sudo docker/check-arm64.sh [--install-host-tools]          # first run: ~15 min, then cached
 #
 # Steps, each printed as PASS/FAIL with its wall time (exit 1 at the first FAIL, 2 on a usage error):
-#   host-tools   qemu-aarch64-static, its binfmt_misc entry, debootstrap (apt-get with --install-host-tools)
+#   host-tools   qemu user-mode for aarch64 with an enabled binfmt_misc entry, debootstrap (apt-get with
+#                --install-host-tools)
 #   rootfs       an arm64 Debian root (debootstrap, minbase + python3 + python3-venv), built once under
 #                --dir and reused (--rebuild to start again)
 #   python       aarch64 Python >= 3.10 runs in it
@@ -52,7 +53,7 @@ options:
   --dir DIR             cache: the arm64 root and its venv (default \$TB3NAV_ARM64_DIR or
                         /var/tmp/tb3nav-arm64; inside the repository only under a git-ignored path)
   --rebuild             build the arm64 root again instead of reusing the cached one
-  --install-host-tools  apt-get install qemu-user-static binfmt-support debootstrap if missing
+  --install-host-tools  apt-get install what is missing of qemu-user-static, binfmt-support, debootstrap
                         (default: fail naming the packages)
   --suite NAME          Debian suite of the root (default: $SUITE, Python 3.11)
   --mirror URL          Debian mirror (default: $MIRROR)
@@ -185,7 +186,7 @@ write_report() {  # $1: overall verdict
 {"command": $(json_str "$COMMAND_LINE"), "verdict": "$1", "wall_s": $((SECONDS - T_START)),
  "measured_utc": "$(date -u +%Y-%m-%dT%H:%M:%SZ)",
  "host": {"kernel": $(json_str "$(uname -srm)"), "cpus": $(nproc), "load_average_1min": $(cut -d' ' -f1 /proc/loadavg),
-          "qemu": $(json_str "$(qemu-aarch64-static --version 2>/dev/null | head -1)")},
+          "qemu": $(json_str "$(qemu_version)")},
  "settings": {"suite": "$SUITE", "qemu_cpu": "$QEMU_CPU_MODEL", "emulated_cpuinfo": $( [[ $HOST_CPUINFO = 1 ]] && echo false || echo true),
               "onnxruntime": "$ORT_VERSION", "goals": $GOALS, "stage": $STAGE, "rate_factor": $RATE_FACTOR},
  "git_revision": "$REVISION", "git_dirty": $DIRTY,
@@ -220,12 +221,18 @@ step() {
 }
 
 # ---- the steps ------------------------------------------------------------------------------
+# the interpreter the kernel runs for aarch64 binaries (binfmt_misc), as a file to ask --version
+BINFMT=/proc/sys/fs/binfmt_misc/qemu-aarch64
+qemu_version() { "$(readlink -f "$(sed -n 's/^interpreter //p' "$BINFMT" 2>/dev/null)")" --version 2>/dev/null | head -1; }
+
 host_tools() {
-    local missing=()
+    local missing=() tool
     [[ $(uname -m) = x86_64 ]] || { echo "this host is $(uname -m), not x86_64"; return 1; }
     command -v apt-get > /dev/null || { echo "no apt-get: a Debian/Ubuntu host is needed"; return 1; }
-    command -v qemu-aarch64-static > /dev/null || missing+=(qemu-user-static)
-    command -v update-binfmts > /dev/null || missing+=(binfmt-support)
+    # qemu-user-static's qemu-aarch64-static (Debian 12, Ubuntu); from qemu 10 (Debian 13, backports)
+    # qemu-user's qemu-aarch64 is the static one, registered by qemu-user-binfmt with systemd-binfmt
+    command -v qemu-aarch64-static > /dev/null || command -v qemu-aarch64 > /dev/null || missing+=(qemu-user-static)
+    command -v update-binfmts > /dev/null || [[ -x /usr/lib/systemd/systemd-binfmt ]] || missing+=(binfmt-support)
     command -v debootstrap > /dev/null || missing+=(debootstrap)
     if (( ${#missing[@]} )); then
         if [[ $INSTALL_TOOLS = 1 ]]; then
@@ -238,16 +245,19 @@ host_tools() {
     if [[ ! -e /proc/sys/fs/binfmt_misc/register ]]; then
         mount -t binfmt_misc binfmt_misc /proc/sys/fs/binfmt_misc || { echo "cannot mount binfmt_misc"; return 1; }
     fi
-    if ! grep -qx enabled /proc/sys/fs/binfmt_misc/qemu-aarch64 2>/dev/null; then
-        update-binfmts --enable qemu-aarch64 || true
+    if ! grep -qx enabled "$BINFMT" 2>/dev/null; then  # registered at boot normally; a container may need it now
+        command -v update-binfmts > /dev/null && update-binfmts --enable qemu-aarch64
+        for tool in /usr/lib/systemd/systemd-binfmt /lib/systemd/systemd-binfmt; do
+            grep -qx enabled "$BINFMT" 2>/dev/null || { [[ -x $tool ]] && "$tool"; }
+        done
     fi
-    grep -qx enabled /proc/sys/fs/binfmt_misc/qemu-aarch64 2>/dev/null \
-        || { echo "no enabled binfmt_misc entry qemu-aarch64 (update-binfmts --enable qemu-aarch64)"; return 1; }
+    grep -qx enabled "$BINFMT" 2>/dev/null \
+        || { echo "no enabled binfmt_misc entry qemu-aarch64 (update-binfmts --enable qemu-aarch64, or systemd-binfmt)"; return 1; }
     # without the F flag, the kernel looks for the interpreter inside the root
-    if ! grep -q '^flags:.*F' /proc/sys/fs/binfmt_misc/qemu-aarch64; then
-        INTERP=$(sed -n 's/^interpreter //p' /proc/sys/fs/binfmt_misc/qemu-aarch64)
+    if ! grep -q '^flags:.*F' "$BINFMT"; then
+        INTERP=$(sed -n 's/^interpreter //p' "$BINFMT")
     fi
-    echo "$(qemu-aarch64-static --version | head -1), binfmt $(sed -n 's/^flags: /flags /p' /proc/sys/fs/binfmt_misc/qemu-aarch64), $(debootstrap --version)"
+    echo "$(qemu_version), binfmt $(sed -n 's/^flags: /flags /p' "$BINFMT"), $(debootstrap --version)"
 }
 
 rootfs() {
