@@ -2,7 +2,7 @@
 # Check the robot's install on aarch64 (the TurtleBot3's Raspberry Pi 4) on a Debian/Ubuntu
 # x86_64 machine, under qemu user-mode emulation. Not part of `make test` (minutes, root, network).
 #
-#   sudo docker/check-arm64.sh [--install-host-tools]          # first run: ~15 min, then cached
+#   sudo docker/check-arm64.sh [--install-host-tools]   # the first run builds the root, later ones reuse it
 #
 # Steps, each printed as PASS/FAIL with its wall time (exit 1 at the first FAIL, 2 on a usage error):
 #   host-tools   qemu user-mode for aarch64 with an enabled binfmt_misc entry, debootstrap (apt-get with
@@ -21,8 +21,8 @@
 # qemu 7.2 (Debian 12) gives an aarch64 guest the host's x86 /proc/cpuinfo; onnxruntime's cpuinfo
 # library then crashes (SIGSEGV) on import when /sys lists the CPUs. So the root gets an emulated
 # Cortex-A72 /proc/cpuinfo (the Pi 4's CPU), bind-mounted over the real one; --host-cpuinfo leaves
-# the host's in place (reproduces the crash). Details and timings: docs/robot.md, "Checking the
-# arm64 install".
+# the host's in place (reproduces the crash); qemu 10 emulates /proc/cpuinfo itself. Details and
+# timings: docs/robot.md, "Checking the arm64 install".
 set -uo pipefail
 COMMAND_LINE="docker/check-arm64.sh${*:+ $*}"
 
