@@ -1,40 +1,89 @@
 """Commands -> motion: the one place a (v, w) command drives a :class:`~tb3nav.sim.core.BatchSim`
-for a control period, with the actuation shifts of ``SimConfig.dr`` (one-step action latency,
-command latency, v / w noise, control-period jitter).
+for a control period, with an optional :class:`CommandGuard` between the proposed command and
+the motion (the robot's safety rules: ``training.deployed.RuntimeGuard``) and the actuation
+shifts of ``SimConfig.dr`` (one-step action latency, command latency, v / w noise,
+control-period jitter).
 
-Used by the training env (``sim.env``: a discrete action's (v, w) from the contract's table)
-and by the evaluation engine (``training.rollout``: the table's command, a guard's output, or
-a baseline's continuous command). Units: m/s, rad/s, s. After each drive ``sim.prev_cmd`` holds
-the command given (what contract v2 states call the previous command).
+Used by the training env (``sim.env``: a discrete action's (v, w) from the contract's table;
+with a guard: training as deployed) and by the evaluation engine (``training.rollout``: the
+table's command or a baseline's continuous command; with a guard: ``tb3nav eval --guard``).
+Units: m/s, rad/s, s. After each drive ``sim.prev_cmd`` holds the command given, the guard's
+output (what contract v2 states call the previous command, as on the robot).
 """
 
 from __future__ import annotations
 
+from typing import Callable, Protocol, Sequence
+
 import numpy as np
 
+from tb3nav.runtime.contract import PolicyContract
+from tb3nav.runtime.scan import ScanGeometry
 from tb3nav.sim.config import SimConfig
 from tb3nav.sim.core import BatchSim
 
 
-class Actuator:
-    """Per-env actuation state (previous command, drawn latency) of one BatchSim."""
+class CommandGuard(Protocol):
+    """A filter between policy and sim for the N envs of one BatchSim (e.g. the robot's safety rules).
 
-    def __init__(self, config: SimConfig, num_envs: int) -> None:
+    ``filter(ranges, pose, t, v, w, geometry) -> (v, w)``: the commands to send, given the scans
+    the policy's states were built from (``ranges``: (N, R) or N rows, in the sim's lidar format
+    from ``BatchSim.sense``: LDS-01 0.0 = no return, LDS-02 NaN; laser frame) with their
+    ``geometry`` (one ``ScanGeometry``, or one per env), ``pose`` (N, 3) x, y, yaw in the odom
+    frame (m, rad), ``t`` (N,) s since each episode's start, proposed ``v`` (N,) m/s, ``w`` (N,)
+    rad/s. ``reset(idx)``: new episodes in envs ``idx`` (a fresh guard, its clock from 0);
+    ``new_goal(idx)``: new goals in envs ``idx``, the episodes going on.
+    """
+
+    def filter(self, ranges: np.ndarray | Sequence[np.ndarray], pose: np.ndarray, t: np.ndarray, v: np.ndarray,
+               w: np.ndarray, geometry: ScanGeometry | Sequence[ScanGeometry]) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def reset(self, idx: np.ndarray) -> None: ...
+
+    def new_goal(self, idx: np.ndarray) -> None: ...
+
+
+# guard(contract, num_envs) -> CommandGuard: builds the guard of one BatchSim's envs.
+GuardFactory = Callable[[PolicyContract, int], CommandGuard]
+
+
+class Actuator:
+    """Per-env actuation state (previous command, drawn latency) of one BatchSim, and its
+    optional ``guard`` (a :class:`CommandGuard` over the same envs)."""
+
+    def __init__(self, config: SimConfig, num_envs: int, guard: CommandGuard | None = None) -> None:
         self.config = config
         self.n = int(num_envs)
         self.prev = np.zeros((self.n, 2))
         self.has_prev = np.zeros(self.n, dtype=bool)
         self.latency = np.zeros(self.n)
+        self.guard = guard
 
     def reset(self, idx: np.ndarray, rng: np.random.Generator) -> None:
-        """New episodes in envs ``idx``: no previous command; a new latency draw when enabled."""
+        """New episodes in envs ``idx``: no previous command; a new latency draw when enabled; the
+        guard's episodes start again."""
         self.has_prev[idx] = False
         if self.config.dr.latency_max_s > 0:
             self.latency[idx] = rng.uniform(0.0, self.config.dr.latency_max_s, np.size(idx))
+        if self.guard is not None:
+            self.guard.reset(np.atleast_1d(np.asarray(idx, dtype=np.int64)))
 
-    def drive(self, sim: BatchSim, v: np.ndarray, w: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+    def new_goal(self, idx: np.ndarray) -> None:
+        """New goals in envs ``idx``, their episodes going on (the guard's per-goal state restarts)."""
+        if self.guard is not None:
+            self.guard.new_goal(np.atleast_1d(np.asarray(idx, dtype=np.int64)))
+
+    def drive(self, sim: BatchSim, v: np.ndarray, w: np.ndarray, active: np.ndarray | None = None,
+              scan: tuple | None = None, t: np.ndarray | None = None) -> np.ndarray:
         """Drive every (``active``) env with the commands (v, w) (N,) for one control period;
-        returns ``collided`` (N,) bool (a copy)."""
+        returns ``collided`` (N,) bool (a copy). With a guard, ``scan`` (ranges, geometry: the
+        scans the states were built from) and ``t`` (N,) s since each episode's start are
+        required, and the guard's commands for (v, w) drive instead."""
+        if self.guard is not None:
+            if scan is None or t is None:
+                raise ValueError("Actuator.drive: a guard needs the envs' scans and episode times")
+            pose = np.stack([sim.x, sim.y, sim.yaw], axis=1)
+            v, w = self.guard.filter(scan[0], pose, t, v, w, geometry=scan[1])
         cfg, dr = self.config, self.config.dr
         v_cmd = np.asarray(v, dtype=np.float64)
         w_cmd = np.asarray(w, dtype=np.float64)

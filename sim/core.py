@@ -299,11 +299,12 @@ class BatchSim:
                       float(self.config.dr.beam_dropout_prob), self._unif, uoff, best, out)
         return out
 
-    def _scan_lds(self) -> np.ndarray:
-        """The LDS-01 scan into the internal buffer (overwritten by the next call)."""
+    def _scan_lds(self, best: np.ndarray | None = None, out: np.ndarray | None = None, rows=None) -> np.ndarray:
+        """The LDS-01 scan of all envs (or ``rows``) into ``out`` (default: the internal buffer,
+        overwritten by the next call)."""
         g = self.geometry
-        return self._raycast(self._co, self._so, g.angle_min, g.angle_increment, True,
-                             g.range_min, g.range_max, self._best, self._scan)
+        return self._raycast(self._co, self._so, g.angle_min, g.angle_increment, True, g.range_min, g.range_max,
+                             self._best if best is None else best, self._scan if out is None else out, rows=rows)
 
     def scan(self, ray_angles_rad: np.ndarray | None = None, range_min: float | None = None,
              range_max: float | None = None) -> np.ndarray:
@@ -352,17 +353,29 @@ class BatchSim:
         geometry = ScanGeometry(amin, inc, n, *LDS02_REPORTED_RANGE_M)
         return out, geometry
 
-    def observe_rows(self, rows) -> np.ndarray:
-        """(len(rows), state_dim) states of some envs only (e.g. those just reset)."""
-        rows = _as_indices(rows, self.num_envs)
+    def sense(self, rows=None) -> tuple[np.ndarray, ScanGeometry]:
+        """The scan a state is built from, of all envs (or ``rows``), in ``config.lidar_model``'s
+        format, and its geometry: a new (M, R) float32 array (the same draws as :meth:`observe`
+        / :meth:`observe_rows` make; pass it to them to build the state from it)."""
         if self.config.lidar_model == "lds02":
+            return self.scan_lds02(None if rows is None else _as_indices(rows, self.num_envs))
+        if rows is None:
+            return self._scan_lds().copy(), self.geometry
+        rows = _as_indices(rows, self.num_envs)
+        m, r = rows.size, self.geometry.num_ranges
+        return self._scan_lds(np.empty((m, r)), np.empty((m, r), dtype=np.float32), rows), self.geometry
+
+    def observe_rows(self, rows, scan: np.ndarray | None = None, geometry: ScanGeometry | None = None) -> np.ndarray:
+        """(len(rows), state_dim) states of some envs only (e.g. those just reset); ``scan``
+        (len(rows), R) with its ``geometry`` (default LDS-01): those rows' scan from :meth:`sense`."""
+        rows = _as_indices(rows, self.num_envs)
+        if scan is not None:
+            ranges, g = scan, geometry or self.geometry
+        elif self.config.lidar_model == "lds02":
             ranges, g = self.scan_lds02(rows)
         else:
             g = self.geometry
-            best = self._best[: rows.size]
-            out = self._scan[: rows.size]
-            ranges = self._raycast(self._co, self._so, g.angle_min, g.angle_increment, True,
-                                   g.range_min, g.range_max, best, out, rows=rows)
+            ranges = self._scan_lds(self._best[: rows.size], self._scan[: rows.size], rows)
         beams = self.reducer.reduce(ranges, g)
         d, h = goal_distance_heading(self.x[rows], self.y[rows], self.yaw[rows],
                                      self.goal_x[rows], self.goal_y[rows])
@@ -375,14 +388,15 @@ class BatchSim:
         """Distance (m) and heading (rad, + = left) from each robot to its goal."""
         return goal_distance_heading(self.x, self.y, self.yaw, self.goal_x, self.goal_y)
 
-    def observe(self, scan: np.ndarray | None = None) -> np.ndarray:
-        """(N, state_dim) float32 policy states: LDS scan (``config.lidar_model``) -> runtime
+    def observe(self, scan: np.ndarray | None = None, geometry: ScanGeometry | None = None) -> np.ndarray:
+        """(N, state_dim) float32 policy states: LDS scan (``config.lidar_model``; or ``scan``
+        (N, R) with its ``geometry``, default LDS-01, e.g. from :meth:`sense`) -> runtime
         reduction -> state.
 
         Also stores the unclipped goal distance / heading in ``last_goal_distance`` /
         ``last_goal_heading`` (N,).
         """
-        geometry = self.geometry
+        geometry = self.geometry if geometry is None else geometry
         if scan is not None:
             ranges = scan
         elif self.config.lidar_model == "lds02":

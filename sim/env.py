@@ -25,7 +25,7 @@ import numpy as np
 from gymnasium import spaces
 
 from tb3nav.runtime.state import set_goal_part
-from tb3nav.sim.actuation import Actuator
+from tb3nav.sim.actuation import Actuator, GuardFactory
 from tb3nav.sim.config import DomainRandomization, SimConfig
 from tb3nav.sim.core import BatchSim
 from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_NONE, OUTCOME_TIMEOUT
@@ -79,7 +79,7 @@ class _Task:
     """The batched episode logic shared by both envs (no autoreset)."""
 
     def __init__(self, config: SimConfig, num_envs: int, seed: int | None = None,
-                 world: World | None = None) -> None:
+                 world: World | None = None, guard: GuardFactory | None = None) -> None:
         self.config = config
         c = config.contract
         self.world = world if world is not None else world_from_config(config.stage, config.variant, config.map_yaml)
@@ -90,7 +90,11 @@ class _Task:
         self.dpsi = yaw_changes(self.omegas)
         self.rewards = stage_rewards(self.world.stage)
         self.progress = config.progress if config.reward == "progress" else None
-        self.actuator = Actuator(config, num_envs)
+        # with a guard (training as deployed): it filters every command; the scans the current
+        # states were built from are kept per env (LDS-02 scans differ in length per call)
+        self.actuator = Actuator(config, num_envs, guard(c, num_envs) if guard is not None else None)
+        self.scans: list[Any] = [None] * num_envs
+        self.geometries: list[Any] = [None] * num_envs
         self.prev_dist = np.zeros(num_envs)
         self.steps = np.zeros(num_envs, dtype=np.int64)
         self.ep_return = np.zeros(num_envs)
@@ -110,6 +114,17 @@ class _Task:
         self.actuator.reset(idx, self.sim.rng)
         self._set_prev_dist(idx)
         return idx
+
+    def observe(self, rows=None) -> np.ndarray:
+        """The states of all envs (or ``rows``); with a guard, their scans are kept for it."""
+        sim = self.sim
+        if self.actuator.guard is None:
+            return sim.observe() if rows is None else sim.observe_rows(rows)
+        ranges, geometry = sim.sense(rows)
+        obs = sim.observe(ranges, geometry) if rows is None else sim.observe_rows(rows, ranges, geometry)
+        for j, i in enumerate(range(self.n) if rows is None else np.asarray(rows).reshape(-1)):
+            self.scans[i], self.geometries[i] = ranges[j], geometry
+        return obs
 
     def _set_prev_dist(self, idx) -> None:
         s = self.sim
@@ -136,8 +151,9 @@ class _Task:
         cfg, sim = self.config, self.sim
         prev = np.where(self.prev_action >= 0, self.prev_action, a)
         self.prev_action[:] = a
-        collided = self.actuator.drive(sim, self.linears[a], self.omegas[a])
-        obs = sim.observe()
+        collided = self.actuator.drive(sim, self.linears[a], self.omegas[a], scan=(self.scans, self.geometries),
+                                       t=self.steps * cfg.contract.control_period_s)
+        obs = self.observe()
         dc, heading = sim.last_goal_distance, sim.last_goal_heading
         tol = cfg.contract.goal_tolerance_m
         self.steps += 1
@@ -171,6 +187,7 @@ class _Task:
             keep = np.nonzero(reached)[0]
             if keep.size:
                 sim.new_goals(keep)
+                self.actuator.new_goal(keep)
                 self._set_prev_dist(keep)
                 d2, h2 = goal_distance_heading_rows(sim, keep)
                 sub = obs[keep]
@@ -221,11 +238,12 @@ class Tb3NavVectorEnv(gymnasium.vector.VectorEnv):
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 1, config: SimConfig | dict | None = None,
-                 render_mode: str | None = None, world: World | None = None, **overrides: Any) -> None:
+                 render_mode: str | None = None, world: World | None = None, guard: GuardFactory | None = None,
+                 **overrides: Any) -> None:
         overrides.pop("max_episode_steps", None)
         self.config = make_config(config, **overrides)
         self.num_envs = int(num_envs)
-        self._task = _Task(self.config, self.num_envs, seed=None, world=world)
+        self._task = _Task(self.config, self.num_envs, seed=None, world=world, guard=guard)
         self.sim = self._task.sim
         self.single_observation_space = observation_space(self.config)
         self.single_action_space = spaces.Discrete(self.config.contract.actions.num_actions)
@@ -249,7 +267,7 @@ class Tb3NavVectorEnv(gymnasium.vector.VectorEnv):
             if len(scen) > self.num_envs:
                 raise ValueError(f"reset options: {len(scen)} scenarios for {self.num_envs} envs")
             self._task.reset(np.arange(len(scen)), scen)
-        return self.sim.observe(), {}
+        return self._task.observe(), {}
 
     def step(self, actions):
         task = self._task
@@ -264,11 +282,17 @@ class Tb3NavVectorEnv(gymnasium.vector.VectorEnv):
             infos["_final_obs"] = done.copy()
             _episode_infos(task, done, infos)
             task.reset(idx)
-            obs[idx] = self._observe_rows(idx)
+            obs[idx] = self.observe_rows(idx)
         return obs, r, terminated, truncated, infos
 
-    def _observe_rows(self, idx: np.ndarray) -> np.ndarray:
-        return self.sim.observe_rows(idx)
+    def observe_rows(self, idx: np.ndarray) -> np.ndarray:
+        """The states of envs ``idx`` now (e.g. after their reset); a guard keeps their scans."""
+        return self._task.observe(idx)
+
+    @property
+    def guard(self) -> Any:
+        """The :class:`~tb3nav.sim.actuation.CommandGuard` between actions and motion (None: none)."""
+        return self._task.actuator.guard
 
     def close(self, **kwargs: Any) -> None:  # nothing to release
         return None
@@ -301,7 +325,7 @@ class Tb3NavEnv(gymnasium.Env):
             raise ValueError(f"reset options: a single env takes 1 scenario, got {len(scen)}")
         self._task.reset(None, scen)
         self._trajectory = [(float(self.sim.x[0]), float(self.sim.y[0]))]
-        return self.sim.observe()[0], {}
+        return self._task.observe()[0], {}
 
     def step(self, action):
         obs, r, terminated, truncated, outcome = self._task.step(np.asarray([action]).reshape(1))

@@ -11,6 +11,8 @@ Stage slots keep their world and redraw their randomisation at the same period.
 Randomised per slot (:class:`MixtureConfig`): LDS-01 or LDS-02 scans, dropped returns,
 range noise, command latency, actuation noise, a collision-radius margin.
 Autoreset is SAME_STEP, infos as :class:`~tb3nav.sim.env.Tb3NavVectorEnv`, plus ``"slot"``.
+With ``guard`` (a :class:`~tb3nav.sim.actuation.GuardFactory`) every slot gets its own guard
+between actions and motion, built anew with the slot's world.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from tb3nav.sim.actuation import GuardFactory
 from tb3nav.sim.config import SimConfig
 from tb3nav.sim.env import OUTCOME_NONE, Tb3NavVectorEnv, observation_space
 from tb3nav.sim.procgen import TRAIN_SEED_MIN, procedural_world
@@ -88,9 +91,11 @@ class MixtureVectorEnv(gymnasium.vector.VectorEnv):
 
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, config: SimConfig, mixture: MixtureConfig | None = None) -> None:
+    def __init__(self, config: SimConfig, mixture: MixtureConfig | None = None,
+                 guard: GuardFactory | None = None) -> None:
         self.base = config
         self.mix = mixture or MixtureConfig()
+        self.guard = guard
         self.k = self.mix.envs_per_slot
         self.num_envs = self.mix.num_envs
         self.single_observation_space = observation_space(config)
@@ -122,13 +127,13 @@ class MixtureVectorEnv(gymnasium.vector.VectorEnv):
         if j < len(self.mix.stages):
             world = stage_world(self.mix.stages[j], "ros1")
             cfg = cfg.replace(stage=self.mix.stages[j])
-            env = Tb3NavVectorEnv(self.k, config=cfg, world=world)
+            env = Tb3NavVectorEnv(self.k, config=cfg, world=world, guard=self.guard)
             env.reset(seed=int(self.rng.integers(0, 2**31 - 1)))
             return env
         for _ in range(20):
             seed = int(self.rng.integers(TRAIN_SEED_MIN, 2**31 - 1))
             try:
-                env = Tb3NavVectorEnv(self.k, config=cfg, world=procedural_world(seed))
+                env = Tb3NavVectorEnv(self.k, config=cfg, world=procedural_world(seed), guard=self.guard)
                 env.reset(seed=int(self.rng.integers(0, 2**31 - 1)))
             except ValueError:  # no free start/goal for this robot in that world: draw another
                 self.failed_worlds += 1
@@ -146,7 +151,7 @@ class MixtureVectorEnv(gymnasium.vector.VectorEnv):
         self.world_seeds = []
         self.slots = [self._make_slot(j) for j in range(self.mix.num_slots)]
         self.slot_steps[:] = 0
-        obs = np.concatenate([s.sim.observe_rows(np.arange(self.k)) for s in self.slots])
+        obs = np.concatenate([s.observe_rows(np.arange(self.k)) for s in self.slots])
         return obs, {}
 
     def step(self, actions):
@@ -168,7 +173,7 @@ class MixtureVectorEnv(gymnasium.vector.VectorEnv):
                 # a procedural world where no new goal/start fits (rare): end its episodes
                 # (they bootstrap from their last obs, reward 0) and draw a new world
                 self.failed_worlds += 1
-                o = env.sim.observe_rows(np.arange(k))
+                o = env.observe_rows(np.arange(k))
                 r, te, tr = np.zeros(k), np.zeros(k, dtype=bool), np.zeros(k, dtype=bool)
                 info = {"outcome": np.zeros(k, dtype=np.int64)}
                 self.slot_steps[j] = self.mix.regenerate_steps
@@ -186,7 +191,7 @@ class MixtureVectorEnv(gymnasium.vector.VectorEnv):
                     tr = tr | live
                 env = self.slots[j] = self._make_slot(j)
                 self.slot_steps[j] = 0
-                o = env.sim.observe_rows(np.arange(k))
+                o = env.observe_rows(np.arange(k))
             obs[rows], rew[rows], term[rows], trunc[rows] = o, r, te, tr
             for key, val in info.items():
                 if key == "slot":

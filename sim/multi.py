@@ -181,5 +181,5 @@ class LockstepEnvs:
             e = envs[k]
             idx = np.zeros(1, dtype=np.int64)
             e._task.reset(idx)
-            obs[k] = e._observe_rows(idx)[0]
+            obs[k] = e.observe_rows(idx)[0]
         return obs, rew, terminated, truncated, outcome, final, path

@@ -22,6 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--minutes", type=float, help="stop after this much wall-clock time (0 = no limit)")
     parser.add_argument("--total-steps", type=int, help="stop after this many env steps (0 = no limit)")
     parser.add_argument("--num-envs", type=int, help="number of vectorized envs")
+    parser.add_argument("--guard", action="store_const", const=True, default=None,
+                        help="train as deployed: the robot's safety rules (tb3nav.runtime.safety, as eval --guard) "
+                             "between policy and simulator (= --set guard=true)")
     parser.add_argument("--config", type=Path, help="JSON/YAML file of config fields")
     parser.add_argument("--preset", choices=PRESETS, default=None, help="fast (default), paper or general")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -37,7 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _typed_flags(args: argparse.Namespace) -> dict:
     d = {}
     for flag, key in (("stage", "stage"), ("target", "target"), ("seed", "seed"), ("episodes", "episodes"),
-                      ("minutes", "minutes"), ("total_steps", "total_steps"), ("num_envs", "num_envs")):
+                      ("minutes", "minutes"), ("total_steps", "total_steps"), ("num_envs", "num_envs"),
+                      ("guard", "guard")):
         v = getattr(args, flag)
         if v is not None:
             d[key] = v

@@ -73,6 +73,7 @@ class TrainConfig:
     worlds: str = "stage"  # stage (one world: `stage`) | mixture (stages + procedural worlds)
     mixture: dict = field(default_factory=dict)  # tb3nav.sim.mixture.MixtureConfig fields
     contract: PolicyContract = field(default_factory=PolicyContract)  # a mapping = overrides of the default
+    guard: bool = False  # train as deployed: the runtime's safety rules between policy and sim (as eval --guard)
     # --- network ----------------------------------------------------------------------
     hidden: tuple[int, ...] = (64, 64)
     dropout: float = 0.2

@@ -1,7 +1,8 @@
 """The one adapter between training/eval and the simulator (``tb3nav.sim``).
 
 Builds a :class:`tb3nav.sim.env.SimConfig` from a stage, a contract and overrides, and the
-native gymnasium vector env from it.
+native gymnasium vector env from it (with ``TrainConfig.guard``: the runtime's safety rules,
+``training.deployed.runtime_guard``, between every action and the motion).
 """
 
 from __future__ import annotations
@@ -62,25 +63,39 @@ def sim_config_for(cfg) -> Any:
     )
 
 
-def make_vector_env(sim_cfg, num_envs: int):
-    """The native vector env (SAME_STEP autoreset) for a SimConfig."""
+def make_vector_env(sim_cfg, num_envs: int, guard=None):
+    """The native vector env (SAME_STEP autoreset) for a SimConfig; ``guard``: a
+    ``sim.actuation.GuardFactory`` between actions and motion (None: none)."""
     import gymnasium as gym
 
     import tb3nav.sim  # noqa: F401  (registers the env ids)
 
     env_id = f"tb3nav/Stage{sim_cfg.stage}-v0"
-    return gym.make_vec(env_id, num_envs=int(num_envs), vectorization_mode="vector_entry_point", config=sim_cfg)
+    extra = {} if guard is None else {"guard": guard}
+    return gym.make_vec(env_id, num_envs=int(num_envs), vectorization_mode="vector_entry_point", config=sim_cfg,
+                        **extra)
+
+
+def train_guard(cfg):
+    """The guard factory of a TrainConfig: the runtime's rule objects (``training.deployed``)
+    when ``cfg.guard``, else None."""
+    if not cfg.guard:
+        return None
+    from tb3nav.training.deployed import runtime_guard
+
+    return runtime_guard
 
 
 def make_train_env(cfg):
     """The training vector env of a TrainConfig: ``cfg.num_envs`` envs in the stage's world,
     or (``worlds="mixture"``) a :class:`tb3nav.sim.mixture.MixtureVectorEnv` whose size is the
-    mixture's (slots x envs per slot)."""
+    mixture's (slots x envs per slot); with ``cfg.guard`` each env's commands pass the
+    runtime's safety rules (:func:`train_guard`)."""
     if cfg.worlds == "mixture":
         from tb3nav.sim.mixture import MixtureConfig, MixtureVectorEnv
 
-        return MixtureVectorEnv(sim_config_for(cfg), MixtureConfig.from_dict(cfg.mixture))
-    return make_vector_env(sim_config_for(cfg), cfg.num_envs)
+        return MixtureVectorEnv(sim_config_for(cfg), MixtureConfig.from_dict(cfg.mixture), guard=train_guard(cfg))
+    return make_vector_env(sim_config_for(cfg), cfg.num_envs, guard=train_guard(cfg))
 
 
 def train_env_count(cfg) -> int:

@@ -72,7 +72,8 @@ def check_supported(cfg: TrainConfig) -> None:
              "n_step": (cfg.n_step == 1, "must be 1"),
              "tau": (cfg.tau == 1.0, "must be 1 (hard target copies)"),
              "grad_clip": (cfg.grad_clip == 0.0, "must be 0"),
-             "on_goal": (cfg.on_goal == "reset", "must be 'reset'")}
+             "on_goal": (cfg.on_goal == "reset", "must be 'reset'"),
+             "guard": (not cfg.guard, "must be false (the lockstep envs step without the safety rules)")}
     for name, (ok, why) in rules.items():
         if not ok:
             raise LockstepError(f"lockstep run seed {cfg.seed} ({cfg.preset}): {name} {getattr(cfg, name)!r} {why}")

@@ -10,8 +10,9 @@ all worlds step in lockstep so a model acts on one batch. Per control period and
 3. the policy: an action index -> (v, w) through the contract's ``ActionSpec.command`` (the
    one place an action becomes a command: :func:`command_table`), or a baseline's continuous
    command (baselines with ``continuous = True`` only);
-4. an optional guard (:class:`CommandGuard`: scan, pose, time, proposed command -> command);
-5. ``sim.actuation.Actuator.drive`` (the training env's actuation, with ``SimConfig.dr``);
+4. ``sim.actuation.Actuator.drive`` (the training env's actuation, with ``SimConfig.dr``), with
+   an optional guard between command and motion (``sim.actuation.CommandGuard``: scan, pose,
+   time, proposed command -> command; as a training env with ``TrainConfig.guard``);
    ``sim.prev_cmd`` = the command sent (what a v2 state sees next period, as on the robot).
 
 An episode ends at its goal (distance < the contract's goal tolerance), on a collision, or at
@@ -31,6 +32,7 @@ from typing import Any, Callable, Protocol, Sequence
 import numpy as np
 
 from tb3nav.runtime.contract import ActionSpec, PolicyContract
+from tb3nav.sim.actuation import GuardFactory
 from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_TIMEOUT
 from tb3nav.training.worldsets import WorldSet, planner_for
 
@@ -45,21 +47,6 @@ class Policy(Protocol):
     contract: PolicyContract
 
     def act_batch(self, states: np.ndarray) -> np.ndarray: ...
-
-
-class CommandGuard(Protocol):
-    """A filter between policy and sim for the N envs of one world (e.g. the robot's safety rules).
-
-    ``filter(ranges (N, 360) float32 LDS-01 scans (0.0 = no return, laser frame), pose (N, 3)
-    x, y, yaw in the odom frame (m, rad), t (N,) s since each episode's start, v (N,) m/s,
-    w (N,) rad/s) -> (v, w)``: the commands to send.
-    """
-
-    def filter(self, ranges: np.ndarray, pose: np.ndarray, t: np.ndarray, v: np.ndarray,
-               w: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
-
-
-GuardFactory = Callable[[PolicyContract, int], CommandGuard]
 
 
 @dataclass(frozen=True)
@@ -195,17 +182,14 @@ class _Run:
         self.world, self.scen, self.n = world, scen, n
         cfg = make_sim_config(stage=world.stage or 1, contract=contract, on_goal="reset", random_start=False,
                               overrides=copy.deepcopy(config.sim))
-        if guard is not None and cfg.lidar_model != "lds01":
-            raise ValueError("a guard needs LDS-01 scans (lidar_model lds01)")
         self.sim = sim = BatchSim(world, n, cfg, seed=config.seed + j)
         sim.reset_envs(None, scen)
-        self.actuator = Actuator(cfg, n)
+        self.actuator = Actuator(cfg, n, guard(contract, n) if guard is not None else None)
         self.actuator.reset(np.arange(n), sim.rng)
         self.policy = policy
         self.map_aware = callable(getattr(policy, "bind", None))
         if self.map_aware:
             policy.bind(sim)
-        self.guard = guard(contract, n) if guard is not None else None
         dt = contract.control_period_s
         self.optimal_m = np.asarray(optimal_m, dtype=np.float64)
         self.optimal_s = np.array([optimal_time_s(m, contract) for m in self.optimal_m])
@@ -224,7 +208,7 @@ class _Run:
         self.steps = np.zeros(n, dtype=np.int64)
         self.clear: list[np.ndarray] = []  # (n,) per step, NaN where inactive
         self.obs: np.ndarray | None = None
-        self.scan: np.ndarray | None = None
+        self.scan: tuple | None = None  # (ranges, geometry) of the states, for the guard
         self.traj: list[list[tuple[float, float]]] = []
 
     def sense(self) -> None:
@@ -232,21 +216,17 @@ class _Run:
         for i, f in enumerate(self.followers):
             if self.active[i]:
                 sim.goal_x[i], sim.goal_y[i] = f.target(float(sim.x[i]), float(sim.y[i]))
-        if self.guard is not None:
-            self.scan = sim.scan()
-            self.obs = sim.observe(self.scan)
+        if self.actuator.guard is not None:
+            self.scan = sim.sense()
+            self.obs = sim.observe(*self.scan)
         else:
             self.obs = sim.observe()
 
     def step(self, v: np.ndarray, w: np.ndarray, dt: float) -> None:
         sim, act = self.sim, self.active
-        if self.guard is not None:
-            pose = np.stack([sim.x, sim.y, sim.yaw], axis=1)
-            v, w = self.guard.filter(self.scan, pose, self.steps * dt, v, w)
-            v, w = np.asarray(v, dtype=np.float64), np.asarray(w, dtype=np.float64)
         v = np.where(act, v, 0.0)
         w = np.where(act, w, 0.0)
-        collided = self.actuator.drive(sim, v, w, active=act)
+        collided = self.actuator.drive(sim, v, w, active=act, scan=self.scan, t=self.steps * dt)
         self.steps[act] += 1
         c = sim.clearance() - sim.radius_m
         c = np.where(collided, 0.0, np.maximum(c, 0.0))  # 0 at a contact
@@ -285,7 +265,7 @@ def run_set(policy: Any, world_set: WorldSet, config: RolloutConfig | None = Non
             guard: GuardFactory | None = None, progress: Callable[[int], None] | None = None) -> SetResult:
     """Run every scenario of ``world_set`` once with ``policy`` (see the module docstring).
 
-    ``guard(contract, n) -> CommandGuard``: a filter per world between policy and sim.
+    ``guard(contract, n) -> sim.actuation.CommandGuard``: a filter per world between policy and sim.
     ``progress(k)``: called with the number of episodes that just ended.
     """
     config = config or RolloutConfig()
@@ -355,6 +335,6 @@ def result_json(result: SetResult) -> dict[str, Any]:
             "episodes": [{k: clean(v) for k, v in e.items()} for e in result.episodes]}
 
 
-__all__ = ["CommandGuard", "Policy", "RolloutConfig", "SetResult", "command_table", "episode_record",
+__all__ = ["Policy", "RolloutConfig", "SetResult", "command_table", "episode_record",
            "optimal_time_s", "reference_speed", "result_json", "run_set", "step_limit", "summarise",
            "time_efficiency"]

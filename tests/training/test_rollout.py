@@ -201,9 +201,15 @@ class Recorder:
     def __init__(self, contract, n, scale=1.0):
         self.n, self.scale, self.calls = n, scale, []
 
-    def filter(self, ranges, pose, t, v, w):
+    def filter(self, ranges, pose, t, v, w, geometry):
         self.calls.append((ranges.shape, pose.shape, t.copy(), v.copy(), w.copy()))
         return self.scale * v, w
+
+    def reset(self, idx):
+        pass
+
+    def new_goal(self, idx):
+        pass
 
 
 def test_guard_sees_scan_pose_time_and_command_and_can_stop_the_robot():
