@@ -199,10 +199,11 @@ def test_cli_equals_library_per_episode(kind, tmp_path):
 # ------------------------------------------------------------------ guard hook and commands
 class Recorder:
     def __init__(self, contract, n, scale=1.0):
-        self.n, self.scale, self.calls = n, scale, []
+        self.n, self.scale, self.calls, self.geometries = n, scale, [], []
 
     def filter(self, ranges, pose, t, v, w, geometry):
         self.calls.append((ranges.shape, pose.shape, t.copy(), v.copy(), w.copy()))
+        self.geometries.append(geometry)
         return self.scale * v, w
 
     def reset(self, idx):
@@ -228,6 +229,24 @@ def test_guard_sees_scan_pose_time_and_command_and_can_stop_the_robot():
     held = R.run_set(straight(), line_set(), R.RolloutConfig(min_time_s=2.0, time_factor=0.0),
                      guard=lambda c, n: factory(c, n, 0.0))
     assert held.episodes[0]["outcome"] == "timeout" and held.episodes[0]["path_length_m"] == 0.0
+
+
+def test_guard_gets_the_scan_the_state_was_built_from_lds02_included():
+    made = []
+
+    def factory(contract, n):
+        made.append(Recorder(contract, n))
+        return made[-1]
+
+    R.run_set(straight(), line_set(), R.RolloutConfig(min_time_s=1.0, time_factor=0.0), guard=factory)
+    assert made[0].geometries[0].num_ranges == 360                  # LDS-01
+    from tb3nav.training.deployed import runtime_guard
+
+    cfg = R.RolloutConfig(min_time_s=1.0, time_factor=0.0, sim={"lidar_model": "lds02"})
+    R.run_set(straight(), line_set(), cfg, guard=factory)
+    g = made[1].geometries[0]
+    assert made[1].calls[0][0] == (1, g.num_ranges) and g.num_ranges != 360  # an LDS-02 scan, its own geometry
+    assert R.run_set(straight(), line_set(), cfg, guard=runtime_guard).episodes[0]["steps"] == 5
 
 
 def test_runtime_guard_uses_the_runtime_rule_objects():
