@@ -21,6 +21,7 @@ BENCHMARKS = {
     "learner": "tb3nav.benchmarks.learner_speed",
     "teacher": "tb3nav.benchmarks.teacher_score",  # the privileged teacher on the test sets (~10 min); not in "all"
     "lockstep": "tb3nav.benchmarks.lockstep_speed",  # N runs in lockstep vs N processes (~2 min)
+    "guard": "tb3nav.benchmarks.guard_cost",  # training with vs without the safety rules (~3 min); not in "all"
     "eval": "tb3nav.benchmarks.eval_table",  # writes docs/evaluation.md (~15 min); not in "all"
     "docs": "tb3nav.benchmarks.docs_numbers",  # README/docs tables from benchmarks/results/*.json
 }

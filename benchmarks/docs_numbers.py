@@ -9,7 +9,8 @@ Numbers are never typed into these blocks: rerun the benchmark, then ``tb3nav be
 Blocks: ``speed`` (README summary), ``sim`` (docs/sim.md), ``policy`` (docs/export.md),
 ``runtime`` (docs/runtime.md), ``bridge`` (docs/bridge.md), ``learner`` (docs/training.md),
 ``teacher`` (docs/teacher.md: the privileged teacher on the test sets, ``tb3nav bench teacher``),
-``lockstep`` (docs/results.md: lockstep runs vs separate processes, and the study's wall time).
+``lockstep`` (docs/results.md: lockstep runs vs separate processes, and the study's wall time),
+``guard`` (docs/training.md: training with the runtime's safety rules vs without, ``tb3nav bench guard``).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ DOC_FILES = ("README.md", "docs/sim.md", "docs/export.md", "docs/runtime.md", "d
              "docs/results.md", "docs/teacher.md")
 BENCHES = ("sim", "policy", "runtime", "bridge", "learner", "lockstep")
 README_BENCHES = BENCHES[:5]  # the README summary's measurements (lockstep: docs/results.md)
-RESULT_FILES = (*BENCHES, "teacher")  # teacher: a score, not a speed (docs/teacher.md, not in the README summary)
+RESULT_FILES = (*BENCHES, "teacher", "guard")  # teacher: a score, not a speed (docs/teacher.md); guard: docs/training.md
 
 # Targets (the issue's): sim 1 env / largest batch env-steps/s and ratio to ir-sim; policy p99
 # and speed-up over torch eager; runtime scan -> command p99; bridge round trip p99.
@@ -166,6 +167,24 @@ def render_learner(res: dict[str, dict]) -> str:
                               f"alternating on the same replay buffer.\nMeasured by {_where(d)}.\n")
 
 
+def render_guard(res: dict[str, dict]) -> str:
+    d = res["guard"]
+    off, on = d["mean"]["off"], d["mean"]["on"]
+    rows = [f"| `general` preset ({d['num_envs']} envs) | without the guard | with `guard=true` | slower by |",
+            "|---|---|---|---|",
+            f"| training loop: env-steps/s | {_n(off['train_loop'], 0)} | {_n(on['train_loop'], 0)} | "
+            f"**{d['train_loop_cost']:.2f}x** |",
+            f"| training loop: updates/s | {_n(off['train_updates'], 0)} | {_n(on['train_updates'], 0)} | "
+            f"{off['train_updates'] / on['train_updates']:.2f}x |",
+            f"| envs only: env-steps/s | {_n(off['envs_only'], 0)} | {_n(on['envs_only'], 0)} | "
+            f"{d['envs_only_cost']:.2f}x |"]
+    return "\n".join(rows) + (
+        f"\n\nA safety rule acted on the command in {100 * d['acted_share']:.1f} % of the guarded loop's env steps "
+        f"(from epsilon 1: mostly random actions). {d['seconds']:g} s per training-loop measurement "
+        f"({d['updates_per_step']} updates per step from the first batch on), {d['env_seconds']:g} s envs only, "
+        f"{d['rounds']} off/on round(s) in one process, one torch thread.\nMeasured by {_where(d)}.\n")
+
+
 TEACHER_STATIC_SUCCESS = 0.99  # "close to 100 % on static sets"
 TEACHER_NAMES = {"stage1": "stage 1", "stage2": "stage 2", "stage3": "stage 3", "stage4": "stage 4",
                  "procedural_static": "procedural, static", "procedural_moving": "procedural, moving"}
@@ -279,6 +298,7 @@ def render_speed(res: dict[str, dict]) -> str:
 RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
     "speed": render_speed, "sim": render_sim, "policy": render_policy, "runtime": render_runtime,
     "bridge": render_bridge, "learner": render_learner, "lockstep": render_lockstep, "teacher": render_teacher,
+    "guard": render_guard,
 }
 
 

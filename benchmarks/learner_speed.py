@@ -30,7 +30,8 @@ def _configs():
     return {"general": make_config("general"), "fast": make_config("fast", {"stage": 2})}
 
 
-def _env_rate(cfg, seconds: float) -> float:
+def env_rate(cfg, seconds: float) -> float:
+    """env-steps/s of the training envs alone (uniform random actions) for ``seconds``."""
     from tb3nav.training.envs import make_train_env
 
     env = make_train_env(cfg)
@@ -85,16 +86,17 @@ def _update_rates(cfgs: dict, seconds: float) -> dict[str, float]:
     return {k: done[k] / spent[k] for k in cfgs}
 
 
-def _loop_rate(cfg, seconds: float) -> tuple[float, float]:
+def loop_rate(cfg, seconds: float, make_env=None) -> tuple[float, float, int]:
+    """(env-steps/s, updates/s, env steps) of ``Trainer.run`` for ``seconds``, updating from the first batch on."""
     from tb3nav.training.config import with_changes
     from tb3nav.training.trainer import Trainer
 
     with tempfile.TemporaryDirectory() as tmp:
         run = with_changes(cfg, minutes=seconds / 60.0, episodes=0, train_start=cfg.batch_size,
                            tensorboard=False, checkpoint_every=0)
-        res = Trainer(run, Path(tmp), progress=False).run()
+        res = Trainer(run, Path(tmp), env_factory=make_env, progress=False).run()
     c = res["counters"]
-    return c["env_steps"] / c["wall_s"], c["updates"] / c["wall_s"]
+    return c["env_steps"] / c["wall_s"], c["updates"] / c["wall_s"], int(c["env_steps"])
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -110,13 +112,13 @@ def main(args: argparse.Namespace) -> int:
     for name, cfg in _configs().items():
         ups = _update_rates({"baseline_unfused_adam": with_changes(cfg, fused_optimizer=False),
                              "fused_adam": cfg}, args.seconds)
-        loop_sps, loop_ups = _loop_rate(cfg, args.seconds)
+        loop_sps, loop_ups, _ = loop_rate(cfg, args.seconds)
         presets[name] = {
             "num_envs": float(train_env_count(cfg)), "batch_size": float(cfg.batch_size),
             "hidden": list(cfg.hidden), "updates_per_step": float(cfg.updates_per_step),
             "updates_per_s": ups, "update_ms": {k: 1e3 / v for k, v in ups.items()},
             "speedup_vs_baseline": ups["fused_adam"] / ups["baseline_unfused_adam"],
-            "env_steps_per_s_envs_only": _env_rate(cfg, args.seconds),
+            "env_steps_per_s_envs_only": env_rate(cfg, args.seconds),
             "train_env_steps_per_s": loop_sps, "train_updates_per_s": loop_ups,
         }
         p = presets[name]

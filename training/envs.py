@@ -86,16 +86,18 @@ def train_guard(cfg):
     return runtime_guard
 
 
-def make_train_env(cfg):
+def make_train_env(cfg, guard=None):
     """The training vector env of a TrainConfig: ``cfg.num_envs`` envs in the stage's world,
     or (``worlds="mixture"``) a :class:`tb3nav.sim.mixture.MixtureVectorEnv` whose size is the
     mixture's (slots x envs per slot); with ``cfg.guard`` each env's commands pass the
-    runtime's safety rules (:func:`train_guard`)."""
+    runtime's safety rules (:func:`train_guard`; ``guard``: another factory for them, e.g. one
+    that counts the guards it builds)."""
+    guard = guard if guard is not None and cfg.guard else train_guard(cfg)
     if cfg.worlds == "mixture":
         from tb3nav.sim.mixture import MixtureConfig, MixtureVectorEnv
 
-        return MixtureVectorEnv(sim_config_for(cfg), MixtureConfig.from_dict(cfg.mixture), guard=train_guard(cfg))
-    return make_vector_env(sim_config_for(cfg), cfg.num_envs, guard=train_guard(cfg))
+        return MixtureVectorEnv(sim_config_for(cfg), MixtureConfig.from_dict(cfg.mixture), guard=guard)
+    return make_vector_env(sim_config_for(cfg), cfg.num_envs, guard=guard)
 
 
 def train_env_count(cfg) -> int:
