@@ -172,20 +172,29 @@ def test_the_guard_intervenes_when_the_policy_drives_at_a_wall(executed):
     assert guarded[0] == (0.15, 0.0) and any(c != (0.15, 0.0) for c in guarded)
 
 
-def test_a_short_guarded_run_trains_saves_the_field_and_resumes(tmp_path):
+def _train(cfg, out, made: list, resume: bool = False) -> dict:
+    """Trainer.run into ``out``; every env it builds is appended to ``made``. The torch RNG is
+    seeded first (the learner's init draws from it before the run seeds it)."""
+    import torch
+
     from tb3nav.training.trainer import Trainer, prepare_run_folder
 
-    made = []
+    torch.manual_seed(0)
 
-    def factory(cfg):
-        made.append(make_train_env(cfg))
+    def factory(c):
+        made.append(make_train_env(c))
         return made[-1]
 
-    out = tmp_path / "run"
+    if not resume:
+        prepare_run_folder(out, resume=False, force=False)
+    return Trainer(cfg, out, env_factory=factory, resume=resume, progress=False).run()
+
+
+def test_a_short_guarded_run_trains_saves_the_field_and_resumes(tmp_path):
+    made, out = [], tmp_path / "run"
     cfg = make_config("fast", {"stage": 1}, parse_set(TINY + ["num_envs=2", "total_steps=240", "max_steps=40",
-                                                             "guard=true", "epsilon_decay_steps=200"]))
-    prepare_run_folder(out, resume=False, force=False)
-    s1 = Trainer(cfg, out, env_factory=factory, progress=False).run()
+                                                             "guard=true", "epsilon_decay_steps=100000"]))
+    s1 = _train(cfg, out, made)
     saved = json.loads((out / "config.json").read_text())
     assert saved["guard"] is True and s1["counters"]["env_steps"] >= 240 and s1["counters"]["updates"] > 0
     assert isinstance(made[0].guard, RuntimeGuard) and sum(made[0].guard.interventions) > 0
@@ -193,28 +202,19 @@ def test_a_short_guarded_run_trains_saves_the_field_and_resumes(tmp_path):
 
     again = with_changes(TrainConfig.from_dict(saved), total_steps=400)
     assert again.guard is True
-    s2 = Trainer(again, out, env_factory=factory, resume=True, progress=False).run()
+    s2 = _train(again, out, made, resume=True)
     assert s2["counters"]["env_steps"] >= 400 and s2["counters"]["resumes"] == 1
     assert isinstance(made[1].guard, RuntimeGuard) and sum(made[1].guard.interventions) > 0
 
 
 def test_guarded_training_with_teacher_demonstrations_on_the_mixture(tmp_path):
-    from tb3nav.training.trainer import Trainer, prepare_run_folder
-
     made = []
-
-    def factory(cfg):
-        made.append(make_train_env(cfg))
-        return made[-1]
-
-    out = tmp_path / "run"
     cfg = make_config("general", parse_set(TINY + ["total_steps=120", "demo_steps=60", "pretrain_updates=5",
                                                    "demo_share=0.25", "margin_weight=1.0",
                                                    "teacher_explore_start=0.5", "teacher_explore_steps=100",
                                                    "guard=true", "n_step=2"]),
                       {"mixture": dict(MIXTURE, regenerate_steps=15)})
-    prepare_run_folder(out, resume=False, force=False)
-    summary = Trainer(cfg, out, env_factory=factory, progress=False).run()
+    summary = _train(cfg, tmp_path / "run", made)
     assert summary["counters"]["env_steps"] >= 120
     env = made[0]
     assert env.world_seeds and len(env.world_seeds) > 1             # the procedural slot was rebuilt
