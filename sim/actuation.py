@@ -32,8 +32,12 @@ class CommandGuard(Protocol):
     ``geometry`` (one ``ScanGeometry``, or one per env), ``pose`` (N, 3) x, y, yaw in the odom
     frame (m, rad), ``t`` (N,) s since each episode's start, proposed ``v`` (N,) m/s, ``w`` (N,)
     rad/s. ``reset(idx)``: new episodes in envs ``idx`` (a fresh guard, its clock from 0);
-    ``new_goal(idx)``: new goals in envs ``idx``, the episodes going on.
+    ``new_goal(idx)``: new goals in envs ``idx``, the episodes going on. ``acted`` (N,) bool:
+    whether a rule acted on each env's last command (the training env reports it as
+    ``infos["guard_acted"]``).
     """
+
+    acted: np.ndarray
 
     def filter(self, ranges: np.ndarray | Sequence[np.ndarray], pose: np.ndarray, t: np.ndarray, v: np.ndarray,
                w: np.ndarray, geometry: ScanGeometry | Sequence[ScanGeometry]) -> tuple[np.ndarray, np.ndarray]: ...

@@ -273,6 +273,8 @@ class Tb3NavVectorEnv(gymnasium.vector.VectorEnv):
         task = self._task
         obs, r, terminated, truncated, outcome = task.step(actions)
         infos: dict[str, Any] = {"outcome": outcome}
+        if task.actuator.guard is not None:  # (N,) bool: a safety rule acted on the env's command
+            infos["guard_acted"] = np.asarray(task.actuator.guard.acted, dtype=bool).copy()
         done = terminated | truncated
         if done.any():
             idx = np.nonzero(done)[0]

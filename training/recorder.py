@@ -198,6 +198,9 @@ class RunRecorder:
         self.rate_t, self.rate_steps, self.sps = self.t0, int(counters["env_steps"]), 0.0
         self.last_log = self.t0
         self.loss_sum, self.loss_n = 0.0, 0
+        # guard=true: env steps in which a safety rule acted (info "guard_acted"), this session
+        # and since the last TensorBoard point
+        self.guard_acted = self.guard_steps = self.guard_acted_tb = self.guard_steps_tb = 0
 
     def wall(self) -> float:
         """Wall-clock seconds of the run, over all resumes."""
@@ -242,6 +245,11 @@ class RunRecorder:
         self.ep_q += q.max(axis=1) / cfg.reward_scale
         goal_now = outcome == OUTCOME_GOAL
         self.ep_goals += goal_now
+        acted = info.get("guard_acted")
+        if acted is not None:
+            n = int(np.count_nonzero(acted))
+            self.guard_acted, self.guard_steps = self.guard_acted + n, self.guard_steps + k
+            self.guard_acted_tb, self.guard_steps_tb = self.guard_acted_tb + n, self.guard_steps_tb + k
         for _ in range(int(goal_now.sum())):
             self.recent.append(1)
         counters["goals"] += int(goal_now.sum())
@@ -292,6 +300,10 @@ class RunRecorder:
             if self.writer is not None and self.loss_n:
                 self.writer.add_scalar("train/loss", self.loss_sum / self.loss_n, counters["updates"])
                 self.writer.add_scalar("train/env_steps_per_s", self.sps, counters["env_steps"])
+            if self.writer is not None and self.guard_steps_tb:
+                self.writer.add_scalar("train/guard_acted_share", self.guard_acted_tb / self.guard_steps_tb,
+                                       counters["env_steps"])
+                self.guard_acted_tb = self.guard_steps_tb = 0
             self.loss_sum, self.loss_n = 0.0, 0
         if cfg.checkpoint_every and counters["episodes"] - self.last_ckpt_ep >= cfg.checkpoint_every:
             counters["wall_s"] = self.wall()
@@ -318,7 +330,9 @@ class RunRecorder:
             print(f"[{minutes:.1f} min] episodes {counters['episodes']}, env steps {counters['env_steps']}, "
                   f"{self.sps:,.0f} steps/s, eps {eps:.3f}, success100 "
                   f"{np.mean(recent) if recent else float('nan'):.3f}, return100 "
-                  f"{np.mean(returns) if returns else float('nan'):.1f}", file=sys.stderr, flush=True)
+                  f"{np.mean(returns) if returns else float('nan'):.1f}"
+                  + (f", guard acted {100 * self.guard_acted / self.guard_steps:.1f} %" if self.guard_steps else ""),
+                  file=sys.stderr, flush=True)
 
     # ---- end ------------------------------------------------------------------------------
     def _checkpoint(self, with_optimizer: bool = True) -> dict:
@@ -361,10 +375,13 @@ class RunRecorder:
         interrupted = self.stop_reason in ("SIGINT", "SIGTERM")
         if not interrupted:
             ckpt_io.save_checkpoint(self.out / "final.pt", self._checkpoint())
-        return {
+        summary = {
             "stop_reason": self.stop_reason,
             "interrupted": interrupted,
             "counters": dict(self.counters),
             "success_rate_100": float(np.mean(self.recent)) if self.recent else math.nan,
             "mean_return_100": float(np.mean(self.recent_returns)) if self.recent_returns else math.nan,
         }
+        if self.guard_steps:  # guard=true: the share of this session's agent env steps a safety rule acted on
+            summary["guard_acted_share"] = self.guard_acted / self.guard_steps
+        return summary

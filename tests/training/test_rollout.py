@@ -200,6 +200,7 @@ def test_cli_equals_library_per_episode(kind, tmp_path):
 class Recorder:
     def __init__(self, contract, n, scale=1.0):
         self.n, self.scale, self.calls, self.geometries = n, scale, [], []
+        self.acted = np.zeros(n, dtype=bool)
 
     def filter(self, ranges, pose, t, v, w, geometry):
         self.calls.append((ranges.shape, pose.shape, t.copy(), v.copy(), w.copy()))

@@ -119,6 +119,7 @@ def test_guarded_stage_env_executes_exactly_the_runtime_rules_commands(executed)
     env = make_train_env(cfg)
     assert isinstance(env.guard, RuntimeGuard)
     acted, resets, goals = _drive_and_compare(env, lambda: [env], 160, 3, executed)
+    assert env.step(np.zeros(4, dtype=np.int64))[-1]["guard_acted"].tolist() == env.guard.acted.tolist()
     assert acted > 10 and resets >= 8  # the rules acted, and episodes ended (guards renewed) meanwhile
     assert sum(env.guard.interventions) == acted
 
@@ -141,8 +142,9 @@ def test_guard_off_builds_no_guard_and_drives_the_policys_commands(executed):
     lin, ang = command_table(cfg.contract.actions)
     env.reset(seed=0)
     a = np.array([0, 2, 4])
-    env.step(a)
+    *_, info = env.step(a)
     (_, v, w), = executed
+    assert "guard_acted" not in info
     assert np.array_equal(v, lin[a]) and np.array_equal(w, ang[a])
 
 
@@ -198,6 +200,8 @@ def test_a_short_guarded_run_trains_saves_the_field_and_resumes(tmp_path):
     saved = json.loads((out / "config.json").read_text())
     assert saved["guard"] is True and s1["counters"]["env_steps"] >= 240 and s1["counters"]["updates"] > 0
     assert isinstance(made[0].guard, RuntimeGuard) and sum(made[0].guard.interventions) > 0
+    # the run reports the share of its env steps a rule acted on (infos["guard_acted"])
+    assert s1["guard_acted_share"] == sum(made[0].guard.interventions) / s1["counters"]["env_steps"]
     from tb3nav.training.config import TrainConfig, with_changes
 
     again = with_changes(TrainConfig.from_dict(saved), total_steps=400)
