@@ -13,6 +13,7 @@ Blocks: ``speed`` (README summary), ``sim`` (docs/sim.md), ``policy`` (docs/expo
 ``arm64`` (docs/robot.md: the robot's install on aarch64 under qemu, ``docker/check-arm64.sh``'s
 reports of a first run and a cached rerun, ``benchmarks/results/arm64/``),
 ``guard`` (docs/training.md: training with the runtime's safety rules vs without, ``tb3nav bench guard``).
+``dqfd`` (docs/training.md: the DQfD A/B on the validation sets, ``benchmarks/dqfd_ab.py``).
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ DOC_FILES = ("README.md", "docs/sim.md", "docs/export.md", "docs/runtime.md", "d
 BENCHES = ("sim", "policy", "runtime", "bridge", "learner", "lockstep")
 README_BENCHES = BENCHES[:5]  # the README summary's measurements (lockstep: docs/results.md)
 RESULT_FILES = (*BENCHES, "teacher", "guard")  # teacher: a score, not a speed (docs/teacher.md); guard: docs/training.md
+# assembled by a script, not `tb3nav bench` (its provenance names the script): docs/training.md's DQfD A/B
+SCRIPT_RESULT_FILES = ("dqfd_ab",)
 
 # Targets (the issue's): sim 1 env / largest batch env-steps/s and ratio to ir-sim; policy p99
 # and speed-up over torch eager; runtime scan -> command p99; bridge round trip p99.
@@ -218,6 +221,40 @@ def render_teacher(res: dict[str, dict]) -> str:
         f"escape). Targets: " + "; ".join(checks) + f".\nMeasured by {_where(d)}.\n")
 
 
+DQFD_SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural_moving")
+
+
+def _recipe(a: dict[str, Any]) -> str:
+    r = a.get("recipe")
+    if r is None:
+        return a.get("recorded", "")
+    if not r.get("demo_steps"):
+        return "no demonstrations"
+    return (f"{r['demo_steps']:,} teacher steps, {100 * r['demo_share']:g} % of each batch, margin loss "
+            + (f"x {r['margin_weight']:g} ({r['margin']:g})" if r.get("margin_weight") else "off")
+            + (f", L2 {r['l2_weight']:g}" if r.get("l2_weight") else ""))
+
+
+def render_dqfd(res: dict[str, dict]) -> str:
+    d = res["dqfd_ab"]
+    ref = d["reference"]["validation"]
+    rows = ["| arm | recipe | minutes | updates | " + " | ".join(TEACHER_NAMES.get(s, s) for s in DQFD_SETS)
+            + " | score | vs shipped |", "|---" * (len(DQFD_SETS) + 6) + "|"]
+    for a in d["arms"]:
+        v = a["validation"]
+        cells = " | ".join(f"{100 * v[s][0]:.1f} / {100 * v[s][1]:.1f}" for s in DQFD_SETS)
+        minutes = f"{a['wall_min']:g}" if "wall_min" in a else "-"
+        updates = f"{a['updates']:,}" if "updates" in a else "-"
+        rows.append(f"| {a['label']} | {_recipe(a)} | {minutes} | {updates} | {cells} | {v['score']:.3f} | "
+                    f"{v['score'] - ref['score']:+.3f} |")
+    cells = " | ".join(f"{100 * ref[s][0]:.1f} / {100 * ref[s][1]:.1f}" for s in DQFD_SETS)
+    rows.append(f"| shipped `models/general.pt` | the reference, scored in the same call | - | - | {cells} | "
+                f"{ref['score']:.3f} | 0 |")
+    return "\n".join(rows) + (f"\n\nSuccess / collision (%) per validation set; score = mean success - mean collision. "
+                              f"{d['note']}\nAssembled by `benchmarks/dqfd_ab.py` (its whole command in `benchmarks/results/dqfd_ab.json`), "
+                              f"{d['provenance']['measured_utc']}, revision {d['provenance']['git_revision'][:10]}.\n")
+
+
 ARM64_RUNS = ("full-run", "cached-run")  # docker/check-arm64.sh --report benchmarks/results/arm64/NAME.json
 # the same check on a newer qemu (bookworm-backports), with the host's /proc/cpuinfo and the default
 ARM64_OTHER_QEMU = ("qemu10-host-cpuinfo", "qemu10-default")
@@ -338,13 +375,13 @@ def render_speed(res: dict[str, dict]) -> str:
 RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
     "speed": render_speed, "sim": render_sim, "policy": render_policy, "runtime": render_runtime,
     "bridge": render_bridge, "learner": render_learner, "lockstep": render_lockstep, "teacher": render_teacher,
-    "arm64": render_arm64, "guard": render_guard,
+    "arm64": render_arm64, "guard": render_guard, "dqfd": render_dqfd,
 }
 
 
 # ---- the blocks in the files ------------------------------------------------------------------
 def load_results(folder: str | Path | None = None) -> dict[str, dict]:
-    res = {name: results_io.load(name, folder) for name in RESULT_FILES}
+    res = {name: results_io.load(name, folder) for name in (*RESULT_FILES, *SCRIPT_RESULT_FILES)}
     arm64 = Path(folder if folder is not None else results_io.default_path("arm64").parent) / "arm64"
     res["arm64"] = {name: results_io.load(name, arm64) for name in (*ARM64_RUNS, *ARM64_OTHER_QEMU)}
     return res

@@ -1,0 +1,108 @@
+"""The DQfD A/B of issue 22 as one results file: each arm's recipe, training cost and validation row.
+
+An arm is one candidate of a training run (a checkpoint, or the average of a window of its
+checkpoints, ``tb3nav average``) scored by ``benchmarks/general_select.py`` on the VALIDATION
+sets (never the test sets). This script only assembles what those two wrote, so the table in
+docs/training.md (the ``bench:dqfd`` block, ``tb3nav bench docs``) is generated, not typed:
+
+- from the candidate checkpoint: the run's command, the DQfD and learner fields of its config
+  (``demo_steps``, ``demo_share``, ``margin_weight``, ``l2_weight``, ``init_from``, ...), its
+  counters (updates, env steps, training minutes: the last averaged checkpoint's) and, for an
+  average, the checkpoints it averages;
+- from the validation file: the candidate's [success, collision] per set and its score
+  (mean success - mean collision), under the key ``"<checkpoint> (<episodes>/set)"``.
+
+An arm whose run folder is gone (an earlier session's) is given as ``--recorded LABEL=KEY`` with
+its recipe in ``--recorded-note``: its row is read from the validation file as it was scored.
+Usage::
+
+    python benchmarks/dqfd_ab.py --validation runs/dqfd3_validation.json \\
+        --arm "demonstrations + margin=runs/dqfd3/avg_late18.pt" ... --reference models/general.pt
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+RECIPE_FIELDS = ("init_from", "minutes", "demo_steps", "pretrain_updates", "demo_share", "margin", "margin_weight",
+                 "l2_weight", "teacher_explore_start", "lr", "n_step", "mixture")
+OUT = Path("benchmarks/results/dqfd_ab.json")
+
+
+def checkpoint_record(path: Path) -> dict[str, Any]:
+    """The recipe (config fields), cost (counters) and provenance of one candidate checkpoint."""
+    import torch
+
+    ck = torch.load(path, map_location="cpu", weights_only=True)
+    cfg = json.loads(ck["config"]) if isinstance(ck["config"], str) else dict(ck["config"])
+    c = ck["counters"]
+    return {"checkpoint": str(path), "command": ck.get("command", ""), "averaged_from": ck.get("averaged_from", []),
+            "recipe": {k: cfg.get(k) for k in RECIPE_FIELDS}, "updates": int(c["updates"]),
+            "env_steps": int(c["env_steps"]), "wall_min": round(float(c["wall_s"]) / 60, 1)}
+
+
+def candidate_row(validation: dict[str, Any], key: str) -> dict[str, Any]:
+    cands = validation.get("candidates", {})
+    if key not in cands:
+        raise SystemExit(f"dqfd_ab: candidate {key!r} is not in the validation file (have: {sorted(cands)})")
+    return cands[key]
+
+
+def _split(spec: str, what: str) -> tuple[str, str]:
+    label, sep, rest = spec.partition("=")
+    if not sep or not label or not rest:
+        raise SystemExit(f"dqfd_ab: {what} {spec!r}: expected LABEL=VALUE")
+    return label, rest
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--validation", action="append", required=True,
+                   help="general_select.py output(s); later files win on equal keys")
+    p.add_argument("--arm", action="append", default=[], metavar="LABEL=CHECKPOINT",
+                   help="an arm: its candidate checkpoint (scored in a validation file)")
+    p.add_argument("--episodes", type=int, default=200, help="scenarios per set of the scores to read")
+    p.add_argument("--recorded", action="append", default=[], metavar="LABEL=CANDIDATE_KEY",
+                   help="an arm whose run folder is gone: only its validation row")
+    p.add_argument("--recorded-note", action="append", default=[], metavar="LABEL=TEXT",
+                   help="how a recorded arm was trained")
+    p.add_argument("--reference", required=True, metavar="CHECKPOINT", help="the shipped model, scored in the same call")
+    p.add_argument("--note", default="")
+    p.add_argument("--out", default=str(OUT))
+    args = p.parse_args(argv)
+    from tb3nav.benchmarks.results import machine
+    from tb3nav.provenance import atomic_write_text, git_revision
+
+    validation: dict[str, Any] = {"candidates": {}}
+    for f in args.validation:
+        validation["candidates"].update(json.loads(Path(f).read_text()).get("candidates", {}))
+    notes = dict(_split(s, "--recorded-note") for s in args.recorded_note)
+    arms = []
+    for spec in args.arm:
+        label, ck = _split(spec, "--arm")
+        arms.append({"label": label, **checkpoint_record(Path(ck)),
+                     "validation": candidate_row(validation, f"{ck} ({args.episodes}/set)")})
+    for spec in args.recorded:  # the earlier arms first
+        label, key = _split(spec, "--recorded")
+        arms.insert(len([a for a in arms if "recorded" in a]), {"label": label, "candidate": key, "recorded": notes.get(label, ""),
+                     "validation": candidate_row(validation, key)})
+    ref_key = f"{args.reference} ({args.episodes}/set)"
+    out = {"arms": arms, "episodes": args.episodes,
+           "reference": {"checkpoint": args.reference, "validation": candidate_row(validation, ref_key)},
+           "note": args.note,
+           "provenance": {"command": "python benchmarks/dqfd_ab.py " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+                          "measured_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                          "git_revision": git_revision(), "machine": machine()}}
+    atomic_write_text(Path(args.out), json.dumps(out, indent=2, sort_keys=True) + "\n")
+    print(f"wrote {args.out}: {len(arms)} arms")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,68 @@
+"""benchmarks/dqfd_ab.py: each arm's row is its own checkpoint's recipe and cost and its own validation score."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from tb3nav.benchmarks import docs_numbers as D
+from tb3nav.benchmarks import dqfd_ab
+
+SETS = D.DQFD_SETS
+
+
+def _row(success: float, collision: float) -> dict:
+    row = {s: [success, collision] for s in SETS}
+    row["score"] = round(success - collision, 4)
+    return row
+
+
+def _checkpoint(path, *, demo_steps: int, margin_weight: float, updates: int, wall_s: float) -> None:
+    cfg = {"demo_steps": demo_steps, "demo_share": 0.25, "margin": 0.05, "margin_weight": margin_weight,
+           "l2_weight": 1e-5, "init_from": "models/general.pt", "minutes": 30.0}
+    torch.save({"config": json.dumps(cfg), "command": "tb3nav train --preset general",
+                "averaged_from": ["ep1.pt", "ep2.pt"],
+                "counters": {"updates": updates, "env_steps": 10 * updates, "wall_s": wall_s}}, path)
+
+
+@pytest.fixture()
+def files(tmp_path):
+    a, b, ref = tmp_path / "a.pt", tmp_path / "b.pt", tmp_path / "ref.pt"
+    _checkpoint(a, demo_steps=1000, margin_weight=1.0, updates=500, wall_s=600.0)
+    _checkpoint(b, demo_steps=0, margin_weight=0.0, updates=900, wall_s=1200.0)
+    val = tmp_path / "val.json"
+    val.write_text(json.dumps({"candidates": {f"{a} (50/set)": _row(0.8, 0.1), f"{b} (50/set)": _row(0.9, 0.0),
+                                              f"{ref} (50/set)": _row(0.85, 0.05), "old (50/set)": _row(0.7, 0.0)}}))
+    return tmp_path, a, b, ref, val
+
+
+def test_each_arm_reads_its_own_checkpoint_and_score(files):
+    tmp, a, b, ref, val = files
+    out = tmp / "ab.json"
+    assert dqfd_ab.main(["--validation", str(val), "--episodes", "50", "--arm", f"margin={a}", "--arm", f"none={b}",
+                         "--recorded", "early=old (50/set)", "--recorded-note", "early=an earlier run",
+                         "--reference", str(ref), "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert [x["label"] for x in d["arms"]] == ["early", "margin", "none"]  # the recorded arm first
+    early, margin, none = d["arms"]
+    assert early["recorded"] == "an earlier run" and early["validation"]["score"] == pytest.approx(0.7)
+    assert margin["updates"] == 500 and margin["wall_min"] == 10.0 and margin["recipe"]["margin_weight"] == 1.0
+    assert none["updates"] == 900 and none["wall_min"] == 20.0 and none["recipe"]["demo_steps"] == 0
+    assert margin["validation"]["score"] == pytest.approx(0.7) and none["validation"]["score"] == pytest.approx(0.9)
+    assert d["reference"]["validation"]["score"] == pytest.approx(0.8)
+    text = D.render_dqfd({"dqfd_ab": d})
+    lines = {ln.split(" | ")[0].lstrip("| "): ln for ln in text.splitlines() if ln.startswith("| ")}
+    assert lines["margin"].endswith("| 0.700 | -0.100 |") and "margin loss x 1" in lines["margin"]
+    assert lines["none"].endswith("| 0.900 | +0.100 |") and "no demonstrations" in lines["none"]
+    assert "| 500 |" in lines["margin"] and "| 20 |" in lines["none"]
+
+
+def test_a_candidate_without_a_score_is_refused_by_name(files):
+    tmp, a, _b, ref, val = files
+    with pytest.raises(SystemExit, match="not in the validation file"):
+        dqfd_ab.main(["--validation", str(val), "--episodes", "200", "--arm", f"x={a}", "--reference", str(ref),
+                      "--out", str(tmp / "ab.json")])
+    with pytest.raises(SystemExit, match="expected LABEL=VALUE"):
+        dqfd_ab.main(["--validation", str(val), "--arm", str(a), "--reference", str(ref), "--out", str(tmp / "x.json")])
