@@ -43,6 +43,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("checkpoints", nargs="+", help=".pt or .onnx files")
     p.add_argument("--episodes", type=int, default=100, help="scenarios per validation set")
     p.add_argument("--sets", default=",".join(SETS))
+    p.add_argument("--guard", action="store_true",
+                   help="as deployed: the runtime's safety rules between policy and sim (key suffix ', as deployed')")
     p.add_argument("--out", default=str(OUT))
     args = p.parse_args(argv)
     from tb3nav.provenance import atomic_write_text
@@ -58,14 +60,17 @@ def main(argv: list[str] | None = None) -> int:
     cands = data.setdefault("candidates", {})
     sets = [s for s in args.sets.split(",") if s]
     cache = {s: validation_set(s, args.episodes) for s in sets}
+    guard = None
+    if args.guard:
+        from tb3nav.training.deployed import runtime_guard as guard
     for ck in args.checkpoints:
         policy = load_policy(ck)
         row: dict[str, list[float]] = {}
         t0 = time.perf_counter()
         for s in sets:
-            res = run_set(policy, cache[s], RolloutConfig(seed=STAGE_SEED)).summary
+            res = run_set(policy, cache[s], RolloutConfig(seed=STAGE_SEED), guard=guard).summary
             row[s] = [round(res["success_rate"], 4), round(res["collision_rate"], 4)]
-        key = f"{ck} ({args.episodes}/set)"
+        key = f"{ck} ({args.episodes}/set{', as deployed' if args.guard else ''})"
         if out.exists():  # merge with what other selections wrote meanwhile (they may run in parallel)
             data["candidates"] = {**json.loads(out.read_text()).get("candidates", {}), **cands}
             cands = data["candidates"]
