@@ -228,29 +228,36 @@ def _recipe(a: dict[str, Any]) -> str:
     r = a.get("recipe")
     if r is None:
         return a.get("recorded", "")
+    guard = "trained with the safety rules (`guard`), " if r.get("guard") else ""
     if not r.get("demo_steps"):
-        return "no demonstrations"
-    return (f"{r['demo_steps']:,} teacher steps, {100 * r['demo_share']:g} % of each batch, margin loss "
+        return guard + "no demonstrations"
+    return (guard + f"{r['demo_steps']:,} teacher steps, {100 * r['demo_share']:g} % of each batch, margin loss "
             + (f"x {r['margin_weight']:g} ({r['margin']:g})" if r.get("margin_weight") else "off")
             + (f", L2 {r['l2_weight']:g}" if r.get("l2_weight") else ""))
 
 
 def render_dqfd(res: dict[str, dict]) -> str:
     d = res["dqfd_ab"]
-    ref = d["reference"]["validation"]
+    refs = {False: d["reference"]["validation"], True: d["reference"].get("validation_deployed")}
+
+    def cells(v: dict[str, Any]) -> str:
+        return " | ".join(f"{100 * v[s][0]:.1f} / {100 * v[s][1]:.1f}" for s in DQFD_SETS)
+
     rows = ["| arm | recipe | minutes | updates | " + " | ".join(TEACHER_NAMES.get(s, s) for s in DQFD_SETS)
             + " | score | vs shipped |", "|---" * (len(DQFD_SETS) + 6) + "|"]
     for a in d["arms"]:
-        v = a["validation"]
-        cells = " | ".join(f"{100 * v[s][0]:.1f} / {100 * v[s][1]:.1f}" for s in DQFD_SETS)
+        v, ref = a["validation"], refs[bool(a.get("deployed"))]
         minutes = f"{a['wall_min']:g}" if "wall_min" in a else "-"
         updates = f"{a['updates']:,}" if "updates" in a else "-"
-        rows.append(f"| {a['label']} | {_recipe(a)} | {minutes} | {updates} | {cells} | {v['score']:.3f} | "
+        rows.append(f"| {a['label']} | {_recipe(a)} | {minutes} | {updates} | {cells(v)} | {v['score']:.3f} | "
                     f"{v['score'] - ref['score']:+.3f} |")
-    cells = " | ".join(f"{100 * ref[s][0]:.1f} / {100 * ref[s][1]:.1f}" for s in DQFD_SETS)
-    rows.append(f"| shipped `models/general.pt` | the reference, scored in the same call | - | - | {cells} | "
-                f"{ref['score']:.3f} | 0 |")
-    return "\n".join(rows) + (f"\n\nSuccess / collision (%) per validation set; score = mean success - mean collision. "
+    for deployed, ref in refs.items():
+        if ref is not None:
+            how = "as deployed, " if deployed else ""
+            rows.append(f"| shipped `models/general.pt`{' as deployed' if deployed else ''} | the reference, {how}"
+                        f"scored in the same call | - | - | {cells(ref)} | {ref['score']:.3f} | 0 |")
+    return "\n".join(rows) + (f"\n\nSuccess / collision (%) per validation set; score = mean success - mean collision; "
+                              f"an arm scored as deployed is compared with the shipped model as deployed. "
                               f"{d['note']}\nAssembled by `benchmarks/dqfd_ab.py` (its whole command in `benchmarks/results/dqfd_ab.json`), "
                               f"{d['provenance']['measured_utc']}, revision {d['provenance']['git_revision'][:10]}.\n")
 

@@ -30,7 +30,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-RECIPE_FIELDS = ("init_from", "minutes", "demo_steps", "pretrain_updates", "demo_share", "margin", "margin_weight",
+RECIPE_FIELDS = ("init_from", "minutes", "guard", "demo_steps", "pretrain_updates", "demo_share", "margin", "margin_weight",
                  "l2_weight", "teacher_explore_start", "lr", "n_step", "mixture")
 OUT = Path("benchmarks/results/dqfd_ab.json")
 
@@ -67,6 +67,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="general_select.py output(s); later files win on equal keys")
     p.add_argument("--arm", action="append", default=[], metavar="LABEL=CHECKPOINT",
                    help="an arm: its candidate checkpoint (scored in a validation file)")
+    p.add_argument("--deployed-arm", action="append", default=[], metavar="LABEL=CHECKPOINT",
+                   help="an arm scored as deployed (general_select.py --guard)")
     p.add_argument("--episodes", type=int, default=200, help="scenarios per set of the scores to read")
     p.add_argument("--recorded", action="append", default=[], metavar="LABEL=CANDIDATE_KEY",
                    help="an arm whose run folder is gone: only its validation row")
@@ -84,17 +86,20 @@ def main(argv: list[str] | None = None) -> int:
         validation["candidates"].update(json.loads(Path(f).read_text()).get("candidates", {}))
     notes = dict(_split(s, "--recorded-note") for s in args.recorded_note)
     arms = []
-    for spec in args.arm:
-        label, ck = _split(spec, "--arm")
-        arms.append({"label": label, **checkpoint_record(Path(ck)),
-                     "validation": candidate_row(validation, f"{ck} ({args.episodes}/set)")})
+    suffix = {False: f" ({args.episodes}/set)", True: f" ({args.episodes}/set, as deployed)"}
+    for deployed, specs in ((False, args.arm), (True, args.deployed_arm)):
+        for spec in specs:
+            label, ck = _split(spec, "--arm")
+            arms.append({"label": label, "deployed": deployed, **checkpoint_record(Path(ck)),
+                         "validation": candidate_row(validation, ck + suffix[deployed])})
     for spec in args.recorded:  # the earlier arms first
         label, key = _split(spec, "--recorded")
         arms.insert(len([a for a in arms if "recorded" in a]), {"label": label, "candidate": key, "recorded": notes.get(label, ""),
                      "validation": candidate_row(validation, key)})
-    ref_key = f"{args.reference} ({args.episodes}/set)"
-    out = {"arms": arms, "episodes": args.episodes,
-           "reference": {"checkpoint": args.reference, "validation": candidate_row(validation, ref_key)},
+    reference = {"checkpoint": args.reference, "validation": candidate_row(validation, args.reference + suffix[False])}
+    if args.deployed_arm:  # deployed arms are compared with the shipped model as deployed
+        reference["validation_deployed"] = candidate_row(validation, args.reference + suffix[True])
+    out = {"arms": arms, "episodes": args.episodes, "reference": reference,
            "note": args.note,
            "provenance": {"command": "python benchmarks/dqfd_ab.py " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
                           "measured_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),

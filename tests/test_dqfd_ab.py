@@ -66,3 +66,21 @@ def test_a_candidate_without_a_score_is_refused_by_name(files):
                       "--out", str(tmp / "ab.json")])
     with pytest.raises(SystemExit, match="expected LABEL=VALUE"):
         dqfd_ab.main(["--validation", str(val), "--arm", str(a), "--reference", str(ref), "--out", str(tmp / "x.json")])
+
+
+def test_an_arm_as_deployed_is_compared_with_the_shipped_model_as_deployed(files):
+    tmp, a, b, ref, val = files
+    d = json.loads(val.read_text())
+    d["candidates"][f"{a} (50/set, as deployed)"] = _row(0.6, 0.0)
+    d["candidates"][f"{ref} (50/set, as deployed)"] = _row(0.5, 0.0)
+    val.write_text(json.dumps(d))
+    out = tmp / "ab.json"
+    assert dqfd_ab.main(["--validation", str(val), "--episodes", "50", "--arm", f"alone={a}",
+                         "--deployed-arm", f"deployed={a}", "--reference", str(ref), "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert [x["deployed"] for x in res["arms"]] == [False, True]
+    text = D.render_dqfd({"dqfd_ab": res})
+    lines = {ln.split(" | ")[0].lstrip("| "): ln for ln in text.splitlines() if ln.startswith("| ")}
+    assert lines["alone"].endswith("| 0.700 | -0.100 |")  # against the shipped model alone (0.8)
+    assert lines["deployed"].endswith("| 0.600 | +0.100 |")  # against the shipped model as deployed (0.5)
+    assert "shipped `models/general.pt` as deployed" in text
