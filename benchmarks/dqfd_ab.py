@@ -47,8 +47,8 @@ def checkpoint_record(path: Path) -> dict[str, Any]:
             "env_steps": int(c["env_steps"]), "wall_min": round(float(c["wall_s"]) / 60, 1)}
 
 
-def candidate_row(validation: dict[str, Any], key: str) -> dict[str, Any]:
-    cands = validation.get("candidates", {})
+def candidate_row(cands: dict[str, Any], key: str) -> dict[str, Any]:
+    """The validation row (``[success, collision]`` per set and ``score``) of candidate ``key``."""
     if key not in cands:
         raise SystemExit(f"dqfd_ab: candidate {key!r} is not in the validation file (have: {sorted(cands)})")
     return cands[key]
@@ -81,24 +81,24 @@ def main(argv: list[str] | None = None) -> int:
     from tb3nav.benchmarks.results import machine
     from tb3nav.provenance import atomic_write_text, git_revision
 
-    validation: dict[str, Any] = {"candidates": {}}
+    cands: dict[str, Any] = {}  # validation rows by key, later files winning
     for f in args.validation:
-        validation["candidates"].update(json.loads(Path(f).read_text()).get("candidates", {}))
+        cands.update(json.loads(Path(f).read_text()).get("candidates", {}))
     notes = dict(_split(s, "--recorded-note") for s in args.recorded_note)
     arms = []
+    for spec in args.recorded:  # the earlier arms first
+        label, key = _split(spec, "--recorded")
+        arms.append({"label": label, "candidate": key, "recorded": notes.get(label, ""),
+                     "validation": candidate_row(cands, key)})
     suffix = {False: f" ({args.episodes}/set)", True: f" ({args.episodes}/set, as deployed)"}
     for deployed, specs in ((False, args.arm), (True, args.deployed_arm)):
         for spec in specs:
             label, ck = _split(spec, "--arm")
             arms.append({"label": label, "deployed": deployed, **checkpoint_record(Path(ck)),
-                         "validation": candidate_row(validation, ck + suffix[deployed])})
-    for spec in args.recorded:  # the earlier arms first
-        label, key = _split(spec, "--recorded")
-        arms.insert(len([a for a in arms if "recorded" in a]), {"label": label, "candidate": key, "recorded": notes.get(label, ""),
-                     "validation": candidate_row(validation, key)})
-    reference = {"checkpoint": args.reference, "validation": candidate_row(validation, args.reference + suffix[False])}
+                         "validation": candidate_row(cands, ck + suffix[deployed])})
+    reference = {"checkpoint": args.reference, "validation": candidate_row(cands, args.reference + suffix[False])}
     if args.deployed_arm:  # deployed arms are compared with the shipped model as deployed
-        reference["validation_deployed"] = candidate_row(validation, args.reference + suffix[True])
+        reference["validation_deployed"] = candidate_row(cands, args.reference + suffix[True])
     out = {"arms": arms, "episodes": args.episodes, "reference": reference,
            "note": args.note,
            "provenance": {"command": "python benchmarks/dqfd_ab.py " + " ".join(shlex.quote(a) for a in sys.argv[1:]),

@@ -60,9 +60,9 @@ def main(argv: list[str] | None = None) -> int:
     cands = data.setdefault("candidates", {})
     sets = [s for s in args.sets.split(",") if s]
     cache = {s: validation_set(s, args.episodes) for s in sets}
-    guard = None
-    if args.guard:
-        from tb3nav.training.deployed import runtime_guard as guard
+    from tb3nav.training.deployed import guard_factory
+
+    guard = guard_factory(args.guard)
     for ck in args.checkpoints:
         policy = load_policy(ck)
         row: dict[str, list[float]] = {}

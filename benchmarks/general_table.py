@@ -77,9 +77,9 @@ def run_one(pol: str, s: str, c: str, episodes: int, seed: int, model: str) -> s
     plot = pol == "model" and c == "nominal" and s.startswith("procedural")
     policy = make_policy(pol, loaded)
     cfg = RolloutConfig(sim=json.loads(json.dumps(CONDITIONS[c][1])), seed=seed, record=8 if plot else 0)
-    guard = None
-    if c == "deployed":
-        from tb3nav.training.deployed import runtime_guard as guard
+    from tb3nav.training.deployed import guard_factory
+
+    guard = guard_factory(c == "deployed")
     with progress_bar(ws.episodes, f"{pol} {s} {c}") as bar:
         res = run_set(policy, ws, cfg, guard=guard, progress=bar.update)
     if plot:

@@ -16,29 +16,13 @@ import argparse
 from tb3nav.benchmarks import results as results_io
 
 
-class _CountingGuards:
-    """A guard factory that keeps every RuntimeGuard it builds (mixture slots rebuild theirs)."""
-
-    def __init__(self) -> None:
-        self.made: list = []
-
-    def __call__(self, contract, n):
-        from tb3nav.training.deployed import runtime_guard
-
-        self.made.append(runtime_guard(contract, n))
-        return self.made[-1]
-
-    def acted(self) -> int:
-        return sum(sum(g.interventions) for g in self.made)
-
-
 def measure(seconds: float, env_seconds: float, rounds: int) -> dict:
     """Alternating off/on measurements of the general preset (see the module docstring)."""
     import torch
 
     from tb3nav.benchmarks.learner_speed import env_rate, loop_rate
     from tb3nav.training.config import make_config, with_changes
-    from tb3nav.training.envs import make_train_env, train_env_count
+    from tb3nav.training.envs import train_env_count
 
     base = make_config("general")
     torch.set_num_threads(base.torch_threads)
@@ -48,12 +32,12 @@ def measure(seconds: float, env_seconds: float, rounds: int) -> dict:
     for _ in range(rounds):
         for key, cfg in (("off", base), ("on", with_changes(base, guard=True))):
             rates[key]["envs_only"].append(env_rate(cfg, env_seconds))
-            count = _CountingGuards()
-            sps, ups, steps = loop_rate(cfg, seconds, lambda c, count=count: make_train_env(c, guard=count))
+            sps, ups, summary = loop_rate(cfg, seconds)
             rates[key]["train_loop"].append(sps)
             rates[key]["train_updates"].append(ups)
-            if key == "on":
-                acted["acted"] += count.acted()
+            if key == "on":  # the run's own count (infos["guard_acted"]: env steps a rule acted on)
+                steps = int(summary["counters"]["env_steps"])
+                acted["acted"] += summary.get("guard_acted_share", 0.0) * steps
                 acted["steps"] += steps
     mean = {k: {m: sum(v) / len(v) for m, v in r.items()} for k, r in rates.items()}
     return {"seconds": seconds, "env_seconds": env_seconds, "rounds": rounds,

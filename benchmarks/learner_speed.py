@@ -86,17 +86,17 @@ def _update_rates(cfgs: dict, seconds: float) -> dict[str, float]:
     return {k: done[k] / spent[k] for k in cfgs}
 
 
-def loop_rate(cfg, seconds: float, make_env=None) -> tuple[float, float, int]:
-    """(env-steps/s, updates/s, env steps) of ``Trainer.run`` for ``seconds``, updating from the first batch on."""
+def loop_rate(cfg, seconds: float) -> tuple[float, float, dict]:
+    """(env-steps/s, updates/s, the run's summary) of ``Trainer.run`` for ``seconds``, updating from the first batch on."""
     from tb3nav.training.config import with_changes
     from tb3nav.training.trainer import Trainer
 
     with tempfile.TemporaryDirectory() as tmp:
         run = with_changes(cfg, minutes=seconds / 60.0, episodes=0, train_start=cfg.batch_size,
                            tensorboard=False, checkpoint_every=0)
-        res = Trainer(run, Path(tmp), env_factory=make_env, progress=False).run()
+        res = Trainer(run, Path(tmp), progress=False).run()
     c = res["counters"]
-    return c["env_steps"] / c["wall_s"], c["updates"] / c["wall_s"], int(c["env_steps"])
+    return c["env_steps"] / c["wall_s"], c["updates"] / c["wall_s"], res
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

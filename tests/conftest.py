@@ -3,11 +3,13 @@
 Fast DDS reads its XML profile once per process, when the first participant is created, so
 the profile is set here at import (before any test creates one); child processes inherit it.
 The ``ros_domain`` fixture gives each test its own ROS_DOMAIN_ID (in this process's
-environment and so in every child's), so tests never see each other's graphs.
+environment and so in every child's), so tests never see each other's graphs. ``bench_args``
+parses a benchmark module's own arguments (``add_arguments``), as ``tb3nav bench NAME`` does.
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import random
 
@@ -29,3 +31,14 @@ def ros_domain(monkeypatch) -> int:
     for k, v in loopback_env(domain).items():
         monkeypatch.setenv(k, v)
     return domain
+
+
+@pytest.fixture
+def bench_args():
+    """``bench_args(module, *argv)``: the Namespace ``module.add_arguments`` parses from ``argv``."""
+    def parse(module, *argv: str) -> argparse.Namespace:
+        p = argparse.ArgumentParser()
+        module.add_arguments(p)
+        return p.parse_args(list(argv))
+
+    return parse

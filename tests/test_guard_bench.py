@@ -4,22 +4,15 @@ arguments exit 2."""
 
 from __future__ import annotations
 
-import argparse
 import json
 
 from tb3nav.benchmarks import docs_numbers as D
 from tb3nav.benchmarks import guard_cost
 
 
-def _args(*argv: str) -> argparse.Namespace:
-    p = argparse.ArgumentParser()
-    guard_cost.add_arguments(p)
-    return p.parse_args(list(argv))
-
-
-def test_measures_both_arms_and_the_block_renders(tmp_path):
+def test_measures_both_arms_and_the_block_renders(tmp_path, bench_args):
     path = tmp_path / "guard.json"
-    assert guard_cost.main(_args("--seconds", "1", "--env-seconds", "0.3", "--json", str(path))) == 0
+    assert guard_cost.main(bench_args(guard_cost, "--seconds", "1", "--env-seconds", "0.3", "--json", str(path))) == 0
     d = json.loads(path.read_text())
     assert d["provenance"]["benchmark"] == "guard" and d["num_envs"] == 96
     for arm in ("off", "on"):
@@ -30,6 +23,6 @@ def test_measures_both_arms_and_the_block_renders(tmp_path):
     assert "| training loop: env-steps/s |" in text and f"**{d['train_loop_cost']:.2f}x**" in text
 
 
-def test_bad_arguments_exit_2():
-    assert guard_cost.main(_args("--seconds", "0", "--json", "-")) == 2
-    assert guard_cost.main(_args("--rounds", "0", "--json", "-")) == 2
+def test_bad_arguments_exit_2(bench_args):
+    assert guard_cost.main(bench_args(guard_cost, "--seconds", "0", "--json", "-")) == 2
+    assert guard_cost.main(bench_args(guard_cost, "--rounds", "0", "--json", "-")) == 2

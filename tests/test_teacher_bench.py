@@ -3,7 +3,6 @@ renders from them; bad arguments exit 2."""
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import pytest
@@ -12,15 +11,10 @@ from tb3nav.benchmarks import docs_numbers as D
 from tb3nav.benchmarks import teacher_score
 
 
-def _args(*argv: str) -> argparse.Namespace:
-    p = argparse.ArgumentParser()
-    teacher_score.add_arguments(p)
-    return p.parse_args(list(argv))
-
-
-def test_scores_a_small_set_and_the_block_renders(tmp_path):
+def test_scores_a_small_set_and_the_block_renders(tmp_path, bench_args):
     path = tmp_path / "teacher.json"
-    assert teacher_score.main(_args("--sets", "stage1", "--episodes", "3", "--json", str(path))) == 0
+    args = bench_args(teacher_score, "--sets", "stage1", "--episodes", "3", "--json", str(path))
+    assert teacher_score.main(args) == 0
     d = json.loads(path.read_text())
     row = d["sets"]["stage1"]
     assert row["episodes"] == 3
@@ -31,6 +25,6 @@ def test_scores_a_small_set_and_the_block_renders(tmp_path):
     assert "| stage 1 |" in text and "3 scenarios per set" in text
 
 
-def test_bad_arguments_exit_2():
-    assert teacher_score.main(_args("--sets", "stage9", "--json", "-")) == 2
-    assert teacher_score.main(_args("--episodes", "0", "--json", "-")) == 2
+def test_bad_arguments_exit_2(bench_args):
+    assert teacher_score.main(bench_args(teacher_score, "--sets", "stage9", "--json", "-")) == 2
+    assert teacher_score.main(bench_args(teacher_score, "--episodes", "0", "--json", "-")) == 2

@@ -122,11 +122,9 @@ def _run_policy(args: argparse.Namespace, name: str, wset, record: int, show: bo
     from tb3nav.training.rollout import run_set
 
     policy = build_policy(name, args.model)
-    guard = None
-    if args.guard:
-        from tb3nav.training.deployed import runtime_guard
+    from tb3nav.training.deployed import guard_factory
 
-        guard = runtime_guard
+    guard = guard_factory(args.guard)
     bar = None
     if show:
         from tqdm import tqdm

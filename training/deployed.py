@@ -67,3 +67,10 @@ class RuntimeGuard:
 def runtime_guard(contract: PolicyContract, num_envs: int) -> RuntimeGuard:
     """The guard factory of ``tb3nav eval --guard`` and of training with ``guard=true``."""
     return RuntimeGuard(contract, num_envs)
+
+
+def guard_factory(deployed: bool):
+    """The guard factory for a run or an evaluation as deployed (:func:`runtime_guard`), or None
+    alone: the one switch behind ``eval --guard``, ``general_select --guard``, the general
+    table's ``deployed`` condition and ``TrainConfig.guard``."""
+    return runtime_guard if deployed else None

@@ -76,23 +76,14 @@ def make_vector_env(sim_cfg, num_envs: int, guard=None):
                         **extra)
 
 
-def train_guard(cfg):
-    """The guard factory of a TrainConfig: the runtime's rule objects (``training.deployed``)
-    when ``cfg.guard``, else None."""
-    if not cfg.guard:
-        return None
-    from tb3nav.training.deployed import runtime_guard
-
-    return runtime_guard
-
-
-def make_train_env(cfg, guard=None):
+def make_train_env(cfg):
     """The training vector env of a TrainConfig: ``cfg.num_envs`` envs in the stage's world,
     or (``worlds="mixture"``) a :class:`tb3nav.sim.mixture.MixtureVectorEnv` whose size is the
     mixture's (slots x envs per slot); with ``cfg.guard`` each env's commands pass the
-    runtime's safety rules (:func:`train_guard`; ``guard``: another factory for them, e.g. one
-    that counts the guards it builds)."""
-    guard = guard if guard is not None and cfg.guard else train_guard(cfg)
+    runtime's safety rules (``training.deployed.guard_factory``)."""
+    from tb3nav.training.deployed import guard_factory
+
+    guard = guard_factory(cfg.guard)
     if cfg.worlds == "mixture":
         from tb3nav.sim.mixture import MixtureConfig, MixtureVectorEnv
 

@@ -306,3 +306,27 @@ def test_eval_jobs_give_the_same_episodes(tmp_path):
                          "--json", str(f)]) == 0
         out[jobs] = json.loads(f.read_text())["sets"]
     assert out[1] == out[2]
+
+
+def test_eval_guard_runs_the_runtime_rules_and_says_so(tmp_path, monkeypatch):
+    import tb3nav.training.rollout as rollout
+    from tb3nav.cli import main
+    from tb3nav.training.deployed import runtime_guard
+
+    seen, real = [], rollout.run_set
+
+    def spy(policy, world_set, config=None, guard=None, progress=None):
+        seen.append(guard)
+        return real(policy, world_set, config, guard=guard, progress=progress)
+
+    monkeypatch.setattr(rollout, "run_set", spy)
+    described = {}
+    for flag in ([], ["--guard"]):
+        f = tmp_path / f"g{len(flag)}.json"
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert main(["eval", "--policy", "dwa", "--stage", "1", "--episodes", "2", "--no-progress",
+                         "--json", str(f), *flag]) == 0
+        described[bool(flag)] = json.loads(f.read_text())
+    assert seen == [None, runtime_guard]
+    assert "runtime SafetyGuard" in json.dumps(described[True])
+    assert "runtime SafetyGuard" not in json.dumps(described[False])
