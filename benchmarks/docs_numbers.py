@@ -14,6 +14,7 @@ Blocks: ``speed`` (README summary), ``sim`` (docs/sim.md), ``policy`` (docs/expo
 reports of a first run and a cached rerun, ``benchmarks/results/arm64/``),
 ``guard`` (docs/training.md: training with the runtime's safety rules vs without, ``tb3nav bench guard``).
 ``dqfd`` (docs/training.md: the DQfD A/B on the validation sets, ``benchmarks/dqfd_ab.py``).
+The ``runtime`` block adds the ``--compare`` model's rows and ratios when the file has them.
 """
 
 from __future__ import annotations
@@ -122,6 +123,13 @@ def render_runtime(res: dict[str, dict]) -> str:
                        ("LDS-02-like, geometry changing every scan", "lds02_varying_geometry_onnxruntime")):
         s = r[key]
         rows.append(f"| {label} | {s['p50_us']:.1f} | {s['p99_us']:.1f} | {s['mean_us']:.1f} |")
+    cm = r.get("compare")
+    if cm:  # --compare: a second model through the same onnxruntime pipeline, same run
+        name = f"core + onnxruntime, `--compare` {cm['model'].rsplit('/', 1)[-1]} ({_contract(cm['contract'])})"
+        for label, key in ((name, "onnxruntime"), (f"`--compare` model, per-scan min of {r['replays']} replays",
+                                                   "onnxruntime_min_over_replays")):
+            s = cm[key]
+            rows.append(f"| {label} | {s['p50_us']:.1f} | {s['p99_us']:.1f} | {s['mean_us']:.1f} |")
     st = r["onnxruntime_stages_us"]
     c = r["fresh_process"]
     o, om = r["onnxruntime"], r["onnxruntime_min_over_replays"]
@@ -133,7 +141,24 @@ def render_runtime(res: dict[str, dict]) -> str:
         f"import {c['import_s']:.2f} s + model load and first scan {c['load_s']:.3f} s, RSS {c['rss_mb']:.1f} MB, "
         f"heavy modules imported: {', '.join(c['heavy_modules']) or 'none'}. Target p99 <= {RUNTIME_P99_US:g} us: "
         f"{_met(o['p99_us'] <= RUNTIME_P99_US)} ({o['p99_us']:.1f} us); without preemption "
-        f"{_met(om['p99_us'] <= RUNTIME_P99_US)} ({om['p99_us']:.1f} us).\nMeasured by {_where(r)}.\n")
+        f"{_met(om['p99_us'] <= RUNTIME_P99_US)} ({om['p99_us']:.1f} us)."
+        + (f"\n\n{_compare_text(r)}" if cm else "") + f"\nMeasured by {_where(r)}.\n")
+
+
+def _contract(c: dict[str, Any]) -> str:
+    return f"{c['beams']} beams x {c['history_len']} scans, {c['state_dim']} inputs"
+
+
+def _compare_text(r: dict[str, Any]) -> str:
+    """The ``--compare`` sentence: both contracts, the ratios and issue 22's p50 target."""
+    cm = r["compare"]
+    return (f"`--compare`, the same pipeline in the same run, on the same scans and in the same alternating blocks: "
+            f"{r['model'].rsplit('/', 1)[-1]} ({_contract(r['contract'])}) vs {cm['model'].rsplit('/', 1)[-1]} "
+            f"({_contract(cm['contract'])}): compare / main x{cm['ratio_p50']:.2f} at p50, x{cm['ratio_p99']:.2f} at "
+            f"p99 (per-scan min of replays: x{cm['ratio_min_p50']:.2f}, x{cm['ratio_min_p99']:.2f}); its stage medians "
+            f"(us): " + ", ".join(f"{k} {v:.1f}" for k, v in cm["stages_us"].items()) + f". Target (issue 22) p50 "
+            f"ratio <= {cm['target_ratio_p50']:g}: {_met(cm['target_met'])} (x{cm['ratio_p50']:.2f}); without "
+            f"preemption {_met(cm['target_met_min_over_replays'])} (x{cm['ratio_min_p50']:.2f}).")
 
 
 def render_bridge(res: dict[str, dict]) -> str:

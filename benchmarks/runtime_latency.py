@@ -15,6 +15,12 @@ adds on a shared machine drops out). Also timed: the message path
 subprocess that imports the runtime and loads the model (import + load time, RSS after
 1,000 scans, and whether torch got imported).
 
+``--compare CHECKPOINT``: a second model through the same onnxruntime pipeline (every safety
+rule, the obstacle memory) as a fourth variant of the same run, on the same scans, in the same
+alternating blocks and replays: its percentiles, the ratio compare / main at p50 and p99, both
+models' contracts (beams, history, state size) and issue 22's target (a v3 state's p50 at most
+``TARGET_COMPARE_P50_RATIO`` x the v2 model's) under the JSON key ``compare``.
+
 Model: ``--checkpoint`` (default ``models/stage1.pt`` if present, else a fresh untrained
 QNetwork checkpoint in a temp dir), exported with ``tb3nav.export`` to a temp ONNX file.
 Run: ``tb3nav bench runtime`` or ``python -m tb3nav.benchmarks.runtime_latency``; the numbers go
@@ -40,11 +46,16 @@ TARGET_P99_US = 1000.0  # issue 20: every rule, the obstacle memory included: we
 TARGET_NO_MEMORY_P99_US = 100.0  # the pipeline before the memory (issue 5's target)
 TARGET_RSS_MB = 120.0
 TARGET_LOAD_S = 1.0
+TARGET_COMPARE_P50_RATIO = 1.5  # issue 22: per-scan p50 with a v3 model <= 1.5x today's v2 model's
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="checkpoint (default: models/stage1.pt, else a fresh untrained one)")
+    parser.add_argument("--compare", type=Path, default=None, metavar="CHECKPOINT",
+                        help="also time this checkpoint's model through the same onnxruntime pipeline, in the "
+                             "same run and blocks, and report its p50/p99 over --checkpoint's "
+                             f"(target: p50 ratio <= {TARGET_COMPARE_P50_RATIO:g})")
     parser.add_argument("--scans", type=int, default=10_000, help="timed scans per variant (default 10000)")
     parser.add_argument("--warmup", type=int, default=1_000, help="warm-up scans per variant (default 1000)")
     parser.add_argument("--block", type=int, default=500, help="scans per alternating block (default 500)")
@@ -99,6 +110,13 @@ def make_scans(n: int, seed: int = 0):
     return out
 
 
+def contract_summary(contract) -> dict:
+    """What sets a model's per-scan cost: beams, scans of history, state size, actions."""
+    st = contract.state
+    return {"version": contract.version, "beams": st.num_beams, "history_len": st.history_len,
+            "extras": list(st.extras), "state_dim": st.state_dim, "num_actions": contract.actions.num_actions}
+
+
 class TorchPolicy:
     """The torch eager baseline: same network, same contract, argmax of the Q-values."""
 
@@ -116,6 +134,7 @@ class TorchPolicy:
 
 
 GOAL = (1.0e4, 0.0)  # far down the corridor: every scan makes progress
+COMPARE = "onnxruntime_compare"  # the --compare model's variant: the onnxruntime pipeline with its weights
 
 
 def _controller(policy, lidar_check: bool = True):
@@ -129,12 +148,14 @@ def _controller(policy, lidar_check: bool = True):
     return c
 
 
-def _time_pipeline(ctl, scans, geometry, t0: float, clock, first: int = 0) -> list[int]:
-    """Per-scan on_scan latency (ns); fresh odometry (the corridor pose of scan ``first + i``)
-    before every scan (not timed)."""
+def _time_pipeline(ctl, scans, geometry, clock, first: int = 0) -> list[int]:
+    """Per-scan on_scan latency (ns) of ``scans``, scans ``first, first + 1, ...`` of one drive:
+    stamped every 0.2 s from 0 (the blocks of a replay continue one drive, so a model's scan
+    history and the obstacle memory run on without restarts), fresh odometry (the corridor pose
+    of that scan) before every scan (not timed)."""
     out = []
     for i in range(len(scans)):
-        t = t0 + i * 0.2
+        t = (first + i) * 0.2
         ctl.on_odom(STEP_M * (first + i), 0.0, 0.0, t, t)
         r = scans[i]
         a = clock()
@@ -201,9 +222,13 @@ def run(args: argparse.Namespace) -> dict:
         onnx_policy = OnnxPolicy.load(model)
         net, contract, _ = load_qnetwork(checkpoint)
         torch_policy = TorchPolicy(net, contract)
+        policies = {"onnxruntime": onnx_policy, "torch_eager": torch_policy, "onnxruntime_no_memory": onnx_policy}
+        if args.compare is not None:  # its own temp dir: a fresh export must not overwrite the main one's
+            (Path(d) / "compare").mkdir()
+            compare_checkpoint, compare_model, _ = resolve_model(args.compare, Path(d) / "compare")
+            policies[COMPARE] = OnnxPolicy.load(compare_model)
         geometry = ScanGeometry.lds01()
         scans = make_scans(n + args.warmup)
-        policies = {"onnxruntime": onnx_policy, "torch_eager": torch_policy, "onnxruntime_no_memory": onnx_policy}
         clock = time.perf_counter_ns
         replays = max(1, int(args.replays))
         lat: dict[str, list[list[int]]] = {k: [] for k in policies}
@@ -211,24 +236,23 @@ def run(args: argparse.Namespace) -> dict:
         for r in range(replays):  # the same scans through fresh controllers
             ctl = {name: _controller(p, lidar_check=not name.endswith("no_memory")) for name, p in policies.items()}
             for name, c in ctl.items():  # warm-up
-                _time_pipeline(c, scans[: args.warmup], geometry, 0.0, clock)
+                _time_pipeline(c, scans[: args.warmup], geometry, clock)
             if r == 0:  # same weights -> same actions on the same states
                 agree = np.mean([onnx_policy.act(s) == torch_policy.act(s)
                                  for s in onnx_policy_states(ctl["onnxruntime"], scans[:500], geometry)])
             for name in ctl:
                 lat[name].append([])
-            t0 = 1000.0
             for start in range(args.warmup, args.warmup + n, args.block):
                 block = scans[start: min(start + args.block, args.warmup + n)]
                 order = list(ctl.items()) if (start // args.block + r) % 2 == 0 else list(ctl.items())[::-1]
                 for name, c in order:
-                    lat[name][-1] += _time_pipeline(c, block, geometry, t0, clock, first=start)
+                    lat[name][-1] += _time_pipeline(c, block, geometry, clock, first=start)
                     stage[name].append(dict(c.status.timings_us))
-                t0 += len(block) * 0.2 + 10.0
         # message path: rosbags LaserScan in -> rosbags TwistStamped out
         msg_ns = _message_path(_controller(onnx_policy), scans[: min(n, 5000)], messages, clock)
         lds02_ns = _lds02(_controller(onnx_policy), min(n, 2000), clock)
         child = _fresh_process(model)
+        compare_child = _fresh_process(compare_model) if COMPARE in policies else None
     import os
 
     res = {
@@ -260,7 +284,28 @@ def run(args: argparse.Namespace) -> dict:
     for name in policies:
         keys = stage[name][0].keys()
         res[f"{name}_stages_us"] = {k: float(np.median([s[k] for s in stage[name]])) for k in keys}
+    res["contract"] = contract_summary(onnx_policy.contract)
+    if COMPARE in policies:
+        cmp = {"model": str(compare_checkpoint), "contract": contract_summary(policies[COMPARE].contract),
+               "onnxruntime": _stats(lat[COMPARE][0]),
+               "onnxruntime_min_over_replays": _stats(np.min(lat[COMPARE], axis=0)),
+               "stages_us": res.pop(f"{COMPARE}_stages_us"), "fresh_process": compare_child}
+        res["compare"] = {**cmp, **compare_ratios(res, cmp)}
     return res
+
+
+
+def compare_ratios(res: dict, cmp: dict) -> dict:
+    """compare / main at p50 and p99, plain and per-scan min over replays, and issue 22's target
+    (p50 ratio <= ``TARGET_COMPARE_P50_RATIO``: plain, and without preemption)."""
+    out = {}
+    for tag, key in (("", "onnxruntime"), ("min_", "onnxruntime_min_over_replays")):
+        for q in ("p50", "p99"):
+            out[f"ratio_{tag}{q}"] = cmp[key][f"{q}_us"] / res[key][f"{q}_us"]
+    out["target_ratio_p50"] = TARGET_COMPARE_P50_RATIO
+    out["target_met"] = out["ratio_p50"] <= TARGET_COMPARE_P50_RATIO
+    out["target_met_min_over_replays"] = out["ratio_min_p50"] <= TARGET_COMPARE_P50_RATIO  # without preemption
+    return out
 
 
 def onnx_policy_states(ctl, scans, geometry):
@@ -323,7 +368,14 @@ def _message_path(ctl, scans, messages, clock) -> list[int]:
 
 
 def main(args: argparse.Namespace) -> int:
-    res = run(args)
+    from tb3nav.export.graph import ExportInputError
+    from tb3nav.training.checkpoint import CheckpointError
+
+    try:
+        res = run(args)
+    except (ExportInputError, CheckpointError) as exc:  # a missing or unreadable checkpoint: an input error
+        print(f"tb3nav bench runtime: {exc}", file=sys.stderr)
+        return 2
     o, t, m, c = res["onnxruntime"], res["torch_eager"], res["message_path_onnxruntime"], res["fresh_process"]
     l2 = res["lds02_varying_geometry_onnxruntime"]
     print(f"runtime latency, scan in -> command out (controller core, LDS-01 360 rays), {res['scans']} scans each")
@@ -353,10 +405,33 @@ def main(args: argparse.Namespace) -> int:
         f"RSS <= {TARGET_RSS_MB:g} MB": c["rss_mb"] <= TARGET_RSS_MB,
         f"import + load <= {TARGET_LOAD_S:g} s": c["import_s"] + c["load_s"] <= TARGET_LOAD_S,
     }
+    if "compare" in res:
+        _print_compare(res)
+        cm = res["compare"]
+        checks[f"compare p50 <= {cm['target_ratio_p50']:g}x main (issue 22)"] = cm["target_met"]
     print("  targets: " + "; ".join(f"{k}: {'met' if v else 'MISSED'}" for k, v in checks.items()))
     res["targets"] = checks
     results_io.save("runtime", res, args.json)
     return 0
+
+
+def _print_compare(res: dict) -> None:
+    cm = res["compare"]
+    print("  compare, same run, same scans and blocks (core + onnxruntime, every safety rule, obstacle memory):")
+    for label, model, c in (("main", res["model"], res["contract"]), ("compare", cm["model"], cm["contract"])):
+        print(f"    {label:<8} {model}: contract v{c['version']}, {c['beams']} beams x {c['history_len']} scans "
+              f"+ {2 + len(c['extras'])} = {c['state_dim']} inputs, {c['num_actions']} actions")
+    print(f"    {'model':<28} {'p50 us':>9} {'p99 us':>9} {'mean us':>9} {'max us':>9}")
+    for name, s in (("main", res["onnxruntime"]), ("compare", cm["onnxruntime"]),
+                    (f"main, min of {res['replays']} replays", res["onnxruntime_min_over_replays"]),
+                    (f"compare, min of {res['replays']} replays", cm["onnxruntime_min_over_replays"])):
+        print(f"    {name:<28} {s['p50_us']:9.1f} {s['p99_us']:9.1f} {s['mean_us']:9.1f} {s['max_us']:9.1f}")
+    print(f"    compare / main: p50 x{cm['ratio_p50']:.2f}, p99 x{cm['ratio_p99']:.2f} "
+          f"(min of replays: p50 x{cm['ratio_min_p50']:.2f}, p99 x{cm['ratio_min_p99']:.2f})")
+    print("    stages (compare, median us): " + ", ".join(f"{k} {v:.1f}" for k, v in cm["stages_us"].items()))
+    print(f"    target (issue 22) compare p50 <= {cm['target_ratio_p50']:g}x main: "
+          f"{'met' if cm['target_met'] else 'missed'} (x{cm['ratio_p50']:.2f}); without preemption (min of "
+          f"replays): {'met' if cm['target_met_min_over_replays'] else 'missed'} (x{cm['ratio_min_p50']:.2f})")
 
 
 if __name__ == "__main__":

@@ -34,6 +34,7 @@ CASES = [  # (argv, a part of the message)
     (["security", "check", "--tls-ca", "/nonexistent/ca.pem"], "does not exist"),
     (["bench", "nonsense"], "invalid choice"),
     (["bench", "all", "--seconds", "1"], "only --update-results applies to all"),
+    (["bench", "runtime", "--compare", "/nonexistent/c.pt"], "checkpoint /nonexistent/c.pt: no such file"),
     (["nonsense"], "invalid choice"),
 ]
 
