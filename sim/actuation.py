@@ -72,6 +72,17 @@ class Actuator:
         if self.guard is not None:
             self.guard.reset(np.atleast_1d(np.asarray(idx, dtype=np.int64)))
 
+    def get_state(self) -> dict:
+        """Previous commands and latencies (copies); a guard's state is not saved (ValueError)."""
+        if self.guard is not None:
+            raise ValueError("actuator state: a guard's state cannot be saved (training with guard=true)")
+        return {"prev": self.prev.copy(), "has_prev": self.has_prev.copy(), "latency": self.latency.copy()}
+
+    def set_state(self, state: dict) -> None:
+        """Put back a :meth:`get_state` (in place)."""
+        for name in ("prev", "has_prev", "latency"):
+            getattr(self, name)[...] = np.asarray(state[name])
+
     def new_goal(self, idx: np.ndarray) -> None:
         """New goals in envs ``idx``, their episodes going on (the guard's per-goal state restarts)."""
         if self.guard is not None:

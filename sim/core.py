@@ -32,6 +32,11 @@ from tb3nav.sim.worlds import World
 # range_max; farther primitives are skipped by the raycaster.
 _CULL_SIGMAS = 8.0
 
+# The per-env state arrays of a BatchSim that :meth:`BatchSim.get_state` saves (everything a
+# step or a reset reads or writes, besides the RNG and the noise-table offsets).
+_STATE_ARRAYS = ("x", "y", "yaw", "t", "goal_x", "goal_y", "goal_dist0", "goal_index", "path_length", "collided",
+                 "sigma", "_first", "last_goal_distance", "last_goal_heading", "prev_cmd")
+
 # LDS-02 (ld08_driver) scans, REFERENCE.md section 3: ray count per scan, jitter of the end
 # angles (rad), the real range limits (m; outside them: NaN) and the reported limits.
 LDS02_RAY_COUNT = (378, 392)
@@ -117,6 +122,7 @@ class BatchSim:
     # ---- seeding ------------------------------------------------------------------
     def seed(self, seed: int | None) -> None:
         """Re-seed the batch RNG (noise table, offsets, sampling); next resets use first goals."""
+        self.seeded_with = seed
         self.rng = np.random.default_rng(seed)
         self._noise = self.rng.standard_normal(self.config.noise_table_size, dtype=np.float32)
         if self.config.dr.beam_dropout_prob > 0:
@@ -128,6 +134,34 @@ class BatchSim:
         self._first[:] = True
         self._off_buf = np.zeros(0, dtype=np.int64)
         self._off_pos = 0
+        self._update_cull()
+
+    def get_state(self) -> dict:
+        """The batch's complete state (copies): the seed of its noise tables, the RNG state,
+        the noise-table offsets drawn ahead, the scan history and every per-env array, so that
+        :meth:`set_state` continues exactly where this batch is (a resumed training run)."""
+        if self.seeded_with is None:
+            raise ValueError("sim state: this BatchSim was seeded without a seed (its noise table cannot be rebuilt)")
+        d = {name: getattr(self, name).copy() for name in _STATE_ARRAYS}
+        d.update(seed=int(self.seeded_with), rng=self.rng.bit_generator.state, off_buf=self._off_buf.copy(),
+                 off_pos=int(self._off_pos), history_beams=self.history.beams.copy(),
+                 history_fresh=self.history.fresh.copy())
+        return d
+
+    def set_state(self, state: dict) -> None:
+        """Put back a :meth:`get_state` of a batch of the same world, size and config (arrays are
+        written in place: views onto them stay valid); ValueError on a shape mismatch."""
+        self.seed(int(state["seed"]))  # rebuilds the noise tables
+        for name in _STATE_ARRAYS:
+            cur, new = getattr(self, name), np.asarray(state[name])
+            if new.shape != cur.shape:
+                raise ValueError(f"sim state: {name} has shape {new.shape}, this batch {cur.shape}")
+            cur[...] = new
+        self.history.beams[...] = np.asarray(state["history_beams"])
+        self.history.fresh[...] = np.asarray(state["history_fresh"])
+        self.rng.bit_generator.state = state["rng"]
+        self._off_buf = np.asarray(state["off_buf"], dtype=np.int64).copy()
+        self._off_pos = int(state["off_pos"])
         self._update_cull()
 
     def _update_cull(self) -> None:

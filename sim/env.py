@@ -75,6 +75,10 @@ def observation_space(config: SimConfig) -> spaces.Box:
     return spaces.Box(low=low, high=high, dtype=np.float32)
 
 
+# The per-env episode arrays of a _Task (beside its BatchSim's and actuator's state).
+_TASK_ARRAYS = ("prev_dist", "steps", "ep_return", "ep_goals", "prev_action")
+
+
 class _Task:
     """The batched episode logic shared by both envs (no autoreset)."""
 
@@ -104,6 +108,19 @@ class _Task:
 
     def seed(self, seed: int | None) -> None:
         self.sim.seed(seed)
+
+    def get_state(self) -> dict:
+        """The episode state of every env (sim, actuator and the per-episode counters; copies)."""
+        d = {name: getattr(self, name).copy() for name in _TASK_ARRAYS}
+        d.update(sim=self.sim.get_state(), actuator=self.actuator.get_state())
+        return d
+
+    def set_state(self, state: dict) -> None:
+        """Put back a :meth:`get_state` (arrays in place)."""
+        self.sim.set_state(state["sim"])
+        self.actuator.set_state(state["actuator"])
+        for name in _TASK_ARRAYS:
+            getattr(self, name)[...] = np.asarray(state[name])
 
     def reset(self, idx=None, scenarios=None) -> np.ndarray:
         idx = self.sim.reset_envs(idx, scenarios)
@@ -286,6 +303,17 @@ class Tb3NavVectorEnv(gymnasium.vector.VectorEnv):
             task.reset(idx)
             obs[idx] = self.observe_rows(idx)
         return obs, r, terminated, truncated, infos
+
+    def get_state(self) -> dict:
+        """Everything the next :meth:`step` depends on (sim, actuator, episode counters; copies),
+        so that :meth:`set_state` on an env built from the same config continues exactly (the
+        trainer's ``exact_resume``). The obs last returned is the caller's to keep."""
+        return {"task": self._task.get_state()}
+
+    def set_state(self, state: dict) -> None:
+        """Put back a :meth:`get_state` (an env of the same config and size)."""
+        self._task.set_state(state["task"])
+        self._seeded = True
 
     def observe_rows(self, idx: np.ndarray) -> np.ndarray:
         """The states of envs ``idx`` now (e.g. after their reset); a guard keeps their scans."""

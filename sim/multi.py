@@ -115,6 +115,11 @@ class LockstepEnvs:
         self._stack()  # seeding made new noise tables
         return obs
 
+    def set_state(self, k: int, state: dict) -> None:
+        """Put back env k's ``get_state()`` (a resumed run; the shared arrays are rebuilt)."""
+        self.envs[k].set_state(state)
+        self._stack()  # its noise table was rebuilt
+
     # ---- one step of every env --------------------------------------------------------------
     def step(self, actions: np.ndarray):
         """One control period of every env (see the class docstring)."""
@@ -156,6 +161,10 @@ class LockstepEnvs:
             task = e._task
             task.prev_action[0] = a[k]
             s = task.sim
+            ac = task.actuator  # the previous command, as Actuator.drive keeps it for the env alone
+            ac.prev[0, 0], ac.prev[0, 1] = self._v[k], self._w[k]
+            ac.has_prev[0] = True
+            s.prev_cmd[0] = ac.prev[0]
             s.last_goal_distance[0], s.last_goal_heading[0] = dc[k], head[k]
             c = bool(collided[k])
             got = (not c) and float(dc[k]) < tol

@@ -32,6 +32,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, help="run folder, e.g. runs/NAME")
     parser.add_argument("--resume", nargs="?", const=True, default=False, metavar="RUN",
                         help="continue the run in --out (or in RUN) from its last checkpoint")
+    parser.add_argument("--refill-replay", action="store_true",
+                        help="with --resume of an exact_resume run whose replay file is missing or does not match "
+                             "last.pt: continue with an empty replay buffer (a warning; the run is then no longer "
+                             "bit-identical to an uninterrupted one)")
     parser.add_argument("--force", action="store_true", help="replace a run already in --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
@@ -115,6 +119,9 @@ def main(args: argparse.Namespace) -> int:
     if resume and args.force:
         print("tb3nav train: --resume and --force exclude each other", file=sys.stderr)
         return 2
+    if args.refill_replay and not resume:
+        print("tb3nav train: --refill-replay needs --resume", file=sys.stderr)
+        return 2
     try:
         cfg = _resume_config(args, out) if resume else resolve_config(args)
     except ConfigError as exc:
@@ -153,7 +160,8 @@ def main(args: argparse.Namespace) -> int:
     print(f"tb3nav train: {where}, preset {cfg.preset}, target {cfg.target}, seed {cfg.seed}, "
           f"{train_env_count(cfg)} env(s) -> {out}{' (resumed)' if resume else ''}", file=sys.stderr, flush=True)
     try:
-        result = Trainer(cfg, out, resume=resume, progress=not args.no_progress, command=command).run()
+        result = Trainer(cfg, out, resume=resume, progress=not args.no_progress, command=command,
+                         refill_replay=args.refill_replay).run()
     except (CheckpointError, CheckpointWriteError, ConfigError) as exc:
         print(f"tb3nav train: {exc}", file=sys.stderr)
         return 1

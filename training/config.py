@@ -124,6 +124,9 @@ class TrainConfig:
     # --- bookkeeping ------------------------------------------------------------------
     checkpoint_every: int = 100  # episodes
     keep_checkpoints: bool = False  # also keep each checkpoint (weights) as checkpoints/ep<N>.pt
+    # a resume continues exactly as the run would have: last.pt also holds the env's state and the
+    # episode in flight, the replay buffer is saved beside it (replay-<step>.npz; docs/training.md)
+    exact_resume: bool = False
     torch_threads: int = 1
     tensorboard: bool = True
 
@@ -176,12 +179,26 @@ class TrainConfig:
         if self.loss_outputs == "taken" and (self.terminal_rows or self.keras_batches):
             raise ConfigError("terminal_rows/keras_batches: need loss_outputs=all (they shape the Keras rows)")
         self._check_teacher()
+        self._check_exact_resume()
         if self.episodes == 0 and self.minutes == 0 and self.total_steps == 0:
             raise ConfigError("episodes/minutes/total_steps: at least one stop condition must be > 0")
         try:
             check_sim_overrides(self.sim)
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
+
+    def _check_exact_resume(self) -> None:
+        """exact_resume needs a run whose whole state a checkpoint can hold."""
+        if not self.exact_resume:
+            return
+        rules = {"worlds": (self.worlds == "stage", "'mixture' (its envs cannot save their state)"),
+                 "guard": (not self.guard, "true (the safety guard's state is not saved)"),
+                 "demo_steps": (not self.demo_steps and not self.teacher_explore_start,
+                                "> 0 / teacher_explore_start > 0 (the teacher and its demonstrations are not saved)"),
+                 "n_step": (self.n_step == 1, "> 1 (the n-step fold's pending steps are not saved)")}
+        for name, (ok, why) in rules.items():
+            if not ok:
+                raise ConfigError(f"exact_resume: not with {name} {why}; set exact_resume=false")
 
     def _check_teacher(self) -> None:
         """The DQfD fields: ranges, and demonstrations where a setting needs them."""
@@ -433,7 +450,7 @@ def preset_overrides(preset: str) -> dict[str, Any]:
             tau=1.0, epsilon_schedule="episode", epsilon_start=1.0, epsilon_min=0.05,
             epsilon_decay=0.99, checkpoint_every=100, max_steps=500, target_sync="updates",
             online_bootstrap_steps=0, loss_outputs="taken", terminal_rows=False, keras_batches=False,
-            init="torch",
+            init="torch", exact_resume=True,
         )
     if preset == "fast":
         # Tuned by measurement on stage 1 (see docs/training.md for what was tried).

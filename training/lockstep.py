@@ -52,6 +52,7 @@ PER_RUN_FIELDS = frozenset({
     "target_sync", "online_bootstrap_steps", "loss_outputs", "terminal_rows", "keras_batches", "init",
     "init_from", "train_start", "reward_scale", "goal_is_terminal", "epsilon_schedule", "epsilon_start",
     "epsilon_min", "epsilon_decay", "epsilon_decay_steps", "checkpoint_every", "keep_checkpoints", "tensorboard",
+    "exact_resume",
 })
 
 
@@ -186,6 +187,8 @@ class _Run:
     np_state: Any
     rec: RunRecorder
     counters: dict
+    env: Any = None  # its Tb3NavVectorEnv in the LockstepEnvs
+    obs: Any = None  # (1, D): the obs it acts on next (what an exact_resume checkpoint saves)
 
     @property
     def keras(self) -> bool:
@@ -274,6 +277,12 @@ class LockstepTrainer:
         self._stack(runs)
         envs = LockstepEnvs([sim_config_for(r.cfg) for r in runs])
         obs = envs.reset([r.cfg.seed + 7919 * int(r.counters["resumes"]) for r in runs])
+        for k, r in enumerate(runs):  # exact_resume: each run's env state and obs (put back on a resume)
+            r.env, r.obs = envs.envs[k], obs[k:k + 1]
+            saved = r.rec.attach_live(lambda r=r: r.obs, r.env.get_state, lambda s, k=k: envs.set_state(k, s))
+            if saved is not None:
+                obs[k] = saved[0]
+                r.obs = obs[k:k + 1]
         for r in runs:
             r.rec.start(1)
         old = self._install_signals(runs)
@@ -345,6 +354,7 @@ class LockstepTrainer:
             lt = bool(terminated[p] or (outcome[p] == OUTCOME_GOAL)) if cfg.goal_is_terminal else bool(terminated[p])
             r.buffer.add_one(obs[p], actions[p], reward[p] * cfg.reward_scale, final[p] if done[p] else next_obs[p],
                              lt, bool(truncated[p]) and not lt)
+            r.obs = next_obs[p:p + 1]
             info = {"path_length": path[p:p + 1]} if done[p] else {}
             r.rec.record_step(eps[p], q[p:p + 1], reward[p:p + 1], outcome[p:p + 1], done[p:p + 1], info)
         ready = [p for p, r in enumerate(act_runs) if len(r.buffer) >= max(r.cfg.train_start, r.cfg.batch_size)]

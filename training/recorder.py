@@ -7,6 +7,14 @@ the tqdm bar or a log line every ``log_every_s`` seconds, periodic and final che
 resume (weights, optimizer, counters and RNG states from ``last.pt``; CSV rows after it
 dropped) and SIGINT/SIGTERM (stop after the current step, leave a consistent ``last.pt``).
 It draws no random numbers, so recording never changes a seeded run.
+
+With ``exact_resume`` ``last.pt`` also holds ``resume``: the env's state and the obs the agent
+acts on next (:meth:`RunRecorder.attach_live`), the episodes in flight (return, length, Q sum,
+goals), the last-100 windows, the episode of the last periodic checkpoint, and the ``meta`` of
+the replay file saved beside it (:mod:`tb3nav.training.replay_io`): a resume then continues
+exactly as the uninterrupted run (same CSV rows, same weights). A missing or mismatched replay
+file is a :class:`CheckpointError` unless the recorder is made with ``refill_replay`` (the run
+goes on with an empty buffer that refills, with a warning: no longer exact).
 """
 
 from __future__ import annotations
@@ -32,6 +40,7 @@ from tb3nav.sim.outcomes import OUTCOME_GOAL, OUTCOME_NAMES
 from tb3nav.training import checkpoint as ckpt_io
 from tb3nav.training.config import TrainConfig
 from tb3nav.training.replay import ReplayBuffer
+from tb3nav.training.replay_io import REPLAY_TMP_GLOB, load_replay, remove_stale_replays, save_replay
 
 CSV_FIELDS = ["episode", "env", "total_reward", "steps", "outcome", "goals", "epsilon",
               "mean_max_q", "path_length_m", "env_steps", "wall_s"]
@@ -48,7 +57,7 @@ def prepare_run_folder(out: Path, resume: bool, force: bool) -> None:
     if resume:
         if not (out / "last.pt").exists():
             raise RunFolderError(f"--resume {out}: no checkpoint last.pt to resume from")
-        for stale in out.glob(".*.pt.*.tmp"):  # temp files of a write killed mid-way
+        for stale in [*out.glob(".*.pt.*.tmp"), *out.glob(REPLAY_TMP_GLOB)]:  # writes killed mid-way
             stale.unlink(missing_ok=True)
         return
     if has_run:
@@ -59,6 +68,7 @@ def prepare_run_folder(out: Path, resume: bool, force: bool) -> None:
             )
         for f in RUN_FILES:
             (out / f).unlink(missing_ok=True)
+        remove_stale_replays(out, keep=None)
         import shutil
 
         shutil.rmtree(out / "tb", ignore_errors=True)
@@ -78,6 +88,31 @@ def _truncate_csv(path: Path, max_episode: int) -> None:
     text = io.StringIO(newline="")
     csv.writer(text).writerows(kept)
     atomic_write_text(path, text.getvalue())
+
+
+def _to_torch(tree: Any) -> Any:
+    """numpy arrays (and scalars) in nested dicts/lists as tensors (python numbers), so that
+    ``torch.load(weights_only=True)`` reads them."""
+    if isinstance(tree, dict):
+        return {k: _to_torch(v) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return [_to_torch(v) for v in tree]
+    if isinstance(tree, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(tree).copy())
+    if isinstance(tree, np.generic):
+        return tree.item()
+    return tree
+
+
+def _to_numpy(tree: Any) -> Any:
+    """:func:`_to_torch` undone: tensors back to numpy arrays."""
+    if isinstance(tree, dict):
+        return {k: _to_numpy(v) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [_to_numpy(v) for v in tree]
+    if isinstance(tree, torch.Tensor):
+        return tree.numpy()
+    return tree
 
 
 def _rng_state(np_rng: np.random.Generator, buffer: ReplayBuffer) -> dict[str, Any]:
@@ -119,9 +154,13 @@ class RunRecorder:
     """
 
     def __init__(self, cfg: TrainConfig, out: Path, contract: PolicyContract, *, resume: bool,
-                 progress: bool, command: str | None, git_revision: str, log_every_s: float = 30.0) -> None:
+                 progress: bool, command: str | None, git_revision: str, log_every_s: float = 30.0,
+                 refill_replay: bool = False) -> None:
         self.cfg, self.out, self.contract = cfg, Path(out), contract
         self.resume, self.progress, self.command = resume, progress, command
+        self.refill_replay = refill_replay  # exact_resume: resume without the saved replay (refilled)
+        self._live: tuple | None = None  # exact_resume: (get_obs, get_env_state), see attach_live
+        self._resumed: dict[str, Any] | None = None  # exact_resume: last.pt's "resume" on a resume
         self.git_revision = git_revision
         self.log_every_s = log_every_s  # a log line this often when there is no progress bar
         self.stop_reason: str | None = None
@@ -148,6 +187,8 @@ class RunRecorder:
             counters["resumes"] = int(counters.get("resumes", 0)) + 1
             learner.updates = int(counters["updates"])
             _restore_rng(ck.get("rng", {}), np_rng, buffer)
+            if cfg.exact_resume:
+                self._open_exact(ck.get("resume"), buffer)
             _truncate_csv(self.csv_path, int(counters["episodes"]))
             return counters
         if cfg.init_from:
@@ -166,6 +207,37 @@ class RunRecorder:
         with self.csv_path.open("w", newline="") as f:
             csv.writer(f).writerow(CSV_FIELDS)
         return counters
+
+    def _open_exact(self, state: dict[str, Any] | None, buffer: ReplayBuffer) -> None:
+        """exact_resume: the replay buffer from its file, last.pt's live state kept for
+        :meth:`attach_live` / :meth:`start`; a missing or mismatched file is a CheckpointError
+        unless ``refill_replay``."""
+        try:
+            if state is None:
+                raise ckpt_io.CheckpointError(f"checkpoint {self.out / 'last.pt'}: holds no resume state (saved "
+                                              "with exact_resume off or by an older tb3nav)")
+            load_replay(self.out, buffer, state["replay"])
+        except ckpt_io.CheckpointError as exc:
+            if not self.refill_replay:
+                raise ckpt_io.CheckpointError(
+                    f"exact resume of {self.out}: {exc}; resume with --refill-replay to continue with an empty "
+                    "replay buffer (refilled from here: no longer bit-identical to an uninterrupted run)") from None
+            print(f"tb3nav train: warning: {exc}; continuing with an empty replay buffer (--refill-replay): "
+                  "the run is no longer bit-identical to an uninterrupted one", file=sys.stderr, flush=True)
+        self._resumed = state
+
+    def attach_live(self, get_obs, get_env_state, set_env_state) -> np.ndarray | None:
+        """exact_resume: how a checkpoint reads the run's live state (``get_obs()``: the obs the
+        agent acts on next; ``get_env_state()``: the env's ``get_state()``). Call after the env
+        is built and reset, before :meth:`start`. On an exact resume the env gets its saved state
+        (``set_env_state``) and the saved obs is returned (else None)."""
+        if not self.cfg.exact_resume:
+            return None
+        self._live = (get_obs, get_env_state)
+        if self._resumed is None:
+            return None
+        set_env_state(_to_numpy(self._resumed["env"]))
+        return self._resumed["obs"].numpy()
 
     def start(self, num_envs: int) -> None:
         """TensorBoard, signal handlers, the CSV file, the progress bar and the clocks."""
@@ -195,6 +267,13 @@ class RunRecorder:
         self.t0 = time.perf_counter()
         self.wall0 = float(counters["wall_s"])
         self.last_ckpt_ep = int(counters["episodes"])
+        if self._resumed is not None and self._live is not None:  # exact_resume: the episodes in flight
+            st = self._resumed
+            for name in ("ep_ret", "ep_len", "ep_q", "ep_goals"):
+                getattr(self, name)[...] = st["episode"][name].numpy()
+            self.recent.extend(int(v) for v in st["recent"])
+            self.recent_returns.extend(float(v) for v in st["recent_returns"])
+            self.last_ckpt_ep = int(st["last_ckpt_ep"])
         self.rate_t, self.rate_steps, self.sps = self.t0, int(counters["env_steps"]), 0.0
         self.last_log = self.t0
         self.loss_sum, self.loss_n = 0.0, 0
@@ -307,14 +386,13 @@ class RunRecorder:
             self.loss_sum, self.loss_n = 0.0, 0
         if cfg.checkpoint_every and counters["episodes"] - self.last_ckpt_ep >= cfg.checkpoint_every:
             counters["wall_s"] = self.wall()
-            ckpt = self._checkpoint()
-            ckpt_io.save_checkpoint(self.out / "last.pt", ckpt)
+            self.last_ckpt_ep = int(counters["episodes"])
+            ckpt = self._save_last()
             if cfg.keep_checkpoints:  # weights only, for `tb3nav average` / model choice
                 ckpt.pop("optimizer", None)
                 (self.out / "checkpoints").mkdir(exist_ok=True)
                 ckpt_io.save_checkpoint(
                     self.out / "checkpoints" / f"ep{int(counters['episodes']):09d}.pt", ckpt)
-            self.last_ckpt_ep = int(counters["episodes"])
 
     def _report(self, now: float, eps: float) -> None:
         counters, recent, returns = self.counters, self.recent, self.recent_returns
@@ -335,6 +413,25 @@ class RunRecorder:
                   file=sys.stderr, flush=True)
 
     # ---- end ------------------------------------------------------------------------------
+    def _save_last(self) -> dict:
+        """Write last.pt (exact_resume: the replay file first, then last.pt with its meta and the
+        live state, then older replay files removed); returns the checkpoint without the live state."""
+        ckpt = self._checkpoint()
+        if self._live is None:
+            ckpt_io.save_checkpoint(self.out / "last.pt", ckpt)
+            return ckpt
+        get_obs, get_env_state = self._live
+        live = {
+            "obs": np.asarray(get_obs(), dtype=np.float32), "env": get_env_state(),
+            "episode": {name: getattr(self, name) for name in ("ep_ret", "ep_len", "ep_q", "ep_goals")},
+            "recent": list(self.recent), "recent_returns": list(self.recent_returns),
+            "last_ckpt_ep": int(self.last_ckpt_ep),
+            "replay": save_replay(self.out, self.buffer, self.counters),
+        }
+        ckpt_io.save_checkpoint(self.out / "last.pt", {**ckpt, "resume": _to_torch(live)})
+        remove_stale_replays(self.out, keep=live["replay"]["file"])
+        return ckpt
+
     def _checkpoint(self, with_optimizer: bool = True) -> dict:
         learner, contract, cfg = self.learner, self.contract, self.cfg
         d = {
@@ -366,7 +463,7 @@ class RunRecorder:
         if self.bar is not None:
             self.bar.close()
         self.counters["wall_s"] = self.wall()
-        ckpt_io.save_checkpoint(self.out / "last.pt", self._checkpoint())
+        self._save_last()
         if self.writer is not None:
             self.writer.close()
 

@@ -23,6 +23,10 @@ from typing import Any
 import numpy as np
 
 
+# The arrays every ReplayBuffer stores (see the module docstring), in :meth:`ReplayBuffer.arrays` order.
+ARRAY_FIELDS = ("obs", "next_obs", "action", "reward", "terminated", "truncated", "expert")
+
+
 class ReplayBuffer:
     """Fixed-capacity FIFO of transitions with uniform sampling."""
 
@@ -117,6 +121,43 @@ class ReplayBuffer:
         self.expert[i] = False
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
+
+    def fields(self) -> tuple[str, ...]:
+        """The names of the stored arrays (``discount`` only when made ``with_discount``)."""
+        return ARRAY_FIELDS + (("discount",) if self.discount is not None else ())
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The filled rows ``[:size]`` of every stored array, as numpy (views on the CPU,
+        copies from a device); with :attr:`pos` and :attr:`size` the buffer's whole content."""
+        out = {}
+        for name in self.fields():
+            a = getattr(self, name)[: self.size]
+            out[name] = a if self.device is None else a.cpu().numpy()
+        return out
+
+    def restore(self, arrays: dict[str, np.ndarray], pos: int, size: int) -> None:
+        """Refill from :meth:`arrays` of a buffer of the same capacity and obs_dim (rows past
+        ``size`` are zeroed); ValueError naming the field on a shape or dtype mismatch."""
+        size, pos = int(size), int(pos)
+        if not (0 <= size <= self.capacity and 0 <= pos < self.capacity and (size == self.capacity or pos == size)):
+            raise ValueError(f"replay: pos {pos} / size {size} do not fit capacity {self.capacity}")
+        if set(arrays) != set(self.fields()):
+            raise ValueError(f"replay: arrays {sorted(arrays)}, this buffer stores {sorted(self.fields())}")
+        for name in self.fields():
+            cur, new = getattr(self, name), np.asarray(arrays[name])
+            want = (size,) + tuple(cur.shape[1:])
+            dtype = cur.dtype if self.device is None else np.dtype(str(cur.dtype).removeprefix("torch."))
+            if new.shape != want or new.dtype != dtype:
+                raise ValueError(f"replay: {name} is {new.dtype} {new.shape}, expected {dtype} {want}")
+            if self.device is None:
+                cur[:size] = new
+                cur[size:] = 0
+            else:
+                import torch
+
+                cur.zero_()
+                cur[:size] = torch.as_tensor(new, device=self.device)
+        self.pos, self.size = pos, size
 
     def sample(self, batch_size: int) -> dict[str, Any]:
         """A uniform sample (with replacement) of ``batch_size`` transitions (numpy arrays, or

@@ -25,9 +25,10 @@ counters, CSV/TensorBoard/progress, checkpoints, resume, signals) is the
 Run folder (``out``): ``config.json``, ``contract.json``, ``episodes.csv`` (one row per
 finished episode), ``last.pt`` (latest checkpoint, atomic), ``final.pt`` (at the end),
 ``tb/`` (TensorBoard). Resume restores weights, optimizer, counters and RNG states from
-``last.pt``; the replay buffer is not saved (it refills before updates resume, see
-docs/training.md), and episodes in flight at the kill are dropped (rows after the checkpoint
-are removed from ``episodes.csv``).
+``last.pt``; rows after the checkpoint are removed from ``episodes.csv``. With ``exact_resume``
+(the ``paper`` presets) it also restores the replay buffer (``replay-<step>.npz``), the env's
+state and the episodes in flight, so the resumed run continues exactly as the uninterrupted
+one; without it the buffer refills and the env starts new episodes (docs/training.md).
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from tb3nav.training.config import TrainConfig
+from tb3nav.training.config import ConfigError, TrainConfig
 from tb3nav.training.network import QNetwork, lecun_uniform_
 from tb3nav.provenance import git_revision
 from tb3nav.training.recorder import (CSV_FIELDS, OUTCOME_GOAL, OUTCOME_NAMES, RUN_FILES,  # noqa: F401 (re-exported)
@@ -207,8 +208,10 @@ class Trainer:
         resume: bool = False,
         progress: bool = True,
         command: str | None = None,
+        refill_replay: bool = False,
     ) -> None:
         self.cfg = cfg
+        self.refill_replay = refill_replay  # exact_resume: resume even without the saved replay (refilled)
         self.out = Path(out)
         self.resume = resume
         self.progress = progress
@@ -236,8 +239,9 @@ class Trainer:
         np.random.seed(cfg.seed % (2**32))
         torch.manual_seed(cfg.seed)
         rec = RunRecorder(cfg, self.out, contract, resume=self.resume, progress=self.progress,
-                          command=self.command, git_revision=self._git_rev, log_every_s=self.log_every_s)
-        counters = rec.open(learner, np_rng, buffer)  # resume: weights, counters and RNG states
+                          command=self.command, git_revision=self._git_rev, log_every_s=self.log_every_s,
+                          refill_replay=self.refill_replay)
+        counters = rec.open(learner, np_rng, buffer)  # resume: weights, counters, RNG states (exact: replay)
         env = self.env_factory(cfg)
         k = int(env.num_envs)
         store = TransitionStore(buffer, k, cfg.n_step, cfg.gamma)
@@ -247,6 +251,12 @@ class Trainer:
 
             teacher = make_teacher(cfg, env)
         obs, _ = env.reset(seed=cfg.seed + 7919 * int(counters["resumes"]))
+        if cfg.exact_resume:  # checkpoints read the env's state and obs; an exact resume puts them back
+            if not callable(getattr(env, "get_state", None)) or not callable(getattr(env, "set_state", None)):
+                raise ConfigError(f"exact_resume: the training env ({type(env).__name__}) cannot save its state "
+                                  "(no get_state/set_state); set exact_resume=false")
+            saved = rec.attach_live(lambda: obs, env.get_state, env.set_state)
+            obs = obs if saved is None else saved
         rec.start(k)
         sampler: ReplayBuffer | MixedReplay = buffer
         try:

@@ -55,6 +55,17 @@ class ToyVectorEnv(gym.vector.VectorEnv):
         self._reset_idx(np.arange(self.num_envs))
         return self._obs(), {"outcome": np.zeros(self.num_envs, dtype=np.int64)}
 
+    def get_state(self) -> dict:
+        """Everything the next step depends on (the trainer's exact_resume)."""
+        return {"rng": self.rng.bit_generator.state, "dist": self.dist.copy(), "head": self.head.copy(),
+                "t": self.t.copy(), "ret": self.ret.copy()}
+
+    def set_state(self, state: dict) -> None:
+        self.rng = np.random.default_rng(0)
+        self.rng.bit_generator.state = state["rng"]
+        for name in ("dist", "head", "t", "ret"):
+            setattr(self, name, np.array(state[name]))
+
     def step(self, actions):
         a = np.asarray(actions, dtype=np.int64)
         self.head = self.head - 0.2 * self.omegas[a]  # turning left (omega>0) reduces a left heading

@@ -134,7 +134,7 @@ def test_run_k_of_a_group_equals_the_run_alone(tmp_path):
     assert [c["episodes"] for c in counters] == [10, 10, 8, 10]
     assert all(c["updates"] > 100 for c in counters)
     assert counters[2]["env_steps"] != counters[3]["env_steps"]  # run 2 finished first, the rest went on
-    # resume: each run continues from its checkpoint as it does alone (buffer refilled, new env seed)
+    # resume: each run continues from its checkpoint as it does alone (exact_resume: its replay, env and episode)
     more = [make_config(c.preset, c.to_dict() | {"episodes": c.episodes + 3}) for c in cfgs]
     for i, c in enumerate(more[:2]):
         _alone(c, tmp_path / f"alone{i}", resume=True)
