@@ -16,6 +16,8 @@ dicts. Layout (``CKPT_FORMAT``)::
     counters      {"global_step", "env_steps", "episodes", "updates", "epsilon", ...}
     optimizer     optimizer state_dict (optional in shipped models)
     rng           {"python", "numpy", "torch", ...} (optional)
+    resume        last.pt of an exact_resume run: obs, env state, episodes in flight, the
+                  replay file's meta (training/recorder.py, training/replay_io.py; optional)
 
 Saving is atomic (:func:`tb3nav.provenance.atomic_write_bytes`): the bytes go to a temp file
 in the same folder, are flushed and fsynced, then ``os.replace`` puts them in place and the

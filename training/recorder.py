@@ -122,6 +122,8 @@ def _rng_state(np_rng: np.random.Generator, buffer: ReplayBuffer) -> dict[str, A
         "numpy": np_rng.bit_generator.state,
         "replay": buffer.rng.bit_generator.state,
         "torch": torch.get_rng_state(),
+        # device=cuda: the CUDA generators (dropout masks on the GPU)
+        **({"torch_cuda": torch.cuda.get_rng_state_all()} if torch.cuda.is_initialized() else {}),
     }
 
 
@@ -144,6 +146,8 @@ def _restore_rng(state: dict[str, Any], np_rng: np.random.Generator, buffer: Rep
         buffer.rng.bit_generator.state = state["replay"]
     if "torch" in state:
         torch.set_rng_state(state["torch"])
+    if "torch_cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["torch_cuda"])
 
 
 class RunRecorder:

@@ -5,7 +5,8 @@ Stores ``obs, action, reward, next_obs, terminated``, separately ``truncated`` (
 analysis; truncated transitions bootstrap, so the learner only reads ``terminated``) and
 ``expert`` (the action was the teacher's: DQfD's margin loss applies); with ``with_discount``
 also each transition's bootstrap discount (gamma**m of an m-step return). Memory:
-``capacity * (2 * obs_dim * 4 + 1 + 4 + 3)`` bytes, about 216 MB for 1,000,000 x 26 floats.
+``capacity * (2 * obs_dim * 4 + 8 + 4 + 4 + 1 + 1)`` bytes (+ 4 with discounts), about 226 MB for
+1,000,000 x 26 floats.
 With ``device`` (a torch device) the arrays are torch tensors there and :meth:`sample`
 returns tensors on it (the GPU path; the indices come from the same numpy generator).
 

@@ -5,7 +5,7 @@ holding the buffer's filled rows (:meth:`ReplayBuffer.arrays`: ``obs``, ``next_o
 (size, obs_dim) float32, ``action`` int64, ``reward``, ``terminated`` float32, ``truncated``,
 ``expert`` bool, and ``discount`` float32 with n-step) and ``meta``, a JSON string: ``file``,
 ``capacity``, ``obs_dim``, ``pos``, ``size`` and the run's ``vector_steps``, ``env_steps`` and
-``episodes`` when it was written. About 216 MB for 1,000,000 x 26-float transitions.
+``episodes`` when it was written. About 226 MB for 1,000,000 x 26-float transitions.
 
 Consistency with ``last.pt``: the replay file is written first (atomically: temp file, fsync,
 rename), then ``last.pt`` records its ``meta`` (plus its size in bytes), then older replay files

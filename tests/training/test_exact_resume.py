@@ -117,6 +117,20 @@ def test_a_stopped_and_resumed_paper_run_is_the_uninterrupted_run(tmp_path):
     assert _rows(tmp_path / "old") != _rows(tmp_path / "full")
 
 
+def test_exact_resume_of_a_fast_run_with_four_envs(tmp_path):
+    """Not the paper presets' default, but any run on the stage envs: 4 envs, random starts,
+    new goals on reaching one, Adam; stopped mid-episode in every env."""
+    full = make_config("fast", {"stage": 1}, parse_set(
+        ["num_envs=4", "total_steps=800", "train_start=100", "batch_size=32", "hidden=16", "tensorboard=false",
+         "buffer_size=500", "max_steps=60", "epsilon_decay_steps=400", "target_update=50", "checkpoint_every=5",
+         "exact_resume=true"]))
+    _train(full, tmp_path / "full")
+    _train(_with(full, total_steps=420), tmp_path / "part")
+    assert ck.load_checkpoint(tmp_path / "part" / "last.pt")["resume"]["episode"]["ep_len"].min() > 0
+    _train(full, tmp_path / "part", resume=True)
+    _assert_run_equal(tmp_path / "full", tmp_path / "part")
+
+
 def test_a_stopped_and_resumed_lockstep_group_is_the_uninterrupted_group(tmp_path):
     cfgs = [_cfg("paper", "double", 0, "episodes=9"), _cfg("paper", "dqn", 1, "episodes=10"),
             _cfg("paper_v0", "double", 2, "episodes=8", "target_update=50")]
