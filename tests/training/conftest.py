@@ -8,9 +8,13 @@ autoreset with ``final_obs``/``_final_obs`` and the ``outcome`` codes of tb3nav.
 
 from __future__ import annotations
 
+import csv
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 
 from tb3nav.runtime.contract import PolicyContract
 
@@ -102,3 +106,44 @@ def toy_env_factory():
         return ToyVectorEnv(cfg.num_envs, cfg.policy_contract())
 
     return factory
+
+
+class RunFiles:
+    """Two run folders compared: ``episodes.csv`` rows (every column but ``wall_s``) and
+    checkpoints bit for bit (``torch.equal``), the paths in ``ignore`` aside."""
+
+    IGNORE = ("/counters/wall_s", "/command")  # wall clock and the command line
+
+    @staticmethod
+    def rows(out: Path) -> list[list[str]]:
+        with (Path(out) / "episodes.csv").open(newline="") as f:
+            return [r[:-1] for r in csv.reader(f)]  # wall_s is wall clock
+
+    def assert_same(self, a, b, ignore: tuple[str, ...] = IGNORE, path: str = "") -> None:
+        if path in ignore:
+            return
+        if isinstance(a, torch.Tensor):
+            assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b), path
+        elif isinstance(a, dict):
+            assert set(a) == set(b), path
+            for k in a:
+                self.assert_same(a[k], b[k], ignore, f"{path}/{k}")
+        elif isinstance(a, (list, tuple)):
+            assert len(a) == len(b), path
+            for i, (x, y) in enumerate(zip(a, b)):
+                self.assert_same(x, y, ignore, f"{path}[{i}]")
+        else:
+            assert a == b, path
+
+    def assert_run_equal(self, ref: Path, got: Path, ignore: tuple[str, ...] = IGNORE) -> None:
+        """The same CSV rows, final.pt and last.pt."""
+        from tb3nav.training import checkpoint as ck
+
+        assert self.rows(ref) == self.rows(got)
+        for f in ("final.pt", "last.pt"):
+            self.assert_same(ck.load_checkpoint(Path(ref) / f), ck.load_checkpoint(Path(got) / f), ignore)
+
+
+@pytest.fixture
+def run_files() -> RunFiles:
+    return RunFiles()

@@ -53,33 +53,7 @@ def _group(cfgs, outs, resume: bool = False) -> list[dict]:
     return LockstepTrainer(list(zip(cfgs, outs)), resume=resume).run()
 
 
-def _rows(out: Path) -> list[list[str]]:
-    with (out / "episodes.csv").open(newline="") as f:
-        return [r[:-1] for r in csv.reader(f)]  # wall_s is wall clock
-
-
-def _assert_same(a, b, path: str = "") -> None:
-    """Checkpoints equal bit for bit (the wall clock, the command line and the resume count aside)."""
-    if path in ("/counters/wall_s", "/counters/resumes", "/command"):
-        return
-    if isinstance(a, torch.Tensor):
-        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b), path
-    elif isinstance(a, dict):
-        assert set(a) == set(b), path
-        for k in a:
-            _assert_same(a[k], b[k], f"{path}/{k}")
-    elif isinstance(a, (list, tuple)):
-        assert len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b)):
-            _assert_same(x, y, f"{path}[{i}]")
-    else:
-        assert a == b, path
-
-
-def _assert_run_equal(ref: Path, got: Path) -> None:
-    assert _rows(ref) == _rows(got)
-    for f in ("final.pt", "last.pt"):  # last.pt: also the env's state, the replay's meta, the windows
-        _assert_same(ck.load_checkpoint(ref / f), ck.load_checkpoint(got / f))
+RESUMED = ("/counters/wall_s", "/counters/resumes", "/command")  # what a resume may change
 
 
 def _in_flight(out: Path) -> int:
@@ -87,7 +61,7 @@ def _in_flight(out: Path) -> int:
     return int(ck.load_checkpoint(out / "last.pt")["resume"]["episode"]["ep_len"][0])
 
 
-def test_a_stopped_and_resumed_paper_run_is_the_uninterrupted_run(tmp_path):
+def test_a_stopped_and_resumed_paper_run_is_the_uninterrupted_run(tmp_path, run_files):
     full = _cfg("paper", "double", 0, "episodes=10")
     _train(full, tmp_path / "full")
     # stopped at an episode boundary (the episode limit), mid-episode (total_steps), or killed
@@ -105,7 +79,7 @@ def test_a_stopped_and_resumed_paper_run_is_the_uninterrupted_run(tmp_path):
             (out / ".replay-000000099998.npz.x.tmp").write_bytes(b"torn")
             (out / "final.pt").unlink()
         _train(full, out, resume=True)
-        _assert_run_equal(tmp_path / "full", out)
+        run_files.assert_run_equal(tmp_path / "full", out, RESUMED)
         assert sorted(p.name for p in out.glob("*replay*")) == [ck.load_checkpoint(out / "last.pt")["resume"]
                                                                  ["replay"]["file"]]
     # what makes it exact: the same stop and resume without exact_resume is another run
@@ -113,11 +87,11 @@ def test_a_stopped_and_resumed_paper_run_is_the_uninterrupted_run(tmp_path):
     _train(old, tmp_path / "old_full")
     _train(_with(old, total_steps=131), tmp_path / "old")
     _train(old, tmp_path / "old", resume=True)
-    assert _rows(tmp_path / "old_full") == _rows(tmp_path / "full")
-    assert _rows(tmp_path / "old") != _rows(tmp_path / "full")
+    assert run_files.rows(tmp_path / "old_full") == run_files.rows(tmp_path / "full")
+    assert run_files.rows(tmp_path / "old") != run_files.rows(tmp_path / "full")
 
 
-def test_exact_resume_of_a_fast_run_with_four_envs(tmp_path):
+def test_exact_resume_of_a_fast_run_with_four_envs(tmp_path, run_files):
     """Not the paper presets' default, but any run on the stage envs: 4 envs, random starts,
     new goals on reaching one, Adam; stopped mid-episode in every env."""
     full = make_config("fast", {"stage": 1}, parse_set(
@@ -128,10 +102,10 @@ def test_exact_resume_of_a_fast_run_with_four_envs(tmp_path):
     _train(_with(full, total_steps=420), tmp_path / "part")
     assert ck.load_checkpoint(tmp_path / "part" / "last.pt")["resume"]["episode"]["ep_len"].min() > 0
     _train(full, tmp_path / "part", resume=True)
-    _assert_run_equal(tmp_path / "full", tmp_path / "part")
+    run_files.assert_run_equal(tmp_path / "full", tmp_path / "part", RESUMED)
 
 
-def test_a_stopped_and_resumed_lockstep_group_is_the_uninterrupted_group(tmp_path):
+def test_a_stopped_and_resumed_lockstep_group_is_the_uninterrupted_group(tmp_path, run_files):
     cfgs = [_cfg("paper", "double", 0, "episodes=9"), _cfg("paper", "dqn", 1, "episodes=10"),
             _cfg("paper_v0", "double", 2, "episodes=8", "target_update=50")]
     full = [tmp_path / f"full{i}" for i in range(3)]
@@ -143,7 +117,7 @@ def test_a_stopped_and_resumed_lockstep_group_is_the_uninterrupted_group(tmp_pat
     res = _group(cfgs, outs, resume=True)
     assert [r["stop_reason"] for r in res] == ["episodes"] * 3
     for ref, got in zip(full, outs):
-        _assert_run_equal(ref, got)
+        run_files.assert_run_equal(ref, got, RESUMED)
         assert ck.load_checkpoint(got / "final.pt")["counters"]["resumes"] == 1
 
 

@@ -12,7 +12,6 @@ process's torch RNG, so each reference run starts from the same process RNG stat
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
@@ -48,34 +47,6 @@ def _group(cfgs, outs, resume: bool = False) -> list[dict]:
         prepare_run_folder(o, resume=resume, force=not resume)
     torch.manual_seed(PROCESS_SEED)
     return LockstepTrainer(list(zip(cfgs, outs)), resume=resume).run()
-
-
-def _rows(out: Path) -> list[list[str]]:
-    with (out / "episodes.csv").open(newline="") as f:
-        return [r[:-1] for r in csv.reader(f)]  # wall_s is wall clock
-
-
-def _assert_same(a, b, path: str = "") -> None:
-    """Checkpoint contents equal bit for bit (wall clock and the command line aside)."""
-    if isinstance(a, torch.Tensor):
-        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b), path
-    elif isinstance(a, dict):
-        assert set(a) == set(b), path
-        for k in a:
-            if f"{path}/{k}" not in ("/counters/wall_s", "/command"):
-                _assert_same(a[k], b[k], f"{path}/{k}")
-    elif isinstance(a, (list, tuple)):
-        assert len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b)):
-            _assert_same(x, y, f"{path}[{i}]")
-    else:
-        assert a == b, path
-
-
-def _assert_run_equal(alone: Path, lock: Path) -> None:
-    assert _rows(alone) == _rows(lock)
-    for f in ("final.pt", "last.pt"):
-        _assert_same(ck.load_checkpoint(alone / f), ck.load_checkpoint(lock / f))
 
 
 def test_lockstep_envs_equal_the_envs_alone():
@@ -120,7 +91,7 @@ def test_noise_table_wraparound_matches_the_env_alone():
         assert np.array_equal(o[k], e.step(np.array([2]))[0][0])
 
 
-def test_run_k_of_a_group_equals_the_run_alone(tmp_path):
+def test_run_k_of_a_group_equals_the_run_alone(tmp_path, run_files):
     cfgs = [_cfg(*r) for r in RUNS]
     for i, c in enumerate(cfgs):
         _alone(c, tmp_path / f"alone{i}")
@@ -128,7 +99,7 @@ def test_run_k_of_a_group_equals_the_run_alone(tmp_path):
     res = _group(cfgs, outs)
     assert [r["stop_reason"] for r in res] == ["episodes"] * len(cfgs)
     for i in range(len(cfgs)):
-        _assert_run_equal(tmp_path / f"alone{i}", outs[i])
+        run_files.assert_run_equal(tmp_path / f"alone{i}", outs[i])
     # the loop was exercised: episode boundaries, both target rules' updates, target syncs
     counters = [ck.load_checkpoint(o / "final.pt")["counters"] for o in outs]
     assert [c["episodes"] for c in counters] == [10, 10, 8, 10]
@@ -140,23 +111,23 @@ def test_run_k_of_a_group_equals_the_run_alone(tmp_path):
         _alone(c, tmp_path / f"alone{i}", resume=True)
     _group(more[:2], outs[:2], resume=True)
     for i in range(2):
-        _assert_run_equal(tmp_path / f"alone{i}", outs[i])
+        run_files.assert_run_equal(tmp_path / f"alone{i}", outs[i])
         assert ck.load_checkpoint(outs[i] / "final.pt")["counters"]["resumes"] == 1
 
 
-def test_a_group_of_three_gives_three_distinct_reproducible_runs(tmp_path):
+def test_a_group_of_three_gives_three_distinct_reproducible_runs(tmp_path, run_files):
     cfgs = [_cfg("paper", t, s, ["episodes=4"]) for t, s in (("double", 0), ("dqn", 1), ("double", 2))]
     outs = [tmp_path / f"g{i}" for i in range(3)]
     _group(cfgs, outs)
     finals = [ck.load_checkpoint(o / "final.pt") for o in outs]
     w = [torch.cat([t.reshape(-1) for t in f["model"].values()]) for f in finals]
     assert not torch.equal(w[0], w[1]) and not torch.equal(w[0], w[2]) and not torch.equal(w[1], w[2])
-    assert len({tuple(map(tuple, _rows(o)[1:])) for o in outs}) == 3
+    assert len({tuple(map(tuple, run_files.rows(o)[1:])) for o in outs}) == 3
     # each run alone in a group of one (and in another group order) gives the same run again
     for i in (2, 0):
         again = tmp_path / f"one{i}"
         _group([cfgs[i]], [again])
-        _assert_run_equal(outs[i], again)
+        run_files.assert_run_equal(outs[i], again)
 
 
 def test_unknown_or_inconsistent_groups_are_refused(tmp_path):

@@ -17,7 +17,7 @@ from tb3nav.runtime.safety import SafetyConfig, SafetyGuard
 from tb3nav.sim.core import BatchSim
 from tb3nav.sim.outcomes import OUTCOME_GOAL
 from tb3nav.sim.scenarios import Scenario
-from tb3nav.training.config import make_config, parse_set
+from tb3nav.training.config import ConfigError, make_config, parse_set
 from tb3nav.training.deployed import RuntimeGuard
 from tb3nav.training.envs import make_train_env
 from tb3nav.training.rollout import command_table
@@ -228,7 +228,9 @@ def test_guarded_training_with_teacher_demonstrations_on_the_mixture(tmp_path):
 def test_lockstep_refuses_a_guarded_run():
     from tb3nav.training.lockstep import LockstepError, check_supported
 
-    cfg = make_config("paper", {"stage": 1}, parse_set(["guard=true"]))
+    with pytest.raises(ConfigError, match="exact_resume: not with guard"):  # the paper presets' default
+        make_config("paper", {"stage": 1}, parse_set(["guard=true"]))
+    cfg = make_config("paper", {"stage": 1}, parse_set(["guard=true", "exact_resume=false"]))
     with pytest.raises(LockstepError, match="guard"):
         check_supported(cfg)
 
