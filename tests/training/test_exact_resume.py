@@ -13,6 +13,11 @@ from __future__ import annotations
 
 import csv
 import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -89,6 +94,44 @@ def test_a_stopped_and_resumed_paper_run_is_the_uninterrupted_run(tmp_path, run_
     _train(old, tmp_path / "old", resume=True)
     assert run_files.rows(tmp_path / "old_full") == run_files.rows(tmp_path / "full")
     assert run_files.rows(tmp_path / "old") != run_files.rows(tmp_path / "full")
+
+
+_KILLED = textwrap.dedent("""
+    import sys
+    from pathlib import Path
+    from tb3nav.training.config import make_config, parse_set
+    from tb3nav.training.trainer import Trainer, prepare_run_folder
+    prepare_run_folder(Path(sys.argv[1]), resume=False, force=False)
+    Trainer(make_config("paper", {"stage": 1}, parse_set(sys.argv[2:])), sys.argv[1], progress=False).run()
+""")
+
+
+def test_a_run_killed_by_sigkill_resumes_as_if_never_killed(tmp_path, run_files):
+    """A real ``kill -9`` of a training process (wherever it lands: between checkpoints, or
+    inside a replay or last.pt write), then a resume: the run that was never killed."""
+    out, items = tmp_path / "killed", COMMON + ["checkpoint_every=2"]
+    proc = subprocess.Popen([sys.executable, "-c", _KILLED, str(out), *items, "episodes=100000"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        t0 = time.time()
+        while True:  # until a checkpoint of 6 or more episodes is there
+            assert proc.poll() is None, proc.communicate()
+            assert time.time() - t0 < 120, "no checkpoint in time"
+            try:
+                if ck.load_checkpoint(out / "last.pt")["counters"]["episodes"] >= 6:
+                    break
+            except ck.CheckpointError:
+                pass
+            time.sleep(0.05)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate()
+    assert proc.returncode == -signal.SIGKILL and not (out / "final.pt").exists()
+    episodes = int(ck.load_checkpoint(out / "last.pt")["counters"]["episodes"]) + 3
+    full = make_config("paper", {"stage": 1}, parse_set(items + [f"episodes={episodes}"]))
+    _train(full, tmp_path / "full")
+    _train(full, out, resume=True)
+    run_files.assert_run_equal(tmp_path / "full", out, RESUMED)
 
 
 def test_exact_resume_of_a_fast_run_with_four_envs(tmp_path, run_files):
