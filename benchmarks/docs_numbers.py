@@ -13,7 +13,8 @@ Blocks: ``speed`` (README summary), ``sim`` (docs/sim.md), ``policy`` (docs/expo
 ``arm64`` (docs/robot.md: the robot's install on aarch64 under qemu, ``docker/check-arm64.sh``'s
 reports of a first run and a cached rerun, ``benchmarks/results/arm64/``),
 ``guard`` (docs/training.md: training with the runtime's safety rules vs without, ``tb3nav bench guard``).
-``dqfd`` (docs/training.md: the DQfD A/B on the validation sets, ``benchmarks/dqfd_ab.py``).
+``dqfd`` (docs/training.md: the DQfD A/B on the validation sets, ``benchmarks/dqfd_ab.py``),
+``state`` (docs/training.md: the A/B of the state that sees motion, the same script).
 The ``runtime`` block adds the ``--compare`` model's rows and ratios when the file has them.
 """
 
@@ -32,8 +33,8 @@ DOC_FILES = ("README.md", "docs/sim.md", "docs/export.md", "docs/runtime.md", "d
 BENCHES = ("sim", "policy", "runtime", "bridge", "learner", "lockstep")
 README_BENCHES = BENCHES[:5]  # the README summary's measurements (lockstep: docs/results.md)
 RESULT_FILES = (*BENCHES, "teacher", "guard")  # teacher: a score, not a speed (docs/teacher.md); guard: docs/training.md
-# assembled by a script, not `tb3nav bench` (its provenance names the script): docs/training.md's DQfD A/B
-SCRIPT_RESULT_FILES = ("dqfd_ab",)
+# assembled by a script, not `tb3nav bench` (its provenance names the script): docs/training.md's DQfD and state A/Bs
+SCRIPT_RESULT_FILES = ("dqfd_ab", "state_ab")
 
 # Targets (the issue's): sim 1 env / largest batch env-steps/s and ratio to ir-sim; policy p99
 # and speed-up over torch eager; runtime scan -> command p99; bridge round trip p99.
@@ -261,30 +262,47 @@ def _recipe(a: dict[str, Any]) -> str:
             + (f", L2 {r['l2_weight']:g}" if r.get("l2_weight") else ""))
 
 
-def render_dqfd(res: dict[str, dict]) -> str:
-    d = res["dqfd_ab"]
+def _state(a: dict[str, Any]) -> str:
+    st = a.get("state")
+    return a.get("recorded", "") if st is None else (
+        f"{st['beams']} beams x {st['history_len']} scans ({st['state_dim']} inputs)")
+
+
+def _render_ab(d: dict[str, Any], name: str, recipe: Callable[[dict[str, Any]], str], what: str) -> str:
+    """An A/B table of ``benchmarks/dqfd_ab.py``'s file ``name``: one row per arm (its ``recipe``
+    cell, cost and validation row) and the shipped reference (alone, as deployed)."""
     refs = {False: d["reference"]["validation"], True: d["reference"].get("validation_deployed")}
 
     def cells(v: dict[str, Any]) -> str:
         return " | ".join(f"{100 * v[s][0]:.1f} / {100 * v[s][1]:.1f}" for s in DQFD_SETS)
 
-    rows = ["| arm | recipe | minutes | updates | " + " | ".join(TEACHER_NAMES.get(s, s) for s in DQFD_SETS)
-            + " | score | vs shipped |", "|---" * (len(DQFD_SETS) + 6) + "|"]
+    rows = [f"| arm | {what} | minutes | env steps | updates | " + " | ".join(TEACHER_NAMES.get(s, s) for s in DQFD_SETS)
+            + " | score | vs shipped |", "|---" * (len(DQFD_SETS) + 7) + "|"]
     for a in d["arms"]:
         v, ref = a["validation"], refs[bool(a.get("deployed"))]
-        minutes = f"{a['wall_min']:g}" if "wall_min" in a else "-"
-        updates = f"{a['updates']:,}" if "updates" in a else "-"
-        rows.append(f"| {a['label']} | {_recipe(a)} | {minutes} | {updates} | {cells(v)} | {v['score']:.3f} | "
+        cost = [f"{a['wall_min']:g}" if "wall_min" in a else "-",
+                f"{a['env_steps'] / 1e6:.2f} M" if "env_steps" in a else "-",
+                f"{a['updates']:,}" if "updates" in a else "-"]
+        rows.append(f"| {a['label']} | {recipe(a)} | {' | '.join(cost)} | {cells(v)} | {v['score']:.3f} | "
                     f"{v['score'] - ref['score']:+.3f} |")
     for deployed, ref in refs.items():
         if ref is not None:
             how = "as deployed, " if deployed else ""
             rows.append(f"| shipped `models/general.pt`{' as deployed' if deployed else ''} | the reference, {how}"
-                        f"scored in the same call | - | - | {cells(ref)} | {ref['score']:.3f} | 0 |")
+                        f"scored in the same call | - | - | - | {cells(ref)} | {ref['score']:.3f} | 0 |")
     return "\n".join(rows) + (f"\n\nSuccess / collision (%) per validation set; score = mean success - mean collision; "
                               f"an arm scored as deployed is compared with the shipped model as deployed. "
-                              f"{d['note']}\nAssembled by `benchmarks/dqfd_ab.py` (its whole command in `benchmarks/results/dqfd_ab.json`), "
+                              f"{d['note']}\nAssembled by `benchmarks/dqfd_ab.py` (its whole command in "
+                              f"`benchmarks/results/{name}.json`), "
                               f"{d['provenance']['measured_utc']}, revision {d['provenance']['git_revision'][:10]}.\n")
+
+
+def render_dqfd(res: dict[str, dict]) -> str:
+    return _render_ab(res["dqfd_ab"], "dqfd_ab", _recipe, "recipe")
+
+
+def render_state(res: dict[str, dict]) -> str:
+    return _render_ab(res["state_ab"], "state_ab", _state, "state")
 
 
 ARM64_RUNS = ("full-run", "cached-run")  # docker/check-arm64.sh --report benchmarks/results/arm64/NAME.json
@@ -407,7 +425,7 @@ def render_speed(res: dict[str, dict]) -> str:
 RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
     "speed": render_speed, "sim": render_sim, "policy": render_policy, "runtime": render_runtime,
     "bridge": render_bridge, "learner": render_learner, "lockstep": render_lockstep, "teacher": render_teacher,
-    "arm64": render_arm64, "guard": render_guard, "dqfd": render_dqfd,
+    "arm64": render_arm64, "guard": render_guard, "dqfd": render_dqfd, "state": render_state,
 }
 
 

@@ -1,4 +1,4 @@
-"""The DQfD A/B of issue 22 as one results file: each arm's recipe, training cost and validation row.
+"""Issue 22's A/Bs (DQfD; the state) as results files: each arm's recipe, training cost and validation row.
 
 An arm is one candidate of a training run (a checkpoint, or the average of a window of its
 checkpoints, ``tb3nav average``) scored by ``benchmarks/general_select.py`` on the VALIDATION
@@ -7,14 +7,16 @@ docs/training.md (the ``bench:dqfd`` block, ``tb3nav bench docs``) is generated,
 
 - from the candidate checkpoint: the run's command, the DQfD and learner fields of its config
   (``demo_steps``, ``demo_share``, ``margin_weight``, ``l2_weight``, ``init_from``, ...), its
-  counters (updates, env steps, training minutes: the last averaged checkpoint's) and, for an
-  average, the checkpoints it averages;
+  state (beams, scans of history, inputs: its contract), its counters (updates, env steps,
+  training minutes: the last averaged checkpoint's) and, for an average, the checkpoints it
+  averages;
 - from the validation file: the candidate's [success, collision] per set and its score
   (mean success - mean collision), under the key ``"<checkpoint> (<episodes>/set)"``.
 
 An arm whose run folder is gone (an earlier session's) is given as ``--recorded LABEL=KEY`` with
 its recipe in ``--recorded-note``: its row is read from the validation file as it was scored.
-Usage::
+Usage (the DQfD A/B -> ``benchmarks/results/dqfd_ab.json``, the ``bench:dqfd`` block; the state
+A/B: ``--out benchmarks/results/state_ab.json``, the ``bench:state`` block)::
 
     python benchmarks/dqfd_ab.py --validation runs/dqfd3_validation.json \\
         --arm "demonstrations + margin=runs/dqfd3/avg_late18.pt" ... --reference models/general.pt
@@ -42,8 +44,14 @@ def checkpoint_record(path: Path) -> dict[str, Any]:
     ck = torch.load(path, map_location="cpu", weights_only=True)
     cfg = json.loads(ck["config"]) if isinstance(ck["config"], str) else dict(ck["config"])
     c = ck["counters"]
-    return {"checkpoint": str(path), "command": ck.get("command", ""), "averaged_from": ck.get("averaged_from", []),
-            "recipe": {k: cfg.get(k) for k in RECIPE_FIELDS}, "updates": int(c["updates"]),
+    rec = {"checkpoint": str(path), "command": ck.get("command", ""), "averaged_from": ck.get("averaged_from", []),
+           "recipe": {k: cfg.get(k) for k in RECIPE_FIELDS}}
+    if "contract" in ck:
+        from tb3nav.runtime.contract import PolicyContract
+
+        st = PolicyContract.from_json(ck["contract"]).state
+        rec["state"] = {"beams": len(st.beam_angles_deg), "history_len": st.history_len, "state_dim": st.state_dim}
+    return {**rec, "updates": int(c["updates"]),
             "env_steps": int(c["env_steps"]), "wall_min": round(float(c["wall_s"]) / 60, 1)}
 
 

@@ -84,3 +84,36 @@ def test_an_arm_as_deployed_is_compared_with_the_shipped_model_as_deployed(files
     assert lines["alone"].endswith("| 0.700 | -0.100 |")  # against the shipped model alone (0.8)
     assert lines["deployed"].endswith("| 0.600 | +0.100 |")  # against the shipped model as deployed (0.5)
     assert "shipped `models/general.pt` as deployed" in text
+
+
+def test_the_state_ab_reads_each_arms_state_from_its_contract(tmp_path):
+    """The state A/B (``--out state_ab.json``, the ``bench:state`` block): each arm's beams, scans
+    and inputs come from the contract in its own checkpoint."""
+    from tb3nav.runtime.contract import ActionSpec, PolicyContract, StateSpec
+
+    def contract(beams: int, history: int) -> str:
+        return PolicyContract(state=StateSpec(beam_angles_deg=tuple(360.0 / beams * i for i in range(beams)),
+                                              history_len=history, extras=("prev_linear", "prev_angular")),
+                              actions=ActionSpec(omegas_rad_s=(-1.5, 0.0, 1.5)), version=2).to_json()
+
+    paths = {}
+    for name, beams, history in (("narrow", 24, 3), ("wide", 72, 8)):
+        paths[name] = tmp_path / f"{name}.pt"
+        torch.save({"config": json.dumps({"minutes": 56.0}), "contract": contract(beams, history),
+                    "counters": {"updates": 100, "env_steps": 2_500_000, "wall_s": 60.0}}, paths[name])
+    ref = tmp_path / "ref.pt"
+    val = tmp_path / "val.json"
+    val.write_text(json.dumps({"candidates": {f"{paths['narrow']} (50/set)": _row(0.9, 0.0),
+                                              f"{paths['wide']} (50/set)": _row(0.2, 0.5),
+                                              f"{ref} (50/set)": _row(0.8, 0.0)}}))
+    out = tmp_path / "state_ab.json"
+    assert dqfd_ab.main(["--validation", str(val), "--episodes", "50", "--arm", f"v2={paths['narrow']}",
+                         "--arm", f"v3={paths['wide']}", "--reference", str(ref), "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert [a["state"] for a in d["arms"]] == [{"beams": 24, "history_len": 3, "state_dim": 24 * 3 + 4},
+                                               {"beams": 72, "history_len": 8, "state_dim": 72 * 8 + 4}]
+    text = D.render_state({"state_ab": d})
+    lines = {ln.split(" | ")[0].lstrip("| "): ln for ln in text.splitlines() if ln.startswith("| ")}
+    assert "| 72 beams x 8 scans (580 inputs) |" in lines["v3"] and "| 2.50 M |" in lines["v3"]
+    assert lines["v3"].endswith("| -0.300 | -1.100 |") and lines["v2"].endswith("| 0.900 | +0.100 |")
+    assert "benchmarks/results/state_ab.json" in text

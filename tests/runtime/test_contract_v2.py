@@ -19,6 +19,13 @@ V2 = PolicyContract(
     actions=ActionSpec(omegas_rad_s=(-1.5, 0.0, 1.5, 0.0), linears_m_s=(0.15, 0.15, 0.15, 0.0)),
     version=2,
 )
+# The candidate that sees motion (issue 22, item 3): 72 beams every 5 deg x 8 scans, sector minima.
+WIDE = PolicyContract(
+    state=StateSpec(beam_angles_deg=tuple(5.0 * i for i in range(72)), reduction="sector_min", history_len=8,
+                    extras=("prev_linear", "prev_angular")),
+    actions=V2.actions,
+    version=2,
+)
 
 
 def test_v2_round_trip_and_layout():
@@ -103,18 +110,20 @@ class _Recorder:
         return self.actions[len(self.states) - 1]
 
 
-def test_sim_and_controller_build_the_same_v2_states():
-    """Same scans, poses and goal: the controller's states equal the simulator's observations."""
+@pytest.mark.parametrize("contract", [V2, WIDE], ids=["24x3", "72x8"])
+def test_sim_and_controller_build_the_same_v2_states(contract):
+    """Same scans, poses and goal: the controller's states equal the simulator's observations,
+    bit for bit (today's 24 beams x 3 scans and the 72 x 8 candidate)."""
     from tb3nav.sim.config import SimConfig
     from tb3nav.sim.core import BatchSim
     from tb3nav.sim.worlds import stage_world
 
-    sim = BatchSim(stage_world(2), 1, config=SimConfig(contract=V2), seed=3)
+    sim = BatchSim(stage_world(2), 1, config=SimConfig(contract=contract), seed=3)
     rng = np.random.default_rng(0)
-    actions = rng.integers(0, V2.actions.num_actions, 12)
-    policy = _Recorder(V2, actions)
+    actions = rng.integers(0, contract.actions.num_actions, 12)
+    policy = _Recorder(contract, actions)
     ctl = Controller(policy, ControllerConfig(safety=SafetyConfig(enabled=False)))
-    period = V2.control_period_s
+    period = contract.control_period_s
     ctl.set_goal(float(sim.goal_x[0]), float(sim.goal_y[0]), "odom", 0.0)
     sim_states = []
     for k, a in enumerate(actions):
@@ -125,10 +134,10 @@ def test_sim_and_controller_build_the_same_v2_states():
         if out is None or ctl.status.state != "driving":
             break
         sim_states.append(sim.observe(scan=ranges)[0].copy())
-        v, w = V2.actions.command(int(a))
+        v, w = contract.actions.command(int(a))
         sim.prev_cmd[0] = (v, w)
         sim.step_velocity(v, w)
-    assert len(sim_states) >= 5
+    assert len(sim_states) >= contract.state.history_len + 2  # the history filled, then shifted
     np.testing.assert_array_equal(np.stack(policy.states[: len(sim_states)]), np.stack(sim_states))
 
 
