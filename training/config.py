@@ -78,6 +78,11 @@ class TrainConfig:
     hidden: tuple[int, ...] = (64, 64)
     dropout: float = 0.2
     activation: str = "relu"
+    # warm start from a narrower state: StateSpec fields (over this run's contract.state) of a state
+    # that min-pools from this one, e.g. {"beam_angles_deg": [0, 15, ..., 345], "history_len": 3};
+    # the network then reads that pooled view plus a zero-initialised layer on the whole state
+    # (training/pooling.py, QNetwork; docs/training.md). {} = off
+    pool_from: dict = field(default_factory=dict)
     # --- optimisation -----------------------------------------------------------------
     optimizer: str = "rmsprop"
     lr: float = 0.00025
@@ -135,6 +140,7 @@ class TrainConfig:
         object.__setattr__(self, "sim", dict(self.sim))
         object.__setattr__(self, "mixture", dict(self.mixture))
         object.__setattr__(self, "teacher", dict(self.teacher))
+        object.__setattr__(self, "pool_from", dict(self.pool_from))
         object.__setattr__(self, "contract", _contract(self.contract))
         _choice("preset", self.preset, PRESETS)
         _choice("stage", self.stage, STAGES)
@@ -180,6 +186,7 @@ class TrainConfig:
             raise ConfigError("terminal_rows/keras_batches: need loss_outputs=all (they shape the Keras rows)")
         self._check_teacher()
         self._check_exact_resume()
+        self.pool_groups()  # ConfigError if pool_from is not a pooling of this run's state
         if self.episodes == 0 and self.minutes == 0 and self.total_steps == 0:
             raise ConfigError("episodes/minutes/total_steps: at least one stop condition must be > 0")
         try:
@@ -224,10 +231,32 @@ class TrainConfig:
         """The contract of this run (``self.contract``)."""
         return self.contract
 
+    def pooled_contract(self) -> PolicyContract | None:
+        """The narrower contract of ``pool_from``: this run's with those ``state`` fields; None if off."""
+        if not self.pool_from:
+            return None
+        try:
+            return PolicyContract.from_dict(deep_merge(self.contract.to_dict(), {"state": self.pool_from}))
+        except ContractError as exc:
+            raise ConfigError(f"pool_from: {exc}") from None
+
+    def pool_groups(self) -> tuple[tuple[int, ...], ...]:
+        """The network's min-pool groups from ``pool_from`` (() if off); ConfigError if not a pooling."""
+        narrow = self.pooled_contract()
+        if narrow is None:
+            return ()
+        from tb3nav.training.pooling import PoolingError, pool_groups
+
+        try:
+            return pool_groups(self.contract.state, narrow.state)
+        except PoolingError as exc:
+            raise ConfigError(f"pool_from: not a min-pooling of this run's state: {exc}") from None
+
     def network_config(self):  # -> NetworkConfig (import torch lazily)
         from tb3nav.training.network import NetworkConfig
 
-        return NetworkConfig(hidden=self.hidden, dropout=self.dropout, activation=self.activation)
+        return NetworkConfig(hidden=self.hidden, dropout=self.dropout, activation=self.activation,
+                             pool_groups=self.pool_groups())
 
     # ---- serialisation ------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -235,6 +264,7 @@ class TrainConfig:
         d["hidden"] = list(self.hidden)
         d["sim"], d["mixture"] = json.loads(json.dumps(self.sim)), json.loads(json.dumps(self.mixture))
         d["teacher"] = json.loads(json.dumps(self.teacher))
+        d["pool_from"] = json.loads(json.dumps(self.pool_from))
         d["contract"] = self.contract.to_dict()
         return d
 

@@ -28,6 +28,7 @@ import signal
 import sys
 import time
 from collections import deque
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +46,13 @@ from tb3nav.training.replay_io import REPLAY_TMP_GLOB, load_replay, remove_stale
 CSV_FIELDS = ["episode", "env", "total_reward", "steps", "outcome", "goals", "epsilon",
               "mean_max_q", "path_length_m", "env_steps", "wall_s"]
 RUN_FILES = ("config.json", "contract.json", "episodes.csv", "last.pt", "final.pt")
+
+
+def _state_text(contract: PolicyContract) -> str:
+    """``72 beams x 8 scans`` (reduction, extras) for messages."""
+    st = contract.state
+    return (f"{st.num_beams} beams x {st.history_len} scans ({st.reduction}, extras {list(st.extras)}, "
+            f"first beam {st.beam_angles_deg[0]:g} deg)")
 
 
 class RunFolderError(ValueError):
@@ -196,21 +204,45 @@ class RunRecorder:
             _truncate_csv(self.csv_path, int(counters["episodes"]))
             return counters
         if cfg.init_from:
-            init = ckpt_io.load_checkpoint(cfg.init_from)
-            if ckpt_io.contract_of(init, cfg.init_from) != contract:
-                raise ckpt_io.CheckpointError(
-                    f"init_from {cfg.init_from}: its contract differs from this run's contract")
-            src = ckpt_io.build_qnetwork(init, "model", cfg.init_from)
-            if src.config != learner.net_cfg:
-                raise ckpt_io.CheckpointError(
-                    f"init_from {cfg.init_from}: network {src.config} differs from this run's {learner.net_cfg}")
-            learner.online.load_state_dict(src.state_dict())
-            learner.target.load_state_dict(src.state_dict())
+            self._init_from(learner)
         (self.out / "config.json").write_text(cfg.to_json() + "\n")
         (self.out / "contract.json").write_text(json.dumps(contract.to_dict(), indent=2, sort_keys=True) + "\n")
         with self.csv_path.open("w", newline="") as f:
             csv.writer(f).writerow(CSV_FIELDS)
         return counters
+
+    def _init_from(self, learner) -> None:
+        """``init_from``'s weights into both networks: the same contract and network, or (a warm
+        start, ``pool_from``) a plain network of the narrower contract this run pools to: its
+        weights on the pooled view, zeros on the whole state. Anything else: CheckpointError."""
+        cfg, path = self.cfg, self.cfg.init_from
+        init = ckpt_io.load_checkpoint(path)
+        init_contract = ckpt_io.contract_of(init, path)
+        src = ckpt_io.build_qnetwork(init, "model", path)
+        narrow = cfg.pooled_contract()
+        if narrow is not None and src.config.pool_groups == ():  # warm start: narrow -> pooled
+            if init_contract != narrow:
+                raise ckpt_io.CheckpointError(
+                    f"init_from {path}: its contract is not the one pool_from describes (this run's pooled "
+                    f"to {_state_text(narrow)}; the checkpoint's: {_state_text(init_contract)}"
+                    + ("" if init_contract.actions == narrow.actions else ", and its actions differ") + ")")
+            plain = replace(learner.net_cfg, pool_groups=())
+            if src.config != plain:
+                raise ckpt_io.CheckpointError(
+                    f"init_from {path}: network {src.config} differs from this run's {plain} (before pooling)")
+            learner.online.warm_start_from(src)
+            learner.target.load_state_dict(learner.online.state_dict())
+            return
+        if init_contract != self.contract:
+            hint = ("" if narrow is not None else
+                    "; to start a wider state from a narrower one's weights set pool_from (docs/training.md)")
+            raise ckpt_io.CheckpointError(
+                f"init_from {path}: its contract differs from this run's contract{hint}")
+        if src.config != learner.net_cfg:
+            raise ckpt_io.CheckpointError(
+                f"init_from {path}: network {src.config} differs from this run's {learner.net_cfg}")
+        learner.online.load_state_dict(src.state_dict())
+        learner.target.load_state_dict(src.state_dict())
 
     def _open_exact(self, state: dict[str, Any] | None, buffer: ReplayBuffer) -> None:
         """exact_resume: the replay buffer from its file, last.pt's live state kept for
