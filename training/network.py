@@ -85,7 +85,7 @@ class QNetwork(nn.Module):
     def forward(self, state: torch.Tensor) -> torch.Tensor:
         if self.full is None:
             return self.net(state)
-        view = state[..., self.pool_index].amin(dim=-1)
+        view = state.index_select(-1, self.pool_index.flatten()).unflatten(-1, self.pool_index.shape).amin(dim=-1)
         h = self.net[0](view) + self.full(state)
         for layer in islice(self.net, 1, None):
             h = layer(h)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +23,7 @@ from tb3nav.training.network import NetworkConfig, QNetwork
 from tb3nav.training.pooling import PoolingError, pool_groups
 from tb3nav.training.trainer import Learner, Trainer, prepare_run_folder
 
+MODELS = Path(__file__).resolve().parents[2] / "models"
 BEAMS_72 = [5.0 * i for i in range(72)]
 BEAMS_24 = [15.0 * i for i in range(24)]
 WIDE = {"state": {"history_len": 8, "beam_angles_deg": BEAMS_72}}  # over the general preset's v2 contract
@@ -258,3 +260,31 @@ def test_average_of_pooled_checkpoints(tmp_path):
     net = ck.build_qnetwork(avg)
     assert torch.allclose(net.full.weight, (nets[0].full.weight + nets[1].full.weight) / 2)
     assert torch.equal(net.pool_index, nets[0].pool_index)
+
+
+def test_warm_start_from_the_shipped_model_matches_its_onnx(tmp_path, toy_env_factory):
+    """models/general.pt into the 72 x 8 run by the trainer's init_from (no update), exported:
+    OnnxPolicy on the wide runtime states == models/general.onnx on the narrow ones."""
+    from tb3nav.export.exporter import export_checkpoint
+    from tb3nav.runtime.policy import OnnxPolicy
+
+    models = MODELS
+    wide_angles = ",".join(str(5 * i) for i in range(72))
+    narrow_angles = ",".join(str(15 * i) for i in range(24))
+    cfg = make_config("general", {"num_envs": 4, "minutes": 0.0, "total_steps": 8, "train_start": 100000,
+                                  "tensorboard": False}, parse_set([
+        f"init_from={models / 'general.pt'}",
+        'contract={"state":{"history_len":8,"beam_angles_deg":[' + wide_angles + ']}}',
+        'pool_from={"history_len":3,"beam_angles_deg":[' + narrow_angles + ']}']))
+    out = tmp_path / "run"
+    prepare_run_folder(out, resume=False, force=False)
+    Trainer(cfg, out, env_factory=toy_env_factory, progress=False).run()
+    export_checkpoint(out / "final.pt", tmp_path / "wide.onnx", n_random=300, n_sim=0, log=lambda *_: None)
+    wide, shipped = OnnxPolicy(tmp_path / "wide.onnx"), OnnxPolicy(models / "general.onnx")
+    rng = np.random.default_rng(12)
+    geoms = [ScanGeometry.lds01()] * 10 + [lds02_geometry(rng) for _ in range(10)]
+    scans = np.asarray([_scans(rng, 1, g.num_ranges)[0] for g in geoms], dtype=object)
+    qw = wide.q_values(runtime_states(wide.contract, scans, geoms))
+    qn = shipped.q_values(runtime_states(shipped.contract, scans, geoms))
+    assert np.allclose(qw, qn, rtol=1e-6, atol=1e-6 * float(np.abs(qn).max()))
+    assert np.array_equal(qw.argmax(axis=1), qn.argmax(axis=1))
