@@ -21,7 +21,8 @@ from tb3nav.runtime.policy import ACTION_OUTPUT, INPUT_NAME, Q_OUTPUT
 
 # Opset 17 (ONNX 1.12, 2022): every onnxruntime since 1.12 runs it, including all aarch64
 # wheels on PyPI (>= 1.16 support up to opset 19-21) and older distro builds; the graph
-# only needs Gemm/MatMul, Add, Relu/Tanh/Elu and ArgMax, unchanged since opset 13.
+# only needs Gemm/MatMul, Add, Relu/Tanh/Elu and ArgMax (a pooled network also Gather,
+# Reshape, ReduceMin), unchanged since opset 13.
 DEFAULT_OPSET = 17
 EXPORTERS = ("dynamo", "legacy")
 
