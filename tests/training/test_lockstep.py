@@ -142,6 +142,8 @@ def test_unknown_or_inconsistent_groups_are_refused(tmp_path):
         check_group([make_config("fast", {"stage": 1})], [tmp_path / "a"])
     with pytest.raises(LockstepError, match="optimizer"):
         check_group([_cfg("paper", "dqn", 0, ["optimizer=adam"])], [tmp_path / "a"])
+    with pytest.raises(LockstepError, match="pool_from"):  # a pooled network (identity pooling here)
+        check_group([_cfg("paper", "dqn", 0, ['pool_from={"max_range_m": 3.5}'])], [tmp_path / "a"])
     with pytest.raises(LockstepError, match="sim.dr"):
         check_group([_cfg("paper", "dqn", 0, ["sim.dr.v_scale_sigma=0.1"])], [tmp_path / "a"])
     with pytest.raises(LockstepError, match="share one output folder"):
