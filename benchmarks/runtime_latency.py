@@ -294,7 +294,6 @@ def run(args: argparse.Namespace) -> dict:
     return res
 
 
-
 def compare_ratios(res: dict, cmp: dict) -> dict:
     """compare / main at p50 and p99, plain and per-scan min over replays, and issue 22's target
     (p50 ratio <= ``TARGET_COMPARE_P50_RATIO``: plain, and without preemption)."""
