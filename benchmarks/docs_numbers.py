@@ -16,11 +16,13 @@ reports of a first run and a cached rerun, ``benchmarks/results/arm64/``),
 ``dqfd`` (docs/training.md: the DQfD A/B on the validation sets, ``benchmarks/dqfd_ab.py``),
 ``state`` (docs/training.md: the A/B of the state that sees motion, the same script).
 The ``runtime`` block adds the ``--compare`` model's rows and ratios when the file has them.
+``study100`` (docs/results.md: the paper study's tables, from its summary JSON next to its figures).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import re
 from pathlib import Path
 from typing import Any, Callable
@@ -305,6 +307,20 @@ def render_state(res: dict[str, dict]) -> str:
     return _render_ab(res["state_ab"], "state_ab", _state, "state")
 
 
+# The paper study's summaries (``tb3nav sweep`` / ``benchmarks/paper_figures.py``, copied next to
+# their figures), rendered by training.study: the 100-episode study (the 2000-episode one joins
+# when its first cells have finished).
+STUDY_SUMMARIES = {"study100": "docs/img/robotis_summary.json"}
+
+
+def render_study(summary: dict[str, Any]) -> str:
+    """A study summary's tables: cells, Double DQN - DQN tests, and one row per seed."""
+    from tb3nav.training.study import format_per_seed, format_table
+
+    return ("\n" + format_table(summary) + "\n\nPer seed (over-estimation = greedy max-Q minus the realised "
+            "discounted return, per run):\n\n" + format_per_seed(summary) + "\n\n")
+
+
 ARM64_RUNS = ("full-run", "cached-run")  # docker/check-arm64.sh --report benchmarks/results/arm64/NAME.json
 # the same check on a newer qemu (bookworm-backports), with the host's /proc/cpuinfo and the default
 ARM64_OTHER_QEMU = ("qemu10-host-cpuinfo", "qemu10-default")
@@ -426,6 +442,7 @@ RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
     "speed": render_speed, "sim": render_sim, "policy": render_policy, "runtime": render_runtime,
     "bridge": render_bridge, "learner": render_learner, "lockstep": render_lockstep, "teacher": render_teacher,
     "arm64": render_arm64, "guard": render_guard, "dqfd": render_dqfd, "state": render_state,
+    **{name: (lambda res, name=name: render_study(res[name])) for name in STUDY_SUMMARIES},
 }
 
 
@@ -434,6 +451,9 @@ def load_results(folder: str | Path | None = None) -> dict[str, dict]:
     res = {name: results_io.load(name, folder) for name in (*RESULT_FILES, *SCRIPT_RESULT_FILES)}
     arm64 = Path(folder if folder is not None else results_io.default_path("arm64").parent) / "arm64"
     res["arm64"] = {name: results_io.load(name, arm64) for name in (*ARM64_RUNS, *ARM64_OTHER_QEMU)}
+    repo = Path(folder).resolve().parents[1] if folder is not None else REPO  # <repo>/benchmarks/results
+    for name, rel in STUDY_SUMMARIES.items():
+        res[name] = json.loads((repo / rel).read_text())
     return res
 
 

@@ -72,3 +72,17 @@ def test_save_adds_provenance_and_dash_skips(tmp_path):
     assert set(data["provenance"]) >= {"command", "measured_utc", "git_revision", "machine"}
     assert R.save("runtime", {"x": 1}, "-") is None
     assert sorted(p.name for p in (tmp_path / "sub").iterdir()) == ["r.json"]  # no temp file left
+
+
+def test_the_study_tables_follow_the_summary_json(res):
+    """docs/results.md's study tables are the summary's (training.study's formatter), not typed."""
+    import copy
+
+    summary = copy.deepcopy(res["study100"])
+    cell = summary["cells"][0]
+    cell["metrics"]["final_success"]["mean"] = 0.123
+    cell["metrics"]["final_success"]["per_seed"][0] = 0.987
+    text = D.render_study(summary)
+    row = next(ln for ln in text.splitlines() if ln.startswith(f"| - | {cell['stage']} | {cell['target']} | 10 |"))
+    assert row.split(" | ")[4].startswith("0.123 [")
+    assert f"| - | {cell['stage']} | {cell['target']} | {cell['seeds'][0]} | 100 | 0.987 |" in text
