@@ -16,7 +16,7 @@ reports of a first run and a cached rerun, ``benchmarks/results/arm64/``),
 ``dqfd`` (docs/training.md: the DQfD A/B on the validation sets, ``benchmarks/dqfd_ab.py``),
 ``state`` (docs/training.md: the A/B of the state that sees motion, the same script).
 The ``runtime`` block adds the ``--compare`` model's rows and ratios when the file has them.
-``study100`` (docs/results.md: the paper study's tables, from its summary JSON next to its figures).
+``study100``, ``study2000`` (docs/results.md: the paper study's tables, from its summary JSON next to its figures).
 """
 
 from __future__ import annotations
@@ -308,9 +308,8 @@ def render_state(res: dict[str, dict]) -> str:
 
 
 # The paper study's summaries (``tb3nav sweep`` / ``benchmarks/paper_figures.py``, copied next to
-# their figures), rendered by training.study: the 100-episode study (the 2000-episode one joins
-# when its first cells have finished).
-STUDY_SUMMARIES = {"study100": "docs/img/robotis_summary.json"}
+# their figures), rendered by training.study: the 100-episode study and the 2000-episode one.
+STUDY_SUMMARIES = {"study100": "docs/img/robotis_summary.json", "study2000": "docs/img/robotis2000_summary.json"}
 
 
 def render_study(summary: dict[str, Any]) -> str:

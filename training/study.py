@@ -172,6 +172,20 @@ def compare_paired(a: dict[int, float], b: dict[int, float]) -> dict[str, Any]:
     return out
 
 
+def holm(pvalues: list[float | None]) -> list[float | None]:
+    """Holm-Bonferroni adjusted p-values of one family of tests (same order; a missing or NaN p
+    stays None and is not counted): the k-th smallest of m becomes max over j <= k of
+    min(1, (m - j + 1) p_(j)). Controls the family-wise error rate at any alpha."""
+    idx = [i for i, p in enumerate(pvalues) if p is not None and math.isfinite(p)]
+    order = sorted(idx, key=lambda i: pvalues[i])
+    out: list[float | None] = [None] * len(pvalues)
+    running, m = 0.0, len(order)
+    for k, i in enumerate(order):
+        running = max(running, min(1.0, (m - k) * float(pvalues[i])))
+        out[i] = running
+    return out
+
+
 def summarize_records(records: list[RunRecord]) -> dict[str, Any]:
     """{"cells": [...], "comparisons": [...], "unfinished": [...]} (JSON-ready; NaN -> null by
     :func:`write_summary`). Only finished runs (``final.pt``) enter the cells and tests; a run
@@ -300,20 +314,23 @@ def format_table(summary: dict[str, Any]) -> str:
         lines.append(f"| {c['variant'] or '-'} | {c['stage']} | {c['target']} | {len(c['seeds'])} | "
                      + " | ".join(fmt(c["metrics"][m]) for m in METRICS) + " |")
     lines += ["", "| variant | stage | metric | Double - DQN (mean, 95 % CI of the seed-paired differences) | Welch p | "
-              "Mann-Whitney p | paired t p | Wilcoxon p |", "|---|---|---|---|---|---|---|---|"]
-    for comp in summary["comparisons"]:
-        for m in METRICS:
-            d = comp["metrics"][m]
+              "Welch p, Holm | Mann-Whitney p | paired t p | paired t p, Holm | Wilcoxon p |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
 
-            def num(x):
-                return "-" if x is None or not math.isfinite(x) else f"{x:.3g}"
+    def num(x):
+        return "-" if x is None or not math.isfinite(x) else f"{x:.3g}"
 
-            pr = d.get("paired", {})
-            ci = pr.get("ci95") or [None, None]
-            paired = f" ([{num(ci[0])}, {num(ci[1])}], {len(pr.get('seeds', []))} pairs)" if pr else ""
-            lines.append(f"| {comp['variant'] or '-'} | {comp['stage']} | {m} | {num(d['diff'])}{paired} | "
-                         f"{num(d.get('welch_p'))} | {num(d.get('mannwhitney_p'))} | {num(pr.get('paired_t_p'))} | "
-                         f"{num(pr.get('wilcoxon_p'))} |")
+    rows = [(comp, m, comp["metrics"][m]) for comp in summary["comparisons"] for m in METRICS]
+    # one family per test: every (variant, stage, metric) comparison of the summary
+    welch_holm = holm([d.get("welch_p") for *_, d in rows])
+    paired_holm = holm([d.get("paired", {}).get("paired_t_p") for *_, d in rows])
+    for (comp, m, d), wh, ph in zip(rows, welch_holm, paired_holm):
+        pr = d.get("paired", {})
+        ci = pr.get("ci95") or [None, None]
+        paired = f" ([{num(ci[0])}, {num(ci[1])}], {len(pr.get('seeds', []))} pairs)" if pr else ""
+        lines.append(f"| {comp['variant'] or '-'} | {comp['stage']} | {m} | {num(d['diff'])}{paired} | "
+                     f"{num(d.get('welch_p'))} | {num(wh)} | {num(d.get('mannwhitney_p'))} | "
+                     f"{num(pr.get('paired_t_p'))} | {num(ph)} | {num(pr.get('wilcoxon_p'))} |")
     if summary.get("unfinished"):
         lines += ["", "Not in the statistics (unfinished): "
                   + ", ".join(f"{u['name']} ({u['episodes']} episodes)" for u in summary["unfinished"])]

@@ -295,3 +295,15 @@ def test_a_killed_lockstep_group_resumes_each_run_where_it_stopped(tmp_path):
         assert rows == list(range(1, 41))  # rows after the kill's checkpoint dropped, then continued
         assert json.loads((run / "eval.json").read_text())["episodes"] == 2
     assert len(list((root / "groups").glob("*.log"))) == 1
+
+
+def test_holm_adjusts_one_family_and_skips_missing_values():
+    from tb3nav.training.study import holm
+
+    # m = 4 finite p: sorted 0.01, 0.02, 0.03, 0.5 -> 0.04, max(0.04, 0.06), max(.., 0.06), min(1, 0.5)
+    adj = holm([0.03, None, 0.01, float("nan"), 0.5, 0.02])
+    assert adj[1] is None and adj[3] is None
+    assert adj[2] == pytest.approx(0.04) and adj[5] == pytest.approx(0.06) and adj[0] == pytest.approx(0.06)
+    assert adj[4] == pytest.approx(0.5)
+    assert all(a >= p for a, p in zip([adj[i] for i in (0, 2, 4, 5)], [0.03, 0.01, 0.5, 0.02]))
+    assert holm([0.9, 0.8]) == [1.0, 1.0]
