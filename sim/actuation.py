@@ -128,8 +128,15 @@ class Actuator:
         else:
             collided = sim.step_velocity(v, w, dt, active=None if active is None else act).copy()
         collided &= act
+        self.record(sim, v_cmd, w_cmd, act)
+        return collided
+
+    def record(self, sim: BatchSim, v, w, active: np.ndarray | None = None) -> None:
+        """(v, w) (m/s, rad/s; arrays or scalars) as the envs' last sent command: the next step's
+        latency source and the v2 state's previous command (``sim.prev_cmd``)."""
+        act = np.ones(self.n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        v_cmd, w_cmd = np.asarray(v, dtype=np.float64), np.asarray(w, dtype=np.float64)
         self.prev[act, 0] = v_cmd[act] if v_cmd.ndim else v_cmd
         self.prev[act, 1] = w_cmd[act] if w_cmd.ndim else w_cmd
         self.has_prev |= act
         sim.prev_cmd[act] = self.prev[act]
-        return collided

@@ -161,10 +161,7 @@ class LockstepEnvs:
             task = e._task
             task.prev_action[0] = a[k]
             s = task.sim
-            ac = task.actuator  # the previous command, as Actuator.drive keeps it for the env alone
-            ac.prev[0, 0], ac.prev[0, 1] = self._v[k], self._w[k]
-            ac.has_prev[0] = True
-            s.prev_cmd[0] = ac.prev[0]
+            task.actuator.record(s, self._v[k], self._w[k])  # as Actuator.drive does for the env alone
             s.last_goal_distance[0], s.last_goal_heading[0] = dc[k], head[k]
             c = bool(collided[k])
             got = (not c) and float(dc[k]) < tol
