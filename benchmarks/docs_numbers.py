@@ -226,8 +226,8 @@ TEACHER_NAMES = {"stage1": "stage 1", "stage2": "stage 2", "stage3": "stage 3", 
 def render_teacher(res: dict[str, dict]) -> str:
     d = res["teacher"]
     rows = ["| set | success | collision | timeout | time efficiency | p5 clearance (m) | no safe first step | "
-            "DWA success | DWA collision |", "|---|---|---|---|---|---|---|---|---|"]
-    checks = []
+            "goal out of reach | DWA success | DWA collision |", "|---|---|---|---|---|---|---|---|---|---|"]
+    checks, rings = [], []
     order = [n for n in TEACHER_NAMES if n in d["sets"]] + sorted(set(d["sets"]) - set(TEACHER_NAMES))
     for name in order:
         r = d["sets"][name]
@@ -235,7 +235,11 @@ def render_teacher(res: dict[str, dict]) -> str:
         ds, dc = (f"{100 * dwa['success_rate']:.1f} %", f"{100 * dwa['collision_rate']:.1f} %") if dwa else ("-", "-")
         rows.append(f"| {TEACHER_NAMES.get(name, name)} | {100 * r['success_rate']:.1f} % | "
                     f"{100 * r['collision_rate']:.1f} % | {100 * r['timeout_rate']:.1f} % | {r['time_efficiency']:.3f} | "
-                    f"{r['p5_clearance_m']:.3f} | {r['unsafe_at_start']} | {ds} | {dc} |")
+                    f"{r['p5_clearance_m']:.3f} | {r['unsafe_at_start']} | {r.get('unreachable', '-')} | {ds} | {dc} |")
+        if r.get("ring_reach_m"):
+            r_out, r_in = r["ring_reach_m"]
+            rings.append(f"on {TEACHER_NAMES.get(name, name)} a robot that starts inside the ring gets no farther "
+                         f"than {r_out:.3f} m from its centre, one that starts outside no nearer than {r_in:.3f} m")
         if name in ("stage1", "stage2", "procedural_static"):
             ok = r["success_rate"] >= TEACHER_STATIC_SUCCESS and r["collision_rate"] == 0.0
             checks.append(f"{TEACHER_NAMES[name]} >= {100 * TEACHER_STATIC_SUCCESS:g} % without collisions: {_met(ok)}")
@@ -246,7 +250,9 @@ def render_teacher(res: dict[str, dict]) -> str:
         f"\n\n{d['episodes']} scenarios per set (stage scenario seed {d['seed']}, held-out procedural worlds), the "
         f"general contract's {len(d['contract']['actions']['omegas_rad_s'])} actions. \"No safe first step\": "
         f"scenarios where every rollout of the teacher's first search collides (a mover arrives before any "
-        f"escape). Targets: " + "; ".join(checks) + f".\nMeasured by {_where(d)}.\n")
+        f"escape). \"Goal out of reach\": scenarios whose goal no robot at the contract's speed can reach "
+        f"(tb3nav.sim.reach: across stage 3's rotating ring; a bound on every planner's success"
+        + ("".join(f"; {x}" for x in rings)) + "). Targets: " + "; ".join(checks) + f".\nMeasured by {_where(d)}.\n")
 
 
 DQFD_SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural_moving")

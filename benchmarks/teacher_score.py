@@ -7,7 +7,8 @@ general table (``benchmarks/general_table.py``: ``worldsets.named_set(name, epis
 preset's contract (its eight actions). Beside each set: DWA on the same scenarios, read from
 ``benchmarks/results/general/dwa__<set>__nominal.json`` when that file has as many episodes, and
 how many scenarios have no collision-free primitive at their first step (the teacher's own
-search finds every rollout colliding: a mover arrives before any escape).
+search finds every rollout colliding: a mover arrives before any escape), and how many goals no
+robot at the contract's speed can reach (:mod:`tb3nav.sim.reach`: across stage 3's ring).
 
 Writes ``benchmarks/results/teacher.json``; ``tb3nav bench docs`` renders docs/teacher.md.
 """
@@ -52,6 +53,24 @@ def unsafe_at_start(world_set: Any, contract: Any) -> int:
     return count
 
 
+def unreachable(world_set: Any, contract: Any) -> tuple[int, list[float] | None]:
+    """Scenarios whose goal no robot at the contract's top speed can reach (sim.reach), and the
+    ring's reach limits [r_out, r_in] (m from the origin) where the set's worlds have one."""
+    from tb3nav.sim.config import SimConfig
+    from tb3nav.sim.core import BatchSim
+    from tb3nav.sim.reach import count_unreachable, find_ring, ring_reach
+
+    speed = contract.actions.linear_m_s  # every action's linear speed is in [0, linear_m_s]
+    count, limits = 0, None
+    for world, scen in world_set.pairs():
+        radius = BatchSim(world, 1, SimConfig(contract=contract), seed=0).radius_m
+        count += count_unreachable(world, scen, speed, radius, contract.goal_tolerance_m)
+        ring = find_ring(world, radius)
+        if ring is not None:
+            limits = [round(v, 4) for v in ring_reach(ring, speed)]
+    return count, limits
+
+
 def dwa_row(name: str, episodes: int) -> dict[str, Any] | None:
     """DWA's summary on the same scenarios (general table results), if measured at that size."""
     path = GENERAL_RESULTS / f"dwa__{name}__nominal.json"
@@ -82,10 +101,13 @@ def main(args: argparse.Namespace) -> int:
         res = run_set(TeacherPolicy(contract, config), ws, RolloutConfig(seed=args.seed))
         wall = time.perf_counter() - t0
         row = {k: res.summary[k] for k in KEYS}
-        row.update(wall_s=round(wall, 1), unsafe_at_start=unsafe_at_start(ws, contract), dwa=dwa_row(name, args.episodes))
+        n_out, limits = unreachable(ws, contract)
+        row.update(wall_s=round(wall, 1), unsafe_at_start=unsafe_at_start(ws, contract), unreachable=n_out,
+                   ring_reach_m=limits, dwa=dwa_row(name, args.episodes))
         out["sets"][name] = row
         print(f"teacher {name:18s} success {row['success_rate']:.3f} collision {row['collision_rate']:.3f} timeout "
               f"{row['timeout_rate']:.3f} eff {row['time_efficiency']:.3f} unsafe at start {row['unsafe_at_start']} "
+              f"unreachable {row['unreachable']} "
               f"({wall:.0f} s)", flush=True)
     results_io.save("teacher", out, args.json)
     return 0

@@ -28,3 +28,32 @@ def test_scores_a_small_set_and_the_block_renders(tmp_path, bench_args):
 def test_bad_arguments_exit_2(bench_args):
     assert teacher_score.main(bench_args(teacher_score, "--sets", "stage9", "--json", "-")) == 2
     assert teacher_score.main(bench_args(teacher_score, "--episodes", "0", "--json", "-")) == 2
+
+
+def test_goals_out_of_reach_are_counted_on_stage_3_only_and_lie_across_the_ring():
+    from tb3nav.sim.reach import find_ring
+    from tb3nav.training.config import make_config
+    from tb3nav.training.worldsets import named_set
+
+    contract = make_config("general").contract
+    ws = named_set("stage3", 200, 2027, contract=contract)
+    n, limits = teacher_score.unreachable(ws, contract)
+    assert 0 < n < 200
+    ring = find_ring(ws.worlds[0], 0.105)
+    across = 0
+    for _, scen in ws.pairs():
+        for s in scen:
+            inner = (s.start_x ** 2 + s.start_y ** 2) ** 0.5 < ring.radius_m - ring.rho_m
+            outer = (s.start_x ** 2 + s.start_y ** 2) ** 0.5 > ring.radius_m + ring.rho_m
+            g = (s.goal_x ** 2 + s.goal_y ** 2) ** 0.5
+            across += (inner and g > ring.radius_m + ring.rho_m) or (outer and g < ring.radius_m - ring.rho_m)
+    assert n <= across  # only goals across the ring can be out of reach
+    a, b = ring.radius_m - ring.rho_m, ring.radius_m + ring.rho_m
+    assert a < limits[1] < limits[0] < b
+    assert teacher_score.unreachable(named_set("stage2", 200, 2027, contract=contract), contract) == (0, None)
+    row = {"success_rate": 0.5, "collision_rate": 0.0, "timeout_rate": 0.5, "time_efficiency": 0.3,
+           "p5_clearance_m": 0.1, "unsafe_at_start": 1, "unreachable": n, "ring_reach_m": limits, "dwa": None}
+    text = D.render_teacher({"teacher": {"sets": {"stage3": row}, "episodes": 200, "seed": 2027,
+                                         "contract": contract.to_dict(), "provenance": {}}})
+    assert f"| stage 3 | 50.0 % | 0.0 % | 50.0 % | 0.300 | 0.100 | 1 | {n} | - | - |" in text
+    assert f"farther than {limits[0]:.3f} m from its centre" in text and f"nearer than {limits[1]:.3f} m" in text
