@@ -14,7 +14,8 @@ Blocks: ``speed`` (README summary), ``sim`` (docs/sim.md), ``policy`` (docs/expo
 reports of a first run and a cached rerun, ``benchmarks/results/arm64/``),
 ``guard`` (docs/training.md: training with the runtime's safety rules vs without, ``tb3nav bench guard``).
 ``dqfd`` (docs/training.md: the DQfD A/B on the validation sets, ``benchmarks/dqfd_ab.py``),
-``state`` (docs/training.md: the A/B of the state that sees motion, the same script).
+``state`` (docs/training.md: the A/B of the state that sees motion, the same script),
+``warm`` (docs/training.md: fine-tuning the shipped weights with the wide state vs the shipped state, the same script).
 The ``runtime`` block adds the ``--compare`` model's rows and ratios when the file has them.
 ``study100``, ``study2000`` (docs/results.md: the paper study's tables, from its summary JSON next to its figures).
 """
@@ -36,7 +37,7 @@ BENCHES = ("sim", "policy", "runtime", "bridge", "learner", "lockstep")
 README_BENCHES = BENCHES[:5]  # the README summary's measurements (lockstep: docs/results.md)
 RESULT_FILES = (*BENCHES, "teacher", "guard")  # teacher: a score, not a speed (docs/teacher.md); guard: docs/training.md
 # assembled by a script, not `tb3nav bench` (its provenance names the script): docs/training.md's DQfD and state A/Bs
-SCRIPT_RESULT_FILES = ("dqfd_ab", "state_ab")
+SCRIPT_RESULT_FILES = ("dqfd_ab", "state_ab", "warm_ab")
 
 # Targets (the issue's): sim 1 env / largest batch env-steps/s and ratio to ir-sim; policy p99
 # and speed-up over torch eager; runtime scan -> command p99; bridge round trip p99.
@@ -313,6 +314,10 @@ def render_state(res: dict[str, dict]) -> str:
     return _render_ab(res["state_ab"], "state_ab", _state, "state")
 
 
+def render_warm(res: dict[str, dict]) -> str:
+    return _render_ab(res["warm_ab"], "warm_ab", _state, "state")
+
+
 # The paper study's summaries (``tb3nav sweep`` / ``benchmarks/paper_figures.py``, copied next to
 # their figures), rendered by training.study: the 100-episode study and the 2000-episode one.
 STUDY_SUMMARIES = {"study100": "docs/img/robotis_summary.json", "study2000": "docs/img/robotis2000_summary.json"}
@@ -447,6 +452,7 @@ RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
     "speed": render_speed, "sim": render_sim, "policy": render_policy, "runtime": render_runtime,
     "bridge": render_bridge, "learner": render_learner, "lockstep": render_lockstep, "teacher": render_teacher,
     "arm64": render_arm64, "guard": render_guard, "dqfd": render_dqfd, "state": render_state,
+    "warm": render_warm,
     **{name: (lambda res, name=name: render_study(res[name])) for name in STUDY_SUMMARIES},
 }
 
