@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+
 from tb3nav.sim.worlds import World
 
 
