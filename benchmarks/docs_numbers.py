@@ -36,8 +36,6 @@ DOC_FILES = ("README.md", "docs/sim.md", "docs/export.md", "docs/runtime.md", "d
 BENCHES = ("sim", "policy", "runtime", "bridge", "learner", "lockstep")
 README_BENCHES = BENCHES[:5]  # the README summary's measurements (lockstep: docs/results.md)
 RESULT_FILES = (*BENCHES, "teacher", "guard")  # teacher: a score, not a speed (docs/teacher.md); guard: docs/training.md
-# assembled by a script, not `tb3nav bench` (its provenance names the script): docs/training.md's DQfD and state A/Bs
-SCRIPT_RESULT_FILES = ("dqfd_ab", "state_ab", "warm_ab")
 
 # Targets (the issue's): sim 1 env / largest batch env-steps/s and ratio to ir-sim; policy p99
 # and speed-up over torch eager; runtime scan -> command p99; bridge round trip p99.
@@ -306,16 +304,11 @@ def _render_ab(d: dict[str, Any], name: str, recipe: Callable[[dict[str, Any]], 
                               f"{d['provenance']['measured_utc']}, revision {d['provenance']['git_revision'][:10]}.\n")
 
 
-def render_dqfd(res: dict[str, dict]) -> str:
-    return _render_ab(res["dqfd_ab"], "dqfd_ab", _recipe, "recipe")
-
-
-def render_state(res: dict[str, dict]) -> str:
-    return _render_ab(res["state_ab"], "state_ab", _state, "state")
-
-
-def render_warm(res: dict[str, dict]) -> str:
-    return _render_ab(res["warm_ab"], "warm_ab", _state, "state")
+# docs/training.md's A/B blocks: block id -> (the dqfd_ab.py results file, its recipe cell, that column's name)
+AB_BLOCKS: dict[str, tuple[str, Callable[[dict[str, Any]], str], str]] = {
+    "dqfd": ("dqfd_ab", _recipe, "recipe"), "state": ("state_ab", _state, "state"), "warm": ("warm_ab", _state, "state")}
+# assembled by a script, not `tb3nav bench` (its provenance names the script)
+SCRIPT_RESULT_FILES = tuple(f for f, _, _ in AB_BLOCKS.values())
 
 
 # The paper study's summaries (``tb3nav sweep`` / ``benchmarks/paper_figures.py``, copied next to
@@ -451,8 +444,9 @@ def render_speed(res: dict[str, dict]) -> str:
 RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
     "speed": render_speed, "sim": render_sim, "policy": render_policy, "runtime": render_runtime,
     "bridge": render_bridge, "learner": render_learner, "lockstep": render_lockstep, "teacher": render_teacher,
-    "arm64": render_arm64, "guard": render_guard, "dqfd": render_dqfd, "state": render_state,
-    "warm": render_warm,
+    "arm64": render_arm64, "guard": render_guard,
+    **{block: (lambda res, f=f, cell=cell, col=col: _render_ab(res[f], f, cell, col))
+       for block, (f, cell, col) in AB_BLOCKS.items()},
     **{name: (lambda res, name=name: render_study(res[name])) for name in STUDY_SUMMARIES},
 }
 

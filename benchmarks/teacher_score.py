@@ -57,13 +57,12 @@ def unreachable(world_set: Any, contract: Any) -> tuple[int, list[float] | None]
     """Scenarios whose goal no robot at the contract's top speed can reach (sim.reach), and the
     ring's reach limits [r_out, r_in] (m from the origin) where the set's worlds have one."""
     from tb3nav.sim.config import SimConfig
-    from tb3nav.sim.core import BatchSim
     from tb3nav.sim.reach import count_unreachable, find_ring, ring_reach
 
     speed = contract.actions.linear_m_s  # every action's linear speed is in [0, linear_m_s]
+    radius = SimConfig(contract=contract).collision_radius_m  # as the engine's BatchSim has it
     count, limits = 0, None
     for world, scen in world_set.pairs():
-        radius = BatchSim(world, 1, SimConfig(contract=contract), seed=0).radius_m
         count += count_unreachable(world, scen, speed, radius, contract.goal_tolerance_m)
         ring = find_ring(world, radius)
         if ring is not None:

@@ -155,6 +155,11 @@ class SimConfig:
         if not (isinstance(self.parallel_threshold, int) and self.parallel_threshold >= 1):
             raise ValueError(f"SimConfig.parallel_threshold: must be an int >= 1, got {self.parallel_threshold!r}")
 
+    @property
+    def collision_radius_m(self) -> float:
+        """The robot's collision disc (m): the contract robot's radius plus ``dr.radius_margin_m``."""
+        return float(self.contract.robot["radius_m"]) + float(self.dr.radius_margin_m)
+
     def replace(self, **changes: Any) -> "SimConfig":
         return dataclasses.replace(self, **changes)
 

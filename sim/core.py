@@ -76,7 +76,7 @@ class BatchSim:
         self.world = world
         self.num_envs = n = int(num_envs)
         robot = self.contract.robot
-        self.radius_m = float(robot["radius_m"]) + float(config.dr.radius_margin_m)
+        self.radius_m = config.collision_radius_m
         self.lidar_x_m = float(robot["lidar_x_m"])
         self.arrays = WorldArrays(world, config.grid_rays)
         self.free = FreeSpaceSampler(self.arrays)

@@ -52,7 +52,7 @@ def test_each_arm_reads_its_own_checkpoint_and_score(files):
     assert none["updates"] == 900 and none["wall_min"] == 20.0 and none["recipe"]["demo_steps"] == 0
     assert margin["validation"]["score"] == pytest.approx(0.7) and none["validation"]["score"] == pytest.approx(0.9)
     assert d["reference"]["validation"]["score"] == pytest.approx(0.8)
-    text = D.render_dqfd({"dqfd_ab": d})
+    text = D.RENDERERS["dqfd"]({"dqfd_ab": d})
     lines = {ln.split(" | ")[0].lstrip("| "): ln for ln in text.splitlines() if ln.startswith("| ")}
     assert lines["margin"].endswith("| 0.700 | -0.100 |") and "margin loss x 1" in lines["margin"]
     assert lines["none"].endswith("| 0.900 | +0.100 |") and "no demonstrations" in lines["none"]
@@ -79,7 +79,7 @@ def test_an_arm_as_deployed_is_compared_with_the_shipped_model_as_deployed(files
                          "--deployed-arm", f"deployed={a}", "--reference", str(ref), "--out", str(out)]) == 0
     res = json.loads(out.read_text())
     assert [x["deployed"] for x in res["arms"]] == [False, True]
-    text = D.render_dqfd({"dqfd_ab": res})
+    text = D.RENDERERS["dqfd"]({"dqfd_ab": res})
     lines = {ln.split(" | ")[0].lstrip("| "): ln for ln in text.splitlines() if ln.startswith("| ")}
     assert lines["alone"].endswith("| 0.700 | -0.100 |")  # against the shipped model alone (0.8)
     assert lines["deployed"].endswith("| 0.600 | +0.100 |")  # against the shipped model as deployed (0.5)
@@ -112,7 +112,7 @@ def test_the_state_ab_reads_each_arms_state_from_its_contract(tmp_path):
     d = json.loads(out.read_text())
     assert [a["state"] for a in d["arms"]] == [{"beams": 24, "history_len": 3, "state_dim": 24 * 3 + 4},
                                                {"beams": 72, "history_len": 8, "state_dim": 72 * 8 + 4}]
-    text = D.render_state({"state_ab": d})
+    text = D.RENDERERS["state"]({"state_ab": d})
     lines = {ln.split(" | ")[0].lstrip("| "): ln for ln in text.splitlines() if ln.startswith("| ")}
     assert "| 72 beams x 8 scans (580 inputs) |" in lines["v3"] and "| 2.50 M |" in lines["v3"]
     assert lines["v3"].endswith("| -0.300 | -1.100 |") and lines["v2"].endswith("| 0.900 | +0.100 |")

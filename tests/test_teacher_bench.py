@@ -39,7 +39,7 @@ def test_goals_out_of_reach_are_counted_on_stage_3_only_and_lie_across_the_ring(
     ws = named_set("stage3", 200, 2027, contract=contract)
     n, limits = teacher_score.unreachable(ws, contract)
     assert 0 < n < 200
-    ring = find_ring(ws.worlds[0], 0.105)
+    ring = find_ring(ws.worlds[0], contract.robot["radius_m"])
     across = 0
     for _, scen in ws.pairs():
         for s in scen:

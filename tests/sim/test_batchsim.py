@@ -125,3 +125,11 @@ def test_dr_actuation_noise_latency_jitter_random_start():
     assert lat.sim.yaw[0] == pytest.approx(2 * y1)
     rs, _ = run_env(DomainRandomization(random_start=True), n=64)
     assert rs.sim.x.std() > 0.3 and rs.sim.clearance().min() > rs.sim.radius_m
+
+
+def test_the_collision_radius_is_the_robots_plus_the_dr_margin():
+    base = SimConfig()
+    wide = SimConfig(dr=DomainRandomization(radius_margin_m=0.03))
+    assert base.collision_radius_m == pytest.approx(base.contract.robot["radius_m"])
+    assert wide.collision_radius_m == pytest.approx(base.contract.robot["radius_m"] + 0.03)
+    assert BatchSim(stage_world(1), 1, wide, seed=0).radius_m == wide.collision_radius_m

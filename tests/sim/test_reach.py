@@ -8,13 +8,14 @@ import math
 import numpy as np
 import pytest
 
+from tb3nav.runtime.contract import ROBOT_MODELS
 from tb3nav.sim.kernels import moving_xy
 from tb3nav.sim.reach import count_unreachable, find_ring, ring_reach, unreachable_goals
 from tb3nav.sim.scenarios import Scenario
 from tb3nav.sim.worlds import stage_world
 
 V = 0.15  # the contract's speed, m/s
-ROBOT = 0.105  # burger radius, m
+ROBOT = ROBOT_MODELS["burger"]["radius_m"]  # m
 
 
 def first_hit_radius(world, steer, theta0_from_disc: float, dt: float = 2e-3, t_max: float = 30.0) -> float:

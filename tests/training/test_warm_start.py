@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -271,22 +272,14 @@ def test_average_of_pooled_checkpoints(tmp_path):
 def test_warm_start_from_the_shipped_model_matches_its_onnx(tmp_path, toy_env_factory):
     """models/general.pt into the 72 x 8 run by the trainer's init_from (no update), exported:
     OnnxPolicy on the wide runtime states == models/general.onnx on the narrow ones."""
-    from tb3nav.export.exporter import export_checkpoint
-    from tb3nav.runtime.policy import OnnxPolicy
-
-    models = MODELS
-    wide_angles = ",".join(str(5 * i) for i in range(72))
-    narrow_angles = ",".join(str(15 * i) for i in range(24))
     cfg = make_config("general", {"num_envs": 4, "minutes": 0.0, "total_steps": 8, "train_start": 100000,
                                   "tensorboard": False}, parse_set([
-        f"init_from={models / 'general.pt'}",
-        'contract={"state":{"history_len":8,"beam_angles_deg":[' + wide_angles + ']}}',
-        'pool_from={"history_len":3,"beam_angles_deg":[' + narrow_angles + ']}']))
+        f"init_from={MODELS / 'general.pt'}", f"contract={json.dumps(WIDE)}", f"pool_from={json.dumps(POOL)}"]))
     out = tmp_path / "run"
     prepare_run_folder(out, resume=False, force=False)
     Trainer(cfg, out, env_factory=toy_env_factory, progress=False).run()
     export_checkpoint(out / "final.pt", tmp_path / "wide.onnx", n_random=300, n_sim=0, log=lambda *_: None)
-    wide, shipped = OnnxPolicy(tmp_path / "wide.onnx"), OnnxPolicy(models / "general.onnx")
+    wide, shipped = OnnxPolicy(tmp_path / "wide.onnx"), OnnxPolicy(MODELS / "general.onnx")
     rng = np.random.default_rng(12)
     geoms = [ScanGeometry.lds01()] * 10 + [lds02_geometry(rng) for _ in range(10)]
     scans = np.asarray([_scans(rng, 1, g.num_ranges)[0] for g in geoms], dtype=object)
