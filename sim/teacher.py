@@ -211,17 +211,24 @@ class Teacher:
         self.prev_omega[changed] = 0.0
 
     # ---- acting ------------------------------------------------------------------------
-    def act(self) -> np.ndarray:
+    def act(self, mask: np.ndarray | None = None) -> np.ndarray:
         """(N,) int64 actions for the sim's current state (a view, overwritten next call);
-        ``self.cost`` (N, A) holds each first action's best primitive cost (m)."""
+        ``self.cost`` (N, A) holds each first action's best primitive cost (m). With ``mask``
+        (N,) bool only those envs are searched (and their last turn updated); the other rows
+        keep their previous values, which a caller must not use."""
         self._refresh_fields()
         sim, c, occ = self.sim, self.config, self.occ
+        n = sim.num_envs
+        active = np.ones(n, dtype=np.bool_) if mask is None else np.ascontiguousarray(mask, dtype=np.bool_)
+        if active.shape != (n,):
+            raise ValueError(f"Teacher.act: mask of shape {active.shape} for {n} envs")
         tk.score_actions(sim.x, sim.y, sim.yaw, sim.t, sim.goal_x, sim.goal_y, self.fields, self.headings, self.clear,
                          occ.x0, occ.y0, occ.resolution, self.prim_first, self.px, self.py, self.pth,
                          self.sample_dt, c.samples_per_step, *self._movers, self.radius, c.static_margin_m,
                          c.mover_margin_m, self.goal_tol, self.turn_m_per_rad, self.time_m_per_s, c.mover_band_m,
-                         c.mover_weight, self.omegas, self.prev_omega, c.reversal_m, self.cost, self.actions)
-        self.prev_omega[:] = self.omegas[self.actions]
+                         c.mover_weight, self.omegas, self.prev_omega, c.reversal_m, active, self.cost,
+                         self.actions)
+        self.prev_omega[active] = self.omegas[self.actions[active]]
         return self.actions
 
 
@@ -278,16 +285,28 @@ class VectorTeacher:
             return [s.sim for s in slots]
         return [_sim_of(self.env)]
 
-    def act(self) -> np.ndarray:
-        """(num_envs,) int64 teacher actions for the env's current state."""
+    def act(self, mask: np.ndarray | None = None) -> np.ndarray:
+        """(num_envs,) int64 teacher actions for the env's current state; with ``mask``
+        (num_envs,) bool only those envs are searched (:meth:`Teacher.act`), the other entries
+        are meaningless."""
         sims = self._sims()
         live = {id(s) for s in sims}
         for key in [k for k in self._teachers if k not in live]:
             del self._teachers[key]
-        out = []
+        if mask is not None:
+            mask = np.asarray(mask, dtype=bool)
+            total = sum(s.num_envs for s in sims)
+            if mask.shape != (total,):
+                raise ValueError(f"VectorTeacher.act: mask of shape {mask.shape} for {total} envs")
+        out, start = [], 0
         for s in sims:
+            part = None if mask is None else mask[start:start + s.num_envs]
+            start += s.num_envs
+            if part is not None and not part.any():
+                out.append(np.zeros(s.num_envs, dtype=np.int64))
+                continue  # no env of this slot asked: neither searched nor (re)built
             t = self._teachers.get(id(s))
             if t is None or t.sim is not s:
                 t = self._teachers[id(s)] = Teacher(s, self.config)
-            out.append(t.act())
+            out.append(t.act(part))
         return np.concatenate(out).astype(np.int64)

@@ -156,8 +156,10 @@ def static_clearance(clear, x0, y0, res, px, py):
 def score_actions(x, y, yaw, t, gx, gy, fields, headings, clear, x0, y0, res, prim_first, px, py, pth, sample_dt,
                   sps, mkind, mparam, mrad, wp, wpcum, radius, static_margin, mover_margin, goal_tol,
                   turn_m_per_rad, time_m_per_s, mover_band, band_weight, omegas, prev_omega, reversal_m,
-                  cost, action):
-    """Best cost per first action (``cost`` (N, A)) and the chosen action (``action`` (N,)).
+                  active, cost, action):
+    """Best cost per first action (``cost`` (N, A)) and the chosen action (``action`` (N,)) of
+    every env with ``active[i]`` (N,) bool; the other rows of ``cost`` and ``action`` are left as
+    they were (not searched).
 
     Primitive p starts with action ``prim_first[p]``; its pose at sample k (time (k + 1)
     sample_dt ahead, ``sps`` samples per control period) is (px, py, pth)[p, k] in the robot
@@ -183,6 +185,8 @@ def score_actions(x, y, yaw, t, gx, gy, fields, headings, clear, x0, y0, res, pr
     mx = np.empty((ns, max(nm, 1)))
     my = np.empty((ns, max(nm, 1)))
     for i in range(n):
+        if not active[i]:
+            continue
         for a in range(na):
             cost[i, a] = INF
         ti = t[i]

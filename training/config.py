@@ -117,6 +117,11 @@ class TrainConfig:
     teacher_explore_start: float = 0.0  # share of the agent's env actions the teacher takes at the start
     teacher_explore_steps: int = 1_000_000  # env steps over which that share decays linearly to 0
     teacher: dict = field(default_factory=dict)  # tb3nav.sim.teacher.TeacherConfig fields
+    # --- prioritised replay (Schaul et al. 2016; training/priority.py; off by default) ------
+    prioritized: bool = False  # draw batches by |TD error|^per_alpha, importance-weighted (else uniform)
+    per_alpha: float = 0.6  # 0 = uniform, 1 = proportional to |TD error|
+    per_beta_start: float = 0.4  # importance-weight exponent at the start, annealed linearly to 1
+    per_beta_steps: int = 5_000_000  # env steps over which beta reaches 1
     # --- exploration ------------------------------------------------------------------
     epsilon_schedule: str = "episode"
     epsilon_start: float = 1.0
@@ -160,7 +165,7 @@ class TrainConfig:
                      "demo_steps", "pretrain_updates"):
             _check(name, getattr(self, name) >= 0, "must be >= 0")
         for name in ("num_envs", "max_steps", "batch_size", "buffer_size", "target_update",
-                     "torch_threads", "epsilon_decay_steps", "teacher_explore_steps"):
+                     "torch_threads", "epsilon_decay_steps", "teacher_explore_steps", "per_beta_steps"):
             _check(name, getattr(self, name) >= 1, "must be >= 1")
         _check("updates_per_step", self.updates_per_step >= 0, "must be >= 0")
         _check("minutes", math.isfinite(self.minutes) and self.minutes >= 0, "must be >= 0")
@@ -185,6 +190,7 @@ class TrainConfig:
         if self.loss_outputs == "taken" and (self.terminal_rows or self.keras_batches):
             raise ConfigError("terminal_rows/keras_batches: need loss_outputs=all (they shape the Keras rows)")
         self._check_teacher()
+        self._check_prioritized()
         self._check_exact_resume()
         self.pool_groups()  # ConfigError if pool_from is not a pooling of this run's state
         if self.episodes == 0 and self.minutes == 0 and self.total_steps == 0:
@@ -202,10 +208,20 @@ class TrainConfig:
                  "guard": (not self.guard, "true (the safety guard's state is not saved)"),
                  "demo_steps": (not self.demo_steps and not self.teacher_explore_start,
                                 "> 0 / teacher_explore_start > 0 (the teacher and its demonstrations are not saved)"),
-                 "n_step": (self.n_step == 1, "> 1 (the n-step fold's pending steps are not saved)")}
+                 "n_step": (self.n_step == 1, "> 1 (the n-step fold's pending steps are not saved)"),
+                 "prioritized": (not self.prioritized, "true (the replay priorities are not saved)")}
         for name, (ok, why) in rules.items():
             if not ok:
                 raise ConfigError(f"exact_resume: not with {name} {why}; set exact_resume=false")
+
+    def _check_prioritized(self) -> None:
+        """Prioritised replay: exponents in range, and a replay it can drive."""
+        _check("per_alpha", 0.0 <= self.per_alpha <= 1.0, "must be in [0, 1]")
+        _check("per_beta_start", 0.0 <= self.per_beta_start <= 1.0, "must be in [0, 1]")
+        if self.prioritized and self.demo_share > 0:
+            raise ConfigError("prioritized: not with demo_share > 0 (the demonstration share is drawn uniformly)")
+        if self.prioritized and self.loss_outputs == "all":
+            raise ConfigError("prioritized: needs loss_outputs=taken (a TD error per sampled transition)")
 
     def _check_teacher(self) -> None:
         """The DQfD fields: ranges, and demonstrations where a setting needs them."""

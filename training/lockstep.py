@@ -75,7 +75,8 @@ def check_supported(cfg: TrainConfig) -> None:
              "grad_clip": (cfg.grad_clip == 0.0, "must be 0"),
              "on_goal": (cfg.on_goal == "reset", "must be 'reset'"),
              "guard": (not cfg.guard, "must be false (the lockstep envs step without the safety rules)"),
-             "pool_from": (not cfg.pool_from, "must be empty (the batched backward is the plain MLP's)")}
+             "pool_from": (not cfg.pool_from, "must be empty (the batched backward is the plain MLP's)"),
+             "prioritized": (not cfg.prioritized, "must be false (lockstep replays are uniform)")}
     for name, (ok, why) in rules.items():
         if not ok:
             raise LockstepError(f"lockstep run seed {cfg.seed} ({cfg.preset}): {name} {getattr(cfg, name)!r} {why}")

@@ -51,6 +51,7 @@ class ReplayBuffer:
         self.discount = self._zeros(c, np.float32) if with_discount else None
         self.pos = 0
         self.size = 0
+        self.added = 0  # transitions written since creation (or restore), overwritten ones included
         self.rng = np.random.default_rng(seed)
 
     def _zeros(self, shape, dtype):
@@ -111,6 +112,7 @@ class ReplayBuffer:
             self._put(self.discount, idx, disc)
         self.pos = int((self.pos + k) % self.capacity)
         self.size = int(min(self.size + k, self.capacity))
+        self.added += k
 
     def add_one(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, terminated: bool,
                 truncated: bool = False) -> None:
@@ -122,6 +124,7 @@ class ReplayBuffer:
         self.expert[i] = False
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
+        self.added += 1
 
     def fields(self) -> tuple[str, ...]:
         """The names of the stored arrays (``discount`` only when made ``with_discount``)."""
@@ -158,14 +161,17 @@ class ReplayBuffer:
 
                 cur.zero_()
                 cur[:size] = torch.as_tensor(new, device=self.device)
-        self.pos, self.size = pos, size
+        self.pos, self.size, self.added = pos, size, size
 
     def sample(self, batch_size: int) -> dict[str, Any]:
         """A uniform sample (with replacement) of ``batch_size`` transitions (numpy arrays, or
         tensors on ``device``)."""
         if self.size == 0:
             raise ValueError("replay: cannot sample from an empty buffer")
-        idx = self.rng.integers(0, self.size, size=int(batch_size))
+        return self.take(self.rng.integers(0, self.size, size=int(batch_size)))
+
+    def take(self, idx: np.ndarray) -> dict[str, Any]:
+        """The transitions in slots ``idx`` (numpy int array) as a batch (as :meth:`sample`)."""
         if self.device is not None:
             import torch
 

@@ -15,7 +15,9 @@ then ``pretrain_updates`` on them alone; later batches draw ``demo_share`` from 
 (:class:`~tb3nav.training.replay.MixedReplay`), and the teacher takes a decaying share
 ``teacher_explore_start`` of the agent's own actions. The update is Double DQN's (n-step) TD
 loss plus ``margin_weight`` x the large-margin loss on expert transitions plus ``l2_weight`` x
-the weights' sum of squares. ``device`` puts the networks, the replay and the update on a GPU.
+the weights' sum of squares. ``prioritized`` draws the batches by |TD error|
+(:mod:`tb3nav.training.priority`, importance-weighted loss). ``device`` puts the networks, the
+replay and the update on a GPU.
 
 :meth:`Trainer.run` is the algorithm, readable top to bottom (CleanRL's dqn.py layout): act
 epsilon-greedy, step the envs, store, TD updates, target sync. Everything around it (files,
@@ -49,6 +51,7 @@ from tb3nav.provenance import git_revision
 from tb3nav.training.recorder import (CSV_FIELDS, OUTCOME_GOAL, OUTCOME_NAMES, RUN_FILES,  # noqa: F401 (re-exported)
                                       RunFolderError, RunRecorder, prepare_run_folder)
 from tb3nav.training.dqfd import collect_demonstrations, l2_penalty, large_margin_loss, pretrain, teacher_share_at
+from tb3nav.training.priority import PrioritizedReplay, beta_at
 from tb3nav.training.replay import MixedReplay, ReplayBuffer, TransitionStore, make_transition
 from tb3nav.training.targets import (bootstrap_from_online, keras_fit_batches, keras_rows, robotis_global_step,
                                      td_target)
@@ -102,6 +105,7 @@ class Learner:
         self.target.eval()
         self.optimizer = build_optimizer(cfg, self.online.parameters())
         self.updates = 0
+        self.last_td_abs: np.ndarray | None = None  # (B,) |TD error| of the last importance-weighted update
         # Only dropout depends on train/eval mode: flip just those modules (Module.train()
         # recurses over every submodule and costs ~10% of a paper-preset step).
         self._dropouts = [m for m in self.online.modules() if isinstance(m, torch.nn.Dropout)]
@@ -144,7 +148,11 @@ class Learner:
         self._dropout(True)
         q_all = self.online(obs)
         q = q_all.gather(1, act.unsqueeze(1)).squeeze(1)
-        loss = self._loss(q, y)
+        if "weight" in batch:  # prioritised replay: importance-weighted loss, |TD error| for the priorities
+            loss = (self._loss(q, y, reduction="none") * self._tensor(batch["weight"])).mean()
+            self.last_td_abs = (q - y).detach().abs().cpu().numpy()
+        else:
+            loss = self._loss(q, y)
         if cfg.margin_weight > 0 and "expert" in batch:
             expert = self._tensor(batch["expert"]).to(torch.bool)
             if bool(expert.any()):
@@ -154,10 +162,10 @@ class Learner:
         self._step(loss)
         return float(loss.item())
 
-    def _loss(self, pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    def _loss(self, pred: torch.Tensor, target: torch.Tensor, reduction: str = "mean") -> torch.Tensor:
         if self.cfg.loss == "mse":
-            return F.mse_loss(pred, target)  # mean over all elements (= Keras 'mse' for 2-D rows)
-        return F.smooth_l1_loss(pred, target, beta=self.cfg.huber_delta)
+            return F.mse_loss(pred, target, reduction=reduction)  # mean: over all elements (= Keras 'mse')
+        return F.smooth_l1_loss(pred, target, beta=self.cfg.huber_delta, reduction=reduction)
 
     def _fit_all_outputs(self, obs, act, y, nxt, rew, term) -> float:
         """ROBOTIS's Keras fit: rows from :func:`targets.keras_rows`, the loss over all outputs,
@@ -258,7 +266,9 @@ class Trainer:
             saved = rec.attach_live(lambda: obs, env.get_state, env.set_state)
             obs = obs if saved is None else saved
         rec.start(k)
-        sampler: ReplayBuffer | MixedReplay = buffer
+        sampler: ReplayBuffer | MixedReplay | PrioritizedReplay = buffer
+        if cfg.prioritized:
+            sampler = PrioritizedReplay(buffer, cfg.per_alpha, seed=cfg.seed + 4)
         try:
             if cfg.demo_steps:  # teacher demonstrations (not saved: a resumed run collects them again)
                 demo = ReplayBuffer(cfg.demo_steps + cfg.n_step * k, state_dim, seed=cfg.seed + 2,
@@ -283,7 +293,7 @@ class Trainer:
                 expert = None  # the teacher takes a decaying share of the actions
                 share = teacher_share_at(cfg, int(counters["env_steps"])) if teacher is not None else 0.0
                 if share > 0 and (expert := np_rng.random(k) < share).any():
-                    actions = np.where(expert, teacher.act(), actions)
+                    actions = np.where(expert, teacher.act(expert), actions)  # only those searched
                 # step the K envs
                 next_obs, reward, terminated, truncated, info = env.step(actions)
                 reward = np.asarray(reward, dtype=np.float64)
@@ -299,8 +309,13 @@ class Trainer:
                 rec.record_step(eps, q, reward, outcome, done, info)
                 # TD updates
                 if len(buffer) >= max(cfg.train_start, cfg.batch_size):
+                    if cfg.prioritized:
+                        sampler.beta = beta_at(cfg, int(counters["env_steps"]))
                     for _ in range(cfg.updates_per_step):
-                        rec.record_loss(learner.update(sampler.sample(cfg.batch_size), online_targets))
+                        batch = sampler.sample(cfg.batch_size)
+                        rec.record_loss(learner.update(batch, online_targets))
+                        if cfg.prioritized:
+                            sampler.update_priorities(batch["index"], learner.last_td_abs)
                     counters["updates"] = learner.updates
                 # target sync (the every-target_update / Polyak rules run inside learner.update)
                 if cfg.target_sync == "episode" and np.any(done):

@@ -159,3 +159,36 @@ def test_reaches_goals_on_a_nav2_grid_map():
     scen = make_scenarios(world, 12, seed=5, contract=GENERAL, min_goal_distance_m=1.5)
     out, _, _ = run_teacher(world, scen, max_steps=800)
     assert (out == OUTCOME_GOAL).all(), np.bincount(out)
+
+
+def test_a_masked_act_searches_only_the_asked_envs_and_skips_slots_nobody_asked():
+    from tb3nav.sim.mixture import MixtureConfig, MixtureVectorEnv
+
+    world = stage_world(4)
+    scen = [Scenario(-1.6 + 0.4 * i, -1.5, 0.3 * i, 1.5 - 0.3 * i, 1.6, obstacle_phase_s=2.0 * i) for i in range(6)]
+    sims = [BatchSim(world, 6, SimConfig(stage=4, contract=GENERAL), seed=0) for _ in range(2)]
+    for s in sims:
+        s.reset_envs(None, scen)
+    full, part = Teacher(sims[0]), Teacher(sims[1])
+    want = full.act().copy()
+    assert len(set(want.tolist())) > 1  # the scenarios ask for different actions
+    mask = np.array([True, False, True, False, False, True])
+    part.cost[:] = -7.0
+    got = part.act(mask).copy()
+    np.testing.assert_array_equal(got[mask], want[mask])
+    np.testing.assert_array_equal(part.cost[mask], full.cost[mask])
+    assert (part.cost[~mask] == -7.0).all()  # the rows nobody asked for were not searched
+    np.testing.assert_array_equal(part.prev_omega[~mask], 0.0)  # nor their last turn changed
+    np.testing.assert_array_equal(part.prev_omega[mask], full.omegas[want[mask]])
+    with pytest.raises(ValueError, match="mask of shape"):
+        part.act(mask[:5])
+
+    mix = MixtureVectorEnv(SimConfig(contract=GENERAL, reward="progress"),
+                           MixtureConfig(stages=(1, 2), procedural_slots=0, envs_per_slot=3))
+    mix.reset(seed=5)
+    vt = VectorTeacher(mix)
+    a = vt.act(np.array([False, True, False, False, False, False]))
+    assert set(vt._teachers) == {id(mix.slots[0].sim)}  # the second slot's teacher was never built
+    assert a[1] == Teacher(mix.slots[0].sim).act()[1]
+    with pytest.raises(ValueError, match="mask of shape"):
+        vt.act(np.ones(5, dtype=bool))
