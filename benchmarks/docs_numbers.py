@@ -261,12 +261,18 @@ def _recipe(a: dict[str, Any]) -> str:
     r = a.get("recipe")
     if r is None:
         return a.get("recorded", "")
-    guard = "trained with the safety rules (`guard`), " if r.get("guard") else ""
+    parts = ["trained with the safety rules (`guard`)"] if r.get("guard") else []
+    if r.get("prioritized"):
+        parts.append(f"prioritised replay (alpha {r['per_alpha']:g}, beta {r['per_beta_start']:g} -> 1)")
+    if r.get("teacher_explore_start"):
+        parts.append(f"the teacher takes {100 * r['teacher_explore_start']:g} % of the actions at first, "
+                     f"decaying to 0 over {r['teacher_explore_steps'] / 1e6:g} M env steps")
     if not r.get("demo_steps"):
-        return guard + "no demonstrations"
-    return (guard + f"{r['demo_steps']:,} teacher steps, {100 * r['demo_share']:g} % of each batch, margin loss "
-            + (f"x {r['margin_weight']:g} ({r['margin']:g})" if r.get("margin_weight") else "off")
-            + (f", L2 {r['l2_weight']:g}" if r.get("l2_weight") else ""))
+        return ", ".join(parts + ["no demonstrations"])
+    return ", ".join(parts + [f"{r['demo_steps']:,} teacher steps, {100 * r['demo_share']:g} % of each batch, "
+                              "margin loss " + (f"x {r['margin_weight']:g} ({r['margin']:g})" if r.get("margin_weight")
+                                                else "off")
+                              + (f", L2 {r['l2_weight']:g}" if r.get("l2_weight") else "")])
 
 
 def _state(a: dict[str, Any]) -> str:
@@ -306,7 +312,8 @@ def _render_ab(d: dict[str, Any], name: str, recipe: Callable[[dict[str, Any]], 
 
 # docs/training.md's A/B blocks: block id -> (the dqfd_ab.py results file, its recipe cell, that column's name)
 AB_BLOCKS: dict[str, tuple[str, Callable[[dict[str, Any]], str], str]] = {
-    "dqfd": ("dqfd_ab", _recipe, "recipe"), "state": ("state_ab", _state, "state"), "warm": ("warm_ab", _state, "state")}
+    "dqfd": ("dqfd_ab", _recipe, "recipe"), "state": ("state_ab", _state, "state"), "warm": ("warm_ab", _state, "state"),
+    "per": ("per_ab", _recipe, "recipe")}
 # assembled by a script, not `tb3nav bench` (its provenance names the script)
 SCRIPT_RESULT_FILES = tuple(f for f, _, _ in AB_BLOCKS.values())
 

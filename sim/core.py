@@ -469,3 +469,7 @@ class BatchSim:
     def clearance(self) -> np.ndarray:
         """(N,) distance (m) from each robot centre to the nearest obstacle surface."""
         return self.arrays.clearance(self.x, self.y, self.t, grid_max_r=5.0)
+
+    def mover_clearance(self) -> np.ndarray:
+        """(N,) distance (m) from each robot centre to the nearest moving cylinder's surface (``kernels.INF``: none)."""
+        return self.arrays.mover_clearance(self.x, self.y, self.t)

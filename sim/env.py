@@ -177,8 +177,9 @@ class _Task:
         if self.progress is not None:
             reached = (dc < tol) & ~collided
             clear = sim.clearance() - sim.radius_m
+            movers = sim.mover_clearance() - sim.radius_m if self.progress.mover_penalty else None
             r = progress_rewards(self.prev_dist, dc, clear, collided, reached, self.progress,
-                                 self.omegas[prev], self.omegas[a])
+                                 self.omegas[prev], self.omegas[a], movers)
             self.prev_dist[:] = dc
         elif self.n == 1:
             c = bool(collided[0])

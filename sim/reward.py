@@ -122,7 +122,10 @@ class ProgressRewards:
     where c is the true clearance (m) between the robot's disc and the nearest obstacle, minus
     ``reversal_penalty`` on a step whose commanded turn rate has the opposite sign of the
     previous step's (left <-> right: the dithering that deadlocks a greedy policy in front of an
-    obstacle; 0 = off). Terminal steps replace it: collision -> ``collision``, goal -> ``goal``.
+    obstacle; 0 = off), minus ``mover_penalty * max(0, 1 - m / mover_margin_m)`` where m is the
+    true distance between the robot's disc and the nearest moving cylinder (a wider band than
+    the clearance one: a mover closes the gap itself; 0 = off). Terminal steps replace it:
+    collision -> ``collision``, goal -> ``goal``.
     """
 
     goal: float = 100.0
@@ -132,28 +135,37 @@ class ProgressRewards:
     clearance_margin_m: float = 0.12
     clearance_penalty: float = 2.0
     reversal_penalty: float = 0.0
+    mover_margin_m: float = 0.35
+    mover_penalty: float = 0.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"ProgressRewards.{f.name}: must be a finite number, got {v!r}")
-        if self.clearance_margin_m <= 0:
-            raise ValueError(f"ProgressRewards.clearance_margin_m: must be > 0, got {self.clearance_margin_m!r}")
-        if self.reversal_penalty < 0 or self.clearance_penalty < 0:
-            raise ValueError("ProgressRewards: clearance_penalty and reversal_penalty must be >= 0 (penalties)")
+        for name in ("clearance_margin_m", "mover_margin_m"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"ProgressRewards.{name}: must be > 0, got {getattr(self, name)!r}")
+        if self.reversal_penalty < 0 or self.clearance_penalty < 0 or self.mover_penalty < 0:
+            raise ValueError("ProgressRewards: clearance_penalty, reversal_penalty and mover_penalty must be >= 0 "
+                             "(penalties)")
 
 
 def progress_rewards(prev_dist_m, dist_m, clearance_m, collided, reached,
-                     cfg: ProgressRewards, prev_omega=None, omega=None) -> np.ndarray:
+                     cfg: ProgressRewards, prev_omega=None, omega=None, mover_clearance_m=None) -> np.ndarray:
     """Reward per env (n,) of :class:`ProgressRewards` (collision takes precedence).
 
     ``prev_omega``/``omega``: the previous and this step's commanded turn rates (rad/s, (n,)),
-    needed only when ``cfg.reversal_penalty`` is set."""
+    needed only when ``cfg.reversal_penalty`` is set; ``mover_clearance_m`` (n,): the robot
+    disc's distance to the nearest mover (m; huge without one), needed only with ``cfg.mover_penalty``."""
     r = cfg.progress_per_m * (np.asarray(prev_dist_m) - np.asarray(dist_m)) + cfg.step
     if cfg.clearance_penalty:
         near = np.clip(1.0 - np.asarray(clearance_m) / cfg.clearance_margin_m, 0.0, 1.0)
         r = r - cfg.clearance_penalty * near
+    if cfg.mover_penalty:
+        if mover_clearance_m is None:
+            raise ValueError("progress_rewards: mover_penalty needs mover_clearance_m")
+        r = r - cfg.mover_penalty * np.clip(1.0 - np.asarray(mover_clearance_m) / cfg.mover_margin_m, 0.0, 1.0)
     if cfg.reversal_penalty:
         if prev_omega is None or omega is None:
             raise ValueError("progress_rewards: reversal_penalty needs prev_omega and omega")

@@ -102,3 +102,54 @@ def test_progress_weights_come_from_the_sim_config():
     assert c.progress.reversal_penalty == 0.25 and SimConfig.from_dict(c.to_dict()) == c
     with pytest.raises(ValueError, match="unknown field"):
         SimConfig.from_dict({"progress": {"reversl_penalty": 1.0}})
+
+
+def test_progress_mover_penalty_grows_linearly_inside_its_band_and_is_off_by_default():
+    from tb3nav.sim.reward import ProgressRewards, progress_rewards
+
+    cfg = ProgressRewards(clearance_penalty=0.0, mover_penalty=2.0, mover_margin_m=0.4)
+    z = np.zeros(4)
+    movers = np.array([np.inf, 0.4, 0.1, 0.0])  # none, at the band's edge, 3/4 inside, touching
+    r = progress_rewards(z, z, z + 1.0, z.astype(bool), z.astype(bool), cfg, mover_clearance_m=movers)
+    np.testing.assert_allclose(r, cfg.step - 2.0 * np.array([0.0, 0.0, 0.75, 1.0]))
+    with pytest.raises(ValueError, match="mover_clearance_m"):
+        progress_rewards(z, z, z + 1.0, z.astype(bool), z.astype(bool), cfg)
+    off = ProgressRewards(clearance_penalty=0.0)
+    assert off.mover_penalty == 0.0
+    np.testing.assert_allclose(progress_rewards(z, z, z + 1.0, z.astype(bool), z.astype(bool), off), off.step)
+    for bad in ({"mover_penalty": -1.0}, {"mover_margin_m": 0.0}):
+        with pytest.raises(ValueError, match="mover"):
+            ProgressRewards(**bad)
+
+
+def test_mover_clearance_sees_only_the_movers_and_the_env_charges_it():
+    from tb3nav.sim.config import SimConfig
+    from tb3nav.sim.core import BatchSim
+    from tb3nav.sim.env import Tb3NavVectorEnv
+    from tb3nav.sim.scenarios import Scenario
+    from tb3nav.sim.worlds import GoalRule, MovingCircle, World
+
+    seg = np.array([[-3, -2, 3, -2], [3, -2, 3, 2], [3, 2, -3, 2], [-3, 2, -3, -2]], dtype=float)
+    post = np.array([[0.0, 1.0, 0.2]])  # a static cylinder
+    mover = MovingCircle(0.2, "loop", waypoints=((1.0, -1.0), (1.0, 1.0)), speed=0.5)
+    world = World("mover", seg, np.zeros(4, dtype=bool), post, (mover,), (-2.9, 2.9, -1.9, 1.9), (0.0, 0.0, 0.0),
+                  GoalRule("free_space"))
+    sim = BatchSim(world, 2, SimConfig(), seed=0)
+    sim.reset_envs(None, [Scenario(0.0, 0.5, 0.0, -2.0, 0.0), Scenario(-2.0, 0.0, 0.0, -2.0, 1.0)])
+    # at t = 0 the mover is at its first waypoint (1, -1): the static post is nearer to robot 0
+    np.testing.assert_allclose(sim.mover_clearance(), np.hypot([1.0, 3.0], [-1.5, -1.0]) - 0.2, rtol=1e-9)
+    assert sim.clearance()[0] == pytest.approx(0.3)
+    still = BatchSim(World("still", seg, np.zeros(4, dtype=bool), post, (), (-2.9, 2.9, -1.9, 1.9), (0.0, 0.0, 0.0),
+                           GoalRule("free_space")), 1, SimConfig(), seed=0)
+    assert (still.mover_clearance() >= 1e29).all()  # kernels.INF: no mover
+
+    def first_reward(penalty: float, x: float) -> float:
+        cfg = SimConfig(reward="progress", progress={"clearance_penalty": 0.0, "mover_penalty": penalty,
+                                                     "mover_margin_m": 0.4})
+        env = Tb3NavVectorEnv(1, config=cfg, world=world)
+        env.reset(seed=0, options={"scenarios": [Scenario(x, -1.0, math.pi / 2, x, 1.5)]})
+        return float(env.step(np.array([2]))[1][0])  # straight ahead, beside the mover
+
+    near, far = 1.0 - 0.2 - 0.105 - 0.2, -2.0  # 0.2 m from the mover's surface, or far from it
+    assert first_reward(2.0, far) == pytest.approx(first_reward(0.0, far))
+    assert first_reward(2.0, near) < first_reward(0.0, near) - 0.5
