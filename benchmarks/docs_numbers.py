@@ -262,6 +262,12 @@ def _recipe(a: dict[str, Any]) -> str:
     if r is None:
         return a.get("recorded", "")
     parts = ["trained with the safety rules (`guard`)"] if r.get("guard") else []
+    progress = (r.get("sim") or {}).get("progress") or {}
+    if progress.get("mover_penalty"):
+        from tb3nav.sim.reward import ProgressRewards
+
+        margin = progress.get("mover_margin_m", ProgressRewards().mover_margin_m)
+        parts.append(f"reward: a mover term of {progress['mover_penalty']:g} within {margin:g} m of a mover")
     if r.get("prioritized"):
         parts.append(f"prioritised replay (alpha {r['per_alpha']:g}, beta {r['per_beta_start']:g} -> 1)")
     if r.get("teacher_explore_start"):
@@ -313,7 +319,7 @@ def _render_ab(d: dict[str, Any], name: str, recipe: Callable[[dict[str, Any]], 
 # docs/training.md's A/B blocks: block id -> (the dqfd_ab.py results file, its recipe cell, that column's name)
 AB_BLOCKS: dict[str, tuple[str, Callable[[dict[str, Any]], str], str]] = {
     "dqfd": ("dqfd_ab", _recipe, "recipe"), "state": ("state_ab", _state, "state"), "warm": ("warm_ab", _state, "state"),
-    "per": ("per_ab", _recipe, "recipe")}
+    "recipes": ("recipes_ab", _recipe, "recipe")}
 # assembled by a script, not `tb3nav bench` (its provenance names the script)
 SCRIPT_RESULT_FILES = tuple(f for f, _, _ in AB_BLOCKS.values())
 

@@ -472,4 +472,4 @@ class BatchSim:
 
     def mover_clearance(self) -> np.ndarray:
         """(N,) distance (m) from each robot centre to the nearest moving cylinder's surface (``kernels.INF``: none)."""
-        return self.arrays.mover_clearance(self.x, self.y, self.t)
+        return self.arrays.clearance(self.x, self.y, self.t, movers_only=True)

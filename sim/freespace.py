@@ -63,25 +63,17 @@ class WorldArrays:
             self.ray_grid = self.grid
 
     def clearance(self, px: np.ndarray, py: np.ndarray, t: np.ndarray | float = 0.0,
-                  grid_max_r: float = 1.0) -> np.ndarray:
-        """Clearance (m) of points (n,) at world times t; grid distances capped at grid_max_r."""
+                  grid_max_r: float = 1.0, movers_only: bool = False) -> np.ndarray:
+        """Clearance (m) of points (n,) at world times t; grid distances capped at grid_max_r.
+        ``movers_only``: the distance to the nearest moving cylinder's surface alone
+        (``kernels.INF`` in a world without movers)."""
         px = np.ascontiguousarray(px, dtype=np.float64).reshape(-1)
         py = np.ascontiguousarray(py, dtype=np.float64).reshape(-1)
         tt = np.ascontiguousarray(np.broadcast_to(np.asarray(t, dtype=np.float64), px.shape))
         out = np.empty(px.shape, dtype=np.float64)
-        kernels.clearance_points(px, py, tt, self.seg, self.circ, self.mkind, self.mparam, self.mrad,
-                                 self.wp, self.wpcum, self.grid, self.gp, float(grid_max_r), out)
-        return out
-
-    def mover_clearance(self, px: np.ndarray, py: np.ndarray, t: np.ndarray | float = 0.0) -> np.ndarray:
-        """Distance (m) of points (n,) to the nearest moving cylinder's surface at world times t
-        (the same kernel as :meth:`clearance` without the static obstacles; ``kernels.INF`` without movers)."""
-        px = np.ascontiguousarray(px, dtype=np.float64).reshape(-1)
-        py = np.ascontiguousarray(py, dtype=np.float64).reshape(-1)
-        tt = np.ascontiguousarray(np.broadcast_to(np.asarray(t, dtype=np.float64), px.shape))
-        out = np.empty(px.shape, dtype=np.float64)
-        kernels.clearance_points(px, py, tt, self.seg[:0], self.circ[:0], self.mkind, self.mparam, self.mrad,
-                                 self.wp, self.wpcum, self.grid[:0], self.gp, 1.0, out)
+        seg, circ, grid = (self.seg[:0], self.circ[:0], self.grid[:0]) if movers_only else (self.seg, self.circ, self.grid)
+        kernels.clearance_points(px, py, tt, seg, circ, self.mkind, self.mparam, self.mrad,
+                                 self.wp, self.wpcum, grid, self.gp, float(grid_max_r), out)
         return out
 
 

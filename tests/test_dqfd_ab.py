@@ -117,3 +117,19 @@ def test_the_state_ab_reads_each_arms_state_from_its_contract(tmp_path):
     assert "| 72 beams x 8 scans (580 inputs) |" in lines["v3"] and "| 2.50 M |" in lines["v3"]
     assert lines["v3"].endswith("| -0.300 | -1.100 |") and lines["v2"].endswith("| 0.900 | +0.100 |")
     assert "benchmarks/results/state_ab.json" in text
+
+
+def test_the_recipe_cell_names_every_method_an_arm_used():
+    def cell(**recipe) -> str:
+        return D._recipe({"recipe": {"demo_steps": 0, **recipe}})
+
+    assert cell() == "no demonstrations"
+    assert cell(teacher_explore_start=0.5, teacher_explore_steps=3_000_000) == (
+        "the teacher takes 50 % of the actions at first, decaying to 0 over 3 M env steps, no demonstrations")
+    assert cell(prioritized=True, per_alpha=0.6, per_beta_start=0.4) == (
+        "prioritised replay (alpha 0.6, beta 0.4 -> 1), no demonstrations")
+    assert cell(prioritized=False, per_alpha=0.6) == "no demonstrations"
+    assert cell(sim={"progress": {"mover_penalty": 2.0}}) == (
+        "reward: a mover term of 2 within 0.35 m of a mover, no demonstrations")
+    assert cell(guard=True, demo_steps=1000, demo_share=0.25, margin_weight=0.0) == (
+        "trained with the safety rules (`guard`), 1,000 teacher steps, 25 % of each batch, margin loss off")
