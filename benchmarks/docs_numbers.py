@@ -273,6 +273,8 @@ def _recipe(a: dict[str, Any]) -> str:
     if r.get("teacher_explore_start"):
         parts.append(f"the teacher takes {100 * r['teacher_explore_start']:g} % of the actions at first, "
                      f"decaying to 0 over {r['teacher_explore_steps'] / 1e6:g} M env steps")
+    if r.get("teacher") and (r.get("teacher_explore_start") or r.get("demo_steps")):
+        parts.append("teacher " + ", ".join(f"{k} {v:g}" for k, v in sorted(r["teacher"].items())))
     if not r.get("demo_steps"):
         return ", ".join(parts + ["no demonstrations"])
     return ", ".join(parts + [f"{r['demo_steps']:,} teacher steps, {100 * r['demo_share']:g} % of each batch, "

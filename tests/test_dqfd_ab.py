@@ -126,6 +126,11 @@ def test_the_recipe_cell_names_every_method_an_arm_used():
     assert cell() == "no demonstrations"
     assert cell(teacher_explore_start=0.5, teacher_explore_steps=3_000_000) == (
         "the teacher takes 50 % of the actions at first, decaying to 0 over 3 M env steps, no demonstrations")
+    assert cell(teacher_explore_start=0.5, teacher_explore_steps=3_000_000,
+                teacher={"static_margin_m": 0.05, "mover_band_m": 0.5}) == (
+        "the teacher takes 50 % of the actions at first, decaying to 0 over 3 M env steps, "
+        "teacher mover_band_m 0.5, static_margin_m 0.05, no demonstrations")
+    assert cell(teacher={"static_margin_m": 0.05}) == "no demonstrations"  # a teacher that never acted
     assert cell(prioritized=True, per_alpha=0.6, per_beta_start=0.4) == (
         "prioritised replay (alpha 0.6, beta 0.4 -> 1), no demonstrations")
     assert cell(prioritized=False, per_alpha=0.6) == "no demonstrations"
