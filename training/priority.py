@@ -105,7 +105,7 @@ class PrioritizedReplay:
     """Prioritised batches from ``buffer`` (see the module docstring). Call :meth:`sample`, then
     :meth:`update_priorities` with the batch's ``index`` and its absolute TD errors."""
 
-    def __init__(self, buffer: Any, alpha: float, beta: float = 0.4, seed: int | None = None) -> None:
+    def __init__(self, buffer: Any, alpha: float, beta: float, seed: int | None = None) -> None:
         if not 0.0 <= alpha <= 1.0:
             raise ValueError(f"prioritised replay alpha: must be in [0, 1], got {alpha}")
         self.buffer, self.alpha, self.beta = buffer, float(alpha), float(beta)
@@ -136,7 +136,7 @@ class PrioritizedReplay:
             raise ValueError("replay: cannot sample from an empty buffer")
         total = self.tree.total
         mass = (np.arange(b) + self.rng.random(b)) * (total / b)
-        idx = self.tree.find(np.minimum(mass, np.nextafter(total, 0.0)))
+        idx = self.tree.find(mass)  # a mass rounded up to the total still finds a non-empty leaf
         prob = self.tree.get(idx) / total
         w = (len(self.buffer) * prob) ** (-self.beta)
         w = (w / w.max()).astype(np.float32)

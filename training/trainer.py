@@ -268,7 +268,8 @@ class Trainer:
         rec.start(k)
         sampler: ReplayBuffer | MixedReplay | PrioritizedReplay = buffer
         if cfg.prioritized:
-            sampler = PrioritizedReplay(buffer, cfg.per_alpha, seed=cfg.seed + 4)
+            sampler = PrioritizedReplay(buffer, cfg.per_alpha, beta_at(cfg, int(counters["env_steps"])),
+                                        seed=cfg.seed + 4)
         try:
             if cfg.demo_steps:  # teacher demonstrations (not saved: a resumed run collects them again)
                 demo = ReplayBuffer(cfg.demo_steps + cfg.n_step * k, state_dim, seed=cfg.seed + 2,

@@ -66,7 +66,7 @@ def test_draws_follow_priority_to_the_alpha_and_weights_undo_the_bias():
 
 def test_new_transitions_enter_at_the_largest_priority_seen():
     buf = ReplayBuffer(8, 3, seed=0)
-    per = PrioritizedReplay(buf, alpha=1.0, seed=0)
+    per = PrioritizedReplay(buf, alpha=1.0, beta=1.0, seed=0)
     buf.add(np.zeros((2, 3)), np.zeros(2), np.zeros(2), np.zeros((2, 3)), np.zeros(2))
     per.sample(2)
     per.update_priorities(np.array([0, 1]), np.array([5.0, 0.5]))
@@ -77,7 +77,7 @@ def test_new_transitions_enter_at_the_largest_priority_seen():
     buf.add(np.ones((5, 3)), np.zeros(5), np.zeros(5), np.ones((5, 3)), np.zeros(5))
     per.sample(1)
     np.testing.assert_allclose(per.tree.get(np.arange(8)), 5.0 + PRIORITY_EPS)
-    late = PrioritizedReplay(buf, alpha=1.0, seed=0)  # made over a full buffer: all of it admitted
+    late = PrioritizedReplay(buf, alpha=1.0, beta=1.0, seed=0)  # made over a full buffer: all of it admitted
     late.sample(1)
     assert late.tree.total == 8.0  # max priority 1 before any update
 
