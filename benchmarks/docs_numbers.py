@@ -268,12 +268,17 @@ def _recipe(a: dict[str, Any]) -> str:
 
         margin = progress.get("mover_margin_m", ProgressRewards().mover_margin_m)
         parts.append(f"reward: a mover term of {progress['mover_penalty']:g} within {margin:g} m of a mover")
+    if r.get("dueling"):
+        parts.append("dueling heads (V + A - mean A; the init_from Q kept)")
     if r.get("prioritized"):
         parts.append(f"prioritised replay (alpha {r['per_alpha']:g}, beta {r['per_beta_start']:g} -> 1)")
     if r.get("teacher_explore_start"):
         parts.append(f"the teacher takes {100 * r['teacher_explore_start']:g} % of the actions at first, "
                      f"decaying to 0 over {r['teacher_explore_steps'] / 1e6:g} M env steps")
-    if r.get("teacher") and (r.get("teacher_explore_start") or r.get("demo_steps")):
+    if r.get("teacher_label_share"):
+        parts.append(f"the teacher labels {100 * r['teacher_label_share']:g} % of the agent's own states "
+                     f"(margin loss x {r['margin_weight']:g} ({r['margin']:g}))")
+    if r.get("teacher") and (r.get("teacher_explore_start") or r.get("demo_steps") or r.get("teacher_label_share")):
         parts.append("teacher " + ", ".join(f"{k} {v:g}" for k, v in sorted(r["teacher"].items())))
     if not r.get("demo_steps"):
         return ", ".join(parts + ["no demonstrations"])

@@ -131,6 +131,11 @@ def test_the_recipe_cell_names_every_method_an_arm_used():
         "the teacher takes 50 % of the actions at first, decaying to 0 over 3 M env steps, "
         "teacher mover_band_m 0.5, static_margin_m 0.05, no demonstrations")
     assert cell(teacher={"static_margin_m": 0.05}) == "no demonstrations"  # a teacher that never acted
+    assert cell(teacher_label_share=0.25, margin_weight=1.0, margin=0.05, teacher={"horizon_s": 2.0}) == (
+        "the teacher labels 25 % of the agent's own states (margin loss x 1 (0.05)), teacher horizon_s 2, "
+        "no demonstrations")
+    assert cell(teacher_label_share=0.0, margin_weight=1.0) == "no demonstrations"
+    assert cell(dueling=True) == "dueling heads (V + A - mean A; the init_from Q kept), no demonstrations"
     assert cell(prioritized=True, per_alpha=0.6, per_beta_start=0.4) == (
         "prioritised replay (alpha 0.6, beta 0.4 -> 1), no demonstrations")
     assert cell(prioritized=False, per_alpha=0.6) == "no demonstrations"

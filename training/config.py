@@ -78,6 +78,7 @@ class TrainConfig:
     hidden: tuple[int, ...] = (64, 64)
     dropout: float = 0.2
     activation: str = "relu"
+    dueling: bool = False  # Q = V + A - mean(A) heads (Wang et al. 2016); init_from a plain net keeps its Q
     # warm start from a narrower state: StateSpec fields (over this run's contract.state) of a state
     # that min-pools from this one, e.g. {"beam_angles_deg": [0, 15, ..., 345], "history_len": 3};
     # the network then reads that pooled view plus a zero-initialised layer on the whole state
@@ -112,10 +113,11 @@ class TrainConfig:
     pretrain_updates: int = 0  # updates on the demonstrations alone before the agent acts
     demo_share: float = 0.0  # share of every later batch drawn from the demonstrations (replay.MixedReplay)
     margin: float = 0.05  # large-margin loss: Q units (reward x reward_scale) the teacher's action must lead by
-    margin_weight: float = 0.0  # weight of the margin loss on teacher (expert) transitions, 0 = off
+    margin_weight: float = 0.0  # weight of the margin loss on rows with the teacher's action, 0 = off
     l2_weight: float = 0.0  # weight of the L2 penalty on the online net's weights (sum of squares), 0 = off
     teacher_explore_start: float = 0.0  # share of the agent's env actions the teacher takes at the start
     teacher_explore_steps: int = 1_000_000  # env steps over which that share decays linearly to 0
+    teacher_label_share: float = 0.0  # share of the agent's own env steps the teacher labels (DAgger): margin loss
     teacher: dict = field(default_factory=dict)  # tb3nav.sim.teacher.TeacherConfig fields
     # --- prioritised replay (Schaul et al. 2016; training/priority.py; off by default) ------
     prioritized: bool = False  # draw batches by |TD error|^per_alpha, importance-weighted (else uniform)
@@ -206,8 +208,8 @@ class TrainConfig:
             return
         rules = {"worlds": (self.worlds == "stage", "'mixture' (its envs cannot save their state)"),
                  "guard": (not self.guard, "true (the safety guard's state is not saved)"),
-                 "demo_steps": (not self.demo_steps and not self.teacher_explore_start,
-                                "> 0 / teacher_explore_start > 0 (the teacher and its demonstrations are not saved)"),
+                 "demo_steps": (not self.uses_teacher, "> 0 / teacher_explore_start > 0 / teacher_label_share > 0 "
+                                "(the teacher and its demonstrations are not saved)"),
                  "n_step": (self.n_step == 1, "> 1 (the n-step fold's pending steps are not saved)"),
                  "prioritized": (not self.prioritized, "true (the replay priorities are not saved)")}
         for name, (ok, why) in rules.items():
@@ -223,17 +225,25 @@ class TrainConfig:
         if self.prioritized and self.loss_outputs == "all":
             raise ConfigError("prioritized: needs loss_outputs=taken (a TD error per sampled transition)")
 
+    @property
+    def uses_teacher(self) -> bool:
+        """Whether the run asks the privileged teacher (demonstrations, exploration share or labels)."""
+        return bool(self.demo_steps or self.teacher_explore_start or self.teacher_label_share)
+
     def _check_teacher(self) -> None:
         """The DQfD fields: ranges, and demonstrations where a setting needs them."""
         _check("demo_share", 0.0 <= self.demo_share < 1.0, "must be in [0, 1)")
         _check("teacher_explore_start", 0.0 <= self.teacher_explore_start <= 1.0, "must be in [0, 1]")
+        _check("teacher_label_share", 0.0 <= self.teacher_label_share <= 1.0, "must be in [0, 1]")
+        if self.teacher_label_share > 0 and self.margin_weight <= 0:
+            raise ConfigError("teacher_label_share: the labels feed only the margin loss; set margin_weight > 0")
         for name in ("margin", "margin_weight", "l2_weight"):
             _check(name, math.isfinite(getattr(self, name)) and getattr(self, name) >= 0, "must be >= 0")
         if (self.pretrain_updates or self.demo_share) and not self.demo_steps:
             raise ConfigError("pretrain_updates/demo_share: need demonstrations (demo_steps > 0)")
-        uses_teacher = self.demo_steps or self.teacher_explore_start
-        if uses_teacher and self.loss_outputs == "all":
-            raise ConfigError("demo_steps/teacher_explore_start: need loss_outputs=taken (DQfD's losses)")
+        if self.uses_teacher and self.loss_outputs == "all":
+            raise ConfigError("demo_steps/teacher_explore_start/teacher_label_share: need loss_outputs=taken "
+                              "(DQfD's losses)")
         if self.teacher:
             from tb3nav.sim.teacher import TeacherConfig
 
@@ -272,7 +282,7 @@ class TrainConfig:
         from tb3nav.training.network import NetworkConfig
 
         return NetworkConfig(hidden=self.hidden, dropout=self.dropout, activation=self.activation,
-                             pool_groups=self.pool_groups())
+                             pool_groups=self.pool_groups(), dueling=self.dueling)
 
     # ---- serialisation ------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:

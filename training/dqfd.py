@@ -6,7 +6,7 @@
 - :func:`l2_penalty`: the sum of squares of the network's weights (biases excluded).
 - :func:`teacher_share_at`: the share of the agent's env actions the teacher takes (linear decay).
 - :func:`collect_demonstrations`: the teacher drives every env; its transitions (n-step folded
-  like the agent's) go into a demonstration buffer, all flagged expert.
+  like the agent's) go into a demonstration buffer, each with its action as the teacher's.
 - :func:`pretrain`: TD + margin + L2 updates on demonstrations alone (the learner's own update).
 
 Units: Q values and the margin are in learning units (reward x ``reward_scale``).
@@ -52,7 +52,7 @@ def teacher_share_at(cfg, env_steps: int) -> float:
 def collect_demonstrations(env: Any, teacher: Any, obs: np.ndarray, store: TransitionStore, env_steps: int,
                            reward_scale: float, goal_is_terminal: bool) -> tuple[np.ndarray, dict[str, Any]]:
     """Let ``teacher`` drive every env of ``env`` for at least ``env_steps`` env steps (whole
-    vector steps); every transition goes to ``store`` flagged expert. Returns the last obs
+    vector steps); every transition goes to ``store`` with its action as the teacher's. Returns the last obs
     (the agent continues from there) and counts (steps, episodes ended, goals, collisions)."""
     k = int(env.num_envs)
     steps = goals = collisions = ended = 0
@@ -61,7 +61,7 @@ def collect_demonstrations(env: Any, teacher: Any, obs: np.ndarray, store: Trans
         next_obs, reward, terminated, truncated, info = env.step(actions)
         t = make_transition(obs, actions, reward, next_obs, terminated, truncated, info, reward_scale=reward_scale,
                             goal_is_terminal=goal_is_terminal, goal_outcome=OUTCOME_GOAL)
-        store.add(t, np.ones(k, dtype=bool))
+        store.add(t, actions)  # every action is the teacher's
         outcome = np.asarray(info.get("outcome", np.zeros(k, dtype=np.int64)))
         goals += int((outcome == OUTCOME_GOAL).sum())
         collisions += int(np.asarray(terminated, dtype=bool).sum() - (outcome == OUTCOME_GOAL)[terminated].sum())

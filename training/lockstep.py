@@ -76,7 +76,9 @@ def check_supported(cfg: TrainConfig) -> None:
              "on_goal": (cfg.on_goal == "reset", "must be 'reset'"),
              "guard": (not cfg.guard, "must be false (the lockstep envs step without the safety rules)"),
              "pool_from": (not cfg.pool_from, "must be empty (the batched backward is the plain MLP's)"),
-             "prioritized": (not cfg.prioritized, "must be false (lockstep replays are uniform)")}
+             "dueling": (not cfg.dueling, "must be false (the batched backward is the plain MLP's)"),
+             "prioritized": (not cfg.prioritized, "must be false (lockstep replays are uniform)"),
+             "uses_teacher": (not cfg.uses_teacher, "must be false (the lockstep envs have no teacher)")}
     for name, (ok, why) in rules.items():
         if not ok:
             raise LockstepError(f"lockstep run seed {cfg.seed} ({cfg.preset}): {name} {getattr(cfg, name)!r} {why}")

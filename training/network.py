@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from itertools import islice
 
 import torch
@@ -16,13 +16,15 @@ class NetworkConfig:
 
     ``pool_groups`` (empty = off): the min-pooled view of a warm start
     (:func:`tb3nav.training.pooling.pool_groups`): view input ``j`` = the minimum of the state's
-    entries ``pool_groups[j]``; see :class:`QNetwork`.
+    entries ``pool_groups[j]``; see :class:`QNetwork`. ``dueling``: Q = V + A - mean(A) (Wang et
+    al., 2016) over the last hidden layer instead of one linear output.
     """
 
     hidden: tuple[int, ...] = (64, 64)
     dropout: float = 0.2
     activation: str = "relu"  # relu | tanh | elu
     pool_groups: tuple[tuple[int, ...], ...] = ()
+    dueling: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
@@ -52,6 +54,10 @@ class QNetwork(nn.Module):
     before the first activation: ``act(net[0](view) + full(state))``. With ``full`` at zero the
     Q-values are the narrow network's on the view, bit for bit (0 * x sums to an exact 0 for
     finite states). In ONNX: Gather + ReduceMin, two Gemm/MatMul, Add.
+
+    With ``config.dueling`` the last Linear of ``net`` is the advantage head A and ``value`` (Linear
+    to 1) the state value V, both on the last hidden layer: ``Q = V + A - mean_a A``. In ONNX: one
+    more Gemm, ReduceSum, Mul, Sub, Add.
     """
 
     def __init__(self, state_dim: int, num_actions: int, config: NetworkConfig | None = None) -> None:
@@ -81,15 +87,24 @@ class QNetwork(nn.Module):
             self.register_buffer("pool_index", idx, persistent=False)  # derived from the config, not saved
             self.full = nn.Linear(self.state_dim, int(config.hidden[0]), bias=False)
             nn.init.zeros_(self.full.weight)
+        self.value: nn.Linear | None = nn.Linear(width, 1) if config.dueling else None
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
+        last = len(self.net) - 1  # the output Linear (the advantage head when dueling)
         if self.full is None:
-            return self.net(state)
-        view = state.index_select(-1, self.pool_index.flatten()).unflatten(-1, self.pool_index.shape).amin(dim=-1)
-        h = self.net[0](view) + self.full(state)
-        for layer in islice(self.net, 1, None):
-            h = layer(h)
-        return h
+            h = state
+            for layer in islice(self.net, 0, last):
+                h = layer(h)
+        else:
+            view = state.index_select(-1, self.pool_index.flatten()).unflatten(-1, self.pool_index.shape).amin(dim=-1)
+            h = self.net[0](view) + self.full(state)
+            for layer in islice(self.net, 1, last):
+                h = layer(h)
+        out = self.net[last](h)
+        if self.value is None:
+            return out
+        # mean over actions as a sum x 1/A: ONNX ReduceSum (ReduceMean does not convert from opset 18 to 17)
+        return self.value(h) + out - out.sum(dim=-1, keepdim=True) * (1.0 / self.num_actions)
 
     def warm_start_from(self, narrow: "QNetwork") -> None:
         """The weights of ``narrow`` (a plain MLP on this network's pooled view: same hidden sizes,
@@ -99,6 +114,21 @@ class QNetwork(nn.Module):
         with torch.no_grad():
             self.net.load_state_dict(narrow.net.state_dict())
             self.full.weight.zero_()
+
+
+    def dueling_from(self, plain: "QNetwork") -> None:
+        """The Q-function of ``plain`` (the same network without the dueling head) as this dueling
+        network's: hidden layers copied, A = plain's output layer, V = the mean of its rows, so
+        ``V + A - mean(A)`` is plain's ``W h + b`` (equal up to float rounding)."""
+        if self.value is None or plain.value is not None or plain.config != replace(self.config, dueling=False):
+            raise ValueError("dueling_from: needs a dueling network and the same network without the head")
+        with torch.no_grad():
+            self.net.load_state_dict(plain.net.state_dict())
+            if self.full is not None:
+                self.full.load_state_dict(plain.full.state_dict())
+            out = plain.net[len(plain.net) - 1]
+            self.value.weight.copy_(out.weight.mean(dim=0, keepdim=True))
+            self.value.bias.copy_(out.bias.mean().reshape(1))
 
 
 def lecun_uniform_(module: nn.Module, generator: torch.Generator | None = None) -> nn.Module:

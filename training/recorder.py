@@ -212,7 +212,8 @@ class RunRecorder:
         return counters
 
     def _init_from(self, learner) -> None:
-        """``init_from``'s weights into both networks: the same contract and network, or (a warm
+        """``init_from``'s weights into both networks: the same contract and network, the same
+        network without the dueling heads (its Q kept, :meth:`QNetwork.dueling_from`), or (a warm
         start, ``pool_from``) a plain network of the narrower contract this run pools to: its
         weights on the pooled view, zeros on the whole state. Anything else: CheckpointError."""
         cfg, path = self.cfg, self.cfg.init_from
@@ -238,6 +239,10 @@ class RunRecorder:
                     "; to start a wider state from a narrower one's weights set pool_from (docs/training.md)")
             raise ckpt_io.CheckpointError(
                 f"init_from {path}: its contract differs from this run's contract{hint}")
+        if learner.net_cfg.dueling and src.config == replace(learner.net_cfg, dueling=False):
+            learner.online.dueling_from(src)  # a plain network's Q as the dueling heads' start
+            learner.target.load_state_dict(learner.online.state_dict())
+            return
         if src.config != learner.net_cfg:
             raise ckpt_io.CheckpointError(
                 f"init_from {path}: network {src.config} differs from this run's {learner.net_cfg}")

@@ -3,9 +3,11 @@ step stores, and the mix of teacher and own data.
 
 Stores ``obs, action, reward, next_obs, terminated``, separately ``truncated`` (kept for
 analysis; truncated transitions bootstrap, so the learner only reads ``terminated``) and
-``expert`` (the action was the teacher's: DQfD's margin loss applies); with ``with_discount``
-also each transition's bootstrap discount (gamma**m of an m-step return). Memory:
-``capacity * (2 * obs_dim * 4 + 8 + 4 + 4 + 1 + 1)`` bytes (+ 4 with discounts), about 226 MB for
+``teacher_action`` (the teacher's action at s, -1 where it was not asked: DQfD's margin loss
+applies to the rows that have one; it equals ``action`` where the teacher acted, and may differ
+where it only labelled the agent's state); with ``with_discount`` also each transition's
+bootstrap discount (gamma**m of an m-step return). Memory:
+``capacity * (2 * obs_dim * 4 + 8 + 4 + 4 + 1 + 8)`` bytes (+ 4 with discounts), about 233 MB for
 1,000,000 x 26 floats.
 With ``device`` (a torch device) the arrays are torch tensors there and :meth:`sample`
 returns tensors on it (the GPU path; the indices come from the same numpy generator).
@@ -25,7 +27,8 @@ import numpy as np
 
 
 # The arrays every ReplayBuffer stores (see the module docstring), in :meth:`ReplayBuffer.arrays` order.
-ARRAY_FIELDS = ("obs", "next_obs", "action", "reward", "terminated", "truncated", "expert")
+ARRAY_FIELDS = ("obs", "next_obs", "action", "reward", "terminated", "truncated", "teacher_action")
+NO_TEACHER = -1  # teacher_action of a row the teacher was not asked about
 
 
 class ReplayBuffer:
@@ -47,7 +50,7 @@ class ReplayBuffer:
         self.reward = self._zeros(c, np.float32)
         self.terminated = self._zeros(c, np.float32)
         self.truncated = self._zeros(c, np.bool_)
-        self.expert = self._zeros(c, np.bool_)
+        self.teacher_action = self._full(c, NO_TEACHER, np.int64)
         self.discount = self._zeros(c, np.float32) if with_discount else None
         self.pos = 0
         self.size = 0
@@ -61,6 +64,11 @@ class ReplayBuffer:
 
         return torch.zeros(shape, dtype=getattr(torch, np.dtype(dtype).name if dtype is not np.bool_ else "bool"),
                            device=self.device)
+
+    def _full(self, shape, value, dtype):
+        a = self._zeros(shape, dtype)
+        a[:] = value
+        return a
 
     def _put(self, arr, idx: np.ndarray, values: np.ndarray) -> None:
         if self.device is None:
@@ -82,11 +90,11 @@ class ReplayBuffer:
         terminated: np.ndarray,
         truncated: np.ndarray | None = None,
         discount: np.ndarray | None = None,
-        expert: np.ndarray | None = None,
+        teacher_action: np.ndarray | None = None,
     ) -> None:
         """Add a batch of K transitions (arrays with leading dimension K); ``discount`` (K,) is
-        required exactly when the buffer was made ``with_discount``; ``expert`` (K,) bool
-        marks teacher actions (default none)."""
+        required exactly when the buffer was made ``with_discount``; ``teacher_action`` (K,)
+        int, the teacher's action at each s (default :data:`NO_TEACHER`, none)."""
         obs = np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim)
         k = obs.shape[0]
         next_obs = np.asarray(next_obs, dtype=np.float32).reshape(k, self.obs_dim)
@@ -97,16 +105,17 @@ class ReplayBuffer:
         if (discount is None) != (self.discount is None):
             raise ValueError("replay: pass discount exactly when the buffer was made with_discount")
         disc = None if discount is None else np.asarray(discount, dtype=np.float32).reshape(k)
-        expert = np.zeros(k, dtype=bool) if expert is None else np.asarray(expert, dtype=bool).reshape(k)
+        teacher_action = np.full(k, NO_TEACHER, dtype=np.int64) if teacher_action is None else \
+            np.asarray(teacher_action, dtype=np.int64).reshape(k)
         if k > self.capacity:  # keep only the newest
             obs, next_obs, action, reward = obs[-self.capacity:], next_obs[-self.capacity:], action[-self.capacity:], reward[-self.capacity:]
             terminated, truncated = terminated[-self.capacity:], truncated[-self.capacity:]
             disc = None if disc is None else disc[-self.capacity:]
-            expert = expert[-self.capacity:]
+            teacher_action = teacher_action[-self.capacity:]
             k = self.capacity
         idx = (self.pos + np.arange(k)) % self.capacity
         for arr, val in ((self.obs, obs), (self.next_obs, next_obs), (self.action, action), (self.reward, reward),
-                         (self.terminated, terminated), (self.truncated, truncated), (self.expert, expert)):
+                         (self.terminated, terminated), (self.truncated, truncated), (self.teacher_action, teacher_action)):
             self._put(arr, idx, val)
         if disc is not None:
             self._put(self.discount, idx, disc)
@@ -121,7 +130,7 @@ class ReplayBuffer:
         i = self.pos
         self.obs[i], self.next_obs[i], self.action[i] = obs, next_obs, action
         self.reward[i], self.terminated[i], self.truncated[i] = reward, terminated, truncated
-        self.expert[i] = False
+        self.teacher_action[i] = NO_TEACHER
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
         self.added += 1
@@ -155,11 +164,11 @@ class ReplayBuffer:
                 raise ValueError(f"replay: {name} is {new.dtype} {new.shape}, expected {dtype} {want}")
             if self.device is None:
                 cur[:size] = new
-                cur[size:] = 0
+                cur[size:] = NO_TEACHER if name == "teacher_action" else 0
             else:
                 import torch
 
-                cur.zero_()
+                cur.fill_(NO_TEACHER if name == "teacher_action" else 0)
                 cur[:size] = torch.as_tensor(new, device=self.device)
         self.pos, self.size, self.added = pos, size, size
 
@@ -183,7 +192,7 @@ class ReplayBuffer:
             "next_obs": self.next_obs[idx],
             "terminated": self.terminated[idx],
             "truncated": self.truncated[idx],
-            "expert": self.expert[idx],
+            "teacher_action": self.teacher_action[idx],
         }
         if self.discount is not None:
             batch["discount"] = self.discount[idx]
@@ -207,16 +216,18 @@ class NStepFolder:
         self.obs = np.zeros((self.n, self.k, int(obs_dim)), dtype=np.float32)
         self.action = np.zeros((self.n, self.k), dtype=np.int64)
         self.reward = np.zeros((self.n, self.k), dtype=np.float64)
-        self.expert = np.zeros((self.n, self.k), dtype=bool)
+        self.teacher_action = np.full((self.n, self.k), NO_TEACHER, dtype=np.int64)
         self.count = np.zeros(self.k, dtype=np.int64)  # pending starts per env (<= n)
         self.t = 0
 
-    def push(self, obs, action, reward, next_obs, terminated, truncated, expert=None) -> dict[str, np.ndarray] | None:
+    def push(self, obs, action, reward, next_obs, terminated, truncated,
+             teacher_action=None) -> dict[str, np.ndarray] | None:
         """Add one vector step (arrays (K, ...)); the complete n-step transitions, or None.
-        ``expert`` (K,) marks teacher actions; a folded transition keeps its first step's."""
+        ``teacher_action`` (K,) the teacher's action at s (default none); a folded transition
+        keeps its first step's."""
         n, slot = self.n, self.t % self.n
         self.obs[slot], self.action[slot], self.reward[slot] = obs, action, reward
-        self.expert[slot] = False if expert is None else expert
+        self.teacher_action[slot] = NO_TEACHER if teacher_action is None else teacher_action
         self.count = np.minimum(self.count + 1, n)
         done = np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
         rows, ages, returns = [], [], []
@@ -237,7 +248,7 @@ class NStepFolder:
             "obs": self.obs[starts, i], "action": self.action[starts, i], "reward": np.concatenate(returns),
             "next_obs": np.asarray(next_obs)[i], "terminated": np.asarray(terminated, dtype=bool)[i],
             "truncated": np.asarray(truncated, dtype=bool)[i], "discount": self.gamma ** (age + 1.0),
-            "expert": self.expert[starts, i],
+            "teacher_action": self.teacher_action[starts, i],
         }
 
 
@@ -274,19 +285,20 @@ class TransitionStore:
         self.buffer = buffer
         self.folder = NStepFolder(num_envs, n_step, gamma, buffer.obs_dim) if n_step > 1 else None
 
-    def add(self, t: dict[str, np.ndarray], expert: np.ndarray | None = None) -> None:
-        """Store one step's transitions (:func:`make_transition`); ``expert`` (K,) bool."""
+    def add(self, t: dict[str, np.ndarray], teacher_action: np.ndarray | None = None) -> None:
+        """Store one step's transitions (:func:`make_transition`); ``teacher_action`` (K,) int,
+        :data:`NO_TEACHER` where the teacher was not asked."""
         if self.folder is None:
             self.buffer.add(t["obs"], t["action"], t["reward"], t["next_obs"], t["terminated"], t["truncated"],
-                            expert=expert)
+                            teacher_action=teacher_action)
         elif (folded := self.folder.push(t["obs"], t["action"], t["reward"], t["next_obs"], t["terminated"],
-                                         t["truncated"], expert)) is not None:
+                                         t["truncated"], teacher_action)) is not None:
             self.buffer.add(**folded)
 
 
 class MixedReplay:
     """Batches with a share of demonstrations: each batch of B draws ``round_stochastic(share x
-    B)`` transitions from ``demo`` (all flagged expert) and the rest from ``own`` (DQfD's
+    B)`` transitions from ``demo`` (each the teacher's action) and the rest from ``own`` (DQfD's
     replay with teacher data kept in it); the demo count per batch is floor(share B) or one
     more, so its mean over batches is exactly share x B."""
 
@@ -308,8 +320,7 @@ class MixedReplay:
         m = self.demo_count(int(batch_size))
         parts = [b.sample(c) for b, c in ((self.demo, m), (self.own, batch_size - m)) if c > 0]
         if m > 0:  # every demonstration is the teacher's action
-            parts[0]["expert"] = parts[0]["expert"].astype(bool) | True if self.demo.device is None \
-                else parts[0]["expert"].fill_(True)
+            parts[0]["teacher_action"] = parts[0]["action"]
         if len(parts) == 1:
             return parts[0]
         if self.own.device is None:

@@ -3,9 +3,11 @@
 Format: an uncompressed ``.npz`` (``np.savez``) named ``replay-<vector step, 12 digits>.npz``
 holding the buffer's filled rows (:meth:`ReplayBuffer.arrays`: ``obs``, ``next_obs``
 (size, obs_dim) float32, ``action`` int64, ``reward``, ``terminated`` float32, ``truncated``,
-``expert`` bool, and ``discount`` float32 with n-step) and ``meta``, a JSON string: ``file``,
+``teacher_action`` int64, -1 where the teacher was not asked, and ``discount`` float32 with
+n-step; a file from before ``teacher_action``, with its ``expert`` bool, loads as
+``teacher_action = action`` on its expert rows) and ``meta``, a JSON string: ``file``,
 ``capacity``, ``obs_dim``, ``pos``, ``size`` and the run's ``vector_steps``, ``env_steps`` and
-``episodes`` when it was written. About 226 MB for 1,000,000 x 26-float transitions.
+``episodes`` when it was written. About 233 MB for 1,000,000 x 26-float transitions.
 
 Consistency with ``last.pt``: the replay file is written first (atomically: temp file, fsync,
 rename), then ``last.pt`` records its ``meta`` (plus its size in bytes), then older replay files
@@ -26,7 +28,7 @@ import numpy as np
 
 from tb3nav.provenance import atomic_write_bytes
 from tb3nav.training.checkpoint import CheckpointError, CheckpointWriteError
-from tb3nav.training.replay import ReplayBuffer
+from tb3nav.training.replay import NO_TEACHER, ReplayBuffer
 
 REPLAY_GLOB = "replay-*.npz"
 # Temp files of a replay write killed mid-way (tb3nav.provenance.temp_beside's names).
@@ -87,6 +89,8 @@ def load_replay(folder: str | os.PathLike, buffer: ReplayBuffer, meta: dict[str,
     if (saved["capacity"], saved["obs_dim"]) != (buffer.capacity, buffer.obs_dim):
         raise CheckpointError(f"replay buffer {path}: capacity {saved['capacity']} x {saved['obs_dim']}, this run's "
                               f"buffer {buffer.capacity} x {buffer.obs_dim}")
+    if {"expert", "action"} <= set(arrays) and "teacher_action" not in arrays:  # written before teacher labels
+        arrays["teacher_action"] = np.where(arrays.pop("expert"), arrays["action"], NO_TEACHER).astype(np.int64)
     try:
         buffer.restore(arrays, saved["pos"], saved["size"])
     except ValueError as exc:

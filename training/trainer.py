@@ -13,8 +13,10 @@ Learning from the privileged teacher (DQfD, :mod:`tb3nav.training.dqfd`), all of
 ``demo_steps`` of teacher demonstrations are collected first (every env driven by the teacher),
 then ``pretrain_updates`` on them alone; later batches draw ``demo_share`` from them
 (:class:`~tb3nav.training.replay.MixedReplay`), and the teacher takes a decaying share
-``teacher_explore_start`` of the agent's own actions. The update is Double DQN's (n-step) TD
-loss plus ``margin_weight`` x the large-margin loss on expert transitions plus ``l2_weight`` x
+``teacher_explore_start`` of the agent's own actions and labels a share ``teacher_label_share``
+of the agent's own states with the action it would take there (DAgger, Ross et al. 2011). The
+update is Double DQN's (n-step) TD loss plus ``margin_weight`` x the large-margin loss on the
+rows with a teacher action (demonstrations, its share of actions, its labels) plus ``l2_weight`` x
 the weights' sum of squares. ``prioritized`` draws the batches by |TD error|
 (:mod:`tb3nav.training.priority`, importance-weighted loss). ``device`` puts the networks, the
 replay and the update on a GPU.
@@ -52,7 +54,7 @@ from tb3nav.training.recorder import (CSV_FIELDS, OUTCOME_GOAL, OUTCOME_NAMES, R
                                       RunFolderError, RunRecorder, prepare_run_folder)
 from tb3nav.training.dqfd import collect_demonstrations, l2_penalty, large_margin_loss, pretrain, teacher_share_at
 from tb3nav.training.priority import PrioritizedReplay, beta_at
-from tb3nav.training.replay import MixedReplay, ReplayBuffer, TransitionStore, make_transition
+from tb3nav.training.replay import NO_TEACHER, MixedReplay, ReplayBuffer, TransitionStore, make_transition
 from tb3nav.training.targets import (bootstrap_from_online, keras_fit_batches, keras_rows, robotis_global_step,
                                      td_target)
 
@@ -136,7 +138,7 @@ class Learner:
                          self.online if online_targets else self.target, gamma)
 
     def update(self, batch: dict, online_targets: bool = False) -> float:
-        """One TD update (+ the margin loss on the batch's expert rows and the L2 penalty when
+        """One TD update (+ the margin loss on the rows with a teacher action and the L2 penalty when
         their weights are > 0); ``online_targets``: bootstrap from the online net (ROBOTIS's
         first steps)."""
         cfg = self.cfg
@@ -153,10 +155,11 @@ class Learner:
             self.last_td_abs = (q - y).detach().abs().cpu().numpy()
         else:
             loss = self._loss(q, y)
-        if cfg.margin_weight > 0 and "expert" in batch:
-            expert = self._tensor(batch["expert"]).to(torch.bool)
-            if bool(expert.any()):
-                loss = loss + cfg.margin_weight * large_margin_loss(q_all[expert], act[expert], cfg.margin).mean()
+        if cfg.margin_weight > 0 and "teacher_action" in batch:
+            a_e = self._tensor(batch["teacher_action"]).to(torch.int64)
+            asked = a_e >= 0  # NO_TEACHER rows have no teacher action
+            if bool(asked.any()):
+                loss = loss + cfg.margin_weight * large_margin_loss(q_all[asked], a_e[asked], cfg.margin).mean()
         if cfg.l2_weight > 0:
             loss = loss + cfg.l2_weight * l2_penalty(self.online)
         self._step(loss)
@@ -254,7 +257,7 @@ class Trainer:
         k = int(env.num_envs)
         store = TransitionStore(buffer, k, cfg.n_step, cfg.gamma)
         teacher = None
-        if cfg.demo_steps or cfg.teacher_explore_start:
+        if cfg.uses_teacher:
             from tb3nav.training.envs import make_teacher
 
             teacher = make_teacher(cfg, env)
@@ -291,10 +294,14 @@ class Trainer:
                 q = learner.q_values(obs)
                 explore = np_rng.random(k) < eps
                 actions = np.where(explore, np_rng.integers(0, num_actions, size=k), q.argmax(axis=1))
-                expert = None  # the teacher takes a decaying share of the actions
-                share = teacher_share_at(cfg, int(counters["env_steps"])) if teacher is not None else 0.0
-                if share > 0 and (expert := np_rng.random(k) < share).any():
-                    actions = np.where(expert, teacher.act(expert), actions)  # only those searched
+                teacher_action = None  # the teacher takes a decaying share of the actions, and labels a share
+                if teacher is not None:  # (no draws for a part that is off: E's runs replay exactly)
+                    share = teacher_share_at(cfg, int(counters["env_steps"]))
+                    acts = np_rng.random(k) < share if share > 0 else np.zeros(k, dtype=bool)
+                    asked = acts | (np_rng.random(k) < cfg.teacher_label_share) if cfg.teacher_label_share else acts
+                    if asked.any():  # only those searched
+                        teacher_action = np.where(asked, teacher.act(asked), NO_TEACHER)
+                        actions = np.where(acts, teacher_action, actions)
                 # step the K envs
                 next_obs, reward, terminated, truncated, info = env.step(actions)
                 reward = np.asarray(reward, dtype=np.float64)
@@ -304,7 +311,7 @@ class Trainer:
                 # store (s, a, r * scale, s', terminated, truncated); a goal ends bootstrapping when goal_is_terminal
                 store.add(make_transition(obs, actions, reward, next_obs, terminated, truncated, info,
                                           reward_scale=cfg.reward_scale, goal_is_terminal=cfg.goal_is_terminal,
-                                          goal_outcome=OUTCOME_GOAL), expert)
+                                          goal_outcome=OUTCOME_GOAL), teacher_action)
                 obs = next_obs
                 done = terminated | truncated
                 rec.record_step(eps, q, reward, outcome, done, info)

@@ -1,5 +1,6 @@
 """DQfD around Double DQN: the large-margin loss, L2, the teacher/own replay mix, the decaying
-teacher share, the config fields, the learner device, and a short run with demonstrations."""
+teacher share, the teacher's labels of the agent's own states, the config fields, the learner
+device, and a short run with demonstrations."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import torch
 
 from tb3nav.training.config import ConfigError, make_config, parse_set
 from tb3nav.training.dqfd import l2_penalty, large_margin_loss, teacher_share_at
-from tb3nav.training.replay import MixedReplay, ReplayBuffer
+from tb3nav.training.replay import NO_TEACHER, MixedReplay, ReplayBuffer
 from tb3nav.training.trainer import DeviceError, Learner, Trainer, prepare_run_folder, resolve_device
 
 
@@ -53,7 +54,8 @@ def test_replay_mix_matches_its_configured_share(share):
         s = mix.sample(b)
         from_demo = s["obs"][:, 0] == 7.0
         assert s["obs"].shape == (b, 2)
-        assert np.array_equal(s["expert"], from_demo)  # demonstrations and only they are expert
+        # demonstrations, and only they, carry the teacher's action: their own action
+        assert np.array_equal(s["teacher_action"], np.where(from_demo, s["action"], NO_TEACHER))
         counts.append(int(from_demo.sum()))
     lo = int(np.floor(share * b))
     assert set(counts) <= {lo, lo + 1}
@@ -105,8 +107,9 @@ def test_replay_on_a_torch_device_samples_what_the_numpy_replay_samples():
         k = 20
         args = (rng.random((k, 3)), rng.integers(0, 5, k), rng.random(k), rng.random((k, 3)), rng.random(k) < 0.3,
                 rng.random(k) < 0.2)
-        a.add(*args, discount=rng.random(k), expert=rng.random(k) < 0.5)
-        b.add(*args, discount=a.discount[(a.pos - k + np.arange(k)) % 50], expert=a.expert[(a.pos - k + np.arange(k)) % 50])
+        a.add(*args, discount=rng.random(k), teacher_action=rng.integers(-1, 5, k))
+        last = (a.pos - k + np.arange(k)) % 50
+        b.add(*args, discount=a.discount[last], teacher_action=a.teacher_action[last])
     sa, sb = a.sample(32), b.sample(32)
     assert set(sa) == set(sb)
     for key in sa:
@@ -158,3 +161,100 @@ def test_tb3nav_train_refuses_device_cuda_without_a_gpu_before_writing_anything(
     rc = cli_train.main(parser.parse_args(["--stage", "1", "--out", str(out), "--set", "device=cuda"]))
     assert rc == 2 and not out.exists()
     assert "device=cuda: torch sees no CUDA GPU" in capsys.readouterr().err
+
+
+def test_the_margin_loss_takes_the_teachers_label_not_the_agents_action():
+    """The margin term is on the rows with a teacher action, against that action."""
+    cfg = make_config("fast", parse_set(["margin_weight=0.7", "margin=0.3", "hidden=16,16"]))
+    rng = np.random.default_rng(5)
+    b = 32
+    batch = {"obs": rng.random((b, 26), dtype=np.float32), "action": np.zeros(b, dtype=np.int64),
+             "reward": rng.random(b, dtype=np.float32), "next_obs": rng.random((b, 26), dtype=np.float32),
+             "terminated": np.zeros(b, dtype=np.float32), "truncated": np.zeros(b, dtype=bool)}
+    label = np.select([np.arange(b) % 3 == 0, np.arange(b) % 6 == 1], [2, 0], NO_TEACHER)  # the agent took 0
+
+    def loss_of(teacher_action):
+        torch.manual_seed(0)
+        learner = Learner(cfg, 26, 5)
+        with torch.no_grad():
+            q = learner.online(torch.from_numpy(batch["obs"]))
+        return learner.update({**batch, "teacher_action": teacher_action}), q
+
+    plain, q = loss_of(np.full(b, NO_TEACHER))
+    labelled, _ = loss_of(label)
+    asked = label >= 0
+    want = 0.7 * large_margin_loss(q[torch.from_numpy(asked)], torch.from_numpy(label[asked]), 0.3).mean()
+    assert labelled - plain == pytest.approx(want.item(), rel=1e-4)
+    assert want.item() > 0.01  # a real difference, and not the one of the taken action 0:
+    other = 0.7 * large_margin_loss(q[torch.from_numpy(asked)], torch.zeros(int(asked.sum()), dtype=torch.int64), 0.3)
+    assert abs(other.mean().item() - want.item()) > 1e-3
+
+
+class _ConstantTeacher:
+    """A stand-in teacher that answers action 3 for every env it is asked about."""
+
+    def __init__(self, k):
+        self.masks = []
+        self.k = k
+
+    def act(self, mask=None):
+        self.masks.append(np.ones(self.k, dtype=bool) if mask is None else np.array(mask))
+        return np.full(self.k, 3, dtype=np.int64)
+
+
+def test_teacher_labels_mark_the_configured_share_of_own_steps_and_leave_the_actions_the_agents(
+        tmp_path, monkeypatch):
+    import tb3nav.training.envs as envs
+    import tb3nav.training.trainer as trainer_mod
+
+    teachers, stored = [], []
+    monkeypatch.setattr(envs, "make_teacher", lambda cfg, env: teachers.append(_ConstantTeacher(env.num_envs))
+                        or teachers[-1])
+
+    class SpyStore(trainer_mod.TransitionStore):
+        def add(self, t, teacher_action=None):
+            stored.append((np.array(t["action"]), None if teacher_action is None else np.array(teacher_action)))
+            super().add(t, teacher_action)
+
+    monkeypatch.setattr(trainer_mod, "TransitionStore", SpyStore)
+    cfg = make_config("fast", {"stage": 1}, parse_set([
+        "num_envs=8", "minutes=0", "episodes=0", "total_steps=2400", "train_start=200", "batch_size=32",
+        "hidden=16,16", "tensorboard=false", "checkpoint_every=0", "teacher_label_share=0.3", "margin_weight=1.0",
+        "epsilon_start=0.5", "epsilon_decay_steps=2400", "init=lecun_uniform"]))  # seeded init: the same run each time
+    prepare_run_folder(tmp_path / "run", resume=False, force=False)
+    Trainer(cfg, tmp_path / "run", progress=False).run()
+    actions = np.concatenate([a for a, _ in stored])
+    labels = np.concatenate([np.full(a.shape, NO_TEACHER) if ta is None else ta for a, ta in stored])
+    asked = labels >= 0
+    assert actions.size >= 2400
+    assert asked.mean() == pytest.approx(0.3, abs=0.05)  # the configured share (2400 draws: sd 0.009)
+    assert set(labels[asked]) == {3}  # the teacher's answer, where it was asked
+    masks = np.concatenate(teachers[0].masks)
+    assert masks.sum() == asked.sum()  # searched only where it labels
+    early, late = slice(0, 200), slice(-600, None)  # before the first update; the last quarter
+    assert (actions[early][asked[early]] != 3).mean() > 0.5  # the agent acts, the labels do not replace its actions
+    assert (actions[late] == 3).mean() > 0.8  # but the margin loss teaches them: the agent now answers 3
+
+
+def test_demonstrations_store_each_action_as_the_teachers():
+    from tb3nav.training.dqfd import collect_demonstrations
+    from tb3nav.training.envs import make_train_env
+    from tb3nav.training.replay import TransitionStore
+
+    cfg = make_config("fast", {"stage": 1}, parse_set(["num_envs=3"]))
+    env = make_train_env(cfg)
+    obs, _ = env.reset(seed=1)
+    buf = ReplayBuffer(200, obs.shape[1], with_discount=True)
+    teacher = _ConstantTeacher(3)
+    collect_demonstrations(env, teacher, obs, TransitionStore(buf, 3, 3, 0.99), 60, 0.01, True)
+    assert len(buf) > 0 and np.array_equal(buf.teacher_action[: len(buf)], buf.action[: len(buf)])
+    assert set(buf.action[: len(buf)]) == {3}
+
+
+def test_labels_need_the_margin_loss():
+    with pytest.raises(ConfigError, match="margin_weight"):
+        make_config("fast", parse_set(["teacher_label_share=0.5"]))
+    with pytest.raises(ConfigError, match="teacher_label_share"):
+        make_config("fast", parse_set(["teacher_label_share=1.5", "margin_weight=1"]))
+    assert make_config("fast", parse_set(["teacher_label_share=0.5", "margin_weight=1"])).uses_teacher
+    assert not make_config("fast").uses_teacher

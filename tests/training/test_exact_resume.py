@@ -226,6 +226,24 @@ def test_replay_file_round_trip_of_a_wrapped_buffer(tmp_path):
         c.restore(b.arrays(), 3, 5)
 
 
+def test_a_replay_file_from_before_teacher_labels_loads_its_expert_rows_as_teacher_actions(tmp_path):
+    rng = np.random.default_rng(1)
+    b = ReplayBuffer(8, 2, seed=1)  # 6 of 8 rows filled
+    b.add(rng.random((6, 2)), np.array([0, 1, 2, 3, 4, 0]), rng.random(6), rng.random((6, 2)), np.zeros(6))
+    meta = save_replay(tmp_path, b, {"vector_steps": 1, "env_steps": 6, "episodes": 0})
+    path = tmp_path / meta["file"]
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    del arrays["teacher_action"]
+    arrays["expert"] = np.array([True, False, True, False, False, True])  # the old format's flag
+    np.savez(path, **arrays)
+    c = ReplayBuffer(8, 2, seed=1)
+    c.teacher_action[:] = 4  # restore overwrites every row: the unfilled ones hold no teacher action
+    load_replay(tmp_path, c, {**meta, "bytes": path.stat().st_size})
+    assert c.teacher_action.tolist() == [0, -1, 2, -1, -1, 0, -1, -1]
+    assert np.array_equal(c.obs, b.obs)
+
+
 def test_config_defaults_and_refusals():
     assert make_config("paper", {"stage": 1}).exact_resume and make_config("paper_v0", {"stage": 1}).exact_resume
     assert not make_config("fast", {"stage": 1}).exact_resume and not make_config("general").exact_resume

@@ -144,6 +144,9 @@ def test_unknown_or_inconsistent_groups_are_refused(tmp_path):
         check_group([_cfg("paper", "dqn", 0, ["optimizer=adam"])], [tmp_path / "a"])
     with pytest.raises(LockstepError, match="pool_from"):  # a pooled network (identity pooling here)
         check_group([_cfg("paper", "dqn", 0, ['pool_from={"max_range_m": 3.5}'])], [tmp_path / "a"])
+    with pytest.raises(LockstepError, match="uses_teacher"):  # the lockstep envs have no teacher to ask
+        check_group([_cfg("paper_v0", "dqn", 0, ["teacher_label_share=0.5", "margin_weight=1", "exact_resume=false"])],
+                    [tmp_path / "a"])
     with pytest.raises(LockstepError, match="sim.dr"):
         check_group([_cfg("paper", "dqn", 0, ["sim.dr.v_scale_sigma=0.1"])], [tmp_path / "a"])
     with pytest.raises(LockstepError, match="share one output folder"):
@@ -164,6 +167,6 @@ def test_replay_add_one_equals_add():
         act, r, t = int(rng.integers(0, 5)), float(rng.normal() * 100), bool(rng.random() < 0.5)
         a.add(o[None], np.array([act]), np.array([r]), n[None], np.array([t]), np.array([not t]))
         b.add_one(o, act, r, n, t, not t)
-    for k in ("obs", "next_obs", "action", "reward", "terminated", "truncated"):
+    for k in ("obs", "next_obs", "action", "reward", "terminated", "truncated", "teacher_action"):
         assert np.array_equal(getattr(a, k), getattr(b, k)) and getattr(a, k).dtype == getattr(b, k).dtype
     assert (a.pos, a.size) == (b.pos, b.size)

@@ -84,7 +84,8 @@ def test_nstep_fold_matches_the_definition_across_episode_ends():
         trunc = (rng.random(k) < 0.1) & ~term
         if t == steps - 1:
             trunc = ~term  # close every episode at the end
-        out = folder.push(obs, np.arange(k), rew, obs + 0.5, term, trunc)
+        label = np.full(k, t % 5 if t % 2 == 0 else -1)  # the teacher asked at even steps only
+        out = folder.push(obs, np.arange(k), rew, obs + 0.5, term, trunc, label)
         for e in range(k):
             cur[e][0].append(obs[e, 0]), cur[e][1].append(rew[e])
             if term[e] or trunc[e]:
@@ -93,6 +94,8 @@ def test_nstep_fold_matches_the_definition_across_episode_ends():
                 cur[e] = ([], [], None)
         if out is not None:
             assert out["obs"].shape[1] == 1 and np.all(out["action"] == np.floor(out["obs"][:, 0] / 1000))
+            start = out["obs"][:, 0].astype(int) % 1000  # a folded transition keeps its first step's label
+            assert np.array_equal(out["teacher_action"], np.where(start % 2 == 0, start % 5, -1))
             for o, g, d, te in zip(out["obs"][:, 0], out["reward"], out["discount"], out["terminated"]):
                 m = int(round(np.log(d) / np.log(gamma)))
                 got.append((int(o // 1000), float(o), round(float(g), 9), m, bool(te)))
