@@ -52,8 +52,9 @@ def teacher_share_at(cfg, env_steps: int) -> float:
 def collect_demonstrations(env: Any, teacher: Any, obs: np.ndarray, store: TransitionStore, env_steps: int,
                            reward_scale: float, goal_is_terminal: bool) -> tuple[np.ndarray, dict[str, Any]]:
     """Let ``teacher`` drive every env of ``env`` for at least ``env_steps`` env steps (whole
-    vector steps); every transition goes to ``store`` with its action as the teacher's. Returns the last obs
-    (the agent continues from there) and counts (steps, episodes ended, goals, collisions)."""
+    vector steps); every transition goes to ``store`` with its action as the teacher's. Returns
+    the last obs (the agent continues from there) and counts (steps, episodes ended, goals,
+    collisions)."""
     k = int(env.num_envs)
     steps = goals = collisions = ended = 0
     while steps < env_steps:

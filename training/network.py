@@ -115,7 +115,6 @@ class QNetwork(nn.Module):
             self.net.load_state_dict(narrow.net.state_dict())
             self.full.weight.zero_()
 
-
     def dueling_from(self, plain: "QNetwork") -> None:
         """The Q-function of ``plain`` (the same network without the dueling head) as this dueling
         network's: hidden layers copied, A = plain's output layer, V = the mean of its rows, so

@@ -115,7 +115,8 @@ class ReplayBuffer:
             k = self.capacity
         idx = (self.pos + np.arange(k)) % self.capacity
         for arr, val in ((self.obs, obs), (self.next_obs, next_obs), (self.action, action), (self.reward, reward),
-                         (self.terminated, terminated), (self.truncated, truncated), (self.teacher_action, teacher_action)):
+                         (self.terminated, terminated), (self.truncated, truncated),
+                         (self.teacher_action, teacher_action)):
             self._put(arr, idx, val)
         if disc is not None:
             self._put(self.discount, idx, disc)
