@@ -278,7 +278,9 @@ def _recipe(a: dict[str, Any]) -> str:
     if r.get("teacher_label_share"):
         parts.append(f"the teacher labels {100 * r['teacher_label_share']:g} % of the agent's own states "
                      f"(margin loss x {r['margin_weight']:g} ({r['margin']:g}))")
-    if r.get("teacher") and (r.get("teacher_explore_start") or r.get("demo_steps") or r.get("teacher_label_share")):
+    from tb3nav.training.config import TEACHER_FIELDS
+
+    if r.get("teacher") and any(r.get(name) for name in TEACHER_FIELDS):  # settings of a teacher that was asked
         parts.append("teacher " + ", ".join(f"{k} {v:g}" for k, v in sorted(r["teacher"].items())))
     if not r.get("demo_steps"):
         return ", ".join(parts + ["no demonstrations"])

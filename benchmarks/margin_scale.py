@@ -41,13 +41,12 @@ def main(argv: list[str] | None = None) -> int:
     from tb3nav.provenance import atomic_write_text, git_revision
     from tb3nav.sim.outcomes import OUTCOME_GOAL
     from tb3nav.training.config import make_config, parse_set
-    from tb3nav.training.dqfd import large_margin_loss
     from tb3nav.training.envs import make_teacher, make_train_env
     from tb3nav.training.replay import ReplayBuffer, TransitionStore, make_transition
     from tb3nav.training.trainer import Learner
 
     torch.set_num_threads(1)
-    cfg = make_config("general", parse_set(RECIPE))
+    cfg = make_config("general", parse_set(RECIPE + [f"margin={args.margin}"]))
     net, contract, _ = ck.load_qnetwork(args.model)
     learner = Learner(cfg, contract.state.state_dim, contract.actions.num_actions)
     learner.online.load_state_dict(net.state_dict())
@@ -68,16 +67,15 @@ def main(argv: list[str] | None = None) -> int:
                                   goal_is_terminal=cfg.goal_is_terminal, goal_outcome=OUTCOME_GOAL), label)
         obs = nxt
     td, margin, agree = [], [], []
-    for _ in range(args.batches):
+    for _ in range(args.batches):  # the learner's own loss terms, as its update computes them
         b = buf.sample(cfg.batch_size)
         y = learner.td_targets(b)
         with torch.no_grad():
             q_all = learner.online(torch.from_numpy(b["obs"]))
             q = q_all.gather(1, torch.from_numpy(b["action"]).unsqueeze(1)).squeeze(1)
-            a_e = torch.from_numpy(b["teacher_action"])
-            td.append(learner._loss(q, y).item())
-            margin.append(large_margin_loss(q_all, a_e, args.margin).mean().item())
-            agree.append((q_all.argmax(1) == a_e).float().mean().item())
+            td.append(learner.td_loss(q, y).item())
+            margin.append(learner.margin_term(q_all, b).item())
+            agree.append((q_all.argmax(1) == torch.from_numpy(b["teacher_action"])).float().mean().item())
     res = {"model": args.model, "transitions": len(buf), "td_loss": float(np.mean(td)),
            "margin_loss": float(np.mean(margin)), "margin_over_td": float(np.mean(margin) / np.mean(td)),
            "greedy_is_teacher": float(np.mean(agree)), "margin": args.margin, "reward_scale": cfg.reward_scale,

@@ -49,6 +49,11 @@ class ConfigError(ValueError):
     """A bad training configuration (unknown key, wrong type or out-of-range value)."""
 
 
+# The fields that make a run ask the privileged teacher (any of them > 0): demonstrations, its
+# share of the agent's actions, its labels of the agent's states.
+TEACHER_FIELDS = ("demo_steps", "teacher_explore_start", "teacher_label_share")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Everything that defines a training run (defaults = the ``fast`` preset base)."""
@@ -208,8 +213,8 @@ class TrainConfig:
             return
         rules = {"worlds": (self.worlds == "stage", "'mixture' (its envs cannot save their state)"),
                  "guard": (not self.guard, "true (the safety guard's state is not saved)"),
-                 "demo_steps": (not self.uses_teacher, "> 0 / teacher_explore_start > 0 / teacher_label_share > 0 "
-                                "(the teacher and its demonstrations are not saved)"),
+                 TEACHER_FIELDS[0]: (not self.uses_teacher, "".join(f"> 0 / {f} " for f in TEACHER_FIELDS[1:])
+                                     + "> 0 (the teacher and its demonstrations are not saved)"),
                  "n_step": (self.n_step == 1, "> 1 (the n-step fold's pending steps are not saved)"),
                  "prioritized": (not self.prioritized, "true (the replay priorities are not saved)")}
         for name, (ok, why) in rules.items():
@@ -228,7 +233,7 @@ class TrainConfig:
     @property
     def uses_teacher(self) -> bool:
         """Whether the run asks the privileged teacher (demonstrations, exploration share or labels)."""
-        return bool(self.demo_steps or self.teacher_explore_start or self.teacher_label_share)
+        return any(getattr(self, name) for name in TEACHER_FIELDS)
 
     def _check_teacher(self) -> None:
         """The DQfD fields: ranges, and demonstrations where a setting needs them."""
@@ -242,8 +247,7 @@ class TrainConfig:
         if (self.pretrain_updates or self.demo_share) and not self.demo_steps:
             raise ConfigError("pretrain_updates/demo_share: need demonstrations (demo_steps > 0)")
         if self.uses_teacher and self.loss_outputs == "all":
-            raise ConfigError("demo_steps/teacher_explore_start/teacher_label_share: need loss_outputs=taken "
-                              "(DQfD's losses)")
+            raise ConfigError(f"{'/'.join(TEACHER_FIELDS)}: need loss_outputs=taken (DQfD's losses)")
         if self.teacher:
             from tb3nav.sim.teacher import TeacherConfig
 

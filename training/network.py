@@ -125,7 +125,7 @@ class QNetwork(nn.Module):
             self.net.load_state_dict(plain.net.state_dict())
             if self.full is not None:
                 self.full.load_state_dict(plain.full.state_dict())
-            out = plain.net[len(plain.net) - 1]
+            out = plain.net[-1]
             self.value.weight.copy_(out.weight.mean(dim=0, keepdim=True))
             self.value.bias.copy_(out.bias.mean().reshape(1))
 

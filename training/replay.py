@@ -163,13 +163,14 @@ class ReplayBuffer:
             dtype = cur.dtype if self.device is None else np.dtype(str(cur.dtype).removeprefix("torch."))
             if new.shape != want or new.dtype != dtype:
                 raise ValueError(f"replay: {name} is {new.dtype} {new.shape}, expected {dtype} {want}")
+            empty = NO_TEACHER if name == "teacher_action" else 0  # what a row never written holds
             if self.device is None:
                 cur[:size] = new
-                cur[size:] = NO_TEACHER if name == "teacher_action" else 0
+                cur[size:] = empty
             else:
                 import torch
 
-                cur.fill_(NO_TEACHER if name == "teacher_action" else 0)
+                cur.fill_(empty)
                 cur[:size] = torch.as_tensor(new, device=self.device)
         self.pos, self.size, self.added = pos, size, size
 
@@ -299,9 +300,10 @@ class TransitionStore:
 
 class MixedReplay:
     """Batches with a share of demonstrations: each batch of B draws ``round_stochastic(share x
-    B)`` transitions from ``demo`` (each the teacher's action) and the rest from ``own`` (DQfD's
-    replay with teacher data kept in it); the demo count per batch is floor(share B) or one
-    more, so its mean over batches is exactly share x B."""
+    B)`` transitions from ``demo`` and the rest from ``own`` (DQfD's replay with teacher data
+    kept in it; the demonstrations carry their teacher actions from the store,
+    :func:`tb3nav.training.dqfd.collect_demonstrations`); the demo count per batch is
+    floor(share B) or one more, so its mean over batches is exactly share x B."""
 
     def __init__(self, own: ReplayBuffer, demo: ReplayBuffer, share: float, seed: int | None = None) -> None:
         if not 0.0 <= share <= 1.0:
@@ -320,8 +322,6 @@ class MixedReplay:
     def sample(self, batch_size: int) -> dict[str, Any]:
         m = self.demo_count(int(batch_size))
         parts = [b.sample(c) for b, c in ((self.demo, m), (self.own, batch_size - m)) if c > 0]
-        if m > 0:  # every demonstration is the teacher's action
-            parts[0]["teacher_action"] = parts[0]["action"]
         if len(parts) == 1:
             return parts[0]
         if self.own.device is None:

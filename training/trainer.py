@@ -151,21 +151,30 @@ class Learner:
         q_all = self.online(obs)
         q = q_all.gather(1, act.unsqueeze(1)).squeeze(1)
         if "weight" in batch:  # prioritised replay: importance-weighted loss, |TD error| for the priorities
-            loss = (self._loss(q, y, reduction="none") * self._tensor(batch["weight"])).mean()
+            loss = (self.td_loss(q, y, reduction="none") * self._tensor(batch["weight"])).mean()
             self.last_td_abs = (q - y).detach().abs().cpu().numpy()
         else:
-            loss = self._loss(q, y)
-        if cfg.margin_weight > 0 and "teacher_action" in batch:
-            a_e = self._tensor(batch["teacher_action"]).to(torch.int64)
-            asked = a_e >= 0  # NO_TEACHER rows have no teacher action
-            if bool(asked.any()):
-                loss = loss + cfg.margin_weight * large_margin_loss(q_all[asked], a_e[asked], cfg.margin).mean()
+            loss = self.td_loss(q, y)
+        if cfg.margin_weight > 0 and (margin := self.margin_term(q_all, batch)) is not None:
+            loss = loss + cfg.margin_weight * margin
         if cfg.l2_weight > 0:
             loss = loss + cfg.l2_weight * l2_penalty(self.online)
         self._step(loss)
         return float(loss.item())
 
-    def _loss(self, pred: torch.Tensor, target: torch.Tensor, reduction: str = "mean") -> torch.Tensor:
+    def margin_term(self, q_all: torch.Tensor, batch: dict) -> torch.Tensor | None:
+        """The mean large-margin loss (margin ``cfg.margin``, unweighted) of ``q_all`` (B, A) over
+        the batch's rows with a teacher action; None when none has one."""
+        if "teacher_action" not in batch:
+            return None
+        a_e = self._tensor(batch["teacher_action"]).to(torch.int64)
+        asked = a_e >= 0  # NO_TEACHER rows have no teacher action
+        if not bool(asked.any()):
+            return None
+        return large_margin_loss(q_all[asked], a_e[asked], self.cfg.margin).mean()
+
+    def td_loss(self, pred: torch.Tensor, target: torch.Tensor, reduction: str = "mean") -> torch.Tensor:
+        """The TD regression loss (``cfg.loss``: mse, or Huber with ``huber_delta``) of Q(s, a) to its targets."""
         if self.cfg.loss == "mse":
             return F.mse_loss(pred, target, reduction=reduction)  # mean: over all elements (= Keras 'mse')
         return F.smooth_l1_loss(pred, target, beta=self.cfg.huber_delta, reduction=reduction)
@@ -181,7 +190,7 @@ class Learner:
         self._dropout(True)
         total = 0.0
         for idx in parts:
-            loss = self._loss(self.online(x[idx]), target[idx])
+            loss = self.td_loss(self.online(x[idx]), target[idx])
             self._step(loss)
             total += float(loss.item()) * len(idx)
         return total / len(x)

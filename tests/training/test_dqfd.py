@@ -38,16 +38,18 @@ def test_l2_penalty_sums_the_weights_not_the_biases():
     assert l2_penalty(lin).item() == pytest.approx(6 * 4.0)
 
 
-def _filled(n: int, value: float, dim: int = 2) -> ReplayBuffer:
+def _filled(n: int, value: float, dim: int = 2, teacher: bool = False) -> ReplayBuffer:
+    """``n`` rows of obs ``value``; with ``teacher`` each action stored as the teacher's (demonstrations)."""
     b = ReplayBuffer(n, dim, seed=int(value))
     obs = np.full((n, dim), value, dtype=np.float32)
-    b.add(obs, np.zeros(n, dtype=np.int64), np.zeros(n), obs, np.zeros(n))
+    action = np.arange(n, dtype=np.int64) % 5
+    b.add(obs, action, np.zeros(n), obs, np.zeros(n), teacher_action=action if teacher else None)
     return b
 
 
 @pytest.mark.parametrize("share", [0.0, 0.25, 0.37, 0.9])
 def test_replay_mix_matches_its_configured_share(share):
-    own, demo = _filled(500, 1.0), _filled(300, 7.0)
+    own, demo = _filled(500, 1.0), _filled(300, 7.0, teacher=True)
     mix = MixedReplay(own, demo, share, seed=3)
     b, counts = 64, []
     for _ in range(3000):
