@@ -276,7 +276,8 @@ def _recipe(a: dict[str, Any]) -> str:
         parts.append(f"the teacher takes {100 * r['teacher_explore_start']:g} % of the actions at first, "
                      f"decaying to 0 over {r['teacher_explore_steps'] / 1e6:g} M env steps")
     if r.get("teacher_label_share"):
-        parts.append(f"the teacher labels {100 * r['teacher_label_share']:g} % of the agent's own states "
+        where = " in the worlds without movers" if r.get("teacher_label_worlds") == "static" else ""
+        parts.append(f"the teacher labels {100 * r['teacher_label_share']:g} % of the agent's own states{where} "
                      f"(margin loss x {r['margin_weight']:g} ({r['margin']:g}))")
     from tb3nav.training.config import TEACHER_FIELDS
 

@@ -34,7 +34,8 @@ from typing import Any
 
 RECIPE_FIELDS = ("init_from", "minutes", "guard", "demo_steps", "pretrain_updates", "demo_share", "margin",
                  "margin_weight", "l2_weight", "teacher_explore_start", "teacher_explore_steps", "teacher_label_share",
-                 "prioritized", "per_alpha", "per_beta_start", "dueling", "teacher", "lr", "n_step", "mixture", "sim")
+                 "teacher_label_worlds", "prioritized", "per_alpha", "per_beta_start", "dueling", "teacher", "lr",
+                 "n_step", "mixture", "sim")
 OUT = Path("benchmarks/results/dqfd_ab.json")
 
 

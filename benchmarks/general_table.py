@@ -201,17 +201,20 @@ def render_text(folder: Path = RESULTS) -> str:
                   "(`tb3nav eval --guard`: `training/deployed.py` runs the runtime's `SafetyGuard` per env, the "
                   "same rule objects the robot runs: collision arc with shield and escape turn, obstacle memory, "
                   "lidar-failed and open-space rules, limits; the progress rule stays idle, the step limit "
-                  "ends an episode). Alone -> as deployed.", "",
-                  "| set | policy | success | collision | timeout | T/T_opt | SPL | p5 clearance |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "ends an episode). Alone -> as deployed. 'Drove into it': collisions in which the robot was "
+                  "sent forward in the step of the contact, as a share of all episodes; the rest of the collisions "
+                  "came while it turned in place or stood, a mover striking it (what the safety rules, which stop "
+                  "forward motion, cannot prevent).", "",
+                  "| set | policy | success | collision | drove into it | timeout | T/T_opt | SPL | p5 clearance |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for s, p in deployed:
             a, d = r.get((p, s, "nominal")), r[(p, s, "deployed")]
 
             def pair(k: str, pct: bool = False) -> str:
                 return f"{_f(a[k], pct) if a else '-'} -> {_f(d[k], pct)}"
             lines.append(f"| {s} | {NAMES[p]} | {pair('success_rate', True)} | {pair('collision_rate', True)} | "
-                         f"{pair('timeout_rate', True)} | {pair('mean_time_ratio')} | {pair('spl')} | "
-                         f"{pair('p5_clearance_m')} |")
+                         f"{pair('collision_driving_rate', True)} | {pair('timeout_rate', True)} | "
+                         f"{pair('mean_time_ratio')} | {pair('spl')} | {pair('p5_clearance_m')} |")
     lines += ["", "### Targets", "", "| target | measured | met |", "|---|---|---|"]
     for s in SETS:
         m = r.get(("model", s, "nominal"))

@@ -285,6 +285,11 @@ class VectorTeacher:
             return [s.sim for s in slots]
         return [_sim_of(self.env)]
 
+    def static_envs(self) -> np.ndarray:
+        """(num_envs,) bool: the envs whose current world has no moving obstacles (there the
+        teacher's privileges are the true map and pose only, which the lidar sees nearly as well)."""
+        return np.concatenate([np.full(s.num_envs, not s.world.moving, dtype=bool) for s in self._sims()])
+
     def act(self, mask: np.ndarray | None = None) -> np.ndarray:
         """(num_envs,) int64 teacher actions for the env's current state; with ``mask``
         (num_envs,) bool only those envs are searched (:meth:`Teacher.act`), the other entries

@@ -49,3 +49,22 @@ def test_the_tables_ran_with_the_code_defaults():
         s = json.loads(f.read_text())["summary"]
         if s["policy"] != "model":
             assert s["config"] == B.defaults(s["policy"]), f.name
+
+
+def test_the_drove_into_it_column_counts_the_episodes_contacts(tmp_path):
+    """A collision that was a mover striking the robot (forward speed 0 at the contact) turned into
+    one it drove into moves the column, in the deployed table's row of that set only."""
+    folder = tmp_path / "general"
+    shutil.copytree(general_table.RESULTS, folder)
+    f = folder / "model__stage4__deployed.json"
+    d = json.loads(f.read_text())
+    struck = [e for e in d["episodes"] if e["outcome"] == "collision" and e["contact_linear_m_s"] == 0.0]
+    assert struck, "stage 4's collisions include a mover striking the robot"
+    driven = sum(e["outcome"] == "collision" and e["contact_linear_m_s"] > 0 for e in d["episodes"])
+    struck[0]["contact_linear_m_s"] = 0.15
+    f.write_text(json.dumps(d))
+    rows = general_table.render_text(folder).splitlines()
+    row = next(x for x in rows if x.startswith("| stage4 | general (learned) |") and "->" in x)
+    alone = json.loads((folder / "model__stage4__nominal.json").read_text())["episodes"]
+    was = sum(e["outcome"] == "collision" and e["contact_linear_m_s"] > 0 for e in alone) / len(alone)
+    assert row.split(" | ")[4] == f"{100 * was:.1f} % -> {100 * (driven + 1) / len(d['episodes']):.1f} %"

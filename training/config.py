@@ -52,6 +52,7 @@ class ConfigError(ValueError):
 # The fields that make a run ask the privileged teacher (any of them > 0): demonstrations, its
 # share of the agent's actions, its labels of the agent's states.
 TEACHER_FIELDS = ("demo_steps", "teacher_explore_start", "teacher_label_share")
+LABEL_WORLDS = ("all", "static")  # teacher_label_worlds: every world, or those without moving obstacles
 
 
 @dataclass(frozen=True)
@@ -123,6 +124,7 @@ class TrainConfig:
     teacher_explore_start: float = 0.0  # share of the agent's env actions the teacher takes at the start
     teacher_explore_steps: int = 1_000_000  # env steps over which that share decays linearly to 0
     teacher_label_share: float = 0.0  # share of the agent's own env steps the teacher labels (DAgger): margin loss
+    teacher_label_worlds: str = "all"  # all | static: label only in worlds without moving obstacles
     teacher: dict = field(default_factory=dict)  # tb3nav.sim.teacher.TeacherConfig fields
     # --- prioritised replay (Schaul et al. 2016; training/priority.py; off by default) ------
     prioritized: bool = False  # draw batches by |TD error|^per_alpha, importance-weighted (else uniform)
@@ -242,6 +244,10 @@ class TrainConfig:
         _check("teacher_label_share", 0.0 <= self.teacher_label_share <= 1.0, "must be in [0, 1]")
         if self.teacher_label_share > 0 and self.margin_weight <= 0:
             raise ConfigError("teacher_label_share: the labels feed only the margin loss; set margin_weight > 0")
+        if self.teacher_label_worlds not in LABEL_WORLDS:
+            raise ConfigError(f"teacher_label_worlds: {self.teacher_label_worlds!r} is not one of {LABEL_WORLDS}")
+        if self.teacher_label_worlds != "all" and not self.teacher_label_share:
+            raise ConfigError("teacher_label_worlds: restricts the teacher's labels; set teacher_label_share > 0")
         for name in ("margin", "margin_weight", "l2_weight"):
             _check(name, math.isfinite(getattr(self, name)) and getattr(self, name) >= 0, "must be >= 0")
         if (self.pretrain_updates or self.demo_share) and not self.demo_steps:

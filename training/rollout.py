@@ -115,12 +115,15 @@ def time_efficiency(success: bool, time_s: float, optimal_s: float) -> float:
 
 
 def episode_record(outcome: int, steps: int, period_s: float, path_m: float, optimal_m: float, optimal_s: float,
-                   clearance: np.ndarray, max_steps: int, **extra: Any) -> dict[str, Any]:
+                   clearance: np.ndarray, max_steps: int, contact_linear_m_s: float | None = None,
+                   **extra: Any) -> dict[str, Any]:
     """Per-episode metrics: outcome name, steps and time (s) to the end, path length (m), the
     optimal length (m) and time (s), time ratio T / T_opt (successes; else None), SPL term
     ``success x l / max(p, l)`` (Anderson et al. 2018, l = optimal, p = driven), the old time
     efficiency, min and 5th-percentile clearance (m; robot surface to the nearest obstacle over
-    the episode's steps, 0 after a collision)."""
+    the episode's steps, 0 after a collision), and for a collision the forward speed (m/s) the
+    robot was sent in the step of the contact (0: it turned in place or stood, a mover struck it;
+    else None)."""
     success = outcome == OUTCOME_GOAL
     time_s = steps * period_s
     c = np.asarray(clearance, dtype=np.float64)
@@ -131,7 +134,9 @@ def episode_record(outcome: int, steps: int, period_s: float, path_m: float, opt
            "spl": round(float(optimal_m) / max(float(path_m), float(optimal_m)), 6) if success else 0.0,
            "time_efficiency": round(time_efficiency(success, time_s, optimal_s), 6),
            "min_clearance_m": round(float(c.min()), 6) if c.size else None,
-           "p5_clearance_m": round(float(np.percentile(c, 5)), 6) if c.size else None}
+           "p5_clearance_m": round(float(np.percentile(c, 5)), 6) if c.size else None,
+           "contact_linear_m_s": (round(float(contact_linear_m_s), 6) if outcome == OUTCOME_COLLISION
+                                  and contact_linear_m_s is not None else None)}
     rec.update(extra)
     return rec
 
@@ -140,11 +145,21 @@ def _mean(vals: list[float]) -> float:
     return float(np.mean(vals)) if vals else math.nan
 
 
+def _driving_rate(episodes: Sequence[dict[str, Any]]) -> float:
+    hits = [e.get("contact_linear_m_s") for e in episodes if e["outcome"] == "collision"]
+    if any(v is None for v in hits):
+        return math.nan  # records from before the field (or without it)
+    return sum(v > 0.0 for v in hits) / len(episodes)
+
+
 def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Set metrics from per-episode records: rates over ALL episodes (success, collision,
     timeout); time to goal (s), path (m) and time ratio T / T_opt over successes; SPL and the
     old time efficiency over all episodes (failures count 0); min clearance = the smallest
-    episode minimum, p5 clearance = the mean of the episodes' 5th percentiles (m)."""
+    episode minimum, p5 clearance = the mean of the episodes' 5th percentiles (m); the share of
+    episodes that ended driving forward into a contact (``collision_driving_rate``; the rest of
+    the collisions happened while the robot turned in place or stood; NaN for records that do
+    not say)."""
     n = len(episodes)
     if n == 0:
         raise ValueError("summarise: no episodes")
@@ -155,6 +170,7 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "episodes": n,
         "success_rate": len(ok) / n,
         "collision_rate": sum(e["outcome"] == "collision" for e in episodes) / n,
+        "collision_driving_rate": _driving_rate(episodes),
         "timeout_rate": sum(e["outcome"] == "timeout" for e in episodes) / n,
         "mean_time_to_goal_s": _mean([e["time_s"] for e in ok]),
         "mean_path_length_m": _mean([e["path_length_m"] for e in ok]),
@@ -205,6 +221,7 @@ class _Run:
                 self.followers.append(PathFollower(p, PathFollowConfig(lookahead_m=config.lookahead_m)))
         self.active = np.ones(n, dtype=bool)
         self.outcome = np.zeros(n, dtype=np.int64)
+        self.contact_v = np.full(n, np.nan)  # m/s sent in the step of a collision
         self.steps = np.zeros(n, dtype=np.int64)
         self.clear: list[np.ndarray] = []  # (n,) per step, NaN where inactive
         self.obs: np.ndarray | None = None
@@ -239,6 +256,7 @@ class _Run:
         end_g = act & ~collided & reached
         end_t = act & ~end_c & ~end_g & (self.steps >= self.max_steps)
         self.outcome[end_c], self.outcome[end_g], self.outcome[end_t] = OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_TIMEOUT
+        self.contact_v[end_c] = self.actuator.prev[end_c, 0]  # the command sent (the guard's, if any)
         self.active = act & ~(end_c | end_g | end_t)
 
     def records(self, dt: float) -> list[dict[str, Any]]:
@@ -248,7 +266,9 @@ class _Run:
             c = clear[:, i]
             out.append(episode_record(int(self.outcome[i]), int(self.steps[i]), dt, float(self.sim.path_length[i]),
                                       float(self.optimal_m[i]), float(self.optimal_s[i]), c[np.isfinite(c)],
-                                      int(self.max_steps[i]), world=self.world.name, scenario=i,
+                                      int(self.max_steps[i]),
+                                      None if math.isnan(self.contact_v[i]) else float(self.contact_v[i]),
+                                      world=self.world.name, scenario=i,
                                       start=[round(s.start_x, 6), round(s.start_y, 6), round(s.start_yaw, 6)],
                                       goal=[round(s.goal_x, 6), round(s.goal_y, 6)]))
         return out

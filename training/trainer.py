@@ -307,7 +307,13 @@ class Trainer:
                 if teacher is not None:  # (no draws for a part that is off: E's runs replay exactly)
                     share = teacher_share_at(cfg, int(counters["env_steps"]))
                     acts = np_rng.random(k) < share if share > 0 else np.zeros(k, dtype=bool)
-                    asked = acts | (np_rng.random(k) < cfg.teacher_label_share) if cfg.teacher_label_share else acts
+                    if cfg.teacher_label_share:
+                        label = np_rng.random(k) < cfg.teacher_label_share
+                        if cfg.teacher_label_worlds == "static":
+                            label &= teacher.static_envs()
+                        asked = acts | label
+                    else:
+                        asked = acts
                     if asked.any():  # only those searched
                         teacher_action = np.where(asked, teacher.act(asked), NO_TEACHER)
                         actions = np.where(acts, teacher_action, actions)

@@ -192,3 +192,16 @@ def test_a_masked_act_searches_only_the_asked_envs_and_skips_slots_nobody_asked(
     assert a[1] == Teacher(mix.slots[0].sim).act()[1]
     with pytest.raises(ValueError, match="mask of shape"):
         vt.act(np.ones(5, dtype=bool))
+
+
+def test_static_envs_are_those_whose_world_has_no_movers():
+    from tb3nav.sim.mixture import MixtureConfig, MixtureVectorEnv
+
+    mix = MixtureVectorEnv(SimConfig(contract=GENERAL, reward="progress"),
+                           MixtureConfig(stages=(2, 3, 1, 4), procedural_slots=0, envs_per_slot=2))
+    mix.reset(seed=5)
+    want = [True, True, False, False, True, True, False, False]  # stages 2, 3, 1, 4: two envs each
+    np.testing.assert_array_equal(VectorTeacher(mix).static_envs(), want)
+    env = Tb3NavVectorEnv(3, config=SimConfig(stage=3))
+    env.reset(seed=0)
+    np.testing.assert_array_equal(VectorTeacher(env).static_envs(), [False] * 3)

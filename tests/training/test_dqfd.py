@@ -203,6 +203,9 @@ class _ConstantTeacher:
         self.masks.append(np.ones(self.k, dtype=bool) if mask is None else np.array(mask))
         return np.full(self.k, 3, dtype=np.int64)
 
+    def static_envs(self):
+        return np.arange(self.k) % 4 == 1  # as if every fourth env's world had no movers
+
 
 def test_teacher_labels_mark_the_configured_share_of_own_steps_and_leave_the_actions_the_agents(
         tmp_path, monkeypatch):
@@ -236,6 +239,37 @@ def test_teacher_labels_mark_the_configured_share_of_own_steps_and_leave_the_act
     early, late = slice(0, 200), slice(-600, None)  # before the first update; the last quarter
     assert (actions[early][asked[early]] != 3).mean() > 0.5  # the agent acts, the labels do not replace its actions
     assert (actions[late] == 3).mean() > 0.8  # but the margin loss teaches them: the agent now answers 3
+
+
+def test_labels_restricted_to_static_worlds_ask_the_teacher_only_there(tmp_path, monkeypatch):
+    import tb3nav.training.envs as envs
+    import tb3nav.training.trainer as trainer_mod
+
+    teachers, stored = [], []
+    monkeypatch.setattr(envs, "make_teacher", lambda cfg, env: teachers.append(_ConstantTeacher(env.num_envs))
+                        or teachers[-1])
+
+    class SpyStore(trainer_mod.TransitionStore):
+        def add(self, t, teacher_action=None):
+            stored.append(np.full(len(t["action"]), NO_TEACHER) if teacher_action is None else np.array(teacher_action))
+            super().add(t, teacher_action)
+
+    monkeypatch.setattr(trainer_mod, "TransitionStore", SpyStore)
+    cfg = make_config("fast", {"stage": 1}, parse_set([
+        "num_envs=8", "minutes=0", "episodes=0", "total_steps=1600", "train_start=200", "batch_size=32",
+        "hidden=16,16", "tensorboard=false", "checkpoint_every=0", "teacher_label_share=0.5", "margin_weight=1.0",
+        "teacher_label_worlds=static", "init=lecun_uniform"]))
+    prepare_run_folder(tmp_path / "run", resume=False, force=False)
+    Trainer(cfg, tmp_path / "run", progress=False).run()
+    asked = np.stack(stored) >= 0  # (steps, 8 envs)
+    static = np.arange(8) % 4 == 1
+    assert not asked[:, ~static].any()  # never where the world has movers
+    assert asked[:, static].mean() == pytest.approx(0.5, abs=0.06)  # the configured share where it has none (400 draws)
+    assert np.concatenate(teachers[0].masks).sum() == asked.sum()  # searched only where it labels
+    with pytest.raises(ConfigError, match="teacher_label_worlds"):
+        make_config("fast", parse_set(["teacher_label_worlds=static"]))  # nothing to restrict
+    with pytest.raises(ConfigError, match="teacher_label_worlds"):
+        make_config("fast", parse_set(["teacher_label_share=0.5", "margin_weight=1", "teacher_label_worlds=moving"]))
 
 
 def test_demonstrations_store_each_action_as_the_teachers():

@@ -110,6 +110,25 @@ def test_summary_by_hand():
     assert R.time_efficiency(True, 50.0, 10.0) == pytest.approx(0.2) and R.time_efficiency(False, 5.0, 10.0) == 0.0
 
 
+def test_collisions_say_whether_the_robot_drove_into_the_contact():
+    hit = [_ep("collision", 4.0, 0.6, 1.5, mn=0.0) for _ in range(2)]
+    eps = hit + [_ep("goal", 12.0, 1.5, 1.5)]
+    eps[0]["contact_linear_m_s"], eps[1]["contact_linear_m_s"] = 0.15, 0.0
+    assert R.summarise(eps)["collision_driving_rate"] == pytest.approx(1 / 3)  # of all episodes
+    eps[0]["contact_linear_m_s"] = None  # a record from before the field
+    assert math.isnan(R.summarise(eps)["collision_driving_rate"])
+    assert R.episode_record(1, 10, 0.2, 1.0, 1.0, 6.7, np.ones(3), 500, 0.15)["contact_linear_m_s"] is None  # a goal
+    # in the engine: driving into stage 1's wall, and standing on stage 3's ring until a cylinder arrives
+    into_wall = WorldSet("wall", "stage", (stage_world(1),), ((Scenario(-1.0, 0.0, math.pi, 0.5, 0.0),),), ((1.5,),))
+    (e,) = R.run_set(straight(), into_wall, R.RolloutConfig(seed=0)).episodes
+    assert e["outcome"] == "collision" and e["contact_linear_m_s"] == pytest.approx(0.15)
+    ring = WorldSet("ring", "stage", (stage_world(3),), ((Scenario(0.0, 0.85, 0.0, 0.0, 1.8),),), ((1.0,),))
+    res = R.run_set(stop_policy(), ring, R.RolloutConfig(seed=0))
+    (e,) = res.episodes
+    assert e["outcome"] == "collision" and e["contact_linear_m_s"] == 0.0 and e["path_length_m"] == 0.0
+    assert res.summary["collision_rate"] == 1.0 and res.summary["collision_driving_rate"] == 0.0
+
+
 def test_optimal_length_is_the_shortest_not_the_followed_path():
     """One margin everywhere and no cost band: a leg 0.3 m from a wall of stage 1 (inner face at
     y = -1.85) is straight (length = distance), where the follower's planner (cost band) bends
