@@ -122,8 +122,8 @@ def episode_record(outcome: int, steps: int, period_s: float, path_m: float, opt
     ``success x l / max(p, l)`` (Anderson et al. 2018, l = optimal, p = driven), the old time
     efficiency, min and 5th-percentile clearance (m; robot surface to the nearest obstacle over
     the episode's steps, 0 after a collision), and for a collision the forward speed (m/s) the
-    robot was sent in the step of the contact (0: it turned in place or stood, a mover struck it;
-    else None)."""
+    robot was sent in the step of the contact (0: it turned in place or stood, so a mover struck
+    it, or with ``dr.latency_max_s`` the previous command was still driving; None otherwise)."""
     success = outcome == OUTCOME_GOAL
     time_s = steps * period_s
     c = np.asarray(clearance, dtype=np.float64)
