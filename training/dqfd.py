@@ -49,6 +49,22 @@ def teacher_share_at(cfg, env_steps: int) -> float:
     return cfg.teacher_explore_start * max(0.0, 1.0 - env_steps / cfg.teacher_explore_steps)
 
 
+def teacher_masks(cfg, env_steps: int, k: int, rng: np.random.Generator, teacher: Any
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Which of the ``k`` envs the ``teacher`` acts in this vector step (its share of exploration,
+    :func:`teacher_share_at`) and which it is asked about (those plus its labels,
+    ``teacher_label_share``, only in worlds without movers with ``teacher_label_worlds=static``):
+    ``(acts, asked)``, (num_envs,) bool each. A part that is off draws nothing from ``rng``."""
+    share = teacher_share_at(cfg, env_steps)
+    acts = rng.random(k) < share if share > 0 else np.zeros(k, dtype=bool)
+    if not cfg.teacher_label_share:
+        return acts, acts
+    label = rng.random(k) < cfg.teacher_label_share
+    if cfg.teacher_label_worlds == "static":
+        label &= teacher.static_envs()
+    return acts, acts | label
+
+
 def collect_demonstrations(env: Any, teacher: Any, obs: np.ndarray, store: TransitionStore, env_steps: int,
                            reward_scale: float, goal_is_terminal: bool) -> tuple[np.ndarray, dict[str, Any]]:
     """Let ``teacher`` drive every env of ``env`` for at least ``env_steps`` env steps (whole

@@ -221,7 +221,6 @@ class _Run:
                 self.followers.append(PathFollower(p, PathFollowConfig(lookahead_m=config.lookahead_m)))
         self.active = np.ones(n, dtype=bool)
         self.outcome = np.zeros(n, dtype=np.int64)
-        self.contact_v = np.full(n, np.nan)  # m/s sent in the step of a collision
         self.steps = np.zeros(n, dtype=np.int64)
         self.clear: list[np.ndarray] = []  # (n,) per step, NaN where inactive
         self.obs: np.ndarray | None = None
@@ -256,19 +255,19 @@ class _Run:
         end_g = act & ~collided & reached
         end_t = act & ~end_c & ~end_g & (self.steps >= self.max_steps)
         self.outcome[end_c], self.outcome[end_g], self.outcome[end_t] = OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_TIMEOUT
-        self.contact_v[end_c] = self.actuator.prev[end_c, 0]  # the command sent (the guard's, if any)
         self.active = act & ~(end_c | end_g | end_t)
 
     def records(self, dt: float) -> list[dict[str, Any]]:
         clear = np.array(self.clear) if self.clear else np.zeros((0, self.n))
+        # the forward command last sent (the guard's, if any): an ended env is never driven again, so
+        # for a collision it is the command of the contact step (episode_record keeps it for those only)
+        sent = self.actuator.prev[:, 0]
         out = []
         for i, s in enumerate(self.scen):
             c = clear[:, i]
             out.append(episode_record(int(self.outcome[i]), int(self.steps[i]), dt, float(self.sim.path_length[i]),
                                       float(self.optimal_m[i]), float(self.optimal_s[i]), c[np.isfinite(c)],
-                                      int(self.max_steps[i]),
-                                      None if math.isnan(self.contact_v[i]) else float(self.contact_v[i]),
-                                      world=self.world.name, scenario=i,
+                                      int(self.max_steps[i]), float(sent[i]), world=self.world.name, scenario=i,
                                       start=[round(s.start_x, 6), round(s.start_y, 6), round(s.start_yaw, 6)],
                                       goal=[round(s.goal_x, 6), round(s.goal_y, 6)]))
         return out

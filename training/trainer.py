@@ -52,7 +52,7 @@ from tb3nav.training.network import QNetwork, lecun_uniform_
 from tb3nav.provenance import git_revision
 from tb3nav.training.recorder import (CSV_FIELDS, OUTCOME_GOAL, OUTCOME_NAMES, RUN_FILES,  # noqa: F401 (re-exported)
                                       RunFolderError, RunRecorder, prepare_run_folder)
-from tb3nav.training.dqfd import collect_demonstrations, l2_penalty, large_margin_loss, pretrain, teacher_share_at
+from tb3nav.training.dqfd import collect_demonstrations, l2_penalty, large_margin_loss, pretrain, teacher_masks
 from tb3nav.training.priority import PrioritizedReplay, beta_at
 from tb3nav.training.replay import NO_TEACHER, MixedReplay, ReplayBuffer, TransitionStore, make_transition
 from tb3nav.training.targets import (bootstrap_from_online, keras_fit_batches, keras_rows, robotis_global_step,
@@ -305,15 +305,7 @@ class Trainer:
                 actions = np.where(explore, np_rng.integers(0, num_actions, size=k), q.argmax(axis=1))
                 teacher_action = None  # the teacher takes a decaying share of the actions, and labels a share
                 if teacher is not None:  # (no draws for a part that is off: E's runs replay exactly)
-                    share = teacher_share_at(cfg, int(counters["env_steps"]))
-                    acts = np_rng.random(k) < share if share > 0 else np.zeros(k, dtype=bool)
-                    if cfg.teacher_label_share:
-                        label = np_rng.random(k) < cfg.teacher_label_share
-                        if cfg.teacher_label_worlds == "static":
-                            label &= teacher.static_envs()
-                        asked = acts | label
-                    else:
-                        asked = acts
+                    acts, asked = teacher_masks(cfg, int(counters["env_steps"]), k, np_rng, teacher)
                     if asked.any():  # only those searched
                         teacher_action = np.where(asked, teacher.act(asked), NO_TEACHER)
                         actions = np.where(acts, teacher_action, actions)

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from tb3nav.training.config import ConfigError, make_config, parse_set
-from tb3nav.training.dqfd import l2_penalty, large_margin_loss, teacher_share_at
+from tb3nav.training.dqfd import l2_penalty, large_margin_loss, teacher_masks, teacher_share_at
 from tb3nav.training.replay import NO_TEACHER, MixedReplay, ReplayBuffer
 from tb3nav.training.trainer import DeviceError, Learner, Trainer, prepare_run_folder, resolve_device
 
@@ -68,6 +68,21 @@ def test_teacher_share_decays_linearly_to_zero():
     cfg = make_config("fast", parse_set(["teacher_explore_start=0.5", "teacher_explore_steps=1000"]))
     assert [teacher_share_at(cfg, s) for s in (0, 500, 1000, 5000)] == [0.5, 0.25, 0.0, 0.0]
     assert teacher_share_at(make_config("fast"), 0) == 0.0
+
+
+def test_the_teacher_is_asked_where_it_acts_and_where_it_labels():
+    teacher = _ConstantTeacher(4000)  # static_envs: every fourth env
+    cfg = make_config("fast", parse_set(["teacher_explore_start=0.5", "teacher_explore_steps=1000",
+                                         "teacher_label_share=0.4", "margin_weight=1", "teacher_label_worlds=static"]))
+    acts, asked = teacher_masks(cfg, 500, 4000, np.random.default_rng(0), teacher)  # acts at a share of 0.25
+    static = teacher.static_envs()
+    assert acts.mean() == pytest.approx(0.25, abs=0.03) and (asked >= acts).all()  # it is asked wherever it acts
+    assert asked[~static].sum() == acts[~static].sum()  # labels only where nothing moves
+    assert (asked & ~acts)[static].mean() == pytest.approx(0.75 * 0.4, abs=0.05)  # independent draws
+    off = make_config("fast")  # neither part on: nothing asked, nothing drawn
+    rng = np.random.default_rng(1)
+    acts, asked = teacher_masks(off, 0, 8, rng, teacher)
+    assert not asked.any() and rng.random() == np.random.default_rng(1).random()
 
 
 def test_config_fields_are_checked_and_saved():
@@ -207,8 +222,9 @@ class _ConstantTeacher:
         return np.arange(self.k) % 4 == 1  # as if every fourth env's world had no movers
 
 
-def test_teacher_labels_mark_the_configured_share_of_own_steps_and_leave_the_actions_the_agents(
-        tmp_path, monkeypatch):
+def _run_with_constant_teacher(tmp_path, monkeypatch, steps: int, settings: list[str]):
+    """A fast-preset run of 8 envs with ``_ConstantTeacher``: (its teacher, (steps, 8) actions taken,
+    (steps, 8) teacher actions stored, NO_TEACHER where it was not asked)."""
     import tb3nav.training.envs as envs
     import tb3nav.training.trainer as trainer_mod
 
@@ -218,23 +234,30 @@ def test_teacher_labels_mark_the_configured_share_of_own_steps_and_leave_the_act
 
     class SpyStore(trainer_mod.TransitionStore):
         def add(self, t, teacher_action=None):
-            stored.append((np.array(t["action"]), None if teacher_action is None else np.array(teacher_action)))
+            a = np.array(t["action"])
+            stored.append((a, np.full(a.shape, NO_TEACHER) if teacher_action is None else np.array(teacher_action)))
             super().add(t, teacher_action)
 
     monkeypatch.setattr(trainer_mod, "TransitionStore", SpyStore)
     cfg = make_config("fast", {"stage": 1}, parse_set([
-        "num_envs=8", "minutes=0", "episodes=0", "total_steps=2400", "train_start=200", "batch_size=32",
-        "hidden=16,16", "tensorboard=false", "checkpoint_every=0", "teacher_label_share=0.3", "margin_weight=1.0",
-        "epsilon_start=0.5", "epsilon_decay_steps=2400", "init=lecun_uniform"]))  # seeded init: the same run each time
+        "num_envs=8", "minutes=0", "episodes=0", f"total_steps={steps}", "train_start=200", "batch_size=32",
+        "hidden=16,16", "tensorboard=false", "checkpoint_every=0", "margin_weight=1.0",
+        "init=lecun_uniform"] + settings))  # seeded init: the same run each time
     prepare_run_folder(tmp_path / "run", resume=False, force=False)
     Trainer(cfg, tmp_path / "run", progress=False).run()
-    actions = np.concatenate([a for a, _ in stored])
-    labels = np.concatenate([np.full(a.shape, NO_TEACHER) if ta is None else ta for a, ta in stored])
+    return teachers[0], np.stack([a for a, _ in stored]), np.stack([ta for _, ta in stored])
+
+
+def test_teacher_labels_mark_the_configured_share_of_own_steps_and_leave_the_actions_the_agents(
+        tmp_path, monkeypatch):
+    teacher, actions, labels = _run_with_constant_teacher(tmp_path, monkeypatch, 2400, [
+        "teacher_label_share=0.3", "epsilon_start=0.5", "epsilon_decay_steps=2400"])
+    actions, labels = actions.reshape(-1), labels.reshape(-1)
     asked = labels >= 0
     assert actions.size >= 2400
     assert asked.mean() == pytest.approx(0.3, abs=0.05)  # the configured share (2400 draws: sd 0.009)
     assert set(labels[asked]) == {3}  # the teacher's answer, where it was asked
-    masks = np.concatenate(teachers[0].masks)
+    masks = np.concatenate(teacher.masks)
     assert masks.sum() == asked.sum()  # searched only where it labels
     early, late = slice(0, 200), slice(-600, None)  # before the first update; the last quarter
     assert (actions[early][asked[early]] != 3).mean() > 0.5  # the agent acts, the labels do not replace its actions
@@ -242,30 +265,13 @@ def test_teacher_labels_mark_the_configured_share_of_own_steps_and_leave_the_act
 
 
 def test_labels_restricted_to_static_worlds_ask_the_teacher_only_there(tmp_path, monkeypatch):
-    import tb3nav.training.envs as envs
-    import tb3nav.training.trainer as trainer_mod
-
-    teachers, stored = [], []
-    monkeypatch.setattr(envs, "make_teacher", lambda cfg, env: teachers.append(_ConstantTeacher(env.num_envs))
-                        or teachers[-1])
-
-    class SpyStore(trainer_mod.TransitionStore):
-        def add(self, t, teacher_action=None):
-            stored.append(np.full(len(t["action"]), NO_TEACHER) if teacher_action is None else np.array(teacher_action))
-            super().add(t, teacher_action)
-
-    monkeypatch.setattr(trainer_mod, "TransitionStore", SpyStore)
-    cfg = make_config("fast", {"stage": 1}, parse_set([
-        "num_envs=8", "minutes=0", "episodes=0", "total_steps=1600", "train_start=200", "batch_size=32",
-        "hidden=16,16", "tensorboard=false", "checkpoint_every=0", "teacher_label_share=0.5", "margin_weight=1.0",
-        "teacher_label_worlds=static", "init=lecun_uniform"]))
-    prepare_run_folder(tmp_path / "run", resume=False, force=False)
-    Trainer(cfg, tmp_path / "run", progress=False).run()
-    asked = np.stack(stored) >= 0  # (steps, 8 envs)
+    teacher, _, labels = _run_with_constant_teacher(tmp_path, monkeypatch, 1600, [
+        "teacher_label_share=0.5", "teacher_label_worlds=static"])
+    asked = labels >= 0  # (steps, 8 envs)
     static = np.arange(8) % 4 == 1
     assert not asked[:, ~static].any()  # never where the world has movers
     assert asked[:, static].mean() == pytest.approx(0.5, abs=0.06)  # the configured share where it has none (400 draws)
-    assert np.concatenate(teachers[0].masks).sum() == asked.sum()  # searched only where it labels
+    assert np.concatenate(teacher.masks).sum() == asked.sum()  # searched only where it labels
     with pytest.raises(ConfigError, match="teacher_label_worlds"):
         make_config("fast", parse_set(["teacher_label_worlds=static"]))  # nothing to restrict
     with pytest.raises(ConfigError, match="teacher_label_worlds"):
