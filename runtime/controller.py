@@ -41,6 +41,7 @@ import numpy as np
 
 from tb3nav.runtime import messages
 from tb3nav.runtime.contract import ROBOT_MODELS, PolicyContract
+from tb3nav.runtime.odometry import OdomHistory
 from tb3nav.runtime.path_follow import PathFollowConfig, PathFollower, check_path
 from tb3nav.runtime.rules.base import Verdict
 from tb3nav.runtime.rules.stale import PeriodEstimator
@@ -51,9 +52,10 @@ from tb3nav.runtime.state import (
     ScanHistory, build_state, build_state_v2, check_goal, check_pose, goal_distance_heading,
 )
 
-STATES = ("idle", "driving", "reached", "stale", "error", "stopped", "lidar_failed", "odom_frozen", "stuck")
+STATES = ("idle", "driving", "reached", "stale", "error", "stopped", "lidar_failed", "lidar_unproven",
+          "lidar_paused", "odom_frozen", "stuck")
 # States in which the watchdog keeps publishing zeros (silence is never safe after a fault).
-FAULT_STATES = frozenset({"stale", "error", "lidar_failed", "odom_frozen", "stuck"})
+FAULT_STATES = frozenset({"stale", "error", "lidar_failed", "lidar_unproven", "lidar_paused", "odom_frozen", "stuck"})
 
 # Intervention / event names beyond the safety layer's (stable strings in the status JSON).
 GOAL_DISTANCE_CLIPPED = "goal_distance_clipped"
@@ -259,6 +261,7 @@ class Controller:
         self._stopped = False
         self._pose: tuple[float, float, float] | None = None
         self._odom_stamp: float | None = None
+        self._odom_history = OdomHistory()  # each ray of a scan is placed at the pose of its time
         self._odom_frames: set[str] = set()
         self._scan_stamp: float | None = None
         self._last_log: dict[str, float] = {}
@@ -274,8 +277,8 @@ class Controller:
             "scans": 0, "odoms": 0, "goals": 0, "commands": 0, "zero_commands": 0,
             "rejected_scans": 0, "rejected_odoms": 0, "refused_goals": 0, "errors": 0,
             "stale": 0, "collision_stops": 0, "clamps": 0, "goal_clips": 0, "reached": 0,
-            "decimated": 0, "open_space_slow": 0, "frozen": 0, "lidar_failed": 0, "odom_frozen": 0,
-            "stuck": 0,
+            "decimated": 0, "open_space_slow": 0, "frozen": 0, "lidar_failed": 0, "lidar_unproven": 0,
+            "lidar_paused": 0, "odom_frozen": 0, "stuck": 0,
         }
         self.status = Status(state="idle", robot_model=self.robot_model, message="no goal",
                              counters=dict(self.counters))
@@ -379,12 +382,14 @@ class Controller:
                                     f"odom stamp went backwards by {back:.3f} s", now)
             self._warn(f"tb3nav: odom stamp jumped back {back:.1f} s: taking it as a clock reset", key="odom_reset")
             self.guard.clock_reset()
+            self._odom_history.clear()
         pose = (float(x), float(y), float(yaw))
         if not self.guard.observe_odom(pose, stamp, now):
             self.counters["frozen"] += 1
             return self._frozen(now)
         self._pose = pose
         self._odom_stamp = stamp
+        self._odom_history.add(stamp, *pose)
         if frame_id:
             self._odom_frames.add(messages.normalize_frame(frame_id))
         return None
@@ -426,12 +431,16 @@ class Controller:
             self._warn(f"tb3nav: scan stamp jumped back {back:.1f} s: taking it as a clock reset", key="scan_reset")
             self._acted_stamp = None
             self.guard.clock_reset()
+            self._odom_history.clear()
             self._scan_period.reset()
         scan = self.reducer.read(ranges, geometry)  # read once: the beams, and every rule uses it
         t_read = time.perf_counter_ns()
-        if not self.guard.observe_scan(scan, stamp, now):
+        if not self.guard.observe_scan(scan, stamp, now, self._odom_history):
             self.counters["frozen"] += 1
             return self._frozen(now)
+        if self.guard.hold_changed:
+            self.guard.hold_changed = False
+            self._log_hold()
         if self._scan_stamp is not None:
             self._scan_dt = stamp - self._scan_stamp
         self._scan_period.observe(stamp)
@@ -463,7 +472,7 @@ class Controller:
             dist, head = (float(v) for v in goal_distance_heading(x, y, yaw, *self.path.target(x, y)))
         if self._decimated(stamp):
             return self._recheck_held(now)
-        self.guard.observe_progress(goal_dist if self.path is None else self.path.remaining_m, now)
+        self.guard.observe_progress(now)
         interventions: list[str] = []
         if dist > self.spec.goal_distance_clip_m:
             interventions.append(GOAL_DISTANCE_CLIPPED)
@@ -692,6 +701,17 @@ class Controller:
                 self.counters["clamps"] += 1
             elif name == "open_space_slow":
                 self.counters["open_space_slow"] += 1
+
+    def _log_hold(self) -> None:
+        """The worst-case hold moved with the lidar's measured period: say so (a warning beyond
+        the collision arc's configured horizon, which the guard then stretches to cover it)."""
+        hold, horizon = self.guard.hold_s, self.config.safety.horizon_s
+        text = (f"tb3nav: worst-case hold now {hold:.2f} s (learned scan timeout {self.guard.stale.scan_timeout():.2f} s"
+                f" + watchdog {self.guard.watchdog_period_s:.2f} s)")
+        if hold > horizon:
+            self.log.warning(f"{text}: beyond horizon_s {horizon:g} s; the collision arc now sweeps {hold:.2f} s")
+        else:
+            self.log.info(text)
 
     def _note(self, text: str, key: str) -> None:
         """A regime line: info (staleness never depends on stamps); a clock change is a warning."""

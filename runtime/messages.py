@@ -19,7 +19,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from tb3nav.runtime.scan import ScanGeometry, geometry_from_laserscan_fields
+from tb3nav.runtime.scan import ScanGeometry, laserscan_arrays
 from tb3nav.runtime.state import yaw_from_quaternion
 
 
@@ -78,16 +78,16 @@ def normalize_frame(frame_id: str) -> str:
 def scan_from_laserscan(msg: Any) -> ScanInput:
     """sensor_msgs/LaserScan -> :class:`ScanInput`; ValueError naming the bad field.
 
-    The geometry is checked against ``len(ranges)`` (``geometry_from_laserscan_fields``).
+    The geometry is checked against ``len(ranges)``; a clockwise scan is reversed (``laserscan_arrays``).
     Range values are not judged here: 0.0/NaN/inf/out-of-limits are "no return" for the
     reducer's cleaning rule.
     """
     ranges = np.asarray(msg.ranges, dtype=np.float32)
     if ranges.ndim != 1:
         raise ValueError(f"scan ranges: expected a 1-D sequence, got shape {ranges.shape}")
-    geometry = geometry_from_laserscan_fields(
-        msg.angle_min, msg.angle_max, msg.angle_increment, ranges.shape[0], msg.range_min, msg.range_max
-    )
+    ranges, geometry = laserscan_arrays(
+        ranges, msg.angle_min, msg.angle_max, msg.angle_increment, msg.range_min, msg.range_max,
+        float(getattr(msg, "time_increment", 0.0) or 0.0), float(getattr(msg, "scan_time", 0.0) or 0.0))
     return ScanInput(ranges, geometry, stamp_to_seconds(msg.header.stamp), _frame(msg.header.frame_id))
 
 

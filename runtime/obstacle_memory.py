@@ -1,36 +1,19 @@
 """A local obstacle memory that a failing sensor cannot erase (pure numpy, no I/O).
 
 Every valid lidar return is remembered in the odom frame (m), one point per cell of
-``resolution_m`` (the newest return wins), inside a rolling window of ``window_m`` around the
-robot. A remembered point is forgotten only on evidence, as a costmap obstacle layer clears by
-raytracing:
-
-- a later **valid** return on the same ray lies at or beyond it (the ray passed through where
-  it was: seen through, or seen again and replaced by the new return); under the REP 117
-  encoding a ``+inf`` ("nothing within range") clears it as well;
-- odometry carries it out of the window.
-
-It is never forgotten by age. A ray that reads "no return" (the LDS-01/02 drivers' 0.0, or
-NaN) says nothing: the return is kept, and if it lies where the lidar should see it (within
-``expect_range_m``, in the field of view, beyond ``range_min``) the ray counts as *missing*.
-
-**Consistency.** If at least ``fail_min_rays`` rays that should show a remembered return read
-"no return", and they are at least ``fail_fraction`` of the rays that should show one, the scan
-contradicts what the lidar saw a moment ago: the lidar has failed (motor stall, loose cable);
-a scan with no valid return at all fails on fewer rays.
-A failed scan changes nothing in the memory. A scan with nothing remembered within reach is
-*unverified* (open space, or a lidar that died there): the open-space rule caps the speed.
-
-Encodings (``encoding``): ``lds`` (hls_lfcd_lds_driver, ld08_driver: 0.0 / NaN / inf = no
-return, ambiguous: beyond range, too close or failed) or ``rep117`` (REP 117: ``+inf`` = nothing
-within range, ``-inf`` = too close, remembered at ``range_min`` on its ray; NaN = invalid).
-
-Positions are complex numbers ``x + i y`` (m); rotating by a yaw is one multiplication.
+``resolution_m`` (the newest wins), inside a rolling window of ``window_m`` around the robot, each
+ray placed at its own pose (``ray_poses``: the odometry at its acquisition time). A scan is first
+judged as a whole (:meth:`ObstacleMemory.update`; the rule is in docs/runtime.md), then merged:
+a valid return at or beyond a point clears it (seen through); on a healthy scan a no-return ray
+clears it too, beyond ``range_min``: REP 117's ``+inf`` at once, the LDS's 0.0/NaN only after
+``zero_clear_scans`` healthy scans in a row and only farther than ``protect_range_m`` (a dark post
+up close reads 0.0 too). A failed or ambiguous scan changes nothing. Positions are complex ``x + i y``.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
@@ -44,17 +27,20 @@ _NO_POS = np.zeros(0, dtype=np.complex128)
 class MemoryCheck(NamedTuple):
     """What one scan said about the memory (before it was merged in).
 
-    expected_rays: rays that should show a remembered return. missing_rays: of those, rays that
-    read "no return". failed: the scan contradicts the memory (lidar failed). remembered: points
-    held after the update.
+    expected_rays: rays that should show a return the previous scan saw. missing_rays: of those,
+    rays that read no return (with both neighbours). failed: the lidar lost what it saw, everywhere
+    at once. remembered: points held after the update. ambiguous: not failed, yet nothing valid in
+    the scan and something seen has gone (a lidar that died, or the last thing in range left).
+    missing_span_deg: the angle the missing rays cover (5 degree bins).
     """
 
     expected_rays: int
     missing_rays: int
     failed: bool
     remembered: int
-
     fail_fraction: float = 0.6
+    ambiguous: bool = False
+    missing_span_deg: float = 0.0
 
     @property
     def verified(self) -> bool:
@@ -65,21 +51,17 @@ class MemoryCheck(NamedTuple):
 class ObstacleMemory:
     """The memory of the module doc. Poses are the base's (x, y, yaw) in the odom frame (m, rad).
 
-    Args:
-        window_m: points farther than this from the base are dropped (m).
-        resolution_m: cell size; one remembered point per cell (m).
-        expect_range_m: a remembered point closer than this to the lidar should be seen (m).
-        fail_fraction: share of the expected rays that must read "no return" for a failure.
-        fail_min_rays: fewest missing rays that count as a failure (a few dropouts are noise).
-        clear_margin_m: a return this much beyond a point clears it; within it, it is seen again (m).
-        lidar_x_m: lidar mount offset along the base x axis (m).
-        encoding: ``lds`` or ``rep117`` (module doc).
-        max_points: bound on remembered points (the farthest are dropped first).
+    Args: window_m, resolution_m (m); expect_range_m: a point closer than this to the lidar
+    should be seen (m); fail_fraction, fail_min_rays, fail_min_span_deg: the failure rule;
+    clear_margin_m: a return this much beyond a point clears it (m); lidar_x_m: the mount offset
+    (m); encoding: ``lds`` or ``rep117``; zero_clear_scans, protect_range_m: no-return clearing;
+    max_points: bound on remembered points (the farthest go first).
     """
 
     def __init__(self, window_m: float = 4.0, resolution_m: float = 0.05, expect_range_m: float = 3.0,
                  fail_fraction: float = 0.6, fail_min_rays: int = 8, clear_margin_m: float = 0.05,
-                 lidar_x_m: float = 0.0, encoding: str = "lds", max_points: int = 8192) -> None:
+                 lidar_x_m: float = 0.0, encoding: str = "lds", max_points: int = 8192,
+                 fail_min_span_deg: float = 30.0, zero_clear_scans: int = 3, protect_range_m: float = 0.5) -> None:
         if encoding not in ENCODINGS:
             raise ValueError(f"scan encoding: {encoding!r} is not one of {ENCODINGS}")
         self.window_m = float(window_m)
@@ -87,16 +69,21 @@ class ObstacleMemory:
         self.expect_range_m = float(expect_range_m)
         self.fail_fraction = float(fail_fraction)
         self.fail_min_rays = int(fail_min_rays)
+        self.fail_min_span_deg = float(fail_min_span_deg)
         self.clear_margin_m = float(clear_margin_m)
         self.lidar_x_m = float(lidar_x_m)
         self.encoding = encoding
         self.max_points = int(max_points)
-        self._pos = _NO_POS  # remembered returns, odom frame, x + i y (m)
-        self._unseen = _NO_POS  # of those, the ones the last scan did not show again
+        self.zero_clear_scans = max(1, int(zero_clear_scans))
+        self.protect_range_m = float(protect_range_m)
+        self.reset()
 
     def reset(self) -> None:
         """Forget everything (a clock reset: the odom frame itself may have moved)."""
-        self._pos = self._unseen = _NO_POS
+        self._pos = self._unseen = _NO_POS  # remembered returns, odom frame; those not seen again
+        self._age = np.zeros(0, np.int32)  # accepted scans since each point was last seen (0: the last)
+        self._zeros = np.zeros(0, np.int32)  # healthy scans in a row its ray read no return
+        self._typical: deque[int] = deque(maxlen=5)  # valid rays within expect_range_m, last healthy scans
 
     def __len__(self) -> int:
         return int(self._pos.size)
@@ -119,78 +106,139 @@ class ObstacleMemory:
         d = d[np.abs(d) <= reach_m]
         return d * complex(math.cos(yaw), -math.sin(yaw)) if d.size else _NO_POS
 
-    def update(self, scan: ScanReading, pose: tuple[float, float, float]) -> MemoryCheck:
-        """Check one scan taken at ``pose`` against the memory, then merge it in (unless failed)."""
-        x, y, yaw = pose
-        rot = complex(math.cos(yaw), math.sin(yaw))
-        base = complex(x, y)
-        lidar = base + rot * self.lidar_x_m
+    def update(self, scan: ScanReading, pose: tuple[float, float, float], ray_poses: np.ndarray | None = None,
+               trust_empty: bool = False) -> MemoryCheck:
+        """Judge one scan against the memory, then merge it in unless it failed (or is ambiguous
+        and not ``trust_empty``). ``pose``: the latest base pose (the window's centre);
+        ``ray_poses``: (N, 3) the base pose at each ray's time (None: every ray at ``pose``)."""
+        base = complex(pose[0], pose[1])
+        if ray_poses is None:
+            yaw = np.full(1, float(pose[2]))
+            bases = np.full(1, base)
+        else:
+            yaw = np.asarray(ray_poses[:, 2], dtype=np.float64)
+            bases = ray_poses[:, 0] + 1j * ray_poses[:, 1]
+        rot = np.exp(1j * yaw)
+        lidars = bases + rot * self.lidar_x_m
         if self._pos.size:  # odometry carried these out of the window
             inside = np.abs(self._pos - base) <= self.window_m
             if not inside.all():
-                self._pos = self._pos[inside]
-        expected, missing, keep = self._project(scan, yaw, lidar)
-        lost = expected > 0 and missing >= self.fail_fraction * expected
-        failed = lost and (missing >= self.fail_min_rays or scan.valid_count == 0)
-        if failed:  # a failing sensor cannot erase (or write) the memory
+                self._keep(inside)
+        proj = self._project(scan, yaw, lidars)
+        near = int(np.count_nonzero(scan.valid & (scan.raw <= self.expect_range_m)))
+        failed, ambiguous, check = self._judge(scan, proj, near)
+        if failed or (ambiguous and not trust_empty):  # a failing sensor cannot erase (or write) the memory
             self._unseen = self._pos
-            return MemoryCheck(expected, missing, True, int(self._pos.size), self.fail_fraction)
-        pos = self._pos[keep] if keep is not None else self._pos
-        self._unseen = pos
+            return check
+        self._typical.append(near)
+        if proj is not None:
+            idx, r, visible, cleared, no_return, beyond, posinf, full = proj
+            zero = no_return & beyond & ~posinf
+            self._zeros = np.where(zero, self._zeros + 1, 0).astype(np.int32)
+            drop = cleared | posinf | (zero & (self._zeros >= self.zero_clear_scans) & (r > self.protect_range_m))
+            self._keep(~drop)
+        self._unseen = self._pos
+        self._age += 1
         fresh = self._returns(scan)
         if fresh.size:
-            reach = float(np.abs(fresh).max()) + abs(self.lidar_x_m)
-            fresh = fresh * rot + lidar  # laser frame -> odom frame
-            if reach > self.window_m:  # a long-range lidar: only what lies in the window
-                fresh = fresh[np.abs(fresh - base) <= self.window_m]
-            pos = self._merge(pos, fresh)
-        if pos.size > self.max_points:
-            pos = pos[np.argsort(np.abs(pos - base), kind="stable")[: self.max_points]]
-        self._pos = pos
-        return MemoryCheck(expected, missing, False, int(pos.size), self.fail_fraction)
+            ok = np.flatnonzero(scan.valid)
+            if rot.size > 1:  # each ray from its own pose (the -inf rays of REP 117 follow the valid ones)
+                close = np.flatnonzero(np.isneginf(scan.raw)) if self.encoding == "rep117" else ok[:0]
+                idx = np.concatenate((ok, close))
+                fresh = fresh * rot[idx] + lidars[idx]
+            else:
+                fresh = fresh * rot[0] + lidars[0]  # laser frame -> odom frame
+            fresh = fresh[np.abs(fresh - base) <= self.window_m]
+            self._merge(fresh)
+        if self._pos.size > self.max_points:
+            self._keep(np.sort(np.argsort(np.abs(self._pos - base), kind="stable")[: self.max_points]))
+        return check._replace(remembered=int(self._pos.size))
 
     # ---- internals ------------------------------------------------------------------
-    def _project(self, scan: ScanReading, yaw: float, lidar: complex) -> tuple[int, int, np.ndarray | None]:
-        """(expected rays, missing rays, mask of points to keep) for the remembered points."""
+    def _keep(self, sel: np.ndarray) -> None:
+        self._pos, self._age, self._zeros = self._pos[sel], self._age[sel], self._zeros[sel]
+
+    def _project(self, scan: ScanReading, yaw: np.ndarray, lidars: np.ndarray):
+        """Per remembered point: its ray, range from its lidar (m) and masks (visible, cleared by a
+        valid return, no return on its ray, beyond range_min, REP 117 +inf), whether the scan is a
+        full turn; None when nothing is remembered."""
         pos = self._pos
         if pos.size == 0:
-            return 0, 0, None
+            return None
         g = scan.geometry
         n = g.num_ranges
-        d = pos - lidar
-        r = np.abs(d)
-        bearing = np.arctan2(d.imag, d.real)
-        bearing -= yaw + g.angle_min  # from the first ray, CCW
-        bearing %= TWO_PI
-        idx = np.rint(bearing * (1.0 / g.angle_increment)).astype(np.intp)
         full = n * g.angle_increment >= TWO_PI - 0.5 * g.angle_increment
-        if full:
-            idx[idx >= n] -= n  # a full turn: the last ray's neighbour is the first
-            in_view = None
+        mid = n // 2 if yaw.size > 1 else 0
+        idx = self._ray_of(pos - lidars[mid], yaw[mid], g, n, full)
+        if yaw.size > 1:  # once more from the pose at the ray it fell on
+            idx = self._ray_of(pos - lidars[idx], yaw[idx], g, n, full)
+            d = pos - lidars[idx]
         else:
-            in_view = idx < n  # partial scans: nothing is seen behind
-            np.minimum(idx, n - 1, out=idx)
+            d = pos - lidars[0]
+        in_view = None if full else (self._bearing(d, yaw[idx] if yaw.size > 1 else yaw[0], g) < n * g.angle_increment)
+        r = np.abs(d)
         raw = scan.raw.take(idx)
         valid = scan.valid.take(idx)
         cleared = valid & (raw >= r - self.clear_margin_m)  # seen again or seen through
+        beyond = r > g.range_min + self.clear_margin_m
+        no_return = ~valid
         if self.encoding == "rep117":
-            cleared |= np.isposinf(raw) & (r <= g.range_max)  # nothing within range
-        visible = (r > g.range_min + self.clear_margin_m) & (r <= min(self.expect_range_m, g.range_max))
+            no_return &= ~np.isneginf(raw)  # something too close in front of it: occluded, not missing
+        visible = beyond & (r <= min(self.expect_range_m, g.range_max))
+        posinf = (np.isposinf(raw) & beyond & (r <= g.range_max) if self.encoding == "rep117"
+                  else np.zeros(r.shape, dtype=bool))  # REP 117: nothing within range on that ray
         if in_view is not None:
-            cleared &= in_view
-            visible &= in_view
-        miss = visible & ~valid & ~cleared
-        if self.encoding == "rep117":
-            miss &= ~np.isneginf(raw)  # something too close in front of it: occluded, not missing
-        rays = np.zeros(n + 1, dtype=np.int8)  # distinct rays: a point per ray would be counted once
-        rays[idx[visible]] = 1
+            for m in (cleared, visible, no_return, posinf):
+                m &= in_view
+        return idx, r, visible, cleared, no_return, beyond, posinf, full
+
+    def _judge(self, scan: ScanReading, proj, near: int) -> tuple[bool, bool, MemoryCheck]:
+        """(failed, ambiguous, check): the whole-scan rule of the module doc."""
+        if proj is None:
+            return False, False, MemoryCheck(0, 0, False, 0, self.fail_fraction)
+        idx, r, visible, cleared, no_return, beyond, posinf, full = proj
+        n = scan.geometry.num_ranges
+        expect = visible & (self._age == 0)  # what the previous accepted scan showed
+        rays = np.zeros(n, dtype=bool)
+        rays[idx[expect]] = True
         expected = int(np.count_nonzero(rays))
-        missing = 0
-        if miss.any():
-            rays[:] = 0
-            rays[idx[miss]] = 1
-            missing = int(np.count_nonzero(rays))
-        return expected, missing, ~cleared
+        nr = ~scan.valid
+        if self.encoding == "rep117":
+            nr &= ~np.isneginf(scan.raw)
+        if full:
+            nr3 = nr & np.roll(nr, 1) & np.roll(nr, -1)
+        else:
+            nr3 = nr.copy()
+            nr3[1:] &= nr[:-1]
+            nr3[:-1] &= nr[1:]
+        miss_rays = np.zeros(n, dtype=bool)
+        miss_rays[idx[expect & ~cleared]] = True
+        miss_rays &= nr3
+        missing = int(np.count_nonzero(miss_rays))
+        span = 0.0
+        if missing:
+            deg = np.degrees(scan.geometry.angle_increment) * np.flatnonzero(miss_rays)
+            span = 5.0 * np.unique(np.floor(deg / 5.0)).size
+        typical = float(np.median(self._typical)) if self._typical else math.inf
+        lost = expected > 0 and missing >= max(1.0, self.fail_fraction * expected)
+        failed = (lost and span >= self.fail_min_span_deg and missing >= min(self.fail_min_rays, expected)
+                  and near <= (1.0 - self.fail_fraction) * typical)
+        ambiguous = not failed and missing > 0 and scan.valid_count == 0
+        return failed, ambiguous, MemoryCheck(expected, missing, failed, int(self._pos.size), self.fail_fraction,
+                                              ambiguous, span)
+
+    @staticmethod
+    def _bearing(d: np.ndarray, yaw, g) -> np.ndarray:
+        b = np.arctan2(d.imag, d.real) - (yaw + g.angle_min)  # from the first ray, CCW
+        return b % TWO_PI
+
+    def _ray_of(self, d: np.ndarray, yaw, g, n: int, full: bool) -> np.ndarray:
+        idx = np.rint(self._bearing(d, yaw, g) * (1.0 / g.angle_increment)).astype(np.intp)
+        if full:
+            idx[idx >= n] -= n  # a full turn: the last ray's neighbour is the first
+        else:
+            np.minimum(idx, n - 1, out=idx)
+        return idx
 
     def _returns(self, scan: ScanReading) -> np.ndarray:
         """This scan's returns in the laser frame (complex, m): valid ones, and under REP 117 a
@@ -204,12 +252,15 @@ class ObstacleMemory:
                 pts = np.concatenate((pts, rmin * scan.unit[close]))
         return pts
 
-    def _merge(self, old: np.ndarray, fresh: np.ndarray) -> np.ndarray:
+    def _merge(self, fresh: np.ndarray) -> None:
         """Old and fresh points, one per cell; a fresh point replaces an old one in its cell."""
-        both = np.concatenate((fresh, old))  # fresh first: np.unique keeps the first occurrence
+        both = np.concatenate((fresh, self._pos))  # fresh first: np.unique keeps the first occurrence
         q = 1.0 / self.resolution_m
         ix = np.floor(both.real * q).astype(np.int64)
         iy = np.floor(both.imag * q).astype(np.int64)
         key = (ix << 32) ^ (iy & 0xFFFFFFFF)
         _, first = np.unique(key, return_index=True)
-        return both[first]
+        zeros = np.zeros(fresh.size, np.int32)
+        self._pos = both[first]
+        self._age = np.concatenate((zeros, self._age))[first]
+        self._zeros = np.concatenate((zeros, self._zeros))[first]

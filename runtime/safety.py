@@ -9,18 +9,18 @@ wins, and the status names the rule that acted.
 - **input rules** (on every scan and every watchdog tick; a STOP is a zero command, republished
   at the watchdog rate while it holds): frozen input (``scan_frozen``, ``odom_frozen_stamp``),
   stale input (``no_scan``, ``stale_scan``, ``no_odom``, ``stale_odom``; the scan timeout follows
-  the lidar's measured period), lidar failed (``lidar_failed``, ``blind_scan``), odometry frozen
-  (``odom_frozen``), progress (``stuck``: the goal is dropped).
+  the lidar's measured period), lidar not yet proven (``lidar_unproven``), lidar failed
+  (``lidar_failed``, ``blind_scan``) or paused on an ambiguous empty scan (``lidar_paused``, at most
+  ``ambiguous_pause_s``), odometry frozen (``odom_frozen``), progress (``stuck``: the goal is dropped).
 - **command rules** (on the policy's command): the collision arc (``collision_stop``,
   ``collision_shield``, ``collision_escape``; against the scan AND the remembered obstacles the
   scan no longer shows), open space (``open_space_slow``), speed limits (``clamp_linear``,
   ``clamp_angular``, ``non_finite_command``).
 
-Worst case a command is held ``stale_timeout_s`` + one watchdog period after the last input
-(:func:`worst_case_hold`; 0.3 s + 1/20 Hz = 0.35 s), within the collision arc's ``horizon_s``
-(0.4 s). ``SafetyConfig.enabled = False`` turns off every rule but the speed limits (benches, tests).
-Every rule object is the same on the robot and in the simulator's deployed-stack evaluation
-(:meth:`SafetyGuard.step`).
+Worst case a command is held the learned scan timeout + one watchdog period after the last input
+(:func:`worst_case_hold`); the collision arc's horizon grows to cover it. ``enabled = False`` turns
+off every rule but the speed limits (benches, tests). The rule objects are the same on the robot
+and in the simulator's deployed stack (:meth:`SafetyGuard.step`); what ends each stop: docs/runtime.md.
 """
 
 from __future__ import annotations
@@ -32,19 +32,23 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from tb3nav.runtime.obstacle_memory import ENCODINGS, ObstacleMemory
+from tb3nav.runtime.odometry import OdomHistory
 from tb3nav.runtime.rules.base import STOP, CommandRule, InputRule, SafetyContext, Verdict
 from tb3nav.runtime.rules.collision import COLLISION_ESCAPE, COLLISION_SHIELD, COLLISION_STOP, CollisionArcRule
 from tb3nav.runtime.rules.frozen import ODOM_FROZEN_STAMP, SCAN_FROZEN, FrozenInputRule
-from tb3nav.runtime.rules.lidar import BLIND_SCAN, LIDAR_FAILED, OPEN_SPACE_SLOW, LidarFailedRule, OpenSpaceRule
+from tb3nav.runtime.rules.lidar import (
+    BLIND_SCAN, LIDAR_FAILED, LIDAR_PAUSED, LIDAR_UNPROVEN, OPEN_SPACE_SLOW, LidarFailedRule, LidarUnprovenRule,
+    OpenSpaceRule,
+)
 from tb3nav.runtime.rules.limits import CLAMP_ANGULAR, CLAMP_LINEAR, NON_FINITE_COMMAND, SpeedLimitRule
 from tb3nav.runtime.rules.odom import ODOM_FROZEN, OdomFrozenRule
 from tb3nav.runtime.rules.progress import STUCK, ProgressRule
 from tb3nav.runtime.rules.stale import NO_ODOM, NO_SCAN, STALE_ODOM, STALE_SCAN, StaleInputRule
-from tb3nav.runtime.scan import ScanGeometry, ScanReading, read_scan
+from tb3nav.runtime.scan import RAY_TIME_ORDERS, ScanGeometry, ScanReading, ray_times, read_scan
 
 __all__ = [
     "BLIND_SCAN", "CLAMP_ANGULAR", "CLAMP_LINEAR", "COLLISION_ESCAPE", "COLLISION_SHIELD", "COLLISION_STOP",
-    "LIDAR_FAILED", "NON_FINITE_COMMAND", "NO_ODOM", "NO_SCAN", "ODOM_FROZEN", "ODOM_FROZEN_STAMP",
+    "LIDAR_FAILED", "LIDAR_PAUSED", "LIDAR_UNPROVEN", "NON_FINITE_COMMAND", "NO_ODOM", "NO_SCAN", "ODOM_FROZEN", "ODOM_FROZEN_STAMP",
     "OPEN_SPACE_SLOW", "SCAN_FROZEN", "STALE_ODOM", "STALE_SCAN", "STUCK", "GuardStep", "SafetyConfig",
     "SafetyGuard", "build_rules", "worst_case_hold",
 ]
@@ -77,11 +81,19 @@ class SafetyConfig:
         memory_window_m / memory_resolution_m: the obstacle memory's window around the robot and
             cell size (m).
         expect_range_m: a remembered return closer than this to the lidar must be seen (m).
-        lidar_fail_fraction / lidar_fail_min_rays: how many of the rays that must show a
-            remembered return may read "no return" before the lidar counts as failed.
-        frozen_scan_repeats: a scan bit-identical to this many scans before it is frozen.
+        lidar_fail_fraction / lidar_fail_min_rays / lidar_fail_min_span_deg: the lidar failed when
+            this share (and number) of the rays that showed a return in the previous scan read none,
+            over this angle, and its valid rays fell to ``1 - fraction`` of the usual.
+        zero_clear_scans / protect_range_m: a 0.0 clears a remembered point after this many healthy
+            scans in a row, and only beyond this range (m).
+        ambiguous_pause_s: the longest pause on an empty scan after what was in range left (s).
+        allow_unproven: drive (capped in open space) on a lidar that never showed a return.
+        ray_time_order: ``reversed`` (the LDS driver publishes rays in reverse acquisition order) or
+            ``forward``: which ray of a scan was taken first (each is placed at its own pose).
+        frozen_scan_repeats: a scan bit-identical to this many scans, while the robot moves, is frozen.
         odom_frozen_s: commanded motion this long with no odometry pose change: odom frozen (0 = off).
-        progress_required_m / progress_time_s: the progress checker (0 s = off).
+        progress_required_m / progress_time_s: the progress checker: move this far from the
+            checkpoint pose within this much driving time (0 s = off).
         max_stamp_skew_s: stamps further than this from the node clock (once the clocks agree)
             are rejected; 0 = stamps never judged (:mod:`tb3nav.runtime.stamps`).
     """
@@ -108,6 +120,12 @@ class SafetyConfig:
     expect_range_m: float = 3.0
     lidar_fail_fraction: float = 0.6
     lidar_fail_min_rays: int = 8
+    lidar_fail_min_span_deg: float = 30.0
+    zero_clear_scans: int = 3
+    protect_range_m: float = 0.5
+    ambiguous_pause_s: float = 2.0
+    allow_unproven: bool = False
+    ray_time_order: str = "reversed"
     frozen_scan_repeats: int = 3
     odom_frozen_s: float = 1.0
     progress_required_m: float = 0.5
@@ -116,14 +134,17 @@ class SafetyConfig:
 
     def __post_init__(self) -> None:
         for name in ("sparse_valid_fraction", "open_space_max_linear_m_s", "max_stamp_skew_s", "stop_distance_m",
-                     "release_distance_m", "horizon_s", "progress_required_m", "progress_time_s", "odom_frozen_s"):
+                     "release_distance_m", "horizon_s", "progress_required_m", "progress_time_s", "odom_frozen_s",
+                     "lidar_fail_min_span_deg", "protect_range_m", "ambiguous_pause_s"):
             _check(name, getattr(self, name), lo=0.0)
         for name in ("stale_timeout_s", "stale_timeout_max_s", "clock_reset_s", "memory_window_m",
                      "memory_resolution_m", "expect_range_m"):
             _check(name, getattr(self, name), lo=0.0, strict=True)
         for name in ("sparse_valid_fraction", "lidar_fail_fraction"):
             _check(name, getattr(self, name), lo=0.0, hi=1.0)
-        for name in ("lidar_fail_min_rays", "frozen_scan_repeats"):
+        if self.ray_time_order not in RAY_TIME_ORDERS:
+            raise ValueError(f"safety ray_time_order: {self.ray_time_order!r} is not one of {RAY_TIME_ORDERS}")
+        for name in ("lidar_fail_min_rays", "frozen_scan_repeats", "zero_clear_scans"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise ValueError(f"safety {name}: must be an integer >= 1, got {v!r}")
@@ -148,10 +169,13 @@ def _check(name: str, v: float, lo: float, hi: float = math.inf, strict: bool = 
                          + f", got {v}")
 
 
-def worst_case_hold(config: SafetyConfig, watchdog_rate_hz: float, max_linear_m_s: float) -> tuple[float, float]:
+def worst_case_hold(config: SafetyConfig, watchdog_rate_hz: float, max_linear_m_s: float,
+                    scan_timeout_s: float | None = None) -> tuple[float, float]:
     """(s, m): how long a command can be held after the last input before the watchdog's zero
-    leaves, and how far the robot travels meanwhile at ``max_linear_m_s``."""
-    hold = config.stale_timeout_s + 1.0 / max(float(watchdog_rate_hz), 1e-9)
+    leaves, and how far the robot travels meanwhile at ``max_linear_m_s``. ``scan_timeout_s``: the
+    learned scan timeout (None: ``stale_timeout_s``, the one before any scan)."""
+    timeout = config.stale_timeout_s if scan_timeout_s is None else max(float(scan_timeout_s), config.stale_timeout_s)
+    hold = timeout + 1.0 / max(float(watchdog_rate_hz), 1e-9)
     return hold, hold * float(max_linear_m_s)
 
 
@@ -174,6 +198,8 @@ def build_rules(config: SafetyConfig, guard: "SafetyGuard") -> tuple[list[InputR
         return [], [guard.limits]
     inputs: list[InputRule] = [guard.frozen, guard.stale]
     if config.lidar_check:
+        if not config.allow_unproven:
+            inputs.append(LidarUnprovenRule())
         inputs.append(LidarFailedRule(config.scan_encoding))
     if config.odom_frozen_s > 0.0:
         inputs.append(OdomFrozenRule(config.odom_frozen_s))
@@ -210,7 +236,8 @@ class SafetyGuard:
         rate = config.escape_angular_rad_s if config.escape_angular_rad_s is not None else escape_rate_rad_s
         self.memory = ObstacleMemory(config.memory_window_m, config.memory_resolution_m, config.expect_range_m,
                                      config.lidar_fail_fraction, config.lidar_fail_min_rays, lidar_x_m=lidar_x,
-                                     encoding=config.scan_encoding)
+                                     encoding=config.scan_encoding, fail_min_span_deg=config.lidar_fail_min_span_deg,
+                                     zero_clear_scans=config.zero_clear_scans, protect_range_m=config.protect_range_m)
         self.ctx = SafetyContext(self.memory)
         self.frozen = FrozenInputRule(config.frozen_scan_repeats)
         self.stale = StaleInputRule(config.stale_timeout_s, config.stale_timeout_max_s)
@@ -221,6 +248,10 @@ class SafetyGuard:
                                      _lower(float(robot["max_angular_rad_s"]), config.max_angular_rad_s))
         self.input_rules, self.command_rules = build_rules(config, self)
         self._memory_on = config.enabled and config.lidar_check
+        self._ambiguous_since: float | None = None
+        self.hold_changed = False  # the hold moved since the adapter last logged it
+        self.watchdog_period_s = 0.05  # the adapter's watchdog period (s): the hold's second term
+        self.hold_s = worst_case_hold(config, 1.0 / self.watchdog_period_s, 0.0)[0]
 
     @classmethod
     def for_contract(cls, config: SafetyConfig, contract: Any, robot_model: str | None = None) -> "SafetyGuard":
@@ -246,18 +277,42 @@ class SafetyGuard:
         went back is the controller's backwards / clock-reset case)."""
         return self.config.enabled and stamp == self.frozen.last_scan_stamp and self.frozen.stamp_repeated(stamp)
 
-    def observe_scan(self, scan: ScanReading, stamp: float, now: float) -> bool:
+    def observe_scan(self, scan: ScanReading, stamp: float, now: float, odom: OdomHistory | None = None) -> bool:
         """A scan (read once) with its stamp (s) received at ``now``; False when it is not new
-        (frozen: it refreshes nothing). A new one updates the obstacle memory at the last pose."""
-        if self.config.enabled and not self.frozen.scan_is_new(scan.raw, scan.valid_count, stamp):
+        (frozen: it refreshes nothing). A new one updates the obstacle memory, each ray at the pose of
+        its own time in ``odom`` (None: every ray at the last pose)."""
+        if self.config.enabled and not self.frozen.scan_is_new(scan.raw, scan.valid_count, stamp, self.ctx.pose):
             return False
         ctx = self.ctx
         ctx.scan, ctx.scan_rx = scan, now
+        if scan.valid_count > 0:
+            ctx.proven = True
         if self._memory_on and ctx.pose is not None:
-            ctx.check = self.memory.update(scan, ctx.pose)
+            poses = None
+            if odom is not None and len(odom):
+                times = ray_times(scan.geometry, stamp, self.config.ray_time_order, self.stale.scan_period.period)
+                poses = odom.poses_at(times)
+            since = self._ambiguous_since
+            trust = since is not None and now - since >= self.config.ambiguous_pause_s
+            ctx.check = self.memory.update(scan, ctx.pose, poses, trust_empty=trust)
+            if ctx.check.ambiguous and not trust:
+                self._ambiguous_since = now if since is None else since
+            elif not ctx.check.ambiguous:
+                self._ambiguous_since = None
+            paused = ctx.check.ambiguous and not trust
+            ctx.lidar_paused_until = self._ambiguous_since + self.config.ambiguous_pause_s if paused else None
         for rule in self.input_rules:
             rule.observe_scan(ctx, now)
+        self._update_hold()
         return True
+
+    def _update_hold(self) -> None:
+        """The worst-case hold from the learned scan timeout; the arc's horizon grows to cover it."""
+        hold = worst_case_hold(self.config, 1.0 / self.watchdog_period_s, 0.0, self.stale.scan_timeout())[0]
+        if abs(hold - self.hold_s) > 1e-3:
+            self.hold_s = hold
+            self.hold_changed = True
+            self.collision.set_horizon(max(self.config.horizon_s, hold))
 
     def observe_odom(self, pose: tuple[float, float, float], stamp: float, now: float) -> bool:
         """An odometry pose (odom frame) with its stamp; False when it is not new."""
@@ -274,10 +329,10 @@ class SafetyGuard:
         for rule in self.input_rules:
             rule.observe_command(self.ctx, linear, angular, now)
 
-    def observe_progress(self, distance_m: float, now: float) -> None:
-        """The distance still to go (m) on a driving step."""
+    def observe_progress(self, now: float) -> None:
+        """A driving step at ``now`` (the progress checker counts driving time only)."""
         for rule in self.input_rules:
-            rule.observe_progress(distance_m, now)
+            rule.observe_progress(self.ctx, now)
 
     # ---- decisions --------------------------------------------------------------------
     def check(self, now: float) -> list[Verdict]:
@@ -291,19 +346,30 @@ class SafetyGuard:
         return linear, angular
 
     def step(self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry, pose: tuple[float, float, float],
-             now: float, linear: float, angular: float) -> GuardStep:
-        """One scan and the pose it was taken at (odom frame), through every rule, for a proposed
-        command: what the robot's runtime would send (the deployed stack in the simulator)."""
-        self.observe_odom(pose, now, now)
+             now: float, linear: float, angular: float, stamp: float | None = None,
+             odom: OdomHistory | None = None) -> GuardStep:
+        """One scan (header ``stamp``, None: ``now``) and the latest odometry pose (odom frame), with
+        the odometry history its rays are placed by (None: all at ``pose``), through every rule, for
+        a proposed command: what the robot's runtime sends (the deployed stack in the simulator)."""
+        if odom is not None and odom.latest is not None:
+            self.observe_odom(odom.latest[1], odom.latest[0], now)
+        else:
+            self.observe_odom(pose, now, now)
         scan = self._read(ranges, geometry)
-        self.observe_scan(scan, now, now)
+        self.observe_scan(scan, now if stamp is None else stamp, now, odom)
         stops = self.check(now)
         names: list[str] = []
         if stops:
             names = [v.rule for v in stops]
             v, w, state = 0.0, 0.0, stops[0].state
         else:
-            (v, w), state = self.filter(linear, angular, names), ""
+            self.observe_progress(now)
+            stops = self.check(now)  # the progress checker may give up on this step
+            if stops:
+                names = [v.rule for v in stops]
+                v, w, state = 0.0, 0.0, stops[0].state
+            else:
+                (v, w), state = self.filter(linear, angular, names), ""
         self.observe_command(v, w, now)
         return GuardStep(v, w, names, state)
 
@@ -330,6 +396,8 @@ class SafetyGuard:
         """The stamps jumped back (simulation reset): the memory and the stamp sequence restart."""
         self.memory.reset()
         self.ctx.check = None
+        self.ctx.proven = False  # trust is earned again
+        self._ambiguous_since = None
         self.frozen.forget_stamps()
 
     def _read(self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry) -> ScanReading:

@@ -29,7 +29,7 @@ rule and the safety guard work on that reading instead of reading the ranges aga
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -42,13 +42,20 @@ _TINY = float(np.finfo(np.float32).tiny)  # range_min 0: a valid return is > 0
 
 @dataclass(frozen=True)
 class ScanGeometry:
-    """The angular layout and limits of a LaserScan (laser frame, rad and m)."""
+    """The angular layout, limits and timing of a LaserScan (laser frame, rad, m, s).
+
+    ``time_increment`` / ``scan_time``: as in the message (0 = not given). ``rays_reversed``: the
+    rays were reversed from the message's order (a clockwise lidar, :func:`laserscan_arrays`).
+    """
 
     angle_min: float
     angle_increment: float
     num_ranges: int
     range_min: float = 0.0
     range_max: float = math.inf
+    time_increment: float = 0.0
+    scan_time: float = 0.0
+    rays_reversed: bool = False
 
     def validate(self) -> None:
         """Raise ValueError naming the bad field."""
@@ -283,15 +290,18 @@ class ScanReducer:
 
 def geometry_from_laserscan_fields(
     angle_min: float, angle_max: float, angle_increment: float, num_ranges: int,
-    range_min: float, range_max: float,
+    range_min: float, range_max: float, time_increment: float = 0.0, scan_time: float = 0.0,
 ) -> ScanGeometry:
     """A :class:`ScanGeometry` from LaserScan fields, checking that they agree.
 
     ``len(ranges)`` must match the angles: ``angle_min + (N-1) * angle_increment`` must be
     within one increment of ``angle_max`` (drivers differ on whether angle_max is inclusive).
+    A clockwise scan (``angle_increment < 0``) is refused here: :func:`laserscan_arrays` reverses it.
     """
+    ti = float(time_increment) if math.isfinite(time_increment) else 0.0
+    st = float(scan_time) if math.isfinite(scan_time) else 0.0
     geometry = ScanGeometry(float(angle_min), float(angle_increment), int(num_ranges),
-                            float(range_min), float(range_max))
+                            float(range_min), float(range_max), abs(ti), max(st, 0.0))
     geometry.validate()
     if not math.isfinite(angle_max):
         raise ValueError(f"scan angle_max: must be finite, got {angle_max}")
@@ -303,3 +313,47 @@ def geometry_from_laserscan_fields(
             f"angle_max {angle_max:.4f}, angle_increment {angle_increment:.6f} (about {expected} expected)"
         )
     return geometry
+
+
+def laserscan_arrays(ranges: np.ndarray, angle_min: float, angle_max: float, angle_increment: float,
+                     range_min: float, range_max: float, time_increment: float = 0.0,
+                     scan_time: float = 0.0) -> tuple[np.ndarray, ScanGeometry]:
+    """(ranges, geometry) of a LaserScan, counter-clockwise: a clockwise lidar's rays
+    (``angle_increment < 0``) are reversed, so the first ray is the one at the smallest angle."""
+    r = np.asarray(ranges, dtype=np.float32)
+    n = r.shape[0] if r.ndim == 1 else 0
+    if math.isfinite(angle_increment) and angle_increment < 0.0 and n:
+        g = geometry_from_laserscan_fields(angle_min + (n - 1) * angle_increment, angle_min, -angle_increment, n,
+                                           range_min, range_max, time_increment, scan_time)
+        if not math.isfinite(angle_max) or abs(angle_min + (n - 1) * angle_increment - angle_max) > \
+                1.5 * abs(angle_increment) + 1e-6:
+            raise ValueError(f"scan ranges: {n} values disagree with angle_min {angle_min:.4f}, angle_max "
+                             f"{angle_max:.4f}, angle_increment {angle_increment:.6f} (clockwise)")
+        return r[::-1].copy(), replace(g, rays_reversed=True)
+    return r, geometry_from_laserscan_fields(angle_min, angle_max, angle_increment, n, range_min, range_max,
+                                             time_increment, scan_time)
+
+
+RAY_TIME_ORDERS = ("reversed", "forward")
+
+
+def ray_times(geometry: ScanGeometry, stamp: float, order: str = "reversed",
+              fallback_period_s: float | None = None) -> np.ndarray:
+    """Each ray's acquisition time (s), in the reading's ray order.
+
+    ``stamp`` is the first acquired ray's time; rays follow ``time_increment`` (else ``scan_time``
+    / N, else ``fallback_period_s`` / N, else all at ``stamp``) in acquisition order: ``forward`` =
+    the message's order, ``reversed`` = the LDS-01 driver's (it publishes rays in the reverse
+    order of acquisition). A reversed clockwise scan (``rays_reversed``) keeps its message's order.
+    """
+    if order not in RAY_TIME_ORDERS:
+        raise ValueError(f"ray time order: {order!r} is not one of {RAY_TIME_ORDERS}")
+    n = int(geometry.num_ranges)
+    dt = geometry.time_increment
+    if dt <= 0.0:
+        period = geometry.scan_time if geometry.scan_time > 0.0 else (fallback_period_s or 0.0)
+        dt = period / n if n else 0.0
+    k = np.arange(n, dtype=np.float64)  # message order
+    if geometry.rays_reversed != (order == "reversed"):
+        k = (n - 1) - k
+    return stamp + dt * k

@@ -37,7 +37,9 @@ class SafetyContext:
 
     scan: the last new scan (the reducer's reading). scan_rx / odom_rx: receive times of the
     last new scan and odometry (None: never). pose: the last odometry pose. check: what that
-    scan said about the obstacle memory. memory: the obstacle memory (odom frame).
+    scan said about the obstacle memory. memory: the obstacle memory (odom frame). proven: the
+    lidar showed a valid return since start (or the last clock reset). lidar_paused_until: the last
+    scan was ambiguous: the pause on it ends then (s; None: no pause).
     """
 
     memory: ObstacleMemory
@@ -46,6 +48,8 @@ class SafetyContext:
     odom_rx: float | None = None
     pose: tuple[float, float, float] | None = None
     check: MemoryCheck | None = None
+    proven: bool = False
+    lidar_paused_until: float | None = None
 
 
 class InputRule:
@@ -62,8 +66,8 @@ class InputRule:
     def observe_command(self, ctx: SafetyContext, linear: float, angular: float, now: float) -> None:
         """A command was sent."""
 
-    def observe_progress(self, distance_m: float, now: float) -> None:
-        """The distance still to go (m) on a driving step."""
+    def observe_progress(self, ctx: SafetyContext, now: float) -> None:
+        """A driving step (``ctx.pose`` is the robot's pose)."""
 
     def check(self, ctx: SafetyContext, now: float) -> Verdict | None:
         """STOP, or None when the inputs pass this rule."""

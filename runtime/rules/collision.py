@@ -2,7 +2,9 @@
 
 The commanded motion ``(v, w)``, held for ``horizon_s``, is swept along its arc; if the robot's
 body (a disc of ``radius_m``) would come closer than ``stop_distance_m`` to a return AND closer
-than it is now, forward motion stops (``collision_stop``) and the rotation continues. Returns are
+than that point is now (judged per point), forward motion stops (``collision_stop``) and the
+rotation continues. A point already inside the body (a ghost, a dead-zone return) is counted
+(``inside_points``) and never masks a real obstacle. Returns are
 the raw cleaned scan (full lidar resolution, not the 24 beams), moved to the base frame with the
 lidar mount offset ``lidar_x_m``, plus the obstacle memory's points that this scan did not show
 again (an obstacle in the lidar's dead zone, returns a failing lidar lost). It releases once the
@@ -54,6 +56,7 @@ class CollisionArcRule(CommandRule):
         self.max_range_m = float(max_range_m)
         self.turn_rates_rad_s = tuple(float(w) for w in turn_rates_rad_s)
         self._arcs: dict[tuple[float, float], np.ndarray] = {}  # (k, 1) complex arc per command
+        self.inside_points = 0  # points inside the body in the last sweep (ignored, reported)
         # obstacles not in this scan (base frame x + i y; m): the memory's unseen points
         self.extra_points: np.ndarray = _NO_POINTS
         self.reset()
@@ -63,6 +66,12 @@ class CollisionArcRule(CommandRule):
         self.active = False
         self.clearance_m: float | None = None  # swept clearance (m) of the last stop
         self.escape_sign = 0.0  # +1 left / -1 right while an escape turn holds
+
+    def set_horizon(self, horizon_s: float) -> None:
+        """Sweep ``horizon_s`` (s) ahead from now on (the guard covers the worst-case hold)."""
+        if float(horizon_s) != self.horizon_s:
+            self.horizon_s = float(horizon_s)
+            self._arcs.clear()
 
     # ---- the rule --------------------------------------------------------------------
     def filter(self, ctx: SafetyContext, linear: float, angular: float, names: list[str]) -> tuple[float, float]:
@@ -164,14 +173,27 @@ class CollisionArcRule(CommandRule):
         """Distance (m) from the base centre beyond which no return can matter to the sweep."""
         return abs(linear) * self.horizon_s + self.radius_m + self.release_distance_m
 
-    @staticmethod
-    def _blocks(now: float, along: float, limit: float) -> bool:
-        """The swept motion comes within ``limit`` of a return and closer than the body is now."""
-        return along < limit and along < now - 1e-4
+    def _per_point(self, z: np.ndarray, linear: float, angular: float) -> tuple[np.ndarray, np.ndarray]:
+        """Per point: (clearance now, smallest clearance along the arc) in m."""
+        now = np.abs(z) - self.radius_m
+        return now, np.abs(z - self._arc(linear, angular)).min(axis=0) - self.radius_m
 
     def _clearances(self, z: np.ndarray, linear: float, angular: float) -> tuple[float, float]:
-        now = float(np.abs(z).min()) - self.radius_m
-        return now, float(np.abs(z - self._arc(linear, angular)).min()) - self.radius_m
+        """(clearance now, along the arc) over the points outside the body (inf: none)."""
+        now, along = self._per_point(z, linear, angular)
+        out = now >= 0.0
+        if not out.any():
+            return math.inf, math.inf
+        return float(now[out].min()), float(along[out].min())
+
+    def _blocking(self, z: np.ndarray, linear: float, angular: float, limit: float) -> float | None:
+        """The smallest swept clearance (m) of the points the motion comes within ``limit`` of and
+        closer to than they are now, or None; points inside the body are counted, not judged."""
+        now, along = self._per_point(z, linear, angular)
+        inside = now < 0.0
+        self.inside_points = int(np.count_nonzero(inside))
+        hit = ~inside & (along < limit) & (along < now - 1e-4)
+        return float(along[hit].min()) if hit.any() else None
 
     def _collision(self, z: np.ndarray, linear: float, angular: float) -> bool:
         if linear <= 0.0:
@@ -179,9 +201,9 @@ class CollisionArcRule(CommandRule):
             self.clearance_m = None
             return False
         limit = self.release_distance_m if self.active else self.stop_distance_m
-        now, along = self._clearances(z, linear, angular) if z.size else (math.inf, math.inf)
-        self.active = self._blocks(now, along, limit)
-        self.clearance_m = along if self.active else None
+        hit = self._blocking(z, linear, angular, limit) if z.size else None
+        self.active = hit is not None
+        self.clearance_m = hit
         return self.active
 
     def _alternative(self, z: np.ndarray, linear: float, angular: float) -> float | None:
@@ -190,10 +212,7 @@ class CollisionArcRule(CommandRule):
         for w in sorted(self.turn_rates_rad_s, key=lambda w: abs(w - angular)):
             if abs(w - angular) < 1e-9:
                 continue
-            if z.size == 0:
-                return w
-            now, along = self._clearances(z, linear, w)
-            if not self._blocks(now, along, self.stop_distance_m):
+            if z.size == 0 or self._blocking(z, linear, w, self.stop_distance_m) is None:
                 return w
         return None
 

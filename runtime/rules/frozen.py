@@ -1,9 +1,10 @@
 """Frozen input: a message that is not new is not fresh input.
 
 A scan whose stamp is not newer than the last one, or whose ranges are bit-identical to each of
-the last ``repeats`` scans (while it shows at least ``min_valid`` returns: a real lidar's noise
-never repeats, an empty room's all-no-return scans do), is a driver re-sending old data: it does
-not refresh the stale timer, does not reach the memory or the policy, and STOPs at once. An
+the last ``repeats`` scans while the odometry shows the robot moving or turning (and the scan shows
+at least ``min_valid`` returns), is a driver re-sending old data: it refreshes nothing and STOPs
+at once, until a scan differs or a new goal comes. Identical scans while the robot stands are a
+noiseless lidar (a simulator, a mock robot): new. An
 odometry message whose stamp is not newer likewise refreshes nothing; ``odom_repeats`` of them in
 a row STOP (one duplicate of a 20-30 Hz stream is harmless: the stale timer still runs). The
 STOP holds until a new message comes.
@@ -11,6 +12,7 @@ STOP holds until a new message comes.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
@@ -28,30 +30,54 @@ class FrozenInputRule(InputRule):
 
     name = SCAN_FROZEN
 
-    def __init__(self, repeats: int = 3, min_valid: int = 10, odom_repeats: int = 2) -> None:
+    def __init__(self, repeats: int = 3, min_valid: int = 10, odom_repeats: int = 2,
+                 moved_m: float = 0.005, turned_rad: float = 0.005) -> None:
         self.repeats = max(1, int(repeats))
         self.odom_repeats = max(1, int(odom_repeats))
         self._odom_dups = 0
         self.min_valid = int(min_valid)
+        self.moved_m, self.turned_rad = float(moved_m), float(turned_rad)
         self._scans: deque[bytes] = deque(maxlen=self.repeats)
+        self._poses: deque[tuple[float, float, float] | None] = deque(maxlen=self.repeats)
+        self._latched = False  # identical while moving: frozen until a scan differs or a new goal
         self._scan_stamp: float | None = None
         self._odom_stamp: float | None = None
         self.scan_frozen: str | None = None  # why the last scan was not new
         self.odom_frozen: str | None = None
 
-    def scan_is_new(self, ranges: np.ndarray, valid_count: int, stamp: float) -> bool:
-        """Judge one scan (float32 ranges as received, its stamp in s); False: frozen (latched)."""
+    def scan_is_new(self, ranges: np.ndarray, valid_count: int, stamp: float,
+                    pose: tuple[float, float, float] | None = None) -> bool:
+        """Judge one scan (float32 ranges as received, its stamp in s, the odometry pose then);
+        False: frozen (latched)."""
         key = ranges.tobytes()
         if self.stamp_repeated(stamp):
             return False
-        if (valid_count >= self.min_valid and len(self._scans) == self.repeats
-                and all(k == key for k in self._scans)):
-            self.scan_frozen = f"scan ranges bit-identical to the last {self.repeats} scans (driver re-sending?)"
+        same = valid_count >= self.min_valid and len(self._scans) == self.repeats and all(k == key for k in self._scans)
+        if same and (self._latched or self._moved(self._poses[0], pose)):
+            self._latched = True
+            self.scan_frozen = (f"scan ranges bit-identical to the last {self.repeats} scans while the robot moves "
+                                "(driver re-sending?)")
             return False
+        self._latched = False
         self._scan_stamp = stamp
         self._scans.append(key)
+        self._poses.append(pose)
         self.scan_frozen = None
         return True
+
+    def _moved(self, a: tuple[float, float, float] | None, b: tuple[float, float, float] | None) -> bool:
+        if a is None or b is None:
+            return False
+        turn = abs(math.remainder(b[2] - a[2], 2.0 * math.pi))
+        return math.hypot(b[0] - a[0], b[1] - a[1]) > self.moved_m or turn > self.turned_rad
+
+    def reset(self) -> None:
+        """A new goal: a frozen-scan latch starts again (its stamps are kept)."""
+        if self._latched:
+            self._latched = False
+            self._scans.clear()
+            self._poses.clear()
+            self.scan_frozen = None
 
     @property
     def last_scan_stamp(self) -> float | None:

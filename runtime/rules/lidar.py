@@ -1,9 +1,12 @@
-"""The lidar against the obstacle memory: a failed lidar STOPs; unverified open space is capped.
+"""The lidar against the obstacle memory: an unproven or failed lidar STOPs; open space is capped.
 
-- **lidar failed** (``lidar_failed``): the scan shows no return where the memory says the lidar
-  must see one (:class:`tb3nav.runtime.obstacle_memory.ObstacleMemory`): every range 0.0 from a
-  stalled motor, a loose cable. STOP, and stay stopped until a scan agrees with the memory again.
-  Under REP 117 a scan with no usable ray at all (every range NaN) is ``blind_scan``: STOP too.
+- **lidar unproven** (``lidar_unproven``): no valid return since start or a clock reset (a lidar
+  dead from boot, all 0.0 or all +inf). STOP until the first valid return (``allow_unproven``: off).
+- **lidar failed** (``lidar_failed``): the scan lost, everywhere at once, what the previous scan
+  showed (:class:`tb3nav.runtime.obstacle_memory.ObstacleMemory`): a stalled motor, a loose cable.
+  STOP until a scan agrees again. Under REP 117 every range NaN is ``blind_scan``: STOP too.
+- **lidar paused** (``lidar_paused``): an empty scan after the only thing in range has gone (a
+  person walked away, or the lidar died in open space): STOP for at most ``ambiguous_pause_s``.
 - **open space** (``open_space_slow``): a sparse scan (fewer valid rays than
   ``sparse_valid_fraction``) with nothing remembered where the lidar could confirm it is open
   space, or a lidar that died there: nothing can tell the two apart, so the forward speed is
@@ -17,7 +20,22 @@ import numpy as np
 from tb3nav.runtime.rules.base import STOP, CommandRule, InputRule, SafetyContext, Verdict
 
 LIDAR_FAILED = "lidar_failed"
+LIDAR_UNPROVEN = "lidar_unproven"
+LIDAR_PAUSED = "lidar_paused"
 BLIND_SCAN = "blind_scan"
+
+
+class LidarUnprovenRule(InputRule):
+    """STOP until the lidar has shown one valid return (since start or a clock reset)."""
+
+    name = LIDAR_UNPROVEN
+
+    def check(self, ctx: SafetyContext, now: float) -> Verdict | None:
+        if ctx.scan is None or ctx.proven:
+            return None
+        return Verdict(LIDAR_UNPROVEN, STOP, "lidar_unproven",
+                       "lidar unproven: no valid return since start (dead from boot, or nothing in range); "
+                       "stopped until a return is seen (allow_unproven drives open space at the cap)")
 OPEN_SPACE_SLOW = "open_space_slow"
 
 
@@ -33,9 +51,13 @@ class LidarFailedRule(InputRule):
         c = ctx.check
         if c is not None and c.failed:
             return Verdict(LIDAR_FAILED, STOP, "lidar_failed",
-                           f"lidar failed: {c.missing_rays} of {c.expected_rays} rays that must show a remembered "
-                           "return read no return (stalled, unplugged or failing lidar); stopped until scans "
+                           f"lidar failed: {c.missing_rays} of {c.expected_rays} rays that showed a return read none "
+                           f"over {c.missing_span_deg:g} deg (stalled, unplugged or failing lidar); stopped until scans "
                            "agree with the memory again")
+        if ctx.lidar_paused_until is not None and now < ctx.lidar_paused_until and c is not None:
+            return Verdict(LIDAR_PAUSED, STOP, "lidar_paused",
+                           f"lidar paused: nothing in range and the {c.missing_rays} rays seen last have gone "
+                           "(someone walked away, or the lidar died); at most ambiguous_pause_s, then open space")
         scan = ctx.scan
         if (self.encoding == "rep117" and scan is not None and scan.valid_count == 0
                 and not np.isinf(scan.raw).any()):
@@ -72,4 +94,5 @@ class OpenSpaceRule(CommandRule):
         return linear, angular
 
 
-__all__ = ["BLIND_SCAN", "LIDAR_FAILED", "OPEN_SPACE_SLOW", "LidarFailedRule", "OpenSpaceRule"]
+__all__ = ["BLIND_SCAN", "LIDAR_FAILED", "LIDAR_PAUSED", "LIDAR_UNPROVEN", "OPEN_SPACE_SLOW", "LidarFailedRule",
+           "LidarUnprovenRule", "OpenSpaceRule"]

@@ -1,10 +1,9 @@
-"""Progress toward the goal, in Nav2's progress-checker sense (``stuck``).
+"""Progress, as Nav2's SimpleProgressChecker measures it (``stuck``).
 
-The distance still to go (to the goal, or along the followed path) must shrink by
-``required_m`` within ``time_s`` of driving; otherwise the robot is stuck (a goal behind a wall
-with no map, a dead end, a dithering policy): STOP, status ``stuck``, and the goal is dropped
-instead of wandering. Time in which the runtime was not driving (stale input, a stop by another
-rule) does not count.
+The robot must move ``required_m`` away from a checkpoint pose within ``time_s`` of driving; each
+time it does, its pose becomes the new checkpoint. Otherwise it is stuck (a dead end, a goal behind
+a wall with no map, a dithering policy): STOP, status ``stuck``, and the goal is dropped. A detour
+away from the goal is progress. Time in which the runtime was not driving does not count.
 """
 
 from __future__ import annotations
@@ -28,25 +27,27 @@ class ProgressRule(InputRule):
         self.reset()
 
     def reset(self) -> None:
-        self._best = math.inf  # the distance at the last checkpoint (m)
-        self._since: float | None = None  # when the best distance last improved by required_m
+        self._checkpoint: tuple[float, float] | None = None  # (x, y) odom frame (m)
+        self._since: float | None = None  # when the checkpoint was set (driving time shifted in)
         self._last: float | None = None  # the last driving step
         self.stuck = False
 
-    def observe_progress(self, distance_m: float, now: float) -> None:
-        if self.time_s <= 0.0:
+    def observe_progress(self, ctx: SafetyContext, now: float) -> None:
+        if self.time_s <= 0.0 or ctx.pose is None:
             return
         if self._last is not None and now - self._last > self.pause_gap_s and self._since is not None:
             self._since += now - self._last  # not driving meanwhile: that time does not count
         self._last = now
-        if self._since is None or distance_m <= self._best - self.required_m:
-            self._best, self._since = distance_m, now
-        if now - self._since > self.time_s:
+        x, y = ctx.pose[0], ctx.pose[1]
+        cp = self._checkpoint
+        if cp is None or math.hypot(x - cp[0], y - cp[1]) >= self.required_m:
+            self._checkpoint, self._since = (x, y), now
+        elif now - self._since > self.time_s:  # type: ignore[operator]
             self.stuck = True
 
     def check(self, ctx: SafetyContext, now: float) -> Verdict | None:
         if self.stuck:
             return Verdict(STUCK, STOP, "stuck",
-                           f"no progress: the goal came no {self.required_m:g} m closer in {self.time_s:g} s of "
+                           f"no progress: the robot moved less than {self.required_m:g} m in {self.time_s:g} s of "
                            "driving; goal dropped (send a new goal, or plan one on a map)", drop_goal=True)
         return None

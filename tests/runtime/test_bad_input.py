@@ -51,7 +51,8 @@ def test_invalid_values_are_no_return(ctl, ros_msgs, fake_policy, bad):
 @pytest.mark.parametrize("bad", [0.0, float("nan"), float("inf"), -1.0])
 def test_blind_scan_after_walls_is_a_failed_lidar(ctl, ros_msgs, caplog, bad):
     """Walls seen, then no valid return anywhere (LDS encoding: every bad value is "no return"):
-    the lidar failed; with nothing remembered the same scan is open space (capped)."""
+    the lidar failed. From start the same scan is an unproven lidar (zeros), open space (capped)
+    only with allow_unproven."""
     assert drives(ctl.handle_laserscan(ros_msgs.laserscan(np.full(360, 2.0), t=0.05)), ctl)
     ctl.handle_odometry(ros_msgs.odometry(0.0, 0.0, 0.0, t=0.08))
     with caplog.at_level(logging.WARNING, logger=LOGGER):
@@ -60,11 +61,16 @@ def test_blind_scan_after_walls_is_a_failed_lidar(ctl, ros_msgs, caplog, bad):
     assert out.status.state == "lidar_failed"
     ctl.handle_odometry(ros_msgs.odometry(0.0, 0.0, 0.0, t=0.15))
     assert drives(ctl.handle_laserscan(ros_msgs.laserscan(np.full(360, 2.001), t=0.2)), ctl)  # recovers
-    fresh = Controller(ctl.policy)
-    fresh.set_goal(1.0, 1.0, "odom", now=0.0)
-    fresh.on_odom(0.0, 0.0, 0.0, stamp=0.0)
-    out = fresh.handle_laserscan(ros_msgs.laserscan(np.full(360, bad, dtype=np.float32), t=0.1))
-    assert out.status.state == "driving" and 0.0 < out.command.linear_m_s <= SafetyConfig().open_space_max_linear_m_s
+    for allow in (False, True):
+        fresh = Controller(ctl.policy, ControllerConfig(safety=SafetyConfig(allow_unproven=allow)))
+        fresh.set_goal(1.0, 1.0, "odom", now=0.0)
+        fresh.on_odom(0.0, 0.0, 0.0, stamp=0.0)
+        out = fresh.handle_laserscan(ros_msgs.laserscan(np.full(360, bad, dtype=np.float32), t=0.1))
+        if allow:
+            assert out.status.state == "driving"
+            assert 0.0 < out.command.linear_m_s <= SafetyConfig().open_space_max_linear_m_s
+        else:
+            assert out.command == ZERO and out.status.state == "lidar_unproven" == out.status.rule
 
 
 def test_lds02_variable_lengths_and_angle_min(ctl, ros_msgs):

@@ -222,8 +222,8 @@ def test_status_json_is_strict(fake_policy):
 def test_states_list_covers_outputs(fake_policy):
     from tb3nav.runtime.controller import STATES
 
-    assert set(STATES) == {"idle", "driving", "reached", "stale", "error", "stopped", "lidar_failed", "odom_frozen",
-                           "stuck"}
+    assert set(STATES) == {"idle", "driving", "reached", "stale", "error", "stopped", "lidar_failed", "lidar_unproven",
+                           "lidar_paused", "odom_frozen", "stuck"}
 
 
 def test_scalar_fast_paths_match_array_paths():

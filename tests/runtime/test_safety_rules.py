@@ -12,7 +12,7 @@ import pytest
 from tb3nav.runtime.contract import ROBOT_MODELS, PolicyContract
 from tb3nav.runtime.controller import SCAN_STAMP_SKEW, ZERO, Controller, ControllerConfig
 from tb3nav.runtime.safety import (
-    BLIND_SCAN, COLLISION_STOP, LIDAR_FAILED, OPEN_SPACE_SLOW, SafetyConfig, worst_case_hold,
+    BLIND_SCAN, COLLISION_STOP, LIDAR_FAILED, LIDAR_UNPROVEN, OPEN_SPACE_SLOW, SafetyConfig, worst_case_hold,
 )
 from tb3nav.runtime.scan import ScanGeometry
 
@@ -48,12 +48,25 @@ def test_near_empty_scan_at_startup_is_capped(fake_policy):
     assert OPEN_SPACE_SLOW in out.status.interventions and out.status.rule == OPEN_SPACE_SLOW
 
 
-def test_open_space_is_drivable_capped_on_a_never_trusted_lidar(fake_policy):
-    """Every ray 0.0 from the first scan on (a hall): drivable at the cap, not refused."""
+def test_a_lidar_never_seen_working_does_not_drive_unless_allowed(fake_policy):
+    """Every ray 0.0 from the first scan on (dead from boot, or a hall): zeros named
+    lidar_unproven, on the watchdog too, until a return is seen; allow_unproven drives at the cap."""
     c = drive(fake_policy(fixed=STRAIGHT))
     for k in range(3):
-        c.on_odom(0.02 * k, 0.0, 0.0, stamp=0.2 * k)
+        c.on_odom(0.0, 0.0, 0.0, stamp=0.2 * k)
         out = c.on_scan(np.zeros(360, np.float32), LDS, 0.2 * k)
+        assert out.command == ZERO and out.status.state == "lidar_unproven" and out.status.rule == LIDAR_UNPROVEN
+        tick = c.tick(0.2 * k + 0.05)
+        assert tick.command == ZERO and tick.status.state == "lidar_unproven"
+    c.on_odom(0.0, 0.0, 0.0, stamp=0.6)
+    r = np.zeros(360, np.float32)
+    r[180] = 1.0  # the first return: proven (open space, capped)
+    out = c.on_scan(r, LDS, 0.6)
+    assert out.status.state == "driving" and out.command.linear_m_s == SafetyConfig().open_space_max_linear_m_s
+    a = drive(fake_policy(fixed=STRAIGHT), safety=SafetyConfig(allow_unproven=True))
+    for k in range(3):
+        a.on_odom(0.02 * k, 0.0, 0.0, stamp=0.2 * k)
+        out = a.on_scan(np.zeros(360, np.float32), LDS, 0.2 * k)
         assert out.status.state == "driving" and out.command.linear_m_s == SafetyConfig().open_space_max_linear_m_s
 
 
@@ -71,6 +84,9 @@ def test_open_space_after_a_trusted_lidar_is_capped_too(fake_policy):
 
 def test_rep117_all_nan_is_a_blind_lidar(fake_policy):
     c = drive(fake_policy(fixed=STRAIGHT), safety=SafetyConfig(scan_encoding="rep117"))
+    out = c.on_scan(np.full(360, np.nan, np.float32), LDS, 0.0)
+    assert out.command == ZERO and out.status.state == "lidar_unproven"  # never seen working
+    c = drive(fake_policy(fixed=STRAIGHT), safety=SafetyConfig(scan_encoding="rep117", allow_unproven=True))
     out = c.on_scan(np.full(360, np.nan, np.float32), LDS, 0.0)
     assert out.command == ZERO and out.status.state == "lidar_failed" and out.status.rule == BLIND_SCAN
     c.on_odom(0.0, 0.0, 0.0, stamp=0.2)
@@ -95,24 +111,25 @@ def test_lidar_that_stops_seeing_the_walls_has_failed(fake_policy):
     assert out.status.state == "driving" and out.command.linear_m_s == FULL
 
 
-def test_obstacle_vanishing_into_the_dead_zone_stops(fake_policy):
-    """A post seen 0.25 m ahead that the robot then comes within the lidar's 0.12 m dead zone of
-    (the ray reads 0.0): not a failure (it cannot be seen there), yet the collision arc stops the
-    robot at the remembered post."""
+@pytest.mark.parametrize("scans", [1, 12])
+def test_a_dark_post_that_reads_no_return_up_close_still_stops(fake_policy, scans):
+    """A post seen 0.25 m ahead whose ray then reads 0.0 (dark or glossy, or too close): not a
+    failure, not forgotten however many healthy scans read 0.0 on it (it is within
+    protect_range_m), and the collision arc stops the robot at the remembered post."""
     p = fake_policy(fixed=STRAIGHT)
     c = drive(p, safety=SafetyConfig(shield=False, escape_turn=False))
     lidar_x = ROBOT_MODELS["burger"]["lidar_x_m"]
     r = np.full(360, 2.0, dtype=np.float32)
     r[0] = 0.25
     assert c.on_scan(r, LDS, 0.0).command.linear_m_s == FULL
-    post_x = lidar_x + 0.25
-    x = post_x - lidar_x - 0.11  # now 0.11 m from the lidar: inside range_min 0.12
-    c.on_odom(x, 0.0, 0.0, stamp=0.2)
-    r2 = r + 1e-3
-    r2[0] = 0.0
-    out = c.on_scan(r2, LDS, 0.2)
-    assert out.status.state == "driving" and out.command.linear_m_s == 0.0, out.status
-    assert COLLISION_STOP in out.status.interventions
+    x = 0.09  # the post is now 0.16 m from the lidar, 0.128 m from the base centre
+    for k in range(1, scans + 1):
+        c.on_odom(x, 0.0, 0.0, stamp=0.2 * k)
+        r2 = r + 1e-3 * k
+        r2[0] = 0.0
+        out = c.on_scan(r2, LDS, 0.2 * k)
+        assert out.status.state == "driving" and out.command.linear_m_s == 0.0, out.status
+        assert COLLISION_STOP in out.status.interventions
 
 
 def test_vanished_return_to_the_side_does_not_block_driving_straight(fake_policy):

@@ -203,7 +203,7 @@ def test_goal_behind_a_wall_gives_up_as_stuck():
 
 
 def test_fault_states_are_the_stopping_states():
-    assert FAULT_STATES == {"stale", "error", "lidar_failed", "odom_frozen", "stuck"}
+    assert FAULT_STATES == {"stale", "error", "lidar_failed", "lidar_unproven", "lidar_paused", "odom_frozen", "stuck"}
 
 
 # ---- the obstacle memory ----------------------------------------------------------------------
@@ -225,7 +225,7 @@ def test_memory_clears_only_on_a_valid_return_at_or_beyond_it():
     # no return on that ray: kept (and, the rest of the scan seeing, no failure for one ray)
     c = m.update(_reading(_one_return(0, 0.0, fill=2.0)), pose)
     assert not c.failed and any(abs(p - 1.0) < 1e-6 for p in m.points_odom)
-    assert c.missing_rays == 1
+    assert c.missing_rays == 0  # the neighbouring rays return: not a missing ray
     # something closer on the ray: occluded, kept
     m.update(_reading(_one_return(0, 0.5, fill=2.0)), pose)
     assert any(abs(p - 1.0) < 1e-6 for p in m.points_odom)
@@ -248,7 +248,15 @@ def test_rep117_plus_inf_clears_and_minus_inf_is_an_obstacle():
     m = ObstacleMemory(encoding="rep117")
     m.update(_reading(_one_return(0, 1.0, fill=np.inf)), (0.0, 0.0, 0.0))
     assert len(m) == 1
-    m.update(_reading(np.full(360, np.inf, np.float32)), (0.0, 0.0, 0.0))  # nothing within range
+    walls = np.full(360, 2.0, np.float32)
+    walls[0] = np.inf  # a healthy scan: +inf on that ray is nothing within range: cleared at once
+    m.update(_reading(walls), (0.0, 0.0, 0.0))
+    assert not any(abs(p - 1.0) < 0.02 for p in m.points_odom)
+    m = ObstacleMemory(encoding="rep117")
+    m.update(_reading(_one_return(0, 1.0, fill=np.inf)), (0.0, 0.0, 0.0))
+    assert m.update(_reading(np.full(360, np.inf, np.float32)), (0.0, 0.0, 0.0)).ambiguous  # only +inf: kept
+    assert len(m) == 1
+    m.update(_reading(np.full(360, np.inf, np.float32)), (0.0, 0.0, 0.0), trust_empty=True)  # after the pause
     assert len(m) == 0
     lds = ObstacleMemory(encoding="lds")
     lds.update(_reading(_one_return(0, 1.0, fill=np.inf)), (0.0, 0.0, 0.0))
@@ -285,7 +293,8 @@ def test_memory_points_follow_the_odom_frame():
 def test_rules_are_objects_in_order_and_the_status_names_the_one_that_acted():
     g = SafetyGuard(SafetyConfig(), ROBOT_MODELS["burger"], 3.5)
     names = [type(r).__name__ for r in g.input_rules] + [type(r).__name__ for r in g.command_rules]
-    assert names == ["FrozenInputRule", "StaleInputRule", "LidarFailedRule", "OdomFrozenRule", "ProgressRule",
+    assert names == ["FrozenInputRule", "StaleInputRule", "LidarUnprovenRule", "LidarFailedRule", "OdomFrozenRule",
+                     "ProgressRule",
                      "CollisionArcRule", "OpenSpaceRule", "SpeedLimitRule"]
     off = build_rules(SafetyConfig(enabled=False), g)
     assert off == ([], [g.limits])  # the limits are always on
@@ -400,8 +409,9 @@ def test_a_scan_is_frozen_only_when_it_repeats_every_one_of_the_last_scans():
 
     f = FrozenInputRule(repeats=3)
     a, b, c = (np.full(360, v, np.float32) for v in (1.0, 1.1, 1.2))
-    assert all(f.scan_is_new(s, 360, t) for t, s in enumerate((a, b, c, a, b, c)))  # repeats one, not all
+    moving = [(0.05 * t, 0.0, 0.0) for t in range(8)]
+    assert all(f.scan_is_new(s, 360, t, moving[t]) for t, s in enumerate((a, b, c, a, b, c)))  # repeats one, not all
     f2 = FrozenInputRule(repeats=3)
-    assert all(f2.scan_is_new(a, 360, t) for t in range(3))
-    assert not f2.scan_is_new(a, 360, 3.0) and "bit-identical" in f2.scan_frozen
-    assert f2.scan_is_new(np.zeros(360, np.float32), 0, 4.0)  # an empty room's scans repeat: no test below min_valid
+    assert all(f2.scan_is_new(a, 360, t, moving[t]) for t in range(3))
+    assert not f2.scan_is_new(a, 360, 3.0, moving[3]) and "bit-identical" in f2.scan_frozen
+    assert f2.scan_is_new(np.zeros(360, np.float32), 0, 4.0, moving[4])  # below min_valid: no identity test
