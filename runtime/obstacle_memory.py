@@ -5,9 +5,9 @@ Every valid lidar return is remembered in the odom frame (m), one point per cell
 ray placed at its own pose (``ray_poses``: the odometry at its acquisition time). A scan is first
 judged as a whole (:meth:`ObstacleMemory.update`; the rule is in docs/runtime.md), then merged:
 a valid return at or beyond a point clears it (seen through); on a healthy scan a no-return ray
-clears it too, beyond ``range_min``: REP 117's ``+inf`` at once, the LDS's 0.0/NaN only after
-``zero_clear_scans`` healthy scans in a row and only farther than ``protect_range_m`` (a dark post
-up close reads 0.0 too). A failed or ambiguous scan changes nothing. Positions are complex ``x + i y``.
+clears it too, beyond ``range_min``: REP 117's ``+inf`` at once, the LDS's 0.0/NaN after
+``zero_clear_scans`` healthy scans in a row (``protect_scans`` within ``protect_range_m``: a dark
+post up close reads 0.0 too). A failed or ambiguous scan changes nothing. Positions: ``x + i y``.
 """
 
 from __future__ import annotations
@@ -54,14 +54,16 @@ class ObstacleMemory:
     Args: window_m, resolution_m (m); expect_range_m: a point closer than this to the lidar
     should be seen (m); fail_fraction, fail_min_rays, fail_min_span_deg: the failure rule;
     clear_margin_m: a return this much beyond a point clears it (m); lidar_x_m: the mount offset
-    (m); encoding: ``lds`` or ``rep117``; zero_clear_scans, protect_range_m: no-return clearing;
+    (m); encoding: ``lds`` or ``rep117``; zero_clear_scans, protect_range_m, protect_scans: no-return
+    clearing;
     max_points: bound on remembered points (the farthest go first).
     """
 
     def __init__(self, window_m: float = 4.0, resolution_m: float = 0.05, expect_range_m: float = 3.0,
                  fail_fraction: float = 0.6, fail_min_rays: int = 8, clear_margin_m: float = 0.05,
                  lidar_x_m: float = 0.0, encoding: str = "lds", max_points: int = 8192,
-                 fail_min_span_deg: float = 30.0, zero_clear_scans: int = 3, protect_range_m: float = 0.5) -> None:
+                 fail_min_span_deg: float = 30.0, zero_clear_scans: int = 3, protect_range_m: float = 0.5,
+                 protect_scans: int = 25) -> None:
         if encoding not in ENCODINGS:
             raise ValueError(f"scan encoding: {encoding!r} is not one of {ENCODINGS}")
         self.window_m = float(window_m)
@@ -76,6 +78,7 @@ class ObstacleMemory:
         self.max_points = int(max_points)
         self.zero_clear_scans = max(1, int(zero_clear_scans))
         self.protect_range_m = float(protect_range_m)
+        self.protect_scans = max(self.zero_clear_scans, int(protect_scans))
         self.reset()
 
     def reset(self) -> None:
@@ -83,7 +86,7 @@ class ObstacleMemory:
         self._pos = self._unseen = _NO_POS  # remembered returns, odom frame; those not seen again
         self._age = np.zeros(0, np.int32)  # accepted scans since each point was last seen (0: the last)
         self._zeros = np.zeros(0, np.int32)  # healthy scans in a row its ray read no return
-        self._typical: deque[int] = deque(maxlen=5)  # valid rays within expect_range_m, last healthy scans
+        self._typical: deque[int] = deque(maxlen=1)  # valid rays within expect_range_m, the last accepted scan
 
     def __len__(self) -> int:
         return int(self._pos.size)
@@ -135,7 +138,8 @@ class ObstacleMemory:
             idx, r, visible, cleared, no_return, beyond, posinf, full = proj
             zero = no_return & beyond & ~posinf
             self._zeros = np.where(zero, self._zeros + 1, 0).astype(np.int32)
-            drop = cleared | posinf | (zero & (self._zeros >= self.zero_clear_scans) & (r > self.protect_range_m))
+            need = np.where(r > self.protect_range_m, self.zero_clear_scans, self.protect_scans)
+            drop = cleared | posinf | (zero & (self._zeros >= need))
             self._keep(~drop)
         self._unseen = self._pos
         self._age += 1
@@ -219,7 +223,7 @@ class ObstacleMemory:
         if missing:
             deg = np.degrees(scan.geometry.angle_increment) * np.flatnonzero(miss_rays)
             span = 5.0 * np.unique(np.floor(deg / 5.0)).size
-        typical = float(np.median(self._typical)) if self._typical else math.inf
+        typical = float(self._typical[-1]) if self._typical else math.inf  # the previous accepted scan
         lost = expected > 0 and missing >= max(1.0, self.fail_fraction * expected)
         failed = (lost and span >= self.fail_min_span_deg and missing >= min(self.fail_min_rays, expected)
                   and near <= (1.0 - self.fail_fraction) * typical)

@@ -57,6 +57,13 @@ PARAMETERS: dict[str, Any] = {
     "expect_range_m": _S.expect_range_m,
     "lidar_fail_fraction": _S.lidar_fail_fraction,
     "lidar_fail_min_rays": _S.lidar_fail_min_rays,
+    "lidar_fail_min_span_deg": _S.lidar_fail_min_span_deg,
+    "zero_clear_scans": _S.zero_clear_scans,
+    "protect_range_m": _S.protect_range_m,
+    "protect_scans": _S.protect_scans,
+    "ambiguous_pause_s": _S.ambiguous_pause_s,
+    "allow_unproven": _S.allow_unproven,
+    "ray_time_order": _S.ray_time_order,  # reversed: the LDS driver publishes rays in reverse acquisition order
     "frozen_scan_repeats": _S.frozen_scan_repeats,
     "odom_frozen_s": _S.odom_frozen_s,
     "progress_required_m": _S.progress_required_m,

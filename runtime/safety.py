@@ -84,8 +84,8 @@ class SafetyConfig:
         lidar_fail_fraction / lidar_fail_min_rays / lidar_fail_min_span_deg: the lidar failed when
             this share (and number) of the rays that showed a return in the previous scan read none,
             over this angle, and its valid rays fell to ``1 - fraction`` of the usual.
-        zero_clear_scans / protect_range_m: a 0.0 clears a remembered point after this many healthy
-            scans in a row, and only beyond this range (m).
+        zero_clear_scans / protect_range_m / protect_scans: a 0.0 clears a remembered point after
+            this many healthy scans in a row; within this range (m), after ``protect_scans``.
         ambiguous_pause_s: the longest pause on an empty scan after what was in range left (s).
         allow_unproven: drive (capped in open space) on a lidar that never showed a return.
         ray_time_order: ``reversed`` (the LDS driver publishes rays in reverse acquisition order) or
@@ -123,6 +123,7 @@ class SafetyConfig:
     lidar_fail_min_span_deg: float = 30.0
     zero_clear_scans: int = 3
     protect_range_m: float = 0.5
+    protect_scans: int = 25
     ambiguous_pause_s: float = 2.0
     allow_unproven: bool = False
     ray_time_order: str = "reversed"
@@ -144,7 +145,7 @@ class SafetyConfig:
             _check(name, getattr(self, name), lo=0.0, hi=1.0)
         if self.ray_time_order not in RAY_TIME_ORDERS:
             raise ValueError(f"safety ray_time_order: {self.ray_time_order!r} is not one of {RAY_TIME_ORDERS}")
-        for name in ("lidar_fail_min_rays", "frozen_scan_repeats", "zero_clear_scans"):
+        for name in ("lidar_fail_min_rays", "frozen_scan_repeats", "zero_clear_scans", "protect_scans"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise ValueError(f"safety {name}: must be an integer >= 1, got {v!r}")
@@ -237,7 +238,8 @@ class SafetyGuard:
         self.memory = ObstacleMemory(config.memory_window_m, config.memory_resolution_m, config.expect_range_m,
                                      config.lidar_fail_fraction, config.lidar_fail_min_rays, lidar_x_m=lidar_x,
                                      encoding=config.scan_encoding, fail_min_span_deg=config.lidar_fail_min_span_deg,
-                                     zero_clear_scans=config.zero_clear_scans, protect_range_m=config.protect_range_m)
+                                     zero_clear_scans=config.zero_clear_scans, protect_range_m=config.protect_range_m,
+                                     protect_scans=config.protect_scans)
         self.ctx = SafetyContext(self.memory)
         self.frozen = FrozenInputRule(config.frozen_scan_repeats)
         self.stale = StaleInputRule(config.stale_timeout_s, config.stale_timeout_max_s)
@@ -289,9 +291,11 @@ class SafetyGuard:
             ctx.proven = True
         if self._memory_on and ctx.pose is not None:
             poses = None
+            ctx.scan_base = ctx.pose_now = None
             if odom is not None and len(odom):
                 times = ray_times(scan.geometry, stamp, self.config.ray_time_order, self.stale.scan_period.period)
                 poses = odom.poses_at(times)
+                self._compensate(scan, poses, odom.poses_at(np.array([now]))[0])
             since = self._ambiguous_since
             trust = since is not None and now - since >= self.config.ambiguous_pause_s
             ctx.check = self.memory.update(scan, ctx.pose, poses, trust_empty=trust)
@@ -305,6 +309,15 @@ class SafetyGuard:
             rule.observe_scan(ctx, now)
         self._update_hold()
         return True
+
+    def _compensate(self, scan: ScanReading, poses: np.ndarray, ref: np.ndarray) -> None:
+        """Each return where it was taken (``poses``: the base at each ray's time), seen from the
+        base at ``ref`` (now, extrapolated at most 0.1 s): the collision arc's points (base frame)."""
+        rot = np.exp(1j * poses[:, 2])
+        lidar_x = float(self.robot.get("lidar_x_m", 0.0))
+        odom = poses[:, 0] + 1j * poses[:, 1] + rot * (lidar_x + np.where(scan.valid, scan.raw, 0.0) * scan.unit)
+        self.ctx.scan_base = (odom - complex(ref[0], ref[1])) * np.exp(-1j * ref[2])
+        self.ctx.pose_now = (float(ref[0]), float(ref[1]), float(ref[2]))
 
     def _update_hold(self) -> None:
         """The worst-case hold from the learned scan timeout; the arc's horizon grows to cover it."""

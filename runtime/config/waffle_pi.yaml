@@ -25,7 +25,7 @@
     max_linear_m_s: 0.0
     max_angular_rad_s: 0.0
     clock_reset_s: 1.0          # stamps jumping back more than this = clock reset (accepted)
-    lidar_check: true           # obstacle memory: a lidar that stops seeing what it saw has failed (lidar_failed)
+    lidar_check: true           # obstacle memory + lidar rules: lidar_unproven (ends: the first valid return), lidar_failed (ends: a scan that agrees with what is around), lidar_paused (ends: ambiguous_pause_s)
     scan_encoding: lds          # lds: 0.0/NaN = no return (LDS-01/02 drivers) | rep117: +inf none in range, -inf too close, NaN invalid
     escape_turn: true           # stopped by the guard and not turning: turn toward the open side
     escape_angular_rad_s: 0.0   # escape turn rate; 0 = the model's slowest turn (0.75 rad/s)
@@ -39,10 +39,17 @@
     memory_window_m: 4.0        # remembered returns are kept within this of the robot (cleared by raytracing only)
     memory_resolution_m: 0.05   # one remembered return per cell of this size
     expect_range_m: 3.0         # a remembered return closer than this to the lidar must be seen
-    lidar_fail_fraction: 0.6    # this share of the rays that must see a remembered return read nothing: lidar failed
-    lidar_fail_min_rays: 8      # ... and at least this many (fewer on a scan with no valid return at all)
-    frozen_scan_repeats: 3      # a scan bit-identical to this many before it is a frozen driver (scan_frozen)
+    lidar_fail_fraction: 0.6    # lidar_failed: this share of the rays that showed a return in the previous scan read none ...
+    lidar_fail_min_rays: 8      # ... at least this many of them ...
+    lidar_fail_min_span_deg: 30.0  # ... over at least this angle, and the valid rays fell to (1 - fraction) of the usual
+    zero_clear_scans: 3         # a 0.0 clears a remembered return after this many healthy scans in a row ...
+    protect_range_m: 0.5        # ... beyond this range; within it (a dark post up close reads 0.0 too) ...
+    protect_scans: 25           # ... after this many (5 s at 5 Hz: a person who stood close and left never blocks for good)
+    ambiguous_pause_s: 2.0      # lidar_paused: nothing in range and what was seen has gone: pause at most this, then open space
+    allow_unproven: false       # true: drive (capped in open space) on a lidar that never showed a return (empty halls)
+    ray_time_order: reversed    # each ray is placed at its own time's pose: reversed (LDS-01 driver) | forward
+    frozen_scan_repeats: 3      # scan_frozen: bit-identical to this many scans while the robot moves (ends: a scan that differs, or a new goal)
     odom_frozen_s: 1.0          # commanded motion this long with no odometry pose change: odom_frozen
-    progress_required_m: 0.5    # progress checker: the goal must come this much closer ...
-    progress_time_s: 20.0       # ... within this much driving, else stuck and the goal is dropped (0 = off)
+    progress_required_m: 0.5    # progress checker (Nav2's): move this far from the checkpoint pose ...
+    progress_time_s: 20.0       # ... within this much driving, else stuck: the goal is dropped (ends: a new goal; 0 = off)
     max_stamp_skew_s: 0.5       # stamps further from the node clock are rejected (once the clocks agree); 0 = off

@@ -9,6 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+
 from tb3nav.runtime.obstacle_memory import MemoryCheck, ObstacleMemory
 from tb3nav.runtime.scan import ScanReading
 
@@ -37,7 +39,8 @@ class SafetyContext:
 
     scan: the last new scan (the reducer's reading). scan_rx / odom_rx: receive times of the
     last new scan and odometry (None: never). pose: the last odometry pose. check: what that
-    scan said about the obstacle memory. memory: the obstacle memory (odom frame). proven: the
+    scan said about the obstacle memory. memory: the obstacle memory (odom frame). scan_base /
+    pose_now: the scan's returns placed where each was taken, seen from the base now. proven: the
     lidar showed a valid return since start (or the last clock reset). lidar_paused_until: the last
     scan was ambiguous: the pause on it ends then (s; None: no pause).
     """
@@ -50,6 +53,8 @@ class SafetyContext:
     check: MemoryCheck | None = None
     proven: bool = False
     lidar_paused_until: float | None = None
+    scan_base: np.ndarray | None = None  # each return seen from the base now (complex, m), if placed
+    pose_now: tuple[float, float, float] | None = None  # the base pose the scan was placed for
 
 
 class InputRule:

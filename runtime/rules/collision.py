@@ -59,6 +59,7 @@ class CollisionArcRule(CommandRule):
         self.inside_points = 0  # points inside the body in the last sweep (ignored, reported)
         # obstacles not in this scan (base frame x + i y; m): the memory's unseen points
         self.extra_points: np.ndarray = _NO_POINTS
+        self._placed: np.ndarray | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -75,11 +76,16 @@ class CollisionArcRule(CommandRule):
 
     # ---- the rule --------------------------------------------------------------------
     def filter(self, ctx: SafetyContext, linear: float, angular: float, names: list[str]) -> tuple[float, float]:
-        if linear > 0.0 and ctx.pose is not None:
-            self.extra_points = ctx.memory.unseen_near(ctx.pose, self._reach(linear))
+        pose = ctx.pose_now or ctx.pose
+        if linear > 0.0 and pose is not None:
+            self.extra_points = ctx.memory.unseen_near(pose, self._reach(linear))
         else:
             self.extra_points = _NO_POINTS
-        return self.apply(linear, angular, ctx.scan, names)
+        self._placed = ctx.scan_base  # the scan's returns where they were taken (None: as read)
+        try:
+            return self.apply(linear, angular, ctx.scan, names)
+        finally:
+            self._placed = None
 
     def apply(self, linear: float, angular: float, scan: ScanReading | None, names: list[str]) -> tuple[float, float]:
         """The rule on one reading (``extra_points`` as set); appends what it did to ``names``."""
@@ -140,15 +146,18 @@ class CollisionArcRule(CommandRule):
 
     # ---- internals ------------------------------------------------------------------
     def _points(self, scan: ScanReading, reach_m: float) -> np.ndarray:
-        idx = np.flatnonzero(scan.within(reach_m + abs(self.lidar_x_m)))
+        idx = np.flatnonzero(scan.within(reach_m + abs(self.lidar_x_m) + 0.1))
         extra = self.extra_points
         if extra.size:
             extra = extra[np.abs(extra) <= reach_m]
         if idx.size == 0 and extra.size == 0:  # open space, the usual case: nothing to sweep against
             return _NO_POINTS
-        z = scan.points(idx)
-        if self.lidar_x_m:
-            z += self.lidar_x_m  # laser -> base frame
+        if self._placed is not None:  # each return where it was taken, from the base now
+            z = self._placed[idx]
+        else:
+            z = scan.points(idx)
+            if self.lidar_x_m:
+                z += self.lidar_x_m  # laser -> base frame
         return np.concatenate((z, extra)) if extra.size else z
 
     def _arc(self, linear: float, angular: float) -> np.ndarray:

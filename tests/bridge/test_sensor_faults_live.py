@@ -118,13 +118,13 @@ def _hall(tmp_path):
 
 
 @pytest.mark.parametrize("start,goal,trusted", [
-    ("-3.0,0.0,3.1416", "--goal=-5.0,0.0", False),  # nothing within range from the first scan on
+    ("-3.0,0.0,3.1416", "--goal=-5.0,0.0", False),  # nothing within range from the first scan on (allow_unproven)
     ("0.6,0.0,3.1416", "--goal=-3.0,0.0", True),    # the wall seen, then driven away from
 ])
 def test_open_space_is_driven_at_the_cap_not_refused_or_failed(tmp_path, endpoint, procs, heading_model,
                                                                wait_until, start, goal, trusted) -> None:
-    """Genuinely open space is drivable at open_space_max_linear_m_s, whether the lidar was ever
-    trusted or not, and never mistaken for a failed lidar."""
+    """Genuinely open space is drivable at open_space_max_linear_m_s (a lidar never seen working
+    only with allow_unproven, for users who start in empty halls), never mistaken for a failed lidar."""
     from tb3nav.runtime.safety import SafetyConfig
 
     cap = SafetyConfig().open_space_max_linear_m_s
@@ -133,7 +133,7 @@ def test_open_space_is_driven_at_the_cap_not_refused_or_failed(tmp_path, endpoin
     watch = Watcher(node)
     try:
         procs.start("runtime", "run", "--transport", "zenoh", "--model", str(heading_model), "--connect", endpoint,
-                    goal)
+                    goal, *(() if trusted else ("--param", "allow_unproven=true")))
         procs.start("mock", "mock-robot", "--map", str(_hall(tmp_path)), "--connect", endpoint, "--mode", "client",
                     f"--start={start}", "--rate-factor", "4")
         assert wait_until(lambda: any(s == "reached" for _, s, _ in watch.states), timeout=90), watch.states[-5:]

@@ -111,11 +111,12 @@ def test_lidar_that_stops_seeing_the_walls_has_failed(fake_policy):
     assert out.status.state == "driving" and out.command.linear_m_s == FULL
 
 
-@pytest.mark.parametrize("scans", [1, 12])
+@pytest.mark.parametrize("scans", [1, 24])
 def test_a_dark_post_that_reads_no_return_up_close_still_stops(fake_policy, scans):
     """A post seen 0.25 m ahead whose ray then reads 0.0 (dark or glossy, or too close): not a
-    failure, not forgotten however many healthy scans read 0.0 on it (it is within
-    protect_range_m), and the collision arc stops the robot at the remembered post."""
+    failure, not forgotten while fewer than protect_scans healthy scans read 0.0 on it (it is
+    within protect_range_m), and the collision arc stops the robot at the remembered post. At
+    protect_scans it is forgotten: a person who stood there and left never blocks for good."""
     p = fake_policy(fixed=STRAIGHT)
     c = drive(p, safety=SafetyConfig(shield=False, escape_turn=False))
     lidar_x = ROBOT_MODELS["burger"]["lidar_x_m"]
@@ -130,6 +131,10 @@ def test_a_dark_post_that_reads_no_return_up_close_still_stops(fake_policy, scan
         out = c.on_scan(r2, LDS, 0.2 * k)
         assert out.status.state == "driving" and out.command.linear_m_s == 0.0, out.status
         assert COLLISION_STOP in out.status.interventions
+    if scans == 24:
+        c.on_odom(x, 0.0, 0.0, stamp=5.0)
+        out = c.on_scan(r2 + 0.5, LDS, 5.0)  # the 25th
+        assert out.command.linear_m_s == FULL
 
 
 def test_vanished_return_to_the_side_does_not_block_driving_straight(fake_policy):
