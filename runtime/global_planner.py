@@ -4,7 +4,12 @@ Pure numpy + the standard library (the robot path). :class:`GridPlanner` inflate
 blocked cells by the robot radius plus a margin (a cell is free only if its centre is at least
 that far from every blocked cell centre), adds a soft cost band beyond it (paths keep off the
 walls where there is room), and runs an 8-connected A* (octile heuristic, no corner cutting;
-step cost = step length x (1 + band cost)) from the robot's cell to the goal's cell.
+step cost = step length x (1 + band cost)) from the robot's cell to the goal's cell. With
+``any_angle`` (the evaluation's optimal path: no cost band) it runs Theta* instead
+(:func:`theta_star`: the same 8-connected search, where a node keeps its parent's parent when
+the exact line-of-sight check on the same inflated grid (:func:`segment_free`: every cell the
+segment touches is free) allows), an any-angle path: the straight line in open space, vertices on
+the inflated obstacles' corners.
 
 Why the project's own A*: the maintained grid A* packages on PyPI (pyastar2d, scikit-fmm) ship
 no aarch64 (Raspberry Pi) wheels, so the robot image would need a C++ toolchain, and pyastar2d
@@ -42,7 +47,8 @@ class PlannerConfig:
     at least radius + margin from every obstacle cell); cost_band_m / cost_weight: cells within
     cost_band_m beyond the inflation cost up to cost_weight extra per step (0 = shortest path);
     unknown: ``occupied`` (never plan through unmapped cells) or ``free``; start_snap_m: a start
-    inside the inflation (robot close to a wall) moves to the nearest free cell within this.
+    inside the inflation (robot close to a wall) moves to the nearest free cell within this;
+    any_angle: Theta* (the any-angle shortest path on the grid; ignores the cost band).
     """
 
     robot_radius_m: float = 0.105
@@ -51,6 +57,7 @@ class PlannerConfig:
     cost_weight: float = 3.0
     unknown: str = "occupied"
     start_snap_m: float = 0.3
+    any_angle: bool = False
 
     def __post_init__(self) -> None:
         for name in ("robot_radius_m", "margin_m", "cost_band_m", "cost_weight", "start_snap_m"):
@@ -127,6 +134,117 @@ def astar_grid(free: np.ndarray, cost: np.ndarray, start: tuple[int, int], goal:
     return out[::-1]
 
 
+def segment_free(free: np.ndarray, a: tuple[float, float], b: tuple[float, float]) -> bool:
+    """Whether the segment a -> b ((row, col) float cell coordinates: cell (r, c) covers
+    [r, r + 1) x [c, c + 1)) touches only free cells of ``free`` (H, W); where it passes
+    exactly through a cell corner, both side cells must be free too (as A*'s no corner cutting).
+    Outside the grid counts as blocked. Exact grid traversal (Amanatides & Woo 1987)."""
+    h, w = free.shape
+    r0, c0 = float(a[0]), float(a[1])
+    r1, c1 = float(b[0]), float(b[1])
+    r, c = int(math.floor(r0)), int(math.floor(c0))
+    re, ce = int(math.floor(r1)), int(math.floor(c1))
+    if not (0 <= r < h and 0 <= c < w and 0 <= re < h and 0 <= ce < w) or not free[r, c]:
+        return False
+    dr, dc = r1 - r0, c1 - c0
+    sr, sc = (1 if dr > 0 else -1), (1 if dc > 0 else -1)
+    inf = math.inf
+    t_dr = abs(1.0 / dr) if dr else inf  # segment parameter per row crossed
+    t_dc = abs(1.0 / dc) if dc else inf
+    t_r = ((r + 1 - r0) if dr > 0 else (r0 - r)) * t_dr if dr else inf  # next row boundary
+    t_c = ((c + 1 - c0) if dc > 0 else (c0 - c)) * t_dc if dc else inf
+    eps = 1e-9
+    while (r, c) != (re, ce):
+        if abs(t_r - t_c) < eps:  # through a corner: the diagonal cell and both side cells
+            if t_r > 1.0:
+                break
+            if not (0 <= r + sr < h and 0 <= c + sc < w) or not (free[r + sr, c] and free[r, c + sc]):
+                return False
+            r, c = r + sr, c + sc
+            t_r += t_dr
+            t_c += t_dc
+        elif t_r < t_c:
+            if t_r > 1.0:
+                break
+            r += sr
+            t_r += t_dr
+        else:
+            if t_c > 1.0:
+                break
+            c += sc
+            t_c += t_dc
+        if not (0 <= r < h and 0 <= c < w) or not free[r, c]:
+            return False
+    return True
+
+
+def theta_star(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
+               start_pt: tuple[float, float] | None = None,
+               goal_pt: tuple[float, float] | None = None) -> list[tuple[float, float]]:
+    """Any-angle shortest path (Theta*, Nash et al. 2007) on ``free`` (H, W): 8-connected A*
+    whose node keeps the parent's parent when it sees the neighbour (:func:`segment_free`), so
+    vertices sit on obstacle corners. Returns the (row, col) cell-coordinate vertices from
+    ``start_pt`` (default: the start cell's centre) to ``goal_pt`` (default: the goal cell's
+    centre), or ``[]`` when unreachable. Euclidean heuristic (consistent)."""
+    h, w = free.shape
+    fr = free.ravel().tolist()
+    s = start[0] * w + start[1]
+    g_idx = goal[0] * w + goal[1]
+    sp = (float(start_pt[0]), float(start_pt[1])) if start_pt is not None else (start[0] + 0.5, start[1] + 0.5)
+    gp = (float(goal_pt[0]), float(goal_pt[1])) if goal_pt is not None else (goal[0] + 0.5, goal[1] + 0.5)
+
+    def pt(i: int) -> tuple[float, float]:
+        if i == s:
+            return sp
+        if i == g_idx:
+            return gp
+        r, c = divmod(i, w)
+        return (r + 0.5, c + 0.5)
+
+    g = {s: 0.0}
+    parent = {s: s}
+    closed = bytearray(h * w)
+    heap = [(math.dist(sp, gp), s)]
+    moves = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+    while heap:
+        _, cur = heapq.heappop(heap)
+        if closed[cur]:
+            continue
+        closed[cur] = 1
+        if cur == g_idx:
+            break
+        r0, c0 = divmod(cur, w)
+        pc = pt(cur)
+        par = parent[cur]
+        pp, gpar, gcur = pt(par), g[par], g[cur]
+        for dr, dc in moves:
+            r1, c1 = r0 + dr, c0 + dc
+            if r1 < 0 or r1 >= h or c1 < 0 or c1 >= w:
+                continue
+            nb = r1 * w + c1
+            if not fr[nb] or closed[nb]:
+                continue
+            if dr and dc and not (fr[r0 * w + c1] and fr[r1 * w + c0]):
+                continue  # no corner cutting
+            q = pt(nb)
+            if par != cur and segment_free(free, pp, q):
+                ng, np_ = gpar + math.dist(pp, q), par
+            elif segment_free(free, pc, q):
+                ng, np_ = gcur + math.dist(pc, q), cur
+            else:
+                continue
+            if ng < g.get(nb, math.inf):
+                g[nb] = ng
+                parent[nb] = np_
+                heapq.heappush(heap, (ng + math.dist(q, gp), nb))
+    if not closed[g_idx] and g_idx != s:
+        return []
+    out = [g_idx]
+    while out[-1] != s:
+        out.append(parent[out[-1]])
+    return [pt(i) for i in out[::-1]] if g_idx != s else [sp, gp]
+
+
 def path_length(points: np.ndarray) -> float:
     """Length (m) of a (K, 2) polyline."""
     p = np.asarray(points, dtype=np.float64)
@@ -199,6 +317,8 @@ class GridPlanner:
         if s2 is None:
             raise PlanningError(f"start ({sx:.3f}, {sy:.3f}) is inside an obstacle (no free cell within "
                                 f"{self.config.start_snap_m} m)")
+        if self.config.any_angle:
+            return self._any_angle(s2, g, (sx, sy), (gx, gy), snapped=s2 != s)
         cells = astar_grid(self.free, self.cost, s2, g)
         self.plans += 1
         if not cells:
@@ -209,3 +329,24 @@ class GridPlanner:
         px, py = self.grid.cell_centre(idx // w, idx % w)
         mid = np.stack([px, py], axis=1)[1:-1]
         return np.concatenate([[[sx, sy]], mid, [[gx, gy]]])
+
+    def _any_angle(self, s: tuple[int, int], g: tuple[int, int], start_xy: tuple[float, float],
+                   goal_xy: tuple[float, float], snapped: bool) -> np.ndarray:
+        """Theta* from the exact start (snapped: from the snapped cell's centre, after a straight
+        step from the start) to the exact goal; (K, 2) map frame (m)."""
+        gp = tuple(float(v) for v in self.grid.world_to_cell(*goal_xy))
+        sp = None if snapped else tuple(float(v) for v in self.grid.world_to_cell(*start_xy))
+        pts = theta_star(self.free, s, g, sp, gp)
+        self.plans += 1
+        if not pts:
+            infl = self.config.robot_radius_m + self.config.margin_m
+            raise PlanningError(f"goal ({goal_xy[0]:.3f}, {goal_xy[1]:.3f}) is unreachable from "
+                                f"({start_xy[0]:.3f}, {start_xy[1]:.3f}) on {self.grid.source} (inflated by {infl:.2f} m)")
+        rc = np.asarray(pts, dtype=np.float64)
+        px, py = self.grid.cell_centre(rc[:, 0] - 0.5, rc[:, 1] - 0.5)
+        xy = np.stack([px, py], axis=1)
+        xy[-1] = goal_xy
+        if snapped:
+            return np.concatenate([[start_xy], xy])
+        xy[0] = start_xy
+        return xy

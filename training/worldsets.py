@@ -12,10 +12,12 @@ each scenario. Kinds and their builders:
 ``guidance``: ``direct`` (the policy's goal is the scenario's goal) or ``path`` (local policies
 follow the global planner's path, as ``tb3nav run --map``; maps and world files).
 
-The optimal path length is the A* path of :func:`optimal_planner` (one definition for every
-kind): the world's static obstacles on a 5 cm grid (``sim.nav2map.map_grid_of``), inflated by
-the robot radius + :data:`OPTIMAL_MARGIN_M`, no cost band (the shortest path, not the path a
-follower is given). Frames: world = odom frame (m, rad).
+The optimal path length is the any-angle path of :func:`optimal_planner` (one definition for
+every kind): the world's static obstacles on a 5 cm grid (``sim.nav2map.map_grid_of``), inflated
+by the robot radius + :data:`OPTIMAL_MARGIN_M`, no cost band, the 8-connected A* path
+string-pulled with an exact line-of-sight check on that grid (``GridPlanner`` with
+``any_angle``: the straight line where it is free; the shortest path, not the path a follower is
+given). Frames: world = odom frame (m, rad).
 """
 
 from __future__ import annotations
@@ -71,19 +73,19 @@ class WorldSet:
 
 
 def planner_for(world: World, radius_m: float, margin_m: float, cost_band_m: float = 0.0,
-                cost_weight: float = 0.0) -> GridPlanner:
+                cost_weight: float = 0.0, any_angle: bool = False) -> GridPlanner:
     """The runtime's :class:`GridPlanner` on the static part of ``world`` (its grid, or its
     geometry rasterised at :data:`GRID_RESOLUTION_M`)."""
     from tb3nav.sim.nav2map import map_grid_of
 
     return GridPlanner(map_grid_of(static_world(world), GRID_RESOLUTION_M),
                        PlannerConfig(robot_radius_m=radius_m, margin_m=margin_m, cost_band_m=cost_band_m,
-                                     cost_weight=cost_weight))
+                                     cost_weight=cost_weight, any_angle=any_angle))
 
 
 def optimal_planner(world: World, radius_m: float) -> GridPlanner:
     """The planner of the optimal path length (see the module docstring)."""
-    return planner_for(world, radius_m, OPTIMAL_MARGIN_M)
+    return planner_for(world, radius_m, OPTIMAL_MARGIN_M, any_angle=True)
 
 
 def optimal_length(planner: GridPlanner, s: Scenario) -> float:
