@@ -81,14 +81,40 @@ def build_policy(name: str, model: Path | None):
     return make_baseline(name, load_policy(model).contract if model is not None else None)
 
 
-def build_set(args: argparse.Namespace, policy: Any):
-    """The world set of the command line (UsageError for a bad combination)."""
+def load_model(args: argparse.Namespace):
+    """The loaded MODEL (None without one): its contract is every policy's, its stage and
+    training variant decide the stage set (:func:`decide_variant`)."""
+    from tb3nav.training.evaluate import load_policy
+
+    return load_policy(args.model) if args.model is not None else None
+
+
+def decide_variant(args: argparse.Namespace, model: Any, names: list[str]) -> str:
+    """The stage variant of EVERY policy of the call: ``--variant``, else the MODEL's training
+    variant, else ``ros1``. UsageError when the model is among the policies and was trained on
+    another variant than ``--variant`` (it would be judged on worlds it was not trained for)."""
+    tc = (getattr(model, "train_config", {}) or {}) if model is not None else {}
+    trained = tc.get("variant")
+    if args.variant is not None:
+        if trained and trained != args.variant and "model" in names:
+            raise UsageError(f"--variant {args.variant}: the model {args.model} was trained on the {trained!r} "
+                             f"stage worlds; give --variant {trained} (or no --variant) to evaluate it")
+        return args.variant
+    return str(trained or "ros1")
+
+
+def build_set(args: argparse.Namespace, model: Any, names: list[str] | None = None):
+    """The world set of the command line, ONE for every policy of the call (UsageError for a
+    bad combination): the MODEL's contract (the default contract without one); a stage set is
+    ``--stage`` (default: the model's stage) in :func:`decide_variant`'s variant."""
+    from tb3nav.runtime.contract import PolicyContract
     from tb3nav.training.worldsets import map_set, named_set, stage_set, worlds_set
 
+    names = names if names is not None else _names(args)
     kinds = [k for k in ("stage", "worlds", "map") if getattr(args, k) is not None]
     if len(kinds) > 1:
         raise UsageError(f"give one of --stage, --worlds, --map (got {', '.join('--' + k for k in kinds)})")
-    contract = policy.contract
+    contract = model.contract if model is not None else PolicyContract()
     radius = float(contract.robot["radius_m"])
     if args.map is not None:
         scen = args.scenarios
@@ -104,11 +130,10 @@ def build_set(args: argparse.Namespace, policy: Any):
         raise UsageError("--scenarios: only with --map")
     if args.worlds is not None:
         return named_set(args.worlds, args.episodes, args.seed, contract=contract)
-    stage = args.stage if args.stage is not None else getattr(policy, "stage", None)
+    stage = args.stage if args.stage is not None else getattr(model, "stage", None)
     if stage not in (1, 2, 3, 4):
-        raise UsageError(f"--stage must be 1-4 (model stage {getattr(policy, 'stage', None)!r}), got {stage!r}")
-    tc = getattr(policy, "train_config", {}) or {}
-    return stage_set(int(stage), args.episodes, args.seed, contract, args.variant or tc.get("variant", "ros1"))
+        raise UsageError(f"--stage must be 1-4 (model stage {getattr(model, 'stage', None)!r}), got {stage!r}")
+    return stage_set(int(stage), args.episodes, args.seed, contract, decide_variant(args, model, names))
 
 
 def rollout_config(args: argparse.Namespace, record: int = 0):
@@ -139,11 +164,10 @@ def _run_policy(args: argparse.Namespace, name: str, wset, record: int, show: bo
     return res, policy
 
 
-def _job(args: argparse.Namespace, name: str) -> tuple[str, dict, dict]:
-    """A --jobs worker: builds its own policy and set (deterministic) and returns JSON parts."""
+def _job(args: argparse.Namespace, name: str, wset) -> tuple[str, dict, dict]:
+    """A --jobs worker: its own policy on the call's world set; returns JSON parts."""
     from tb3nav.training.rollout import result_json
 
-    wset = build_set(args, build_policy(name, args.model))
     res, policy = _run_policy(args, name, wset, 0, False)
     return name, result_json(res), _describe(policy, args, name)
 
@@ -180,7 +204,7 @@ def evaluate_cli(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     names = _names(args)
     t0 = time.perf_counter()
-    wset = build_set(args, build_policy(names[0], args.model))
+    wset = build_set(args, load_model(args), names)  # one set for every policy (and every job)
     out: dict[str, dict] = {}
     policies: dict[str, dict] = {}
     plots = {}
@@ -188,7 +212,7 @@ def evaluate_cli(args: argparse.Namespace) -> dict[str, Any]:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(max_workers=min(args.jobs, len(names))) as ex:
-            for name, data, desc in ex.map(_job, [args] * len(names), names):
+            for name, data, desc in ex.map(_job, [args] * len(names), names, [wset] * len(names)):
                 out[name], policies[name] = data, desc
     else:
         for name in names:
@@ -196,7 +220,9 @@ def evaluate_cli(args: argparse.Namespace) -> dict[str, Any]:
                                       not args.no_progress and sys.stderr.isatty())
             out[name], policies[name] = result_json(res), _describe(policy, args, name)
             plots[name] = res
+    stage = wset.worlds[0].stage if wset.kind == "stage" else None
     report = {"sets": {wset.name: out}, "policies": policies, "set_kind": wset.kind, "guidance": wset.guidance,
+              "stage": stage, "variant": wset.worlds[0].variant if wset.kind == "stage" else None,
               "episodes": wset.episodes, "seed": args.seed, "config": dataclasses.asdict(rollout_config(args)),
               "model": str(args.model) if args.model else None,
               "model_sha256": sha256_file(args.model) if args.model else "",

@@ -120,8 +120,8 @@ def stage_set(stage: int, episodes: int, seed: int, contract: PolicyContract | N
     contract = contract or PolicyContract()
     world = stage_world(stage, variant)
     scen = tuple(make_scenarios(world, episodes, seed, contract=contract))
-    lengths = _lengths(world, scen, float(contract.robot["radius_m"]), f"stage{stage}", fallback=True)
-    return WorldSet(f"stage{stage}", "stage", (world,), (scen,), (lengths,))
+    lengths = _lengths(world, scen, float(contract.robot["radius_m"]), world.name, fallback=True)
+    return WorldSet(world.name, "stage", (world,), (scen,), (lengths,))
 
 
 def procedural_set(n: int, moving: bool, offset: int | None = None, min_goal_distance_m: float = 2.0,

@@ -349,3 +349,65 @@ def test_eval_guard_runs_the_runtime_rules_and_says_so(tmp_path, monkeypatch):
     assert seen == [None, runtime_guard]
     assert "runtime SafetyGuard" in json.dumps(described[True])
     assert "runtime SafetyGuard" not in json.dumps(described[False])
+
+
+def test_eval_jobs_with_the_model_run_the_models_stage(tmp_path):
+    """Issue 36: ``--compare model,dwa --jobs 2`` built the set per job from the job's own policy
+    (a baseline has no stage: exit 2); now one set is built once and handed to every job."""
+    from tb3nav.cli import main
+
+    model = str(ROOT / "models" / "general.onnx")
+    out = {}
+    for jobs in (1, 2):
+        f = tmp_path / f"m{jobs}.json"
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert main(["eval", model, "--compare", "model,dwa", "--episodes", "3", "--jobs", str(jobs),
+                         "--json", str(f)]) == 0
+        out[jobs] = json.loads(f.read_text())
+    assert out[1]["sets"] == out[2]["sets"] and set(out[2]["sets"]["stage1"]) == {"model", "dwa"}
+    assert (out[2]["stage"], out[2]["variant"]) == (1, "ros1")
+
+
+def _eval_args(*argv: str):
+    import argparse
+
+    from tb3nav.training.cli_eval import add_arguments
+
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    return p.parse_args(list(argv))
+
+
+def test_one_variant_for_every_policy_of_a_call():
+    """The variant is decided once: from the model's training config (baselines too), or
+    --variant; a model trained on another variant than --variant is refused."""
+    from types import SimpleNamespace
+
+    from tb3nav.training.cli_eval import UsageError, build_set, decide_variant
+
+    jazzy = SimpleNamespace(contract=general_contract(), stage=1, train_config={"variant": "jazzy"})
+    args = _eval_args("m.onnx", "--compare", "dwa,model", "--stage", "1", "--episodes", "2")
+    for names in (["dwa", "model"], ["dwa"]):
+        ws = build_set(args, jazzy, names)
+        assert ws.worlds[0].variant == "jazzy" and ws.name == "stage1-jazzy"
+    assert decide_variant(_eval_args("--stage", "1"), None, ["dwa"]) == "ros1"
+    assert decide_variant(_eval_args("--stage", "1", "--variant", "jazzy"), None, ["dwa", "apf"]) == "jazzy"
+    explicit = _eval_args("m.onnx", "--stage", "1", "--variant", "ros1")
+    with pytest.raises(UsageError, match="trained on the 'jazzy'"):
+        decide_variant(explicit, jazzy, ["model", "dwa"])
+    assert decide_variant(explicit, jazzy, ["dwa"]) == "ros1"  # the model only lends its contract
+    assert decide_variant(_eval_args("m.onnx", "--variant", "jazzy"), jazzy, ["model"]) == "jazzy"
+
+
+def test_eval_refuses_a_model_on_another_variant_and_records_the_variant(tmp_path, capsys):
+    from tb3nav.cli import main
+
+    model = str(ROOT / "models" / "general.onnx")  # trained on ros1
+    assert main(["eval", model, "--compare", "model,dwa", "--variant", "jazzy", "--episodes", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "--variant jazzy" in err and "'ros1'" in err
+    f = tmp_path / "j.json"
+    assert main(["eval", model, "--compare", "dwa,apf", "--stage", "1", "--variant", "jazzy", "--episodes", "2",
+                 "--json", str(f)]) == 0
+    d = json.loads(f.read_text())
+    assert (d["stage"], d["variant"]) == (1, "jazzy") and list(d["sets"]) == ["stage1-jazzy"]
