@@ -13,6 +13,11 @@ range noise sigma 0.03 m + 30 % dropped returns, and LDS-02 scans. Usage::
     python benchmarks/general_table.py --policies dwa,apf,astar      # baselines (cached)
     python benchmarks/general_table.py --policies model --model models/general.onnx
     python benchmarks/general_table.py --render                       # docs/evaluation.md only
+
+``benchmarks/results/general_topt_8connected.json`` (``--snapshot-topt``, written once before the
+records were regenerated with the any-angle T_opt of issue 36) keeps every nominal row's T_opt
+path, T/T_opt and SPL under the old 8-connected A* T_opt; the table of how they moved is rendered
+from it and the current records.
 """
 
 from __future__ import annotations
@@ -26,6 +31,8 @@ from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results" / "general"
+TOPT_BEFORE = REPO / "benchmarks" / "results" / "general_topt_8connected.json"
+MOVED_KEYS = ("mean_optimal_path_m", "mean_time_ratio", "spl")
 SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural_moving")
 CONDITIONS: dict[str, tuple[str, dict]] = {
     "nominal": ("nominal", {}),
@@ -171,26 +178,29 @@ def render_text(folder: Path = RESULTS) -> str:
              "procedural sets are held-out worlds (seeds below the training range). Every row runs on the "
              "model's observation and action table (column 'actions'), except the DWA row marked (*), which "
              "sends continuous (v, w) commands within the acceleration limits (max 0.15 m/s; the simulator "
-             "accepts those from baselines only). T_opt = optimal A* length (robot radius + 0.05 m, no cost "
-             "band) / 0.15 m/s; T/T_opt is the mean over successes (below 1 is possible: an episode ends "
-             "within the 0.2 m goal tolerance); SPL = mean of success x optimal / max(path, optimal) "
-             "(Anderson et al. 2018). Clearance: robot disc to nearest obstacle (m), min = smallest over "
+             "accepts those from baselines only). T_opt = the optimal path / 0.15 m/s, the optimal path being "
+             "the any-angle shortest path (Theta*, vertices on the corners) on the static world's 5 cm grid "
+             "inflated by the robot radius + 0.05 m, no cost band (the straight line where that is free); "
+             "T/T_opt is the mean over successes (below 1 is possible: an episode ends within the 0.2 m goal "
+             "tolerance); SPL = mean of success x optimal / max(path, optimal) (Anderson et al. 2018). An "
+             "episode ends at the goal, in a collision or at its step limit max(100 s, 10 T_opt); 'success "
+             "<= 100 s' counts only the successes within 100 s (one horizon for every scenario). Clearance: robot disc to nearest obstacle (m), min = smallest over "
              "all episodes, p5 = mean of each episode's 5th percentile. Time efficiency = success x T_opt / "
              "clip(T, 2 T_opt, 8 T_opt): **saturates at 0.5** (any success within 2 T_opt scores 0.5), kept "
              "for comparison with earlier tables.", ""]
     model = next((s.get("model") for (p, _, _), s in r.items() if p == "model"), None)
     if model:
         lines += [f"Model: `{model}`.", ""]
-    lines += ["| set | policy | actions | success | collision | timeout | time to goal (s) | T/T_opt | SPL | path (m) "
-              "| min clearance | p5 clearance | time efficiency (max 0.5) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines += ["| set | policy | actions | success | success <= 100 s | collision | timeout | time to goal (s) | T/T_opt "
+              "| SPL | path (m) | min clearance | p5 clearance | time efficiency (max 0.5) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in SETS:
         for p in POLICIES:
             x = r.get((p, s, "nominal"))
             if x is None:
                 continue
             lines.append(f"| {s} | {NAMES[p]} | {x.get('action_set', '-')} | {_f(x['success_rate'], True)} | "
-                         f"{_f(x['collision_rate'], True)} | {_f(x['timeout_rate'], True)} | "
+                         f"{_f(x['success_100s_rate'], True)} | {_f(x['collision_rate'], True)} | {_f(x['timeout_rate'], True)} | "
                          f"{_f(x['mean_time_to_goal_s'])} | {_f(x['mean_time_ratio'])} | {_f(x['spl'])} | "
                          f"{_f(x['mean_path_length_m'])} | {_f(x['min_clearance_m'])} | {_f(x['p5_clearance_m'])} | "
                          f"{_f(x['time_efficiency'])} |")
@@ -215,6 +225,7 @@ def render_text(folder: Path = RESULTS) -> str:
             lines.append(f"| {s} | {NAMES[p]} | {pair('success_rate', True)} | {pair('collision_rate', True)} | "
                          f"{pair('collision_driving_rate', True)} | {pair('timeout_rate', True)} | "
                          f"{pair('mean_time_ratio')} | {pair('spl')} | {pair('p5_clearance_m')} |")
+    lines += moved_lines(r)
     lines += ["", "### Targets", "", "| target | measured | met |", "|---|---|---|"]
     for s in SETS:
         m = r.get(("model", s, "nominal"))
@@ -242,6 +253,41 @@ def render_text(folder: Path = RESULTS) -> str:
         if (REPO / "docs" / "img" / f"general_{s}.png").exists():
             lines += ["", f"![general model on held-out {s}](img/general_{s}.png)"]
     return "\n".join(lines) + "\n"
+
+
+def snapshot_topt(path: Path = TOPT_BEFORE, folder: Path = RESULTS) -> dict:
+    """Write every nominal row's T_opt path (m), T/T_opt and SPL of the records in ``folder``
+    (run once, before regenerating them with a new optimal planner)."""
+    snap = {f"{p}/{s}": {k: x[k] for k in MOVED_KEYS} for (p, s, c), x in _load(folder).items() if c == "nominal"}
+    path.write_text(json.dumps(snap, indent=1, sort_keys=True) + "\n")
+    return snap
+
+
+def moved_lines(r: dict, before_path: Path = TOPT_BEFORE) -> list[str]:
+    """The markdown of how T_opt, T/T_opt and SPL moved from the 8-connected A* T_opt (the
+    snapshot) to the any-angle one (the current records); [] without a snapshot."""
+    if not Path(before_path).exists():
+        return []
+    before = json.loads(Path(before_path).read_text())
+    now, was = r.get(("model", "stage1", "nominal")), before.get("model/stage1")
+    by = (f" (on the empty stage 1 arena its mean length was {100 * (was['mean_optimal_path_m'] / now['mean_optimal_path_m'] - 1):.1f} % "
+          "above the any-angle path's, the straight line there)") if now and was and now["mean_optimal_path_m"] != was["mean_optimal_path_m"] else ""
+    lines = ["", "### T_opt: the any-angle shortest path (issue 36)", "",
+             f"Until issue 36, T_opt's path was the 8-connected A* path through cell centres, unsmoothed: longer "
+             f"than the shortest path{by}, so most successes drove "
+             "'shorter than optimal', SPL was clipped at 1 and T/T_opt read below 1. Now it is the any-angle "
+             "path above. Before (`benchmarks/results/general_topt_8connected.json`) -> now (the records), "
+             "nominal rows; 'not regenerated' marks records still carrying the old T_opt.", "",
+             "| set | policy | mean T_opt path (m) | T/T_opt | SPL |", "|---|---|---|---|---|"]
+    for s in SETS:
+        for p in POLICIES:
+            x, b = r.get((p, s, "nominal")), before.get(f"{p}/{s}")
+            if x is None or b is None:
+                continue
+            same = abs(x["mean_optimal_path_m"] - b["mean_optimal_path_m"]) < 1e-9
+            cells = [f"{_f(b[k])} -> {_f(x[k])}" for k in MOVED_KEYS]
+            lines.append(f"| {s} | {NAMES[p]} | " + " | ".join(cells) + (" (not regenerated) |" if same else " |"))
+    return lines
 
 
 def render(path: Path) -> str:
@@ -283,6 +329,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--force", action="store_true", help="recompute cached results")
     parser.add_argument("--jobs", type=int, default=1, help="processes (one (policy, set, condition) each)")
     parser.add_argument("--render", action="store_true", help="only write the markdown from the JSON files")
+    parser.add_argument("--snapshot-topt", action="store_true",
+                        help=f"write {TOPT_BEFORE.name} (T_opt, T/T_opt, SPL of the current records) and stop")
     parser.add_argument("--out", default="docs/evaluation.md")
     parser.add_argument("--write-eval", default=None, metavar="JSON",
                         help="also write the model's eval report (e.g. models/general.eval.json) with the "
@@ -293,6 +341,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.snapshot_topt:
+        print(f"wrote {TOPT_BEFORE} ({len(snapshot_topt())} rows)")
+        return 0
     if not args.render:
         run([p for p in args.policies.split(",") if p], [s for s in args.sets.split(",") if s],
             [c for c in args.conditions.split(",") if c], args.episodes, args.seed, args.model, args.force, args.jobs)

@@ -273,13 +273,13 @@ def format_table(report: dict[str, Any]) -> str:
     def f(v, d: int = 3) -> str:
         return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{d}f}"
 
-    rows = ["| set | policy | actions | success | collision | timeout | time to goal (s) | T/T_opt | SPL | path (m) | "
-            "min clear (m) | p5 clear (m) | time eff. (max 0.5) |", "|" + "---|" * 13]
+    rows = ["| set | policy | actions | success | success <= 100 s | collision | timeout | time to goal (s) | T/T_opt | "
+            "SPL | path (m) | min clear (m) | p5 clear (m) | time eff. (max 0.5) |", "|" + "---|" * 14]
     for sname, res in report["sets"].items():
         for pname, r in res.items():
             s = r["summary"]
             rows.append(f"| {sname} | {pname} | {report['policies'][pname]['action_set']} | {f(s['success_rate'])} | "
-                        f"{f(s['collision_rate'])} | {f(s['timeout_rate'])} | {f(s['mean_time_to_goal_s'], 1)} | "
+                        f"{f(s.get('success_100s_rate'))} | {f(s['collision_rate'])} | {f(s['timeout_rate'])} | {f(s['mean_time_to_goal_s'], 1)} | "
                         f"{f(s['mean_time_ratio'], 2)} | {f(s['spl'])} | {f(s['mean_path_length_m'], 2)} | "
                         f"{f(s['min_clearance_m'])} | {f(s['p5_clearance_m'])} | {f(s['time_efficiency'])} |")
     return "\n".join(rows)

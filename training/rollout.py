@@ -152,9 +152,13 @@ def _driving_rate(episodes: Sequence[dict[str, Any]]) -> float:
     return sum(v > 0.0 for v in hits) / len(episodes)
 
 
+SUCCESS_WITHIN_S = 100.0  # the fixed horizon of ``success_100s_rate`` (s): the step limit's floor
+
+
 def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Set metrics from per-episode records: rates over ALL episodes (success, collision,
-    timeout); time to goal (s), path (m) and time ratio T / T_opt over successes; SPL and the
+    timeout; success within :data:`SUCCESS_WITHIN_S`, the same for every scenario, where the
+    step limit max(100 s, 10 T_opt) grows with T_opt); time to goal (s), path (m) and time ratio T / T_opt over successes; SPL and the
     old time efficiency over all episodes (failures count 0); min clearance = the smallest
     episode minimum, p5 clearance = the mean of the episodes' 5th percentiles (m); the share of
     episodes that ended driving forward into a contact (``collision_driving_rate``; the rest of
@@ -169,6 +173,7 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return {
         "episodes": n,
         "success_rate": len(ok) / n,
+        "success_100s_rate": sum(e["time_s"] <= SUCCESS_WITHIN_S + 1e-9 for e in ok) / n,
         "collision_rate": sum(e["outcome"] == "collision" for e in episodes) / n,
         "collision_driving_rate": _driving_rate(episodes),
         "timeout_rate": sum(e["outcome"] == "timeout" for e in episodes) / n,

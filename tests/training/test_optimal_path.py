@@ -8,6 +8,7 @@ radius instead of radius + margin saves) shorter than the optimal path.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from pathlib import Path
@@ -116,50 +117,56 @@ def _stored() -> dict[str, list[tuple[str, dict]]]:
     return out
 
 
+PROCEDURAL_CHECKED = 40  # the first worlds of each procedural set (the set is deterministic)
+
+
+@functools.lru_cache(maxsize=1)
+def _optimal_paths() -> dict[str, list[tuple[tuple[float, float], np.ndarray]]]:
+    """{set: [(start xy, optimal path)] in record order}: every stage scenario, the first
+    PROCEDURAL_CHECKED procedural worlds; planned here with the current optimal planner."""
+    from tb3nav.training.worldsets import named_set, optimal_planner
+
+    out = {}
+    for name, files in _stored().items():
+        n = files[0][1]["summary"]["episodes"] if name.startswith("stage") else PROCEDURAL_CHECKED
+        ws = named_set(name, n, files[0][1]["summary"].get("seed", 2027))
+        out[name] = [((s.start_x, s.start_y), optimal_planner(w, 0.105).plan((s.start_x, s.start_y), (s.goal_x, s.goal_y)))
+                     for w, scen in ws.pairs() for s in scen]
+    return out
+
+
 def test_no_stored_success_beats_the_optimal_path() -> None:
     """Every stored success (every policy and condition) drove at least the optimal path less the
     goal tolerance and less OPTIMAL_MARGIN_M x the path's turning (passing a corner at the robot
-    radius instead of radius + margin); the optimal path is recomputed here from the stored
-    scenarios (stage sets: all; procedural: the first 40 worlds)."""
+    radius instead of radius + margin); the optimal path is recomputed from the stored scenarios."""
     from tb3nav.runtime.contract import PolicyContract
-    from tb3nav.training.worldsets import OPTIMAL_MARGIN_M, named_set, optimal_planner
+    from tb3nav.training.worldsets import OPTIMAL_MARGIN_M
 
     tol = PolicyContract().goal_tolerance_m
-    stored = _stored()
+    stored, paths = _stored(), _optimal_paths()
     assert set(stored) >= {"stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural_moving"}
     bad, checked = [], 0
     for name, files in stored.items():
-        n = files[0][1]["summary"]["episodes"] if name.startswith("stage") else 40
-        ws = named_set(name, n, files[0][1]["summary"].get("seed", 2027))
-        for j, (w, scen) in enumerate(ws.pairs()):
-            plan = optimal_planner(w, 0.105)
-            for i, s in enumerate(scen):
-                p = plan.plan((s.start_x, s.start_y), (s.goal_x, s.goal_y))
-                opt = path_length(p)
-                slack = tol + OPTIMAL_MARGIN_M * _turning(p) + 1e-3
-                k = i if name.startswith("stage") else j
-                for fname, d in files:
-                    e = d["episodes"][k]
-                    assert e["start"][:2] == pytest.approx([s.start_x, s.start_y], abs=1e-5), (fname, k)
-                    if e["outcome"] == "goal":
-                        checked += 1
-                        if e["path_length_m"] < opt - slack:
-                            bad.append((fname, k, e["path_length_m"], round(opt, 3)))
+        for k, (start, p) in enumerate(paths[name]):
+            opt, slack = path_length(p), tol + OPTIMAL_MARGIN_M * _turning(p) + 1e-3
+            for fname, d in files:
+                e = d["episodes"][k]
+                assert e["start"][:2] == pytest.approx(list(start), abs=1e-5), (fname, k)
+                if e["outcome"] == "goal":
+                    checked += 1
+                    if e["path_length_m"] < opt - slack:
+                        bad.append((fname, k, e["path_length_m"], round(opt, 3)))
     assert checked > 3000 and not bad, bad[:10]
 
 
 def test_stored_optimal_lengths_are_the_planners() -> None:
-    """The stored records carry the current T_opt (records made with an older optimal planner
-    are stale: regenerate them with benchmarks/general_table.py --force)."""
-    from tb3nav.training.worldsets import named_set
-
+    """The stored records carry the current T_opt path (records made with an older optimal
+    planner are stale: regenerate them with benchmarks/general_table.py --force)."""
     stale = []
     for name, files in _stored().items():
-        if not name.startswith("stage"):
-            continue
-        ws = named_set(name, files[0][1]["summary"]["episodes"], files[0][1]["summary"].get("seed", 2027))
+        want = [path_length(p) for _, p in _optimal_paths()[name]]
         for fname, d in files:
-            got = [e["optimal_path_m"] for e in d["episodes"]]
-            if not np.allclose(got, ws.optimal_m[0], atol=1e-5):
+            got = [e["optimal_path_m"] for e in d["episodes"][: len(want)]]
+            if not np.allclose(got, want, atol=1e-5):
                 stale.append(fname)
     assert not stale, f"stale T_opt in {stale}"

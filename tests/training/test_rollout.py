@@ -110,6 +110,17 @@ def test_summary_by_hand():
     assert R.time_efficiency(True, 50.0, 10.0) == pytest.approx(0.2) and R.time_efficiency(False, 5.0, 10.0) == 0.0
 
 
+def test_success_within_100_s_beside_success():
+    """The step limit max(100 s, 10 T_opt) lets long scenarios run past 100 s; success within
+    100 s counts those successes out (the same horizon for every scenario)."""
+    eps = [_ep("goal", 20.0, 3.0, 1.5), _ep("goal", 100.0, 3.0, 1.5), _ep("goal", 100.2, 3.0, 1.5),
+           _ep("timeout", 100.0, 2.0, 1.5)]
+    s = R.summarise(eps)
+    assert s["success_rate"] == 0.75 and s["success_100s_rate"] == 0.5
+    long = R.RolloutConfig()
+    assert R.step_limit(30.0, 0.2, long) * 0.2 == pytest.approx(300.0)  # T_opt 30 s: 10 T_opt > 100 s
+
+
 def test_collisions_say_whether_the_robot_drove_into_the_contact():
     hit = [_ep("collision", 4.0, 0.6, 1.5, mn=0.0) for _ in range(2)]
     eps = hit + [_ep("goal", 12.0, 1.5, 1.5)]
