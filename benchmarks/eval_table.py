@@ -109,7 +109,8 @@ def default_contract():
 
 def summary_row(res, period_s: float | None = None) -> dict[str, Any]:
     s = res.summary
-    return {"success": s["success_rate"], "collision": s["collision_rate"], "timeout": s["timeout_rate"],
+    return {"success": s["success_rate"], "success_100s": s["success_100s_rate"], "collision": s["collision_rate"],
+            "timeout": s["timeout_rate"],
             "time_s": s["mean_time_to_goal_s"], "path_m": s["mean_path_length_m"], "spl": s["spl"],
             "time_ratio": s["mean_time_ratio"], "p5_clearance_m": s["p5_clearance_m"], "episodes": s["episodes"]}
 
@@ -265,10 +266,10 @@ def markdown_text(report: dict[str, Any]) -> str:
         rows = report["nominal"][st]
         L += [f"### Stage {st}", "", f"Observation: `{report['reductions'][st]}` reduction (the stage's model "
               "contract; every row uses it).", "",
-              "| policy | success % | collision % | timeout % | time to goal (s) | path (m) | SPL |",
-              "|---|---:|---:|---:|---:|---:|---:|"]
+              "| policy | success % | success <= 100 s % | collision % | timeout % | time to goal (s) | path (m) | SPL |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|"]
         for name, r in rows.items():
-            L.append(f"| {name} | {_pct(r['success'])} | {_pct(r['collision'])} | {_pct(r['timeout'])} | "
+            L.append(f"| {name} | {_pct(r['success'])} | {_pct(r.get('success_100s', math.nan))} | {_pct(r['collision'])} | {_pct(r['timeout'])} | "
                      f"{_num(r['time_s'])} | {_num(r['path_m'], '{:.2f}')} | {_num(r.get('spl'), '{:.3f}')} |")
         L += ["", f"![stage {st} trajectories](img/eval_trajectories_stage{st}.png)", ""]
     if report["missing_models"]:
