@@ -92,6 +92,7 @@ def run_one(pol: str, s: str, c: str, episodes: int, seed: int, model: str) -> s
     if plot:
         plot_worlds(res, REPO / "docs" / "img" / f"general_{s}.png", f"general model, held-out {s.replace('_', ' ')}")
     summary = dict(res.summary, policy=pol, condition=c, model=model if pol == "model" else None,
+                   variant=ws.worlds[0].variant if ws.kind == "stage" else None,
                    action_set=getattr(policy, "action_set", lambda: action_set(policy.contract))(),
                    config=getattr(policy, "describe", dict)().get("config", {}),
                    seed=seed, wall_s=round(time.perf_counter() - t0, 1))
@@ -270,8 +271,10 @@ def moved_lines(r: dict, before_path: Path = TOPT_BEFORE) -> list[str]:
         return []
     before = json.loads(Path(before_path).read_text())
     now, was = r.get(("model", "stage1", "nominal")), before.get("model/stage1")
-    by = (f" (on the empty stage 1 arena its mean length was {100 * (was['mean_optimal_path_m'] / now['mean_optimal_path_m'] - 1):.1f} % "
-          "above the any-angle path's, the straight line there)") if now and was and now["mean_optimal_path_m"] != was["mean_optimal_path_m"] else ""
+    by = ""
+    if now and was and now["mean_optimal_path_m"] != was["mean_optimal_path_m"]:
+        pct = 100 * (was["mean_optimal_path_m"] / now["mean_optimal_path_m"] - 1)
+        by = f" (on the empty stage 1 arena its mean length was {pct:.1f} % above the any-angle path's, the straight line there)"
     lines = ["", "### T_opt: the any-angle shortest path (issue 36)", "",
              f"Until issue 36, T_opt's path was the 8-connected A* path through cell centres, unsmoothed: longer "
              f"than the shortest path{by}, so most successes drove "

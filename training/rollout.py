@@ -156,14 +156,14 @@ SUCCESS_WITHIN_S = 100.0  # the fixed horizon of ``success_100s_rate`` (s): the 
 
 
 def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Set metrics from per-episode records: rates over ALL episodes (success, collision,
-    timeout; success within :data:`SUCCESS_WITHIN_S`, the same for every scenario, where the
-    step limit max(100 s, 10 T_opt) grows with T_opt); time to goal (s), path (m) and time ratio T / T_opt over successes; SPL and the
-    old time efficiency over all episodes (failures count 0); min clearance = the smallest
-    episode minimum, p5 clearance = the mean of the episodes' 5th percentiles (m); the share of
-    episodes that ended driving forward into a contact (``collision_driving_rate``; the rest of
-    the collisions happened while the robot turned in place or stood; NaN for records that do
-    not say)."""
+    """Set metrics from per-episode records: rates over ALL episodes (success, success within
+    :data:`SUCCESS_WITHIN_S` (one horizon; the step limit grows with T_opt), collision, timeout);
+    time to goal (s), path (m) and time ratio T / T_opt over successes; SPL and the old time
+    efficiency over all episodes (failures count 0); min clearance = the smallest episode
+    minimum, p5 clearance = the mean of the episodes' 5th percentiles (m); the share of episodes
+    that ended driving forward into a contact (``collision_driving_rate``; the rest of the
+    collisions happened while the robot turned in place or stood; NaN for records that do not
+    say)."""
     n = len(episodes)
     if n == 0:
         raise ValueError("summarise: no episodes")

@@ -130,8 +130,10 @@ def _optimal_paths() -> dict[str, list[tuple[tuple[float, float], np.ndarray]]]:
     for name, files in _stored().items():
         n = files[0][1]["summary"]["episodes"] if name.startswith("stage") else PROCEDURAL_CHECKED
         ws = named_set(name, n, files[0][1]["summary"].get("seed", 2027))
-        out[name] = [((s.start_x, s.start_y), optimal_planner(w, 0.105).plan((s.start_x, s.start_y), (s.goal_x, s.goal_y)))
-                     for w, scen in ws.pairs() for s in scen]
+        out[name] = []
+        for w, scen in ws.pairs():
+            plan = optimal_planner(w, 0.105)
+            out[name] += [((s.start_x, s.start_y), plan.plan((s.start_x, s.start_y), (s.goal_x, s.goal_y))) for s in scen]
     return out
 
 
