@@ -139,3 +139,92 @@ def test_lsm_demo_bag_replay(fake_policy):
     ctl = Controller(policy, NO_ODOM_RULES)
     ctl.set_goal(2.0, -1.0)
     check_replay(ctl, replay(ctl, scans), policy)
+
+
+# ---- the lidar rules on real data (issue 33): a healthy real lidar never reads as failing ---------
+def exp1_odometry(path: Path) -> list[tuple[float, float, float, float]]:
+    """(t, x, y, yaw) per scan line of exp1.dat from its wheel encoders (README: 2000 counts per
+    turn, wheel radius 77 mm, half wheel base 165 mm), integrated as a differential drive."""
+    per_count = 2.0 * math.pi * 0.077 / 2000.0
+    x = y = yaw = 0.0
+    out, prev = [], None
+    for line in path.read_text().splitlines():
+        tok = line.split()
+        if len(tok) < 706:
+            continue
+        t, left, right = int(tok[0]) * 1e-6, int(tok[2]), int(tok[3])
+        if prev is not None:
+            dl, dr = (left - prev[0]) * per_count, (right - prev[1]) * per_count
+            d, dth = (dl + dr) / 2.0, (dr - dl) / (2.0 * 0.165)
+            x += d * math.cos(yaw + dth / 2.0)
+            y += d * math.sin(yaw + dth / 2.0)
+            yaw += dth
+        prev = (left, right)
+        out.append((t, x, y, yaw))
+    return out
+
+
+LIDAR_RULES_ON = ControllerConfig(safety=SafetyConfig(odom_frozen_s=0.0, progress_time_s=0.0))
+
+
+def _lidar_rule_counts(ctl: Controller) -> dict[str, int]:
+    return {k: ctl.counters[k] for k in ("lidar_failed", "lidar_paused", "lidar_unproven", "frozen")}
+
+
+def test_exp1_dat_with_its_wheel_odometry_never_reads_as_a_failing_lidar(fake_policy):
+    """The Hokuyo recording (about half its readings 0) replayed with the robot's own wheel
+    odometry and every lidar rule on: 0 lidar_failed (the old memory check: 82 of 756 scans)."""
+    path = _need("exp1.dat")
+    ctl = Controller(fake_policy(), LIDAR_RULES_ON)
+    ctl.set_goal(20.0, 1.0)
+    odom = exp1_odometry(path)
+    assert math.hypot(odom[-1][1], odom[-1][2]) > 5.0  # the robot really drove
+    states = set()
+    for msg, (t, x, y, yaw) in zip(exp1_scans(path), odom):
+        ctl.on_odom(x, y, yaw, stamp=t - 1e-3, now=t)
+        out = ctl.handle_laserscan(msg, now=t)
+        if out is not None:
+            states.add(out.status.state)
+    assert _lidar_rule_counts(ctl) == {"lidar_failed": 0, "lidar_paused": 0, "lidar_unproven": 0, "frozen": 0}
+    assert states == {"driving"}
+
+
+def test_lsm_demo_bag_with_every_lidar_rule_on_never_reads_as_failing(fake_policy):
+    rosbags = pytest.importorskip("rosbags.typesys")
+    ts = rosbags.get_typestore(rosbags.Stores.ROS1_NOETIC)
+    scans = [ts.deserialize_ros1(r, "sensor_msgs/msg/LaserScan") for r in bag_messages(_need("lsm_demo.bag"))]
+    ctl = Controller(fake_policy(), LIDAR_RULES_ON)
+    ctl.set_goal(2.0, -1.0)
+    outs = replay(ctl, scans)
+    assert _lidar_rule_counts(ctl) == {"lidar_failed": 0, "lidar_paused": 0, "lidar_unproven": 0, "frozen": 0}
+    assert {o.status.state for o in outs if o is not None} == {"driving"}
+
+
+def test_an_lds02_like_lidar_with_nan_and_varying_ray_counts_never_reads_as_failing(fake_policy):
+    """LDS-02 format (ld08_driver): about 380-390 rays a scan, angle_min/max varying around 0
+    and 2 pi, NaN for no return, range_max 100: driving through a room, 0 lidar rules act."""
+    from tests.runtime.lidar_world import cast
+
+    rng = np.random.default_rng(5)
+    ctl = Controller(fake_policy(), LIDAR_RULES_ON)
+    ctl.set_goal(1.5, 0.8)
+    x = y = yaw = 0.0
+    for k in range(60):
+        t = 0.2 * k
+        n = int(rng.integers(378, 392))
+        amin = float(rng.normal(0.0, 0.01))
+        inc = 2 * math.pi / n
+        a = yaw + amin + inc * np.arange(n)
+        r = cast(x, y, a, [(0.8, -0.6, 0.2)], 2.2, max_range=8.0) + rng.normal(0.0, 0.005, n)
+        r[rng.random(n) < 0.05] = np.nan  # dropouts: NaN
+        msg = SimpleNamespace(
+            header=SimpleNamespace(stamp=SimpleNamespace(sec=int(t), nanosec=int(round((t % 1) * 1e9))), frame_id="base_scan"),
+            angle_min=amin, angle_max=amin + inc * (n - 1), angle_increment=inc, range_min=0.0, range_max=100.0,
+            ranges=r.astype(np.float32), time_increment=0.0, scan_time=0.2)
+        ctl.on_odom(x, y, yaw, stamp=t, now=t)
+        out = ctl.handle_laserscan(msg, now=t)
+        assert out is None or out.status.state in ("driving", "reached"), out.status
+        v, w = (out.command.linear_m_s, out.command.angular_rad_s) if out is not None else (0.0, 0.0)
+        x, y, yaw = x + v * 0.2 * math.cos(yaw), y + v * 0.2 * math.sin(yaw), yaw + w * 0.2
+    assert _lidar_rule_counts(ctl) == {"lidar_failed": 0, "lidar_paused": 0, "lidar_unproven": 0, "frozen": 0}
+    assert ctl.counters["commands"] > 20
