@@ -282,7 +282,8 @@ def _recipe(a: dict[str, Any]) -> str:
     from tb3nav.training.config import TEACHER_FIELDS
 
     if r.get("teacher") and any(r.get(name) for name in TEACHER_FIELDS):  # settings of a teacher that was asked
-        parts.append("teacher " + ", ".join(f"{k} {v:g}" for k, v in sorted(r["teacher"].items())))
+        parts.append("teacher " + ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}"
+                                            for k, v in sorted(r["teacher"].items())))
     if not r.get("demo_steps"):
         return ", ".join(parts + ["no demonstrations"])
     return ", ".join(parts + [f"{r['demo_steps']:,} teacher steps, {100 * r['demo_share']:g} % of each batch, "

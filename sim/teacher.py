@@ -39,6 +39,11 @@ from tb3nav.sim.occupancy import rasterise
 
 # The goal-field cache of one Teacher holds at most this many fields (oldest dropped first).
 MAX_CACHED_FIELDS = 256
+# What the teacher knows (TeacherConfig.static_knowledge / mover_knowledge); the first of each is
+# the privileged default.
+STATIC_KNOWLEDGE = ("map", "seen")
+MOVER_KNOWLEDGE = ("future", "constant_velocity")
+MOVER_MODES = {"future": tk.MOVERS_FUTURE, "constant_velocity": tk.MOVERS_CONSTANT_VELOCITY}
 
 
 @dataclass(frozen=True)
@@ -59,6 +64,10 @@ class TeacherConfig:
     the previous action's turn direction (hysteresis against left/right dithering);
     goal_tolerance_factor:
     the goal counts as reached within this fraction of the contract's tolerance.
+    static_knowledge: ``map`` (the true static map) or ``seen`` (what the lidar has seen so far
+    this episode: static hits only, unknown space free); mover_knowledge: ``future`` (the movers'
+    true trajectories) or ``constant_velocity`` (their current positions and velocities, as a
+    perfect tracker gives them, extrapolated). The defaults are the privileged teacher.
     """
 
     horizon_s: float = 3.2
@@ -75,6 +84,8 @@ class TeacherConfig:
     time_weight: float = 0.5
     reversal_m: float = 0.1
     goal_tolerance_factor: float = 0.8
+    static_knowledge: str = "map"
+    mover_knowledge: str = "future"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "switch_steps", tuple(int(s) for s in self.switch_steps))
@@ -91,6 +102,10 @@ class TeacherConfig:
             raise ValueError("TeacherConfig.switch_steps: must be >= 1")
         if not 0 < self.goal_tolerance_factor <= 1:
             raise ValueError("TeacherConfig.goal_tolerance_factor: must be in (0, 1]")
+        if self.static_knowledge not in STATIC_KNOWLEDGE:
+            raise ValueError(f"TeacherConfig.static_knowledge: {self.static_knowledge!r} is not one of {STATIC_KNOWLEDGE}")
+        if self.mover_knowledge not in MOVER_KNOWLEDGE:
+            raise ValueError(f"TeacherConfig.mover_knowledge: {self.mover_knowledge!r} is not one of {MOVER_KNOWLEDGE}")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "TeacherConfig":
@@ -169,6 +184,9 @@ class Teacher:
         frac = np.clip((c.near_band_m - surface) / max(c.near_band_m, 1e-9), 0.0, 1.0)
         self.cell_cost = np.ascontiguousarray(1.0 + c.near_weight * frac)
         self.passable = np.ascontiguousarray(surface >= 0.0)
+        self.clears = self.clear[None]
+        self.clear_of = np.zeros(sim.num_envs, dtype=np.int64)
+        self.mover_mode = MOVER_MODES[c.mover_knowledge]
         a = sim.arrays
         self._movers = (a.mkind, a.mparam, a.mrad, a.wp, a.wpcum)
         n = sim.num_envs
@@ -222,9 +240,10 @@ class Teacher:
         active = np.ones(n, dtype=np.bool_) if mask is None else np.ascontiguousarray(mask, dtype=np.bool_)
         if active.shape != (n,):
             raise ValueError(f"Teacher.act: mask of shape {active.shape} for {n} envs")
-        tk.score_actions(sim.x, sim.y, sim.yaw, sim.t, sim.goal_x, sim.goal_y, self.fields, self.headings, self.clear,
-                         occ.x0, occ.y0, occ.resolution, self.prim_first, self.px, self.py, self.pth,
-                         self.sample_dt, c.samples_per_step, *self._movers, self.radius, c.static_margin_m,
+        tk.score_actions(sim.x, sim.y, sim.yaw, sim.t, sim.goal_x, sim.goal_y, self.fields, self.headings,
+                         self.clears, self.clear_of, occ.x0, occ.y0, occ.resolution, self.prim_first, self.px, self.py,
+                         self.pth, self.sample_dt, c.samples_per_step, *self._movers, self.mover_mode, self.radius,
+                         c.static_margin_m,
                          c.mover_margin_m, self.goal_tol, self.turn_m_per_rad, self.time_m_per_s, c.mover_band_m,
                          c.mover_weight, self.omegas, self.prev_omega, c.reversal_m, active, self.cost,
                          self.actions)

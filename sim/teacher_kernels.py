@@ -4,8 +4,10 @@
   (m, weighted by a per-cell cost multiplier) of every cell; no diagonal corner cutting.
 - :func:`score_actions`: for every env of a batch at once, rolls every motion primitive of the
   action table forward from the true pose, against the static clearance grid and the movers'
-  true trajectories (:func:`tb3nav.sim.kernels.moving_xy` at the future world times), and
-  writes each first action's best cost and the chosen action.
+  predicted positions (:func:`predict_movers`: their true trajectories, or their current
+  positions and velocities extrapolated), and writes each first action's best cost and the
+  chosen action.
+- :func:`stamp_hits`: grows a ``seen`` teacher's map from one lidar scan per env (static hits only).
 
 Grid convention (as :class:`tb3nav.sim.occupancy.ClearanceRaster`): cell (row, col) has its
 centre at ``(x0 + (col + 0.5) res, y0 + (row + 0.5) res)``; world frame, m, rad.
@@ -24,6 +26,42 @@ SQRT2 = math.sqrt(2.0)
 # Costs of a primitive (see score_actions): reaching the goal < any free rollout < any collision.
 GOAL_COST = -1.0e3
 COLLISION_COST = 1.0e6
+# What the teacher knows of the movers (TeacherConfig.mover_knowledge): their true future, or
+# their current position and velocity extrapolated at constant velocity.
+MOVERS_FUTURE = 0
+MOVERS_CONSTANT_VELOCITY = 1
+# A mover's velocity: its displacement over this last stretch of time (s), divided by it (a
+# tracker's estimate from past positions: causal, it never looks ahead).
+VELOCITY_DT_S = 1.0e-3
+
+
+@njit(cache=True, fastmath=FM)
+def mover_velocity(m, tt, mkind, mparam, wp, wpcum):
+    """(vx, vy) m/s of mover m at world time tt (s): its displacement over the last
+    ``VELOCITY_DT_S`` s divided by it (world frame)."""
+    x1, y1 = moving_xy(m, tt, mkind, mparam, wp, wpcum)
+    x0, y0 = moving_xy(m, tt - VELOCITY_DT_S, mkind, mparam, wp, wpcum)
+    return (x1 - x0) / VELOCITY_DT_S, (y1 - y0) / VELOCITY_DT_S
+
+
+@njit(cache=True, fastmath=FM)
+def predict_movers(ti, sample_dt, mode, mkind, mparam, wp, wpcum, mx, my):
+    """The movers' centres (m, world frame) the teacher plans against, at times ti + (k + 1)
+    sample_dt (s) into ``mx`` / ``my`` (S, >= M): with ``mode`` MOVERS_FUTURE their true
+    positions (the simulator's kinematics), with MOVERS_CONSTANT_VELOCITY their position at ti
+    plus :func:`mover_velocity` x (k + 1) sample_dt."""
+    ns = mx.shape[0]
+    for m in range(mkind.shape[0]):
+        if mode == MOVERS_FUTURE:
+            for k in range(ns):
+                mx[k, m], my[k, m] = moving_xy(m, ti + (k + 1) * sample_dt, mkind, mparam, wp, wpcum)
+        else:
+            x0, y0 = moving_xy(m, ti, mkind, mparam, wp, wpcum)
+            vx, vy = mover_velocity(m, ti, mkind, mparam, wp, wpcum)
+            for k in range(ns):
+                tau = (k + 1) * sample_dt
+                mx[k, m] = x0 + vx * tau
+                my[k, m] = y0 + vy * tau
 
 
 @njit(cache=True)
@@ -153,8 +191,8 @@ def static_clearance(clear, x0, y0, res, px, py):
 
 
 @njit(cache=True, fastmath=FM)
-def score_actions(x, y, yaw, t, gx, gy, fields, headings, clear, x0, y0, res, prim_first, px, py, pth, sample_dt,
-                  sps, mkind, mparam, mrad, wp, wpcum, radius, static_margin, mover_margin, goal_tol,
+def score_actions(x, y, yaw, t, gx, gy, fields, headings, clears, clear_of, x0, y0, res, prim_first, px, py, pth,
+                  sample_dt, sps, mkind, mparam, mrad, wp, wpcum, mover_mode, radius, static_margin, mover_margin, goal_tol,
                   turn_m_per_rad, time_m_per_s, mover_band, band_weight, omegas, prev_omega, reversal_m,
                   active, cost, action):
     """Best cost per first action (``cost`` (N, A)) and the chosen action (``action`` (N,)) of
@@ -164,7 +202,9 @@ def score_actions(x, y, yaw, t, gx, gy, fields, headings, clear, x0, y0, res, pr
     Primitive p starts with action ``prim_first[p]``; its pose at sample k (time (k + 1)
     sample_dt ahead, ``sps`` samples per control period) is (px, py, pth)[p, k] in the robot
     frame at the start; ``fields`` / ``headings`` (N, H, W) are each env's cost-to-go and its
-    descent direction (:func:`descent_field`). A sample collides when the static clearance bound minus ``radius`` is
+    descent direction (:func:`descent_field`); env i's static clearance is ``clears[clear_of[i]]``
+    (L, H, W: one shared map, or one per env); the movers are where :func:`predict_movers`
+    (``mover_mode``) puts them. A sample collides when the static clearance bound minus ``radius`` is
     below ``static_margin`` or a mover's surface is nearer than ``mover_margin``. Cost (m):
 
     - reaching the goal (within ``goal_tol`` at a period end): GOAL_COST + periods taken;
@@ -189,10 +229,8 @@ def score_actions(x, y, yaw, t, gx, gy, fields, headings, clear, x0, y0, res, pr
             continue
         for a in range(na):
             cost[i, a] = INF
-        ti = t[i]
-        for k in range(ns):
-            for m in range(nm):
-                mx[k, m], my[k, m] = moving_xy(m, ti + (k + 1) * sample_dt, mkind, mparam, wp, wpcum)
+        predict_movers(t[i], sample_dt, mover_mode, mkind, mparam, wp, wpcum, mx, my)
+        clear = clears[clear_of[i]]
         field = fields[i]
         heads = headings[i]
         c = math.cos(yaw[i])

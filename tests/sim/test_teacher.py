@@ -3,6 +3,7 @@ static test worlds it is scored on, and evasion of a mover it can only avoid by 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -205,3 +206,81 @@ def test_static_envs_are_those_whose_world_has_no_movers():
     env = Tb3NavVectorEnv(3, config=SimConfig(stage=3))
     env.reset(seed=0)
     np.testing.assert_array_equal(VectorTeacher(env).static_envs(), [False] * 3)
+
+
+# ---- knowledge settings (issue 34): what the teacher knows of the static map and the movers ----
+def _reference_module():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).with_name("data") / "teacher_reference.py"
+    spec = importlib.util.spec_from_file_location("teacher_reference", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_privileged_defaults_reproduce_the_recorded_actions_and_costs_bit_for_bit():
+    ref = _reference_module()
+    want = np.load(ref.FILE)
+    got = ref.reference_runs(lambda sim: Teacher(sim, TeacherConfig(static_knowledge="map", mover_knowledge="future")))
+    for name, (actions, costs) in got.items():
+        np.testing.assert_array_equal(actions, want[f"{name}_actions"], err_msg=name)
+        np.testing.assert_array_equal(costs, want[f"{name}_costs"], err_msg=name)
+
+
+def test_the_knowledge_settings_are_checked_and_default_to_the_privileged_teacher():
+    c = TeacherConfig()
+    assert (c.static_knowledge, c.mover_knowledge) == ("map", "future")
+    assert TeacherConfig.from_dict({"static_knowledge": "seen", "mover_knowledge": "constant_velocity"}).mover_knowledge \
+        == "constant_velocity"
+    with pytest.raises(ValueError, match="static_knowledge"):
+        TeacherConfig(static_knowledge="lidar")
+    with pytest.raises(ValueError, match="mover_knowledge"):
+        TeacherConfig(mover_knowledge="tracker")
+
+
+def test_constant_velocity_extrapolates_position_plus_velocity_times_t():
+    world = stage_world(3)  # four discs rotating about the origin
+    bouncer = MovingCircle(0.2, "loop", waypoints=((1.0, -1.6), (1.0, -0.55)), speed=0.4)
+    world = dataclasses.replace(world, moving=world.moving + (bouncer,))
+    mkind, mparam, _, wp, wpcum = (BatchSim(world, 1, SimConfig(contract=GENERAL), seed=0).arrays.__dict__[k]
+                                   for k in ("mkind", "mparam", "mrad", "wp", "wpcum"))
+    ti, dt, ns = 1.75, 0.1, 32  # the bouncer at (1.0, -0.9) going up; it turns back 0.875 s later
+    mx, my = np.empty((ns, len(world.moving))), np.empty((ns, len(world.moving)))
+    tau = dt * np.arange(1, ns + 1)
+    p0 = world.moving_positions(ti)  # (M, 2)
+    # the velocities from the movers' definitions: rotation omega x r, the bouncer 0.4 m/s up
+    rot = [m for m in world.moving if m.kind == "rotate"]
+    vel = np.array([[-m.omega * p0[k, 1], m.omega * p0[k, 0]] for k, m in enumerate(rot)] + [[0.0, 0.4]])
+    tk.predict_movers(ti, dt, tk.MOVERS_CONSTANT_VELOCITY, mkind, mparam, wp, wpcum, mx, my)
+    scale = np.abs(vel).max() * tau[-1]
+    np.testing.assert_allclose(mx, p0[None, :, 0] + vel[None, :, 0] * tau[:, None], rtol=0, atol=1e-3 * scale)  # a 1 ms tracker
+    np.testing.assert_allclose(my, p0[None, :, 1] + vel[None, :, 1] * tau[:, None], rtol=0, atol=1e-3 * scale)  # a 1 ms tracker
+    tk.predict_movers(ti, dt, tk.MOVERS_FUTURE, mkind, mparam, wp, wpcum, mx, my)
+    true = world.moving_positions(ti + tau)  # (S, M, 2)
+    np.testing.assert_allclose(np.stack([mx, my], axis=-1), true, rtol=0, atol=1e-9)
+    assert true[-1, -1, 1] < -0.9  # the bouncer really turned back (the extrapolation did not)
+
+
+def _bounce_world() -> World:
+    seg = np.array([[-3, -2, 3, -2], [3, -2, 3, 2], [3, 2, -3, 2], [-3, 2, -3, -2]], dtype=float)
+    mover = MovingCircle(0.2, "loop", waypoints=((1.0, -1.6), (1.0, -0.55)), speed=0.4)
+    return World("bounce", seg, np.zeros(4, dtype=bool), np.zeros((0, 3)), (mover,), (-2.9, 2.9, -1.9, 1.9),
+                 (0.0, 0.0, 0.0), GoalRule("free_space"))
+
+
+def test_a_constant_velocity_teacher_plans_against_the_extrapolation_not_the_true_future():
+    # the mover comes up towards the robot's line and turns back 0.2 m short of it; extrapolated, it crosses
+    sim = BatchSim(_bounce_world(), 2, SimConfig(contract=GENERAL), seed=0)
+    sim.reset_envs(None, [Scenario(0.6, 0.0, 0.0, 2.5, 0.0, obstacle_phase_s=1.75),    # coming up
+                          Scenario(0.6, 0.0, 0.0, 2.5, 0.0, obstacle_phase_s=4.375)])  # going down, far
+    straight = 2  # GENERAL's action 2: 0.15 m/s straight ahead
+    cost = {}
+    for movers in ("future", "constant_velocity"):
+        t = Teacher(sim, TeacherConfig(switch_steps=(), mover_knowledge=movers))  # constant primitives only
+        t.act()
+        cost[movers] = t.cost[:, straight].copy()
+    assert cost["future"][0] < tk.COLLISION_COST <= cost["constant_velocity"][0]
+    # going away at constant velocity within the horizon: both know the same
+    assert cost["future"][1] == pytest.approx(cost["constant_velocity"][1], rel=1e-9)
