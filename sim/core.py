@@ -98,6 +98,7 @@ class BatchSim:
         self.goal_index = np.full(n, -1, dtype=np.int64)
         self.path_length = np.zeros(n)
         self.collided = np.zeros(n, dtype=bool)
+        self.episodes = np.zeros(n, dtype=np.int64)  # episodes started per env (reset_envs calls)
         self.sigma = np.full(n, float(config.lidar_noise_sigma_m))
         self._first = np.ones(n, dtype=bool)
         self._active = np.ones(n, dtype=bool)
@@ -195,6 +196,7 @@ class BatchSim:
         if idx.size == 0:
             return idx
         cfg = self.config
+        self.episodes[idx] += 1
         self.path_length[idx] = 0.0
         self.collided[idx] = False
         self.history.reset(idx)

@@ -48,12 +48,11 @@ class ClearanceRaster:
                 self.y0 + (np.asarray(row) + 0.5) * self.resolution)
 
 
-def rasterise(world: World, resolution: float = 0.05, inflation_m: float = 0.15) -> ClearanceRaster:
-    """The static obstacles of ``world`` on a grid over its bounds (see the module docstring)."""
+def _cells(world: World, resolution: float) -> tuple[np.ndarray, np.ndarray, float, float, np.ndarray]:
+    """Cell-centre coordinates (H, W) of a grid over the world's bounds, its origin (x0, y0) and
+    the cells whose centre lies beyond the bounds (outside the arena)."""
     if not (resolution > 0 and math.isfinite(resolution)):
         raise ValueError(f"resolution: must be > 0, got {resolution!r}")
-    if not (inflation_m >= 0 and math.isfinite(inflation_m)):
-        raise ValueError(f"inflation_m: must be >= 0, got {inflation_m!r}")
     xmin, xmax, ymin, ymax = world.bounds
     w = int(math.ceil((xmax - xmin) / resolution))
     h = int(math.ceil((ymax - ymin) / resolution))
@@ -62,9 +61,27 @@ def rasterise(world: World, resolution: float = 0.05, inflation_m: float = 0.15)
     cx = x0 + (np.arange(w) + 0.5) * resolution
     cy = y0 + (np.arange(h) + 0.5) * resolution
     gx, gy = np.meshgrid(cx, cy)
-    arrays = WorldArrays(static_world(world))
-    clear = arrays.clearance(gx.ravel(), gy.ravel(), 0.0, grid_max_r=max(1.0, 2 * inflation_m)).reshape(h, w)
-    # points beyond the world's free box are outside the arena
     outside = (gx < xmin) | (gx > xmax) | (gy < ymin) | (gy > ymax)
-    clear = np.where(outside, 0.0, clear)
-    return ClearanceRaster(clear < inflation_m, clear, float(resolution), float(x0), float(y0))
+    return gx, gy, float(x0), float(y0), outside
+
+
+def rasterise(world: World, resolution: float = 0.05, inflation_m: float = 0.15) -> ClearanceRaster:
+    """The static obstacles of ``world`` on a grid over its bounds (see the module docstring)."""
+    if not (inflation_m >= 0 and math.isfinite(inflation_m)):
+        raise ValueError(f"inflation_m: must be >= 0, got {inflation_m!r}")
+    gx, gy, x0, y0, outside = _cells(world, resolution)
+    arrays = WorldArrays(static_world(world))
+    clear = arrays.clearance(gx.ravel(), gy.ravel(), 0.0, grid_max_r=max(1.0, 2 * inflation_m)).reshape(gx.shape)
+    clear = np.where(outside, 0.0, clear)  # points beyond the world's free box are outside the arena
+    return ClearanceRaster(clear < inflation_m, clear, float(resolution), x0, y0)
+
+
+def unknown_raster(world: World, resolution: float = 0.05, clearance_m: float = 1.0,
+                   inflation_m: float = 0.15) -> ClearanceRaster:
+    """The same grid as :func:`rasterise` with nothing seen yet: ``clearance_m`` at every cell
+    inside the world's bounds (unknown space is free), 0 beyond them (the map's extent is known)."""
+    if not (clearance_m >= 0 and math.isfinite(clearance_m)):
+        raise ValueError(f"clearance_m: must be >= 0, got {clearance_m!r}")
+    gx, _, x0, y0, outside = _cells(world, resolution)
+    clear = np.where(outside, 0.0, float(clearance_m))
+    return ClearanceRaster(clear < inflation_m, clear, float(resolution), x0, y0)

@@ -35,7 +35,8 @@ import numpy as np
 from tb3nav.runtime.contract import PolicyContract
 from tb3nav.sim import teacher_kernels as tk
 from tb3nav.sim.kernels import INF
-from tb3nav.sim.occupancy import rasterise
+from tb3nav.sim import kernels
+from tb3nav.sim.occupancy import rasterise, unknown_raster
 
 # The goal-field cache of one Teacher holds at most this many fields (oldest dropped first).
 MAX_CACHED_FIELDS = 256
@@ -177,40 +178,69 @@ class Teacher:
         v_max = float(np.abs(linears).max())
         self.turn_m_per_rad = c.turn_weight * v_max / w_max
         self.time_m_per_s = c.time_weight * v_max
-        occ = rasterise(sim.world, c.resolution_m, self.radius)
+        self.seen = c.static_knowledge == "seen"
+        n = sim.num_envs
+        if self.seen:  # nothing seen yet: free up to the cap, beyond which clearance changes nothing
+            self.seen_cap_m = self.radius + max(c.near_band_m, c.static_margin_m) + 2.0 * c.resolution_m
+            occ = unknown_raster(sim.world, c.resolution_m, self.seen_cap_m, self.radius)
+        else:
+            occ = rasterise(sim.world, c.resolution_m, self.radius)
         self.occ = occ
-        self.clear = np.ascontiguousarray(occ.clearance_m, dtype=np.float64)
-        surface = self.clear - self.radius
+        clear = np.ascontiguousarray(occ.clearance_m, dtype=np.float64)
+        surface = clear - self.radius
         frac = np.clip((c.near_band_m - surface) / max(c.near_band_m, 1e-9), 0.0, 1.0)
-        self.cell_cost = np.ascontiguousarray(1.0 + c.near_weight * frac)
-        self.passable = np.ascontiguousarray(surface >= 0.0)
-        self.clears = self.clear[None]
-        self.clear_of = np.zeros(sim.num_envs, dtype=np.int64)
+        cell_cost = np.ascontiguousarray(1.0 + c.near_weight * frac)
+        passable = np.ascontiguousarray(surface >= 0.0)
+        # the static map(s) the teacher plans on: layer clear_of[i] of clears / cell_costs / passables
+        # is env i's (one shared true map, or one seen map per env); map_version[i] names its state
+        # (0: the true map; a seen map gets a new number whenever its cost or passability changes)
+        layers = n if self.seen else 1
+        self.clears = np.ascontiguousarray(np.repeat(clear[None], layers, axis=0))
+        self.cell_costs = np.ascontiguousarray(np.repeat(cell_cost[None], layers, axis=0))
+        self.passables = np.ascontiguousarray(np.repeat(passable[None], layers, axis=0))
+        self.clear, self.cell_cost, self.passable = self.clears[0], self.cell_costs[0], self.passables[0]
+        self._unknown = (clear, cell_cost, passable)
+        self.clear_of = np.arange(n, dtype=np.int64) if self.seen else np.zeros(n, dtype=np.int64)
+        self.map_version = np.arange(1, n + 1, dtype=np.int64) if self.seen else np.zeros(n, dtype=np.int64)
+        self._next_version = n + 1
+        self.map_changes = 0  # seen maps whose cost or passability changed (each forces a new field)
         self.mover_mode = MOVER_MODES[c.mover_knowledge]
         a = sim.arrays
         self._movers = (a.mkind, a.mparam, a.mrad, a.wp, a.wpcum)
-        n = sim.num_envs
         h, w = occ.shape
+        if self.seen:
+            self.seen_cells = np.zeros((n, h, w), dtype=np.bool_)  # cells holding a static hit point
+            self._episodes = np.asarray(sim.episodes).copy()
+            g = sim.geometry
+            ang = g.angle_min + g.angle_increment * np.arange(g.num_ranges, dtype=np.float64)
+            self._rays = (np.cos(ang), np.sin(ang), float(g.angle_min), float(g.angle_increment),
+                          float(g.range_min), float(g.range_max))
+            self._best_static = np.empty((n, g.num_ranges))
+            self._best_all = np.empty((n, g.num_ranges))
+            self._scan_out = np.empty((n, g.num_ranges), dtype=np.float32)
+            self._changed = np.zeros(n, dtype=np.bool_)
         self.fields = np.full((n, h, w), INF)
         self.headings = np.full((n, h, w), np.nan)
         self._goal = np.full((n, 2), np.nan)
-        self._cache: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._field_version = np.full(n, -1, dtype=np.int64)  # the map version each env's field was built on
+        self._cache: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}
         self.fields_computed = 0
         self.cost = np.zeros((n, self.num_actions))
         self.actions = np.zeros(n, dtype=np.int64)
         self.prev_omega = np.zeros(n)  # turn rate of each env's last teacher action (0: none yet)
 
     # ---- cost-to-go fields -------------------------------------------------------------
-    def field_for(self, gx: float, gy: float) -> tuple[np.ndarray, np.ndarray]:
-        """The cost-to-go field (H, W) of a goal (m) and its descent headings (rad), cached per
-        goal cell."""
+    def field_for(self, gx: float, gy: float, version: int = 0, layer: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """The cost-to-go field (H, W) of a goal (m) and its descent headings (rad) on static map
+        ``layer`` (0: the true map, or env ``layer``'s seen map) in its state ``version``; cached
+        per (map version, goal cell), so a field is never reused on another map."""
         occ = self.occ
         (r,), (c,) = occ.cell_of(np.array([gx]), np.array([gy]))
-        key = (int(r), int(c))
+        key = (int(version), int(r), int(c))
         out = self._cache.get(key)
         if out is None:
             f = np.empty(occ.shape)
-            tk.distance_field(self.cell_cost, self.passable, key[0], key[1], occ.resolution, f)
+            tk.distance_field(self.cell_costs[layer], self.passables[layer], key[1], key[2], occ.resolution, f)
             head = tk.descent_field(f, occ.x0, occ.y0, occ.resolution, np.empty(occ.shape))
             if len(self._cache) >= MAX_CACHED_FIELDS:
                 self._cache.pop(next(iter(self._cache)))
@@ -218,34 +248,82 @@ class Teacher:
             self.fields_computed += 1
         return out
 
-    def _refresh_fields(self) -> None:
-        """New fields for envs whose goal changed (a new goal also forgets the last turn)."""
+    def _new_versions(self, envs: np.ndarray) -> None:
+        """New map versions for these envs (their seen map changed); the fields of the old ones go."""
+        old = {int(v) for v in self.map_version[envs]}
+        for key in [k for k in self._cache if k[0] in old]:
+            del self._cache[key]
+        self.map_version[envs] = self._next_version + np.arange(len(envs))
+        self._next_version += len(envs)
+
+    def observe(self) -> None:
+        """A ``seen`` teacher adds every env's current scan to its map (no-op for ``map``).
+
+        The scan is the simulator's 360 LDS-01 rays from the true pose, exact (noise-free) and
+        split into static and mover returns by casting them once against the static obstacles and
+        once against everything (:func:`tk.stamp_hits`). An env that started a new episode since
+        (``sim.episodes``) first forgets its map. Called by :meth:`act`.
+        """
+        if not self.seen:
+            return
+        sim, c, occ = self.sim, self.config, self.occ
+        new_ep = np.nonzero(sim.episodes != self._episodes)[0]
+        if new_ep.size:
+            clear, cost, passable = self._unknown
+            self.clears[new_ep], self.cell_costs[new_ep], self.passables[new_ep] = clear, cost, passable
+            self.seen_cells[new_ep] = False
+            self._episodes[new_ep] = sim.episodes[new_ep]
+            self._new_versions(new_ep)
+        a = sim.arrays
+        co, so, amin, inc, rmin, rmax = self._rays
+        n = sim.num_envs
+        zeros, noff = np.zeros(n), np.zeros(n, dtype=np.int64)
+        noise, unif = np.zeros(1, dtype=np.float32), np.ones(1, dtype=np.float32)
+        for movers, best in ((a.mkind[:0], self._best_static), (a.mkind, self._best_all)):
+            kernels.scan_serial(sim.x, sim.y, sim.yaw, sim.t, sim.lidar_x_m, a.ray_seg, a.ray_one_sided, a.circ,
+                                movers, a.mparam, a.mrad, a.wp, a.wpcum, a.ray_grid, a.gp, co, so, amin, inc, True,
+                                rmin, rmax, rmax + 1e-6, zeros, noise, noff, 0.0, unif, noff, best, self._scan_out)
+        tk.stamp_hits(sim.x, sim.y, sim.yaw, sim.lidar_x_m, co, so, self._best_static, self._best_all, rmin, rmax,
+                      occ.x0, occ.y0, occ.resolution, self.seen_cap_m, self.radius, c.near_band_m, c.near_weight,
+                      self.clears, self.cell_costs, self.passables, self.seen_cells, self._changed)
+        changed = np.nonzero(self._changed)[0]
+        if changed.size:
+            self.map_changes += int(changed.size)
+            self._new_versions(changed)
+
+    def _refresh_fields(self, active: np.ndarray) -> None:
+        """New fields for the active envs whose goal or map version changed (a new goal also
+        forgets the last turn)."""
         sim = self.sim
         goal = np.stack([sim.goal_x, sim.goal_y], axis=1)
-        changed = np.nonzero(~np.all(goal == self._goal, axis=1))[0]
-        for i in changed:
-            self.fields[i], self.headings[i] = self.field_for(float(goal[i, 0]), float(goal[i, 1]))
-        self._goal[changed] = goal[changed]
-        self.prev_omega[changed] = 0.0
+        new_goal = ~np.all(goal == self._goal, axis=1)
+        stale = np.nonzero((new_goal | (self.map_version != self._field_version)) & active)[0]
+        for i in stale:
+            self.fields[i], self.headings[i] = self.field_for(float(goal[i, 0]), float(goal[i, 1]),
+                                                              int(self.map_version[i]), int(self.clear_of[i]))
+        self.prev_omega[stale[new_goal[stale]]] = 0.0
+        self._goal[stale] = goal[stale]
+        self._field_version[stale] = self.map_version[stale]
 
     # ---- acting ------------------------------------------------------------------------
     def act(self, mask: np.ndarray | None = None) -> np.ndarray:
         """(N,) int64 actions for the sim's current state (a view, overwritten next call);
         ``self.cost`` (N, A) holds each first action's best primitive cost (m). With ``mask``
         (N,) bool only those envs are searched (and their last turn updated); the other rows
-        keep their previous values, which a caller must not use."""
-        self._refresh_fields()
+        keep their previous values, which a caller must not use. A ``seen`` teacher first adds
+        the current scan of every env (masked or not) to its maps (:meth:`observe`)."""
         sim, c, occ = self.sim, self.config, self.occ
         n = sim.num_envs
         active = np.ones(n, dtype=np.bool_) if mask is None else np.ascontiguousarray(mask, dtype=np.bool_)
         if active.shape != (n,):
             raise ValueError(f"Teacher.act: mask of shape {active.shape} for {n} envs")
+        self.observe()
+        self._refresh_fields(active)
         tk.score_actions(sim.x, sim.y, sim.yaw, sim.t, sim.goal_x, sim.goal_y, self.fields, self.headings,
                          self.clears, self.clear_of, occ.x0, occ.y0, occ.resolution, self.prim_first, self.px, self.py,
                          self.pth, self.sample_dt, c.samples_per_step, *self._movers, self.mover_mode, self.radius,
-                         c.static_margin_m,
-                         c.mover_margin_m, self.goal_tol, self.turn_m_per_rad, self.time_m_per_s, c.mover_band_m,
-                         c.mover_weight, self.omegas, self.prev_omega, c.reversal_m, active, self.cost,
+                         c.static_margin_m, c.mover_margin_m, self.goal_tol, self.turn_m_per_rad, self.time_m_per_s,
+                         c.mover_band_m, c.mover_weight, self.omegas, self.prev_omega, c.reversal_m, active, self.cost,
                          self.actions)
         self.prev_omega[active] = self.omegas[self.actions[active]]
         return self.actions

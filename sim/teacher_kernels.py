@@ -289,3 +289,55 @@ def score_actions(x, y, yaw, t, gx, gy, fields, headings, clears, clear_of, x0, 
             if cost[i, a] < cost[i, best_a]:
                 best_a = a
         action[i] = best_a
+
+
+@njit(cache=True, fastmath=FM)
+def stamp_hits(x, y, yaw, lidar_x, co, so, best_static, best_all, rmin, rmax, x0, y0, res, cap, radius,
+               near_band, near_weight, clears, costs, passables, seen, changed):
+    """Grow each env's seen map (``clears``/``costs``/``passables``/``seen`` (N, H, W)) by its scan.
+
+    ``best_static`` / ``best_all`` (N, R): each ray's exact range (m) to the static obstacles / to
+    every obstacle (movers included), rays at laser-frame angles with cosines/sines ``co``/``so``,
+    from the lidar ``lidar_x`` m ahead of the pose (x, y, yaw). A ray is a static hit when it
+    returns (rmin <= range <= rmax) and no mover is nearer along it. The first hit point in a cell
+    (``seen`` marks it) lowers the clearance (m, capped at ``cap``) of every cell centre within
+    ``cap`` to its distance; cost and passability follow as in :class:`tb3nav.sim.teacher.Teacher`
+    (1 + near_weight x the depth inside near_band of the robot's surface; passable where the disc
+    fits). ``changed[i]``: whether env i's cost or passability changed (its field must be rebuilt).
+    """
+    n = x.shape[0]
+    h = seen.shape[1]
+    w = seen.shape[2]
+    win = int(math.ceil(cap / res)) + 1
+    band = max(near_band, 1e-9)
+    for i in range(n):
+        changed[i] = False
+        c = math.cos(yaw[i])
+        s = math.sin(yaw[i])
+        ox = x[i] + lidar_x * c
+        oy = y[i] + lidar_x * s
+        for k in range(co.shape[0]):
+            r = best_static[i, k]
+            if r < rmin or r > rmax or best_all[i, k] < r:
+                continue
+            hx = ox + r * (c * co[k] - s * so[k])
+            hy = oy + r * (s * co[k] + c * so[k])
+            cc = int(math.floor((hx - x0) / res))
+            rr = int(math.floor((hy - y0) / res))
+            if rr < 0 or rr >= h or cc < 0 or cc >= w or seen[i, rr, cc]:
+                continue
+            seen[i, rr, cc] = True
+            for r2 in range(max(0, rr - win), min(h, rr + win + 1)):
+                py = y0 + (r2 + 0.5) * res
+                for c2 in range(max(0, cc - win), min(w, cc + win + 1)):
+                    d = math.sqrt((hx - (x0 + (c2 + 0.5) * res)) ** 2 + (hy - py) ** 2)
+                    if d >= clears[i, r2, c2]:
+                        continue
+                    clears[i, r2, c2] = d
+                    surface = d - radius
+                    cost = 1.0 + near_weight * min(max((near_band - surface) / band, 0.0), 1.0)
+                    ok = surface >= 0.0
+                    if cost != costs[i, r2, c2] or ok != passables[i, r2, c2]:
+                        costs[i, r2, c2] = cost
+                        passables[i, r2, c2] = ok
+                        changed[i] = True
