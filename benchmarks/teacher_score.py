@@ -10,7 +10,14 @@ how many scenarios have no collision-free primitive at their first step (the tea
 search finds every rollout colliding: a mover arrives before any escape), and how many goals no
 robot at the contract's speed can reach (:mod:`tb3nav.sim.reach`: across stage 3's ring).
 
-Writes ``benchmarks/results/teacher.json``; ``tb3nav bench docs`` renders docs/teacher.md.
+What the teacher knows is chosen by ``--static-knowledge map|seen`` and ``--mover-knowledge
+future|constant_velocity`` (``TeacherConfig``; default: the privileged teacher). Each set's row
+also holds the labelling speed: ``labels_per_s`` (states labelled by ``act`` calls, every env of
+a world's batch, per second spent in them) and the fields the teacher computed.
+
+Writes ``benchmarks/results/teacher.json`` for the privileged teacher and
+``benchmarks/results/teacher/<static>__<movers>.json`` for the other settings (the same format);
+``tb3nav bench docs`` renders docs/teacher.md.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from typing import Any
 
 from tb3nav.benchmarks import results as results_io
 
+KNOWLEDGE_DIR = Path(__file__).resolve().parent / "results" / "teacher"
 SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural_moving")
 GENERAL_RESULTS = Path(__file__).resolve().parent / "results" / "general"
 KEYS = ("success_rate", "collision_rate", "timeout_rate", "mean_time_to_goal_s", "mean_path_length_m",
@@ -33,10 +41,54 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sets", default=",".join(SETS), help="comma-separated set names")
     parser.add_argument("--episodes", type=int, default=200, help="scenarios per set")
     parser.add_argument("--seed", type=int, default=2027, help="scenario seed of the stage sets (the general table's)")
+    parser.add_argument("--static-knowledge", default="map", choices=("map", "seen"),
+                        help="what the teacher knows of the static map (TeacherConfig.static_knowledge)")
+    parser.add_argument("--mover-knowledge", default="future", choices=("future", "constant_velocity"),
+                        help="what the teacher knows of the movers (TeacherConfig.mover_knowledge)")
     results_io.add_json_argument(parser, "teacher")
 
 
-def unsafe_at_start(world_set: Any, contract: Any) -> int:
+def knowledge_path(static: str, movers: str) -> Path:
+    """Where ``--update-results`` writes a setting's scores (teacher.json: the privileged one)."""
+    if (static, movers) == ("map", "future"):
+        return results_io.default_path("teacher")
+    return KNOWLEDGE_DIR / f"{static}__{movers}.json"
+
+
+class _Clock:
+    """Time and states spent in the teacher's act calls, shared by the engine's per-world copies."""
+
+    def __init__(self) -> None:
+        self.seconds, self.labels, self.teachers = 0.0, 0, []
+
+    def __deepcopy__(self, memo: dict) -> "_Clock":
+        return self
+
+
+def timed_policy(contract: Any, config: Any, clock: _Clock) -> Any:
+    """A TeacherPolicy whose act_batch calls are timed into ``clock``."""
+    from tb3nav.sim.teacher import TeacherPolicy
+
+    class Timed(TeacherPolicy):
+        def __init__(self) -> None:
+            super().__init__(contract, config)
+            self.clock = clock
+
+        def bind(self, env: Any) -> None:
+            super().bind(env)
+            self.clock.teachers.append(self.teacher)
+
+        def act_batch(self, states: Any) -> Any:
+            t0 = time.perf_counter()
+            out = super().act_batch(states)
+            self.clock.seconds += time.perf_counter() - t0
+            self.clock.labels += len(states)
+            return out
+
+    return Timed()
+
+
+def unsafe_at_start(world_set: Any, contract: Any, config: Any = None) -> int:
     """Scenarios whose first step has no collision-free primitive (the teacher's own search)."""
     from tb3nav.sim.config import SimConfig
     from tb3nav.sim.core import BatchSim
@@ -47,7 +99,7 @@ def unsafe_at_start(world_set: Any, contract: Any) -> int:
     for world, scen in world_set.pairs():
         sim = BatchSim(world, len(scen), SimConfig(contract=contract), seed=0)
         sim.reset_envs(None, scen)
-        t = Teacher(sim)
+        t = Teacher(sim, config)
         t.act()
         count += int((t.cost.min(axis=1) >= COLLISION_COST).sum())
     return count
@@ -80,7 +132,7 @@ def dwa_row(name: str, episodes: int) -> dict[str, Any] | None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from tb3nav.sim.teacher import TeacherConfig, TeacherPolicy
+    from tb3nav.sim.teacher import TeacherConfig
     from tb3nav.training.config import make_config
     from tb3nav.training.rollout import RolloutConfig, run_set
     from tb3nav.training.worldsets import named_set
@@ -91,22 +143,28 @@ def main(args: argparse.Namespace) -> int:
         print(f"tb3nav bench teacher: bad --sets {unknown} or --episodes {args.episodes}")
         return 2
     contract = make_config("general").contract
-    config = TeacherConfig()
+    config = TeacherConfig(static_knowledge=args.static_knowledge, mover_knowledge=args.mover_knowledge)
+    if args.json == str(results_io.default_path("teacher")):  # --update-results: the setting's own file
+        args.json = str(knowledge_path(args.static_knowledge, args.mover_knowledge))
     out: dict[str, Any] = {"episodes": args.episodes, "seed": args.seed, "contract": contract.to_dict(),
                            "teacher_config": json.loads(json.dumps(config.__dict__, default=list)), "sets": {}}
     for name in sets:
         ws = named_set(name, args.episodes, args.seed, contract=contract)
+        clock = _Clock()
         t0 = time.perf_counter()
-        res = run_set(TeacherPolicy(contract, config), ws, RolloutConfig(seed=args.seed))
+        res = run_set(timed_policy(contract, config, clock), ws, RolloutConfig(seed=args.seed))
         wall = time.perf_counter() - t0
         row = {k: res.summary[k] for k in KEYS}
         n_out, limits = unreachable(ws, contract)
-        row.update(wall_s=round(wall, 1), unsafe_at_start=unsafe_at_start(ws, contract), unreachable=n_out,
+        row.update(wall_s=round(wall, 1), labels=clock.labels, labels_per_s=round(clock.labels / clock.seconds, 1),
+                   fields_computed=sum(t.fields_computed for t in clock.teachers),
+                   map_changes=sum(t.map_changes for t in clock.teachers),
+                   unsafe_at_start=unsafe_at_start(ws, contract, config), unreachable=n_out,
                    ring_reach_m=limits, dwa=dwa_row(name, args.episodes))
         out["sets"][name] = row
-        print(f"teacher {name:18s} success {row['success_rate']:.3f} collision {row['collision_rate']:.3f} timeout "
+        print(f"teacher {args.static_knowledge}/{args.mover_knowledge} {name:18s} success {row['success_rate']:.3f} collision {row['collision_rate']:.3f} timeout "
               f"{row['timeout_rate']:.3f} eff {row['time_efficiency']:.3f} unsafe at start {row['unsafe_at_start']} "
-              f"unreachable {row['unreachable']} "
+              f"unreachable {row['unreachable']} labels/s {row['labels_per_s']:.0f} "
               f"({wall:.0f} s)", flush=True)
     results_io.save("teacher", out, args.json)
     return 0
