@@ -44,6 +44,8 @@ MAX_CACHED_FIELDS = 256
 # the privileged default.
 STATIC_KNOWLEDGE = ("map", "seen")
 MOVER_KNOWLEDGE = ("future", "constant_velocity")
+# A windowed field (a seen teacher's) is rebuilt once the robot is farther than this from its centre (m).
+WINDOW_SLACK_M = 0.15
 MOVER_MODES = {"future": tk.MOVERS_FUTURE, "constant_velocity": tk.MOVERS_CONSTANT_VELOCITY}
 
 
@@ -209,7 +211,9 @@ class Teacher:
         self._movers = (a.mkind, a.mparam, a.mrad, a.wp, a.wpcum)
         h, w = occ.shape
         if self.seen:
-            self.seen_cells = np.zeros((n, h, w), dtype=np.bool_)  # cells holding a static hit point
+            # cells holding a static hit point: the grid and seen_pad cells beyond each of its edges
+            self.seen_pad = int(math.ceil(self.seen_cap_m / c.resolution_m)) + 1
+            self.seen_cells = np.zeros((n, h + 2 * self.seen_pad, w + 2 * self.seen_pad), dtype=np.bool_)
             self._episodes = np.asarray(sim.episodes).copy()
             g = sim.geometry
             ang = g.angle_min + g.angle_increment * np.arange(g.num_ranges, dtype=np.float64)
@@ -223,30 +227,56 @@ class Teacher:
         self.headings = np.full((n, h, w), np.nan)
         self._goal = np.full((n, 2), np.nan)
         self._field_version = np.full(n, -1, dtype=np.int64)  # the map version each env's field was built on
-        self._cache: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}
+        # A seen map changes often and its fields serve one env: they are computed only around the
+        # robot (``window_fields``): exact wherever a rollout from within ``WINDOW_SLACK_M`` of the
+        # window's centre can read them, and rebuilt once the robot leaves that slack.
+        self.window_fields = self.seen
+        self._reach_m = float(np.hypot(self.px, self.py).max()) if self.px.size else 0.0
+        self._window = np.full((n, 2), np.nan)  # where each env's windowed field is centred (m)
+        self._cache: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray, Any]] = {}
         self.fields_computed = 0
         self.cost = np.zeros((n, self.num_actions))
         self.actions = np.zeros(n, dtype=np.int64)
         self.prev_omega = np.zeros(n)  # turn rate of each env's last teacher action (0: none yet)
 
     # ---- cost-to-go fields -------------------------------------------------------------
-    def field_for(self, gx: float, gy: float, version: int = 0, layer: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    def field_for(self, gx: float, gy: float, version: int = 0, layer: int = 0,
+                  around: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The cost-to-go field (H, W) of a goal (m) and its descent headings (rad) on static map
         ``layer`` (0: the true map, or env ``layer``'s seen map) in its state ``version``; cached
-        per (map version, goal cell), so a field is never reused on another map."""
+        per (map version, goal cell), so a field is never reused on another map. ``around`` (x, y)
+        (m): only what rollouts from within ``WINDOW_SLACK_M`` of there read is exact (the headings
+        elsewhere are NaN); a cached field is reused only where it is exact."""
         occ = self.occ
         (r,), (c,) = occ.cell_of(np.array([gx]), np.array([gy]))
         key = (int(version), int(r), int(c))
         out = self._cache.get(key)
+        if out is not None and out[2] is not None and (
+                around is None or math.hypot(around[0] - out[2][0], around[1] - out[2][1]) > WINDOW_SLACK_M):
+            out = None  # a window elsewhere
         if out is None:
             f = np.empty(occ.shape)
-            tk.distance_field(self.cell_costs[layer], self.passables[layer], key[1], key[2], occ.resolution, f)
-            head = tk.descent_field(f, occ.x0, occ.y0, occ.resolution, np.empty(occ.shape))
+            if around is None:
+                tk.distance_field(self.cell_costs[layer], self.passables[layer], key[1], key[2], occ.resolution, f)
+                head = tk.descent_field(f, occ.x0, occ.y0, occ.resolution, np.empty(occ.shape))
+            else:
+                (wr,), (wc,) = occ.cell_of(np.array([around[0]]), np.array([around[1]]))
+                hw = int(math.ceil((self._reach_m + WINDOW_SLACK_M) / occ.resolution)) + 1
+                tk.distance_field(self.cell_costs[layer], self.passables[layer], key[1], key[2], occ.resolution, f,
+                                  wr - hw - 3, wr + hw + 3, wc - hw - 3, wc + hw + 3)
+                head = tk.descent_field(f, occ.x0, occ.y0, occ.resolution, np.empty(occ.shape),
+                                        wr - hw, wr + hw, wc - hw, wc + hw)
             if len(self._cache) >= MAX_CACHED_FIELDS:
                 self._cache.pop(next(iter(self._cache)))
-            out = self._cache[key] = (f, head)
+            out = self._cache[key] = (f, head, None if around is None else (float(around[0]), float(around[1])))
             self.fields_computed += 1
-        return out
+        return out[0], out[1]
+
+    def seen_xy(self, i: int) -> np.ndarray:
+        """(K, 2) centres (m, world frame) of the cells where env i's scans hit a static obstacle."""
+        rows, cols = np.nonzero(self.seen_cells[i])
+        x, y = self.occ.centre_of(rows - self.seen_pad, cols - self.seen_pad)
+        return np.stack([x, y], axis=1)
 
     def _new_versions(self, envs: np.ndarray) -> None:
         """New map versions for these envs (their seen map changed); the fields of the old ones go."""
@@ -297,10 +327,16 @@ class Teacher:
         sim = self.sim
         goal = np.stack([sim.goal_x, sim.goal_y], axis=1)
         new_goal = ~np.all(goal == self._goal, axis=1)
-        stale = np.nonzero((new_goal | (self.map_version != self._field_version)) & active)[0]
+        stale = new_goal | (self.map_version != self._field_version)
+        if self.window_fields:  # NaN (never built) compares False: stale through _field_version
+            stale |= np.hypot(sim.x - self._window[:, 0], sim.y - self._window[:, 1]) > WINDOW_SLACK_M
+        stale = np.nonzero(stale & active)[0]
         for i in stale:
+            around = (float(sim.x[i]), float(sim.y[i])) if self.window_fields else None
             self.fields[i], self.headings[i] = self.field_for(float(goal[i, 0]), float(goal[i, 1]),
-                                                              int(self.map_version[i]), int(self.clear_of[i]))
+                                                              int(self.map_version[i]), int(self.clear_of[i]), around)
+            if around is not None:
+                self._window[i] = around
         self.prev_omega[stale[new_goal[stale]]] = 0.0
         self._goal[stale] = goal[stale]
         self._field_version[stale] = self.map_version[stale]

@@ -65,15 +65,26 @@ def predict_movers(ti, sample_dt, mode, mkind, mparam, wp, wpcum, mx, my):
 
 
 @njit(cache=True)
-def distance_field(cost, passable, gr, gc, res, out):
+def distance_field(cost, passable, gr, gc, res, out, r0=0, r1=-1, c0=0, c1=-1):
     """Cheapest path cost (m) from every cell to cell (gr, gc); ``INF`` where unreachable.
 
     A step from cell a to a neighbour b costs ``res * length (1 or sqrt 2) * (cost[a] +
     cost[b]) / 2``; impassable cells are never entered (the goal cell is the source even if
-    impassable); a diagonal step needs both orthogonal neighbours passable.
+    impassable); a diagonal step needs both orthogonal neighbours passable. With a window (rows
+    r0..r1, cols c0..c1 inclusive; -1: the last) the search stops once every passable cell in it
+    is settled: those are exact, cells outside may hold larger (not final) values.
     """
     h, w = passable.shape
     n = h * w
+    r1 = h - 1 if r1 < 0 else min(r1, h - 1)
+    c1 = w - 1 if c1 < 0 else min(c1, w - 1)
+    r0 = max(r0, 0)
+    c0 = max(c0, 0)
+    left = 0  # passable window cells not settled yet
+    for r in range(r0, r1 + 1):
+        for c in range(c0, c1 + 1):
+            if passable[r, c]:
+                left += 1
     for r in range(h):
         for c in range(w):
             out[r, c] = INF
@@ -90,23 +101,27 @@ def distance_field(cost, passable, gr, gc, res, out):
         if done[cur]:
             continue
         done[cur] = True
-        r0 = cur // w
-        c0 = cur - r0 * w
+        ra = cur // w
+        ca = cur - ra * w
+        if r0 <= ra <= r1 and c0 <= ca <= c1 and passable[ra, ca]:
+            left -= 1
+            if left == 0:
+                break
         for k in range(8):
-            r1 = r0 + dr[k]
-            c1 = c0 + dc[k]
-            if r1 < 0 or r1 >= h or c1 < 0 or c1 >= w or not passable[r1, c1]:
+            rb = ra + dr[k]
+            cb = ca + dc[k]
+            if rb < 0 or rb >= h or cb < 0 or cb >= w or not passable[rb, cb]:
                 continue
             diag = dr[k] != 0 and dc[k] != 0
-            if diag and not (passable[r0, c1] and passable[r1, c0]):
+            if diag and not (passable[ra, cb] and passable[rb, ca]):
                 continue
-            nb = r1 * w + c1
+            nb = rb * w + cb
             if done[nb]:
                 continue
-            step = (SQRT2 if diag else 1.0) * res * 0.5 * (cost[r0, c0] + cost[r1, c1])
+            step = (SQRT2 if diag else 1.0) * res * 0.5 * (cost[ra, ca] + cost[rb, cb])
             nk = key + step
-            if nk < out[r1, c1]:
-                out[r1, c1] = nk
+            if nk < out[rb, cb]:
+                out[rb, cb] = nk
                 size = heap_push(hk, hv, size, nk, nb)
     return out
 
@@ -154,13 +169,19 @@ def descent_heading(field, x0, y0, res, px, py, fallback):
 
 
 @njit(cache=True, fastmath=FM)
-def descent_field(field, x0, y0, res, out):
+def descent_field(field, x0, y0, res, out, r0=0, r1=-1, c0=0, c1=-1):
     """:func:`descent_heading` at every cell centre (rad; NaN where it has no direction), so a
-    rollout looks the heading up in O(1)."""
+    rollout looks the heading up in O(1); with a window (rows r0..r1, cols c0..c1 inclusive; -1:
+    the last) only there, NaN elsewhere."""
     h, w = field.shape
+    r1 = h - 1 if r1 < 0 else min(r1, h - 1)
+    c1 = w - 1 if c1 < 0 else min(c1, w - 1)
     for r in range(h):
         for c in range(w):
-            out[r, c] = descent_heading(field, x0, y0, res, x0 + (c + 0.5) * res, y0 + (r + 0.5) * res, np.nan)
+            if r0 <= r <= r1 and c0 <= c <= c1:
+                out[r, c] = descent_heading(field, x0, y0, res, x0 + (c + 0.5) * res, y0 + (r + 0.5) * res, np.nan)
+            else:
+                out[r, c] = np.nan
     return out
 
 
@@ -294,21 +315,23 @@ def score_actions(x, y, yaw, t, gx, gy, fields, headings, clears, clear_of, x0, 
 @njit(cache=True, fastmath=FM)
 def stamp_hits(x, y, yaw, lidar_x, co, so, best_static, best_all, rmin, rmax, x0, y0, res, cap, radius,
                near_band, near_weight, clears, costs, passables, seen, changed):
-    """Grow each env's seen map (``clears``/``costs``/``passables``/``seen`` (N, H, W)) by its scan.
+    """Grow each env's seen map (``clears``/``costs``/``passables`` (N, H, W)) by its scan.
 
     ``best_static`` / ``best_all`` (N, R): each ray's exact range (m) to the static obstacles / to
     every obstacle (movers included), rays at laser-frame angles with cosines/sines ``co``/``so``,
     from the lidar ``lidar_x`` m ahead of the pose (x, y, yaw). A ray is a static hit when it
-    returns (rmin <= range <= rmax) and no mover is nearer along it. The first hit point in a cell
+    returns (rmin <= range <= rmax) and no mover is nearer along it (by more than 1 um:
+    the two casts may round differently). The first hit point in a cell
     (``seen`` marks it) lowers the clearance (m, capped at ``cap``) of every cell centre within
     ``cap`` to its distance; cost and passability follow as in :class:`tb3nav.sim.teacher.Teacher`
     (1 + near_weight x the depth inside near_band of the robot's surface; passable where the disc
     fits). ``changed[i]``: whether env i's cost or passability changed (its field must be rebuilt).
     """
     n = x.shape[0]
-    h = seen.shape[1]
-    w = seen.shape[2]
+    h = clears.shape[1]
+    w = clears.shape[2]
     win = int(math.ceil(cap / res)) + 1
+    pad = (seen.shape[1] - h) // 2  # seen reaches pad cells beyond the grid: hits just outside it count
     band = max(near_band, 1e-9)
     for i in range(n):
         changed[i] = False
@@ -318,15 +341,15 @@ def stamp_hits(x, y, yaw, lidar_x, co, so, best_static, best_all, rmin, rmax, x0
         oy = y[i] + lidar_x * s
         for k in range(co.shape[0]):
             r = best_static[i, k]
-            if r < rmin or r > rmax or best_all[i, k] < r:
+            if r < rmin or r > rmax or best_all[i, k] < r - 1e-6:
                 continue
             hx = ox + r * (c * co[k] - s * so[k])
             hy = oy + r * (s * co[k] + c * so[k])
             cc = int(math.floor((hx - x0) / res))
             rr = int(math.floor((hy - y0) / res))
-            if rr < 0 or rr >= h or cc < 0 or cc >= w or seen[i, rr, cc]:
+            if rr < -pad or rr >= h + pad or cc < -pad or cc >= w + pad or seen[i, rr + pad, cc + pad]:
                 continue
-            seen[i, rr, cc] = True
+            seen[i, rr + pad, cc + pad] = True
             for r2 in range(max(0, rr - win), min(h, rr + win + 1)):
                 py = y0 + (r2 + 0.5) * res
                 for c2 in range(max(0, cc - win), min(w, cc + win + 1)):

@@ -284,3 +284,108 @@ def test_a_constant_velocity_teacher_plans_against_the_extrapolation_not_the_tru
     assert cost["future"][0] < tk.COLLISION_COST <= cost["constant_velocity"][0]
     # going away at constant velocity within the horizon: both know the same
     assert cost["future"][1] == pytest.approx(cost["constant_velocity"][1], rel=1e-9)
+
+
+def _corridor_world(moving: tuple = ()) -> World:
+    """A 12 m x 2 m corridor, blocked at x = 3 m but for a 0.4 m gap at its top (y 0.6..1)."""
+    seg = np.array([[-6, -1, 6, -1], [6, -1, 6, 1], [6, 1, -6, 1], [-6, 1, -6, -1], [3, -1, 3, 0.6]], dtype=float)
+    return World("corridor", seg, np.zeros(5, dtype=bool), np.zeros((0, 3)), moving, (-5.9, 5.9, -0.9, 0.9),
+                 (0.0, 0.0, 0.0), GoalRule("free_space"))
+
+
+SEEN = TeacherConfig(static_knowledge="seen")
+
+
+def _field_at_robot(t: Teacher, i: int = 0) -> float:
+    (r,), (c,) = t.occ.cell_of(t.sim.x[i:i + 1], t.sim.y[i:i + 1])
+    return float(t.fields[i, r, c])
+
+
+@pytest.mark.parametrize("window", [False, True])
+def test_a_seen_teacher_plans_through_what_it_has_not_seen_and_around_it_once_seen(window):
+    world = _corridor_world()
+    sim = BatchSim(world, 1, SimConfig(contract=GENERAL), seed=0)
+    sim.reset_envs(None, [Scenario(-2.0, -0.4, 0.0, 4.5, -0.4)])  # the wall 5 m ahead: beyond the lidar's 3.5 m
+    seen, true = Teacher(sim, SEEN), Teacher(sim)
+    seen.window_fields = window
+    seen.act(), true.act()
+    wall = seen.occ.cell_of(np.full(5, 3.0), np.linspace(-0.8, 0.4, 5))
+    assert seen.passables[0][wall].all() and not true.passable[wall].any()  # unseen: free
+    assert _field_at_robot(seen) == pytest.approx(6.5, rel=0.02)  # straight through the wall
+    assert _field_at_robot(true) > 6.5 + 1.0  # around it, through the gap
+    before = seen.map_version[0]
+    sim.x[0] = 1.0  # 2 m from the wall: the scan shows it
+    seen.act(), true.act()
+    assert seen.map_version[0] != before
+    assert not seen.passables[0][wall].any()
+    assert _field_at_robot(seen) > 3.5 + 1.0  # now around it
+    # its hits lie on the true obstacles, so it never knows more of them: its cost-to-go is never above the truth
+    assert _field_at_robot(seen) <= _field_at_robot(true) + 1e-9
+    if not window:
+        assert (seen.fields[0] <= true.fields[0] + 1e-9).all()
+    hits = seen.seen_xy(0)
+    from tb3nav.sim.freespace import WorldArrays
+
+    to_wall = WorldArrays(world).clearance(hits[:, 0], hits[:, 1], 0.0)
+    assert len(hits) > 50 and (to_wall < seen.occ.resolution).all()  # every hit cell on an obstacle
+
+
+def test_the_field_cache_is_keyed_by_the_map_version():
+    sim = BatchSim(_corridor_world(), 1, SimConfig(contract=GENERAL), seed=0)
+    sim.reset_envs(None, [Scenario(-2.0, -0.4, 0.0, 4.5, -0.4)])
+    t = Teacher(sim, SEEN)
+    (r,), (c,) = t.occ.cell_of(np.array([-2.0]), np.array([-0.4]))
+    f_old, _ = t.field_for(4.5, -0.4, version=100, layer=0)
+    t.passables[0][t.occ.cell_of(np.full(40, 3.0), np.linspace(-0.9, 0.55, 40))] = False  # the map changed
+    f_new, _ = t.field_for(4.5, -0.4, version=101, layer=0)
+    assert f_new[r, c] > f_old[r, c] + 0.5  # the same goal cell, a new map: a new field (a detour)
+    assert t.field_for(4.5, -0.4, version=100, layer=0)[0] is f_old  # the old version's is still the old one
+    assert t.fields_computed == 2
+
+
+def test_a_seen_map_holds_static_hits_only_and_is_forgotten_at_a_new_episode():
+    mover = MovingCircle(0.2, "loop", waypoints=((-1.0, -0.5), (-1.0, 0.5)), speed=0.3)
+    world = _corridor_world((mover,))
+    sim = BatchSim(world, 1, SimConfig(contract=GENERAL), seed=0)
+    sim.reset_envs(None, [Scenario(-1.6, 0.0, 0.0, 4.5, -0.4, obstacle_phase_s=1.0)])
+    t = Teacher(sim, SEEN)
+    for _ in range(10):  # the mover passes in front of the robot
+        t.act()
+        sim.step_velocity(0.0, 0.0)
+    cx, cy = t.seen_xy(0).T
+    assert len(cx) > 50  # walls seen
+    on_wall = (np.abs(np.abs(cy) - 1.0) < 0.05) | (np.abs(cx - 3.0) < 0.05) | (np.abs(np.abs(cx) - 6.0) < 0.05)
+    assert on_wall.all()  # every hit on a wall: none on the mover passing in front
+    version = t.map_version[0]
+    sim.reset_envs(None, [Scenario(-5.5, 0.0, math.pi, 4.5, -0.4)])  # far from what it saw, facing away
+    t.act()
+    assert t.map_version[0] != version
+    cx = t.seen_xy(0)[:, 0]
+    assert len(cx) > 20 and cx.max() < -5.5 + 3.6  # only what the new episode's scan shows
+
+
+def test_a_seen_teacher_reaches_every_stage2_goal_and_its_windowed_fields_change_no_action():
+    from tb3nav.sim.scenarios import make_scenarios
+    from tb3nav.training.worldsets import named_set
+
+    world = stage_world(2)
+    scen = make_scenarios(world, 30, seed=11, contract=GENERAL)
+    out, _, _ = run_teacher(world, scen, config=SEEN)
+    assert (out == OUTCOME_GOAL).all(), np.bincount(out)
+    ws = named_set("procedural_static", 3, 2027, contract=GENERAL)
+    for world, scen in ws.pairs():
+        runs = []
+        for window in (True, False):
+            sim = BatchSim(world, len(scen), SimConfig(contract=GENERAL), seed=0)
+            sim.reset_envs(None, scen)
+            t = Teacher(sim, SEEN)
+            t.window_fields = window
+            rec = []
+            for _ in range(60):
+                a = t.act().copy()
+                rec.append((a, t.cost.copy()))
+                sim.step_velocity(np.asarray(GENERAL.actions.linears)[a], np.asarray(GENERAL.actions.omegas_rad_s)[a])
+            runs.append(rec)
+        for (a1, c1), (a2, c2) in zip(*runs):
+            np.testing.assert_array_equal(a1, a2)
+            np.testing.assert_array_equal(c1, c2)
