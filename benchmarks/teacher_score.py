@@ -166,7 +166,7 @@ def main(args: argparse.Namespace) -> int:
               f"{row['timeout_rate']:.3f} eff {row['time_efficiency']:.3f} unsafe at start {row['unsafe_at_start']} "
               f"unreachable {row['unreachable']} labels/s {row['labels_per_s']:.0f} "
               f"({wall:.0f} s)", flush=True)
-    results_io.save("teacher", out, args.json)
+        results_io.save("teacher", out, args.json)  # after every set: a cut-short run keeps what it measured
     return 0
 
 
