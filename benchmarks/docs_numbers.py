@@ -9,6 +9,7 @@ Numbers are never typed into these blocks: rerun the benchmark, then ``tb3nav be
 Blocks: ``speed`` (README summary), ``sim`` (docs/sim.md), ``policy`` (docs/export.md),
 ``runtime`` (docs/runtime.md), ``bridge`` (docs/bridge.md), ``learner`` (docs/training.md),
 ``teacher`` (docs/teacher.md: the privileged teacher on the test sets, ``tb3nav bench teacher``),
+``teacher-knowledge`` (docs/teacher.md: each knowledge setting's ceiling and labels/s, the same bench's files),
 ``lockstep`` (docs/results.md: lockstep runs vs separate processes, and the study's wall time),
 ``arm64`` (docs/robot.md: the robot's install on aarch64 under qemu, ``docker/check-arm64.sh``'s
 reports of a first run and a cached rerun, ``benchmarks/results/arm64/``),
@@ -254,6 +255,43 @@ def render_teacher(res: dict[str, dict]) -> str:
         + ("".join(f"; {x}" for x in rings)) + "). Targets: " + "; ".join(checks) + f".\nMeasured by {_where(d)}.\n")
 
 
+KNOWLEDGE = (("map", "future"), ("map", "constant_velocity"), ("seen", "future"), ("seen", "constant_velocity"))
+
+
+def render_teacher_knowledge(res: dict[str, dict]) -> str:
+    """The teacher's ceiling and labelling speed per knowledge setting: teacher.json (the
+    privileged one) and benchmarks/results/teacher/<static>__<movers>.json (``tb3nav bench
+    teacher --static-knowledge S --mover-knowledge M``)."""
+    files = {("map", "future"): res["teacher"], **res.get("teacher_knowledge", {})}
+    rows = ["| set | static obstacles | movers | success | collision | timeout | labels/s | fields computed | "
+            "seen-map changes |", "|---|---|---|---|---|---|---|---|---|"]
+    measured = []
+    for name in TEACHER_NAMES:
+        for key in KNOWLEDGE:
+            d = files.get(key)
+            r = d["sets"].get(name) if d else None
+            if r is None:
+                continue
+            lps = f"{r['labels_per_s']:,.0f}" if r.get("labels_per_s") is not None else "-"
+            rows.append(f"| {TEACHER_NAMES[name]} | {key[0]} | {key[1].replace('_', ' ')} | "
+                        f"{100 * r['success_rate']:.1f} % | {100 * r['collision_rate']:.1f} % | "
+                        f"{100 * r['timeout_rate']:.1f} % | {lps} | {r.get('fields_computed', '-')} | "
+                        f"{r.get('map_changes', '-')} |")
+    for key in KNOWLEDGE:
+        d = files.get(key)
+        if d is None:
+            measured.append(f"- {key[0]} / {key[1]}: not measured")
+            continue
+        missing = [TEACHER_NAMES[n] for n in TEACHER_NAMES if n not in d["sets"]]
+        measured.append(f"- {key[0]} / {key[1]}: {d['episodes']} scenarios per set, {_where(d)}"
+                        + (f"; not measured: {', '.join(missing)}" if missing else ""))
+    return "\n".join(rows) + (
+        "\n\nThe same sets, seeds and held-out worlds as the table above. labels/s: states the teacher labelled (every env of a world's batch, at every `act`) per second "
+        "spent in `act`, one process (it depends on the machine's load, given below); fields computed: cost-to-go fields built (Dijkstra + descent); seen-map "
+        "changes: env maps whose cost or passability changed (each forces a new field). Measured by:\n\n"
+        + "\n".join(measured) + "\n")
+
+
 DQFD_SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural_moving")
 
 
@@ -468,7 +506,7 @@ def render_speed(res: dict[str, dict]) -> str:
 RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
     "speed": render_speed, "sim": render_sim, "policy": render_policy, "runtime": render_runtime,
     "bridge": render_bridge, "learner": render_learner, "lockstep": render_lockstep, "teacher": render_teacher,
-    "arm64": render_arm64, "guard": render_guard,
+    "arm64": render_arm64, "guard": render_guard, "teacher-knowledge": render_teacher_knowledge,
     **{block: (lambda res, f=f, cell=cell, col=col: _render_ab(res[f], f, cell, col))
        for block, (f, cell, col) in AB_BLOCKS.items()},
     **{name: (lambda res, name=name: render_study(res[name])) for name in STUDY_SUMMARIES},
@@ -478,6 +516,9 @@ RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
 # ---- the blocks in the files ------------------------------------------------------------------
 def load_results(folder: str | Path | None = None) -> dict[str, dict]:
     res = {name: results_io.load(name, folder) for name in (*RESULT_FILES, *SCRIPT_RESULT_FILES)}
+    knowledge = Path(folder if folder is not None else results_io.default_path("teacher").parent) / "teacher"
+    res["teacher_knowledge"] = {tuple(p.stem.split("__")): json.loads(p.read_text())
+                                for p in sorted(knowledge.glob("*__*.json"))}
     arm64 = Path(folder if folder is not None else results_io.default_path("arm64").parent) / "arm64"
     res["arm64"] = {name: results_io.load(name, arm64) for name in (*ARM64_RUNS, *ARM64_OTHER_QEMU)}
     repo = Path(folder).resolve().parents[1] if folder is not None else REPO  # <repo>/benchmarks/results

@@ -146,7 +146,7 @@ class BatchSim:
         d = {name: getattr(self, name).copy() for name in _STATE_ARRAYS}
         d.update(seed=int(self.seeded_with), rng=self.rng.bit_generator.state, off_buf=self._off_buf.copy(),
                  off_pos=int(self._off_pos), history_beams=self.history.beams.copy(),
-                 history_fresh=self.history.fresh.copy())
+                 history_fresh=self.history.fresh.copy(), episodes=self.episodes.copy())
         return d
 
     def set_state(self, state: dict) -> None:
@@ -160,6 +160,8 @@ class BatchSim:
             cur[...] = new
         self.history.beams[...] = np.asarray(state["history_beams"])
         self.history.fresh[...] = np.asarray(state["history_fresh"])
+        if "episodes" in state:  # absent in states saved before the counter existed
+            self.episodes[...] = np.asarray(state["episodes"])
         self.rng.bit_generator.state = state["rng"]
         self._off_buf = np.asarray(state["off_buf"], dtype=np.int64).copy()
         self._off_pos = int(state["off_pos"])

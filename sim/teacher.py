@@ -341,6 +341,41 @@ class Teacher:
         self._goal[stale] = goal[stale]
         self._field_version[stale] = self.map_version[stale]
 
+    # ---- state (a resumed run) --------------------------------------------------------------
+    def get_state(self) -> dict[str, Any]:
+        """What the next actions depend on beyond the sim's state (copies): each env's last turn
+        and goal, and a ``seen`` teacher's maps; fields are rebuilt from them (the same values
+        wherever a rollout reads them), so :meth:`set_state` on a fresh Teacher of the same sim
+        continues with the same actions."""
+        d: dict[str, Any] = {"prev_omega": self.prev_omega.copy(), "goal": self._goal.copy()}
+        if self.seen:
+            d.update(clears=self.clears.copy(), cell_costs=self.cell_costs.copy(), passables=self.passables.copy(),
+                     seen_cells=self.seen_cells.copy(), map_version=self.map_version.copy(),
+                     episodes=self._episodes.copy(), next_version=int(self._next_version),
+                     map_changes=int(self.map_changes))
+        return d
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Put back a :meth:`get_state` of a Teacher of the same config and sim (ValueError if the
+        knowledge setting or a shape differs)."""
+        if ("seen_cells" in state) != self.seen:
+            raise ValueError("Teacher.set_state: the state is of another static_knowledge setting")
+        arrays = ["prev_omega", "goal"] + (["clears", "cell_costs", "passables", "seen_cells", "map_version",
+                                            "episodes"] if self.seen else [])
+        own = {"goal": self._goal, "episodes": getattr(self, "_episodes", None)}
+        for name in arrays:
+            dst = own.get(name, getattr(self, name, None))
+            src = np.asarray(state[name])
+            if src.shape != dst.shape:
+                raise ValueError(f"Teacher.set_state: {name} of shape {src.shape}, expected {dst.shape}")
+            dst[...] = src
+        if self.seen:
+            self._next_version = int(state["next_version"])
+            self.map_changes = int(state["map_changes"])
+        self._cache.clear()
+        self._field_version[:] = -1  # every field is rebuilt on the next act
+        self._window[:] = np.nan
+
     # ---- acting ------------------------------------------------------------------------
     def act(self, mask: np.ndarray | None = None) -> np.ndarray:
         """(N,) int64 actions for the sim's current state (a view, overwritten next call);

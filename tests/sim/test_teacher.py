@@ -389,3 +389,51 @@ def test_a_seen_teacher_reaches_every_stage2_goal_and_its_windowed_fields_change
         for (a1, c1), (a2, c2) in zip(*runs):
             np.testing.assert_array_equal(a1, a2)
             np.testing.assert_array_equal(c1, c2)
+
+
+def test_a_training_config_asks_for_a_teacher_that_knows_what_it_says():
+    from tb3nav.training.config import ConfigError, make_config
+    from tb3nav.training.envs import make_teacher
+
+    cfg = make_config("general", {"teacher": {"static_knowledge": "seen", "mover_knowledge": "constant_velocity"}})
+    env = Tb3NavVectorEnv(2, config=SimConfig(stage=4, contract=GENERAL))
+    env.reset(seed=0)
+    vt = make_teacher(cfg, env)
+    vt.act()
+    (t,) = vt._teachers.values()
+    assert t.seen and t.mover_mode == tk.MOVERS_CONSTANT_VELOCITY and len(t.seen_xy(0)) > 0
+    with pytest.raises(ConfigError, match="static_knowledge"):
+        make_config("general", {"teacher": {"static_knowledge": "lidar"}})
+
+
+@pytest.mark.parametrize("static", ["map", "seen"])
+def test_a_restored_teacher_continues_with_the_same_actions(static):
+    from tb3nav.training.worldsets import named_set
+
+    world, scen = named_set("procedural_moving", 4, 2027, contract=GENERAL).pairs()[1]
+    cfg = TeacherConfig(static_knowledge=static, mover_knowledge="constant_velocity")
+    lin, ang = np.asarray(GENERAL.actions.linears), np.asarray(GENERAL.actions.omegas_rad_s)
+
+    def drive(sim, t, steps):
+        out = []
+        for _ in range(steps):
+            a = t.act().copy()
+            out.append((a, t.cost.copy()))
+            sim.step_velocity(lin[a], ang[a])
+        return out
+
+    sim = BatchSim(world, len(scen), SimConfig(contract=GENERAL), seed=4)
+    sim.reset_envs(None, scen)
+    t = Teacher(sim, cfg)
+    drive(sim, t, 25)
+    sim_state, teacher_state = sim.get_state(), t.get_state()
+    want = drive(sim, t, 25)
+    sim2 = BatchSim(world, len(scen), SimConfig(contract=GENERAL), seed=99)
+    sim2.set_state(sim_state)
+    t2 = Teacher(sim2, cfg)
+    t2.set_state(teacher_state)
+    for (a1, c1), (a2, c2) in zip(want, drive(sim2, t2, 25)):
+        np.testing.assert_array_equal(a1, a2)
+        np.testing.assert_array_equal(c1, c2)
+    with pytest.raises(ValueError, match="static_knowledge"):
+        Teacher(sim2, TeacherConfig(static_knowledge="map" if static == "seen" else "seen")).set_state(teacher_state)
