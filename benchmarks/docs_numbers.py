@@ -263,8 +263,8 @@ def render_teacher_knowledge(res: dict[str, dict]) -> str:
     privileged one) and benchmarks/results/teacher/<static>__<movers>.json (``tb3nav bench
     teacher --static-knowledge S --mover-knowledge M``)."""
     files = {("map", "future"): res["teacher"], **res.get("teacher_knowledge", {})}
-    rows = ["| set | static obstacles | movers | success | collision | timeout | labels/s | fields computed | "
-            "seen-map changes |", "|---|---|---|---|---|---|---|---|---|"]
+    rows = ["| set | static obstacles | movers | success | collision | timeout | labels/s | labels per CPU s | "
+            "fields computed | seen-map changes (field kept) |", "|---|---|---|---|---|---|---|---|---|---|"]
     measured = []
     for name in TEACHER_NAMES:
         for key in KNOWLEDGE:
@@ -273,10 +273,12 @@ def render_teacher_knowledge(res: dict[str, dict]) -> str:
             if r is None:
                 continue
             lps = f"{r['labels_per_s']:,.0f}" if r.get("labels_per_s") is not None else "-"
+            lpc = f"{r['labels_per_cpu_s']:,.0f}" if r.get("labels_per_cpu_s") is not None else "-"
+            changes = f"{r['map_changes']} ({r.get('fields_kept', 0)})" if r.get("map_changes") else "0"
             rows.append(f"| {TEACHER_NAMES[name]} | {key[0]} | {key[1].replace('_', ' ')} | "
                         f"{100 * r['success_rate']:.1f} % | {100 * r['collision_rate']:.1f} % | "
-                        f"{100 * r['timeout_rate']:.1f} % | {lps} | {r.get('fields_computed', '-')} | "
-                        f"{r.get('map_changes', '-')} |")
+                        f"{100 * r['timeout_rate']:.1f} % | {lps} | {lpc} | {r.get('fields_computed', '-')} | "
+                        f"{changes} |")
     for key in KNOWLEDGE:
         d = files.get(key)
         if d is None:
@@ -286,9 +288,12 @@ def render_teacher_knowledge(res: dict[str, dict]) -> str:
         measured.append(f"- {key[0]} / {key[1]}: {d['episodes']} scenarios per set, {_where(d)}"
                         + (f"; not measured: {', '.join(missing)}" if missing else ""))
     return "\n".join(rows) + (
-        "\n\nThe same sets, seeds and held-out worlds as the table above. labels/s: states the teacher labelled (every env of a world's batch, at every `act`) per second "
-        "spent in `act`, one process (it depends on the machine's load, given below); fields computed: cost-to-go fields built (Dijkstra + descent); seen-map "
-        "changes: env maps whose cost or passability changed (each forces a new field). Measured by:\n\n"
+        "\n\nThe same sets, seeds and held-out worlds as the table above. labels/s: states the teacher labelled (every env of a world's batch, at every `act`) per "
+        "wall-clock second spent in `act`, one process (it depends on the machine's load, given below); labels per "
+        "CPU s: per second of the process's CPU time in `act` (less dependent on the load); fields computed: "
+        "cost-to-go fields built (Dijkstra + descent); seen-map changes: env maps whose cost or passability "
+        "changed, and (in brackets) those whose field stayed valid (every change beyond what its rollouts "
+        "read). Measured by:\n\n"
         + "\n".join(measured) + "\n")
 
 

@@ -13,7 +13,9 @@ robot at the contract's speed can reach (:mod:`tb3nav.sim.reach`: across stage 3
 What the teacher knows is chosen by ``--static-knowledge map|seen`` and ``--mover-knowledge
 future|constant_velocity`` (``TeacherConfig``; default: the privileged teacher). Each set's row
 also holds the labelling speed: ``labels_per_s`` (states labelled by ``act`` calls, every env of
-a world's batch, per second spent in them) and the fields the teacher computed.
+a world's batch, per wall-clock second spent in them) and ``labels_per_cpu_s`` (per second of
+this process's CPU time in them: less dependent on the machine's load), and the fields the
+teacher computed (and, ``seen``, the map changes and the fields they left valid).
 
 Writes ``benchmarks/results/teacher.json`` for the privileged teacher and
 ``benchmarks/results/teacher/<static>__<movers>.json`` for the other settings (the same format);
@@ -59,7 +61,7 @@ class _Clock:
     """Time and states spent in the teacher's act calls, shared by the engine's per-world copies."""
 
     def __init__(self) -> None:
-        self.seconds, self.labels, self.teachers = 0.0, 0, []
+        self.seconds, self.cpu_seconds, self.labels, self.teachers = 0.0, 0.0, 0, []
 
     def __deepcopy__(self, memo: dict) -> "_Clock":
         return self
@@ -79,9 +81,10 @@ def timed_policy(contract: Any, config: Any, clock: _Clock) -> Any:
             self.clock.teachers.append(self.teacher)
 
         def act_batch(self, states: Any) -> Any:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             out = super().act_batch(states)
             self.clock.seconds += time.perf_counter() - t0
+            self.clock.cpu_seconds += time.process_time() - c0
             self.clock.labels += len(states)
             return out
 
@@ -157,14 +160,17 @@ def main(args: argparse.Namespace) -> int:
         row = {k: res.summary[k] for k in KEYS}
         n_out, limits = unreachable(ws, contract)
         row.update(wall_s=round(wall, 1), labels=clock.labels, labels_per_s=round(clock.labels / clock.seconds, 1),
+                   labels_per_cpu_s=round(clock.labels / max(clock.cpu_seconds, 1e-9), 1),
                    fields_computed=sum(t.fields_computed for t in clock.teachers),
+                   fields_kept=sum(getattr(t, "fields_kept", 0) for t in clock.teachers),
                    map_changes=sum(t.map_changes for t in clock.teachers),
                    unsafe_at_start=unsafe_at_start(ws, contract, config), unreachable=n_out,
                    ring_reach_m=limits, dwa=dwa_row(name, args.episodes))
         out["sets"][name] = row
         print(f"teacher {args.static_knowledge}/{args.mover_knowledge} {name:18s} success {row['success_rate']:.3f} collision {row['collision_rate']:.3f} timeout "
               f"{row['timeout_rate']:.3f} eff {row['time_efficiency']:.3f} unsafe at start {row['unsafe_at_start']} "
-              f"unreachable {row['unreachable']} labels/s {row['labels_per_s']:.0f} "
+              f"unreachable {row['unreachable']} labels/s {row['labels_per_s']:.0f} (per CPU s "
+              f"{row['labels_per_cpu_s']:.0f}) "
               f"({wall:.0f} s)", flush=True)
         results_io.save("teacher", out, args.json)  # after every set: a cut-short run keeps what it measured
     return 0

@@ -233,6 +233,11 @@ class Teacher:
         self.window_fields = self.seen
         self._reach_m = float(np.hypot(self.px, self.py).max()) if self.px.size else 0.0
         self._window = np.full((n, 2), np.nan)  # where each env's windowed field is centred (m)
+        # each env's field: its Dijkstra window (r0, r1, c0, c1) and the largest finite cost-to-go there (m)
+        self._box = np.zeros((n, 4), dtype=np.int64)
+        self._fmax = np.full(n, -1.0)
+        self._changed_min_f = np.zeros(n)
+        self.fields_kept = 0  # seen-map changes that left an env's field as it was (beyond what it reads)
         self._cache: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray, Any]] = {}
         self.fields_computed = 0
         self.cost = np.zeros((n, self.num_actions))
@@ -247,6 +252,13 @@ class Teacher:
         per (map version, goal cell), so a field is never reused on another map. ``around`` (x, y)
         (m): only what rollouts from within ``WINDOW_SLACK_M`` of there read is exact (the headings
         elsewhere are NaN); a cached field is reused only where it is exact."""
+        f, head, _, _, _ = self._field_entry(gx, gy, version, layer, around)
+        return f, head
+
+    def _field_entry(self, gx: float, gy: float, version: int, layer: int,
+                     around: tuple[float, float] | None) -> tuple[Any, ...]:
+        """(field, headings, window centre or None, Dijkstra window (r0, r1, c0, c1), the largest
+        finite cost-to-go in that window) of :meth:`field_for`."""
         occ = self.occ
         (r,), (c,) = occ.cell_of(np.array([gx]), np.array([gy]))
         key = (int(version), int(r), int(c))
@@ -256,21 +268,28 @@ class Teacher:
             out = None  # a window elsewhere
         if out is None:
             f = np.empty(occ.shape)
+            h, w = occ.shape
             if around is None:
+                box = (0, h - 1, 0, w - 1)
                 tk.distance_field(self.cell_costs[layer], self.passables[layer], key[1], key[2], occ.resolution, f)
                 head = tk.descent_field(f, occ.x0, occ.y0, occ.resolution, np.empty(occ.shape))
             else:
                 (wr,), (wc,) = occ.cell_of(np.array([around[0]]), np.array([around[1]]))
                 hw = int(math.ceil((self._reach_m + WINDOW_SLACK_M) / occ.resolution)) + 1
+                box = (max(0, wr - hw - 3), min(h - 1, wr + hw + 3), max(0, wc - hw - 3), min(w - 1, wc + hw + 3))
                 tk.distance_field(self.cell_costs[layer], self.passables[layer], key[1], key[2], occ.resolution, f,
-                                  wr - hw - 3, wr + hw + 3, wc - hw - 3, wc + hw + 3)
+                                  *box)
                 head = tk.descent_field(f, occ.x0, occ.y0, occ.resolution, np.empty(occ.shape),
                                         wr - hw, wr + hw, wc - hw, wc + hw)
+            inside = f[box[0]:box[1] + 1, box[2]:box[3] + 1]
+            finite = inside[inside < INF]
+            fmax = float(finite.max()) if finite.size else -1.0
             if len(self._cache) >= MAX_CACHED_FIELDS:
                 self._cache.pop(next(iter(self._cache)))
-            out = self._cache[key] = (f, head, None if around is None else (float(around[0]), float(around[1])))
+            out = self._cache[key] = (f, head, None if around is None else (float(around[0]), float(around[1])),
+                                      box, fmax)
             self.fields_computed += 1
-        return out[0], out[1]
+        return out
 
     def seen_xy(self, i: int) -> np.ndarray:
         """(K, 2) centres (m, world frame) of the cells where env i's scans hit a static obstacle."""
@@ -315,11 +334,19 @@ class Teacher:
                                 rmin, rmax, rmax + 1e-6, zeros, noise, noff, 0.0, unif, noff, best, self._scan_out)
         tk.stamp_hits(sim.x, sim.y, sim.yaw, sim.lidar_x_m, co, so, self._best_static, self._best_all, rmin, rmax,
                       occ.x0, occ.y0, occ.resolution, self.seen_cap_m, self.radius, c.near_band_m, c.near_weight,
-                      self.clears, self.cell_costs, self.passables, self.seen_cells, self._changed)
+                      self.clears, self.cell_costs, self.passables, self.seen_cells, self._changed,
+                      self.fields, self._box, self._changed_min_f)
         changed = np.nonzero(self._changed)[0]
         if changed.size:
             self.map_changes += int(changed.size)
+            # a field stays exact where it is read when every changed cell lies outside its Dijkstra
+            # window with a cost-to-go at least the window's largest: costs only grow in a seen map, so
+            # no cheapest path from the window runs through a changed cell (tested against full fields)
+            keep = changed[(self._field_version[changed] == self.map_version[changed])
+                           & (self._changed_min_f[changed] >= self._fmax[changed])]
             self._new_versions(changed)
+            self._field_version[keep] = self.map_version[keep]
+            self.fields_kept += int(keep.size)
 
     def _refresh_fields(self, active: np.ndarray) -> None:
         """New fields for the active envs whose goal or map version changed (a new goal also
@@ -333,8 +360,11 @@ class Teacher:
         stale = np.nonzero(stale & active)[0]
         for i in stale:
             around = (float(sim.x[i]), float(sim.y[i])) if self.window_fields else None
-            self.fields[i], self.headings[i] = self.field_for(float(goal[i, 0]), float(goal[i, 1]),
-                                                              int(self.map_version[i]), int(self.clear_of[i]), around)
+            f, head, _, box, fmax = self._field_entry(float(goal[i, 0]), float(goal[i, 1]), int(self.map_version[i]),
+                                                      int(self.clear_of[i]), around)
+            self.fields[i], self.headings[i] = f, head
+            if self.seen:
+                self._box[i], self._fmax[i] = box, fmax
             if around is not None:
                 self._window[i] = around
         self.prev_omega[stale[new_goal[stale]]] = 0.0
@@ -375,6 +405,7 @@ class Teacher:
         self._cache.clear()
         self._field_version[:] = -1  # every field is rebuilt on the next act
         self._window[:] = np.nan
+        self._fmax[:] = -1.0
 
     # ---- acting ------------------------------------------------------------------------
     def act(self, mask: np.ndarray | None = None) -> np.ndarray:

@@ -314,7 +314,7 @@ def score_actions(x, y, yaw, t, gx, gy, fields, headings, clears, clear_of, x0, 
 
 @njit(cache=True, fastmath=FM)
 def stamp_hits(x, y, yaw, lidar_x, co, so, best_static, best_all, rmin, rmax, x0, y0, res, cap, radius,
-               near_band, near_weight, clears, costs, passables, seen, changed):
+               near_band, near_weight, clears, costs, passables, seen, changed, fields, boxes, changed_min_f):
     """Grow each env's seen map (``clears``/``costs``/``passables`` (N, H, W)) by its scan.
 
     ``best_static`` / ``best_all`` (N, R): each ray's exact range (m) to the static obstacles / to
@@ -325,7 +325,9 @@ def stamp_hits(x, y, yaw, lidar_x, co, so, best_static, best_all, rmin, rmax, x0
     (``seen`` marks it) lowers the clearance (m, capped at ``cap``) of every cell centre within
     ``cap`` to its distance; cost and passability follow as in :class:`tb3nav.sim.teacher.Teacher`
     (1 + near_weight x the depth inside near_band of the robot's surface; passable where the disc
-    fits). ``changed[i]``: whether env i's cost or passability changed (its field must be rebuilt).
+    fits). ``changed[i]``: whether env i's cost or passability changed; ``changed_min_f[i]``: the
+    smallest of ``fields[i]`` (N, H, W) over the changed cells, -1 if one lies inside
+    ``boxes[i]`` (r0, r1, c0, c1: its field's Dijkstra window); INF where nothing changed.
     """
     n = x.shape[0]
     h = clears.shape[1]
@@ -335,6 +337,8 @@ def stamp_hits(x, y, yaw, lidar_x, co, so, best_static, best_all, rmin, rmax, x0
     band = max(near_band, 1e-9)
     for i in range(n):
         changed[i] = False
+        changed_min_f[i] = INF
+        b0, b1, b2, b3 = boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3]
         c = math.cos(yaw[i])
         s = math.sin(yaw[i])
         ox = x[i] + lidar_x * c
@@ -364,3 +368,7 @@ def stamp_hits(x, y, yaw, lidar_x, co, so, best_static, best_all, rmin, rmax, x0
                         costs[i, r2, c2] = cost
                         passables[i, r2, c2] = ok
                         changed[i] = True
+                        if b0 <= r2 <= b1 and b2 <= c2 <= b3:
+                            changed_min_f[i] = -1.0
+                        elif fields[i, r2, c2] < changed_min_f[i]:
+                            changed_min_f[i] = fields[i, r2, c2]
