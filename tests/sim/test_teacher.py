@@ -346,15 +346,23 @@ def test_the_field_cache_is_keyed_by_the_map_version():
 def test_a_seen_map_holds_static_hits_only_and_is_forgotten_at_a_new_episode():
     mover = MovingCircle(0.2, "loop", waypoints=((-1.0, -0.5), (-1.0, 0.5)), speed=0.3)
     world = _corridor_world((mover,))
+    post = np.array([[0.0, -0.3, 0.0, 0.3]])  # a short wall 1.6 m ahead, behind the mover's track
+    world = dataclasses.replace(world, segments=np.concatenate([world.segments, post]),
+                                segment_one_sided=np.zeros(len(world.segments) + 1, dtype=bool))
     sim = BatchSim(world, 1, SimConfig(contract=GENERAL), seed=0)
-    sim.reset_envs(None, [Scenario(-1.6, 0.0, 0.0, 4.5, -0.4, obstacle_phase_s=1.0)])
+    sim.reset_envs(None, [Scenario(-1.6, 0.0, 0.0, 4.5, -0.4, obstacle_phase_s=5.0 / 3.0)])  # the mover at (-1, 0)
     t = Teacher(sim, SEEN)
-    for _ in range(10):  # the mover passes in front of the robot
-        t.act()
-        sim.step_velocity(0.0, 0.0)
+    t.act()
     cx, cy = t.seen_xy(0).T
-    assert len(cx) > 50  # walls seen
-    on_wall = (np.abs(np.abs(cy) - 1.0) < 0.05) | (np.abs(cx - 3.0) < 0.05) | (np.abs(np.abs(cx) - 6.0) < 0.05)
+    on_post = (np.abs(cx) < 0.05) & (np.abs(cy) < 0.35)
+    assert len(cx) > 50 and not on_post.any()  # the post hides in the mover's shadow
+    for _ in range(10):  # the mover goes up out of the way, turns, and comes back
+        sim.step_velocity(0.0, 0.0)
+        t.act()
+    cx, cy = t.seen_xy(0).T
+    assert ((np.abs(cx) < 0.05) & (np.abs(cy) < 0.35)).sum() >= 5  # now the post is seen
+    on_wall = ((np.abs(np.abs(cy) - 1.0) < 0.05) | (np.abs(cx - 3.0) < 0.05) | (np.abs(np.abs(cx) - 6.0) < 0.05)
+               | ((np.abs(cx) < 0.05) & (np.abs(cy) < 0.35)))
     assert on_wall.all()  # every hit on a wall: none on the mover passing in front
     version = t.map_version[0]
     sim.reset_envs(None, [Scenario(-5.5, 0.0, math.pi, 4.5, -0.4)])  # far from what it saw, facing away
@@ -437,3 +445,28 @@ def test_a_restored_teacher_continues_with_the_same_actions(static):
         np.testing.assert_array_equal(c1, c2)
     with pytest.raises(ValueError, match="static_knowledge"):
         Teacher(sim2, TeacherConfig(static_knowledge="map" if static == "seen" else "seen")).set_state(teacher_state)
+
+
+def test_stamping_a_hit_lowers_clearance_and_says_whether_the_field_can_stay():
+    h, w, res, radius = 20, 30, 0.05, 0.105
+    cap = radius + 0.25 + 2 * res
+    clears, costs, passables = np.full((1, h, w), cap), np.ones((1, h, w)), np.ones((1, h, w), dtype=bool)
+    seen = np.zeros((1, h + 20, w + 20), dtype=bool)
+    fields = np.tile(np.arange(w, dtype=float), (1, h, 1))  # cost-to-go = the column index
+    changed, min_f = np.zeros(1, dtype=bool), np.zeros(1)
+    co, so = np.array([1.0]), np.array([0.0])  # one ray straight ahead
+
+    def stamp(x, box, rng=1.0):
+        tk.stamp_hits(np.array([x]), np.array([0.5]), np.array([0.0]), 0.0, co, so, np.array([[rng]]),
+                      np.array([[rng]]), 0.1, 3.5, 0.0, 0.0, res, cap, radius, 0.25, 3.0, clears, costs, passables,
+                      seen, changed, fields, np.array([box]), min_f)
+
+    stamp(0.0, (0, h - 1, 0, 5))  # a hit at (1.0, 0.5): cell (10, 20), changes within cap of it
+    assert changed[0] and clears[0, 10, 20] == pytest.approx(0.025 * math.sqrt(2)) and not passables[0, 10, 20]
+    # the field's smallest value among the cells whose cost changed (within radius + band of the hit)
+    assert min_f[0] == math.ceil((1.0 - (radius + 0.25)) / res - 0.5)
+    assert (clears[0, :, :10] == cap).all()  # nothing far away changed
+    stamp(0.0, (0, h - 1, 0, 5))
+    assert not changed[0] and min_f[0] >= INF  # the same cell again: nothing new
+    stamp(0.5, (0, h - 1, 0, 25), rng=0.8)  # a new hit at (1.3, 0.5), inside the field's window
+    assert changed[0] and min_f[0] == -1.0
