@@ -287,7 +287,20 @@ def render_teacher_knowledge(res: dict[str, dict]) -> str:
         missing = [TEACHER_NAMES[n] for n in TEACHER_NAMES if n not in d["sets"]]
         measured.append(f"- {key[0]} / {key[1]}: {d['episodes']} scenarios per set, {_where(d)}"
                         + (f"; not measured: {', '.join(missing)}" if missing else ""))
+    base = files[KNOWLEDGE[0]]["sets"]
+    deltas = []
+    for name in TEACHER_NAMES:
+        parts = []
+        for key in KNOWLEDGE[1:]:
+            r = files[key]["sets"].get(name) if key in files else None
+            if r is None or name not in base:
+                continue
+            parts.append(f"{key[0]} + {key[1].replace('_', ' ')} {100 * (r['success_rate'] - base[name]['success_rate']):+.1f}"
+                         f" / {100 * (r['collision_rate'] - base[name]['collision_rate']):+.1f}")
+        if parts:
+            deltas.append(f"{TEACHER_NAMES[name]}: " + ", ".join(parts))
     return "\n".join(rows) + (
+        "\n\nAgainst the privileged teacher (success / collision, points): " + "; ".join(deltas) + "."
         "\n\nThe same sets, seeds and held-out worlds as the table above. labels/s: states the teacher labelled (every env of a world's batch, at every `act`) per "
         "wall-clock second spent in `act`, one process (it depends on the machine's load, given below); labels per "
         "CPU s: per second of the process's CPU time in `act` (less dependent on the load); fields computed: "
