@@ -1,7 +1,12 @@
-"""The privileged teacher: a planner that sees what the robot cannot (training time only).
+"""The teacher: a planner that, by default, sees what the robot cannot (training time only).
 
-It reads the simulator's truth: the static map, the robot's true pose, and the moving
-cylinders' true trajectories. Per world it rasterises the static obstacles
+By default (the privileged teacher) it reads the simulator's truth: the static map, the robot's
+true pose, and the moving cylinders' true trajectories. ``TeacherConfig.static_knowledge="seen"``
+plans on what the lidar has seen so far this episode instead of the map, and
+``mover_knowledge="constant_velocity"`` on the movers' current positions and velocities
+extrapolated instead of their future (docs/teacher.md).
+
+Per world it rasterises the static obstacles
 (:func:`tb3nav.sim.occupancy.rasterise`: exact clearance of every cell centre) and per goal
 it computes a cost-to-go field by Dijkstra (:func:`tb3nav.sim.teacher_kernels.distance_field`)
 over the cells where the robot's disc fits, with a cost multiplier that grows near obstacles
@@ -13,7 +18,8 @@ exact unicycle arcs, checked against the static clearance and against the movers
 true future positions; the first action of the best collision-free primitive is taken (cost:
 the field at the end + the turn still needed, minus a bonus for reaching the goal).
 
-It has no random state: the same sim state gives the same actions (deterministic per seed).
+It has no random state: the same sim state gives the same actions (deterministic per seed; a
+``seen`` teacher's state includes its maps, :meth:`Teacher.get_state`).
 Frames and units: world frame = odom frame, m, s, rad.
 
 - :class:`Teacher`: the teacher of one BatchSim (``act() -> (N,) actions``).

@@ -57,3 +57,24 @@ def test_goals_out_of_reach_are_counted_on_stage_3_only_and_lie_across_the_ring(
                                          "contract": contract.to_dict(), "provenance": {}}})
     assert f"| stage 3 | 50.0 % | 0.0 % | 50.0 % | 0.300 | 0.100 | 1 | {n} | - | - |" in text
     assert f"farther than {limits[0]:.3f} m from its centre" in text and f"nearer than {limits[1]:.3f} m" in text
+
+
+def test_a_knowledge_setting_is_scored_with_its_labels_per_second_and_has_its_own_file(tmp_path, bench_args):
+    from tb3nav.benchmarks import results as R
+
+    path = tmp_path / "seen.json"
+    args = bench_args(teacher_score, "--sets", "stage1", "--episodes", "2", "--static-knowledge", "seen",
+                      "--mover-knowledge", "constant_velocity", "--json", str(path))
+    assert teacher_score.main(args) == 0
+    d = json.loads(path.read_text())
+    assert (d["teacher_config"]["static_knowledge"], d["teacher_config"]["mover_knowledge"]) == \
+        ("seen", "constant_velocity")
+    row = d["sets"]["stage1"]
+    assert row["labels"] > 0 and row["labels_per_s"] > 0 and row["labels_per_cpu_s"] > 0
+    assert row["map_changes"] > 0 and row["fields_computed"] > 0  # a seen map grew and fields followed it
+    assert teacher_score.knowledge_path("map", "future") == R.default_path("teacher")
+    assert teacher_score.knowledge_path("seen", "future").name == "seen__future.json"
+    text = D.render_teacher_knowledge({"teacher": d, "teacher_knowledge": {("seen", "constant_velocity"): d}})
+    assert (f"| stage 1 | seen | constant velocity | {100 * row['success_rate']:.1f} % | "
+            f"{100 * row['collision_rate']:.1f} % | {100 * row['timeout_rate']:.1f} % | {row['labels_per_s']:,.0f} |") in text
+    assert "- map / constant_velocity: not measured" in text and "- seen / future: not measured" in text
