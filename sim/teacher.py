@@ -366,13 +366,13 @@ class Teacher:
         stale = np.nonzero(stale & active)[0]
         for i in stale:
             around = (float(sim.x[i]), float(sim.y[i])) if self.window_fields else None
-            f, head, _, box, fmax = self._field_entry(float(goal[i, 0]), float(goal[i, 1]), int(self.map_version[i]),
-                                                      int(self.clear_of[i]), around)
+            f, head, centre, box, fmax = self._field_entry(float(goal[i, 0]), float(goal[i, 1]),
+                                                           int(self.map_version[i]), int(self.clear_of[i]), around)
             self.fields[i], self.headings[i] = f, head
             if self.seen:
                 self._box[i], self._fmax[i] = box, fmax
-            if around is not None:
-                self._window[i] = around
+            if centre is not None:
+                self._window[i] = centre  # a cached field's own centre (within the slack of the robot)
         self.prev_omega[stale[new_goal[stale]]] = 0.0
         self._goal[stale] = goal[stale]
         self._field_version[stale] = self.map_version[stale]
