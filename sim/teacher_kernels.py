@@ -4,8 +4,10 @@
   (m, weighted by a per-cell cost multiplier) of every cell; no diagonal corner cutting.
 - :func:`score_actions`: for every env of a batch at once, rolls every motion primitive of the
   action table forward from the true pose, against the static clearance grid and the movers'
-  true trajectories (:func:`tb3nav.sim.kernels.moving_xy` at the future world times), and
-  writes each first action's best cost and the chosen action.
+  predicted positions (:func:`predict_movers`: their true trajectories, or their current
+  positions and velocities extrapolated), and writes each first action's best cost and the
+  chosen action.
+- :func:`stamp_hits`: grows a ``seen`` teacher's map from one lidar scan per env (static hits only).
 
 Grid convention (as :class:`tb3nav.sim.occupancy.ClearanceRaster`): cell (row, col) has its
 centre at ``(x0 + (col + 0.5) res, y0 + (row + 0.5) res)``; world frame, m, rad.
@@ -24,18 +26,65 @@ SQRT2 = math.sqrt(2.0)
 # Costs of a primitive (see score_actions): reaching the goal < any free rollout < any collision.
 GOAL_COST = -1.0e3
 COLLISION_COST = 1.0e6
+# What the teacher knows of the movers (TeacherConfig.mover_knowledge): their true future, or
+# their current position and velocity extrapolated at constant velocity.
+MOVERS_FUTURE = 0
+MOVERS_CONSTANT_VELOCITY = 1
+# A mover's velocity: its displacement over this last stretch of time (s), divided by it (a
+# tracker's estimate from past positions: causal, it never looks ahead).
+VELOCITY_DT_S = 1.0e-3
+
+
+@njit(cache=True, fastmath=FM)
+def mover_velocity(m, tt, mkind, mparam, wp, wpcum):
+    """(vx, vy) m/s of mover m at world time tt (s): its displacement over the last
+    ``VELOCITY_DT_S`` s divided by it (world frame)."""
+    x1, y1 = moving_xy(m, tt, mkind, mparam, wp, wpcum)
+    x0, y0 = moving_xy(m, tt - VELOCITY_DT_S, mkind, mparam, wp, wpcum)
+    return (x1 - x0) / VELOCITY_DT_S, (y1 - y0) / VELOCITY_DT_S
+
+
+@njit(cache=True, fastmath=FM)
+def predict_movers(ti, sample_dt, mode, mkind, mparam, wp, wpcum, mx, my):
+    """The movers' centres (m, world frame) the teacher plans against, at times ti + (k + 1)
+    sample_dt (s) into ``mx`` / ``my`` (S, >= M): with ``mode`` MOVERS_FUTURE their true
+    positions (the simulator's kinematics), with MOVERS_CONSTANT_VELOCITY their position at ti
+    plus :func:`mover_velocity` x (k + 1) sample_dt."""
+    ns = mx.shape[0]
+    for m in range(mkind.shape[0]):
+        if mode == MOVERS_FUTURE:
+            for k in range(ns):
+                mx[k, m], my[k, m] = moving_xy(m, ti + (k + 1) * sample_dt, mkind, mparam, wp, wpcum)
+        else:
+            x0, y0 = moving_xy(m, ti, mkind, mparam, wp, wpcum)
+            vx, vy = mover_velocity(m, ti, mkind, mparam, wp, wpcum)
+            for k in range(ns):
+                tau = (k + 1) * sample_dt
+                mx[k, m] = x0 + vx * tau
+                my[k, m] = y0 + vy * tau
 
 
 @njit(cache=True)
-def distance_field(cost, passable, gr, gc, res, out):
+def distance_field(cost, passable, gr, gc, res, out, r0=0, r1=-1, c0=0, c1=-1):
     """Cheapest path cost (m) from every cell to cell (gr, gc); ``INF`` where unreachable.
 
     A step from cell a to a neighbour b costs ``res * length (1 or sqrt 2) * (cost[a] +
     cost[b]) / 2``; impassable cells are never entered (the goal cell is the source even if
-    impassable); a diagonal step needs both orthogonal neighbours passable.
+    impassable); a diagonal step needs both orthogonal neighbours passable. With a window (rows
+    r0..r1, cols c0..c1 inclusive; -1: the last) the search stops once every passable cell in it
+    is settled: those are exact, cells outside may hold larger (not final) values.
     """
     h, w = passable.shape
     n = h * w
+    r1 = h - 1 if r1 < 0 else min(r1, h - 1)
+    c1 = w - 1 if c1 < 0 else min(c1, w - 1)
+    r0 = max(r0, 0)
+    c0 = max(c0, 0)
+    left = 0  # passable window cells not settled yet
+    for r in range(r0, r1 + 1):
+        for c in range(c0, c1 + 1):
+            if passable[r, c]:
+                left += 1
     for r in range(h):
         for c in range(w):
             out[r, c] = INF
@@ -52,23 +101,27 @@ def distance_field(cost, passable, gr, gc, res, out):
         if done[cur]:
             continue
         done[cur] = True
-        r0 = cur // w
-        c0 = cur - r0 * w
+        ra = cur // w
+        ca = cur - ra * w
+        if r0 <= ra <= r1 and c0 <= ca <= c1 and passable[ra, ca]:
+            left -= 1
+            if left == 0:
+                break
         for k in range(8):
-            r1 = r0 + dr[k]
-            c1 = c0 + dc[k]
-            if r1 < 0 or r1 >= h or c1 < 0 or c1 >= w or not passable[r1, c1]:
+            rb = ra + dr[k]
+            cb = ca + dc[k]
+            if rb < 0 or rb >= h or cb < 0 or cb >= w or not passable[rb, cb]:
                 continue
             diag = dr[k] != 0 and dc[k] != 0
-            if diag and not (passable[r0, c1] and passable[r1, c0]):
+            if diag and not (passable[ra, cb] and passable[rb, ca]):
                 continue
-            nb = r1 * w + c1
+            nb = rb * w + cb
             if done[nb]:
                 continue
-            step = (SQRT2 if diag else 1.0) * res * 0.5 * (cost[r0, c0] + cost[r1, c1])
+            step = (SQRT2 if diag else 1.0) * res * 0.5 * (cost[ra, ca] + cost[rb, cb])
             nk = key + step
-            if nk < out[r1, c1]:
-                out[r1, c1] = nk
+            if nk < out[rb, cb]:
+                out[rb, cb] = nk
                 size = heap_push(hk, hv, size, nk, nb)
     return out
 
@@ -116,13 +169,19 @@ def descent_heading(field, x0, y0, res, px, py, fallback):
 
 
 @njit(cache=True, fastmath=FM)
-def descent_field(field, x0, y0, res, out):
+def descent_field(field, x0, y0, res, out, r0=0, r1=-1, c0=0, c1=-1):
     """:func:`descent_heading` at every cell centre (rad; NaN where it has no direction), so a
-    rollout looks the heading up in O(1)."""
+    rollout looks the heading up in O(1); with a window (rows r0..r1, cols c0..c1 inclusive; -1:
+    the last) only there, NaN elsewhere."""
     h, w = field.shape
+    r1 = h - 1 if r1 < 0 else min(r1, h - 1)
+    c1 = w - 1 if c1 < 0 else min(c1, w - 1)
     for r in range(h):
         for c in range(w):
-            out[r, c] = descent_heading(field, x0, y0, res, x0 + (c + 0.5) * res, y0 + (r + 0.5) * res, np.nan)
+            if r0 <= r <= r1 and c0 <= c <= c1:
+                out[r, c] = descent_heading(field, x0, y0, res, x0 + (c + 0.5) * res, y0 + (r + 0.5) * res, np.nan)
+            else:
+                out[r, c] = np.nan
     return out
 
 
@@ -153,8 +212,8 @@ def static_clearance(clear, x0, y0, res, px, py):
 
 
 @njit(cache=True, fastmath=FM)
-def score_actions(x, y, yaw, t, gx, gy, fields, headings, clear, x0, y0, res, prim_first, px, py, pth, sample_dt,
-                  sps, mkind, mparam, mrad, wp, wpcum, radius, static_margin, mover_margin, goal_tol,
+def score_actions(x, y, yaw, t, gx, gy, fields, headings, clears, clear_of, x0, y0, res, prim_first, px, py, pth,
+                  sample_dt, sps, mkind, mparam, mrad, wp, wpcum, mover_mode, radius, static_margin, mover_margin, goal_tol,
                   turn_m_per_rad, time_m_per_s, mover_band, band_weight, omegas, prev_omega, reversal_m,
                   active, cost, action):
     """Best cost per first action (``cost`` (N, A)) and the chosen action (``action`` (N,)) of
@@ -164,7 +223,9 @@ def score_actions(x, y, yaw, t, gx, gy, fields, headings, clear, x0, y0, res, pr
     Primitive p starts with action ``prim_first[p]``; its pose at sample k (time (k + 1)
     sample_dt ahead, ``sps`` samples per control period) is (px, py, pth)[p, k] in the robot
     frame at the start; ``fields`` / ``headings`` (N, H, W) are each env's cost-to-go and its
-    descent direction (:func:`descent_field`). A sample collides when the static clearance bound minus ``radius`` is
+    descent direction (:func:`descent_field`); env i's static clearance is ``clears[clear_of[i]]``
+    (L, H, W: one shared map, or one per env); the movers are where :func:`predict_movers`
+    (``mover_mode``) puts them. A sample collides when the static clearance bound minus ``radius`` is
     below ``static_margin`` or a mover's surface is nearer than ``mover_margin``. Cost (m):
 
     - reaching the goal (within ``goal_tol`` at a period end): GOAL_COST + periods taken;
@@ -189,10 +250,8 @@ def score_actions(x, y, yaw, t, gx, gy, fields, headings, clear, x0, y0, res, pr
             continue
         for a in range(na):
             cost[i, a] = INF
-        ti = t[i]
-        for k in range(ns):
-            for m in range(nm):
-                mx[k, m], my[k, m] = moving_xy(m, ti + (k + 1) * sample_dt, mkind, mparam, wp, wpcum)
+        predict_movers(t[i], sample_dt, mover_mode, mkind, mparam, wp, wpcum, mx, my)
+        clear = clears[clear_of[i]]
         field = fields[i]
         heads = headings[i]
         c = math.cos(yaw[i])
@@ -251,3 +310,65 @@ def score_actions(x, y, yaw, t, gx, gy, fields, headings, clear, x0, y0, res, pr
             if cost[i, a] < cost[i, best_a]:
                 best_a = a
         action[i] = best_a
+
+
+@njit(cache=True, fastmath=FM)
+def stamp_hits(x, y, yaw, lidar_x, co, so, best_static, best_all, rmin, rmax, x0, y0, res, cap, radius,
+               near_band, near_weight, clears, costs, passables, seen, changed, fields, boxes, changed_min_f):
+    """Grow each env's seen map (``clears``/``costs``/``passables`` (N, H, W)) by its scan.
+
+    ``best_static`` / ``best_all`` (N, R): each ray's exact range (m) to the static obstacles / to
+    every obstacle (movers included), rays at laser-frame angles with cosines/sines ``co``/``so``,
+    from the lidar ``lidar_x`` m ahead of the pose (x, y, yaw). A ray is a static hit when it
+    returns (rmin <= range <= rmax) and no mover is nearer along it (by more than 1 um:
+    the two casts may round differently). The first hit point in a cell
+    (``seen`` marks it) lowers the clearance (m, capped at ``cap``) of every cell centre within
+    ``cap`` to its distance; cost and passability follow as in :class:`tb3nav.sim.teacher.Teacher`
+    (1 + near_weight x the depth inside near_band of the robot's surface; passable where the disc
+    fits). ``changed[i]``: whether env i's cost or passability changed; ``changed_min_f[i]``: the
+    smallest of ``fields[i]`` (N, H, W) over the changed cells, -1 if one lies inside
+    ``boxes[i]`` (r0, r1, c0, c1: its field's Dijkstra window); INF where nothing changed.
+    """
+    n = x.shape[0]
+    h = clears.shape[1]
+    w = clears.shape[2]
+    win = int(math.ceil(cap / res)) + 1
+    pad = (seen.shape[1] - h) // 2  # seen reaches pad cells beyond the grid: hits just outside it count
+    band = max(near_band, 1e-9)
+    for i in range(n):
+        changed[i] = False
+        changed_min_f[i] = INF
+        b0, b1, b2, b3 = boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3]
+        c = math.cos(yaw[i])
+        s = math.sin(yaw[i])
+        ox = x[i] + lidar_x * c
+        oy = y[i] + lidar_x * s
+        for k in range(co.shape[0]):
+            r = best_static[i, k]
+            if r < rmin or r > rmax or best_all[i, k] < r - 1e-6:
+                continue
+            hx = ox + r * (c * co[k] - s * so[k])
+            hy = oy + r * (s * co[k] + c * so[k])
+            cc = int(math.floor((hx - x0) / res))
+            rr = int(math.floor((hy - y0) / res))
+            if rr < -pad or rr >= h + pad or cc < -pad or cc >= w + pad or seen[i, rr + pad, cc + pad]:
+                continue
+            seen[i, rr + pad, cc + pad] = True
+            for r2 in range(max(0, rr - win), min(h, rr + win + 1)):
+                py = y0 + (r2 + 0.5) * res
+                for c2 in range(max(0, cc - win), min(w, cc + win + 1)):
+                    d = math.sqrt((hx - (x0 + (c2 + 0.5) * res)) ** 2 + (hy - py) ** 2)
+                    if d >= clears[i, r2, c2]:
+                        continue
+                    clears[i, r2, c2] = d
+                    surface = d - radius
+                    cost = 1.0 + near_weight * min(max((near_band - surface) / band, 0.0), 1.0)
+                    ok = surface >= 0.0
+                    if cost != costs[i, r2, c2] or ok != passables[i, r2, c2]:
+                        costs[i, r2, c2] = cost
+                        passables[i, r2, c2] = ok
+                        changed[i] = True
+                        if b0 <= r2 <= b1 and b2 <= c2 <= b3:
+                            changed_min_f[i] = -1.0
+                        elif fields[i, r2, c2] < changed_min_f[i]:
+                            changed_min_f[i] = fields[i, r2, c2]
