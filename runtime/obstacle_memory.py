@@ -179,7 +179,12 @@ class ObstacleMemory:
             d = pos - lidars[idx]
         else:
             d = pos - lidars[0]
-        in_view = None if full else (self._bearing(d, yaw[idx] if yaw.size > 1 else yaw[0], g) < n * g.angle_increment)
+        b = self._bearing(d, yaw[idx] if yaw.size > 1 else yaw[0], g)
+        in_view = None if full else b < n * g.angle_increment
+        if yaw.size > 1:  # a scan taken while turning leaves a seam no ray swept: nothing is seen there
+            off = np.abs(np.remainder(b - idx * g.angle_increment + np.pi, TWO_PI) - np.pi)
+            swept = off <= 1.5 * g.angle_increment
+            in_view = swept if in_view is None else in_view & swept
         r = np.abs(d)
         raw = scan.raw.take(idx)
         valid = scan.valid.take(idx)

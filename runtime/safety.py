@@ -293,7 +293,7 @@ class SafetyGuard:
             poses = None
             ctx.scan_base = ctx.pose_now = None
             if odom is not None and len(odom):
-                times = ray_times(scan.geometry, stamp, self.config.ray_time_order, self.stale.scan_period.period)
+                times = ray_times(scan.geometry, stamp, self.config.ray_time_order)  # no timing given: all at stamp
                 poses = odom.poses_at(times)
                 self._compensate(scan, poses, odom.poses_at(np.array([now]))[0])
             since = self._ambiguous_since

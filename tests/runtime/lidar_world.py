@@ -7,7 +7,7 @@ lagged), driving a real :class:`Controller` with its watchdog. Pure numpy, seede
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -136,7 +136,7 @@ class World:
                 self.publish(c.on_odom(*self.true_pose(stamp), stamp=stamp, now=self.t))
             if k % scan_every == 0 and self.t >= PERIOD - 1e-9:
                 ranges, stamp = self.scan()
-                self.publish(c.on_scan(ranges, LDS, stamp=stamp, now=self.t))
+                self.publish(c.on_scan(ranges, self.geometry, stamp=stamp, now=self.t))
             self.publish(c.tick(self.t))
             self._move(DT)
 
@@ -162,6 +162,13 @@ class World:
                 self.collided = True
         self.t = round(t0 + dt, 9)
         self.pose = (x, y, yaw)
+
+    @property
+    def geometry(self) -> ScanGeometry:
+        """LDS-01's layout; a rotating lidar's scans say their timing (as the mock robot's do)."""
+        if not self.rotating:
+            return LDS
+        return replace(LDS, time_increment=PERIOD / LDS.num_ranges, scan_time=PERIOD)
 
     # ---- what happened -------------------------------------------------------------------
     def rules(self) -> set[str]:

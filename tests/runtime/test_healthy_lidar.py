@@ -311,9 +311,11 @@ def test_random_scenes_with_a_lidar_failing_at_a_random_time_stop_within_1_s(sce
     assert not late, late[:3]
 
 
-def test_guard_step_places_rays_by_the_odometry_history_it_is_given():
-    """SafetyGuard.step with an odometry history: the rays of a scan taken while turning enter
-    the memory where they were taken (the remembered pillar stays where it is)."""
+@pytest.mark.parametrize("timed", [True, False])
+def test_guard_step_places_rays_by_the_odometry_history_it_is_given(timed):
+    """SafetyGuard.step with an odometry history: the rays of a scan taken while turning at
+    1.5 rad/s enter the memory where they were taken (the remembered pillar stays a pillar); a
+    scan that does not say its timing is taken as instantaneous, and the same turn smears it."""
     g = SafetyGuard.for_contract(SafetyConfig(), FakePolicy().contract, "burger")
     h = OdomHistory()
     pillar = complex(0.9, 0.3)
@@ -325,6 +327,6 @@ def test_guard_step_places_rays_by_the_odometry_history_it_is_given():
             w._poses = [(s, 0.0, 0.0, 1.5 * s) for s in np.arange(0.0, t + 1e-9, 0.005)]
             w.t = t
             ranges, stamp = w.scan()
-            g.step(ranges, LDS, h.latest[1], t, 0.0, 1.5, stamp=stamp, odom=h)
-    pts = g.memory.points_odom
-    assert pts.size and np.abs(np.abs(pts - pillar) - 0.1).max() < 0.02
+            g.step(ranges, w.geometry if timed else LDS, h.latest[1], t, 0.0, 1.5, stamp=stamp, odom=h)
+    err = np.abs(np.abs(g.memory.points_odom - pillar) - 0.1).max()
+    assert (err < 0.02) if timed else (err > 0.05), err
