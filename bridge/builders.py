@@ -23,8 +23,9 @@ def header(stamp_s: float, frame_id: str) -> Any:
 
 def laserscan(ranges: np.ndarray, angle_min: float, angle_increment: float, range_min: float,
               range_max: float, stamp_s: float, frame_id: str = "base_scan", scan_time: float = 0.0,
-              intensities: np.ndarray | None = None) -> Any:
-    """sensor_msgs/LaserScan; ``angle_max = angle_min + (N - 1) * angle_increment``."""
+              intensities: np.ndarray | None = None, time_increment: float | None = None) -> Any:
+    """sensor_msgs/LaserScan; ``angle_max = angle_min + (N - 1) * angle_increment``;
+    ``time_increment`` (s between rays) None: ``scan_time / N``."""
     r = np.ascontiguousarray(ranges, dtype=np.float32)
     n = r.shape[0]
     inten = (np.zeros(n, np.float32) if intensities is None
@@ -32,7 +33,8 @@ def laserscan(ranges: np.ndarray, angle_min: float, angle_increment: float, rang
     return msg_class(codec.LASER_SCAN)(
         header=header(stamp_s, frame_id), angle_min=float(angle_min),
         angle_max=float(angle_min + (n - 1) * angle_increment), angle_increment=float(angle_increment),
-        time_increment=float(scan_time / n) if n else 0.0, scan_time=float(scan_time),
+        time_increment=(float(scan_time / n) if n else 0.0) if time_increment is None else float(time_increment),
+        scan_time=float(scan_time),
         range_min=float(range_min), range_max=float(range_max), ranges=r, intensities=inten)
 
 

@@ -4,6 +4,7 @@
     tb3nav mock-robot --stage 1 --listen tcp/127.0.0.1:7450 --rate-factor 5
     tb3nav mock-robot --world sim/maps/plaza.yaml --lidar lds02 --cmd-vel twist
     tb3nav mock-robot --map sim/maps/office.yaml --start 1.0,5.0,0.0
+    tb3nav mock-robot --stage 1 --lidar-rotating --odom-lag-ms 50    # a spinning LDS, lagged odometry
     tb3nav mock-robot --transport ros --stage 2 --namespace /tb3_0    # rclpy (tb3nav[ros])
 
 See :mod:`tb3nav.bridge.mock_robot` for the topics. Runs until SIGINT/SIGTERM (or
@@ -54,6 +55,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="inject a sensor fault from sim time T on (repeatable): lidar_dead, scan_frozen, "
                              "scan_frozen_fresh, odom_frozen (tb3nav.sim.faults)")
     parser.add_argument("--scan-hz", type=float, default=5.0, help="lidar scan rate (sim Hz)")
+    parser.add_argument("--lidar-rotating", action="store_true",
+                        help="cast each ray from the pose of its own time in the revolution (LDS driver "
+                             "convention: stamp = revolution start, rays published in reverse acquisition order)")
+    parser.add_argument("--odom-lag-ms", type=float, default=0.0, metavar="MS",
+                        help="odometry lag: each odometry is stamped at its pose's true time and published "
+                             "this much later (sim ms; e.g. 50)")
     parser.add_argument("--stamp-clock", choices=("sim", "monotonic"), default="sim",
                         help="header stamps: sim time from 0, or this machine's monotonic "
                              "clock (agrees with a tb3nav run on the same machine)")
@@ -80,7 +87,8 @@ def main(args: argparse.Namespace) -> int:
                               rate_factor=args.rate_factor, lidar=args.lidar, cmd_vel=args.cmd_vel,
                               robot_model=args.robot_model, seed=args.seed, lockstep_s=args.lockstep_ms / 1000.0,
                               faults=tuple(args.fault), scan_hz=args.scan_hz,
-                              stamp_clock=args.stamp_clock)
+                              stamp_clock=args.stamp_clock, lidar_rotating=args.lidar_rotating,
+                              odom_lag_s=args.odom_lag_ms / 1000.0)
         if args.transport == "ros":
             return _main_ros(args, cfg)
         session_cfg = robot_defaults(session_config_from_args(args))

@@ -9,7 +9,9 @@ commands it receives and publishing what a TurtleBot3 publishes:
                                                      5 Hz, best effort) or LDS-02 like ld08_driver
                                                      (~385 rays, jittered angle_min/max, range_min 0.0,
                                                      range_max 100.0, NaN = no return)
-``odom`` (pub)      nav_msgs/Odometry                20 Hz, odom -> base_footprint, reliable
+``odom`` (pub)      nav_msgs/Odometry                20 Hz, odom -> base_footprint, reliable; with
+                                                     ``odom_lag_s`` each stamped at its pose's true time
+                                                     and published that much later
 ``cmd_vel`` (sub)   TwistStamped (default) | Twist   last command held with no timeout (OpenCR
                                                      firmware), truncated to 0.01 steps, clamped to
                                                      the robot model's limits
@@ -29,6 +31,13 @@ commands it receives and publishing what a TurtleBot3 publishes:
 late subscribers (rclpy does; the repeats are harmless there). On rclpy without the
 ``tf2_msgs`` Python package (the PyPI ROS wheels lack it; ROS 2 from apt has it) the two tf
 topics are left out and :attr:`MockRobot.notes` says so.
+
+Lidar timing: by default every ray of a scan is cast from the pose at publication (an
+instantaneous lidar: stamp = now, ``time_increment`` 0, ``scan_time`` = 1 / scan_hz). With
+``lidar_rotating`` each ray is cast from the pose (and the movers) of its own acquisition time in
+the last revolution, with the LDS driver's convention (``SimConfig.lidar_rotating``): stamp = the
+revolution's start (now - scan_time), ``time_increment = scan_time / n``, and ray i acquired at
+``stamp + (n - 1 - i) * time_increment`` (rays published in reverse acquisition order).
 
 Time: the simulation advances in physics steps of ``physics_dt_s`` (sim s); stamps are sim
 time. ``rate_factor`` F paces it at F x real time (F > 1: faster than real time). If the
@@ -85,6 +94,9 @@ class MockRobotConfig:
         an event ``fault`` on ``mock_robot/status``.
     stamp_clock: ``sim`` (scan and odometry stamps are sim time from 0) or ``monotonic`` (this
         machine's ``time.monotonic`` at publication: agrees with a ``tb3nav run`` on it).
+    lidar_rotating: each ray from the pose of its own time in the revolution (see the module doc).
+    odom_lag_s: odometry lag (sim s): the odometry published at t is the true pose (and command)
+        of t - odom_lag_s, stamped t - odom_lag_s (0 = the pose now, stamped now).
     """
 
     stage: int = 1
@@ -106,6 +118,8 @@ class MockRobotConfig:
     tf_static_period_s: float = 1.0
     faults: tuple[str, ...] = ()
     stamp_clock: str = "sim"
+    lidar_rotating: bool = False
+    odom_lag_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.start is not None and (len(self.start) != 3 or not all(math.isfinite(float(v)) for v in self.start)):
@@ -124,6 +138,8 @@ class MockRobotConfig:
             raise ValueError(f"stamp_clock: {self.stamp_clock!r} is not 'sim' or 'monotonic'")
         if not (math.isfinite(self.lockstep_s) and self.lockstep_s >= 0):
             raise ValueError(f"lockstep_s: must be >= 0, got {self.lockstep_s}")
+        if not (math.isfinite(self.odom_lag_s) and 0.0 <= self.odom_lag_s <= 1.0):
+            raise ValueError(f"odom_lag_s: must be in [0, 1] s, got {self.odom_lag_s}")
         if self.robot_model not in STATIC_FRAMES:
             raise ValueError(f"robot_model: {self.robot_model!r} is not one of {sorted(STATIC_FRAMES)}")
         for name in ("scan_hz", "odom_hz", "clock_hz", "status_hz", "physics_dt_s", "tf_static_period_s"):
@@ -161,8 +177,12 @@ class MockRobot:
         self.world = load_nav2_map(cfg.world_yaml) if cfg.world_yaml else stage_world(cfg.stage, cfg.variant)
         self.contract = PolicyContract(robot_model=cfg.robot_model)
         sim_cfg = SimConfig(stage=cfg.stage, variant=cfg.variant, contract=self.contract,
-                            lidar_noise_sigma_m=cfg.lidar_noise_sigma_m, kernel_dispatch="serial")
-        self.sim = BatchSim(self.world, 1, sim_cfg, seed=cfg.seed)
+                            lidar_noise_sigma_m=cfg.lidar_noise_sigma_m, kernel_dispatch="serial",
+                            lidar_rotating=cfg.lidar_rotating, lidar_scan_time_s=1.0 / cfg.scan_hz,
+                            odom_lag_s=cfg.odom_lag_s)
+        # the motion record covers a revolution plus the lag: one segment per physics step (two in contact)
+        record = int(math.ceil(2.0 * (1.0 / cfg.scan_hz + cfg.odom_lag_s) / cfg.physics_dt_s)) + 8
+        self.sim = BatchSim(self.world, 1, sim_cfg, seed=cfg.seed, motion_record=record)
         if cfg.start is not None:
             self._place(*cfg.start)
         self.rng = np.random.default_rng(cfg.seed + 1)
@@ -227,6 +247,14 @@ class MockRobot:
     def pose(self) -> tuple[float, float, float]:
         return float(self.sim.x[0]), float(self.sim.y[0]), float(self.sim.yaw[0])
 
+    def odom_sample(self) -> tuple[float, float, float, float, float]:
+        """(x, y, yaw, v, w) the odometry published now reports: the true pose and command of
+        ``odom_lag_s`` ago (odom frame; m, rad, m/s, rad/s)."""
+        if self.config.odom_lag_s <= 0:
+            return (*self.pose(), self.v, self.w)
+        x, y, yaw, v, w = self.sim.past_poses([self.config.odom_lag_s])[0, 0]
+        return float(x), float(y), float(yaw), float(v), float(w)
+
     def achieved_rate_factor(self) -> float | None:
         if self._wall0 is None:
             return None
@@ -263,18 +291,31 @@ class MockRobot:
         self._pending_events.append(ev)
 
     # ---- outputs -------------------------------------------------------------------
-    def _stamp(self) -> float:
-        """The header stamp of a scan or odometry message (s): sim time, or this machine's monotonic clock."""
-        return time.monotonic() if self.config.stamp_clock == "monotonic" else self.t
+    def _stamp(self, ago_s: float = 0.0) -> float:
+        """The header stamp (s) of a scan or odometry message of ``ago_s`` sim s before now: sim
+        time, or this machine's monotonic clock (``ago_s`` / rate_factor wall s before now)."""
+        if self.config.stamp_clock == "monotonic":
+            return time.monotonic() - ago_s / self.config.rate_factor
+        return self.t - ago_s
+
+    def _scan_timing(self, n: int) -> tuple[float, float, float]:
+        """(stamp, time_increment, scan_time) of a scan of n rays sensed now (stamp clock units)."""
+        period = 1.0 / self.config.scan_hz
+        if not self.config.lidar_rotating:
+            return self._stamp(), 0.0, period
+        wall = self.config.rate_factor if self.config.stamp_clock == "monotonic" else 1.0
+        return self._stamp(period), period / n / wall, period / wall
 
     def make_scan(self) -> Any:
         cfg = self.config
         if cfg.lidar == "lds01":
             g = self.sim.geometry
-            ranges, stamp = self.faults.scan(self.sim.scan()[0], self._stamp(), self.t)
+            stamp, dt_ray, scan_time = self._scan_timing(g.num_ranges)
+            ranges, stamp = self.faults.scan(self.sim.scan()[0], stamp, self.t)
             intensities = np.where(ranges > 0, np.float32(100.0), np.float32(0.0))
             return builders.laserscan(ranges, g.angle_min, g.angle_increment, g.range_min, g.range_max,
-                                      stamp, "base_scan", scan_time=1.0 / cfg.scan_hz, intensities=intensities)
+                                      stamp, "base_scan", scan_time=scan_time, intensities=intensities,
+                                      time_increment=dt_ray)
         # LDS-02 (ld08_driver): the count and the end angles vary from scan to scan.
         n = int(self.rng.integers(378, 393))
         amin = float(self.rng.normal(0.0, 0.004))
@@ -284,12 +325,14 @@ class MockRobot:
         ranges = self.sim.scan(angles, range_min=0.16, range_max=8.0)[0].astype(np.float32)
         intensities = np.where(ranges > 0, np.float32(200.0), np.float32(0.0))
         ranges[ranges == 0.0] = np.nan
-        ranges, stamp = self.faults.scan(ranges, self._stamp(), self.t, no_return=np.nan)
+        stamp, dt_ray, scan_time = self._scan_timing(n)
+        ranges, stamp = self.faults.scan(ranges, stamp, self.t, no_return=np.nan)
         if ranges.size != n:  # a frozen LDS-02 scan keeps the geometry it had
             n = ranges.size
             inc = (amax - amin) / (n - 1)
+            dt_ray = scan_time / n if dt_ray else 0.0
         return builders.laserscan(ranges, amin, inc, 0.0, 100.0, stamp, "base_scan",
-                                  scan_time=1.0 / cfg.scan_hz, intensities=intensities)
+                                  scan_time=scan_time, intensities=intensities, time_increment=dt_ray)
 
     def static_transforms(self) -> Any:
         """The TFMessage of /tf_static: :data:`STATIC_FRAMES` of the robot model, stamped now."""
@@ -355,8 +398,9 @@ class MockRobot:
                 self.goals_reached += 1
                 self._event("reached", goal=list(self.goal), time_s=round(self.t - self.goal_set_t, 3))
         if self._due("odom", cfg.odom_hz):
-            ox, oy, oyaw, ov, ow = self.faults.odom(self.t, x, y, yaw, self.v, self.w)
-            stamp = self._stamp()
+            ox, oy, oyaw, ov, ow = self.odom_sample()
+            ox, oy, oyaw, ov, ow = self.faults.odom(self.t, ox, oy, oyaw, ov, ow)
+            stamp = self._stamp(cfg.odom_lag_s)
             self.odom_pub.publish(builders.odometry(ox, oy, oyaw, ov, ow, stamp))
             if self.tf_pub is not None:  # as turtlebot3_node: the transform of the odometry it publishes
                 self.tf_pub.publish(builders.tf_message([

@@ -95,6 +95,16 @@ class SimConfig:
         reward: "paper" (the paper's yaw/distance-rate reward, per stage) or "progress"
             (:class:`tb3nav.sim.reward.ProgressRewards`: goal progress, time cost, clearance).
         progress: the weights of the "progress" reward (:class:`ProgressRewards`).
+        lidar_rotating: each ray is cast from the pose (and the movers) of its own acquisition time
+            within the last revolution, as a spinning LDS (hls_lfcd_lds_driver's convention: the
+            scan is stamped at the revolution's start, ``lidar_scan_time_s`` before now, and ray
+            i of the message is acquired at ``stamp + (n - 1 - i) * scan_time / n``, i.e. rays
+            are published in reverse acquisition order). False: every ray from the pose now.
+        lidar_scan_time_s: one revolution (s; the LDS-01 spins at 5 Hz).
+        odom_lag_s: odometry lag (s): the robot's odometry at time t is the true pose stamped
+            t - odom_lag_s (on the ``odom_rate_hz`` grid of the episode clock), received at t;
+            the state's goal distance / heading and a guard's pose use it. 0: the true pose now.
+        odom_rate_hz: the odometry rate (Hz; turtlebot3_node publishes at 20 Hz).
     """
 
     stage: int = 1
@@ -115,6 +125,10 @@ class SimConfig:
     lidar_model: str = "lds01"
     reward: str = "paper"
     progress: ProgressRewards = field(default_factory=ProgressRewards)
+    lidar_rotating: bool = False
+    lidar_scan_time_s: float = 0.2
+    odom_lag_s: float = 0.0
+    odom_rate_hz: float = 20.0
 
     def __post_init__(self) -> None:
         if isinstance(self.contract, dict):
@@ -152,8 +166,19 @@ class SimConfig:
             raise ValueError(f"SimConfig.lidar_model: must be one of {LIDAR_MODELS}, got {self.lidar_model!r}")
         if self.reward not in ("paper", "progress"):
             raise ValueError(f"SimConfig.reward: must be 'paper' or 'progress', got {self.reward!r}")
+        if not isinstance(self.lidar_rotating, bool):
+            raise ValueError(f"SimConfig.lidar_rotating: must be true or false, got {self.lidar_rotating!r}")
+        for name, lo, hi in (("lidar_scan_time_s", 1e-3, 10.0), ("odom_lag_s", 0.0, 2.0), ("odom_rate_hz", 0.1, 1000.0)):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and lo <= v <= hi):
+                raise ValueError(f"SimConfig.{name}: must be a number in [{lo}, {hi}], got {v!r}")
         if not (isinstance(self.parallel_threshold, int) and self.parallel_threshold >= 1):
             raise ValueError(f"SimConfig.parallel_threshold: must be an int >= 1, got {self.parallel_threshold!r}")
+
+    @property
+    def timed(self) -> bool:
+        """Whether the sim keeps a motion record (a rotating lidar or lagged odometry)."""
+        return self.lidar_rotating or self.odom_lag_s > 0
 
     @property
     def collision_radius_m(self) -> float:

@@ -10,6 +10,14 @@ The LDS-01 model casts ``ScanGeometry.lds01()``'s 360 rays from the lidar mount
 0.0 for no return or a range outside [range_min, range_max], like hls_lfcd_lds_driver. The
 state is built with the runtime's own :class:`~tb3nav.runtime.scan.ScanReducer` and
 :func:`~tb3nav.runtime.state.build_state`.
+
+Time: ``clock`` (N,) s since each env's episode start. With ``SimConfig.lidar_rotating`` or
+``odom_lag_s`` the sim keeps a motion record (the last ``motion_record`` motion segments per
+env): a rotating lidar casts each ray from the pose of its acquisition time (:meth:`scan_stamp`,
+:meth:`scan_timing`), and the robot's odometry (:meth:`odometry`, :meth:`odom_pose`) is the
+true pose of ``odom_lag_s`` ago on the ``odom_rate_hz`` grid. The state's goal distance and
+heading use the odometry pose (what the robot has); ``last_goal_distance`` / ``last_goal_heading``
+stay the truth (rewards, goal checks).
 """
 
 from __future__ import annotations
@@ -63,8 +71,10 @@ class BatchSim:
     """Batched TurtleBot3 physics and lidar for ``num_envs`` robots in ``world``."""
 
     def __init__(self, world: World, num_envs: int, config: SimConfig | None = None,
-                 seed: int | None = None) -> None:
-        """``config`` carries the contract (robot, state spec, control period); default SimConfig()."""
+                 seed: int | None = None, motion_record: int = 32) -> None:
+        """``config`` carries the contract (robot, state spec, control period); default SimConfig().
+        ``motion_record``: motion segments kept per env (``config.timed`` only; one per
+        :meth:`step_velocity` call: enough to cover a revolution plus the odometry lag and window)."""
         if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
             raise ValueError(f"num_envs: must be an int >= 1, got {num_envs!r}")
         if config is None:
@@ -116,6 +126,14 @@ class BatchSim:
         # built with the runtime's own ScanHistory / build_state_v2.
         self.history = ScanHistory(self.contract.state, n)
         self.prev_cmd = np.zeros((n, 2))
+        self.clock = np.zeros(n)
+        if not (isinstance(motion_record, (int, np.integer)) and motion_record >= 2):
+            raise ValueError(f"motion_record: must be an int >= 2, got {motion_record!r}")
+        k = int(motion_record) if config.timed else 1
+        self._rec = np.zeros((n, k, kernels.REC_FIELDS))
+        self._rec_n = np.zeros(n, dtype=np.int64)
+        self._scan_timed_fn = kernels.Dispatch(kernels.scan_timed_serial, kernels.scan_timed_parallel, thr, mode,
+                                               probe_n=n)
         self.seed(seed)
         self.reset_envs(None)
 
@@ -143,6 +161,7 @@ class BatchSim:
         if self.seeded_with is None:
             raise ValueError("sim state: this BatchSim was seeded without a seed (its noise table cannot be rebuilt)")
         d = {name: getattr(self, name).copy() for name in _STATE_ARRAYS}
+        d.update(clock=self.clock.copy(), motion=self._rec.copy(), motion_n=self._rec_n.copy())
         d.update(seed=int(self.seeded_with), rng=self.rng.bit_generator.state, off_buf=self._off_buf.copy(),
                  off_pos=int(self._off_pos), history_beams=self.history.beams.copy(),
                  history_fresh=self.history.fresh.copy())
@@ -157,6 +176,14 @@ class BatchSim:
             if new.shape != cur.shape:
                 raise ValueError(f"sim state: {name} has shape {new.shape}, this batch {cur.shape}")
             cur[...] = new
+        for name, cur in (("clock", self.clock), ("motion", self._rec), ("motion_n", self._rec_n)):
+            if name in state:  # (states saved before the motion record have none: nothing moved before)
+                new = np.asarray(state[name])
+                if new.shape != cur.shape:
+                    raise ValueError(f"sim state: {name} has shape {new.shape}, this batch {cur.shape}")
+                cur[...] = new
+            else:
+                cur[...] = 0
         self.history.beams[...] = np.asarray(state["history_beams"])
         self.history.fresh[...] = np.asarray(state["history_fresh"])
         self.rng.bit_generator.state = state["rng"]
@@ -197,6 +224,8 @@ class BatchSim:
         cfg = self.config
         self.path_length[idx] = 0.0
         self.collided[idx] = False
+        self.clock[idx] = 0.0
+        self._rec_n[idx] = 0  # the robot stood at its start pose before
         self.history.reset(idx)
         self.prev_cmd[idx] = 0.0
         if cfg.dr.range_noise_sigma_m > 0:
@@ -311,10 +340,100 @@ class BatchSim:
             raise ValueError("step_velocity: dt must be >= 0")
         act = self._active if active is None else np.ascontiguousarray(active, dtype=np.bool_)
         a = self.arrays
+        if self.config.timed:
+            start = np.stack([self.x, self.y, self.yaw], axis=1)
         self._step_fn(self.num_envs, self.x, self.y, self.yaw, self.t, self.path_length, v, w, dt,
                       float(self.config.substep_max_m), self._obst_speed, self.radius_m, a.seg, a.circ,
                       a.mkind, a.mparam, a.mrad, a.wp, a.wpcum, a.grid, a.gp, act, self.collided)
+        if active is None:
+            self.clock += dt
+        else:
+            self.clock[act] += dt[act]
+        if self.config.timed:
+            self._record_motion(act, start, v, w, dt)
         return self.collided
+
+    def _record_motion(self, act: np.ndarray, start: np.ndarray, v: np.ndarray, w: np.ndarray,
+                       dt: np.ndarray) -> None:
+        """Push the segment just driven (active envs) onto the motion record (newest first)."""
+        rows = np.nonzero(act)[0]
+        if rows.size == 0:
+            return
+        rec = self._rec
+        rec[rows, 1:] = rec[rows, :-1]
+        seg = np.empty((rows.size, kernels.REC_FIELDS))
+        seg[:, 0:3] = start[rows]
+        seg[:, 3], seg[:, 4], seg[:, 5] = v[rows], w[rows], dt[rows]
+        seg[:, 6], seg[:, 7], seg[:, 8] = self.x[rows], self.y[rows], self.yaw[rows]
+        seg[:, 9] = self.collided[rows]
+        rec[rows, 0] = seg
+        self._rec_n[rows] = np.minimum(self._rec_n[rows] + 1, rec.shape[1])
+
+    # ---- time: the rotating lidar and the odometry ----------------------------------
+    def past_poses(self, ages, rows=None) -> np.ndarray:
+        """(M, K, 5) true (x, y, yaw, v, w) of all envs (or ``rows``: M of them) ``ages`` (K,) or
+        (M, K) s before now (odom frame; m, rad, m/s, rad/s), from the motion record (without one,
+        ``config.timed`` False: the pose now). Ages beyond the record give its oldest pose."""
+        idx = np.arange(self.num_envs) if rows is None else _as_indices(rows, self.num_envs)
+        a = np.asarray(ages, dtype=np.float64)
+        a = np.ascontiguousarray(np.broadcast_to(a, (idx.size, a.shape[-1]) if a.ndim else (idx.size, 1)))
+        if not np.all(np.isfinite(a)):
+            raise ValueError("past_poses: ages must be finite")
+        out = np.empty(a.shape + (5,))
+        kernels.poses_ago(self._rec[idx], self._rec_n[idx], self.x[idx], self.y[idx], self.yaw[idx], a, out)
+        return out
+
+    def scan_timing(self, num_rays: int | None = None) -> tuple[float, float]:
+        """(time_increment, scan_time) (s) of a scan of ``num_rays`` (default LDS-01's 360), as the
+        LaserScan states them: (scan_time / n, scan_time) with ``lidar_rotating``, else (0, 0)."""
+        if not self.config.lidar_rotating:
+            return 0.0, 0.0
+        n = self.geometry.num_ranges if num_rays is None else int(num_rays)
+        st = float(self.config.lidar_scan_time_s)
+        return st / n, st
+
+    def ray_ages(self, num_rays: int) -> np.ndarray:
+        """(n,) how long before now (s) ray i of a rotating scan's message was acquired: ray i at
+        ``stamp + (n - 1 - i) * time_increment`` with stamp = now - scan_time, so ``(i + 1) * time_increment``."""
+        ti, _ = self.scan_timing(num_rays)
+        return (np.arange(num_rays, dtype=np.float64) + 1.0) * ti
+
+    def scan_stamp(self, rows=None) -> np.ndarray:
+        """(M,) the header stamp (s, episode clock) of the scans sensed now: the start of the last
+        revolution (now - ``lidar_scan_time_s``) with ``lidar_rotating``, else now."""
+        idx = slice(None) if rows is None else _as_indices(rows, self.num_envs)
+        return self.clock[idx] - (self.config.lidar_scan_time_s if self.config.lidar_rotating else 0.0)
+
+    def odom_stamp(self, rows=None) -> np.ndarray:
+        """(M,) the stamp (s, episode clock) of the newest odometry the robot has received: the last
+        ``1 / odom_rate_hz`` grid point at or before now - ``odom_lag_s``; now when there is no lag."""
+        idx = slice(None) if rows is None else _as_indices(rows, self.num_envs)
+        c = self.clock[idx]
+        lag = float(self.config.odom_lag_s)
+        if lag <= 0.0:
+            return c.copy()
+        rate = float(self.config.odom_rate_hz)
+        return np.floor((c - lag) * rate + 1e-6) / rate
+
+    def odometry(self, window_s: float = 0.5, rows=None) -> tuple[np.ndarray, np.ndarray]:
+        """The odometry messages received by now within the last ``window_s`` s: stamps (M, K)
+        ascending (s, episode clock, on the ``odom_rate_hz`` grid, the newest :meth:`odom_stamp`)
+        and the true poses (M, K, 3) at those stamps (odom frame; m, rad)."""
+        idx = np.arange(self.num_envs) if rows is None else _as_indices(rows, self.num_envs)
+        newest = self.odom_stamp(idx)
+        k = int(math.floor(float(window_s) * self.config.odom_rate_hz + 1e-9)) + 1
+        stamps = newest[:, None] - np.arange(k - 1, -1, -1, dtype=np.float64)[None, :] / self.config.odom_rate_hz
+        ages = np.maximum(self.clock[idx][:, None] - stamps, 0.0)
+        return stamps, self.past_poses(ages, idx)[..., :3]
+
+    def odom_pose(self, rows=None) -> np.ndarray:
+        """(M, 3) the pose of the newest odometry the robot has (:meth:`odom_stamp`; odom frame):
+        the true pose now when ``odom_lag_s`` is 0."""
+        idx = np.arange(self.num_envs) if rows is None else _as_indices(rows, self.num_envs)
+        if self.config.odom_lag_s <= 0.0:
+            return np.stack([self.x[idx], self.y[idx], self.yaw[idx]], axis=1)
+        ages = np.maximum(self.clock[idx] - self.odom_stamp(idx), 0.0)[:, None]
+        return self.past_poses(ages, idx)[:, 0, :3]
 
     # ---- sensing ------------------------------------------------------------------
     def _raycast(self, co, so, amin, inc, uniform, rmin, rmax, best, out, rows=None) -> np.ndarray:
@@ -327,6 +446,14 @@ class BatchSim:
         uoff = self._offsets(n) if self._unif.shape[0] > 1 else noff
         cull = rmax + _CULL_SIGMAS * self._sigma_max + 1e-6
         a = self.arrays
+        if self.config.lidar_rotating:
+            rec, cnt = (self._rec, self._rec_n) if rows is None else (self._rec[rows], self._rec_n[rows])
+            self._scan_timed_fn(n, x, y, yaw, t, self.lidar_x_m, a.ray_seg, a.ray_one_sided, a.circ, a.mkind,
+                                a.mparam, a.mrad, a.wp, a.wpcum, a.ray_grid, a.gp, co, so,
+                                self.ray_ages(co.shape[0]), rec, cnt, float(rmin), float(rmax), cull, sigma,
+                                self._noise, noff, float(self.config.dr.beam_dropout_prob), self._unif, uoff,
+                                best, out)
+            return out
         self._scan_fn(n, x, y, yaw, t, self.lidar_x_m, a.ray_seg, a.ray_one_sided, a.circ, a.mkind,
                       a.mparam, a.mrad, a.wp, a.wpcum, a.ray_grid, a.gp, co, so, float(amin), float(inc),
                       uniform, float(rmin), float(rmax), cull, sigma, self._noise, noff,
@@ -411,8 +538,12 @@ class BatchSim:
             g = self.geometry
             ranges = self._scan_lds(self._best[: rows.size], self._scan[: rows.size], rows)
         beams = self.reducer.reduce(ranges, g)
-        d, h = goal_distance_heading(self.x[rows], self.y[rows], self.yaw[rows],
-                                     self.goal_x[rows], self.goal_y[rows])
+        if self.config.odom_lag_s > 0:
+            p = self.odom_pose(rows)
+            d, h = goal_distance_heading(p[:, 0], p[:, 1], p[:, 2], self.goal_x[rows], self.goal_y[rows])
+        else:
+            d, h = goal_distance_heading(self.x[rows], self.y[rows], self.yaw[rows],
+                                         self.goal_x[rows], self.goal_y[rows])
         spec = self.contract.state
         if spec.is_v1:
             return build_state(beams, d, h, spec)
@@ -422,13 +553,21 @@ class BatchSim:
         """Distance (m) and heading (rad, + = left) from each robot to its goal."""
         return goal_distance_heading(self.x, self.y, self.yaw, self.goal_x, self.goal_y)
 
+    def _state_goal(self, d: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The goal distance / heading a state is built from: (d, h) (the truth), or with
+        ``odom_lag_s`` those from the robot's odometry pose (:meth:`odom_pose`)."""
+        if self.config.odom_lag_s <= 0:
+            return d, h
+        p = self.odom_pose()
+        return goal_distance_heading(p[:, 0], p[:, 1], p[:, 2], self.goal_x, self.goal_y)
+
     def observe(self, scan: np.ndarray | None = None, geometry: ScanGeometry | None = None) -> np.ndarray:
         """(N, state_dim) float32 policy states: LDS scan (``config.lidar_model``; or ``scan``
         (N, R) with its ``geometry``, default LDS-01, e.g. from :meth:`sense`) -> runtime
         reduction -> state.
 
         Also stores the unclipped goal distance / heading in ``last_goal_distance`` /
-        ``last_goal_heading`` (N,).
+        ``last_goal_heading`` (N,) (the truth; with ``odom_lag_s`` the state's are the odometry's).
         """
         geometry = self.geometry if geometry is None else geometry
         if scan is not None:
@@ -443,8 +582,9 @@ class BatchSim:
             d, h = self.goal_distance_heading()
             self.last_goal_distance[:] = d
             self.last_goal_heading[:] = h
+            d, h = self._state_goal(d, h)
             return build_state_v2(self.history.push(beams.reshape(self.num_envs, -1)), d, h, self.prev_cmd, spec)
-        if self.num_envs == 1:  # the runtime's scalar path: far less numpy overhead
+        if self.num_envs == 1 and self.config.odom_lag_s <= 0:  # the runtime's scalar path: far less numpy overhead
             beams = self.reducer.reduce(ranges[0], geometry)
             d, h = goal_distance_heading(float(self.x[0]), float(self.y[0]), float(self.yaw[0]),
                                          float(self.goal_x[0]), float(self.goal_y[0]))
@@ -455,7 +595,7 @@ class BatchSim:
         d, h = self.goal_distance_heading()
         self.last_goal_distance[:] = d
         self.last_goal_heading[:] = h
-        return build_state(beams, d, h, spec)
+        return build_state(beams, *self._state_goal(d, h), spec)
 
     # ---- obstacles ----------------------------------------------------------------
     def obstacle_positions(self) -> np.ndarray:

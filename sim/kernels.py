@@ -11,6 +11,10 @@ from the segment's endpoints or the circle's tangent angle), so a ray costs a fe
 primitive it can actually hit. One-sided (box) faces looking away from the lidar are skipped
 (exact for closed boxes seen from outside). All per-primitive, ray-independent quantities are
 computed once per env.
+
+The rotating lidar (``scan_timed_*``) casts each ray from the pose it had at its own time: the
+motion record (:data:`REC_FIELDS`) keeps the last motion segments, and :func:`pose_ago` puts the
+robot on the exact arc (:func:`unicycle_arc`, the motion model) of the segment driving then.
 """
 
 from __future__ import annotations
@@ -201,6 +205,60 @@ MAX_SUBSTEPS = 100_000
 
 
 @njit(cache=True, fastmath=FM)
+def unicycle_arc(x, y, th, v, w, h):
+    """The pose (x, y, yaw unwrapped) after driving (v m/s, w rad/s) for h s from (x, y, th): the
+    exact arc (a straight line for |w| <= 1e-9). The motion model of every kernel here."""
+    if abs(w) > 1e-9:
+        th1 = th + w * h
+        return x + v / w * (math.sin(th1) - math.sin(th)), y - v / w * (math.cos(th1) - math.cos(th)), th1
+    return x + v * h * math.cos(th), y + v * h * math.sin(th), th
+
+
+# The motion record of a BatchSim (``lidar_rotating`` / ``odom_lag_s``): per env the last K motion
+# segments, newest first, each (x0, y0, yaw0, v, w, duration, x1, y1, yaw1, collided): the start
+# pose, the command, how long it drove (s), the end pose and whether it stopped on a contact.
+REC_FIELDS = 10
+
+
+@njit(cache=True, fastmath=FM)
+def pose_ago(rec, count, i, age, x, y, yaw):
+    """Env i's true pose (x, y, yaw wrapped) and command (v, w) ``age`` s before now (x, y, yaw: its
+    pose now), from its motion record: the arc of the segment driving then; a segment that ended
+    on a contact gives its end pose; before the record the robot stood at the oldest start pose."""
+    rem = age
+    n = count[i]
+    if rem <= 0.0:
+        if n > 0 and rec[i, 0, 9] == 0.0:
+            return x, y, yaw, rec[i, 0, 3], rec[i, 0, 4]
+        return x, y, yaw, 0.0, 0.0
+    for j in range(n):
+        r = rec[i, j]
+        dur = r[5]
+        if rem <= dur:
+            if r[9] != 0.0:
+                return r[6], r[7], r[8], 0.0, 0.0
+            px, py, th = unicycle_arc(r[0], r[1], r[2], r[3], r[4], dur - rem)
+            return px, py, math.atan2(math.sin(th), math.cos(th)), r[3], r[4]
+        rem -= dur
+    if n > 0:
+        return rec[i, n - 1, 0], rec[i, n - 1, 1], rec[i, n - 1, 2], 0.0, 0.0
+    return x, y, yaw, 0.0, 0.0
+
+
+@njit(cache=True, fastmath=FM)
+def poses_ago(rec, count, x, y, yaw, ages, out):
+    """out[i, m] = (x, y, yaw, v, w) of env i ages[i, m] s before now (:func:`pose_ago`)."""
+    for i in range(ages.shape[0]):
+        for m in range(ages.shape[1]):
+            px, py, th, v, w = pose_ago(rec, count, i, ages[i, m], x[i], y[i], yaw[i])
+            out[i, m, 0] = px
+            out[i, m, 1] = py
+            out[i, m, 2] = th
+            out[i, m, 3] = v
+            out[i, m, 4] = w
+
+
+@njit(cache=True, fastmath=FM)
 def _step_env(i, x, y, yaw, t, path, v, w, dt, max_disp, obst_speed, radius, seg, circ, mkind,
               mparam, mrad, wp, wpcum, grid, gp, active, collided):
     """Advance env i by dt (exact unicycle arcs) in sub-steps that move robot + obstacles at most
@@ -227,14 +285,7 @@ def _step_env(i, x, y, yaw, t, path, v, w, dt, max_disp, obst_speed, radius, seg
     ti = t[i]
     gmax = radius + 1e-9
     for _ in range(nsub):
-        if abs(wi) > 1e-9:
-            th1 = th + wi * h
-            nx = xi + vi / wi * (math.sin(th1) - math.sin(th))
-            ny = yi - vi / wi * (math.cos(th1) - math.cos(th))
-        else:
-            th1 = th
-            nx = xi + vi * h * math.cos(th)
-            ny = yi + vi * h * math.sin(th)
+        nx, ny, th1 = unicycle_arc(xi, yi, th, vi, wi, h)
         ti += h
         if clearance(nx, ny, ti, seg, circ, mkind, mparam, mrad, wp, wpcum, grid, gp, gmax) < radius:
             collided[i] = True
@@ -489,17 +540,15 @@ def _grid_rays(ox, oy, cy, sy, co, so, grid, gp, cull, best):
 
 
 @njit(cache=True, fastmath=FM)
-def _scan_env(i, x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
-              grid, gp, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, noise, noff,
-              p_drop, unif, uoff, best, out):
-    th = yaw[i]
+def _cast(px, py, th, tt, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum, grid, gp,
+          co, so, amin, inc, uniform, cull, b):
+    """Exact hit distances (m; INF = none) into ``b`` of the rays (co, so) (laser frame) of a lidar
+    on a robot at (px, py, th) (world frame), moving cylinders at world time tt."""
     c = math.cos(th)
     s = math.sin(th)
-    ox = x[i] + lidar_x * c
-    oy = y[i] + lidar_x * s
-    nrays = co.shape[0]
-    b = best[i]
-    for k in range(nrays):
+    ox = px + lidar_x * c
+    oy = py + lidar_x * s
+    for k in range(co.shape[0]):
         b[k] = INF
     for q in range(seg.shape[0]):
         _segment_rays(ox, oy, c, s, th, seg[q, 0], seg[q, 1], seg[q, 2], seg[q, 3], one_sided[q], cull,
@@ -507,10 +556,25 @@ def _scan_env(i, x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mra
     for q in range(circ.shape[0]):
         _circle_rays(ox, oy, c, s, th, circ[q, 0], circ[q, 1], circ[q, 2], cull, co, so, amin, inc, uniform, b)
     for q in range(mkind.shape[0]):
-        mx, my = moving_xy(q, t[i], mkind, mparam, wp, wpcum)
+        mx, my = moving_xy(q, tt, mkind, mparam, wp, wpcum)
         _circle_rays(ox, oy, c, s, th, mx, my, mrad[q], cull, co, so, amin, inc, uniform, b)
     if grid.shape[0] > 0:
         _grid_rays(ox, oy, c, s, co, so, grid, gp, cull, b)
+
+
+@njit(cache=True, fastmath=FM)
+def _scan_env(i, x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
+              grid, gp, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, noise, noff,
+              p_drop, unif, uoff, best, out):
+    b = best[i]
+    _cast(x[i], y[i], yaw[i], t[i], lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum, grid, gp,
+          co, so, amin, inc, uniform, cull, b)
+    _ranges(i, co.shape[0], rmin, rmax, sigma, noise, noff, p_drop, unif, uoff, b, out)
+
+
+@njit(cache=True, fastmath=FM)
+def _ranges(i, nrays, rmin, rmax, sigma, noise, noff, p_drop, unif, uoff, b, out):
+    """Env i's LDS ranges from its hit distances ``b``: + noise, 0.0 outside [rmin, rmax], dropout."""
     mask = noise.shape[0] - 1
     umask = unif.shape[0] - 1
     sg = sigma[i]
@@ -549,3 +613,37 @@ def scan_serial(x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad
         _scan_env(i, x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
                   grid, gp, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, noise, noff,
                   p_drop, unif, uoff, best, out)
+
+
+# ---------------------------------------------------------------- rotating lidar
+@njit(cache=True, fastmath=FM)
+def _scan_env_timed(i, x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
+                    grid, gp, co, so, ages, rec, count, rmin, rmax, cull, sigma, noise, noff,
+                    p_drop, unif, uoff, best, out):
+    """Env i's scan with ray k cast from the pose (and the movers) of ``ages[k]`` s before now."""
+    b = best[i]
+    for k in range(co.shape[0]):
+        px, py, th, _v, _w = pose_ago(rec, count, i, ages[k], x[i], y[i], yaw[i])
+        _cast(px, py, th, t[i] - ages[k], lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum, grid,
+              gp, co[k:k + 1], so[k:k + 1], 0.0, 1.0, False, cull, b[k:k + 1])
+    _ranges(i, co.shape[0], rmin, rmax, sigma, noise, noff, p_drop, unif, uoff, b, out)
+
+
+@njit(cache=True, fastmath=FM, parallel=True)
+def scan_timed_parallel(x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
+                        grid, gp, co, so, ages, rec, count, rmin, rmax, cull, sigma, noise, noff,
+                        p_drop, unif, uoff, best, out):
+    for i in prange(x.shape[0]):
+        _scan_env_timed(i, x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
+                        grid, gp, co, so, ages, rec, count, rmin, rmax, cull, sigma, noise, noff,
+                        p_drop, unif, uoff, best, out)
+
+
+@njit(cache=True, fastmath=FM)
+def scan_timed_serial(x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
+                      grid, gp, co, so, ages, rec, count, rmin, rmax, cull, sigma, noise, noff,
+                      p_drop, unif, uoff, best, out):
+    for i in range(x.shape[0]):
+        _scan_env_timed(i, x, y, yaw, t, lidar_x, seg, one_sided, circ, mkind, mparam, mrad, wp, wpcum,
+                        grid, gp, co, so, ages, rec, count, rmin, rmax, cull, sigma, noise, noff,
+                        p_drop, unif, uoff, best, out)

@@ -44,6 +44,8 @@ def check_lockstep_sim(config: SimConfig) -> None:
         raise ValueError(f"lockstep: on_goal {config.on_goal!r}: only 'reset' (the paper's episodes)")
     if config.lidar_model != "lds01":
         raise ValueError(f"lockstep: sim.lidar_model {config.lidar_model!r}: only lds01")
+    if config.timed:
+        raise ValueError("lockstep: sim.lidar_rotating / sim.odom_lag_s need the motion record; leave them off")
     if config.dr.enabled or config.dr.latency_max_s > 0 or config.dr.action_latency_steps \
             or config.dr.range_noise_sigma_m > 0 or config.dr.beam_dropout_prob > 0:
         raise ValueError("lockstep: sim.dr (domain randomisation) is not batched; leave it off")

@@ -174,3 +174,54 @@ def test_nav2_map_world(session_pair) -> None:
         assert robot.scans_published >= 2 and robot.collisions == 0
     finally:
         node.close()
+
+
+TIMED = MockRobotConfig(lidar_rotating=True, odom_lag_s=0.05, lidar_noise_sigma_m=0.0, lockstep_s=0.0)
+
+
+@pytest.mark.parametrize("robot_and_listener", [MockRobotConfig(lidar_noise_sigma_m=0.0, lockstep_s=0.0), TIMED],
+                         indirect=True)
+def test_lidar_and_odometry_timing(robot_and_listener) -> None:
+    """Turning in place at 1.5 rad/s: a rotating lidar's LaserScan is stamped at its revolution's
+    start with time_increment = scan_time / n, and its ray i is what a single ray cast from the
+    pose of stamp + (n - 1 - i) * time_increment returns (the LDS driver's order); lagged
+    odometry is stamped at its pose's true time, published odom_lag_s later. Without the options:
+    every ray from the pose now, time_increment 0, odometry of now."""
+    from tb3nav.sim.config import SimConfig
+    from tb3nav.sim.core import BatchSim
+
+    robot, lnode, *_ = robot_and_listener
+    cfg = robot.config
+    w = 1.5
+    robot.v, robot.w = 0.0, w  # from the first physics step on: yaw(t) = 1.5 t at the stage 1 origin
+    _run(robot, 1.0)
+    got = _collect(lnode)
+    scans, odoms = got["/tb3_0/scan"], got["/tb3_0/odom"]
+    ref = BatchSim(robot.world, 1, SimConfig(lidar_noise_sigma_m=0.0), seed=0)
+    x0, y0, _ = robot.path[0]
+    ref.x[0], ref.y[0] = x0, y0
+    period = 1.0 / cfg.scan_hz
+    for s in scans[2:]:
+        stamp, n = codec.stamp_to_sec(s.header.stamp), len(s.ranges)
+        assert s.scan_time == pytest.approx(period)
+        if cfg.lidar_rotating:
+            assert s.time_increment == pytest.approx(period / n, rel=1e-6)
+        else:
+            assert s.time_increment == 0.0
+        published = round(stamp + (period if cfg.lidar_rotating else 0.0), 6)  # a multiple of the period
+        assert published == pytest.approx(round(published / period) * period, abs=1e-6)
+        r = np.asarray(s.ranges, dtype=np.float64)
+        for i in range(0, n, 7):
+            ref.yaw[0] = w * (stamp + (n - 1 - i) * s.time_increment)
+            one = ref.scan(np.array([s.angle_min + i * s.angle_increment]))[0, 0]
+            assert r[i] == pytest.approx(one, abs=2e-5), i
+    assert len(odoms) >= 15
+    for o in odoms[1:]:
+        stamp = codec.stamp_to_sec(o.header.stamp)
+        q = o.pose.pose.orientation
+        yaw = 2.0 * math.atan2(q.z, q.w)
+        assert math.cos(yaw - w * stamp) == pytest.approx(1.0, abs=1e-9)  # the true pose at its stamp
+        assert o.twist.twist.angular.z == pytest.approx(w)
+    # published odom_lag_s after the stamp: the last one is stamped lag before the last due time
+    last = codec.stamp_to_sec(odoms[-1].header.stamp)
+    assert last == pytest.approx(1.0 - cfg.odom_lag_s, abs=1e-6)
