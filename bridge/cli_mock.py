@@ -5,6 +5,7 @@
     tb3nav mock-robot --world sim/maps/plaza.yaml --lidar lds02 --cmd-vel twist
     tb3nav mock-robot --map sim/maps/office.yaml --start 1.0,5.0,0.0
     tb3nav mock-robot --stage 1 --lidar-rotating --odom-lag-ms 50    # a spinning LDS, lagged odometry
+    tb3nav mock-robot --stage 1 --lidar-noise 0                      # a noiseless lidar
     tb3nav mock-robot --transport ros --stage 2 --namespace /tb3_0    # rclpy (tb3nav[ros])
 
 See :mod:`tb3nav.bridge.mock_robot` for the topics. Runs until SIGINT/SIGTERM (or
@@ -55,6 +56,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="inject a sensor fault from sim time T on (repeatable): lidar_dead, scan_frozen, "
                              "scan_frozen_fresh, odom_frozen (tb3nav.sim.faults)")
     parser.add_argument("--scan-hz", type=float, default=5.0, help="lidar scan rate (sim Hz)")
+    parser.add_argument("--lidar-noise", type=float, default=None, metavar="M",
+                        help="range noise sigma of the lidar (m; default 0.01; 0 = noiseless: bit-identical "
+                             "scans while nothing moves)")
     parser.add_argument("--lidar-rotating", action="store_true",
                         help="cast each ray from the pose of its own time in the revolution (LDS driver "
                              "convention: stamp = revolution start, rays published in reverse acquisition order)")
@@ -83,12 +87,13 @@ def main(args: argparse.Namespace) -> int:
                 raise ValueError(f"--start: expected X,Y,YAW in m, m, rad, got {args.start!r}") from None
             if len(start) != 3:
                 raise ValueError(f"--start: expected X,Y,YAW in m, m, rad, got {args.start!r}")
+        noise = {} if args.lidar_noise is None else {"lidar_noise_sigma_m": args.lidar_noise}
         cfg = MockRobotConfig(stage=args.stage, variant=args.variant, world_yaml=args.world, start=start,
                               rate_factor=args.rate_factor, lidar=args.lidar, cmd_vel=args.cmd_vel,
                               robot_model=args.robot_model, seed=args.seed, lockstep_s=args.lockstep_ms / 1000.0,
                               faults=tuple(args.fault), scan_hz=args.scan_hz,
                               stamp_clock=args.stamp_clock, lidar_rotating=args.lidar_rotating,
-                              odom_lag_s=args.odom_lag_ms / 1000.0)
+                              odom_lag_s=args.odom_lag_ms / 1000.0, **noise)
         if args.transport == "ros":
             return _main_ros(args, cfg)
         session_cfg = robot_defaults(session_config_from_args(args))

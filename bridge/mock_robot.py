@@ -77,7 +77,9 @@ TWO_PI = 2.0 * math.pi
 class MockRobotConfig:
     """The mock robot's parameters (sim s, Hz, m).
 
-    stage / variant / world_yaml: the world (``world_yaml`` = a Nav2 map YAML wins over stage).
+    stage / variant / world_yaml: the world (``world_yaml`` = a Nav2 map YAML wins over stage;
+        its ``moving:`` cylinders, :mod:`tb3nav.sim.nav2map`, start at their first waypoint at
+        sim time 0; a stage's movers start at a phase drawn from ``seed``).
     start: the start pose (x, y, yaw; m, rad, map = odom frame); None = the world's start (a
         random free pose on maps). Refused when the robot would overlap an obstacle.
     rate_factor: sim seconds per wall second. lidar: ``lds01`` | ``lds02``.
@@ -85,7 +87,8 @@ class MockRobotConfig:
     scan_hz / odom_hz / clock_hz / status_hz: publication rates in sim time (``/tf`` goes with odom).
     tf_static_period_s: ``/tf_static`` is re-sent this often (sim s).
     physics_dt_s: the physics step (commands take effect at the next step).
-    lidar_noise_sigma_m: range noise of the simulated lidar.
+    lidar_noise_sigma_m: range noise (sigma, m) of the simulated lidar; 0 = noiseless (bit-identical
+        scans while the robot and the world stand still).
     lockstep_s: after a scan, hold the sim clock up to this long (wall s) for the cmd_vel
         that answers it, while the controller is answering scans (0 = off). Keeps the command
         latency in sim time below one physics step at any rate factor (Gazebo-style lockstep);
@@ -138,6 +141,8 @@ class MockRobotConfig:
             raise ValueError(f"stamp_clock: {self.stamp_clock!r} is not 'sim' or 'monotonic'")
         if not (math.isfinite(self.lockstep_s) and self.lockstep_s >= 0):
             raise ValueError(f"lockstep_s: must be >= 0, got {self.lockstep_s}")
+        if not (math.isfinite(self.lidar_noise_sigma_m) and self.lidar_noise_sigma_m >= 0):
+            raise ValueError(f"lidar_noise_sigma_m: must be >= 0 m, got {self.lidar_noise_sigma_m}")
         if not (math.isfinite(self.odom_lag_s) and 0.0 <= self.odom_lag_s <= 1.0):
             raise ValueError(f"odom_lag_s: must be in [0, 1] s, got {self.odom_lag_s}")
         if self.robot_model not in STATIC_FRAMES:
@@ -183,6 +188,8 @@ class MockRobot:
         # the motion record covers a revolution plus the lag: one segment per physics step (two in contact)
         record = int(math.ceil(2.0 * (1.0 / cfg.scan_hz + cfg.odom_lag_s) / cfg.physics_dt_s)) + 8
         self.sim = BatchSim(self.world, 1, sim_cfg, seed=cfg.seed, motion_record=record)
+        if cfg.world_yaml:  # the world file's movers start at their first waypoint (world clock = sim time)
+            self.sim.t[0] = 0.0
         if cfg.start is not None:
             self._place(*cfg.start)
         self.rng = np.random.default_rng(cfg.seed + 1)

@@ -6,6 +6,12 @@ The file format and its parsing (numpy + PyYAML, shared with the robot runtime) 
 Unknown cells are obstacles by default (``unknown="occupied"``: the robot never drives or
 looks into unmapped space); ``unknown="free"`` lets rays and the robot pass. The map frame is
 the world (odom) frame.
+
+A world YAML may add moving cylinders to a map (the only key beyond map_server's; Nav2 and the
+robot runtime ignore it): ``moving:`` a list of ``{radius: M, waypoints: [[x, y], ...], speed:
+M_S}``, each a :class:`~tb3nav.sim.worlds.MovingCircle` ``kind="loop"`` (at the first waypoint at
+t = 0, then along the closed polyline at ``speed``; map frame, m, m/s). Movers pass through
+walls: they are not part of the occupancy image.
 """
 
 from __future__ import annotations
@@ -16,20 +22,22 @@ from pathlib import Path
 import numpy as np
 
 from tb3nav.runtime.mapfile import FREE, MODES, OCCUPIED, UNKNOWN, MapGrid, classify, load_map_grid, read_map_yaml
-from tb3nav.sim.worlds import GoalRule, World
+from tb3nav.sim.worlds import GoalRule, MovingCircle, World
 
-__all__ = ["FREE", "OCCUPIED", "UNKNOWN", "MODES", "classify", "read_map_yaml", "load_nav2_map",
+__all__ = ["FREE", "OCCUPIED", "UNKNOWN", "MODES", "classify", "read_map_yaml", "read_moving", "load_nav2_map",
            "grid_boundary_segments", "write_nav2_map", "rasterize_world", "make_example_map", "make_office_map"]
 
 
 def load_nav2_map(yaml_path: str | Path, unknown: str = "occupied", goal_clearance_m: float = 0.3,
                   min_goal_distance_m: float = 0.5) -> World:
-    """A grid :class:`World` from a map_server YAML (see the module docstring; parsing is
+    """A grid :class:`World` from a map_server YAML, with the moving cylinders of its optional
+    ``moving:`` list (see the module docstring; parsing is
     :func:`tb3nav.runtime.mapfile.load_map_grid`, shared with the robot runtime)."""
     path = Path(yaml_path)
     if unknown not in ("occupied", "free"):
         raise ValueError(f"unknown: must be 'occupied' or 'free', got {unknown!r}")
     m = load_map_grid(path)
+    moving = read_moving(path)
     meta, state = m.meta, m.state
     res = m.resolution
     rows, cols = np.nonzero(state == FREE)
@@ -41,7 +49,7 @@ def load_nav2_map(yaml_path: str | Path, unknown: str = "occupied", goal_clearan
         segments=np.zeros((0, 4)),
         segment_one_sided=np.zeros(0, dtype=bool),
         circles=np.zeros((0, 3)),
-        moving=(),
+        moving=moving,
         bounds=bounds,
         start=(float(cx[mid]), float(cy[mid]), 0.0),
         goal_rule=GoalRule("free_space", clearance_m=goal_clearance_m, min_distance_m=min_goal_distance_m),
@@ -49,6 +57,45 @@ def load_nav2_map(yaml_path: str | Path, unknown: str = "occupied", goal_clearan
         info={"map_yaml": str(path), **meta},
         grid_unknown=unknown,
     )
+
+
+MOVING_KEYS = ("radius", "waypoints", "speed")
+
+
+def read_moving(yaml_path: str | Path) -> tuple[MovingCircle, ...]:
+    """The ``moving:`` list of a world YAML as loop :class:`MovingCircle` s (m, m/s; map frame);
+    () without one. ValueError naming the file, the entry and the field."""
+    import yaml
+
+    path = Path(yaml_path)
+    meta = yaml.safe_load(path.read_text())
+    items = meta.get("moving") if isinstance(meta, dict) else None
+    if items is None:
+        return ()
+    if not isinstance(items, list):
+        raise ValueError(f"map {path}: moving must be a list of {{radius, waypoints, speed}}, got {items!r}")
+    out = []
+    for k, item in enumerate(items):
+        where = f"map {path}: moving[{k}]"
+        if not isinstance(item, dict) or set(item) != set(MOVING_KEYS):
+            raise ValueError(f"{where}: expected exactly the keys {', '.join(MOVING_KEYS)}, got {item!r}")
+        try:
+            radius, speed = float(item["radius"]), float(item["speed"])
+            wps = tuple((float(p[0]), float(p[1])) for p in item["waypoints"] if len(p) == 2)
+        except (TypeError, ValueError, KeyError):
+            raise ValueError(f"{where}: radius and speed must be numbers, waypoints a list of [x, y]") from None
+        if len(wps) != len(item["waypoints"]) or len(wps) < 2:
+            raise ValueError(f"{where}.waypoints: need at least 2 points [x, y], got {item['waypoints']!r}")
+        if not all(math.isfinite(v) for p in wps for v in p):
+            raise ValueError(f"{where}.waypoints: must be finite")
+        if any(wps[i] == wps[(i + 1) % len(wps)] for i in range(len(wps))):
+            raise ValueError(f"{where}.waypoints: consecutive points (and the last and first) must differ")
+        if not (math.isfinite(radius) and radius > 0):
+            raise ValueError(f"{where}.radius: must be > 0 m, got {item['radius']!r}")
+        if not (math.isfinite(speed) and speed >= 0):
+            raise ValueError(f"{where}.speed: must be >= 0 m/s, got {item['speed']!r}")
+        out.append(MovingCircle(radius, "loop", waypoints=wps, speed=speed))
+    return tuple(out)
 
 
 def grid_boundary_segments(blocked: np.ndarray) -> np.ndarray:
@@ -81,8 +128,9 @@ def grid_boundary_segments(blocked: np.ndarray) -> np.ndarray:
 
 
 def write_nav2_map(yaml_path: str | Path, state: np.ndarray, resolution: float,
-                   origin: tuple[float, float, float]) -> Path:
-    """Write ``state`` (grid rows, row 0 at origin y) as a trinary PGM + YAML like map_saver."""
+                   origin: tuple[float, float, float], moving: tuple[MovingCircle, ...] = ()) -> Path:
+    """Write ``state`` (grid rows, row 0 at origin y) as a trinary PGM + YAML like map_saver;
+    ``moving``: loop cylinders for the YAML's ``moving:`` list (see the module docstring)."""
     path = Path(yaml_path)
     path.parent.mkdir(parents=True, exist_ok=True)
     img = np.full(state.shape, 205, dtype=np.uint8)
@@ -97,6 +145,16 @@ def write_nav2_map(yaml_path: str | Path, state: np.ndarray, resolution: float,
         f"origin: [{origin[0]}, {origin[1]}, {origin[2]}]\nnegate: 0\noccupied_thresh: 0.65\n"
         f"free_thresh: 0.196\n"
     )
+    if moving:
+        import yaml
+
+        for mc in moving:
+            if mc.kind != "loop":
+                raise ValueError(f"write_nav2_map: only loop movers can be written, got kind {mc.kind!r}")
+        items = [{"radius": float(mc.radius), "waypoints": [[float(x), float(y)] for x, y in mc.waypoints],
+                  "speed": float(mc.speed)} for mc in moving]
+        with path.open("a") as f:
+            yaml.safe_dump({"moving": items}, f, default_flow_style=None, sort_keys=False)
     return path
 
 

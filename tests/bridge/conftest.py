@@ -135,7 +135,8 @@ def runtime_stats_fixture():
 
 class Watcher:
     """Collects, in a thread: cmd_vel (monotonic receive time, v, w), the runtime's statuses (t, state,
-    rule) and the mock robot's events (t, event dict) and collision count."""
+    rule; and whole, in ``status_log`` as (t, dict)), the mock robot's events (t, event dict) and
+    collision count, and its last status (``mock_status``: sim time, pose, ...)."""
 
     def __init__(self, node: ZenohNode) -> None:
         self.cmd = node.create_subscription("cmd_vel", codec.TWIST_STAMPED, depth=1000)
@@ -145,6 +146,8 @@ class Watcher:
         self.cmds: list[tuple[float, float, float]] = []
         self.states: list[tuple[float, str, str]] = []
         self.events: list[tuple[float, dict]] = []
+        self.status_log: list[tuple[float, dict]] = []
+        self.mock_status: dict = {}
         self.collisions = 0
         self._stop = threading.Event()
         self._t = threading.Thread(target=self._run, daemon=True)
@@ -159,8 +162,10 @@ class Watcher:
                 elif r.topic == self.status.topic:
                     d = json.loads(r.msg.data)
                     self.states.append((r.recv_monotonic_s, d["state"], d.get("rule", "")))
+                    self.status_log.append((r.recv_monotonic_s, d))
                 elif r.topic == self.mock.topic:
                     d = json.loads(r.msg.data)
+                    self.mock_status = d
                     self.collisions = max(self.collisions, int(d["collisions"]))
                     self.events += [(r.recv_monotonic_s, e) for e in d.get("events", [])]
 

@@ -144,6 +144,8 @@ def test_config_errors() -> None:
         MockRobotConfig(rate_factor=0)
     with pytest.raises(ValueError, match="lidar"):
         MockRobotConfig(lidar="lds03")
+    with pytest.raises(ValueError, match="lidar_noise_sigma_m"):
+        MockRobotConfig(lidar_noise_sigma_m=-0.01)
 
 
 def test_wire_qos_of_robot_topics(robot_and_listener) -> None:
@@ -172,6 +174,42 @@ def test_nav2_map_world(session_pair) -> None:
         scan = robot.make_scan()
         assert len(scan.ranges) == 360 and np.any(np.asarray(scan.ranges) > 0)
         assert robot.scans_published >= 2 and robot.collisions == 0
+    finally:
+        node.close()
+
+
+def test_world_file_movers_start_at_their_first_waypoint_and_noise_0_is_bit_identical(session_pair,
+                                                                                    tmp_path) -> None:
+    """--world FILE with a ``moving:`` list: the person stands 1 m ahead at sim time 0 and has
+    walked off sideways 1 s later; with --lidar-noise 0, scans of a still robot in a still world
+    are bit-identical (with the default noise they differ)."""
+    from tb3nav.bridge.cli_mock import add_arguments
+    from tb3nav.sim.nav2map import FREE, OCCUPIED, write_nav2_map
+    from tb3nav.sim.worlds import MovingCircle
+
+    import argparse
+
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    assert p.parse_args([]).lidar_noise is None and p.parse_args(["--lidar-noise", "0"]).lidar_noise == 0.0
+    state = np.full((100, 100), FREE, np.uint8)
+    state[0, :] = state[-1, :] = state[:, 0] = state[:, -1] = OCCUPIED
+    person = MovingCircle(0.2, "loop", waypoints=((1.0, 0.0), (1.0, 6.0)), speed=1.0)
+    yaml_path = write_nav2_map(tmp_path / "hall.yaml", state, 0.05, (-2.5, -2.5, 0.0), moving=(person,))
+    a, _ = session_pair
+    node = ZenohNode(a, "world_robot")
+    try:
+        robot = MockRobot(node, MockRobotConfig(world_yaml=str(yaml_path), start=(0.0, 0.0, 0.0),
+                                                lidar_noise_sigma_m=0.0, lockstep_s=0.0, seed=5))
+        first = np.asarray(robot.make_scan().ranges)
+        assert first[0] == pytest.approx(1.0 + 0.032 - 0.2, abs=1e-5)  # the lidar is 0.032 m behind the centre
+        assert np.array_equal(first[90:270], np.asarray(robot.make_scan().ranges)[90:270])
+        _run(robot, 1.0)
+        later = np.asarray(robot.make_scan().ranges)
+        assert later[0] == pytest.approx(2.45 + 0.032, abs=1e-5)  # gone: the hall's wall
+        assert np.array_equal(first[90:270], later[90:270])  # behind the robot nothing moved: bit-identical
+        noisy = MockRobot(node, MockRobotConfig(world_yaml=str(yaml_path), start=(0.0, 0.0, 0.0), lockstep_s=0.0))
+        assert not np.array_equal(np.asarray(noisy.make_scan().ranges), np.asarray(noisy.make_scan().ranges))
     finally:
         node.close()
 

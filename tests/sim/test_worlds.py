@@ -168,3 +168,47 @@ def test_grid_edges_equal_dda(tmp_path: Path, yaw):
     assert (a > 0).mean() > 0.5
     close = np.isclose(a, b, rtol=0, atol=1e-6)
     assert close.mean() > 0.998  # rays through a cell corner may differ (ties)
+
+
+def test_world_yaml_moving_cylinders_round_trip_and_are_seen(tmp_path: Path):
+    """A map YAML's optional ``moving:`` list: loop cylinders written, read back equal, placed by
+    the world clock (first waypoint at t = 0) and seen by the lidar through the map."""
+    from tb3nav.sim.worlds import MovingCircle
+
+    state = np.full((100, 100), FREE, np.uint8)
+    state[0, :] = state[-1, :] = state[:, 0] = state[:, -1] = OCCUPIED
+    person = MovingCircle(0.2, "loop", waypoints=((1.0, 0.0), (1.0, 6.0)), speed=1.0)
+    y = write_nav2_map(tmp_path / "m.yaml", state, 0.05, (-2.5, -2.5, 0.0), moving=(person,))
+    w = load_nav2_map(y)
+    assert w.moving == (person,) and w.grid is not None
+    assert w.moving_positions(0.0)[0] == pytest.approx([1.0, 0.0])
+    assert w.moving_positions(2.5)[0] == pytest.approx([1.0, 2.5])
+    assert w.moving_positions(8.0)[0] == pytest.approx([1.0, 4.0])  # 6 m out, then 2 m back
+    sim = BatchSim(w, 1, config=SimConfig(lidar_noise_sigma_m=0.0), seed=0)
+    sim.t[:] = 0.0
+    sim.x[:], sim.y[:], sim.yaw[:] = 0.032, 0.0, 0.0  # the lidar (0.032 m behind the centre) at the origin
+    assert sim.scan()[0, 0] == pytest.approx(0.8, abs=1e-6)  # the person's front, 1 m - r ahead
+    sim.t[:] = 2.5
+    assert sim.scan()[0, 0] == pytest.approx(2.45, abs=1e-6)  # gone: the map's wall
+    plain = write_nav2_map(tmp_path / "p.yaml", state, 0.05, (-2.5, -2.5, 0.0))
+    assert load_nav2_map(plain).moving == () and "moving" not in plain.read_text()
+
+
+@pytest.mark.parametrize("entry,match", [
+    ("5", "moving must be a list"),
+    ("[{radius: 0.2, waypoints: [[0, 0], [1, 0]]}]", r"moving\[0\]: expected exactly the keys"),
+    ("[{radius: 0.2, waypoints: [[0, 0], [1, 0]], speed: 1, omega: 2}]", r"moving\[0\]: expected exactly"),
+    ("[{radius: 0.2, waypoints: [[0, 0]], speed: 1}]", r"moving\[0\].waypoints: need at least 2"),
+    ("[{radius: 0.2, waypoints: [[0, 0], [1]], speed: 1}]", r"moving\[0\].waypoints: need at least 2"),
+    ("[{radius: 0.2, waypoints: [[0, 0], [0, 0]], speed: 1}]", "consecutive points"),
+    ("[{radius: 0.2, waypoints: [[0, 0], [.nan, 0]], speed: 1}]", "finite"),
+    ("[{radius: 0, waypoints: [[0, 0], [1, 0]], speed: 1}]", r"moving\[0\].radius"),
+    ("[{radius: 0.2, waypoints: [[0, 0], [1, 0]], speed: -1}]", r"moving\[0\].speed"),
+    ("[{radius: a, waypoints: [[0, 0], [1, 0]], speed: 1}]", "must be numbers"),
+])
+def test_world_yaml_moving_errors_name_the_entry_and_field(tmp_path: Path, entry, match):
+    state = np.full((20, 20), FREE, np.uint8)
+    y = write_nav2_map(tmp_path / "m.yaml", state, 0.05, (0.0, 0.0, 0.0))
+    y.write_text(y.read_text() + f"moving: {entry}\n")
+    with pytest.raises(ValueError, match=match):
+        load_nav2_map(y)
