@@ -170,8 +170,14 @@ def test_a_movers_trail_among_a_few_posts_never_stops_the_robot(live, tmp_path, 
 
 def test_turning_at_1_5_rad_s_near_a_lone_pillar_with_a_rotating_lidar_is_healthy(live, tmp_path) -> None:
     """A rotating lidar (each ray from the pose of its own time) and 50 ms of odometry lag, the
-    robot turning in place at the contract's 1.5 rad/s for 10 s near a lone pillar (r 0.1 m,
-    0.95 m away) in an empty hall: the scans are placed where they were taken, no lidar rule acts."""
+    robot turning left in place at the contract's 1.5 rad/s for 15 s near a lone pillar (r 0.1 m,
+    0.95 m away) in an empty hall: the scans are placed where they were taken, no lidar rule acts.
+
+    Scans at 5.1 Hz (306 rpm, within the LDS-01's 300 +- 10 rpm): turning against the lidar's
+    acquisition order, each revolution leaves a 0.3 rad sector at its seam (just ahead) unswept,
+    and at exactly 5 Hz every pass of the pillar meets the seam at nearly the same phase (set by
+    when the turn started); at 5.1 Hz successive passes meet it at phases 0.36 of a scan apart,
+    so within 15 s one scan has the pillar wholly inside the seam, whatever the start."""
     import dataclasses
 
     from tb3nav.bridge.scripted_policy import write_heading_policy
@@ -182,13 +188,20 @@ def test_turning_at_1_5_rad_s_near_a_lone_pillar_with_a_rotating_lidar_is_health
         contract, actions=ActionSpec(omegas_rad_s=(1.5,), linear_m_s=0.0)))  # one action: (0, 1.5)
     world = hall(tmp_path, "hall_pillar", [(0.9, 0.3, 0.1)])
     live.start(spin, ["--goal=5.0,5.0"], ["--world", str(world), "--start=0.0,0.0,0.0", "--lidar-rotating",
-                                          "--odom-lag-ms", "50"])
+                                          "--odom-lag-ms", "50", "--scan-hz", "5.1"])
     w = live.watch
     assert live.wait_until(lambda: any(c[2] == 1.5 for c in w.cmds), timeout=90), w.states[-5:] + [live.log("runtime")]
-    assert live.sim_time_passes(10.0), live.log("mock")
-    acted = live.acted()
-    assert not acted & LIDAR_RULES, (acted & LIDAR_RULES, live.log("runtime"))
+    assert live.sim_time_passes(15.0), live.log("mock")
     t_spin = next(t for t, _, om in w.cmds if om == 1.5)
+    acted = live.acted()
+    paused = sorted({d["message"] for _, d in w.status_log if d["state"] in LIDAR_RULES or d["rule"] in LIDAR_RULES})
+    assert not acted & LIDAR_RULES, (
+        "RUNTIME BUG (issue 33, reported to the coordinator): a healthy rotating lidar turning left at "
+        "1.5 rad/s leaves the revolution's seam (0.3 rad just ahead) unswept; a scan with the lone pillar "
+        "inside it has 0 valid rays, and the obstacle memory counts the remembered pillar as expected on the "
+        "seam's rays, so the scan reads as 'nothing in range, the rays seen last have gone' "
+        f"(lidar_paused, a zero command, longest {live.longest_s('lidar_paused'):.2f} sim s): {acted & LIDAR_RULES}, "
+        f"{paused}" + live.log("runtime", 8))
     late = [c for c in w.cmds if c[0] > t_spin]
     assert late and all(c[1:] == (0.0, 1.5) for c in late), [c for c in late if c[1:] != (0.0, 1.5)][:3]
     assert abs(w.mock_status["cmd"][1] - 1.5) < 1e-9  # the base turns at 1.5 rad/s
