@@ -295,7 +295,9 @@ class SafetyGuard:
             if odom is not None and len(odom):
                 times = ray_times(scan.geometry, stamp, self.config.ray_time_order)  # no timing given: all at stamp
                 poses = odom.poses_at(times)
-                self._compensate(scan, poses, odom.poses_at(np.array([now]))[0])
+                # now on the stamps' clock: the newest odometry stamp + its age on the adapter's clock
+                ref_t = odom.latest[0] + max(0.0, now - ctx.odom_rx) if ctx.odom_rx is not None else times[-1]
+                self._compensate(scan, poses, odom.poses_at(np.array([ref_t]))[0])
             since = self._ambiguous_since
             trust = since is not None and now - since >= self.config.ambiguous_pause_s
             ctx.check = self.memory.update(scan, ctx.pose, poses, trust_empty=trust)

@@ -196,10 +196,9 @@ def test_turning_at_1_5_rad_s_near_a_lone_pillar_with_a_rotating_lidar_is_health
     acted = live.acted()
     paused = sorted({d["message"] for _, d in w.status_log if d["state"] in LIDAR_RULES or d["rule"] in LIDAR_RULES})
     assert not acted & LIDAR_RULES, (
-        "RUNTIME BUG (issue 33, reported to the coordinator): a healthy rotating lidar turning left at "
-        "1.5 rad/s leaves the revolution's seam (0.3 rad just ahead) unswept; a scan with the lone pillar "
-        "inside it has 0 valid rays, and the obstacle memory counts the remembered pillar as expected on the "
-        "seam's rays, so the scan reads as 'nothing in range, the rays seen last have gone' "
+        "a healthy rotating lidar turning left at 1.5 rad/s leaves the revolution's seam (0.3 rad just ahead) "
+        "unswept; a scan with the lone pillar inside it has 0 valid rays, and a remembered pillar there must not "
+        "count as expected (obstacle_memory: swept rays only) "
         f"(lidar_paused, a zero command, longest {live.longest_s('lidar_paused'):.2f} sim s): {acted & LIDAR_RULES}, "
         f"{paused}" + live.log("runtime", 8))
     late = [c for c in w.cmds if c[0] > t_spin]

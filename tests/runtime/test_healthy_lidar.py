@@ -68,13 +68,15 @@ def test_a_movers_trail_never_latches_lidar_failed():
     assert reached(w)
 
 
-@pytest.mark.parametrize("lag_s", [0.0, 0.05])
-def test_turning_at_1_5_rad_s_near_a_lone_pillar_with_a_rotating_lidar_is_healthy(lag_s):
+@pytest.mark.parametrize("lag_s,bearing", [(0.0, 0.32), (0.05, 0.32), (0.0, 0.1), (0.05, 0.2), (0.0, 0.45),
+                                           (0.0, 1.0)])
+def test_turning_at_1_5_rad_s_near_a_lone_pillar_with_a_rotating_lidar_is_healthy(lag_s, bearing):
     """Each ray taken at its own time during a turn at the contract's 1.5 rad/s, odometry lagging
-    by ``lag_s``: the scans are placed where they were taken, so no lidar rule acts."""
-    pillar = Disc(0.1, fixed(0.9, 0.3))
+    by ``lag_s``, a lone pillar 0.95 m away: the scans are placed where they were taken, and a
+    pillar in the seam a turning revolution leaves unswept is not missing, so no lidar rule acts."""
+    pillar = Disc(0.1, fixed(0.95 * math.cos(bearing), 0.95 * math.sin(bearing)))
     w = World(controller((5.0, 5.0), FakePolicy(fixed=4)), [pillar], rotating=True, odom_lag_s=lag_s)
-    w.run(10.0)
+    w.run(13.0)
     assert not (w.rules() & LIDAR_RULES), w.rules()
     turning = [c for c in w.cmds if c[2] == 1.5]
     assert len(turning) > 30
@@ -330,3 +332,20 @@ def test_guard_step_places_rays_by_the_odometry_history_it_is_given(timed):
             g.step(ranges, w.geometry if timed else LDS, h.latest[1], t, 0.0, 1.5, stamp=stamp, odom=h)
     err = np.abs(np.abs(g.memory.points_odom - pillar) - 0.1).max()
     assert (err < 0.02) if timed else (err > 0.05), err
+
+
+def test_the_collision_arc_sees_the_scan_from_now_on_the_stamps_clock():
+    """Stamps on the robot's wall clock, 1.8e9 s ahead of the runtime's monotonic clock, turning at
+    1.5 rad/s: the scan is placed for the base pose of the newest odometry (+ its age), not the
+    oldest pose of the history (found in the code: 'now' is the adapter's clock)."""
+    c = controller((5.0, 5.0), policy=FakePolicy(fixed=4))
+    skew = 1.8e9
+    walls = np.full(360, 2.0, np.float32)
+    for k in range(60):
+        t = 0.05 * k
+        c.on_odom(0.0, 0.0, 1.5 * t, stamp=skew + t, now=t)
+        if k % 4 == 0:
+            c.on_scan(walls + np.float32(1e-3 * k), ScanGeometry(0.0, LDS.angle_increment, 360, 0.12, 3.5,
+                                                                  time_increment=0.2 / 360), stamp=skew + t - 0.2, now=t)
+    yaw_now = c.guard.ctx.pose_now[2]
+    assert yaw_now == pytest.approx(1.5 * 2.8, abs=1e-6)  # the newest odometry (received with this scan)
