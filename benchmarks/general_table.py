@@ -8,7 +8,9 @@ and with moving obstacles (``training.worldsets.procedural_set``: seeds below th
 range). Policies: the shipped model (ONNX, as the robot runs it), and DWA, continuous-command DWA,
 APF and A* + pure pursuit on the model's observation and action table (the tuned defaults of
 ``training.baselines``), all through ``training.rollout.run_set``. Conditions for the model: nominal,
-range noise sigma 0.03 m + 30 % dropped returns, and LDS-02 scans. Usage::
+range noise sigma 0.03 m + 30 % dropped returns, and LDS-02 scans; for every policy also
+``deployed``: the runtime's safety rules between policy and sim, with a rotating lidar and 50 ms
+odometry lag (``training.deployed.DEPLOYED_SIM``; nominal stays instantaneous). Usage::
 
     python benchmarks/general_table.py --policies dwa,apf,astar      # baselines (cached)
     python benchmarks/general_table.py --policies model --model models/general.onnx
@@ -24,6 +26,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from tb3nav.training.deployed import DEPLOYED_SIM
+
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results" / "general"
 SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural_moving")
@@ -32,7 +36,8 @@ CONDITIONS: dict[str, tuple[str, dict]] = {
     "noise_dropout": ("noise sigma 0.03 m + 30 % dropped returns",
                       {"lidar_noise_sigma_m": 0.03, "dr": {"beam_dropout_prob": 0.3}}),
     "lds02": ("LDS-02 scans", {"lidar_model": "lds02"}),
-    "deployed": ("as deployed: the runtime's safety rules (training/deployed.py) between policy and sim", {}),
+    "deployed": ("as deployed: the runtime's safety rules (training/deployed.py) between policy and sim, a "
+                 "rotating lidar and 50 ms odometry lag", DEPLOYED_SIM),
 }
 POLICY_CONDITIONS = ("nominal", "deployed")  # what every policy runs; the robustness conditions are the model's
 TARGET_SUCCESS = {"stage1": 0.99, "stage2": 0.99, "stage3": 0.90, "stage4": 0.97, "procedural_moving": 0.90}
@@ -154,6 +159,41 @@ def _load(folder: Path = RESULTS) -> dict[tuple[str, str, str], dict]:
     return out
 
 
+def _episodes(folder: Path = RESULTS) -> dict[tuple[str, str, str], list[dict]]:
+    """``{(policy, set, condition): per-episode records}`` of the JSON files in ``folder``."""
+    out = {}
+    for f in sorted(Path(folder).glob("*.json")):
+        d = json.loads(f.read_text())
+        s = d["summary"]
+        out[(s["policy"], s["set"], s["condition"])] = d["episodes"]
+    return out
+
+
+# Rules that must never act on a healthy simulated lidar (issue 33).
+HEALTHY_LIDAR_RULES = ("lidar_failed", "blind_scan", "scan_frozen")
+
+
+def rules_text(summary: dict) -> str:
+    """``name steps (episodes)`` of every rule that acted, most steps first ("-" none; "?" records
+    from before the counts)."""
+    steps, eps = summary.get("rule_steps"), summary.get("rule_episodes") or {}
+    if steps is None:
+        return "?"
+    if not steps:
+        return "-"
+    return ", ".join(f"{k} {v} ({eps.get(k, 0)})" for k, v in sorted(steps.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def stuck_vs_alone(deployed: list[dict], alone: list[dict] | None) -> str:
+    """Stuck episodes as deployed, and how many of them did NOT time out when the policy ran alone
+    (the same scenario: world and index); "-" without an alone run."""
+    stuck = [(e["world"], e["scenario"]) for e in deployed if e["outcome"] == "stuck"]
+    if alone is None:
+        return f"{len(stuck)} (-)"
+    by = {(e["world"], e["scenario"]): e["outcome"] for e in alone}
+    return f"{len(stuck)} ({sum(by.get(k) != 'timeout' for k in stuck)})"
+
+
 def _f(v: float, pct: bool = False) -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "-"
@@ -196,25 +236,48 @@ def render_text(folder: Path = RESULTS) -> str:
                          f"{_f(x['time_efficiency'])} |")
     deployed = [(s, p) for s in SETS for p in POLICIES if (p, s, "deployed") in r]
     if deployed:
+        eps = _episodes(folder)
         lines += ["", "### Alone and as deployed", "",
                   "The same scenarios with the robot's own safety rules between the policy and the simulator "
-                  "(`tb3nav eval --guard`: `training/deployed.py` runs the runtime's `SafetyGuard` per env, the "
-                  "same rule objects the robot runs: collision arc with shield and escape turn, obstacle memory, "
-                  "lidar-failed and open-space rules, limits; the progress rule stays idle, the step limit "
-                  "ends an episode). Alone -> as deployed. 'Drove into it': collisions in which the robot was "
-                  "sent forward in the step of the contact, as a share of all episodes; the rest of the collisions "
-                  "came while it turned in place or stood, a mover striking it (what the safety rules, which stop "
-                  "forward motion, cannot prevent).", "",
-                  "| set | policy | success | collision | drove into it | timeout | T/T_opt | SPL | p5 clearance |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+                  "(`training/deployed.py` runs the runtime's `SafetyGuard` per env, the same rule objects the "
+                  "robot runs: collision arc with shield and escape turn, obstacle memory, lidar and open-space "
+                  "rules, the progress checker, limits), and the robot's sensor timing: a rotating lidar (each ray "
+                  "cast from the pose of its own time in the 0.2 s revolution, stamped at its start; the policy "
+                  "sees that scan too) and odometry 50 ms late at 20 Hz (the guard places each ray by it; the "
+                  "policy's goal distance and heading come from it). The alone runs are the nominal column "
+                  "(an instantaneous lidar, the true pose). Alone -> as deployed. 'Drove into it': collisions in "
+                  "which the robot was sent forward in the step of the contact; 'held by a rule': collisions while "
+                  "an input rule held the robot (e.g. `lidar_failed` standing in a mover's path); the rest came "
+                  "while it turned in place or stood of its own accord, a mover striking it (each a share of all "
+                  "episodes). 'Stuck': the progress checker dropped the goal (no 0.5 m from a checkpoint in 20 s "
+                  "of driving), a failure.", "",
+                  "| set | policy | success | collision | drove into it | held by a rule | timeout | stuck | T/T_opt "
+                  "| SPL | p5 clearance |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for s, p in deployed:
             a, d = r.get((p, s, "nominal")), r[(p, s, "deployed")]
 
             def pair(k: str, pct: bool = False) -> str:
-                return f"{_f(a[k], pct) if a else '-'} -> {_f(d[k], pct)}"
+                return f"{_f(a.get(k), pct) if a else '-'} -> {_f(d.get(k), pct)}"
             lines.append(f"| {s} | {NAMES[p]} | {pair('success_rate', True)} | {pair('collision_rate', True)} | "
-                         f"{pair('collision_driving_rate', True)} | {pair('timeout_rate', True)} | "
+                         f"{pair('collision_driving_rate', True)} | {_f(d.get('collision_held_rate'), True)} | "
+                         f"{pair('timeout_rate', True)} | {_f(d.get('stuck_rate'), True)} | "
                          f"{pair('mean_time_ratio')} | {pair('spl')} | {pair('p5_clearance_m')} |")
+        lines += ["", "#### What the rules did as deployed", "",
+                  "Per set: the steps in which each rule acted (in how many episodes), from `GuardStep.names`. "
+                  f"On a healthy simulated lidar {', '.join(f'`{k}`' for k in HEALTHY_LIDAR_RULES)} must act 0 "
+                  "times; 'stuck (not a timeout alone)': goals the progress checker dropped, and how many of those "
+                  "scenarios did not time out when the policy ran alone (should be 0); collisions held by a "
+                  "rule, per state.", "",
+                  "| set | policy | rules that acted: steps (episodes) | healthy-lidar rules (steps) "
+                  "| stuck (not a timeout alone) | collisions held by |",
+                  "|---|---|---|---|---|---|"]
+        for s, p in deployed:
+            d = r[(p, s, "deployed")]
+            bad = sum((d.get("rule_steps") or {}).get(k, 0) for k in HEALTHY_LIDAR_RULES)
+            held = ", ".join(f"{k} {v}" for k, v in (d.get("collision_held_by") or {}).items()) or "-"
+            lines.append(f"| {s} | {NAMES[p]} | {rules_text(d)} | {bad if 'rule_steps' in d else '?'} | "
+                         f"{stuck_vs_alone(eps[(p, s, 'deployed')], eps.get((p, s, 'nominal')))} | {held} |")
     lines += ["", "### Targets", "", "| target | measured | met |", "|---|---|---|"]
     for s in SETS:
         m = r.get(("model", s, "nominal"))

@@ -26,12 +26,17 @@ from tb3nav.sim.core import BatchSim
 class CommandGuard(Protocol):
     """A filter between policy and sim for the N envs of one BatchSim (e.g. the robot's safety rules).
 
-    ``filter(ranges, pose, t, v, w, geometry) -> (v, w)``: the commands to send, given the scans
-    the policy's states were built from (``ranges``: (N, R) or N rows, in the sim's lidar format
-    from ``BatchSim.sense``: LDS-01 0.0 = no return, LDS-02 NaN; laser frame) with their
-    ``geometry`` (one ``ScanGeometry``, or one per env), ``pose`` (N, 3) x, y, yaw in the odom
-    frame (m, rad), ``t`` (N,) s since each episode's start, proposed ``v`` (N,) m/s, ``w`` (N,)
-    rad/s. ``reset(idx)``: new episodes in envs ``idx`` (a fresh guard, its clock from 0);
+    ``filter(ranges, pose, t, v, w, geometry, stamp, odom, active) -> (v, w)``: the commands to
+    send, given the scans the policy's states were built from (``ranges``: (N, R) or N rows, in
+    the sim's lidar format from ``BatchSim.sense``: LDS-01 0.0 = no return, LDS-02 NaN; laser
+    frame) with their ``geometry`` (one ``ScanGeometry``, or one per env; with a rotating lidar
+    its ``time_increment`` / ``scan_time``), ``pose`` (N, 3) the robot's newest odometry pose
+    (x, y, yaw, odom frame; m, rad; ``BatchSim.odom_pose``), ``t`` (N,) s since each episode's
+    start, proposed ``v`` (N,) m/s, ``w`` (N,) rad/s, the scans' header ``stamp`` (N,) s (same
+    clock as ``t``), ``odom``: None, or with a rotating lidar the odometry received in the last
+    :data:`ODOM_WINDOW_S` (stamps (N, K) s on ``t``'s clock, poses (N, K, 3)), and ``active``
+    (N,) bool: the envs that drive this step (others' commands are ignored).
+    ``reset(idx)``: new episodes in envs ``idx`` (a fresh guard, its clock from 0);
     ``new_goal(idx)``: new goals in envs ``idx``, the episodes going on. ``acted`` (N,) bool:
     whether a rule acted on each env's last command (the training env reports it as
     ``infos["guard_acted"]``).
@@ -40,7 +45,9 @@ class CommandGuard(Protocol):
     acted: np.ndarray
 
     def filter(self, ranges: np.ndarray | Sequence[np.ndarray], pose: np.ndarray, t: np.ndarray, v: np.ndarray,
-               w: np.ndarray, geometry: ScanGeometry | Sequence[ScanGeometry]) -> tuple[np.ndarray, np.ndarray]: ...
+               w: np.ndarray, geometry: ScanGeometry | Sequence[ScanGeometry], stamp: np.ndarray | None = None,
+               odom: tuple[np.ndarray, np.ndarray] | None = None,
+               active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]: ...
 
     def reset(self, idx: np.ndarray) -> None: ...
 
@@ -49,6 +56,9 @@ class CommandGuard(Protocol):
 
 # guard(contract, num_envs) -> CommandGuard: builds the guard of one BatchSim's envs.
 GuardFactory = Callable[[PolicyContract, int], CommandGuard]
+# The odometry a guard gets per step with a rotating lidar (s): covers the revolution (0.2 s)
+# behind the newest odometry pose, plus the lag.
+ODOM_WINDOW_S = 0.5
 
 
 class Actuator:
@@ -93,12 +103,23 @@ class Actuator:
         """Drive every (``active``) env with the commands (v, w) (N,) for one control period;
         returns ``collided`` (N,) bool (a copy). With a guard, ``scan`` (ranges, geometry: the
         scans the states were built from) and ``t`` (N,) s since each episode's start are
-        required, and the guard's commands for (v, w) drive instead."""
+        required, and the guard's commands for (v, w) drive instead: it sees the robot's odometry
+        pose (``BatchSim.odom_pose``: lagged with ``odom_lag_s``), the scans' stamps and, with a
+        rotating lidar, the odometry received (``BatchSim.odometry``) to place each ray by; stamps
+        are moved onto ``t``'s clock. (An instantaneous lidar gets no odometry history: every ray
+        is at the pose.)"""
+        act = np.ones(self.n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
         if self.guard is not None:
             if scan is None or t is None:
                 raise ValueError("Actuator.drive: a guard needs the envs' scans and episode times")
-            pose = np.stack([sim.x, sim.y, sim.yaw], axis=1)
-            v, w = self.guard.filter(scan[0], pose, t, v, w, geometry=scan[1])
+            t = np.asarray(t, dtype=np.float64)
+            shift = t - sim.clock  # the caller's episode clock vs the sim's
+            odom = None
+            if sim.config.lidar_rotating:
+                stamps, poses = sim.odometry(ODOM_WINDOW_S)
+                odom = (stamps + shift[:, None], poses)
+            v, w = self.guard.filter(scan[0], sim.odom_pose(), t, v, w, geometry=scan[1],
+                                     stamp=sim.scan_stamp() + shift, odom=odom, active=act)
         cfg, dr = self.config, self.config.dr
         v_cmd = np.asarray(v, dtype=np.float64)
         w_cmd = np.asarray(w, dtype=np.float64)
@@ -119,7 +140,6 @@ class Actuator:
             if dr.control_period_jitter_s:
                 j = dr.control_period_jitter_s
                 dt = np.maximum(dt + rng.uniform(-j, j, self.n), 1e-3)
-        act = np.ones(self.n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
         if dr.latency_max_s > 0:
             # the previous command drives for the first `latency` s of the step
             lat = np.minimum(self.latency, dt)

@@ -22,6 +22,7 @@ stay the truth (rewards, goal checks).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Sequence
 
@@ -92,6 +93,10 @@ class BatchSim:
         self.free = FreeSpaceSampler(self.arrays)
         self.goals = GoalSampler(world.goal_rule, self.free)
         self.geometry = ScanGeometry.lds01()
+        if config.lidar_rotating:  # the LaserScan's timing fields (time_increment, scan_time)
+            st = float(config.lidar_scan_time_s)
+            self.geometry = dataclasses.replace(self.geometry, time_increment=st / self.geometry.num_ranges,
+                                                scan_time=st)
         self.reducer = ScanReducer(self.contract.state)
         g = self.geometry
         self.ray_angles = g.angle_min + g.angle_increment * np.arange(g.num_ranges, dtype=np.float64)
@@ -385,7 +390,8 @@ class BatchSim:
 
     def scan_timing(self, num_rays: int | None = None) -> tuple[float, float]:
         """(time_increment, scan_time) (s) of a scan of ``num_rays`` (default LDS-01's 360), as the
-        LaserScan states them: (scan_time / n, scan_time) with ``lidar_rotating``, else (0, 0)."""
+        LaserScan states them (and ``sense``'s geometry carries them): (scan_time / n, scan_time)
+        with ``lidar_rotating``, else (0, 0)."""
         if not self.config.lidar_rotating:
             return 0.0, 0.0
         n = self.geometry.num_ranges if num_rays is None else int(num_rays)
@@ -511,7 +517,7 @@ class BatchSim:
         self._raycast(np.cos(ang), np.sin(ang), amin, inc, True, LDS02_RANGE_M[0], LDS02_RANGE_M[1],
                       best, out, rows=rows)
         out[out == 0.0] = np.nan
-        geometry = ScanGeometry(amin, inc, n, *LDS02_REPORTED_RANGE_M)
+        geometry = ScanGeometry(amin, inc, n, *LDS02_REPORTED_RANGE_M, *self.scan_timing(n))
         return out, geometry
 
     def sense(self, rows=None) -> tuple[np.ndarray, ScanGeometry]:

@@ -17,12 +17,12 @@ import numpy as np  # noqa: E402
 from matplotlib import patches, transforms  # noqa: E402
 
 from tb3nav.sim.outcomes import (  # noqa: E402
-    OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_NONE, OUTCOME_TIMEOUT,
+    OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_NONE, OUTCOME_STUCK, OUTCOME_TIMEOUT,
 )
 from tb3nav.sim.worlds import World  # noqa: E402
 
 OUTCOME_COLOURS = {OUTCOME_NONE: "tab:gray", OUTCOME_GOAL: "tab:green", OUTCOME_COLLISION: "tab:red",
-                   OUTCOME_TIMEOUT: "tab:orange"}
+                   OUTCOME_TIMEOUT: "tab:orange", OUTCOME_STUCK: "tab:purple"}
 
 
 def _draw_world(ax, world: World, obstacles: np.ndarray | None = None, t: float | None = None) -> None:
@@ -140,7 +140,7 @@ def draw_trajectories(ax, world: World, trajectories: Sequence[np.ndarray], outc
             ax.plot(tr[:, 0], tr[:, 1], color=col, lw=1.0, alpha=0.85, zorder=4)
             if oc == OUTCOME_COLLISION:
                 ax.plot(tr[-1, 0], tr[-1, 1], "X", color="red", ms=8, mec="k", zorder=7)
-            elif oc == OUTCOME_TIMEOUT:
+            elif oc in (OUTCOME_TIMEOUT, OUTCOME_STUCK):
                 ax.plot(tr[-1, 0], tr[-1, 1], "s", color="orange", ms=6, mec="k", zorder=7)
         if starts is not None and k < len(starts):
             ax.plot(starts[k, 0], starts[k, 1], "o", color=col, ms=4, mec="k", mew=0.4, zorder=5)

@@ -5,63 +5,104 @@
 per training env or mixture slot; one rule object per env, exactly as
 ``tb3nav.runtime.controller.Controller`` builds it): rewire the runtime's rules here and every
 ``--guard`` evaluation and every ``guard=true`` training run follows.
+
+:data:`DEPLOYED_SIM` is what the deployed condition changes in the simulator: a rotating lidar
+(each ray from the pose of its own time in the revolution, stamped at its start) and odometry
+50 ms late (20 Hz), as on the robot; the policy then sees the rotating scan and the lagged pose.
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from typing import Sequence
 
 import numpy as np
 
 from tb3nav.runtime.contract import PolicyContract
+from tb3nav.runtime.odometry import OdomHistory
+from tb3nav.runtime.rules.progress import STUCK
 from tb3nav.runtime.safety import SafetyConfig, SafetyGuard
 from tb3nav.runtime.scan import ScanGeometry
+
+# The simulator of the deployed condition (SimConfig overrides): a spinning LDS-01 (5 Hz) and
+# odometry 50 ms behind the truth (what a TurtleBot3's turtlebot3_node + LDS driver give).
+DEPLOYED_SIM = {"lidar_rotating": True, "odom_lag_s": 0.05}
 
 
 class RuntimeGuard:
     """The robot's ``SafetyGuard`` per env (built as the controller builds it,
-    ``SafetyGuard.for_contract``), fed each step's scan and true pose as the robot's odometry,
-    and asked what the runtime would send (``SafetyGuard.step``): every rule, the obstacle memory
-    included. An episode's guard is new (:meth:`reset`: as the engine's per-episode guards, its
-    clock from 0); a new goal resets the rules' per-goal state as the controller does
-    (:meth:`new_goal`). ``interventions[i]``: steps in which a rule acted (all of env i's
-    episodes); ``acted`` (N,) bool: whether one acted in the last :meth:`filter`.
-    The progress rule needs the goal and stays idle here (the engine's step limit ends a
-    wandering episode)."""
+    ``SafetyGuard.for_contract``), asked what the runtime would send (``SafetyGuard.step``) for
+    each step's scan (with its header stamp and geometry, timing included), the robot's newest
+    odometry pose and an odometry history (``OdomHistory``, 2 s) filled with the odometry the
+    robot has received (the sim's lagged 20 Hz poses): every rule, the obstacle memory (each ray
+    placed at the pose of its own time) and the progress checker included.
+
+    An episode's guard is new (:meth:`reset`: its clock from 0); a new goal resets the rules'
+    per-goal state as the controller does (:meth:`new_goal`). After each :meth:`filter`:
+    ``acted`` (N,) bool (a rule acted), ``held`` (N,) str (the state an input rule's STOP holds
+    the robot in, "" none), ``dropped`` (N,) bool (the progress checker dropped the goal:
+    ``stuck``). Per env since its episode began: ``rule_steps[i]`` (steps each rule acted in,
+    by ``GuardStep.names``); ``interventions[i]``: steps in which a rule acted (all episodes).
+    """
 
     def __init__(self, contract: PolicyContract, num_envs: int, config: SafetyConfig | None = None) -> None:
+        n = int(num_envs)
         self.config = config or SafetyConfig()
         self.contract = contract
-        self.guards = [SafetyGuard.for_contract(self.config, contract) for _ in range(int(num_envs))]
+        self.guards = [SafetyGuard.for_contract(self.config, contract) for _ in range(n)]
+        self.histories = [OdomHistory() for _ in range(n)]
         self.geometry = ScanGeometry.lds01()
-        self.interventions = [0] * int(num_envs)
-        self.acted = np.zeros(int(num_envs), dtype=bool)
+        self.interventions = [0] * n
+        self.rule_steps: list[Counter] = [Counter() for _ in range(n)]
+        self.acted = np.zeros(n, dtype=bool)
+        self.dropped = np.zeros(n, dtype=bool)
+        self.held = np.full(n, "", dtype=object)
 
     def filter(self, ranges: np.ndarray | Sequence[np.ndarray], pose: np.ndarray, t: np.ndarray, v: np.ndarray,
-               w: np.ndarray, geometry: ScanGeometry | Sequence[ScanGeometry] | None = None
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """The runtime's commands (m/s, rad/s) for the proposed (v, w) of every env (see
-        :class:`~tb3nav.sim.actuation.CommandGuard`; ``geometry`` None: LDS-01)."""
+               w: np.ndarray, geometry: ScanGeometry | Sequence[ScanGeometry] | None = None,
+               stamp: np.ndarray | None = None, odom: tuple[np.ndarray, np.ndarray] | None = None,
+               active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The runtime's commands (m/s, rad/s) for the proposed (v, w) of every (``active``) env
+        (see :class:`~tb3nav.sim.actuation.CommandGuard`; ``geometry`` None: LDS-01; ``odom``
+        None: every ray at ``pose``, as for an instantaneous lidar)."""
         out_v, out_w = np.array(v, dtype=np.float64), np.array(w, dtype=np.float64)
         geoms = geometry if isinstance(geometry, (list, tuple)) else [geometry or self.geometry] * len(self.guards)
         for i, g in enumerate(self.guards):
+            if active is not None and not active[i]:
+                continue
+            hist = None
+            if odom is not None:
+                hist = self.histories[i]
+                for s, p in zip(odom[0][i], odom[1][i]):
+                    hist.add(float(s), float(p[0]), float(p[1]), float(p[2]))  # older stamps are ignored
             step = g.step(ranges[i], geoms[i], (float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 2])),
-                          float(t[i]), float(v[i]), float(w[i]))
+                          float(t[i]), float(v[i]), float(w[i]), stamp=None if stamp is None else float(stamp[i]),
+                          odom=hist)
             out_v[i], out_w[i] = step.linear, step.angular
             self.acted[i] = bool(step.names)
+            self.held[i] = step.state
+            self.dropped[i] = step.state == STUCK
             self.interventions[i] += int(self.acted[i])
+            self.rule_steps[i].update(set(step.names))
         return out_v, out_w
 
     def reset(self, idx: np.ndarray) -> None:
-        """New episodes in envs ``idx``: new guards (memory, stamps and rule state from scratch)."""
+        """New episodes in envs ``idx``: new guards and odometry histories (memory, stamps and rule
+        state from scratch), the episode's rule counts from 0."""
         for i in np.asarray(idx, dtype=np.int64).reshape(-1):
             self.guards[i] = SafetyGuard.for_contract(self.config, self.contract)
+            self.histories[i] = OdomHistory()
+            self.rule_steps[i] = Counter()
+            self.acted[i] = self.dropped[i] = False
+            self.held[i] = ""
 
     def new_goal(self, idx: np.ndarray) -> None:
         """New goals in envs ``idx`` (the episodes go on): ``SafetyGuard.reset``, as the controller's
-        ``on_goal`` (per-goal rule state restarts; the obstacle memory is kept)."""
+        ``on_goal`` (per-goal rule state restarts, the progress checker's too; the obstacle memory
+        is kept)."""
         for i in np.asarray(idx, dtype=np.int64).reshape(-1):
             self.guards[i].reset()
+            self.dropped[i] = False
 
 
 def runtime_guard(contract: PolicyContract, num_envs: int) -> RuntimeGuard:

@@ -15,8 +15,10 @@ all worlds step in lockstep so a model acts on one batch. Per control period and
    time, proposed command -> command; as a training env with ``TrainConfig.guard``);
    ``sim.prev_cmd`` = the command sent (what a v2 state sees next period, as on the robot).
 
-An episode ends at its goal (distance < the contract's goal tolerance), on a collision, or at
-its step limit ``ceil(max(min_time_s, time_factor x T_opt) / period)`` (per scenario). The
+An episode ends at its goal (distance < the contract's goal tolerance), on a collision, at
+its step limit ``ceil(max(min_time_s, time_factor x T_opt) / period)`` (per scenario), or, with
+a guard that drops goals (the deployed stack's progress checker: ``guard.dropped``), as
+``stuck`` (a failure). The
 per-episode record and the set summary are :func:`episode_record` and :func:`summarise`
 (pure; see there for every metric). Units: m, s, rad; world frame = odom frame.
 """
@@ -33,7 +35,7 @@ import numpy as np
 
 from tb3nav.runtime.contract import ActionSpec, PolicyContract
 from tb3nav.sim.actuation import GuardFactory
-from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_TIMEOUT
+from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_STUCK, OUTCOME_TIMEOUT
 from tb3nav.training.worldsets import WorldSet, planner_for
 
 
@@ -152,14 +154,36 @@ def _driving_rate(episodes: Sequence[dict[str, Any]]) -> float:
     return sum(v > 0.0 for v in hits) / len(episodes)
 
 
+def _guard_summary(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """What the deployed stack's rules did over a set (records with ``rules``; else {}): steps in
+    which each rule acted (``rule_steps``), episodes in which it acted (``rule_episodes``), and the
+    collisions that came while an input rule held the robot (``collision_held_rate`` over all
+    episodes, ``collision_held_by``: per state), e.g. ``lidar_failed`` standing in a mover's path."""
+    if not any("rules" in e for e in episodes):
+        return {}
+    steps: dict[str, int] = {}
+    eps: dict[str, int] = {}
+    for e in episodes:
+        for name, k in (e.get("rules") or {}).items():
+            steps[name] = steps.get(name, 0) + int(k)
+            eps[name] = eps.get(name, 0) + 1
+    held = [e["held_by"] for e in episodes if e["outcome"] == "collision" and e.get("held_by")]
+    by: dict[str, int] = {}
+    for h in held:
+        by[h] = by.get(h, 0) + 1
+    return {"rule_steps": dict(sorted(steps.items())), "rule_episodes": dict(sorted(eps.items())),
+            "collision_held_rate": len(held) / len(episodes), "collision_held_by": dict(sorted(by.items()))}
+
+
 def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Set metrics from per-episode records: rates over ALL episodes (success, collision,
-    timeout); time to goal (s), path (m) and time ratio T / T_opt over successes; SPL and the
+    timeout, stuck: the goal dropped by a guard's progress checker); time to goal (s), path (m)
+    and time ratio T / T_opt over successes; SPL and the
     old time efficiency over all episodes (failures count 0); min clearance = the smallest
     episode minimum, p5 clearance = the mean of the episodes' 5th percentiles (m); the share of
     episodes that ended driving forward into a contact (``collision_driving_rate``; the rest of
     the collisions happened while the robot turned in place or stood; NaN for records that do
-    not say)."""
+    not say); with a guard's records, what its rules did (:func:`_guard_summary`)."""
     n = len(episodes)
     if n == 0:
         raise ValueError("summarise: no episodes")
@@ -172,6 +196,7 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "collision_rate": sum(e["outcome"] == "collision" for e in episodes) / n,
         "collision_driving_rate": _driving_rate(episodes),
         "timeout_rate": sum(e["outcome"] == "timeout" for e in episodes) / n,
+        "stuck_rate": sum(e["outcome"] == "stuck" for e in episodes) / n,
         "mean_time_to_goal_s": _mean([e["time_s"] for e in ok]),
         "mean_path_length_m": _mean([e["path_length_m"] for e in ok]),
         "mean_time_ratio": _mean([e["time_ratio"] for e in ok]),
@@ -180,6 +205,7 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "min_clearance_m": float(min(mins)) if mins else math.nan,
         "p5_clearance_m": _mean(p5s),
         "mean_optimal_path_m": _mean([e["optimal_path_m"] for e in episodes]),
+        **_guard_summary(episodes),
     }
 
 
@@ -229,9 +255,11 @@ class _Run:
 
     def sense(self) -> None:
         sim = self.sim
+        if self.followers:
+            pose = sim.odom_pose()  # where the robot's odometry says it is (the truth without odom_lag_s)
         for i, f in enumerate(self.followers):
             if self.active[i]:
-                sim.goal_x[i], sim.goal_y[i] = f.target(float(sim.x[i]), float(sim.y[i]))
+                sim.goal_x[i], sim.goal_y[i] = f.target(float(pose[i, 0]), float(pose[i, 1]))
         if self.actuator.guard is not None:
             self.scan = sim.sense()
             self.obs = sim.observe(*self.scan)
@@ -253,23 +281,32 @@ class _Run:
         reached = np.hypot(self.final[:, 0] - sim.x, self.final[:, 1] - sim.y) < sim.contract.goal_tolerance_m
         end_c = act & collided
         end_g = act & ~collided & reached
-        end_t = act & ~end_c & ~end_g & (self.steps >= self.max_steps)
+        dropped = getattr(self.actuator.guard, "dropped", None)  # the guard gave the goal up (stuck)
+        end_s = act & ~end_c & ~end_g & (np.zeros(self.n, dtype=bool) if dropped is None else dropped)
+        end_t = act & ~end_c & ~end_g & ~end_s & (self.steps >= self.max_steps)
         self.outcome[end_c], self.outcome[end_g], self.outcome[end_t] = OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_TIMEOUT
-        self.active = act & ~(end_c | end_g | end_t)
+        self.outcome[end_s] = OUTCOME_STUCK
+        self.active = act & ~(end_c | end_g | end_t | end_s)
 
     def records(self, dt: float) -> list[dict[str, Any]]:
         clear = np.array(self.clear) if self.clear else np.zeros((0, self.n))
         # the forward command last sent (the guard's, if any): an ended env is never driven again, so
         # for a collision it is the command of the contact step (episode_record keeps it for those only)
         sent = self.actuator.prev[:, 0]
+        g = self.actuator.guard
+        rule_steps, held = getattr(g, "rule_steps", None), getattr(g, "held", None)
         out = []
         for i, s in enumerate(self.scen):
             c = clear[:, i]
+            extra = {}
+            if rule_steps is not None:  # what the guard's rules did (the deployed stack)
+                extra["rules"] = dict(sorted(rule_steps[i].items()))
+                extra["held_by"] = (held[i] or None) if self.outcome[i] in (OUTCOME_COLLISION, OUTCOME_STUCK) else None
             out.append(episode_record(int(self.outcome[i]), int(self.steps[i]), dt, float(self.sim.path_length[i]),
                                       float(self.optimal_m[i]), float(self.optimal_s[i]), c[np.isfinite(c)],
                                       int(self.max_steps[i]), float(sent[i]), world=self.world.name, scenario=i,
                                       start=[round(s.start_x, 6), round(s.start_y, 6), round(s.start_yaw, 6)],
-                                      goal=[round(s.goal_x, 6), round(s.goal_y, 6)]))
+                                      goal=[round(s.goal_x, 6), round(s.goal_y, 6)], **extra))
         return out
 
 

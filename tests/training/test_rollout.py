@@ -221,7 +221,7 @@ class Recorder:
         self.n, self.scale, self.calls, self.geometries = n, scale, [], []
         self.acted = np.zeros(n, dtype=bool)
 
-    def filter(self, ranges, pose, t, v, w, geometry):
+    def filter(self, ranges, pose, t, v, w, geometry, **timing):
         self.calls.append((ranges.shape, pose.shape, t.copy(), v.copy(), w.copy()))
         self.geometries.append(geometry)
         return self.scale * v, w
