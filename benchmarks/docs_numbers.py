@@ -9,6 +9,7 @@ Numbers are never typed into these blocks: rerun the benchmark, then ``tb3nav be
 Blocks: ``speed`` (README summary), ``sim`` (docs/sim.md), ``policy`` (docs/export.md),
 ``runtime`` (docs/runtime.md), ``bridge`` (docs/bridge.md), ``learner`` (docs/training.md),
 ``teacher`` (docs/teacher.md: the privileged teacher on the test sets, ``tb3nav bench teacher``),
+``teacher-knowledge`` (docs/teacher.md: each knowledge setting's ceiling and labels/s, the same bench's files),
 ``lockstep`` (docs/results.md: lockstep runs vs separate processes, and the study's wall time),
 ``arm64`` (docs/robot.md: the robot's install on aarch64 under qemu, ``docker/check-arm64.sh``'s
 reports of a first run and a cached rerun, ``benchmarks/results/arm64/``),
@@ -254,6 +255,61 @@ def render_teacher(res: dict[str, dict]) -> str:
         + ("".join(f"; {x}" for x in rings)) + "). Targets: " + "; ".join(checks) + f".\nMeasured by {_where(d)}.\n")
 
 
+KNOWLEDGE = (("map", "future"), ("map", "constant_velocity"), ("seen", "future"), ("seen", "constant_velocity"))
+
+
+def render_teacher_knowledge(res: dict[str, dict]) -> str:
+    """The teacher's ceiling and labelling speed per knowledge setting: teacher.json (the
+    privileged one) and benchmarks/results/teacher/<static>__<movers>.json (``tb3nav bench
+    teacher --static-knowledge S --mover-knowledge M``)."""
+    files = {("map", "future"): res["teacher"], **res.get("teacher_knowledge", {})}
+    rows = ["| set | static obstacles | movers | success | collision | timeout | labels/s | labels per CPU s | "
+            "fields computed | seen-map changes (field kept) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    measured = []
+    for name in TEACHER_NAMES:
+        for key in KNOWLEDGE:
+            d = files.get(key)
+            r = d["sets"].get(name) if d else None
+            if r is None:
+                continue
+            lps = f"{r['labels_per_s']:,.0f}" if r.get("labels_per_s") is not None else "-"
+            lpc = f"{r['labels_per_cpu_s']:,.0f}" if r.get("labels_per_cpu_s") is not None else "-"
+            changes = f"{r['map_changes']} ({r.get('fields_kept', 0)})" if r.get("map_changes") else "0"
+            rows.append(f"| {TEACHER_NAMES[name]} | {key[0]} | {key[1].replace('_', ' ')} | "
+                        f"{100 * r['success_rate']:.1f} % | {100 * r['collision_rate']:.1f} % | "
+                        f"{100 * r['timeout_rate']:.1f} % | {lps} | {lpc} | {r.get('fields_computed', '-')} | "
+                        f"{changes} |")
+    for key in KNOWLEDGE:
+        d = files.get(key)
+        if d is None:
+            measured.append(f"- {key[0]} / {key[1]}: not measured")
+            continue
+        missing = [TEACHER_NAMES[n] for n in TEACHER_NAMES if n not in d["sets"]]
+        measured.append(f"- {key[0]} / {key[1]}: {d['episodes']} scenarios per set, {_where(d)}"
+                        + (f"; not measured: {', '.join(missing)}" if missing else ""))
+    base = files[KNOWLEDGE[0]]["sets"]
+    deltas = []
+    for name in TEACHER_NAMES:
+        parts = []
+        for key in KNOWLEDGE[1:]:
+            r = files[key]["sets"].get(name) if key in files else None
+            if r is None or name not in base:
+                continue
+            parts.append(f"{key[0]} + {key[1].replace('_', ' ')} {100 * (r['success_rate'] - base[name]['success_rate']):+.1f}"
+                         f" / {100 * (r['collision_rate'] - base[name]['collision_rate']):+.1f}")
+        if parts:
+            deltas.append(f"{TEACHER_NAMES[name]}: " + ", ".join(parts))
+    return "\n".join(rows) + (
+        "\n\nAgainst the privileged teacher (success / collision, points): " + "; ".join(deltas) + "."
+        "\n\nThe same sets, seeds and held-out worlds as the table above. labels/s: states the teacher labelled (every env of a world's batch, at every `act`) per "
+        "wall-clock second spent in `act`, one process (it depends on the machine's load, given below); labels per "
+        "CPU s: per second of the process's CPU time in `act` (less dependent on the load); fields computed: "
+        "cost-to-go fields built (Dijkstra + descent); seen-map changes: env maps whose cost or passability "
+        "changed, and (in brackets) those whose field stayed valid (every change beyond what its rollouts "
+        "read). Measured by:\n\n"
+        + "\n".join(measured) + "\n")
+
+
 DQFD_SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural_moving")
 
 
@@ -282,7 +338,8 @@ def _recipe(a: dict[str, Any]) -> str:
     from tb3nav.training.config import TEACHER_FIELDS
 
     if r.get("teacher") and any(r.get(name) for name in TEACHER_FIELDS):  # settings of a teacher that was asked
-        parts.append("teacher " + ", ".join(f"{k} {v:g}" for k, v in sorted(r["teacher"].items())))
+        parts.append("teacher " + ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}"
+                                            for k, v in sorted(r["teacher"].items())))
     if not r.get("demo_steps"):
         return ", ".join(parts + ["no demonstrations"])
     return ", ".join(parts + [f"{r['demo_steps']:,} teacher steps, {100 * r['demo_share']:g} % of each batch, "
@@ -467,7 +524,7 @@ def render_speed(res: dict[str, dict]) -> str:
 RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
     "speed": render_speed, "sim": render_sim, "policy": render_policy, "runtime": render_runtime,
     "bridge": render_bridge, "learner": render_learner, "lockstep": render_lockstep, "teacher": render_teacher,
-    "arm64": render_arm64, "guard": render_guard,
+    "arm64": render_arm64, "guard": render_guard, "teacher-knowledge": render_teacher_knowledge,
     **{block: (lambda res, f=f, cell=cell, col=col: _render_ab(res[f], f, cell, col))
        for block, (f, cell, col) in AB_BLOCKS.items()},
     **{name: (lambda res, name=name: render_study(res[name])) for name in STUDY_SUMMARIES},
@@ -477,6 +534,9 @@ RENDERERS: dict[str, Callable[[dict[str, dict]], str]] = {
 # ---- the blocks in the files ------------------------------------------------------------------
 def load_results(folder: str | Path | None = None) -> dict[str, dict]:
     res = {name: results_io.load(name, folder) for name in (*RESULT_FILES, *SCRIPT_RESULT_FILES)}
+    knowledge = Path(folder if folder is not None else results_io.default_path("teacher").parent) / "teacher"
+    res["teacher_knowledge"] = {tuple(p.stem.split("__")): json.loads(p.read_text())
+                                for p in sorted(knowledge.glob("*__*.json"))}
     arm64 = Path(folder if folder is not None else results_io.default_path("arm64").parent) / "arm64"
     res["arm64"] = {name: results_io.load(name, arm64) for name in (*ARM64_RUNS, *ARM64_OTHER_QEMU)}
     repo = Path(folder).resolve().parents[1] if folder is not None else REPO  # <repo>/benchmarks/results

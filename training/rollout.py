@@ -175,15 +175,19 @@ def _guard_summary(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "collision_held_rate": len(held) / len(episodes), "collision_held_by": dict(sorted(by.items()))}
 
 
+SUCCESS_WITHIN_S = 100.0  # the fixed horizon of ``success_100s_rate`` (s): the step limit's floor
+
+
 def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Set metrics from per-episode records: rates over ALL episodes (success, collision,
-    timeout, stuck: the goal dropped by a guard's progress checker); time to goal (s), path (m)
-    and time ratio T / T_opt over successes; SPL and the
-    old time efficiency over all episodes (failures count 0); min clearance = the smallest
-    episode minimum, p5 clearance = the mean of the episodes' 5th percentiles (m); the share of
-    episodes that ended driving forward into a contact (``collision_driving_rate``; the rest of
-    the collisions happened while the robot turned in place or stood; NaN for records that do
-    not say); with a guard's records, what its rules did (:func:`_guard_summary`)."""
+    """Set metrics from per-episode records: rates over ALL episodes (success, success within
+    :data:`SUCCESS_WITHIN_S` (one horizon; the step limit grows with T_opt), collision, timeout,
+    stuck: the goal dropped by a guard's progress checker); time to goal (s), path (m) and time
+    ratio T / T_opt over successes; SPL and the old time efficiency over all episodes (failures
+    count 0); min clearance = the smallest episode minimum, p5 clearance = the mean of the
+    episodes' 5th percentiles (m); the share of episodes that ended driving forward into a
+    contact (``collision_driving_rate``; the rest of the collisions happened while the robot
+    turned in place or stood; NaN for records that do not say); with a guard's records, what its
+    rules did (:func:`_guard_summary`)."""
     n = len(episodes)
     if n == 0:
         raise ValueError("summarise: no episodes")
@@ -193,6 +197,7 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return {
         "episodes": n,
         "success_rate": len(ok) / n,
+        "success_100s_rate": sum(e["time_s"] <= SUCCESS_WITHIN_S + 1e-9 for e in ok) / n,
         "collision_rate": sum(e["outcome"] == "collision" for e in episodes) / n,
         "collision_driving_rate": _driving_rate(episodes),
         "timeout_rate": sum(e["outcome"] == "timeout" for e in episodes) / n,
