@@ -33,7 +33,7 @@ late subscribers (rclpy does; the repeats are harmless there). On rclpy without 
 topics are left out and :attr:`MockRobot.notes` says so.
 
 Lidar timing: by default every ray of a scan is cast from the pose at publication (an
-instantaneous lidar: stamp = now, ``time_increment`` 0, ``scan_time`` = 1 / scan_hz). With
+instantaneous lidar: stamp = now, ``time_increment`` and ``scan_time`` 0: all rays at the stamp). With
 ``lidar_rotating`` each ray is cast from the pose (and the movers) of its own acquisition time in
 the last revolution, with the LDS driver's convention (``SimConfig.lidar_rotating``): stamp = the
 revolution's start (now - scan_time), ``time_increment = scan_time / n``, and ray i acquired at
@@ -308,8 +308,8 @@ class MockRobot:
     def _scan_timing(self, n: int) -> tuple[float, float, float]:
         """(stamp, time_increment, scan_time) of a scan of n rays sensed now (stamp clock units)."""
         period = 1.0 / self.config.scan_hz
-        if not self.config.lidar_rotating:
-            return self._stamp(), 0.0, period
+        if not self.config.lidar_rotating:  # every ray at the stamp: no timing claimed (the runtime reads
+            return self._stamp(), 0.0, 0.0  # a scan_time or time_increment as rays spread over a revolution)
         wall = self.config.rate_factor if self.config.stamp_clock == "monotonic" else 1.0
         return self._stamp(period), period / n / wall, period / wall
 

@@ -78,7 +78,7 @@ def test_lds01_scan_odom_clock_rates_and_format(robot_and_listener) -> None:
     r = np.asarray(s.ranges)
     assert np.all(np.isfinite(r)) and np.all((r == 0.0) | ((r >= 0.12) & (r <= 3.5)))
     assert r[0] > 1.5  # stage 1 from the origin: the +x wall at 1.85 m (lidar 0.032 m behind)
-    assert len(s.intensities) == 360 and math.isclose(s.scan_time, 0.2, rel_tol=1e-6)
+    assert len(s.intensities) == 360 and s.scan_time == 0.0 and s.time_increment == 0.0  # instantaneous
     assert codec.stamp_to_sec(s.header.stamp) == pytest.approx(2.0, abs=0.21)
     o = odoms[-1]
     assert o.header.frame_id == "odom" and o.child_frame_id == "base_footprint"
@@ -224,7 +224,7 @@ def test_lidar_and_odometry_timing(robot_and_listener) -> None:
     start with time_increment = scan_time / n, and its ray i is what a single ray cast from the
     pose of stamp + (n - 1 - i) * time_increment returns (the LDS driver's order); lagged
     odometry is stamped at its pose's true time, published odom_lag_s later. Without the options:
-    every ray from the pose now, time_increment 0, odometry of now."""
+    every ray from the pose now, time_increment and scan_time 0, odometry of now."""
     from tb3nav.sim.config import SimConfig
     from tb3nav.sim.core import BatchSim
 
@@ -241,11 +241,10 @@ def test_lidar_and_odometry_timing(robot_and_listener) -> None:
     period = 1.0 / cfg.scan_hz
     for s in scans[2:]:
         stamp, n = codec.stamp_to_sec(s.header.stamp), len(s.ranges)
-        assert s.scan_time == pytest.approx(period)
         if cfg.lidar_rotating:
-            assert s.time_increment == pytest.approx(period / n, rel=1e-6)
-        else:
-            assert s.time_increment == 0.0
+            assert s.scan_time == pytest.approx(period) and s.time_increment == pytest.approx(period / n, rel=1e-6)
+        else:  # all rays at the stamp: no timing claimed
+            assert s.scan_time == 0.0 and s.time_increment == 0.0
         published = round(stamp + (period if cfg.lidar_rotating else 0.0), 6)  # a multiple of the period
         assert published == pytest.approx(round(published / period) * period, abs=1e-6)
         r = np.asarray(s.ranges, dtype=np.float64)
