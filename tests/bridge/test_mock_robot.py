@@ -144,6 +144,21 @@ def test_config_errors() -> None:
         MockRobotConfig(rate_factor=0)
     with pytest.raises(ValueError, match="lidar"):
         MockRobotConfig(lidar="lds03")
+    with pytest.raises(ValueError, match="odom_lag_s"):
+        MockRobotConfig(odom_lag_s=-0.05)
+
+
+def test_timing_flags_of_the_cli() -> None:
+    import argparse
+
+    from tb3nav.bridge.cli_mock import add_arguments
+
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    a = p.parse_args(["--lidar-rotating", "--odom-lag-ms", "50"])
+    assert a.lidar_rotating is True and a.odom_lag_ms == 50.0
+    a = p.parse_args([])
+    assert a.lidar_rotating is False and a.odom_lag_ms == 0.0
     with pytest.raises(ValueError, match="lidar_noise_sigma_m"):
         MockRobotConfig(lidar_noise_sigma_m=-0.01)
 
