@@ -358,6 +358,7 @@ class SafetyGuard:
         """The command rules on the policy's command, against the last scan and the memory."""
         for rule in self.command_rules:
             linear, angular = rule.filter(self.ctx, linear, angular, names)
+        self.ctx.held = COLLISION_STOP in names  # the arc holds the robot: not the policy's lack of progress
         return linear, angular
 
     def step(self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry, pose: tuple[float, float, float],

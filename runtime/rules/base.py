@@ -55,6 +55,7 @@ class SafetyContext:
     lidar_paused_until: float | None = None
     scan_base: np.ndarray | None = None  # each return seen from the base now (complex, m), if placed
     pose_now: tuple[float, float, float] | None = None  # the base pose the scan was placed for
+    held: bool = False  # the last command's forward motion was stopped by the collision arc
 
 
 class InputRule:

@@ -236,6 +236,13 @@ def test_progress_is_displacement_so_a_detour_away_from_the_goal_is_progress():
         rule.observe_progress(ctx, 0.1 * k)
     verdict = rule.check(ctx, 21.5)
     assert verdict is not None and verdict.drop_goal and verdict.rule == "stuck"
+    rule.reset()  # standing, held by the collision arc (a mover in the way): the time counts half
+    ctx.held = True
+    for k in range(500):
+        rule.observe_progress(ctx, 0.1 * k)
+        if rule.check(ctx, 0.1 * k) is not None:
+            break
+    assert 39.5 <= 0.1 * k <= 40.5, k
 
 
 def test_each_ray_is_placed_at_the_pose_of_its_own_time():
