@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("tb3nav.sim.cli", "simulator tools: render a world, print world info"),
     "train": ("tb3nav.training.cli_train", "train a DDQN policy in the simulator"),
     "eval": ("tb3nav.training.cli_eval", "evaluate a checkpoint or ONNX model on seeded scenarios"),
+    "distill": ("tb3nav.training.cli_distill", "distil the privileged teacher into a student (supervised DAgger)"),
     "average": ("tb3nav.training.cli_average", "average the weights of a run's checkpoints (SWA)"),
     "plot": ("tb3nav.training.cli_plot", "plot learning curves of runs"),
     "sweep": ("tb3nav.training.cli_sweep", "a grid of training runs on Ray (resumable) and the study summary"),

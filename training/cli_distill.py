@@ -1,0 +1,56 @@
+"""``tb3nav distill``: supervised DAgger from the privileged teacher into a student (training/distill.py)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from tb3nav.training.config import PRESETS, ConfigError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--preset", choices=PRESETS, default="general",
+                        help="the TrainConfig preset of the worlds, contract and student network")
+    parser.add_argument("--out", type=Path, required=True, help="run folder, e.g. runs/NAME")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="DistillConfig field (rounds=4, label=soft, ...) or train.X for a TrainConfig field "
+                             "(train.hidden=[256,256], train.teacher.horizon_s=4.8); repeatable")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="Ray labelling workers (default: one per core; 0 = label in this process); the "
+                             "dataset is the same bytes whatever this is")
+    parser.add_argument("--address", default=None, help="a Ray cluster address (default: a local Ray on 127.0.0.1)")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out (kept chunks, last.pt)")
+    parser.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+
+
+def main(args: argparse.Namespace) -> int:
+    import os
+
+    from tb3nav.training.distill import DistillConfig, Distiller, RunFolderExists, parse_distill_set
+
+    try:
+        over = parse_distill_set(args.overrides)
+        if args.resume and (args.out / "config.json").exists():
+            saved = json.loads((args.out / "config.json").read_text())["distill"]
+            if over:
+                raise ConfigError("--resume: the config is the run's own (config.json); no --set")
+            dcfg = DistillConfig.from_dict(saved)
+        else:
+            dcfg = DistillConfig.from_dict({"preset": args.preset, **over})
+    except ConfigError as exc:
+        print(f"tb3nav distill: {exc}", file=sys.stderr)
+        return 2
+    if args.print_config:
+        print(json.dumps({"distill": dcfg.to_dict(), "train": dcfg.train_config().to_dict()}, indent=2, sort_keys=True))
+        return 0
+    workers = (os.cpu_count() or 1) if args.workers is None else int(args.workers)
+    try:
+        d = Distiller(dcfg, args.out, workers=workers, address=args.address, resume=args.resume)
+    except (RunFolderExists, ConfigError) as exc:
+        print(f"tb3nav distill: {exc}", file=sys.stderr)
+        return 2
+    report = d.run()
+    print(json.dumps(report["summary"], indent=1))
+    return 0
