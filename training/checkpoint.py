@@ -91,8 +91,9 @@ def network_config_from_dict(d: dict[str, Any]) -> NetworkConfig:
     if unknown:
         raise ValueError(f"network config: unknown field(s) {sorted(unknown)}")
     d = dict(d)
-    if "hidden" in d:
-        d["hidden"] = tuple(int(h) for h in d["hidden"])
+    for key in ("hidden", "conv_channels", "scan_shape"):
+        if key in d:
+            d[key] = tuple(int(h) for h in d[key])
     return NetworkConfig(**d)
 
 

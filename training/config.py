@@ -85,6 +85,11 @@ class TrainConfig:
     dropout: float = 0.2
     activation: str = "relu"
     dueling: bool = False  # Q = V + A - mean(A) heads (Wang et al. 2016); init_from a plain net keeps its Q
+    # a 1-D circular convolution over the beams of the state's scans before the MLP (network.ScanConv):
+    # channels per layer (() = off), its odd kernel, and range-rate channels (newer - older scan)
+    conv_channels: tuple[int, ...] = ()
+    conv_kernel: int = 5
+    conv_rates: bool = False
     # warm start from a narrower state: StateSpec fields (over this run's contract.state) of a state
     # that min-pools from this one, e.g. {"beam_angles_deg": [0, 15, ..., 345], "history_len": 3};
     # the network then reads that pooled view plus a zero-initialised layer on the whole state
@@ -151,6 +156,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+        object.__setattr__(self, "conv_channels", tuple(int(c) for c in self.conv_channels))
         object.__setattr__(self, "sim", dict(self.sim))
         object.__setattr__(self, "mixture", dict(self.mixture))
         object.__setattr__(self, "teacher", dict(self.teacher))
@@ -202,6 +208,8 @@ class TrainConfig:
         self._check_prioritized()
         self._check_exact_resume()
         self.pool_groups()  # ConfigError if pool_from is not a pooling of this run's state
+        if self.conv_channels:
+            self.network_config()  # ConfigError on a bad conv (kernel, pooling)
         if self.episodes == 0 and self.minutes == 0 and self.total_steps == 0:
             raise ConfigError("episodes/minutes/total_steps: at least one stop condition must be > 0")
         try:
@@ -291,13 +299,20 @@ class TrainConfig:
     def network_config(self):  # -> NetworkConfig (import torch lazily)
         from tb3nav.training.network import NetworkConfig
 
-        return NetworkConfig(hidden=self.hidden, dropout=self.dropout, activation=self.activation,
-                             pool_groups=self.pool_groups(), dueling=self.dueling)
+        st = self.contract.state
+        conv = dict(conv_channels=self.conv_channels, conv_kernel=self.conv_kernel, conv_rates=self.conv_rates,
+                    scan_shape=(st.history_len, st.num_beams)) if self.conv_channels else {}
+        try:
+            return NetworkConfig(hidden=self.hidden, dropout=self.dropout, activation=self.activation,
+                                 pool_groups=self.pool_groups(), dueling=self.dueling, **conv)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
 
     # ---- serialisation ------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
         d["hidden"] = list(self.hidden)
+        d["conv_channels"] = list(self.conv_channels)
         d["sim"], d["mixture"] = json.loads(json.dumps(self.sim)), json.loads(json.dumps(self.mixture))
         d["teacher"] = json.loads(json.dumps(self.teacher))
         d["pool_from"] = json.loads(json.dumps(self.pool_from))

@@ -77,6 +77,7 @@ def check_supported(cfg: TrainConfig) -> None:
              "guard": (not cfg.guard, "must be false (the lockstep envs step without the safety rules)"),
              "pool_from": (not cfg.pool_from, "must be empty (the batched backward is the plain MLP's)"),
              "dueling": (not cfg.dueling, "must be false (the batched backward is the plain MLP's)"),
+             "conv_channels": (not cfg.conv_channels, "must be empty (the batched backward is the plain MLP's)"),
              "prioritized": (not cfg.prioritized, "must be false (lockstep replays are uniform)"),
              "uses_teacher": (not cfg.uses_teacher, "must be false (the lockstep envs have no teacher)")}
     for name, (ok, why) in rules.items():

@@ -18,6 +18,13 @@ class NetworkConfig:
     (:func:`tb3nav.training.pooling.pool_groups`): view input ``j`` = the minimum of the state's
     entries ``pool_groups[j]``; see :class:`QNetwork`. ``dueling``: Q = V + A - mean(A) (Wang et
     al., 2016) over the last hidden layer instead of one linear output.
+
+    ``conv_channels`` (empty = off): a 1-D circular convolution over the beams in front of the
+    MLP (:class:`ScanConv`): the state's first ``scan_shape = (scans, beams)`` entries (the v2
+    layout, newest scan first) as ``scans`` input channels (plus ``scans - 1`` range-rate
+    channels, newer minus older scan, with ``conv_rates``), one Conv1d of kernel
+    ``conv_kernel`` per entry with wrap-around padding; its flattened output and the rest of
+    the state (goal, extras) feed the MLP.
     """
 
     hidden: tuple[int, ...] = (64, 64)
@@ -25,21 +32,76 @@ class NetworkConfig:
     activation: str = "relu"  # relu | tanh | elu
     pool_groups: tuple[tuple[int, ...], ...] = ()
     dueling: bool = False
+    conv_channels: tuple[int, ...] = ()
+    conv_kernel: int = 5
+    conv_rates: bool = False
+    scan_shape: tuple[int, ...] = ()  # (scans, beams) of the state's head, with conv_channels
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         object.__setattr__(self, "pool_groups", tuple(tuple(int(i) for i in g) for g in self.pool_groups))
+        object.__setattr__(self, "conv_channels", tuple(int(c) for c in self.conv_channels))
+        object.__setattr__(self, "scan_shape", tuple(int(c) for c in self.scan_shape))
         if any(not g or min(g) < 0 for g in self.pool_groups):
             raise ValueError("network pool_groups: every group needs >= 1 index >= 0")
+        if self.conv_channels:
+            if len(self.scan_shape) != 2 or min(self.scan_shape) < 1:
+                raise ValueError("network conv_channels: needs scan_shape = (scans, beams), both >= 1")
+            if self.conv_kernel < 1 or self.conv_kernel % 2 == 0 or self.conv_kernel > self.scan_shape[1]:
+                raise ValueError("network conv_kernel: must be odd, >= 1 and <= the number of beams")
+            if min(self.conv_channels) < 1:
+                raise ValueError("network conv_channels: every layer needs >= 1 channel")
+            if self.pool_groups:
+                raise ValueError("network conv_channels: not with pool_groups")
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["hidden"] = list(self.hidden)
         d["pool_groups"] = [list(g) for g in self.pool_groups]
+        d["conv_channels"] = list(self.conv_channels)
+        d["scan_shape"] = list(self.scan_shape)
         return d
 
 
 _ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
+
+
+class ScanConv(nn.Module):
+    """state (B, state_dim) -> (B, C x beams + state_dim - scans x beams): circular 1-D convs over
+    the beams of the state's scans (see :class:`NetworkConfig`), then the rest of the state.
+
+    Wrap-around padding is written as slices and a concatenation (ONNX Slice + Concat at
+    opset 17; ``Pad`` mode ``wrap`` needs opset 19).
+    """
+
+    def __init__(self, config: "NetworkConfig") -> None:
+        super().__init__()
+        self.scans, self.beams = config.scan_shape
+        self.rates = bool(config.conv_rates)
+        self.pad = config.conv_kernel // 2
+        width = self.scans + (self.scans - 1 if self.rates else 0)
+        convs = []
+        for c in config.conv_channels:
+            convs.append(nn.Conv1d(width, c, config.conv_kernel))
+            width = c
+        self.convs = nn.ModuleList(convs)
+        self.act = _ACTIVATIONS[config.activation]()
+        self.out_channels = width
+
+    def forward(self, state: torch.Tensor) -> torch.Tensor:
+        n = self.scans * self.beams
+        x = state[:, :n].reshape(-1, self.scans, self.beams)  # row i = the scan i periods ago
+        if self.rates:
+            x = torch.cat([x, x[:, :-1] - x[:, 1:]], dim=1)
+        p = self.pad
+        for conv in self.convs:
+            if p:
+                x = torch.cat([x[:, :, -p:], x, x[:, :, :p]], dim=2)
+            x = self.act(conv(x))
+        return torch.cat([x.flatten(1), state[:, n:]], dim=1)
+
+    def output_dim(self, state_dim: int) -> int:
+        return self.out_channels * self.beams + state_dim - self.scans * self.beams
 
 
 class QNetwork(nn.Module):
@@ -71,6 +133,12 @@ class QNetwork(nn.Module):
         layers: list[nn.Module] = []
         pool = config.pool_groups
         width = len(pool) if pool else self.state_dim
+        self.conv: ScanConv | None = None
+        if config.conv_channels:
+            if config.scan_shape[0] * config.scan_shape[1] > self.state_dim:
+                raise ValueError(f"network scan_shape {config.scan_shape}: more entries than state_dim {state_dim}")
+            self.conv = ScanConv(config)
+            width = self.conv.output_dim(self.state_dim)
         for h in config.hidden:
             layers += [nn.Linear(width, int(h)), _ACTIVATIONS[config.activation]()]
             width = int(h)
@@ -92,7 +160,7 @@ class QNetwork(nn.Module):
     def forward(self, state: torch.Tensor) -> torch.Tensor:
         last = len(self.net) - 1  # the output Linear (the advantage head when dueling)
         if self.full is None:
-            h = state
+            h = state if self.conv is None else self.conv(state)
             for layer in islice(self.net, 0, last):
                 h = layer(h)
         else:
