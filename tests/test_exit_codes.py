@@ -27,6 +27,7 @@ CASES = [  # (argv, a part of the message)
     (["train", "--stage", "1", "--set", "lrr=1e-3", "--out", "/nonexistent/run"], "did you mean lr?"),
     (["train", "--stage", "1", "--set", "simm.lidar_noise_sigma_m=0", "--out", "/nonexistent/run"],
      "did you mean sim.lidar_noise_sigma_m?"),
+    (["distill", "--out", "/nonexistent/run", "--set", "roundz=3"], "unknown key 'roundz'"),
     (["average", "/nonexistent/a.pt", "/nonexistent/b.pt", "--out", "/nonexistent/c.pt"], "no such file"),
     (["plot", "/nonexistent/run", "-o", "/nonexistent/p.png"], "no readable runs"),
     (["sweep", "--out", "/nonexistent/sweep", "--stages", "9"], "9 is not one of"),

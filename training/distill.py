@@ -531,14 +531,24 @@ class Distiller:
                     continue
                 entry = {"round": r, "teacher_share": teacher_share(r, dc.beta_p),
                          "noise_prob": dc.noise_prob if r == 0 else 0.0}
+                earlier = [x for x in self.report["rounds"] if x["round"] == r]  # labelled before a resume
+                if earlier:
+                    entry.update({k: earlier[0][k] for k in ("labels", "label_wall_s", "labels_per_s")
+                                  if k in earlier[0]})
                 self.log(f"round {r}: labelling {dc.chunks_in(r)} chunks (teacher share {entry['teacher_share']:.3f})")
-                entry.update(self.label_round(r))
+                done = self.label_round(r)
+                if done:  # labels/s over all of this round's labelling (a resumed round adds its parts)
+                    entry["labels"] = entry.get("labels", 0) + done["labels"]
+                    entry["label_wall_s"] = round(entry.get("label_wall_s", 0.0) + done["label_wall_s"], 1)
+                    entry["labels_per_s"] = round(entry["labels"] / max(entry["label_wall_s"], 1e-9), 1)
                 chunks = [c for c in self.data.meta["chunks"] if c["round"] == r]
                 entry["round_labels"] = sum(c["rows"] for c in chunks)
                 entry["driven"] = {k: sum(c["stats"][k] for c in chunks) for k in ("goals", "collisions", "timeouts")}
                 entry["teacher_executed"] = round(float(np.mean([c["stats"]["teacher_executed"] for c in chunks])), 4)
                 entry["chunk_wall_s_sum"] = round(sum(c["stats"]["wall_s"] for c in chunks), 1)
                 self.log(f"round {r}: {entry}")
+                self.report["rounds"] = [x for x in self.report["rounds"] if x["round"] != r] + [dict(entry)]
+                self._write_report()  # the labelling's numbers survive a kill during training
                 entry.update(self.train_round(r, net, opt))
                 save_checkpoint(student_path, _checkpoint(dc, self.cfg, net, opt, {"round": r, "rows": entry["train_rows"]}))
                 self.report["rounds"] = [x for x in self.report["rounds"] if x["round"] != r] + [entry]

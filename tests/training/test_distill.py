@@ -225,8 +225,10 @@ def test_killed_mid_round_resumes_to_the_same_dataset_and_weights(tmp_path):
     assert (part / "last.pt").exists() and not (part / "rounds" / "student-r0.pt").exists()
     with pytest.raises(Exception, match="already holds a run"):
         Distiller(cfg, part, workers=0, log=lambda s: None)
-    Distiller(cfg, part, workers=0, resume=True, log=lambda s: None).run()
+    rep = Distiller(cfg, part, workers=0, resume=True, log=lambda s: None).run()
     assert _bytes(part) == _bytes(full)
+    # the labelling numbers of the killed attempt (chunk 1 of round 0: 4 envs x chunk_steps) are kept
+    assert rep["rounds"][0]["labels"] == 4 * cfg.chunk_steps and rep["rounds"][0]["label_wall_s"] > 0
     a = torch.load(full / "final.pt", weights_only=True)["model"]
     b = torch.load(part / "final.pt", weights_only=True)["model"]
     assert all(bool((a[k] == b[k]).all()) for k in a)
