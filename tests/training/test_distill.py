@@ -254,3 +254,22 @@ def test_labelling_on_local_ray_gives_the_same_bytes_as_in_process(tmp_path, mon
     Distiller(cfg, tmp_path / "serial", workers=0, log=lambda s: None).run()
     Distiller(cfg, tmp_path / "ray", workers=2, log=lambda s: None).run()
     assert _bytes(tmp_path / "serial") == _bytes(tmp_path / "ray")
+
+
+def test_cli_runs_resumes_and_refuses_a_changed_config(tmp_path, capsys):
+    """`tb3nav distill`: config.json holds the DistillConfig and the resolved TrainConfig; a second
+    start without --resume, or a --resume with --set, exits 2; --resume of a finished run is a no-op."""
+    from tb3nav.cli import main
+
+    out = tmp_path / "run"
+    sets = [f"--set={k}={json.dumps(v)}" for k, v in {**TINY, "rounds": 1}.items()]
+    assert main(["distill", "--out", str(out), "--workers", "0", *sets]) == 0
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["distill"]["rounds"] == 1 and saved["train"]["preset"] == "general"
+    assert saved["train"]["mixture"]["envs_per_slot"] == 2
+    assert main(["distill", "--out", str(out), "--workers", "0", *sets]) == 2
+    assert main(["distill", "--out", str(out), "--resume", "--set", "rounds=2"]) == 2
+    before = _bytes(out)
+    assert main(["distill", "--out", str(out), "--workers", "0", "--resume"]) == 0
+    assert _bytes(out) == before
+    assert "already holds a run" in capsys.readouterr().err
