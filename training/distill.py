@@ -48,16 +48,13 @@ LABEL_MODES = ("hard", "soft")
 class DistillConfig:
     """Everything that defines a distillation run (saved as config.json).
 
-    preset / train: the TrainConfig (preset + overrides) that gives the worlds (mixture, DR),
-    the contract, the student network and ``teacher`` (TeacherConfig fields); ``train.mixture``
-    is overridden with ``envs_per_slot`` (robots per slot of one chunk). rounds: DAgger rounds
-    after round 0. chunks_round0 / chunks_per_round: labelling chunks of round 0 / of each later
-    round; chunk_steps: vector steps per chunk. noise_prob: round 0's share of random actions.
-    beta_p: the teacher's share of control in round r is beta_p ** r. label: hard (cross-entropy
-    on the teacher's action) | soft (on softmax(-cost / soft_temperature_m), cost in m, the
-    teacher's best primitive cost per first action). updates_per_round: gradient updates after
-    each round on the aggregated dataset (uniform minibatches of batch_size); checkpoint_every:
-    updates between training checkpoints. lr / weight_decay: AdamW's.
+    preset / train: the TrainConfig (worlds, DR, contract, student network, ``teacher`` fields);
+    its mixture gets ``envs_per_slot`` robots per slot. rounds: DAgger rounds after round 0, of
+    chunks_round0 / chunks_per_round chunks of chunk_steps vector steps. noise_prob: round 0's
+    share of random actions; beta_p: the teacher's share of control in round r is beta_p ** r.
+    label: hard (CE on the teacher's action) | soft (on softmax(-cost / soft_temperature_m),
+    cost in m). updates_per_round: AdamW updates (lr, weight_decay) of batch_size rows of the
+    aggregated dataset after each round; checkpoint_every: updates between checkpoints.
     """
 
     preset: str = "general"
