@@ -98,6 +98,7 @@ class BatchSim:
         self.goal_index = np.full(n, -1, dtype=np.int64)
         self.path_length = np.zeros(n)
         self.collided = np.zeros(n, dtype=bool)
+        self.episodes = np.zeros(n, dtype=np.int64)  # episodes started per env (reset_envs calls)
         self.sigma = np.full(n, float(config.lidar_noise_sigma_m))
         self._first = np.ones(n, dtype=bool)
         self._active = np.ones(n, dtype=bool)
@@ -145,7 +146,7 @@ class BatchSim:
         d = {name: getattr(self, name).copy() for name in _STATE_ARRAYS}
         d.update(seed=int(self.seeded_with), rng=self.rng.bit_generator.state, off_buf=self._off_buf.copy(),
                  off_pos=int(self._off_pos), history_beams=self.history.beams.copy(),
-                 history_fresh=self.history.fresh.copy())
+                 history_fresh=self.history.fresh.copy(), episodes=self.episodes.copy())
         return d
 
     def set_state(self, state: dict) -> None:
@@ -159,6 +160,8 @@ class BatchSim:
             cur[...] = new
         self.history.beams[...] = np.asarray(state["history_beams"])
         self.history.fresh[...] = np.asarray(state["history_fresh"])
+        if "episodes" in state:  # absent in states saved before the counter existed
+            self.episodes[...] = np.asarray(state["episodes"])
         self.rng.bit_generator.state = state["rng"]
         self._off_buf = np.asarray(state["off_buf"], dtype=np.int64).copy()
         self._off_pos = int(state["off_pos"])
@@ -195,6 +198,7 @@ class BatchSim:
         if idx.size == 0:
             return idx
         cfg = self.config
+        self.episodes[idx] += 1
         self.path_length[idx] = 0.0
         self.collided[idx] = False
         self.history.reset(idx)
