@@ -48,12 +48,16 @@ def test_config_checks_and_set_parsing():
     assert chunk_seed(0, 1, 2) != chunk_seed(0, 2, 1)
 
 
-def test_labels_equal_the_teachers_act_on_the_same_states():
+@pytest.mark.parametrize("knowledge", [{}, {"static_knowledge": "seen", "mover_knowledge": "constant_velocity"}],
+                         ids=["privileged", "observable"])
+def test_labels_equal_the_teachers_act_on_the_same_states(knowledge):
     """Replaying a chunk's executed actions from the same reset: the teacher's act on every
-    visited state (same history) is the label, and the states are the dataset's."""
+    visited state (same history) is the label, and the states are the dataset's (the privileged
+    teacher and the observable one, train.teacher settings)."""
     from tb3nav.training.envs import make_teacher, make_train_env
 
-    cfg = _cfg(noise_prob=0.4)
+    cfg = _cfg(noise_prob=0.4, train={**TINY["train"], "teacher": knowledge})
+    assert cfg.train_config().teacher == knowledge
     rows = label_chunk(cfg.to_dict(), 0, 1, None)
     assert 0.5 < rows["stats"]["teacher_executed"] < 0.8  # noise replaced some actions
     tcfg = cfg.train_config()
