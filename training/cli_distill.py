@@ -22,6 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "dataset is the same bytes whatever this is")
     parser.add_argument("--address", default=None, help="a Ray cluster address (default: a local Ray on 127.0.0.1)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out (kept chunks, last.pt)")
+    parser.add_argument("--refit", type=int, default=0, metavar="UPDATES",
+                        help="after the run (or of a finished one, with --resume): that many more updates of final.pt "
+                             "on the whole dataset, learning rate on a cosine to 0 -> refit-UPDATES.pt")
     parser.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
 
 
@@ -52,5 +55,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"tb3nav distill: {exc}", file=sys.stderr)
         return 2
     report = d.run()
+    if args.refit > 0:
+        d.refit(int(args.refit))
     print(json.dumps(report["summary"], indent=1))
     return 0

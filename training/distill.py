@@ -568,5 +568,57 @@ class Distiller:
         self.log(f"done: {s}")
         return self.report
 
+    def refit(self, updates: int) -> Path:
+        """After the run: ``updates`` more updates of ``final.pt`` on the whole aggregated dataset
+        with the learning rate decayed on a cosine from ``lr`` to 0 (DAgger's last fit on the
+        aggregate); seeded (round index ``rounds + 1``). Writes ``refit-<updates>.pt``."""
+        import math
+
+        import torch
+
+        from tb3nav.training.checkpoint import save_checkpoint
+
+        dc = self.dcfg
+        if not (self.out / "final.pt").exists():
+            raise RuntimeError(f"{self.out}: no final.pt to refit (finish the run first)")
+        torch.set_num_threads(dc.torch_threads)
+        net, opt = self._net_and_opt()
+        self._load_into(self.out / "final.pt", net, opt)
+        rows = self.data.rows
+        obs, label, cost = self.data.array("obs"), self.data.array("label"), self.data.array("cost")
+        t0 = time.perf_counter()
+        net.train()
+        r = dc.rounds + 1
+        losses = []
+        seg_len = dc.checkpoint_every
+        for seg in range(-(-updates // seg_len)):
+            n_up = min(seg_len, updates - seg * seg_len)
+            idx = batch_indices(dc.seed, r, seg, n_up, dc.batch_size, rows)
+            for u in range(n_up):
+                k = seg * seg_len + u
+                for g in opt.param_groups:
+                    g["lr"] = dc.lr * 0.5 * (1.0 + math.cos(math.pi * k / updates))
+                rows_u = np.sort(idx[u])
+                x = torch.from_numpy(np.asarray(obs[rows_u]))
+                y = torch.from_numpy(np.asarray(label[rows_u]).astype(np.int64))
+                cst = torch.from_numpy(np.asarray(cost[rows_u])) if dc.label == "soft" else None
+                loss = distill_loss(net(x), y, cst, dc.label, dc.soft_temperature_m)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                losses.append(float(loss.item()))
+        wall = time.perf_counter() - t0
+        for g in opt.param_groups:
+            g["lr"] = dc.lr
+        path = self.out / f"refit-{updates}.pt"
+        save_checkpoint(path, _checkpoint(dc, self.cfg, net, opt, {"round": dc.rounds, "refit_updates": updates}))
+        acc = [self.accuracy(net, q) for q in range(dc.rounds + 1)]
+        self.report.setdefault("refits", {})[str(updates)] = {
+            "train_wall_s": round(wall, 1), "mean_loss_last_segment": round(float(np.mean(losses[-seg_len:])), 4),
+            "label_accuracy_per_round": acc}
+        self._write_report()
+        self.log(f"refit: {updates} updates in {wall:.1f} s -> {path.name}, accuracy per round {acc}")
+        return path
+
     def _write_report(self) -> None:
         atomic_write_text(self.out / "report.json", json.dumps(self.report, indent=1, sort_keys=True) + "\n")

@@ -274,6 +274,13 @@ def test_cli_runs_resumes_and_refuses_a_changed_config(tmp_path, capsys):
     assert main(["distill", "--out", str(out), "--workers", "0", *sets]) == 2
     assert main(["distill", "--out", str(out), "--resume", "--set", "rounds=2"]) == 2
     before = _bytes(out)
-    assert main(["distill", "--out", str(out), "--workers", "0", "--resume"]) == 0
+    assert main(["distill", "--out", str(out), "--workers", "0", "--resume", "--refit", "5"]) == 0
     assert _bytes(out) == before
+    import torch
+
+    a = torch.load(out / "final.pt", weights_only=True)["model"]
+    b = torch.load(out / "refit-5.pt", weights_only=True)["model"]
+    assert any(not bool((a[k] == b[k]).all()) for k in a)  # refit trained on from final.pt
+    rep = json.loads((out / "report.json").read_text())
+    assert len(rep["refits"]["5"]["label_accuracy_per_round"]) == 2
     assert "already holds a run" in capsys.readouterr().err
