@@ -1,7 +1,12 @@
-"""The privileged teacher: a planner that sees what the robot cannot (training time only).
+"""The teacher: a planner that, by default, sees what the robot cannot (training time only).
 
-It reads the simulator's truth: the static map, the robot's true pose, and the moving
-cylinders' true trajectories. Per world it rasterises the static obstacles
+By default (the privileged teacher) it reads the simulator's truth: the static map, the robot's
+true pose, and the moving cylinders' true trajectories. ``TeacherConfig.static_knowledge="seen"``
+plans on what the lidar has seen so far this episode instead of the map, and
+``mover_knowledge="constant_velocity"`` on the movers' current positions and velocities
+extrapolated instead of their future (docs/teacher.md).
+
+Per world it rasterises the static obstacles
 (:func:`tb3nav.sim.occupancy.rasterise`: exact clearance of every cell centre) and per goal
 it computes a cost-to-go field by Dijkstra (:func:`tb3nav.sim.teacher_kernels.distance_field`)
 over the cells where the robot's disc fits, with a cost multiplier that grows near obstacles
@@ -13,7 +18,8 @@ exact unicycle arcs, checked against the static clearance and against the movers
 true future positions; the first action of the best collision-free primitive is taken (cost:
 the field at the end + the turn still needed, minus a bonus for reaching the goal).
 
-It has no random state: the same sim state gives the same actions (deterministic per seed).
+It has no random state: the same sim state gives the same actions (deterministic per seed; a
+``seen`` teacher's state includes its maps, :meth:`Teacher.get_state`).
 Frames and units: world frame = odom frame, m, s, rad.
 
 - :class:`Teacher`: the teacher of one BatchSim (``act() -> (N,) actions``).
@@ -360,13 +366,13 @@ class Teacher:
         stale = np.nonzero(stale & active)[0]
         for i in stale:
             around = (float(sim.x[i]), float(sim.y[i])) if self.window_fields else None
-            f, head, _, box, fmax = self._field_entry(float(goal[i, 0]), float(goal[i, 1]), int(self.map_version[i]),
-                                                      int(self.clear_of[i]), around)
+            f, head, centre, box, fmax = self._field_entry(float(goal[i, 0]), float(goal[i, 1]),
+                                                           int(self.map_version[i]), int(self.clear_of[i]), around)
             self.fields[i], self.headings[i] = f, head
             if self.seen:
                 self._box[i], self._fmax[i] = box, fmax
-            if around is not None:
-                self._window[i] = around
+            if centre is not None:
+                self._window[i] = centre  # a cached field's own centre (within the slack of the robot)
         self.prev_omega[stale[new_goal[stale]]] = 0.0
         self._goal[stale] = goal[stale]
         self._field_version[stale] = self.map_version[stale]
