@@ -106,6 +106,7 @@ def test_sigint_while_connecting_exits_0(endpoint, procs, wait_until) -> None:
 def test_sigint_during_start_up_exits_0() -> None:
     """SIGINT before any handler is installed (during imports / model loading) exits 0 too."""
     code = ("import os, signal, sys\n"
+            "signal.signal(signal.SIGINT, signal.default_int_handler)\n"  # a shell's background job ignores it
             "from tb3nav import cli_run\n"
             "orig = cli_run._dispatch\n"
             "def interrupted(args):\n"

@@ -187,6 +187,8 @@ def test_the_table_shows_rule_counts_and_stuck_against_alone(tmp_path):
     eps = d["episodes"]
     for e in eps:
         e["rules"], e["held_by"] = {}, None
+        if e["outcome"] == "stuck":  # the stored drops: this test counts its own one
+            e["outcome"] = "timeout"
     eps[0]["rules"] = {"collision_stop": 4, "lidar_failed": 3}
     eps[1]["rules"] = {"collision_stop": 2}
     hit = next(e for e in eps if e["outcome"] == "collision")

@@ -101,7 +101,7 @@ class _PassGuard:
     def new_goal(self, idx):
         pass
 
-    def filter(self, ranges, pose, t, v, w, geometry=None):
+    def filter(self, ranges, pose, t, v, w, geometry=None, **timing):
         return v, w
 
 
