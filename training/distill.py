@@ -331,6 +331,21 @@ def distill_loss(logits: Any, label: Any, cost: Any, mode: str, temperature_m: f
     return -(target * torch.log_softmax(logits, dim=1)).sum(dim=1).mean()
 
 
+def _update(net: Any, opt: Any, obs: np.ndarray, label: np.ndarray, cost: np.ndarray, rows: np.ndarray,
+            dc: "DistillConfig") -> float:
+    """One supervised update on dataset ``rows`` (sorted); returns the loss."""
+    import torch
+
+    x = torch.from_numpy(np.asarray(obs[rows]))
+    y = torch.from_numpy(np.asarray(label[rows]).astype(np.int64))
+    cst = torch.from_numpy(np.asarray(cost[rows])) if dc.label == "soft" else None
+    loss = distill_loss(net(x), y, cst, dc.label, dc.soft_temperature_m)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    return float(loss.item())
+
+
 def batch_indices(seed: int, r: int, segment: int, updates: int, batch: int, rows: int) -> np.ndarray:
     """(updates, batch) uniform row indices of one training segment of round ``r`` (seeded)."""
     return np.random.default_rng([int(seed), int(r), int(segment), 2]).integers(0, rows, size=(updates, batch))
@@ -482,15 +497,7 @@ class Distiller:
             n_up = min(seg_len, dc.updates_per_round - seg * seg_len)
             idx = batch_indices(dc.seed, r, seg, n_up, dc.batch_size, rows)
             for u in range(n_up):
-                rows_u = np.sort(idx[u])  # sorted reads of the memory map
-                x = torch.from_numpy(np.asarray(obs[rows_u]))
-                y = torch.from_numpy(np.asarray(label[rows_u]).astype(np.int64))
-                cst = torch.from_numpy(np.asarray(cost[rows_u])) if dc.label == "soft" else None
-                loss = distill_loss(net(x), y, cst, dc.label, dc.soft_temperature_m)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                losses.append(float(loss.item()))
+                losses.append(_update(net, opt, obs, label, cost, np.sort(idx[u]), dc))  # sorted memory-map reads
             counters = {"round": r, "segments_done": seg + 1, "rows": rows}
             save_checkpoint(last, _checkpoint(dc, self.cfg, net, opt, counters))
         wall = time.perf_counter() - t0
@@ -598,15 +605,7 @@ class Distiller:
                 k = seg * seg_len + u
                 for g in opt.param_groups:
                     g["lr"] = dc.lr * 0.5 * (1.0 + math.cos(math.pi * k / updates))
-                rows_u = np.sort(idx[u])
-                x = torch.from_numpy(np.asarray(obs[rows_u]))
-                y = torch.from_numpy(np.asarray(label[rows_u]).astype(np.int64))
-                cst = torch.from_numpy(np.asarray(cost[rows_u])) if dc.label == "soft" else None
-                loss = distill_loss(net(x), y, cst, dc.label, dc.soft_temperature_m)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                losses.append(float(loss.item()))
+                losses.append(_update(net, opt, obs, label, cost, np.sort(idx[u]), dc))
         wall = time.perf_counter() - t0
         for g in opt.param_groups:
             g["lr"] = dc.lr
