@@ -520,3 +520,8 @@ class VectorTeacher:
                 t = self._teachers[id(s)] = Teacher(s, self.config)
             out.append(t.act(part))
         return np.concatenate(out).astype(np.int64)
+
+    def costs(self) -> np.ndarray:
+        """(num_envs, A) each env's best primitive cost per first action after :meth:`act`
+        (every slot's :attr:`Teacher.cost`, in env order)."""
+        return np.concatenate([self._teachers[id(s)].cost for s in self._sims()])

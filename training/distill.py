@@ -229,7 +229,7 @@ class Dataset:
 def teacher_costs(vteacher: Any) -> np.ndarray:
     """(num_envs, A) each env's best primitive cost per first action (m) after ``vteacher.act()``
     (the per-slot :attr:`Teacher.cost`)."""
-    return np.concatenate([vteacher._teachers[id(s)].cost for s in vteacher._sims()])  # noqa: SLF001
+    return vteacher.costs()
 
 
 def student_actions(net: Any, obs: np.ndarray) -> np.ndarray:
