@@ -183,7 +183,7 @@ class ObstacleMemory:
         in_view = None if full else b < n * g.angle_increment
         if yaw.size > 1:  # a scan taken while turning leaves a seam no ray swept: nothing is seen there
             off = np.abs(np.remainder(b - idx * g.angle_increment + np.pi, TWO_PI) - np.pi)
-            swept = off <= 1.5 * g.angle_increment
+            swept = off <= g.angle_increment
             in_view = swept if in_view is None else in_view & swept
         r = np.abs(d)
         raw = scan.raw.take(idx)
@@ -232,7 +232,7 @@ class ObstacleMemory:
         lost = expected > 0 and missing >= max(1.0, self.fail_fraction * expected)
         failed = (lost and span >= self.fail_min_span_deg and missing >= min(self.fail_min_rays, expected)
                   and near <= (1.0 - self.fail_fraction) * typical)
-        ambiguous = not failed and missing > 0 and scan.valid_count == 0
+        ambiguous = not failed and missing >= 2 and scan.valid_count == 0  # one missing ray is noise
         return failed, ambiguous, MemoryCheck(expected, missing, failed, int(self._pos.size), self.fail_fraction,
                                               ambiguous, span)
 

@@ -235,11 +235,15 @@ def test_memory_clears_only_on_a_valid_return_at_or_beyond_it():
 
 
 def test_memory_is_never_cleared_by_age_only_by_leaving_the_window():
+    """A post (two rays) then only empty scans, never trusted (no pause elapsed): kept."""
     m = ObstacleMemory(window_m=2.0)
-    m.update(_reading(_one_return(0, 1.0)), (0.0, 0.0, 0.0))
+    post = _one_return(0, 1.0)
+    post[1] = 1.0
+    m.update(_reading(post), (0.0, 0.0, 0.0))
+    n = len(m)
     for _ in range(1000):  # any number of empty scans later
-        m.update(_reading(np.zeros(360, np.float32)), (0.0, 0.0, 0.0))
-    assert len(m) == 1
+        assert m.update(_reading(np.zeros(360, np.float32)), (0.0, 0.0, 0.0)).ambiguous
+    assert len(m) == n >= 1
     m.update(_reading(np.zeros(360, np.float32)), (-1.5, 0.0, 0.0))  # 2.5 m away: out of the window
     assert len(m) == 0
 
@@ -253,9 +257,12 @@ def test_rep117_plus_inf_clears_and_minus_inf_is_an_obstacle():
     m.update(_reading(walls), (0.0, 0.0, 0.0))
     assert not any(abs(p - 1.0) < 0.02 for p in m.points_odom)
     m = ObstacleMemory(encoding="rep117")
-    m.update(_reading(_one_return(0, 1.0, fill=np.inf)), (0.0, 0.0, 0.0))
+    post = _one_return(0, 1.0, fill=np.inf)
+    post[1] = 1.0
+    m.update(_reading(post), (0.0, 0.0, 0.0))
+    n = len(m)
     assert m.update(_reading(np.full(360, np.inf, np.float32)), (0.0, 0.0, 0.0)).ambiguous  # only +inf: kept
-    assert len(m) == 1
+    assert len(m) == n >= 1
     m.update(_reading(np.full(360, np.inf, np.float32)), (0.0, 0.0, 0.0), trust_empty=True)  # after the pause
     assert len(m) == 0
     lds = ObstacleMemory(encoding="lds")
