@@ -136,7 +136,7 @@ class ObstacleMemory:
         self._typical.append(near)
         if proj is not None:
             idx, r, visible, cleared, no_return, beyond, posinf, full = proj
-            zero = no_return & beyond & ~posinf
+            zero = no_return & beyond & ~posinf & (r <= scan.geometry.range_max)  # within what the lidar sees
             self._zeros = np.where(zero, self._zeros + 1, 0).astype(np.int32)
             need = np.where(r > self.protect_range_m, self.zero_clear_scans, self.protect_scans)
             drop = cleared | posinf | (zero & (self._zeros >= need))
