@@ -234,10 +234,9 @@ def _describe(name: str, msg: Any) -> str:
 def log_hold_budget(log: Any, controller: Controller, watchdog_rate_hz: float) -> tuple[float, float]:
     """Log the worst case a command is held on old data (s, m); warn if beyond the guard's look-ahead."""
     s = controller.config.safety
-    controller.guard.watchdog_period_s = 1.0 / watchdog_rate_hz
+    controller.guard.set_watchdog_period(1.0 / watchdog_rate_hz)
     hold, travel = worst_case_hold(s, watchdog_rate_hz, controller.guard.max_linear_m_s,
                                    controller.guard.stale.scan_timeout())
-    controller.guard.hold_s = hold
     text = (f"tb3nav: stale input stops the robot within {hold:.2f} s of the last scan/odom (scan timeout "
             f"{controller.guard.stale.scan_timeout():g} s, learned from the lidar's period up to "
             f"{s.stale_timeout_max_s:g} s, + watchdog period {1.0 / watchdog_rate_hz:.3f} s): at most "

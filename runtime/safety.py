@@ -253,7 +253,9 @@ class SafetyGuard:
         self._ambiguous_since: float | None = None
         self.hold_changed = False  # the hold moved since the adapter last logged it
         self.watchdog_period_s = 0.05  # the adapter's watchdog period (s): the hold's second term
-        self.hold_s = worst_case_hold(config, 1.0 / self.watchdog_period_s, 0.0)[0]
+        self.hold_s = 0.0
+        self._update_hold()
+        self.hold_changed = False
 
     @classmethod
     def for_contract(cls, config: SafetyConfig, contract: Any, robot_model: str | None = None) -> "SafetyGuard":
@@ -321,13 +323,18 @@ class SafetyGuard:
         self.ctx.scan_base = (odom - complex(ref[0], ref[1])) * np.exp(-1j * ref[2])
         self.ctx.pose_now = (float(ref[0]), float(ref[1]), float(ref[2]))
 
+    def set_watchdog_period(self, period_s: float) -> None:
+        """The adapter's watchdog period (s): the hold (and the arc's horizon) follow it."""
+        self.watchdog_period_s = float(period_s)
+        self._update_hold()
+
     def _update_hold(self) -> None:
-        """The worst-case hold from the learned scan timeout; the arc's horizon grows to cover it."""
+        """The worst-case hold from the learned scan timeout; the arc's horizon covers it."""
         hold = worst_case_hold(self.config, 1.0 / self.watchdog_period_s, 0.0, self.stale.scan_timeout())[0]
         if abs(hold - self.hold_s) > 1e-3:
-            self.hold_s = hold
             self.hold_changed = True
-            self.collision.set_horizon(max(self.config.horizon_s, hold))
+        self.hold_s = hold
+        self.collision.set_horizon(max(self.config.horizon_s, hold))
 
     def observe_odom(self, pose: tuple[float, float, float], stamp: float, now: float) -> bool:
         """An odometry pose (odom frame) with its stamp; False when it is not new."""
