@@ -25,6 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--refit", type=int, default=0, metavar="UPDATES",
                         help="after the run (or of a finished one, with --resume): that many more updates of final.pt "
                              "on the whole dataset, learning rate on a cosine to 0 -> refit-UPDATES.pt")
+    parser.add_argument("--refit-label", choices=("hard", "soft"), default=None,
+                        help="the refit's label mode (default: the run's); writes refit-LABEL-UPDATES.pt")
     parser.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
 
 
@@ -56,6 +58,6 @@ def main(args: argparse.Namespace) -> int:
         return 2
     report = d.run()
     if args.refit > 0:
-        d.refit(int(args.refit))
+        d.refit(int(args.refit), args.refit_label)
     print(json.dumps(report["summary"], indent=1))
     return 0

@@ -575,17 +575,20 @@ class Distiller:
         self.log(f"done: {s}")
         return self.report
 
-    def refit(self, updates: int) -> Path:
+    def refit(self, updates: int, label: str | None = None) -> Path:
         """After the run: ``updates`` more updates of ``final.pt`` on the whole aggregated dataset
         with the learning rate decayed on a cosine from ``lr`` to 0 (DAgger's last fit on the
-        aggregate); seeded (round index ``rounds + 1``). Writes ``refit-<updates>.pt``."""
+        aggregate); seeded (round index ``rounds + 1``). ``label``: the loss's label mode (None:
+        the run's). Writes ``refit-<updates>.pt`` (``refit-<label>-<updates>.pt`` for another mode)."""
         import math
 
         import torch
 
         from tb3nav.training.checkpoint import save_checkpoint
 
-        dc = self.dcfg
+        dc = self.dcfg if label in (None, self.dcfg.label) else dataclasses.replace(self.dcfg, label=label)
+        if dc.label not in LABEL_MODES:
+            raise ConfigError(f"refit label: {dc.label!r} is not one of {list(LABEL_MODES)}")
         if not (self.out / "final.pt").exists():
             raise RuntimeError(f"{self.out}: no final.pt to refit (finish the run first)")
         torch.set_num_threads(dc.torch_threads)
@@ -609,10 +612,11 @@ class Distiller:
         wall = time.perf_counter() - t0
         for g in opt.param_groups:
             g["lr"] = dc.lr
-        path = self.out / f"refit-{updates}.pt"
+        name = f"{updates}" if dc.label == self.dcfg.label else f"{dc.label}-{updates}"
+        path = self.out / f"refit-{name}.pt"
         save_checkpoint(path, _checkpoint(dc, self.cfg, net, opt, {"round": dc.rounds, "refit_updates": updates}))
         acc = [self.accuracy(net, q) for q in range(dc.rounds + 1)]
-        self.report.setdefault("refits", {})[str(updates)] = {
+        self.report.setdefault("refits", {})[name] = {
             "train_wall_s": round(wall, 1), "mean_loss_last_segment": round(float(np.mean(losses[-seg_len:])), 4),
             "label_accuracy_per_round": acc}
         self._write_report()

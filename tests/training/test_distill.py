@@ -283,4 +283,11 @@ def test_cli_runs_resumes_and_refuses_a_changed_config(tmp_path, capsys):
     assert any(not bool((a[k] == b[k]).all()) for k in a)  # refit trained on from final.pt
     rep = json.loads((out / "report.json").read_text())
     assert len(rep["refits"]["5"]["label_accuracy_per_round"]) == 2
+    # a refit with the other label mode: its own file and report entry, another loss, the run's config kept
+    assert main(["distill", "--out", str(out), "--workers", "0", "--resume", "--refit", "5", "--refit-label", "soft"]) == 0
+    c = torch.load(out / "refit-soft-5.pt", weights_only=True)["model"]
+    assert any(not bool((b[k] == c[k]).all()) for k in b)
+    rep = json.loads((out / "report.json").read_text())
+    assert set(rep["refits"]) == {"5", "soft-5"} and rep["refits"]["soft-5"]["mean_loss_last_segment"] != rep["refits"]["5"]["mean_loss_last_segment"]
+    assert json.loads((out / "config.json").read_text())["distill"]["label"] == "hard"
     assert "already holds a run" in capsys.readouterr().err
