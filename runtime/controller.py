@@ -41,13 +41,14 @@ import numpy as np
 
 from tb3nav.runtime import messages
 from tb3nav.runtime.contract import ROBOT_MODELS, PolicyContract
-from tb3nav.runtime.odometry import OdomHistory
 from tb3nav.runtime.path_follow import PathFollowConfig, PathFollower, check_path
 from tb3nav.runtime.rules.base import Verdict
 from tb3nav.runtime.rules.stale import PeriodEstimator
-from tb3nav.runtime.safety import SafetyConfig, SafetyGuard
+from tb3nav.runtime.safety import REJECTED, SILENT, STOPPED, Proposal, SafetyConfig, SafetyGuard
 from tb3nav.runtime.scan import ScanGeometry, ScanReducer
-from tb3nav.runtime.stamps import StampCheck
+from tb3nav.runtime.stamps import (  # noqa: F401 - the stamp events are part of the status vocabulary
+    BAD_ODOM, BAD_SCAN, ODOM_STAMP_BACKWARDS, ODOM_STAMP_SKEW, SCAN_STAMP_BACKWARDS, SCAN_STAMP_SKEW,
+)
 from tb3nav.runtime.state import (
     ScanHistory, build_state, build_state_v2, check_goal, check_pose, goal_distance_heading,
 )
@@ -61,12 +62,6 @@ FAULT_STATES = frozenset({"stale", "error", "lidar_failed", "lidar_unproven", "l
 GOAL_DISTANCE_CLIPPED = "goal_distance_clipped"
 GOAL_REFUSED = "goal_refused"
 PATH_REFUSED = "path_refused"
-BAD_SCAN = "bad_scan"
-BAD_ODOM = "bad_odom"
-SCAN_STAMP_BACKWARDS = "scan_stamp_backwards"
-ODOM_STAMP_BACKWARDS = "odom_stamp_backwards"
-SCAN_STAMP_SKEW = "scan_stamp_skew"
-ODOM_STAMP_SKEW = "odom_stamp_skew"
 INTERNAL_ERROR = "internal_error"
 
 
@@ -261,13 +256,9 @@ class Controller:
         self._stopped = False
         self._pose: tuple[float, float, float] | None = None
         self._odom_stamp: float | None = None
-        self._odom_history = OdomHistory()  # each ray of a scan is placed at the pose of its time
         self._odom_frames: set[str] = set()
         self._scan_stamp: float | None = None
         self._last_log: dict[str, float] = {}
-        s = self.config.safety
-        self._scan_stamps = StampCheck("scan", s.max_stamp_skew_s)
-        self._odom_stamps = StampCheck("odom", s.max_stamp_skew_s)
         self._acted_stamp: float | None = None  # stamp of the last scan the policy acted on
         self._scan_dt = 0.0  # stamp interval of the last two scans (s)
         self._scan_period = PeriodEstimator()  # by stamps: the history's spacing
@@ -366,30 +357,18 @@ class Controller:
         try:
             check_pose(float(x), float(y), float(yaw))
             stamp = float(stamp)
-            if not math.isfinite(stamp):
-                raise ValueError(f"odom stamp: must be finite, got {stamp}")
         except (TypeError, ValueError) as exc:
             return self._reject("odom", BAD_ODOM, str(exc), now)
-        checked = self._odom_stamps.check(stamp, now)
-        if checked.note:
-            self._note(checked.note, key="odom_clock")
-        if checked.reject:
-            return self._reject("odom", ODOM_STAMP_SKEW, checked.reject, now)
-        if self._odom_stamp is not None and stamp < self._odom_stamp:
-            back = self._odom_stamp - stamp
-            if back <= self.config.safety.clock_reset_s:
-                return self._reject("odom", ODOM_STAMP_BACKWARDS,
-                                    f"odom stamp went backwards by {back:.3f} s", now)
-            self._warn(f"tb3nav: odom stamp jumped back {back:.1f} s: taking it as a clock reset", key="odom_reset")
-            self.guard.clock_reset()
-            self._odom_history.clear()
         pose = (float(x), float(y), float(yaw))
-        if not self.guard.observe_odom(pose, stamp, now):
+        step = self.guard.on_odom(pose, stamp, now, driving=self._goal is not None and not self._reached)
+        self._logs(step.logs)
+        if step.outcome == REJECTED:
+            return self._reject("odom", step.event, step.message, now, record=False)
+        if step.frozen:
             self.counters["frozen"] += 1
-            return self._frozen(now)
+            return self._stop_for(step.verdicts, now, record=False) if step.verdicts else None
         self._pose = pose
         self._odom_stamp = stamp
-        self._odom_history.add(stamp, *pose)
         if frame_id:
             self._odom_frames.add(messages.normalize_frame(frame_id))
         return None
@@ -414,49 +393,67 @@ class Controller:
     def _on_scan(self, ranges: np.ndarray, geometry: ScanGeometry, stamp: float, now: float) -> ControlOutput | None:
         t0 = time.perf_counter_ns()
         self.counters["scans"] += 1
-        if not math.isfinite(stamp):
-            return self._reject("scan", BAD_SCAN, f"scan stamp: must be finite, got {stamp}", now)
-        if self.guard.scan_stamp_repeated(stamp):  # re-sent (equal stamp): frozen, whatever the clocks say
-            self.counters["frozen"] += 1
-            return self._frozen(now)
-        checked = self._scan_stamps.check(stamp, now)
-        if checked.note:
-            self._note(checked.note, key="scan_clock")
-        if checked.reject:
-            return self._reject("scan", SCAN_STAMP_SKEW, checked.reject, now)
-        if self._scan_stamp is not None and stamp < self._scan_stamp:
-            back = self._scan_stamp - stamp
-            if back <= self.config.safety.clock_reset_s:
-                return self._reject("scan", SCAN_STAMP_BACKWARDS, f"scan stamp went backwards by {back:.3f} s", now)
-            self._warn(f"tb3nav: scan stamp jumped back {back:.1f} s: taking it as a clock reset", key="scan_reset")
-            self._acted_stamp = None
-            self.guard.clock_reset()
-            self._odom_history.clear()
-            self._scan_period.reset()
         scan = self.reducer.read(ranges, geometry)  # read once: the beams, and every rule uses it
-        t_read = time.perf_counter_ns()
-        if not self.guard.observe_scan(scan, stamp, now, self._odom_history):
+        self._t_read = time.perf_counter_ns()
+        self._out = None  # what the proposal decided besides its command (reached, idle, held)
+        step = self.guard.step(scan, stamp, now, propose=lambda: self._propose(scan, stamp, now),
+                               driving=self._goal is not None and not self._reached,
+                               on_new=lambda reset: self._new_scan(stamp, reset))
+        self._logs(step.logs)
+        if step.frozen:
             self.counters["frozen"] += 1
-            return self._frozen(now)
-        if self.guard.hold_changed:
-            self.guard.hold_changed = False
-            self._log_hold()
+        if step.outcome == REJECTED:
+            return self._reject("scan", step.event, step.message, now, record=False)
+        if step.outcome == STOPPED:
+            return self._stop_for(step.verdicts, now, record=False)
+        if step.outcome == SILENT or self._out is None:
+            return None
+        kind, kw = self._out
+        if kind != "driving":  # arrival or no goal: the zero the proposal asked for
+            return self._zero(kind, now, record=False, **kw)
+        v, w = step.linear, step.angular
+        interventions = kw.pop("clipped", []) + step.names
+        if interventions:
+            self._count_interventions(interventions)
+        command = Command(v, w)
+        if "held" in kw:  # a decimated scan: the held command re-checked; publish only a change
+            if command == self._last_cmd:
+                return None
+            kw = {"message": "held command re-checked between control periods"}
+        else:
+            self._prev_cmd[0], self._prev_cmd[1] = v, w
+            t4 = time.perf_counter_ns()
+            t1, t2, t3 = kw.pop("t")
+            kw["timings"] = {"reduce": (self._t_read - t0) / 1e3, "rules": (t1 - self._t_read) / 1e3,
+                             "state": (t2 - t1) / 1e3, "policy": (t3 - t2) / 1e3, "total": (t4 - t0) / 1e3}
+        self._last_cmd = command
+        self.counters["commands"] += 1
+        self.status = self._status("driving", now, command=command, interventions=interventions,
+                                   rule=interventions[0] if interventions else "",
+                                   **{k: x for k, x in kw.items() if k != "held"})
+        return ControlOutput(command, self.status)
+
+    def _new_scan(self, stamp: float, clock_reset: bool) -> None:
+        """A new scan's timing by stamps (the decimation and the history's spacing)."""
+        if clock_reset:
+            self._acted_stamp = None
+            self._scan_period.reset()
         if self._scan_stamp is not None:
             self._scan_dt = stamp - self._scan_stamp
         self._scan_period.observe(stamp)
         self._scan_stamp = stamp
 
+    def _propose(self, scan: Any, stamp: float, now: float) -> Proposal | None:
+        """The command to propose for a new scan that passed the input rules (None: send nothing);
+        ``self._out`` says what the output is: (state, status fields)."""
         if self._goal is None:
             if self._idle_sent:
                 return None
             self._idle_sent = True
-            return self._zero("idle", now, message="no goal")
+            self._out = ("idle", {"message": "no goal"})
+            return Proposal(0.0, 0.0, progress=False, rules=False)
         if self._reached:
             return None
-        stops = self.guard.check(now)
-        if stops:
-            return self._stop_for(stops, now)
-        beams = scan.beams
         t1 = time.perf_counter_ns()
         x, y, yaw = self._pose  # type: ignore[misc]  (not stale -> odom seen)
         gx, gy = self._goal
@@ -466,37 +463,31 @@ class Controller:
             self._reached = True
             self.counters["reached"] += 1
             self.log.info(f"tb3nav: goal ({gx:.3f}, {gy:.3f}) reached (distance {dist:.3f} m)")
-            return self._zero("reached", now, distance=dist, heading=head, message="goal reached")
+            self._out = ("reached", {"distance": dist, "heading": head, "message": "goal reached"})
+            return Proposal(0.0, 0.0, progress=False, rules=False)
         goal_dist, goal_head = dist, head  # the status reports the final goal
         if self.path is not None:  # path following: the policy's goal is the lookahead point
             dist, head = (float(v) for v in goal_distance_heading(x, y, yaw, *self.path.target(x, y)))
         if self._decimated(stamp):
-            return self._recheck_held(now)
-        self.guard.observe_progress(now)
-        interventions: list[str] = []
+            if self._policy_cmd[0] <= 0.0 or self.status.state != "driving":
+                return None  # nothing to guard (no forward motion wanted, or stopped for another reason)
+            self._out = ("driving", {"held": True})
+            return Proposal(*self._policy_cmd, progress=False)
         if dist > self.spec.goal_distance_clip_m:
-            interventions.append(GOAL_DISTANCE_CLIPPED)
             self.counters["goal_clips"] += 1
         if self._history is None:
-            build_state(beams, dist, head, self.spec, out=self._state)
+            build_state(scan.beams, dist, head, self.spec, out=self._state)
         else:
-            self._state[:] = self._state_v2(beams, dist, head, stamp)
+            self._state[:] = self._state_v2(scan.beams, dist, head, stamp)
         t2 = time.perf_counter_ns()
         action = int(self.policy.act(self._state))
         t3 = time.perf_counter_ns()
         v, w = self.contract.actions.command(action)
         self._acted_stamp, self._policy_cmd = stamp, (float(v), float(w))
-        v, w = self._filter(v, w, interventions, now)
-        self._prev_cmd[0], self._prev_cmd[1] = v, w
-        t4 = time.perf_counter_ns()
-        command = self._last_cmd = Command(v, w)
-        self.counters["commands"] += 1
-        timings = {"reduce": (t_read - t0) / 1e3, "rules": (t1 - t_read) / 1e3, "state": (t2 - t1) / 1e3,
-                   "policy": (t3 - t2) / 1e3, "total": (t4 - t0) / 1e3}
-        self.status = self._status("driving", now, distance=goal_dist, heading=goal_head, action=action,
-                                   command=command, interventions=interventions, timings=timings,
-                                   rule=interventions[0] if interventions else "")
-        return ControlOutput(command, self.status)
+        clipped = [GOAL_DISTANCE_CLIPPED] if dist > self.spec.goal_distance_clip_m else []
+        self._out = ("driving", {"distance": goal_dist, "heading": goal_head, "action": action, "t": (t1, t2, t3),
+                                 "clipped": clipped})
+        return Proposal(float(v), float(w))
 
     def _state_v2(self, beams: np.ndarray, dist: float, head: float, stamp: float) -> np.ndarray:
         """Push the scan into the history and build the v2 state (see the contract's layout).
@@ -533,29 +524,6 @@ class Controller:
             return False
         self.counters["decimated"] += 1
         return True
-
-    def _recheck_held(self, now: float) -> ControlOutput | None:
-        """A decimated scan: the command rules re-check the held command; publish only a change."""
-        if self._policy_cmd[0] <= 0.0 or self.status.state != "driving":
-            return None  # nothing to guard (no forward motion wanted, or stopped for another reason)
-        interventions: list[str] = []
-        command = Command(*self._filter(*self._policy_cmd, interventions, now))
-        if command == self._last_cmd:
-            return None
-        self._last_cmd = command
-        self.counters["commands"] += 1
-        self.status = self._status("driving", now, command=command, interventions=interventions,
-                                   message="held command re-checked between control periods",
-                                   rule=interventions[0] if interventions else "")
-        return ControlOutput(command, self.status)
-
-    def _filter(self, v: float, w: float, interventions: list[str], now: float) -> tuple[float, float]:
-        """The command rules on a policy command; the guard is told what is sent."""
-        v, w = self.guard.filter(v, w, interventions)
-        self.guard.observe_command(v, w, now)
-        if interventions:
-            self._count_interventions(interventions)
-        return v, w
 
     # ---- watchdog / shutdown --------------------------------------------------------
     def tick(self, now: float) -> ControlOutput | None:
@@ -650,16 +618,18 @@ class Controller:
             counters=dict(self.counters), robot_model=self.robot_model,
         )
 
-    def _zero(self, state: str, now: float | None, **kw: Any) -> ControlOutput:
+    def _zero(self, state: str, now: float | None, record: bool = True, **kw: Any) -> ControlOutput:
+        """A zero command and its status; ``record``: tell the guard it was sent (False: the guard
+        decided it, and knows)."""
         self.counters["zero_commands"] += 1
-        if now is not None:
+        if record and now is not None:
             self.guard.observe_command(0.0, 0.0, now)
         self._reset_history()
         self._last_cmd = ZERO
         self.status = self._status(state, now, **kw)
         return ControlOutput(ZERO, self.status)
 
-    def _stop_for(self, stops: list[Verdict], now: float) -> ControlOutput:
+    def _stop_for(self, stops: list[Verdict], now: float, record: bool = True) -> ControlOutput:
         """A zero command for the input rules' STOPs; the first names the state and the rule."""
         first = stops[0]
         names = [n for v in stops for n in v.rule.split(",")]
@@ -669,20 +639,13 @@ class Controller:
         if any(v.drop_goal for v in stops):
             self._goal, self.path, self._reached = None, None, False
             self._idle_sent = True
-        return self._zero(first.state, now, interventions=names, message=first.message, rule=first.rule)
+        return self._zero(first.state, now, record, interventions=names, message=first.message, rule=first.rule)
 
-    def _frozen(self, now: float) -> ControlOutput | None:
-        """A message that is not new: a zero (once a goal is active), named by the frozen rule."""
-        if self._goal is None or self._reached:
-            return None
-        stops = self.guard.check(now)
-        return self._stop_for(stops, now) if stops else None
-
-    def _reject(self, kind: str, event: str, reason: str, now: float | None) -> ControlOutput:
+    def _reject(self, kind: str, event: str, reason: str, now: float | None, record: bool = True) -> ControlOutput:
         self.counters["rejected_scans" if kind == "scan" else "rejected_odoms"] += 1
         self._warn(f"tb3nav: {kind} rejected: {reason}: zero command", key=event)
         state = "stale" if event in (SCAN_STAMP_BACKWARDS, ODOM_STAMP_BACKWARDS) else "error"
-        return self._zero(state, now, interventions=[event], message=f"{kind} rejected: {reason}", rule=event)
+        return self._zero(state, now, record, interventions=[event], message=f"{kind} rejected: {reason}", rule=event)
 
     def _fault(self, exc: BaseException, now: float | None) -> ControlOutput:
         self.counters["errors"] += 1
@@ -702,23 +665,13 @@ class Controller:
             elif name == "open_space_slow":
                 self.counters["open_space_slow"] += 1
 
-    def _log_hold(self) -> None:
-        """The worst-case hold moved with the lidar's measured period: say so (a warning beyond
-        the collision arc's configured horizon, which the guard then stretches to cover it)."""
-        hold, horizon = self.guard.hold_s, self.config.safety.horizon_s
-        text = (f"tb3nav: worst-case hold now {hold:.2f} s (learned scan timeout {self.guard.stale.scan_timeout():.2f} s"
-                f" + watchdog {self.guard.watchdog_period_s:.2f} s)")
-        if hold > horizon:
-            self.log.warning(f"{text}: beyond horizon_s {horizon:g} s; the collision arc now sweeps {hold:.2f} s")
-        else:
-            self.log.info(text)
-
-    def _note(self, text: str, key: str) -> None:
-        """A regime line: info (staleness never depends on stamps); a clock change is a warning."""
-        if text.startswith("clock change"):
-            self._warn(text, key=key)
-        else:
-            self.log.info(text)
+    def _logs(self, lines: list[tuple[str, str, str]]) -> None:
+        """The guard's log lines: info, or a warning (at most once per second per key)."""
+        for level, key, text in lines:
+            if level == "warning":
+                self._warn(text, key=key)
+            else:
+                self.log.info(text)
 
     def _warn(self, text: str, key: str, error: bool = False) -> None:
         """Log, at most once per second per key (a 5 Hz fault does not flood the log)."""

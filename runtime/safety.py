@@ -26,8 +26,8 @@ and in the simulator's deployed stack (:meth:`SafetyGuard.step`); what ends each
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from typing import Any, NamedTuple
+from dataclasses import asdict, dataclass, field
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -44,12 +44,13 @@ from tb3nav.runtime.rules.limits import CLAMP_ANGULAR, CLAMP_LINEAR, NON_FINITE_
 from tb3nav.runtime.rules.odom import ODOM_FROZEN, OdomFrozenRule
 from tb3nav.runtime.rules.progress import STUCK, ProgressRule
 from tb3nav.runtime.rules.stale import NO_ODOM, NO_SCAN, STALE_ODOM, STALE_SCAN, StaleInputRule
-from tb3nav.runtime.scan import RAY_TIME_ORDERS, ScanGeometry, ScanReading, ray_times, read_scan
+from tb3nav.runtime.scan import RAY_TIME_ORDERS, ScanReading, ray_times
+from tb3nav.runtime.stamps import NEW, REJECT, REPEAT, RESET, SCAN_STAMP_BACKWARDS, ODOM_STAMP_BACKWARDS, StreamStamps
 
 __all__ = [
     "BLIND_SCAN", "CLAMP_ANGULAR", "CLAMP_LINEAR", "COLLISION_ESCAPE", "COLLISION_SHIELD", "COLLISION_STOP",
     "LIDAR_FAILED", "LIDAR_PAUSED", "LIDAR_UNPROVEN", "NON_FINITE_COMMAND", "NO_ODOM", "NO_SCAN", "ODOM_FROZEN", "ODOM_FROZEN_STAMP",
-    "OPEN_SPACE_SLOW", "SCAN_FROZEN", "STALE_ODOM", "STALE_SCAN", "STUCK", "GuardStep", "SafetyConfig",
+    "OPEN_SPACE_SLOW", "SCAN_FROZEN", "STALE_ODOM", "STALE_SCAN", "STUCK", "GuardStep", "Proposal", "SafetyConfig",
     "SafetyGuard", "build_rules", "worst_case_hold",
 ]
 
@@ -180,14 +181,45 @@ def worst_case_hold(config: SafetyConfig, watchdog_rate_hz: float, max_linear_m_
     return hold, hold * float(max_linear_m_s)
 
 
-class GuardStep(NamedTuple):
-    """One :meth:`SafetyGuard.step`: the command to send (m/s, rad/s), the names of the rules
-    that acted, and the state a STOP put the robot in ("" when none stopped it)."""
+# GuardStep.outcome: what the caller publishes.
+REJECTED = "rejected"  # the input's stamp was refused: a zero (state, event, message)
+STOPPED = "stopped"    # an input rule STOPs: a zero (verdicts: the first names the state)
+SILENT = "silent"      # nothing to publish (not driving, or the caller proposed nothing)
+COMMAND = "command"    # send (linear, angular): the proposal through the command rules
+
+
+class Proposal(NamedTuple):
+    """What the caller would send (m/s, rad/s). progress: a driving step (the progress checker
+    counts it); rules: through the command rules (False: sent as is, e.g. the zero on arrival)."""
 
     linear: float
     angular: float
-    names: list[str]
-    state: str
+    progress: bool = True
+    rules: bool = True
+
+
+@dataclass
+class GuardStep:
+    """One input through the guard (:meth:`SafetyGuard.step`, :meth:`SafetyGuard.on_odom`).
+
+    outcome: REJECTED | STOPPED | SILENT | COMMAND. linear / angular: the command (m/s, rad/s;
+    zero unless COMMAND). names: the rules that acted. state: the state a STOP or a rejection
+    puts the robot in ("" none). verdicts: the input rules' STOPs. event / message: a rejection's.
+    frozen: the input was not new. clock_reset: its stamp jumped back (the memory restarted).
+    logs: (level, key, text) lines for the adapter's log (level "info" | "warning").
+    """
+
+    outcome: str
+    linear: float = 0.0
+    angular: float = 0.0
+    names: list[str] = field(default_factory=list)
+    state: str = ""
+    verdicts: list[Verdict] = field(default_factory=list)
+    event: str = ""
+    message: str = ""
+    frozen: bool = False
+    clock_reset: bool = False
+    logs: list[tuple[str, str, str]] = field(default_factory=list)
 
 
 def build_rules(config: SafetyConfig, guard: "SafetyGuard") -> tuple[list[InputRule], list[CommandRule]]:
@@ -223,9 +255,12 @@ class SafetyGuard:
         escape_rate_rad_s: escape turn rate (rad/s) when ``config.escape_angular_rad_s`` is None.
         turn_rates_rad_s: the contract's angular velocities, the shield's alternatives.
 
-    Feed it the inputs (:meth:`observe_scan`, :meth:`observe_odom`, :meth:`observe_command`,
-    :meth:`observe_progress`), ask the input rules (:meth:`check`) and filter the policy's command
-    (:meth:`filter`); :meth:`step` does all of it for one scan (the simulator's deployed stack).
+    An adapter makes one call per input: :meth:`step` per scan (stamps judged, the scan observed,
+    the input rules asked, then the caller's proposal through the command rules), :meth:`on_odom`
+    per odometry message, :meth:`check` per watchdog tick, :meth:`reset` per goal, and
+    :meth:`observe_command` for a zero it sends on its own. The robot's controller and the
+    simulator's deployed stack make the same calls. The ``observe_*`` / :meth:`filter` steps they
+    are made of are public for tests.
     """
 
     def __init__(self, config: SafetyConfig, robot: dict[str, float], max_range_m: float,
@@ -249,6 +284,9 @@ class SafetyGuard:
         self.limits = SpeedLimitRule(_lower(float(robot["max_linear_m_s"]), config.max_linear_m_s),
                                      _lower(float(robot["max_angular_rad_s"]), config.max_angular_rad_s))
         self.input_rules, self.command_rules = build_rules(config, self)
+        self.odom = OdomHistory()  # each ray of a scan is placed at the pose of its own time
+        self.scan_stamps = StreamStamps("scan", config.max_stamp_skew_s, config.clock_reset_s)
+        self.odom_stamps = StreamStamps("odom", config.max_stamp_skew_s, config.clock_reset_s)
         self._memory_on = config.enabled and config.lidar_check
         self._ambiguous_since: float | None = None
         self.hold_changed = False  # the hold moved since the adapter last logged it
@@ -275,17 +313,11 @@ class SafetyGuard:
         return self.limits.max_linear_m_s
 
     # ---- inputs -----------------------------------------------------------------------
-    def scan_stamp_repeated(self, stamp: float) -> bool:
-        """A scan stamp equal to the last new one: frozen (latched); asked before the stamp is judged
-        against the clock, so a re-sent scan is named frozen whatever the clocks say (a stamp that
-        went back is the controller's backwards / clock-reset case)."""
-        return self.config.enabled and stamp == self.frozen.last_scan_stamp and self.frozen.stamp_repeated(stamp)
-
     def observe_scan(self, scan: ScanReading, stamp: float, now: float, odom: OdomHistory | None = None) -> bool:
-        """A scan (read once) with its stamp (s) received at ``now``; False when it is not new
-        (frozen: it refreshes nothing). A new one updates the obstacle memory, each ray at the pose of
-        its own time in ``odom`` (None: every ray at the last pose)."""
-        if self.config.enabled and not self.frozen.scan_is_new(scan.raw, scan.valid_count, stamp, self.ctx.pose):
+        """A scan (read once; its stamp, s, judged new) received at ``now``; False when its content
+        is frozen (it refreshes nothing). A new one updates the obstacle memory, each ray at the pose
+        of its own time in ``odom`` (None: every ray at the last pose)."""
+        if self.config.enabled and not self.frozen.scan_is_new(scan.raw, scan.valid_count, self.ctx.pose):
             return False
         ctx = self.ctx
         ctx.scan, ctx.scan_rx = scan, now
@@ -336,15 +368,13 @@ class SafetyGuard:
         self.hold_s = hold
         self.collision.set_horizon(max(self.config.horizon_s, hold))
 
-    def observe_odom(self, pose: tuple[float, float, float], stamp: float, now: float) -> bool:
-        """An odometry pose (odom frame) with its stamp; False when it is not new."""
-        if self.config.enabled and not self.frozen.odom_is_new(stamp):
-            return False
+    def observe_odom(self, pose: tuple[float, float, float], now: float) -> None:
+        """A new odometry pose (odom frame) received at ``now``."""
+        self.frozen.odom_new()
         ctx = self.ctx
         ctx.pose, ctx.odom_rx = pose, now
         for rule in self.input_rules:
             rule.observe_odom(ctx, now)
-        return True
 
     def observe_command(self, linear: float, angular: float, now: float) -> None:
         """The command that was sent (m/s, rad/s)."""
@@ -368,45 +398,106 @@ class SafetyGuard:
         self.ctx.held = COLLISION_STOP in names  # the arc holds the robot: not the policy's lack of progress
         return linear, angular
 
-    def step(self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry, pose: tuple[float, float, float],
-             now: float, linear: float, angular: float, stamp: float | None = None,
-             odom: OdomHistory | None = None) -> GuardStep:
-        """One scan (header ``stamp``, None: ``now``) and the latest odometry pose (odom frame), with
-        the odometry history its rays are placed by (None: all at ``pose``), through every rule, for
-        a proposed command: what the robot's runtime sends (the deployed stack in the simulator)."""
-        if odom is not None and odom.latest is not None:
-            self.observe_odom(odom.latest[1], odom.latest[0], now)
-        else:
-            self.observe_odom(pose, now, now)
-        scan = self._read(ranges, geometry)
-        self.observe_scan(scan, now if stamp is None else stamp, now, odom)
-        stops = self.check(now)
+    def step(self, scan: ScanReading, stamp: float, now: float,
+             propose: Callable[[], Proposal | None] | None = None, driving: bool = True,
+             on_new: Callable[[bool], None] | None = None) -> GuardStep:
+        """One scan (read once; header ``stamp``, s) received at ``now``, through everything.
+
+        The stamp is judged (a rejection is a zero) and the scan observed (frozen content refreshes
+        nothing; the memory places each ray at its pose in :attr:`odom`); ``on_new(clock_reset)``
+        hears of a new scan. While ``driving`` the input rules are asked (a STOP is a zero); not
+        driving, none is (no goal: nothing to stop). ``propose()`` (for a new scan that passed; None:
+        send nothing) gives the caller's command: a driving step for the progress checker (which
+        may STOP it), then the command rules. The zeros it decides are recorded as sent.
+        """
+        logs: list[tuple[str, str, str]] = []
+        judged = self.scan_stamps.judge(stamp, now, repeats_frozen=self.config.enabled)
+        if judged.note:
+            logs.append(_note(judged.note, "scan_clock"))
+        reset = judged.kind == RESET
+        if judged.kind == REJECT:
+            self.observe_command(0.0, 0.0, now)
+            state = "stale" if judged.event == SCAN_STAMP_BACKWARDS else "error"
+            return GuardStep(REJECTED, names=[judged.event], state=state, event=judged.event,
+                             message=judged.reason, logs=logs)
+        if reset:
+            logs.append(("warning", "scan_reset", f"tb3nav: {judged.reason}: taking it as a clock reset"))
+            self.clock_reset()
+            self.scan_stamps.forget()
+        new = judged.kind != REPEAT and self.observe_scan(scan, stamp, now, self.odom)
+        if new:
+            self.scan_stamps.accept(stamp)
+            if self.hold_changed:
+                self.hold_changed = False
+                logs.append(self.hold_line())
+            if on_new is not None:
+                on_new(reset)
+        elif judged.kind == REPEAT:
+            self.frozen.scan_stamp_repeated(stamp)
+        if driving:
+            stops = self.check(now)
+            if stops:
+                self.observe_command(0.0, 0.0, now)
+                return GuardStep(STOPPED, names=[v.rule for v in stops], state=stops[0].state, verdicts=stops,
+                                 frozen=not new, clock_reset=reset, logs=logs)
+        p = propose() if (new and propose is not None) else None
+        if p is None:
+            return GuardStep(SILENT, frozen=not new, clock_reset=reset, logs=logs)
         names: list[str] = []
-        if stops:
-            names = [v.rule for v in stops]
-            v, w, state = 0.0, 0.0, stops[0].state
-        else:
+        if p.progress:
             self.observe_progress(now)
             stops = self.check(now)  # the progress checker may give up on this step
             if stops:
-                names = [v.rule for v in stops]
-                v, w, state = 0.0, 0.0, stops[0].state
-            else:
-                (v, w), state = self.filter(linear, angular, names), ""
+                self.observe_command(0.0, 0.0, now)
+                return GuardStep(STOPPED, names=[v.rule for v in stops], state=stops[0].state, verdicts=stops,
+                                 clock_reset=reset, logs=logs)
+        v, w = self.filter(p.linear, p.angular, names) if p.rules else (p.linear, p.angular)
         self.observe_command(v, w, now)
-        return GuardStep(v, w, names, state)
+        return GuardStep(COMMAND, v, w, names, clock_reset=reset, logs=logs)
 
-    def apply(self, linear: float, angular: float, ranges: np.ndarray | ScanReading, geometry: ScanGeometry,
-              names: list[str]) -> tuple[float, float]:
-        """The command rules for one scan on its own (no pose, no memory): collision arc and limits."""
-        scan = self._read(ranges, geometry)
-        if self.collision in self.command_rules:
-            linear, angular = self.collision.apply(linear, angular, scan, names)
-        return self.limits.limit(linear, angular, names)
+    def on_odom(self, pose: tuple[float, float, float], stamp: float, now: float, driving: bool = True,
+                record: bool = True) -> GuardStep:
+        """One odometry message (odom frame; header ``stamp``, s) received at ``now``: its stamp
+        judged (REJECTED: a zero), a new pose observed and added to :attr:`odom` (``record``); a
+        repeated stamp refreshes nothing (STOPPED, while ``driving``, once the frozen rule says so;
+        else SILENT); a new one is SILENT."""
+        logs: list[tuple[str, str, str]] = []
+        judged = self.odom_stamps.judge(stamp, now, repeats_frozen=self.config.enabled)
+        if judged.note:
+            logs.append(_note(judged.note, "odom_clock"))
+        if judged.kind == REJECT:
+            self.observe_command(0.0, 0.0, now)
+            state = "stale" if judged.event == ODOM_STAMP_BACKWARDS else "error"
+            return GuardStep(REJECTED, names=[judged.event], state=state, event=judged.event,
+                             message=judged.reason, logs=logs)
+        if judged.kind == REPEAT:
+            self.frozen.odom_stamp_repeated(stamp)
+            stops = self.check(now) if driving else []
+            if stops:
+                self.observe_command(0.0, 0.0, now)
+                return GuardStep(STOPPED, names=[v.rule for v in stops], state=stops[0].state, verdicts=stops,
+                                 frozen=True, logs=logs)
+            return GuardStep(SILENT, frozen=True, logs=logs)
+        reset = judged.kind == RESET
+        if reset:
+            logs.append(("warning", "odom_reset", f"tb3nav: {judged.reason}: taking it as a clock reset"))
+            self.clock_reset()
+            self.odom_stamps.forget()
+        self.odom_stamps.accept(stamp)
+        self.observe_odom(pose, now)
+        if record:
+            self.odom.add(stamp, *pose)
+        return GuardStep(SILENT, clock_reset=reset, logs=logs)
 
-    def limit(self, linear: float, angular: float, names: list[str]) -> tuple[float, float]:
-        """The speed limits alone (always on)."""
-        return self.limits.limit(linear, angular, names)
+    def hold_line(self) -> tuple[str, str, str]:
+        """The log line of the worst-case hold (a warning beyond the configured ``horizon_s``, which
+        the collision arc then stretches to cover it)."""
+        hold, horizon = self.hold_s, self.config.horizon_s
+        text = (f"tb3nav: worst-case hold now {hold:.2f} s (learned scan timeout {self.stale.scan_timeout():.2f} s"
+                f" + watchdog {self.watchdog_period_s:.2f} s)")
+        if hold > horizon:
+            return ("warning", "hold", f"{text}: beyond horizon_s {horizon:g} s; the collision arc now sweeps {hold:.2f} s")
+        return ("info", "hold", text)
 
     # ---- goal / clock ---------------------------------------------------------------
     def reset(self) -> None:
@@ -416,15 +507,18 @@ class SafetyGuard:
             rule.reset()
 
     def clock_reset(self) -> None:
-        """The stamps jumped back (simulation reset): the memory and the stamp sequence restart."""
+        """The stamps jumped back (simulation reset): the memory and the odometry history restart
+        (the stream whose stamp jumped starts a new sequence: :meth:`step`, :meth:`on_odom`)."""
         self.memory.reset()
+        self.odom.clear()
         self.ctx.check = None
         self.ctx.proven = False  # trust is earned again
         self._ambiguous_since = None
-        self.frozen.forget_stamps()
 
-    def _read(self, ranges: np.ndarray | ScanReading, geometry: ScanGeometry) -> ScanReading:
-        return ranges if isinstance(ranges, ScanReading) else read_scan(ranges, geometry, self.max_range_m)
+
+def _note(text: str, key: str) -> tuple[str, str, str]:
+    """A stamp regime line: info (staleness never depends on stamps); a clock change is a warning."""
+    return ("warning" if text.startswith("clock change") else "info", key, text)
 
 
 def _lower(model_limit: float, override: float | None) -> float:

@@ -10,8 +10,10 @@ sender's clock agrees with the node clock (|now - stamp| <= ``max_skew_s``):
   be judged against the clock, and a note says so once.
 
 Staleness is never judged from stamps: it is the receive time on the runtime's clock (the safety
-rules, :mod:`tb3nav.runtime.rules.stale`); a stamp that is not newer than the last is a frozen
-input (:mod:`tb3nav.runtime.rules.frozen`).
+rules, :mod:`tb3nav.runtime.rules.stale`). :class:`StreamStamps` is the one place a stream's
+stamps are judged: not finite, equal to the last (a frozen input,
+:mod:`tb3nav.runtime.rules.frozen`), off the node clock (above), or going backwards (rejected;
+beyond ``clock_reset_s``, a clock reset).
 
 A change of regime is accepted only after ``switch_after`` consecutive messages agree on it
 (a clock that was changed on purpose, or NTP stepping), so one far-off stamp is rejected,
@@ -20,7 +22,18 @@ never adopted. ``max_skew_s = 0`` turns the check off (receive time always).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
+
+# Status event names of stamp rejections (stable strings in the status JSON).
+BAD_SCAN = "bad_scan"
+BAD_ODOM = "bad_odom"
+SCAN_STAMP_BACKWARDS = "scan_stamp_backwards"
+ODOM_STAMP_BACKWARDS = "odom_stamp_backwards"
+SCAN_STAMP_SKEW = "scan_stamp_skew"
+ODOM_STAMP_SKEW = "odom_stamp_skew"
+STAMP_EVENTS = {"scan": (BAD_SCAN, SCAN_STAMP_SKEW, SCAN_STAMP_BACKWARDS),
+                "odom": (BAD_ODOM, ODOM_STAMP_SKEW, ODOM_STAMP_BACKWARDS)}
 
 
 class StampResult(NamedTuple):
@@ -70,3 +83,53 @@ class StampCheck:
                     f"stamps off by more than {self.max_skew_s:g} s are rejected")
         return (f"tb3nav: {self.name} stamps are {offset:+.1f} s off the node clock: not judged against it "
                 f"(sync the clocks, or use_sim_time with /clock, to judge stamps)")
+
+
+NEW, REPEAT, REJECT, RESET = "new", "repeat", "reject", "reset"
+
+
+class StampVerdict(NamedTuple):
+    """One stamp judged: ``kind`` NEW | REPEAT (equal to the last accepted: frozen) | REJECT
+    (``event``, ``reason``) | RESET (jumped back more than ``clock_reset_s``: accepted as a new
+    sequence; ``reason`` says by how much); ``note``: a regime line for the log, or None."""
+
+    kind: str
+    event: str = ""
+    reason: str = ""
+    note: str | None = None
+
+
+class StreamStamps:
+    """One stream's stamps (s), in the order they are judged: finite, repeated, off the node clock
+    (:class:`StampCheck`), backwards. :meth:`accept` records the stamp of a message taken as new."""
+
+    def __init__(self, name: str, max_skew_s: float = 0.5, clock_reset_s: float = 1.0) -> None:
+        self.name = name
+        self.clock = StampCheck(name, max_skew_s)
+        self.clock_reset_s = float(clock_reset_s)
+        self.last: float | None = None
+        self._bad, self._skew, self._back = STAMP_EVENTS[name]
+
+    def judge(self, stamp: float, now: float, repeats_frozen: bool = True) -> StampVerdict:
+        """``stamp`` received at ``now``; ``repeats_frozen`` False: an equal stamp is judged as any."""
+        if not math.isfinite(stamp):
+            return StampVerdict(REJECT, self._bad, f"{self.name} stamp: must be finite, got {stamp}")
+        if repeats_frozen and stamp == self.last:
+            return StampVerdict(REPEAT)
+        checked = self.clock.check(stamp, now)
+        if checked.reject:
+            return StampVerdict(REJECT, self._skew, checked.reject, checked.note)
+        if self.last is not None and stamp < self.last:
+            back = self.last - stamp
+            if back <= self.clock_reset_s:
+                return StampVerdict(REJECT, self._back, f"{self.name} stamp went backwards by {back:.3f} s",
+                                    checked.note)
+            return StampVerdict(RESET, reason=f"{self.name} stamp jumped back {back:.1f} s", note=checked.note)
+        return StampVerdict(NEW, note=checked.note)
+
+    def accept(self, stamp: float) -> None:
+        self.last = float(stamp)
+
+    def forget(self) -> None:
+        """A clock reset: the next stamp starts a new sequence (the clock regime is kept)."""
+        self.last = None

@@ -19,10 +19,9 @@ from typing import Sequence
 import numpy as np
 
 from tb3nav.runtime.contract import PolicyContract
-from tb3nav.runtime.odometry import OdomHistory
 from tb3nav.runtime.rules.progress import STUCK
-from tb3nav.runtime.safety import SafetyConfig, SafetyGuard
-from tb3nav.runtime.scan import ScanGeometry
+from tb3nav.runtime.safety import Proposal, SafetyConfig, SafetyGuard
+from tb3nav.runtime.scan import ScanGeometry, read_scan
 
 # The simulator of the deployed condition (SimConfig overrides): a spinning LDS-01 (5 Hz) and
 # odometry 50 ms behind the truth (what a TurtleBot3's turtlebot3_node + LDS driver give).
@@ -31,11 +30,12 @@ DEPLOYED_SIM = {"lidar_rotating": True, "odom_lag_s": 0.05}
 
 class RuntimeGuard:
     """The robot's ``SafetyGuard`` per env (built as the controller builds it,
-    ``SafetyGuard.for_contract``), asked what the runtime would send (``SafetyGuard.step``) for
-    each step's scan (with its header stamp and geometry, timing included), the robot's newest
-    odometry pose and an odometry history (``OdomHistory``, 2 s) filled with the odometry the
-    robot has received (the sim's lagged 20 Hz poses): every rule, the obstacle memory (each ray
-    placed at the pose of its own time) and the progress checker included.
+    ``SafetyGuard.for_contract``), fed as the controller feeds it: the odometry the robot has
+    received (the sim's lagged 20 Hz poses) into its history, the newest through
+    ``SafetyGuard.on_odom``, then each step's scan (header stamp and geometry, timing included)
+    with the proposed command through ``SafetyGuard.step``, the call the controller makes: every
+    rule, the obstacle memory (each ray placed at the pose of its own time) and the progress
+    checker included.
 
     An episode's guard is new (:meth:`reset`: its clock from 0); a new goal resets the rules'
     per-goal state as the controller does (:meth:`new_goal`). After each :meth:`filter`:
@@ -50,7 +50,6 @@ class RuntimeGuard:
         self.config = config or SafetyConfig()
         self.contract = contract
         self.guards = [SafetyGuard.for_contract(self.config, contract) for _ in range(n)]
-        self.histories = [OdomHistory() for _ in range(n)]
         self.geometry = ScanGeometry.lds01()
         self.interventions = [0] * n
         self.rule_steps: list[Counter] = [Counter() for _ in range(n)]
@@ -70,14 +69,17 @@ class RuntimeGuard:
         for i, g in enumerate(self.guards):
             if active is not None and not active[i]:
                 continue
-            hist = None
-            if odom is not None:
-                hist = self.histories[i]
+            now = float(t[i])
+            if odom is not None:  # every odometry message received since the last step, then the newest
                 for s, p in zip(odom[0][i], odom[1][i]):
-                    hist.add(float(s), float(p[0]), float(p[1]), float(p[2]))  # older stamps are ignored
-            step = g.step(ranges[i], geoms[i], (float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 2])),
-                          float(t[i]), float(v[i]), float(w[i]), stamp=None if stamp is None else float(stamp[i]),
-                          odom=hist)
+                    g.odom.add(float(s), float(p[0]), float(p[1]), float(p[2]))  # older stamps are ignored
+            if g.odom.latest is not None:
+                g.on_odom(g.odom.latest[1], g.odom.latest[0], now, record=False)
+            else:  # no odometry stream: the pose now, and every ray at it (an instantaneous lidar)
+                g.on_odom((float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 2])), now, now, record=False)
+            proposal = Proposal(float(v[i]), float(w[i]))
+            step = g.step(read_scan(ranges[i], geoms[i], g.max_range_m), now if stamp is None else float(stamp[i]),
+                          now, propose=lambda p=proposal: p)
             out_v[i], out_w[i] = step.linear, step.angular
             self.acted[i] = bool(step.names)
             self.held[i] = step.state
@@ -87,11 +89,10 @@ class RuntimeGuard:
         return out_v, out_w
 
     def reset(self, idx: np.ndarray) -> None:
-        """New episodes in envs ``idx``: new guards and odometry histories (memory, stamps and rule
+        """New episodes in envs ``idx``: new guards (odometry history, memory, stamps and rule
         state from scratch), the episode's rule counts from 0."""
         for i in np.asarray(idx, dtype=np.int64).reshape(-1):
             self.guards[i] = SafetyGuard.for_contract(self.config, self.contract)
-            self.histories[i] = OdomHistory()
             self.rule_steps[i] = Counter()
             self.acted[i] = self.dropped[i] = False
             self.held[i] = ""

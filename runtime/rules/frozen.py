@@ -1,11 +1,11 @@
 """Frozen input: a message that is not new is not fresh input.
 
-A scan whose stamp is not newer than the last one, or whose ranges are bit-identical to each of
+A scan stamped as the last new one, or whose ranges are bit-identical to each of
 the last ``repeats`` scans while the odometry shows the robot moving or turning (and the scan shows
 at least ``min_valid`` returns), is a driver re-sending old data: it refreshes nothing and STOPs
 at once, until a scan differs or a new goal comes. Identical scans while the robot stands are a
 noiseless lidar (a simulator, a mock robot): new. An
-odometry message whose stamp is not newer likewise refreshes nothing; ``odom_repeats`` of them in
+odometry message stamped as the last likewise refreshes nothing; ``odom_repeats`` of them in
 a row STOP (one duplicate of a 20-30 Hz stream is harmless: the stale timer still runs). The
 STOP holds until a new message comes.
 """
@@ -40,18 +40,14 @@ class FrozenInputRule(InputRule):
         self._scans: deque[bytes] = deque(maxlen=self.repeats)
         self._poses: deque[tuple[float, float, float] | None] = deque(maxlen=self.repeats)
         self._latched = False  # identical while moving: frozen until a scan differs or a new goal
-        self._scan_stamp: float | None = None
-        self._odom_stamp: float | None = None
         self.scan_frozen: str | None = None  # why the last scan was not new
         self.odom_frozen: str | None = None
 
-    def scan_is_new(self, ranges: np.ndarray, valid_count: int, stamp: float,
+    def scan_is_new(self, ranges: np.ndarray, valid_count: int,
                     pose: tuple[float, float, float] | None = None) -> bool:
-        """Judge one scan (float32 ranges as received, its stamp in s, the odometry pose then);
-        False: frozen (latched)."""
+        """Judge one scan by its content (float32 ranges as received, the odometry pose then);
+        False: frozen (latched). Its stamp was judged new (:class:`~tb3nav.runtime.stamps.StreamStamps`)."""
         key = ranges.tobytes()
-        if self.stamp_repeated(stamp):
-            return False
         same = valid_count >= self.min_valid and len(self._scans) == self.repeats and all(k == key for k in self._scans)
         if same and (self._latched or self._moved(self._poses[0], pose)):
             self._latched = True
@@ -59,7 +55,6 @@ class FrozenInputRule(InputRule):
                                 "(driver re-sending?)")
             return False
         self._latched = False
-        self._scan_stamp = stamp
         self._scans.append(key)
         self._poses.append(pose)
         self.scan_frozen = None
@@ -72,40 +67,27 @@ class FrozenInputRule(InputRule):
         return math.hypot(b[0] - a[0], b[1] - a[1]) > self.moved_m or turn > self.turned_rad
 
     def reset(self) -> None:
-        """A new goal: a frozen-scan latch starts again (its stamps are kept)."""
+        """A new goal: a frozen-scan latch starts again."""
         if self._latched:
             self._latched = False
             self._scans.clear()
             self._poses.clear()
             self.scan_frozen = None
 
-    @property
-    def last_scan_stamp(self) -> float | None:
-        """The stamp of the last new scan (s), or None."""
-        return self._scan_stamp
+    def scan_stamp_repeated(self, last: float) -> None:
+        """A scan stamped as the last new one (``last``, s): frozen."""
+        self.scan_frozen = f"scan stamp {last:.3f} s is not newer than the last ({last:.3f} s)"
 
-    def stamp_repeated(self, stamp: float) -> bool:
-        """True (and latched) when ``stamp`` is not newer than the last new scan's."""
-        if self._scan_stamp is not None and stamp <= self._scan_stamp:
-            self.scan_frozen = f"scan stamp {stamp:.3f} s is not newer than the last ({self._scan_stamp:.3f} s)"
-            return True
-        return False
+    def odom_stamp_repeated(self, last: float) -> None:
+        """An odometry message stamped as the last new one: ``odom_repeats`` in a row STOP."""
+        self._odom_dups += 1
+        if self._odom_dups >= self.odom_repeats:
+            self.odom_frozen = f"{self._odom_dups} odom stamps in a row not newer than {last:.3f} s (driver re-sending?)"
 
-    def odom_is_new(self, stamp: float) -> bool:
-        if self._odom_stamp is not None and stamp <= self._odom_stamp:
-            self._odom_dups += 1
-            if self._odom_dups >= self.odom_repeats:
-                self.odom_frozen = (f"{self._odom_dups} odom stamps in a row not newer than {self._odom_stamp:.3f} s "
-                                    "(driver re-sending?)")
-            return False
-        self._odom_stamp = stamp
+    def odom_new(self) -> None:
+        """A new odometry message: the odometry freeze ends."""
         self._odom_dups = 0
         self.odom_frozen = None
-        return True
-
-    def forget_stamps(self) -> None:
-        """A clock reset: the next stamp starts a new sequence."""
-        self._scan_stamp = self._odom_stamp = None
 
     def check(self, ctx: SafetyContext, now: float) -> Verdict | None:
         if self.scan_frozen:

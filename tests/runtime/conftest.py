@@ -141,3 +141,15 @@ def make_onnx_policy_file(tmp_path):
         return write_onnx_policy(tmp_path / name, **kw)
 
     return make
+
+
+def guard_step(g, ranges, geometry, pose, now, linear, angular, stamp=None, odom_stamp=None):
+    """One proposed command through ``SafetyGuard`` as an adapter feeds it: the odometry pose
+    (stamped ``odom_stamp``, default ``now``; not recorded in the guard's history), then the scan
+    (stamped ``stamp``, default ``now``) with the proposal."""
+    from tb3nav.runtime.safety import Proposal
+    from tb3nav.runtime.scan import read_scan
+
+    g.on_odom(pose, now if odom_stamp is None else odom_stamp, now, record=False)
+    scan = read_scan(ranges, geometry, g.max_range_m)
+    return g.step(scan, now if stamp is None else stamp, now, propose=lambda: Proposal(linear, angular))

@@ -23,7 +23,7 @@ from tb3nav.runtime.rules.collision import CollisionArcRule
 from tb3nav.runtime.rules.progress import ProgressRule
 from tb3nav.runtime.safety import SafetyConfig, SafetyGuard, worst_case_hold
 from tb3nav.runtime.scan import ScanGeometry, ray_times, read_scan
-from tests.runtime.conftest import FakePolicy
+from tests.runtime.conftest import FakePolicy, guard_step
 from tests.runtime.lidar_world import LDS, LIDAR_X, RADIUS, Disc, World, fixed
 
 LIDAR_RULES = {"lidar_failed", "lidar_paused", "lidar_unproven", "blind_scan", "scan_frozen"}
@@ -326,7 +326,7 @@ def test_guard_step_places_rays_by_the_odometry_history_it_is_given(timed):
     1.5 rad/s enter the memory where they were taken (the remembered pillar stays a pillar); a
     scan that does not say its timing is taken as instantaneous, and the same turn smears it."""
     g = SafetyGuard.for_contract(SafetyConfig(), FakePolicy().contract, "burger")
-    h = OdomHistory()
+    h = g.odom  # the guard's own history: every odometry message the robot received
     pillar = complex(0.9, 0.3)
     for k in range(40):
         t = 0.05 * k
@@ -336,7 +336,7 @@ def test_guard_step_places_rays_by_the_odometry_history_it_is_given(timed):
             w._poses = [(s, 0.0, 0.0, 1.5 * s) for s in np.arange(0.0, t + 1e-9, 0.005)]
             w.t = t
             ranges, stamp = w.scan()
-            g.step(ranges, w.geometry if timed else LDS, h.latest[1], t, 0.0, 1.5, stamp=stamp, odom=h)
+            guard_step(g, ranges, w.geometry if timed else LDS, h.latest[1], t, 0.0, 1.5, stamp=stamp, odom_stamp=h.latest[0])
     err = np.abs(np.abs(g.memory.points_odom - pillar) - 0.1).max()
     assert (err < 0.02) if timed else (err > 0.05), err
 

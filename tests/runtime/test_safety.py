@@ -12,7 +12,7 @@ from tb3nav.runtime.safety import (
     CLAMP_ANGULAR, CLAMP_LINEAR, COLLISION_ESCAPE, COLLISION_SHIELD, COLLISION_STOP, NO_ODOM, NO_SCAN, NON_FINITE_COMMAND, STALE_ODOM, STALE_SCAN,
     SafetyConfig, SafetyGuard,
 )
-from tb3nav.runtime.scan import ScanGeometry
+from tb3nav.runtime.scan import ScanGeometry, read_scan
 
 MAX_RANGE = 3.5
 LDS = ScanGeometry.lds01()
@@ -135,14 +135,22 @@ def test_swept_clearance_matches_a_brute_force_sweep():
                     assert along >= release - 2e-3
 
 
+def arc(g, linear, angular, ranges, geometry, names):
+    """The collision arc (when on) and the speed limits on one scan alone (no pose, no memory)."""
+    scan = read_scan(ranges, geometry, g.max_range_m)
+    if g.collision in g.command_rules:
+        linear, angular = g.collision.apply(linear, angular, scan, names)
+    return g.limits.limit(linear, angular, names)
+
+
 def test_apply_keeps_rotation_and_reports():
     g = guard()
     r = ROBOT_MODELS["burger"]["radius_m"]
     ev: list[str] = []
-    v, w = g.apply(0.15, 0.75, scan_with_point(r + 0.02, 0.0), LDS, ev)
+    v, w = arc(g, 0.15, 0.75, scan_with_point(r + 0.02, 0.0), LDS, ev)
     assert (v, w) == (0.0, 0.75) and ev == [COLLISION_STOP]
     ev = []
-    assert guard(collision_guard=False).apply(0.15, 0.75, scan_with_point(r + 0.02, 0.0), LDS, ev) == (0.15, 0.75)
+    assert arc(guard(collision_guard=False), 0.15, 0.75, scan_with_point(r + 0.02, 0.0), LDS, ev) == (0.15, 0.75)
     assert ev == []
 
 
@@ -153,20 +161,20 @@ def test_escape_turn_breaks_a_straight_command_deadlock():
     ranges[30:60] = 0.4  # front-left is cluttered, front-right (no returns) is open
     g = guard()
     ev: list[str] = []
-    v, w = g.apply(0.15, 0.0, ranges, LDS, ev)
+    v, w = arc(g, 0.15, 0.0, ranges, LDS, ev)
     assert v == 0.0 and w == pytest.approx(-0.75) and ev == [COLLISION_STOP, COLLISION_ESCAPE]
     # the side is kept while the stop holds, even if the scan now looks more open on the left
     ranges2 = scan_with_point(r + 0.03, 0.0)
     ranges2[300:330] = 0.4
-    assert g.apply(0.15, 0.0, ranges2, LDS, [])[1] == pytest.approx(-0.75)
+    assert arc(g, 0.15, 0.0, ranges2, LDS, [])[1] == pytest.approx(-0.75)
     # a turning policy command passes unchanged; a cleared stop forgets the side
-    assert g.apply(0.15, 1.5, ranges2, LDS, []) == (0.0, 1.5)
-    assert g.apply(0.15, 0.0, np.zeros(360, dtype=np.float32), LDS, []) == (0.15, 0.0)
+    assert arc(g, 0.15, 1.5, ranges2, LDS, []) == (0.0, 1.5)
+    assert arc(g, 0.15, 0.0, np.zeros(360, dtype=np.float32), LDS, []) == (0.15, 0.0)
     assert g.collision.escape_sign == 0.0
-    assert g.apply(0.15, 0.0, ranges2, LDS, [])[1] == pytest.approx(0.75)  # now the left is open
+    assert arc(g, 0.15, 0.0, ranges2, LDS, [])[1] == pytest.approx(0.75)  # now the left is open
     # configurable rate, and off
-    assert guard(escape_angular_rad_s=0.3).apply(0.15, 0.0, ranges, LDS, [])[1] == pytest.approx(-0.3)
-    assert guard(escape_turn=False).apply(0.15, 0.0, ranges, LDS, []) == (0.0, 0.0)
+    assert arc(guard(escape_angular_rad_s=0.3), 0.15, 0.0, ranges, LDS, [])[1] == pytest.approx(-0.3)
+    assert arc(guard(escape_turn=False), 0.15, 0.0, ranges, LDS, []) == (0.0, 0.0)
 
 
 def test_shield_drives_the_nearest_clear_action_instead_of_stopping():
@@ -176,7 +184,7 @@ def test_shield_drives_the_nearest_clear_action_instead_of_stopping():
     r = ROBOT_MODELS["burger"]["radius_m"]
     ranges = scan_with_point(r + 0.03, 0.06)  # just ahead, a little to the left
     ev: list[str] = []
-    v, w = g.apply(V, 0.75, ranges, LDS, ev)
+    v, w = arc(g, V, 0.75, ranges, LDS, ev)
     assert ev == [COLLISION_SHIELD] and v == V and w < 0.75
     now, along = g.collision.swept_clearance(ranges, LDS, V, w)
     assert not (along < 0.0 and along < now)  # the substitute is clear
@@ -190,25 +198,25 @@ def test_shield_drives_the_nearest_clear_action_instead_of_stopping():
         a = math.radians(i)
         wall[i % 360] = (r + 0.03 - ROBOT_MODELS["burger"]["lidar_x_m"]) / math.cos(a)
     ev = []
-    assert g.apply(V, 0.75, wall, LDS, ev) == (0.0, 0.75) and ev == [COLLISION_STOP]
+    assert arc(g, V, 0.75, wall, LDS, ev) == (0.0, 0.75) and ev == [COLLISION_STOP]
     # shield off: the old stop
     off = SafetyGuard(SafetyConfig(shield=False), ROBOT_MODELS["burger"], MAX_RANGE, turn_rates_rad_s=rates)
     ev = []
-    assert off.apply(V, 0.75, ranges, LDS, ev) == (0.0, 0.75) and ev == [COLLISION_STOP]
+    assert arc(off, V, 0.75, ranges, LDS, ev) == (0.0, 0.75) and ev == [COLLISION_STOP]
 
 
 def test_limits_and_non_finite():
     for model, lim in ROBOT_MODELS.items():
         g = guard(model)
         ev: list[str] = []
-        v, w = g.limit(10.0, -10.0, ev)
+        v, w = g.limits.limit(10.0, -10.0, ev)
         assert (v, w) == (lim["max_linear_m_s"], -lim["max_angular_rad_s"])
         assert ev == [CLAMP_LINEAR, CLAMP_ANGULAR]
     g = guard(max_linear_m_s=0.1, max_angular_rad_s=0.5)
     ev = []
-    assert g.limit(0.15, 0.75, ev) == (0.1, 0.5)
+    assert g.limits.limit(0.15, 0.75, ev) == (0.1, 0.5)
     for bad in (float("nan"), float("inf")):
         ev = []
-        assert g.limit(bad, 0.1, ev) == (0.0, 0.0) and ev == [NON_FINITE_COMMAND]
+        assert g.limits.limit(bad, 0.1, ev) == (0.0, 0.0) and ev == [NON_FINITE_COMMAND]
         ev = []
-        assert g.limit(0.1, bad, ev) == (0.0, 0.0)
+        assert g.limits.limit(0.1, bad, ev) == (0.0, 0.0)

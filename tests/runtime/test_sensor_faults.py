@@ -24,6 +24,7 @@ from tb3nav.runtime.safety import (
 from tb3nav.runtime.scan import ScanGeometry, geometry_from_laserscan_fields, read_scan
 from tb3nav.runtime.stamps import StampCheck
 from tb3nav.runtime.state import yaw_from_quaternion
+from tests.runtime.conftest import guard_step
 
 LDS = ScanGeometry.lds01()
 FULL = PolicyContract().actions.linear_m_s
@@ -311,9 +312,9 @@ def test_a_stop_wins_over_a_limit():
     """Open-space LIMIT and a lidar STOP at once: the STOP names the state and the rule."""
     g = SafetyGuard(SafetyConfig(), ROBOT_MODELS["burger"], 3.5)
     pose = (0.0, 0.0, 0.0)
-    first = g.step(arena(*pose), LDS, pose, 0.0, 0.15, 0.0)
+    first = guard_step(g, arena(*pose), LDS, pose, 0.0, 0.15, 0.0)
     assert first.state == "" and first.linear == 0.15
-    step = g.step(np.zeros(360, np.float32), LDS, pose, 0.2, 0.15, 0.0)
+    step = guard_step(g, np.zeros(360, np.float32), LDS, pose, 0.2, 0.15, 0.0)
     assert (step.linear, step.angular, step.state, step.names) == (0.0, 0.0, "lidar_failed", [LIDAR_FAILED])
 
 
@@ -362,7 +363,7 @@ def test_odometry_far_off_the_node_clock_is_rejected(fake_policy):
 def test_reverse_speed_is_clamped_to_minus_the_limit():
     g = SafetyGuard(SafetyConfig(), ROBOT_MODELS["burger"], 3.5)
     names: list[str] = []
-    assert g.limit(-1.0, 0.0, names) == (-ROBOT_MODELS["burger"]["max_linear_m_s"], 0.0)
+    assert g.limits.limit(-1.0, 0.0, names) == (-ROBOT_MODELS["burger"]["max_linear_m_s"], 0.0)
     assert names == [CLAMP_LINEAR]
 
 
@@ -417,8 +418,8 @@ def test_a_scan_is_frozen_only_when_it_repeats_every_one_of_the_last_scans():
     f = FrozenInputRule(repeats=3)
     a, b, c = (np.full(360, v, np.float32) for v in (1.0, 1.1, 1.2))
     moving = [(0.05 * t, 0.0, 0.0) for t in range(8)]
-    assert all(f.scan_is_new(s, 360, t, moving[t]) for t, s in enumerate((a, b, c, a, b, c)))  # repeats one, not all
+    assert all(f.scan_is_new(s, 360, moving[t]) for t, s in enumerate((a, b, c, a, b, c)))  # repeats one, not all
     f2 = FrozenInputRule(repeats=3)
-    assert all(f2.scan_is_new(a, 360, t, moving[t]) for t in range(3))
-    assert not f2.scan_is_new(a, 360, 3.0, moving[3]) and "bit-identical" in f2.scan_frozen
-    assert f2.scan_is_new(np.zeros(360, np.float32), 0, 4.0, moving[4])  # below min_valid: no identity test
+    assert all(f2.scan_is_new(a, 360, moving[t]) for t in range(3))
+    assert not f2.scan_is_new(a, 360, moving[3]) and "bit-identical" in f2.scan_frozen
+    assert f2.scan_is_new(np.zeros(360, np.float32), 0, moving[4])  # below min_valid: no identity test

@@ -46,7 +46,7 @@ class Spy(RuntimeGuard):
         self.calls.append(dict(pose=pose.copy(), t=t.copy(), geometry=geometry, stamp=None if stamp is None else
                                stamp.copy(), odom=None if odom is None else (odom[0].copy(), odom[1].copy())))
         out = super().filter(ranges, pose, t, v, w, geometry, stamp, odom, active)
-        self.calls[-1]["latest"] = [h.latest for h in self.histories]
+        self.calls[-1]["latest"] = [g.odom.latest for g in self.guards]
         return out
 
 

@@ -13,6 +13,7 @@ import json
 import numpy as np
 import pytest
 
+from tests.runtime.conftest import guard_step
 from tb3nav.runtime.safety import SafetyConfig, SafetyGuard
 from tb3nav.sim.core import BatchSim
 from tb3nav.sim.outcomes import OUTCOME_GOAL
@@ -58,8 +59,9 @@ class Reference:
         sim, dt = task.sim, task.config.contract.control_period_s
         out = []
         for i, g in enumerate(self.guards):
-            step = g.step(task.scans[i], task.geometries[i], (float(sim.x[i]), float(sim.y[i]), float(sim.yaw[i])),
-                          float(task.steps[i] * dt), float(v[i]), float(w[i]))
+            step = guard_step(g, task.scans[i], task.geometries[i],
+                              (float(sim.x[i]), float(sim.y[i]), float(sim.yaw[i])),
+                              float(task.steps[i] * dt), float(v[i]), float(w[i]))
             out.append((step.linear, step.angular))
         return np.array(out, dtype=np.float64).reshape(-1, 2)
 
