@@ -34,35 +34,25 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass, field
-from typing import Any, NamedTuple, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from tb3nav.runtime import messages
-from tb3nav.runtime.contract import ROBOT_MODELS, PolicyContract
-from tb3nav.runtime.path_follow import PathFollowConfig, PathFollower, check_path
+from tb3nav.runtime.contract import PolicyContract
+from tb3nav.runtime.params import ControllerConfig, check_robot_model, parse_goal_arg  # noqa: F401 - re-exported
+from tb3nav.runtime.path_follow import PathFollower, check_path
 from tb3nav.runtime.rules.base import Verdict
 from tb3nav.runtime.rules.stale import PeriodEstimator
-from tb3nav.runtime.safety import REJECTED, SILENT, STOPPED, Proposal, SafetyConfig, SafetyGuard
+from tb3nav.runtime.safety import REJECTED, SILENT, STOPPED, Proposal, SafetyGuard
 from tb3nav.runtime.scan import ScanGeometry, ScanReducer
-from tb3nav.runtime.stamps import (  # noqa: F401 - the stamp events are part of the status vocabulary
-    BAD_ODOM, BAD_SCAN, ODOM_STAMP_BACKWARDS, ODOM_STAMP_SKEW, SCAN_STAMP_BACKWARDS, SCAN_STAMP_SKEW,
+from tb3nav.runtime.status import (  # noqa: F401 - re-exported: the controller's vocabulary
+    BAD_ODOM, BAD_SCAN, FAULT_STATES, GOAL_DISTANCE_CLIPPED, GOAL_REFUSED, INTERNAL_ERROR, ODOM_STAMP_BACKWARDS,
+    ODOM_STAMP_SKEW, PATH_REFUSED, SCAN_STAMP_BACKWARDS, SCAN_STAMP_SKEW, STATES, ZERO, Command, ControlOutput, Status,
 )
 from tb3nav.runtime.state import (
     ScanHistory, build_state, build_state_v2, check_goal, check_pose, goal_distance_heading,
 )
-
-STATES = ("idle", "driving", "reached", "stale", "error", "stopped", "lidar_failed", "lidar_unproven",
-          "lidar_paused", "odom_frozen", "stuck")
-# States in which the watchdog keeps publishing zeros (silence is never safe after a fault).
-FAULT_STATES = frozenset({"stale", "error", "lidar_failed", "lidar_unproven", "lidar_paused", "odom_frozen", "stuck"})
-
-# Intervention / event names beyond the safety layer's (stable strings in the status JSON).
-GOAL_DISTANCE_CLIPPED = "goal_distance_clipped"
-GOAL_REFUSED = "goal_refused"
-PATH_REFUSED = "path_refused"
-INTERNAL_ERROR = "internal_error"
 
 
 @runtime_checkable
@@ -74,150 +64,6 @@ class Policy(Protocol):
     def act(self, state: np.ndarray) -> int:
         """Action index for one state of shape ``(contract.state.state_dim,)``, float32."""
         ...
-
-
-@dataclass(frozen=True)
-class Command:
-    """A velocity command in the base frame: linear x (m/s), angular z (rad/s)."""
-
-    linear_m_s: float = 0.0
-    angular_rad_s: float = 0.0
-
-    @property
-    def is_zero(self) -> bool:
-        return self.linear_m_s == 0.0 and self.angular_rad_s == 0.0
-
-
-ZERO = Command(0.0, 0.0)
-
-
-def _num(v: float | None) -> float | None:
-    """JSON-safe float: None for None/NaN/inf."""
-    if v is None:
-        return None
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
-@dataclass
-class Status:
-    """What the controller did with the last input (published as JSON).
-
-    Attributes:
-        state: one of ``STATES``.
-        stamp: adapter time of the decision (s).
-        goal: goal (x, y) in the odom frame (m), or None.
-        distance_m / heading_rad: to the goal from the last pose (heading + = left).
-        action: the policy's action index (None when the policy was not asked).
-        command: (linear m/s, angular rad/s) sent with this status.
-        interventions: names of the safety/guard events that shaped this command.
-        rule: the rule that acted most restrictively (a STOP's, else the first that changed the
-            command; "" when none did), as Nav2's collision_monitor names its polygon.
-        message: a human-readable reason for non-driving states.
-        timings_us: reduce / state / policy / total time of the last scan (microseconds).
-        counters: cumulative counts (scans, odoms, commands, rejected inputs, errors, ...).
-        robot_model: the robot model whose limits apply.
-    """
-
-    state: str = "idle"
-    stamp: float | None = None
-    goal: tuple[float, float] | None = None
-    distance_m: float | None = None
-    heading_rad: float | None = None
-    action: int | None = None
-    command: tuple[float, float] = (0.0, 0.0)
-    interventions: list[str] = field(default_factory=list)
-    rule: str = ""
-    message: str = ""
-    timings_us: dict[str, float] = field(default_factory=dict)
-    counters: dict[str, int] = field(default_factory=dict)
-    robot_model: str = ""
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-safe dict (no NaN/inf; tuples as lists)."""
-        return {
-            "state": self.state,
-            "stamp": _num(self.stamp),
-            "goal": None if self.goal is None else [_num(self.goal[0]), _num(self.goal[1])],
-            "distance_m": _num(self.distance_m),
-            "heading_rad": _num(self.heading_rad),
-            "action": self.action,
-            "command": [_num(self.command[0]) or 0.0, _num(self.command[1]) or 0.0],
-            "interventions": list(self.interventions),
-            "rule": self.rule,
-            "message": self.message,
-            "timings_us": {k: round(float(v), 2) for k, v in self.timings_us.items()},
-            "counters": dict(self.counters),
-            "robot_model": self.robot_model,
-        }
-
-
-class ControlOutput(NamedTuple):
-    """What to publish: the command and the status that explains it."""
-
-    command: Command
-    status: Status
-
-
-@dataclass(frozen=True)
-class ControllerConfig:
-    """Controller parameters (saved with the run; every one is a ROS parameter of the node).
-
-    Attributes:
-        robot_model: robot whose radius/limits/lidar offset apply (None = the contract's).
-        odom_frame: the odom frame's name; goals must be in it (or have an empty frame).
-            The frame id seen on incoming odometry is accepted too (namespaced frames).
-        goal_tolerance_m: goal reached radius (None = the contract's).
-        safety: the safety layer's thresholds.
-        path: path following (``plan`` topic): lookahead, search window, maximum age.
-        allow_robot_model_mismatch: run a model on a robot model other than the one its
-            contract was trained for (refused otherwise: radius and limits would change).
-    """
-
-    robot_model: str | None = None
-    odom_frame: str = "odom"
-    goal_tolerance_m: float | None = None
-    safety: SafetyConfig = field(default_factory=SafetyConfig)
-    path: PathFollowConfig = field(default_factory=PathFollowConfig)
-    allow_robot_model_mismatch: bool = False
-
-    def __post_init__(self) -> None:
-        if self.robot_model is not None and self.robot_model not in ROBOT_MODELS:
-            raise ValueError(f"robot_model: {self.robot_model!r} is not one of {sorted(ROBOT_MODELS)}")
-        if self.goal_tolerance_m is not None and not (
-            math.isfinite(self.goal_tolerance_m) and self.goal_tolerance_m > 0
-        ):
-            raise ValueError(f"goal_tolerance_m: must be > 0, got {self.goal_tolerance_m}")
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-def check_robot_model(trained: str, selected: str, allow: bool, log: Any) -> None:
-    """Refuse (ValueError) a robot model other than the contract's unless ``allow``; warn if allowed."""
-    if selected == trained:
-        return
-    a, b = ROBOT_MODELS[trained], ROBOT_MODELS[selected]
-    what = (f"robot_model {selected!r} (radius {b['radius_m']} m, max {b['max_linear_m_s']} m/s) differs from "
-            f"the model's contract {trained!r} (radius {a['radius_m']} m, max {a['max_linear_m_s']} m/s)")
-    if not allow:
-        raise ValueError(f"{what}: the policy was trained for a {trained}; pass --allow-robot-model-mismatch "
-                         f"(parameter allow_robot_model_mismatch) to run it anyway")
-    log.warning(f"tb3nav: {what}; running anyway (allow_robot_model_mismatch): the safety layer uses the "
-                f"{selected}'s radius and limits, the policy still acts as for a {trained}")
-
-
-def parse_goal_arg(text: str) -> tuple[float, float]:
-    """``"X,Y"`` (m, odom frame) -> (x, y); ValueError with the expected format."""
-    parts = str(text).replace(" ", "").split(",")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        x, y = float(parts[0]), float(parts[1])
-    except ValueError:
-        raise ValueError(f"goal: expected 'X,Y' in metres in the odom frame, got {text!r}") from None
-    check_goal(x, y)
-    return x, y
 
 
 class Controller:

@@ -1,5 +1,5 @@
 """The runtime's parameters: one table for both transports (ROS parameters of the rclpy node,
-flags of ``tb3nav run --transport zenoh``), and their mapping to a :class:`ControllerConfig`.
+flags of ``tb3nav run --transport zenoh``), and their mapping to the :class:`ControllerConfig`.
 
 Pure (no ROS import): :data:`PARAMETERS` maps each name to its default, whose type is the
 parameter's type. For floats, 0.0 means "use the contract's / robot model's value" where
@@ -11,11 +11,74 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from tb3nav.runtime.controller import ControllerConfig
+from tb3nav.runtime.contract import ROBOT_MODELS
 from tb3nav.runtime.path_follow import PathFollowConfig
 from tb3nav.runtime.safety import SafetyConfig
+from tb3nav.runtime.state import check_goal
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Controller parameters (saved with the run; every one is a ROS parameter of the node).
+
+    Attributes:
+        robot_model: robot whose radius/limits/lidar offset apply (None = the contract's).
+        odom_frame: the odom frame's name; goals must be in it (or have an empty frame).
+            The frame id seen on incoming odometry is accepted too (namespaced frames).
+        goal_tolerance_m: goal reached radius (None = the contract's).
+        safety: the safety layer's thresholds.
+        path: path following (``plan`` topic): lookahead, search window, maximum age.
+        allow_robot_model_mismatch: run a model on a robot model other than the one its
+            contract was trained for (refused otherwise: radius and limits would change).
+    """
+
+    robot_model: str | None = None
+    odom_frame: str = "odom"
+    goal_tolerance_m: float | None = None
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    path: PathFollowConfig = field(default_factory=PathFollowConfig)
+    allow_robot_model_mismatch: bool = False
+
+    def __post_init__(self) -> None:
+        if self.robot_model is not None and self.robot_model not in ROBOT_MODELS:
+            raise ValueError(f"robot_model: {self.robot_model!r} is not one of {sorted(ROBOT_MODELS)}")
+        if self.goal_tolerance_m is not None and not (
+            math.isfinite(self.goal_tolerance_m) and self.goal_tolerance_m > 0
+        ):
+            raise ValueError(f"goal_tolerance_m: must be > 0, got {self.goal_tolerance_m}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def check_robot_model(trained: str, selected: str, allow: bool, log: Any) -> None:
+    """Refuse (ValueError) a robot model other than the contract's unless ``allow``; warn if allowed."""
+    if selected == trained:
+        return
+    a, b = ROBOT_MODELS[trained], ROBOT_MODELS[selected]
+    what = (f"robot_model {selected!r} (radius {b['radius_m']} m, max {b['max_linear_m_s']} m/s) differs from "
+            f"the model's contract {trained!r} (radius {a['radius_m']} m, max {a['max_linear_m_s']} m/s)")
+    if not allow:
+        raise ValueError(f"{what}: the policy was trained for a {trained}; pass --allow-robot-model-mismatch "
+                         f"(parameter allow_robot_model_mismatch) to run it anyway")
+    log.warning(f"tb3nav: {what}; running anyway (allow_robot_model_mismatch): the safety layer uses the "
+                f"{selected}'s radius and limits, the policy still acts as for a {trained}")
+
+
+def parse_goal_arg(text: str) -> tuple[float, float]:
+    """``"X,Y"`` (m, odom frame) -> (x, y); ValueError with the expected format."""
+    parts = str(text).replace(" ", "").split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        x, y = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise ValueError(f"goal: expected 'X,Y' in metres in the odom frame, got {text!r}") from None
+    check_goal(x, y)
+    return x, y
+
 
 NODE_NAME = "tb3nav"
 _S = SafetyConfig()
