@@ -5,7 +5,7 @@ The same pipeline (:class:`tb3nav.runtime.controller.Controller`: reduce -> stat
 corridor with posts: what the obstacle memory sees on the road; no-return zeros and a few
 over-range values) with two policies on the same weights, and a third time without the
 obstacle memory and its rules (what they cost per scan): ``OnnxPolicy``
-(what the robot runs) and a torch eager adapter defined here (``torch.no_grad()``,
+(what the robot runs) and training's ``TorchPolicy`` (torch eager, ``torch.no_grad()``,
 1 thread). Both are timed in one run, alternating blocks of scans, >= 10,000 scans each
 after warm-up; the ratio is torch / onnxruntime. The timed scans are replayed ``--replays``
 times through fresh controllers: the first replay gives the plain percentiles, the per-scan
@@ -117,22 +117,6 @@ def contract_summary(contract) -> dict:
             "extras": list(st.extras), "state_dim": st.state_dim, "num_actions": contract.actions.num_actions}
 
 
-class TorchPolicy:
-    """The torch eager baseline: same network, same contract, argmax of the Q-values."""
-
-    def __init__(self, net, contract) -> None:
-        import torch
-
-        self.torch = torch
-        self.net = net.eval()
-        self.contract = contract
-
-    def act(self, state) -> int:
-        with self.torch.no_grad():
-            q = self.net(self.torch.from_numpy(state).unsqueeze(0))
-        return int(q.argmax(dim=1)[0])
-
-
 GOAL = (1.0e4, 0.0)  # far down the corridor: every scan makes progress
 COMPARE = "onnxruntime_compare"  # the --compare model's variant: the onnxruntime pipeline with its weights
 
@@ -214,14 +198,13 @@ def run(args: argparse.Namespace) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    from tb3nav.training.checkpoint import load_qnetwork
+    from tb3nav.training.evaluate import TorchPolicy
 
     n = max(int(args.scans), 1)
     with tempfile.TemporaryDirectory(prefix="tb3nav-bench-runtime-") as d:
         checkpoint, model, _ = resolve_model(args.checkpoint, Path(d))
         onnx_policy = OnnxPolicy.load(model)
-        net, contract, _ = load_qnetwork(checkpoint)
-        torch_policy = TorchPolicy(net, contract)
+        torch_policy = TorchPolicy(checkpoint)  # the same weights, torch eager, argmax of the Q-values
         policies = {"onnxruntime": onnx_policy, "torch_eager": torch_policy, "onnxruntime_no_memory": onnx_policy}
         if args.compare is not None:  # its own temp dir: a fresh export must not overwrite the main one's
             (Path(d) / "compare").mkdir()

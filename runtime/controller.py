@@ -43,6 +43,7 @@ from tb3nav.runtime import messages
 from tb3nav.runtime.contract import ROBOT_MODELS, PolicyContract
 from tb3nav.runtime.odometry import OdomHistory
 from tb3nav.runtime.path_follow import PathFollowConfig, PathFollower, check_path
+from tb3nav.runtime.policy import Policy
 from tb3nav.runtime.rules.base import Verdict
 from tb3nav.runtime.rules.stale import PeriodEstimator
 from tb3nav.runtime.safety import SafetyConfig, SafetyGuard
@@ -68,17 +69,6 @@ ODOM_STAMP_BACKWARDS = "odom_stamp_backwards"
 SCAN_STAMP_SKEW = "scan_stamp_skew"
 ODOM_STAMP_SKEW = "odom_stamp_skew"
 INTERNAL_ERROR = "internal_error"
-
-
-@runtime_checkable
-class Policy(Protocol):
-    """Anything that maps a state to a discrete action under a contract (e.g. ``OnnxPolicy``)."""
-
-    contract: PolicyContract
-
-    def act(self, state: np.ndarray) -> int:
-        """Action index for one state of shape ``(contract.state.state_dim,)``, float32."""
-        ...
 
 
 @dataclass(frozen=True)

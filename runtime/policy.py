@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import onnxruntime as ort
@@ -39,6 +39,26 @@ ACTION_OUTPUT = "action"
 
 _ONNX_FLOAT = "tensor(float)"
 _ONNX_INT64 = "tensor(int64)"
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """Anything that maps a state to a discrete action under a contract (e.g. ``OnnxPolicy``)."""
+
+    contract: PolicyContract
+
+    def act(self, state: np.ndarray) -> int:
+        """Action index for one state of shape ``(contract.state.state_dim,)``, float32."""
+        ...
+
+
+class BatchPolicy(Protocol):
+    """The batched form (evaluation): ``contract`` and ``act_batch(states (B, state_dim) float32)
+    -> (B,) int`` actions (``OnnxPolicy``, training's ``TorchPolicy``, the baselines)."""
+
+    contract: PolicyContract
+
+    def act_batch(self, states: np.ndarray) -> np.ndarray: ...
 
 
 class PolicyLoadError(Exception):
@@ -249,7 +269,3 @@ class OnnxPolicy:
             "robot_model": self.contract.robot_model,
         }
 
-
-def load_policy(path: str | os.PathLike, *, intra_op_threads: int = 1) -> OnnxPolicy:
-    """Alias of :meth:`OnnxPolicy.load`."""
-    return OnnxPolicy.load(path, intra_op_threads=intra_op_threads)

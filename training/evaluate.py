@@ -1,9 +1,10 @@
 """Learned policies for evaluation, and the value-overestimation check.
 
-A policy is anything with ``.contract`` (PolicyContract) and ``.act_batch(states (B,
-state_dim) float32) -> (B,) int`` actions: :class:`TorchPolicy` (a checkpoint) or the
-runtime's ``OnnxPolicy`` (an exported model, :class:`OnnxPolicyAdapter`). Evaluation runs them
-with the one engine, :func:`tb3nav.training.rollout.run_set`.
+A policy is a ``tb3nav.runtime.policy.BatchPolicy`` (``.contract``, ``.act_batch(states (B,
+state_dim) float32) -> (B,) int``): :class:`TorchPolicy` (a checkpoint; also the runtime's
+one-state ``Policy``) or the runtime's ``OnnxPolicy`` (an exported model,
+:class:`OnnxPolicyAdapter`); :func:`load_policy` picks by suffix. Evaluation runs them with the
+one engine, :func:`tb3nav.training.rollout.run_set`.
 """
 
 from __future__ import annotations
@@ -40,6 +41,12 @@ class TorchPolicy:
     def act_batch(self, states: np.ndarray) -> np.ndarray:
         return self.q_values(states).argmax(axis=1)
 
+    def act(self, state: np.ndarray) -> int:
+        """Greedy action for one float32 state ``(state_dim,)`` (the runtime's ``Policy``)."""
+        with self._torch.no_grad():
+            q = self.net(self._torch.from_numpy(state).unsqueeze(0))
+        return int(q.argmax(dim=1)[0])
+
 
 class OnnxPolicyAdapter:
     """Wraps ``tb3nav.runtime.policy.OnnxPolicy`` (contract + training config from metadata)."""
@@ -48,7 +55,7 @@ class OnnxPolicyAdapter:
         from tb3nav.runtime.policy import OnnxPolicy
 
         self.path = Path(path)
-        self.policy = OnnxPolicy(path)
+        self.policy = OnnxPolicy.load(path)
         self.contract = self.policy.contract
         text = self.policy.metadata.get("tb3nav.training_config", "")
         try:
@@ -64,8 +71,9 @@ class OnnxPolicyAdapter:
         return np.asarray(self.policy.act_batch(states))
 
 
-def load_policy(path: str | os.PathLike):
-    """A :class:`TorchPolicy` for ``.pt`` files, the ONNX runtime policy for ``.onnx``."""
+def load_policy(path: str | os.PathLike) -> TorchPolicy | OnnxPolicyAdapter:
+    """The one model loader: a :class:`TorchPolicy` for a checkpoint, the runtime's
+    ``OnnxPolicy.load`` (wrapped, :class:`OnnxPolicyAdapter`) for ``.onnx``."""
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"model {p}: no such file")

@@ -29,26 +29,15 @@ import copy
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from tb3nav.runtime.contract import ActionSpec, PolicyContract
+from tb3nav.runtime.policy import BatchPolicy
 from tb3nav.sim.actuation import GuardFactory
 from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_STUCK, OUTCOME_TIMEOUT
 from tb3nav.training.worldsets import WorldSet, planner_for
-
-
-class Policy(Protocol):
-    """What the engine runs: ``contract`` and ``act_batch(states (B, D) float32) -> (B,) int``.
-
-    Optional: ``bind(sim)`` (map-aware baselines: the true pose and the world; one policy copy
-    per world), ``continuous = True`` with ``commands(states) -> (v, w)`` (baselines only).
-    """
-
-    contract: PolicyContract
-
-    def act_batch(self, states: np.ndarray) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -322,9 +311,12 @@ def _policy_copy(policy: Any, j: int) -> Any:
     return copy.deepcopy(policy)
 
 
-def run_set(policy: Any, world_set: WorldSet, config: RolloutConfig | None = None,
+def run_set(policy: BatchPolicy, world_set: WorldSet, config: RolloutConfig | None = None,
             guard: GuardFactory | None = None, progress: Callable[[int], None] | None = None) -> SetResult:
     """Run every scenario of ``world_set`` once with ``policy`` (see the module docstring).
+
+    Optional on ``policy``: ``bind(sim)`` (map-aware baselines: the true pose and the world; one
+    copy per world), ``continuous = True`` with ``commands(states) -> (v, w)`` (baselines only).
 
     ``guard(contract, n) -> sim.actuation.CommandGuard``: a filter per world between policy and sim.
     ``progress(k)``: called with the number of episodes that just ended.
@@ -396,6 +388,6 @@ def result_json(result: SetResult) -> dict[str, Any]:
             "episodes": [{k: clean(v) for k, v in e.items()} for e in result.episodes]}
 
 
-__all__ = ["Policy", "RolloutConfig", "SetResult", "command_table", "episode_record",
+__all__ = ["RolloutConfig", "SetResult", "command_table", "episode_record",
            "optimal_time_s", "reference_speed", "result_json", "run_set", "step_limit", "summarise",
            "time_efficiency"]

@@ -13,8 +13,8 @@ import pytest
 from tb3nav.cli import main
 from tb3nav.export.parity import recorded_sim_states, torch_q_values
 from tb3nav.runtime.contract import PolicyContract, StateSpec
-from tb3nav.runtime.policy import OnnxPolicy
-from tb3nav.training.evaluate import load_policy
+from tb3nav.runtime.policy import OnnxPolicy, Policy
+from tb3nav.training.evaluate import OnnxPolicyAdapter, TorchPolicy, load_policy
 from tb3nav.training.rollout import run_set
 from tb3nav.training.worldsets import stage_set
 
@@ -47,6 +47,22 @@ def test_recorded_states_follow_the_contract_and_match(exported, stage):
     q_o, a_o = policy.run_all(x)
     assert np.abs(q_o - q_t).max() <= 1e-5
     np.testing.assert_array_equal(a_o, q_t.argmax(1))
+
+
+def test_one_loader_and_the_torch_policy_acts_as_the_runtime_policy(exported):
+    """``load_policy`` picks by suffix; ``TorchPolicy.act`` (the runtime bench's torch variant)
+    is the greedy action of one state, equal to its batch form and to the exported model's."""
+    ckpt, out, _, _ = exported
+    pt, onnx = load_policy(ckpt), load_policy(out)
+    assert isinstance(pt, TorchPolicy) and isinstance(onnx, OnnxPolicyAdapter)
+    assert isinstance(pt, Policy) and pt.contract == onnx.contract
+    x = np.random.default_rng(3).uniform(-4.0, 4.0, (300, pt.contract.state.state_dim)).astype(np.float32)
+    q = pt.q_values(x)
+    assert (np.sort(q, axis=1)[:, -1] - np.sort(q, axis=1)[:, -2]).min() > 1e-4  # no ties: argmax is defined
+    one = np.array([pt.act(s) for s in x])
+    np.testing.assert_array_equal(one, pt.act_batch(x))
+    np.testing.assert_array_equal(one, onnx.act_batch(x))
+    assert len(np.unique(one)) > 1  # the states ask for different actions
 
 
 def test_eval_onnx_equals_checkpoint_per_episode(exported):

@@ -22,8 +22,8 @@ from tb3nav.runtime.policy import (
     FORMAT_KEY,
     FORMAT_VERSION,
     OnnxPolicy,
+    Policy,
     PolicyLoadError,
-    load_policy,
 )
 
 CONTRACT = PolicyContract()
@@ -107,7 +107,7 @@ def test_load_reads_contract_and_metadata(policy, model_path):
     assert policy.metadata[FORMAT_KEY] == FORMAT_VERSION
     assert policy.metadata["tb3nav.stage"] == "1"
     assert (policy.state_dim, policy.num_actions) == (D, A)
-    assert load_policy(model_path).contract == CONTRACT
+    assert isinstance(policy, Policy)  # the runtime's one-state protocol (the controller's)
     assert "good.onnx" in repr(policy)
 
 
