@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 from pathlib import Path
 from typing import Any, Callable
 
+from tb3nav.benchmarks import doc_blocks
 from tb3nav.benchmarks import results as results_io
 
 REPO = Path(__file__).resolve().parents[1]
@@ -46,7 +46,7 @@ RUNTIME_P99_US = 1000.0  # every safety rule, the obstacle memory included (benc
 BRIDGE_P99_MS = 2.0
 ORT, EAGER = "onnxruntime OnnxPolicy.act", "torch eager (no_grad)"
 
-_BLOCK = re.compile(r"(<!-- bench:(?P<id>[a-z0-9-]+):begin -->\n)(?P<body>.*?)(<!-- bench:(?P=id):end -->)", re.S)
+PREFIX = "bench:"  # the blocks of this script: bench:ID (tb3nav.benchmarks.doc_blocks)
 
 
 def _met(ok: bool) -> str:
@@ -547,18 +547,17 @@ def load_results(folder: str | Path | None = None) -> dict[str, dict]:
 
 def blocks(text: str) -> list[tuple[str, str]]:
     """(id, body) of every ``bench:ID`` block in a markdown text."""
-    return [(m.group("id"), m.group("body")) for m in _BLOCK.finditer(text)]
+    return [(name[len(PREFIX):], body) for name, body in doc_blocks.blocks(text, PREFIX)]
 
 
 def render_file(text: str, res: dict[str, dict]) -> str:
     """``text`` with every ``bench:ID`` block regenerated (ValueError for an unknown ID)."""
-    def sub(m: re.Match) -> str:
-        bid = m.group("id")
+    def render(bid: str) -> str:
         if bid not in RENDERERS:
             raise ValueError(f"bench block {bid!r}: unknown (one of {sorted(RENDERERS)})")
-        return m.group(1) + RENDERERS[bid](res) + m.group(4)
+        return RENDERERS[bid](res)
 
-    return _BLOCK.sub(sub, text)
+    return doc_blocks.replace_blocks(text, render, PREFIX)
 
 
 def stale_files(repo: Path = REPO, res: dict[str, dict] | None = None) -> list[str]:

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from tb3nav.benchmarks import doc_blocks
 from tb3nav.provenance import git_revision
 
 # ---------------------------------------------------------------- conditions
@@ -319,13 +320,12 @@ def markdown_text(report: dict[str, Any]) -> str:
     return "\n".join(L) + "\n"
 
 
-GENERAL_END = "<!-- general-table:end -->"
-STAGE_BEGIN = "<!-- stage-tables:begin -->"
+STAGE = "stage-tables"  # <!-- stage-tables:begin --> to the end of the file (no end marker)
 
 
 def stage_block(text: str) -> str | None:
-    """The stage tables part of docs/evaluation.md (after ``STAGE_BEGIN``), None if absent."""
-    return text[text.index(STAGE_BEGIN) + len(STAGE_BEGIN) + 1:] if STAGE_BEGIN in text else None
+    """The stage tables part of docs/evaluation.md (after its begin marker), None if absent."""
+    return doc_blocks.read_tail(text, STAGE)
 
 
 def load_report(path: Path) -> dict[str, Any]:
@@ -341,13 +341,11 @@ def write_markdown(report: dict[str, Any], out: Path) -> None:
     hand-written text between them."""
     out.parent.mkdir(parents=True, exist_ok=True)
     old = out.read_text() if out.exists() else ""
-    if STAGE_BEGIN in old:
-        keep = old[: old.index(STAGE_BEGIN)]
-    elif GENERAL_END in old:
-        keep = old[: old.index(GENERAL_END) + len(GENERAL_END)] + "\n\n"
-    else:
-        keep = ""
-    out.write_text(keep + STAGE_BEGIN + "\n" + markdown_text(report))
+    if stage_block(old) is None:  # a first write: after the general block (dropping the rest), else alone
+        general_end = doc_blocks.markers("general-table")[1]
+        head = old[: old.index(general_end) + len(general_end)] + "\n\n" if general_end in old else ""
+        old = head + doc_blocks.markers(STAGE)[0] + "\n"
+    out.write_text(doc_blocks.replace_tail(old, STAGE, markdown_text(report)))
 
 
 def goal_lines(report: dict[str, Any]) -> list[str]:

@@ -31,10 +31,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+from tb3nav.benchmarks import doc_blocks
 from tb3nav.training.deployed import DEPLOYED_SIM
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results" / "general"
+NAME = "general-table"  # its docs block: <!-- general-table:begin --> ... <!-- general-table:end -->
 TOPT_BEFORE = REPO / "benchmarks" / "results" / "general_topt_8connected.json"
 MOVED_KEYS = ("mean_optimal_path_m", "mean_time_ratio", "spl")
 SETS = ("stage1", "stage2", "stage3", "stage4", "procedural_static", "procedural_moving")
@@ -364,24 +366,17 @@ def render(path: Path) -> str:
 
 def block_of(path: Path) -> str | None:
     """The text between the general-table markers of ``path`` (None if absent)."""
-    old = Path(path).read_text()
-    if BEGIN not in old or END not in old:
-        return None
-    return old[old.index(BEGIN) + len(BEGIN) + 1: old.index(END)]
-
-
-BEGIN, END = "<!-- general-table:begin -->", "<!-- general-table:end -->"
+    return doc_blocks.read_block(Path(path).read_text(), NAME)
 
 
 def write_block(path: Path, text: str) -> None:
     """Put ``text`` between the general-table markers of ``path`` (at the top if absent),
     keeping the rest of the file (e.g. benchmarks/eval_table.py's tables)."""
     old = path.read_text() if path.exists() else ""
-    block = f"{BEGIN}\n{text}{END}\n"
-    if BEGIN in old and END in old:
-        new = old[: old.index(BEGIN)] + block + old[old.index(END) + len(END) + 1:]
+    if doc_blocks.read_block(old, NAME) is not None:
+        new = doc_blocks.replace_block(old, NAME, text)
     else:
-        new = block + ("\n" + old if old else "")
+        new = doc_blocks.wrap(NAME, text) + ("\n" + old if old else "")
     path.write_text(new)
 
 

@@ -16,6 +16,8 @@ import math
 import time
 from pathlib import Path
 
+from tb3nav.benchmarks import doc_blocks
+
 RESULTS = Path(__file__).resolve().parent / "results" / "maps"
 MAP = "sim/maps/office.yaml"
 SCENARIOS = "sim/maps/office_scenarios.yaml"
@@ -24,7 +26,7 @@ RUNS = {"general": ("models/general.onnx", ("model", "dwa", "dwa_continuous", "a
 DOC = Path(__file__).resolve().parents[1] / "docs" / "navigation.md"
 PLOT = Path(__file__).resolve().parents[1] / "docs" / "img" / "eval_office.png"
 PLOT_EPISODES = 12
-BEGIN, END = "<!-- map-table:begin -->", "<!-- map-table:end -->"
+NAME = "map-table"  # its docs block: <!-- map-table:begin --> ... <!-- map-table:end -->
 
 
 def run(force: bool = False) -> None:
@@ -97,17 +99,12 @@ def render_text(folder: Path = RESULTS) -> str:
 
 
 def write_block(path: Path, text: str) -> None:
-    old = path.read_text()
-    if BEGIN not in old or END not in old:
-        raise ValueError(f"{path}: no {BEGIN} ... {END} block")
-    path.write_text(old[: old.index(BEGIN) + len(BEGIN)] + "\n" + text + old[old.index(END):])
+    """Put ``text`` between the map-table markers of ``path`` (ValueError without them)."""
+    path.write_text(doc_blocks.replace_block(path.read_text(), NAME, text))
 
 
 def block_of(path: Path) -> str | None:
-    old = Path(path).read_text()
-    if BEGIN not in old or END not in old:
-        return None
-    return old[old.index(BEGIN) + len(BEGIN) + 1: old.index(END)]
+    return doc_blocks.read_block(Path(path).read_text(), NAME)
 
 
 def main(argv: list[str] | None = None) -> int:

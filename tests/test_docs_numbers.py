@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from tb3nav.benchmarks import doc_blocks
 from tb3nav.benchmarks import docs_numbers as D
 from tb3nav.benchmarks import results as R
 
@@ -51,7 +52,7 @@ def test_the_old_disagreeing_numbers_are_gone():
     policy p99 17.9 vs 15.3 us; outside the generated blocks no measured number remains."""
     for doc in D.DOC_FILES:
         text = (REPO / doc).read_text()
-        outside = D._BLOCK.sub("", text)
+        outside = doc_blocks.replace_blocks(text, lambda _id: "", D.PREFIX)
         for old in ("307,820", "173,564", "17.9 us", "| 15.3 |", "107-146"):
             assert old not in outside, f"{doc}: {old!r} typed outside a generated block"
 
