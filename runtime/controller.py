@@ -34,7 +34,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +42,7 @@ from tb3nav.runtime import messages
 from tb3nav.runtime.contract import PolicyContract
 from tb3nav.runtime.params import ControllerConfig, check_robot_model, parse_goal_arg  # noqa: F401 - re-exported
 from tb3nav.runtime.path_follow import PathFollower, check_path
+from tb3nav.runtime.policy import Policy
 from tb3nav.runtime.rules.base import Verdict
 from tb3nav.runtime.rules.stale import PeriodEstimator
 from tb3nav.runtime.safety import REJECTED, SILENT, STOPPED, Proposal, SafetyGuard
@@ -55,15 +56,6 @@ from tb3nav.runtime.state import (
 )
 
 
-@runtime_checkable
-class Policy(Protocol):
-    """Anything that maps a state to a discrete action under a contract (e.g. ``OnnxPolicy``)."""
-
-    contract: PolicyContract
-
-    def act(self, state: np.ndarray) -> int:
-        """Action index for one state of shape ``(contract.state.state_dim,)``, float32."""
-        ...
 
 
 class Controller:
