@@ -1,32 +1,11 @@
 """The controller core: scans, odometry and goals in; the command to publish and a status out.
 
-Transport-agnostic and pure (numpy, no ROS, no I/O besides a logger). The control loop
-(:mod:`tb3nav.runtime.loop`), which the rclpy node (:mod:`tb3nav.runtime.node`) and the Zenoh
-runner (``tb3nav.bridge.runner``) both run, drives one :class:`Controller`:
-
-    ctl = Controller(policy, ControllerConfig())
-    out = ctl.handle_laserscan(msg, now)   # or ctl.on_scan(ranges, geometry, stamp, now)
-    ctl.handle_odometry(msg, now)          # or ctl.on_odom(x, y, yaw, stamp, now)
-    ctl.handle_goal_pose(msg, now)         # or ctl.set_goal(x, y, frame_id, now)
-    out = ctl.tick(now)                    # watchdog, on a timer (e.g. 10 Hz)
-    out = ctl.stop("shutdown")             # on SIGINT/SIGTERM: publish out.command
-    if out is not None: publish(out.command); publish(out.status)
-
-Every method returns a :class:`ControlOutput` ``(command, status)`` when something must be
-published, or ``None`` for silence. No method raises on bad input: the robot gets a zero
-command, the status says why, and the logger gets one clear line.
-
-Per scan (the hot path): read once (``ScanReducer.read``: cleaned ranges, valid mask, ray
-directions, beams) -> the safety guard observes it (frozen? obstacle memory, scan period) -> the
-input rules (a STOP is a zero command) -> goal distance/heading -> ``build_state`` into a
-preallocated buffer -> ``policy.act`` -> ``contract.actions.command`` -> the command rules
-(:mod:`tb3nav.runtime.safety`, :mod:`tb3nav.runtime.rules`). Times: ``now`` is the adapter's
-clock, the receive time of each message, and drives staleness whatever the stamps say;
-``stamp`` is the message header stamp: rejected far from the node clock once the clocks agree
-(:mod:`tb3nav.runtime.stamps`), checked for going backwards, and a stamp that is not newer is
-a frozen input. The policy acts at the contract's ``control_period_s`` by stamps (faster scans
-are decimated; on a skipped scan only the command rules re-check the held command; slower scans
-are used as they come). Poses and goals are in the odom frame (m, rad).
+Transport-agnostic and pure (numpy, no ROS, no I/O besides a logger); the control loop
+(:mod:`tb3nav.runtime.loop`) drives one :class:`Controller` for both transports. Every method
+returns a :class:`ControlOutput` ``(command, status)`` to publish, or None for silence, and none
+raises on bad input (a zero command, a status saying why, one log line). ``now``: the adapter's
+clock (receive times; staleness); ``stamp``: header stamps (judged by the guard). Poses and goals
+are in the odom frame (m, rad). The per-scan pipeline: docs/architecture.md, "The robot loop".
 """
 
 from __future__ import annotations
@@ -44,16 +23,14 @@ from tb3nav.runtime.params import ControllerConfig, check_robot_model, parse_goa
 from tb3nav.runtime.path_follow import PathFollower, check_path
 from tb3nav.runtime.policy import Policy
 from tb3nav.runtime.rules.base import Verdict
-from tb3nav.runtime.rules.stale import PeriodEstimator
+from tb3nav.runtime.policy_input import PolicyInput
 from tb3nav.runtime.safety import REJECTED, SILENT, STOPPED, Proposal, SafetyGuard
 from tb3nav.runtime.scan import ScanGeometry, ScanReducer
 from tb3nav.runtime.status import (  # noqa: F401 - re-exported: the controller's vocabulary
     BAD_ODOM, BAD_SCAN, FAULT_STATES, GOAL_DISTANCE_CLIPPED, GOAL_REFUSED, INTERNAL_ERROR, ODOM_STAMP_BACKWARDS,
     ODOM_STAMP_SKEW, PATH_REFUSED, SCAN_STAMP_BACKWARDS, SCAN_STAMP_SKEW, STATES, ZERO, Command, ControlOutput, Status,
 )
-from tb3nav.runtime.state import (
-    ScanHistory, build_state, build_state_v2, check_goal, check_pose, goal_distance_heading,
-)
+from tb3nav.runtime.state import check_goal, check_pose, goal_distance_heading
 
 
 
@@ -79,14 +56,7 @@ class Controller:
         self.reducer = ScanReducer(self.spec)
         self.guard = SafetyGuard.for_contract(self.config.safety, self.contract, self.robot_model)
         self.goal_tolerance_m = self.config.goal_tolerance_m or self.contract.goal_tolerance_m
-        self._state = np.zeros(self.spec.state_dim, dtype=np.float32)
-        # Contract v2: the scan history (one reduced scan per control period, newest first)
-        # and the previous command, built with the simulator's own functions. Any zero command
-        # (start-up, stale input, errors, goal reached) resets both: the next scan fills every
-        # slot, as at the start of a training episode.
-        self._history = None if self.spec.is_v1 else ScanHistory(self.spec, 1)
-        self._prev_cmd = np.zeros(2)
-        self._last_push: float | None = None
+        self.input = PolicyInput(self.contract)  # the state, its v2 history and the control period
         self._goal: tuple[float, float] | None = None
         self.path: PathFollower | None = None  # set_path: the goal is a lookahead point on it
         self._reached = False
@@ -95,11 +65,7 @@ class Controller:
         self._pose: tuple[float, float, float] | None = None
         self._odom_stamp: float | None = None
         self._odom_frames: set[str] = set()
-        self._scan_stamp: float | None = None
         self._last_log: dict[str, float] = {}
-        self._acted_stamp: float | None = None  # stamp of the last scan the policy acted on
-        self._scan_dt = 0.0  # stamp interval of the last two scans (s)
-        self._scan_period = PeriodEstimator()  # by stamps: the history's spacing
         self._policy_cmd: tuple[float, float] = (0.0, 0.0)  # its command before the guard
         self._last_cmd: Command = ZERO
         self.counters: dict[str, int] = {
@@ -236,7 +202,7 @@ class Controller:
         self._out = None  # what the proposal decided besides its command (reached, idle, held)
         step = self.guard.step(scan, stamp, now, propose=lambda: self._propose(scan, stamp, now),
                                driving=self._goal is not None and not self._reached,
-                               on_new=lambda reset: self._new_scan(stamp, reset))
+                               on_new=lambda reset: self.input.new_scan(stamp, reset))
         self._logs(step.logs)
         if step.frozen:
             self.counters["frozen"] += 1
@@ -259,7 +225,7 @@ class Controller:
                 return None
             kw = {"message": "held command re-checked between control periods"}
         else:
-            self._prev_cmd[0], self._prev_cmd[1] = v, w
+            self.input.prev_cmd[:] = v, w
             t4 = time.perf_counter_ns()
             t1, t2, t3 = kw.pop("t")
             kw["timings"] = {"reduce": (self._t_read - t0) / 1e3, "rules": (t1 - self._t_read) / 1e3,
@@ -270,16 +236,6 @@ class Controller:
                                    rule=interventions[0] if interventions else "",
                                    **{k: x for k, x in kw.items() if k != "held"})
         return ControlOutput(command, self.status)
-
-    def _new_scan(self, stamp: float, clock_reset: bool) -> None:
-        """A new scan's timing by stamps (the decimation and the history's spacing)."""
-        if clock_reset:
-            self._acted_stamp = None
-            self._scan_period.reset()
-        if self._scan_stamp is not None:
-            self._scan_dt = stamp - self._scan_stamp
-        self._scan_period.observe(stamp)
-        self._scan_stamp = stamp
 
     def _propose(self, scan: Any, stamp: float, now: float) -> Proposal | None:
         """The command to propose for a new scan that passed the input rules (None: send nothing);
@@ -306,62 +262,26 @@ class Controller:
         goal_dist, goal_head = dist, head  # the status reports the final goal
         if self.path is not None:  # path following: the policy's goal is the lookahead point
             dist, head = (float(v) for v in goal_distance_heading(x, y, yaw, *self.path.target(x, y)))
-        if self._decimated(stamp):
+        if self.input.decimated(stamp):
+            self.counters["decimated"] += 1
             if self._policy_cmd[0] <= 0.0 or self.status.state != "driving":
                 return None  # nothing to guard (no forward motion wanted, or stopped for another reason)
             self._out = ("driving", {"held": True})
             return Proposal(*self._policy_cmd, progress=False)
         if dist > self.spec.goal_distance_clip_m:
             self.counters["goal_clips"] += 1
-        if self._history is None:
-            build_state(scan.beams, dist, head, self.spec, out=self._state)
-        else:
-            self._state[:] = self._state_v2(scan.beams, dist, head, stamp)
+        gap = self.input.build(scan.beams, dist, head, stamp)
+        if gap:
+            self._warn(gap, key="history_gap")
         t2 = time.perf_counter_ns()
-        action = int(self.policy.act(self._state))
+        action = int(self.policy.act(self.input.state))
         t3 = time.perf_counter_ns()
         v, w = self.contract.actions.command(action)
-        self._acted_stamp, self._policy_cmd = stamp, (float(v), float(w))
+        self.input.acted_stamp, self._policy_cmd = stamp, (float(v), float(w))
         clipped = [GOAL_DISTANCE_CLIPPED] if dist > self.spec.goal_distance_clip_m else []
         self._out = ("driving", {"distance": goal_dist, "heading": goal_head, "action": action, "t": (t1, t2, t3),
                                  "clipped": clipped})
         return Proposal(float(v), float(w))
-
-    def _state_v2(self, beams: np.ndarray, dist: float, head: float, stamp: float) -> np.ndarray:
-        """Push the scan into the history and build the v2 state (see the contract's layout).
-
-        A gap of more than 1.5 spacings (the control period, or the lidar's measured period when
-        it is slower) since the last pushed scan breaks the history's spacing: the history
-        restarts from this scan (and the gap is logged). A slow lidar's scans are used as they come.
-        """
-        period = max(self.contract.control_period_s, self._scan_period.period or 0.0)
-        if self._last_push is not None and stamp - self._last_push > 1.5 * period:
-            self._warn(f"tb3nav: {stamp - self._last_push:.2f} s between scans (control period {period} s): "
-                       "scan history restarted", key="history_gap")
-            self._history.reset()
-            self._prev_cmd[:] = 0.0
-        self._last_push = stamp
-        hist = self._history.push(beams[None])
-        return build_state_v2(hist[0], dist, head, self._prev_cmd, self.spec)
-
-    def _reset_history(self) -> None:
-        if self._history is not None:
-            self._history.reset()
-        self._prev_cmd[:] = 0.0
-        self._last_push = None
-    # ---- control period, sparse scans (localized checks around the hot path) -----------
-    def _decimated(self, stamp: float) -> bool:
-        """True if this scan comes before the next control period (by stamps).
-
-        The policy acts on the scan nearest the period boundary: once ``stamp - last acted +
-        half a scan interval >= control_period_s`` (5 Hz scans with jitter all act at a 0.2 s
-        period; 10 Hz scans act on every other one; at a 1.0 s period, every fifth 5 Hz scan).
-        """
-        last = self._acted_stamp
-        if last is None or stamp < last or stamp - last + 0.5 * self._scan_dt >= self.contract.control_period_s:
-            return False
-        self.counters["decimated"] += 1
-        return True
 
     # ---- watchdog / shutdown --------------------------------------------------------
     def tick(self, now: float) -> ControlOutput | None:
@@ -462,7 +382,7 @@ class Controller:
         self.counters["zero_commands"] += 1
         if record and now is not None:
             self.guard.observe_command(0.0, 0.0, now)
-        self._reset_history()
+        self.input.reset()
         self._last_cmd = ZERO
         self.status = self._status(state, now, **kw)
         return ControlOutput(ZERO, self.status)
