@@ -291,6 +291,7 @@ def render_text(folder: Path = RESULTS) -> str:
             held = ", ".join(f"{k} {v}" for k, v in (d.get("collision_held_by") or {}).items()) or "-"
             lines.append(f"| {s} | {NAMES[p]} | {rules_text(d)} | {bad if 'rule_steps' in d else '?'} | "
                          f"{stuck_vs_alone(eps[(p, s, 'deployed')], eps.get((p, s, 'nominal')))} | {held} |")
+    lines += teacher_lines(r)
     lines += moved_lines(r)
     lines += ["", "### Targets", "", "| target | measured | met |", "|---|---|---|"]
     for s in SETS:
@@ -319,6 +320,43 @@ def render_text(folder: Path = RESULTS) -> str:
         if (REPO / "docs" / "img" / f"general_{s}.png").exists():
             lines += ["", f"![general model on held-out {s}](img/general_{s}.png)"]
     return "\n".join(lines) + "\n"
+
+
+TEACHERS = {"privileged (true map, movers' future)": REPO / "benchmarks" / "results" / "teacher.json",
+            "observable (seen map, constant-velocity movers)":
+                REPO / "benchmarks" / "results" / "teacher" / "seen__constant_velocity.json"}
+
+
+def _rel(path: Path) -> str:
+    return str(path.relative_to(REPO)) if path.is_relative_to(REPO) else str(path)
+
+
+def teacher_lines(r: dict) -> list[str]:
+    """The teacher rows (``tb3nav bench teacher`` on the same test sets and scenarios) and the
+    model's success over the teacher's, alone and as deployed; [] when no teacher file exists."""
+    teachers = {name: json.loads(path.read_text()) for name, path in TEACHERS.items() if path.exists()}
+    if not teachers:
+        return []
+    lines = ["", "### Against the teacher", "",
+             "The teacher (`tb3nav.sim.teacher`, docs/teacher.md) on the same scenarios, from "
+             + ", ".join(f"`{_rel(p)}`" for p in TEACHERS.values() if p.exists())
+             + " (`tb3nav bench teacher`); student / teacher = the model's success over the teacher's.", "",
+             "| set | teacher | teacher success | teacher collision | model success alone / deployed "
+             "| student / teacher, alone | student / teacher, deployed |", "|---|---|---|---|---|---|---|"]
+    for s in SETS:
+        m, d = r.get(("model", s, "nominal")), r.get(("model", s, "deployed"))
+        for name, rep in teachers.items():
+            x = rep.get("sets", {}).get(s)
+            if x is None or m is None or rep.get("episodes") != m.get("episodes"):
+                continue
+            ts = x["success_rate"]
+
+            def ratio(y: dict | None) -> str:
+                return "-" if y is None or ts <= 0 else f"{y['success_rate'] / ts:.2f}"
+            lines.append(f"| {s} | {name} | {_f(ts, True)} | {_f(x['collision_rate'], True)} | "
+                         f"{_f(m['success_rate'], True)} / {_f(d['success_rate'], True) if d else '-'} | "
+                         f"{ratio(m)} | {ratio(d)} |")
+    return lines
 
 
 def snapshot_topt(path: Path = TOPT_BEFORE, folder: Path = RESULTS) -> dict:

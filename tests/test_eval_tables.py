@@ -68,3 +68,16 @@ def test_the_drove_into_it_column_counts_the_episodes_contacts(tmp_path):
     alone = json.loads((folder / "model__stage4__nominal.json").read_text())["episodes"]
     was = sum(e["outcome"] == "collision" and e["contact_linear_m_s"] > 0 for e in alone) / len(alone)
     assert row.split(" | ")[4] == f"{100 * was:.1f} % -> {100 * (driven + 1) / len(d['episodes']):.1f} %"
+
+
+def test_the_teacher_rows_divide_the_models_success_by_the_teachers(tmp_path, monkeypatch):
+    """Student / teacher per set, alone and as deployed, from a teacher file of the same episode
+    count; a teacher file of another count is not compared."""
+    rep = {"episodes": 200, "sets": {"stage2": {"success_rate": 0.8, "collision_rate": 0.1}}}
+    (tmp_path / "t.json").write_text(json.dumps(rep))
+    (tmp_path / "other.json").write_text(json.dumps({**rep, "episodes": 50}))
+    monkeypatch.setattr(general_table, "TEACHERS", {"T": tmp_path / "t.json", "O": tmp_path / "other.json"})
+    r = {("model", "stage2", "nominal"): {"episodes": 200, "success_rate": 0.6},
+         ("model", "stage2", "deployed"): {"episodes": 200, "success_rate": 0.72}}
+    rows = [x for x in general_table.teacher_lines(r) if x.startswith("| stage2")]
+    assert rows == ["| stage2 | T | 80.0 % | 10.0 % | 60.0 % / 72.0 % | 0.75 | 0.90 |"]
