@@ -354,6 +354,25 @@ def _state(a: dict[str, Any]) -> str:
         f"{st['beams']} beams x {st['history_len']} scans ({st['state_dim']} inputs)")
 
 
+def _distill(a: dict[str, Any]) -> str:
+    """A distilled arm's recipe cell: teacher -> student, labels, rounds (``dqfd_ab.distill_record``)."""
+    d, st = a.get("distill"), a.get("state")
+    if d is None:
+        return _recipe(a)
+    t = d["teacher"]
+    static = {"map": "true map", "seen": "seen map"}.get(t["static_knowledge"], t["static_knowledge"])
+    movers = {"future": "movers' future", "constant_velocity": "constant-velocity movers"}.get(
+        t["mover_knowledge"], t["mover_knowledge"])
+    teacher = "privileged" if (t["static_knowledge"], t["mover_knowledge"]) == ("map", "future") else f"{static}, {movers}"
+    net = (f"conv {'-'.join(map(str, d['conv_channels']))} + MLP" if d["conv_channels"] else "MLP") + \
+        f" {'-'.join(map(str, d['hidden']))}"
+    view = f"{st['beams']} beams x {st['history_len']} scans" if st else "?"
+    fit = f", final fit {d['final_fit_updates']:,} updates" if d["final_fit_updates"] else ""
+    return (f"{teacher} teacher -> {net}, {view}{', previous command' if d['extras'] else ''}; {d['label']} "
+            f"labels{' (final fit)' if d['final_fit_updates'] else ''}; DAgger {d['rounds']} rounds, "
+            f"{a.get('labels', 0):,} labels{fit}")
+
+
 def _render_ab(d: dict[str, Any], name: str, recipe: Callable[[dict[str, Any]], str], what: str) -> str:
     """An A/B table of ``benchmarks/dqfd_ab.py``'s file ``name``: one row per arm (its ``recipe``
     cell, cost and validation row) and the shipped reference (alone, as deployed)."""
@@ -386,7 +405,7 @@ def _render_ab(d: dict[str, Any], name: str, recipe: Callable[[dict[str, Any]], 
 # docs/training.md's A/B blocks: block id -> (the dqfd_ab.py results file, its recipe cell, that column's name)
 AB_BLOCKS: dict[str, tuple[str, Callable[[dict[str, Any]], str], str]] = {
     "dqfd": ("dqfd_ab", _recipe, "recipe"), "state": ("state_ab", _state, "state"), "warm": ("warm_ab", _state, "state"),
-    "recipes": ("recipes_ab", _recipe, "recipe")}
+    "recipes": ("recipes_ab", _recipe, "recipe"), "distill": ("distill_ab", _distill, "teacher -> student")}
 # assembled by a script, not `tb3nav bench` (its provenance names the script)
 SCRIPT_RESULT_FILES = tuple(f for f, _, _ in AB_BLOCKS.values())
 

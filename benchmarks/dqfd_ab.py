@@ -1,4 +1,4 @@
-"""Issue 22's A/Bs (DQfD; the state) as results files: each arm's recipe, training cost and validation row.
+"""The training A/Bs (issue 22: DQfD, the state; issue 34: distillation) as results files: each arm's recipe, cost and validation row.
 
 An arm is one candidate of a training run (a checkpoint, or the average of a window of its
 checkpoints, ``tb3nav average``) scored by ``benchmarks/general_select.py`` on the VALIDATION
@@ -53,8 +53,34 @@ def checkpoint_record(path: Path) -> dict[str, Any]:
 
         st = PolicyContract.from_json(ck["contract"]).state
         rec["state"] = {"beams": len(st.beam_angles_deg), "history_len": st.history_len, "state_dim": st.state_dim}
+    if "distill" in ck:  # a tb3nav distill checkpoint: its DAgger recipe and the run's labelling + training cost
+        return {**rec, **distill_record(path, ck, cfg)}
     return {**rec, "updates": int(c["updates"]),
             "env_steps": int(c["env_steps"]), "wall_min": round(float(c["wall_s"]) / 60, 1)}
+
+
+def distill_record(path: Path, ck: dict[str, Any], cfg: dict[str, Any]) -> dict[str, Any]:
+    """A distilled student's recipe (teacher knowledge, labels, rounds, network) and cost (the
+    run's labels and labelling + training minutes, a final fit's included), from the checkpoint
+    and its run folder's report.json."""
+    dc = json.loads(ck["distill"])
+    c = ck["counters"]
+    run = path.parent.parent if path.parent.name == "rounds" else path.parent
+    summary = json.loads((run / "report.json").read_text()) if (run / "report.json").exists() else {}
+    fit = None
+    if "refit_updates" in c:
+        name = str(c["refit_updates"]) if path.stem == f"refit-{c['refit_updates']}" else path.stem[len("refit-"):]
+        fit = summary.get("refits", {}).get(name)
+    s = summary.get("summary", {})
+    wall = float(s.get("label_wall_s", 0.0)) + float(s.get("train_wall_s", 0.0)) + float((fit or {}).get("train_wall_s", 0.0))
+    teacher = cfg.get("teacher") or {}
+    return {"distill": {"label": dc["label"], "rounds": int(c.get("round", dc["rounds"])), "beta_p": dc["beta_p"],
+                        "noise_prob": dc["noise_prob"], "final_fit_updates": c.get("refit_updates", 0),
+                        "teacher": {k: teacher.get(k, "map" if k == "static_knowledge" else "future")
+                                    for k in ("static_knowledge", "mover_knowledge")},
+                        "conv_channels": cfg.get("conv_channels") or [], "hidden": cfg.get("hidden"),
+                        "extras": list(json.loads(ck["contract"])["state"].get("extras", [])) if "contract" in ck else []},
+            "labels": int(s.get("labels", 0)), "wall_min": round(wall / 60, 1)}
 
 
 def candidate_row(cands: dict[str, Any], key: str) -> dict[str, Any]:

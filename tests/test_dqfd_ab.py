@@ -143,3 +143,36 @@ def test_the_recipe_cell_names_every_method_an_arm_used():
         "reward: a mover term of 2 within 0.35 m of a mover, no demonstrations")
     assert cell(guard=True, demo_steps=1000, demo_share=0.25, margin_weight=0.0) == (
         "trained with the safety rules (`guard`), 1,000 teacher steps, 25 % of each batch, margin loss off")
+
+
+def test_a_distilled_arm_reads_its_dagger_recipe_and_the_runs_cost(files):
+    """A ``tb3nav distill`` checkpoint: teacher knowledge, label mode (a final fit's own), rounds,
+    network and view from the checkpoint; labels and labelling + training + final-fit minutes from
+    its run's report.json."""
+    tmp, _a, _b, ref, val = files
+    run = tmp / "distill"
+    run.mkdir()
+    (run / "report.json").write_text(json.dumps({
+        "summary": {"labels": 1000, "label_wall_s": 300.0, "train_wall_s": 120.0},
+        "refits": {"12": {"train_wall_s": 30.0}, "soft-12": {"train_wall_s": 60.0}}}))
+    from tb3nav.training.config import make_config
+
+    contract = make_config("general", {"contract": {"state": {"beam_angles_deg": [5.0 * i for i in range(72)],
+                                                              "history_len": 4}}}).contract.to_json()
+    cfg = {"teacher": {"mover_knowledge": "constant_velocity"}, "hidden": [256, 256], "conv_channels": [8, 8]}
+    ck = run / "refit-soft-12.pt"
+    torch.save({"config": json.dumps(cfg), "contract": contract, "counters": {"round": 4, "refit_updates": 12},
+                "distill": json.dumps({"label": "soft", "rounds": 4, "beta_p": 0.5, "noise_prob": 0.2})}, ck)
+    d = json.loads(val.read_text())
+    d["candidates"][f"{ck} (50/set)"] = _row(0.7, 0.05)
+    val.write_text(json.dumps(d))
+    out = tmp / "distill_ab.json"
+    assert dqfd_ab.main(["--validation", str(val), "--episodes", "50", "--arm", f"c={ck}", "--reference", str(ref),
+                         "--out", str(out)]) == 0
+    arm = json.loads(out.read_text())["arms"][0]
+    assert arm["labels"] == 1000 and arm["wall_min"] == 8.0  # (300 + 120 + the soft fit's 60) s
+    assert arm["distill"]["teacher"] == {"static_knowledge": "map", "mover_knowledge": "constant_velocity"}
+    assert arm["distill"]["label"] == "soft" and arm["distill"]["final_fit_updates"] == 12
+    cell = D._distill(arm)
+    assert cell.startswith("true map, constant-velocity movers teacher -> conv 8-8 + MLP 256-256, 72 beams x 4 scans, "
+                           "previous command; soft labels (final fit); DAgger 4 rounds, 1,000 labels")
