@@ -462,7 +462,8 @@ def _draw(stage: int, trajectory: list[tuple[float, float]], goals: list[tuple[f
     from matplotlib.lines import Line2D
 
     from tb3nav.sim.render import render
-    from tb3nav.sim.worlds import load_nav2_map, stage_world
+    from tb3nav.sim.nav2map import load_nav2_map
+    from tb3nav.sim.worlds import stage_world
 
     n_ok = sum(o.outcome == "reached" for o in outcomes)
     world = load_nav2_map(map_yaml) if map_yaml else stage_world(stage)

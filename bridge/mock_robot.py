@@ -175,7 +175,8 @@ class MockRobot:
         from tb3nav.runtime.contract import PolicyContract
         from tb3nav.sim.config import SimConfig
         from tb3nav.sim.core import BatchSim
-        from tb3nav.sim.worlds import load_nav2_map, stage_world
+        from tb3nav.sim.nav2map import load_nav2_map
+        from tb3nav.sim.worlds import stage_world
 
         self.config = cfg = config or MockRobotConfig()
         self.node = node

@@ -71,7 +71,7 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"tb3nav sim: {exc}")
         return 2
-    from tb3nav.sim.worlds import world_from_config
+    from tb3nav.sim.nav2map import world_from_config
 
     try:
         world = world_from_config(cfg.stage, cfg.variant, cfg.map_yaml)

@@ -28,9 +28,10 @@ from tb3nav.runtime.state import set_goal_part
 from tb3nav.sim.actuation import Actuator, GuardFactory
 from tb3nav.sim.config import DomainRandomization, SimConfig
 from tb3nav.sim.core import BatchSim
+from tb3nav.sim.nav2map import world_from_config
 from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_NONE, OUTCOME_TIMEOUT
 from tb3nav.sim.reward import progress_rewards, reward_scalar, rewards, stage_rewards, yaw_changes
-from tb3nav.sim.worlds import World, world_from_config
+from tb3nav.sim.worlds import World
 
 __all__ = [
     "SimConfig", "DomainRandomization", "Tb3NavVectorEnv", "Tb3NavEnv", "make_config",

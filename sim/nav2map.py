@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from tb3nav.runtime.mapfile import FREE, MODES, OCCUPIED, UNKNOWN, MapGrid, classify, load_map_grid, read_map_yaml
-from tb3nav.sim.worlds import GoalRule, MovingCircle, World
+from tb3nav.sim.worlds import GoalRule, MovingCircle, World, stage_world
 
 __all__ = ["FREE", "OCCUPIED", "UNKNOWN", "MODES", "classify", "read_map_yaml", "read_moving", "load_nav2_map",
            "grid_boundary_segments", "write_nav2_map", "rasterize_world", "make_example_map", "make_office_map"]
@@ -202,8 +202,6 @@ def map_grid_of(world: World, resolution: float = 0.05) -> "MapGrid":
 
 def make_example_map(yaml_path: str | Path = EXAMPLE_MAP, resolution: float = 0.05) -> Path:
     """Write the shipped example map: stage 4's plaza (ros1) rasterised at ``resolution``."""
-    from tb3nav.sim.worlds import stage_world
-
     state, origin = rasterize_world(stage_world(4), resolution)
     return write_nav2_map(yaml_path, state, resolution, origin)
 
@@ -217,3 +215,8 @@ def make_office_map(yaml_path: str | Path = OFFICE_MAP, resolution: float = 0.05
 
     state, origin = rasterize_world(office_world(), resolution)
     return write_nav2_map(yaml_path, state, resolution, origin)
+
+
+def world_from_config(stage: int, variant: str = "ros1", map_yaml: str | None = None) -> World:
+    """The world a config names: a Nav2 map when ``map_yaml`` is set, else a stage."""
+    return load_nav2_map(map_yaml) if map_yaml else stage_world(stage, variant)

@@ -18,7 +18,8 @@ from tb3nav.runtime.contract import PolicyContract
 from tb3nav.sim.config import SimConfig
 from tb3nav.sim.freespace import FreeSpaceSampler, WorldArrays
 from tb3nav.sim.goals import GoalSampler
-from tb3nav.sim.worlds import World, static_world, world_from_config
+from tb3nav.sim.nav2map import world_from_config
+from tb3nav.sim.worlds import World, static_world
 
 
 @dataclass(frozen=True)

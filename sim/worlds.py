@@ -16,7 +16,7 @@ Frames and units: everything is in the world frame, which is also the robot's od
 - ``bounds`` ``(xmin, xmax, ymin, ymax)``: the free interior used for sampling and rendering.
 
 ``stage_world(stage, variant)`` builds the ROBOTIS training worlds (REFERENCE.md section 2);
-``load_nav2_map`` (in :mod:`tb3nav.sim.nav2map`) builds a grid world from a map_server YAML.
+``load_nav2_map`` and ``world_from_config`` (in :mod:`tb3nav.sim.nav2map`) build a grid world from a map_server YAML.
 """
 
 from __future__ import annotations
@@ -356,19 +356,3 @@ def stage_world(stage: int, variant: str = "ros1") -> World:
         stage=stage,
         variant=variant,
     )
-
-
-def world_from_config(stage: int, variant: str = "ros1", map_yaml: str | None = None) -> World:
-    """The world a config names: a Nav2 map when ``map_yaml`` is set, else a stage."""
-    if map_yaml:
-        from tb3nav.sim.nav2map import load_nav2_map
-
-        return load_nav2_map(map_yaml)
-    return stage_world(stage, variant)
-
-
-def load_nav2_map(yaml_path: str, **kwargs) -> World:
-    """A grid world from a Nav2 map_server YAML (see :func:`tb3nav.sim.nav2map.load_nav2_map`)."""
-    from tb3nav.sim.nav2map import load_nav2_map as _load
-
-    return _load(yaml_path, **kwargs)
