@@ -27,14 +27,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "on the whole dataset, learning rate on a cosine to 0 -> refit-UPDATES.pt")
     parser.add_argument("--refit-label", choices=("hard", "soft"), default=None,
                         help="the refit's label mode (default: the run's); writes refit-LABEL-UPDATES.pt")
+    parser.add_argument("--q-head", default=None, metavar="NAME.pt",
+                        help="write NAME-qhead.pt next to --out's NAME.pt: the student's output layer mapped onto the "
+                             "reward scale (Q = q-scale x logit + q-offset), the start of a Double DQN fine-tune "
+                             "(tb3nav train --set init_from=...); nothing else runs")
+    parser.add_argument("--q-scale", type=float, default=0.02, help="Q per logit (default 0.02)")
+    parser.add_argument("--q-offset", type=float, default=0.8, help="Q of a zero logit (default 0.8)")
     parser.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
 
 
 def main(args: argparse.Namespace) -> int:
     import os
 
-    from tb3nav.training.distill import DistillConfig, Distiller, RunFolderExists, parse_distill_set
+    from tb3nav.training.distill import DistillConfig, Distiller, RunFolderExists, parse_distill_set, q_head_checkpoint
 
+    if args.q_head:
+        src = args.out / args.q_head
+        try:
+            dst = q_head_checkpoint(src, src.with_name(src.stem + "-qhead.pt"), args.q_scale, args.q_offset)
+        except (ConfigError, OSError, ValueError) as exc:
+            print(f"tb3nav distill: {exc}", file=sys.stderr)
+            return 2
+        print(f"wrote {dst}")
+        return 0
     try:
         over = parse_distill_set(args.overrides)
         if args.resume and (args.out / "config.json").exists():

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import sys
 import time
@@ -363,6 +364,31 @@ def _checkpoint(dcfg: DistillConfig, cfg: TrainConfig, net: Any, opt: Any, count
             "config": cfg.to_json(), "stage": cfg.stage, "target_rule": cfg.target, "counters": dict(counters),
             "optimizer": opt.state_dict(), "distill": json.dumps(dcfg.to_dict(), sort_keys=True),
             "git_revision": git_revision() or ""}
+
+
+def q_head_checkpoint(src: str | os.PathLike, dst: str | os.PathLike, scale: float, offset: float) -> Path:
+    """A distilled student as a Q-network's start (``tb3nav train --set init_from=DST``): its output
+    layer mapped onto the reward scale, Q(s, a) = scale x logit(s, a) + offset (scale > 0 keeps the
+    greedy action; the trunk is unchanged). Writes ``dst`` (a tb3nav checkpoint)."""
+    import torch
+
+    from tb3nav.training.checkpoint import load_checkpoint, save_checkpoint
+
+    if not (math.isfinite(scale) and scale > 0 and math.isfinite(offset)):
+        raise ConfigError(f"q head: scale must be > 0 and offset finite, got {scale}, {offset}")
+    ck = load_checkpoint(src)
+    sd = dict(ck["model"])
+    heads = sorted({k.rsplit(".", 1)[0] for k in sd if k.startswith("net.") and k.endswith(".weight")},
+                   key=lambda k: int(k.split(".")[1]))
+    last = heads[-1]  # the output Linear (QNetwork.net[-1])
+    sd[f"{last}.weight"] = sd[f"{last}.weight"] * scale
+    sd[f"{last}.bias"] = sd[f"{last}.bias"] * scale + offset
+    out = {**ck, "model": {k: v.clone() if isinstance(v, torch.Tensor) else v for k, v in sd.items()},
+           "counters": {**dict(ck.get("counters", {})), "q_head": {"from": str(src), "scale": scale, "offset": offset}}}
+    out["target_model"] = out["model"]
+    out.pop("optimizer", None)
+    save_checkpoint(Path(dst), out)
+    return Path(dst)
 
 
 class RunFolderExists(RuntimeError):

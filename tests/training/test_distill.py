@@ -291,3 +291,27 @@ def test_cli_runs_resumes_and_refuses_a_changed_config(tmp_path, capsys):
     assert set(rep["refits"]) == {"5", "soft-5"} and rep["refits"]["soft-5"]["mean_loss_last_segment"] != rep["refits"]["5"]["mean_loss_last_segment"]
     assert json.loads((out / "config.json").read_text())["distill"]["label"] == "hard"
     assert "already holds a run" in capsys.readouterr().err
+
+
+def test_the_q_head_maps_the_students_logits_onto_the_reward_scale_and_keeps_its_actions(tmp_path, capsys):
+    """``tb3nav distill --q-head``: Q = scale x logit + offset on every state (the greedy action kept),
+    a checkpoint ``tb3nav train --set init_from=`` loads into the same network; a scale <= 0 exits 2."""
+    import torch
+
+    from tb3nav.cli import main
+    from tb3nav.training.checkpoint import build_qnetwork, load_checkpoint
+
+    out = tmp_path / "run"
+    sets = [f"--set={k}={json.dumps(v)}" for k, v in {**TINY, "rounds": 0}.items()]
+    assert main(["distill", "--out", str(out), "--workers", "0", *sets]) == 0
+    assert main(["distill", "--out", str(out), "--q-head", "final.pt", "--q-scale", "0.5", "--q-offset", "2.0"]) == 0
+    src, dst = load_checkpoint(out / "final.pt"), load_checkpoint(out / "final-qhead.pt")
+    a, b = build_qnetwork(src, "model", "src"), build_qnetwork(dst, "model", "dst")
+    x = torch.from_numpy(np.random.default_rng(0).normal(size=(64, a.state_dim)).astype(np.float32))
+    with torch.no_grad():
+        la, qb = a(x), b(x)
+    assert torch.allclose(qb, 0.5 * la + 2.0, atol=1e-5)
+    assert torch.equal(qb.argmax(1), la.argmax(1))
+    assert dst["contract"] == src["contract"] and dst["counters"]["q_head"]["scale"] == 0.5
+    assert main(["distill", "--out", str(out), "--q-head", "final.pt", "--q-scale", "0"]) == 2
+    assert "scale must be > 0" in capsys.readouterr().err
