@@ -1,6 +1,6 @@
 """Commands -> motion: the one place a (v, w) command drives a :class:`~tb3nav.sim.core.BatchSim`
-for a control period, with an optional :class:`CommandGuard` between the proposed command and
-the motion (the robot's safety rules: ``training.deployed.RuntimeGuard``) and the actuation
+for a control period, with an optional :class:`CommandFilter` between the proposed command and
+the motion (the robot's safety rules: ``training.deployed.DeployedSafety``) and the actuation
 shifts of ``SimConfig.dr`` (one-step action latency, command latency, v / w noise,
 control-period jitter).
 
@@ -23,7 +23,7 @@ from tb3nav.sim.config import SimConfig
 from tb3nav.sim.core import BatchSim
 
 
-class CommandGuard(Protocol):
+class CommandFilter(Protocol):
     """A filter between policy and sim for the N envs of one BatchSim (e.g. the robot's safety rules).
 
     ``filter(ranges, pose, t, v, w, geometry, stamp, odom, active) -> (v, w)``: the commands to
@@ -54,8 +54,8 @@ class CommandGuard(Protocol):
     def new_goal(self, idx: np.ndarray) -> None: ...
 
 
-# guard(contract, num_envs) -> CommandGuard: builds the guard of one BatchSim's envs.
-GuardFactory = Callable[[PolicyContract, int], CommandGuard]
+# guard(contract, num_envs) -> CommandFilter: builds the guard of one BatchSim's envs.
+CommandFilterFactory = Callable[[PolicyContract, int], CommandFilter]
 # The odometry a guard gets per step with a rotating lidar (s): covers the revolution (0.2 s)
 # behind the newest odometry pose, plus the lag.
 ODOM_WINDOW_S = 0.5
@@ -63,9 +63,9 @@ ODOM_WINDOW_S = 0.5
 
 class Actuator:
     """Per-env actuation state (previous command, drawn latency) of one BatchSim, and its
-    optional ``guard`` (a :class:`CommandGuard` over the same envs)."""
+    optional ``guard`` (a :class:`CommandFilter` over the same envs)."""
 
-    def __init__(self, config: SimConfig, num_envs: int, guard: CommandGuard | None = None) -> None:
+    def __init__(self, config: SimConfig, num_envs: int, guard: CommandFilter | None = None) -> None:
         self.config = config
         self.n = int(num_envs)
         self.prev = np.zeros((self.n, 2))

@@ -25,7 +25,7 @@ import numpy as np
 from gymnasium import spaces
 
 from tb3nav.runtime.state import set_goal_part
-from tb3nav.sim.actuation import Actuator, GuardFactory
+from tb3nav.sim.actuation import Actuator, CommandFilterFactory
 from tb3nav.sim.config import DomainRandomization, SimConfig
 from tb3nav.sim.core import BatchSim
 from tb3nav.sim.nav2map import world_from_config
@@ -84,7 +84,7 @@ class _Task:
     """The batched episode logic shared by both envs (no autoreset)."""
 
     def __init__(self, config: SimConfig, num_envs: int, seed: int | None = None,
-                 world: World | None = None, guard: GuardFactory | None = None) -> None:
+                 world: World | None = None, guard: CommandFilterFactory | None = None) -> None:
         self.config = config
         c = config.contract
         self.world = world if world is not None else world_from_config(config.stage, config.variant, config.map_yaml)
@@ -257,7 +257,7 @@ class Tb3NavVectorEnv(gymnasium.vector.VectorEnv):
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 1, config: SimConfig | dict | None = None,
-                 render_mode: str | None = None, world: World | None = None, guard: GuardFactory | None = None,
+                 render_mode: str | None = None, world: World | None = None, guard: CommandFilterFactory | None = None,
                  **overrides: Any) -> None:
         overrides.pop("max_episode_steps", None)
         self.config = make_config(config, **overrides)
@@ -323,7 +323,7 @@ class Tb3NavVectorEnv(gymnasium.vector.VectorEnv):
 
     @property
     def guard(self) -> Any:
-        """The :class:`~tb3nav.sim.actuation.CommandGuard` between actions and motion (None: none)."""
+        """The :class:`~tb3nav.sim.actuation.CommandFilter` between actions and motion (None: none)."""
         return self._task.actuator.guard
 
     def close(self, **kwargs: Any) -> None:  # nothing to release

@@ -11,7 +11,7 @@ Stage slots keep their world and redraw their randomisation at the same period.
 Randomised per slot (:class:`MixtureConfig`): LDS-01 or LDS-02 scans, dropped returns,
 range noise, command latency, actuation noise, a collision-radius margin.
 Autoreset is SAME_STEP, infos as :class:`~tb3nav.sim.env.Tb3NavVectorEnv`, plus ``"slot"``.
-With ``guard`` (a :class:`~tb3nav.sim.actuation.GuardFactory`) every slot gets its own guard
+With ``guard`` (a :class:`~tb3nav.sim.actuation.CommandFilterFactory`) every slot gets its own guard
 between actions and motion, built anew with the slot's world.
 """
 
@@ -25,7 +25,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from tb3nav.sim.actuation import GuardFactory
+from tb3nav.sim.actuation import CommandFilterFactory
 from tb3nav.sim.config import SimConfig
 from tb3nav.sim.env import OUTCOME_NONE, Tb3NavVectorEnv, observation_space
 from tb3nav.sim.procgen import TRAIN_SEED_MIN, procedural_world
@@ -92,7 +92,7 @@ class MixtureVectorEnv(gymnasium.vector.VectorEnv):
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, config: SimConfig, mixture: MixtureConfig | None = None,
-                 guard: GuardFactory | None = None) -> None:
+                 guard: CommandFilterFactory | None = None) -> None:
         self.base = config
         self.mix = mixture or MixtureConfig()
         self.guard = guard

@@ -1,7 +1,7 @@
 """The deployed stack as a sim guard: the robot's own safety rules between policy and sim.
 
 :func:`runtime_guard` is the ONE adapter from the runtime's rule objects to the simulator's
-:class:`tb3nav.sim.actuation.CommandGuard` (one per BatchSim: per world of an evaluation set,
+:class:`tb3nav.sim.actuation.CommandFilter` (one per BatchSim: per world of an evaluation set,
 per training env or mixture slot; one rule object per env, exactly as
 ``tb3nav.runtime.controller.Controller`` builds it): rewire the runtime's rules here and every
 ``--guard`` evaluation and every ``guard=true`` training run follows.
@@ -28,7 +28,7 @@ from tb3nav.runtime.scan import ScanGeometry, read_scan
 DEPLOYED_SIM = {"lidar_rotating": True, "odom_lag_s": 0.05}
 
 
-class RuntimeGuard:
+class DeployedSafety:
     """The robot's ``SafetyGuard`` per env (built as the controller builds it,
     ``SafetyGuard.for_contract``), fed as the controller feeds it: the odometry the robot has
     received (the sim's lagged 20 Hz poses) into its history, the newest through
@@ -62,7 +62,7 @@ class RuntimeGuard:
                stamp: np.ndarray | None = None, odom: tuple[np.ndarray, np.ndarray] | None = None,
                active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The runtime's commands (m/s, rad/s) for the proposed (v, w) of every (``active``) env
-        (see :class:`~tb3nav.sim.actuation.CommandGuard`; ``geometry`` None: LDS-01; ``odom``
+        (see :class:`~tb3nav.sim.actuation.CommandFilter`; ``geometry`` None: LDS-01; ``odom``
         None: every ray at ``pose``, as for an instantaneous lidar)."""
         out_v, out_w = np.array(v, dtype=np.float64), np.array(w, dtype=np.float64)
         geoms = geometry if isinstance(geometry, (list, tuple)) else [geometry or self.geometry] * len(self.guards)
@@ -106,9 +106,9 @@ class RuntimeGuard:
             self.dropped[i] = False
 
 
-def runtime_guard(contract: PolicyContract, num_envs: int) -> RuntimeGuard:
+def runtime_guard(contract: PolicyContract, num_envs: int) -> DeployedSafety:
     """The guard factory of ``tb3nav eval --guard`` and of training with ``guard=true``."""
-    return RuntimeGuard(contract, num_envs)
+    return DeployedSafety(contract, num_envs)
 
 
 def guard_factory(deployed: bool):

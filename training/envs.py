@@ -65,7 +65,7 @@ def sim_config_for(cfg) -> Any:
 
 def make_vector_env(sim_cfg, num_envs: int, guard=None):
     """The native vector env (SAME_STEP autoreset) for a SimConfig; ``guard``: a
-    ``sim.actuation.GuardFactory`` between actions and motion (None: none)."""
+    ``sim.actuation.CommandFilterFactory`` between actions and motion (None: none)."""
     import gymnasium as gym
 
     import tb3nav.sim  # noqa: F401  (registers the env ids)

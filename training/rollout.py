@@ -11,7 +11,7 @@ all worlds step in lockstep so a model acts on one batch. Per control period and
    one place an action becomes a command: :func:`command_table`), or a baseline's continuous
    command (baselines with ``continuous = True`` only);
 4. ``sim.actuation.Actuator.drive`` (the training env's actuation, with ``SimConfig.dr``), with
-   an optional guard between command and motion (``sim.actuation.CommandGuard``: scan, pose,
+   an optional guard between command and motion (``sim.actuation.CommandFilter``: scan, pose,
    time, proposed command -> command; as a training env with ``TrainConfig.guard``);
    ``sim.prev_cmd`` = the command sent (what a v2 state sees next period, as on the robot).
 
@@ -35,7 +35,7 @@ import numpy as np
 
 from tb3nav.runtime.contract import ActionSpec, PolicyContract
 from tb3nav.runtime.policy import BatchPolicy
-from tb3nav.sim.actuation import GuardFactory
+from tb3nav.sim.actuation import CommandFilterFactory
 from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_STUCK, OUTCOME_TIMEOUT
 from tb3nav.training.worldsets import WorldSet, planner_for
 
@@ -208,7 +208,7 @@ class _Run:
     """One world of a set: its BatchSim, actuator, policy (copy) and episode bookkeeping."""
 
     def __init__(self, j: int, world: Any, scen: list, optimal_m: Sequence[float], policy: Any,
-                 contract: PolicyContract, config: RolloutConfig, guidance: str, guard: GuardFactory | None) -> None:
+                 contract: PolicyContract, config: RolloutConfig, guidance: str, guard: CommandFilterFactory | None) -> None:
         from tb3nav.runtime.path_follow import PathFollowConfig, PathFollower
         from tb3nav.sim.actuation import Actuator
         from tb3nav.sim.core import BatchSim
@@ -312,13 +312,13 @@ def _policy_copy(policy: Any, j: int) -> Any:
 
 
 def run_set(policy: BatchPolicy, world_set: WorldSet, config: RolloutConfig | None = None,
-            guard: GuardFactory | None = None, progress: Callable[[int], None] | None = None) -> SetResult:
+            guard: CommandFilterFactory | None = None, progress: Callable[[int], None] | None = None) -> SetResult:
     """Run every scenario of ``world_set`` once with ``policy`` (see the module docstring).
 
     Optional on ``policy``: ``bind(sim)`` (map-aware baselines: the true pose and the world; one
     copy per world), ``continuous = True`` with ``commands(states) -> (v, w)`` (baselines only).
 
-    ``guard(contract, n) -> sim.actuation.CommandGuard``: a filter per world between policy and sim.
+    ``guard(contract, n) -> sim.actuation.CommandFilter``: a filter per world between policy and sim.
     ``progress(k)``: called with the number of episodes that just ended.
     """
     config = config or RolloutConfig()

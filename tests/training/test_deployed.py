@@ -16,7 +16,7 @@ from tb3nav.runtime.contract import PolicyContract
 from tb3nav.sim.scenarios import Scenario
 from tb3nav.sim.worlds import GoalRule, MovingCircle, World, stage_world
 from tb3nav.training import rollout as R
-from tb3nav.training.deployed import DEPLOYED_SIM, RuntimeGuard, runtime_guard
+from tb3nav.training.deployed import DEPLOYED_SIM, DeployedSafety, runtime_guard
 from tb3nav.training.worldsets import WorldSet
 
 V1 = PolicyContract()
@@ -35,7 +35,7 @@ def line_set(n: int = 1) -> WorldSet:
     return WorldSet("line", "stage", (stage_world(1),), (scen,), ((1.5,) * n,))
 
 
-class Spy(RuntimeGuard):
+class Spy(DeployedSafety):
     """The runtime guard, recording what the engine hands it."""
 
     def __init__(self, contract, n):
@@ -162,7 +162,7 @@ def test_rule_counts_and_a_collision_held_by_a_rule():
 
 
 def test_the_runtime_guard_names_its_state_and_counts_rules_per_episode():
-    g = RuntimeGuard(V1, 2)
+    g = DeployedSafety(V1, 2)
     dead = np.zeros((2, 360), np.float32)  # a lidar dead from boot: never proven, never driven
     dead[1] = 2.0
     for k in range(3):

@@ -19,7 +19,7 @@ from tb3nav.sim.core import BatchSim
 from tb3nav.sim.outcomes import OUTCOME_GOAL
 from tb3nav.sim.scenarios import Scenario
 from tb3nav.training.config import ConfigError, make_config, parse_set
-from tb3nav.training.deployed import RuntimeGuard
+from tb3nav.training.deployed import DeployedSafety
 from tb3nav.training.envs import make_train_env
 from tb3nav.training.rollout import command_table
 
@@ -119,7 +119,7 @@ def _drive_and_compare(env, slots, steps, seed, executed, straight_share=0.7):
 def test_guarded_stage_env_executes_exactly_the_runtime_rules_commands(executed):
     cfg = make_config("fast", {"stage": 1}, parse_set(TINY + ["num_envs=4", "max_steps=40", "guard=true"]))
     env = make_train_env(cfg)
-    assert isinstance(env.guard, RuntimeGuard)
+    assert isinstance(env.guard, DeployedSafety)
     acted, resets, goals = _drive_and_compare(env, lambda: [env], 160, 3, executed)
     assert env.step(np.zeros(4, dtype=np.int64))[-1]["guard_acted"].tolist() == env.guard.acted.tolist()
     assert acted > 10 and resets >= 8  # the rules acted, and episodes ended (guards renewed) meanwhile
@@ -134,7 +134,7 @@ def test_guarded_mixture_executes_the_runtime_rules_commands_across_world_rebuil
     acted, resets, goals = _drive_and_compare(env, lambda: env.slots, 100, 5, executed)
     assert acted > 0 and resets > 0
     assert {s.config.lidar_model for s in env.slots} == {"lds02" if lds02_prob else "lds01"}
-    assert all(isinstance(s.guard, RuntimeGuard) for s in env.slots)
+    assert all(isinstance(s.guard, DeployedSafety) for s in env.slots)
 
 
 def test_guard_off_builds_no_guard_and_drives_the_policys_commands(executed):
@@ -201,7 +201,7 @@ def test_a_short_guarded_run_trains_saves_the_field_and_resumes(tmp_path):
     s1 = _train(cfg, out, made)
     saved = json.loads((out / "config.json").read_text())
     assert saved["guard"] is True and s1["counters"]["env_steps"] >= 240 and s1["counters"]["updates"] > 0
-    assert isinstance(made[0].guard, RuntimeGuard) and sum(made[0].guard.interventions) > 0
+    assert isinstance(made[0].guard, DeployedSafety) and sum(made[0].guard.interventions) > 0
     # the run reports the share of its env steps a rule acted on (infos["guard_acted"])
     assert s1["guard_acted_share"] == sum(made[0].guard.interventions) / s1["counters"]["env_steps"]
     from tb3nav.training.config import TrainConfig, with_changes
@@ -210,7 +210,7 @@ def test_a_short_guarded_run_trains_saves_the_field_and_resumes(tmp_path):
     assert again.guard is True
     s2 = _train(again, out, made, resume=True)
     assert s2["counters"]["env_steps"] >= 400 and s2["counters"]["resumes"] == 1
-    assert isinstance(made[1].guard, RuntimeGuard) and sum(made[1].guard.interventions) > 0
+    assert isinstance(made[1].guard, DeployedSafety) and sum(made[1].guard.interventions) > 0
 
 
 def test_guarded_training_with_teacher_demonstrations_on_the_mixture(tmp_path):
@@ -224,7 +224,7 @@ def test_guarded_training_with_teacher_demonstrations_on_the_mixture(tmp_path):
     assert summary["counters"]["env_steps"] >= 120
     env = made[0]
     assert env.world_seeds and len(env.world_seeds) > 1             # the procedural slot was rebuilt
-    assert all(isinstance(s.guard, RuntimeGuard) for s in env.slots)
+    assert all(isinstance(s.guard, DeployedSafety) for s in env.slots)
 
 
 def test_lockstep_refuses_a_guarded_run():
