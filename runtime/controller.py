@@ -99,7 +99,7 @@ class Controller:
                     f"send goals in the odom frame)"
                 )
         except (TypeError, ValueError) as exc:
-            return self._refuse_goal(str(exc), now)
+            return self.refuse_goal(str(exc), now)
         if self._goal == (float(x), float(y)):
             return None  # the same goal re-sent (RViz, a retrying sender): nothing changes, no log
         self.path = None
@@ -124,7 +124,7 @@ class Controller:
         try:
             pts = check_path(points, str(frame_id or ""), stamp, self._odom_stamp, frames, self.config.path)
         except (TypeError, ValueError) as exc:
-            return self._refuse_goal(f"path refused: {exc}", now, PATH_REFUSED)
+            return self.refuse_goal(f"path refused: {exc}", now, PATH_REFUSED)
         follower = PathFollower(pts, self.config.path)
         out = self.set_goal(*follower.goal, frame_id, now)
         if out is None:
@@ -140,7 +140,8 @@ class Controller:
         self._idle_sent = True
         return self._zero("idle", now, message=message)
 
-    def _refuse_goal(self, reason: str, now: float | None, event: str = GOAL_REFUSED) -> ControlOutput:
+    def refuse_goal(self, reason: str, now: float | None, event: str = GOAL_REFUSED) -> ControlOutput:
+        """Refuse a goal (``event`` names why in the status): the current goal is cancelled, zero command."""
         self.counters["refused_goals"] += 1
         self._warn(f"tb3nav: goal refused: {reason}; current goal cancelled, stopping", key=event)
         self._goal = None
@@ -343,7 +344,7 @@ class Controller:
         try:
             goal = messages.goal_from_pose_stamped(msg)
         except Exception as exc:  # noqa: BLE001
-            return self._refuse_goal(str(exc), now)
+            return self.refuse_goal(str(exc), now)
         return self.set_goal(goal.x, goal.y, goal.frame_id, now)
 
     def handle_path(self, msg: Any, now: float | None = None) -> ControlOutput | None:
@@ -355,7 +356,7 @@ class Controller:
         try:
             path = path_from_msg(msg)
         except Exception as exc:  # noqa: BLE001
-            return self._refuse_goal(f"path refused: {exc}", now, PATH_REFUSED)
+            return self.refuse_goal(f"path refused: {exc}", now, PATH_REFUSED)
         return self.set_path(path.points, path.frame_id, path.stamp, now)
 
     @property

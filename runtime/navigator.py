@@ -126,7 +126,7 @@ class MapNavigator:
             self.last_error = str(exc)
             self.goal = None
             ctl.log.error(f"tb3nav: no path: {exc}: goal cancelled, zero command")
-            return NavOutput(ctl._refuse_goal(f"no path: {exc}", now, PLAN_FAILED), None)  # noqa: SLF001
+            return NavOutput(ctl.refuse_goal(f"no path: {exc}", now, PLAN_FAILED), None)
         out = ctl.set_path(path, frame_id or ctl.config.odom_frame, None, now)
         self._best, self._best_t = math.hypot(self.goal[0] - x, self.goal[1] - y), (now or 0.0)
         if ctl.path is None:
