@@ -111,6 +111,31 @@ def run_one(pol: str, s: str, c: str, episodes: int, seed: int, model: str) -> s
             f"{summary['p5_clearance_m']:.3f} m ({summary['wall_s']} s)")
 
 
+def verify(policies: list[str], sets: list[str], conditions: list[str], episodes: int, seed: int,
+           model: str) -> list[str]:
+    """Recompute the first ``episodes`` scenarios of each procedural (policy, set, condition) (a
+    stage set: all its stored scenarios, whose draw depends on their number) and compare their
+    per-episode records with the stored ones (a refactor that changes no outcome reproduces them
+    exactly); returns one line per file, ``differs`` naming a mismatch."""
+    from tb3nav.training.deployed import guard_factory
+    from tb3nav.training.evaluate import load_policy
+    from tb3nav.training.rollout import RolloutConfig, result_json, run_set
+    from tb3nav.training.worldsets import named_set
+
+    loaded = load_policy(model)
+    lines = []
+    for p, s, c in ((p, s, c) for s in sets for p in policies for c in conditions):
+        stored = json.loads((RESULTS / f"{p}__{s}__{c}.json").read_text())["episodes"]
+        n = min(episodes, len(stored)) if s.startswith("procedural") else len(stored)
+        ws = named_set(s, n, seed, contract=loaded.contract)
+        cfg = RolloutConfig(sim=json.loads(json.dumps(CONDITIONS[c][1])), seed=seed, record=0)
+        res = run_set(make_policy(p, loaded), ws, cfg, guard=guard_factory(c == "deployed"))
+        eps = json.loads(json.dumps(result_json(res)["episodes"]))
+        same = eps == stored[:n]
+        lines.append(f"{p} {s} {c}: {n} episodes {'reproduce the stored records' if same else 'differ from the stored records'}")
+    return lines
+
+
 def run(policies: list[str], sets: list[str], conditions: list[str], episodes: int, seed: int,
         model: str | None, force: bool, jobs: int = 1) -> None:
     """Every (policy, set, condition) without a JSON file (all with ``force``); ``jobs`` processes."""
@@ -428,6 +453,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--force", action="store_true", help="recompute cached results")
     parser.add_argument("--jobs", type=int, default=1, help="processes (one (policy, set, condition) each)")
     parser.add_argument("--render", action="store_true", help="only write the markdown from the JSON files")
+    parser.add_argument("--verify", action="store_true",
+                        help="recompute --policies/--sets/--conditions (the first --episodes of a procedural set, a "
+                             "stage set whole) and compare with the stored records; exit 1 if any differs")
     parser.add_argument("--snapshot-topt", action="store_true",
                         help=f"write {TOPT_BEFORE.name} (T_opt, T/T_opt, SPL of the current records) and stop")
     parser.add_argument("--out", default="docs/evaluation.md")
@@ -440,6 +468,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.verify:
+        lines = verify([p for p in args.policies.split(",") if p], [s for s in args.sets.split(",") if s],
+                       [c for c in args.conditions.split(",") if c], args.episodes, args.seed, args.model)
+        print("\n".join(lines))
+        return 1 if any("differ" in ln for ln in lines) else 0
     if args.snapshot_topt:
         print(f"wrote {TOPT_BEFORE} ({len(snapshot_topt())} rows)")
         return 0

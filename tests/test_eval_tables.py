@@ -81,3 +81,20 @@ def test_the_teacher_rows_divide_the_models_success_by_the_teachers(tmp_path, mo
          ("model", "stage2", "deployed"): {"episodes": 200, "success_rate": 0.72}}
     rows = [x for x in general_table.teacher_lines(r) if x.startswith("| stage2")]
     assert rows == ["| stage2 | T | 80.0 % | 10.0 % | 60.0 % / 72.0 % | 0.75 | 0.90 |"]
+
+
+def test_the_stored_records_reproduce_and_a_changed_record_is_found(tmp_path, monkeypatch):
+    """``general_table.py --verify``: the model and DWA, alone and as deployed, on the first held-out
+    moving worlds give exactly the stored per-episode records; one edited stored record differs."""
+    lines = general_table.verify(["model", "dwa"], ["procedural_moving"], ["nominal", "deployed"], 3, 2027,
+                                 str(REPO / "models" / "general.onnx"))
+    assert len(lines) == 4 and all("reproduce" in ln for ln in lines), lines
+    folder = tmp_path / "general"
+    shutil.copytree(general_table.RESULTS, folder)
+    f = folder / "dwa__procedural_moving__nominal.json"
+    d = json.loads(f.read_text())
+    d["episodes"][1]["steps"] += 1
+    f.write_text(json.dumps(d))
+    monkeypatch.setattr(general_table, "RESULTS", folder)
+    lines = general_table.verify(["dwa"], ["procedural_moving"], ["nominal"], 3, 2027, str(REPO / "models" / "general.onnx"))
+    assert lines == ["dwa procedural_moving nominal: 3 episodes differ from the stored records"]
