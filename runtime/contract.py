@@ -17,6 +17,8 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+import numpy as np
+
 CONTRACT_VERSION = 2
 # Versions this tb3nav reads. v1: the paper's 26-D state (24 beams, goal distance, heading)
 # and a table of turn rates at one linear speed. v2 adds a scan history, extra state parts
@@ -205,11 +207,25 @@ class ActionSpec:
         """The linear speed (m/s) of each action."""
         return self.linears_m_s or (self.linear_m_s,) * self.num_actions
 
+    def table(self) -> tuple[np.ndarray, np.ndarray]:
+        """The action table: (linear m/s, angular rad/s) of every index, two float64 (A,) arrays."""
+        return np.array(self.linears, dtype=np.float64), np.array(self.omegas_rad_s, dtype=np.float64)
+
+    def check_indices(self, actions: Any) -> np.ndarray:
+        """``actions`` (any shape) as int64 indices, each in [0, num_actions): the one index check;
+        ValueError for a non-integer value or an index out of range."""
+        a = np.asarray(actions)
+        if a.dtype.kind not in "iu":
+            if a.dtype.kind != "f" or not np.all(np.equal(np.mod(a, 1), 0)):
+                raise ValueError(f"actions: must be integer indices, got {a.dtype} {actions!r}"[:200])
+        a = a.astype(np.int64, copy=False)
+        if a.size and (a.min() < 0 or a.max() >= self.num_actions):
+            raise ValueError(f"actions: indices must be in [0, {self.num_actions - 1}], got {int(a.min())}..{int(a.max())}")
+        return a
+
     def command(self, action: int) -> tuple[float, float]:
         """(linear m/s, angular rad/s) for an action index; ValueError if out of range."""
-        a = int(action)
-        if not 0 <= a < self.num_actions:
-            raise ValueError(f"action: index {action} outside [0, {self.num_actions - 1}]")
+        a = int(self.check_indices(action))
         return (self.linears_m_s[a] if self.linears_m_s else self.linear_m_s), self.omegas_rad_s[a]
 
 

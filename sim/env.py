@@ -90,8 +90,7 @@ class _Task:
         self.world = world if world is not None else world_from_config(config.stage, config.variant, config.map_yaml)
         self.sim = BatchSim(self.world, num_envs, config, seed)
         self.n = num_envs
-        self.omegas = np.asarray(c.actions.omegas_rad_s, dtype=np.float64)
-        self.linears = np.asarray(c.actions.linears, dtype=np.float64)
+        self.linears, self.omegas = c.actions.table()
         self.dpsi = yaw_changes(self.omegas)
         self.rewards = stage_rewards(self.world.stage)
         self.progress = config.progress if config.reward == "progress" else None
@@ -154,15 +153,7 @@ class _Task:
             a = a.reshape(-1)
             if a.shape != (self.n,):
                 raise ValueError(f"actions: expected shape ({self.n},), got {np.asarray(actions).shape}")
-        if a.dtype.kind not in "iu":
-            if a.dtype.kind != "f" or not np.all(np.equal(np.mod(a, 1), 0)):
-                raise ValueError(f"actions: must be integer indices, got dtype {a.dtype}")
-            a = a.astype(np.int64)
-        na = len(self.omegas)
-        lo, hi = (int(a[0]), int(a[0])) if self.n == 1 else (int(a.min()), int(a.max()))
-        if lo < 0 or hi >= na:
-            raise ValueError(f"actions: indices must be in [0, {na - 1}], got {lo}..{hi}")
-        return a
+        return self.config.contract.actions.check_indices(a)
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         a = self._check_actions(actions)

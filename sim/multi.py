@@ -126,10 +126,8 @@ class LockstepEnvs:
     def step(self, actions: np.ndarray):
         """One control period of every env (see the class docstring)."""
         envs, n = self.envs, len(self.envs)
-        a = np.asarray(actions, dtype=np.int64).reshape(n)
-        if a.min() < 0 or a.max() >= len(self._omegas):
-            raise ValueError(f"actions: indices must be in [0, {len(self._omegas) - 1}]")
         s0 = envs[0].sim
+        a = s0.config.contract.actions.check_indices(np.asarray(actions).reshape(n))
         cfg = s0.config
         self._v[:] = self._linears[a]
         self._w[:] = self._omegas[a]

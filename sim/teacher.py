@@ -173,8 +173,7 @@ class Teacher:
         contract: PolicyContract = sim.contract
         period = float(contract.control_period_s)
         self.num_actions = contract.actions.num_actions
-        linears = np.asarray(contract.actions.linears, dtype=np.float64)
-        omegas = np.asarray(contract.actions.omegas_rad_s, dtype=np.float64)
+        linears, omegas = contract.actions.table()
         steps = max(1, int(round(c.horizon_s / period)))
         self.prim_first, self.px, self.py, self.pth = primitives(
             linears, omegas, period, steps, c.switch_steps, c.samples_per_step)

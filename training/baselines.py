@@ -78,9 +78,8 @@ def arcs(omegas: np.ndarray, linear, horizon_s: float, dt_s: float) -> tuple[np.
 
 def action_set(contract: PolicyContract) -> str:
     """A contract's action table in words, e.g. "8 actions (a stop, turns in place)"."""
-    from tb3nav.training.rollout import command_table
 
-    v, w = command_table(contract.actions)
+    v, w = contract.actions.table()
     extra = []
     if ((np.abs(v) < 1e-9) & (np.abs(w) < 1e-9)).any():
         extra.append("a stop")
@@ -97,7 +96,6 @@ class _Baseline:
     continuous = False
 
     def __init__(self, contract: PolicyContract | None = None) -> None:
-        from tb3nav.training.rollout import command_table
 
         self.contract = contract or PolicyContract()
         spec = self.contract.state
@@ -107,7 +105,7 @@ class _Baseline:
         robot = self.contract.robot
         self.radius = float(robot["radius_m"])
         self.lidar_x = float(robot["lidar_x_m"])
-        self.linears, self.omegas = command_table(self.contract.actions)
+        self.linears, self.omegas = self.contract.actions.table()
         self.linear = float(self.linears.max())
         self.w_max = float(np.abs(self.omegas).max())
         self.is_stop = (np.abs(self.linears) < 1e-9) & (np.abs(self.omegas) < 1e-9)

@@ -8,7 +8,7 @@ all worlds step in lockstep so a model acts on one batch. Per control period and
    (the runtime's ``GridPlanner`` + ``PathFollower``, as ``tb3nav run --map``);
 2. the state (``BatchSim.observe``; contract v2: scan history and the previous command);
 3. the policy: an action index -> (v, w) through the contract's ``ActionSpec.command`` (the
-   one place an action becomes a command: :func:`command_table`), or a baseline's continuous
+   one place an action becomes a command: ``ActionSpec.table()``), or a baseline's continuous
    command (baselines with ``continuous = True`` only);
 4. ``sim.actuation.Actuator.drive`` (the training env's actuation, with ``SimConfig.dr``), with
    an optional guard between command and motion (``sim.actuation.CommandFilter``: scan, pose,
@@ -75,12 +75,6 @@ class SetResult:
 
 
 # ----------------------------------------------------------------------------- commands
-def command_table(actions: ActionSpec) -> tuple[np.ndarray, np.ndarray]:
-    """(linear m/s, angular rad/s) of every action, from ``ActionSpec.command``."""
-    cmds = np.array([actions.command(a) for a in range(actions.num_actions)], dtype=np.float64)
-    return cmds[:, 0].copy(), cmds[:, 1].copy()
-
-
 def reference_speed(contract: PolicyContract) -> float:
     """The speed optimal times are measured at: the contract's top linear speed (m/s)."""
     return float(max(contract.actions.linears))
@@ -329,7 +323,7 @@ def run_set(policy: BatchPolicy, world_set: WorldSet, config: RolloutConfig | No
     if continuous and getattr(policy, "kind", None) != "baseline":
         raise ValueError("continuous commands are accepted from baselines only")
     dt = float(contract.control_period_s)
-    lin, ang = command_table(contract.actions)
+    lin, ang = contract.actions.table()
     runs = [_Run(j, w, s, world_set.optimal_m[j], _policy_copy(policy, j), contract, config,
                  world_set.guidance, guard) for j, (w, s) in enumerate(world_set.pairs())]
     reset = getattr(policy, "reset", None)
@@ -388,6 +382,6 @@ def result_json(result: SetResult) -> dict[str, Any]:
             "episodes": [{k: clean(v) for k, v in e.items()} for e in result.episodes]}
 
 
-__all__ = ["RolloutConfig", "SetResult", "command_table", "episode_record",
+__all__ = ["RolloutConfig", "SetResult", "episode_record",
            "optimal_time_s", "reference_speed", "result_json", "run_set", "step_limit", "summarise",
            "time_efficiency"]

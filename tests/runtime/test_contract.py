@@ -1,6 +1,7 @@
 import json
 import math
 
+import numpy as np
 import pytest
 
 from tb3nav.runtime.contract import (
@@ -37,6 +38,20 @@ def test_action_command():
     assert a.command(4) == (0.15, 1.5)
     with pytest.raises(ValueError, match="action"):
         a.command(5)
+
+
+def test_the_action_table_is_the_commands_and_the_index_check_is_one():
+    """ActionSpec.table(): index k -> command(k) for a v2 table (stop, turns in place); the one
+    index check refuses what is out of range or not an integer, in any shape."""
+    a = ActionSpec(omegas_rad_s=(-1.5, 0.0, 1.5, 0.0, 1.5), linears_m_s=(0.15, 0.15, 0.15, 0.0, 0.0))
+    v, w = a.table()
+    assert v.dtype == w.dtype == np.float64 and [(x, y) for x, y in zip(v, w)] == [a.command(k) for k in range(5)]
+    assert list(v) == [0.15, 0.15, 0.15, 0.0, 0.0] and list(w) == [-1.5, 0.0, 1.5, 0.0, 1.5]
+    assert a.check_indices(np.array([[0, 4], [2, 1]])).tolist() == [[0, 4], [2, 1]]
+    assert a.check_indices(np.array([3.0])).dtype == np.int64
+    for bad, what in (([0, 5], r"\[0, 4\], got 0..5"), ([-1], "got -1..-1"), ([1.5], "integer"), (5, "got 5..5")):
+        with pytest.raises(ValueError, match=what):
+            a.check_indices(np.asarray(bad))
 
 
 @pytest.mark.parametrize(

@@ -311,12 +311,6 @@ def test_continuous_commands_from_baselines_only():
     assert r.episodes[0]["outcome"] == "goal"
 
 
-def test_command_table_is_the_contracts():
-    c = general_contract()
-    v, w = R.command_table(c.actions)
-    assert [(a, b) for a, b in zip(v, w)] == [c.actions.command(a) for a in range(c.actions.num_actions)]
-
-
 def test_world_set_checks():
     with pytest.raises(ValueError, match="kind"):
         WorldSet("x", "moon", (), (), ())

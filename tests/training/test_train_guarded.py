@@ -21,7 +21,7 @@ from tb3nav.sim.scenarios import Scenario
 from tb3nav.training.config import ConfigError, make_config, parse_set
 from tb3nav.training.deployed import DeployedSafety
 from tb3nav.training.envs import make_train_env
-from tb3nav.training.rollout import command_table
+
 
 TINY = ["minutes=0", "episodes=0", "total_steps=1000", "tensorboard=false", "hidden=8", "batch_size=16", "train_start=32",
         "checkpoint_every=0"]
@@ -85,7 +85,7 @@ def _drive_and_compare(env, slots, steps, seed, executed, straight_share=0.7):
     executed must equal its reference guards' (and differ from the policy's somewhere)."""
     obs, _ = env.reset(seed=seed)
     contract = slots()[0].config.contract
-    lin, ang = command_table(contract.actions)
+    lin, ang = contract.actions.table()
     straight = int(np.flatnonzero((ang == 0.0) & (lin > 0.0))[0])
     rng = np.random.default_rng(seed)
     refs = {id(s): Reference(contract, s.num_envs) for s in slots()}
@@ -141,7 +141,7 @@ def test_guard_off_builds_no_guard_and_drives_the_policys_commands(executed):
     cfg = make_config("fast", {"stage": 1}, parse_set(TINY + ["num_envs=3"]))
     env = make_train_env(cfg)
     assert env.guard is None and env._task.scans == [None] * 3
-    lin, ang = command_table(cfg.contract.actions)
+    lin, ang = cfg.contract.actions.table()
     env.reset(seed=0)
     a = np.array([0, 2, 4])
     *_, info = env.step(a)
@@ -155,7 +155,7 @@ def _wall_run(guard: bool, executed) -> tuple[list, bool]:
     cfg = make_config("fast", {"stage": 1}, parse_set(TINY + ["num_envs=1", "max_steps=60", f"guard={guard}"]))
     env = make_train_env(cfg)
     env.reset(seed=0, options={"scenarios": [Scenario(1.3, 0.0, 0.0, -1.0, 0.0)]})
-    lin, ang = command_table(cfg.contract.actions)
+    lin, ang = cfg.contract.actions.table()
     straight = int(np.flatnonzero((ang == 0.0) & (lin > 0.0))[0])
     cmds, collided = [], False
     for _ in range(25):
@@ -258,7 +258,7 @@ def test_a_new_goal_resets_the_rules_per_goal_state_and_keeps_the_guard(monkeypa
     env = make_train_env(cfg)
     env.reset(seed=0, options={"scenarios": [Scenario(0.0, 0.0, 0.0, 0.22, 0.0), Scenario(0.0, 0.0, 0.0, -1.0, 0.0)]})
     kept = list(env.guard.guards)
-    lin, ang = command_table(cfg.contract.actions)
+    lin, ang = cfg.contract.actions.table()
     straight = int(np.flatnonzero((ang == 0.0) & (lin > 0.0))[0])
     _, _, term, trunc, info = env.step(np.array([straight, straight]))
     assert info["outcome"].tolist() == [OUTCOME_GOAL, 0] and not (term | trunc).any()
