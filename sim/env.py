@@ -29,7 +29,9 @@ from tb3nav.sim.actuation import Actuator, CommandFilterFactory
 from tb3nav.sim.config import DomainRandomization, SimConfig
 from tb3nav.sim.core import BatchSim
 from tb3nav.sim.nav2map import world_from_config
-from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_NONE, OUTCOME_TIMEOUT
+from tb3nav.sim.outcomes import (
+    OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_NONE, OUTCOME_TIMEOUT, episode_end,
+)
 from tb3nav.sim.reward import progress_rewards, reward_scalar, rewards, stage_rewards, yaw_changes
 from tb3nav.sim.worlds import World
 
@@ -185,15 +187,11 @@ class _Task:
             min_range = obs[:, : self.nb].min(axis=1) if self.rewards.proximity_penalty else 1e9
             r = rewards(heading, self.dpsi[a], dc, sim.goal_dist0, min_range, collided, reached, self.rewards)
         self.ep_return += r
-        outcome = np.zeros(self.n, dtype=np.int64)
         if reached.any():
             self.ep_goals += reached
-            outcome[reached] = OUTCOME_GOAL
-        outcome[collided] = OUTCOME_COLLISION
-        if cfg.on_goal == "reset":
-            terminated = collided | reached
-        else:
-            terminated = collided
+        outcome, terminated, truncated = episode_end(collided, reached, self.steps, cfg.max_steps,
+                                                     goal_terminal=cfg.on_goal == "reset")
+        if cfg.on_goal != "reset":
             keep = np.nonzero(reached)[0]
             if keep.size:
                 sim.new_goals(keep)
@@ -203,9 +201,6 @@ class _Task:
                 sub = obs[keep]
                 set_goal_part(sub, d2, h2, cfg.contract.state)
                 obs[keep] = sub
-        truncated = (self.steps >= cfg.max_steps) & ~terminated
-        if truncated.any():
-            outcome[truncated & (outcome == OUTCOME_NONE)] = OUTCOME_TIMEOUT
         return obs, r, terminated, truncated, outcome
 
 

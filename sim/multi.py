@@ -25,7 +25,7 @@ from tb3nav.sim import kernels
 from tb3nav.sim.config import SimConfig
 from tb3nav.sim.core import _CULL_SIGMAS
 from tb3nav.sim.env import Tb3NavVectorEnv
-from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NONE, OUTCOME_TIMEOUT
+from tb3nav.sim.outcomes import episode_end
 from tb3nav.sim.reward import reward_scalar
 
 # Per-robot arrays of a BatchSim that the kernels read or write (each env's become row views).
@@ -174,12 +174,7 @@ class LockstepEnvs:
             if got:
                 task.ep_goals[0] += 1
         steps = np.fromiter((e._task.steps[0] for e in envs), dtype=np.int64, count=n)
-        outcome = np.zeros(n, dtype=np.int64)
-        outcome[reached] = OUTCOME_GOAL
-        outcome[collided] = OUTCOME_COLLISION
-        terminated = collided | reached
-        truncated = (steps >= self._max_steps) & ~terminated
-        outcome[truncated & (outcome == OUTCOME_NONE)] = OUTCOME_TIMEOUT
+        outcome, terminated, truncated = episode_end(collided, reached, steps, self._max_steps)
         done = terminated | truncated
         final = obs.copy()
         path = self.path_length.copy()

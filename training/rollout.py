@@ -36,7 +36,7 @@ import numpy as np
 from tb3nav.runtime.contract import ActionSpec, PolicyContract
 from tb3nav.runtime.policy import BatchPolicy
 from tb3nav.sim.actuation import CommandFilterFactory
-from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_STUCK, OUTCOME_TIMEOUT
+from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_STUCK, episode_end
 from tb3nav.training.worldsets import WorldSet, planner_for
 
 
@@ -267,14 +267,12 @@ class _Run:
             if act[i]:
                 tr.append((float(sim.x[i]), float(sim.y[i])))
         reached = np.hypot(self.final[:, 0] - sim.x, self.final[:, 1] - sim.y) < sim.contract.goal_tolerance_m
-        end_c = act & collided
-        end_g = act & ~collided & reached
         dropped = getattr(self.actuator.guard, "dropped", None)  # the guard gave the goal up (stuck)
-        end_s = act & ~end_c & ~end_g & (np.zeros(self.n, dtype=bool) if dropped is None else dropped)
-        end_t = act & ~end_c & ~end_g & ~end_s & (self.steps >= self.max_steps)
-        self.outcome[end_c], self.outcome[end_g], self.outcome[end_t] = OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_TIMEOUT
-        self.outcome[end_s] = OUTCOME_STUCK
-        self.active = act & ~(end_c | end_g | end_t | end_s)
+        outcome, term, trunc = episode_end(act & collided, act & reached, self.steps, self.max_steps,
+                                           stuck=None if dropped is None else act & dropped)
+        end = act & (term | trunc)
+        self.outcome[end] = outcome[end]
+        self.active = act & ~end
 
     def records(self, dt: float) -> list[dict[str, Any]]:
         clear = np.array(self.clear) if self.clear else np.zeros((0, self.n))
