@@ -214,6 +214,10 @@ class ActionSpec:
     def check_indices(self, actions: Any) -> np.ndarray:
         """``actions`` (any shape) as int64 indices, each in [0, num_actions): the one index check;
         ValueError for a non-integer value or an index out of range."""
+        if isinstance(actions, (int, np.integer)) and not isinstance(actions, bool):  # one index: the robot's, per scan
+            if 0 <= actions < self.num_actions:
+                return np.int64(actions)
+            raise ValueError(f"actions: indices must be in [0, {self.num_actions - 1}], got {actions}..{actions}")
         a = np.asarray(actions)
         if a.dtype.kind not in "iu":
             if a.dtype.kind != "f" or not np.all(np.equal(np.mod(a, 1), 0)):
