@@ -45,7 +45,7 @@ from tb3nav.runtime.rules.odom import ODOM_FROZEN, OdomFrozenRule
 from tb3nav.runtime.rules.progress import STUCK, ProgressRule
 from tb3nav.runtime.rules.stale import NO_ODOM, NO_SCAN, STALE_ODOM, STALE_SCAN, StaleInputRule
 from tb3nav.runtime.scan import RAY_TIME_ORDERS, ScanReading, ray_times
-from tb3nav.runtime.stamps import NEW, REJECT, REPEAT, RESET, SCAN_STAMP_BACKWARDS, ODOM_STAMP_BACKWARDS, StreamStamps
+from tb3nav.runtime.stamps import ODOM_STAMP_BACKWARDS, REJECT, REPEAT, RESET, SCAN_STAMP_BACKWARDS, StreamStamps
 
 __all__ = [
     "BLIND_SCAN", "CLAMP_ANGULAR", "CLAMP_LINEAR", "COLLISION_ESCAPE", "COLLISION_SHIELD", "COLLISION_STOP",
