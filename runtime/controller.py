@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -33,6 +33,17 @@ from tb3nav.runtime.status import (  # noqa: F401 - re-exported: the controller'
 from tb3nav.runtime.state import check_goal, check_pose, goal_distance_heading
 
 
+
+
+class _Pending(NamedTuple):
+    """What a scan's proposal decided besides its command: the state ("driving", "idle",
+    "reached"), status fields, interventions of its own, and the policy's stage clock (ns; None:
+    the held command re-checked on a decimated scan)."""
+
+    state: str
+    fields: dict[str, Any]
+    interventions: tuple[str, ...] = ()
+    times: tuple[int, int, int] | None = None
 
 
 class Controller:
@@ -62,11 +73,10 @@ class Controller:
         self._reached = False
         self._idle_sent = False
         self._stopped = False
-        self._pose: tuple[float, float, float] | None = None
-        self._odom_stamp: float | None = None
         self._odom_frames: set[str] = set()
         self._last_log: dict[str, float] = {}
         self._policy_cmd: tuple[float, float] = (0.0, 0.0)  # its command before the guard
+        self._pending: _Pending | None = None  # the current scan's proposal, besides its command
         self._last_cmd: Command = ZERO
         self.counters: dict[str, int] = {
             "scans": 0, "odoms": 0, "goals": 0, "commands": 0, "zero_commands": 0,
@@ -122,7 +132,7 @@ class Controller:
         check (a path planned here)."""
         frames = {self.config.odom_frame} | self._odom_frames
         try:
-            pts = check_path(points, str(frame_id or ""), stamp, self._odom_stamp, frames, self.config.path)
+            pts = check_path(points, str(frame_id or ""), stamp, self.guard.odom_stamps.last, frames, self.config.path)
         except (TypeError, ValueError) as exc:
             return self.refuse_goal(f"path refused: {exc}", now, PATH_REFUSED)
         follower = PathFollower(pts, self.config.path)
@@ -172,8 +182,6 @@ class Controller:
         if step.frozen:
             self.counters["frozen"] += 1
             return self._stop_for(step.verdicts, now, record=False) if step.verdicts else None
-        self._pose = pose
-        self._odom_stamp = stamp
         if frame_id:
             self._odom_frames.add(messages.normalize_frame(frame_id))
         return None
@@ -199,9 +207,9 @@ class Controller:
         t0 = time.perf_counter_ns()
         self.counters["scans"] += 1
         scan = self.reducer.read(ranges, geometry)  # read once: the beams, and every rule uses it
-        self._t_read = time.perf_counter_ns()
-        self._out = None  # what the proposal decided besides its command (reached, idle, held)
-        step = self.guard.step(scan, stamp, now, propose=lambda: self._propose(scan, stamp, now),
+        t_read = time.perf_counter_ns()
+        self._pending = None  # what the proposal decided besides its command
+        step = self.guard.step(scan, stamp, now, propose=lambda: self._propose(scan, stamp),
                                driving=self._goal is not None and not self._reached,
                                on_new=lambda reset: self.input.new_scan(stamp, reset))
         self._logs(step.logs)
@@ -211,46 +219,43 @@ class Controller:
             return self._reject("scan", step.event, step.message, now, record=False)
         if step.outcome == STOPPED:
             return self._stop_for(step.verdicts, now, record=False)
-        if step.outcome == SILENT or self._out is None:
+        p = self._pending
+        if step.outcome == SILENT or p is None:
             return None
-        kind, kw = self._out
-        if kind != "driving":  # arrival or no goal: the zero the proposal asked for
-            return self._zero(kind, now, record=False, **kw)
-        v, w = step.linear, step.angular
-        interventions = kw.pop("clipped", []) + step.names
+        if p.state != "driving":  # arrival or no goal: the zero the proposal asked for
+            return self._zero(p.state, now, record=False, **p.fields)
+        interventions = [*p.interventions, *step.names]
         if interventions:
             self._count_interventions(interventions)
-        command = Command(v, w)
-        if "held" in kw:  # a decimated scan: the held command re-checked; publish only a change
+        command = Command(step.linear, step.angular)
+        fields = dict(p.fields)
+        if p.times is None:  # a decimated scan: the held command re-checked; publish only a change
             if command == self._last_cmd:
                 return None
-            kw = {"message": "held command re-checked between control periods"}
         else:
-            self.input.prev_cmd[:] = v, w
-            t4 = time.perf_counter_ns()
-            t1, t2, t3 = kw.pop("t")
-            kw["timings"] = {"reduce": (self._t_read - t0) / 1e3, "rules": (t1 - self._t_read) / 1e3,
-                             "state": (t2 - t1) / 1e3, "policy": (t3 - t2) / 1e3, "total": (t4 - t0) / 1e3}
+            self.input.prev_cmd[:] = step.linear, step.angular
+            t1, t2, t3 = p.times
+            fields["timings"] = {"reduce": (t_read - t0) / 1e3, "rules": (t1 - t_read) / 1e3, "state": (t2 - t1) / 1e3,
+                                 "policy": (t3 - t2) / 1e3, "total": (time.perf_counter_ns() - t0) / 1e3}
         self._last_cmd = command
         self.counters["commands"] += 1
         self.status = self._status("driving", now, command=command, interventions=interventions,
-                                   rule=interventions[0] if interventions else "",
-                                   **{k: x for k, x in kw.items() if k != "held"})
+                                   rule=interventions[0] if interventions else "", **fields)
         return ControlOutput(command, self.status)
 
-    def _propose(self, scan: Any, stamp: float, now: float) -> Proposal | None:
+    def _propose(self, scan: Any, stamp: float) -> Proposal | None:
         """The command to propose for a new scan that passed the input rules (None: send nothing);
-        ``self._out`` says what the output is: (state, status fields)."""
+        ``self._pending`` says what else the output is."""
         if self._goal is None:
             if self._idle_sent:
                 return None
             self._idle_sent = True
-            self._out = ("idle", {"message": "no goal"})
+            self._pending = _Pending("idle", {"message": "no goal"})
             return Proposal(0.0, 0.0, progress=False, rules=False)
         if self._reached:
             return None
         t1 = time.perf_counter_ns()
-        x, y, yaw = self._pose  # type: ignore[misc]  (not stale -> odom seen)
+        x, y, yaw = self.guard.ctx.pose  # type: ignore[misc]  (not stale -> odom seen)
         gx, gy = self._goal
         dist, head = goal_distance_heading(x, y, yaw, gx, gy)
         dist, head = float(dist), float(head)
@@ -258,7 +263,7 @@ class Controller:
             self._reached = True
             self.counters["reached"] += 1
             self.log.info(f"tb3nav: goal ({gx:.3f}, {gy:.3f}) reached (distance {dist:.3f} m)")
-            self._out = ("reached", {"distance": dist, "heading": head, "message": "goal reached"})
+            self._pending = _Pending("reached", {"distance": dist, "heading": head, "message": "goal reached"})
             return Proposal(0.0, 0.0, progress=False, rules=False)
         goal_dist, goal_head = dist, head  # the status reports the final goal
         if self.path is not None:  # path following: the policy's goal is the lookahead point
@@ -267,9 +272,10 @@ class Controller:
             self.counters["decimated"] += 1
             if self._policy_cmd[0] <= 0.0 or self.status.state != "driving":
                 return None  # nothing to guard (no forward motion wanted, or stopped for another reason)
-            self._out = ("driving", {"held": True})
+            self._pending = _Pending("driving", {"message": "held command re-checked between control periods"})
             return Proposal(*self._policy_cmd, progress=False)
-        if dist > self.spec.goal_distance_clip_m:
+        clipped = dist > self.spec.goal_distance_clip_m
+        if clipped:
             self.counters["goal_clips"] += 1
         gap = self.input.build(scan.beams, dist, head, stamp)
         if gap:
@@ -279,9 +285,8 @@ class Controller:
         t3 = time.perf_counter_ns()
         v, w = self.contract.actions.command(action)
         self.input.acted_stamp, self._policy_cmd = stamp, (float(v), float(w))
-        clipped = [GOAL_DISTANCE_CLIPPED] if dist > self.spec.goal_distance_clip_m else []
-        self._out = ("driving", {"distance": goal_dist, "heading": goal_head, "action": action, "t": (t1, t2, t3),
-                                 "clipped": clipped})
+        self._pending = _Pending("driving", {"distance": goal_dist, "heading": goal_head, "action": action},
+                                 (GOAL_DISTANCE_CLIPPED,) if clipped else (), (t1, t2, t3))
         return Proposal(float(v), float(w))
 
     # ---- watchdog / shutdown --------------------------------------------------------
@@ -362,7 +367,7 @@ class Controller:
     @property
     def pose(self) -> tuple[float, float, float] | None:
         """The last accepted odometry pose (x, y, yaw; odom frame, m/rad), or None."""
-        return self._pose
+        return self.guard.ctx.pose
 
     # ---- internals ------------------------------------------------------------------
     def _status(
