@@ -217,15 +217,18 @@ class ActionSpec:
         if isinstance(actions, (int, np.integer)) and not isinstance(actions, bool):  # one index: the robot's, per scan
             if 0 <= actions < self.num_actions:
                 return np.int64(actions)
-            raise ValueError(f"actions: indices must be in [0, {self.num_actions - 1}], got {actions}..{actions}")
+            raise self._out_of_range(int(actions), int(actions))
         a = np.asarray(actions)
         if a.dtype.kind not in "iu":
             if a.dtype.kind != "f" or not np.all(np.equal(np.mod(a, 1), 0)):
                 raise ValueError(f"actions: must be integer indices, got {a.dtype} {actions!r}"[:200])
         a = a.astype(np.int64, copy=False)
         if a.size and (a.min() < 0 or a.max() >= self.num_actions):
-            raise ValueError(f"actions: indices must be in [0, {self.num_actions - 1}], got {int(a.min())}..{int(a.max())}")
+            raise self._out_of_range(int(a.min()), int(a.max()))
         return a
+
+    def _out_of_range(self, lo: int, hi: int) -> ValueError:
+        return ValueError(f"actions: indices must be in [0, {self.num_actions - 1}], got {lo}..{hi}")
 
     def command(self, action: int) -> tuple[float, float]:
         """(linear m/s, angular rad/s) for an action index; ValueError if out of range."""

@@ -28,10 +28,10 @@ def episode_end(collided: np.ndarray, reached: np.ndarray, steps: np.ndarray, ma
     collision wins over the goal, both over stuck, all over the timeout. ``goal_terminal`` False (a
     new goal follows): reaching it names the outcome but ends nothing."""
     collided = np.asarray(collided, dtype=bool)
-    reached = np.asarray(reached, dtype=bool) & ~collided
+    reached = np.asarray(reached, dtype=bool)
     outcome = np.zeros(collided.shape, dtype=np.int64)
     outcome[reached] = OUTCOME_GOAL
-    outcome[collided] = OUTCOME_COLLISION
+    outcome[collided] = OUTCOME_COLLISION  # after the goal: a collision wins
     terminated = (collided | reached) if goal_terminal else collided.copy()
     if stuck is not None:
         st = np.asarray(stuck, dtype=bool) & (outcome == OUTCOME_NONE)
