@@ -423,3 +423,36 @@ def test_a_scan_is_frozen_only_when_it_repeats_every_one_of_the_last_scans():
     assert all(f2.scan_is_new(a, 360, moving[t]) for t in range(3))
     assert not f2.scan_is_new(a, 360, moving[3]) and "bit-identical" in f2.scan_frozen
     assert f2.scan_is_new(np.zeros(360, np.float32), 0, moving[4])  # below min_valid: no identity test
+
+
+def test_a_repeated_stamp_freezes_the_input_until_a_new_stamp_comes():
+    """Stamps are judged once (``StreamStamps``): a scan re-sent with its stamp STOPs (scan_frozen)
+    and the next new stamp ends it; one repeated odometry stamp is harmless, two STOP
+    (odom_frozen_stamp) and a new one ends it. Bit-identical scans of a robot standing still
+    (a noiseless simulator) with new stamps are never frozen."""
+    from tb3nav.runtime.rules.frozen import ODOM_FROZEN_STAMP
+    from tb3nav.runtime.safety import COMMAND, SILENT, STOPPED, Proposal
+
+    g = SafetyGuard(SafetyConfig(), ROBOT_MODELS["burger"], 3.5)
+    pose = (0.0, 0.0, 0.0)  # standing (the proposal is a zero: the odometry-frozen rule stays out of it)
+    ranges = np.full(360, 1.2, np.float32)  # noiseless: the same ranges every scan
+
+    def scan(stamp: float):
+        return g.step(read_scan(ranges, LDS, 3.5), stamp, stamp + 0.01, propose=lambda: Proposal(0.0, 0.0))
+
+    g.on_odom(pose, 0.0, 0.0)
+    assert scan(0.0).outcome == COMMAND
+    g.on_odom(pose, 0.2, 0.2)
+    frozen = g.step(read_scan(ranges, LDS, 3.5), 0.0, 0.21, propose=lambda: Proposal(0.0, 0.0))  # re-sent
+    assert (frozen.outcome, frozen.names, frozen.frozen) == (STOPPED, [SCAN_FROZEN], True)
+    g.on_odom(pose, 0.4, 0.4)
+    for k in range(2, 8):  # new stamps end it, and identical ranges while standing stay new
+        step = scan(0.2 * k)
+        assert (step.outcome, step.names) == (COMMAND, []), (k, step)
+        g.on_odom(pose, 0.2 * k + 0.1, 0.2 * k + 0.1)
+    last = g.odom_stamps.last
+    assert g.on_odom(pose, last, 1.52).outcome == SILENT  # one duplicate of the last odometry stamp
+    stop = g.on_odom(pose, last, 1.54)
+    assert (stop.outcome, stop.names) == (STOPPED, [ODOM_FROZEN_STAMP])
+    assert g.on_odom(pose, 1.56, 1.56).outcome == SILENT  # a new stamp ends it
+    assert scan(1.6).outcome == COMMAND
