@@ -85,6 +85,38 @@ def _rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def _episodes_done(run: Path) -> int:
+    """Rows of a run's episodes.csv so far (0 before it exists)."""
+    try:
+        with (run / "episodes.csv").open() as f:
+            return max(0, sum(1 for _ in f) - 1)
+    except FileNotFoundError:
+        return 0
+
+
+def _kill_sweep(p: subprocess.Popen) -> None:
+    """SIGKILL the sweep's driver and every process it started (its local Ray: GCS, raylet, the
+    workers), and wait until all of them are gone, so no run writes a file after the kill."""
+    import psutil
+
+    try:
+        procs = psutil.Process(p.pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        procs = []
+    try:
+        os.killpg(p.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    for q in procs:
+        try:
+            q.kill()
+        except psutil.NoSuchProcess:
+            pass
+    p.wait()
+    _, alive = psutil.wait_procs(procs, timeout=30)
+    assert not alive, f"still running after SIGKILL: {alive}"
+
+
 @pytest.mark.slow
 def test_tiny_sweep_on_local_ray_killed_then_resumed(tmp_path):
     """2 runs on one Ray worker, one task per run (``--no-lockstep``: one after the other): once the first has finished and the
@@ -100,9 +132,10 @@ def test_tiny_sweep_on_local_ray_killed_then_resumed(tmp_path):
     env.pop("RAY_ADDRESS", None)
     runs = [root / "stage1-dqn-seed0", root / "stage1-dqn-seed1"]
 
-    def finished_and_killable():
+    def finished_and_killable():  # the second run well inside its 50 episodes: far from its final.pt
         done = [r for r in runs if (r / "qbias.json").exists()]
-        busy = [r for r in runs if (r / "last.pt").exists() and not (r / "final.pt").exists()]
+        busy = [r for r in runs if (r / "last.pt").exists() and not (r / "final.pt").exists()
+                and 3 <= _episodes_done(r) <= 30]
         return (done[0], busy[0]) if len(done) == 1 and len(busy) == 1 else None
 
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
@@ -114,11 +147,7 @@ def test_tiny_sweep_on_local_ray_killed_then_resumed(tmp_path):
             time.sleep(0.02)
         assert p.poll() is None and pair, f"no kill point: {p.communicate()[0].decode()[-2000:] if p.poll() is not None else 'timeout'}"
     finally:
-        try:
-            os.killpg(p.pid, signal.SIGKILL)  # the driver and the local Ray it started
-        except ProcessLookupError:
-            pass
-        p.wait()
+        _kill_sweep(p)  # the driver and the local Ray it started
     done, killed = pair
     assert not (killed / "final.pt").exists()
     done_mtime = (done / "final.pt").stat().st_mtime_ns
@@ -274,11 +303,7 @@ def test_a_killed_lockstep_group_resumes_each_run_where_it_stopped(tmp_path):
             time.sleep(0.02)
         assert p.poll() is None and ok, f"no kill point: {p.communicate()[0].decode()[-2000:] if p.poll() is not None else 'timeout'}"
     finally:
-        try:
-            os.killpg(p.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        p.wait()
+        _kill_sweep(p)
     from tb3nav.training import checkpoint as ck
 
     before = {r.name: ck.load_checkpoint(r / "last.pt")["counters"]["episodes"] for r in runs}
