@@ -21,7 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Ray labelling workers (default: one per core; 0 = label in this process); the "
                              "dataset is the same bytes whatever this is")
     parser.add_argument("--address", default=None, help="a Ray cluster address (default: a local Ray on 127.0.0.1)")
-    parser.add_argument("--resume", action="store_true", help="continue the run in --out (kept chunks, last.pt)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in --out (kept chunks, last.pt); with --set rounds=N (more than the "
+                             "run's) it goes on with more DAgger rounds")
     parser.add_argument("--refit", type=int, default=0, metavar="UPDATES",
                         help="after the run (or of a finished one, with --resume): that many more updates of final.pt "
                              "on the whole dataset, learning rate on a cosine to 0 -> refit-UPDATES.pt")
@@ -54,9 +56,10 @@ def main(args: argparse.Namespace) -> int:
         over = parse_distill_set(args.overrides)
         if args.resume and (args.out / "config.json").exists():
             saved = json.loads((args.out / "config.json").read_text())["distill"]
-            if over:
-                raise ConfigError("--resume: the config is the run's own (config.json); no --set")
-            dcfg = DistillConfig.from_dict(saved)
+            if set(over) - {"rounds"}:
+                raise ConfigError("--resume: the config is the run's own (config.json); only --set rounds=N "
+                                  "(more rounds than the run's) may be given")
+            dcfg = DistillConfig.from_dict({**saved, **over})
         else:
             dcfg = DistillConfig.from_dict({"preset": args.preset, **over})
     except ConfigError as exc:

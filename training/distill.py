@@ -395,6 +395,13 @@ class RunFolderExists(RuntimeError):
     """--out already holds a run (resume it or choose another folder)."""
 
 
+def extends_rounds(old: dict[str, Any], new: dict[str, Any]) -> bool:
+    """True when ``new`` is ``old`` with more DAgger rounds (nothing else changed): a resumed run
+    keeps rounds 0..old's and labels the rest, the bytes a run started with ``new`` writes."""
+    same = {k: v for k, v in old.items() if k != "rounds"} == {k: v for k, v in new.items() if k != "rounds"}
+    return same and int(new.get("rounds", 0)) > int(old.get("rounds", 0))
+
+
 class Distiller:
     """One distillation run in ``out`` (see the module docstring)."""
 
@@ -405,12 +412,15 @@ class Distiller:
         self.out.mkdir(parents=True, exist_ok=True)
         cfg_path = self.out / "config.json"
         saved = {"distill": dcfg.to_dict(), "train": self.cfg.to_dict()}
+        extended = False
         if cfg_path.exists():
             if not resume:
                 raise RunFolderExists(f"{self.out}: already holds a run (config.json); resume it or use another --out")
             old = json.loads(cfg_path.read_text())
-            if old["distill"] != saved["distill"]:
-                raise ConfigError(f"{self.out}: resume with a different config (saved {old['distill']})")
+            extended = extends_rounds(old["distill"], saved["distill"])
+            if old["distill"] != saved["distill"] and not extended:
+                raise ConfigError(f"{self.out}: resume with a different config (saved {old['distill']}); only "
+                                  f"rounds may grow (more DAgger rounds on the kept ones)")
         else:
             atomic_write_text(cfg_path, json.dumps(saved, indent=2, sort_keys=True) + "\n")
         c = self.cfg.contract
@@ -422,6 +432,12 @@ class Distiller:
         rp = self.out / "report.json"
         if resume and rp.exists():
             self.report = json.loads(rp.read_text())
+        if extended:  # the earlier length's final fits stay on record; then the config grows
+            self.report.setdefault("extended", []).append(
+                {"from_rounds": int(old["distill"]["rounds"]), "to_rounds": dcfg.rounds,
+                 "refits_before": self.report.pop("refits", {})})
+            self._write_report()
+            atomic_write_text(cfg_path, json.dumps(saved, indent=2, sort_keys=True) + "\n")
 
     def log(self, msg: str) -> None:
         line = f"[{time.strftime('%H:%M:%S')}] {msg}"

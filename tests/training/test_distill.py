@@ -238,6 +238,36 @@ def test_killed_mid_round_resumes_to_the_same_dataset_and_weights(tmp_path):
     assert all(bool((a[k] == b[k]).all()) for k in a)
 
 
+def test_a_finished_run_extended_by_more_rounds_equals_the_longer_run(tmp_path):
+    """``--resume --set rounds=N`` on a finished shorter run: the kept rounds are not relabelled, and
+    the dataset bytes and the final weights are those of a run started with N rounds; the shorter
+    run's final fits stay on record under ``extended``."""
+    import torch
+
+    cfg = _cfg()  # rounds=2
+    full = tmp_path / "full"
+    Distiller(cfg, full, workers=0, log=lambda s: None).run()
+    short = tmp_path / "short"
+    d = Distiller(_cfg(rounds=1), short, workers=0, log=lambda s: None)
+    d.run()
+    d.refit(3)
+    kept = (short / "rounds" / "student-r1.pt").read_bytes()
+    with pytest.raises(ConfigError, match="only rounds may grow"):
+        Distiller(_cfg(rounds=1, lr=2e-3), short, workers=0, resume=True, log=lambda s: None)
+    with pytest.raises(ConfigError, match="only rounds may grow"):
+        Distiller(_cfg(rounds=0), short, workers=0, resume=True, log=lambda s: None)
+    rep = Distiller(cfg, short, workers=0, resume=True, log=lambda s: None).run()
+    assert (short / "rounds" / "student-r1.pt").read_bytes() == kept
+    assert _bytes(short) == _bytes(full)
+    a = torch.load(full / "final.pt", weights_only=True)["model"]
+    b = torch.load(short / "final.pt", weights_only=True)["model"]
+    assert all(bool((a[k] == b[k]).all()) for k in a)
+    assert [x["round"] for x in sorted(rep["rounds"], key=lambda x: x["round"])] == [0, 1, 2]
+    assert rep["extended"][0]["from_rounds"] == 1 and rep["extended"][0]["to_rounds"] == 2
+    assert set(rep["extended"][0]["refits_before"]) == {"3"} and "refits" not in rep
+    assert json.loads((short / "config.json").read_text())["distill"]["rounds"] == 2
+
+
 def test_soft_labels_follow_the_primitive_costs():
     import torch
 
@@ -272,7 +302,8 @@ def test_cli_runs_resumes_and_refuses_a_changed_config(tmp_path, capsys):
     assert saved["distill"]["rounds"] == 1 and saved["train"]["preset"] == "general"
     assert saved["train"]["mixture"]["envs_per_slot"] == 2
     assert main(["distill", "--out", str(out), "--workers", "0", *sets]) == 2
-    assert main(["distill", "--out", str(out), "--resume", "--set", "rounds=2"]) == 2
+    assert main(["distill", "--out", str(out), "--resume", "--set", "label=soft"]) == 2
+    assert main(["distill", "--out", str(out), "--resume", "--set", "rounds=0"]) == 2  # rounds only grow
     before = _bytes(out)
     assert main(["distill", "--out", str(out), "--workers", "0", "--resume", "--refit", "5"]) == 0
     assert _bytes(out) == before
