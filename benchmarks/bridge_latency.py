@@ -107,7 +107,7 @@ def _echo(endpoint: str, tls: list[str] | None = None) -> int:
     (from zenoh's receiving thread, as the runtime's direct subscriptions answer)."""
     import threading
 
-    from tb3nav.bridge.node import zenoh_handler
+    from tb3nav.bridge.zenoh_node import zenoh_handler
     from tb3nav.bridge.session import open_session
 
     s = open_session(_session_config("client", endpoint, tuple(tls) if tls else None), wait_s=30)
@@ -165,7 +165,7 @@ def _round_trips(link: Link, hub: Any, model: Path, n: int, warmup: int, rate_hz
     scan by scan."""
     from tb3nav.bridge import builders, codec, wire
     from tb3nav.bridge.mock_robot import MockRobot, MockRobotConfig
-    from tb3nav.bridge.node import ZenohNode
+    from tb3nav.bridge.zenoh_node import ZenohNode
 
     node = ZenohNode(hub, "bench_robot")
     robot = MockRobot(node, MockRobotConfig(stage=1))
@@ -221,7 +221,7 @@ def _throughput(link: Link, hub: Any, seconds: float) -> dict[str, float]:
     """Mock robot scan+odom publishers -> a second session decoding everything."""
     from tb3nav.bridge import builders, codec, wire
     from tb3nav.bridge.mock_robot import MockRobot, MockRobotConfig
-    from tb3nav.bridge.node import ZenohNode
+    from tb3nav.bridge.zenoh_node import ZenohNode
     from tb3nav.bridge.session import open_session
 
     rx_sess = open_session(link.client_config())

@@ -49,7 +49,7 @@ def checkpoint_record(path: Path) -> dict[str, Any]:
     rec = {"checkpoint": str(path), "command": ck.get("command", ""), "averaged_from": ck.get("averaged_from", []),
            "recipe": {k: cfg.get(k) for k in RECIPE_FIELDS}}
     if "contract" in ck:
-        from tb3nav.runtime.contract import PolicyContract
+        from tb3nav.core.contract import PolicyContract
 
         st = PolicyContract.from_json(ck["contract"]).state
         rec["state"] = {"beams": len(st.beam_angles_deg), "history_len": st.history_len, "state_dim": st.state_dim}

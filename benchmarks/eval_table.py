@@ -103,7 +103,7 @@ def run_condition(policy: Any, stage: int, condition: str, episodes: int, seed: 
 
 def default_contract():
     """The contract the training defaults (fast preset) give a model."""
-    from tb3nav.training.config import make_config
+    from tb3nav.training.train_config import make_config
 
     return make_config("fast").policy_contract()
 

@@ -21,7 +21,7 @@ def measure(seconds: float, env_seconds: float, rounds: int) -> dict:
     import torch
 
     from tb3nav.benchmarks.learner_speed import env_rate, loop_rate
-    from tb3nav.training.config import make_config, with_changes
+    from tb3nav.training.train_config import make_config, with_changes
     from tb3nav.training.envs import train_env_count
 
     base = make_config("general")

@@ -25,7 +25,7 @@ CHUNK = 50  # updates per alternation
 
 
 def _configs():
-    from tb3nav.training.config import make_config
+    from tb3nav.training.train_config import make_config
 
     return {"general": make_config("general"), "fast": make_config("fast", {"stage": 2})}
 
@@ -88,7 +88,7 @@ def _update_rates(cfgs: dict, seconds: float) -> dict[str, float]:
 
 def loop_rate(cfg, seconds: float) -> tuple[float, float, dict]:
     """(env-steps/s, updates/s, the run's summary) of ``Trainer.run`` for ``seconds``, updating from the first batch on."""
-    from tb3nav.training.config import with_changes
+    from tb3nav.training.train_config import with_changes
     from tb3nav.training.trainer import Trainer
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -105,7 +105,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from tb3nav.training.config import with_changes
+    from tb3nav.training.train_config import with_changes
     from tb3nav.training.envs import train_env_count
 
     presets: dict[str, dict[str, float]] = {}

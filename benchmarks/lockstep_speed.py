@@ -28,7 +28,7 @@ TARGET_SPEEDUP_40 = 10.0
 
 
 def _config(seed: int, seconds: float, stage: int):
-    from tb3nav.training.config import make_config
+    from tb3nav.training.train_config import make_config
 
     return make_config("paper", {"stage": stage, "seed": seed, "target": ("double", "dqn")[seed % 2],
                                  "episodes": 0, "minutes": seconds / 60.0, "tensorboard": False,

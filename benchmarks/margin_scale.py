@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     import tb3nav.training.checkpoint as ck
     from tb3nav.provenance import atomic_write_text, git_revision
     from tb3nav.sim.outcomes import OUTCOME_GOAL
-    from tb3nav.training.config import make_config, parse_set
+    from tb3nav.training.train_config import make_config, parse_set
     from tb3nav.training.envs import make_teacher, make_train_env
     from tb3nav.training.replay import ReplayBuffer, TransitionStore, make_transition
     from tb3nav.training.trainer import Learner

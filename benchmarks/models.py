@@ -25,7 +25,7 @@ def resolve_model(checkpoint: Path | None, tmp: Path) -> tuple[Path, Path, str]:
         if shipped.is_file():
             checkpoint = shipped
         else:
-            from tb3nav.runtime.contract import PolicyContract
+            from tb3nav.core.contract import PolicyContract
             from tb3nav.training.checkpoint import save_checkpoint
             from tb3nav.training.network import NetworkConfig, QNetwork
 

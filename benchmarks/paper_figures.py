@@ -65,7 +65,7 @@ def _measure(args: argparse.Namespace) -> int:
     """Steps/s of the preset (1 env, 1 update/step), and the implied sweep time."""
     import tempfile
 
-    from tb3nav.training.config import make_config, parse_set
+    from tb3nav.training.train_config import make_config, parse_set
     from tb3nav.training.trainer import Trainer, prepare_run_folder
 
     rates = {}

@@ -156,7 +156,7 @@ t0 = time.perf_counter()
 import numpy as np
 from tb3nav.runtime.controller import Controller
 from tb3nav.runtime.policy import OnnxPolicy
-from tb3nav.runtime.scan import ScanGeometry
+from tb3nav.core.scan import ScanGeometry
 t1 = time.perf_counter()
 policy = OnnxPolicy.load(sys.argv[1])
 ctl = Controller(policy)
@@ -193,7 +193,7 @@ def run(args: argparse.Namespace) -> dict:
 
     from tb3nav.runtime import messages
     from tb3nav.runtime.policy import OnnxPolicy
-    from tb3nav.runtime.scan import ScanGeometry
+    from tb3nav.core.scan import ScanGeometry
 
     import torch
 
@@ -294,7 +294,7 @@ def onnx_policy_states(ctl, scans, geometry):
     """States the controller builds for these scans (to compare the two policies' actions)."""
     import numpy as np
 
-    from tb3nav.runtime.state import build_state, goal_distance_heading
+    from tb3nav.core.state import build_state, goal_distance_heading
 
     return [build_state(ctl.reducer.reduce(s, geometry),
                         *(float(v) for v in goal_distance_heading(STEP_M * i, 0.0, 0.0, *ctl.goal)),
@@ -307,7 +307,7 @@ def _lds02(ctl, n: int, clock) -> list[int]:
 
     import numpy as np
 
-    from tb3nav.runtime.scan import ScanGeometry
+    from tb3nav.core.scan import ScanGeometry
 
     rng = np.random.default_rng(1)
     out = []

@@ -96,9 +96,9 @@ obstacle:
 def _irsim_world_yaml(stage: int) -> str:
     import math
 
-    from tb3nav.runtime.contract import PolicyContract
-    from tb3nav.runtime.scan import ScanGeometry
-    from tb3nav.sim.config import SimConfig
+    from tb3nav.core.contract import PolicyContract
+    from tb3nav.core.scan import ScanGeometry
+    from tb3nav.sim.sim_config import SimConfig
     from tb3nav.sim.worlds import STAGE4_INNER_WALLS, WALL_THICKNESS_M, stage_world
 
     world = stage_world(stage)
@@ -148,7 +148,7 @@ def bench_irsim(stage: int, steps: int) -> dict:
     os.environ.setdefault("MPLBACKEND", "Agg")
     import irsim
 
-    from tb3nav.runtime.contract import PolicyContract
+    from tb3nav.core.contract import PolicyContract
 
     c = PolicyContract()
     with tempfile.TemporaryDirectory() as d:

@@ -93,8 +93,8 @@ def timed_policy(contract: Any, config: Any, clock: _Clock) -> Any:
 
 def unsafe_at_start(world_set: Any, contract: Any, config: Any = None) -> int:
     """Scenarios whose first step has no collision-free primitive (the teacher's own search)."""
-    from tb3nav.sim.config import SimConfig
-    from tb3nav.sim.core import BatchSim
+    from tb3nav.sim.sim_config import SimConfig
+    from tb3nav.sim.batch_sim import BatchSim
     from tb3nav.sim.teacher import Teacher
     from tb3nav.sim.teacher_kernels import COLLISION_COST
 
@@ -111,7 +111,7 @@ def unsafe_at_start(world_set: Any, contract: Any, config: Any = None) -> int:
 def unreachable(world_set: Any, contract: Any) -> tuple[int, list[float] | None]:
     """Scenarios whose goal no robot at the contract's top speed can reach (sim.reach), and the
     ring's reach limits [r_out, r_in] (m from the origin) where the set's worlds have one."""
-    from tb3nav.sim.config import SimConfig
+    from tb3nav.sim.sim_config import SimConfig
     from tb3nav.sim.reach import count_unreachable, find_ring, ring_reach
 
     speed = contract.actions.linear_m_s  # every action's linear speed is in [0, linear_m_s]
@@ -136,7 +136,7 @@ def dwa_row(name: str, episodes: int) -> dict[str, Any] | None:
 
 def main(args: argparse.Namespace) -> int:
     from tb3nav.sim.teacher import TeacherConfig
-    from tb3nav.training.config import make_config
+    from tb3nav.training.train_config import make_config
     from tb3nav.training.rollout import RolloutConfig, run_set
     from tb3nav.training.worldsets import named_set
 

@@ -76,7 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from tb3nav.bridge.mock_robot import MockRobot, MockRobotConfig
-    from tb3nav.bridge.node import ZenohNode
+    from tb3nav.bridge.zenoh_node import ZenohNode
 
     try:
         start = None

@@ -187,7 +187,7 @@ def demo_goals(stage: int, n: int, seed: int) -> list[tuple[float, float]]:
     Each goal is drawn as if the robot stood at the previous one (the rule rejects goals too
     close to the last); the first is the world's first goal ((0.6, 0) in stages 1-3).
     """
-    from tb3nav.sim.core import BatchSim
+    from tb3nav.sim.batch_sim import BatchSim
     from tb3nav.sim.worlds import stage_world
 
     sim = BatchSim(stage_world(stage), 1, seed=seed)
@@ -237,7 +237,7 @@ def _lockstep(cfg: DemoConfig) -> list[str]:
 def _start_zenoh(cfg: DemoConfig, model: Path, out: Path, children: _Children, endpoint: str,
                  world_args: list[str], plan_args: list[str]) -> tuple[Any, Any]:
     """Mock robot (zenoh peer) and runtime (client) as children; the demo's own zenoh node."""
-    from tb3nav.bridge.node import ZenohNode
+    from tb3nav.bridge.zenoh_node import ZenohNode
     from tb3nav.bridge.session import SessionConfig, open_session
 
     children.start("mock-robot", _tb3nav(
@@ -320,7 +320,7 @@ def run_demo(cfg: DemoConfig, say: Callable[[str], None] = print,
         else:
             node, runtime = _start_zenoh(cfg, model, out, children, endpoint, world_args, plan_args)
         if cfg.record:
-            from tb3nav.bridge.recorder import McapRecorder
+            from tb3nav.bridge.mcap_recorder import McapRecorder
 
             recorder = McapRecorder(out / "demo.mcap")
         subs = {

@@ -1,6 +1,6 @@
 """A simulated TurtleBot3 behind the real ROS 2 topics over Zenoh (like a Jazzy bringup).
 
-One robot of :class:`tb3nav.sim.core.BatchSim` (world frame = odom frame), driven by the
+One robot of :class:`tb3nav.sim.batch_sim.BatchSim` (world frame = odom frame), driven by the
 commands it receives and publishing what a TurtleBot3 publishes:
 
 ==================  ===============================  ==================================================
@@ -169,12 +169,12 @@ def firmware_command(v: float, w: float, max_v: float, max_w: float) -> tuple[fl
 
 
 class MockRobot:
-    """The simulated robot on a :class:`tb3nav.bridge.node.ZenohNode` (see the module doc)."""
+    """The simulated robot on a :class:`tb3nav.bridge.zenoh_node.ZenohNode` (see the module doc)."""
 
     def __init__(self, node: Any, config: MockRobotConfig | None = None):
-        from tb3nav.runtime.contract import PolicyContract
-        from tb3nav.sim.config import SimConfig
-        from tb3nav.sim.core import BatchSim
+        from tb3nav.core.contract import PolicyContract
+        from tb3nav.sim.sim_config import SimConfig
+        from tb3nav.sim.batch_sim import BatchSim
         from tb3nav.sim.nav2map import load_nav2_map
         from tb3nav.sim.worlds import stage_world
 

@@ -1,10 +1,10 @@
-"""The :class:`tb3nav.bridge.node.ZenohNode` interface on real rclpy (ROS 2 over DDS).
+"""The :class:`tb3nav.bridge.zenoh_node.ZenohNode` interface on real rclpy (ROS 2 over DDS).
 
 :class:`RosNode` lets the code written against ``ZenohNode`` (the mock robot, the demo's
 goal sender and recorder) run unchanged on a ROS 2 graph: ``create_publisher`` /
 ``create_subscription`` take the same (topic, typename, :class:`~tb3nav.bridge.wire.TopicQos`)
 arguments, ``publish`` takes a rosbags message and ``poll`` returns
-:class:`~tb3nav.bridge.node.Received` records holding rosbags messages.
+:class:`~tb3nav.bridge.zenoh_node.Received` records holding rosbags messages.
 
 Messages cross the rclpy boundary as serialized CDR (rclpy publishes ``bytes`` with
 ``publish_raw`` and delivers them with ``raw=True`` subscriptions); rosbags (de)serialises
@@ -28,7 +28,7 @@ from collections import deque
 from typing import Any
 
 from tb3nav.bridge import codec, wire
-from tb3nav.bridge.node import QueuedNode, Received
+from tb3nav.bridge.zenoh_node import QueuedNode, Received
 from tb3nav.bridge.wire import TopicQos
 
 
@@ -120,7 +120,7 @@ class RosSubscription:
 
 
 class RosNode(QueuedNode):
-    """A ROS 2 node on rclpy with :class:`~tb3nav.bridge.node.ZenohNode`'s interface.
+    """A ROS 2 node on rclpy with :class:`~tb3nav.bridge.zenoh_node.ZenohNode`'s interface.
 
     Args:
         name: node name. namespace: ROS namespace ('/' or '/tb3_0'); relative topics resolve
@@ -133,7 +133,7 @@ class RosNode(QueuedNode):
         import rclpy
         from rclpy.signals import SignalHandlerOptions
 
-        from tb3nav.runtime.node import make_executor
+        from tb3nav.runtime.rclpy_node import make_executor
 
         self.name = name
         self.namespace = wire.normalize_namespace(namespace)

@@ -2,7 +2,7 @@
 
 A thin adapter: the same :class:`tb3nav.runtime.loop.ControlLoop` as the rclpy node (controller,
 navigator, message conversions, here with rosbags' message classes) over
-:class:`tb3nav.bridge.node.ZenohNode`. Topics are the node's (relative, under ``--namespace``):
+:class:`tb3nav.bridge.zenoh_node.ZenohNode`. Topics are the node's (relative, under ``--namespace``):
 
 ====================  ================================  ===================================
 ``scan`` (sub)        sensor_msgs/LaserScan             best effort
@@ -167,10 +167,10 @@ def main(args: argparse.Namespace) -> int:
     """Run until SIGINT/SIGTERM (exit 0), or an error (zero command, exit 1)."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s: %(message)s",
                         stream=sys.stderr)
-    from tb3nav.runtime.cli import RunSetupError, prepare
+    from tb3nav.runtime.cli_ros import RunSetupError, prepare
     from tb3nav.runtime.params import resolve_parameters
 
-    from tb3nav.bridge.node import ZenohNode
+    from tb3nav.bridge.zenoh_node import ZenohNode
 
     stop = threading.Event()
     stop_reason: list[str] = []

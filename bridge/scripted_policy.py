@@ -20,7 +20,7 @@ def write_heading_policy(path: str | os.PathLike, contract=None, gain: float = 2
     import onnx
     from onnx import TensorProto, helper, numpy_helper
 
-    from tb3nav.runtime.contract import PolicyContract
+    from tb3nav.core.contract import PolicyContract
     from tb3nav.runtime.policy import ACTION_OUTPUT, CONTRACT_KEY, FORMAT_KEY, FORMAT_VERSION, INPUT_NAME, Q_OUTPUT
 
     contract = contract or PolicyContract()

@@ -26,6 +26,7 @@ RUN apt-get update \
 WORKDIR /opt/tb3nav
 COPY pyproject.toml README.md ./
 COPY tb3nav/ tb3nav/
+COPY core/ core/
 COPY runtime/ runtime/
 COPY sim/ sim/
 COPY training/ training/

@@ -8,6 +8,7 @@ SHELL ["/bin/bash", "-o", "pipefail", "-c"]
 WORKDIR /opt/tb3nav
 COPY pyproject.toml README.md ./
 COPY tb3nav/ tb3nav/
+COPY core/ core/
 COPY runtime/ runtime/
 COPY sim/ sim/
 COPY training/ training/

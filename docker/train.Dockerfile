@@ -14,6 +14,7 @@ RUN pip install --no-cache-dir "torch==${TORCH_VERSION}" --index-url https://dow
 WORKDIR /opt/tb3nav
 COPY pyproject.toml README.md ./
 COPY tb3nav/ tb3nav/
+COPY core/ core/
 COPY runtime/ runtime/
 COPY sim/ sim/
 COPY training/ training/

@@ -38,7 +38,7 @@ from typing import Any
 import onnx
 
 from tb3nav.provenance import git_revision
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.runtime.policy import CONTRACT_KEY, FORMAT_KEY, FORMAT_VERSION
 
 KEY_PREFIX = "tb3nav."

@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from tb3nav.runtime.contract import PolicyContract, StateSpec
+from tb3nav.core.contract import PolicyContract, StateSpec
 
 MAX_ABS_DQ = 1e-4  # onnxruntime's MLAS tanh/GEMM differ from torch by up to ~4e-5 on small nets (seen on this CPU)
 
@@ -69,7 +69,7 @@ def random_states(spec: StateSpec, n: int, rng: np.random.Generator) -> np.ndarr
 def sim_available() -> bool:
     """True if ``tb3nav.sim`` provides the gymnasium vector envs."""
     try:
-        import tb3nav.sim.config  # noqa: F401
+        import tb3nav.sim.sim_config  # noqa: F401
         import tb3nav.sim.env  # noqa: F401
     except ImportError:
         return False
@@ -85,7 +85,7 @@ def recorded_sim_states(contract: PolicyContract, n: int, *, seed: int = 0, stag
     import gymnasium as gym
 
     import tb3nav.sim  # noqa: F401  (registers the envs)
-    from tb3nav.sim.config import SimConfig
+    from tb3nav.sim.sim_config import SimConfig
 
     config = SimConfig(stage=int(stage), contract=contract)
     envs = gym.make_vec(f"tb3nav/Stage{int(stage)}-v0", num_envs=int(num_envs), config=config)

@@ -18,19 +18,19 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from tb3nav.runtime import messages
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.runtime.params import ControllerConfig, check_robot_model, parse_goal_arg  # noqa: F401 - re-exported
 from tb3nav.runtime.path_follow import PathFollower, check_path
-from tb3nav.runtime.policy import Policy
+from tb3nav.core.policy_protocol import Policy
 from tb3nav.runtime.rules.base import Verdict
 from tb3nav.runtime.policy_input import PolicyInput
 from tb3nav.runtime.safety import REJECTED, SILENT, STOPPED, Proposal, SafetyGuard
-from tb3nav.runtime.scan import ScanGeometry, ScanReducer
+from tb3nav.core.scan import ScanGeometry, ScanReducer
 from tb3nav.runtime.status import (  # noqa: F401 - re-exported: the controller's vocabulary
     BAD_ODOM, BAD_SCAN, FAULT_STATES, GOAL_DISTANCE_CLIPPED, GOAL_REFUSED, INTERNAL_ERROR, ODOM_STAMP_BACKWARDS,
     ODOM_STAMP_SKEW, PATH_REFUSED, SCAN_STAMP_BACKWARDS, SCAN_STAMP_SKEW, STATES, ZERO, Command, ControlOutput, Status,
 )
-from tb3nav.runtime.state import check_goal, check_pose, goal_distance_heading
+from tb3nav.core.state import check_goal, check_pose, goal_distance_heading
 
 
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tb3nav.runtime.mapfile import MapGrid, load_map_grid
+from tb3nav.core.mapfile import MapGrid, load_map_grid
 
 SQRT2 = math.sqrt(2.0)
 

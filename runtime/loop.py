@@ -1,7 +1,7 @@
 """The control loop both transports run: inputs -> :class:`Controller` -> cmd_vel + status.
 
 Transport-agnostic (no ROS, no zenoh import). A transport adapter (the rclpy node,
-:mod:`tb3nav.runtime.node`; the Zenoh runner, ``tb3nav.bridge.runner``) creates its
+:mod:`tb3nav.runtime.rclpy_node`; the Zenoh runner, ``tb3nav.bridge.runner``) creates its
 publishers and subscriptions, builds one :class:`ControlLoop` and calls, from its callbacks
 and timers:
 
@@ -20,7 +20,7 @@ and timers:
 Every entry point holds one lock (zenoh calls its callbacks on several threads; an rclpy
 executor never contends for it) and never raises: an error is logged and a zero command is
 published. Publishers are anything with ``.publish(msg)`` (rclpy publishers,
-:class:`tb3nav.bridge.node.Publisher`); messages are built from the adapter's
+:class:`tb3nav.bridge.zenoh_node.Publisher`); messages are built from the adapter's
 :class:`~tb3nav.runtime.messages.MessageClasses`.
 """
 

@@ -19,8 +19,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from tb3nav.runtime.scan import ScanGeometry, laserscan_arrays
-from tb3nav.runtime.state import yaw_from_quaternion
+from tb3nav.core.scan import ScanGeometry, laserscan_arrays
+from tb3nav.core.state import yaw_from_quaternion
 
 
 class ScanInput(NamedTuple):

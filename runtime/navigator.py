@@ -137,7 +137,7 @@ class MapNavigator:
 def navigator_from_parameters(controller: Any, params: dict[str, Any]) -> MapNavigator | None:
     """A :class:`MapNavigator` on ``params["map_yaml"]`` (None when empty), inflated by the
     controller's robot radius plus ``params["plan_margin_m"]``; ValueError for a bad map."""
-    from tb3nav.runtime.contract import ROBOT_MODELS
+    from tb3nav.core.contract import ROBOT_MODELS
     from tb3nav.runtime.global_planner import PlannerConfig
 
     path = str(params.get("map_yaml") or "")

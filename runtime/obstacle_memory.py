@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tb3nav.runtime.scan import TWO_PI, ScanReading
+from tb3nav.core.scan import TWO_PI, ScanReading
 
 ENCODINGS = ("lds", "rep117")
 _NO_POS = np.zeros(0, dtype=np.complex128)

@@ -14,10 +14,10 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from tb3nav.runtime.contract import ROBOT_MODELS
+from tb3nav.core.contract import ROBOT_MODELS
 from tb3nav.runtime.path_follow import PathFollowConfig
 from tb3nav.runtime.safety import SafetyConfig
-from tb3nav.runtime.state import check_goal
+from tb3nav.core.state import check_goal
 
 @dataclass(frozen=True)
 class ControllerConfig:

@@ -4,7 +4,7 @@ numpy + onnxruntime only (no torch, no ``onnx`` package): the metadata is read t
 ``InferenceSession.get_modelmeta().custom_metadata_map``. A model is accepted only if
 
 - the file is a readable ONNX model with the tb3nav metadata (``tb3nav.format`` known,
-  ``tb3nav.contract`` a contract this runtime implements, see :mod:`tb3nav.runtime.contract`);
+  ``tb3nav.contract`` a contract this runtime implements, see :mod:`tb3nav.core.contract`);
 - it has one float32 input ``state`` of shape ``[batch, state_dim]`` and the outputs
   ``q_values`` float32 ``[batch, num_actions]`` and ``action`` int64 ``[batch]`` (the argmax,
   computed inside the graph), with the dimensions the contract says.
@@ -21,12 +21,13 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 import onnxruntime as ort
 
-from tb3nav.runtime.contract import ContractError, PolicyContract
+from tb3nav.core.contract import ContractError, PolicyContract
+from tb3nav.core.policy_protocol import BatchPolicy, Policy  # noqa: F401  (re-exported: their old home)
 
 # ---- the model format shared with tb3nav.export (the writer) ---------------------------
 FORMAT_KEY = "tb3nav.format"
@@ -39,26 +40,6 @@ ACTION_OUTPUT = "action"
 
 _ONNX_FLOAT = "tensor(float)"
 _ONNX_INT64 = "tensor(int64)"
-
-
-@runtime_checkable
-class Policy(Protocol):
-    """Anything that maps a state to a discrete action under a contract (e.g. ``OnnxPolicy``)."""
-
-    contract: PolicyContract
-
-    def act(self, state: np.ndarray) -> int:
-        """Action index for one state of shape ``(contract.state.state_dim,)``, float32."""
-        ...
-
-
-class BatchPolicy(Protocol):
-    """The batched form (evaluation): ``contract`` and ``act_batch(states (B, state_dim) float32)
-    -> (B,) int`` actions (``OnnxPolicy``, training's ``TorchPolicy``, the baselines)."""
-
-    contract: PolicyContract
-
-    def act_batch(self, states: np.ndarray) -> np.ndarray: ...
 
 
 class PolicyLoadError(Exception):

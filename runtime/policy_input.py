@@ -3,16 +3,16 @@
 Which scans the policy acts on (one per the contract's ``control_period_s``; faster scans are
 decimated) and the state it gets: contract v1, the reduced scan and the goal; v2, the scan history
 spaced by the control period (or the lidar's period when slower) and the previous command, built
-with the simulator's own functions (:mod:`tb3nav.runtime.state`).
+with the simulator's own functions (:mod:`tb3nav.core.state`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.runtime.rules.stale import PeriodEstimator
-from tb3nav.runtime.state import ScanHistory, build_state, build_state_v2
+from tb3nav.core.state import ScanHistory, build_state, build_state_v2
 
 
 class PolicyInput:

@@ -44,7 +44,7 @@ from tb3nav.runtime.rules.limits import CLAMP_ANGULAR, CLAMP_LINEAR, NON_FINITE_
 from tb3nav.runtime.rules.odom import ODOM_FROZEN, OdomFrozenRule
 from tb3nav.runtime.rules.progress import STUCK, ProgressRule
 from tb3nav.runtime.rules.stale import NO_ODOM, NO_SCAN, STALE_ODOM, STALE_SCAN, StaleInputRule
-from tb3nav.runtime.scan import RAY_TIME_ORDERS, ScanReading, ray_times
+from tb3nav.core.scan import RAY_TIME_ORDERS, ScanReading, ray_times
 from tb3nav.runtime.stamps import ODOM_STAMP_BACKWARDS, REJECT, REPEAT, RESET, SCAN_STAMP_BACKWARDS, StreamStamps
 
 __all__ = [
@@ -301,7 +301,7 @@ class SafetyGuard:
         offset (or ``robot_model``'s), its max range, its turn rates (the shield's alternatives)
         and its slowest non-zero turn as the escape rate. The controller and the simulator's
         deployed stack both build it here."""
-        from tb3nav.runtime.contract import ROBOT_MODELS
+        from tb3nav.core.contract import ROBOT_MODELS
 
         turns = [abs(w) for w in contract.actions.omegas_rad_s if abs(w) > 0.0]
         return cls(config, ROBOT_MODELS[robot_model or contract.robot_model], contract.state.max_range_m,

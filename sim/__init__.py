@@ -3,7 +3,7 @@
 Importing this package registers ``tb3nav/Stage1-v0`` .. ``tb3nav/Stage4-v0`` and
 ``tb3nav/Map-v0`` (kwarg ``map_yaml=``): ``gymnasium.make(id)`` gives a
 :class:`~tb3nav.sim.env.Tb3NavEnv`, ``gymnasium.make_vec(id, num_envs=N)`` the native
-:class:`~tb3nav.sim.env.Tb3NavVectorEnv`. Any :class:`~tb3nav.sim.config.SimConfig` field can
+:class:`~tb3nav.sim.env.Tb3NavVectorEnv`. Any :class:`~tb3nav.sim.sim_config.SimConfig` field can
 be passed as a kwarg (or ``config=SimConfig(...)``).
 """
 

@@ -1,4 +1,4 @@
-"""Commands -> motion: the one place a (v, w) command drives a :class:`~tb3nav.sim.core.BatchSim`
+"""Commands -> motion: the one place a (v, w) command drives a :class:`~tb3nav.sim.batch_sim.BatchSim`
 for a control period, with an optional :class:`CommandFilter` between the proposed command and
 the motion (the robot's safety rules: ``training.deployed.DeployedSafety``) and the actuation
 shifts of ``SimConfig.dr`` (one-step action latency, command latency, v / w noise,
@@ -17,10 +17,10 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
-from tb3nav.runtime.contract import PolicyContract
-from tb3nav.runtime.scan import ScanGeometry
-from tb3nav.sim.config import SimConfig
-from tb3nav.sim.core import BatchSim
+from tb3nav.core.contract import PolicyContract
+from tb3nav.core.scan import ScanGeometry
+from tb3nav.sim.sim_config import SimConfig
+from tb3nav.sim.batch_sim import BatchSim
 
 
 class CommandFilter(Protocol):

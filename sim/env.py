@@ -1,4 +1,4 @@
-"""Gymnasium envs over :class:`~tb3nav.sim.core.BatchSim`: the paper's navigation task.
+"""Gymnasium envs over :class:`~tb3nav.sim.batch_sim.BatchSim`: the paper's navigation task.
 
 - :class:`Tb3NavVectorEnv` (``gymnasium.vector.VectorEnv``): N envs in one batch, SAME_STEP
   autoreset: on a done step the returned obs row is the new episode's first obs and
@@ -24,10 +24,10 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from tb3nav.runtime.state import set_goal_part
+from tb3nav.core.state import set_goal_part
 from tb3nav.sim.actuation import Actuator, CommandFilterFactory
-from tb3nav.sim.config import DomainRandomization, SimConfig
-from tb3nav.sim.core import BatchSim
+from tb3nav.sim.sim_config import DomainRandomization, SimConfig
+from tb3nav.sim.batch_sim import BatchSim
 from tb3nav.sim.nav2map import world_from_config
 from tb3nav.sim.outcomes import (
     OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_NONE, OUTCOME_TIMEOUT, episode_end,
@@ -78,11 +78,11 @@ def observation_space(config: SimConfig) -> spaces.Box:
     return spaces.Box(low=low, high=high, dtype=np.float32)
 
 
-# The per-env episode arrays of a _Task (beside its BatchSim's and actuator's state).
+# The per-env episode arrays of a EpisodeTask (beside its BatchSim's and actuator's state).
 _TASK_ARRAYS = ("prev_dist", "steps", "ep_return", "ep_goals", "prev_action")
 
 
-class _Task:
+class EpisodeTask:
     """The batched episode logic shared by both envs (no autoreset)."""
 
     def __init__(self, config: SimConfig, num_envs: int, seed: int | None = None,
@@ -205,12 +205,12 @@ class _Task:
 
 
 def goal_distance_heading_rows(sim: BatchSim, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    from tb3nav.runtime.state import goal_distance_heading
+    from tb3nav.core.state import goal_distance_heading
 
     return goal_distance_heading(sim.x[rows], sim.y[rows], sim.yaw[rows], sim.goal_x[rows], sim.goal_y[rows])
 
 
-def _episode_infos(task: _Task, done: np.ndarray, infos: dict[str, Any]) -> None:
+def _episode_infos(task: EpisodeTask, done: np.ndarray, infos: dict[str, Any]) -> None:
     infos["episode_return"] = np.where(done, task.ep_return, 0.0)
     infos["_episode_return"] = done.copy()
     infos["episode_length"] = np.where(done, task.steps, 0)
@@ -248,8 +248,8 @@ class Tb3NavVectorEnv(gymnasium.vector.VectorEnv):
         overrides.pop("max_episode_steps", None)
         self.config = make_config(config, **overrides)
         self.num_envs = int(num_envs)
-        self._task = _Task(self.config, self.num_envs, seed=None, world=world, guard=guard)
-        self.sim = self._task.sim
+        self.task = EpisodeTask(self.config, self.num_envs, seed=None, world=world, guard=guard)
+        self.sim = self.task.sim
         self.single_observation_space = observation_space(self.config)
         self.single_action_space = spaces.Discrete(self.config.contract.actions.num_actions)
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, self.num_envs)
@@ -263,19 +263,19 @@ class Tb3NavVectorEnv(gymnasium.vector.VectorEnv):
         if seed is not None or not self._seeded:
             if seed is None:
                 seed = int(np.random.SeedSequence().generate_state(1)[0])
-            self._task.seed(seed)
+            self.task.seed(seed)
             self.action_space.seed(seed)
             self._seeded = True
         scen = _scenarios_from_options(options)
-        self._task.reset(None)
+        self.task.reset(None)
         if scen:
             if len(scen) > self.num_envs:
                 raise ValueError(f"reset options: {len(scen)} scenarios for {self.num_envs} envs")
-            self._task.reset(np.arange(len(scen)), scen)
-        return self._task.observe(), {}
+            self.task.reset(np.arange(len(scen)), scen)
+        return self.task.observe(), {}
 
     def step(self, actions):
-        task = self._task
+        task = self.task
         obs, r, terminated, truncated, outcome = task.step(actions)
         infos: dict[str, Any] = {"outcome": outcome}
         if task.actuator.guard is not None:  # (N,) bool: a safety rule acted on the env's command
@@ -296,21 +296,21 @@ class Tb3NavVectorEnv(gymnasium.vector.VectorEnv):
         """Everything the next :meth:`step` depends on (sim, actuator, episode counters; copies),
         so that :meth:`set_state` on an env built from the same config continues exactly (the
         trainer's ``exact_resume``). The obs last returned is the caller's to keep."""
-        return {"task": self._task.get_state()}
+        return {"task": self.task.get_state()}
 
     def set_state(self, state: dict) -> None:
         """Put back a :meth:`get_state` (an env of the same config and size)."""
-        self._task.set_state(state["task"])
+        self.task.set_state(state["task"])
         self._seeded = True
 
     def observe_rows(self, idx: np.ndarray) -> np.ndarray:
         """The states of envs ``idx`` now (e.g. after their reset); a guard keeps their scans."""
-        return self._task.observe(idx)
+        return self.task.observe(idx)
 
     @property
     def guard(self) -> Any:
         """The :class:`~tb3nav.sim.actuation.CommandFilter` between actions and motion (None: none)."""
-        return self._task.actuator.guard
+        return self.task.actuator.guard
 
     def close(self, **kwargs: Any) -> None:  # nothing to release
         return None
@@ -324,8 +324,8 @@ class Tb3NavEnv(gymnasium.Env):
     def __init__(self, config: SimConfig | dict | None = None, render_mode: str | None = None,
                  **overrides: Any) -> None:
         self.config = make_config(config, **overrides)
-        self._task = _Task(self.config, 1, seed=None)
-        self.sim = self._task.sim
+        self.task = EpisodeTask(self.config, 1, seed=None)
+        self.sim = self.task.sim
         self.observation_space = observation_space(self.config)
         self.action_space = spaces.Discrete(self.config.contract.actions.num_actions)
         if render_mode not in (None, "rgb_array"):
@@ -336,24 +336,24 @@ class Tb3NavEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         if seed is not None or not hasattr(self, "_seeded"):
-            self._task.seed(int(self.np_random.integers(0, 2**63 - 1)))
+            self.task.seed(int(self.np_random.integers(0, 2**63 - 1)))
             self._seeded = True
         scen = _scenarios_from_options(options)
         if scen is not None and len(scen) != 1:
             raise ValueError(f"reset options: a single env takes 1 scenario, got {len(scen)}")
-        self._task.reset(None, scen)
+        self.task.reset(None, scen)
         self._trajectory = [(float(self.sim.x[0]), float(self.sim.y[0]))]
-        return self._task.observe()[0], {}
+        return self.task.observe()[0], {}
 
     def step(self, action):
-        obs, r, terminated, truncated, outcome = self._task.step(np.asarray([action]).reshape(1))
+        obs, r, terminated, truncated, outcome = self.task.step(np.asarray([action]).reshape(1))
         self._trajectory.append((float(self.sim.x[0]), float(self.sim.y[0])))
         info: dict[str, Any] = {"outcome": int(outcome[0])}
         if terminated[0] or truncated[0]:
-            info["episode_return"] = float(self._task.ep_return[0])
-            info["episode_length"] = int(self._task.steps[0])
+            info["episode_return"] = float(self.task.ep_return[0])
+            info["episode_length"] = int(self.task.steps[0])
             info["path_length"] = float(self.sim.path_length[0])
-            info["episode_goals"] = int(self._task.ep_goals[0])
+            info["episode_goals"] = int(self.task.ep_goals[0])
         return obs[0], float(r[0]), bool(terminated[0]), bool(truncated[0]), info
 
     def render(self):

@@ -26,7 +26,7 @@ import numpy as np
 from gymnasium import spaces
 
 from tb3nav.sim.actuation import CommandFilterFactory
-from tb3nav.sim.config import SimConfig
+from tb3nav.sim.sim_config import SimConfig
 from tb3nav.sim.env import OUTCOME_NONE, Tb3NavVectorEnv, observation_space
 from tb3nav.sim.procgen import TRAIN_SEED_MIN, procedural_world
 from tb3nav.sim.worlds import stage_world

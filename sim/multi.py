@@ -20,10 +20,9 @@ from typing import Sequence
 
 import numpy as np
 
-from tb3nav.runtime.state import build_state, goal_distance_heading
+from tb3nav.core.state import build_state, goal_distance_heading
 from tb3nav.sim import kernels
-from tb3nav.sim.config import SimConfig
-from tb3nav.sim.core import _CULL_SIGMAS
+from tb3nav.sim.sim_config import SimConfig
 from tb3nav.sim.env import Tb3NavVectorEnv
 from tb3nav.sim.outcomes import episode_end
 from tb3nav.sim.reward import reward_scalar
@@ -91,8 +90,8 @@ class LockstepEnvs:
         # each env's noise table followed by its first R values: a window starting near the end
         # reads what the env's own wrap-around (index & (size - 1)) reads
         r = s0.geometry.num_ranges
-        self._table = s0._noise.shape[0] + r
-        self._noise = np.concatenate([np.concatenate([s._noise, s._noise[:r]]) for s in sims])
+        self._table = s0.noise_table.shape[0] + r
+        self._noise = np.concatenate([np.concatenate([s.noise_table, s.noise_table[:r]]) for s in sims])
         self._best = np.empty((n, s0.geometry.num_ranges))
         self._scan = np.empty((n, s0.geometry.num_ranges), dtype=np.float32)
         self._v, self._w, self._dt = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -100,7 +99,7 @@ class LockstepEnvs:
         # the serial kernels, as every env alone runs them (the batch is a few dozen robots)
         self._step_fn = kernels.Dispatch(kernels.step_serial, kernels.step_parallel, n + 1, "serial")
         self._scan_fn = kernels.Dispatch(kernels.scan_serial, kernels.scan_parallel, n + 1, "serial")
-        t0 = self.envs[0]._task
+        t0 = self.envs[0].task
         self._linears, self._omegas, self._dpsi = t0.linears, t0.omegas, t0.dpsi
         self._rewards, self._nb = t0.rewards, t0.nb
         self._max_steps = np.array([e.config.max_steps for e in self.envs])
@@ -132,21 +131,15 @@ class LockstepEnvs:
         self._v[:] = self._linears[a]
         self._w[:] = self._omegas[a]
         self._dt.fill(cfg.contract.control_period_s)
-        wa = s0.arrays
-        self._step_fn(n, self.x, self.y, self.yaw, self.t, self.path_length, self._v, self._w, self._dt,
-                      float(cfg.substep_max_m), s0._obst_speed, s0.radius_m, wa.seg, wa.circ, wa.mkind, wa.mparam,
-                      wa.mrad, wa.wp, wa.wpcum, wa.grid, wa.gp, self._active, self.collided)
+        s0.drive_poses(self.x, self.y, self.yaw, self.t, self.path_length, self._v, self._w, self._dt, self._active,
+                       self.collided, self._step_fn)
         collided = self.collided.copy()
         # the LDS-01 scan of every env, each with its own noise table and offsets
-        noff = np.fromiter((e.sim._offsets(1)[0] for e in envs), dtype=np.int64, count=n)
+        noff = np.fromiter((e.sim.next_noise_offset() for e in envs), dtype=np.int64, count=n)
         noff += np.arange(n, dtype=np.int64) * self._table
+        s0.scan_lds_poses(self.x, self.y, self.yaw, self.t, self.sigma, self._noise, noff, self._best, self._scan,
+                          self._scan_fn)
         g = s0.geometry
-        cull = g.range_max + _CULL_SIGMAS * s0._sigma_max + 1e-6
-        self._scan_fn(n, self.x, self.y, self.yaw, self.t, s0.lidar_x_m, wa.ray_seg, wa.ray_one_sided, wa.circ,
-                      wa.mkind, wa.mparam, wa.mrad, wa.wp, wa.wpcum, wa.ray_grid, wa.gp, s0._co, s0._so,
-                      float(g.angle_min), float(g.angle_increment), True, float(g.range_min), float(g.range_max),
-                      cull, self.sigma, self._noise, noff, float(cfg.dr.beam_dropout_prob), s0._unif, noff,
-                      self._best, self._scan)
         beams = s0.reducer.reduce(self._scan, g)
         xs, ys, yaws, gxs, gys = (v.tolist() for v in (self.x, self.y, self.yaw, self.goal_x, self.goal_y))
         dc, head = np.empty(n), np.empty(n)
@@ -158,7 +151,7 @@ class LockstepEnvs:
         reached = np.zeros(n, dtype=bool)
         prox = self._rewards.proximity_penalty
         for k, e in enumerate(envs):
-            task = e._task
+            task = e.task
             task.prev_action[0] = a[k]
             s = task.sim
             task.actuator.record(s, self._v[k], self._w[k])  # as Actuator.drive does for the env alone
@@ -173,7 +166,7 @@ class LockstepEnvs:
             task.ep_return[0] += rew[k]
             if got:
                 task.ep_goals[0] += 1
-        steps = np.fromiter((e._task.steps[0] for e in envs), dtype=np.int64, count=n)
+        steps = np.fromiter((e.task.steps[0] for e in envs), dtype=np.int64, count=n)
         outcome, terminated, truncated = episode_end(collided, reached, steps, self._max_steps)
         done = terminated | truncated
         final = obs.copy()
@@ -181,6 +174,6 @@ class LockstepEnvs:
         for k in np.nonzero(done)[0]:  # SAME_STEP autoreset, as Tb3NavVectorEnv.step
             e = envs[k]
             idx = np.zeros(1, dtype=np.int64)
-            e._task.reset(idx)
+            e.task.reset(idx)
             obs[k] = e.observe_rows(idx)[0]
         return obs, rew, terminated, truncated, outcome, final, path

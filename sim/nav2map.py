@@ -1,7 +1,7 @@
 """Nav2 maps (map_server YAML + PGM/PNG occupancy image) as simulator worlds, and back.
 
 The file format and its parsing (numpy + PyYAML, shared with the robot runtime) are in
-:mod:`tb3nav.runtime.mapfile`.
+:mod:`tb3nav.core.mapfile`.
 
 Unknown cells are obstacles by default (``unknown="occupied"``: the robot never drives or
 looks into unmapped space); ``unknown="free"`` lets rays and the robot pass. The map frame is
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tb3nav.runtime.mapfile import FREE, MODES, OCCUPIED, UNKNOWN, MapGrid, classify, load_map_grid, read_map_yaml
+from tb3nav.core.mapfile import FREE, MODES, OCCUPIED, UNKNOWN, MapGrid, classify, load_map_grid, read_map_yaml
 from tb3nav.sim.worlds import GoalRule, MovingCircle, World, stage_world
 
 __all__ = ["FREE", "OCCUPIED", "UNKNOWN", "MODES", "classify", "read_map_yaml", "read_moving", "load_nav2_map",
@@ -32,7 +32,7 @@ def load_nav2_map(yaml_path: str | Path, unknown: str = "occupied", goal_clearan
                   min_goal_distance_m: float = 0.5) -> World:
     """A grid :class:`World` from a map_server YAML, with the moving cylinders of its optional
     ``moving:`` list (see the module docstring; parsing is
-    :func:`tb3nav.runtime.mapfile.load_map_grid`, shared with the robot runtime)."""
+    :func:`tb3nav.core.mapfile.load_map_grid`, shared with the robot runtime)."""
     path = Path(yaml_path)
     if unknown not in ("occupied", "free"):
         raise ValueError(f"unknown: must be 'occupied' or 'free', got {unknown!r}")
@@ -192,7 +192,7 @@ EXAMPLE_MAP = Path(__file__).parent / "maps" / "plaza.yaml"
 
 
 def map_grid_of(world: World, resolution: float = 0.05) -> "MapGrid":
-    """A :class:`tb3nav.runtime.mapfile.MapGrid` of a world: its occupancy grid, or its
+    """A :class:`tb3nav.core.mapfile.MapGrid` of a world: its occupancy grid, or its
     geometry rasterised like a SLAM map (walls and static cylinders occupied; m)."""
     if world.grid is not None:
         return world.grid

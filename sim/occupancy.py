@@ -7,7 +7,7 @@ cylinders are left out) at ``resolution`` m: cell (row, col) has its centre at
 distance from its centre to the nearest static obstacle is below ``inflation_m`` (the robot
 radius plus a margin). The privileged teacher's cost-to-go (:mod:`tb3nav.sim.teacher`) needs the
 clearance itself; the project's occupancy grid (FREE/OCCUPIED/UNKNOWN) is
-:class:`tb3nav.runtime.mapfile.MapGrid`.
+:class:`tb3nav.core.mapfile.MapGrid`.
 """
 
 from __future__ import annotations

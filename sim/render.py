@@ -171,7 +171,7 @@ def render_trajectories(world: World, trajectories: Sequence[np.ndarray], path: 
 
 def render_sim(sim, env_index: int = 0, path: str | Path | None = None, trajectory=None,
                title: str | None = None, scan: np.ndarray | None = None):
-    """Draw env ``env_index`` of a :class:`~tb3nav.sim.core.BatchSim`: robot, goal, rays, obstacles."""
+    """Draw env ``env_index`` of a :class:`~tb3nav.sim.batch_sim.BatchSim`: robot, goal, rays, obstacles."""
     i = env_index
     if scan is None:
         scan = sim.scan()[i]

@@ -14,8 +14,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from tb3nav.runtime.contract import PolicyContract
-from tb3nav.sim.config import SimConfig
+from tb3nav.core.contract import PolicyContract
+from tb3nav.sim.sim_config import SimConfig
 from tb3nav.sim.freespace import FreeSpaceSampler, WorldArrays
 from tb3nav.sim.goals import GoalSampler
 from tb3nav.sim.nav2map import world_from_config

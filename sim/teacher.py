@@ -12,7 +12,7 @@ it computes a cost-to-go field by Dijkstra (:func:`tb3nav.sim.teacher_kernels.di
 over the cells where the robot's disc fits, with a cost multiplier that grows near obstacles
 (paths keep to the middle of free space). Every control period it runs a receding-horizon
 search over the contract's action table (:func:`tb3nav.sim.teacher_kernels.score_actions`,
-one numba call for all envs of a :class:`~tb3nav.sim.core.BatchSim`): each primitive is
+one numba call for all envs of a :class:`~tb3nav.sim.batch_sim.BatchSim`): each primitive is
 "action a for s periods, then action b until the horizon" (``switch_steps``), rolled out with
 exact unicycle arcs, checked against the static clearance and against the movers at their
 true future positions; the first action of the best collision-free primitive is taken (cost:
@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.sim import teacher_kernels as tk
 from tb3nav.sim.kernels import INF
 from tb3nav.sim import kernels
@@ -165,7 +165,7 @@ def primitives(linears: np.ndarray, omegas: np.ndarray, period_s: float, horizon
 
 
 class Teacher:
-    """The teacher of one :class:`~tb3nav.sim.core.BatchSim` (see the module docstring)."""
+    """The teacher of one :class:`~tb3nav.sim.batch_sim.BatchSim` (see the module docstring)."""
 
     def __init__(self, sim: Any, config: TeacherConfig | None = None) -> None:
         self.sim = sim

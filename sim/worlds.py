@@ -10,7 +10,7 @@ Frames and units: everything is in the world frame, which is also the robot's od
 - ``moving``: moving cylinders (:class:`MovingCircle`: a rigid rotation about the origin or a
   closed waypoint loop at constant speed), positioned by the world clock ``t`` (s);
 - ``grid``: an optional occupancy grid (the project's one grid class,
-  :class:`tb3nav.runtime.mapfile.MapGrid`: Nav2 maps), ``grid_unknown`` whether its unknown
+  :class:`tb3nav.core.mapfile.MapGrid`: Nav2 maps), ``grid_unknown`` whether its unknown
   cells are ``occupied`` (default) or ``free`` for rays and the robot;
 - ``start``: default start pose, ``goal_rule``: how goals are drawn (:class:`GoalRule`);
 - ``bounds`` ``(xmin, xmax, ymin, ymax)``: the free interior used for sampling and rendering.
@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tb3nav.runtime.mapfile import MapGrid
+from tb3nav.core.mapfile import MapGrid
 
 VARIANTS = ("ros1", "jazzy")
 STAGES = (1, 2, 3, 4)

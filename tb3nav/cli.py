@@ -17,21 +17,21 @@ from tb3nav import __version__
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "sim": ("tb3nav.sim.cli", "simulator tools: render a world, print world info"),
+    "sim": ("tb3nav.sim.cli_sim", "simulator tools: render a world, print world info"),
     "train": ("tb3nav.training.cli_train", "train a DDQN policy in the simulator"),
     "eval": ("tb3nav.training.cli_eval", "evaluate a checkpoint or ONNX model on seeded scenarios"),
     "distill": ("tb3nav.training.cli_distill", "distil the privileged teacher into a student (supervised DAgger)"),
     "average": ("tb3nav.training.cli_average", "average the weights of a run's checkpoints (SWA)"),
     "plot": ("tb3nav.training.cli_plot", "plot learning curves of runs"),
     "sweep": ("tb3nav.training.cli_sweep", "a grid of training runs on Ray (resumable) and the study summary"),
-    "export": ("tb3nav.export.cli", "export a checkpoint to ONNX with the policy contract"),
+    "export": ("tb3nav.export.cli_export", "export a checkpoint to ONNX with the policy contract"),
     "inspect": ("tb3nav.export.cli_inspect", "print the contract inside an ONNX model"),
     "run": ("tb3nav.cli_run", "run the policy on a robot (Zenoh by default, or ROS 2 with --transport ros)"),
     "mock-robot": ("tb3nav.bridge.cli_mock", "simulated TurtleBot3 behind ROS 2 topics (Zenoh: listens on "
                                              "tcp/127.0.0.1:7447; or --transport ros)"),
     "demo": ("tb3nav.bridge.cli_demo", "mock robot + runtime over Zenoh (or --transport ros), driving to goals"),
     "security": ("tb3nav.bridge.cli_security", "certificates and zenoh access control: who may drive the robot"),
-    "bench": ("tb3nav.benchmarks.cli", "benchmarks: sim, policy, runtime, bridge, learner, eval, docs or all "
+    "bench": ("tb3nav.benchmarks.cli_bench", "benchmarks: sim, policy, runtime, bridge, learner, eval, docs or all "
                                         "(writes out/bench/ unless --update-results)"),
 }
 

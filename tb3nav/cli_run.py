@@ -6,7 +6,7 @@
 
 ``--transport zenoh`` (the default of every tb3nav command: it needs no ROS install and reaches
 a robot on rmw_zenoh, or ``tb3nav mock-robot``): :func:`tb3nav.bridge.runner.main`;
-``--transport ros`` (and ``--check``): :func:`tb3nav.runtime.cli.main` (rclpy node). The runtime
+``--transport ros`` (and ``--check``): :func:`tb3nav.runtime.cli_ros.main` (rclpy node). The runtime
 imports no transport package: the choice is made here, at the top of the layers. Exit codes:
 0 after SIGINT/SIGTERM (a zero command sent where a session was open), 2 for a usage or input
 error (flag, model, map, certificate), 1 for a runtime failure.
@@ -18,7 +18,7 @@ import argparse
 import sys
 from typing import Any
 
-from tb3nav.runtime import cli as runtime_cli
+from tb3nav.runtime import cli_ros as runtime_cli
 
 
 class _SkipExisting:

@@ -89,7 +89,7 @@ def test_an_arm_as_deployed_is_compared_with_the_shipped_model_as_deployed(files
 def test_the_state_ab_reads_each_arms_state_from_its_contract(tmp_path):
     """The state A/B (``--out state_ab.json``, the ``bench:state`` block): each arm's beams, scans
     and inputs come from the contract in its own checkpoint."""
-    from tb3nav.runtime.contract import ActionSpec, PolicyContract, StateSpec
+    from tb3nav.core.contract import ActionSpec, PolicyContract, StateSpec
 
     def contract(beams: int, history: int) -> str:
         return PolicyContract(state=StateSpec(beam_angles_deg=tuple(360.0 / beams * i for i in range(beams)),
@@ -155,7 +155,7 @@ def test_a_distilled_arm_reads_its_dagger_recipe_and_the_runs_cost(files):
     (run / "report.json").write_text(json.dumps({
         "summary": {"labels": 1000, "label_wall_s": 300.0, "train_wall_s": 120.0},
         "refits": {"12": {"train_wall_s": 30.0}, "soft-12": {"train_wall_s": 60.0}}}))
-    from tb3nav.training.config import make_config
+    from tb3nav.training.train_config import make_config
 
     contract = make_config("general", {"contract": {"state": {"beam_angles_deg": [5.0 * i for i in range(72)],
                                                               "history_len": 4}}}).contract.to_json()

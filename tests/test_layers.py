@@ -34,10 +34,23 @@ def _stage(dest: Path) -> Path:
 def test_import_linter_contracts_hold(tmp_path: Path) -> None:
     root = _stage(tmp_path / "src")
     assert (root / "tb3nav" / "runtime" / "controller.py").is_file()
+    assert (root / "tb3nav" / "core" / "contract.py").is_file()
     lint = Path(sys.executable).with_name("lint-imports")
     env = dict(os.environ, PYTHONPATH=str(root))
     proc = subprocess.run([str(lint), "--config", str(REPO / "pyproject.toml"), "--no-cache", "--no-logo"],
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out
-    assert "4 kept, 0 broken" in out, out
+    assert "5 kept, 0 broken" in out, out
+
+
+def test_module_names_are_unique_in_the_tree() -> None:
+    """One concept, one home: no two modules of the distribution share a file name (``__init__``
+    and ``__main__`` aside), so a name in a traceback or a doc points at one file."""
+    cfg = tomllib.loads((REPO / "pyproject.toml").read_text())
+    seen: dict[str, list[str]] = {}
+    for src in set(cfg["tool"]["setuptools"]["package-dir"].values()):
+        for f in (REPO / src).rglob("*.py"):
+            if f.name not in ("__init__.py", "__main__.py") and "__pycache__" not in f.parts:
+                seen.setdefault(f.name, []).append(str(f.relative_to(REPO)))
+    assert {n: p for n, p in seen.items() if len(p) > 1} == {}

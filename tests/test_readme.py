@@ -97,7 +97,7 @@ def test_every_benchmark_option_has_help() -> None:
     import argparse
     import importlib
 
-    from tb3nav.benchmarks.cli import BENCHMARKS
+    from tb3nav.benchmarks.cli_bench import BENCHMARKS
 
     for name, module_name in BENCHMARKS.items():
         parser = argparse.ArgumentParser(prog=f"tb3nav bench {name}")

@@ -32,7 +32,7 @@ def test_bad_arguments_exit_2(bench_args):
 
 def test_goals_out_of_reach_are_counted_on_stage_3_only_and_lie_across_the_ring():
     from tb3nav.sim.reach import find_ring
-    from tb3nav.training.config import make_config
+    from tb3nav.training.train_config import make_config
     from tb3nav.training.worldsets import named_set
 
     contract = make_config("general").contract

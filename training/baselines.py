@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 
 TUNING_FILE = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "baseline_tuning.json"
 
@@ -383,7 +383,7 @@ class AStarPolicy(_Baseline):
 
     # -- binding ---------------------------------------------------------------------
     def bind(self, sim) -> None:
-        """Use ``sim`` (a :class:`tb3nav.sim.core.BatchSim`: true pose and world)."""
+        """Use ``sim`` (a :class:`tb3nav.sim.batch_sim.BatchSim`: true pose and world)."""
         from tb3nav.sim.freespace import WorldArrays
         from tb3nav.sim.worlds import static_world
         from tb3nav.training.worldsets import planner_for

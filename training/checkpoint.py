@@ -17,7 +17,7 @@ dicts. Layout (``CKPT_FORMAT``)::
     optimizer     optimizer state_dict (optional in shipped models)
     rng           {"python", "numpy", "torch", ...} (optional)
     resume        last.pt of an exact_resume run: obs, env state, episodes in flight, the
-                  replay file's meta (training/recorder.py, training/replay_io.py; optional)
+                  replay file's meta (training/run_recorder.py, training/replay_io.py; optional)
 
 Saving is atomic (:func:`tb3nav.provenance.atomic_write_bytes`): the bytes go to a temp file
 in the same folder, are flushed and fsynced, then ``os.replace`` puts them in place and the
@@ -36,7 +36,7 @@ from typing import Any
 import torch
 
 from tb3nav.provenance import AtomicWriteError, atomic_write_bytes
-from tb3nav.runtime.contract import ContractError, PolicyContract
+from tb3nav.core.contract import ContractError, PolicyContract
 from tb3nav.training.network import NetworkConfig, QNetwork
 
 CKPT_FORMAT = "tb3nav-ckpt-v1"

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from tb3nav.training.config import PRESETS, ConfigError
+from tb3nav.training.train_config import PRESETS, ConfigError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -107,7 +107,7 @@ def build_set(args: argparse.Namespace, model: Any, names: list[str] | None = No
     """The world set of the command line, ONE for every policy of the call (UsageError for a
     bad combination): the MODEL's contract (the default contract without one); a stage set is
     ``--stage`` (default: the model's stage) in :func:`decide_variant`'s variant."""
-    from tb3nav.runtime.contract import PolicyContract
+    from tb3nav.core.contract import PolicyContract
     from tb3nav.training.worldsets import map_set, named_set, stage_set, worlds_set
 
     names = names if names is not None else _names(args)

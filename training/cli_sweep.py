@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from tb3nav.training.config import PRESETS, ConfigError
+from tb3nav.training.train_config import PRESETS, ConfigError
 from tb3nav.training.sweep import SweepError, SweepSpec, overrides_list, parse_seeds, parse_variant, plan, run_sweep
 
 

@@ -8,7 +8,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from tb3nav.training.config import PRESETS, ConfigError, TrainConfig, load_config_file, make_config, parse_set
+from tb3nav.training.train_config import PRESETS, ConfigError, TrainConfig, load_config_file, make_config, parse_set
 
 # Flags that may change when a run is resumed (stop conditions only).
 RESUMABLE_CHANGES = ("episodes", "minutes", "total_steps")
@@ -67,7 +67,7 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
 
 def _same_value(cfg: TrainConfig, key: str, value) -> bool:
     """``value`` (a mapping: overrides of it) leaves field ``key`` of ``cfg`` as it is."""
-    from tb3nav.training.config import deep_merge
+    from tb3nav.training.train_config import deep_merge
 
     current = getattr(cfg, key)
     if key == "contract":
@@ -78,7 +78,7 @@ def _same_value(cfg: TrainConfig, key: str, value) -> bool:
 
 
 def _resume_config(args: argparse.Namespace, out: Path) -> TrainConfig:
-    from tb3nav.training.config import with_changes
+    from tb3nav.training.train_config import with_changes
 
     path = out / "config.json"
     try:

@@ -18,10 +18,10 @@ from typing import Sequence
 
 import numpy as np
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.runtime.rules.progress import STUCK
 from tb3nav.runtime.safety import Proposal, SafetyConfig, SafetyGuard
-from tb3nav.runtime.scan import ScanGeometry, read_scan
+from tb3nav.core.scan import ScanGeometry, read_scan
 
 # The simulator of the deployed condition (SimConfig overrides): a spinning LDS-01 (5 Hz) and
 # odometry 50 ms behind the truth (what a TurtleBot3's turtlebot3_node + LDS driver give).

@@ -6,7 +6,7 @@ with the teacher in control of a share ``beta_r = beta_p ** r`` of the env steps
 2011: beta_1 = 1, then p^(i-1); our round 0 is their first iteration). The teacher labels
 EVERY visited state (its action and, per first action, its best primitive cost). The states
 are the env's observations: the policy contract's state, built by the simulator with the
-runtime's functions (``runtime.state.build_state_v2``), as the controller builds it.
+runtime's functions (``core.state.build_state_v2``), as the controller builds it.
 
 Labelling runs in chunks; chunk ``c`` of round ``r`` is a pure function of (config, r, c, the
 student after round r - 1): its mixture is reset with a seed from (seed, r, c), its noise and
@@ -40,7 +40,7 @@ from typing import Any, Callable
 import numpy as np
 
 from tb3nav.provenance import atomic_write_text
-from tb3nav.training.config import ConfigError, TrainConfig, deep_merge, make_config
+from tb3nav.training.train_config import ConfigError, TrainConfig, deep_merge, make_config
 
 LABEL_MODES = ("hard", "soft")
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 
 
 # Settings the training config owns (``sim.`` key -> TrainConfig field); a sim override of one

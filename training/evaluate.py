@@ -1,6 +1,6 @@
 """Learned policies for evaluation, and the value-overestimation check.
 
-A policy is a ``tb3nav.runtime.policy.BatchPolicy`` (``.contract``, ``.act_batch(states (B,
+A policy is a ``tb3nav.core.policy_protocol.BatchPolicy`` (``.contract``, ``.act_batch(states (B,
 state_dim) float32) -> (B,) int``): :class:`TorchPolicy` (a checkpoint; also the runtime's
 one-state ``Policy``) or the runtime's ``OnnxPolicy`` (an exported model,
 :class:`OnnxPolicyAdapter`); :func:`load_policy` picks by suffix. Evaluation runs them with the

@@ -40,10 +40,11 @@ import numpy as np
 import torch
 
 from tb3nav.provenance import git_revision
-from tb3nav.training.config import ConfigError, TrainConfig
-from tb3nav.training.recorder import OUTCOME_GOAL, RunRecorder
+from tb3nav.training.train_config import ConfigError, TrainConfig
+from tb3nav.training.run_recorder import OUTCOME_GOAL, RunRecorder
 from tb3nav.training.replay import ReplayBuffer
-from tb3nav.training.targets import bootstrap_from_online, keras_fit_batches, robotis_global_step
+from tb3nav.training.targets import (bootstrap_from_online, double_dqn_target, dqn_target, keras_fit_batches,
+                                     keras_rows, robotis_global_step)
 from tb3nav.training.trainer import Learner, epsilon_at
 
 # Fields each run of a group keeps for itself; every other TrainConfig field must be equal.
@@ -398,14 +399,9 @@ class LockstepTrainer:
         act = np.empty((m, bsz), dtype=np.int64)
         rew = np.empty((m, bsz), dtype=np.float32)
         term = np.empty((m, bsz), dtype=np.float32)
-        for j, r in enumerate(runs):  # each run's own sampler (ReplayBuffer.sample's draw)
-            b = r.buffer
-            i = b.rng.integers(0, b.size, size=bsz)
-            np.take(b.obs, i, axis=0, out=obs[j])
-            np.take(b.next_obs, i, axis=0, out=nxt[j])
-            np.take(b.action, i, out=act[j])
-            np.take(b.reward, i, out=rew[j])
-            np.take(b.terminated, i, out=term[j])
+        for j, r in enumerate(runs):  # each run's own sampler
+            b = r.buffer.sample(bsz)
+            obs[j], nxt[j], act[j], rew[j], term[j] = b["obs"], b["next_obs"], b["action"], b["reward"], b["terminated"]
         sel = torch.tensor(ready, dtype=torch.long)
         full = m == len(act_runs)
         on = self.on if full else [t.index_select(0, sel) for t in self.on]
@@ -422,26 +418,15 @@ class LockstepTrainer:
             q_tg = _forward(tg, n_t)
             boot = torch.tensor([online_targets[p] for p in ready]).view(m, 1, 1)
             q_t = torch.where(boot, q_on, q_tg)
-            dqn = q_t.max(dim=2).values
-            dbl = q_t.gather(2, q_on.argmax(dim=2, keepdim=True)).squeeze(2)
             is_dbl = torch.tensor([r.cfg.target == "double" for r in runs]).view(m, 1)
-            y = r_t + gamma * (1.0 - d_t) * torch.where(is_dbl, dbl, dqn)
-            if keras:  # each run's Keras row targets: its own prediction, y at the taken action
-                tgt_all = q_pred.clone()
-                tgt_all.scatter_(2, a_t.unsqueeze(2), y.unsqueeze(2))
-        # each run's rows and their batches (targets.keras_rows / keras_fit_batches)
+            y = torch.where(is_dbl, double_dqn_target(r_t, d_t, q_on, q_t, gamma), dqn_target(r_t, d_t, q_t, gamma))
+        # each run's rows and their batches (the learner's keras_rows / keras_fit_batches)
         rows: list[tuple[torch.Tensor, torch.Tensor | None, list[torch.Tensor | None]]] = []
         for j, r in enumerate(runs):
             if not r.keras:
                 rows.append((o_t[j], None, [None]))
                 continue
-            tgt = tgt_all[j]
-            x = o_t[j]
-            if r.cfg.terminal_rows:
-                mk = d_t[j].to(torch.bool)
-                if bool(mk.any()):
-                    x = torch.cat([x, n_t[j][mk]])
-                    tgt = torch.cat([tgt, r_t[j][mk].unsqueeze(1).expand(-1, tgt.shape[1])])
+            x, tgt = keras_rows(o_t[j], a_t[j], y[j], q_pred[j], n_t[j], r_t[j], d_t[j], r.cfg.terminal_rows)
             parts = (keras_fit_batches(len(x), bsz, r.gen) if r.cfg.keras_batches
                      else [torch.arange(len(x))])
             rows.append((x, tgt, list(parts)))

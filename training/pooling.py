@@ -1,7 +1,7 @@
 """A narrower state as a fixed min-pooling of a wider one (pure logic, no torch).
 
 With ``sector_min`` the beam at angle ``a`` of an N-beam state is the minimum cleaned range
-over the rays in ``[a - 180/N, a + 180/N)`` deg (``runtime/scan.py``). When the sectors of an
+over the rays in ``[a - 180/N, a + 180/N)`` deg (``core/scan.py``). When the sectors of an
 M-beam state tile each of those sectors exactly (e.g. 72 beams every 5 deg inside 24 beams
 every 15 deg: the 15 deg sector at ``a`` is the 5 deg sectors at ``a - 5, a, a + 5``), the
 narrow beam is the minimum of its wide beams: cleaning is per ray (no return -> max range)
@@ -19,7 +19,7 @@ boundary (tests/training/test_warm_start.py checks the index tables for LDS-01, 
 
 from __future__ import annotations
 
-from tb3nav.runtime.contract import StateSpec
+from tb3nav.core.contract import StateSpec
 
 _TOL_DEG = 1e-6  # sector boundaries given in degrees: equal within this
 

@@ -1,7 +1,7 @@
 """The one evaluation engine: any policy on any :class:`~tb3nav.training.worldsets.WorldSet`.
 
 :func:`run_set` runs every scenario of a set once. Each world gets one
-:class:`~tb3nav.sim.core.BatchSim` (all its scenarios batched) built from the POLICY's contract;
+:class:`~tb3nav.sim.batch_sim.BatchSim` (all its scenarios batched) built from the POLICY's contract;
 all worlds step in lockstep so a model acts on one batch. Per control period and env:
 
 1. ``path`` guidance: a local policy's goal becomes the lookahead point on the global path
@@ -33,8 +33,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from tb3nav.runtime.contract import ActionSpec, PolicyContract
-from tb3nav.runtime.policy import BatchPolicy
+from tb3nav.core.contract import ActionSpec, PolicyContract
+from tb3nav.core.policy_protocol import BatchPolicy
 from tb3nav.sim.actuation import CommandFilterFactory
 from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NAMES, OUTCOME_STUCK, episode_end
 from tb3nav.training.worldsets import WorldSet, planner_for
@@ -205,7 +205,7 @@ class _Run:
                  contract: PolicyContract, config: RolloutConfig, guidance: str, guard: CommandFilterFactory | None) -> None:
         from tb3nav.runtime.path_follow import PathFollowConfig, PathFollower
         from tb3nav.sim.actuation import Actuator
-        from tb3nav.sim.core import BatchSim
+        from tb3nav.sim.batch_sim import BatchSim
         from tb3nav.training.envs import make_sim_config
 
         n = len(scen)

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from tb3nav.provenance import atomic_write_text
-from tb3nav.training.config import PRESETS, STAGES, ConfigError, TrainConfig, make_config, parse_set
+from tb3nav.training.train_config import PRESETS, STAGES, ConfigError, TrainConfig, make_config, parse_set
 from tb3nav.training.targets import TARGET_RULES
 
 SPEC_KEYS = ("preset", "stages", "targets", "seeds", "set", "variants", "eval_episodes", "bias_episodes")

@@ -22,8 +22,9 @@ TARGET_RULES = ("double", "dqn")
 def dqn_target(
     reward: torch.Tensor, terminated: torch.Tensor, q_next_target: torch.Tensor, gamma: float | torch.Tensor
 ) -> torch.Tensor:
-    """``r + gamma * (1 - terminated) * max_a Q_target(s', a)``; shapes (B,), (B,), (B, A)."""
-    nxt = q_next_target.max(dim=1).values
+    """``r + gamma * (1 - terminated) * max_a Q_target(s', a)``; shapes (..., B), (..., B), (..., B, A)
+    (a leading axis: the lockstep trainer's runs)."""
+    nxt = q_next_target.max(dim=-1).values
     return reward + gamma * (1.0 - terminated.to(reward.dtype)) * nxt
 
 
@@ -34,9 +35,9 @@ def double_dqn_target(
     q_next_target: torch.Tensor,
     gamma: float | torch.Tensor,
 ) -> torch.Tensor:
-    """``r + gamma * (1 - terminated) * Q_target(s', argmax_a Q_online(s', a))``."""
-    a_star = q_next_online.argmax(dim=1, keepdim=True)
-    nxt = q_next_target.gather(1, a_star).squeeze(1)
+    """``r + gamma * (1 - terminated) * Q_target(s', argmax_a Q_online(s', a))``; shapes as :func:`dqn_target`."""
+    a_star = q_next_online.argmax(dim=-1, keepdim=True)
+    nxt = q_next_target.gather(-1, a_star).squeeze(-1)
     return reward + gamma * (1.0 - terminated.to(reward.dtype)) * nxt
 
 

@@ -24,7 +24,7 @@ replay and the update on a GPU.
 :meth:`Trainer.run` is the algorithm, readable top to bottom (CleanRL's dqn.py layout): act
 epsilon-greedy, step the envs, store, TD updates, target sync. Everything around it (files,
 counters, CSV/TensorBoard/progress, checkpoints, resume, signals) is the
-:class:`tb3nav.training.recorder.RunRecorder`'s, which draws no random numbers.
+:class:`tb3nav.training.run_recorder.RunRecorder`'s, which draws no random numbers.
 
 Run folder (``out``): ``config.json``, ``contract.json``, ``episodes.csv`` (one row per
 finished episode), ``last.pt`` (latest checkpoint, atomic), ``final.pt`` (at the end),
@@ -47,10 +47,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from tb3nav.training.config import ConfigError, TrainConfig
+from tb3nav.training.train_config import ConfigError, TrainConfig
 from tb3nav.training.network import QNetwork, lecun_uniform_
 from tb3nav.provenance import git_revision
-from tb3nav.training.recorder import (CSV_FIELDS, OUTCOME_GOAL, OUTCOME_NAMES, RUN_FILES,  # noqa: F401 (re-exported)
+from tb3nav.training.run_recorder import (CSV_FIELDS, OUTCOME_GOAL, OUTCOME_NAMES, RUN_FILES,  # noqa: F401 (re-exported)
                                       RunFolderError, RunRecorder, prepare_run_folder)
 from tb3nav.training.dqfd import collect_demonstrations, l2_penalty, large_margin_loss, pretrain, teacher_masks
 from tb3nav.training.priority import PrioritizedReplay, beta_at

@@ -29,7 +29,7 @@ from typing import Sequence
 
 import numpy as np
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.runtime.global_planner import GridPlanner, PlannerConfig, PlanningError, path_length
 from tb3nav.sim.scenarios import Scenario, make_scenarios
 from tb3nav.sim.worlds import World, static_world

@@ -1,7 +1,7 @@
 # tb3nav run parameters for a TurtleBot3 burger on ROS 2 Jazzy.
 #   tb3nav run --model models/stage1.onnx --ros-args --params-file burger.yaml
 # Radius, velocity limits and lidar offset come from the robot model (ROBOT_MODELS in
-# tb3nav/runtime/contract.py); 0.0 for max_*/goal_tolerance_m means "the model's / contract's".
+# tb3nav/core/contract.py); 0.0 for max_*/goal_tolerance_m means "the model's / contract's".
 # Flags given to tb3nav run override these values. See docs/runtime.md.
 /**/tb3nav:
   ros__parameters:

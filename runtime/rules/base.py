@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from tb3nav.runtime.obstacle_memory import MemoryCheck, ObstacleMemory
-from tb3nav.runtime.scan import ScanReading
+from tb3nav.core.scan import ScanReading
 
 STOP = "stop"    # zero command (input rules)
 LIMIT = "limit"  # forward speed capped (command rules); a cap of 0 keeps rotation

@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from tb3nav.runtime.rules.base import CommandRule, SafetyContext
-from tb3nav.runtime.scan import ScanGeometry, ScanReading, read_scan
+from tb3nav.core.scan import ScanGeometry, ScanReading, read_scan
 
 COLLISION_STOP = "collision_stop"
 COLLISION_SHIELD = "collision_shield"

@@ -14,7 +14,7 @@ pytest.importorskip("zenoh")
 pytest.importorskip("rosbags")
 
 from tb3nav.bridge import builders, codec  # noqa: E402
-from tb3nav.bridge.node import ZenohNode  # noqa: E402
+from tb3nav.bridge.zenoh_node import ZenohNode  # noqa: E402
 from tb3nav.bridge.session import SessionConfig, open_session  # noqa: E402
 
 

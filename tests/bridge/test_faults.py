@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from tb3nav.bridge import builders, codec, wire
-from tb3nav.bridge.node import ZenohNode
+from tb3nav.bridge.zenoh_node import ZenohNode
 from tb3nav.bridge.session import SessionConfig, open_session
 from tb3nav.runtime.safety import SafetyConfig
 from tests.bridge.conftest import Watcher

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from tb3nav.bridge import builders, codec, wire
-from tb3nav.bridge.node import ZenohNode
+from tb3nav.bridge.zenoh_node import ZenohNode
 from tb3nav.bridge.session import SessionConfig, open_session
 from tb3nav.sim.worlds import MovingCircle
 from tests.bridge.conftest import Watcher
@@ -104,7 +104,7 @@ class Live:
     def reached(self, goal: tuple[float, float], timeout: float) -> bool:
         """The runtime says reached, and the mock's ground truth pose a sim second later agrees
         (within the contract's goal tolerance + 5 cm: the command latency after arrival)."""
-        from tb3nav.runtime.contract import PolicyContract
+        from tb3nav.core.contract import PolicyContract
 
         w = self.watch
         if not self.wait_until(lambda: any(s == "reached" for _, s, _ in w.states), timeout=timeout):
@@ -181,7 +181,7 @@ def test_turning_at_1_5_rad_s_near_a_lone_pillar_with_a_rotating_lidar_is_health
     import dataclasses
 
     from tb3nav.bridge.scripted_policy import write_heading_policy
-    from tb3nav.runtime.contract import ActionSpec, PolicyContract
+    from tb3nav.core.contract import ActionSpec, PolicyContract
 
     contract = PolicyContract()
     spin = write_heading_policy(tmp_path / "spin.onnx", contract=dataclasses.replace(

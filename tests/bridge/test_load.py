@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from tb3nav.bridge import builders, codec, wire
-from tb3nav.bridge.node import ZenohNode
+from tb3nav.bridge.zenoh_node import ZenohNode
 from tb3nav.bridge.session import SessionConfig, open_session
 
 psutil = pytest.importorskip("psutil")

@@ -10,10 +10,10 @@ import pytest
 
 from tb3nav.bridge import builders, codec, wire
 from tb3nav.bridge.mock_robot import MockRobot, MockRobotConfig, firmware_command
-from tb3nav.bridge.node import ZenohNode
-from tb3nav.runtime.contract import ROBOT_MODELS
+from tb3nav.bridge.zenoh_node import ZenohNode
+from tb3nav.core.contract import ROBOT_MODELS
 from tb3nav.runtime.messages import scan_from_laserscan
-from tb3nav.runtime.scan import ScanGeometry
+from tb3nav.core.scan import ScanGeometry
 
 
 def test_firmware_command() -> None:
@@ -240,8 +240,8 @@ def test_lidar_and_odometry_timing(robot_and_listener) -> None:
     pose of stamp + (n - 1 - i) * time_increment returns (the LDS driver's order); lagged
     odometry is stamped at its pose's true time, published odom_lag_s later. Without the options:
     every ray from the pose now, time_increment and scan_time 0, odometry of now."""
-    from tb3nav.sim.config import SimConfig
-    from tb3nav.sim.core import BatchSim
+    from tb3nav.sim.sim_config import SimConfig
+    from tb3nav.sim.batch_sim import BatchSim
 
     robot, lnode, *_ = robot_and_listener
     cfg = robot.config

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from tb3nav.bridge import builders, codec, wire
-from tb3nav.bridge.node import ZenohNode
+from tb3nav.bridge.zenoh_node import ZenohNode
 from tb3nav.bridge.session import SessionConfig, open_session
 from tb3nav.runtime.path_msgs import PathClasses, path_from_msg, path_to_msg
 from tb3nav.sim.nav2map import OFFICE_MAP

@@ -9,7 +9,7 @@ import time
 import zenoh
 
 from tb3nav.bridge import codec, wire
-from tb3nav.bridge.node import ZenohNode
+from tb3nav.bridge.zenoh_node import ZenohNode
 from tb3nav.bridge.session import SessionConfig, open_session
 
 

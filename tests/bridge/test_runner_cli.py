@@ -8,7 +8,7 @@ import sys
 import time
 
 from tb3nav.bridge import builders, codec
-from tb3nav.bridge.node import ZenohNode
+from tb3nav.bridge.zenoh_node import ZenohNode
 from tb3nav.bridge.session import SessionConfig, open_session
 
 

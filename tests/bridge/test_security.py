@@ -22,7 +22,7 @@ import pytest
 pytest.importorskip("cryptography")
 
 from tb3nav.bridge import acl, builders, codec, security, wire  # noqa: E402
-from tb3nav.bridge.node import ZenohNode  # noqa: E402
+from tb3nav.bridge.zenoh_node import ZenohNode  # noqa: E402
 from tb3nav.bridge.session import SessionConfig, build_zenoh_config, open_session  # noqa: E402
 
 GOAL = (0.8, 0.6)

@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from tb3nav.bridge.node import ZenohNode
+from tb3nav.bridge.zenoh_node import ZenohNode
 from tb3nav.bridge.session import SessionConfig, open_session
 from tests.bridge.conftest import Watcher
 

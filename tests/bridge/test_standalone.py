@@ -15,7 +15,7 @@ import textwrap
 import pytest
 
 from tb3nav.bridge import codec
-from tb3nav.bridge.node import ZenohNode
+from tb3nav.bridge.zenoh_node import ZenohNode
 from tb3nav.bridge.session import DEFAULT_ROBOT_LISTEN, SessionConfig, open_session
 
 SHIPPED = os.path.join(os.path.dirname(__file__), "..", "..", "models", "general.onnx")

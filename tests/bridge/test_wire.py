@@ -15,7 +15,7 @@ import pytest
 import zenoh
 
 from tb3nav.bridge import builders, codec, wire
-from tb3nav.bridge.node import ZenohNode
+from tb3nav.bridge.zenoh_node import ZenohNode
 from tb3nav.bridge.session import CONFIG_ENV, SessionConfig, build_zenoh_config
 
 KEY_RE = re.compile(r"^(\d+)/(.+)/([a-z0-9_]+)::msg::dds_::([A-Za-z]+)_/RIHS01_([0-9a-f]{64})$")

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.training.checkpoint import save_checkpoint
 from tb3nav.training.network import NetworkConfig, QNetwork
 

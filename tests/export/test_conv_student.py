@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from tb3nav.runtime.contract import PolicyContract, StateSpec
+from tb3nav.core.contract import PolicyContract, StateSpec
 from tb3nav.training.network import NetworkConfig, QNetwork
 
 # 72 beams x 4 scans, no previous command (issue 34's conv arm); goal distance + heading follow.

@@ -12,8 +12,9 @@ import pytest
 
 from tb3nav.cli import main
 from tb3nav.export.parity import recorded_sim_states, torch_q_values
-from tb3nav.runtime.contract import PolicyContract, StateSpec
-from tb3nav.runtime.policy import OnnxPolicy, Policy
+from tb3nav.core.contract import PolicyContract, StateSpec
+from tb3nav.core.policy_protocol import Policy
+from tb3nav.runtime.policy import OnnxPolicy
 from tb3nav.training.evaluate import OnnxPolicyAdapter, TorchPolicy, load_policy
 from tb3nav.training.rollout import run_set
 from tb3nav.training.worldsets import stage_set

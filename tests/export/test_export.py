@@ -19,7 +19,7 @@ from tb3nav.cli import main
 from tb3nav.export import graph as graph_mod
 from tb3nav.export.exporter import ExportError, export_checkpoint
 from tb3nav.export.parity import MAX_ABS_DQ, compare, q_tolerance, random_states, torch_q_values
-from tb3nav.runtime.contract import ActionSpec, PolicyContract, StateSpec
+from tb3nav.core.contract import ActionSpec, PolicyContract, StateSpec
 from tb3nav.runtime.policy import OnnxPolicy
 from tb3nav.training.network import NetworkConfig
 

@@ -10,7 +10,7 @@ import pytest
 
 from tb3nav.benchmarks import docs_numbers as D
 from tb3nav.benchmarks import runtime_latency as RL
-from tb3nav.runtime.contract import PolicyContract, StateSpec
+from tb3nav.core.contract import PolicyContract, StateSpec
 
 # a "v3-like" state: more beams and a longer history than the main model's (v1: 24 beams, 1 scan)
 WIDE = PolicyContract(state=StateSpec(beam_angles_deg=tuple(10.0 * i for i in range(36)), history_len=5,

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.runtime.policy import OnnxPolicy
 from tb3nav.training.evaluate import load_policy
 from tb3nav.training.rollout import run_set

@@ -18,7 +18,7 @@ import pytest
 
 from tb3nav.bridge import builders, codec, wire
 from tb3nav.bridge.ros_node import RosNode
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 
 REPO = Path(__file__).resolve().parents[2]
 STARTUP_S = 90.0  # generous: imports and discovery on a loaded 2-core CI machine

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 
 
 @dataclass
@@ -148,7 +148,7 @@ def guard_step(g, ranges, geometry, pose, now, linear, angular, stamp=None, odom
     (stamped ``odom_stamp``, default ``now``; not recorded in the guard's history), then the scan
     (stamped ``stamp``, default ``now``) with the proposal."""
     from tb3nav.runtime.safety import Proposal
-    from tb3nav.runtime.scan import read_scan
+    from tb3nav.core.scan import read_scan
 
     g.on_odom(pose, now if odom_stamp is None else odom_stamp, now, record=False)
     scan = read_scan(ranges, geometry, g.max_range_m)

@@ -12,9 +12,9 @@ from typing import Callable
 
 import numpy as np
 
-from tb3nav.runtime.contract import ROBOT_MODELS
+from tb3nav.core.contract import ROBOT_MODELS
 from tb3nav.runtime.controller import Controller
-from tb3nav.runtime.scan import ScanGeometry
+from tb3nav.core.scan import ScanGeometry
 
 LDS = ScanGeometry.lds01()
 PERIOD = 0.2  # one LDS revolution (s)

@@ -124,7 +124,7 @@ def test_ranges_disagree_with_angles(ctl, ros_msgs, caplog):
 
 
 def test_geometry_ranges_mismatch_at_core_level(ctl, caplog):
-    from tb3nav.runtime.scan import ScanGeometry
+    from tb3nav.core.scan import ScanGeometry
 
     with caplog.at_level(logging.WARNING, logger=LOGGER):
         out = ctl.on_scan(np.full(100, 2.0, np.float32), ScanGeometry.lds01(), 0.1)
@@ -183,7 +183,7 @@ def test_odom_stamp_backwards(ctl, ros_msgs, caplog):
 
 
 def test_clock_reset_is_accepted(fake_policy, caplog):
-    from tb3nav.runtime.scan import ScanGeometry
+    from tb3nav.core.scan import ScanGeometry
 
     c = Controller(fake_policy(), ControllerConfig())
     c.set_goal(1.0, 1.0)

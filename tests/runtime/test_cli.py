@@ -10,7 +10,7 @@ import sys
 import pytest
 
 from tb3nav import cli_run
-from tb3nav.runtime import cli
+from tb3nav.runtime import cli_ros as cli
 
 
 def tb3nav(*argv: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
@@ -32,7 +32,7 @@ def test_corrupt_model_refused_nonzero_exit(tmp_path):
 
 
 def test_mismatching_model_refused_names_the_mismatch(tmp_path, make_onnx_policy_file):
-    from tb3nav.runtime.contract import PolicyContract
+    from tb3nav.core.contract import PolicyContract
 
     good = json.loads(PolicyContract().to_json())
     good["state"]["reduction"] = "median"  # a state spec this runtime does not implement

@@ -9,13 +9,13 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import ROBOT_MODELS, ActionSpec, PolicyContract
+from tb3nav.core.contract import ROBOT_MODELS, ActionSpec, PolicyContract
 from tb3nav.runtime.controller import (
     GOAL_DISTANCE_CLIPPED, GOAL_REFUSED, INTERNAL_ERROR, ZERO, Controller, ControllerConfig, Policy, parse_goal_arg,
 )
 from tb3nav.runtime.safety import SafetyConfig
-from tb3nav.runtime.scan import ScanGeometry, ScanReducer
-from tb3nav.runtime.state import build_state, goal_distance_heading
+from tb3nav.core.scan import ScanGeometry, ScanReducer
+from tb3nav.core.state import build_state, goal_distance_heading
 
 LDS = ScanGeometry.lds01()
 CLEAR = np.full(360, 2.0, dtype=np.float32)

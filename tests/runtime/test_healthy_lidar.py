@@ -14,7 +14,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tb3nav.runtime.contract import ROBOT_MODELS
+from tb3nav.core.contract import ROBOT_MODELS
 from tb3nav.runtime.controller import ZERO, Controller, ControllerConfig
 from tb3nav.runtime.obstacle_memory import ObstacleMemory
 from tb3nav.runtime.odometry import OdomHistory
@@ -22,7 +22,7 @@ from tb3nav.runtime.rules.base import SafetyContext
 from tb3nav.runtime.rules.collision import CollisionArcRule
 from tb3nav.runtime.rules.progress import ProgressRule
 from tb3nav.runtime.safety import SafetyConfig, SafetyGuard, worst_case_hold
-from tb3nav.runtime.scan import ScanGeometry, ray_times, read_scan
+from tb3nav.core.scan import ScanGeometry, ray_times, read_scan
 from tests.runtime.conftest import FakePolicy, guard_step
 from tests.runtime.lidar_world import LDS, LIDAR_X, RADIUS, Disc, World, fixed
 

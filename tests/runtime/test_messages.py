@@ -10,7 +10,7 @@ import pytest
 
 from tb3nav.runtime import messages
 from tb3nav.runtime.controller import Controller, Status
-from tb3nav.runtime.scan import ScanGeometry
+from tb3nav.core.scan import ScanGeometry
 
 
 def test_laserscan_lds01(ros_msgs):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from tb3nav.runtime import params
-from tb3nav.runtime.contract import ROBOT_MODELS
+from tb3nav.core.contract import ROBOT_MODELS
 from tb3nav.runtime.controller import ControllerConfig
 
 RUNTIME = Path(__file__).resolve().parents[2] / "runtime"
@@ -66,7 +66,7 @@ def test_live_node_drives_and_stops(fake_policy, ros_domain):
     from sensor_msgs.msg import LaserScan
     from std_msgs.msg import String
 
-    from tb3nav.runtime.node import Tb3NavNode
+    from tb3nav.runtime.rclpy_node import Tb3NavNode
 
     rclpy.init(args=["test", "--ros-args", "-r", "__ns:=/tb3_test"])
     try:

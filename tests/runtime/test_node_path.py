@@ -109,7 +109,7 @@ class Robot:
 
 
 def test_live_node_follows_a_path(ros, fake_policy) -> None:
-    from tb3nav.runtime.node import Tb3NavNode
+    from tb3nav.runtime.rclpy_node import Tb3NavNode
 
     tb = Tb3NavNode(fake_policy(), {"stale_timeout_s": 2.0, "lookahead_m": 0.3})
     r = Robot(ros, tb)
@@ -134,7 +134,7 @@ def test_live_node_follows_a_path(ros, fake_policy) -> None:
 
 
 def test_live_node_plans_on_a_map(ros, fake_policy) -> None:
-    from tb3nav.runtime.node import Tb3NavNode
+    from tb3nav.runtime.rclpy_node import Tb3NavNode
     from tb3nav.sim.nav2map import OFFICE_MAP
 
     tb = Tb3NavNode(fake_policy(), {"stale_timeout_s": 2.0, "map_yaml": str(OFFICE_MAP)})

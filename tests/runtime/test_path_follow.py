@@ -9,10 +9,10 @@ import pytest
 
 from tb3nav.runtime.controller import PATH_REFUSED, Controller, ControllerConfig
 from tb3nav.runtime.global_planner import GridPlanner, PlannerConfig, PlanningError, clearance_cells, path_length
-from tb3nav.runtime.mapfile import FREE, OCCUPIED, MapGrid, load_map_grid, read_pgm
+from tb3nav.core.mapfile import FREE, OCCUPIED, MapGrid, load_map_grid, read_pgm
 from tb3nav.runtime.navigator import PLAN_FAILED, MapNavigator
 from tb3nav.runtime.path_follow import PathFollowConfig, PathFollower, check_path
-from tb3nav.runtime.scan import ScanGeometry
+from tb3nav.core.scan import ScanGeometry
 
 L_PATH = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]])  # 2 m east, then 2 m north
 GEOM = ScanGeometry.lds01()

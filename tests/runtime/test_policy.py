@@ -16,15 +16,15 @@ import onnx
 import pytest
 from onnx import TensorProto, helper, numpy_helper
 
-from tb3nav.runtime.contract import PolicyContract, StateSpec
+from tb3nav.core.contract import PolicyContract, StateSpec
 from tb3nav.runtime.policy import (
     CONTRACT_KEY,
     FORMAT_KEY,
     FORMAT_VERSION,
     OnnxPolicy,
-    Policy,
     PolicyLoadError,
 )
+from tb3nav.core.policy_protocol import Policy
 
 CONTRACT = PolicyContract()
 D = CONTRACT.state.state_dim

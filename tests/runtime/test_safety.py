@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import ROBOT_MODELS
+from tb3nav.core.contract import ROBOT_MODELS
 from tb3nav.runtime.safety import (
     CLAMP_ANGULAR, CLAMP_LINEAR, COLLISION_ESCAPE, COLLISION_SHIELD, COLLISION_STOP, NO_ODOM, NO_SCAN, NON_FINITE_COMMAND, STALE_ODOM, STALE_SCAN,
     SafetyConfig, SafetyGuard,
 )
-from tb3nav.runtime.scan import ScanGeometry, read_scan
+from tb3nav.core.scan import ScanGeometry, read_scan
 
 MAX_RANGE = 3.5
 LDS = ScanGeometry.lds01()

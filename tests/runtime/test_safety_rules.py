@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import ROBOT_MODELS, PolicyContract
+from tb3nav.core.contract import ROBOT_MODELS, PolicyContract
 from tb3nav.runtime.controller import SCAN_STAMP_SKEW, ZERO, Controller, ControllerConfig
 from tb3nav.runtime.safety import (
     BLIND_SCAN, COLLISION_STOP, LIDAR_FAILED, LIDAR_UNPROVEN, OPEN_SPACE_SLOW, SafetyConfig, worst_case_hold,
 )
-from tb3nav.runtime.scan import ScanGeometry
+from tb3nav.core.scan import ScanGeometry
 
 LDS = ScanGeometry.lds01()
 FULL = PolicyContract().actions.linear_m_s  # 0.15 m/s: the policy's forward speed

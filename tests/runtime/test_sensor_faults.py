@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import ROBOT_MODELS, ActionSpec, PolicyContract, StateSpec
+from tb3nav.core.contract import ROBOT_MODELS, ActionSpec, PolicyContract, StateSpec
 from tb3nav.runtime.controller import FAULT_STATES, ODOM_STAMP_SKEW, ZERO, Controller, ControllerConfig
 from tb3nav.runtime.obstacle_memory import ObstacleMemory
 from tb3nav.runtime.rules.base import SafetyContext
@@ -21,9 +21,9 @@ from tb3nav.runtime.rules.stale import PeriodEstimator
 from tb3nav.runtime.safety import (
     CLAMP_LINEAR, LIDAR_FAILED, ODOM_FROZEN, SCAN_FROZEN, STUCK, SafetyConfig, SafetyGuard, build_rules,
 )
-from tb3nav.runtime.scan import ScanGeometry, geometry_from_laserscan_fields, read_scan
+from tb3nav.core.scan import ScanGeometry, geometry_from_laserscan_fields, read_scan
 from tb3nav.runtime.stamps import StampCheck
-from tb3nav.runtime.state import yaw_from_quaternion
+from tb3nav.core.state import yaw_from_quaternion
 from tests.runtime.conftest import guard_step
 
 LDS = ScanGeometry.lds01()

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.scan import ScanGeometry, ScanReducer
-from tb3nav.runtime.state import build_state, goal_distance_heading
-from tb3nav.sim.config import DomainRandomization, SimConfig
-from tb3nav.sim.core import BatchSim
+from tb3nav.core.scan import ScanGeometry, ScanReducer
+from tb3nav.core.state import build_state, goal_distance_heading
+from tb3nav.sim.sim_config import DomainRandomization, SimConfig
+from tb3nav.sim.batch_sim import BatchSim
 from tb3nav.sim.env import Tb3NavVectorEnv
 from tb3nav.sim.reward import STAGE_REWARDS, reward_scalar, rewards
 from tb3nav.sim.worlds import stage_world

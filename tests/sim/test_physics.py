@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import PolicyContract
-from tb3nav.sim.config import SimConfig
-from tb3nav.sim.core import BatchSim
+from tb3nav.core.contract import PolicyContract
+from tb3nav.sim.sim_config import SimConfig
+from tb3nav.sim.batch_sim import BatchSim
 from tb3nav.sim.worlds import GoalRule, World, stage_world
 
 RULE = GoalRule("uniform", low=-0.5, high=0.5)
@@ -116,7 +116,7 @@ def test_stage3_and_stage4_obstacle_motion():
 
 
 def test_robot_radius_from_contract_model():
-    from tb3nav.runtime.contract import ROBOT_MODELS
+    from tb3nav.core.contract import ROBOT_MODELS
 
     for model in ("burger", "waffle"):
         c = PolicyContract(robot_model=model)

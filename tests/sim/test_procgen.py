@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.sim.config import SimConfig
-from tb3nav.sim.core import BatchSim
+from tb3nav.sim.sim_config import SimConfig
+from tb3nav.sim.batch_sim import BatchSim
 from tb3nav.sim.procgen import MAX_MOVER_SPEED_M_S, TRAIN_SEED_MIN, WORLD_KINDS, heldout_seeds, procedural_world
 from tb3nav.sim.worlds import MovingCircle, World
 
@@ -109,7 +109,7 @@ def test_mover_moves_at_its_speed_and_does_not_tunnel():
 
 def test_mixture_env_steps_and_regenerates():
     from tb3nav.sim.mixture import MixtureConfig, MixtureVectorEnv
-    from tb3nav.training.config import GENERAL_CONTRACT, make_config
+    from tb3nav.training.train_config import GENERAL_CONTRACT, make_config
 
     cfg = make_config("general")
     from tb3nav.training.envs import sim_config_for

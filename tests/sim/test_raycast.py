@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import PolicyContract
-from tb3nav.runtime.scan import ScanGeometry
-from tb3nav.sim.config import SimConfig
-from tb3nav.sim.core import BatchSim
+from tb3nav.core.contract import PolicyContract
+from tb3nav.core.scan import ScanGeometry
+from tb3nav.sim.sim_config import SimConfig
+from tb3nav.sim.batch_sim import BatchSim
 from tb3nav.sim.worlds import GoalRule, World
 
 RULE = GoalRule("uniform", low=-0.5, high=0.5)
@@ -134,7 +134,7 @@ def test_custom_angles_uniform_and_nonuniform_agree():
 
 
 def test_grid_dda_exact_cell_boundaries():
-    from tb3nav.runtime.mapfile import MapGrid
+    from tb3nav.core.mapfile import MapGrid
 
     res = 0.05
     blocked = np.zeros((80, 80), np.uint8)

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import ROBOT_MODELS
+from tb3nav.core.contract import ROBOT_MODELS
 from tb3nav.sim.kernels import moving_xy
 from tb3nav.sim.reach import count_unreachable, find_ring, ring_reach, unreachable_goals
 from tb3nav.sim.scenarios import Scenario

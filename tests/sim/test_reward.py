@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.sim.reward import (STAGE_REWARDS, distance_rate, rewards, robotis_yaw_reward, step_reward,
                                yaw_changes, yaw_reward)
 
@@ -96,7 +96,7 @@ def test_progress_reversal_penalty_only_on_a_left_right_flip():
 
 
 def test_progress_weights_come_from_the_sim_config():
-    from tb3nav.sim.config import SimConfig
+    from tb3nav.sim.sim_config import SimConfig
 
     c = SimConfig.from_dict({"reward": "progress", "progress": {"reversal_penalty": 0.25}})
     assert c.progress.reversal_penalty == 0.25 and SimConfig.from_dict(c.to_dict()) == c
@@ -123,8 +123,8 @@ def test_progress_mover_penalty_grows_linearly_inside_its_band_and_is_off_by_def
 
 
 def test_mover_clearance_sees_only_the_movers_and_the_env_charges_it():
-    from tb3nav.sim.config import SimConfig
-    from tb3nav.sim.core import BatchSim
+    from tb3nav.sim.sim_config import SimConfig
+    from tb3nav.sim.batch_sim import BatchSim
     from tb3nav.sim.env import Tb3NavVectorEnv
     from tb3nav.sim.scenarios import Scenario
     from tb3nav.sim.worlds import GoalRule, MovingCircle, World

@@ -64,7 +64,7 @@ def test_shipped_office_map_is_the_generated_one(tmp_path) -> None:
     """sim/maps/office.{yaml,pgm} equal a fresh `tb3nav sim make-map --kind office`; every
     free region of it is one connected area for the planner (all doorways passable)."""
     from tb3nav.runtime.global_planner import GridPlanner
-    from tb3nav.runtime.mapfile import load_map_grid
+    from tb3nav.core.mapfile import load_map_grid
     from tb3nav.sim.nav2map import make_office_map
 
     fresh = make_office_map(tmp_path / "office.yaml")

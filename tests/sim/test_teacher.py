@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.sim import teacher_kernels as tk
-from tb3nav.sim.config import SimConfig
-from tb3nav.sim.core import BatchSim
+from tb3nav.sim.sim_config import SimConfig
+from tb3nav.sim.batch_sim import BatchSim
 from tb3nav.sim.env import OUTCOME_COLLISION, OUTCOME_GOAL, Tb3NavVectorEnv
 from tb3nav.sim.kernels import INF
 from tb3nav.sim.scenarios import Scenario
@@ -400,7 +400,7 @@ def test_a_seen_teacher_reaches_every_stage2_goal_and_its_windowed_fields_change
 
 
 def test_a_training_config_asks_for_a_teacher_that_knows_what_it_says():
-    from tb3nav.training.config import ConfigError, make_config
+    from tb3nav.training.train_config import ConfigError, make_config
     from tb3nav.training.envs import make_teacher
 
     cfg = make_config("general", {"teacher": {"static_knowledge": "seen", "mover_knowledge": "constant_velocity"}})

@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import PolicyContract
-from tb3nav.sim.config import SimConfig
-from tb3nav.sim.core import BatchSim
+from tb3nav.core.contract import PolicyContract
+from tb3nav.sim.sim_config import SimConfig
+from tb3nav.sim.batch_sim import BatchSim
 from tb3nav.sim.worlds import GoalRule, MovingCircle, World
 
 LIDAR_X = float(PolicyContract().robot["lidar_x_m"])

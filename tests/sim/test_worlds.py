@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tb3nav.sim.config import SimConfig
-from tb3nav.sim.core import BatchSim
+from tb3nav.sim.sim_config import SimConfig
+from tb3nav.sim.batch_sim import BatchSim
 from tb3nav.sim.goals import GoalSampler, robotis_grid_candidates
 from tb3nav.sim.nav2map import EXAMPLE_MAP, OCCUPIED, FREE, UNKNOWN, classify, load_nav2_map, rasterize_world, write_nav2_map
 from tb3nav.sim.worlds import STAGE4_GOALS, stage_world

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import torch
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 
 NONE, GOAL, COLLISION, TIMEOUT = 0, 1, 2, 3
 

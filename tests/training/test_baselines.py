@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.training.baselines import (
     APFPolicy,
     AStarPolicy,
@@ -79,7 +79,7 @@ def test_apf_repulsion_and_attraction():
 def test_nearest_action_and_shapes():
     apf = APFPolicy(C)
     assert apf.nearest_action(np.array([-9.0, -0.7, 0.1, 0.8, 2.0])).tolist() == [0, 1, 2, 3, 4]
-    from tb3nav.training.config import make_config
+    from tb3nav.training.train_config import make_config
 
     g = APFPolicy(make_config("general").policy_contract())  # (v, w) nearest: a stop, turns in place
     assert g.nearest_action(np.array([0.0, 1.5, 1.5]), np.array([0.0, 0.0, 0.15])).tolist() == [5, 7, 4]
@@ -140,7 +140,7 @@ def test_baselines_on_the_general_action_table(name):
     """The 8 actions (a stop, turns in place) of the general model: each baseline still reaches
     goals in stage 1; with the goal behind, APF turns in place and DWA turns (a moving arc is
     admissible in the open, and DWA takes one before standing)."""
-    from tb3nav.training.config import make_config
+    from tb3nav.training.train_config import make_config
     from tb3nav.training.rollout import run_set
 
     g = make_config("general").policy_contract()
@@ -158,7 +158,7 @@ def test_baselines_on_the_general_action_table(name):
 
 
 def test_dwa_stops_or_turns_in_place_when_no_arc_is_admissible():
-    from tb3nav.training.config import make_config
+    from tb3nav.training.train_config import make_config
 
     g = make_config("general").policy_contract()
     dwa = make_baseline("dwa", g)

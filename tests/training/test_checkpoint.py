@@ -8,7 +8,7 @@ import json
 import pytest
 import torch
 
-from tb3nav.runtime.contract import PolicyContract, StateSpec
+from tb3nav.core.contract import PolicyContract, StateSpec
 from tb3nav.training import checkpoint as ck
 from tb3nav.training.network import NetworkConfig, QNetwork
 

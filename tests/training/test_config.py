@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from tb3nav.runtime.contract import PolicyContract
-from tb3nav.training.config import ConfigError, TrainConfig, load_config_file, make_config, parse_set
+from tb3nav.core.contract import PolicyContract
+from tb3nav.training.train_config import ConfigError, TrainConfig, load_config_file, make_config, parse_set
 
 
 def test_paper_preset_is_table_iv_and_robotis():
@@ -108,8 +108,8 @@ def test_sim_overrides_of_training_fields_are_refused(item, owner):
 
 
 def test_contract_is_typed_and_layers_merge():
-    from tb3nav.runtime.contract import StateSpec
-    from tb3nav.training.config import with_changes
+    from tb3nav.core.contract import StateSpec
+    from tb3nav.training.train_config import with_changes
 
     g = make_config("general")
     assert g.contract.version == 2 and g.contract.state.history_len == 3

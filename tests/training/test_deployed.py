@@ -12,7 +12,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.sim.scenarios import Scenario
 from tb3nav.sim.worlds import GoalRule, MovingCircle, World, stage_world
 from tb3nav.training import rollout as R

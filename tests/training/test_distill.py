@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from tb3nav.training.config import ConfigError
+from tb3nav.training.train_config import ConfigError
 from tb3nav.training.distill import (Dataset, DistillConfig, Distiller, chunk_seed, drive_and_label, label_chunk,
                                      parse_distill_set, student_actions, teacher_share)
 
@@ -114,7 +114,7 @@ class _Spy:
         self.seen: list[tuple] = []
 
     def record(self):
-        task, s = self.env._task, self.sim
+        task, s = self.env.task, self.sim
         self.seen.append((np.array(task.scans[0]), task.geometries[0], float(s.x[0]), float(s.y[0]),
                           float(s.yaw[0]), float(s.goal_x[0]), float(s.goal_y[0])))
 

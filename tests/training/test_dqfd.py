@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from tb3nav.training.config import ConfigError, make_config, parse_set
+from tb3nav.training.train_config import ConfigError, make_config, parse_set
 from tb3nav.training.dqfd import l2_penalty, large_margin_loss, teacher_masks, teacher_share_at
 from tb3nav.training.replay import NO_TEACHER, MixedReplay, ReplayBuffer
 from tb3nav.training.trainer import DeviceError, Learner, Trainer, prepare_run_folder, resolve_device

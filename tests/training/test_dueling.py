@@ -8,7 +8,7 @@ import pytest
 import torch
 
 import tb3nav.training.checkpoint as ck
-from tb3nav.training.config import make_config, parse_set
+from tb3nav.training.train_config import make_config, parse_set
 from tb3nav.training.network import NetworkConfig, QNetwork
 from tb3nav.training.trainer import Trainer, prepare_run_folder
 

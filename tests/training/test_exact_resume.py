@@ -26,7 +26,7 @@ import torch
 
 from tb3nav.cli import main as tb3nav
 from tb3nav.training import checkpoint as ck
-from tb3nav.training.config import ConfigError, make_config, parse_set
+from tb3nav.training.train_config import ConfigError, make_config, parse_set
 from tb3nav.training.lockstep import PER_RUN_FIELDS, LockstepTrainer
 from tb3nav.training.replay import ReplayBuffer
 from tb3nav.training.replay_io import load_replay, save_replay
@@ -99,7 +99,7 @@ def test_a_stopped_and_resumed_paper_run_is_the_uninterrupted_run(tmp_path, run_
 _KILLED = textwrap.dedent("""
     import sys
     from pathlib import Path
-    from tb3nav.training.config import make_config, parse_set
+    from tb3nav.training.train_config import make_config, parse_set
     from tb3nav.training.trainer import Trainer, prepare_run_folder
     prepare_run_folder(Path(sys.argv[1]), resume=False, force=False)
     Trainer(make_config("paper", {"stage": 1}, parse_set(sys.argv[2:])), sys.argv[1], progress=False).run()

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.training.config import make_config, parse_set
+from tb3nav.training.train_config import make_config, parse_set
 from tb3nav.training.trainer import Trainer, prepare_run_folder
 
 TINY = ["total_steps=600", "minutes=0", "train_start=64", "batch_size=32", "hidden=32,32",

@@ -27,7 +27,7 @@ import pytest
 import torch
 
 from tb3nav.training import checkpoint as ck
-from tb3nav.training.config import make_config, parse_set
+from tb3nav.training.train_config import make_config, parse_set
 from tb3nav.training.trainer import Trainer, prepare_run_folder
 
 HERE = Path(__file__).resolve().parent

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from tb3nav.sim.outcomes import OUTCOME_COLLISION, OUTCOME_GOAL, OUTCOME_NONE, OUTCOME_TIMEOUT
-from tb3nav.training.config import make_config, parse_set
+from tb3nav.training.train_config import make_config, parse_set
 from tb3nav.training.replay import NStepFolder, make_transition
 from tb3nav.training.trainer import Learner
 
@@ -105,9 +105,9 @@ def test_the_n_step_discount_is_per_sample():
 
 
 def test_v2_state_clips_the_goal_distance_and_keeps_the_true_one():
-    from tb3nav.runtime.state import build_state_v2, set_goal_part
-    from tb3nav.sim.config import SimConfig
-    from tb3nav.sim.core import BatchSim
+    from tb3nav.core.state import build_state_v2, set_goal_part
+    from tb3nav.sim.sim_config import SimConfig
+    from tb3nav.sim.batch_sim import BatchSim
     from tb3nav.sim.worlds import stage_world
 
     contract = make_config("general").contract

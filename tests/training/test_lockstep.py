@@ -20,7 +20,7 @@ import torch
 
 from tb3nav.sim.multi import LockstepEnvs
 from tb3nav.training import checkpoint as ck
-from tb3nav.training.config import make_config, parse_set
+from tb3nav.training.train_config import make_config, parse_set
 from tb3nav.training.envs import make_train_env, sim_config_for
 from tb3nav.training.lockstep import LockstepError, LockstepTrainer, check_group, group_key
 from tb3nav.training.trainer import Trainer, prepare_run_folder

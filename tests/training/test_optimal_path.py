@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from tb3nav.runtime.global_planner import GridPlanner, PlannerConfig, path_length, segment_free
-from tb3nav.runtime.mapfile import FREE, OCCUPIED, MapGrid
+from tb3nav.core.mapfile import FREE, OCCUPIED, MapGrid
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "benchmarks" / "results" / "general"
@@ -141,7 +141,7 @@ def test_no_stored_success_beats_the_optimal_path() -> None:
     """Every stored success (every policy and condition) drove at least the optimal path less the
     goal tolerance and less OPTIMAL_MARGIN_M x the path's turning (passing a corner at the robot
     radius instead of radius + margin); the optimal path is recomputed from the stored scenarios."""
-    from tb3nav.runtime.contract import PolicyContract
+    from tb3nav.core.contract import PolicyContract
     from tb3nav.training.worldsets import OPTIMAL_MARGIN_M
 
     tol = PolicyContract().goal_tolerance_m

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from tb3nav.training.config import ConfigError, make_config, parse_set
+from tb3nav.training.train_config import ConfigError, make_config, parse_set
 from tb3nav.training.priority import PRIORITY_EPS, PrioritizedReplay, SumTree, beta_at
 from tb3nav.training.replay import ReplayBuffer
 

@@ -9,8 +9,8 @@ import numpy as np
 import torch
 
 from tb3nav.training import checkpoint as ck
-from tb3nav.training.config import make_config, parse_set
-from tb3nav.training.recorder import CSV_FIELDS, RunRecorder, prepare_run_folder
+from tb3nav.training.train_config import make_config, parse_set
+from tb3nav.training.run_recorder import CSV_FIELDS, RunRecorder, prepare_run_folder
 from tb3nav.training.replay import ReplayBuffer
 from tb3nav.training.trainer import Learner
 

@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from tb3nav.training import trainer as trainer_mod
-from tb3nav.training.config import ConfigError, make_config, parse_set
+from tb3nav.training.train_config import ConfigError, make_config, parse_set
 from tb3nav.training.network import QNetwork, lecun_uniform_
 from tb3nav.training.targets import (bootstrap_from_online, keras_fit_batches, keras_rows, robotis_global_step)
 from tb3nav.training.trainer import Learner, Trainer, prepare_run_folder

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from tb3nav.benchmarks import eval_table as ET
-from tb3nav.runtime.contract import PolicyContract
-from tb3nav.sim.config import SimConfig
-from tb3nav.sim.core import LDS02_RANGE_M, LDS02_RAY_COUNT, BatchSim
+from tb3nav.core.contract import PolicyContract
+from tb3nav.sim.sim_config import SimConfig
+from tb3nav.sim.batch_sim import LDS02_RANGE_M, LDS02_RAY_COUNT, BatchSim
 from tb3nav.sim.worlds import stage_world
 
 C = PolicyContract()
@@ -93,7 +93,7 @@ def test_every_condition_builds_a_valid_sim_config(name):
 
 
 def test_dropout_condition_changes_the_observation():
-    from tb3nav.runtime.contract import StateSpec
+    from tb3nav.core.contract import StateSpec
 
     nearest = PolicyContract(state=StateSpec(reduction="nearest"))
 

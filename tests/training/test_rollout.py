@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.sim.nav2map import OFFICE_MAP
 from tb3nav.sim.scenarios import Scenario
 from tb3nav.sim.worlds import stage_world
@@ -26,7 +26,7 @@ V1 = PolicyContract()
 
 
 def general_contract() -> PolicyContract:
-    from tb3nav.training.config import make_config
+    from tb3nav.training.train_config import make_config
 
     return make_config("general").policy_contract()
 

@@ -15,10 +15,10 @@ import pytest
 
 from tests.runtime.conftest import guard_step
 from tb3nav.runtime.safety import SafetyConfig, SafetyGuard
-from tb3nav.sim.core import BatchSim
+from tb3nav.sim.batch_sim import BatchSim
 from tb3nav.sim.outcomes import OUTCOME_GOAL
 from tb3nav.sim.scenarios import Scenario
-from tb3nav.training.config import ConfigError, make_config, parse_set
+from tb3nav.training.train_config import ConfigError, make_config, parse_set
 from tb3nav.training.deployed import DeployedSafety
 from tb3nav.training.envs import make_train_env
 
@@ -74,7 +74,7 @@ class Reference:
 
 def _check_states_from_kept_scans(env, obs):
     """The kept scans are the ones the states were built from (the reduced beams match)."""
-    task, spec = env._task, env.config.contract.state
+    task, spec = env.task, env.config.contract.state
     for i in range(env.num_envs):
         beams = task.sim.reducer.reduce(task.scans[i], task.geometries[i])
         assert np.array_equal(np.minimum(beams, spec.max_range_m).astype(np.float32), obs[i, : spec.num_beams])
@@ -95,7 +95,7 @@ def _drive_and_compare(env, slots, steps, seed, executed, straight_share=0.7):
         expect, before, k = [], [], 0
         for s in slots():
             _check_states_from_kept_scans(s, obs[k: k + s.num_envs])
-            expect.append(refs[id(s)].commands(s._task, lin[a[k: k + s.num_envs]], ang[a[k: k + s.num_envs]]))
+            expect.append(refs[id(s)].commands(s.task, lin[a[k: k + s.num_envs]], ang[a[k: k + s.num_envs]]))
             before.append(s)
             k += s.num_envs
         executed.clear()
@@ -140,7 +140,7 @@ def test_guarded_mixture_executes_the_runtime_rules_commands_across_world_rebuil
 def test_guard_off_builds_no_guard_and_drives_the_policys_commands(executed):
     cfg = make_config("fast", {"stage": 1}, parse_set(TINY + ["num_envs=3"]))
     env = make_train_env(cfg)
-    assert env.guard is None and env._task.scans == [None] * 3
+    assert env.guard is None and env.task.scans == [None] * 3
     lin, ang = cfg.contract.actions.table()
     env.reset(seed=0)
     a = np.array([0, 2, 4])
@@ -204,7 +204,7 @@ def test_a_short_guarded_run_trains_saves_the_field_and_resumes(tmp_path):
     assert isinstance(made[0].guard, DeployedSafety) and sum(made[0].guard.interventions) > 0
     # the run reports the share of its env steps a rule acted on (infos["guard_acted"])
     assert s1["guard_acted_share"] == sum(made[0].guard.interventions) / s1["counters"]["env_steps"]
-    from tb3nav.training.config import TrainConfig, with_changes
+    from tb3nav.training.train_config import TrainConfig, with_changes
 
     again = with_changes(TrainConfig.from_dict(saved), total_steps=400)
     assert again.guard is True

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from tb3nav.training import checkpoint as ck
-from tb3nav.training.config import make_config, parse_set
+from tb3nav.training.train_config import make_config, parse_set
 from tb3nav.training.trainer import RunFolderError, Trainer, epsilon_at, prepare_run_folder
 
 HERE = Path(__file__).resolve().parent
@@ -91,7 +91,7 @@ _SCRIPT = textwrap.dedent("""
     import sys
     sys.path.insert(0, {here!r})
     from conftest import ToyVectorEnv
-    from tb3nav.training.config import make_config, parse_set
+    from tb3nav.training.train_config import make_config, parse_set
     from tb3nav.training.trainer import Trainer, prepare_run_folder
     out, resume = sys.argv[1], sys.argv[2] == "1"
     cfg = make_config("fast", {{"stage": 1}}, parse_set({tiny!r} + sys.argv[3:]))
@@ -208,7 +208,7 @@ def test_toy_run_learns_with_n_step_returns(tmp_path, toy_env_factory):
 
 
 def test_n_step_is_checked():
-    from tb3nav.training.config import ConfigError
+    from tb3nav.training.train_config import ConfigError
 
     with pytest.raises(ConfigError, match="n_step"):
         _cfg("n_step=0")

@@ -19,13 +19,13 @@ import torch
 
 from tb3nav.cli import main
 from tb3nav.export.exporter import export_checkpoint
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.runtime.policy import OnnxPolicy
-from tb3nav.runtime.scan import ScanGeometry, ScanReducer
-from tb3nav.runtime.state import ScanHistory, build_state_v2
-from tb3nav.sim.core import LDS02_ANGLE_JITTER_RAD, LDS02_RAY_COUNT, LDS02_REPORTED_RANGE_M
+from tb3nav.core.scan import ScanGeometry, ScanReducer
+from tb3nav.core.state import ScanHistory, build_state_v2
+from tb3nav.sim.batch_sim import LDS02_ANGLE_JITTER_RAD, LDS02_RAY_COUNT, LDS02_REPORTED_RANGE_M
 from tb3nav.training import checkpoint as ck
-from tb3nav.training.config import ConfigError, make_config, parse_set
+from tb3nav.training.train_config import ConfigError, make_config, parse_set
 from tb3nav.training.network import NetworkConfig, QNetwork
 from tb3nav.training.pooling import PoolingError, pool_groups
 from tb3nav.training.trainer import Learner, Trainer, prepare_run_folder
@@ -46,7 +46,7 @@ def _cfg(*extra: str, contract=WIDE, pool=POOL):
 
 
 def lds02_geometry(rng: np.random.Generator) -> ScanGeometry:
-    """A geometry drawn as the simulator's LDS-02 (sim/core.py scan_lds02)."""
+    """A geometry drawn as the simulator's LDS-02 (sim/batch_sim.py scan_lds02)."""
     n = int(rng.integers(LDS02_RAY_COUNT[0], LDS02_RAY_COUNT[1] + 1))
     amin = float(rng.normal(0.0, LDS02_ANGLE_JITTER_RAD))
     amax = 2.0 * math.pi + float(rng.normal(0.0, LDS02_ANGLE_JITTER_RAD))

@@ -21,9 +21,9 @@ FILE = Path(__file__).with_name("teacher_reference.npz")
 
 def reference_runs(make_teacher):
     """{world: (actions (T, N) int64, costs (T, N, A) float64)} of ``make_teacher(sim)``."""
-    from tb3nav.sim.config import SimConfig
-    from tb3nav.sim.core import BatchSim
-    from tb3nav.training.config import make_config
+    from tb3nav.sim.sim_config import SimConfig
+    from tb3nav.sim.batch_sim import BatchSim
+    from tb3nav.training.train_config import make_config
     from tb3nav.training.worldsets import named_set
 
     contract = make_config("general").contract

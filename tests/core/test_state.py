@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import StateSpec
-from tb3nav.runtime.state import (
+from tb3nav.core.contract import StateSpec
+from tb3nav.core.state import (
     build_state,
     check_goal,
     check_pose,

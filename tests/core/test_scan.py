@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import StateSpec
-from tb3nav.runtime.scan import (
+from tb3nav.core.contract import StateSpec
+from tb3nav.core.scan import (
     ScanGeometry,
     ScanReducer,
     clean_ranges,

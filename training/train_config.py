@@ -27,7 +27,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from tb3nav.runtime.contract import REDUCTION_MODES, ContractError, PolicyContract
+from tb3nav.core.contract import REDUCTION_MODES, ContractError, PolicyContract
 from tb3nav.training.envs import check_sim_overrides
 from tb3nav.training.targets import TARGET_RULES
 

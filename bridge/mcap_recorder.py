@@ -53,7 +53,7 @@ class McapRecorder:
         self.count += 1
 
     def write_received(self, rec: Any) -> None:
-        """Record a :class:`tb3nav.bridge.node.Received` (source timestamp when it has one)."""
+        """Record a :class:`tb3nav.bridge.zenoh_node.Received` (source timestamp when it has one)."""
         t = rec.attachment.source_timestamp_ns if rec.attachment is not None else None
         self.write(rec.topic, rec.typename, rec.cdr, t)
 

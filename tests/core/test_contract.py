@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import (
+from tb3nav.core.contract import (
     CONTRACT_VERSION,
     ActionSpec,
     ContractError,

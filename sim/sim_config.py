@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.sim.reward import ProgressRewards
 
 ON_GOAL_MODES = ("reset", "new_goal")

@@ -8,8 +8,8 @@ s), ``path_length`` (m since reset), ``collided`` (last step).
 The LDS-01 model casts ``ScanGeometry.lds01()``'s 360 rays from the lidar mount
 (``contract.robot['lidar_x_m']`` along the robot's x axis), adds Gaussian noise and returns
 0.0 for no return or a range outside [range_min, range_max], like hls_lfcd_lds_driver. The
-state is built with the runtime's own :class:`~tb3nav.runtime.scan.ScanReducer` and
-:func:`~tb3nav.runtime.state.build_state`.
+state is built with the runtime's own :class:`~tb3nav.core.scan.ScanReducer` and
+:func:`~tb3nav.core.state.build_state`.
 
 Time: ``clock`` (N,) s since each env's episode start. With ``SimConfig.lidar_rotating`` or
 ``odom_lag_s`` the sim keeps a motion record (the last ``motion_record`` motion segments per
@@ -28,11 +28,11 @@ from typing import Sequence
 
 import numpy as np
 
-from tb3nav.runtime.contract import PolicyContract
-from tb3nav.runtime.scan import ScanGeometry, ScanReducer
-from tb3nav.runtime.state import ScanHistory, build_state, build_state_v2, goal_distance_heading
+from tb3nav.core.contract import PolicyContract
+from tb3nav.core.scan import ScanGeometry, ScanReducer
+from tb3nav.core.state import ScanHistory, build_state, build_state_v2, goal_distance_heading
 from tb3nav.sim import kernels
-from tb3nav.sim.config import SimConfig
+from tb3nav.sim.sim_config import SimConfig
 from tb3nav.sim.freespace import FreeSpaceSampler, WorldArrays
 from tb3nav.sim.goals import GoalSampler
 from tb3nav.sim.worlds import World
@@ -348,12 +348,9 @@ class BatchSim:
         if float(dt.min()) < 0.0:
             raise ValueError("step_velocity: dt must be >= 0")
         act = self._active if active is None else np.ascontiguousarray(active, dtype=np.bool_)
-        a = self.arrays
         if self.config.timed:
             start = np.stack([self.x, self.y, self.yaw], axis=1)
-        self._step_fn(self.num_envs, self.x, self.y, self.yaw, self.t, self.path_length, v, w, dt,
-                      float(self.config.substep_max_m), self._obst_speed, self.radius_m, a.seg, a.circ,
-                      a.mkind, a.mparam, a.mrad, a.wp, a.wpcum, a.grid, a.gp, act, self.collided)
+        self.drive_poses(self.x, self.y, self.yaw, self.t, self.path_length, v, w, dt, act, self.collided)
         if active is None:
             self.clock += dt
         else:
@@ -361,6 +358,17 @@ class BatchSim:
         if self.config.timed:
             self._record_motion(act, start, v, w, dt)
         return self.collided
+
+    def drive_poses(self, x: np.ndarray, y: np.ndarray, yaw: np.ndarray, t: np.ndarray, path_length: np.ndarray,
+                    v: np.ndarray, w: np.ndarray, dt: np.ndarray, active: np.ndarray, collided: np.ndarray,
+                    step_fn: kernels.Dispatch | None = None) -> None:
+        """The motion kernel of :meth:`step_velocity` on robots whose state arrays (N,) are given
+        (odom frame; m, rad, s): this sim's world, obstacles, radius and sub-step bound. Updates
+        x, y, yaw, t, path_length and collided in place (``LockstepEnvs``: N runs' robots)."""
+        a = self.arrays
+        (step_fn or self._step_fn)(x.shape[0], x, y, yaw, t, path_length, v, w, dt,
+                                   float(self.config.substep_max_m), self._obst_speed, self.radius_m, a.seg,
+                                   a.circ, a.mkind, a.mparam, a.mrad, a.wp, a.wpcum, a.grid, a.gp, active, collided)
 
     def _record_motion(self, act: np.ndarray, start: np.ndarray, v: np.ndarray, w: np.ndarray,
                        dt: np.ndarray) -> None:
@@ -464,11 +472,38 @@ class BatchSim:
                                 self._noise, noff, float(self.config.dr.beam_dropout_prob), self._unif, uoff,
                                 best, out)
             return out
-        self._scan_fn(n, x, y, yaw, t, self.lidar_x_m, a.ray_seg, a.ray_one_sided, a.circ, a.mkind,
-                      a.mparam, a.mrad, a.wp, a.wpcum, a.ray_grid, a.gp, co, so, float(amin), float(inc),
-                      uniform, float(rmin), float(rmax), cull, sigma, self._noise, noff,
-                      float(self.config.dr.beam_dropout_prob), self._unif, uoff, best, out)
+        return self._cast(x, y, yaw, t, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, self._noise, noff, uoff,
+                          best, out, self._scan_fn)
+
+    def _cast(self, x, y, yaw, t, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, noise, noff, uoff, best, out,
+              scan_fn) -> np.ndarray:
+        a = self.arrays
+        scan_fn(x.shape[0], x, y, yaw, t, self.lidar_x_m, a.ray_seg, a.ray_one_sided, a.circ, a.mkind,
+                a.mparam, a.mrad, a.wp, a.wpcum, a.ray_grid, a.gp, co, so, float(amin), float(inc),
+                uniform, float(rmin), float(rmax), cull, sigma, noise, noff,
+                float(self.config.dr.beam_dropout_prob), self._unif, uoff, best, out)
         return out
+
+    @property
+    def noise_table(self) -> np.ndarray:
+        """The range-noise table (unit normal draws) the LDS scans index with random offsets."""
+        return self._noise
+
+    def next_noise_offset(self) -> int:
+        """The next random offset into :attr:`noise_table`, from this sim's RNG (as its own scan draws it)."""
+        return int(self._offsets(1)[0])
+
+    def scan_lds_poses(self, x: np.ndarray, y: np.ndarray, yaw: np.ndarray, t: np.ndarray, sigma: np.ndarray,
+                       noise: np.ndarray, noise_offsets: np.ndarray, best: np.ndarray, out: np.ndarray,
+                       scan_fn: kernels.Dispatch | None = None) -> np.ndarray:
+        """The LDS-01 scan (N, 360) float32 into ``out`` of robots whose state arrays (N,) are given,
+        in this sim's world, with their own range-noise ``sigma`` (m) and offsets into ``noise``
+        (also the dropout draws' offsets): ``LockstepEnvs``' one raycast for N runs."""
+        g = self.geometry
+        cull = g.range_max + _CULL_SIGMAS * self._sigma_max + 1e-6
+        return self._cast(x, y, yaw, t, self._co, self._so, g.angle_min, g.angle_increment, True, g.range_min,
+                          g.range_max, cull, sigma, noise, noise_offsets, noise_offsets, best, out,
+                          scan_fn or self._scan_fn)
 
     def _scan_lds(self, best: np.ndarray | None = None, out: np.ndarray | None = None, rows=None) -> np.ndarray:
         """The LDS-01 scan of all envs (or ``rows``) into ``out`` (default: the internal buffer,

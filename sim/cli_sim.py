@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _config(args):
-    from tb3nav.sim.config import DomainRandomization, SimConfig
+    from tb3nav.sim.sim_config import DomainRandomization, SimConfig
 
     dr = DomainRandomization(random_start=bool(getattr(args, "random_start", False)))
     return SimConfig(stage=args.stage, variant=args.variant, map_yaml=args.map_yaml, dr=dr)
@@ -94,7 +94,7 @@ def main(args: argparse.Namespace) -> int:
     outcome = "running"
     nb = cfg.contract.state.num_beams
     for _ in range(args.steps):
-        obs, r, term, trunc, info = env.step(greedy_action(obs, env._task.dpsi, nb))
+        obs, r, term, trunc, info = env.step(greedy_action(obs, env.task.dpsi, nb))
         traj.append((sim.x[0], sim.y[0]))
         if term or trunc:
             outcome = OUTCOME_NAMES[info["outcome"]]

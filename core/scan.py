@@ -34,7 +34,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from tb3nav.runtime.contract import StateSpec
+from tb3nav.core.contract import StateSpec
 
 TWO_PI = 2.0 * math.pi
 _TINY = float(np.finfo(np.float32).tiny)  # range_min 0: a valid return is > 0

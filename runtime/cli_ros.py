@@ -18,7 +18,7 @@ import json
 import sys
 from typing import Any
 
-from tb3nav.runtime.contract import ROBOT_MODELS
+from tb3nav.core.contract import ROBOT_MODELS
 
 # flag dest -> ROS parameter name (only flags the user gave become overrides).
 _FLAG_PARAMS = {
@@ -151,7 +151,7 @@ def prepare(args: argparse.Namespace, logger: Any = None) -> tuple[dict[str, Any
     except (ValueError, KeyError) as exc:
         raise RunSetupError(f"cannot run {args.model} with this configuration: {exc}") from None
     if overrides.get("map_yaml"):
-        from tb3nav.runtime.mapfile import load_map_grid
+        from tb3nav.core.mapfile import load_map_grid
 
         try:
             load_map_grid(overrides["map_yaml"])
@@ -177,7 +177,7 @@ def main(args: argparse.Namespace) -> int:
         }, indent=2, sort_keys=True))
         return 0
     try:
-        from tb3nav.runtime import node
+        from tb3nav.runtime import rclpy_node as node
     except ImportError as exc:
         print(f"tb3nav run --transport ros: rclpy is not importable ({exc}). Source a ROS 2 Jazzy install "
               f"first (source /opt/ros/jazzy/setup.bash), or use --transport zenoh.", file=sys.stderr)

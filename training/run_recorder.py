@@ -36,10 +36,10 @@ import numpy as np
 import torch
 
 from tb3nav.provenance import atomic_write_text
-from tb3nav.runtime.contract import PolicyContract
+from tb3nav.core.contract import PolicyContract
 from tb3nav.sim.outcomes import OUTCOME_GOAL, OUTCOME_NAMES
 from tb3nav.training import checkpoint as ckpt_io
-from tb3nav.training.config import TrainConfig
+from tb3nav.training.train_config import TrainConfig
 from tb3nav.training.replay import ReplayBuffer
 from tb3nav.training.replay_io import REPLAY_TMP_GLOB, load_replay, remove_stale_replays, save_replay
 

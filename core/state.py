@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from tb3nav.runtime.contract import StateSpec
+from tb3nav.core.contract import StateSpec
 
 TWO_PI = 2.0 * math.pi
 
@@ -62,7 +62,7 @@ def build_state(
 ) -> np.ndarray:
     """The state ``[beams..., distance, heading]`` as float32, shape ``(..., num_beams + 2)``.
 
-    ``beams`` are already reduced and cleaned (see :mod:`tb3nav.runtime.scan`). The goal
+    ``beams`` are already reduced and cleaned (see :mod:`tb3nav.core.scan`). The goal
     distance is clipped to ``[0, spec.goal_distance_clip_m]``. ``out`` may be a preallocated
     array to fill (the hot path reuses one).
     """

@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from tb3nav.runtime.contract import ActionSpec, ContractError, PolicyContract, StateSpec
+from tb3nav.core.contract import ActionSpec, ContractError, PolicyContract, StateSpec
 from tb3nav.runtime.controller import Controller, ControllerConfig
 from tb3nav.runtime.safety import SafetyConfig
-from tb3nav.runtime.scan import ScanGeometry
-from tb3nav.runtime.state import ScanHistory, build_state, build_state_v2
+from tb3nav.core.scan import ScanGeometry
+from tb3nav.core.state import ScanHistory, build_state, build_state_v2
 
 V2 = PolicyContract(
     state=StateSpec(history_len=3, extras=("prev_linear", "prev_angular")),
@@ -114,8 +114,8 @@ class _Recorder:
 def test_sim_and_controller_build_the_same_v2_states(contract):
     """Same scans, poses and goal: the controller's states equal the simulator's observations,
     bit for bit (today's 24 beams x 3 scans and the 72 x 8 candidate)."""
-    from tb3nav.sim.config import SimConfig
-    from tb3nav.sim.core import BatchSim
+    from tb3nav.sim.sim_config import SimConfig
+    from tb3nav.sim.batch_sim import BatchSim
     from tb3nav.sim.worlds import stage_world
 
     sim = BatchSim(stage_world(2), 1, config=SimConfig(contract=contract), seed=3)
@@ -142,8 +142,8 @@ def test_sim_and_controller_build_the_same_v2_states(contract):
 
 
 def test_controller_resets_history_after_stale_input():
-    from tb3nav.sim.config import SimConfig
-    from tb3nav.sim.core import BatchSim
+    from tb3nav.sim.sim_config import SimConfig
+    from tb3nav.sim.batch_sim import BatchSim
     from tb3nav.sim.worlds import stage_world
 
     sim = BatchSim(stage_world(1), 1, config=SimConfig(contract=V2), seed=1)
