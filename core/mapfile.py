@@ -181,6 +181,12 @@ class MapGrid:
         dx, dy = np.asarray(x, dtype=np.float64) - ox, np.asarray(y, dtype=np.float64) - oy
         return (-s * dx + c * dy) / self.resolution, (c * dx + s * dy) / self.resolution
 
+    def cell_index(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        """(row, col) int64 cells of map-frame points (m), clipped into the grid."""
+        r, c = self.world_to_cell(x, y)
+        h, w = self.state.shape
+        return (np.clip(np.floor(r).astype(np.int64), 0, h - 1), np.clip(np.floor(c).astype(np.int64), 0, w - 1))
+
     def cell_centre(self, rows, cols) -> tuple[np.ndarray, np.ndarray]:
         """Map-frame (x, y) of cell centres (m)."""
         ox, oy, oyaw = self.origin
@@ -188,6 +194,15 @@ class MapGrid:
         ly = (np.asarray(rows) + 0.5) * self.resolution
         c, s = math.cos(oyaw), math.sin(oyaw)
         return ox + c * lx - s * ly, oy + s * lx + c * ly
+
+
+def grid_centres(rows: int, cols: int, resolution: float, x0: float, y0: float) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) x and y (m) of the cell centres of a yaw-0 grid with origin (x0, y0), in
+    :class:`MapGrid`'s convention (a rasteriser's sample points)."""
+    g = MapGrid(np.zeros((rows, cols), dtype=np.uint8), float(resolution), (x0, y0, 0.0), "", {})
+    cx, _ = g.cell_centre(np.zeros(cols), np.arange(cols))
+    _, cy = g.cell_centre(np.arange(rows), np.zeros(rows))
+    return np.meshgrid(cx, cy)
 
 
 def load_map_grid(yaml_path: str | Path) -> MapGrid:

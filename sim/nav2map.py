@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tb3nav.core.mapfile import FREE, MODES, OCCUPIED, UNKNOWN, MapGrid, classify, load_map_grid, read_map_yaml
+from tb3nav.core.mapfile import (FREE, MODES, OCCUPIED, UNKNOWN, MapGrid, classify, grid_centres, load_map_grid,
+                                 read_map_yaml)
 from tb3nav.sim.worlds import GoalRule, MovingCircle, World, stage_world
 
 __all__ = ["FREE", "OCCUPIED", "UNKNOWN", "MODES", "classify", "read_map_yaml", "read_moving", "load_nav2_map",
@@ -165,9 +166,7 @@ def rasterize_world(world: World, resolution: float, margin_m: float = 0.25) -> 
     x0, y0 = xmin - margin_m, ymin - margin_m
     cols = int(math.ceil((xmax - xmin + 2 * margin_m) / resolution))
     rows = int(math.ceil((ymax - ymin + 2 * margin_m) / resolution))
-    cx = x0 + (np.arange(cols) + 0.5) * resolution
-    cy = y0 + (np.arange(rows) + 0.5) * resolution
-    px, py = np.meshgrid(cx, cy)  # (rows, cols)
+    px, py = grid_centres(rows, cols, resolution, x0, y0)  # (rows, cols)
     state = np.full((rows, cols), UNKNOWN, dtype=np.uint8)
     inside = (px > xmin) & (px < xmax) & (py > ymin) & (py < ymax)
     state[inside] = FREE

@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
+from tb3nav.core.mapfile import FREE, OCCUPIED, MapGrid, grid_centres
 from tb3nav.sim.freespace import WorldArrays
 from tb3nav.sim.worlds import World, static_world
 
@@ -35,17 +37,20 @@ class ClearanceRaster:
     def shape(self) -> tuple[int, int]:
         return tuple(self.blocked.shape)  # type: ignore[return-value]
 
+    @cached_property
+    def grid(self) -> MapGrid:
+        """The raster as the project's grid (``blocked`` -> OCCUPIED, origin (x0, y0), yaw 0):
+        its cell convention is this raster's."""
+        return MapGrid(np.where(self.blocked, OCCUPIED, FREE).astype(np.uint8), self.resolution,
+                       (self.x0, self.y0, 0.0), "clearance raster", {})
+
     def cell_of(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(row, col) int arrays of world points (clipped into the map)."""
-        h, w = self.blocked.shape
-        col = np.clip(np.floor((np.asarray(x) - self.x0) / self.resolution).astype(np.int64), 0, w - 1)
-        row = np.clip(np.floor((np.asarray(y) - self.y0) / self.resolution).astype(np.int64), 0, h - 1)
-        return row, col
+        """(row, col) int arrays of world points (clipped into the map): ``MapGrid.cell_index``."""
+        return self.grid.cell_index(x, y)
 
     def centre_of(self, row: np.ndarray, col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World (x, y) of cell centres."""
-        return (self.x0 + (np.asarray(col) + 0.5) * self.resolution,
-                self.y0 + (np.asarray(row) + 0.5) * self.resolution)
+        """World (x, y) of cell centres: ``MapGrid.cell_centre``."""
+        return self.grid.cell_centre(row, col)
 
 
 def _cells(world: World, resolution: float) -> tuple[np.ndarray, np.ndarray, float, float, np.ndarray]:
@@ -58,9 +63,7 @@ def _cells(world: World, resolution: float) -> tuple[np.ndarray, np.ndarray, flo
     h = int(math.ceil((ymax - ymin) / resolution))
     x0 = 0.5 * (xmin + xmax) - 0.5 * w * resolution
     y0 = 0.5 * (ymin + ymax) - 0.5 * h * resolution
-    cx = x0 + (np.arange(w) + 0.5) * resolution
-    cy = y0 + (np.arange(h) + 0.5) * resolution
-    gx, gy = np.meshgrid(cx, cy)
+    gx, gy = grid_centres(h, w, resolution, x0, y0)
     outside = (gx < xmin) | (gx > xmax) | (gy < ymin) | (gy > ymax)
     return gx, gy, float(x0), float(y0), outside
 

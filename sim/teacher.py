@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from tb3nav.core.contract import PolicyContract
+from tb3nav.core.unicycle import arc_step
 from tb3nav.sim import teacher_kernels as tk
 from tb3nav.sim.kernels import INF
 from tb3nav.sim import kernels
@@ -152,14 +153,7 @@ def primitives(linears: np.ndarray, omegas: np.ndarray, period_s: float, horizon
         x = y = th = 0.0
         for k in range(ns):
             v, w = float(linears[seq[k // samples_per_step]]), float(omegas[seq[k // samples_per_step]])
-            if abs(w) > 1e-9:
-                th1 = th + w * h
-                x += v / w * (math.sin(th1) - math.sin(th))
-                y -= v / w * (math.cos(th1) - math.cos(th))
-                th = th1
-            else:
-                x += v * h * math.cos(th)
-                y += v * h * math.sin(th)
+            x, y, th = arc_step(x, y, th, v, w, h)
             px[p, k], py[p, k], pth[p, k] = x, y, th
     return first, px, py, pth
 

@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from tb3nav.core.contract import PolicyContract
+from tb3nav.core.unicycle import arc_from_origin
 
 TUNING_FILE = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "baseline_tuning.json"
 
@@ -68,12 +69,7 @@ def arcs(omegas: np.ndarray, linear, horizon_s: float, dt_s: float) -> tuple[np.
     t = dt_s * np.arange(1, k + 1)
     w = np.asarray(omegas, dtype=np.float64)[:, None]
     v = np.broadcast_to(np.asarray(linear, dtype=np.float64), w.shape[:1])[:, None]
-    th = w * t[None, :]
-    small = np.abs(w) < 1e-9
-    ws = np.where(small, 1.0, w)
-    x = np.where(small, v * t[None, :], v / ws * np.sin(th))
-    y = np.where(small, 0.0, v / ws * (1.0 - np.cos(th)))
-    return x, y, th
+    return arc_from_origin(v, w, t[None, :])
 
 
 def action_set(contract: PolicyContract) -> str:

@@ -26,6 +26,7 @@ import numpy as np
 
 from tb3nav.runtime.rules.base import CommandRule, SafetyContext
 from tb3nav.core.scan import ScanGeometry, ScanReading, read_scan
+from tb3nav.core.unicycle import arc_from_origin
 
 COLLISION_STOP = "collision_stop"
 COLLISION_SHIELD = "collision_shield"
@@ -169,10 +170,7 @@ class CollisionArcRule(CommandRule):
             k = max(2, int(math.ceil(abs(linear) * horizon / 0.005)))
             t = np.linspace(horizon / k, horizon, k)
             arc = np.empty(k, dtype=np.complex128)
-            if abs(angular) > 1e-6:
-                arc.real, arc.imag = linear / angular * np.sin(angular * t), linear / angular * (1.0 - np.cos(angular * t))
-            else:
-                arc.real, arc.imag = linear * t, 0.0
+            arc.real, arc.imag, _ = arc_from_origin(linear, angular, t, straight_eps=1e-6)
             arc = arc[:, None]  # (k, 1): broadcasts against the points
             if len(self._arcs) < 64:  # the contract's few commands; bounded for odd callers
                 self._arcs[key] = arc
