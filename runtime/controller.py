@@ -11,7 +11,6 @@ are in the odom frame (m, rad). The per-scan pipeline: docs/architecture.md, "Th
 from __future__ import annotations
 
 import logging
-import math
 import time
 from typing import Any, NamedTuple
 
@@ -29,6 +28,7 @@ from tb3nav.core.scan import ScanGeometry, ScanReducer
 from tb3nav.runtime.status import (  # noqa: F401 - re-exported: the controller's vocabulary
     BAD_ODOM, BAD_SCAN, FAULT_STATES, GOAL_DISTANCE_CLIPPED, GOAL_REFUSED, INTERNAL_ERROR, ODOM_STAMP_BACKWARDS,
     ODOM_STAMP_SKEW, PATH_REFUSED, SCAN_STAMP_BACKWARDS, SCAN_STAMP_SKEW, STATES, ZERO, Command, ControlOutput, Status,
+    StatusBoard,
 )
 from tb3nav.core.state import check_goal, check_pose, goal_distance_heading
 
@@ -74,17 +74,11 @@ class Controller:
         self._idle_sent = False
         self._stopped = False
         self._odom_frames: set[str] = set()
-        self._last_log: dict[str, float] = {}
         self._policy_cmd: tuple[float, float] = (0.0, 0.0)  # its command before the guard
         self._pending: _Pending | None = None  # the current scan's proposal, besides its command
         self._last_cmd: Command = ZERO
-        self.counters: dict[str, int] = {
-            "scans": 0, "odoms": 0, "goals": 0, "commands": 0, "zero_commands": 0,
-            "rejected_scans": 0, "rejected_odoms": 0, "refused_goals": 0, "errors": 0,
-            "stale": 0, "collision_stops": 0, "clamps": 0, "goal_clips": 0, "reached": 0,
-            "decimated": 0, "open_space_slow": 0, "frozen": 0, "lidar_failed": 0, "lidar_unproven": 0,
-            "lidar_paused": 0, "odom_frozen": 0, "stuck": 0,
-        }
+        self.board = StatusBoard(self.log, self.robot_model)
+        self.counters = self.board.counters
         self.status = Status(state="idle", robot_model=self.robot_model, message="no goal",
                              counters=dict(self.counters))
 
@@ -144,20 +138,17 @@ class Controller:
 
     def clear_goal(self, now: float | None = None, message: str = "goal cleared") -> ControlOutput:
         """Cancel the goal; returns a zero command (state idle)."""
-        self.path = None
-        self._goal = None
-        self._reached = False
-        self._idle_sent = True
+        self._drop_goal()
         return self._zero("idle", now, message=message)
+
+    def _drop_goal(self) -> None:
+        self._goal, self.path, self._reached, self._idle_sent = None, None, False, True
 
     def refuse_goal(self, reason: str, now: float | None, event: str = GOAL_REFUSED) -> ControlOutput:
         """Refuse a goal (``event`` names why in the status): the current goal is cancelled, zero command."""
         self.counters["refused_goals"] += 1
-        self._warn(f"tb3nav: goal refused: {reason}; current goal cancelled, stopping", key=event)
-        self._goal = None
-        self.path = None
-        self._reached = False
-        self._idle_sent = True
+        self.board.warn(f"tb3nav: goal refused: {reason}; current goal cancelled, stopping", key=event)
+        self._drop_goal()
         return self._zero("idle", now, interventions=[event], message=f"goal refused: {reason}")
 
     # ---- odometry -------------------------------------------------------------------
@@ -176,7 +167,7 @@ class Controller:
             return self._reject("odom", BAD_ODOM, str(exc), now)
         pose = (float(x), float(y), float(yaw))
         step = self.guard.on_odom(pose, stamp, now, driving=self._goal is not None and not self._reached)
-        self._logs(step.logs)
+        self.board.logs(step.logs)
         if step.outcome == REJECTED:
             return self._reject("odom", step.event, step.message, now, record=False)
         if step.frozen:
@@ -212,7 +203,7 @@ class Controller:
         step = self.guard.step(scan, stamp, now, propose=lambda: self._propose(scan, stamp),
                                driving=self._goal is not None and not self._reached,
                                on_new=lambda reset: self.input.new_scan(stamp, reset))
-        self._logs(step.logs)
+        self.board.logs(step.logs)
         if step.frozen:
             self.counters["frozen"] += 1
         if step.outcome == REJECTED:
@@ -226,7 +217,7 @@ class Controller:
             return self._zero(p.state, now, record=False, **p.fields)
         interventions = [*p.interventions, *step.names]
         if interventions:
-            self._count_interventions(interventions)
+            self.board.count_interventions(interventions)
         command = Command(step.linear, step.angular)
         fields = dict(p.fields)
         if p.times is None:  # a decimated scan: the held command re-checked; publish only a change
@@ -279,7 +270,7 @@ class Controller:
             self.counters["goal_clips"] += 1
         gap = self.input.build(scan.beams, dist, head, stamp)
         if gap:
-            self._warn(gap, key="history_gap")
+            self.board.warn(gap, key="history_gap")
         t2 = time.perf_counter_ns()
         action = int(self.policy.act(self.input.state))
         t3 = time.perf_counter_ns()
@@ -370,17 +361,8 @@ class Controller:
         return self.guard.ctx.pose
 
     # ---- internals ------------------------------------------------------------------
-    def _status(
-        self, state: str, now: float | None, *, distance: float | None = None, heading: float | None = None,
-        action: int | None = None, command: Command = ZERO, interventions: list[str] | None = None,
-        message: str = "", timings: dict[str, float] | None = None, rule: str = "",
-    ) -> Status:
-        return Status(
-            state=state, stamp=now, goal=self._goal, distance_m=distance, heading_rad=heading,
-            action=action, command=(command.linear_m_s, command.angular_rad_s),
-            interventions=interventions or [], rule=rule, message=message, timings_us=timings or {},
-            counters=dict(self.counters), robot_model=self.robot_model,
-        )
+    def _status(self, state: str, now: float | None, **kw: Any) -> Status:
+        return self.board.status(state, now, self._goal, **kw)
 
     def _zero(self, state: str, now: float | None, record: bool = True, **kw: Any) -> ControlOutput:
         """A zero command and its status; ``record``: tell the guard it was sent (False: the guard
@@ -399,15 +381,14 @@ class Controller:
         names = [n for v in stops for n in v.rule.split(",")]
         key = first.state if first.state in self.counters else "stale"
         self.counters[key] += 1
-        self._warn(f"tb3nav: {first.message}: zero command", key=first.rule)
+        self.board.warn(f"tb3nav: {first.message}: zero command", key=first.rule)
         if any(v.drop_goal for v in stops):
-            self._goal, self.path, self._reached = None, None, False
-            self._idle_sent = True
+            self._drop_goal()
         return self._zero(first.state, now, record, interventions=names, message=first.message, rule=first.rule)
 
     def _reject(self, kind: str, event: str, reason: str, now: float | None, record: bool = True) -> ControlOutput:
         self.counters["rejected_scans" if kind == "scan" else "rejected_odoms"] += 1
-        self._warn(f"tb3nav: {kind} rejected: {reason}: zero command", key=event)
+        self.board.warn(f"tb3nav: {kind} rejected: {reason}: zero command", key=event)
         state = "stale" if event in (SCAN_STAMP_BACKWARDS, ODOM_STAMP_BACKWARDS) else "error"
         return self._zero(state, now, record, interventions=[event], message=f"{kind} rejected: {reason}", rule=event)
 
@@ -417,30 +398,5 @@ class Controller:
             event, text = BAD_SCAN, f"scan rejected: {exc}"
         else:
             event, text = INTERNAL_ERROR, f"internal error in on_scan: {type(exc).__name__}: {exc}"
-        self._warn(f"tb3nav: {text}: zero command", key=event, error=True)
+        self.board.warn(f"tb3nav: {text}: zero command", key=event, error=True)
         return self._zero("error", now, interventions=[event], message=text)
-
-    def _count_interventions(self, interventions: list[str]) -> None:
-        for name in interventions:
-            if name == "collision_stop":
-                self.counters["collision_stops"] += 1
-            elif name.startswith("clamp_"):
-                self.counters["clamps"] += 1
-            elif name == "open_space_slow":
-                self.counters["open_space_slow"] += 1
-
-    def _logs(self, lines: list[tuple[str, str, str]]) -> None:
-        """The guard's log lines: info, or a warning (at most once per second per key)."""
-        for level, key, text in lines:
-            if level == "warning":
-                self._warn(text, key=key)
-            else:
-                self.log.info(text)
-
-    def _warn(self, text: str, key: str, error: bool = False) -> None:
-        """Log, at most once per second per key (a 5 Hz fault does not flood the log)."""
-        t = time.monotonic()
-        if t - self._last_log.get(key, -math.inf) < 1.0:
-            return
-        self._last_log[key] = t
-        (self.log.error if error else self.log.warning)(text)

@@ -7,6 +7,7 @@ names are stable strings of the status JSON (the safety rules' names are in :mod
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -24,6 +25,12 @@ GOAL_DISTANCE_CLIPPED = "goal_distance_clipped"
 GOAL_REFUSED = "goal_refused"
 PATH_REFUSED = "path_refused"
 INTERNAL_ERROR = "internal_error"
+
+# The controller's cumulative counters (status JSON ``counters``).
+COUNTERS = ("scans", "odoms", "goals", "commands", "zero_commands", "rejected_scans", "rejected_odoms",
+            "refused_goals", "errors", "stale", "collision_stops", "clamps", "goal_clips", "reached", "decimated",
+            "open_space_slow", "frozen", "lidar_failed", "lidar_unproven", "lidar_paused", "odom_frozen", "stuck")
+
 
 @dataclass(frozen=True)
 class Command:
@@ -106,3 +113,48 @@ class ControlOutput(NamedTuple):
 
     command: Command
     status: Status
+
+
+class StatusBoard:
+    """The controller's counters, the statuses it builds from them, and its log: warnings at most
+    once per second per key (a 5 Hz fault does not flood the log)."""
+
+    def __init__(self, log: Any, robot_model: str) -> None:
+        self.log, self.robot_model = log, robot_model
+        self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
+        self._last_log: dict[str, float] = {}
+
+    def status(self, state: str, now: float | None, goal: tuple[float, float] | None, *,
+               distance: float | None = None, heading: float | None = None, action: int | None = None,
+               command: Command = ZERO, interventions: list[str] | None = None, message: str = "",
+               timings: dict[str, float] | None = None, rule: str = "") -> Status:
+        """A status with a snapshot of the counters."""
+        return Status(state=state, stamp=now, goal=goal, distance_m=distance, heading_rad=heading, action=action,
+                      command=(command.linear_m_s, command.angular_rad_s), interventions=interventions or [],
+                      rule=rule, message=message, timings_us=timings or {}, counters=dict(self.counters),
+                      robot_model=self.robot_model)
+
+    def count_interventions(self, interventions: list[str]) -> None:
+        for name in interventions:
+            if name == "collision_stop":
+                self.counters["collision_stops"] += 1
+            elif name.startswith("clamp_"):
+                self.counters["clamps"] += 1
+            elif name == "open_space_slow":
+                self.counters["open_space_slow"] += 1
+
+    def logs(self, lines: list[tuple[str, str, str]]) -> None:
+        """The guard's log lines: info, or a (rate-limited) warning."""
+        for level, key, text in lines:
+            if level == "warning":
+                self.warn(text, key=key)
+            else:
+                self.log.info(text)
+
+    def warn(self, text: str, key: str, error: bool = False) -> None:
+        """A warning (an error with ``error``), at most once per second per key."""
+        t = time.monotonic()
+        if t - self._last_log.get(key, -math.inf) < 1.0:
+            return
+        self._last_log[key] = t
+        (self.log.error if error else self.log.warning)(text)
