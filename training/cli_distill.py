@@ -29,6 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "on the whole dataset, learning rate on a cosine to 0 -> refit-UPDATES.pt")
     parser.add_argument("--refit-label", choices=("hard", "soft"), default=None,
                         help="the refit's label mode (default: the run's); writes refit-LABEL-UPDATES.pt")
+    parser.add_argument("--refit-temperature", type=float, default=None, metavar="M",
+                        help="the refit's soft-label temperature in m of primitive cost (default: the run's); "
+                             "writes refit-soft-tM-UPDATES.pt")
     parser.add_argument("--q-head", default=None, metavar="NAME.pt",
                         help="write NAME-qhead.pt next to --out's NAME.pt: the student's output layer mapped onto the "
                              "reward scale (Q = q-scale x logit + q-offset), the start of a Double DQN fine-tune "
@@ -76,6 +79,10 @@ def main(args: argparse.Namespace) -> int:
         return 2
     report = d.run()
     if args.refit > 0:
-        d.refit(int(args.refit), args.refit_label)
+        try:
+            d.refit(int(args.refit), args.refit_label, args.refit_temperature)
+        except ConfigError as exc:
+            print(f"tb3nav distill: {exc}", file=sys.stderr)
+            return 2
     print(json.dumps(report["summary"], indent=1))
     return 0

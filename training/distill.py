@@ -617,11 +617,13 @@ class Distiller:
         self.log(f"done: {s}")
         return self.report
 
-    def refit(self, updates: int, label: str | None = None) -> Path:
+    def refit(self, updates: int, label: str | None = None, temperature_m: float | None = None) -> Path:
         """After the run: ``updates`` more updates of ``final.pt`` on the whole aggregated dataset
         with the learning rate decayed on a cosine from ``lr`` to 0 (DAgger's last fit on the
-        aggregate); seeded (round index ``rounds + 1``). ``label``: the loss's label mode (None:
-        the run's). Writes ``refit-<updates>.pt`` (``refit-<label>-<updates>.pt`` for another mode)."""
+        aggregate); seeded (round index ``rounds + 1``). ``label`` / ``temperature_m``: the loss's
+        label mode and soft-label temperature (None: the run's; the stored costs give any soft
+        label without relabelling). Writes ``refit-<updates>.pt``, ``refit-<label>-<updates>.pt``
+        for another mode, ``refit-<label>-t<temperature>-<updates>.pt`` for another temperature."""
         import math
 
         import torch
@@ -631,6 +633,13 @@ class Distiller:
         dc = self.dcfg if label in (None, self.dcfg.label) else dataclasses.replace(self.dcfg, label=label)
         if dc.label not in LABEL_MODES:
             raise ConfigError(f"refit label: {dc.label!r} is not one of {list(LABEL_MODES)}")
+        other_t = temperature_m is not None and float(temperature_m) != dc.soft_temperature_m
+        if other_t:
+            if not (float(temperature_m) > 0 and math.isfinite(float(temperature_m))):
+                raise ConfigError(f"refit temperature: must be > 0 m, got {temperature_m!r}")
+            if dc.label != "soft":
+                raise ConfigError("refit temperature: only soft labels have one (--refit-label soft)")
+            dc = dataclasses.replace(dc, soft_temperature_m=float(temperature_m))
         if not (self.out / "final.pt").exists():
             raise RuntimeError(f"{self.out}: no final.pt to refit (finish the run first)")
         torch.set_num_threads(dc.torch_threads)
@@ -654,7 +663,8 @@ class Distiller:
         wall = time.perf_counter() - t0
         for g in opt.param_groups:
             g["lr"] = dc.lr
-        name = f"{updates}" if dc.label == self.dcfg.label else f"{dc.label}-{updates}"
+        name = f"{updates}" if dc.label == self.dcfg.label and not other_t else (
+            f"{dc.label}-t{dc.soft_temperature_m:g}-{updates}" if other_t else f"{dc.label}-{updates}")
         path = self.out / f"refit-{name}.pt"
         save_checkpoint(path, _checkpoint(dc, self.cfg, net, opt, {"round": dc.rounds, "refit_updates": updates}))
         acc = [self.accuracy(net, q) for q in range(dc.rounds + 1)]

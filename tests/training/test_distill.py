@@ -320,6 +320,16 @@ def test_cli_runs_resumes_and_refuses_a_changed_config(tmp_path, capsys):
     assert any(not bool((b[k] == c[k]).all()) for k in b)
     rep = json.loads((out / "report.json").read_text())
     assert set(rep["refits"]) == {"5", "soft-5"} and rep["refits"]["soft-5"]["mean_loss_last_segment"] != rep["refits"]["5"]["mean_loss_last_segment"]
+    # a soft refit at another temperature (the stored costs, no relabelling): its own file, another loss
+    assert main(["distill", "--out", str(out), "--workers", "0", "--resume", "--refit", "5", "--refit-label", "soft",
+                 "--refit-temperature", "0.5"]) == 0
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["refits"]["soft-t0.5-5"]["mean_loss_last_segment"] != rep["refits"]["soft-5"]["mean_loss_last_segment"]
+    assert (out / "refit-soft-t0.5-5.pt").exists()
+    assert main(["distill", "--out", str(out), "--workers", "0", "--resume", "--refit", "5", "--refit-label", "soft",
+                 "--refit-temperature", "0"]) == 2
+    assert main(["distill", "--out", str(out), "--workers", "0", "--resume", "--refit", "5",
+                 "--refit-temperature", "0.5"]) == 2  # the run's labels are hard: no temperature
     assert json.loads((out / "config.json").read_text())["distill"]["label"] == "hard"
     assert "already holds a run" in capsys.readouterr().err
 
