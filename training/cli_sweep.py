@@ -71,24 +71,9 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
 
 
 def _load_spec_file(path: Path) -> dict:
-    import json
+    from tb3nav.training.train_config import read_mapping_file
 
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise SweepError(f"--spec {path}: cannot read ({exc.strerror or exc})") from None
-    try:
-        if path.suffix.lower() in (".yaml", ".yml"):
-            import yaml
-
-            data = yaml.safe_load(text)
-        else:
-            data = json.loads(text)
-    except Exception as exc:
-        raise SweepError(f"--spec {path}: cannot parse ({exc})") from None
-    if not isinstance(data, dict):
-        raise SweepError(f"--spec {path}: expected a mapping")
-    return data
+    return read_mapping_file(path, "--spec", SweepError)
 
 
 def main(args: argparse.Namespace) -> int:

@@ -579,13 +579,15 @@ GENERAL_CONTRACT: dict[str, Any] = {
 }
 
 
-def load_config_file(path: str | Path) -> dict[str, Any]:
-    """A mapping of config fields from a JSON or YAML file (checked keys)."""
+def read_mapping_file(path: str | Path, flag: str, error: type[Exception] = ConfigError,
+                      what: str = "a mapping") -> dict[str, Any]:
+    """The mapping in a JSON or YAML file (by suffix); ``error`` naming ``flag`` and the file when it
+    cannot be read or parsed or is not ``what``."""
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
-        raise ConfigError(f"--config {path}: cannot read ({exc.strerror or exc})") from None
+        raise error(f"{flag} {path}: cannot read ({exc.strerror or exc})") from None
     try:
         if path.suffix.lower() in (".yaml", ".yml"):
             import yaml
@@ -594,9 +596,15 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
         else:
             data = json.loads(text)
     except Exception as exc:
-        raise ConfigError(f"--config {path}: cannot parse ({exc})") from None
+        raise error(f"{flag} {path}: cannot parse ({exc})") from None
     if not isinstance(data, dict):
-        raise ConfigError(f"--config {path}: expected a mapping of config fields")
+        raise error(f"{flag} {path}: expected {what}")
+    return data
+
+
+def load_config_file(path: str | Path) -> dict[str, Any]:
+    """A mapping of config fields from a JSON or YAML file (checked keys)."""
+    data = read_mapping_file(path, "--config", what="a mapping of config fields")
     try:
         return coerce_fields(data)
     except ConfigError as exc:
