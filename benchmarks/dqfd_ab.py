@@ -74,7 +74,8 @@ def distill_record(path: Path, ck: dict[str, Any], cfg: dict[str, Any]) -> dict[
     s = summary.get("summary", {})
     wall = float(s.get("label_wall_s", 0.0)) + float(s.get("train_wall_s", 0.0)) + float((fit or {}).get("train_wall_s", 0.0))
     teacher = cfg.get("teacher") or {}
-    return {"distill": {"label": dc["label"], "rounds": int(c.get("round", dc["rounds"])), "beta_p": dc["beta_p"],
+    return {"distill": {"label": dc["label"], "soft_temperature_m": dc.get("soft_temperature_m"),
+                        "rounds": int(c.get("round", dc["rounds"])), "beta_p": dc["beta_p"],
                         "noise_prob": dc["noise_prob"], "final_fit_updates": c.get("refit_updates", 0),
                         "teacher": {k: teacher.get(k, "map" if k == "static_knowledge" else "future")
                                     for k in ("static_knowledge", "mover_knowledge")},
