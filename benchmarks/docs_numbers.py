@@ -395,8 +395,9 @@ def _render_ab(d: dict[str, Any], name: str, recipe: Callable[[dict[str, Any]], 
     for deployed, ref in refs.items():
         if ref is not None:
             how = "as deployed, " if deployed else ""
-            rows.append(f"| shipped `models/general.pt`{' as deployed' if deployed else ''} | the reference, {how}"
-                        f"scored in the same call | - | - | - | {cells(ref)} | {ref['score']:.3f} | 0 |")
+            rows.append(f"| shipped `{d['reference']['checkpoint']}`{' as deployed' if deployed else ''} | the "
+                        f"reference (the shipped model when measured), {how}scored in the same call | - | - | - | "
+                        f"{cells(ref)} | {ref['score']:.3f} | 0 |")
     return "\n".join(rows) + (f"\n\nSuccess / collision (%) per validation set; score = mean success - mean collision; "
                               f"an arm scored as deployed is compared with the shipped model as deployed. "
                               f"{d['note']}\nAssembled by `benchmarks/dqfd_ab.py` (its whole command in "

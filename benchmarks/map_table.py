@@ -22,7 +22,7 @@ RESULTS = Path(__file__).resolve().parent / "results" / "maps"
 MAP = "sim/maps/office.yaml"
 SCENARIOS = "sim/maps/office_scenarios.yaml"
 RUNS = {"general": ("models/general.onnx", ("model", "dwa", "dwa_continuous", "apf", "astar")),
-        "stage2": ("models/stage2.onnx", ("model",))}
+        "stage2": ("models/stage2.onnx", ("model",)), "distilled": ("models/general_distilled.onnx", ("model",))}
 DOC = Path(__file__).resolve().parents[1] / "docs" / "navigation.md"
 PLOT = Path(__file__).resolve().parents[1] / "docs" / "img" / "eval_office.png"
 PLOT_EPISODES = 12

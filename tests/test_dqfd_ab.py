@@ -83,7 +83,7 @@ def test_an_arm_as_deployed_is_compared_with_the_shipped_model_as_deployed(files
     lines = {ln.split(" | ")[0].lstrip("| "): ln for ln in text.splitlines() if ln.startswith("| ")}
     assert lines["alone"].endswith("| 0.700 | -0.100 |")  # against the shipped model alone (0.8)
     assert lines["deployed"].endswith("| 0.600 | +0.100 |")  # against the shipped model as deployed (0.5)
-    assert "shipped `models/general.pt` as deployed" in text
+    assert f"shipped `{ref}` as deployed" in text
 
 
 def test_the_state_ab_reads_each_arms_state_from_its_contract(tmp_path):
