@@ -6,7 +6,7 @@ with the teacher in control of a share ``beta_r = beta_p ** r`` of the env steps
 2011: beta_1 = 1, then p^(i-1); our round 0 is their first iteration). The teacher labels
 EVERY visited state (its action and, per first action, its best primitive cost). The states
 are the env's observations: the policy contract's state, built by the simulator with the
-runtime's functions (``core.state.build_state_v2``), as the controller builds it.
+shared core's functions (``core.state.build_state_v2``), as the controller builds it.
 
 Labelling runs in chunks; chunk ``c`` of round ``r`` is a pure function of (config, r, c, the
 student after round r - 1): its mixture is reset with a seed from (seed, r, c), its noise and
