@@ -137,7 +137,7 @@ def main(args: argparse.Namespace) -> int:
         results["onnxruntime OnnxPolicy.act"] = _time_calls(policy.act, states, args.warmup)
 
         # onnxruntime, naive use: new input array, both outputs, numpy argmax
-        sess = policy._session
+        sess = policy.session
 
         def ort_naive(s):
             q = sess.run(None, {"state": s.reshape(1, -1).astype(np.float32)})[0]

@@ -194,6 +194,11 @@ class OnnxPolicy:
         )
 
     # ---- inference ---------------------------------------------------------------------
+    @property
+    def session(self) -> ort.InferenceSession:
+        """The onnxruntime session (read-only use: benchmarks, inspection)."""
+        return self._session
+
     def act(self, state: np.ndarray) -> int:
         """Greedy action index for one state ``(state_dim,)`` (float32 preferred).
 
