@@ -1,13 +1,9 @@
 """The policy contract: what the policy reads and what its outputs mean, as data.
 
-One :class:`PolicyContract` is shared by the simulator, the trainer, the exporter and the
-robot. It is saved with every run and checkpoint, written into the ONNX model's metadata and
-read back by the runtime, which refuses a model whose contract it cannot honour. No other
-module restates these numbers.
-
-Frames and units: beam angles are in the robot (laser) frame, radians in code, degrees only in
-``beam_angles_deg``; 0 = forward (+x), counter-clockwise positive. Ranges and distances in m,
-velocities in m/s and rad/s, periods in s.
+One :class:`PolicyContract` is shared by the simulator, the trainer, the exporter and the robot
+(saved with every run and checkpoint, in the ONNX metadata; docs/architecture.md). Beam angles:
+robot (laser) frame, 0 = forward (+x), CCW positive, radians in code and degrees only in
+``beam_angles_deg``; ranges and distances in m, velocities in m/s and rad/s, periods in s.
 """
 
 from __future__ import annotations
@@ -62,24 +58,13 @@ def _default_beam_angles() -> tuple[float, ...]:
 
 @dataclass(frozen=True)
 class StateSpec:
-    """The policy input.
+    """The policy input (layouts v1 and v2: docs/architecture.md, "The policy contract").
 
-    v1 (the paper, 26-D): ``[24 ranges (m), goal distance (m), goal heading (rad)]``.
-    v2: ``[ranges of the newest scan, ranges one control period earlier, ..., (history_len
-    scans, newest first), goal distance (m), goal heading (rad), *extras]`` where extras are
-    ``prev_linear`` (m/s) and ``prev_angular`` (rad/s) of the command sent one period earlier.
-
-    Attributes:
-        beam_angles_deg: beam directions in the robot frame (deg, CCW, 0 = forward).
-        reduction: ``nearest`` (the ray closest to each beam angle, like a 24-sample sensor)
-            or ``sector_min`` (minimum over the sector of width 360/num_beams centred on it).
-        max_range_m: value of "no return" and the clip for valid ranges.
-        cleaning: id of the cleaning rule (see ``CLEANING_RULE_TEXT``).
-        goal_distance_clip_m: goal distance is clipped to [0, this] (the training range).
-        order: the order of the state's parts.
-        history_len: (v2) number of reduced scans in the state, one per control period,
-            newest first (1 = the current scan only, as v1).
-        extras: (v2) parts after the goal heading, a subsequence of ``STATE_EXTRAS``.
+    beam_angles_deg: beam directions (robot frame, deg, CCW, 0 = forward); reduction:
+    ``nearest`` | ``sector_min``; max_range_m: "no return" and the clip of valid ranges (m);
+    cleaning: the cleaning rule's id; goal_distance_clip_m: goal distance clipped to [0, this];
+    order: the parts' order; history_len (v2): reduced scans, one per control period, newest
+    first; extras (v2): parts after the goal heading, a subsequence of ``STATE_EXTRAS``.
     """
 
     beam_angles_deg: tuple[float, ...] = field(default_factory=_default_beam_angles)

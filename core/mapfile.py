@@ -1,16 +1,8 @@
-"""Nav2 map files (map_server YAML + PGM image) for the robot runtime: numpy + PyYAML only.
+"""Nav2 map files (map_server YAML + PGM image) and the project's one grid, :class:`MapGrid`.
 
-The YAML fields follow nav2_map_server: ``image`` (relative to the YAML), ``resolution``
-(m/cell), ``origin`` ``[x, y, yaw]`` (pose of the lower-left pixel in the map frame),
-``negate``, ``occupied_thresh``, ``free_thresh``, ``mode`` (``trinary`` default, ``scale``,
-``raw``). Classification (trinary/scale): ``p = (255 - v) / 255`` (``v / 255`` when negate),
-occupied if ``p > occupied_thresh``, free if ``p < free_thresh``, else unknown; raw: ``v`` is
-the occupancy in percent, 255 (or > 100) unknown. Image row 0 is the top of the map, so rows
-are flipped: grid row 0 is at the origin's y.
-
-PGM images (P5 binary and P2 ASCII, 8 or 16 bit) are read with numpy; other formats (PNG)
-need Pillow, which the simulator extra has and the robot image need not. The simulator's
-:mod:`tb3nav.sim.nav2map` builds its worlds from :func:`load_map_grid`.
+numpy + PyYAML only. The YAML fields and the classification follow nav2_map_server
+(docs/architecture.md, "The scan reduction"); image row 0 is the top of the map, so grid row 0 is at the origin's y.
+PGM (P5/P2, 8 or 16 bit) is read with numpy; PNG needs Pillow (the simulator extra).
 """
 
 from __future__ import annotations

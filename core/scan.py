@@ -1,29 +1,10 @@
-"""Reduce a LaserScan of any geometry to the contract's beams (pure numpy).
+"""Reduce a LaserScan of any geometry to the contract's beams (pure numpy, laser frame, m).
 
-The reduction works by angle, not by index: each beam k of the contract has a direction
-``theta_k`` in the laser frame (0 = forward, CCW). A ray i of the scan points at
-``angle_min + i * angle_increment``. So an LDS-01 (360 rays from 0), an LDS-02 (about 385
-rays, angle_min near 0, varying from scan to scan), Gazebo's 6.28/359 increment and a 240
-degree Hokuyo all land on the same beams.
-
-Modes (``StateSpec.reduction``):
-
-- ``nearest``: the ray whose direction is closest to ``theta_k``, if one lies within half a
-  sector of it (else "no return"). Equivalent to a simulated sensor with 24 samples.
-- ``sector_min``: the minimum cleaned range over the rays in ``[theta_k - w/2, theta_k + w/2)``
-  with ``w = 2*pi / num_beams``; a sector without rays is "no return".
-
-Cleaning (``CLEANING_RULE_TEXT``): 0.0, NaN, +-inf and values outside the sensor's
-[range_min, range_max] mean "no return" and become ``max_range_m``; valid ranges are clipped
-to ``max_range_m``.
-
-Index tables depend only on the geometry (angle_min, angle_increment, N); they are computed
-once per geometry and cached, so the per-scan work is a few vectorised numpy operations.
-The same functions reduce a batch ``(..., N)`` of scans with one geometry (the simulator).
-
-On the robot each scan is read once (:meth:`ScanReducer.read` -> :class:`ScanReading`: the
-cleaned ranges, the valid-return mask, the ray directions and the beams); the sparse-scan
-rule and the safety guard work on that reading instead of reading the ranges again.
+By angle, not index (LDS-01, LDS-02, Gazebo and Hokuyo scans land on the same beams), with
+``nearest`` or ``sector_min`` and the cleaning rule ``CLEANING_RULE_TEXT``; index tables are
+cached per geometry and a batch ``(..., N)`` reduces in one call. On the robot each scan is read
+once (:meth:`ScanReducer.read` -> :class:`ScanReading`). The modes and the cleaning in full:
+docs/architecture.md, "The scan reduction".
 """
 
 from __future__ import annotations
@@ -154,18 +135,10 @@ def ray_units(angle_min: float, angle_increment: float, n: int) -> np.ndarray:
 
 @dataclass(slots=True)
 class ScanReading:
-    """One scan, read once: what the state, the sparse-scan rule and the safety guard use.
-
-    Attributes:
-        geometry: the scan's layout (laser frame).
-        raw: the ranges as received, float32 (m; 0/NaN/inf kept).
-        ranges: the cleaned ranges, float32 (m): no return -> ``max_range_m``, valid clipped to it.
-        valid: bool mask of rays with a valid return (:func:`valid_mask`).
-        valid_count: number of valid rays.
-        unit: each ray's direction in the laser frame, complex ``cos + i sin`` (:func:`ray_units`).
-        ranges_max: the cleaning's ``max_range_m`` (the value of "no return" in ``ranges``).
-        beams: the contract's reduced beams (float32, m), or None if not reduced.
-    """
+    """One scan, read once (the state, the sparse-scan rule and the safety guard use it): its
+    ``geometry``; ``raw`` ranges as received and ``ranges`` cleaned (float32, m; no return ->
+    ``ranges_max``); ``valid`` mask and ``valid_count``; ``unit`` ray directions (complex
+    cos + i sin, laser frame); ``beams``: the contract's reduced beams (m), or None."""
 
     geometry: ScanGeometry
     raw: np.ndarray

@@ -114,17 +114,10 @@ def check_goal(gx: float, gy: float) -> None:
 
 # ---- contract v2: scan history and extras ------------------------------------------------
 class ScanHistory:
-    """The last ``spec.history_len`` reduced scans of N robots, newest first (ring of rows).
-
-    One instance per batch: the simulator holds one for all its envs, the robot one with
-    N = 1, and both build the state through :func:`build_state_v2`. ``push`` adds a scan one
-    control period after the previous one; rows marked by :meth:`reset` (start-up, a new
-    episode, input that went stale) are filled with their next scan in every slot, i.e. the
-    robot is assumed to have stood still before it.
-
-    Attributes:
-        beams: (N, history_len, num_beams) float32, ``beams[:, 0]`` the newest scan (m).
-    """
+    """The last ``spec.history_len`` reduced scans of N robots, newest first: ``beams`` (N,
+    history_len, num_beams) float32 (m). The simulator holds one for all its envs, the robot
+    one with N = 1. ``push`` adds a scan one control period after the last; rows marked by
+    :meth:`reset` (start-up, a new episode, stale input) fill every slot with their next scan."""
 
     def __init__(self, spec: StateSpec, num: int = 1) -> None:
         self.spec = spec

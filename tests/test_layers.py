@@ -54,3 +54,18 @@ def test_module_names_are_unique_in_the_tree() -> None:
             if f.name not in ("__init__.py", "__main__.py") and "__pycache__" not in f.parts:
                 seen.setdefault(f.name, []).append(str(f.relative_to(REPO)))
     assert {n: p for n, p in seen.items() if len(p) > 1} == {}
+
+
+def test_core_docstrings_are_at_most_ten_lines() -> None:
+    """tb3nav.core's docstrings say what and in which units and frames, in at most 10 lines; the
+    reasoning lives in docs/ (docs/architecture.md)."""
+    import ast
+
+    long = []
+    for f in sorted((REPO / "core").rglob("*.py")):
+        tree = ast.parse(f.read_text())
+        for node in [tree, *(n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.ClassDef)))]:
+            doc = ast.get_docstring(node, clean=False)
+            if doc and doc.count("\n") + 1 > 10:
+                long.append(f"{f.relative_to(REPO)}:{getattr(node, 'name', '<module>')}")
+    assert long == []
