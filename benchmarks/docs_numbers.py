@@ -368,8 +368,8 @@ def _distill(a: dict[str, Any]) -> str:
         f" {'-'.join(map(str, d['hidden']))}"
     view = f"{st['beams']} beams x {st['history_len']} scans" if st else "?"
     fit = f", final fit {d['final_fit_updates']:,} updates" if d["final_fit_updates"] else ""
-    temp = d.get("soft_temperature_m")
-    label = f"soft labels at {temp:g} m" if d["label"] == "soft" and temp not in (None, 0.05) else f"{d['label']} labels"
+    temp = d.get("soft_temperature_m")  # absent in records assembled before it was kept
+    label = f"soft labels at {temp:g} m" if d["label"] == "soft" and temp is not None else f"{d['label']} labels"
     return (f"{teacher} teacher -> {net}, {view}{', previous command' if d['extras'] else ''}; {label}"
             f"{' (final fit)' if d['final_fit_updates'] else ''}; DAgger {d['rounds']} rounds, "
             f"{a.get('labels', 0):,} labels{fit}")

@@ -15,8 +15,7 @@ import shlex
 import sys
 from pathlib import Path
 
-MAP = "sim/maps/office.yaml"
-SCENARIOS = "sim/maps/office_scenarios.yaml"
+from tb3nav.benchmarks.map_table import MAP, SCENARIOS
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -182,19 +182,20 @@ class MapGrid:
     def cell_centre(self, rows, cols) -> tuple[np.ndarray, np.ndarray]:
         """Map-frame (x, y) of cell centres (m)."""
         ox, oy, oyaw = self.origin
-        lx = (np.asarray(cols) + 0.5) * self.resolution
-        ly = (np.asarray(rows) + 0.5) * self.resolution
+        lx, ly = _centre_offset(cols, self.resolution), _centre_offset(rows, self.resolution)
         c, s = math.cos(oyaw), math.sin(oyaw)
         return ox + c * lx - s * ly, oy + s * lx + c * ly
+
+
+def _centre_offset(index, resolution: float) -> np.ndarray:
+    """The grid-frame coordinate (m) of the centre of cell ``index`` along one axis."""
+    return (np.asarray(index) + 0.5) * resolution
 
 
 def grid_centres(rows: int, cols: int, resolution: float, x0: float, y0: float) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols) x and y (m) of the cell centres of a yaw-0 grid with origin (x0, y0), in
     :class:`MapGrid`'s convention (a rasteriser's sample points)."""
-    g = MapGrid(np.zeros((rows, cols), dtype=np.uint8), float(resolution), (x0, y0, 0.0), "", {})
-    cx, _ = g.cell_centre(np.zeros(cols), np.arange(cols))
-    _, cy = g.cell_centre(np.arange(rows), np.zeros(rows))
-    return np.meshgrid(cx, cy)
+    return np.meshgrid(x0 + _centre_offset(np.arange(cols), resolution), y0 + _centre_offset(np.arange(rows), resolution))
 
 
 def load_map_grid(yaml_path: str | Path) -> MapGrid:

@@ -33,8 +33,6 @@ from tb3nav.runtime.status import (  # noqa: F401 - re-exported: the controller'
 from tb3nav.core.state import check_goal, check_pose, goal_distance_heading
 
 
-
-
 class _Pending(NamedTuple):
     """What a scan's proposal decided besides its command: the state ("driving", "idle",
     "reached"), status fields, interventions of its own, and the policy's stage clock (ns; None:
@@ -79,8 +77,7 @@ class Controller:
         self._last_cmd: Command = ZERO
         self.board = StatusBoard(self.log, self.robot_model)
         self.counters = self.board.counters
-        self.status = Status(state="idle", robot_model=self.robot_model, message="no goal",
-                             counters=dict(self.counters))
+        self.status = self.board.status("idle", None, None, message="no goal")
 
     # ---- goals ----------------------------------------------------------------------
     @property

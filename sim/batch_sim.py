@@ -462,25 +462,28 @@ class BatchSim:
         n = x.shape[0]
         noff = self._offsets(n)
         uoff = self._offsets(n) if self._unif.shape[0] > 1 else noff
-        cull = rmax + _CULL_SIGMAS * self._sigma_max + 1e-6
         a = self.arrays
         if self.config.lidar_rotating:
             rec, cnt = (self._rec, self._rec_n) if rows is None else (self._rec[rows], self._rec_n[rows])
             self._scan_timed_fn(n, x, y, yaw, t, self.lidar_x_m, a.ray_seg, a.ray_one_sided, a.circ, a.mkind,
                                 a.mparam, a.mrad, a.wp, a.wpcum, a.ray_grid, a.gp, co, so,
-                                self.ray_ages(co.shape[0]), rec, cnt, float(rmin), float(rmax), cull, sigma,
+                                self.ray_ages(co.shape[0]), rec, cnt, float(rmin), float(rmax), self._cull(rmax), sigma,
                                 self._noise, noff, float(self.config.dr.beam_dropout_prob), self._unif, uoff,
                                 best, out)
             return out
-        return self._cast(x, y, yaw, t, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, self._noise, noff, uoff,
+        return self._cast(x, y, yaw, t, co, so, amin, inc, uniform, rmin, rmax, sigma, self._noise, noff, uoff,
                           best, out, self._scan_fn)
 
-    def _cast(self, x, y, yaw, t, co, so, amin, inc, uniform, rmin, rmax, cull, sigma, noise, noff, uoff, best, out,
+    def _cull(self, rmax: float) -> float:
+        """The raycaster's cull distance (m): a noisy return beyond it can never become valid."""
+        return rmax + _CULL_SIGMAS * self._sigma_max + 1e-6
+
+    def _cast(self, x, y, yaw, t, co, so, amin, inc, uniform, rmin, rmax, sigma, noise, noff, uoff, best, out,
               scan_fn) -> np.ndarray:
         a = self.arrays
         scan_fn(x.shape[0], x, y, yaw, t, self.lidar_x_m, a.ray_seg, a.ray_one_sided, a.circ, a.mkind,
                 a.mparam, a.mrad, a.wp, a.wpcum, a.ray_grid, a.gp, co, so, float(amin), float(inc),
-                uniform, float(rmin), float(rmax), cull, sigma, noise, noff,
+                uniform, float(rmin), float(rmax), self._cull(rmax), sigma, noise, noff,
                 float(self.config.dr.beam_dropout_prob), self._unif, uoff, best, out)
         return out
 
@@ -500,9 +503,8 @@ class BatchSim:
         in this sim's world, with their own range-noise ``sigma`` (m) and offsets into ``noise``
         (also the dropout draws' offsets): ``LockstepEnvs``' one raycast for N runs."""
         g = self.geometry
-        cull = g.range_max + _CULL_SIGMAS * self._sigma_max + 1e-6
         return self._cast(x, y, yaw, t, self._co, self._so, g.angle_min, g.angle_increment, True, g.range_min,
-                          g.range_max, cull, sigma, noise, noise_offsets, noise_offsets, best, out,
+                          g.range_max, sigma, noise, noise_offsets, noise_offsets, best, out,
                           scan_fn or self._scan_fn)
 
     def _scan_lds(self, best: np.ndarray | None = None, out: np.ndarray | None = None, rows=None) -> np.ndarray:

@@ -44,7 +44,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     import os
 
-    from tb3nav.training.distill import DistillConfig, Distiller, RunFolderExists, parse_distill_set, q_head_checkpoint
+    from tb3nav.training.distill import (DistillConfig, Distiller, RunFolderExists, parse_distill_set, q_head_checkpoint,
+                                         refit_config)
 
     if args.q_head:
         src = args.out / args.q_head
@@ -65,6 +66,8 @@ def main(args: argparse.Namespace) -> int:
             dcfg = DistillConfig.from_dict({**saved, **over})
         else:
             dcfg = DistillConfig.from_dict({"preset": args.preset, **over})
+        if args.refit > 0:  # a bad final fit is refused before the run, not after it
+            refit_config(dcfg, args.refit_label, args.refit_temperature)
     except ConfigError as exc:
         print(f"tb3nav distill: {exc}", file=sys.stderr)
         return 2
@@ -79,10 +82,6 @@ def main(args: argparse.Namespace) -> int:
         return 2
     report = d.run()
     if args.refit > 0:
-        try:
-            d.refit(int(args.refit), args.refit_label, args.refit_temperature)
-        except ConfigError as exc:
-            print(f"tb3nav distill: {exc}", file=sys.stderr)
-            return 2
+        d.refit(int(args.refit), args.refit_label, args.refit_temperature)
     print(json.dumps(report["summary"], indent=1))
     return 0

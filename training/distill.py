@@ -402,6 +402,24 @@ def extends_rounds(old: dict[str, Any], new: dict[str, Any]) -> bool:
     return same and int(new.get("rounds", 0)) > int(old.get("rounds", 0))
 
 
+def refit_config(dcfg: DistillConfig, label: str | None = None,
+                 temperature_m: float | None = None) -> tuple[DistillConfig, str]:
+    """A final fit's config with another label mode and soft-label temperature (m; None: the
+    run's), and its file name before the update count ("", "soft-", "soft-t0.2-"); ConfigError
+    on a mode it does not know, a temperature <= 0, or a temperature for hard labels."""
+    dc = dcfg if label in (None, dcfg.label) else dataclasses.replace(dcfg, label=label)
+    if dc.label not in LABEL_MODES:
+        raise ConfigError(f"refit label: {dc.label!r} is not one of {list(LABEL_MODES)}")
+    if temperature_m is None or float(temperature_m) == dc.soft_temperature_m:
+        return dc, "" if dc.label == dcfg.label else f"{dc.label}-"
+    if not (float(temperature_m) > 0 and math.isfinite(float(temperature_m))):
+        raise ConfigError(f"refit temperature: must be > 0 m, got {temperature_m!r}")
+    if dc.label != "soft":
+        raise ConfigError("refit temperature: only soft labels have one (--refit-label soft)")
+    dc = dataclasses.replace(dc, soft_temperature_m=float(temperature_m))
+    return dc, f"{dc.label}-t{dc.soft_temperature_m:g}-"
+
+
 class Distiller:
     """One distillation run in ``out`` (see the module docstring)."""
 
@@ -624,22 +642,11 @@ class Distiller:
         label mode and soft-label temperature (None: the run's; the stored costs give any soft
         label without relabelling). Writes ``refit-<updates>.pt``, ``refit-<label>-<updates>.pt``
         for another mode, ``refit-<label>-t<temperature>-<updates>.pt`` for another temperature."""
-        import math
-
         import torch
 
         from tb3nav.training.checkpoint import save_checkpoint
 
-        dc = self.dcfg if label in (None, self.dcfg.label) else dataclasses.replace(self.dcfg, label=label)
-        if dc.label not in LABEL_MODES:
-            raise ConfigError(f"refit label: {dc.label!r} is not one of {list(LABEL_MODES)}")
-        other_t = temperature_m is not None and float(temperature_m) != dc.soft_temperature_m
-        if other_t:
-            if not (float(temperature_m) > 0 and math.isfinite(float(temperature_m))):
-                raise ConfigError(f"refit temperature: must be > 0 m, got {temperature_m!r}")
-            if dc.label != "soft":
-                raise ConfigError("refit temperature: only soft labels have one (--refit-label soft)")
-            dc = dataclasses.replace(dc, soft_temperature_m=float(temperature_m))
+        dc, prefix = refit_config(self.dcfg, label, temperature_m)
         if not (self.out / "final.pt").exists():
             raise RuntimeError(f"{self.out}: no final.pt to refit (finish the run first)")
         torch.set_num_threads(dc.torch_threads)
@@ -663,8 +670,7 @@ class Distiller:
         wall = time.perf_counter() - t0
         for g in opt.param_groups:
             g["lr"] = dc.lr
-        name = f"{updates}" if dc.label == self.dcfg.label and not other_t else (
-            f"{dc.label}-t{dc.soft_temperature_m:g}-{updates}" if other_t else f"{dc.label}-{updates}")
+        name = f"{prefix}{updates}"
         path = self.out / f"refit-{name}.pt"
         save_checkpoint(path, _checkpoint(dc, self.cfg, net, opt, {"round": dc.rounds, "refit_updates": updates}))
         acc = [self.accuracy(net, q) for q in range(dc.rounds + 1)]

@@ -330,6 +330,9 @@ def test_cli_runs_resumes_and_refuses_a_changed_config(tmp_path, capsys):
                  "--refit-temperature", "0"]) == 2
     assert main(["distill", "--out", str(out), "--workers", "0", "--resume", "--refit", "5",
                  "--refit-temperature", "0.5"]) == 2  # the run's labels are hard: no temperature
+    fresh = tmp_path / "fresh"  # a bad final fit is refused before any labelling
+    assert main(["distill", "--out", str(fresh), "--workers", "0", *sets, "--refit", "5", "--refit-label", "soft",
+                 "--refit-temperature", "-1"]) == 2 and not fresh.exists()
     assert json.loads((out / "config.json").read_text())["distill"]["label"] == "hard"
     assert "already holds a run" in capsys.readouterr().err
 
