@@ -335,9 +335,8 @@ def _recipe(a: dict[str, Any]) -> str:
         where = " in the worlds without movers" if r.get("teacher_label_worlds") == "static" else ""
         parts.append(f"the teacher labels {100 * r['teacher_label_share']:g} % of the agent's own states{where} "
                      f"(margin loss x {r['margin_weight']:g} ({r['margin']:g}))")
-    from tb3nav.training.train_config import TEACHER_FIELDS
-
-    if r.get("teacher") and any(r.get(name) for name in TEACHER_FIELDS):  # settings of a teacher that was asked
+    asked = ("demo_steps", "teacher_explore_start", "teacher_label_share")  # the recipe's names (dqfd_ab.recipe)
+    if r.get("teacher") and any(r.get(name) for name in asked):  # settings of a teacher that was asked
         parts.append("teacher " + ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}"
                                             for k, v in sorted(r["teacher"].items())))
     if not r.get("demo_steps"):

@@ -39,15 +39,39 @@ RECIPE_FIELDS = ("init_from", "minutes", "guard", "demo_steps", "pretrain_update
 OUT = Path("benchmarks/results/dqfd_ab.json")
 
 
+# Sim keys a recipe leaves out: the worlds and contract every arm of one table shares.
+_SHARED_SIM = ("stage", "variant", "on_goal", "max_steps", "contract", "dr.random_start")
+
+
+def recipe(cfg: Any) -> dict[str, Any]:
+    """The record's recipe of a TrainConfig: RECIPE_FIELDS by their flat names; ``teacher``,
+    ``sim`` and ``mixture`` as the leaves that differ from the defaults (nested)."""
+    from tb3nav.training.train_config import TrainConfig, flat_dict, unflatten
+
+    now, default = flat_dict(cfg), flat_dict(TrainConfig())
+    out: dict[str, Any] = {}
+    for k in RECIPE_FIELDS:
+        if k in ("teacher", "sim", "mixture"):
+            head = "teacher.planner." if k == "teacher" else k + "."
+            skip = _SHARED_SIM if k == "sim" else ()
+            out[k] = unflatten({key[len(head):]: v for key, v in now.items() if key.startswith(head)
+                                and v != default.get(key) and not key[len(head):].startswith(skip)})
+        else:
+            out[k] = cfg.get(k)
+    return out
+
+
 def checkpoint_record(path: Path) -> dict[str, Any]:
     """The recipe (config fields), cost (counters) and provenance of one candidate checkpoint."""
     import torch
 
     ck = torch.load(path, map_location="cpu", weights_only=True)
-    cfg = json.loads(ck["config"]) if isinstance(ck["config"], str) else dict(ck["config"])
+    from tb3nav.training.train_config import TrainConfig
+
+    cfg = TrainConfig.from_dict(json.loads(ck["config"]) if isinstance(ck["config"], str) else dict(ck["config"]))
     c = ck["counters"]
     rec = {"checkpoint": str(path), "command": ck.get("command", ""), "averaged_from": ck.get("averaged_from", []),
-           "recipe": {k: cfg.get(k) for k in RECIPE_FIELDS}}
+           "recipe": recipe(cfg)}
     if "contract" in ck:
         from tb3nav.core.contract import PolicyContract
 
@@ -59,7 +83,7 @@ def checkpoint_record(path: Path) -> dict[str, Any]:
             "env_steps": int(c["env_steps"]), "wall_min": round(float(c["wall_s"]) / 60, 1)}
 
 
-def distill_record(path: Path, ck: dict[str, Any], cfg: dict[str, Any]) -> dict[str, Any]:
+def distill_record(path: Path, ck: dict[str, Any], cfg: Any) -> dict[str, Any]:
     """A distilled student's recipe (teacher knowledge, labels, rounds, network) and cost (the
     run's labels and labelling + training minutes, a final fit's included), from the checkpoint
     and its run folder's report.json."""
@@ -73,13 +97,12 @@ def distill_record(path: Path, ck: dict[str, Any], cfg: dict[str, Any]) -> dict[
         fit = summary.get("refits", {}).get(name)
     s = summary.get("summary", {})
     wall = float(s.get("label_wall_s", 0.0)) + float(s.get("train_wall_s", 0.0)) + float((fit or {}).get("train_wall_s", 0.0))
-    teacher = cfg.get("teacher") or {}
+    teacher = cfg.teacher.planner
     return {"distill": {"label": dc["label"], "soft_temperature_m": dc.get("soft_temperature_m"),
                         "rounds": int(c.get("round", dc["rounds"])), "beta_p": dc["beta_p"],
                         "noise_prob": dc["noise_prob"], "final_fit_updates": c.get("refit_updates", 0),
-                        "teacher": {k: teacher.get(k, "map" if k == "static_knowledge" else "future")
-                                    for k in ("static_knowledge", "mover_knowledge")},
-                        "conv_channels": cfg.get("conv_channels") or [], "hidden": cfg.get("hidden"),
+                        "teacher": {k: getattr(teacher, k) for k in ("static_knowledge", "mover_knowledge")},
+                        "conv_channels": list(cfg.conv_channels), "hidden": list(cfg.hidden),
                         "extras": list(json.loads(ck["contract"])["state"].get("extras", [])) if "contract" in ck else []},
             "labels": int(s.get("labels", 0)), "wall_min": round(wall / 60, 1)}
 

@@ -105,7 +105,7 @@ def default_contract():
     """The contract the training defaults (fast preset) give a model."""
     from tb3nav.training.train_config import make_config
 
-    return make_config("fast").policy_contract()
+    return make_config("fast").contract
 
 
 def summary_row(res, period_s: float | None = None) -> dict[str, Any]:

@@ -25,7 +25,7 @@ def measure(seconds: float, env_seconds: float, rounds: int) -> dict:
     from tb3nav.training.envs import train_env_count
 
     base = make_config("general")
-    torch.set_num_threads(base.torch_threads)
+    torch.set_num_threads(base.learner.torch_threads)
     rates: dict[str, dict[str, list[float]]] = {k: {"envs_only": [], "train_loop": [], "train_updates": []}
                                                for k in ("off", "on")}
     acted = {"steps": 0, "acted": 0}
@@ -41,7 +41,7 @@ def measure(seconds: float, env_seconds: float, rounds: int) -> dict:
                 acted["steps"] += steps
     mean = {k: {m: sum(v) / len(v) for m, v in r.items()} for k, r in rates.items()}
     return {"seconds": seconds, "env_seconds": env_seconds, "rounds": rounds,
-            "num_envs": train_env_count(base), "updates_per_step": base.updates_per_step,
+            "num_envs": train_env_count(base), "updates_per_step": base.learner.updates_per_step,
             "runs": rates, "mean": mean,
             "train_loop_cost": mean["off"]["train_loop"] / mean["on"]["train_loop"],
             "envs_only_cost": mean["off"]["envs_only"] / mean["on"]["envs_only"],

@@ -37,7 +37,7 @@ def env_rate(cfg, seconds: float) -> float:
     env = make_train_env(cfg)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    na = cfg.policy_contract().actions.num_actions
+    na = cfg.contract.actions.num_actions
     for _ in range(5):
         env.step(rng.integers(0, na, env.num_envs))
     n, t0 = 0, time.perf_counter()
@@ -50,7 +50,7 @@ def env_rate(cfg, seconds: float) -> float:
 def _buffer(cfg):
     from tb3nav.training.replay import ReplayBuffer
 
-    c = cfg.policy_contract()
+    c = cfg.contract
     d, na = c.state.state_dim, c.actions.num_actions
     buf = ReplayBuffer(50_000, d, seed=0)
     rng = np.random.default_rng(0)
@@ -67,20 +67,20 @@ def _update_rates(cfgs: dict, seconds: float) -> dict[str, float]:
     from tb3nav.training.trainer import Learner
 
     first = next(iter(cfgs.values()))
-    torch.set_num_threads(first.torch_threads)
-    c = first.policy_contract()
+    torch.set_num_threads(first.learner.torch_threads)
+    c = first.contract
     buf = _buffer(first)
     learners = {k: Learner(cfg, c.state.state_dim, c.actions.num_actions) for k, cfg in cfgs.items()}
     spent = {k: 0.0 for k in cfgs}
     done = {k: 0 for k in cfgs}
     for lr in learners.values():  # warm-up
         for _ in range(20):
-            lr.update(buf.sample(first.batch_size))
+            lr.update(buf.sample(first.learner.batch_size))
     while min(spent.values()) < seconds:
         for k, lr in learners.items():
             t0 = time.perf_counter()
             for _ in range(CHUNK):
-                lr.update(buf.sample(first.batch_size))
+                lr.update(buf.sample(first.learner.batch_size))
             spent[k] += time.perf_counter() - t0
             done[k] += CHUNK
     return {k: done[k] / spent[k] for k in cfgs}
@@ -92,7 +92,7 @@ def loop_rate(cfg, seconds: float) -> tuple[float, float, dict]:
     from tb3nav.training.trainer import Trainer
 
     with tempfile.TemporaryDirectory() as tmp:
-        run = with_changes(cfg, minutes=seconds / 60.0, episodes=0, train_start=cfg.batch_size,
+        run = with_changes(cfg, minutes=seconds / 60.0, episodes=0, train_start=cfg.learner.batch_size,
                            tensorboard=False, checkpoint_every=0)
         res = Trainer(run, Path(tmp), progress=False).run()
     c = res["counters"]
@@ -114,8 +114,8 @@ def main(args: argparse.Namespace) -> int:
                              "fused_adam": cfg}, args.seconds)
         loop_sps, loop_ups, _ = loop_rate(cfg, args.seconds)
         presets[name] = {
-            "num_envs": float(train_env_count(cfg)), "batch_size": float(cfg.batch_size),
-            "hidden": list(cfg.hidden), "updates_per_step": float(cfg.updates_per_step),
+            "num_envs": float(train_env_count(cfg)), "batch_size": float(cfg.learner.batch_size),
+            "hidden": list(cfg.hidden), "updates_per_step": float(cfg.learner.updates_per_step),
             "updates_per_s": ups, "update_ms": {k: 1e3 / v for k, v in ups.items()},
             "speedup_vs_baseline": ups["fused_adam"] / ups["baseline_unfused_adam"],
             "env_steps_per_s_envs_only": env_rate(cfg, args.seconds),
@@ -123,7 +123,7 @@ def main(args: argparse.Namespace) -> int:
         }
         p = presets[name]
         print(f"{name}: learner {ups['fused_adam']:,.0f} updates/s ({p['update_ms']['fused_adam']:.2f} ms, batch "
-              f"{cfg.batch_size}) vs baseline {ups['baseline_unfused_adam']:,.0f} ({p['speedup_vs_baseline']:.2f}x); envs only "
+              f"{cfg.learner.batch_size}) vs baseline {ups['baseline_unfused_adam']:,.0f} ({p['speedup_vs_baseline']:.2f}x); envs only "
               f"{p['env_steps_per_s_envs_only']:,.0f} env-steps/s; training loop {loop_sps:,.0f} env-steps/s, "
               f"{loop_ups:,.0f} updates/s")
     results_io.save("learner", {"seconds": args.seconds, "presets": presets}, args.json)

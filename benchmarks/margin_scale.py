@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     k = int(env.num_envs)
     teacher = make_teacher(cfg, env)
     buf = ReplayBuffer(args.steps * k + 3 * k, contract.state.state_dim, seed=args.seed, with_discount=True)
-    store = TransitionStore(buf, k, cfg.n_step, cfg.gamma)
+    store = TransitionStore(buf, k, cfg.learner.n_step, cfg.learner.gamma)
     rng = np.random.default_rng(args.seed)
     obs, _ = env.reset(seed=args.seed)
     for _ in range(args.steps):
@@ -63,12 +63,12 @@ def main(argv: list[str] | None = None) -> int:
         a = np.where(rng.random(k) < args.explore, rng.integers(0, contract.actions.num_actions, k), a)
         label = teacher.act().copy()
         nxt, r, term, trunc, info = env.step(a)
-        store.add(make_transition(obs, a, r, nxt, term, trunc, info, reward_scale=cfg.reward_scale,
-                                  goal_is_terminal=cfg.goal_is_terminal, goal_outcome=OUTCOME_GOAL), label)
+        store.add(make_transition(obs, a, r, nxt, term, trunc, info, reward_scale=cfg.learner.reward_scale,
+                                  goal_is_terminal=cfg.learner.goal_is_terminal, goal_outcome=OUTCOME_GOAL), label)
         obs = nxt
     td, margin, agree = [], [], []
     for _ in range(args.batches):  # the learner's own loss terms, as its update computes them
-        b = buf.sample(cfg.batch_size)
+        b = buf.sample(cfg.learner.batch_size)
         y = learner.td_targets(b)
         with torch.no_grad():
             q_all = learner.online(torch.from_numpy(b["obs"]))
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
             agree.append((q_all.argmax(1) == torch.from_numpy(b["teacher_action"])).float().mean().item())
     res = {"model": args.model, "transitions": len(buf), "td_loss": float(np.mean(td)),
            "margin_loss": float(np.mean(margin)), "margin_over_td": float(np.mean(margin) / np.mean(td)),
-           "greedy_is_teacher": float(np.mean(agree)), "margin": args.margin, "reward_scale": cfg.reward_scale,
+           "greedy_is_teacher": float(np.mean(agree)), "margin": args.margin, "reward_scale": cfg.learner.reward_scale,
            "provenance": {"command": "python benchmarks/margin_scale.py " + " ".join(shlex.quote(x) for x in
                                                                                    (argv or sys.argv[1:])),
                           "measured_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),

@@ -20,7 +20,7 @@ def _row(success: float, collision: float) -> dict:
 
 
 def _checkpoint(path, *, demo_steps: int, margin_weight: float, updates: int, wall_s: float) -> None:
-    cfg = {"demo_steps": demo_steps, "demo_share": 0.25, "margin": 0.05, "margin_weight": margin_weight,
+    cfg = {"demo_steps": demo_steps, "demo_share": 0.25 if demo_steps else 0.0, "margin": 0.05, "margin_weight": margin_weight,
            "l2_weight": 1e-5, "init_from": "models/general.pt", "minutes": 30.0}
     torch.save({"config": json.dumps(cfg), "command": "tb3nav train --preset general",
                 "averaged_from": ["ep1.pt", "ep2.pt"],

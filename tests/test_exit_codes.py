@@ -24,7 +24,7 @@ CASES = [  # (argv, a part of the message)
     (["eval", "/nonexistent/model.onnx"], "no such file"),
     (["export", "/nonexistent/ckpt.pt"], "no such file"),
     (["inspect", "/nonexistent/model.onnx"], "no such file"),
-    (["train", "--stage", "1", "--set", "lrr=1e-3", "--out", "/nonexistent/run"], "did you mean lr?"),
+    (["train", "--stage", "1", "--set", "lrr=1e-3", "--out", "/nonexistent/run"], "did you mean learner.lr?"),
     (["train", "--stage", "1", "--set", "simm.lidar_noise_sigma_m=0", "--out", "/nonexistent/run"],
      "did you mean sim.lidar_noise_sigma_m?"),
     (["distill", "--out", "/nonexistent/run", "--set", "roundz=3"], "unknown key 'roundz'"),

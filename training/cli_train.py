@@ -8,7 +8,8 @@ import shlex
 import sys
 from pathlib import Path
 
-from tb3nav.training.train_config import PRESETS, ConfigError, TrainConfig, load_config_file, make_config, parse_set
+from tb3nav.training.train_config import (PRESETS, ConfigError, TrainConfig, flatten, load_config_file, make_config,
+                                         parse_set)
 
 # Flags that may change when a run is resumed (stop conditions only).
 RESUMABLE_CHANGES = ("episodes", "minutes", "total_steps")
@@ -58,27 +59,15 @@ def resolve_config(args: argparse.Namespace) -> TrainConfig:
     if args.config is not None:
         layers.append(load_config_file(args.config))
     preset = args.preset or (layers[0].get("preset") if layers and "preset" in layers[0] else "fast")
-    layers.append(_typed_flags(args))
+    layers.append(flatten(_typed_flags(args)))
     layers.append(parse_set(args.overrides))
-    if preset != "general" and not any("stage" in layer for layer in layers):
+    if preset != "general" and not any("sim.stage" in layer for layer in layers):
         raise ConfigError("--stage: required for a new run (1-4; the general preset trains on all worlds)")
     return make_config(preset, *layers)
 
 
-def _same_value(cfg: TrainConfig, key: str, value) -> bool:
-    """``value`` (a mapping: overrides of it) leaves field ``key`` of ``cfg`` as it is."""
-    from tb3nav.training.train_config import deep_merge
-
-    current = getattr(cfg, key)
-    if key == "contract":
-        current = current.to_dict()
-    if isinstance(value, dict) and isinstance(current, dict):
-        return deep_merge(current, value) == current
-    return current == value
-
-
 def _resume_config(args: argparse.Namespace, out: Path) -> TrainConfig:
-    from tb3nav.training.train_config import with_changes
+    from tb3nav.training.train_config import flat_dict, with_changes
 
     path = out / "config.json"
     try:
@@ -86,12 +75,14 @@ def _resume_config(args: argparse.Namespace, out: Path) -> TrainConfig:
     except (OSError, json.JSONDecodeError) as exc:
         raise ConfigError(f"--resume {out}: cannot read {path} ({exc})") from None
     cfg = TrainConfig.from_dict(saved)
-    changes = {**_typed_flags(args), **parse_set(args.overrides)}
+    changes = {**flatten(_typed_flags(args)), **parse_set(args.overrides)}
     if args.preset is not None and args.preset != cfg.preset:
         raise ConfigError(f"--resume: the run uses preset {cfg.preset!r}; --preset cannot change it")
     if args.config is not None:
         raise ConfigError("--resume: --config cannot be combined with --resume (the run's config.json is used)")
-    bad = {k: v for k, v in changes.items() if k not in RESUMABLE_CHANGES and not _same_value(cfg, k, v)}
+    now = flat_dict(cfg)
+    bad = {k: v for k, v in changes.items()
+           if k not in RESUMABLE_CHANGES and json.loads(json.dumps(v)) != now.get(k)}
     if bad:
         raise ConfigError(
             f"--resume: cannot change {sorted(bad)} of an existing run (only {list(RESUMABLE_CHANGES)})"
@@ -127,23 +118,13 @@ def main(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"tb3nav train: {exc}", file=sys.stderr)
         return 2
-    try:
-        from tb3nav.training.envs import sim_config_for
-
-        sim_config_for(cfg)  # check the sim overrides before touching the run folder
-    except ImportError as exc:
-        print(f"tb3nav train: the simulator is not installed ({exc})", file=sys.stderr)
-        return 2
-    except ValueError as exc:
-        print(f"tb3nav train: {exc}", file=sys.stderr)
-        return 2
     if args.print_config:
         print(cfg.to_json())
         return 0
     from tb3nav.training.trainer import DeviceError, RunFolderError, Trainer, prepare_run_folder, resolve_device
 
     try:
-        resolve_device(cfg.device)  # device=cuda without a GPU: refused before the run folder is touched
+        resolve_device(cfg.learner.device)  # device=cuda without a GPU: refused before the run folder is touched
     except DeviceError as exc:
         print(f"tb3nav train: {exc}", file=sys.stderr)
         return 2
@@ -156,7 +137,7 @@ def main(args: argparse.Namespace) -> int:
     command = "tb3nav train " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 1 else ""
     from tb3nav.training.envs import train_env_count
 
-    where = "mixture of worlds" if cfg.worlds == "mixture" else f"stage {cfg.stage}"
+    where = "mixture of worlds" if cfg.worlds == "mixture" else f"stage {cfg.sim.stage}"
     print(f"tb3nav train: {where}, preset {cfg.preset}, target {cfg.target}, seed {cfg.seed}, "
           f"{train_env_count(cfg)} env(s) -> {out}{' (resumed)' if resume else ''}", file=sys.stderr, flush=True)
     try:

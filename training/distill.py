@@ -361,7 +361,7 @@ def _checkpoint(dcfg: DistillConfig, cfg: TrainConfig, net: Any, opt: Any, count
     sd = {k: v.detach().clone() for k, v in net.state_dict().items()}
     return {"format": CKPT_FORMAT, "model": sd, "target_model": sd, "network": net.config.to_dict(),
             "state_dim": c.state.state_dim, "num_actions": c.actions.num_actions, "contract": c.to_json(),
-            "config": cfg.to_json(), "stage": cfg.stage, "target_rule": cfg.target, "counters": dict(counters),
+            "config": cfg.to_json(), "stage": cfg.sim.stage, "target_rule": cfg.target, "counters": dict(counters),
             "optimizer": opt.state_dict(), "distill": json.dumps(dcfg.to_dict(), sort_keys=True),
             "git_revision": git_revision() or ""}
 

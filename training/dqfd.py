@@ -44,9 +44,9 @@ def l2_penalty(module: torch.nn.Module) -> torch.Tensor:
 
 def teacher_share_at(cfg, env_steps: int) -> float:
     """``teacher_explore_start`` decayed linearly to 0 over ``teacher_explore_steps`` env steps."""
-    if cfg.teacher_explore_start <= 0:
+    if cfg.teacher.explore_start <= 0:
         return 0.0
-    return cfg.teacher_explore_start * max(0.0, 1.0 - env_steps / cfg.teacher_explore_steps)
+    return cfg.teacher.explore_start * max(0.0, 1.0 - env_steps / cfg.teacher.explore_steps)
 
 
 def teacher_masks(cfg, env_steps: int, k: int, rng: np.random.Generator, teacher: Any
@@ -57,10 +57,10 @@ def teacher_masks(cfg, env_steps: int, k: int, rng: np.random.Generator, teacher
     ``(acts, asked)``, (num_envs,) bool each. A part that is off draws nothing from ``rng``."""
     share = teacher_share_at(cfg, env_steps)
     acts = rng.random(k) < share if share > 0 else np.zeros(k, dtype=bool)
-    if not cfg.teacher_label_share:
+    if not cfg.teacher.label_share:
         return acts, acts
-    label = rng.random(k) < cfg.teacher_label_share
-    if cfg.teacher_label_worlds == "static":
+    label = rng.random(k) < cfg.teacher.label_share
+    if cfg.teacher.label_worlds == "static":
         label &= teacher.static_envs()
     return acts, acts | label
 

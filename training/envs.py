@@ -7,25 +7,9 @@ native gymnasium vector env from it (with ``TrainConfig.guard``: the runtime's s
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any
 
 from tb3nav.core.contract import PolicyContract
-
-
-# Settings the training config owns (``sim.`` key -> TrainConfig field); a sim override of one
-# would silently disagree with the field (the SimConfig is built from the fields).
-SIM_OWNED = {"stage": "stage", "contract": "contract", "variant": "variant", "on_goal": "on_goal",
-             "max_steps": "max_steps", "dr.random_start": "random_start"}
-
-
-def check_sim_overrides(over: Mapping[str, Any]) -> None:
-    """Refuse SimConfig overrides of settings the training config owns (ValueError naming both)."""
-    dr = over.get("dr")
-    keys = set(over) | ({f"dr.{k}" for k in dr} if isinstance(dr, Mapping) else set())
-    for key, owner in SIM_OWNED.items():
-        if key in keys:
-            raise ValueError(f"sim.{key}: conflicts with the training config's {owner}; set {owner} "
-                              f"(one home per setting)")
 
 
 def make_sim_config(
@@ -39,28 +23,17 @@ def make_sim_config(
 ):
     """A SimConfig; ``overrides`` are SimConfig fields (``dr``/``progress`` may be partial mappings).
 
-    Raises ValueError naming the field for unknown keys or bad values, and for overrides of the
-    settings given here (``stage``, ``contract``, ``variant``, ``on_goal``, ``max_steps``,
-    ``dr.random_start``: one home per setting).
+    Raises ValueError naming the field for unknown keys or bad values.
     """
     from tb3nav.sim.env import DomainRandomization, SimConfig
 
     over = dict(overrides or {})
-    check_sim_overrides(over)
     cfg = SimConfig(stage=stage, variant=variant, contract=contract, on_goal=on_goal)
     if max_steps is not None:
         cfg = cfg.replace(max_steps=int(max_steps))
     if random_start is not None:
         cfg = cfg.replace(dr=DomainRandomization(random_start=bool(random_start)))
     return cfg.with_overrides(over)
-
-
-def sim_config_for(cfg) -> Any:
-    """The SimConfig of a TrainConfig."""
-    return make_sim_config(
-        stage=cfg.stage, contract=cfg.policy_contract(), variant=cfg.variant, on_goal=cfg.on_goal,
-        max_steps=cfg.max_steps, random_start=cfg.random_start, overrides=cfg.sim,
-    )
 
 
 def make_vector_env(sim_cfg, num_envs: int, guard=None):
@@ -85,24 +58,22 @@ def make_train_env(cfg):
 
     guard = guard_factory(cfg.guard)
     if cfg.worlds == "mixture":
-        from tb3nav.sim.mixture import MixtureConfig, MixtureVectorEnv
+        from tb3nav.sim.mixture import MixtureVectorEnv
 
-        return MixtureVectorEnv(sim_config_for(cfg), MixtureConfig.from_dict(cfg.mixture), guard=guard)
-    return make_vector_env(sim_config_for(cfg), cfg.num_envs, guard=guard)
+        return MixtureVectorEnv(cfg.sim, cfg.mixture, guard=guard)
+    return make_vector_env(cfg.sim, cfg.num_envs, guard=guard)
 
 
 def train_env_count(cfg) -> int:
     """How many envs :func:`make_train_env` builds for ``cfg`` (without building them)."""
     if cfg.worlds == "mixture":
-        from tb3nav.sim.mixture import MixtureConfig
-
-        return MixtureConfig.from_dict(cfg.mixture).num_envs
+        return cfg.mixture.num_envs
     return int(cfg.num_envs)
 
 
 def make_teacher(cfg, env):
     """The privileged teacher of a training env (``tb3nav.sim.teacher.VectorTeacher``: every
-    env of a vector env or of a mixture's slots), with ``cfg.teacher``'s parameters."""
-    from tb3nav.sim.teacher import TeacherConfig, VectorTeacher
+    env of a vector env or of a mixture's slots), with ``cfg.teacher.planner``'s parameters."""
+    from tb3nav.sim.teacher import VectorTeacher
 
-    return VectorTeacher(env, TeacherConfig.from_dict(cfg.teacher))
+    return VectorTeacher(env, cfg.teacher.planner)

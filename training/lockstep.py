@@ -40,21 +40,33 @@ import numpy as np
 import torch
 
 from tb3nav.provenance import git_revision
-from tb3nav.training.train_config import ConfigError, TrainConfig
+from tb3nav.training.train_config import ConfigError, TrainConfig, flat_dict
 from tb3nav.training.run_recorder import OUTCOME_GOAL, RunRecorder
 from tb3nav.training.replay import ReplayBuffer
 from tb3nav.training.targets import (bootstrap_from_online, double_dqn_target, dqn_target, keras_fit_batches,
                                      keras_rows, robotis_global_step)
 from tb3nav.training.trainer import Learner, epsilon_at
 
-# Fields each run of a group keeps for itself; every other TrainConfig field must be equal.
+# Keys each run of a group keeps for itself (a sub-config's name: all its keys); every other
+# TrainConfig key must be equal.
 PER_RUN_FIELDS = frozenset({
-    "preset", "seed", "target", "episodes", "minutes", "total_steps", "max_steps", "target_update",
-    "target_sync", "online_bootstrap_steps", "loss_outputs", "terminal_rows", "keras_batches", "init",
-    "init_from", "train_start", "reward_scale", "goal_is_terminal", "epsilon_schedule", "epsilon_start",
-    "epsilon_min", "epsilon_decay", "epsilon_decay_steps", "checkpoint_every", "keep_checkpoints", "tensorboard",
-    "exact_resume",
+    "preset", "seed", "target", "episodes", "minutes", "total_steps", "init_from", "sim.max_steps",
+    "learner.target_update", "learner.reward_scale", "learner.goal_is_terminal", "replay.train_start",
+    "robotis_compat", "exploration", "bookkeeping",
 })
+
+
+def _per_run(key: str) -> bool:
+    return any(key == k or key.startswith(k + ".") for k in PER_RUN_FIELDS)
+
+
+def _shared(cfg: TrainConfig) -> dict:
+    """The keys of ``cfg`` that every run of a lockstep group must share (dotted -> value)."""
+    return {k: v for k, v in flat_dict(cfg).items() if not _per_run(k)}
+
+
+def _value(cfg: TrainConfig, key: str):
+    return cfg.uses_teacher if key == "uses_teacher" else cfg.get(key)
 
 
 class LockstepError(ConfigError):
@@ -64,28 +76,27 @@ class LockstepError(ConfigError):
 def check_supported(cfg: TrainConfig) -> None:
     """LockstepError naming the setting if ``cfg`` is not a one-env run the lockstep trainer batches."""
     from tb3nav.sim.multi import check_lockstep_sim
-    from tb3nav.training.envs import sim_config_for
 
     rules = {"num_envs": (cfg.num_envs == 1, "must be 1 (lockstep batches one-env runs: paper, paper_v0)"),
              "worlds": (cfg.worlds == "stage", "must be 'stage'"),
-             "optimizer": (cfg.optimizer == "rmsprop", "must be 'rmsprop' (the paper presets' optimiser)"),
-             "loss": (cfg.loss == "mse", "must be 'mse'"),
+             "learner.optimizer": (cfg.learner.optimizer == "rmsprop", "must be 'rmsprop' (the paper presets' optimiser)"),
+             "learner.loss": (cfg.learner.loss == "mse", "must be 'mse'"),
              "activation": (cfg.activation == "relu", "must be 'relu'"),
-             "n_step": (cfg.n_step == 1, "must be 1"),
-             "tau": (cfg.tau == 1.0, "must be 1 (hard target copies)"),
-             "grad_clip": (cfg.grad_clip == 0.0, "must be 0"),
-             "on_goal": (cfg.on_goal == "reset", "must be 'reset'"),
+             "learner.n_step": (cfg.learner.n_step == 1, "must be 1"),
+             "learner.tau": (cfg.learner.tau == 1.0, "must be 1 (hard target copies)"),
+             "learner.grad_clip": (cfg.learner.grad_clip == 0.0, "must be 0"),
+             "sim.on_goal": (cfg.sim.on_goal == "reset", "must be 'reset'"),
              "guard": (not cfg.guard, "must be false (the lockstep envs step without the safety rules)"),
-             "pool_from": (not cfg.pool_from, "must be empty (the batched backward is the plain MLP's)"),
+             "pool_from": (cfg.pool_from is None, "must be off (the batched backward is the plain MLP's)"),
              "dueling": (not cfg.dueling, "must be false (the batched backward is the plain MLP's)"),
              "conv_channels": (not cfg.conv_channels, "must be empty (the batched backward is the plain MLP's)"),
-             "prioritized": (not cfg.prioritized, "must be false (lockstep replays are uniform)"),
+             "replay.prioritized": (not cfg.replay.prioritized, "must be false (lockstep replays are uniform)"),
              "uses_teacher": (not cfg.uses_teacher, "must be false (the lockstep envs have no teacher)")}
     for name, (ok, why) in rules.items():
         if not ok:
-            raise LockstepError(f"lockstep run seed {cfg.seed} ({cfg.preset}): {name} {getattr(cfg, name)!r} {why}")
+            raise LockstepError(f"lockstep run seed {cfg.seed} ({cfg.preset}): {name} {_value(cfg, name)!r} {why}")
     try:
-        check_lockstep_sim(sim_config_for(cfg))
+        check_lockstep_sim(cfg.sim)
     except ValueError as exc:
         raise LockstepError(f"lockstep run seed {cfg.seed} ({cfg.preset}): {exc}") from None
 
@@ -94,8 +105,7 @@ def group_key(cfg: TrainConfig) -> str:
     """What runs of one lockstep group must share (JSON of every field not in PER_RUN_FIELDS)."""
     import json
 
-    d = cfg.to_dict()
-    return json.dumps({k: v for k, v in d.items() if k not in PER_RUN_FIELDS}, sort_keys=True)
+    return json.dumps(_shared(cfg), sort_keys=True)
 
 
 def check_group(cfgs: Sequence[TrainConfig], outs: Sequence[Path]) -> None:
@@ -107,9 +117,10 @@ def check_group(cfgs: Sequence[TrainConfig], outs: Sequence[Path]) -> None:
         raise LockstepError("lockstep group: one output folder per run")
     for c in cfgs:
         check_supported(c)
-    d0 = cfgs[0].to_dict()
+    d0 = _shared(cfgs[0])
     for c in cfgs[1:]:
-        diff = sorted(k for k, v in c.to_dict().items() if k not in PER_RUN_FIELDS and d0[k] != v)
+        d = _shared(c)
+        diff = sorted(k for k in set(d0) | set(d) if d0.get(k) != d.get(k))
         if diff:
             raise LockstepError(f"lockstep group: runs differ in {diff} (seed {cfgs[0].seed} vs seed {c.seed}); "
                                 f"only {sorted(PER_RUN_FIELDS)} may differ inside a group")
@@ -198,7 +209,7 @@ class _Run:
 
     @property
     def keras(self) -> bool:
-        return self.cfg.loss_outputs == "all"
+        return self.cfg.robotis_compat.loss_outputs == "all"
 
 
 class LockstepTrainer:
@@ -229,7 +240,7 @@ class LockstepTrainer:
         state_dim, num_actions = contract.state.state_dim, contract.actions.num_actions
         torch.set_rng_state(torch_state)  # init=torch draws from the process RNG, as a run alone at this point
         learner = Learner(cfg, state_dim, num_actions)
-        buffer = ReplayBuffer(cfg.buffer_size, state_dim, seed=cfg.seed + 1)
+        buffer = ReplayBuffer(cfg.replay.buffer_size, state_dim, seed=cfg.seed + 1)
         np_rng = np.random.default_rng(cfg.seed)
         random.seed(cfg.seed)
         np.random.seed(cfg.seed % (2**32))
@@ -271,17 +282,16 @@ class LockstepTrainer:
     def run(self) -> list[dict[str, Any]]:
         """Train every run until its stop condition (or a signal); the runs' summaries."""
         from tb3nav.sim.multi import LockstepEnvs
-        from tb3nav.training.envs import sim_config_for
 
         cfg0 = self.cfgs[0]
-        torch.set_num_threads(cfg0.torch_threads)
+        torch.set_num_threads(cfg0.learner.torch_threads)
         entry = torch.get_rng_state()
         original = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
         runs = [self._make_run(k, entry) for k in range(len(self.cfgs))]
         results: list[dict[str, Any] | None] = [None] * len(runs)
         order = list(range(len(runs)))  # active position -> run index
         self._stack(runs)
-        envs = LockstepEnvs([sim_config_for(r.cfg) for r in runs])
+        envs = LockstepEnvs([r.cfg.sim for r in runs])
         obs = envs.reset([r.cfg.seed + 7919 * int(r.counters["resumes"]) for r in runs])
         for k, r in enumerate(runs):  # exact_resume: each run's env state and obs (put back on a resume)
             r.env, r.obs = envs.envs[k], obs[k:k + 1]
@@ -346,7 +356,7 @@ class LockstepTrainer:
         n = len(act_runs)
         eps = [epsilon_at(r.cfg, int(r.counters["episodes"]), int(r.counters["env_steps"])) for r in act_runs]
         online_targets = [bootstrap_from_online(robotis_global_step(r.counters["env_steps"], r.counters["episodes"]),
-                                                r.cfg.online_bootstrap_steps) for r in act_runs]
+                                                r.cfg.robotis_compat.online_bootstrap_steps) for r in act_runs]
         with torch.no_grad():
             q = _forward(self.on, torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32)).unsqueeze(1)).squeeze(1).numpy()
         actions = np.empty(n, dtype=np.int64)
@@ -357,24 +367,24 @@ class LockstepTrainer:
         done = terminated | truncated
         for p, r in enumerate(act_runs):
             cfg = r.cfg
-            lt = bool(terminated[p] or (outcome[p] == OUTCOME_GOAL)) if cfg.goal_is_terminal else bool(terminated[p])
-            r.buffer.add_one(obs[p], actions[p], reward[p] * cfg.reward_scale, final[p] if done[p] else next_obs[p],
+            lt = bool(terminated[p] or (outcome[p] == OUTCOME_GOAL)) if cfg.learner.goal_is_terminal else bool(terminated[p])
+            r.buffer.add_one(obs[p], actions[p], reward[p] * cfg.learner.reward_scale, final[p] if done[p] else next_obs[p],
                              lt, bool(truncated[p]) and not lt)
             r.obs = next_obs[p:p + 1]
             info = {"path_length": path[p:p + 1]} if done[p] else {}
             r.rec.record_step(eps[p], q[p:p + 1], reward[p:p + 1], outcome[p:p + 1], done[p:p + 1], info)
-        ready = [p for p, r in enumerate(act_runs) if len(r.buffer) >= max(r.cfg.train_start, r.cfg.batch_size)]
+        ready = [p for p, r in enumerate(act_runs) if len(r.buffer) >= max(r.cfg.replay.train_start, r.cfg.learner.batch_size)]
         if ready:
-            for _ in range(self.cfgs[0].updates_per_step):
+            for _ in range(self.cfgs[0].learner.updates_per_step):
                 self._update(act_runs, ready, online_targets)
             for p in ready:
                 act_runs[p].counters["updates"] = act_runs[p].learner.updates
-        sync = [p for p, r in enumerate(act_runs) if r.cfg.target_sync == "episode" and done[p]]
+        sync = [p for p, r in enumerate(act_runs) if r.cfg.robotis_compat.target_sync == "episode" and done[p]]
         if sync:
             self._sync(sync)
         for p, r in enumerate(act_runs):
             cfg = r.cfg
-            if cfg.checkpoint_every and r.counters["episodes"] - r.rec.last_ckpt_ep >= cfg.checkpoint_every:
+            if cfg.bookkeeping.checkpoint_every and r.counters["episodes"] - r.rec.last_ckpt_ep >= cfg.bookkeeping.checkpoint_every:
                 self._export(p, r)  # tick writes last.pt now
             r.rec.tick(eps[p])
         return next_obs
@@ -390,7 +400,7 @@ class LockstepTrainer:
         target from s', then the run's rows (taken action, or ROBOTIS's Keras rows) fitted in
         its batches; batches of equal size of different runs are one stacked step."""
         cfg0 = self.cfgs[0]
-        bsz, gamma = cfg0.batch_size, cfg0.gamma
+        bsz, gamma = cfg0.learner.batch_size, cfg0.learner.gamma
         runs = [act_runs[p] for p in ready]
         m = len(runs)
         sd = runs[0].buffer.obs_dim
@@ -426,8 +436,8 @@ class LockstepTrainer:
             if not r.keras:
                 rows.append((o_t[j], None, [None]))
                 continue
-            x, tgt = keras_rows(o_t[j], a_t[j], y[j], q_pred[j], n_t[j], r_t[j], d_t[j], r.cfg.terminal_rows)
-            parts = (keras_fit_batches(len(x), bsz, r.gen) if r.cfg.keras_batches
+            x, tgt = keras_rows(o_t[j], a_t[j], y[j], q_pred[j], n_t[j], r_t[j], d_t[j], r.cfg.robotis_compat.terminal_rows)
+            parts = (keras_fit_batches(len(x), bsz, r.gen) if r.cfg.robotis_compat.keras_batches
                      else [torch.arange(len(x))])
             rows.append((x, tgt, list(parts)))
         # the fits: part i of every run that has one, stacked by batch size
@@ -478,9 +488,9 @@ class LockstepTrainer:
             cfg0 = self.cfgs[0]
             sq = self.sq if full else [t.index_select(0, sel) for t in self.sq]
             for p_, s_, g_ in zip(on, sq, grads):  # torch.optim.RMSprop (single-tensor, no momentum)
-                s_.mul_(cfg0.rms_alpha).addcmul_(g_, g_, value=1 - cfg0.rms_alpha)
-                avg = s_.sqrt().add_(cfg0.opt_eps)
-                p_.addcdiv_(g_, avg, value=-cfg0.lr)
+                s_.mul_(cfg0.learner.rms_alpha).addcmul_(g_, g_, value=1 - cfg0.learner.rms_alpha)
+                avg = s_.sqrt().add_(cfg0.learner.opt_eps)
+                p_.addcdiv_(g_, avg, value=-cfg0.learner.lr)
             if not full:
                 for t, src in zip(self.on, on):
                     t.index_copy_(0, sel, src)
@@ -489,7 +499,7 @@ class LockstepTrainer:
         sync = []
         for k, r in enumerate(runs):
             r.learner.updates += 1
-            if r.cfg.target_sync == "updates" and r.learner.updates % r.cfg.target_update == 0:
+            if r.cfg.robotis_compat.target_sync == "updates" and r.learner.updates % r.cfg.learner.target_update == 0:
                 sync.append(pos[k])
         if sync:
             self._sync(sync)

@@ -56,7 +56,9 @@ def load_run(path: str | Path) -> RunCurves:
     cfg_path, csv_path = path / "config.json", path / "episodes.csv"
     if not cfg_path.is_file() or not csv_path.is_file():
         raise ValueError(f"run {path}: needs config.json and episodes.csv")
-    cfg = json.loads(cfg_path.read_text())
+    from tb3nav.training.train_config import TrainConfig
+
+    cfg = TrainConfig.from_dict(json.loads(cfg_path.read_text()))
     with csv_path.open(newline="") as f:
         rows = list(csv.DictReader(f))
     s = {
@@ -65,7 +67,7 @@ def load_run(path: str | Path) -> RunCurves:
         "mean_max_q": np.array([float(r["mean_max_q"]) for r in rows]),
         "success": np.array([1.0 if r["outcome"] == "goal" or int(r.get("goals") or 0) > 0 else 0.0 for r in rows]),
     }
-    return RunCurves(path, int(cfg["stage"]), str(cfg["target"]), int(cfg["seed"]), str(cfg.get("preset", "")), s)
+    return RunCurves(path, cfg.sim.stage, cfg.target, cfg.seed, cfg.preset, s)
 
 
 def moving_average(x: np.ndarray, window: int) -> np.ndarray:

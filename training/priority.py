@@ -97,8 +97,8 @@ def _find_leaves(tree, leaves, mass, out):
 
 def beta_at(cfg: Any, env_steps: int) -> float:
     """``per_beta_start`` annealed linearly to 1 over ``per_beta_steps`` env steps."""
-    frac = min(1.0, max(0, int(env_steps)) / cfg.per_beta_steps)
-    return float(cfg.per_beta_start + frac * (1.0 - cfg.per_beta_start))
+    frac = min(1.0, max(0, int(env_steps)) / cfg.replay.per_beta_steps)
+    return float(cfg.replay.per_beta_start + frac * (1.0 - cfg.replay.per_beta_start))
 
 
 class PrioritizedReplay:

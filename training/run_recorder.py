@@ -178,7 +178,7 @@ class RunRecorder:
         self.stop_reason: str | None = None
         self.csv_path = self.out / "episodes.csv"
         self.counters: dict[str, Any] = {"env_steps": 0, "vector_steps": 0, "episodes": 0, "updates": 0, "goals": 0,
-                                         "wall_s": 0.0, "resumes": 0, "epsilon": cfg.epsilon_start}
+                                         "wall_s": 0.0, "resumes": 0, "epsilon": cfg.exploration.epsilon_start}
         self.recent: deque = deque(maxlen=100)  # 1 = goal, 0 = collision/timeout, per goal attempt
         self.recent_returns: deque = deque(maxlen=100)
 
@@ -199,7 +199,7 @@ class RunRecorder:
             counters["resumes"] = int(counters.get("resumes", 0)) + 1
             learner.updates = int(counters["updates"])
             _restore_rng(ck.get("rng", {}), np_rng, buffer)
-            if cfg.exact_resume:
+            if cfg.bookkeeping.exact_resume:
                 self._open_exact(ck.get("resume"), buffer)
             _truncate_csv(self.csv_path, int(counters["episodes"]))
             return counters
@@ -272,7 +272,7 @@ class RunRecorder:
         agent acts on next; ``get_env_state()``: the env's ``get_state()``). Call after the env
         is built and reset, before :meth:`start`. On an exact resume the env gets its saved state
         (``set_env_state``) and the saved obs is returned (else None)."""
-        if not self.cfg.exact_resume:
+        if not self.cfg.bookkeeping.exact_resume:
             return None
         self._live = (get_obs, get_env_state)
         if self._resumed is None:
@@ -284,7 +284,7 @@ class RunRecorder:
         """TensorBoard, signal handlers, the CSV file, the progress bar and the clocks."""
         cfg, counters = self.cfg, self.counters
         self.writer = None
-        if cfg.tensorboard:
+        if cfg.bookkeeping.tensorboard:
             try:
                 from torch.utils.tensorboard import SummaryWriter
 
@@ -362,7 +362,7 @@ class RunRecorder:
         counters["env_steps"] += k
         self.ep_ret += reward
         self.ep_len += 1
-        self.ep_q += q.max(axis=1) / cfg.reward_scale
+        self.ep_q += q.max(axis=1) / cfg.learner.reward_scale
         goal_now = outcome == OUTCOME_GOAL
         self.ep_goals += goal_now
         acted = info.get("guard_acted")
@@ -425,11 +425,11 @@ class RunRecorder:
                                        counters["env_steps"])
                 self.guard_acted_tb = self.guard_steps_tb = 0
             self.loss_sum, self.loss_n = 0.0, 0
-        if cfg.checkpoint_every and counters["episodes"] - self.last_ckpt_ep >= cfg.checkpoint_every:
+        if cfg.bookkeeping.checkpoint_every and counters["episodes"] - self.last_ckpt_ep >= cfg.bookkeeping.checkpoint_every:
             counters["wall_s"] = self.wall()
             self.last_ckpt_ep = int(counters["episodes"])
             ckpt = self._save_last()
-            if cfg.keep_checkpoints:  # weights only, for `tb3nav average` / model choice
+            if cfg.bookkeeping.keep_checkpoints:  # weights only, for `tb3nav average` / model choice
                 ckpt.pop("optimizer", None)
                 (self.out / "checkpoints").mkdir(exist_ok=True)
                 ckpt_io.save_checkpoint(
@@ -484,7 +484,7 @@ class RunRecorder:
             "num_actions": contract.actions.num_actions,
             "contract": contract.to_json(),
             "config": cfg.to_json(),
-            "stage": cfg.stage,
+            "stage": cfg.sim.stage,
             "target_rule": cfg.target,
             "counters": dict(self.counters),
             "rng": _rng_state(self.np_rng, self.buffer),

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from tb3nav.provenance import atomic_write_text
-from tb3nav.training.train_config import PRESETS, STAGES, ConfigError, TrainConfig, make_config, parse_set
+from tb3nav.training.train_config import PRESETS, STAGES, ConfigError, TrainConfig, flat_dict, make_config, parse_set
 from tb3nav.training.targets import TARGET_RULES
 
 SPEC_KEYS = ("preset", "stages", "targets", "seeds", "set", "variants", "eval_episodes", "bias_episodes")
@@ -186,7 +186,7 @@ class Job:
         try:
             over = parse_set(list(self.overrides))
             preset = over.pop("preset", self.preset)
-            for k in ("stage", "target", "seed"):
+            for k in ("sim.stage", "target", "seed"):
                 if k in over:
                     raise ConfigError(f"{k}: set by the sweep grid, not by an override")
             return make_config(preset, over, {"stage": self.stage, "target": self.target, "seed": self.seed})
@@ -204,11 +204,11 @@ class Job:
 def _same_run(saved: dict[str, Any], cfg: TrainConfig) -> list[str]:
     """Fields (other than the stop conditions) where a saved config.json differs from ``cfg``."""
     try:
-        old = TrainConfig.from_dict(saved).to_dict()
+        old = flat_dict(TrainConfig.from_dict(saved))
     except (ConfigError, TypeError) as exc:
         return [f"config.json unreadable ({exc})"]
-    new = cfg.to_dict()
-    return sorted(k for k in new if k not in STOP_FIELDS and old.get(k) != new[k])
+    new = flat_dict(cfg)
+    return sorted(k for k in set(old) | set(new) if k not in STOP_FIELDS and old.get(k) != new.get(k))
 
 
 def job_state(folder: Path, cfg: TrainConfig) -> str:
@@ -390,13 +390,13 @@ def evaluate_run(out: Path, cfg: TrainConfig, eval_episodes: int, bias_episodes:
     ev = out / "eval.json"
     if eval_episodes and not (ev.exists() and json.loads(ev.read_text()).get("episodes") == eval_episodes):
         policy = TorchPolicy(out / "final.pt")
-        summary = run_set(policy, stage_set(cfg.stage, eval_episodes, 0, policy.contract, cfg.variant)).summary
+        summary = run_set(policy, stage_set(cfg.sim.stage, eval_episodes, 0, policy.contract, cfg.sim.variant)).summary
         _write_json(ev, summary)
     qb = out / "qbias.json"
     if bias_episodes and not (qb.exists() and json.loads(qb.read_text()).get("episodes") == bias_episodes):
         policy = policy or TorchPolicy(out / "final.pt")
-        d = value_bias(policy, cfg.stage, episodes=bias_episodes, seed=0, gamma=cfg.gamma, variant=cfg.variant)
-        _write_json(qb, {**d, "episodes": bias_episodes, "gamma": cfg.gamma})
+        d = value_bias(policy, cfg.sim.stage, episodes=bias_episodes, seed=0, gamma=cfg.learner.gamma, variant=cfg.sim.variant)
+        _write_json(qb, {**d, "episodes": bias_episodes, "gamma": cfg.learner.gamma})
 
 
 def _write_json(path: Path, d: dict[str, Any]) -> None:

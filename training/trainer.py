@@ -61,17 +61,17 @@ from tb3nav.training.targets import (bootstrap_from_online, keras_fit_batches, k
 
 def epsilon_at(cfg: TrainConfig, episodes: int, env_steps: int) -> float:
     """Exploration rate: per-episode decay (paper) or linear in env steps (fast)."""
-    if cfg.epsilon_schedule == "episode":
-        return max(cfg.epsilon_min, cfg.epsilon_start * cfg.epsilon_decay ** episodes)
-    frac = min(1.0, env_steps / cfg.epsilon_decay_steps)
-    return cfg.epsilon_start + frac * (cfg.epsilon_min - cfg.epsilon_start)
+    if cfg.exploration.epsilon_schedule == "episode":
+        return max(cfg.exploration.epsilon_min, cfg.exploration.epsilon_start * cfg.exploration.epsilon_decay ** episodes)
+    frac = min(1.0, env_steps / cfg.exploration.epsilon_decay_steps)
+    return cfg.exploration.epsilon_start + frac * (cfg.exploration.epsilon_min - cfg.exploration.epsilon_start)
 
 
 def build_optimizer(cfg: TrainConfig, params) -> torch.optim.Optimizer:
-    if cfg.optimizer == "rmsprop":
-        return torch.optim.RMSprop(params, lr=cfg.lr, alpha=cfg.rms_alpha, eps=cfg.opt_eps)
+    if cfg.learner.optimizer == "rmsprop":
+        return torch.optim.RMSprop(params, lr=cfg.learner.lr, alpha=cfg.learner.rms_alpha, eps=cfg.learner.opt_eps)
     # fused: one kernel for the whole Adam step instead of ~10 small ops per tensor
-    return torch.optim.Adam(params, lr=cfg.lr, eps=cfg.opt_eps, fused=cfg.fused_optimizer or None)
+    return torch.optim.Adam(params, lr=cfg.learner.lr, eps=cfg.learner.opt_eps, fused=cfg.learner.fused_optimizer or None)
 
 
 class DeviceError(RuntimeError):
@@ -91,14 +91,14 @@ def resolve_device(name: str) -> torch.device:
 
 
 class Learner:
-    """Online/target networks, optimizer and the TD update (on ``cfg.device``)."""
+    """Online/target networks, optimizer and the TD update (on ``cfg.learner.device``)."""
 
     def __init__(self, cfg: TrainConfig, state_dim: int, num_actions: int) -> None:
         self.cfg = cfg
-        self.device = resolve_device(cfg.device)
+        self.device = resolve_device(cfg.learner.device)
         self.net_cfg = cfg.network_config()
         self.online = QNetwork(state_dim, num_actions, self.net_cfg)
-        if cfg.init == "lecun_uniform":  # drawn from the run's seed (torch init: the process RNG)
+        if cfg.robotis_compat.init == "lecun_uniform":  # drawn from the run's seed (torch init: the process RNG)
             lecun_uniform_(self.online, torch.Generator().manual_seed(cfg.seed))
         self.target = QNetwork(state_dim, num_actions, self.net_cfg)
         self.target.load_state_dict(self.online.state_dict())
@@ -131,7 +131,7 @@ class Learner:
         rule; ``discount`` per sample (n-step: gamma**m) when the batch has it, else gamma."""
         cfg = self.cfg
         # n-step transitions carry their own bootstrap discount gamma**m
-        gamma = self._tensor(batch["discount"]) if "discount" in batch else cfg.gamma
+        gamma = self._tensor(batch["discount"]) if "discount" in batch else cfg.learner.gamma
         self._dropout(False)  # no dropout when evaluating s' (as Keras predict)
         return td_target(cfg.target, self._tensor(batch["reward"]), self._tensor(batch["terminated"]),
                          self._tensor(batch["next_obs"]), self.online,
@@ -144,7 +144,7 @@ class Learner:
         cfg = self.cfg
         y = self.td_targets(batch, online_targets)
         obs, act = self._tensor(batch["obs"]), self._tensor(batch["action"])
-        if cfg.loss_outputs == "all":
+        if cfg.robotis_compat.loss_outputs == "all":
             return self._fit_all_outputs(obs, act, y, self._tensor(batch["next_obs"]), self._tensor(batch["reward"]),
                                          self._tensor(batch["terminated"]))
         self._dropout(True)
@@ -155,15 +155,15 @@ class Learner:
             self.last_td_abs = (q - y).detach().abs().cpu().numpy()
         else:
             loss = self.td_loss(q, y)
-        if cfg.margin_weight > 0 and (margin := self.margin_term(q_all, batch)) is not None:
-            loss = loss + cfg.margin_weight * margin
-        if cfg.l2_weight > 0:
-            loss = loss + cfg.l2_weight * l2_penalty(self.online)
+        if cfg.teacher.margin_weight > 0 and (margin := self.margin_term(q_all, batch)) is not None:
+            loss = loss + cfg.teacher.margin_weight * margin
+        if cfg.learner.l2_weight > 0:
+            loss = loss + cfg.learner.l2_weight * l2_penalty(self.online)
         self._step(loss)
         return float(loss.item())
 
     def margin_term(self, q_all: torch.Tensor, batch: dict) -> torch.Tensor | None:
-        """The mean large-margin loss (margin ``cfg.margin``, unweighted) of ``q_all`` (B, A) over
+        """The mean large-margin loss (margin ``cfg.teacher.margin``, unweighted) of ``q_all`` (B, A) over
         the batch's rows with a teacher action; None when none has one."""
         if "teacher_action" not in batch:
             return None
@@ -171,13 +171,13 @@ class Learner:
         asked = a_e >= 0  # NO_TEACHER rows have no teacher action
         if not bool(asked.any()):
             return None
-        return large_margin_loss(q_all[asked], a_e[asked], self.cfg.margin).mean()
+        return large_margin_loss(q_all[asked], a_e[asked], self.cfg.teacher.margin).mean()
 
     def td_loss(self, pred: torch.Tensor, target: torch.Tensor, reduction: str = "mean") -> torch.Tensor:
-        """The TD regression loss (``cfg.loss``: mse, or Huber with ``huber_delta``) of Q(s, a) to its targets."""
-        if self.cfg.loss == "mse":
+        """The TD regression loss (``cfg.learner.loss``: mse, or Huber with ``huber_delta``) of Q(s, a) to its targets."""
+        if self.cfg.learner.loss == "mse":
             return F.mse_loss(pred, target, reduction=reduction)  # mean: over all elements (= Keras 'mse')
-        return F.smooth_l1_loss(pred, target, beta=self.cfg.huber_delta, reduction=reduction)
+        return F.smooth_l1_loss(pred, target, beta=self.cfg.learner.huber_delta, reduction=reduction)
 
     def _fit_all_outputs(self, obs, act, y, nxt, rew, term) -> float:
         """ROBOTIS's Keras fit: rows from :func:`targets.keras_rows`, the loss over all outputs,
@@ -185,8 +185,8 @@ class Learner:
         cfg = self.cfg
         with torch.no_grad():
             q_pred = self.online(obs)  # dropout is off here (model.predict)
-        x, target = keras_rows(obs, act, y, q_pred, nxt, rew, term, cfg.terminal_rows)
-        parts = keras_fit_batches(len(x), cfg.batch_size) if cfg.keras_batches else [torch.arange(len(x))]
+        x, target = keras_rows(obs, act, y, q_pred, nxt, rew, term, cfg.robotis_compat.terminal_rows)
+        parts = keras_fit_batches(len(x), cfg.learner.batch_size) if cfg.robotis_compat.keras_batches else [torch.arange(len(x))]
         self._dropout(True)
         total = 0.0
         for idx in parts:
@@ -200,15 +200,15 @@ class Learner:
         cfg = self.cfg
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        if cfg.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(self.online.parameters(), cfg.grad_clip)
+        if cfg.learner.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.online.parameters(), cfg.learner.grad_clip)
         self.optimizer.step()
         self.updates += 1
-        if cfg.tau < 1.0:
+        if cfg.learner.tau < 1.0:
             with torch.no_grad():
                 for p_t, p in zip(self.target.parameters(), self.online.parameters()):
-                    p_t.mul_(1.0 - cfg.tau).add_(p, alpha=cfg.tau)
-        elif cfg.target_sync == "updates" and self.updates % cfg.target_update == 0:
+                    p_t.mul_(1.0 - cfg.learner.tau).add_(p, alpha=cfg.learner.tau)
+        elif cfg.robotis_compat.target_sync == "updates" and self.updates % cfg.learner.target_update == 0:
             self.sync_target()
 
     def sync_target(self) -> None:
@@ -247,12 +247,12 @@ class Trainer:
     def run(self) -> dict[str, Any]:
         """Train until a stop condition or a signal; returns the recorder's summary."""
         cfg = self.cfg
-        torch.set_num_threads(cfg.torch_threads)
+        torch.set_num_threads(cfg.learner.torch_threads)
         contract = cfg.contract
         state_dim, num_actions = contract.state.state_dim, contract.actions.num_actions
         learner = Learner(cfg, state_dim, num_actions)  # torch init before the seeding below (kept as trained)
         device = None if learner.device.type == "cpu" else learner.device  # replay storage on the GPU
-        buffer = ReplayBuffer(cfg.buffer_size, state_dim, seed=cfg.seed + 1, with_discount=cfg.n_step > 1,
+        buffer = ReplayBuffer(cfg.replay.buffer_size, state_dim, seed=cfg.seed + 1, with_discount=cfg.learner.n_step > 1,
                               device=device)
         np_rng = np.random.default_rng(cfg.seed)
         random.seed(cfg.seed)
@@ -264,14 +264,14 @@ class Trainer:
         counters = rec.open(learner, np_rng, buffer)  # resume: weights, counters, RNG states (exact: replay)
         env = self.env_factory(cfg)
         k = int(env.num_envs)
-        store = TransitionStore(buffer, k, cfg.n_step, cfg.gamma)
+        store = TransitionStore(buffer, k, cfg.learner.n_step, cfg.learner.gamma)
         teacher = None
         if cfg.uses_teacher:
             from tb3nav.training.envs import make_teacher
 
             teacher = make_teacher(cfg, env)
         obs, _ = env.reset(seed=cfg.seed + 7919 * int(counters["resumes"]))
-        if cfg.exact_resume:  # checkpoints read the env's state and obs; an exact resume puts them back
+        if cfg.bookkeeping.exact_resume:  # checkpoints read the env's state and obs; an exact resume puts them back
             if not callable(getattr(env, "get_state", None)) or not callable(getattr(env, "set_state", None)):
                 raise ConfigError(f"exact_resume: the training env ({type(env).__name__}) cannot save its state "
                                   "(no get_state/set_state); set exact_resume=false")
@@ -279,27 +279,27 @@ class Trainer:
             obs = obs if saved is None else saved
         rec.start(k)
         sampler: ReplayBuffer | MixedReplay | PrioritizedReplay = buffer
-        if cfg.prioritized:
-            sampler = PrioritizedReplay(buffer, cfg.per_alpha, beta_at(cfg, int(counters["env_steps"])),
+        if cfg.replay.prioritized:
+            sampler = PrioritizedReplay(buffer, cfg.replay.per_alpha, beta_at(cfg, int(counters["env_steps"])),
                                         seed=cfg.seed + 4)
         try:
-            if cfg.demo_steps:  # teacher demonstrations (not saved: a resumed run collects them again)
-                demo = ReplayBuffer(cfg.demo_steps + cfg.n_step * k, state_dim, seed=cfg.seed + 2,
-                                    with_discount=cfg.n_step > 1, device=device)
-                obs, stats = collect_demonstrations(env, teacher, obs, TransitionStore(demo, k, cfg.n_step, cfg.gamma),
-                                                    cfg.demo_steps, cfg.reward_scale, cfg.goal_is_terminal)
+            if cfg.teacher.demo_steps:  # teacher demonstrations (not saved: a resumed run collects them again)
+                demo = ReplayBuffer(cfg.teacher.demo_steps + cfg.learner.n_step * k, state_dim, seed=cfg.seed + 2,
+                                    with_discount=cfg.learner.n_step > 1, device=device)
+                obs, stats = collect_demonstrations(env, teacher, obs, TransitionStore(demo, k, cfg.learner.n_step, cfg.learner.gamma),
+                                                    cfg.teacher.demo_steps, cfg.learner.reward_scale, cfg.learner.goal_is_terminal)
                 print(f"tb3nav train: {stats['env_steps']} teacher demonstration steps ({stats['goals']} goals, "
                       f"{stats['collisions']} collisions)", file=sys.stderr, flush=True)
-                if cfg.pretrain_updates and learner.updates == 0:
-                    pretrain(learner, demo, cfg.pretrain_updates, cfg.batch_size, rec.record_loss)
+                if cfg.teacher.pretrain_updates and learner.updates == 0:
+                    pretrain(learner, demo, cfg.teacher.pretrain_updates, cfg.learner.batch_size, rec.record_loss)
                     counters["updates"] = learner.updates
-                if cfg.demo_share > 0:
-                    sampler = MixedReplay(buffer, demo, cfg.demo_share, seed=cfg.seed + 3)
+                if cfg.teacher.demo_share > 0:
+                    sampler = MixedReplay(buffer, demo, cfg.teacher.demo_share, seed=cfg.seed + 3)
             while not rec.should_stop():
                 # act: epsilon-greedy on the online net (dropout off)
                 eps = epsilon_at(cfg, int(counters["episodes"]), int(counters["env_steps"]))
                 online_targets = bootstrap_from_online(
-                    robotis_global_step(counters["env_steps"], counters["episodes"]), cfg.online_bootstrap_steps)
+                    robotis_global_step(counters["env_steps"], counters["episodes"]), cfg.robotis_compat.online_bootstrap_steps)
                 q = learner.q_values(obs)
                 explore = np_rng.random(k) < eps
                 actions = np.where(explore, np_rng.integers(0, num_actions, size=k), q.argmax(axis=1))
@@ -317,23 +317,23 @@ class Trainer:
                 outcome = np.asarray(info.get("outcome", np.zeros(k, dtype=np.int64)))
                 # store (s, a, r * scale, s', terminated, truncated); a goal ends bootstrapping when goal_is_terminal
                 store.add(make_transition(obs, actions, reward, next_obs, terminated, truncated, info,
-                                          reward_scale=cfg.reward_scale, goal_is_terminal=cfg.goal_is_terminal,
+                                          reward_scale=cfg.learner.reward_scale, goal_is_terminal=cfg.learner.goal_is_terminal,
                                           goal_outcome=OUTCOME_GOAL), teacher_action)
                 obs = next_obs
                 done = terminated | truncated
                 rec.record_step(eps, q, reward, outcome, done, info)
                 # TD updates
-                if len(buffer) >= max(cfg.train_start, cfg.batch_size):
-                    if cfg.prioritized:
+                if len(buffer) >= max(cfg.replay.train_start, cfg.learner.batch_size):
+                    if cfg.replay.prioritized:
                         sampler.beta = beta_at(cfg, int(counters["env_steps"]))
-                    for _ in range(cfg.updates_per_step):
-                        batch = sampler.sample(cfg.batch_size)
+                    for _ in range(cfg.learner.updates_per_step):
+                        batch = sampler.sample(cfg.learner.batch_size)
                         rec.record_loss(learner.update(batch, online_targets))
-                        if cfg.prioritized:
+                        if cfg.replay.prioritized:
                             sampler.update_priorities(batch["index"], learner.last_td_abs)
                     counters["updates"] = learner.updates
                 # target sync (the every-target_update / Polyak rules run inside learner.update)
-                if cfg.target_sync == "episode" and np.any(done):
+                if cfg.robotis_compat.target_sync == "episode" and np.any(done):
                     learner.sync_target()  # after this step's update, as ROBOTIS (inside `if done:`)
                 rec.tick(eps)
         finally:

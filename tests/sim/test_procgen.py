@@ -112,12 +112,11 @@ def test_mixture_env_steps_and_regenerates():
     from tb3nav.training.train_config import GENERAL_CONTRACT, make_config
 
     cfg = make_config("general")
-    from tb3nav.training.envs import sim_config_for
 
-    env = MixtureVectorEnv(sim_config_for(cfg), MixtureConfig(stages=(1, 4), procedural_slots=2,
+    env = MixtureVectorEnv(cfg.sim, MixtureConfig(stages=(1, 4), procedural_slots=2,
                                                               envs_per_slot=2, regenerate_steps=5))
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (8, cfg.policy_contract().state.state_dim)
+    assert obs.shape == (8, cfg.contract.state.state_dim)
     assert GENERAL_CONTRACT["version"] == 2
     seeds0 = list(env.world_seeds)
     rng = np.random.default_rng(0)
@@ -127,7 +126,7 @@ def test_mixture_env_steps_and_regenerates():
     assert info["_final_obs"].all()
     assert env.world_seeds[: len(seeds0)] == seeds0 and len(env.world_seeds) == 4
     assert all(s >= TRAIN_SEED_MIN for s in env.world_seeds)
-    env2 = MixtureVectorEnv(sim_config_for(cfg), MixtureConfig(stages=(1, 4), procedural_slots=2,
+    env2 = MixtureVectorEnv(cfg.sim, MixtureConfig(stages=(1, 4), procedural_slots=2,
                                                                envs_per_slot=2, regenerate_steps=5))
     obs2, _ = env2.reset(seed=0)
     assert env2.world_seeds == seeds0

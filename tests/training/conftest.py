@@ -103,7 +103,7 @@ class ToyVectorEnv(gym.vector.VectorEnv):
 @pytest.fixture
 def toy_env_factory():
     def factory(cfg):
-        return ToyVectorEnv(cfg.num_envs, cfg.policy_contract())
+        return ToyVectorEnv(cfg.num_envs, cfg.contract)
 
     return factory
 

@@ -81,7 +81,7 @@ def test_nearest_action_and_shapes():
     assert apf.nearest_action(np.array([-9.0, -0.7, 0.1, 0.8, 2.0])).tolist() == [0, 1, 2, 3, 4]
     from tb3nav.training.train_config import make_config
 
-    g = APFPolicy(make_config("general").policy_contract())  # (v, w) nearest: a stop, turns in place
+    g = APFPolicy(make_config("general").contract)  # (v, w) nearest: a stop, turns in place
     assert g.nearest_action(np.array([0.0, 1.5, 1.5]), np.array([0.0, 0.0, 0.15])).tolist() == [5, 7, 4]
     with pytest.raises(ValueError, match="states"):
         apf.act_batch(np.zeros((2, 5), dtype=np.float32))
@@ -143,7 +143,7 @@ def test_baselines_on_the_general_action_table(name):
     from tb3nav.training.train_config import make_config
     from tb3nav.training.rollout import run_set
 
-    g = make_config("general").policy_contract()
+    g = make_config("general").contract
     pol = make_baseline(name, g)
     assert pol.action_set() == "8 actions (a stop, turns in place)"
     s = run_set(pol, _stage(1, 12, 3, g)).summary
@@ -160,7 +160,7 @@ def test_baselines_on_the_general_action_table(name):
 def test_dwa_stops_or_turns_in_place_when_no_arc_is_admissible():
     from tb3nav.training.train_config import make_config
 
-    g = make_config("general").policy_contract()
+    g = make_config("general").contract
     dwa = make_baseline("dwa", g)
     st = np.full((1, g.state.state_dim), 0.3, dtype=np.float32)  # boxed in at 0.3 m
     st[0, g.state.goal_distance_index:] = 0.0

@@ -24,7 +24,7 @@ def test_train_resume_eval_plot(tmp_path, capsys):
     assert _train(out, "--set", "reduction=nearest", "--target", "dqn") == 0
     d = ck.load_checkpoint(out / "final.pt")
     assert d["counters"]["env_steps"] == 300 and d["stage"] == 1 and d["target_rule"] == "dqn"
-    assert json.loads(d["config"])["contract"]["state"]["reduction"] == "nearest"  # the alias's one home
+    assert json.loads(d["config"])["sim"]["contract"]["state"]["reduction"] == "nearest"  # the alias's one home
     # the same folder again: refused without --resume/--force
     assert _train(out) == 2
     assert "holds another run" in capsys.readouterr().err
@@ -32,9 +32,9 @@ def test_train_resume_eval_plot(tmp_path, capsys):
     assert ck.load_checkpoint(out / "final.pt")["counters"]["env_steps"] == 600
     # resume cannot change the recipe
     assert tb3nav(["train", "--resume", str(out), "--set", "lr=0.1", "--no-progress"]) == 2
-    assert "cannot change ['lr']" in capsys.readouterr().err
+    assert "cannot change ['learner.lr']" in capsys.readouterr().err
     assert tb3nav(["train", "--resume", str(out), "--set", "reduction=sector_min", "--no-progress"]) == 2
-    assert "cannot change ['contract']" in capsys.readouterr().err
+    assert "cannot change ['sim.contract.state.reduction']" in capsys.readouterr().err
     # the run's own value is no change (nothing left to train: the stop condition is reached)
     assert tb3nav(["train", "--resume", str(out), "--set", "contract.state.reduction=nearest", "--no-progress"]) == 0
 
@@ -74,7 +74,7 @@ def test_train_resume_eval_plot(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,msg", [
-    (["--stage", "9"], "stage: 9"),
+    (["--stage", "9"], "sim.stage: must be 1-4, got 9"),
     (["--stage", "1", "--set", "gamma=2"], "gamma"),
     (["--stage", "1", "--set", "nosuch=1"], "unknown key 'nosuch'"),
     (["--stage", "1", "--set", "sim.nosuch=1"], "nosuch"),

@@ -44,7 +44,7 @@ def test_config_checks_and_set_parsing():
     over = parse_distill_set(["rounds=3", "train.hidden=[32,32]", "train.teacher.horizon_s=4.8"])
     assert over == {"rounds": 3, "train": {"hidden": [32, 32], "teacher": {"horizon_s": 4.8}}}
     cfg = _cfg(**over)
-    assert cfg.train_config().hidden == (32, 32) and cfg.train_config().mixture["envs_per_slot"] == cfg.envs_per_slot
+    assert cfg.train_config().hidden == (32, 32) and cfg.train_config().mixture.envs_per_slot == cfg.envs_per_slot
     assert chunk_seed(0, 1, 2) != chunk_seed(0, 2, 1)
 
 
@@ -57,7 +57,8 @@ def test_labels_equal_the_teachers_act_on_the_same_states(knowledge):
     from tb3nav.training.envs import make_teacher, make_train_env
 
     cfg = _cfg(noise_prob=0.4, train={**TINY["train"], "teacher": knowledge})
-    assert cfg.train_config().teacher == knowledge
+    planner = cfg.train_config().teacher.planner
+    assert {k: getattr(planner, k) for k in knowledge} == knowledge
     rows = label_chunk(cfg.to_dict(), 0, 1, None)
     assert 0.5 < rows["stats"]["teacher_executed"] < 0.8  # noise replaced some actions
     tcfg = cfg.train_config()

@@ -90,7 +90,8 @@ def test_config_fields_are_checked_and_saved():
                                             "margin_weight=1", "l2_weight=1e-5", "teacher.horizon_s=2.0",
                                             "device=cpu"]))
     d = cfg.to_dict()
-    assert d["demo_share"] == 0.25 and d["teacher"] == {"horizon_s": 2.0} and d["device"] == "cpu"
+    assert d["teacher"]["demo_share"] == 0.25 and d["teacher"]["planner"]["horizon_s"] == 2.0
+    assert d["learner"]["device"] == "cpu" and d["learner"]["l2_weight"] == 1e-5
     assert type(cfg).from_dict(d) == cfg
     for bad, match in ((["demo_share=0.2"], "demo_steps"), (["pretrain_updates=3"], "demo_steps"),
                        (["demo_share=1.0", "demo_steps=5"], "demo_share"), (["device=tpu"], "device"),
@@ -103,7 +104,7 @@ def test_config_fields_are_checked_and_saved():
 
 def test_device_cuda_is_refused_without_a_gpu_and_auto_runs_here():
     cfg = make_config("fast")
-    assert cfg.device == "auto"
+    assert cfg.learner.device == "auto"
     learner = Learner(cfg, 26, 5)
     assert learner.device.type == ("cuda" if torch.cuda.is_available() else "cpu")
     assert next(learner.online.parameters()).device.type == learner.device.type
@@ -272,9 +273,9 @@ def test_labels_restricted_to_static_worlds_ask_the_teacher_only_there(tmp_path,
     assert not asked[:, ~static].any()  # never where the world has movers
     assert asked[:, static].mean() == pytest.approx(0.5, abs=0.06)  # the configured share where it has none (400 draws)
     assert np.concatenate(teacher.masks).sum() == asked.sum()  # searched only where it labels
-    with pytest.raises(ConfigError, match="teacher_label_worlds"):
+    with pytest.raises(ConfigError, match="teacher.label_worlds"):
         make_config("fast", parse_set(["teacher_label_worlds=static"]))  # nothing to restrict
-    with pytest.raises(ConfigError, match="teacher_label_worlds"):
+    with pytest.raises(ConfigError, match="teacher.label_worlds"):
         make_config("fast", parse_set(["teacher_label_share=0.5", "margin_weight=1", "teacher_label_worlds=moving"]))
 
 
@@ -296,7 +297,7 @@ def test_demonstrations_store_each_action_as_the_teachers():
 def test_labels_need_the_margin_loss():
     with pytest.raises(ConfigError, match="margin_weight"):
         make_config("fast", parse_set(["teacher_label_share=0.5"]))
-    with pytest.raises(ConfigError, match="teacher_label_share"):
+    with pytest.raises(ConfigError, match="teacher.label_share"):
         make_config("fast", parse_set(["teacher_label_share=1.5", "margin_weight=1"]))
     assert make_config("fast", parse_set(["teacher_label_share=0.5", "margin_weight=1"])).uses_teacher
     assert not make_config("fast").uses_teacher

@@ -26,7 +26,7 @@ import torch
 
 from tb3nav.cli import main as tb3nav
 from tb3nav.training import checkpoint as ck
-from tb3nav.training.train_config import ConfigError, make_config, parse_set
+from tb3nav.training.train_config import ConfigError, make_config, parse_set, with_changes
 from tb3nav.training.lockstep import PER_RUN_FIELDS, LockstepTrainer
 from tb3nav.training.replay import ReplayBuffer
 from tb3nav.training.replay_io import load_replay, save_replay
@@ -42,7 +42,7 @@ def _cfg(preset="paper", target="double", seed=0, *extra):
 
 
 def _with(cfg, **changes):
-    return make_config(cfg.preset, cfg.to_dict() | changes)
+    return with_changes(cfg, **changes)
 
 
 def _train(cfg, out: Path, resume: bool = False, **kw) -> dict:
@@ -245,10 +245,10 @@ def test_a_replay_file_from_before_teacher_labels_loads_its_expert_rows_as_teach
 
 
 def test_config_defaults_and_refusals():
-    assert make_config("paper", {"stage": 1}).exact_resume and make_config("paper_v0", {"stage": 1}).exact_resume
-    assert not make_config("fast", {"stage": 1}).exact_resume and not make_config("general").exact_resume
-    assert "exact_resume" in make_config("paper", {"stage": 1}).to_dict()  # saved in config.json
-    assert "exact_resume" in PER_RUN_FIELDS  # no arithmetic depends on it
+    assert make_config("paper", {"stage": 1}).bookkeeping.exact_resume and make_config("paper_v0", {"stage": 1}).bookkeeping.exact_resume
+    assert not make_config("fast", {"stage": 1}).bookkeeping.exact_resume and not make_config("general").bookkeeping.exact_resume
+    assert "exact_resume" in make_config("paper", {"stage": 1}).to_dict()["bookkeeping"]  # saved in config.json
+    assert "bookkeeping" in PER_RUN_FIELDS  # no arithmetic depends on it
     for bad in ({"n_step": 2, "loss_outputs": "taken", "terminal_rows": False, "keras_batches": False},
                 {"guard": True}, {"demo_steps": 10, "loss_outputs": "taken", "terminal_rows": False,
                                   "keras_batches": False}):

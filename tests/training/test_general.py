@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from tb3nav.training.train_config import make_config, parse_set
+from tb3nav.training.train_config import ConfigError, make_config, parse_set
 from tb3nav.training.trainer import Trainer, prepare_run_folder
 
 TINY = ["total_steps=600", "minutes=0", "train_start=64", "batch_size=32", "hidden=32,32",
@@ -19,10 +19,10 @@ TINY = ["total_steps=600", "minutes=0", "train_start=64", "batch_size=32", "hidd
 
 def test_general_preset_contract_v2():
     cfg = make_config("general")
-    c = cfg.policy_contract()
+    c = cfg.contract
     assert c.version == 2 and c.state.history_len == 3 and c.state.extras == ("prev_linear", "prev_angular")
     assert c.actions.command(5) == (0.0, 0.0) and max(c.actions.linears) == 0.15
-    assert cfg.worlds == "mixture" and cfg.sim["reward"] == "progress"
+    assert cfg.worlds == "mixture" and cfg.sim.reward == "progress"
 
 
 def test_general_trains_exports_and_runs(tmp_path):
@@ -37,7 +37,7 @@ def test_general_trains_exports_and_runs(tmp_path):
     onnx_path = tmp_path / "g.onnx"
     export_checkpoint(out / "final.pt", onnx_path)
     pol = OnnxPolicy(onnx_path)
-    assert pol.contract == cfg.policy_contract() and pol.state_dim == 76 and pol.num_actions == 8
+    assert pol.contract == cfg.contract and pol.state_dim == 76 and pol.num_actions == 8
     layout = json.loads(pol.metadata["tb3nav.state_layout"])
     assert [p["name"] for p in layout][:3] == ["ranges", "ranges_t-1", "ranges_t-2"]
     assert 0 <= pol.act(np.zeros(76, dtype=np.float32)) < 8
@@ -60,8 +60,5 @@ def test_run_set_metrics():
 
 
 def test_mixture_key_refused():
-    from tb3nav.training.envs import make_train_env
-
-    cfg = make_config("general", parse_set(['mixture={"slots": 3}']))
-    with pytest.raises(ValueError, match="unknown field"):
-        make_train_env(cfg)
+    with pytest.raises(ConfigError, match=r"unknown key 'mixture.slots' \(did you mean mixture"):
+        make_config("general", parse_set(['mixture={"slots": 3}']))

@@ -21,7 +21,7 @@ import torch
 from tb3nav.sim.multi import LockstepEnvs
 from tb3nav.training import checkpoint as ck
 from tb3nav.training.train_config import make_config, parse_set
-from tb3nav.training.envs import make_train_env, sim_config_for
+from tb3nav.training.envs import make_train_env
 from tb3nav.training.lockstep import LockstepError, LockstepTrainer, check_group, group_key
 from tb3nav.training.trainer import Trainer, prepare_run_folder
 
@@ -54,7 +54,7 @@ def test_lockstep_envs_equal_the_envs_alone():
     stepped alone, on every stage (stage 3/4: moving obstacles), through resets and timeouts."""
     for stage in (1, 3, 4):
         cfgs = [_cfg("paper", "dqn", s, ["episodes=1"], stage) for s in range(3)]
-        multi = LockstepEnvs([sim_config_for(c) for c in cfgs])
+        multi = LockstepEnvs([c.sim for c in cfgs])
         obs = multi.reset([c.seed for c in cfgs])
         refs = [make_train_env(c) for c in cfgs]
         assert np.array_equal(obs, np.concatenate([e.reset(seed=c.seed)[0] for e, c in zip(refs, cfgs)]))
@@ -76,7 +76,7 @@ def test_lockstep_envs_equal_the_envs_alone():
 def test_noise_table_wraparound_matches_the_env_alone():
     """An env whose noise window starts near the end of its table wraps into its own table."""
     cfgs = [_cfg("paper", "dqn", s, ["episodes=1"]) for s in range(2)]
-    multi = LockstepEnvs([sim_config_for(c) for c in cfgs])
+    multi = LockstepEnvs([c.sim for c in cfgs])
     multi.reset([0, 1])
     refs = [make_train_env(c) for c in cfgs]
     for e, s in zip(refs, (0, 1)):
@@ -136,7 +136,7 @@ def test_unknown_or_inconsistent_groups_are_refused(tmp_path):
         check_group([], [])
     with pytest.raises(LockstepError, match=r"differ in \['hidden'\]"):
         check_group([a, _cfg("paper", "dqn", 1, ["episodes=2", "hidden=32,32"])], [tmp_path / "a", tmp_path / "b"])
-    with pytest.raises(LockstepError, match=r"differ in \['stage'\]"):
+    with pytest.raises(LockstepError, match=r"differ in \['sim.stage'\]"):
         check_group([a, _cfg("paper", "dqn", 1, ["episodes=2"], stage=2)], [tmp_path / "a", tmp_path / "b"])
     with pytest.raises(LockstepError, match="num_envs"):
         check_group([make_config("fast", {"stage": 1})], [tmp_path / "a"])

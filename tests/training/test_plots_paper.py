@@ -62,7 +62,7 @@ def test_paper_figures_builds_the_sweep_grid(tmp_path):
     assert len(jobs) == 20 and [j.name for j in jobs[:4]] == [
         "stage1-double-seed0", "stage1-dqn-seed0", "stage2-double-seed0", "stage2-dqn-seed0"]
     cfg = jobs[0].config()
-    assert cfg.preset == "paper" and cfg.episodes == 300 and cfg.target_sync == "episode"
+    assert cfg.preset == "paper" and cfg.episodes == 300 and cfg.robotis_compat.target_sync == "episode"
     from tb3nav.training.sweep import plan
 
     assert {state for _, state in plan(spec, tmp_path)} == {"new"}

@@ -52,7 +52,7 @@ def test_recorder_writes_rows_and_checkpoints_and_draws_no_random_numbers(tmp_pa
     assert list(rows[0]) == CSV_FIELDS
     assert [(r["env"], r["outcome"], r["steps"], r["total_reward"]) for r in rows] == [
         ("0", "goal", "2", "2.0"), ("1", "collision", "3", "-3.0")]
-    assert float(rows[0]["mean_max_q"]) == 2.0 / cfg.reward_scale and rows[1]["path_length_m"] == "0.4"
+    assert float(rows[0]["mean_max_q"]) == 2.0 / cfg.learner.reward_scale and rows[1]["path_length_m"] == "0.4"
     final = ck.load_checkpoint(out / "final.pt")
     assert final["counters"]["episodes"] == 2 and final["git_revision"] == "abc" and final["command"] == "test"
     assert any((out / "tb").iterdir())

@@ -7,6 +7,7 @@ ROBOTIS's global_step <= 2000, Keras MSE over all outputs with the terminal rows
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -14,7 +15,7 @@ import pytest
 import torch
 
 from tb3nav.training import trainer as trainer_mod
-from tb3nav.training.train_config import ConfigError, make_config, parse_set
+from tb3nav.training.train_config import ConfigError, flat_dict, make_config, parse_set
 from tb3nav.training.network import QNetwork, lecun_uniform_
 from tb3nav.training.targets import (bootstrap_from_online, keras_fit_batches, keras_rows, robotis_global_step)
 from tb3nav.training.trainer import Learner, Trainer, prepare_run_folder
@@ -22,13 +23,13 @@ from tb3nav.training.trainer import Learner, Trainer, prepare_run_folder
 
 def test_paper_preset_is_the_robotis_loop_and_v0_is_kept():
     p = make_config("paper", {"stage": 1})
-    assert (p.target_sync, p.online_bootstrap_steps, p.loss_outputs, p.terminal_rows, p.keras_batches,
-            p.init, p.max_steps) == ("episode", 2000, "all", True, True, "lecun_uniform", 501)
+    assert (*dataclasses.astuple(p.robotis_compat),
+            p.sim.max_steps) == ("episode", 2000, "all", True, True, "lecun_uniform", 501)
     v0 = make_config("paper_v0", {"stage": 1})
-    assert (v0.target_sync, v0.online_bootstrap_steps, v0.loss_outputs, v0.terminal_rows, v0.keras_batches,
-            v0.init, v0.max_steps, v0.target_update) == ("updates", 0, "taken", False, False, "torch", 500, 2000)
+    assert (*dataclasses.astuple(v0.robotis_compat),
+            v0.sim.max_steps, v0.learner.target_update) == ("updates", 0, "taken", False, False, "torch", 500, 2000)
     # Everything else is Table IV in both.
-    same = {k for k, v in v0.to_dict().items() if p.to_dict()[k] == v}
+    same = {k.split(".")[-1] for k, v in flat_dict(v0).items() if flat_dict(p)[k] == v}
     assert {"gamma", "lr", "batch_size", "train_start", "buffer_size", "epsilon_decay", "hidden", "dropout"} <= same
     # Each deviation is a --set switch.
     back = make_config("paper", {"stage": 1}, parse_set(["target_sync=updates", "online_bootstrap_steps=0",
@@ -182,7 +183,7 @@ def test_trainer_syncs_at_episode_ends_and_bootstraps_online_first(tmp_path, toy
     Trainer(cfg, out, env_factory=env_factory, progress=False).run()
     assert len(log["dones"]) >= 5
     assert log["syncs"] == log["dones"]  # once per episode end, nothing at multiples of 50 updates
-    assert log["updates"] and log["updates"][0][0] == cfg.train_start
+    assert log["updates"] and log["updates"][0][0] == cfg.replay.train_start
     for step, online, episodes_done in log["updates"]:
         # before the step `step`: step - 1 env steps, of which the finished episodes' last ones don't count
         finished_before = sum(d < step for d in log["dones"])

@@ -28,7 +28,7 @@ V1 = PolicyContract()
 def general_contract() -> PolicyContract:
     from tb3nav.training.train_config import make_config
 
-    return make_config("general").policy_contract()
+    return make_config("general").contract
 
 
 class Fixed:

@@ -43,7 +43,7 @@ def test_grid_names_order_and_variants():
     assert {j.seed for j in jobs[:8]} == {0}  # seed-major
     assert jobs[0].config().preset == "paper_v0" and jobs[0].config().episodes == 7
     c = next(j for j in jobs if j.variant == "sync").config()
-    assert (c.preset, c.target_sync, c.init) == ("paper", "updates", "torch")
+    assert (c.preset, c.robotis_compat.target_sync, c.robotis_compat.init) == ("paper", "updates", "torch")
     assert parse_seeds("0,3,5") == (0, 3, 5) and parse_seeds(3) == (3,) and parse_seeds("2-4") == (2, 3, 4) and parse_seeds([4]) == (4,)
     assert SweepSpec.from_dict({}).jobs()[0].name == "stage1-double-seed0"
 
@@ -64,7 +64,7 @@ def test_job_state_new_resume_done_and_refusal(tmp_path):
     longer = SweepSpec.from_dict({"seeds": [0], "targets": ["dqn"], "set": ["episodes=20"]}).jobs()[0].config()
     assert job_state(folder, longer) == "resume"  # more episodes: continue the finished run
     other = SweepSpec.from_dict({"seeds": [0], "targets": ["dqn"], "set": ["episodes=10", "lr=1e-3"]})
-    with pytest.raises(SweepError, match=r"differs in \['lr'\]"):
+    with pytest.raises(SweepError, match=r"differs in \['learner.lr'\]"):
         plan(other, tmp_path)
 
 

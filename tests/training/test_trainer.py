@@ -48,7 +48,7 @@ def test_toy_run_learns_and_writes_run_folder(tmp_path, toy_env_factory, target)
     late = rows[-100:]
     assert sum(r["outcome"] == "goal" for r in late) / len(late) > 0.8  # the toy task is learnt
     net, contract, d = ck.load_qnetwork(out / "final.pt")
-    assert contract == cfg.policy_contract() and d["stage"] == 1 and d["target_rule"] == target
+    assert contract == cfg.contract and d["stage"] == 1 and d["target_rule"] == target
     assert "optimizer" in d and "rng" in d and d["counters"]["env_steps"] == 6000
 
 
@@ -58,7 +58,7 @@ def test_epsilon_schedules():
     assert abs(epsilon_at(paper, 10, 0) - 0.99 ** 10) < 1e-12
     assert epsilon_at(paper, 10_000, 0) == 0.05
     fast = _cfg("total_steps=100")
-    assert epsilon_at(fast, 0, 0) == 1.0 and abs(epsilon_at(fast, 0, 10**9) - fast.epsilon_min) < 1e-12
+    assert epsilon_at(fast, 0, 0) == 1.0 and abs(epsilon_at(fast, 0, 10**9) - fast.exploration.epsilon_min) < 1e-12
 
 
 def test_run_folder_refuses_other_run(tmp_path):
@@ -96,7 +96,7 @@ _SCRIPT = textwrap.dedent("""
     out, resume = sys.argv[1], sys.argv[2] == "1"
     cfg = make_config("fast", {{"stage": 1}}, parse_set({tiny!r} + sys.argv[3:]))
     prepare_run_folder(__import__("pathlib").Path(out), resume=resume, force=False)
-    res = Trainer(cfg, out, env_factory=lambda c: ToyVectorEnv(c.num_envs, c.policy_contract()),
+    res = Trainer(cfg, out, env_factory=lambda c: ToyVectorEnv(c.num_envs, c.contract),
                   resume=resume, progress=False).run()
     print("RESULT", res["stop_reason"], res["counters"]["episodes"], flush=True)
 """)
@@ -204,7 +204,7 @@ def test_toy_run_learns_with_n_step_returns(tmp_path, toy_env_factory):
     assert res["counters"]["env_steps"] == 6000
     late = _rows(out / "episodes.csv")[-100:]
     assert sum(r["outcome"] == "goal" for r in late) / len(late) > 0.8
-    assert json.loads((out / "config.json").read_text())["n_step"] == 3
+    assert json.loads((out / "config.json").read_text())["learner"]["n_step"] == 3
 
 
 def test_n_step_is_checked():
