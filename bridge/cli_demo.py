@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="cmd_vel type: TwistStamped (Jazzy) or Twist")
     parser.add_argument("--namespace", default="/", help="ROS namespace of the robot's topics")
     parser.add_argument("--runtime-arg", action="append", default=[], metavar="ARG",
-                        help="extra flag for `tb3nav run` (repeatable), e.g. --runtime-arg=--no-collision-guard")
+                        help="extra flag for `tb3nav run` (repeatable), e.g. --runtime-arg=--no-collision-arc")
     parser.add_argument("--runtime-command", default=None, metavar="CMD",
                         help="start the runtime's tb3nav with this shell-quoted command instead of this Python's "
                              "(zenoh only; it gets this host's paths), e.g. an aarch64 root: docker/check-arm64.sh")

@@ -56,16 +56,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stale-timeout", type=float, default=None, metavar="S",
                         help="zero command when scan or odom is older than this (s)")
     parser.add_argument("--stop-distance", type=float, default=None, metavar="M",
-                        help="collision guard: stop forward motion at this clearance ahead (m)")
+                        help="collision arc: stop forward motion at this clearance ahead (m)")
     parser.add_argument("--release-distance", type=float, default=None, metavar="M",
-                        help="collision guard: resume once the clearance exceeds this (m)")
+                        help="collision arc: resume once the clearance exceeds this (m)")
     parser.add_argument("--max-linear", type=float, default=None, metavar="M_S",
                         help="lower linear limit than the robot model's (m/s)")
     parser.add_argument("--max-angular", type=float, default=None, metavar="RAD_S",
                         help="lower angular limit than the robot model's (rad/s)")
     parser.add_argument("--no-safety", action="store_true",
-                        help="disable the stale-input and collision guards (limits stay on)")
-    parser.add_argument("--no-collision-guard", action="store_true", help="disable the collision guard only")
+                        help="disable every safety rule but the speed limits")
+    parser.add_argument("--no-collision-arc", "--no-collision-guard", dest="no_collision_arc", action="store_true",
+                        help="disable the collision arc only (--no-collision-guard: its old name)")
     parser.add_argument("--watchdog-hz", type=float, default=None, help="watchdog timer rate (Hz, default 20)")
     parser.add_argument("--map", default=None, metavar="YAML",
                         help="Nav2 map (yaml + pgm): plan each goal on it and publish the path on `plan` "
@@ -106,8 +107,8 @@ def parameter_overrides(args: argparse.Namespace) -> dict[str, Any]:
         out["cmd_vel_stamped"] = args.cmd_vel == "stamped"
     if getattr(args, "no_safety", False):
         out["safety_enabled"] = False
-    if getattr(args, "no_collision_guard", False):
-        out["collision_guard"] = False
+    if getattr(args, "no_collision_arc", False):
+        out["collision_arc"] = False
     if getattr(args, "allow_robot_model_mismatch", False):
         out["allow_robot_model_mismatch"] = True
     for item in getattr(args, "param", None) or []:

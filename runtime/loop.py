@@ -242,7 +242,7 @@ def log_hold_budget(log: Any, controller: Controller, watchdog_rate_hz: float) -
             f"{s.stale_timeout_max_s:g} s, + watchdog period {1.0 / watchdog_rate_hz:.3f} s): at most "
             f"{travel * 100:.1f} cm; logged again when the lidar's period moves it")
     if s.enabled and hold > s.horizon_s:
-        log.warning(f"{text}, beyond the collision guard's {s.horizon_s:g} s look-ahead: lower stale_timeout_s "
+        log.warning(f"{text}, beyond the collision arc's {s.horizon_s:g} s look-ahead: lower stale_timeout_s "
                     f"or raise watchdog_rate_hz/horizon_s")
     else:
         log.info(text)

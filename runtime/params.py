@@ -96,7 +96,7 @@ PARAMETERS: dict[str, Any] = {
     "executor": "events",  # rclpy executor: events (C++ EventsExecutor, where available) | single
     "safety_enabled": _S.enabled,
     "stale_timeout_s": _S.stale_timeout_s,
-    "collision_guard": _S.collision_guard,
+    "collision_arc": _S.collision_arc,
     "stop_distance_m": _S.stop_distance_m,
     "release_distance_m": _S.release_distance_m,
     "horizon_s": _S.horizon_s,
@@ -133,6 +133,9 @@ PARAMETERS: dict[str, Any] = {
     "progress_time_s": _S.progress_time_s,
     "max_stamp_skew_s": _S.max_stamp_skew_s,
 }
+# Old names still declared and read (a false one also turns its feature off): old name -> new name.
+DEPRECATED = {"collision_guard": "collision_arc"}
+PARAMETERS.update({old: PARAMETERS[new] for old, new in DEPRECATED.items()})
 
 
 def _coerce(name: str, value: Any) -> Any:
@@ -178,6 +181,7 @@ def config_from_parameters(values: dict[str, Any]) -> ControllerConfig:
     safety = SafetyConfig(**{
         **same,
         "enabled": p["safety_enabled"],
+        "collision_arc": p["collision_arc"] and p["collision_guard"],
         "release_distance_m": max(p["release_distance_m"], p["stop_distance_m"]),
         "max_linear_m_s": p["max_linear_m_s"] or None,  # 0: the robot model's limit
         "max_angular_rad_s": p["max_angular_rad_s"] or None,

@@ -64,7 +64,7 @@ class SafetyConfig:
         stale_timeout_s: max age of the last new scan and odometry (receive time, runtime clock).
         stale_timeout_max_s: the scan timeout follows the lidar's measured period (1.5 periods)
             up to this.
-        collision_guard: the collision arc on.
+        collision_arc: the collision arc on.
         stop_distance_m: swept clearance (body to the nearest return along the commanded arc)
             below which forward motion stops.
         release_distance_m: swept clearance needed to release a collision stop (>= stop).
@@ -102,7 +102,7 @@ class SafetyConfig:
     enabled: bool = True
     stale_timeout_s: float = 0.3
     stale_timeout_max_s: float = 1.0
-    collision_guard: bool = True
+    collision_arc: bool = True
     stop_distance_m: float = 0.0
     release_distance_m: float = 0.01
     horizon_s: float = 0.4
@@ -238,7 +238,7 @@ def build_rules(config: SafetyConfig, guard: "SafetyGuard") -> tuple[list[InputR
         inputs.append(OdomFrozenRule(config.odom_frozen_s))
     if config.progress_time_s > 0.0:
         inputs.append(ProgressRule(config.progress_required_m, config.progress_time_s))
-    commands: list[CommandRule] = [guard.collision] if config.collision_guard else []
+    commands: list[CommandRule] = [guard.collision] if config.collision_arc else []
     if config.lidar_check and config.sparse_valid_fraction > 0.0:
         commands.append(OpenSpaceRule(config.sparse_valid_fraction, config.open_space_max_linear_m_s))
     commands.append(guard.limits)

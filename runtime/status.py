@@ -158,3 +158,29 @@ class StatusBoard:
             return
         self._last_log[key] = t
         (self.log.error if error else self.log.warning)(text)
+
+    # ---- the zero statuses of faults: (state, status fields), counted and logged ---------
+    def stopped_by(self, stops: list[Any]) -> tuple[str, dict[str, Any]]:
+        """The input rules' STOPs (``Verdict``); the first names the state and the rule."""
+        first = stops[0]
+        self.counters[first.state if first.state in self.counters else "stale"] += 1
+        self.warn(f"tb3nav: {first.message}: zero command", key=first.rule)
+        return first.state, {"interventions": [n for v in stops for n in v.rule.split(",")],
+                             "message": first.message, "rule": first.rule}
+
+    def rejected(self, kind: str, event: str, reason: str) -> tuple[str, dict[str, Any]]:
+        """A ``kind`` ("scan" | "odom") input rejected for ``event``."""
+        self.counters["rejected_scans" if kind == "scan" else "rejected_odoms"] += 1
+        self.warn(f"tb3nav: {kind} rejected: {reason}: zero command", key=event)
+        state = "stale" if event in (SCAN_STAMP_BACKWARDS, ODOM_STAMP_BACKWARDS) else "error"
+        return state, {"interventions": [event], "message": f"{kind} rejected: {reason}", "rule": event}
+
+    def fault(self, exc: BaseException) -> tuple[str, dict[str, Any]]:
+        """An exception in the scan step (a ValueError: bad input the checks caught)."""
+        self.counters["errors"] += 1
+        if isinstance(exc, ValueError):
+            event, text = BAD_SCAN, f"scan rejected: {exc}"
+        else:
+            event, text = INTERNAL_ERROR, f"internal error in on_scan: {type(exc).__name__}: {exc}"
+        self.warn(f"tb3nav: {text}: zero command", key=event, error=True)
+        return "error", {"interventions": [event], "message": text}

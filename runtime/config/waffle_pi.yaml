@@ -18,7 +18,7 @@
     safety_enabled: true
     stale_timeout_s: 0.3        # zero command when no new scan or odom arrived for this long (receive time)
     stale_timeout_max_s: 1.0    # the scan timeout follows the lidar's measured period (1.5 periods) up to this
-    collision_guard: true
+    collision_arc: true
     stop_distance_m: 0.0        # swept clearance (body to a return along the commanded arc) that stops forward motion; 0 = predicted contact
     release_distance_m: 0.01    # swept clearance needed to drive forward again
     horizon_s: 0.4              # how far ahead (s) the commanded motion is swept

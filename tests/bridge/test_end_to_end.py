@@ -136,7 +136,7 @@ def test_demo_start_inside_an_obstacle_is_named(tmp_path) -> None:
     assert not (tmp_path / "runtime.log").exists()
 
 
-# With the runtime's defaults (safety layer and collision guard on), as `make demo` runs it.
+# With the runtime's defaults (safety layer and collision arc on), as `make demo` runs it.
 @pytest.mark.slow
 @pytest.mark.parametrize("stage", [1, 2])
 def test_shipped_model_reaches_goals(tmp_path, stage: int) -> None:

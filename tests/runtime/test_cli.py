@@ -59,7 +59,7 @@ def test_check_prints_config_and_imports_no_torch(onnx_policy_file):
     out = json.loads(r.stdout[: r.stdout.rindex("}") + 1])
     assert out["robot_model"] == "waffle"
     assert out["controller"]["safety"]["stale_timeout_s"] == 0.3
-    assert out["controller"]["safety"]["collision_guard"] is False
+    assert out["controller"]["safety"]["collision_arc"] is False  # --no-collision-guard: the old name of --no-collision-arc
     assert out["overrides"]["cmd_vel_stamped"] is False
 
 

@@ -22,6 +22,13 @@ def test_default_parameters_give_default_config():
     assert params.config_from_parameters({}) == ControllerConfig()
 
 
+def test_collision_arc_and_its_old_name_guard_both_switch_it():
+    assert params.config_from_parameters({}).safety.collision_arc is True
+    for values in ({"collision_arc": False}, {"collision_guard": False}, {"collision_arc": True, "collision_guard": "false"}):
+        assert params.config_from_parameters(values).safety.collision_arc is False, values
+    assert params.config_from_parameters({"collision_arc": True, "collision_guard": True}).safety.collision_arc is True
+
+
 def test_parameters_map_and_coerce():
     cfg = params.config_from_parameters({
         "robot_model": "waffle_pi", "stale_timeout_s": 1, "stop_distance_m": "0.2", "release_distance_m": 0.1,
@@ -45,7 +52,7 @@ def test_yaml_config_per_robot_model(model):
     yaml = pytest.importorskip("yaml")
     doc = yaml.safe_load((RUNTIME / "config" / f"{model}.yaml").read_text())
     values = doc["/**/tb3nav"]["ros__parameters"]
-    assert set(values) == set(params.PARAMETERS)
+    assert set(values) == set(params.PARAMETERS) - set(params.DEPRECATED)
     assert values["robot_model"] == model
     for k, v in values.items():
         if k != "robot_model":

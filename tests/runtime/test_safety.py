@@ -1,4 +1,4 @@
-"""Safety layer: stale input, collision guard (geometry, lidar offset, hysteresis), limits."""
+"""Safety layer: stale input, collision arc (geometry, lidar offset, hysteresis), limits."""
 
 from __future__ import annotations
 
@@ -150,7 +150,7 @@ def test_apply_keeps_rotation_and_reports():
     v, w = arc(g, 0.15, 0.75, scan_with_point(r + 0.02, 0.0), LDS, ev)
     assert (v, w) == (0.0, 0.75) and ev == [COLLISION_STOP]
     ev = []
-    assert arc(guard(collision_guard=False), 0.15, 0.75, scan_with_point(r + 0.02, 0.0), LDS, ev) == (0.15, 0.75)
+    assert arc(guard(collision_arc=False), 0.15, 0.75, scan_with_point(r + 0.02, 0.0), LDS, ev) == (0.15, 0.75)
     assert ev == []
 
 

@@ -179,7 +179,7 @@ def test_hold_budget_warning(fake_policy, caplog):
     c = drive(fake_policy(), safety=SafetyConfig(stale_timeout_s=1.0))
     with caplog.at_level(logging.INFO, logger="tb3nav.test"):
         hold, _ = log_hold_budget(log, c, 20.0)
-    assert hold == pytest.approx(1.05) and "beyond the collision guard" in caplog.text
+    assert hold == pytest.approx(1.05) and "beyond the collision arc" in caplog.text
     assert c.guard.collision.horizon_s == pytest.approx(1.05)  # the arc sweeps the hold from the start
 
 
