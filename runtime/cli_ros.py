@@ -3,13 +3,10 @@
     tb3nav run models/general.onnx --transport ros [--goal X,Y] [--robot-model burger] [--ros-args ...]
     tb3nav run MODEL --check           # load + validate the model, print the config, exit
 
-The command itself (:mod:`tb3nav.cli_run`) chooses the transport: ``--transport ros`` (and
-``--check``) runs :func:`main` here, ``--transport zenoh`` runs ``tb3nav.bridge.runner``, which
-uses :func:`prepare` from here; this module imports no transport but rclpy (lazily).
-The model is loaded (and refused with a non-zero exit and the mismatch named) before any
-transport is started. Every flag is also a parameter (:data:`tb3nav.runtime.params.PARAMETERS`);
-flags given here win over ``--params-file``.
-"""
+``tb3nav.cli_run`` picks the transport: ``ros`` (and ``--check``) runs :func:`main` here, ``zenoh``
+runs ``tb3nav.bridge.runner`` (which uses :func:`prepare`). The model is loaded, or refused with
+exit 2, before any transport starts; rclpy is imported lazily. Every flag is a parameter
+(:data:`tb3nav.runtime.params.PARAMETERS`) and wins over ``--params-file``."""
 
 from __future__ import annotations
 

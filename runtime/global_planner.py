@@ -1,26 +1,11 @@
 """A global planner on a Nav2 map for robots without Nav2: inflate, A*, a path in the map frame.
 
-Pure numpy + the standard library (the robot path). :class:`GridPlanner` inflates the map's
-blocked cells by the robot radius plus a margin (a cell is free only if its centre is at least
-that far from every blocked cell centre), adds a soft cost band beyond it (paths keep off the
-walls where there is room), and runs an 8-connected A* (octile heuristic, no corner cutting;
-step cost = step length x (1 + band cost)) from the robot's cell to the goal's cell. With
-``any_angle`` (the evaluation's optimal path: no cost band) it runs Theta* instead
-(:func:`theta_star`: the same 8-connected search, where a node keeps its parent's parent when
-the exact line-of-sight check on the same inflated grid (:func:`segment_free`: every cell the
-segment touches is free) allows), an any-angle path: the straight line in open space, vertices on
-the inflated obstacles' corners.
-
-Why the project's own A*: the maintained grid A* packages on PyPI (pyastar2d, scikit-fmm) ship
-no aarch64 (Raspberry Pi) wheels, so the robot image would need a C++ toolchain, and pyastar2d
-pulls imageio + Pillow into the runtime; a numba A* cannot run on the robot (no numba there).
-This is the project's one grid planner (the evaluation's optimal paths and the A* baseline use
-it too). A heap-based A* in pure Python plans a 20 m x 12 m map at
-5 cm (~100 k cells) in well under a second, and it runs once per goal (and on a stall).
-
-Frames: the map frame is taken as the odom frame (tb3nav does no tf); paths are (K, 2) arrays
-of (x, y) in metres, from the start pose to the exact goal.
-"""
+Pure numpy + the standard library (the robot path). :class:`GridPlanner` inflates the blocked
+cells by the robot radius plus a margin, adds a soft cost band beyond it and runs an 8-connected
+A* (octile heuristic, no corner cutting); ``any_angle`` (the evaluation's optimal path, no band)
+runs Theta* (:func:`theta_star`, line of sight by :func:`segment_free`). The project's one grid
+planner; why its own and how fast: docs/navigation.md, "Global planner". Frames: the map frame
+is taken as the odom frame (no tf); paths are (K, 2) arrays (m) from the start to the exact goal."""
 
 from __future__ import annotations
 

@@ -1,18 +1,10 @@
 """Which inputs have arrived: the runtime's "waiting for /scan and /odom" log lines (pure, no I/O).
 
-One :class:`InputMonitor` per control loop. The loop calls :meth:`InputMonitor.seen` for each
-scan, odom and goal (a counter and a time: nothing on the latency path), and
-:meth:`InputMonitor.report` from its heartbeat timer. ``report`` returns a line to log:
-
-- every ``period_s`` while scan or odom has never arrived: ``waiting for /scan and /odom
-  (nothing for 10 s)``, with what did arrive;
-- once, when both have arrived: what was received (rate over the last period, the scan's
-  ray count and frame) and whether a goal is still awaited;
-- every ``period_s`` while an input that had arrived is silent again: ``no /scan for 6 s``.
-
-Times are steady-clock seconds (``time.monotonic``), so a stalled simulation clock does not
-silence the report.
-"""
+One :class:`InputMonitor` per control loop: :meth:`InputMonitor.seen` per scan, odom and goal (a
+counter and a time, nothing on the latency path), :meth:`InputMonitor.report` from the heartbeat
+timer: a line every ``period_s`` while scan or odom never arrived, once what arrived (rates, the
+scan's ray count and frame), and every ``period_s`` while an input that had arrived is silent
+(docs/runtime.md, "ROS 2 node"). Steady-clock seconds: a stalled sim clock does not silence it."""
 
 from __future__ import annotations
 

@@ -2,27 +2,10 @@
 
 Transport-agnostic (no ROS, no zenoh import). A transport adapter (the rclpy node,
 :mod:`tb3nav.runtime.rclpy_node`; the Zenoh runner, ``tb3nav.bridge.runner``) creates its
-publishers and subscriptions, builds one :class:`ControlLoop` and calls, from its callbacks
-and timers:
-
-==========================  ==================================================================
-``on_scan(msg, rx)``        each LaserScan (``rx``: when the callback saw it, time.monotonic s)
-``on_odom(msg)``            each Odometry
-``on_goal(msg)``            each PoseStamped on ``goal_pose`` (planned first with ``--map``)
-``on_plan(msg)``            each nav_msgs/Path on ``plan`` (no map: follow Nav2's path)
-``watchdog()``              every 1 / ``watchdog_rate_hz`` s: zeros while scan/odom is stale
-``heartbeat()``             every 1 / ``status_rate_hz`` s: the status, if none went out since,
-                            and the inputs report (:class:`~tb3nav.runtime.inputs.InputMonitor`:
-                            "waiting for /scan and /odom", then what arrived)
-``shutdown(reason)``        once, last: the final zero command
-==========================  ==================================================================
-
-Every entry point holds one lock (zenoh calls its callbacks on several threads; an rclpy
-executor never contends for it) and never raises: an error is logged and a zero command is
-published. Publishers are anything with ``.publish(msg)`` (rclpy publishers,
-:class:`tb3nav.bridge.zenoh_node.Publisher`); messages are built from the adapter's
-:class:`~tb3nav.runtime.messages.MessageClasses`.
-"""
+publishers and subscriptions, builds one :class:`ControlLoop` and calls its entries (``on_scan``,
+``on_odom``, ``on_goal``, ``on_plan``, ``watchdog``, ``heartbeat``, ``shutdown``; table:
+docs/runtime.md, "Using the core from an adapter") from its callbacks and timers. Every entry
+holds one lock and never raises: an error is logged and a zero command is published."""
 
 from __future__ import annotations
 
@@ -59,15 +42,10 @@ class LoopIO:
 class ControlLoop:
     """One controller (and navigator, with ``--map``) behind one lock, publishing what it returns.
 
-    Args:
-        controller: the :class:`Controller`.
-        io: publishers and message classes (:class:`LoopIO`).
-        now: the adapter clock (s) for staleness: the ROS node clock (``use_sim_time``) or
-            ``time.monotonic``.
-        stamp_now: the clock of outgoing header stamps (s): the node clock, or wall time.
-        log: a logger (``logging.Logger`` or rclpy's).
-        navigator: a :class:`tb3nav.runtime.navigator.MapNavigator`, or None.
-    """
+    ``io``: publishers and message classes (:class:`LoopIO`); ``now``: the adapter clock for
+    staleness (s; the ROS node clock with ``use_sim_time``, or ``time.monotonic``); ``stamp_now``: the
+    clock of outgoing header stamps (s); ``log``: a logger (``logging`` or rclpy's); ``navigator``: a
+    :class:`tb3nav.runtime.navigator.MapNavigator`, or None."""
 
     def __init__(self, controller: Controller, io: LoopIO, now: Callable[[], float],
                  stamp_now: Callable[[], float], log: Any, navigator: Any = None) -> None:

@@ -1,14 +1,9 @@
 """Duck-typed conversions between ROS 2 messages and the controller's inputs and outputs.
 
-Pure: attribute access only, no ROS import. The same functions work on rclpy messages (the
-ROS 2 node) and on rosbags' message classes (the Zenoh bridge), which have the same field
-names and nesting. Messages to *build* (Twist, TwistStamped, String) come from a
-:class:`MessageClasses` the adapter supplies (rclpy's, or a rosbags typestore's).
-
-Every ``*_from_*`` function raises ``ValueError`` naming the field when the message is
-unusable, so the adapter (or :class:`tb3nav.runtime.controller.Controller`'s ``handle_*``
-methods) can log it and publish a zero command.
-"""
+Pure: attribute access only, no ROS import; the same functions read rclpy messages (the node)
+and rosbags' classes (the Zenoh bridge). Messages to build (Twist, TwistStamped, String) come
+from the adapter's :class:`MessageClasses`. Every ``*_from_*`` raises ``ValueError`` naming the
+field of an unusable message, so the caller logs it and publishes a zero command."""
 
 from __future__ import annotations
 

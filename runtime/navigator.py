@@ -1,21 +1,11 @@
 """``tb3nav run --map``: goals -> a global path on a Nav2 map -> the controller follows it.
 
-Pure (no I/O): the transports call :meth:`MapNavigator.handle_goal_pose` instead of the
-controller's for ``goal_pose``, call :meth:`MapNavigator.poll` after each input, publish the
-:class:`NavOutput` command/status as usual and the path (when one is given) on ``plan``.
-
-- a new goal stops the robot at once (a zero command) and is planned on the next ``poll``,
-  so the old command is never held while A* runs; with no odometry yet it waits (pending)
-  until a pose arrives;
-- planning failure (goal outside the map, in an obstacle, unreachable): one log line, the
-  goal is cancelled, a zero command and a status naming why;
-- stall: when the remaining distance to the goal has not shrunk by ``stall_progress_m`` within
-  ``stall_time_s`` (adapter clock), it replans from the current pose (at most ``max_replans``
-  times per goal).
-
-Frames: the map frame is taken as the odom frame (no tf); paths are published in the
-controller's odom frame.
-"""
+Pure (no I/O): the transports call :meth:`MapNavigator.handle_goal_pose` for ``goal_pose``,
+:meth:`MapNavigator.poll` after each input, and publish the :class:`NavOutput` command, status
+and path (on ``plan``). A new goal stops the robot and is planned on the next poll; a planning
+failure cancels it (zero, status says why); a stall (``stall_progress_m`` not gained within
+``stall_time_s``) replans, at most ``max_replans`` times (docs/navigation.md). Frames: the map
+frame is taken as the odom frame (no tf)."""
 
 from __future__ import annotations
 

@@ -1,14 +1,11 @@
-"""A local obstacle memory that a failing sensor cannot erase (pure numpy, no I/O).
+"""A local obstacle memory that a failing sensor cannot erase (pure numpy, no I/O; odom frame, m).
 
-Every valid lidar return is remembered in the odom frame (m), one point per cell of
-``resolution_m`` (the newest wins), inside a rolling window of ``window_m`` around the robot, each
-ray placed at its own pose (``ray_poses``: the odometry at its acquisition time). A scan is first
-judged as a whole (:meth:`ObstacleMemory.update`; the rule is in docs/runtime.md), then merged:
-a valid return at or beyond a point clears it (seen through); on a healthy scan a no-return ray
-clears it too, beyond ``range_min``: REP 117's ``+inf`` at once, the LDS's 0.0/NaN after
-``zero_clear_scans`` healthy scans in a row (``protect_scans`` within ``protect_range_m``: a dark
-post up close reads 0.0 too). A failed or ambiguous scan changes nothing. Positions: ``x + i y``.
-"""
+Every valid return is remembered, one point per ``resolution_m`` cell (the newest wins), in a
+rolling ``window_m`` window, each ray placed at its own pose (``ray_poses``). A scan is judged as a
+whole first (:meth:`ObstacleMemory.update`), then merged: a return at or beyond a point clears it;
+on a healthy scan a no-return ray clears it too (REP 117's ``+inf`` at once, the LDS's 0.0/NaN
+after ``zero_clear_scans`` healthy scans, ``protect_scans`` within ``protect_range_m``). A failed
+or ambiguous scan changes nothing (docs/runtime.md, "Safety layer"). Positions: ``x + i y``."""
 
 from __future__ import annotations
 

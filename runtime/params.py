@@ -21,24 +21,15 @@ from tb3nav.core.state import check_goal
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Controller parameters (saved with the run; every one is a ROS parameter of the node).
+    """Controller parameters (saved with the run; every one is a ROS parameter of the node)."""
 
-    Attributes:
-        robot_model: robot whose radius/limits/lidar offset apply (None = the contract's).
-        odom_frame: the odom frame's name; goals must be in it (or have an empty frame).
-            The frame id seen on incoming odometry is accepted too (namespaced frames).
-        goal_tolerance_m: goal reached radius (None = the contract's).
-        safety: the safety layer's thresholds.
-        path: path following (``plan`` topic): lookahead, search window, maximum age.
-        allow_robot_model_mismatch: run a model on a robot model other than the one its
-            contract was trained for (refused otherwise: radius and limits would change).
-    """
-
-    robot_model: str | None = None
+    robot_model: str | None = None  # whose radius / limits / lidar offset apply (None: the contract's)
+    # goals must be in this frame (or have none); the frame of incoming odometry is accepted too
     odom_frame: str = "odom"
-    goal_tolerance_m: float | None = None
+    goal_tolerance_m: float | None = None  # goal reached radius (None: the contract's)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
-    path: PathFollowConfig = field(default_factory=PathFollowConfig)
+    path: PathFollowConfig = field(default_factory=PathFollowConfig)  # lookahead, search window, max age
+    # run a model on another robot model than its contract's (refused otherwise: radius and limits change)
     allow_robot_model_mismatch: bool = False
 
     def __post_init__(self) -> None:

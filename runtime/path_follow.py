@@ -1,20 +1,10 @@
-"""Path following for the local planner: a lookahead point on a global path (pure numpy).
+"""Path following for the local planner: a lookahead point on a global path (pure numpy; m, s, odom frame).
 
-A global planner (Nav2's planner_server on ``plan``, or tb3nav's own
-:mod:`tb3nav.runtime.global_planner`) gives a polyline in the odom frame; the policy still sees
-one goal. :class:`PathFollower` turns the robot pose into that goal each control step:
-
-1. progress: the robot is projected onto the path segments in a window ahead of its current
-   progress (``search_window_m`` of arc length); progress only moves forward, so the passed
-   poses are pruned and a path that crosses itself is not short-cut;
-2. lookahead: the goal is the point ``lookahead_m`` of arc length beyond the projection, or
-   the path's last pose when less is left (the final goal, judged with the controller's goal
-   tolerance).
-
-:func:`check_path` refuses unusable paths (empty, NaN poses, unknown frame, stale stamp) with
-a ValueError naming why; the controller turns that into a log line and a zero command.
-Units: m, s; frames: odom.
-"""
+A global planner (Nav2's ``plan``, or :mod:`tb3nav.runtime.global_planner`) gives a polyline; the
+policy still sees one goal. :class:`PathFollower` projects the robot onto the path within
+``search_window_m`` ahead of its progress (which only moves forward) and returns the point
+``lookahead_m`` beyond it, or the last pose (the final goal); docs/navigation.md, "Path
+following". :func:`check_path` refuses empty, NaN, unknown-frame or stale paths (ValueError)."""
 
 from __future__ import annotations
 

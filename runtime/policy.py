@@ -1,20 +1,11 @@
 """The ONNX policy on the robot: load a tb3nav model, check its contract, pick actions.
 
-numpy + onnxruntime only (no torch, no ``onnx`` package): the metadata is read through
-``InferenceSession.get_modelmeta().custom_metadata_map``. A model is accepted only if
-
-- the file is a readable ONNX model with the tb3nav metadata (``tb3nav.format`` known,
-  ``tb3nav.contract`` a contract this runtime implements, see :mod:`tb3nav.core.contract`);
-- it has one float32 input ``state`` of shape ``[batch, state_dim]`` and the outputs
-  ``q_values`` float32 ``[batch, num_actions]`` and ``action`` int64 ``[batch]`` (the argmax,
-  computed inside the graph), with the dimensions the contract says.
-
-Anything else raises :class:`PolicyLoadError` with a message naming the file and the problem.
-
-Hot path: :meth:`OnnxPolicy.act` copies the state into a preallocated ``(1, state_dim)``
-float32 buffer and runs only the ``action`` output with a prebuilt feed dict (measured faster
-than IOBinding or ``run_with_ort_values`` for this tiny graph; see ``docs/export.md``).
-"""
+numpy + onnxruntime only (no torch, no ``onnx``; metadata from ``get_modelmeta()``). A model is
+accepted only with the tb3nav metadata (a known ``tb3nav.format``, a ``tb3nav.contract`` this
+runtime implements), one float32 input ``state`` ``[batch, state_dim]`` and the outputs
+``q_values`` float32 ``[batch, num_actions]`` and ``action`` int64 ``[batch]`` of the contract's
+sizes; else :class:`PolicyLoadError` names the file and the problem. :meth:`OnnxPolicy.act` runs
+only ``action`` on a preallocated buffer (docs/export.md, "Runtime loader")."""
 
 from __future__ import annotations
 

@@ -1,31 +1,11 @@
 """The ROS 2 node: a thin rclpy adapter around :class:`tb3nav.runtime.loop.ControlLoop`.
 
 :class:`Tb3NavNode` declares the parameters (:mod:`tb3nav.runtime.params`), creates the
-publishers, subscriptions and timers, and hands every callback to the loop. This module imports
-rclpy: ``tb3nav run`` imports it only for ``--transport ros`` (the parameter table, the loop
-and the controller import without ROS).
-
-Topics (relative names, so ``--ros-args -r __ns:=/tb3_0`` namespaces them all):
-
-======================  ===============================  ====================================
-``scan`` (sub)          sensor_msgs/LaserScan            sensor data QoS: best effort, last 5
-``odom`` (sub)          nav_msgs/Odometry                reliable, keep last 10
-``goal_pose`` (sub)     geometry_msgs/PoseStamped        reliable, keep last 10 (RViz)
-``plan`` (sub)          nav_msgs/Path                    reliable, keep last 1 (Nav2's planner);
-                                                         with ``map_yaml`` tb3nav plans itself
-                                                         and publishes ``plan`` instead
-``cmd_vel`` (pub)       geometry_msgs/TwistStamped       reliable, keep last 10
-                        (or Twist: ``cmd_vel_stamped``
-                        false)
-``~/status`` (pub)      std_msgs/String (JSON)           reliable, keep last 10; with the default
-                                                         node name ``<ns>/tb3nav/status``
-======================  ===============================  ====================================
-
-Staleness uses the node clock (``use_sim_time`` honoured); the watchdog timer runs on the
-steady clock so it fires even when a simulation clock stalls. SIGINT/SIGTERM: a zero command
-is published (and waited for) before the node shuts down; an error in the spin loop does the
-same and exits non-zero.
-"""
+publishers, subscriptions (topics and QoS: docs/runtime.md, "ROS 2 node") and timers, and hands
+every callback to the loop. Only ``--transport ros`` imports this module (it imports rclpy).
+Staleness uses the node clock (``use_sim_time``); the watchdog timer runs on the steady clock.
+SIGINT/SIGTERM, or an error in the spin loop: a zero command is published (and waited for)
+before the node shuts down (non-zero exit on an error)."""
 
 from __future__ import annotations
 

@@ -1,27 +1,12 @@
 """The safety layer between the policy and the robot (pure numpy, no I/O).
 
 :class:`SafetyConfig` holds every threshold; :class:`SafetyGuard` owns the rule objects of
-:mod:`tb3nav.runtime.rules` (one small class per rule, Nav2 collision_monitor style), the
-obstacle memory (:mod:`tb3nav.runtime.obstacle_memory`) and what the rules know of the inputs
-(:class:`~tb3nav.runtime.rules.base.SafetyContext`), and applies them: the most restrictive
-wins, and the status names the rule that acted.
-
-- **input rules** (on every scan and every watchdog tick; a STOP is a zero command, republished
-  at the watchdog rate while it holds): frozen input (``scan_frozen``, ``odom_frozen_stamp``),
-  stale input (``no_scan``, ``stale_scan``, ``no_odom``, ``stale_odom``; the scan timeout follows
-  the lidar's measured period), lidar not yet proven (``lidar_unproven``), lidar failed
-  (``lidar_failed``, ``blind_scan``) or paused on an ambiguous empty scan (``lidar_paused``, at most
-  ``ambiguous_pause_s``), odometry frozen (``odom_frozen``), progress (``stuck``: the goal is dropped).
-- **command rules** (on the policy's command): the collision arc (``collision_stop``,
-  ``collision_shield``, ``collision_escape``; against the scan AND the remembered obstacles the
-  scan no longer shows), open space (``open_space_slow``), speed limits (``clamp_linear``,
-  ``clamp_angular``, ``non_finite_command``).
-
-Worst case a command is held the learned scan timeout + one watchdog period after the last input
-(:func:`worst_case_hold`); the collision arc's horizon grows to cover it. ``enabled = False`` turns
-off every rule but the speed limits (benches, tests). The rule objects are the same on the robot
-and in the simulator's deployed stack (:meth:`SafetyGuard.step`); what ends each stop: docs/runtime.md.
-"""
+:mod:`tb3nav.runtime.rules`, the obstacle memory and what the rules know of the inputs
+(:class:`~tb3nav.runtime.rules.base.SafetyContext`), and applies them: the most restrictive wins,
+and the status names the rule that acted. Input rules STOP (a zero command, republished at the
+watchdog rate while it holds); command rules stop, replace or cap the policy's command. A command
+is held at most the learned scan timeout + one watchdog period (:func:`worst_case_hold`; the
+collision arc's horizon covers it). The rules, their names and what ends each stop: docs/runtime.md."""
 
 from __future__ import annotations
 
@@ -57,82 +42,45 @@ __all__ = [
 
 @dataclass(frozen=True)
 class SafetyConfig:
-    """Thresholds of the safety layer (m, s, m/s, rad/s). Each is a ROS parameter of the same name.
+    """Thresholds of the safety layer (m, s, m/s, rad/s). Each is a ROS parameter of the same name
+    (``enabled`` is ``safety_enabled``); the table with what each does: docs/runtime.md."""
 
-    Attributes:
-        enabled: every rule on (the speed limits are always on).
-        stale_timeout_s: max age of the last new scan and odometry (receive time, runtime clock).
-        stale_timeout_max_s: the scan timeout follows the lidar's measured period (1.5 periods)
-            up to this.
-        collision_arc: the collision arc on.
-        stop_distance_m: swept clearance (body to the nearest return along the commanded arc)
-            below which forward motion stops.
-        release_distance_m: swept clearance needed to release a collision stop (>= stop).
-        horizon_s: how long the commanded motion is swept ahead (s).
-        max_linear_m_s / max_angular_rad_s: lower limits than the robot model's (None = the model's).
-        clock_reset_s: a stamp going backwards by more than this is a clock reset (simulation
-            reset, bag loop): accepted, memory cleared; smaller steps back are rejected.
-        lidar_check: the obstacle memory, the lidar-failed and open-space rules on.
-        scan_encoding: ``lds`` (0.0/NaN = no return, LDS-01/02 drivers) or ``rep117``
-            (+inf = nothing in range, -inf = too close, NaN = invalid).
-        escape_turn / escape_angular_rad_s / shield: the collision arc's escape turn (rate None =
-            the contract's slowest non-zero turn) and shield.
-        sparse_valid_fraction: fewer valid rays than this share: a sparse scan.
-        open_space_max_linear_m_s: forward cap on sparse scans the memory cannot verify.
-        memory_window_m / memory_resolution_m: the obstacle memory's window around the robot and
-            cell size (m).
-        expect_range_m: a remembered return closer than this to the lidar must be seen (m).
-        lidar_fail_fraction / lidar_fail_min_rays / lidar_fail_min_span_deg: the lidar failed when
-            this share (and number) of the rays that showed a return in the previous scan read none,
-            over this angle, and its valid rays fell to ``1 - fraction`` of the usual.
-        zero_clear_scans / protect_range_m / protect_scans: a 0.0 clears a remembered point after
-            this many healthy scans in a row; within this range (m), after ``protect_scans``.
-        ambiguous_pause_s: the longest pause on an empty scan after what was in range left (s).
-        allow_unproven: drive (capped in open space) on a lidar that never showed a return.
-        ray_time_order: ``reversed`` (the LDS driver publishes rays in reverse acquisition order) or
-            ``forward``: which ray of a scan was taken first (each is placed at its own pose).
-        frozen_scan_repeats: a scan bit-identical to this many scans, while the robot moves, is frozen.
-        odom_frozen_s: commanded motion this long with no odometry pose change: odom frozen (0 = off).
-        progress_required_m / progress_time_s: the progress checker: move this far from the
-            checkpoint pose within this much driving time (0 s = off).
-        max_stamp_skew_s: stamps further than this from the node clock (once the clocks agree)
-            are rejected; 0 = stamps never judged (:mod:`tb3nav.runtime.stamps`).
-    """
-
-    enabled: bool = True
-    stale_timeout_s: float = 0.3
-    stale_timeout_max_s: float = 1.0
-    collision_arc: bool = True
-    stop_distance_m: float = 0.0
-    release_distance_m: float = 0.01
-    horizon_s: float = 0.4
-    max_linear_m_s: float | None = None
+    enabled: bool = True  # every rule on (the speed limits are always on)
+    stale_timeout_s: float = 0.3  # max age of the last new scan and odometry (receive time, runtime clock)
+    stale_timeout_max_s: float = 1.0  # the scan timeout follows the lidar's period (1.5 periods) up to this
+    collision_arc: bool = True  # the collision arc on
+    stop_distance_m: float = 0.0  # swept clearance along the commanded arc below which forward motion stops
+    release_distance_m: float = 0.01  # swept clearance needed to release a collision stop (>= stop)
+    horizon_s: float = 0.4  # how long the commanded motion is swept ahead
+    max_linear_m_s: float | None = None  # lower limits than the robot model's (None = the model's)
     max_angular_rad_s: float | None = None
-    clock_reset_s: float = 1.0
-    lidar_check: bool = True
-    scan_encoding: str = "lds"
-    escape_turn: bool = True
-    escape_angular_rad_s: float | None = None
-    shield: bool = True
-    sparse_valid_fraction: float = 0.1
-    open_space_max_linear_m_s: float = 0.1
-    memory_window_m: float = 4.0
-    memory_resolution_m: float = 0.05
-    expect_range_m: float = 3.0
+    clock_reset_s: float = 1.0  # a stamp back by more: a clock reset (memory cleared); by less: rejected
+    lidar_check: bool = True  # the obstacle memory, the lidar-failed and open-space rules on
+    scan_encoding: str = "lds"  # lds (0.0/NaN = no return) | rep117 (+inf nothing in range, -inf too close, NaN)
+    escape_turn: bool = True  # the collision arc's escape turn
+    escape_angular_rad_s: float | None = None  # its rate (None = the contract's slowest non-zero turn)
+    shield: bool = True  # the collision arc's shield (the nearest clear command of the action table)
+    sparse_valid_fraction: float = 0.1  # fewer valid rays than this share: a sparse scan
+    open_space_max_linear_m_s: float = 0.1  # forward cap on sparse scans the memory cannot verify
+    memory_window_m: float = 4.0  # the obstacle memory's window around the robot
+    memory_resolution_m: float = 0.05  # and its cell size
+    expect_range_m: float = 3.0  # a remembered return closer than this to the lidar must be seen
+    # the lidar failed when this share (and number) of the rays that showed a return in the previous
+    # scan read none, over this angle, and its valid rays fell to 1 - fraction of the usual
     lidar_fail_fraction: float = 0.6
     lidar_fail_min_rays: int = 8
     lidar_fail_min_span_deg: float = 30.0
-    zero_clear_scans: int = 3
-    protect_range_m: float = 0.5
+    zero_clear_scans: int = 3  # a 0.0 clears a remembered point after this many healthy scans in a row
+    protect_range_m: float = 0.5  # within this range, after protect_scans
     protect_scans: int = 25
-    ambiguous_pause_s: float = 2.0
-    allow_unproven: bool = False
-    ray_time_order: str = "reversed"
-    frozen_scan_repeats: int = 3
-    odom_frozen_s: float = 1.0
-    progress_required_m: float = 0.5
-    progress_time_s: float = 20.0
-    max_stamp_skew_s: float = 0.5
+    ambiguous_pause_s: float = 2.0  # the longest pause on an empty scan after what was in range left
+    allow_unproven: bool = False  # drive (capped in open space) on a lidar that never showed a return
+    ray_time_order: str = "reversed"  # reversed (the LDS driver's) | forward: which ray was taken first
+    frozen_scan_repeats: int = 3  # a scan bit-identical to this many scans while the robot moves: frozen
+    odom_frozen_s: float = 1.0  # commanded motion this long with no odometry pose change: frozen (0 = off)
+    progress_required_m: float = 0.5  # the progress checker: move this far from the checkpoint pose
+    progress_time_s: float = 20.0  # within this much driving time (0 = off)
+    max_stamp_skew_s: float = 0.5  # once the clocks agree, stamps further from the node clock are rejected; 0 = off
 
     def __post_init__(self) -> None:
         for name in ("sparse_valid_fraction", "open_space_max_linear_m_s", "max_stamp_skew_s", "stop_distance_m",
@@ -248,20 +196,13 @@ def build_rules(config: SafetyConfig, guard: "SafetyGuard") -> tuple[list[InputR
 class SafetyGuard:
     """Every safety rule of :class:`SafetyConfig`, the obstacle memory, and what they know.
 
-    Args:
-        config: thresholds.
-        robot: one entry of ``ROBOT_MODELS`` (radius_m, max_linear_m_s, max_angular_rad_s, lidar_x_m).
-        max_range_m: the contract's max range (value of "no return" after cleaning).
-        escape_rate_rad_s: escape turn rate (rad/s) when ``config.escape_angular_rad_s`` is None.
-        turn_rates_rad_s: the contract's angular velocities, the shield's alternatives.
-
-    An adapter makes one call per input: :meth:`step` per scan (stamps judged, the scan observed,
-    the input rules asked, then the caller's proposal through the command rules), :meth:`on_odom`
-    per odometry message, :meth:`check` per watchdog tick, :meth:`reset` per goal, and
-    :meth:`observe_command` for a zero it sends on its own. The robot's controller and the
-    simulator's deployed stack make the same calls. The ``observe_*`` / :meth:`filter` steps they
-    are made of are public for tests.
-    """
+    ``robot``: one entry of ``ROBOT_MODELS``; ``max_range_m``: the contract's "no return" after
+    cleaning; ``escape_rate_rad_s``: the escape turn when ``config.escape_angular_rad_s`` is None;
+    ``turn_rates_rad_s``: the contract's turns, the shield's alternatives. One call per input:
+    :meth:`step` per scan (stamps, the scan observed, the input rules, then the caller's proposal
+    through the command rules), :meth:`on_odom`, :meth:`check` per watchdog tick, :meth:`reset` per
+    goal, :meth:`observe_command` for a zero sent on its own; the robot's controller and the
+    simulator's deployed stack make the same calls."""
 
     def __init__(self, config: SafetyConfig, robot: dict[str, float], max_range_m: float,
                  escape_rate_rad_s: float = 0.75, turn_rates_rad_s: tuple[float, ...] = ()) -> None:

@@ -1,24 +1,12 @@
 """Message stamps against the node clock: far-off stamps rejected where the clocks agree (pure, no I/O).
 
-One :class:`StampCheck` per input stream (scan, odom). The first message decides whether the
-sender's clock agrees with the node clock (|now - stamp| <= ``max_skew_s``):
-
-- **clocks agree** (NTP-synced robot and laptop, or ``use_sim_time`` with /clock): a stamp more
-  than ``max_skew_s`` in the past (a delayed or replayed message) or in the future is rejected:
-  the caller sends a zero command and logs the reason.
-- **clocks disagree** (sim-time stamps on a wall-clock node, an unsynced robot): stamps cannot
-  be judged against the clock, and a note says so once.
-
-Staleness is never judged from stamps: it is the receive time on the runtime's clock (the safety
-rules, :mod:`tb3nav.runtime.rules.stale`). :class:`StreamStamps` is the one place a stream's
-stamps are judged: not finite, equal to the last (a frozen input,
-:mod:`tb3nav.runtime.rules.frozen`), off the node clock (above), or going backwards (rejected;
-beyond ``clock_reset_s``, a clock reset).
-
-A change of regime is accepted only after ``switch_after`` consecutive messages agree on it
-(a clock that was changed on purpose, or NTP stepping), so one far-off stamp is rejected,
-never adopted. ``max_skew_s = 0`` turns the check off (receive time always).
-"""
+One :class:`StampCheck` per input stream (scan, odom): the first message decides whether the
+sender's clock agrees with the node clock (|now - stamp| <= ``max_skew_s``); then a stamp that far
+in the past or future is rejected, or, where they disagree, stamps are not judged (a note, once).
+A new regime is adopted after ``switch_after`` consecutive messages agree on it; ``max_skew_s = 0``
+turns the check off. :class:`StreamStamps` is the one place a stream's stamps are judged (not
+finite, repeated = frozen, off the clock, backwards or a clock reset); staleness is receive time,
+never stamps (docs/runtime.md, "Stamps")."""
 
 from __future__ import annotations
 

@@ -57,37 +57,23 @@ def _num(v: float | None) -> float | None:
 
 @dataclass
 class Status:
-    """What the controller did with the last input (published as JSON).
+    """What the controller did with the last input (published as JSON; docs/runtime.md, "Status JSON")."""
 
-    Attributes:
-        state: one of ``STATES``.
-        stamp: adapter time of the decision (s).
-        goal: goal (x, y) in the odom frame (m), or None.
-        distance_m / heading_rad: to the goal from the last pose (heading + = left).
-        action: the policy's action index (None when the policy was not asked).
-        command: (linear m/s, angular rad/s) sent with this status.
-        interventions: names of the safety/guard events that shaped this command.
-        rule: the rule that acted most restrictively (a STOP's, else the first that changed the
-            command; "" when none did), as Nav2's collision_monitor names its polygon.
-        message: a human-readable reason for non-driving states.
-        timings_us: reduce / state / policy / total time of the last scan (microseconds).
-        counters: cumulative counts (scans, odoms, commands, rejected inputs, errors, ...).
-        robot_model: the robot model whose limits apply.
-    """
-
-    state: str = "idle"
-    stamp: float | None = None
-    goal: tuple[float, float] | None = None
-    distance_m: float | None = None
-    heading_rad: float | None = None
-    action: int | None = None
-    command: tuple[float, float] = (0.0, 0.0)
-    interventions: list[str] = field(default_factory=list)
+    state: str = "idle"  # one of STATES
+    stamp: float | None = None  # adapter time of the decision (s)
+    goal: tuple[float, float] | None = None  # (x, y), odom frame (m)
+    distance_m: float | None = None  # to the goal from the last pose
+    heading_rad: float | None = None  # to the goal, + = left
+    action: int | None = None  # the policy's action index (None: the policy was not asked)
+    command: tuple[float, float] = (0.0, 0.0)  # (linear m/s, angular rad/s) sent with this status
+    interventions: list[str] = field(default_factory=list)  # the safety / controller events that shaped it
+    # the rule that acted most restrictively (a STOP's, else the first that changed the command;
+    # "" when none did), as Nav2's collision_monitor names its polygon
     rule: str = ""
-    message: str = ""
-    timings_us: dict[str, float] = field(default_factory=dict)
-    counters: dict[str, int] = field(default_factory=dict)
-    robot_model: str = ""
+    message: str = ""  # a human-readable reason for non-driving states
+    timings_us: dict[str, float] = field(default_factory=dict)  # reduce / rules / state / policy / total (us)
+    counters: dict[str, int] = field(default_factory=dict)  # cumulative counts (COUNTERS)
+    robot_model: str = ""  # the robot model whose limits apply
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe dict (no NaN/inf; tuples as lists)."""

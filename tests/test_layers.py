@@ -56,13 +56,17 @@ def test_module_names_are_unique_in_the_tree() -> None:
     assert {n: p for n, p in seen.items() if len(p) > 1} == {}
 
 
-def test_core_docstrings_are_at_most_ten_lines() -> None:
-    """tb3nav.core's docstrings say what and in which units and frames, in at most 10 lines; the
-    reasoning lives in docs/ (docs/architecture.md)."""
+# The packages whose docstrings are kept short (the others follow as they are reworked).
+SHORT_DOCSTRINGS = ("core", "runtime")
+
+
+def test_docstrings_are_at_most_ten_lines() -> None:
+    """tb3nav.core's and the robot runtime's docstrings say what and in which units and frames, in
+    at most 10 lines; the reasoning lives in docs/ (docs/architecture.md, docs/runtime.md)."""
     import ast
 
     long = []
-    for f in sorted((REPO / "core").rglob("*.py")):
+    for f in sorted(f for d in SHORT_DOCSTRINGS for f in (REPO / d).rglob("*.py")):
         tree = ast.parse(f.read_text())
         for node in [tree, *(n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.ClassDef)))]:
             doc = ast.get_docstring(node, clean=False)

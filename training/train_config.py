@@ -173,7 +173,8 @@ class TeacherUse:
         for name in ("margin", "margin_weight"):
             _check(f"teacher.{name}", _finite(getattr(self, name)) and getattr(self, name) >= 0, "must be >= 0")
         if self.label_share > 0 and self.margin_weight <= 0:
-            raise ConfigError("teacher.label_share: the labels feed only the margin loss; set teacher.margin_weight > 0")
+            raise ConfigError("teacher.label_share: the labels feed only the margin loss; "
+                              "set teacher.margin_weight > 0")
         if self.label_worlds != "all" and not self.label_share:
             raise ConfigError("teacher.label_worlds: restricts the teacher's labels; set teacher.label_share > 0")
         if (self.pretrain_updates or self.demo_share) and not self.demo_steps:

@@ -3,12 +3,9 @@
     ros2 launch tb3nav tb3nav.launch.py model:=$HOME/tb3nav/model.onnx      # after colcon build
         [robot_model:=burger] [namespace:=tb3_0] [use_sim_time:=false] [params_file:=...]
 
-Runs ``tb3nav run MODEL --transport ros`` (the executable ``lib/tb3nav/tb3nav`` of the colcon
-install) with the parameters of ``share/tb3nav/config/<robot_model>.yaml`` (or ``params_file``)
-and ``use_sim_time``; ``robot_model`` defaults to $TURTLEBOT3_MODEL, else burger. Goals come
-on ``goal_pose`` (RViz "2D Goal Pose"). ``ros2 launch`` forwards SIGINT to the node, which
-publishes a zero command before it exits.
-"""
+Runs ``lib/tb3nav/tb3nav run MODEL --transport ros`` with ``share/tb3nav/config/<robot_model>.yaml``
+(or ``params_file``) and ``use_sim_time``; ``robot_model`` defaults to $TURTLEBOT3_MODEL, else
+burger. Goals come on ``goal_pose``; SIGINT makes the node publish a zero command and exit."""
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument

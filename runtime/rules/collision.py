@@ -1,22 +1,12 @@
-"""The collision arc: no forward motion into what the lidar sees or remembers.
+"""The collision arc: no forward motion into what the lidar sees or remembers (m, s, base frame).
 
-The commanded motion ``(v, w)``, held for ``horizon_s``, is swept along its arc; if the robot's
-body (a disc of ``radius_m``) would come closer than ``stop_distance_m`` to a return AND closer
-than that point is now (judged per point), forward motion stops (``collision_stop``) and the
-rotation continues. A point already inside the body (a ghost, a dead-zone return) is counted
-(``inside_points``) and never masks a real obstacle. Returns are
-the raw cleaned scan (full lidar resolution, not the 24 beams), moved to the base frame with the
-lidar mount offset ``lidar_x_m``, plus the obstacle memory's points that this scan did not show
-again (an obstacle in the lidar's dead zone, returns a failing lidar lost). It releases once the
-swept clearance exceeds ``release_distance_m`` (hysteresis). Sweeping the arc instead of a
-straight corridor lets the policy graze past an obstacle it is turning away from.
-
-- **shield** (``collision_shield``): before stopping, the other commands of the contract's
-  action table (same linear speed, turn rates nearest to the policy's first) are tried, and the
-  first whose arc is clear is driven: the smallest change to the policy's choice.
-- **escape turn** (``collision_escape``): stopped with a non-turning command, turn in place toward
-  the more open front quadrant at ``escape_rate_rad_s`` until the stop releases.
-"""
+The commanded ``(v, w)``, held for ``horizon_s``, is swept along its arc; if the body (a disc of
+``radius_m``) would come closer than ``stop_distance_m`` to a return AND closer than that point is
+now, forward motion stops (``collision_stop``) and the turn goes on; it releases above
+``release_distance_m``. Returns: the raw cleaned scan (lidar offset ``lidar_x_m``) plus the
+remembered points this scan did not show again; points inside the body are counted, never
+masking. ``collision_shield`` drives the nearest clear command of the action table first;
+``collision_escape`` turns in place toward the more open front quadrant (docs/runtime.md)."""
 
 from __future__ import annotations
 

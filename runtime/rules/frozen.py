@@ -1,14 +1,10 @@
 """Frozen input: a message that is not new is not fresh input.
 
-A scan stamped as the last new one, or whose ranges are bit-identical to each of
-the last ``repeats`` scans while the odometry shows the robot moving or turning (and the scan shows
-at least ``min_valid`` returns), is a driver re-sending old data: it refreshes nothing and STOPs
-at once, until a scan differs or a new goal comes. Identical scans while the robot stands are a
-noiseless lidar (a simulator, a mock robot): new. An
-odometry message stamped as the last likewise refreshes nothing; ``odom_repeats`` of them in
-a row STOP (one duplicate of a 20-30 Hz stream is harmless: the stale timer still runs). The
-STOP holds until a new message comes.
-"""
+A scan stamped as the last new one, or bit-identical to each of the last ``repeats`` scans while
+the odometry shows the robot moving (and with ``min_valid`` returns), is a driver re-sending old
+data: it refreshes nothing and STOPs until a scan differs or a new goal comes (identical scans of
+a standing robot are a noiseless lidar: new). ``odom_repeats`` odometry messages in a row stamped
+as the last STOP until a new one comes (one duplicate is harmless: the stale timer still runs)."""
 
 from __future__ import annotations
 

@@ -1,17 +1,10 @@
 """The lidar against the obstacle memory: an unproven or failed lidar STOPs; open space is capped.
 
-- **lidar unproven** (``lidar_unproven``): no valid return since start or a clock reset (a lidar
-  dead from boot, all 0.0 or all +inf). STOP until the first valid return (``allow_unproven``: off).
-- **lidar failed** (``lidar_failed``): the scan lost, everywhere at once, what the previous scan
-  showed (:class:`tb3nav.runtime.obstacle_memory.ObstacleMemory`): a stalled motor, a loose cable.
-  STOP until a scan agrees again. Under REP 117 every range NaN is ``blind_scan``: STOP too.
-- **lidar paused** (``lidar_paused``): an empty scan after the only thing in range has gone (a
-  person walked away, or the lidar died in open space): STOP for at most ``ambiguous_pause_s``.
-- **open space** (``open_space_slow``): a sparse scan (fewer valid rays than
-  ``sparse_valid_fraction``) with nothing remembered where the lidar could confirm it is open
-  space, or a lidar that died there: nothing can tell the two apart, so the forward speed is
-  capped at ``max_linear_m_s``, whether the lidar was ever trusted or not.
-"""
+``lidar_unproven``: no valid return since start or a clock reset (STOP until one). ``lidar_failed``:
+the scan lost, everywhere at once, what the previous one showed (STOP until a scan agrees;
+REP 117 all-NaN: ``blind_scan``). ``lidar_paused``: an empty scan after the only thing in range
+went (STOP at most ``ambiguous_pause_s``). ``open_space_slow``: a sparse scan the memory cannot
+verify, capped at ``max_linear_m_s`` (docs/runtime.md, "Safety layer")."""
 
 from __future__ import annotations
 
