@@ -1,31 +1,10 @@
 """The tb3nav keys written into an ONNX model's ``metadata_props`` (all values are strings).
 
-=========================== =====================================================================
-key                         value
-=========================== =====================================================================
-tb3nav.format               model format version (``tb3nav-onnx-v1``); the runtime refuses others
-tb3nav.contract             the full PolicyContract JSON (StateSpec, ActionSpec, period, robot...)
-tb3nav.stage                stage of the checkpoint (int)
-tb3nav.stages               stage(s) trained on (JSON list)
-tb3nav.training_config      the run's training config (JSON, as stored in the checkpoint)
-tb3nav.network              NetworkConfig JSON (hidden sizes, dropout, activation)
-tb3nav.state_dim            input width (== contract state_dim)
-tb3nav.state_layout         the state's parts with their index ranges and units (JSON list)
-tb3nav.num_actions          output width (== contract num_actions)
-tb3nav.counters             training counters of the checkpoint (JSON: steps, episodes, ...)
-tb3nav.version              tb3nav version that exported the model
-tb3nav.git_revision         ``git rev-parse HEAD`` of the exporting tree (``unknown`` outside git)
-tb3nav.checkpoint           checkpoint file name
-tb3nav.checkpoint_sha256    sha256 of the checkpoint file
-tb3nav.export_time          UTC time of export (ISO 8601)
-tb3nav.exporter             exporter and torch version
-tb3nav.opset                ONNX opset of the default domain
-tb3nav.parity               parity numbers (JSON: n_states, max_abs_dq, argmax_agreement, ...)
-tb3nav.eval                 eval summary JSON, if an eval file sits beside the checkpoint
-tb3nav.eval_source          that file's name
-tb3nav.eval_matches         ``true``/``false``/``unknown``: the eval's model sha256 is this checkpoint's
-=========================== =====================================================================
-"""
+``tb3nav.format`` (``tb3nav-onnx-v1``; the runtime refuses others), ``tb3nav.contract`` (the full
+PolicyContract JSON), the training provenance (``stage(s)``, ``training_config``, ``network``,
+``counters``, ``version``, ``git_revision``, ``checkpoint`` and its ``sha256``, ``export_time``,
+``exporter``, ``opset``), the shapes (``state_dim``, ``state_layout``, ``num_actions``), ``parity``
+and the eval (``eval``, ``eval_source``, ``eval_matches``). The table: docs/export.md, "Metadata"."""
 
 from __future__ import annotations
 

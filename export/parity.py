@@ -1,17 +1,9 @@
 """Parity of an exported model: onnxruntime (through the runtime's OnnxPolicy) vs torch.
 
-States come from two sources:
-- random states within the StateSpec's valid ranges: ranges in [0, max_range_m], goal
-  distance in [0, goal_distance_clip_m], heading in (-pi, pi], plus the corner states (all
-  zeros, all maxima, heading exactly pi);
-- states recorded from the simulator (``tb3nav.sim``) driven by a uniform random policy.
-
-Pass criteria (:data:`MAX_ABS_DQ`, 100 % argmax agreement): the graph's ``action`` output
-equals ``torch.argmax`` of the torch Q-values for every state, and max |Q_onnx - Q_torch|
-<= 1e-4 x max(1, max |Q_torch|) (:func:`q_tolerance`: float32 rounding grows with the Q scale,
-and onnxruntime's and torch's kernels round differently on different CPUs, so an absolute
-bound alone fails on some machines for nets with larger Q-values).
-"""
+States: random ones within the StateSpec's ranges plus the corner states, and states recorded
+from the simulator under a uniform random policy. Pass (:data:`MAX_ABS_DQ`): the graph's
+``action`` equals ``torch.argmax`` on every state, and max |Q_onnx - Q_torch| <= 1e-4 x
+max(1, max |Q_torch|) (:func:`q_tolerance`; why relative: docs/export.md, "Module notes")."""
 
 from __future__ import annotations
 

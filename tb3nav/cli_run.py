@@ -4,13 +4,9 @@
     tb3nav run models/general.onnx --transport ros [--goal X,Y] [--ros-args ...]
     tb3nav run MODEL --check                          # load + validate the model, print the config, exit
 
-``--transport zenoh`` (the default of every tb3nav command: it needs no ROS install and reaches
-a robot on rmw_zenoh, or ``tb3nav mock-robot``): :func:`tb3nav.bridge.runner.main`;
-``--transport ros`` (and ``--check``): :func:`tb3nav.runtime.cli_ros.main` (rclpy node). The runtime
-imports no transport package: the choice is made here, at the top of the layers. Exit codes:
-0 after SIGINT/SIGTERM (a zero command sent where a session was open), 2 for a usage or input
-error (flag, model, map, certificate), 1 for a runtime failure.
-"""
+``zenoh`` (needs no ROS install): :func:`tb3nav.bridge.runner.main`; ``ros`` and ``--check``:
+:func:`tb3nav.runtime.cli_ros.main`. The runtime imports no transport: the choice is made here.
+Exit codes: 0 after SIGINT/SIGTERM, 2 for a usage or input error, 1 for a runtime failure."""
 
 from __future__ import annotations
 

@@ -1,16 +1,10 @@
 """Provenance of artefacts: file sha256, the source tree's git revision, atomic writes.
 
-The one module that training (checkpoints, run files), evaluation (eval JSON), export (ONNX
-models) and the benchmarks (``benchmarks/results/*.json``) use to name what produced a file
-and to write it so that a crash leaves the old file or the new one, never a torn one.
-
-Atomic write: the bytes go to a temp file in the destination's folder (``.<name>.*.tmp``),
-are flushed and fsynced, ``os.replace`` puts the file in place (mode 0644) and the folder
-is fsynced. A failed write (e.g. disk full) removes the temp file, leaves an existing file
-untouched and raises :class:`AtomicWriteError` (an ``OSError``) naming the path.
-
-Standard library only (the robot's runtime may import it).
-"""
+The one module that training, evaluation, export and the benchmarks use to name what produced a
+file and to write it so that a crash leaves the old file or the new one, never a torn one: a
+temp file in the destination's folder, flushed and fsynced, ``os.replace`` (mode 0644), the folder
+fsynced; a failed write removes the temp file and raises :class:`AtomicWriteError` (an
+``OSError``) naming the path. Standard library only (the robot's runtime may import it)."""
 
 from __future__ import annotations
 

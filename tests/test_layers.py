@@ -57,12 +57,12 @@ def test_module_names_are_unique_in_the_tree() -> None:
 
 
 # The packages whose docstrings are kept short (the others follow as they are reworked).
-SHORT_DOCSTRINGS = ("core", "runtime")
+SHORT_DOCSTRINGS = ("core", "runtime", "training", "export", "tb3nav")
 
 
 def test_docstrings_are_at_most_ten_lines() -> None:
-    """tb3nav.core's and the robot runtime's docstrings say what and in which units and frames, in
-    at most 10 lines; the reasoning lives in docs/ (docs/architecture.md, docs/runtime.md)."""
+    """Docstrings say what and in which units and frames, in at most 10 lines; the reasoning lives
+    in docs/ (each doc's "Module notes", docs/architecture.md, docs/runtime.md)."""
     import ast
 
     long = []

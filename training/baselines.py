@@ -1,34 +1,12 @@
 """Classical baselines as policies over the same observation and action table as a model.
 
-Every baseline has ``.contract`` (the :class:`PolicyContract` whose observation, robot and
-action table it uses: the model's it is compared with) and ``.act_batch(states (B, state_dim))
--> (B,) int`` actions, so ``tb3nav.training.rollout.run_set`` runs it on the same scenarios as
-the model. ``kind = "baseline"``; the continuous-command DWA row (``dwa_continuous``) also has
-``continuous = True`` and ``commands(states) -> (v, w)``: the engine accepts continuous
-commands from baselines only.
-
-- :class:`DWAPolicy`: dynamic window approach on the beams. Each action's (v, w) of the table
-  (per-action linear speeds: a stop, turns in place) is rolled out as a constant-(v, w) arc
-  over ``horizon_s``; arcs that come closer than ``safety_m`` to a beam's obstacle point are
-  inadmissible; the rest are scored by heading to the goal at the arc's end, clearance along
-  the arc and progress toward the goal, and a stop (v = w = 0) pays ``w_stop``. Standing
-  still keeps the current clearance, so a stop or a turn in place is what DWA does when no
-  moving arc is admissible; when nothing is, the candidate with the most clearance (a turn in
-  place before a stop).
-- :class:`DWAContinuousPolicy`: the same scores over a (v, w) lattice (``nv`` x ``nw``, v in
-  [0, max linear], w in [-max |omega|, max |omega|] of the table) restricted to the dynamic
-  window of the acceleration limits around its previous command (Nav2's DWB burger limits).
-- :class:`APFPolicy`: artificial potential field: a unit attractive force toward the goal plus
-  Khatib repulsion ``k_rep (1/rho - 1/rho0) / rho^2`` from every beam whose obstacle point is
-  within ``influence_m`` of the robot's surface; the desired command is ``w = k_w x angle``,
-  ``v = v_max x max(cos(angle), 0)``, taken to the nearest table action (in v / v_max,
-  w / w_max).
-- :class:`AStarPolicy`: map-aware upper bound. ``bind(sim)`` gives it the simulator (true
-  pose and the world); it plans with the runtime's ``GridPlanner`` on the static obstacles
-  (robot radius + margin) per episode and follows the path with pure pursuit. No lidar.
-
-Vectorised over the batch with numpy. Units: m, s, rad; robot (base) frame x forward, y left.
-"""
+Each has ``.contract`` (the compared model's observation, robot and action table) and
+``.act_batch(states (B, state_dim)) -> (B,)`` actions, so ``rollout.run_set`` runs it on the model's
+scenarios (``kind = "baseline"``; ``dwa_continuous`` sends ``commands(states) -> (v, w)``).
+:class:`DWAPolicy` (dynamic window on the action table), :class:`DWAContinuousPolicy` (a (v, w)
+lattice in the acceleration window), :class:`APFPolicy` (potential field, nearest table action),
+:class:`AStarPolicy` (map-aware upper bound: the runtime's planner + pure pursuit, no lidar).
+How each scores: docs/training.md, "Module notes". Units: m, s, rad; base frame x forward, y left."""
 
 from __future__ import annotations
 

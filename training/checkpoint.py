@@ -1,30 +1,11 @@
 """Checkpoints: atomic save, validated load, and a Q-network loader for export/eval.
 
-A checkpoint is a plain dict saved with ``torch.save`` that loads with
-``torch.load(weights_only=True)``: it holds only tensors, numbers, strings, lists, tuples and
-dicts. Layout (``CKPT_FORMAT``)::
-
-    format        "tb3nav-ckpt-v1"
-    model         online QNetwork state_dict
-    target_model  target QNetwork state_dict
-    network       NetworkConfig.to_dict()
-    state_dim     int (== contract.state.state_dim)
-    num_actions   int (== contract.actions.num_actions)
-    contract      PolicyContract.to_json()
-    config        the run's TrainConfig as a JSON string
-    stage         int
-    counters      {"global_step", "env_steps", "episodes", "updates", "epsilon", ...}
-    optimizer     optimizer state_dict (optional in shipped models)
-    rng           {"python", "numpy", "torch", ...} (optional)
-    resume        last.pt of an exact_resume run: obs, env state, episodes in flight, the
-                  replay file's meta (training/run_recorder.py, training/replay_io.py; optional)
-
-Saving is atomic (:func:`tb3nav.provenance.atomic_write_bytes`): the bytes go to a temp file
-in the same folder, are flushed and fsynced, then ``os.replace`` puts them in place and the
-folder is fsynced. A crash (even ``kill -9``)
-leaves either the old or the new file, never a torn one; a failed write (e.g. disk full)
-removes the temp file and leaves the previous checkpoint intact.
-"""
+A checkpoint is a plain dict saved with ``torch.save`` that loads with ``weights_only=True``
+(tensors, numbers, strings, lists, dicts): ``format`` (``CKPT_FORMAT``), ``model`` /
+``target_model`` (state_dicts), ``network``, ``state_dim``, ``num_actions``, ``contract`` (JSON),
+``config`` (the TrainConfig JSON), ``stage``, ``counters``, optional ``optimizer``, ``rng`` and
+``resume`` (the layout: docs/training.md, "Module notes"). Saving is atomic
+(:func:`tb3nav.provenance.atomic_write_bytes`): a crash or a failed write leaves the old file."""
 
 from __future__ import annotations
 

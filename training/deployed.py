@@ -1,15 +1,11 @@
 """The deployed stack as a sim guard: the robot's own safety rules between policy and sim.
 
 :func:`runtime_guard` is the ONE adapter from the runtime's rule objects to the simulator's
-:class:`tb3nav.sim.actuation.CommandFilter` (one per BatchSim: per world of an evaluation set,
-per training env or mixture slot; one rule object per env, exactly as
-``tb3nav.runtime.controller.Controller`` builds it): rewire the runtime's rules here and every
-``--guard`` evaluation and every ``guard=true`` training run follows.
-
+:class:`tb3nav.sim.actuation.CommandFilter` (one per BatchSim; one rule object per env, as the
+controller builds it): every ``--guard`` evaluation and ``guard=true`` training run uses it.
 :data:`DEPLOYED_SIM` is what the deployed condition changes in the simulator: a rotating lidar
-(each ray from the pose of its own time in the revolution, stamped at its start) and odometry
-50 ms late (20 Hz), as on the robot; the policy then sees the rotating scan and the lagged pose.
-"""
+(each ray from the pose of its own time, stamped at the revolution's start) and odometry 50 ms
+late (20 Hz), as on the robot."""
 
 from __future__ import annotations
 
@@ -29,21 +25,12 @@ DEPLOYED_SIM = {"lidar_rotating": True, "odom_lag_s": 0.05}
 
 
 class DeployedSafety:
-    """The robot's ``SafetyGuard`` per env (built as the controller builds it,
-    ``SafetyGuard.for_contract``), fed as the controller feeds it: the odometry the robot has
-    received (the sim's lagged 20 Hz poses) into its history, the newest through
-    ``SafetyGuard.on_odom``, then each step's scan (header stamp and geometry, timing included)
-    with the proposed command through ``SafetyGuard.step``, the call the controller makes: every
-    rule, the obstacle memory (each ray placed at the pose of its own time) and the progress
-    checker included.
-
-    An episode's guard is new (:meth:`reset`: its clock from 0); a new goal resets the rules'
-    per-goal state as the controller does (:meth:`new_goal`). After each :meth:`filter`:
-    ``acted`` (N,) bool (a rule acted), ``held`` (N,) str (the state an input rule's STOP holds
-    the robot in, "" none), ``dropped`` (N,) bool (the progress checker dropped the goal:
-    ``stuck``). Per env since its episode began: ``rule_steps[i]`` (steps each rule acted in,
-    by ``GuardStep.names``); ``interventions[i]``: steps in which a rule acted (all episodes).
-    """
+    """The robot's ``SafetyGuard`` per env, built (``SafetyGuard.for_contract``) and fed as the
+    controller feeds it: the received (lagged 20 Hz) odometry through ``on_odom``, then each step's scan
+    and proposed command through ``step``. :meth:`reset` per episode (clock from 0), :meth:`new_goal`
+    per goal. After each :meth:`filter`: ``acted`` (N,) bool, ``held`` (N,) str (an input rule's STOP
+    state, "" none), ``dropped`` (N,) bool (``stuck``); ``rule_steps[i]`` (steps each rule acted in
+    this episode) and ``interventions[i]`` (steps in which a rule acted, all episodes)."""
 
     def __init__(self, contract: PolicyContract, num_envs: int, config: SafetyConfig | None = None) -> None:
         n = int(num_envs)

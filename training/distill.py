@@ -1,29 +1,12 @@
 """Supervised DAgger: distil the privileged teacher into a student network (issue 34).
 
-Round 0: the teacher drives every env of the training mixture, with noise injected into its
-actions (a random action with probability ``noise_prob``); rounds 1..K: the student drives,
-with the teacher in control of a share ``beta_r = beta_p ** r`` of the env steps (Ross et al.
-2011: beta_1 = 1, then p^(i-1); our round 0 is their first iteration). The teacher labels
-EVERY visited state (its action and, per first action, its best primitive cost). The states
-are the env's observations: the policy contract's state, built by the simulator with the
-shared core's functions (``core.state.build_state_v2``), as the controller builds it.
-
-Labelling runs in chunks; chunk ``c`` of round ``r`` is a pure function of (config, r, c, the
-student after round r - 1): its mixture is reset with a seed from (seed, r, c), its noise and
-teacher-share draws come from a generator of (seed, r, c). Chunks run as Ray tasks (one per
-core; :func:`tb3nav.training.sweep.init_ray`, or a cluster address) or in this process, and are
-appended to the dataset in index order, so the dataset is the same bytes whatever the number of
-workers. After each round the student is trained on the aggregated dataset (cross-entropy
-against the teacher's action, or its softmax over the negated primitive costs), warm from the
-previous round.
-
-Run folder: ``config.json`` (:class:`DistillConfig` + the resolved TrainConfig), ``dataset/``
-(:class:`Dataset`: raw arrays, memory-mapped, and ``meta.json``), ``rounds/student-r<R>.pt``
-(the student after round R), ``last.pt`` (training checkpoint inside a round), ``final.pt``
-(a tb3nav checkpoint: ``tb3nav export`` / ``tb3nav eval`` load it unchanged), ``report.json``
-and ``log.txt``. A killed run resumes (``resume=True``): completed chunks are kept (files
-truncated to what ``meta.json`` names), training continues from ``last.pt``.
-"""
+Round 0: the teacher drives every env of the training mixture with injected noise
+(``noise_prob``); rounds 1..K: the student drives, the teacher in control of a share ``beta_p ** r``
+(Ross et al. 2011). The teacher labels every visited state (its action, and per first action its
+best primitive cost); after each round the student is trained on the aggregated dataset, warm.
+Chunks are pure functions of (config, round, chunk, the student) run as Ray tasks, appended in
+index order (the same bytes for any number of workers). The run folder and resume:
+docs/training.md, "Distilling the teacher" and "Module notes"."""
 
 from __future__ import annotations
 

@@ -1,16 +1,10 @@
 """Learning from the privileged teacher: the pieces of DQfD (Hester et al., 2018) around Double DQN.
 
-- :func:`large_margin_loss`: ``max_a [Q(s, a) + l(a_E, a)] - Q(s, a_E)`` with ``l = margin`` for
-  ``a != a_E`` and 0 for the teacher's action ``a_E``: zero exactly when Q(s, a_E) leads every
-  other action by at least the margin.
-- :func:`l2_penalty`: the sum of squares of the network's weights (biases excluded).
-- :func:`teacher_share_at`: the share of the agent's env actions the teacher takes (linear decay).
-- :func:`collect_demonstrations`: the teacher drives every env; its transitions (n-step folded
-  like the agent's) go into a demonstration buffer, each with its action as the teacher's.
-- :func:`pretrain`: TD + margin + L2 updates on demonstrations alone (the learner's own update).
-
-Units: Q values and the margin are in learning units (reward x ``reward_scale``).
-"""
+:func:`large_margin_loss` (``max_a [Q(s, a) + l(a_E, a)] - Q(s, a_E)``, ``l = margin`` off the
+teacher's action ``a_E``), :func:`l2_penalty` (the weights' sum of squares, no biases),
+:func:`teacher_share_at` (its decaying share of the agent's actions), :func:`collect_demonstrations`
+(the teacher drives every env into a demonstration buffer) and :func:`pretrain` (updates on the
+demonstrations alone). Q values and the margin are in learning units (reward x ``reward_scale``)."""
 
 from __future__ import annotations
 

@@ -1,31 +1,11 @@
 """N independent training runs of the one-env presets (``paper``, ``paper_v0``) in lockstep.
 
-Each run is exactly the run :class:`tb3nav.training.trainer.Trainer` makes alone: its own seed,
-RNG streams (epsilon draws, replay sampling, dropout masks and Keras shuffles on a torch
-generator seeded as the trainer seeds torch), env, replay buffer, epsilon schedule, episode
-counter, target rule, target sync at its own episode ends (or every ``target_update`` updates),
-online-bootstrap window and Keras-style rows and batches; its run folder, CSV, checkpoints and
-resume are the :class:`RunRecorder`'s as alone. What is shared is the arithmetic:
-
-- one :class:`tb3nav.sim.multi.LockstepEnvs` step moves and scans all N envs (one numba call each);
-- the N networks are stacked weights ``(N, out, in)``: one ``torch.baddbmm`` per layer does the
-  N acting forward passes, the N TD targets (online and target nets on s'), the N Keras fits
-  (products below torch's small-matrix threshold, e.g. one row into the 5 outputs, run per run
-  with ``addmm``/``mm``, which round as ``nn.Linear`` does); the backward pass is written out
-  (``bmm`` in the operand order autograd uses for ``nn.Linear``, ReLU's ``threshold_backward``,
-  so every gradient is bit-identical) and RMSprop runs on the stacked tensors with torch's own
-  single-tensor formula, which equals N separate optimisers element by element.
-- each run's random draws stay on its own streams, in its own order: epsilon and actions
-  (its numpy generator), replay indices (its buffer's generator), dropout masks and Keras
-  shuffles (a ``torch.Generator`` holding the state the trainer's seeded global torch RNG would
-  have; its state is what the run's checkpoint saves as ``rng.torch``).
-
-Runs that finish leave the stacks (no more compute). Runs that differ in target rule, target
-sync, loss rows, init, episode limit, epsilon schedule or stop conditions share the batch; what
-the stacked arithmetic needs equal (network, optimiser, batch size, gamma, stage and sim) is
-:func:`group_key`, checked by :func:`check_group`. ``tests/training/test_lockstep.py`` checks
-that run k of a batch writes the same CSV rows and checkpoint tensors as the run alone.
-"""
+Each run is exactly the run :class:`tb3nav.training.trainer.Trainer` makes alone (its seed, RNG
+streams, env, replay, schedules, target rule and sync, run folder and resume); what is shared is
+the arithmetic: one :class:`tb3nav.sim.multi.LockstepEnvs` step for all envs, and the N networks
+as stacked weights (one ``baddbmm`` per layer, a written-out backward and RMSprop that round as
+the separate runs do). :func:`group_key` / :func:`check_group`: what a group must share. How the
+bit-identity is kept: docs/training.md, "Module notes"; ``tests/training/test_lockstep.py``."""
 
 from __future__ import annotations
 

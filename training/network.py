@@ -14,18 +14,11 @@ from torch import nn
 class NetworkConfig:
     """MLP shape. Default = the ROBOTIS ROS 1 network: 64-64 ReLU, dropout 0.2, linear out.
 
-    ``pool_groups`` (empty = off): the min-pooled view of a warm start
-    (:func:`tb3nav.training.pooling.pool_groups`): view input ``j`` = the minimum of the state's
-    entries ``pool_groups[j]``; see :class:`QNetwork`. ``dueling``: Q = V + A - mean(A) (Wang et
-    al., 2016) over the last hidden layer instead of one linear output.
-
-    ``conv_channels`` (empty = off): a 1-D circular convolution over the beams in front of the
-    MLP (:class:`ScanConv`): the state's first ``scan_shape = (scans, beams)`` entries (the v2
-    layout, newest scan first) as ``scans`` input channels (plus ``scans - 1`` range-rate
-    channels, newer minus older scan, with ``conv_rates``), one Conv1d of kernel
-    ``conv_kernel`` per entry with wrap-around padding; its flattened output and the rest of
-    the state (goal, extras) feed the MLP.
-    """
+    ``pool_groups`` (empty = off): the min-pooled view of a warm start (view input ``j`` = the minimum
+    of the state's entries ``pool_groups[j]``; :class:`QNetwork`). ``dueling``: Q = V + A - mean(A).
+    ``conv_channels`` (empty = off): a circular 1-D convolution over the beams before the MLP
+    (:class:`ScanConv`) on the state's first ``scan_shape = (scans, beams)`` entries (plus range-rate
+    channels with ``conv_rates``), kernel ``conv_kernel``; docs/training.md, "Module notes"."""
 
     hidden: tuple[int, ...] = (64, 64)
     dropout: float = 0.2
@@ -107,20 +100,11 @@ class ScanConv(nn.Module):
 class QNetwork(nn.Module):
     """state (B, state_dim) float32 -> Q-values (B, num_actions).
 
-    Layers: [Linear -> activation] per hidden size, Dropout after the last hidden layer (as
-    ROBOTIS: Dense 64 ReLU, Dense 64 ReLU, Dropout 0.2, Dense 5 linear), then Linear.
-
-    With ``config.pool_groups`` (a warm start from a narrower state): ``net`` is the narrow
-    network, fed the parameter-free view ``view[:, j] = min(state[:, pool_groups[j]])``; a
-    second first layer ``full`` (Linear on the whole state, no bias, zero-initialised) is added
-    before the first activation: ``act(net[0](view) + full(state))``. With ``full`` at zero the
-    Q-values are the narrow network's on the view, bit for bit (0 * x sums to an exact 0 for
-    finite states). In ONNX: Gather + ReduceMin, two Gemm/MatMul, Add.
-
-    With ``config.dueling`` the last Linear of ``net`` is the advantage head A and ``value`` (Linear
-    to 1) the state value V, both on the last hidden layer: ``Q = V + A - mean_a A``. In ONNX: one
-    more Gemm, ReduceSum, Mul, Sub, Add.
-    """
+    [Linear -> activation] per hidden size, Dropout after the last hidden layer (as ROBOTIS), then
+    Linear. With ``config.pool_groups``: the narrow network on the min-pooled view plus a
+    zero-initialised first layer ``full`` on the whole state (the narrow Q-values bit for bit at
+    start). With ``config.dueling``: ``Q = V + A - mean_a A`` on the last hidden layer. The ONNX ops of
+    each: docs/training.md, "Module notes"."""
 
     def __init__(self, state_dim: int, num_actions: int, config: NetworkConfig | None = None) -> None:
         super().__init__()

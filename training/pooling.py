@@ -1,21 +1,11 @@
 """A narrower state as a fixed min-pooling of a wider one (pure logic, no torch).
 
-With ``sector_min`` the beam at angle ``a`` of an N-beam state is the minimum cleaned range
-over the rays in ``[a - 180/N, a + 180/N)`` deg (``core/scan.py``). When the sectors of an
-M-beam state tile each of those sectors exactly (e.g. 72 beams every 5 deg inside 24 beams
-every 15 deg: the 15 deg sector at ``a`` is the 5 deg sectors at ``a - 5, a, a + 5``), the
-narrow beam is the minimum of its wide beams: cleaning is per ray (no return -> max range)
-before the minimum, an empty sector is "no return" = max range (the ceiling of every cleaned
-range), and a minimum is exact in float32. The narrow state's history (newest first) is the
-first scans of the wide one; goal distance, heading and extras are copied.
-
-:func:`pool_groups` turns two :class:`StateSpec` s into the index groups of that function:
-``narrow_state[j] == min(wide_state[i] for i in groups[j])``, derived from the two specs'
-``layout()`` and beam angles. Exactness is by sector boundaries (in degrees); the reducer's
-ray membership then agrees for every ray not within float64 rounding (~1e-15 rad) of a shared
-boundary (tests/training/test_warm_start.py checks the index tables for LDS-01, Gazebo's
-6.28/359 and random LDS-02 geometries).
-"""
+With ``sector_min``, when the M-beam sectors tile each N-beam sector exactly (72 beams every
+5 deg inside 24 every 15 deg), a narrow beam is the minimum of its wide beams (cleaning is per
+ray; an empty sector is max range; a minimum is exact in float32); the narrow history is the
+wide one's first scans; goal and extras are copied. :func:`pool_groups` gives the index groups
+``narrow[j] == min(wide[i] for i in groups[j])`` from two :class:`StateSpec` s (exact by sector
+boundaries in degrees; docs/training.md, "Module notes")."""
 
 from __future__ import annotations
 

@@ -1,18 +1,10 @@
 """Proportional prioritised replay (Schaul et al., 2016, "Prioritized Experience Replay").
 
-A transition i is drawn with probability ``P(i) = p_i^alpha / sum_k p_k^alpha``, where its
-priority ``p_i = |delta_i| + PRIORITY_EPS`` is the absolute TD error (Q units: reward x
-``reward_scale``) of its last update; a new transition gets the largest priority seen so far
-(so each is replayed at least about once). The bias of the non-uniform draw is corrected by
-importance-sampling weights ``w_i = (N P(i))^-beta / max_batch w``, with beta annealed linearly
-from ``per_beta_start`` to 1 over ``per_beta_steps`` env steps.
-
-- :class:`SumTree`: the priorities in a binary tree of partial sums (numba kernels: set a
-  batch of leaves, find a batch of prefix masses), O(log N) per transition.
-- :class:`PrioritizedReplay`: a sampler over a :class:`~tb3nav.training.replay.ReplayBuffer`
-  (the same batches, plus ``index`` and ``weight``) and its priority update.
-- :func:`beta_at`: the annealed beta of a run.
-"""
+``P(i) = p_i^alpha / sum_k p_k^alpha`` with ``p_i = |delta_i| + PRIORITY_EPS`` (the TD error of its
+last update, in reward x ``reward_scale``; new transitions get the largest priority seen), and
+importance weights ``w_i = (N P(i))^-beta / max_batch w``, beta annealed from ``per_beta_start``
+to 1 over ``per_beta_steps`` env steps (:func:`beta_at`). :class:`SumTree`: the partial sums
+(numba kernels), O(log N); :class:`PrioritizedReplay`: the sampler over a ``ReplayBuffer``."""
 
 from __future__ import annotations
 

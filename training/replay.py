@@ -1,23 +1,12 @@
 """Uniform experience replay in preallocated arrays (a ring buffer), the n-step fold, what a
 step stores, and the mix of teacher and own data.
 
-Stores ``obs, action, reward, next_obs, terminated``, separately ``truncated`` (kept for
-analysis; truncated transitions bootstrap, so the learner only reads ``terminated``) and
-``teacher_action`` (the teacher's action at s, -1 where it was not asked: DQfD's margin loss
-applies to the rows that have one; it equals ``action`` where the teacher acted, and may differ
-where it only labelled the agent's state); with ``with_discount`` also each transition's
-bootstrap discount (gamma**m of an m-step return). Memory:
-``capacity * (2 * obs_dim * 4 + 8 + 4 + 4 + 1 + 8)`` bytes (+ 4 with discounts), about 233 MB for
-1,000,000 x 26 floats.
-With ``device`` (a torch device) the arrays are torch tensors there and :meth:`sample`
-returns tensors on it (the GPU path; the indices come from the same numpy generator).
-
-- :func:`make_transition`: the one rule for what a vector-env step stores (s' from
-  ``final_obs`` on done steps; terminated = collision, or goal when goal_is_terminal; a
-  timeout is truncated and bootstraps).
-- :class:`TransitionStore`: a buffer behind an optional :class:`NStepFolder`.
-- :class:`MixedReplay`: batches that draw a configured share from a demonstration buffer.
-"""
+Stores ``obs, action, reward, next_obs, terminated``, ``truncated`` (analysis only),
+``teacher_action`` (-1 where the teacher was not asked) and, ``with_discount``, each row's
+bootstrap discount; about 233 MB for 1,000,000 x 26 floats. With ``device`` the arrays are torch
+tensors there. :func:`make_transition` (what a vector-env step stores), :class:`TransitionStore`
+(a buffer behind an optional :class:`NStepFolder`), :class:`MixedReplay` (a share of each batch
+from the demonstrations); docs/training.md, "Module notes"."""
 
 from __future__ import annotations
 

@@ -1,21 +1,11 @@
-"""The replay buffer on disk beside ``last.pt`` (``TrainConfig.exact_resume``).
+"""The replay buffer on disk beside ``last.pt`` (``bookkeeping.exact_resume``).
 
-Format: an uncompressed ``.npz`` (``np.savez``) named ``replay-<vector step, 12 digits>.npz``
-holding the buffer's filled rows (:meth:`ReplayBuffer.arrays`: ``obs``, ``next_obs``
-(size, obs_dim) float32, ``action`` int64, ``reward``, ``terminated`` float32, ``truncated``,
-``teacher_action`` int64, -1 where the teacher was not asked, and ``discount`` float32 with
-n-step; a file from before ``teacher_action``, with its ``expert`` bool, loads as
-``teacher_action = action`` on its expert rows) and ``meta``, a JSON string: ``file``,
-``capacity``, ``obs_dim``, ``pos``, ``size`` and the run's ``vector_steps``, ``env_steps`` and
-``episodes`` when it was written. About 233 MB for 1,000,000 x 26-float transitions.
-
-Consistency with ``last.pt``: the replay file is written first (atomically: temp file, fsync,
-rename), then ``last.pt`` records its ``meta`` (plus its size in bytes), then older replay files
-are removed. A crash at any point leaves a ``last.pt`` whose replay file exists and matches it
-(a new file that no ``last.pt`` names yet is removed at the next save). :func:`load_replay`
-checks the file against what ``last.pt`` recorded and raises :class:`CheckpointError` naming
-the difference.
-"""
+An uncompressed ``replay-<vector step>.npz`` of the buffer's filled rows
+(:meth:`ReplayBuffer.arrays`) and ``meta`` (JSON: file, capacity, obs_dim, pos, size, the run's
+counters). It is written first (atomically), then ``last.pt`` records its ``meta``, then older
+files go: a crash leaves a ``last.pt`` whose replay file exists and matches it.
+:func:`load_replay` checks the file against ``last.pt`` (:class:`CheckpointError` naming the
+difference). The array formats: docs/training.md, "Module notes"."""
 
 from __future__ import annotations
 

@@ -1,27 +1,12 @@
 """The one evaluation engine: any policy on any :class:`~tb3nav.training.worldsets.WorldSet`.
 
-:func:`run_set` runs every scenario of a set once. Each world gets one
-:class:`~tb3nav.sim.batch_sim.BatchSim` (all its scenarios batched) built from the POLICY's contract;
-all worlds step in lockstep so a model acts on one batch. Per control period and env:
-
-1. ``path`` guidance: a local policy's goal becomes the lookahead point on the global path
-   (the runtime's ``GridPlanner`` + ``PathFollower``, as ``tb3nav run --map``);
-2. the state (``BatchSim.observe``; contract v2: scan history and the previous command);
-3. the policy: an action index -> (v, w) through the contract's ``ActionSpec.command`` (the
-   one place an action becomes a command: ``ActionSpec.table()``), or a baseline's continuous
-   command (baselines with ``continuous = True`` only);
-4. ``sim.actuation.Actuator.drive`` (the training env's actuation, with ``SimConfig.dr``), with
-   an optional guard between command and motion (``sim.actuation.CommandFilter``: scan, pose,
-   time, proposed command -> command; as a training env with ``TrainConfig.guard``);
-   ``sim.prev_cmd`` = the command sent (what a v2 state sees next period, as on the robot).
-
-An episode ends at its goal (distance < the contract's goal tolerance), on a collision, at
-its step limit ``ceil(max(min_time_s, time_factor x T_opt) / period)`` (per scenario), or, with
-a guard that drops goals (the deployed stack's progress checker: ``guard.dropped``), as
-``stuck`` (a failure). The
-per-episode record and the set summary are :func:`episode_record` and :func:`summarise`
-(pure; see there for every metric). Units: m, s, rad; world frame = odom frame.
-"""
+:func:`run_set` runs every scenario once: one BatchSim per world (the POLICY's contract), all
+worlds in lockstep. Per control period and env: ``path`` guidance (the lookahead on the global
+path), the state, the policy (an action through ``ActionSpec.command``, or a baseline's
+continuous command), ``Actuator.drive`` with an optional guard (``CommandFilter``). An episode
+ends at its goal, on a collision, at its step limit, or ``stuck`` (a guard dropped it). Records and
+summaries: :func:`episode_record`, :func:`summarise`; the steps in full: docs/training.md,
+"Module notes". Units: m, s, rad; world frame = odom frame."""
 
 from __future__ import annotations
 

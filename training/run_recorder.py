@@ -1,21 +1,11 @@
 """The run recorder: everything of a training run around the DQN algorithm.
 
 :class:`RunRecorder` owns the run folder (``config.json``, ``contract.json``, ``episodes.csv``,
-``last.pt``, ``final.pt``, ``tb/``), the run's counters (env steps, vector steps, episodes,
-updates, goals, wall-clock seconds, resumes), the per-episode statistics, TensorBoard scalars,
-the tqdm bar or a log line every ``log_every_s`` seconds, periodic and final checkpoints,
-resume (weights, optimizer, counters and RNG states from ``last.pt``; CSV rows after it
-dropped) and SIGINT/SIGTERM (stop after the current step, leave a consistent ``last.pt``).
-It draws no random numbers, so recording never changes a seeded run.
-
-With ``exact_resume`` ``last.pt`` also holds ``resume``: the env's state and the obs the agent
-acts on next (:meth:`RunRecorder.attach_live`), the episodes in flight (return, length, Q sum,
-goals), the last-100 windows, the episode of the last periodic checkpoint, and the ``meta`` of
-the replay file saved beside it (:mod:`tb3nav.training.replay_io`): a resume then continues
-exactly as the uninterrupted run (same CSV rows, same weights). A missing or mismatched replay
-file is a :class:`CheckpointError` unless the recorder is made with ``refill_replay`` (the run
-goes on with an empty buffer that refills, with a warning: no longer exact).
-"""
+``last.pt``, ``final.pt``, ``tb/``), the counters, per-episode statistics, TensorBoard, the progress
+bar or log line, checkpoints, resume and SIGINT/SIGTERM (stop after the step, a consistent
+``last.pt``). It draws no random numbers. With ``bookkeeping.exact_resume`` ``last.pt`` also holds
+the env's state, the episodes in flight and the replay file's ``meta``, so a resume continues
+exactly (docs/training.md, "Module notes")."""
 
 from __future__ import annotations
 

@@ -1,22 +1,11 @@
 """The DQN-vs-Double-DQN study from run folders: per-seed values, means with 95 % CIs, tests.
 
-Reads only run folders (``config.json``, ``episodes.csv``, and the sweep's cached ``eval.json``
-and ``qbias.json``; ``sweep_job.json`` names the variant). Per run:
-
-- ``final_success``: training success rate (goal reached) over the last ``last`` episodes;
-- ``reward_last`` / ``reward_all``: mean total reward per episode over the last ``last`` / all;
-- ``greedy_success``: the greedy eval's success rate (``eval.json``, seeded scenarios);
-- ``overestimation``: mean over greedy steps of ``max_a Q(s_t, a) - G_t`` (``qbias.json``;
-  G_t = the discounted return actually collected from s_t; > 0 = over-estimation; G_t is cut
-  at a timeout, which inflates the number for policies that time out);
-- ``overestimation_ended``: the same over the episodes that ended in a goal or a collision.
-
-Per cell (variant, stage, target): the per-seed values, mean and a two-sided 95 % t interval.
-Per (variant, stage): Double DQN minus DQN for each metric, Welch's t-test and the
-Mann-Whitney U test (scipy; without scipy a normal approximation of Welch's test is used and
-the U test is skipped, marked in the output), and the seed-paired differences (same seed =
-same RNG streams; paired t-test and Wilcoxon signed-rank).
-"""
+Reads only run folders (``config.json``, ``episodes.csv``, the sweep's ``eval.json`` /
+``qbias.json``, ``sweep_job.json``). Per run: ``final_success``, ``reward_last`` / ``reward_all``,
+``greedy_success``, ``overestimation`` (max Q - the discounted return collected) and
+``overestimation_ended``; per cell mean and 95 % t interval; per (variant, stage) Double DQN
+minus DQN with Welch, Mann-Whitney (scipy) and seed-paired tests. Definitions:
+docs/training.md, "Module notes"."""
 
 from __future__ import annotations
 

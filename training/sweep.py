@@ -1,21 +1,11 @@
 """A grid of training runs (stages x targets x seeds x variants) as Ray tasks, resumably.
 
-Every run writes its usual run folder ``ROOT/[VARIANT-]stage<S>-<target>-seed<N>`` (see
-``trainer.py``) plus ``sweep_job.json`` (the job), and, once finished, the greedy evaluation
-``eval.json`` and the over-estimation check ``qbias.json`` (both cached; dropped when a run
-trains on, e.g. with more episodes). A rerun of the same sweep skips finished runs, resumes
-interrupted ones from ``last.pt`` and starts the rest; a run folder whose config differs from the job's (beyond the stop conditions) is refused, never
-overwritten. ``ROOT/sweep.json`` records the spec and every run's status.
-
-Runs of the one-env presets (``paper``, ``paper_v0``) that can share a batch are packed into
-lockstep groups (:func:`pack_groups`; ``training/lockstep.py`` trains a group in one process,
-each run exactly as alone), one Ray task per group; resume and skip stay per run.
-
-Ray: locally by default (``ray.init`` on 127.0.0.1 without the dashboard, one worker per core
-or ``workers``), or on a running cluster with ``address`` / ``RAY_ADDRESS`` (every node needs
-tb3nav installed and ``ROOT`` on a shared file system). Ray is imported only by
-:func:`run_sweep`; the job logic (:func:`plan`, :func:`run_job`) runs without it.
-"""
+Each run writes its run folder ``ROOT/[VARIANT-]stage<S>-<target>-seed<N>`` plus ``sweep_job.json``
+and, finished, the cached ``eval.json`` and ``qbias.json``. A rerun skips finished runs, resumes
+interrupted ones and refuses a folder whose config differs; ``ROOT/sweep.json`` records every
+run's status. One-env runs are packed into lockstep groups (:func:`pack_groups`), one Ray task
+per group. Ray runs locally on 127.0.0.1 or on a cluster (``address``); only :func:`run_sweep`
+imports it (docs/training.md, "Module notes")."""
 
 from __future__ import annotations
 

@@ -1,16 +1,9 @@
 """TD targets for DQN and Double DQN (pure torch functions, no state).
 
-Both rules share everything except how the next-state value is chosen:
-
-- ``dqn`` (ROBOTIS reference): ``y = r + gamma * max_a Q_target(s', a)``
-- ``double`` (the paper, van Hasselt et al.): ``a* = argmax_a Q_online(s', a)``,
-  ``y = r + gamma * Q_target(s', a*)``
-
-``terminated`` transitions (collision, goal) do not bootstrap. A timeout is a truncation,
-not a termination: its transition is stored with ``terminated=False`` and bootstraps from the
-true final observation. ``gamma`` may be ``gamma ** n`` for n-step returns (``r`` is then the
-discounted n-step reward sum).
-"""
+``dqn`` (ROBOTIS): ``y = r + gamma * max_a Q_target(s', a)``; ``double`` (the paper, van Hasselt
+et al.): ``y = r + gamma * Q_target(s', argmax_a Q_online(s', a))``. ``terminated`` transitions do
+not bootstrap; a timeout is a truncation and bootstraps from the true final observation.
+``gamma`` may be ``gamma ** n`` for n-step returns (``r`` the discounted n-step sum)."""
 
 from __future__ import annotations
 

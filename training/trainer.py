@@ -1,39 +1,12 @@
 """The DDQN training loop over a gymnasium vector env (SAME_STEP autoreset).
 
-One loop serves both presets: K envs step together; each vector step adds K transitions to
-the replay buffer and runs ``updates_per_step`` gradient updates (``paper``: K = 1, one update
-per env step, as ROBOTIS). The two target rules differ only in :func:`targets.td_target`.
-
-Transitions (:func:`tb3nav.training.replay.make_transition`): on a done step the env returns
-the next episode's first obs; the transition's ``next_obs`` is taken from
-``infos["final_obs"]``. ``terminated`` (collision, goal in reset mode, and goal in new_goal mode
-when ``goal_is_terminal``) stops bootstrapping; a timeout is stored as truncated and bootstraps.
-
-Learning from the privileged teacher (DQfD, :mod:`tb3nav.training.dqfd`), all off by default:
-``demo_steps`` of teacher demonstrations are collected first (every env driven by the teacher),
-then ``pretrain_updates`` on them alone; later batches draw ``demo_share`` from them
-(:class:`~tb3nav.training.replay.MixedReplay`), and the teacher takes a decaying share
-``teacher_explore_start`` of the agent's own actions and labels a share ``teacher_label_share``
-of the agent's own states with the action it would take there (DAgger, Ross et al. 2011). The
-update is Double DQN's (n-step) TD loss plus ``margin_weight`` x the large-margin loss on the
-rows with a teacher action (demonstrations, its share of actions, its labels) plus ``l2_weight`` x
-the weights' sum of squares. ``prioritized`` draws the batches by |TD error|
-(:mod:`tb3nav.training.priority`, importance-weighted loss). ``device`` puts the networks, the
-replay and the update on a GPU.
-
-:meth:`Trainer.run` is the algorithm, readable top to bottom (CleanRL's dqn.py layout): act
-epsilon-greedy, step the envs, store, TD updates, target sync. Everything around it (files,
-counters, CSV/TensorBoard/progress, checkpoints, resume, signals) is the
-:class:`tb3nav.training.run_recorder.RunRecorder`'s, which draws no random numbers.
-
-Run folder (``out``): ``config.json``, ``contract.json``, ``episodes.csv`` (one row per
-finished episode), ``last.pt`` (latest checkpoint, atomic), ``final.pt`` (at the end),
-``tb/`` (TensorBoard). Resume restores weights, optimizer, counters and RNG states from
-``last.pt``; rows after the checkpoint are removed from ``episodes.csv``. With ``exact_resume``
-(the ``paper`` presets) it also restores the replay buffer (``replay-<step>.npz``), the env's
-state and the episodes in flight, so the resumed run continues exactly as the uninterrupted
-one; without it the buffer refills and the env starts new episodes (docs/training.md).
-"""
+K envs step together; each vector step stores K transitions and runs ``learner.updates_per_step``
+updates (``paper``: K = 1, as ROBOTIS); the target rules differ only in :mod:`targets`. The
+teacher's pieces (DQfD, :mod:`tb3nav.training.dqfd`), prioritised replay and the device are
+switched by the config. :meth:`Trainer.run` is the algorithm top to bottom (CleanRL's dqn.py
+layout): act epsilon-greedy, step, store, TD updates, target sync; everything around it is the
+:class:`tb3nav.training.run_recorder.RunRecorder`'s, which draws no random numbers. The run
+folder, resume and the transition rules: docs/training.md ("Run folder", "Module notes")."""
 
 from __future__ import annotations
 

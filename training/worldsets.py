@@ -1,24 +1,11 @@
 """World sets: the worlds and fixed scenarios every evaluation runs on (one class for all kinds).
 
-A :class:`WorldSet` holds worlds, one scenario list per world and the optimal path length of
-each scenario. Kinds and their builders:
-
-- ``stage``: a ROBOTIS stage with ``make_scenarios(world, n, seed)`` (:func:`stage_set`);
-- ``procedural``: held-out procedural worlds (seeds below ``procgen.TRAIN_SEED_MIN``, never
-  drawn in training), one scenario each, reachable by the optimal planner (:func:`procedural_set`);
-- ``map``: a Nav2 map with a scenario file or seeded scenarios (:func:`map_set`);
-- ``worlds``: a list of world files (Nav2 map YAMLs), seeded scenarios in each (:func:`worlds_set`).
-
-``guidance``: ``direct`` (the policy's goal is the scenario's goal) or ``path`` (local policies
-follow the global planner's path, as ``tb3nav run --map``; maps and world files).
-
-The optimal path length is the any-angle path of :func:`optimal_planner` (one definition for
-every kind): the world's static obstacles on a 5 cm grid (``sim.nav2map.map_grid_of``), inflated
-by the robot radius + :data:`OPTIMAL_MARGIN_M`, no cost band, the 8-connected A* path
-string-pulled with an exact line-of-sight check on that grid (``GridPlanner`` with
-``any_angle``: the straight line where it is free; the shortest path, not the path a follower is
-given). Frames: world = odom frame (m, rad).
-"""
+A :class:`WorldSet` holds worlds, one scenario list per world and each scenario's optimal path
+length. Kinds: ``stage`` (:func:`stage_set`), ``procedural`` (held-out worlds, :func:`procedural_set`),
+``map`` (a Nav2 map, :func:`map_set`), ``worlds`` (world files, :func:`worlds_set`). ``guidance``:
+``direct`` or ``path`` (follow the global planner's path, as ``tb3nav run --map``). The optimal
+length is :func:`optimal_planner`'s any-angle path on the 5 cm grid inflated by the robot radius
++ :data:`OPTIMAL_MARGIN_M` (docs/training.md, "Module notes"). Frames: world = odom (m, rad)."""
 
 from __future__ import annotations
 
