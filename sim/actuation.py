@@ -1,15 +1,9 @@
 """Commands -> motion: the one place a (v, w) command drives a :class:`~tb3nav.sim.batch_sim.BatchSim`
 for a control period, with an optional :class:`CommandFilter` between the proposed command and
-the motion (the robot's safety rules: ``training.deployed.DeployedSafety``) and the actuation
-shifts of ``SimConfig.dr`` (one-step action latency, command latency, v / w noise,
-control-period jitter).
-
-Used by the training env (``sim.env``: a discrete action's (v, w) from the contract's table;
-with a guard: training as deployed) and by the evaluation engine (``training.rollout``: the
-table's command or a baseline's continuous command; with a guard: ``tb3nav eval --guard``).
-Units: m/s, rad/s, s. After each drive ``sim.prev_cmd`` holds the command given, the guard's
-output (what contract v2 states call the previous command, as on the robot).
-"""
+the motion (the robot's safety rules) and the actuation shifts of ``SimConfig.dr``. Used by the
+training env (a table action's (v, w); with a guard: training as deployed) and the evaluation
+engine (``training.rollout``). Units: m/s, rad/s, s. After each drive ``sim.prev_cmd`` holds the
+command given, the guard's output (contract v2's previous command, as on the robot)."""
 
 from __future__ import annotations
 
@@ -26,21 +20,12 @@ from tb3nav.sim.batch_sim import BatchSim
 class CommandFilter(Protocol):
     """A filter between policy and sim for the N envs of one BatchSim (e.g. the robot's safety rules).
 
-    ``filter(ranges, pose, t, v, w, geometry, stamp, odom, active) -> (v, w)``: the commands to
-    send, given the scans the policy's states were built from (``ranges``: (N, R) or N rows, in
-    the sim's lidar format from ``BatchSim.sense``: LDS-01 0.0 = no return, LDS-02 NaN; laser
-    frame) with their ``geometry`` (one ``ScanGeometry``, or one per env; with a rotating lidar
-    its ``time_increment`` / ``scan_time``), ``pose`` (N, 3) the robot's newest odometry pose
-    (x, y, yaw, odom frame; m, rad; ``BatchSim.odom_pose``), ``t`` (N,) s since each episode's
-    start, proposed ``v`` (N,) m/s, ``w`` (N,) rad/s, the scans' header ``stamp`` (N,) s (same
-    clock as ``t``), ``odom``: None, or with a rotating lidar the odometry received in the last
-    :data:`ODOM_WINDOW_S` (stamps (N, K) s on ``t``'s clock, poses (N, K, 3)), and ``active``
-    (N,) bool: the envs that drive this step (others' commands are ignored).
-    ``reset(idx)``: new episodes in envs ``idx`` (a fresh guard, its clock from 0);
-    ``new_goal(idx)``: new goals in envs ``idx``, the episodes going on. ``acted`` (N,) bool:
-    whether a rule acted on each env's last command (the training env reports it as
-    ``infos["guard_acted"]``).
-    """
+    ``filter(ranges, pose, t, v, w, geometry, stamp, odom, active) -> (v, w)``: the commands to send
+    for the scans the states were built from (sim lidar format, laser frame; their geometry), the
+    newest odometry ``pose`` (N, 3; odom frame, m, rad), ``t`` (N,) s since each episode's start, the
+    proposed ``v`` / ``w`` (N,), the scans' ``stamp`` (N,) s, the recent ``odom`` with a rotating lidar,
+    and the ``active`` (N,) envs. ``reset(idx)``: new episodes; ``new_goal(idx)``: new goals; ``acted``
+    (N,) bool: a rule acted on the last command. Each argument in full: docs/sim.md, "Module notes"."""
 
     acted: np.ndarray
 

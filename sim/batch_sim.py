@@ -1,24 +1,11 @@
 """``BatchSim``: N TurtleBot3s in one world, batched physics + LDS-01 model (no gymnasium).
 
-Frames: world frame = odom frame (m, rad, yaw CCW from +x). Per-env arrays (N,): ``x, y, yaw``
-(base_footprint pose), ``goal_x, goal_y``, ``goal_dist0`` (distance when the goal was set, m),
-``goal_index`` (stage 4 list index, -1 otherwise), ``t`` (world clock of the moving obstacles,
-s), ``path_length`` (m since reset), ``collided`` (last step).
-
-The LDS-01 model casts ``ScanGeometry.lds01()``'s 360 rays from the lidar mount
-(``contract.robot['lidar_x_m']`` along the robot's x axis), adds Gaussian noise and returns
-0.0 for no return or a range outside [range_min, range_max], like hls_lfcd_lds_driver. The
-state is built with the runtime's own :class:`~tb3nav.core.scan.ScanReducer` and
-:func:`~tb3nav.core.state.build_state`.
-
-Time: ``clock`` (N,) s since each env's episode start. With ``SimConfig.lidar_rotating`` or
-``odom_lag_s`` the sim keeps a motion record (the last ``motion_record`` motion segments per
-env): a rotating lidar casts each ray from the pose of its acquisition time (:meth:`scan_stamp`,
-:meth:`scan_timing`), and the robot's odometry (:meth:`odometry`, :meth:`odom_pose`) is the
-true pose of ``odom_lag_s`` ago on the ``odom_rate_hz`` grid. The state's goal distance and
-heading use the odometry pose (what the robot has); ``last_goal_distance`` / ``last_goal_heading``
-stay the truth (rewards, goal checks).
-"""
+Frames: world = odom (m, rad, yaw CCW from +x). Per-env arrays (N,): ``x, y, yaw``, ``goal_x,
+goal_y``, ``goal_dist0``, ``goal_index``, ``t`` (the movers' clock, s), ``path_length``, ``collided``.
+The LDS-01 model casts ``ScanGeometry.lds01()``'s 360 rays from the lidar mount with Gaussian
+noise, 0.0 = no return, like hls_lfcd_lds_driver; the state is built with the core's
+``ScanReducer`` and ``build_state``. With ``lidar_rotating`` / ``odom_lag_s`` a motion record
+places each ray at its own time and gives lagged odometry (docs/sim.md, "Module notes")."""
 
 from __future__ import annotations
 

@@ -1,19 +1,10 @@
 """Gymnasium envs over :class:`~tb3nav.sim.batch_sim.BatchSim`: the paper's navigation task.
 
-- :class:`Tb3NavVectorEnv` (``gymnasium.vector.VectorEnv``): N envs in one batch, SAME_STEP
-  autoreset: on a done step the returned obs row is the new episode's first obs and
-  ``infos["final_obs"]`` ((N, D) float32; rows valid where ``infos["_final_obs"]``) holds
-  the terminal obs.
-- :class:`Tb3NavEnv` (``gymnasium.Env``): one env, no autoreset.
-
-Each step applies action a (omega from the contract's table, the contract's constant linear
-velocity) for ``contract.control_period_s`` and returns the state after it (26 float32:
-24 ranges m, goal distance m, goal heading rad). Episodes end on collision (terminated), on
-the goal (terminated in ``on_goal="reset"``; in ``"new_goal"`` a new goal is drawn and the
-episode goes on) or after ``max_steps`` (truncated). infos always hold ``"outcome"`` (N,) int
-(``OUTCOME_*``; goal also in new_goal mode) and, when an env is done, ``"episode_return"``,
-``"episode_length"``, ``"path_length"`` (m), ``"episode_goals"`` with their ``_key`` masks.
-"""
+:class:`Tb3NavVectorEnv` (N envs, SAME_STEP autoreset: ``infos["final_obs"]`` holds the terminal
+obs of done rows) and :class:`Tb3NavEnv` (one env). A step applies the action's (v, w) for the
+contract's control period and returns the state after it. Episodes end on collision
+(terminated), on the goal (terminated with ``on_goal="reset"``; ``"new_goal"`` draws another) or
+after ``max_steps`` (truncated). The infos: docs/sim.md, "Episodes and infos"."""
 
 from __future__ import annotations
 

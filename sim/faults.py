@@ -1,16 +1,9 @@
 """Sensor faults to inject into a simulated robot's outputs (pure, no I/O).
 
-What a TurtleBot3 does when its sensors fail, from sim time ``at_s`` on:
-
-- ``lidar_dead``: every range reads "no return" (0.0 from the LDS-01 driver; NaN from the
-  LDS-02's): a stalled motor or a loose cable;
-- ``scan_frozen``: the driver re-sends its last scan, same stamp and ranges;
-- ``scan_frozen_fresh``: the same ranges with fresh stamps (a driver stuck in its publish loop);
-- ``odom_frozen``: odometry keeps coming with fresh stamps but a pose and twist that no longer
-  change (an encoder or driver fault).
-
-Specs are ``KIND@T`` strings (``lidar_dead@2.5``), as the mock robot's ``--fault`` takes them.
-"""
+From sim time ``at_s`` on: ``lidar_dead`` (every range "no return": 0.0 from the LDS-01, NaN from
+the LDS-02), ``scan_frozen`` (the last scan re-sent, same stamp and ranges), ``scan_frozen_fresh``
+(the same ranges, fresh stamps), ``odom_frozen`` (fresh stamps, a pose and twist that no longer
+change). Specs are ``KIND@T`` strings (``lidar_dead@2.5``), as the mock robot's ``--fault``."""
 
 from __future__ import annotations
 

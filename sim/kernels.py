@@ -1,21 +1,10 @@
 """Numba kernels: clearance/collision, sub-stepped unicycle motion, exact 2-D raycasting.
 
-All geometry is in the world frame (m, rad). Arrays are float64 except the scan output
-(float32). Each batched kernel has a parallel version (``prange`` over envs) and a serial
-one (no thread launch, for small batches); both call the same per-env functions.
-
-Raycasting is exact against segments and circles (analytic intersection) and against grid
-cells (DDA over exact cell boundaries). For uniformly spaced rays the scan is done
-primitive-first: each primitive only tests the rays inside its angular extent (computed
-from the segment's endpoints or the circle's tangent angle), so a ray costs a few flops per
-primitive it can actually hit. One-sided (box) faces looking away from the lidar are skipped
-(exact for closed boxes seen from outside). All per-primitive, ray-independent quantities are
-computed once per env.
-
-The rotating lidar (``scan_timed_*``) casts each ray from the pose it had at its own time: the
-motion record (:data:`REC_FIELDS`) keeps the last motion segments, and :func:`pose_ago` puts the
-robot on the exact arc (:func:`unicycle_arc`, the motion model) of the segment driving then.
-"""
+World frame (m, rad); arrays float64 except the scan output (float32). Each batched kernel has
+a parallel (``prange`` over envs) and a serial version calling the same per-env functions.
+Raycasting is exact against segments, circles and grid cells (DDA), primitive-first for
+uniformly spaced rays; the rotating lidar (``scan_timed_*``) casts each ray from its own pose on
+the motion record (:func:`pose_ago`, :func:`unicycle_arc`). Details: docs/sim.md, "Module notes"."""
 
 from __future__ import annotations
 

@@ -1,19 +1,11 @@
 """A vector env over a mixture of worlds: ROBOTIS stages and procedural worlds, each slot with
 its own domain randomisation (the ``general`` training preset).
 
-:class:`MixtureVectorEnv` concatenates *slots*; a slot is a :class:`Tb3NavVectorEnv` of
-``envs_per_slot`` robots in one world. Procedural slots get a new world (a fresh seed from
-the run's seed stream, ``>= procgen.TRAIN_SEED_MIN``) and new randomisation every
-``regenerate_steps`` vector steps; the slot's unfinished episodes end as truncated (their
-``final_obs`` is the last obs, outcome ``OUTCOME_NONE``) so nothing bootstraps across worlds.
-Stage slots keep their world and redraw their randomisation at the same period.
-
-Randomised per slot (:class:`MixtureConfig`): LDS-01 or LDS-02 scans, dropped returns,
-range noise, command latency, actuation noise, a collision-radius margin.
-Autoreset is SAME_STEP, infos as :class:`~tb3nav.sim.env.Tb3NavVectorEnv`, plus ``"slot"``.
-With ``guard`` (a :class:`~tb3nav.sim.actuation.CommandFilterFactory`) every slot gets its own guard
-between actions and motion, built anew with the slot's world.
-"""
+:class:`MixtureVectorEnv` concatenates slots (a :class:`Tb3NavVectorEnv` of ``envs_per_slot``
+robots in one world). Procedural slots get a new world and randomisation every
+``regenerate_steps`` vector steps (their unfinished episodes end truncated, nothing bootstraps
+across worlds); stage slots redraw their randomisation only. Infos as ``Tb3NavVectorEnv``, plus
+``"slot"``; with ``guard`` every slot gets its own (docs/sim.md, "The mixture")."""
 
 from __future__ import annotations
 
@@ -34,31 +26,18 @@ from tb3nav.sim.worlds import stage_world
 
 @dataclass(frozen=True)
 class MixtureConfig:
-    """Which worlds a mixture holds and how each slot is randomised (ranges drawn per slot).
+    """Which worlds a mixture holds and how each slot is randomised (ranges drawn per slot; m, s)."""
 
-    Attributes:
-        stages: ROBOTIS stages with one slot each (ros1 worlds).
-        procedural_slots: slots of procedural worlds.
-        envs_per_slot: robots per slot.
-        regenerate_steps: vector steps between a slot's new world / randomisation.
-        lds02_prob: probability that a slot sees LDS-02 scans (else LDS-01).
-        dropout_max: dropped-return probability drawn from U(0, this).
-        noise_max_m: extra range noise sigma drawn from U(0, this) (m, per episode).
-        latency_max_s: command latency upper bound (s, per episode U(0, this)).
-        radius_margin_max_m: collision-radius margin drawn from U(0, this) (m).
-        actuation_sigma: multiplicative v / w noise sigma.
-    """
-
-    stages: tuple[int, ...] = (1, 2, 3, 4)
-    procedural_slots: int = 8
-    envs_per_slot: int = 8
-    regenerate_steps: int = 1500
-    lds02_prob: float = 0.3
-    dropout_max: float = 0.3
-    noise_max_m: float = 0.03
-    latency_max_s: float = 0.1
-    radius_margin_max_m: float = 0.03
-    actuation_sigma: float = 0.05
+    stages: tuple[int, ...] = (1, 2, 3, 4)  # ROBOTIS stages, one slot each (ros1 worlds)
+    procedural_slots: int = 8  # slots of procedural worlds
+    envs_per_slot: int = 8  # robots per slot
+    regenerate_steps: int = 1500  # vector steps between a slot's new world / randomisation
+    lds02_prob: float = 0.3  # a slot sees LDS-02 scans with this probability (else LDS-01)
+    dropout_max: float = 0.3  # dropped-return probability drawn from U(0, this)
+    noise_max_m: float = 0.03  # extra range noise sigma from U(0, this), per episode
+    latency_max_s: float = 0.1  # command latency U(0, this), per episode
+    radius_margin_max_m: float = 0.03  # collision-radius margin from U(0, this)
+    actuation_sigma: float = 0.05  # multiplicative v / w noise sigma
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "stages", tuple(int(s) for s in self.stages))

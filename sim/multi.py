@@ -1,17 +1,10 @@
 """N independent single-env tasks stepped together: one motion kernel call and one raycast for all.
 
-:class:`LockstepEnvs` holds N :class:`~tb3nav.sim.env.Tb3NavVectorEnv` of one env each, built
-exactly as a run alone builds its env (own seed, RNG, noise table, goals, counters and episode
-limit). It points each env's per-robot state arrays at one row of shared arrays, so that the
-numba motion and LDS-01 kernels run once for all N, while every random draw stays on the env's
-own RNG (noise-table offsets, resets, goals) and every per-env formula is the one the env uses
-alone (its scalar goal distance/heading and reward). So env k of a lockstep batch returns the
-same floats as the same env stepped on its own (``tests/training/test_lockstep.py``).
-
-Supported: what the one-env ``paper`` / ``paper_v0`` presets use — contract v1, the paper
-reward, ``on_goal="reset"``, the LDS-01 model, no domain randomisation. Anything else is refused
-by :func:`check_lockstep_sim` with the field to change.
-"""
+:class:`LockstepEnvs` holds N one-env :class:`~tb3nav.sim.env.Tb3NavVectorEnv`, each built as a
+run alone builds it, with its per-robot arrays pointing at rows of shared arrays: the numba
+kernels run once for all, every random draw stays on the env's own RNG, so env k returns the
+same floats as alone (``tests/training/test_lockstep.py``). Supported: what ``paper`` /
+``paper_v0`` use; anything else is refused by :func:`check_lockstep_sim` naming the field."""
 
 from __future__ import annotations
 

@@ -1,18 +1,9 @@
 """Nav2 maps (map_server YAML + PGM/PNG occupancy image) as simulator worlds, and back.
 
-The file format and its parsing (numpy + PyYAML, shared with the robot runtime) are in
-:mod:`tb3nav.core.mapfile`.
-
-Unknown cells are obstacles by default (``unknown="occupied"``: the robot never drives or
-looks into unmapped space); ``unknown="free"`` lets rays and the robot pass. The map frame is
-the world (odom) frame.
-
-A world YAML may add moving cylinders to a map (the only key beyond map_server's; Nav2 and the
-robot runtime ignore it): ``moving:`` a list of ``{radius: M, waypoints: [[x, y], ...], speed:
-M_S}``, each a :class:`~tb3nav.sim.worlds.MovingCircle` ``kind="loop"`` (at the first waypoint at
-t = 0, then along the closed polyline at ``speed``; map frame, m, m/s). Movers pass through
-walls: they are not part of the occupancy image.
-"""
+The file format and its parsing are :mod:`tb3nav.core.mapfile`'s. Unknown cells are obstacles by
+default (``unknown="occupied"``; ``"free"`` lets rays and the robot pass). The map frame is the
+world (odom) frame. A world YAML may add ``moving:`` cylinders (``{radius, waypoints, speed}``,
+closed loops; m, m/s) that pass through walls (docs/sim.md, "Nav2 maps")."""
 
 from __future__ import annotations
 

@@ -1,14 +1,9 @@
 """The static part of a world as a clearance raster: the exact clearance of each cell centre (m).
 
-Frames and units: world frame = odom frame (m). :func:`rasterise` samples the static part of
-a :class:`tb3nav.sim.worlds.World` (segments, static circles, an occupancy grid; moving
-cylinders are left out) at ``resolution`` m: cell (row, col) has its centre at
-``(x0 + (col + 0.5) * res, y0 + (row + 0.5) * res)``; a cell is blocked when the exact
-distance from its centre to the nearest static obstacle is below ``inflation_m`` (the robot
-radius plus a margin). The privileged teacher's cost-to-go (:mod:`tb3nav.sim.teacher`) needs the
-clearance itself; the project's occupancy grid (FREE/OCCUPIED/UNKNOWN) is
-:class:`tb3nav.core.mapfile.MapGrid`.
-"""
+World frame = odom frame (m). :func:`rasterise` samples a world's static obstacles (moving
+cylinders left out) at ``resolution`` m on ``MapGrid``'s cell convention; a cell is blocked when
+its centre is nearer than ``inflation_m`` to an obstacle. The teacher's cost-to-go needs the
+clearance itself; the occupancy grid is :class:`tb3nav.core.mapfile.MapGrid`."""
 
 from __future__ import annotations
 

@@ -1,29 +1,11 @@
 """Procedural worlds: seeded rooms, corridors, obstacle fields and moving obstacles (pure numpy).
 
 ``procedural_world(seed)`` is deterministic per seed and returns an ordinary
-:class:`~tb3nav.sim.worlds.World` (box walls as one-sided faces, static cylinders, moving
-cylinders on closed waypoint loops), so the numba kernels simulate it like the ROBOTIS stages.
-Frames: world = odom frame, m, rad; the arena is centred on the origin.
-
-Kinds (``WORLD_KINDS``):
-
-- ``open``: an arena 3-10 m a side with boxes and cylinders of random size at a random
-  density (0-0.25 per m^2);
-- ``rooms``: an arena 5-10 m split by one or two inner walls, each with one or two doorways
-  0.5-1.0 m wide, plus sparse obstacles kept clear of the doorways;
-- ``corridor``: a straight corridor 4-10 m long and 0.55-1.6 m wide (obstacles only when wide);
-- ``clutter``: a dense field of thin posts (r 0.04-0.12 m, 0.3-0.8 per m^2), like a forest
-  of table legs.
-
-Moving obstacles (``moving=True``; none in corridors under 1 m): 1-4 cylinders r 0.08-0.25 m
-at 0.05-0.5 m/s, each one of: ``bounce`` (back and forth on a segment: constant velocity),
-``loop`` (a closed loop of 3-5 waypoints) or ``cross`` (back and forth across the arena
-through its middle, where robots' paths run). Waypoint paths keep clear of the static
-geometry, so movers never pass through walls.
-
-Seed ranges: training draws world seeds from ``TRAIN_SEED_MIN`` up; held-out evaluation uses
-seeds below it (``heldout_seeds``), so evaluation worlds are never trained on.
-"""
+:class:`~tb3nav.sim.worlds.World` (one-sided box faces, cylinders, movers on closed loops).
+Kinds (``WORLD_KINDS``): ``open``, ``rooms``, ``corridor``, ``clutter``; movers (``moving=True``):
+``bounce``, ``loop``, ``cross``, clear of the static geometry (docs/sim.md, "Procedural worlds").
+Training draws seeds from ``TRAIN_SEED_MIN`` up; held-out evaluation below it (``heldout_seeds``).
+Frames: world = odom frame, m, rad; the arena is centred on the origin."""
 
 from __future__ import annotations
 

@@ -1,20 +1,10 @@
 """Provable reach limits: goals that no robot at the contract's speed can reach.
 
-A ring of ``n`` equal discs evenly spaced on a circle of radius ``R`` about the origin, all
-rotating at ``omega`` (stage 3), sweeps the annulus ``R - rho < r < R + rho`` (``rho`` = disc
-radius + robot radius, the centre distance below which the simulator counts a collision).
-In the frame rotating with the discs they are static, and a robot whose world velocity ``u``
-has ``|u| <= V`` moves at ``u - omega x p``. Wherever ``|omega| r > V`` its angle in that frame
-falls behind the discs at every instant, by at least ``g(r) = sqrt((omega r)^2 - V^2) / (V r)``
-rad per metre of radial progress (the best ``u`` leans into the rotation by ``asin(V / (omega
-r))``). Inside the annulus the robot is confined to one gap between two discs, of angular
-width ``2 pi / n - 2 alpha(r)`` at radius ``r`` (``alpha``: a disc's angular half-width there).
-So a robot that enters the annulus from inside (``r = R - rho``, at most ``2 pi / n`` ahead of
-the disc behind it) cannot reach a radius ``r`` with ``int_{R - rho}^{r} g + alpha(r) >= 2 pi /
-n``: by then it would be inside that disc; from outside the same holds with ``int_r^{R +
-rho} g``. The bound holds for any path and any steering (it relaxes the unicycle to a holonomic
-robot) and ignores every other obstacle, which can only restrict the robot further.
-"""
+A ring of ``n`` discs on a circle of radius ``R``, rotating at ``omega`` (stage 3), sweeps the
+annulus ``R - rho < r < R + rho``. Where ``|omega| r > V`` a robot at speed ``<= V`` falls behind
+the discs by at least ``g(r) = sqrt((omega r)^2 - V^2) / (V r)`` rad per metre of radial progress,
+inside one gap of angular width ``2 pi / n - 2 alpha(r)``: a radius with ``int g + alpha(r) >= 2 pi
+/ n`` cannot be reached, for any path and steering (the proof: docs/sim.md, "Module notes")."""
 
 from __future__ import annotations
 

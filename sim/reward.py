@@ -6,9 +6,8 @@ Per step, for the action a taken and the state AFTER the step (as ROBOTIS):
     tr_a   = 1 - 2 * |wrap(h - dpsi_a)| / pi                    (h: heading to goal, + = left)
     r      = round(5 * tr_a, 2) * 2 ** (Dc / Dg)                (Dc: distance now, Dg: when set)
 
-Terminal steps replace r: collision -> ``StageRewards.collision``, goal -> ``.goal``. Stage 4
-adds ``proximity_penalty`` (-5) to r while the minimum range is below 0.5 m.
-"""
+Terminal steps replace r (collision, goal: ``StageRewards``); stage 4 adds ``proximity_penalty``
+(-5) while the minimum range is below 0.5 m."""
 
 from __future__ import annotations
 
@@ -117,16 +116,11 @@ REWARD_MODES = ("paper", "progress")
 class ProgressRewards:
     """A progress-and-clearance reward for general navigation (units: reward per event).
 
-    Per step: ``progress_per_m * (D_prev - D_now)`` (metres of goal distance gained, can be
-    negative) + ``step`` (a time cost) - ``clearance_penalty * max(0, 1 - c / clearance_margin_m)``
-    where c is the true clearance (m) between the robot's disc and the nearest obstacle, minus
-    ``reversal_penalty`` on a step whose commanded turn rate has the opposite sign of the
-    previous step's (left <-> right: the dithering that deadlocks a greedy policy in front of an
-    obstacle; 0 = off), minus ``mover_penalty * max(0, 1 - m / mover_margin_m)`` where m is the
-    true distance between the robot's disc and the nearest moving cylinder (a wider band than
-    the clearance one: a mover closes the gap itself; 0 = off). Terminal steps replace it:
-    collision -> ``collision``, goal -> ``goal``.
-    """
+    Per step: ``progress_per_m`` x the goal distance gained (m) + ``step`` - ``clearance_penalty`` x
+    ``max(0, 1 - c / clearance_margin_m)`` (c: the true clearance of the robot's disc, m) -
+    ``reversal_penalty`` on a turn of the opposite sign to the previous one (0 = off) -
+    ``mover_penalty`` x ``max(0, 1 - m / mover_margin_m)`` (m: to the nearest mover; 0 = off).
+    Terminal steps replace it: collision -> ``collision``, goal -> ``goal``."""
 
     goal: float = 100.0
     collision: float = -100.0

@@ -1,20 +1,10 @@
 """Scenario files: one start pose and goal per line, YAML or CSV, checked against a world.
 
-YAML (``.yaml``/``.yml``): a list, or a mapping with a ``scenarios`` list, of entries written
-either as ``{start: [x, y, yaw], goal: [x, y]}`` or with the flat keys of CSV::
-
-    scenarios:
-      - {start: [1.0, 1.0, 0.0], goal: [14.5, 8.5]}
-      - {start_x: 2.0, start_y: 9.0, start_yaw: 1.57, goal_x: 15.0, goal_y: 3.0}
-
-CSV (``.csv``): a header line with ``start_x,start_y,start_yaw,goal_x,goal_y`` (any order;
-``obstacle_phase_s`` optional), then one scenario per line; ``#`` lines and blank lines are
-skipped. ``start_yaw`` may be left out (0). Units: m, rad, world (map = odom) frame.
-
-Every error is a :class:`ScenarioFileError` naming the file and line: an unknown or missing
-key, a value that is not a finite number, a start inside (or closer than the robot radius to)
-an obstacle, a goal outside the map or inside an obstacle.
-"""
+YAML: a list (or a ``scenarios:`` list) of ``{start: [x, y, yaw], goal: [x, y]}`` or the flat CSV
+keys; CSV: a header with ``start_x,start_y,start_yaw,goal_x,goal_y`` (any order,
+``obstacle_phase_s`` optional), ``#`` and blank lines skipped, ``start_yaw`` may be left out.
+Units: m, rad, world (map = odom) frame. Every error is a :class:`ScenarioFileError` naming the
+file and line (unknown key, non-finite value, a start or goal in or near an obstacle, outside)."""
 
 from __future__ import annotations
 

@@ -19,34 +19,19 @@ LIDAR_MODELS = ("lds01", "lds02")
 
 @dataclass(frozen=True)
 class DomainRandomization:
-    """Sim-to-real randomisation; everything off by default.
+    """Sim-to-real randomisation; everything off by default (m, s, rad)."""
 
-    Attributes:
-        range_noise_sigma_m: each episode adds U(0, this) to the lidar noise sigma (m).
-        beam_dropout_prob: probability that a ray returns 0.0 (no return), per ray per scan.
-        v_scale_sigma / w_scale_sigma: multiplicative actuation noise per step,
-            v <- v * (1 + N(0, sigma)) (and w likewise).
-        v_add_sigma_m_s / w_add_sigma_rad_s: additive actuation noise per step.
-        action_latency_steps: 0 or 1; with 1 the command applied in a step is the previous
-            step's action (the first step of an episode applies its own action).
-        random_start: start each episode at a random free pose with a random yaw.
-        control_period_jitter_s: each step lasts control_period_s + U(-j, j) s.
-        latency_max_s: each episode draws a command latency U(0, this) s: for that long at the
-            start of a step the previous command still drives (0-0.1 s on a real robot).
-        radius_margin_m: the collision disc is this much larger than the robot model's radius.
-    """
-
-    range_noise_sigma_m: float = 0.0
-    beam_dropout_prob: float = 0.0
-    v_scale_sigma: float = 0.0
-    w_scale_sigma: float = 0.0
-    v_add_sigma_m_s: float = 0.0
+    range_noise_sigma_m: float = 0.0  # each episode adds U(0, this) to the lidar noise sigma
+    beam_dropout_prob: float = 0.0  # a ray returns 0.0 (no return) with this probability, per scan
+    v_scale_sigma: float = 0.0  # multiplicative actuation noise per step: v <- v (1 + N(0, sigma))
+    w_scale_sigma: float = 0.0  # and w likewise
+    v_add_sigma_m_s: float = 0.0  # additive actuation noise per step
     w_add_sigma_rad_s: float = 0.0
-    action_latency_steps: int = 0
-    random_start: bool = False
-    control_period_jitter_s: float = 0.0
-    latency_max_s: float = 0.0
-    radius_margin_m: float = 0.0
+    action_latency_steps: int = 0  # 0 | 1: a step applies the previous step's action (the first its own)
+    random_start: bool = False  # each episode at a random free pose and yaw
+    control_period_jitter_s: float = 0.0  # each step lasts control_period_s + U(-j, j)
+    latency_max_s: float = 0.0  # per episode U(0, this): the previous command drives that long into a step
+    radius_margin_m: float = 0.0  # the collision disc is this much larger than the robot model's radius
 
     def __post_init__(self) -> None:
         for name in ("range_noise_sigma_m", "v_scale_sigma", "w_scale_sigma", "v_add_sigma_m_s",
@@ -66,69 +51,40 @@ class DomainRandomization:
 
 @dataclass(frozen=True)
 class SimConfig:
-    """What the simulator and its envs need; frozen, JSON-serialisable.
+    """What the simulator and its envs need; frozen, JSON-serialisable (m, s, rad).
 
-    Attributes:
-        stage: ROBOTIS stage 1-4 (ignored when ``map_yaml`` is set).
-        variant: "ros1" (the paper's worlds) or "jazzy".
-        map_yaml: path of a Nav2 map_server YAML; when set, the world is that map.
-        contract: the policy contract (state, actions, control period, robot, goal tolerance).
-        max_steps: episode length limit (truncation).
-        on_goal: "reset" (terminate, the paper) or "new_goal" (ROBOTIS ROS 1: new goal, go on).
-        lidar_noise_sigma_m: Gaussian range noise sigma (m) of the LDS model.
-        substep_max_m: largest relative displacement (robot + fastest obstacle) per physics
-            sub-step (m); sub-steps per step = ceil(displacement / this).
-        start_margin_m: random starts keep this much clearance beyond the robot radius (m).
-        goal_clearance_m: goals on maps keep this clearance from obstacles (m).
-        noise_table_size: number of pre-generated standard normals (a power of 2).
-        parallel_threshold: batches of at least this many envs may use the multi-threaded kernels.
-        kernel_dispatch: "auto" (time serial vs parallel now and then, use the faster),
-            "serial" or "parallel".
-        grid_rays: how maps are raycast: "dda" (walk the cells), "edges" (the blocked cells'
-            boundary as one-sided segments; same hits, faster for clean maps) or "auto" (edges
-            when the boundary has at most 1500 straight runs).
-        dr: domain randomisation (:class:`DomainRandomization`).
-        lidar_model: the scan the observation is built from: "lds01" (360 rays from 0, 0.0 =
-            no return) or "lds02" (ld08_driver-like: a new ray count and jittered end angles
-            every scan, NaN = no return, reported limits 0-100 m, real ones 0.16-8 m),
-            reduced by the runtime's ScanReducer like on the robot.
-        reward: "paper" (the paper's yaw/distance-rate reward, per stage) or "progress"
-            (:class:`tb3nav.sim.reward.ProgressRewards`: goal progress, time cost, clearance).
-        progress: the weights of the "progress" reward (:class:`ProgressRewards`).
-        lidar_rotating: each ray is cast from the pose (and the movers) of its own acquisition time
-            within the last revolution, as a spinning LDS (hls_lfcd_lds_driver's convention: the
-            scan is stamped at the revolution's start, ``lidar_scan_time_s`` before now, and ray
-            i of the message is acquired at ``stamp + (n - 1 - i) * scan_time / n``, i.e. rays
-            are published in reverse acquisition order). False: every ray from the pose now.
-        lidar_scan_time_s: one revolution (s; the LDS-01 spins at 5 Hz).
-        odom_lag_s: odometry lag (s): the robot's odometry at time t is the true pose stamped
-            t - odom_lag_s (on the ``odom_rate_hz`` grid of the episode clock), received at t;
-            the state's goal distance / heading and a guard's pose use it. 0: the true pose now.
-        odom_rate_hz: the odometry rate (Hz; turtlebot3_node publishes at 20 Hz).
-    """
+    The rotating lidar's and the lagged odometry's conventions: docs/sim.md, "A rotating lidar"."""
 
-    stage: int = 1
-    variant: str = "ros1"
-    map_yaml: str | None = None
-    contract: PolicyContract = field(default_factory=PolicyContract)
-    max_steps: int = 500
-    on_goal: str = "reset"
-    lidar_noise_sigma_m: float = 0.01
-    substep_max_m: float = 0.01
-    start_margin_m: float = 0.1
-    goal_clearance_m: float = 0.3
-    noise_table_size: int = 1 << 20
-    parallel_threshold: int = 32
-    kernel_dispatch: str = "auto"
+    stage: int = 1  # ROBOTIS stage 1-4 (ignored when map_yaml is set)
+    variant: str = "ros1"  # ros1 (the paper's worlds) | jazzy
+    map_yaml: str | None = None  # a Nav2 map_server YAML: the world is that map
+    contract: PolicyContract = field(default_factory=PolicyContract)  # state, actions, period, robot, goal tolerance
+    max_steps: int = 500  # episode length limit (truncation)
+    on_goal: str = "reset"  # reset (terminate, the paper) | new_goal (ROBOTIS ROS 1: a new goal, go on)
+    lidar_noise_sigma_m: float = 0.01  # Gaussian range noise sigma of the LDS model
+    substep_max_m: float = 0.01  # largest relative displacement (robot + fastest mover) per physics sub-step
+    start_margin_m: float = 0.1  # random starts keep this clearance beyond the robot radius
+    goal_clearance_m: float = 0.3  # goals on maps keep this clearance from obstacles
+    noise_table_size: int = 1 << 20  # pre-generated standard normals (a power of 2)
+    parallel_threshold: int = 32  # batches of at least this many envs may use the multi-threaded kernels
+    kernel_dispatch: str = "auto"  # auto (time serial vs parallel now and then) | serial | parallel
+    # maps: dda (walk the cells) | edges (the blocked cells' boundary as one-sided segments: same
+    # hits, faster for clean maps) | auto (edges when the boundary has at most 1500 straight runs)
     grid_rays: str = "auto"
     dr: DomainRandomization = field(default_factory=DomainRandomization)
+    # lds01 (360 rays from 0, 0.0 = no return) | lds02 (ld08_driver-like: a new ray count and jittered
+    # end angles every scan, NaN = no return), reduced by the runtime's ScanReducer as on the robot
     lidar_model: str = "lds01"
-    reward: str = "paper"
-    progress: ProgressRewards = field(default_factory=ProgressRewards)
+    reward: str = "paper"  # paper (per stage, REFERENCE.md section 1) | progress (ProgressRewards)
+    progress: ProgressRewards = field(default_factory=ProgressRewards)  # the progress reward's weights
+    # each ray cast from the pose (and movers) of its own acquisition time in the last revolution,
+    # stamped at the revolution's start (hls_lfcd_lds_driver: rays published in reverse order)
     lidar_rotating: bool = False
-    lidar_scan_time_s: float = 0.2
+    lidar_scan_time_s: float = 0.2  # one revolution (the LDS-01 spins at 5 Hz)
+    # odometry at t is the true pose of t - odom_lag_s (on the odom_rate_hz grid), received at t; the
+    # state's goal distance / heading and a guard's pose use it; 0 = the true pose now
     odom_lag_s: float = 0.0
-    odom_rate_hz: float = 20.0
+    odom_rate_hz: float = 20.0  # turtlebot3_node publishes at 20 Hz
 
     def __post_init__(self) -> None:
         if isinstance(self.contract, dict):

@@ -1,33 +1,12 @@
 """The teacher: a planner that, by default, sees what the robot cannot (training time only).
 
-By default (the privileged teacher) it reads the simulator's truth: the static map, the robot's
-true pose, and the moving cylinders' true trajectories. ``TeacherConfig.static_knowledge="seen"``
-plans on what the lidar has seen so far this episode instead of the map, and
-``mover_knowledge="constant_velocity"`` on the movers' current positions and velocities
-extrapolated instead of their future (docs/teacher.md).
-
-Per world it rasterises the static obstacles
-(:func:`tb3nav.sim.occupancy.rasterise`: exact clearance of every cell centre) and per goal
-it computes a cost-to-go field by Dijkstra (:func:`tb3nav.sim.teacher_kernels.distance_field`)
-over the cells where the robot's disc fits, with a cost multiplier that grows near obstacles
-(paths keep to the middle of free space). Every control period it runs a receding-horizon
-search over the contract's action table (:func:`tb3nav.sim.teacher_kernels.score_actions`,
-one numba call for all envs of a :class:`~tb3nav.sim.batch_sim.BatchSim`): each primitive is
-"action a for s periods, then action b until the horizon" (``switch_steps``), rolled out with
-exact unicycle arcs, checked against the static clearance and against the movers at their
-true future positions; the first action of the best collision-free primitive is taken (cost:
-the field at the end + the turn still needed, minus a bonus for reaching the goal).
-
-It has no random state: the same sim state gives the same actions (deterministic per seed; a
-``seen`` teacher's state includes its maps, :meth:`Teacher.get_state`).
-Frames and units: world frame = odom frame, m, s, rad.
-
-- :class:`Teacher`: the teacher of one BatchSim (``act() -> (N,) actions``).
-- :class:`TeacherPolicy`: the same as a map-aware policy for evaluation (``bind(env)``,
-  ``act_batch(states)``), like the A* baseline.
-- :class:`VectorTeacher`: actions for every env of a ``Tb3NavVectorEnv`` or a
-  ``MixtureVectorEnv`` (one Teacher per slot, rebuilt when a slot gets a new world).
-"""
+The privileged teacher reads the simulator's truth (static map, true pose, the movers' future);
+``static_knowledge="seen"`` plans on what the lidar has seen, ``mover_knowledge="constant_velocity"``
+on extrapolated movers. Per goal a cost-to-go field (Dijkstra, cheaper in the middle of free
+space); per control period a receding-horizon search over the action table's two-action
+primitives (``teacher_kernels.score_actions``, exact arcs, static and mover checks). No random
+state. :class:`Teacher` (one BatchSim), :class:`TeacherPolicy` (for evaluation),
+:class:`VectorTeacher` (every env of a vector env or mixture); docs/teacher.md. Units: m, s, rad."""
 
 from __future__ import annotations
 
@@ -58,44 +37,24 @@ MOVER_MODES = {"future": tk.MOVERS_FUTURE, "constant_velocity": tk.MOVERS_CONSTA
 
 @dataclass(frozen=True)
 class TeacherConfig:
-    """Teacher parameters (m, s, rad).
+    """Teacher parameters (m, s, rad); the defaults are the privileged teacher (docs/teacher.md)."""
 
-    horizon_s: rollout length; switch_steps: control periods after which a primitive switches
-    from its first to its second action; samples_per_step: collision checks per control
-    period; resolution_m: grid cell; static_margin_m / mover_margin_m: the smallest gap
-    between the robot's disc and a static obstacle / a mover that counts as collision-free;
-    near_band_m / near_weight: the field's cost multiplier is 1 + near_weight x (how far
-    inside near_band_m of the robot's surface the cell is, as a fraction of it); mover_band_m /
-    mover_weight: a mover nearer than the band costs mover_weight x (band - gap) m;
-    turn_weight: the cost of the remaining heading error, in m per rad at the contract's
-    speed over its top turn rate (turning in place takes that long); time_weight: the cost of
-    time along a rollout, as a fraction of the contract's speed (m per s; < 1, so driving
-    down the field pays and waiting does not); reversal_m: the extra cost of turning against
-    the previous action's turn direction (hysteresis against left/right dithering);
-    goal_tolerance_factor:
-    the goal counts as reached within this fraction of the contract's tolerance.
-    static_knowledge: ``map`` (the true static map) or ``seen`` (what the lidar has seen so far
-    this episode: static hits only, unknown space free); mover_knowledge: ``future`` (the movers'
-    true trajectories) or ``constant_velocity`` (their current positions and velocities, as a
-    perfect tracker gives them, extrapolated). The defaults are the privileged teacher.
-    """
-
-    horizon_s: float = 3.2
-    switch_steps: tuple[int, ...] = (1, 2, 4, 8)
-    samples_per_step: int = 2
-    resolution_m: float = 0.05
-    static_margin_m: float = 0.01
-    mover_margin_m: float = 0.05
-    near_band_m: float = 0.25
-    near_weight: float = 3.0
-    mover_band_m: float = 0.3
+    horizon_s: float = 3.2  # rollout length
+    switch_steps: tuple[int, ...] = (1, 2, 4, 8)  # control periods after which a primitive switches action
+    samples_per_step: int = 2  # collision checks per control period
+    resolution_m: float = 0.05  # grid cell
+    static_margin_m: float = 0.01  # the smallest disc-to-static gap that counts as collision-free
+    mover_margin_m: float = 0.05  # and to a mover
+    near_band_m: float = 0.25  # the field's cost multiplier is 1 + near_weight x the depth inside
+    near_weight: float = 3.0  # this band of the robot's surface (a fraction of the band)
+    mover_band_m: float = 0.3  # a mover nearer than the band costs mover_weight x (band - gap) m
     mover_weight: float = 1.0
-    turn_weight: float = 1.0
-    time_weight: float = 0.5
-    reversal_m: float = 0.1
-    goal_tolerance_factor: float = 0.8
-    static_knowledge: str = "map"
-    mover_knowledge: str = "future"
+    turn_weight: float = 1.0  # the remaining heading error's cost, m per rad at speed / top turn rate
+    time_weight: float = 0.5  # time along a rollout, a fraction of the speed (m/s; < 1: waiting does not pay)
+    reversal_m: float = 0.1  # extra cost of turning against the previous turn (no left/right dithering)
+    goal_tolerance_factor: float = 0.8  # the goal counts within this fraction of the contract's tolerance
+    static_knowledge: str = "map"  # map (the true static map) | seen (what the lidar has seen this episode)
+    mover_knowledge: str = "future"  # future (true trajectories) | constant_velocity (extrapolated now)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "switch_steps", tuple(int(s) for s in self.switch_steps))

@@ -1,17 +1,10 @@
 """Numba kernels of the privileged teacher (:mod:`tb3nav.sim.teacher`).
 
-- :func:`distance_field`: Dijkstra from a goal cell over an 8-connected grid: the cost-to-go
-  (m, weighted by a per-cell cost multiplier) of every cell; no diagonal corner cutting.
-- :func:`score_actions`: for every env of a batch at once, rolls every motion primitive of the
-  action table forward from the true pose, against the static clearance grid and the movers'
-  predicted positions (:func:`predict_movers`: their true trajectories, or their current
-  positions and velocities extrapolated), and writes each first action's best cost and the
-  chosen action.
-- :func:`stamp_hits`: grows a ``seen`` teacher's map from one lidar scan per env (static hits only).
-
-Grid convention (as :class:`tb3nav.sim.occupancy.ClearanceRaster`): cell (row, col) has its
-centre at ``(x0 + (col + 0.5) res, y0 + (row + 0.5) res)``; world frame, m, rad.
-"""
+:func:`distance_field` (Dijkstra over an 8-connected grid: the weighted cost-to-go, m),
+:func:`score_actions` (every primitive of every env rolled out against the static clearance and
+the predicted movers, :func:`predict_movers`; each first action's best cost and the choice) and
+:func:`stamp_hits` (a ``seen`` teacher's map grown by one scan per env). Grid convention:
+``MapGrid``'s (cell centres at ``x0 + (col + 0.5) res``); world frame, m, rad."""
 
 from __future__ import annotations
 
@@ -216,29 +209,15 @@ def score_actions(x, y, yaw, t, gx, gy, fields, headings, clears, clear_of, x0, 
                   sample_dt, sps, mkind, mparam, mrad, wp, wpcum, mover_mode, radius, static_margin, mover_margin, goal_tol,
                   turn_m_per_rad, time_m_per_s, mover_band, band_weight, omegas, prev_omega, reversal_m,
                   active, cost, action):
-    """Best cost per first action (``cost`` (N, A)) and the chosen action (``action`` (N,)) of
-    every env with ``active[i]`` (N,) bool; the other rows of ``cost`` and ``action`` are left as
-    they were (not searched).
+    """Best cost per first action (``cost`` (N, A), m) and the chosen action (``action`` (N,)) of
+    every env with ``active[i]``; other rows are left as they were.
 
-    Primitive p starts with action ``prim_first[p]``; its pose at sample k (time (k + 1)
-    sample_dt ahead, ``sps`` samples per control period) is (px, py, pth)[p, k] in the robot
-    frame at the start; ``fields`` / ``headings`` (N, H, W) are each env's cost-to-go and its
-    descent direction (:func:`descent_field`); env i's static clearance is ``clears[clear_of[i]]``
-    (L, H, W: one shared map, or one per env); the movers are where :func:`predict_movers`
-    (``mover_mode``) puts them. A sample collides when the static clearance bound minus ``radius`` is
-    below ``static_margin`` or a mover's surface is nearer than ``mover_margin``. Cost (m):
-
-    - reaching the goal (within ``goal_tol`` at a period end): GOAL_COST + periods taken;
-    - collision-free over the whole horizon: the best point along the rollout, min over period
-      ends of ``time_m_per_s`` x time + cost-to-go + ``turn_m_per_rad`` x the heading error to
-      the field's descent (a rollout is not blamed for going on past its best point; waiting
-      costs time), plus ``band_weight`` x how far the closest mover came inside ``mover_band``;
-    - colliding: COLLISION_COST + the samples it survived counted down (later is better).
-
-    A first action that turns against ``prev_omega`` (rad/s, the env's previous turn rate)
-    costs ``reversal_m`` more (no left/right dithering between near-equal plans). Ties go to
-    the lower action index (deterministic).
-    """
+    Primitive p starts with ``prim_first[p]``; its poses (px, py, pth)[p, k] are in the start's robot
+    frame; ``fields`` / ``headings`` (N, H, W) are each env's cost-to-go and descent; the static
+    clearance is ``clears[clear_of[i]]``; movers where :func:`predict_movers` puts them. Cost: a goal
+    reached < collision-free (best point: time + cost-to-go + heading error + mover band) < colliding;
+    a turn against ``prev_omega`` costs ``reversal_m`` more; ties to the lower index (docs/sim.md,
+    "Module notes")."""
     n = x.shape[0]
     num_p, ns = px.shape
     nm = mkind.shape[0]
@@ -315,20 +294,13 @@ def score_actions(x, y, yaw, t, gx, gy, fields, headings, clears, clear_of, x0, 
 @njit(cache=True, fastmath=FM)
 def stamp_hits(x, y, yaw, lidar_x, co, so, best_static, best_all, rmin, rmax, x0, y0, res, cap, radius,
                near_band, near_weight, clears, costs, passables, seen, changed, fields, boxes, changed_min_f):
-    """Grow each env's seen map (``clears``/``costs``/``passables`` (N, H, W)) by its scan.
+    """Grow each env's seen map (``clears`` / ``costs`` / ``passables`` (N, H, W)) by its scan.
 
-    ``best_static`` / ``best_all`` (N, R): each ray's exact range (m) to the static obstacles / to
-    every obstacle (movers included), rays at laser-frame angles with cosines/sines ``co``/``so``,
-    from the lidar ``lidar_x`` m ahead of the pose (x, y, yaw). A ray is a static hit when it
-    returns (rmin <= range <= rmax) and no mover is nearer along it (by more than 1 um:
-    the two casts may round differently). The first hit point in a cell
-    (``seen`` marks it) lowers the clearance (m, capped at ``cap``) of every cell centre within
-    ``cap`` to its distance; cost and passability follow as in :class:`tb3nav.sim.teacher.Teacher`
-    (1 + near_weight x the depth inside near_band of the robot's surface; passable where the disc
-    fits). ``changed[i]``: whether env i's cost or passability changed; ``changed_min_f[i]``: the
-    smallest of ``fields[i]`` (N, H, W) over the changed cells, -1 if one lies inside
-    ``boxes[i]`` (r0, r1, c0, c1: its field's Dijkstra window); INF where nothing changed.
-    """
+    ``best_static`` / ``best_all`` (N, R): each ray's range (m) to the static obstacles / to all; a
+    static hit returns in range with no mover nearer (by > 1 um). A hit lowers the clearance (capped
+    at ``cap``) of the cell centres within ``cap``; cost and passability follow as in the teacher.
+    ``changed[i]``: env i's map changed; ``changed_min_f[i]``: the smallest field value over the
+    changed cells (-1 inside ``boxes[i]``, INF if none); docs/sim.md, "Module notes"."""
     n = x.shape[0]
     h = clears.shape[1]
     w = clears.shape[2]

@@ -1,23 +1,10 @@
 """Worlds: static geometry, moving obstacles, start poses and goal rules (pure data + numpy).
 
-Frames and units: everything is in the world frame, which is also the robot's odom frame
-(m, rad, yaw CCW from +x). A :class:`World` holds
-
-- ``segments`` (S, 4) ``[x1, y1, x2, y2]``: walls. Box walls are stored as their four faces,
-  counter-clockwise (interior on the left); ``segment_one_sided[s]`` marks such faces so the
-  raycaster may skip faces that look away from the lidar (exact for closed boxes);
-- ``circles`` (C, 3) ``[cx, cy, r]``: static cylinders;
-- ``moving``: moving cylinders (:class:`MovingCircle`: a rigid rotation about the origin or a
-  closed waypoint loop at constant speed), positioned by the world clock ``t`` (s);
-- ``grid``: an optional occupancy grid (the project's one grid class,
-  :class:`tb3nav.core.mapfile.MapGrid`: Nav2 maps), ``grid_unknown`` whether its unknown
-  cells are ``occupied`` (default) or ``free`` for rays and the robot;
-- ``start``: default start pose, ``goal_rule``: how goals are drawn (:class:`GoalRule`);
-- ``bounds`` ``(xmin, xmax, ymin, ymax)``: the free interior used for sampling and rendering.
-
-``stage_world(stage, variant)`` builds the ROBOTIS training worlds (REFERENCE.md section 2);
-``load_nav2_map`` and ``world_from_config`` (in :mod:`tb3nav.sim.nav2map`) build a grid world from a map_server YAML.
-"""
+World frame = the robot's odom frame (m, rad, yaw CCW from +x). A :class:`World` holds
+``segments`` (S, 4) walls (box faces one-sided, ``segment_one_sided``), ``circles`` (C, 3),
+``moving`` (:class:`MovingCircle`), an optional ``grid`` (:class:`tb3nav.core.mapfile.MapGrid`,
+``grid_unknown``), ``start``, ``goal_rule`` (:class:`GoalRule`) and ``bounds``. ``stage_world``
+builds the ROBOTIS worlds; ``tb3nav.sim.nav2map`` grid worlds (docs/sim.md, "Worlds")."""
 
 from __future__ import annotations
 
@@ -130,15 +117,10 @@ def grid_params(grid: MapGrid) -> np.ndarray:
 class GoalRule:
     """How goals are drawn (see :mod:`tb3nav.sim.goals`).
 
-    - ``robotis_grid``: x, y from ``grid_values``; rejected if within ``reject_half_m`` (per axis,
-      inclusive) of a point in ``reject_centres`` or if both ``|dx|, |dy| < last_goal_half_m``
-      from the env's previous goal (ROBOTIS stages 1-3).
-    - ``robotis_list``: uniform index into ``goals``, never the previous index (stage 4).
-    - ``uniform``: x, y uniform in ``[low, high]``, no checks (ROBOTIS Jazzy).
-    - ``free_space``: uniform over free space with ``clearance_m`` (maps), at least
-      ``min_distance_m`` from the robot.
-    ``first_goal``: the goal of an env's first episode after seeding (None: draw one).
-    """
+    ``robotis_grid`` (stages 1-3: ``grid_values``, away from ``reject_centres`` and the last goal),
+    ``robotis_list`` (stage 4: an index into ``goals``, never the previous one), ``uniform`` (in
+    ``[low, high]``: ROBOTIS Jazzy), ``free_space`` (maps: ``clearance_m``, at least ``min_distance_m``
+    from the robot). ``first_goal``: an env's first goal after seeding (None: draw one)."""
 
     kind: str
     first_goal: tuple[float, float] | None = None

@@ -57,7 +57,7 @@ def test_module_names_are_unique_in_the_tree() -> None:
 
 
 # The packages whose docstrings are kept short (the others follow as they are reworked).
-SHORT_DOCSTRINGS = ("core", "runtime", "training", "export", "tb3nav")
+SHORT_DOCSTRINGS = ("core", "runtime", "training", "export", "tb3nav", "sim")
 
 
 def test_docstrings_are_at_most_ten_lines() -> None:
