@@ -1,30 +1,12 @@
 """Bridge benchmark: scan -> cmd_vel round trip over loopback Zenoh, and scan+odom throughput.
 
     tb3nav bench bridge [--n 1000] [--rate-hz 20] [--model M] [--json FILE] [--tls]
-    python benchmarks/bridge_latency.py
 
-1. Round trip, measured as a robot sees it: this process is the robot. It publishes odometry
-   and an LDS-01 LaserScan of stage 1 (the mock robot's publishers: CDR by rosbags, rmw
-   attachment) at ``--rate-hz`` (a sensor's pace: the processes sleep between scans, as on a
-   robot; stamps advance by the contract's 0.2 s control period, so every scan is acted on),
-   to ``tb3nav run --transport zenoh`` in its own process (decode, controller, ONNX policy,
-   safety, TwistStamped), and times the cmd_vel that answers each scan (t0 just before the
-   scan is serialised and put; t1 when this process's zenoh callback for cmd_vel runs).
-   Baseline in the same run, interleaved scan by scan (same pace, same load): a raw zenoh echo
-   process that puts each scan's bytes straight back (transport + the same process hops, no
-   work), published and timed the same way. ``--rate-hz 0``: back to back (ping-pong), the
-   old way of this benchmark, which hides the wake-up costs a paced robot sees.
-2. Throughput: the mock robot's scan+odom publishers (serialise + attachment + put) as fast as
-   possible into a second session over loopback TCP that decodes every sample; baseline: raw
-   puts of pre-serialised bytes to a subscriber that only counts.
-
-With ``--tls`` both measurements run twice in the same run, over ``tcp/`` and over ``tls/`` with
-mutual TLS (a fresh CA and EC P-256 certificates from ``tb3nav.bridge.security``, every
-session presenting one), and the TLS / TCP ratios are printed.
-
-Target here: p99 <= 2 ms round trip. No heavy imports at module level (``tb3nav bench``
-imports this module to build its parser).
-"""
+1. Round trip as a robot sees it: this process publishes odometry and LDS-01 scans at
+   ``--rate-hz`` to ``tb3nav run --transport zenoh`` in its own process and times each answering
+   cmd_vel; baseline, interleaved: a raw zenoh echo process. 2. Throughput: the mock robot's
+   publishers into a decoding session; baseline: raw puts to a counting one. ``--tls``: both over
+   TCP and mutual TLS, with ratios. Target: p99 <= 2 ms. Details: docs/results.md, "Module notes"."""
 
 from __future__ import annotations
 

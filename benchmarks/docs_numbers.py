@@ -1,25 +1,10 @@
 """The README and docs speed tables, generated from ``benchmarks/results/*.json``.
 
 ``tb3nav bench docs`` rewrites every block between ``<!-- bench:ID:begin -->`` and
-``<!-- bench:ID:end -->`` in README.md and docs/*.md from the measured files (see
-:mod:`tb3nav.benchmarks.results`); ``--check`` only reports blocks that disagree (exit 1).
-``tests/test_docs_numbers.py`` runs the check, so a quoted number is always the measured one.
-Numbers are never typed into these blocks: rerun the benchmark, then ``tb3nav bench docs``.
-
-Blocks: ``speed`` (README summary), ``sim`` (docs/sim.md), ``policy`` (docs/export.md),
-``runtime`` (docs/runtime.md), ``bridge`` (docs/bridge.md), ``learner`` (docs/training.md),
-``teacher`` (docs/teacher.md: the privileged teacher on the test sets, ``tb3nav bench teacher``),
-``teacher-knowledge`` (docs/teacher.md: each knowledge setting's ceiling and labels/s, the same bench's files),
-``lockstep`` (docs/results.md: lockstep runs vs separate processes, and the study's wall time),
-``arm64`` (docs/robot.md: the robot's install on aarch64 under qemu, ``docker/check-arm64.sh``'s
-reports of a first run and a cached rerun, ``benchmarks/results/arm64/``),
-``guard`` (docs/training.md: training with the runtime's safety rules vs without, ``tb3nav bench guard``).
-``dqfd`` (docs/training.md: the DQfD A/B on the validation sets, ``benchmarks/dqfd_ab.py``),
-``state`` (docs/training.md: the A/B of the state that sees motion, the same script),
-``warm`` (docs/training.md: fine-tuning the shipped weights with the wide state vs the shipped state, the same script).
-The ``runtime`` block adds the ``--compare`` model's rows and ratios when the file has them.
-``study100``, ``study2000`` (docs/results.md: the paper study's tables, from its summary JSON next to its figures).
-"""
+``<!-- bench:ID:end -->`` in README.md and docs/*.md from the measured files; ``--check`` only
+reports blocks that disagree (exit 1); ``tests/test_docs_numbers.py`` runs the check. Numbers are
+never typed into these blocks: rerun the benchmark, then ``tb3nav bench docs``. The blocks
+(``BENCHES``) and where each lives: docs/results.md, "Module notes"."""
 
 from __future__ import annotations
 

@@ -1,26 +1,12 @@
-"""The training A/Bs (issue 22: DQfD, the state; issue 34: distillation) as results files: each arm's recipe, cost and validation row.
+"""The training A/Bs (issue 22: DQfD, the state; issue 34: distillation) as results files.
 
-An arm is one candidate of a training run (a checkpoint, or the average of a window of its
-checkpoints, ``tb3nav average``) scored by ``benchmarks/general_select.py`` on the VALIDATION
-sets (never the test sets). This script only assembles what those two wrote, so the table in
-docs/training.md (the ``bench:dqfd`` block, ``tb3nav bench docs``) is generated, not typed:
+An arm is one candidate checkpoint (or an average, ``tb3nav average``) scored by
+``benchmarks/general_select.py`` on the VALIDATION sets; this script assembles its recipe (the
+config's DQfD and learner keys, :func:`recipe`), state, cost (counters) and validation row, so the
+``bench:dqfd`` / ``bench:state`` / ``bench:distill`` tables are generated, not typed. A gone run is
+``--recorded LABEL=KEY`` with ``--recorded-note``. Usage: docs/results.md, "Module notes"::
 
-- from the candidate checkpoint: the run's command, the DQfD and learner fields of its config
-  (``demo_steps``, ``demo_share``, ``margin_weight``, ``l2_weight``, ``init_from``, ...), its
-  state (beams, scans of history, inputs: its contract), its counters (updates, env steps,
-  training minutes: the last averaged checkpoint's) and, for an average, the checkpoints it
-  averages;
-- from the validation file: the candidate's [success, collision] per set and its score
-  (mean success - mean collision), under the key ``"<checkpoint> (<episodes>/set)"``.
-
-An arm whose run folder is gone (an earlier session's) is given as ``--recorded LABEL=KEY`` with
-its recipe in ``--recorded-note``: its row is read from the validation file as it was scored.
-Usage (the DQfD A/B -> ``benchmarks/results/dqfd_ab.json``, the ``bench:dqfd`` block; the state
-A/B: ``--out benchmarks/results/state_ab.json``, the ``bench:state`` block)::
-
-    python benchmarks/dqfd_ab.py --validation runs/dqfd3_validation.json \\
-        --arm "demonstrations + margin=runs/dqfd3/avg_late18.pt" ... --reference models/general.pt
-"""
+    python benchmarks/dqfd_ab.py --validation V.json --arm "LABEL=CKPT" ... --reference models/general.pt"""
 
 from __future__ import annotations
 

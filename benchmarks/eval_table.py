@@ -1,19 +1,13 @@
 """Evaluation suite: learned models vs classical baselines, nominal and under sim-to-real shifts.
 
-Writes ``docs/evaluation.md`` (tables generated here, never edited by hand) and PNGs in
-``docs/img/eval_*.png``. For each stage: the shipped model ``models/stage<N>.pt``, the
-domain-randomised ``models/stage<N>_dr.pt`` where it exists, DWA (at the contract's speed,
-and at the burger's top speed as a separate row), APF and A* + pure pursuit, all on the same
-seeded scenarios as ``tb3nav eval`` (``make_scenarios(config, episodes, seed)``), each stage's
-scenarios in one batched simulator (``training.rollout.run_set``). The baselines use their
-recorded tuning winners (``benchmarks/tune_baselines.py``). Usage::
+Writes ``docs/evaluation.md`` (generated, never edited by hand) and ``docs/img/eval_*.png``: per
+stage the shipped model, its domain-randomised model, DWA (two speeds), APF and A* + pure
+pursuit on the same seeded scenarios (``training.rollout.run_set``; tuned baselines). Usage::
 
     python benchmarks/eval_table.py                       # all stages with a model, 200 episodes
-    python benchmarks/eval_table.py --stages 1,2 --episodes 50 --robust-episodes 50
     python benchmarks/eval_table.py --render-json benchmarks/results/stage_tables.json  # docs only
 
-Nothing heavy is imported at module level.
-"""
+Nothing heavy is imported at module level."""
 
 from __future__ import annotations
 

@@ -1,15 +1,11 @@
 """Model choice for the general preset: checkpoints scored on VALIDATION sets only.
 
-The test sets of ``benchmarks/general_table.py`` (stage scenario seed 2027, procedural held-out
-seeds from 0 / 500,000) are never used to choose a model. Validation uses other seeds: stage
-scenarios from seed 999, procedural worlds from 300,000 (static) and 800,000 (moving), all below
-the training range (``sim.procgen.TRAIN_SEED_MIN``). Each candidate's (success, collision) per
-set goes to ``benchmarks/results/general_validation.json`` (merged with what is there, so
-candidates can be scored as a run goes on); the score is the mean success minus the mean
-collision rate over the sets. Usage::
+The test sets of ``benchmarks/general_table.py`` are never used to choose a model. Validation
+seeds: stage scenarios from 999, procedural worlds from 300,000 (static) and 800,000 (moving),
+below the training range. Each candidate's (success, collision) per set is merged into
+``benchmarks/results/general_validation.json``; score = mean success - mean collision. Usage::
 
-    python benchmarks/general_select.py runs/general2_snaps/*.pt --episodes 100
-"""
+    python benchmarks/general_select.py runs/general2_snaps/*.pt --episodes 100"""
 
 from __future__ import annotations
 

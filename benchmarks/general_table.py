@@ -1,26 +1,12 @@
-"""The general model against the classical planners on every world set: writes the results as
-JSON (``benchmarks/results/general/*.json``, one file per policy x set x condition) and the
-tables of ``docs/evaluation.md`` generated from those files.
+"""The general model against the classical planners on every world set: JSON records
+(``benchmarks/results/general/*.json``, one per policy x set x condition) and the tables of
+``docs/evaluation.md`` generated from them.
 
-Sets (200 scenarios each by default, seeds never used in training or model choice): ROBOTIS
-stages 1-4 (``make_scenarios(stage world, n, --seed)``) and held-out procedural worlds, static
-and with moving obstacles (``training.worldsets.procedural_set``: seeds below the training
-range). Policies: the shipped model (ONNX, as the robot runs it), and DWA, continuous-command DWA,
-APF and A* + pure pursuit on the model's observation and action table (the tuned defaults of
-``training.baselines``), all through ``training.rollout.run_set``. Conditions for the model: nominal,
-range noise sigma 0.03 m + 30 % dropped returns, and LDS-02 scans; for every policy also
-``deployed``: the runtime's safety rules between policy and sim, with a rotating lidar and 50 ms
-odometry lag (``training.deployed.DEPLOYED_SIM``; nominal stays instantaneous). Usage::
-
-    python benchmarks/general_table.py --policies dwa,apf,astar      # baselines (cached)
-    python benchmarks/general_table.py --policies model --model models/general.onnx
-    python benchmarks/general_table.py --render                       # docs/evaluation.md only
-
-``benchmarks/results/general_topt_8connected.json`` (``--snapshot-topt``, written once before the
-records were regenerated with the any-angle T_opt of issue 36) keeps every nominal row's T_opt
-path, T/T_opt and SPL under the old 8-connected A* T_opt; the table of how they moved is rendered
-from it and the current records.
-"""
+Sets: stages 1-4 and held-out procedural worlds (static, moving), 200 scenarios each. Policies:
+the shipped model (ONNX) and DWA, continuous DWA, APF, A* on its observation and action table.
+Conditions: nominal, noise + dropout, LDS-02, and ``deployed`` (the runtime's safety rules, a
+rotating lidar, 50 ms odometry lag). Usage: ``--policies dwa,apf,astar`` / ``--policies model
+--model models/general.onnx`` / ``--render``; docs/results.md, "Module notes"."""
 
 from __future__ import annotations
 

@@ -1,14 +1,9 @@
-"""``tb3nav bench learner``: training throughput — gradient updates/s of the learner against the
-learner before it was made faster (same run, interleaved), env-steps/s of the training envs, and
-the whole training loop, for the ``general`` preset (mixture of worlds, contract v2, 256-256 net)
-and the ``fast`` preset (stage 2, 128-128 net).
+"""``tb3nav bench learner``: training throughput against the learner before it was made faster.
 
-The baseline is the same TD update with torch's default (per-tensor, for-loop) Adam; ours uses
-the fused Adam kernel (``fused_optimizer``, the default). Both learners update from the same
-replay buffer in alternating chunks, so machine load hits both alike. One torch thread, as the
-presets train (``torch_threads=2`` beside a busy second core measured 4 updates/s: OpenMP's
-barrier waits on the preempted thread). Writes ``out/bench/learner.json`` (``--update-results``: ``benchmarks/results/learner.json``, the file the docs quote).
-"""
+Gradient updates/s with the fused Adam kernel (``learner.fused_optimizer``, the default) against
+torch's per-tensor Adam, in alternating chunks on the same replay buffer (same load), plus the
+training envs' env-steps/s and the whole loop, for the ``general`` and ``fast`` presets, one torch
+thread. Writes ``out/bench/learner.json`` (``--update-results``: ``benchmarks/results/learner.json``)."""
 
 from __future__ import annotations
 

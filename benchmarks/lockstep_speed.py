@@ -1,15 +1,8 @@
-"""``tb3nav bench lockstep``: env-steps/s summed over N runs of the ``paper`` preset (stage 1),
-trained in lockstep in one process (``training/lockstep.py``) against the same N runs as
-separate processes on the same cores, in the same invocation.
-
-Every run trains for ``--seconds`` of its own wall clock (the ``minutes`` stop condition), seeds
-0..N-1, alternating Double DQN and DQN, so both sides do the same work per step (one env step,
-one TD update with the ROBOTIS Keras rows). Separate runs are measured as ``tb3nav sweep`` runs
-them, one process per core (``min(N, cores)`` processes at once, each started after all have
-imported and built their env: more processes than cores only share the same cores); their
-aggregate is the sum of their env steps over the seconds. Writes ``benchmarks/results/lockstep.json``;
-docs/results.md quotes that file (``tb3nav bench docs``).
-"""
+"""``tb3nav bench lockstep``: env-steps/s summed over N ``paper`` runs (stage 1) trained in lockstep
+in one process (``training/lockstep.py``) against the same N runs as separate processes, in the
+same invocation. Every run trains ``--seconds`` of its own wall clock, seeds 0..N-1, alternating
+Double DQN and DQN; separate runs go one process per core, as ``tb3nav sweep`` runs them. Writes
+``benchmarks/results/lockstep.json`` (docs/results.md quotes it; details under "Module notes")."""
 
 from __future__ import annotations
 

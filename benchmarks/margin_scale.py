@@ -1,15 +1,11 @@
 """How large DQfD's margin loss is against the TD loss, on a model's own transitions.
 
-A model (``--model``, default the shipped ``models/general.pt``) drives the training mixture of
-the phase-3 recipe greedily (``--explore`` random actions); at every step the privileged teacher
-labels each env's state with the action it would take (``tb3nav.sim.teacher``). On batches
-of those transitions (3-step, Double DQN targets from the same weights) it prints the mean TD
-loss (Huber, learning units: reward x ``reward_scale``), the mean large-margin loss against the
-teacher's labels, their ratio (the margin weight at which the two terms are equal is its
-inverse), and how often the greedy action is the teacher's. Usage::
+A model (``--model``, default ``models/general.pt``) drives the phase-3 mixture greedily
+(``--explore`` random actions) while the privileged teacher labels every state; on batches of
+those transitions (3-step Double DQN targets) it prints the mean TD loss (learning units), the
+mean margin loss, their ratio and how often the greedy action is the teacher's. Usage::
 
-    python benchmarks/margin_scale.py --steps 300 --out benchmarks/results/margin_scale.json
-"""
+    python benchmarks/margin_scale.py --steps 300 --out benchmarks/results/margin_scale.json"""
 
 from __future__ import annotations
 

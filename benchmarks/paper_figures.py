@@ -1,20 +1,12 @@
 """The paper's comparison: DQN vs Double DQN over seeds, run as a ``tb3nav sweep`` on Ray.
 
-Builds the sweep grid (stages x {double, dqn} x seeds [x variants]) with the ``paper`` preset
-(the ROBOTIS ROS 1 loop, docs/training.md), runs it with :func:`tb3nav.training.sweep.run_sweep`
-(locally on 127.0.0.1 or on a Ray cluster with ``--address`` / ``RAY_ADDRESS``; finished runs are
-skipped, interrupted ones resumed), then writes the study summary
-(:func:`tb3nav.training.study.build_summary`: per-seed values, mean with 95 % CI, Welch's t and
-Mann-Whitney tests, over-estimation per seed, final success) as ``RUNS/summary.json`` and
-``IMG/<prefix>[_<variant>]_stage<S>_{curves,seeds}.png``. Usage::
+Builds the grid (stages x {double, dqn} x seeds [x variants]) with the ``paper`` preset, runs it
+(:func:`tb3nav.training.sweep.run_sweep`, local or ``--address``; finished runs skipped) and writes
+the study summary (:func:`tb3nav.training.study.build_summary`) and figures; imports nothing heavy::
 
     python benchmarks/paper_figures.py --measure                 # steps/s of the preset, estimate
     python benchmarks/paper_figures.py --seeds 0-9 --stages 1,2  # run (or continue), then summarise
-    python benchmarks/paper_figures.py --plot-only               # only the summary from the folders
-    python benchmarks/paper_figures.py --variant v0:preset=paper_v0   # also the old preset
-
-Nothing heavy is imported at module level (``tb3nav bench`` builds its parser from it).
-"""
+    python benchmarks/paper_figures.py --plot-only               # only the summary from the folders"""
 
 from __future__ import annotations
 

@@ -1,19 +1,10 @@
 """Single-state policy latency: onnxruntime (OnnxPolicy.act) vs torch (eager, jit, compile).
 
-Every variant maps one numpy state ``(state_dim,)`` to an action index, as the robot does per
-LaserScan. Measured in one run on the same weights, after warm-up, >= 10,000 calls each;
-ratios are against torch eager (``torch.no_grad()``). Then a fresh subprocess imports only
-``tb3nav.runtime.policy`` and loads the model (import + load time, RSS, and a check that
-``torch`` is not in ``sys.modules``), next to a baseline subprocess that loads the checkpoint
-with torch.
-
-Model: ``--checkpoint`` (default ``models/stage1.pt`` if present, else a fresh untrained
-checkpoint in a temp dir), exported to ONNX (or ``models/stage<N>.onnx`` if its metadata says
-it was exported from that checkpoint). Run: ``tb3nav bench policy`` or
-``python -m tb3nav.benchmarks.policy_latency``.
-
-No heavy imports at module level (``tb3nav bench`` imports this to build its parser).
-"""
+Every variant maps one state to an action as the robot does per scan, timed in one run on the
+same weights (>= 10,000 calls each, ratios against torch eager); then a fresh subprocess imports
+only ``tb3nav.runtime.policy`` and loads the model (import + load time, RSS, no torch), beside one
+that loads the checkpoint with torch. Model: ``--checkpoint`` (default ``models/stage1.pt``).
+Run: ``tb3nav bench policy``. No heavy imports at module level."""
 
 from __future__ import annotations
 

@@ -1,33 +1,11 @@
 """Runtime latency: scan in -> command out through the controller core, onnxruntime vs torch.
 
-The same pipeline (:class:`tb3nav.runtime.controller.Controller`: reduce -> state -> policy
--> command -> every safety rule) runs on the same LDS-01 scans (360 rays, a drive down a
-corridor with posts: what the obstacle memory sees on the road; no-return zeros and a few
-over-range values) with two policies on the same weights, and a third time without the
-obstacle memory and its rules (what they cost per scan): ``OnnxPolicy``
-(what the robot runs) and training's ``TorchPolicy`` (torch eager, ``torch.no_grad()``,
-1 thread). Both are timed in one run, alternating blocks of scans, >= 10,000 scans each
-after warm-up; the ratio is torch / onnxruntime. The timed scans are replayed ``--replays``
-times through fresh controllers: the first replay gives the plain percentiles, the per-scan
-minimum over the replays those of the pipeline's own cost (what other processes' preemption
-adds on a shared machine drops out). Also timed: the message path
-(``handle_laserscan`` on a rosbags LaserScan + building the TwistStamped), and a fresh
-subprocess that imports the runtime and loads the model (import + load time, RSS after
-1,000 scans, and whether torch got imported).
-
-``--compare CHECKPOINT``: a second model through the same onnxruntime pipeline (every safety
-rule, the obstacle memory) as a fourth variant of the same run, on the same scans, in the same
-alternating blocks and replays: its percentiles, the ratio compare / main at p50 and p99, both
-models' contracts (beams, history, state size) and issue 22's target (a v3 state's p50 at most
-``TARGET_COMPARE_P50_RATIO`` x the v2 model's) under the JSON key ``compare``.
-
-Model: ``--checkpoint`` (default ``models/stage1.pt`` if present, else a fresh untrained
-QNetwork checkpoint in a temp dir), exported with ``tb3nav.export`` to a temp ONNX file.
-Run: ``tb3nav bench runtime`` or ``python -m tb3nav.benchmarks.runtime_latency``; the numbers go
-to ``out/bench/runtime.json`` (``--json``; ``--update-results``: ``benchmarks/results/runtime.json``).
-
-No heavy imports at module level (``tb3nav bench`` imports this to build its parser).
-"""
+The same pipeline (:class:`tb3nav.runtime.controller.Controller`: reduce, state, policy, command,
+every safety rule) on the same LDS-01 scans with ``OnnxPolicy`` and training's ``TorchPolicy``,
+and without the obstacle memory, alternating blocks (>= 10,000 scans each), ``--replays`` times
+(the per-scan minimum drops other processes' preemption); also the message path, a fresh
+process's import + load + RSS, and ``--compare CHECKPOINT`` (a second model). Run: ``tb3nav bench
+runtime`` (``--json``, ``--update-results``); details: docs/results.md, "Module notes"."""
 
 from __future__ import annotations
 

@@ -3,14 +3,9 @@
     python benchmarks/sim_speed.py [--num-envs 1 64 1024] [--seconds 3] [--json FILE]
     tb3nav bench sim [--json FILE | --update-results]   (default: out/bench/sim.json)
 
-Measures our ``Tb3NavVectorEnv`` (random actions, autoreset on) for each batch size, and in
-the same run the same world (ROBOTIS stage 2: 4 walls, 4 cylinders) in ir-sim (PyPI
-``ir-sim``: one diff-drive robot with a 360-beam lidar, headless) — installed into this
-interpreter's environment with pip if missing (not a tb3nav dependency; skipped with a
-message if it cannot be installed). Prints a table and the ratio ours (largest batch) /
-ir-sim. Timing: ``time.perf_counter`` after a warm-up (numba compile / cache load).
-Nothing heavy is imported at module level.
-"""
+Our ``Tb3NavVectorEnv`` (random actions, autoreset) per batch size and, in the same run, the same
+world in ir-sim (installed with pip if missing; skipped with a message if it cannot be), with
+the ratio ours / ir-sim. Nothing heavy is imported at module level."""
 
 from __future__ import annotations
 

@@ -1,26 +1,11 @@
 """``tb3nav bench teacher``: the privileged teacher (:mod:`tb3nav.sim.teacher`) on the test sets.
 
-The teacher sees the true map, pose and mover trajectories, so its scores are the ceiling a
-student learning from it is measured against. Sets, scenarios and seeds are those of the
-general table (``benchmarks/general_table.py``: ``worldsets.named_set(name, episodes, seed
-2027)``, held-out procedural worlds), evaluated by the one engine ``rollout.run_set`` with the general
-preset's contract (its eight actions). Beside each set: DWA on the same scenarios, read from
-``benchmarks/results/general/dwa__<set>__nominal.json`` when that file has as many episodes, and
-how many scenarios have no collision-free primitive at their first step (the teacher's own
-search finds every rollout colliding: a mover arrives before any escape), and how many goals no
-robot at the contract's speed can reach (:mod:`tb3nav.sim.reach`: across stage 3's ring).
-
-What the teacher knows is chosen by ``--static-knowledge map|seen`` and ``--mover-knowledge
-future|constant_velocity`` (``TeacherConfig``; default: the privileged teacher). Each set's row
-also holds the labelling speed: ``labels_per_s`` (states labelled by ``act`` calls, every env of
-a world's batch, per wall-clock second spent in them) and ``labels_per_cpu_s`` (per second of
-this process's CPU time in them: less dependent on the machine's load), and the fields the
-teacher computed (and, ``seen``, the map changes and the fields they left valid).
-
-Writes ``benchmarks/results/teacher.json`` for the privileged teacher and
-``benchmarks/results/teacher/<static>__<movers>.json`` for the other settings (the same format);
-``tb3nav bench docs`` renders docs/teacher.md.
-"""
+Its scores are the ceiling a student learning from it is measured against: the general table's
+sets and scenarios through ``rollout.run_set``, beside DWA's, with the scenarios no primitive
+survives and the goals no robot can reach (:mod:`tb3nav.sim.reach`), and the labelling speed
+(labels per wall / CPU second). ``--static-knowledge`` / ``--mover-knowledge`` choose what it knows.
+Writes ``benchmarks/results/teacher.json`` (``teacher/<static>__<movers>.json`` for the others);
+``tb3nav bench docs`` renders docs/teacher.md (details: docs/results.md, "Module notes")."""
 
 from __future__ import annotations
 

@@ -1,29 +1,11 @@
 """Who may drive: the zenoh access-control list for the robot, its TLS config, and a checker.
 
-:func:`robot_policy` is one zenoh 1.x ``access_control`` section for every zenoh instance on
-the robot side (the router, the bringup / mock robot, ``tb3nav run``); each enforces it on its
-own links. Subjects are certificate common names (see :mod:`tb3nav.bridge.security`);
-``default_permission`` is ``deny``, so a certificate that is in no subject (or a subject's
-message that no rule allows) is dropped:
-
-=============  ================================================================================
-router         relaying anything (it enforces this same list on what it receives)
-on the robot   router, robot, planner: ROS services (queryables, queries, replies: parameters ...)
-everyone       ROS graph (liveliness tokens, queries, subscribers on ``@ros2_lv/**``),
-listed         declaring subscribers on anything, and receiving what it subscribed to (egress put)
-robot          publishing anything except ``cmd_vel``, ``goal_pose`` and ``plan`` (explicit deny)
-planner        publishing ``cmd_vel`` and its status (``<node>/status``, default ``tb3nav``)
-operators      publishing ``goal_pose`` and ``plan``
-=============  ================================================================================
-
-Topic rules use ``**/<topic>/**``: any ROS domain and namespace, any type (rmw_zenoh keys are
-``<domain>/<namespace>/<topic>/<type>/<hash>``; zenoh-bridge-ros2dds keys are the topic).
-
-:func:`permits` evaluates such a section for one certificate CN, message and key (explicit
-deny > explicit allow > default, as zenoh does), used to tell in the logs what a connecting
-peer may do. :func:`write_configs` writes the JSON5 files for a router, the robot, the planner
-and each operator.
-"""
+:func:`robot_policy` is one zenoh 1.x ``access_control`` section for every zenoh instance on the
+robot side; subjects are certificate common names (:mod:`tb3nav.bridge.security`), the default
+is ``deny``: only the ``planner`` publishes ``cmd_vel``, only ``operators`` publish ``goal_pose`` and
+``plan``, the ``robot`` anything else (the table: docs/bridge.md, "Module notes"). Topic rules
+match ``**/<topic>/**`` (any domain, namespace, type). :func:`permits` evaluates the section for
+one CN, message and key as zenoh does; :func:`write_configs` writes the JSON5 files."""
 
 from __future__ import annotations
 
@@ -150,17 +132,12 @@ def acl_of(conf: Any) -> dict[str, Any] | None:
 
 class LinkAudit:
     """Logs each zenoh link that opens on a session: the peer's certificate CN and whether the
-    session's access-control list lets it publish the watched keys.
+    session's access-control list lets it publish the ``watched`` keys (topic -> key, ``put``).
 
-    zenoh drops a denied sample inside its router (the application never sees it; zenoh itself
-    logs it only at TRACE level), so this is where ``tb3nav run`` says, when a peer connects,
-    that this peer's goals (or commands) will be dropped.
-
-    Args:
-        session: an open zenoh session. acl: its ``access_control`` section (:func:`acl_of`).
-        watched: topic name -> zenoh key to check ``put`` (ingress) for, e.g. the goal_pose key.
-        log: a logger (``warning`` for a peer that may publish none of them, else ``info``).
-    """
+    zenoh drops a denied sample inside its router (logged only at TRACE), so this is where
+    ``tb3nav run`` says, when a peer connects, that its goals (or commands) will be dropped;
+    ``acl``: the session's ``access_control`` section (:func:`acl_of`); ``log``: ``warning`` for a peer
+    that may publish none of them, else ``info``."""
 
     def __init__(self, session: Any, acl: dict[str, Any] | None, watched: dict[str, str],
                  log: logging.Logger | Any):

@@ -1,17 +1,12 @@
 """``tb3nav mock-robot``: a simulated TurtleBot3 behind ROS 2 topics over Zenoh or DDS (rclpy).
 
     tb3nav mock-robot --stage 2           # listens on tcp/127.0.0.1:7447: `tb3nav run MODEL` finds it
-    tb3nav mock-robot --stage 1 --listen tcp/127.0.0.1:7450 --rate-factor 5
     tb3nav mock-robot --world sim/maps/plaza.yaml --lidar lds02 --cmd-vel twist
-    tb3nav mock-robot --map sim/maps/office.yaml --start 1.0,5.0,0.0
     tb3nav mock-robot --stage 1 --lidar-rotating --odom-lag-ms 50    # a spinning LDS, lagged odometry
-    tb3nav mock-robot --stage 1 --lidar-noise 0                      # a noiseless lidar
     tb3nav mock-robot --transport ros --stage 2 --namespace /tb3_0    # rclpy (tb3nav[ros])
 
-See :mod:`tb3nav.bridge.mock_robot` for the topics. Runs until SIGINT/SIGTERM (or
-``--duration`` sim seconds); prints a JSON summary line at exit. Exit 2: a bad flag, map or
-start pose; 1: the session cannot be opened (e.g. the port is taken).
-"""
+Topics: :mod:`tb3nav.bridge.mock_robot`. Runs until SIGINT/SIGTERM (or ``--duration`` sim s) and
+prints a JSON summary line. Exit 2: a bad flag, map or start pose; 1: no session (port taken)."""
 
 from __future__ import annotations
 

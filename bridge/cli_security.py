@@ -3,12 +3,9 @@
     tb3nav security make-certs DIR [--operator alice --operator bob] [--host robot.local --host 192.168.1.20]
     tb3nav security check --tls-ca DIR/ca.pem --tls-cert DIR/planner.pem --tls-key DIR/planner.key
 
-``make-certs`` writes a CA (``ca.pem``, ``ca.key``), certificates and keys for the router, the
-robot, the planner and each operator, and the zenoh JSON5 configs that use them with the
-access-control list of :func:`tb3nav.bridge.acl.robot_policy` (``router.json5``,
-``robot.json5``, ``planner.json5``, ``operator-<name>.json5``). ``check`` validates one
-identity's files as ``tb3nav run`` does at start-up (exit 2 naming the file and the problem).
-"""
+``make-certs`` writes a CA, the certificates and keys of the router, robot, planner and each
+operator, and their zenoh JSON5 configs with :func:`tb3nav.bridge.acl.robot_policy`'s list;
+``check`` validates one identity's files as ``tb3nav run`` does (exit 2 naming the file)."""
 
 from __future__ import annotations
 

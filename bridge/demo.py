@@ -1,15 +1,10 @@
 """The end-to-end demo: a mock robot and the runtime, two processes talking over Zenoh.
 
-:func:`run_demo` starts ``tb3nav mock-robot`` (peer, listening on ``tcp/127.0.0.1:<free port>``,
-multicast scouting off) and ``tb3nav run --transport zenoh`` (client, connecting to it), then
-joins as a third zenoh client to send a seeded series of goals on ``goal_pose``, judge each
-by the mock robot's ground truth (``mock_robot/status`` events), record every topic to MCAP and
-draw the trajectory over the map. The children are always terminated on exit (also on Ctrl-C).
-
-With ``transport="ros"`` the same three take part as rclpy nodes on DDS instead
-(``mock-robot --transport ros``, ``run --transport ros``, a :class:`tb3nav.bridge.ros_node.RosNode`),
-on a loopback-only Fast DDS graph in a random ROS domain unless ROS_DOMAIN_ID is set.
-"""
+:func:`run_demo` starts ``tb3nav mock-robot`` (a peer on ``tcp/127.0.0.1:<free port>``, no
+multicast) and ``tb3nav run --transport zenoh`` (a client), joins as a third client to send seeded
+goals on ``goal_pose``, judges each by the mock robot's ground truth, records every topic to MCAP
+and draws the trajectory; the children are always terminated. ``transport="ros"``: the same three
+as rclpy nodes on a loopback-only Fast DDS graph in a random ROS domain."""
 
 from __future__ import annotations
 

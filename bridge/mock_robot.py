@@ -1,48 +1,11 @@
 """A simulated TurtleBot3 behind the real ROS 2 topics over Zenoh (like a Jazzy bringup).
 
-One robot of :class:`tb3nav.sim.batch_sim.BatchSim` (world frame = odom frame), driven by the
-commands it receives and publishing what a TurtleBot3 publishes:
-
-==================  ===============================  ==================================================
-``scan`` (pub)      sensor_msgs/LaserScan            LDS-01 like hls_lfcd_lds_driver (frame base_scan,
-                                                     360 rays from 0, 0.12-3.5 m, 0.0 = no return,
-                                                     5 Hz, best effort) or LDS-02 like ld08_driver
-                                                     (~385 rays, jittered angle_min/max, range_min 0.0,
-                                                     range_max 100.0, NaN = no return)
-``odom`` (pub)      nav_msgs/Odometry                20 Hz, odom -> base_footprint, reliable; with
-                                                     ``odom_lag_s`` each stamped at its pose's true time
-                                                     and published that much later
-``cmd_vel`` (sub)   TwistStamped (default) | Twist   last command held with no timeout (OpenCR
-                                                     firmware), truncated to 0.01 steps, clamped to
-                                                     the robot model's limits
-``goal_pose`` (sub) geometry_msgs/PoseStamped        only to judge arrival (ground truth)
-``mock_robot/status`` std_msgs/String (JSON)         ground truth: pose, command, goal, collisions,
-                                                     events (goal_set, reached, collision)
-``/clock`` (pub)    rosgraph_msgs/Clock              sim time, for use_sim_time users
-``/tf`` (pub)       tf2_msgs/TFMessage               odom -> base_footprint with each odom (as
-                                                     turtlebot3_node), reliable
-``/tf_static``      tf2_msgs/TFMessage               base_footprint -> base_link -> base_scan (the
-(pub)                                                turtlebot3_description URDF joints, as
-                                                     robot_state_publisher), reliable, transient
-                                                     local, re-sent every ``tf_static_period_s``
-==================  ===============================  ==================================================
-
-``/tf_static`` is re-sent because the Zenoh transport here keeps no transient-local cache for
-late subscribers (rclpy does; the repeats are harmless there). On rclpy without the
-``tf2_msgs`` Python package (the PyPI ROS wheels lack it; ROS 2 from apt has it) the two tf
-topics are left out and :attr:`MockRobot.notes` says so.
-
-Lidar timing: by default every ray of a scan is cast from the pose at publication (an
-instantaneous lidar: stamp = now, ``time_increment`` and ``scan_time`` 0: all rays at the stamp). With
-``lidar_rotating`` each ray is cast from the pose (and the movers) of its own acquisition time in
-the last revolution, with the LDS driver's convention (``SimConfig.lidar_rotating``): stamp = the
-revolution's start (now - scan_time), ``time_increment = scan_time / n``, and ray i acquired at
-``stamp + (n - 1 - i) * time_increment`` (rays published in reverse acquisition order).
-
-Time: the simulation advances in physics steps of ``physics_dt_s`` (sim s); stamps are sim
-time. ``rate_factor`` F paces it at F x real time (F > 1: faster than real time). If the
-machine cannot keep up, sim time simply runs slower (the achieved factor is in the status).
-"""
+One robot of :class:`tb3nav.sim.batch_sim.BatchSim` (world = odom frame), driven by the commands
+it receives, publishing what a TurtleBot3 publishes: ``scan`` (LDS-01 or LDS-02 like their
+drivers), ``odom`` (20 Hz), ``/tf``, ``/tf_static``, ``/clock`` and the ground truth
+``mock_robot/status``; it holds the last ``cmd_vel`` with no timeout (OpenCR). The topic table,
+the rotating lidar's stamps and the tf notes: docs/bridge.md, "Module notes". Time: physics
+steps of ``physics_dt_s`` sim s, paced at ``rate_factor`` x real time; stamps are sim time."""
 
 from __future__ import annotations
 
@@ -75,32 +38,13 @@ TWO_PI = 2.0 * math.pi
 
 @dataclass(frozen=True)
 class MockRobotConfig:
-    """The mock robot's parameters (sim s, Hz, m).
+    """The mock robot's parameters (sim s, Hz, m; map = odom frame).
 
-    stage / variant / world_yaml: the world (``world_yaml`` = a Nav2 map YAML wins over stage;
-        its ``moving:`` cylinders, :mod:`tb3nav.sim.nav2map`, start at their first waypoint at
-        sim time 0; a stage's movers start at a phase drawn from ``seed``).
-    start: the start pose (x, y, yaw; m, rad, map = odom frame); None = the world's start (a
-        random free pose on maps). Refused when the robot would overlap an obstacle.
-    rate_factor: sim seconds per wall second. lidar: ``lds01`` | ``lds02``.
-    cmd_vel: ``stamped`` (TwistStamped, Jazzy) | ``twist``. robot_model: limits and radius.
-    scan_hz / odom_hz / clock_hz / status_hz: publication rates in sim time (``/tf`` goes with odom).
-    tf_static_period_s: ``/tf_static`` is re-sent this often (sim s).
-    physics_dt_s: the physics step (commands take effect at the next step).
-    lidar_noise_sigma_m: range noise (sigma, m) of the simulated lidar; 0 = noiseless (bit-identical
-        scans while the robot and the world stand still).
-    lockstep_s: after a scan, hold the sim clock up to this long (wall s) for the cmd_vel
-        that answers it, while the controller is answering scans (0 = off). Keeps the command
-        latency in sim time below one physics step at any rate factor (Gazebo-style lockstep);
-        a silent or dead controller is not waited for.
-    faults: sensor faults to inject (``KIND@T`` specs, :mod:`tb3nav.sim.faults`); each start is
-        an event ``fault`` on ``mock_robot/status``.
-    stamp_clock: ``sim`` (scan and odometry stamps are sim time from 0) or ``monotonic`` (this
-        machine's ``time.monotonic`` at publication: agrees with a ``tb3nav run`` on it).
-    lidar_rotating: each ray from the pose of its own time in the revolution (see the module doc).
-    odom_lag_s: odometry lag (sim s): the odometry published at t is the true pose (and command)
-        of t - odom_lag_s, stamped t - odom_lag_s (0 = the pose now, stamped now).
-    """
+    The world (``stage`` / ``variant`` / ``world_yaml``, a map YAML winning) and ``start`` pose;
+    ``rate_factor`` (sim s per wall s), ``lidar``, ``cmd_vel``, ``robot_model``; the publication rates;
+    ``physics_dt_s``; ``lidar_noise_sigma_m`` (0: noiseless); ``lockstep_s`` (hold the sim clock this
+    long for the cmd_vel answering a scan, 0 = off); ``faults`` (``KIND@T``); ``stamp_clock`` (``sim`` |
+    ``monotonic``); ``lidar_rotating``; ``odom_lag_s``. Each in full: docs/bridge.md, "Module notes"."""
 
     stage: int = 1
     variant: str = "ros1"

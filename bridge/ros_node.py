@@ -1,22 +1,11 @@
 """The :class:`tb3nav.bridge.zenoh_node.ZenohNode` interface on real rclpy (ROS 2 over DDS).
 
-:class:`RosNode` lets the code written against ``ZenohNode`` (the mock robot, the demo's
-goal sender and recorder) run unchanged on a ROS 2 graph: ``create_publisher`` /
-``create_subscription`` take the same (topic, typename, :class:`~tb3nav.bridge.wire.TopicQos`)
-arguments, ``publish`` takes a rosbags message and ``poll`` returns
-:class:`~tb3nav.bridge.zenoh_node.Received` records holding rosbags messages.
-
-Messages cross the rclpy boundary as serialized CDR (rclpy publishes ``bytes`` with
-``publish_raw`` and delivers them with ``raw=True`` subscriptions); rosbags (de)serialises
-them, so no message is converted field by field and no CDR is written by hand.
-
-Threading: an rclpy executor (the C++ EventsExecutor where rclpy has it) spins the node on a
-background thread; a subscription callback
-only appends ``(arrival, monotonic s, bytes)`` to a bounded deque and sets an event, as in
-``ZenohNode``. rclpy is imported in the constructor (this module imports without ROS).
-The node has its own rclpy ``Context`` (several nodes per process, no global state) and
-installs no signal handlers (the caller owns SIGINT/SIGTERM).
-"""
+:class:`RosNode` runs the code written against ``ZenohNode`` (the mock robot, the demo's goal
+sender and recorder) unchanged on a ROS 2 graph: the same ``create_publisher`` /
+``create_subscription`` / ``publish`` / ``poll``, with rosbags messages. Messages cross rclpy as
+serialized CDR (``publish_raw``, ``raw=True``), (de)serialised by rosbags. An executor spins on a
+background thread; callbacks only queue bytes. rclpy is imported in the constructor; the node
+has its own ``Context`` and installs no signal handlers (docs/bridge.md, "Module notes")."""
 
 from __future__ import annotations
 

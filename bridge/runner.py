@@ -1,27 +1,11 @@
 """``tb3nav run --transport zenoh``: the runtime's control loop over Zenoh, no ROS needed.
 
-A thin adapter: the same :class:`tb3nav.runtime.loop.ControlLoop` as the rclpy node (controller,
-navigator, message conversions, here with rosbags' message classes) over
-:class:`tb3nav.bridge.zenoh_node.ZenohNode`. Topics are the node's (relative, under ``--namespace``):
-
-====================  ================================  ===================================
-``scan`` (sub)        sensor_msgs/LaserScan             best effort
-``odom`` (sub)        nav_msgs/Odometry                 reliable, keep last 10
-``goal_pose`` (sub)   geometry_msgs/PoseStamped         reliable, keep last 10
-``plan`` (sub|pub)    nav_msgs/Path                     reliable; followed (sub) or, with
-                                                        ``--map``, planned here and published
-``cmd_vel`` (pub)     geometry_msgs/TwistStamped|Twist  reliable (zenoh RELIABLE, DROP)
-``tb3nav/status``     std_msgs/String (JSON)            reliable (the node's ``~/status``)
-====================  ================================  ===================================
-
-Threads: each sample is decoded and handed to the loop on zenoh's callback thread (direct
-subscriptions): scan -> cmd_vel put happens there, with no queue and no hand-over to another
-thread (each hand-over was a thread wake-up on the latency path). The main thread runs the
-timers: the watchdog at ``--watchdog-hz`` (zeros while input is stale) and the status
-heartbeat. Clock: ``time.monotonic`` drives staleness (a dead robot or link is detected in
-real time); header stamps are wall time. SIGINT / SIGTERM / an error in the loop: a zero
-command is published before the session closes.
-"""
+A thin adapter: the rclpy node's :class:`tb3nav.runtime.loop.ControlLoop` (with rosbags' message
+classes) over :class:`tb3nav.bridge.zenoh_node.ZenohNode`, on the node's topics (``scan``,
+``odom``, ``goal_pose``, ``plan``, ``cmd_vel``, ``tb3nav/status``; QoS: docs/bridge.md, "Module
+notes"). Each sample is handed to the loop on zenoh's callback thread (no queue); the main
+thread runs the watchdog and heartbeat timers. ``time.monotonic`` drives staleness; header
+stamps are wall time. SIGINT / SIGTERM / an error: a zero command before the session closes."""
 
 from __future__ import annotations
 
@@ -70,17 +54,10 @@ def add_arguments(parser: argparse.ArgumentParser | Any) -> None:
 class ZenohRunner:
     """Subscribes a :class:`ControlLoop` to a :class:`ZenohNode` and runs its timers.
 
-    Args:
-        node: the zenoh node (its namespace resolves the relative topics).
-        controller: a :class:`tb3nav.runtime.controller.Controller`.
-        cmd_vel_stamped: TwistStamped (True) or Twist.
-        cmd_frame_id: frame of TwistStamped headers.
-        watchdog_hz: rate of the loop's watchdog (zeros while stale).
-        status_rate_hz: status heartbeat when nothing else was published.
-        clock: the time source for staleness (s): steady time, or a :class:`SimClock`.
-        stamp_clock: the clock of outgoing header stamps (s): wall time, or the same SimClock.
-        navigator: a :class:`tb3nav.runtime.navigator.MapNavigator` (``--map``) or None.
-    """
+    ``controller``: a :class:`tb3nav.runtime.controller.Controller`; ``cmd_vel_stamped`` /
+    ``cmd_frame_id``: TwistStamped or Twist, and its header frame; ``watchdog_hz``, ``status_rate_hz``;
+    ``clock``: the staleness time source (s; steady time or a :class:`SimClock`); ``stamp_clock``: the
+    outgoing stamps' clock; ``navigator``: a ``MapNavigator`` (``--map``) or None."""
 
     def __init__(self, node: Any, controller: Any, cmd_vel_stamped: bool = True,
                  cmd_frame_id: str = "base_footprint", watchdog_hz: float = 20.0,

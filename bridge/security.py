@@ -1,19 +1,10 @@
 """Who may drive the robot: certificates for Zenoh mutual TLS, and their start-up checks.
 
-A small private PKI, made with the ``cryptography`` library (EC P-256 keys, PKCS#8 PEM):
-
-- ``ca.pem`` / ``ca.key``: the certificate authority. Every zenoh instance trusts only it
-  (``transport/link/tls/root_ca_certificate``). Keep ``ca.key`` off the robot.
-- one leaf certificate per identity: ``router`` (the robot's zenoh router, rmw_zenohd),
-  ``robot`` (the robot's own nodes: bringup, or ``tb3nav mock-robot``), ``planner``
-  (``tb3nav run``), one ``operator-<name>`` per operator. The certificate's common name (CN) is what a zenoh
-  access-control list names as a subject (``cert_common_names``). Leaves carry the SANs a
-  TLS client checks when it connects (``DNS:localhost``, ``IP:127.0.0.1`` and any given).
-
-:func:`check_tls_files` validates a (CA, certificate, key) triple before any session opens,
-and raises :class:`CertificateError` naming the file and the problem (missing, not PEM,
-expired, not yet valid, not issued by the CA, key not matching the certificate).
-"""
+A small private PKI (``cryptography``; EC P-256, PKCS#8 PEM): a CA every zenoh instance trusts
+only (keep ``ca.key`` off the robot) and one leaf per identity (``router``, ``robot``, ``planner``,
+``operator-<name>``), whose common name is the access-control subject; leaves carry the SANs a
+TLS client checks. :func:`check_tls_files` validates a (CA, certificate, key) triple before any
+session opens (:class:`CertificateError` naming the file and the problem)."""
 
 from __future__ import annotations
 

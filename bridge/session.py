@@ -1,14 +1,10 @@
 """Zenoh session configuration, like rmw_zenoh's: client or peer, endpoints, a config file.
 
-Precedence: a config file (``--zenoh-config FILE``, else ``ZENOH_SESSION_CONFIG_URI``) is the
-base; then the mode, connect/listen endpoints, multicast scouting and TLS files
-(``--tls-ca/--tls-cert/--tls-key``) given on the command line override it. Without a file:
-client mode connecting to ``tcp/localhost:7447`` (the rmw_zenohd router on the robot),
-multicast scouting off. The robot side (``tb3nav mock-robot``) without any of these listens on
-``tcp/127.0.0.1:7447`` as a peer (:func:`robot_defaults`), so ``tb3nav run`` with no flags finds
-it, as it would find the robot's router. Every TLS file the resulting config names is checked before the
-session opens (:func:`tb3nav.bridge.acl.check_config_tls`: a CertificateError naming the file).
-"""
+A config file (``--zenoh-config``, else ``ZENOH_SESSION_CONFIG_URI``) is the base; the mode,
+endpoints, multicast scouting and TLS flags override it. Without a file: a client connecting to
+``tcp/localhost:7447`` (the robot's router), multicast off; the robot side (``tb3nav mock-robot``)
+listens on ``tcp/127.0.0.1:7447`` as a peer (:func:`robot_defaults`). Every TLS file the config
+names is checked before the session opens (:func:`tb3nav.bridge.acl.check_config_tls`)."""
 
 from __future__ import annotations
 
@@ -31,16 +27,10 @@ MODES = ("client", "peer")
 class SessionConfig:
     """How to open the zenoh session.
 
-    mode: ``client`` (through a router / a listening peer) or ``peer``; None = ``peer`` when
-        ``listen`` is given, else ``client``.
-    connect / listen: zenoh endpoints, e.g. ``tcp/127.0.0.1:7447``. With neither (and no file),
-        connect defaults to ``tcp/localhost:7447``; a peer without ``listen`` (and no file)
-        listens on ``tcp/localhost:0`` (loopback, any port), as rmw_zenoh's default config.
-    config_file: a zenoh JSON5 config file; None = ``$ZENOH_SESSION_CONFIG_URI`` if set.
-    multicast_scouting: None = off unless the file enables it.
-    tls_ca / tls_cert / tls_key: PEM files (root CA; this instance's certificate and key, used
-        both to listen and to connect, mutual TLS on); None = as in the file.
-    """
+    ``mode``: ``client`` | ``peer`` (None: peer when ``listen`` is given); ``connect`` / ``listen``: zenoh
+    endpoints (defaults: connect ``tcp/localhost:7447``; a peer listens on ``tcp/localhost:0``);
+    ``config_file`` (None: ``$ZENOH_SESSION_CONFIG_URI``); ``multicast_scouting`` (None: off unless the
+    file enables it); ``tls_ca`` / ``tls_cert`` / ``tls_key``: PEM files (mutual TLS), None: the file's."""
 
     mode: str | None = None
     connect: list[str] = field(default_factory=list)

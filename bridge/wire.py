@@ -1,23 +1,10 @@
 """The rmw_zenoh wire format, as pure functions (no zenoh import, no I/O).
 
-What a ROS 2 Jazzy node using ``rmw_zenoh_cpp`` puts on the wire, so a process without ROS
-can talk to it (REFERENCE.md section 5; rmw_zenoh ``liveliness_utils.cpp``,
-``rmw_publisher_data.cpp``, ``attachment_helpers.cpp``):
-
-- data key: ``<domain>/<fully qualified topic without leading '/'>/<pkg>::msg::dds_::<Name>_/RIHS01_<hex>``;
-  namespaces keep their inner slashes. The hash is computed by rosbags' typestore.
-- payload: CDR with the 4-byte encapsulation header (serialised by rosbags, see
-  :mod:`tb3nav.bridge.codec`).
-- attachment (33 bytes, required by rmw_zenoh subscribers): int64 LE sequence number (per
-  publisher, from 1), int64 LE source timestamp (ns since the epoch), the byte 0x10 (the
-  zenoh-serializer length prefix of the 16-byte array) and the 16-byte publisher GID.
-- liveliness tokens ``@ros2_lv/<domain>/<zid>/<nid>/<eid>/<NN|MP|MS>/<enclave>/<namespace>/<node>
-  [/<topic>/<type>/<hash>/<qos>]`` with '/' inside names mangled to '%', so ``ros2 node list`` /
-  ``ros2 topic list`` on the robot see us.
-
-The second flavour, ``ros2dds`` (zenoh-bridge-ros2dds), uses the topic name without the leading
-'/' as the key (optionally prefixed by the bridge's namespace), raw CDR and no attachment.
-"""
+What a ROS 2 Jazzy node on ``rmw_zenoh_cpp`` puts on the wire (REFERENCE.md section 5): the data
+key ``<domain>/<topic>/<pkg>::msg::dds_::<Name>_/RIHS01_<hex>`` (the hash from rosbags'
+typestore), CDR payloads (:mod:`tb3nav.bridge.codec`), the 33-byte attachment (sequence number,
+source timestamp, GID) and the ``@ros2_lv/...`` liveliness tokens; and zenoh-bridge-ros2dds'
+flavour (the topic as key, raw CDR, no attachment). In full: docs/bridge.md, "Module notes"."""
 
 from __future__ import annotations
 

@@ -1,22 +1,10 @@
 """A ROS 2 node over Zenoh without ROS: publishers, subscriptions and liveliness tokens.
 
-:class:`ZenohNode` speaks the rmw_zenoh wire format (flavour ``rmw``) or zenoh-bridge-ros2dds'
-(flavour ``ros2dds``), see :mod:`tb3nav.bridge.wire`.
-
-Threading: zenoh calls subscription callbacks on its own threads. Two ways to consume:
-
-- queued (default): a callback only copies the payload bytes, checks the attachment and size,
-  and appends to the subscription's bounded deque (``depth`` entries, oldest dropped first;
-  depth 1 = latest wins), then sets an event. No zenoh call, no decoding and no blocking
-  happen there. The consumer calls :meth:`ZenohNode.poll`, which decodes (rosbags) what has
-  arrived, in arrival order.
-- direct (``create_subscription(..., callback=fn)``): the same checks, then the sample is
-  decoded and ``fn(Received)`` runs on the zenoh thread that received it (no queue, no
-  hand-over to another thread: the lowest latency; ``fn`` must be quick and thread-safe, and
-  holds that zenoh thread while it runs). The Zenoh runner uses this for its control loop.
-
-Malformed samples are dropped and counted per reason (see :meth:`ZenohNode.stats`), never raised.
-"""
+:class:`ZenohNode` speaks rmw_zenoh's wire format (``rmw``) or zenoh-bridge-ros2dds' (``ros2dds``),
+:mod:`tb3nav.bridge.wire`. Subscriptions are queued (the zenoh callback copies bytes into a bounded
+deque; :meth:`ZenohNode.poll` decodes) or direct (``callback=fn`` decoded and run on the zenoh
+thread: the lowest latency, used by the runner). Malformed samples are dropped and counted per
+reason (:meth:`ZenohNode.stats`), never raised (docs/bridge.md, "Module notes")."""
 
 from __future__ import annotations
 
@@ -241,16 +229,10 @@ class QueuedNode:
 class ZenohNode(QueuedNode):
     """A ROS 2 node's presence on a zenoh session.
 
-    Args:
-        session: an open ``zenoh.Session`` (see :func:`tb3nav.bridge.session.open_session`).
-        name: node name (no '/'). namespace: ROS namespace ('/' or '/tb3_0'); relative topic
-            names are resolved under it.
-        flavour: ``rmw`` (rmw_zenoh) or ``ros2dds`` (zenoh-bridge-ros2dds).
-        domain_id: ROS domain (default: ``ROS_DOMAIN_ID`` or 0).
-        key_prefix: ros2dds only, a prefix put before every key (the bridge's namespace).
-        max_payload: samples larger than this (bytes) are dropped and counted.
-        own_session: close the session in :meth:`close`.
-    """
+    ``session``: an open ``zenoh.Session`` (:func:`tb3nav.bridge.session.open_session`); ``name`` (no
+    '/') and ``namespace`` ('/' or '/tb3_0') resolve relative topics; ``flavour``: ``rmw`` | ``ros2dds``;
+    ``domain_id`` (default ``ROS_DOMAIN_ID`` or 0); ``key_prefix`` (ros2dds: the bridge's namespace);
+    ``max_payload`` (bytes; larger samples dropped and counted); ``own_session``: close it in :meth:`close`."""
 
     # One process-wide counter for node and entity ids, as rmw_zenoh's context (from 0; a node's
     # token repeats its own id: .../<nid>/<nid>/NN/...).

@@ -56,8 +56,8 @@ def test_module_names_are_unique_in_the_tree() -> None:
     assert {n: p for n, p in seen.items() if len(p) > 1} == {}
 
 
-# The packages whose docstrings are kept short (the others follow as they are reworked).
-SHORT_DOCSTRINGS = ("core", "runtime", "training", "export", "tb3nav", "sim")
+# Every package of the tree keeps its docstrings short.
+SHORT_DOCSTRINGS = ("core", "runtime", "training", "export", "tb3nav", "sim", "bridge", "benchmarks")
 
 
 def test_docstrings_are_at_most_ten_lines() -> None:
