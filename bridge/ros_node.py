@@ -81,21 +81,21 @@ class RosSubscription:
         self.topic = self._sub.topic_name
 
     def _callback(self, data: bytes) -> None:
-        item = (next(self.node._arrival), time.monotonic(), bytes(data))
+        item = (next(self.node.arrivals), time.monotonic(), bytes(data))
         with self._lock:
             if len(self._buf) == self.depth:
                 self.overflow += 1
             self._buf.append(item)
             self.received += 1
-        self.node._wake.set()
+        self.node.wake.set()
 
-    def _drain(self) -> list[tuple[int, float, bytes]]:
+    def drain(self) -> list[tuple[int, float, bytes]]:
         with self._lock:
             items = list(self._buf)
             self._buf.clear()
         return items
 
-    def _decode(self, item: tuple[int, float, bytes]) -> Received | None:
+    def decode(self, item: tuple[int, float, bytes]) -> Received | None:
         _, t, payload = item
         try:
             msg = codec.decode(payload, self.typename)
@@ -132,8 +132,8 @@ class RosNode(QueuedNode):
         rclpy.init(args=args, context=self.context, domain_id=self.domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(name, namespace=self.namespace, context=self.context)
-        self._arrival = itertools.count()
-        self._wake = threading.Event()
+        self.arrivals = itertools.count()
+        self.wake = threading.Event()
         self.publishers: list[RosPublisher] = []
         self.subscriptions: list[RosSubscription] = []
         self._executor = make_executor("events", context=self.context)

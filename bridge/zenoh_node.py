@@ -120,7 +120,7 @@ class Subscription:
                 except wire.WireError:
                     self.dropped["missing_attachment" if raw is None else "bad_attachment"] += 1
                     return
-            item = (next(self.node._arrival), time.monotonic(), payload, att)
+            item = (next(self.node.arrivals), time.monotonic(), payload, att)
             if self.callback is not None:
                 self._deliver(item)
                 return
@@ -131,7 +131,7 @@ class Subscription:
                     self.overflow += 1
                 self._buf.append(item)
                 self.received += 1
-            self.node._wake.set()
+            self.node.wake.set()
         except Exception:  # never let a sample kill zenoh's thread
             self.dropped["callback_error"] += 1
 
@@ -142,7 +142,7 @@ class Subscription:
             if att is not None:
                 self._track_seq(att)
             self.received += 1
-        rec = self._decode(item)
+        rec = self.decode(item)
         if rec is not None:
             try:
                 self.callback(rec)  # type: ignore[misc]
@@ -157,13 +157,13 @@ class Subscription:
             self._last_seq.clear()  # bounded under a flood of forged GIDs
         self._last_seq[att.gid] = att.sequence_number
 
-    def _drain(self) -> list[tuple[int, float, bytes, wire.Attachment | None]]:
+    def drain(self) -> list[tuple[int, float, bytes, wire.Attachment | None]]:
         with self._lock:
             items = list(self._buf)
             self._buf.clear()
         return items
 
-    def _decode(self, item: tuple[int, float, bytes, wire.Attachment | None]) -> Received | None:
+    def decode(self, item: tuple[int, float, bytes, wire.Attachment | None]) -> Received | None:
         _, t, payload, att = item
         try:
             msg = codec.decode(payload, self.typename, self.node.max_payload)
@@ -184,10 +184,10 @@ class Subscription:
 
 class QueuedNode:
     """What the zenoh and rclpy nodes share: ``poll`` over the subscriptions' bounded queues and
-    ``stats``. A subclass sets ``_wake`` (an Event its callbacks set), ``subscriptions`` (with
-    ``_drain()`` -> ``[(arrival index, ...)]`` and ``_decode(item)``) and ``publishers``."""
+    ``stats``. A subclass sets ``wake`` (an Event its callbacks set), ``subscriptions`` (with
+    ``drain()`` -> ``[(arrival index, ...)]`` and ``decode(item)``) and ``publishers``."""
 
-    _wake: threading.Event
+    wake: threading.Event
     subscriptions: list[Any]
     publishers: list[Any]
 
@@ -198,13 +198,13 @@ class QueuedNode:
         Undecodable samples are skipped (their subscription counts them).
         """
         if timeout is None or timeout > 0:
-            self._wake.wait(timeout)
-        self._wake.clear()
-        items = [(it, sub) for sub in self.subscriptions for it in sub._drain()]
+            self.wake.wait(timeout)
+        self.wake.clear()
+        items = [(it, sub) for sub in self.subscriptions for it in sub.drain()]
         items.sort(key=lambda p: p[0][0])
         out = []
         for it, sub in items:
-            rec = sub._decode(it)
+            rec = sub.decode(it)
             if rec is not None:
                 out.append(rec)
         return out
@@ -250,8 +250,8 @@ class ZenohNode(QueuedNode):
         self.zid = str(session.zid())
         self.node_id = next(ZenohNode._ids)
         self._entity_ids = ZenohNode._ids
-        self._arrival = itertools.count()
-        self._wake = threading.Event()
+        self.arrivals = itertools.count()
+        self.wake = threading.Event()
         self._tokens: list[Any] = []
         self.publishers: list[Publisher] = []
         self.subscriptions: list[Subscription] = []

@@ -29,9 +29,10 @@ class _SkipExisting:
         self._group = group
 
     def add_argument(self, *names: str, **kwargs: Any) -> Any:
-        if any(n in self._parser._option_string_actions for n in names):  # noqa: SLF001
+        try:
+            return self._group.add_argument(*names, **kwargs)
+        except argparse.ArgumentError:  # a flag the runtime already defined (argparse checks before adding)
             return None
-        return self._group.add_argument(*names, **kwargs)
 
     def __getattr__(self, name: str) -> Any:
         if name in ("set_defaults", "get_default", "parse_args", "error", "prog"):

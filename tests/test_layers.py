@@ -56,8 +56,8 @@ def test_module_names_are_unique_in_the_tree() -> None:
     assert {n: p for n, p in seen.items() if len(p) > 1} == {}
 
 
-# Every package of the tree keeps its docstrings short.
-SHORT_DOCSTRINGS = ("core", "runtime", "training", "export", "tb3nav", "sim", "bridge", "benchmarks")
+# The folders of the tree's packages (the docstring and private-name rules hold in every one).
+PACKAGE_DIRS = ("core", "runtime", "training", "export", "tb3nav", "sim", "bridge", "benchmarks")
 
 
 def test_docstrings_are_at_most_ten_lines() -> None:
@@ -66,10 +66,29 @@ def test_docstrings_are_at_most_ten_lines() -> None:
     import ast
 
     long = []
-    for f in sorted(f for d in SHORT_DOCSTRINGS for f in (REPO / d).rglob("*.py")):
+    for f in sorted(f for d in PACKAGE_DIRS for f in (REPO / d).rglob("*.py")):
         tree = ast.parse(f.read_text())
         for node in [tree, *(n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.ClassDef)))]:
             doc = ast.get_docstring(node, clean=False)
             if doc and doc.count("\n") + 1 > 10:
                 long.append(f"{f.relative_to(REPO)}:{getattr(node, 'name', '<module>')}")
     assert long == []
+
+
+def test_private_names_stay_in_their_module() -> None:
+    """No module reads another module's ``_private`` names: an ``obj._x`` attribute access is
+    allowed only where the same module defines ``_x`` (a def, a class or an assigned name)."""
+    import ast
+
+    allowed = {"_replace", "_asdict", "_fields", "_exit", "_getframe"}  # the standard library's public API
+    leaks = []
+    for f in sorted(f for d in PACKAGE_DIRS for f in (REPO / d).rglob("*.py")):
+        tree = ast.parse(f.read_text())
+        defined = {n.name for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
+        defined |= {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute) and isinstance(n.ctx, ast.Store)}
+        defined |= {n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store)}
+        for n in ast.walk(tree):
+            if (isinstance(n, ast.Attribute) and n.attr.startswith("_") and not n.attr.startswith("__")
+                    and n.attr not in defined and n.attr not in allowed):
+                leaks.append(f"{f.relative_to(REPO)}:{n.lineno}: .{n.attr}")
+    assert leaks == []
