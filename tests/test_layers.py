@@ -92,3 +92,19 @@ def test_private_names_stay_in_their_module() -> None:
                     and n.attr not in defined and n.attr not in allowed):
                 leaks.append(f"{f.relative_to(REPO)}:{n.lineno}: .{n.attr}")
     assert leaks == []
+
+
+def test_every_module_is_named_in_the_architecture_table() -> None:
+    """docs/architecture.md's package table is drawn from the tree: each package's row names every
+    module of its folder (`` `stem` ``, or `` `sub/*` `` for a subfolder)."""
+    import re
+
+    doc = (REPO / "docs" / "architecture.md").read_text()
+    table = doc[doc.index("## Packages and their imports"):doc.index("## The robot loop")]
+    rows = {m.group(1): line for line in table.splitlines() if (m := re.match(r"\| `tb3nav\.(\w+)`", line))}
+    missing = []
+    for pkg in ("core", "runtime", "sim", "training", "export", "bridge"):
+        for f in sorted((REPO / pkg).rglob("*.py")):
+            if f.name != "__init__.py" and f"`{f.stem}`" not in rows[pkg] and f"`{f.parent.name}/*`" not in rows[pkg]:
+                missing.append(str(f.relative_to(REPO)))
+    assert missing == []
