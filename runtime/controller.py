@@ -1,12 +1,10 @@
 """The controller core: scans, odometry and goals in; the command to publish and a status out.
 
-Transport-agnostic and pure (numpy, no ROS, no I/O besides a logger); the control loop
-(:mod:`tb3nav.runtime.loop`) drives one :class:`Controller` for both transports. Every method
-returns a :class:`ControlOutput` ``(command, status)`` to publish, or None for silence, and none
-raises on bad input (a zero command, a status saying why, one log line). ``now``: the adapter's
-clock (receive times; staleness); ``stamp``: header stamps (judged by the guard). Poses and goals
-are in the odom frame (m, rad). The per-scan pipeline: docs/architecture.md, "The robot loop".
-"""
+Pure (numpy, no ROS, no I/O besides a logger); :mod:`tb3nav.runtime.loop` drives it for both
+transports. Every method returns a :class:`ControlOutput` ``(command, status)`` to publish, or None,
+and none raises on bad input (a zero command, a status saying why, one log line). ``now``: the
+adapter's clock (receive times); ``stamp``: header stamps. Odom frame (m, rad). The per-scan
+pipeline: docs/architecture.md, "The robot loop"."""
 
 from __future__ import annotations
 
@@ -115,9 +113,8 @@ class Controller(MessageInputs):
         return self._zero("idle", now, interventions=[event], message=f"goal refused: {reason}")
 
     # ---- odometry -------------------------------------------------------------------
-    def on_odom(
-        self, x: float, y: float, yaw: float, stamp: float, now: float | None = None, frame_id: str = ""
-    ) -> ControlOutput | None:
+    def on_odom(self, x: float, y: float, yaw: float, stamp: float, now: float | None = None,
+                frame_id: str = "") -> ControlOutput | None:
         """Store the robot pose (odom frame, m/rad). Bad or backwards -> rejected, zero command."""
         if self.stopped:
             return None
@@ -139,9 +136,8 @@ class Controller(MessageInputs):
         return None
 
     # ---- scans (the hot path) -----------------------------------------------------------
-    def on_scan(
-        self, ranges: np.ndarray, geometry: ScanGeometry, stamp: float, now: float | None = None
-    ) -> ControlOutput | None:
+    def on_scan(self, ranges: np.ndarray, geometry: ScanGeometry, stamp: float,
+                now: float | None = None) -> ControlOutput | None:
         """One control step for a scan (ranges m, laser-frame geometry, header stamp s): what to
         publish, or None (idle/reached: already stopped). Any error gives a zero and ``error``."""
         if self.stopped:
