@@ -347,13 +347,15 @@ class LockstepTrainer:
         done = terminated | truncated
         for p, r in enumerate(act_runs):
             cfg = r.cfg
-            lt = bool(terminated[p] or (outcome[p] == OUTCOME_GOAL)) if cfg.learner.goal_is_terminal else bool(terminated[p])
+            goal_ends = cfg.learner.goal_is_terminal and outcome[p] == OUTCOME_GOAL
+            lt = bool(terminated[p] or goal_ends)
             r.buffer.add_one(obs[p], actions[p], reward[p] * cfg.learner.reward_scale, final[p] if done[p] else next_obs[p],
                              lt, bool(truncated[p]) and not lt)
             r.obs = next_obs[p:p + 1]
             info = {"path_length": path[p:p + 1]} if done[p] else {}
             r.rec.record_step(eps[p], q[p:p + 1], reward[p:p + 1], outcome[p:p + 1], done[p:p + 1], info)
-        ready = [p for p, r in enumerate(act_runs) if len(r.buffer) >= max(r.cfg.replay.train_start, r.cfg.learner.batch_size)]
+        ready = [p for p, r in enumerate(act_runs)
+                 if len(r.buffer) >= max(r.cfg.replay.train_start, r.cfg.learner.batch_size)]
         if ready:
             for _ in range(self.cfgs[0].learner.updates_per_step):
                 self._update(act_runs, ready, online_targets)
@@ -364,7 +366,8 @@ class LockstepTrainer:
             self._sync(sync)
         for p, r in enumerate(act_runs):
             cfg = r.cfg
-            if cfg.bookkeeping.checkpoint_every and r.counters["episodes"] - r.rec.last_ckpt_ep >= cfg.bookkeeping.checkpoint_every:
+            every = cfg.bookkeeping.checkpoint_every
+            if every and r.counters["episodes"] - r.rec.last_ckpt_ep >= every:
                 self._export(p, r)  # tick writes last.pt now
             r.rec.tick(eps[p])
         return next_obs

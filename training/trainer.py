@@ -35,7 +35,8 @@ from tb3nav.training.targets import (bootstrap_from_online, keras_fit_batches, k
 def epsilon_at(cfg: TrainConfig, episodes: int, env_steps: int) -> float:
     """Exploration rate: per-episode decay (paper) or linear in env steps (fast)."""
     if cfg.exploration.epsilon_schedule == "episode":
-        return max(cfg.exploration.epsilon_min, cfg.exploration.epsilon_start * cfg.exploration.epsilon_decay ** episodes)
+        ex = cfg.exploration
+        return max(ex.epsilon_min, ex.epsilon_start * ex.epsilon_decay ** episodes)
     frac = min(1.0, env_steps / cfg.exploration.epsilon_decay_steps)
     return cfg.exploration.epsilon_start + frac * (cfg.exploration.epsilon_min - cfg.exploration.epsilon_start)
 
@@ -44,7 +45,8 @@ def build_optimizer(cfg: TrainConfig, params) -> torch.optim.Optimizer:
     if cfg.learner.optimizer == "rmsprop":
         return torch.optim.RMSprop(params, lr=cfg.learner.lr, alpha=cfg.learner.rms_alpha, eps=cfg.learner.opt_eps)
     # fused: one kernel for the whole Adam step instead of ~10 small ops per tensor
-    return torch.optim.Adam(params, lr=cfg.learner.lr, eps=cfg.learner.opt_eps, fused=cfg.learner.fused_optimizer or None)
+    ln = cfg.learner
+    return torch.optim.Adam(params, lr=ln.lr, eps=ln.opt_eps, fused=ln.fused_optimizer or None)
 
 
 class DeviceError(RuntimeError):
@@ -147,7 +149,7 @@ class Learner:
         return large_margin_loss(q_all[asked], a_e[asked], self.cfg.teacher.margin).mean()
 
     def td_loss(self, pred: torch.Tensor, target: torch.Tensor, reduction: str = "mean") -> torch.Tensor:
-        """The TD regression loss (``cfg.learner.loss``: mse, or Huber with ``huber_delta``) of Q(s, a) to its targets."""
+        """The TD regression loss (``learner.loss``: mse, or Huber with ``huber_delta``) of Q(s, a) to its targets."""
         if self.cfg.learner.loss == "mse":
             return F.mse_loss(pred, target, reduction=reduction)  # mean: over all elements (= Keras 'mse')
         return F.smooth_l1_loss(pred, target, beta=self.cfg.learner.huber_delta, reduction=reduction)
@@ -159,7 +161,8 @@ class Learner:
         with torch.no_grad():
             q_pred = self.online(obs)  # dropout is off here (model.predict)
         x, target = keras_rows(obs, act, y, q_pred, nxt, rew, term, cfg.robotis_compat.terminal_rows)
-        parts = keras_fit_batches(len(x), cfg.learner.batch_size) if cfg.robotis_compat.keras_batches else [torch.arange(len(x))]
+        parts = (keras_fit_batches(len(x), cfg.learner.batch_size) if cfg.robotis_compat.keras_batches
+                 else [torch.arange(len(x))])
         self._dropout(True)
         total = 0.0
         for idx in parts:
@@ -259,8 +262,9 @@ class Trainer:
             if cfg.teacher.demo_steps:  # teacher demonstrations (not saved: a resumed run collects them again)
                 demo = ReplayBuffer(cfg.teacher.demo_steps + cfg.learner.n_step * k, state_dim, seed=cfg.seed + 2,
                                     with_discount=cfg.learner.n_step > 1, device=device)
-                obs, stats = collect_demonstrations(env, teacher, obs, TransitionStore(demo, k, cfg.learner.n_step, cfg.learner.gamma),
-                                                    cfg.teacher.demo_steps, cfg.learner.reward_scale, cfg.learner.goal_is_terminal)
+                ln = cfg.learner
+                obs, stats = collect_demonstrations(env, teacher, obs, TransitionStore(demo, k, ln.n_step, ln.gamma),
+                                                    cfg.teacher.demo_steps, ln.reward_scale, ln.goal_is_terminal)
                 print(f"tb3nav train: {stats['env_steps']} teacher demonstration steps ({stats['goals']} goals, "
                       f"{stats['collisions']} collisions)", file=sys.stderr, flush=True)
                 if cfg.teacher.pretrain_updates and learner.updates == 0:
