@@ -29,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, help="JSON/YAML file of config fields")
     parser.add_argument("--preset", choices=PRESETS, default=None, help="fast (default), paper or general")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override any config field (repeatable), e.g. --set lr=1e-3 --set sim.lidar_noise_sigma_m=0.02")
+                        help="override any config key (repeatable; dotted, or the flat names of older configs), "
+                             "e.g. --set learner.lr=1e-3 --set sim.lidar_noise_sigma_m=0.02")
     parser.add_argument("--out", type=Path, help="run folder, e.g. runs/NAME")
     parser.add_argument("--resume", nargs="?", const=True, default=False, metavar="RUN",
                         help="continue the run in --out (or in RUN) from its last checkpoint")
