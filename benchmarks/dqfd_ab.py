@@ -32,7 +32,7 @@ _SHARED_SIM = ("stage", "variant", "on_goal", "max_steps", "contract", "dr.rando
 def recipe(cfg: Any) -> dict[str, Any]:
     """The record's recipe of a TrainConfig: RECIPE_FIELDS by their flat names; ``teacher``,
     ``sim`` and ``mixture`` as the leaves that differ from the defaults (nested)."""
-    from tb3nav.training.train_config import TrainConfig, flat_dict, unflatten
+    from tb3nav.training.train_config import TrainConfig, flat_dict, resolve_key, unflatten
 
     now, default = flat_dict(cfg), flat_dict(TrainConfig())
     out: dict[str, Any] = {}
@@ -43,7 +43,7 @@ def recipe(cfg: Any) -> dict[str, Any]:
             out[k] = unflatten({key[len(head):]: v for key, v in now.items() if key.startswith(head)
                                 and v != default.get(key) and not key[len(head):].startswith(skip)})
         else:
-            out[k] = cfg.get(k)
+            out[k] = now[resolve_key(k)]
     return out
 
 

@@ -182,11 +182,12 @@ class TeacherUse:
 
     @property
     def asked(self) -> bool:
-        """Whether the run asks the teacher (demonstrations, exploration share or labels)."""
-        return bool(self.demo_steps or self.explore_start or self.label_share)
+        """Whether the run asks the teacher (any of :data:`TEACHER_FIELDS` > 0)."""
+        return any(getattr(self, key.split(".")[1]) for key in TEACHER_FIELDS)
 
 
-# The teacher fields that make a run ask the teacher (any of them > 0).
+# The teacher fields that make a run ask the teacher (any of them > 0): demonstrations, its
+# share of the agent's actions, its labels of the agent's states.
 TEACHER_FIELDS = ("teacher.demo_steps", "teacher.explore_start", "teacher.label_share")
 
 
@@ -676,11 +677,6 @@ def deep_merge(base: Mapping, over: Mapping) -> dict:
     for k, v in over.items():
         out[k] = deep_merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) else v
     return out
-
-
-def coerce_fields(d: Mapping[str, Any]) -> dict[str, Any]:
-    """A (partial) config mapping, keys checked and values coerced (a flat layer)."""
-    return flatten(d)
 
 
 def parse_set(items: list[str]) -> dict[str, Any]:
