@@ -52,7 +52,8 @@ class Proposer:
         t1 = time.perf_counter_ns()
         x, y, yaw = pose
         gx, gy = goals.point
-        dist, head = (float(v) for v in goal_distance_heading(x, y, yaw, gx, gy))
+        dist, head = goal_distance_heading(x, y, yaw, gx, gy)
+        dist, head = float(dist), float(head)
         if dist <= self.goal_tolerance_m:
             goals.reached = True
             counters["reached"] += 1

@@ -52,10 +52,6 @@ def _check(name: str, ok: bool, why: str) -> None:
         raise ConfigError(f"{name}: {why}")
 
 
-def _finite(v: float) -> bool:
-    return math.isfinite(v)
-
-
 @dataclass(frozen=True)
 class LearnerConfig:
     """The DQN learner: optimiser, loss, TD target and update schedule.
@@ -91,7 +87,7 @@ class LearnerConfig:
         for name in ("batch_size", "target_update", "torch_threads"):
             _check(f"learner.{name}", getattr(self, name) >= 1, "must be >= 1")
         _check("learner.updates_per_step", self.updates_per_step >= 0, "must be >= 0")
-        _check("learner.lr", self.lr > 0 and _finite(self.lr), "must be > 0")
+        _check("learner.lr", self.lr > 0 and math.isfinite(self.lr), "must be > 0")
         _check("learner.gamma", 0.0 <= self.gamma <= 1.0, "must be in [0, 1]")
         _check("learner.n_step", 1 <= self.n_step <= 20, "must be in 1..20")
         _check("learner.tau", 0.0 < self.tau <= 1.0, "must be in (0, 1]")
@@ -99,8 +95,8 @@ class LearnerConfig:
         _check("learner.opt_eps", self.opt_eps > 0, "must be > 0")
         _check("learner.huber_delta", self.huber_delta > 0, "must be > 0")
         _check("learner.grad_clip", self.grad_clip >= 0, "must be >= 0")
-        _check("learner.l2_weight", _finite(self.l2_weight) and self.l2_weight >= 0, "must be >= 0")
-        _check("learner.reward_scale", self.reward_scale > 0 and _finite(self.reward_scale), "must be > 0")
+        _check("learner.l2_weight", math.isfinite(self.l2_weight) and self.l2_weight >= 0, "must be >= 0")
+        _check("learner.reward_scale", self.reward_scale > 0 and math.isfinite(self.reward_scale), "must be > 0")
 
 
 @dataclass(frozen=True)
@@ -171,7 +167,7 @@ class TeacherUse:
         _check("teacher.label_share", 0.0 <= self.label_share <= 1.0, "must be in [0, 1]")
         _choice("teacher.label_worlds", self.label_worlds, LABEL_WORLDS)
         for name in ("margin", "margin_weight"):
-            _check(f"teacher.{name}", _finite(getattr(self, name)) and getattr(self, name) >= 0, "must be >= 0")
+            _check(f"teacher.{name}", math.isfinite(getattr(self, name)) and getattr(self, name) >= 0, "must be >= 0")
         if self.label_share > 0 and self.margin_weight <= 0:
             raise ConfigError("teacher.label_share: the labels feed only the margin loss; "
                               "set teacher.margin_weight > 0")
@@ -280,7 +276,7 @@ class TrainConfig:
         _check("episodes", self.episodes >= 0, "must be >= 0")
         _check("total_steps", self.total_steps >= 0, "must be >= 0")
         _check("num_envs", self.num_envs >= 1, "must be >= 1")
-        _check("minutes", _finite(self.minutes) and self.minutes >= 0, "must be >= 0")
+        _check("minutes", math.isfinite(self.minutes) and self.minutes >= 0, "must be >= 0")
         _check("dropout", 0.0 <= self.dropout < 1.0, "must be in [0, 1)")
         _check("hidden", len(self.hidden) >= 1 and all(h >= 1 for h in self.hidden), "need >= 1 layer of width >= 1")
         if self.episodes == 0 and self.minutes == 0 and self.total_steps == 0:
